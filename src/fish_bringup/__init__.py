@@ -1,0 +1,1 @@
+"""Orchestrator, parameter files, bags and the `fish` command line."""

@@ -1,0 +1,259 @@
+"""The cpg node: gait commands in; body curve and joint targets out.
+
+Every gait field is a ROS parameter (descriptor with range and description from
+:data:`fish_msgs_py.gait.FIELDS`); a gait is applied by setting its parameters atomically,
+whether it arrives on ``gait_command``, from ``fish gait`` (``SetParametersAtomically``),
+from ``ros2 param set`` or from a parameter file. All paths go through the same validation.
+"""
+
+import math
+import sys
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PolygonStamped
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+from visualization_msgs.msg import Marker
+
+from fish_cpg.generator import GaitGenerator
+from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, Gait, GaitCommand
+
+NODE_NAME = 'cpg'
+
+
+def gait_parameter_descriptor(spec):
+    """The ROS ParameterDescriptor of a gait field."""
+    unit = '' if spec.unit == '1' else f' [{spec.unit}]'
+    desc = ParameterDescriptor(
+        description=f'{spec.description}{unit}',
+        additional_constraints=f'must be {spec.limits_text()}')
+    if spec.kind is int:
+        desc.integer_range = [IntegerRange(
+            from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
+    else:
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+    return desc
+
+
+class CpgNode(Node):
+    """ROS wrapper of :class:`~fish_cpg.generator.GaitGenerator`."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
+        for name, spec in FIELDS.items():
+            self.declare_parameter(name, getattr(DEFAULT_GAIT, name),
+                                   gait_parameter_descriptor(spec))
+        self.declare_parameter(
+            'link_lengths', list(contract.DRIVEN_LINK_LENGTHS_M), ParameterDescriptor(
+                description='full lengths of the links behind the head, head to tail [m]; '
+                            'one joint per link (joint_1 .. joint_n); x of the curve is '
+                            "normalised by the driven links' total length",
+                read_only=True))
+        self.declare_parameter('head_length', contract.HEAD_LENGTH_M, ParameterDescriptor(
+            description='full length of the rigid head [m]; places the curve in fish_head',
+            read_only=True, floating_point_range=[
+                FloatingPointRange(from_value=0.0, to_value=10.0, step=0.0)]))
+        self.declare_parameter('control_rate', 50.0, ParameterDescriptor(
+            description='rate of joint_targets, cpg_state and body_curve [Hz]; the '
+                        'oscillator is integrated exactly, so this sets only the output rate',
+            read_only=True, floating_point_range=[
+                FloatingPointRange(from_value=1.0, to_value=1000.0, step=0.0)]))
+        self.declare_parameter('curve_samples', 41, ParameterDescriptor(
+            description='points of body_curve along the driven part',
+            integer_range=[IntegerRange(from_value=2, to_value=1000, step=1)]))
+        self.declare_parameter('diagnostics_period', 1.0, ParameterDescriptor(
+            description='period of /diagnostics [s]', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=60.0, step=0.0)]))
+
+        gait = self._gait_from({})
+        self.generator = GaitGenerator(
+            gait, self.get_parameter('link_lengths').value,
+            self.get_parameter('head_length').value)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._last_refusal = ''
+        self._commands_applied = 0
+        self._commands_refused = 0
+
+        self.pub_gait = self.create_publisher(String, contract.TOPIC_GAIT,
+                                              qos.for_topic(contract.TOPIC_GAIT))
+        self.pub_state = self.create_publisher(Float64MultiArray, contract.TOPIC_CPG_STATE,
+                                               qos.for_topic(contract.TOPIC_CPG_STATE))
+        self.pub_curve = self.create_publisher(PolygonStamped, contract.TOPIC_BODY_CURVE,
+                                               qos.for_topic(contract.TOPIC_BODY_CURVE))
+        self.pub_marker = self.create_publisher(
+            Marker, contract.TOPIC_BODY_CURVE_MARKER,
+            qos.for_topic(contract.TOPIC_BODY_CURVE_MARKER))
+        self.pub_targets = self.create_publisher(JointState, contract.TOPIC_JOINT_TARGETS,
+                                                 qos.for_topic(contract.TOPIC_JOINT_TARGETS))
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
+                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
+        self.create_subscription(String, contract.TOPIC_GAIT_COMMAND, self._on_gait_command,
+                                 qos.for_topic(contract.TOPIC_GAIT_COMMAND))
+        self._last_tick = None
+        self.create_timer(1.0 / self.get_parameter('control_rate').value, self._tick)
+        self.create_timer(self.get_parameter('diagnostics_period').value,
+                          self._publish_diagnostics)
+        self._publish_gait()
+        self.get_logger().info(
+            f'cpg up: {self.generator.motion_class} gait, {self.generator.n_joints} joints, '
+            f'{self.get_parameter("control_rate").value:g} Hz')
+
+    # --- parameters -----------------------------------------------------------------------
+
+    def _gait_from(self, changes):
+        values = {name: self.get_parameter(name).value for name in FIELDS}
+        values.update(changes)
+        return Gait.from_dict(values)
+
+    def _validate_parameters(self, params):
+        changes = {p.name: p.value for p in params if p.name in FIELDS}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            gait = self._gait_from(changes)
+            self.generator.check_gait(gait)
+        except GaitCommandError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params):
+        if any(p.name in FIELDS for p in params):
+            self.generator.set_gait(self._gait_from({}))
+            self._commands_applied += 1
+            self._publish_gait()
+            self.get_logger().info(
+                f'gait applied: {self.generator.motion_class} '
+                f'({", ".join(f"{p.name}={p.value}" for p in params if p.name in FIELDS)})')
+
+    # --- gait commands --------------------------------------------------------------------
+
+    def _on_gait_command(self, msg):
+        """Parse, resolve and apply a gait command; refuse it whole with a reason."""
+        try:
+            command = GaitCommand.parse(msg.data)
+            gait = command.resolve(self.generator.gait)
+        except GaitCommandError as exc:
+            self._refuse(str(exc))
+            return
+        params = [Parameter(name, value=value) for name, value in gait.as_dict().items()]
+        result = self.set_parameters_atomically(params)
+        if not result.successful:
+            self._refuse(result.reason)
+
+    def _refuse(self, reason):
+        self._commands_refused += 1
+        self._last_refusal = reason
+        self.get_logger().error(f'gait command refused, running gait unchanged: {reason}')
+        self._publish_diagnostics(refusal=reason)
+
+    # --- outputs --------------------------------------------------------------------------
+
+    def _publish_gait(self):
+        self.pub_gait.publish(convert.gait_to_string(self.generator.gait,
+                                                     self.generator.motion_class))
+
+    def _tick(self):
+        now = self.get_clock().now()
+        if self._last_tick is not None:
+            dt = (now - self._last_tick).nanoseconds * 1e-9
+            if dt > 0:
+                self.generator.advance(dt)
+            elif dt < 0:
+                self.get_logger().warn(f'time jumped back {-dt:.3f} s; holding the phase')
+        self._last_tick = now
+        stamp = now.to_msg()
+        gen = self.generator
+        s = gen.state
+        targets, points = gen.outputs(self.get_parameter('curve_samples').value)
+        self.pub_targets.publish(convert.joint_state(targets, gen.joint_names, stamp=stamp))
+        self.pub_state.publish(convert.labelled_array(
+            (s.b, s.m, s.phi, gen.tail_displacement_m()), convert.CPG_STATE_LABELS))
+        self.pub_curve.publish(convert.polygon_stamped(points, stamp=stamp))
+        self.pub_marker.publish(convert.line_strip_marker(points, stamp=stamp))
+
+    def _publish_diagnostics(self, refusal=None):
+        gen = self.generator
+        status = DiagnosticStatus(
+            name=f'{self.get_fully_qualified_name()}: gait',
+            hardware_id='cpg',
+            level=DiagnosticStatus.WARN if refusal else DiagnosticStatus.OK,
+            message=(f'gait command refused: {refusal}' if refusal
+                     else f'running {gen.motion_class}'))
+        values = {**gen.gait.as_dict(), 'motion_class': gen.motion_class,
+                  'commands_applied': self._commands_applied,
+                  'commands_refused': self._commands_refused,
+                  'last_refusal': self._last_refusal}
+        status.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+
+def _text(value):
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else str(value)
+    return str(value)
+
+
+def main(args=None):
+    """Entry point of ``fish-cpg`` (takes ``--ros-args`` like any ROS node)."""
+    argv = sys.argv if args is None else args
+    if any(a in ('-h', '--help') for a in argv[1:]) and '--ros-args' not in argv:
+        print(_help())
+        return 0
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = CpgNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (GaitCommandError, InvalidParameterValueException) as exc:
+        print(f'fish-cpg: bad parameter: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _help():
+    lines = [
+        'usage: fish-cpg [--ros-args -p NAME:=VALUE ... --params-file FILE -r __ns:=/NS]',
+        '',
+        'The CPG node of the robotic fish: gait commands in (/fish/gait_command), the body',
+        'curve and joint targets out (/fish/joint_targets at control_rate).',
+        '',
+        'gait parameters (apply several at once with `fish gait`):',
+    ]
+    for name, spec in FIELDS.items():
+        unit = '' if spec.unit == '1' else f' [{spec.unit}]'
+        lines.append(f'  {name:<14} default {getattr(DEFAULT_GAIT, name)!s:<10} '
+                     f'{spec.limits_text()}{unit}')
+        lines.append(f'  {"":<14} {spec.description}')
+    lines += [
+        '',
+        'robot parameters: link_lengths (m, head to tail), head_length (m), control_rate',
+        '(Hz), curve_samples, diagnostics_period (s).',
+    ]
+    return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
