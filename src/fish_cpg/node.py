@@ -133,12 +133,15 @@ class CpgNode(Node):
 
     def _apply_parameters(self, params):
         if any(p.name in FIELDS for p in params):
+            old = self.generator.gait.as_dict()
             self.generator.set_gait(self._gait_from({}))
             self._commands_applied += 1
             self._publish_gait()
+            changed = [f'{k}={v:g}' for k, v in self.generator.gait.as_dict().items()
+                       if v != old[k]]
             self.get_logger().info(
                 f'gait applied: {self.generator.motion_class} '
-                f'({", ".join(f"{p.name}={p.value}" for p in params if p.name in FIELDS)})')
+                f'({", ".join(changed) or "no change"})')
 
     # --- gait commands --------------------------------------------------------------------
 

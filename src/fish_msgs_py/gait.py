@@ -71,13 +71,11 @@ class FieldSpec:
                     f'received {value!r}', self.name)
         too_low = value <= self.minimum if self.minimum_exclusive else value < self.minimum
         if too_low or value > self.maximum:
+            unit = '' if self.unit == '1' else f' ({self.unit})'
             raise GaitCommandError(
-                f'field {self.name!r} must be {self.limits_text()} {self.unit_text()}, '
+                f'field {self.name!r} must be {self.limits_text()}{unit}, '
                 f'received {value!r}', self.name)
         return value
-
-    def unit_text(self):
-        return '' if self.unit == '1' else f'({self.unit})'
 
 
 _F = FieldSpec
@@ -198,7 +196,8 @@ def preset(name):
     """The preset ``name``, or a :class:`GaitCommandError` listing the valid ones."""
     if not isinstance(name, str) or name not in PRESETS:
         raise GaitCommandError(
-            f'unknown motion preset {name!r}; valid presets: {", ".join(PRESETS)}', 'motion')
+            f'unknown motion preset {_short(name)}; valid presets: {", ".join(PRESETS)}',
+            'motion')
     return PRESETS[name]
 
 

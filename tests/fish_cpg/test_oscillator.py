@@ -40,7 +40,10 @@ def test_closed_form_matches_an_independent_ode_solve():
     for _ in range(10):
         x0, v0, target = rng.normal(size=3) * 3
         rate = rng.uniform(0.5, 30)
-        sol = solve_ivp(lambda t, y: [y[1], rate * (0.25 * rate * (target - y[0]) - y[1])],
+        def rhs(t, y, rate=rate, target=target):
+            return [y[1], rate * (0.25 * rate * (target - y[0]) - y[1])]
+
+        sol = solve_ivp(rhs,
                         (0, 2.0), [x0, v0], rtol=1e-12, atol=1e-12, dense_output=True)
         t = np.linspace(0, 2.0, 50)
         x, v = critically_damped(x0, v0, target, rate, t)

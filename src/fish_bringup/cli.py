@@ -1,0 +1,98 @@
+"""The `fish` command line: one umbrella for the suite's tools.
+
+Each subcommand imports what it needs when it runs, so `fish --help` and the offline tools
+work without ROS.
+"""
+
+import argparse
+import sys
+
+from fish_msgs_py import contract
+from fish_msgs_py.gait import FIELDS, PRESETS
+
+GAIT_HELP = (
+    'a preset name (' + ', '.join(PRESETS) + ') or a YAML/JSON mapping such as '
+    "'{motion: c_turn, frequency: 1.5}' or '{B: 3, R: 0.7}'. Keys: motion, "
+    + ', '.join(FIELDS) + '.')
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog='fish',
+        description='Robotic fish suite: the general kinematic model (CPG + travelling wave) '
+                    'on ROS 2 Jazzy.',
+        epilog='Nodes run as their own executables: fish-cpg. Each takes --ros-args.')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+
+    p = sub.add_parser(
+        'gait', help='apply a gait atomically to the running cpg node',
+        description='Apply a gait to the running cpg node in one atomic parameter change. '
+                    'A preset fills every field it does not override; a mapping without '
+                    'a preset changes only the fields it names. Prints the resolved gait '
+                    'as YAML with its Table I motion class.',
+        epilog='exit status: 0 applied, 1 refused (the reason is printed), 2 no cpg node '
+               'answered.')
+    p.add_argument('gait', metavar='PRESET|YAML', help=GAIT_HELP)
+    p.add_argument('--timeout', type=float, default=10.0,
+                   help='seconds to wait for the cpg node (default: %(default)s)')
+    p.add_argument('--node', default=f'{contract.NAMESPACE}/cpg',
+                   help='fully qualified name of the cpg node (default: %(default)s)')
+
+    p = sub.add_parser('plot', help='figures of the model',
+                       description='Figures of the kinematic model.')
+    plot_sub = p.add_subparsers(dest='what', metavar='WHAT', required=True)
+    pc = plot_sub.add_parser(
+        'curve', help="the body curve over one cycle (the paper's Figs. 1-7)",
+        description='The midline h(x, t) at U frames of one steady cycle with the fitted '
+                    'joints, and h_end over time with the bound H (eqs. 7-9, 43).')
+    pc.add_argument('gait', metavar='PRESET|YAML', help=GAIT_HELP)
+    pc.add_argument('--output', '-o', help='PNG to write (default: curve_<name>.png)')
+    pc.add_argument('--frames', type=int, default=20, help='U, frames per cycle (default 20)')
+
+    p = sub.add_parser(
+        'demo', help='the main job: preset plots and a live cpg run',
+        description='Plot the five free-swimming presets, then start fish-cpg, switch it '
+                    'through cruising_straight, c_turn and s_turn over DDS and show the '
+                    'joint targets flowing.')
+    p.add_argument('--output', '-o', default='demo_output',
+                   help='folder for the figures (default: %(default)s)')
+    p.add_argument('--duration', type=float, default=12.0,
+                   help='seconds of live run (default: %(default)s)')
+    return parser
+
+
+def _resolve_gait(text):
+    from fish_msgs_py.errors import GaitCommandError
+    from fish_msgs_py.gait import GaitCommand
+
+    try:
+        command = GaitCommand.parse(text)
+    except GaitCommandError as exc:
+        raise SystemExit(f'fish: bad gait: {exc}') from None
+    return command.resolve(), command.motion
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    if args.command == 'gait':
+        from fish_bringup import gait_client
+
+        return gait_client.main(args)
+    if args.command == 'plot':
+        from fish_bringup.plotting import plot_body_curve
+
+        gait, name = _resolve_gait(args.gait)
+        if args.frames < 2:
+            raise SystemExit('fish: --frames must be at least 2')
+        output = args.output or f'curve_{name or "custom"}.png'
+        print(plot_body_curve(gait, output, title=name, frames=args.frames))
+        return 0
+    if args.command == 'demo':
+        from fish_bringup import demo
+
+        return demo.run(args.output, args.duration)
+    return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""`fish gait`: apply a gait to the running cpg node atomically, over its parameter services."""
+
+import sys
+
+from fish_msgs_py import contract
+from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.gait import FIELDS, Gait, GaitCommand
+
+EXIT_REFUSED = 1
+EXIT_UNREACHABLE = 2
+
+
+class GaitClientError(RuntimeError):
+    """The cpg node could not be reached or did not answer."""
+
+
+def command_parameters(command):
+    """The parameters a command sets: every field when it names a preset, else only its own
+    (the node keeps its current values for the rest)."""
+    if command.motion is not None:
+        return command.resolve().as_dict()
+    return dict(command.fields)
+
+
+def apply_gait(text, node_path=f'{contract.NAMESPACE}/cpg', timeout=10.0, context=None):
+    """Parse ``text``, set its parameters on ``node_path`` atomically, return the gait.
+
+    Returns:
+        The :class:`Gait` the node runs afterwards.
+
+    Raises:
+        GaitCommandError: the command was refused (locally or by the node), with the reason.
+        GaitClientError: the node did not answer within ``timeout`` s.
+    """
+    import rclpy
+    from rcl_interfaces.srv import GetParameters, SetParametersAtomically
+    from rclpy.parameter import Parameter, parameter_value_to_python
+
+    command = GaitCommand.parse(text)
+    values = command_parameters(command)
+    own_context = context is None
+    if own_context:
+        context = rclpy.Context()
+        rclpy.init(context=context)
+    node = rclpy.create_node('fish_gait_client', context=context,
+                             start_parameter_services=False)
+    try:
+        set_client = node.create_client(SetParametersAtomically,
+                                        f'{node_path}/set_parameters_atomically')
+        get_client = node.create_client(GetParameters, f'{node_path}/get_parameters')
+        if not (set_client.wait_for_service(timeout_sec=timeout)
+                and get_client.wait_for_service(timeout_sec=timeout)):
+            raise GaitClientError(
+                f'no cpg node answered at {node_path} within {timeout:g} s: start it with '
+                '`fish-cpg` (or `fish up`), and check that ROS_DOMAIN_ID and '
+                'ROS_AUTOMATIC_DISCOVERY_RANGE match')
+        request = SetParametersAtomically.Request(parameters=[
+            Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
+        result = _call(node, set_client, request, timeout, context).result
+        if not result.successful:
+            raise GaitCommandError(result.reason or 'refused by the cpg node (no reason given)')
+        names = list(FIELDS)
+        response = _call(node, get_client, GetParameters.Request(names=names), timeout, context)
+        return Gait.from_dict({n: parameter_value_to_python(v)
+                               for n, v in zip(names, response.values, strict=True)})
+    finally:
+        node.destroy_node()
+        if own_context:
+            rclpy.try_shutdown(context=context)
+
+
+def _call(node, client, request, timeout, context):
+    import rclpy
+
+    future = client.call_async(request)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.spin_until_future_complete(future, timeout_sec=timeout)
+    executor.remove_node(node)
+    if not future.done():
+        raise GaitClientError(f'the cpg node did not answer within {timeout:g} s')
+    return future.result()
+
+
+def main(args):
+    """Run ``fish gait`` with parsed arguments; returns the exit code."""
+    from fish_cpg.motions import classify
+
+    try:
+        gait = apply_gait(args.gait, node_path=args.node, timeout=args.timeout)
+    except GaitCommandError as exc:
+        print(f'fish gait: refused: {exc}', file=sys.stderr)
+        return EXIT_REFUSED
+    except GaitClientError as exc:
+        print(f'fish gait: {exc}', file=sys.stderr)
+        return EXIT_UNREACHABLE
+    print(gait.to_yaml(motion_class=classify(gait)), end='')
+    return 0

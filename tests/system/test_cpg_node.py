@@ -1,0 +1,177 @@
+"""The cpg node in its own process, driven over real DDS."""
+
+import os
+import random
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+rclpy = pytest.importorskip('rclpy', reason='system tests need the [ros] extra')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PolygonStamped  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from visualization_msgs.msg import Marker  # noqa: E402
+
+from fish_msgs_py import contract, convert, qos  # noqa: E402
+
+pytestmark = pytest.mark.system
+
+NS = contract.NAMESPACE
+
+
+def topic(name):
+    return f'{NS}/{name}'
+
+
+def attach(probe):
+    """Subscribe to the cpg's outputs and wait until it is up and listening for commands."""
+    seen = {
+        'gait': probe.subscribe(String, topic('gait'), qos.LATCHED),
+        'targets': probe.subscribe(JointState, topic('joint_targets'), qos.TARGETS),
+        'diag': probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT),
+    }
+    pub = probe.node.create_publisher(String, topic('gait_command'), qos.COMMAND)
+    probe.spin_until(lambda: seen['gait'] and seen['targets'] and pub.get_subscription_count(),
+                     15.0, 'the cpg node to come up')
+    return pub, seen
+
+
+def gait_of(msg):
+    return yaml.safe_load(msg.data)
+
+
+def test_a_c_turn_command_changes_the_gait_and_the_joint_targets(cpg_node, probe):
+    pub, seen = attach(probe)
+    assert gait_of(seen['gait'][-1])['motion_class'] == 'cruising_straight'
+    pub.publish(String(data='{motion: c_turn}'))
+    probe.spin_until(lambda: gait_of(seen['gait'][-1])['motion_class'] == 'c_turn', 5.0,
+                     'the c_turn gait')
+    gait = gait_of(seen['gait'][-1])
+    assert (gait['B'], gait['M'], gait['R'], gait['driven_joints']) == (5, 5, 10, 2)
+    n = len(seen['targets'])
+    probe.spin_until(lambda: len(seen['targets']) > n + 25, 5.0, 'half a second of targets')
+    for msg in seen['targets'][-20:]:
+        assert list(msg.name) == list(contract.JOINT_NAMES)
+        assert list(msg.position[:3]) == [0.0, 0.0, 0.0]  # only the last two driven
+    assert max(abs(m.position[3]) for m in seen['targets'][-20:]) > 0.2
+
+
+def test_all_outputs_are_published_with_the_contract_types(cpg_node, probe):
+    _, seen = attach(probe)
+    state = probe.subscribe(Float64MultiArray, topic('cpg_state'), qos.SENSOR)
+    curve = probe.subscribe(PolygonStamped, topic('body_curve'), qos.SENSOR)
+    marker = probe.subscribe(Marker, topic('body_curve_marker'), qos.SENSOR)
+    probe.spin_until(lambda: state and curve and marker, 10.0, 'cpg_state, body_curve, marker')
+    assert set(convert.labelled_array_dict(state[-1])) == {'b', 'm', 'phi', 'h_tail'}
+    assert curve[-1].header.frame_id == contract.FRAME_FISH_HEAD
+    points = convert.polygon_points(curve[-1])
+    assert points.shape[0] >= 10 and points[0, 0] > 0 > points[-1, 0]
+    assert marker[-1].type == Marker.LINE_STRIP
+    # 50 Hz control rate, measured on the receive side
+    n0 = len(seen['targets'])
+    probe.spin_for(2.0)
+    assert 80 <= len(seen['targets']) - n0 <= 120
+
+
+def test_fish_gait_applies_a_preset_and_prints_the_resolved_gait(cpg_node, probe):
+    _, seen = attach(probe)
+    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'gait', 's_turn',
+                          '--timeout', '20'], capture_output=True, text=True, timeout=60,
+                         env=os.environ.copy())
+    assert out.returncode == 0, out.stderr
+    printed = yaml.safe_load(out.stdout)
+    assert printed['motion_class'] == 's_turn'
+    assert (printed['B'], printed['M'], printed['R']) == (3.0, 3.0, 0.5)
+    probe.spin_until(lambda: gait_of(seen['gait'][-1])['motion_class'] == 's_turn', 5.0,
+                     'the latched gait to show s_turn')
+
+
+def test_fish_gait_prints_the_refusal_and_exits_1(cpg_node, probe):
+    attach(probe)
+    for text, field in (('{R: -1}', "'R'"), ('{driven_joints: 9}', "'driven_joints'")):
+        out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'gait', text,
+                              '--timeout', '20'], capture_output=True, text=True, timeout=60)
+        assert out.returncode == 1
+        assert 'refused' in out.stderr and field in out.stderr
+
+
+def test_fish_gait_without_a_node_says_so_and_exits_2():
+    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'gait', 'c_turn',
+                          '--timeout', '1', '--node', '/nobody/cpg'],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert 'no cpg node answered at /nobody/cpg' in out.stderr
+
+
+BAD_COMMANDS = [
+    ('{B: .nan}', "'B'"),
+    ('{R: -1}', "'R'"),
+    ('{motion: flip}', 'unknown motion preset'),
+    ('{X: 1}', "'X'"),
+    ('not yaml: [', 'not valid YAML'),
+    (bytes(random.Random(7).getrandbits(8) for _ in range(10240)).decode('latin-1'),
+     'gait command'),
+]
+
+
+def test_bad_commands_are_refused_with_a_reason_and_the_gait_goes_on(cpg_node, probe,
+                                                                      node_log):
+    pub, seen = attach(probe)
+    pub.publish(String(data='c_turn'))
+    probe.spin_until(lambda: gait_of(seen['gait'][-1])['motion_class'] == 'c_turn', 5.0,
+                     'c_turn')
+    n_gaits = len(seen['gait'])
+    for text, reason in BAD_COMMANDS:
+        pub.publish(String(data=text))
+
+        def refused(reason=reason):
+            return any(s.level == s.WARN and 'refused' in s.message and reason in s.message
+                       for d in seen['diag'] for s in d.status)
+        probe.spin_until(refused, 5.0, f'the refusal naming {reason}')
+    # nothing changed: no new gait, targets keep flowing, a late joiner gets c_turn
+    n = len(seen['targets'])
+    probe.spin_until(lambda: len(seen['targets']) > n + 10, 5.0, 'targets after the refusals')
+    assert len(seen['gait']) == n_gaits
+    late = probe.subscribe(String, topic('gait'), qos.LATCHED)
+    probe.spin_until(lambda: late, 5.0, 'the latched gait for a late subscriber')
+    assert gait_of(late[-1])['motion_class'] == 'c_turn'
+    assert cpg_node.poll() is None
+    log = node_log.read_text(errors='replace')
+    assert log.count('gait command refused') == len(BAD_COMMANDS)
+
+
+def test_parameters_carry_descriptors_and_go_through_the_same_validation(cpg_node, probe):
+    from rcl_interfaces.srv import DescribeParameters, SetParameters
+    from rclpy.parameter import Parameter
+
+    attach(probe)
+    describe = probe.node.create_client(DescribeParameters, f'{NS}/cpg/describe_parameters')
+    setter = probe.node.create_client(SetParameters, f'{NS}/cpg/set_parameters')
+    assert describe.wait_for_service(timeout_sec=10) and setter.wait_for_service(timeout_sec=10)
+
+    def call(client, request):
+        future = client.call_async(request)
+        probe.spin_until(future.done, 10.0, 'a service reply')
+        return future.result()
+
+    names = ['B', 'R', 'frequency', 'driven_joints', 'link_lengths', 'control_rate']
+    reply = call(describe, DescribeParameters.Request(names=names))
+    by_name = {d.name: d for d in reply.descriptors}
+    assert by_name['frequency'].floating_point_range[0].to_value == 10.0
+    assert 'Hz' in by_name['frequency'].description
+    assert by_name['driven_joints'].integer_range[0].from_value == 0
+    assert by_name['link_lengths'].read_only
+    # R = 0 is inside the descriptor's range but fails the gait's rule R > 0
+    reply = call(setter, SetParameters.Request(
+        parameters=[Parameter('R', value=0.0).to_parameter_msg()]))
+    assert not reply.results[0].successful and "'R'" in reply.results[0].reason
+    reply = call(setter, SetParameters.Request(
+        parameters=[Parameter('frequency', value=20.0).to_parameter_msg()]))
+    assert not reply.results[0].successful
+    reply = call(setter, SetParameters.Request(
+        parameters=[Parameter('frequency', value=2.0).to_parameter_msg()]))
+    assert reply.results[0].successful
