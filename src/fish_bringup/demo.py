@@ -1,6 +1,7 @@
 """`fish demo`: the main job for now: plots of the five presets and a live cpg run."""
 
 import os
+import subprocess
 import time
 from pathlib import Path
 
@@ -52,10 +53,11 @@ def _live(duration, log):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
-    from fish_bringup.processes import start_node, stop_node
+    from fish_bringup.processes import forward_output, start_node, stop_node
     from fish_msgs_py import qos
 
-    proc = start_node('cpg')
+    proc = start_node('cpg', stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    forward_output(proc, '      [cpg] ', log)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = Node('fish_demo', context=context, namespace=contract.NAMESPACE)
@@ -115,5 +117,4 @@ def _live(duration, log):
         rclpy.try_shutdown(context=context)
         stop_node(proc)
     base = t0[0] or 0.0
-    events = [(t, c) for t, c in events]
     return np.array(times) - base, np.array(targets), events, ok

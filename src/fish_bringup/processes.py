@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 
 #: Python module of each node executable.
 NODE_MODULES = {
@@ -41,3 +42,18 @@ def stop_node(proc, timeout=5.0):
         except ProcessLookupError:
             break
     return proc.poll()
+
+
+def forward_output(proc, prefix, sink=None):
+    """Forward a node's combined stdout/stderr (started with ``stdout=PIPE``) line by line,
+    each line behind ``prefix``, from a daemon thread. Returns the thread."""
+    sink = sink or (lambda line: print(line, flush=True))
+
+    def pump():
+        for raw in iter(proc.stdout.readline, b''):
+            sink(f'{prefix}{raw.decode(errors="replace").rstrip()}')
+        proc.stdout.close()
+
+    thread = threading.Thread(target=pump, name=f'log {prefix.strip()}', daemon=True)
+    thread.start()
+    return thread
