@@ -1,0 +1,222 @@
+"""Parameters of the N-link hydrodynamic fish (section III) and their derived constants.
+
+Conventions (see ``../shared/docs/model.md`` section 5, which fixes the paper's typos):
+
+* The model numbers its links **tail first**: link 0 is the tail fin, link n-1 the head, and
+  every link angle theta_i points forwards (from the link's rear end to its front end).
+  The joint between model links i and i+1 has the angle phi_i = theta_i - theta_(i+1)
+  (phi = D theta): the counter-clockwise rotation of the link behind relative to the link
+  ahead, which is the wire's joint angle of :mod:`fish_msgs_py.contract`. Only the order
+  differs: :func:`wire_to_model_joints` and :func:`model_to_wire_joints` are the one place
+  the mapping is written.
+* l_i is the **half** length (the link is 2 l_i long); J_i = m_i l_i^2 / 3.
+* Parameters are given head first, as in the paper's section IV-D.
+"""
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+PROTOTYPE_LENGTHS_M = (0.115, 0.08, 0.08, 0.08, 0.08, 0.11)
+PROTOTYPE_MASSES_KG = (0.2, 0.16, 0.16, 0.16, 0.16, 0.01)
+PROTOTYPE_HEIGHT_SEMI_AXIS_M = (0.045,) * 6  # a: normal to the swimming plane
+PROTOTYPE_WIDTH_SEMI_AXIS_M = (0.04, 0.04, 0.04, 0.04, 0.04, 0.005)  # b: in-plane width
+
+
+class ModelError(ValueError):
+    """A body, fluid or control parameter that the model cannot use."""
+
+
+def _tuple(values):
+    return tuple(float(v) for v in np.atleast_1d(np.asarray(values, dtype=float)))
+
+
+@dataclass(frozen=True)
+class Body:
+    """Per-link geometry and mass, head first.
+
+    Attributes:
+        lengths_m: full link lengths, m.
+        masses_kg: link masses, kg.
+        height_m: a, the ellipse semi-axis normal to the swimming plane, m.
+        width_m: b, the in-plane semi-axis, m.
+    """
+
+    lengths_m: tuple = PROTOTYPE_LENGTHS_M
+    masses_kg: tuple = PROTOTYPE_MASSES_KG
+    height_m: tuple = PROTOTYPE_HEIGHT_SEMI_AXIS_M
+    width_m: tuple = PROTOTYPE_WIDTH_SEMI_AXIS_M
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, _tuple(getattr(self, f.name)))
+        n = len(self.lengths_m)
+        if n < 2:
+            raise ModelError(f'a fish needs at least 2 links; received {n}')
+        for f in fields(self):
+            values = getattr(self, f.name)
+            if len(values) != n:
+                raise ModelError(f'{f.name} has {len(values)} values for {n} links')
+            if not all(np.isfinite(values)) or min(values) <= 0:
+                raise ModelError(f'{f.name} must be finite and > 0, received {values}')
+
+    @property
+    def n_links(self):
+        return len(self.lengths_m)
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """Fluid coefficients (eqs. 35, 40-42) and a constant, irrotational current.
+
+    Attributes:
+        C_f: tangential drag coefficient. C_D: normal drag coefficient.
+        C_M: added inertia coefficient (fluid torque). C_A: normal added-mass coefficient.
+        rho: density, kg/m^3. current_m_s: (V_x, V_y) in ``tank``, m/s.
+    """
+
+    C_f: float = 0.03
+    C_D: float = 0.2
+    C_M: float = 1.0
+    C_A: float = 0.0
+    rho: float = 1000.0
+    current_m_s: tuple = (0.0, 0.0)
+
+    def __post_init__(self):
+        for name in ('C_f', 'C_D', 'C_M', 'C_A', 'rho'):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value < 0:
+                raise ModelError(f'{name} must be finite and >= 0, received {value}')
+            object.__setattr__(self, name, value)
+        current = _tuple(self.current_m_s)
+        if len(current) != 2 or not all(np.isfinite(current)):
+            raise ModelError(f'current_m_s must be two finite numbers, received {current}')
+        object.__setattr__(self, 'current_m_s', current)
+
+
+@dataclass(frozen=True)
+class JointControl:
+    """PD joint control (eq. 47): u = K_p (alpha* - alpha) - K_d alpha'.
+
+    Gains are scalars (all joints) or one per joint, head to tail. Units N m/rad and
+    N m s/rad.
+    """
+
+    K_p: object = 100.0
+    K_d: object = 0.1
+
+    def gains(self, n_joints):
+        out = []
+        for name in ('K_p', 'K_d'):
+            g = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n_joints,))
+            if not np.all(np.isfinite(g)) or np.any(g < 0):
+                raise ModelError(f'{name} must be finite and >= 0, received {g}')
+            out.append(model_order(g))
+        return out
+
+
+def model_order(head_first):
+    """Per-link (or per-joint) values from head-first order to the model's tail-first order."""
+    return np.asarray(head_first, dtype=float)[..., ::-1].copy()
+
+
+def wire_to_model_joints(alpha_wire):
+    """Joint angles from the wire's joint_1..joint_n (head to tail) to model order.
+
+    The sign is the same on both sides (see the module doc); only the order flips.
+    """
+    return model_order(alpha_wire)
+
+
+def model_to_wire_joints(phi_model):
+    """Joint values (angles, rates, torques) from model order to joint_1..joint_n."""
+    return model_order(phi_model)
+
+
+@dataclass(frozen=True)
+class FishModel:
+    """A fish: body, fluid and control, with every derived constant in model order.
+
+    Derived arrays (tail first): ``l`` half lengths, ``m``, ``J``, ``c_t``, ``c_n``, ``mu_n``,
+    ``lambda1..3``, ``K_p``, ``K_d``; matrices ``D`` ((n-1) x n), ``Kt`` = Q A L (positions:
+    X = -Kt cos(theta) + e p_x) and ``G`` = Kt^T M Kt (the link-inertia coupling).
+    """
+
+    body: Body = field(default_factory=Body)
+    fluid: Fluid = field(default_factory=Fluid)
+    control: JointControl = field(default_factory=JointControl)
+
+    def __post_init__(self):
+        n = self.body.n_links
+        fl = self.fluid
+        half = model_order(self.body.lengths_m) / 2.0  # l: half lengths
+        m = model_order(self.body.masses_kg)
+        a = model_order(self.body.height_m)
+        b = model_order(self.body.width_m)
+        rho, pi = fl.rho, np.pi
+        derived = {
+            'n': n,
+            'l': half,
+            'm': m,
+            'm_total': float(m.sum()),
+            'J': m * half * half / 3.0,
+            'c_t': 0.5 * rho * pi * fl.C_f * (a + b) / 2.0 * 2.0 * half,
+            'c_n': 0.5 * rho * fl.C_D * 2.0 * a * 2.0 * half,
+            'mu_n': rho * pi * fl.C_A * a * a * 2.0 * half,
+            'lambda1': rho * pi * fl.C_M * (a * a - b * b) ** 2 * half ** 3 / 12.0,
+            'lambda2': rho * pi * fl.C_f * (a + b) * half ** 3 / 6.0,
+            'lambda3': rho * pi * fl.C_f * (a + b) * half ** 4 / 8.0,
+            'current': np.array(fl.current_m_s),
+        }
+        D = np.zeros((n - 1, n))
+        A = np.zeros((n - 1, n))
+        for i in range(n - 1):
+            D[i, i], D[i, i + 1] = 1.0, -1.0
+            A[i, i], A[i, i + 1] = 1.0, 1.0
+        T = np.vstack([D, m / m.sum()])
+        Q = np.linalg.inv(T)[:, : n - 1]  # D Q = I, m^T Q = 0
+        Kt = Q @ A @ np.diag(half)
+        derived.update(D=D, A=A, Q=Q, Kt=Kt, G=Kt.T @ np.diag(m) @ Kt)
+        K_p, K_d = self.control.gains(n - 1)
+        derived.update(K_p=K_p, K_d=K_d)
+        for key, value in derived.items():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            object.__setattr__(self, key, value)
+
+    @property
+    def n_joints(self):
+        return self.n - 1
+
+    def link_positions(self, theta, p):
+        """Link CM positions X, Y (model order) from link angles and the CM ``p``."""
+        theta = np.asarray(theta, dtype=float)
+        X = -(np.cos(theta) @ self.Kt.T) + np.asarray(p)[..., :1]
+        Y = -(np.sin(theta) @ self.Kt.T) + np.asarray(p)[..., 1:2]
+        return X, Y
+
+    def link_velocities(self, theta, dtheta, dp):
+        """Link CM velocities X', Y' (model order)."""
+        s, c = np.sin(theta), np.cos(theta)
+        dX = (s * dtheta) @ self.Kt.T + np.asarray(dp)[..., :1]
+        dY = -(c * dtheta) @ self.Kt.T + np.asarray(dp)[..., 1:2]
+        return dX, dY
+
+    def with_changes(self, **changes):
+        """A copy with some body/fluid/control fields changed, by field name."""
+        groups = {'body': {}, 'fluid': {}, 'control': {}}
+        for key, value in changes.items():
+            for group in groups:
+                if key in {f.name for f in fields(getattr(self, group))}:
+                    groups[group][key] = value
+                    break
+            else:
+                raise ModelError(f'unknown model parameter {key!r}; known: {model_fields()}')
+        import dataclasses
+
+        return FishModel(*(dataclasses.replace(getattr(self, g), **groups[g]) for g in groups))
+
+
+def model_fields():
+    """Names of every body, fluid and control parameter."""
+    return [f.name for cls in (Body, Fluid, JointControl) for f in fields(cls)]

@@ -1,0 +1,335 @@
+"""Running the fish: state set-up, the integrator loop on either backend, and trajectories.
+
+The integrator is Verwer's ROS2, a second-order L-stable Rosenbrock-W method whose linear
+solves treat the PD joint torques implicitly (:func:`dynamics_numpy.ros2_step`). The fin's
+tiny inertia against K_d makes the system stiff; explicit RK4 diverges at a 1 ms step,
+ROS2 is stable and within 1 % of a ten times finer run at the default 1 ms (see the tests
+and ``benchmarks/bench_sim.py``).
+"""
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from fish_dynamics_sim import dynamics_numba, dynamics_numpy
+from fish_dynamics_sim.model import FishModel, model_order, model_to_wire_joints
+
+#: Default integration step, s.
+DEFAULT_DT = 0.001
+#: Default pose of ``fish_head`` in ``tank``: the centre of the 3.0 x 2.0 m tank, heading +x.
+DEFAULT_POSE = (1.5, 1.0, 0.0)
+
+
+class SimulationError(RuntimeError):
+    """The integration cannot go on (a state went non-finite, bad inputs)."""
+
+
+def backend_name(backend='auto'):
+    """Resolve ``'auto'`` to ``'numba'`` when numba is installed, else ``'numpy'``.
+
+    ``FISH_SIM_BACKEND`` in the environment overrides ``'auto'``.
+    """
+    if backend == 'auto':
+        backend = os.environ.get('FISH_SIM_BACKEND', 'auto')
+    if backend == 'auto':
+        return 'numba' if dynamics_numba.AVAILABLE else 'numpy'
+    if backend not in ('numba', 'numpy'):
+        raise SimulationError(f"backend must be 'auto', 'numba' or 'numpy', not {backend!r}")
+    if backend == 'numba' and not dynamics_numba.AVAILABLE:
+        raise SimulationError('backend numba asked for, but numba is not installed: '
+                              'pip install numba (or use the numpy backend)')
+    return backend
+
+
+def initial_state(model, pose=DEFAULT_POSE, joint_angles=None):
+    """State y of a fish at rest with ``fish_head`` at ``pose`` = (x, y, yaw) in ``tank``.
+
+    Args:
+        joint_angles: wire-order joint angles of the initial body shape (default straight).
+    """
+    x, y, yaw = (float(v) for v in pose)
+    n = model.n
+    phi = np.zeros(n - 1) if joint_angles is None else model_order(joint_angles)
+    # theta_(n-1) is the head; theta_i = theta_(i+1) + phi_i going back to the tail
+    theta = np.empty(n)
+    theta[n - 1] = yaw
+    for i in range(n - 2, -1, -1):
+        theta[i] = theta[i + 1] + phi[i]
+    X, Y = model.link_positions(theta, np.zeros(2))
+    p = np.array([x - X[n - 1], y - Y[n - 1]])
+    return np.concatenate([theta, p, np.zeros(n + 2)])
+
+
+@dataclass
+class Trajectory:
+    """Recorded states of a batch of fish.
+
+    Attributes:
+        t: (R,) times, s.
+        y: (N, R, 2n+4) states in model order.
+        u: (N, R, n-1) joint torques in model order, N m.
+        models: the N :class:`FishModel`.
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    models: list
+
+    @property
+    def n(self):
+        return self.models[0].n
+
+    def _part(self, a, b):
+        return self.y[:, :, a:b]
+
+    @property
+    def theta(self):
+        return self._part(0, self.n)
+
+    @property
+    def cm(self):
+        """(N, R, 2) centre of mass in ``tank``, m."""
+        return self._part(self.n, self.n + 2)
+
+    @property
+    def dtheta(self):
+        return self._part(self.n + 2, 2 * self.n + 2)
+
+    @property
+    def cm_velocity(self):
+        return self._part(2 * self.n + 2, 2 * self.n + 4)
+
+    def link_positions(self):
+        """X, Y (N, R, n) of the link centres, head first."""
+        X = np.empty(self.theta.shape)
+        Y = np.empty(self.theta.shape)
+        for f, mdl in enumerate(self.models):
+            X[f], Y[f] = mdl.link_positions(self.theta[f], self.cm[f])
+        return X[..., ::-1], Y[..., ::-1]
+
+    def link_angles(self):
+        """(N, R, n) link headings, head first, rad (unwrapped in time)."""
+        return self.theta[..., ::-1]
+
+    def head_pose(self):
+        """(N, R, 3): x, y of the head centre (``fish_head``) and its heading, unwrapped."""
+        X, Y = self.link_positions()
+        return np.stack([X[..., 0], Y[..., 0], self.link_angles()[..., 0]], axis=-1)
+
+    def joint_angles(self):
+        """(N, R, n-1) joint angles, wire order (joint_1 first), rad."""
+        th = self.theta
+        return model_to_wire_joints(th[..., :-1] - th[..., 1:])
+
+    def joint_rates(self):
+        w = self.dtheta
+        return model_to_wire_joints(w[..., :-1] - w[..., 1:])
+
+    def joint_torques(self):
+        """(N, R, n-1) PD torques, wire order, N m."""
+        return model_to_wire_joints(self.u)
+
+    def head_velocity(self):
+        """(N, R, 2) velocity of the head centre in ``tank``, m/s."""
+        out = np.empty(self.cm.shape)
+        for f, mdl in enumerate(self.models):
+            dX, dY = mdl.link_velocities(self.theta[f], self.dtheta[f], self.cm_velocity[f])
+            out[f, :, 0], out[f, :, 1] = dX[..., -1], dY[..., -1]
+        return out
+
+    def forward_speed(self):
+        """(N, R) CM velocity along the head's heading, m/s."""
+        yaw = self.link_angles()[..., 0]
+        v = self.cm_velocity
+        return v[..., 0] * np.cos(yaw) + v[..., 1] * np.sin(yaw)
+
+    def yaw_rate(self):
+        """(N, R) the head's angular rate, rad/s (CCW positive)."""
+        return self.dtheta[..., -1]
+
+    def angular_momentum(self):
+        """(N, R) angular momentum about the CM, kg m^2/s (CCW positive)."""
+        out = np.empty((len(self.models), self.t.size))
+        for f, mdl in enumerate(self.models):
+            th, w, p, dp = self.theta[f], self.dtheta[f], self.cm[f], self.cm_velocity[f]
+            X, Y = mdl.link_positions(th, p)
+            dX, dY = mdl.link_velocities(th, w, dp)
+            rx, ry = X - p[:, :1], Y - p[:, 1:]
+            vx, vy = dX - dp[:, :1], dY - dp[:, 1:]
+            out[f] = (mdl.m * (rx * vy - ry * vx)).sum(axis=1) + (w * mdl.J).sum(axis=1)
+        return out
+
+    def hydrodynamic_moment(self):
+        """(N, R) moment of all fluid forces and torques about the CM, N m (CCW positive).
+
+        The paper's Fig. 14 (there, clockwise is positive).
+        """
+        out = np.empty((len(self.models), self.t.size))
+        for f, mdl in enumerate(self.models):
+            P = dynamics_numpy.pack([mdl])
+            y, u = self.y[f], self.u[f]
+            P = {k: np.repeat(v, y.shape[0], axis=0) for k, v in P.items()}
+            q2 = dynamics_numpy.accelerations(y, u, P)
+            n = mdl.n
+            th, w, p, dp = y[:, :n], y[:, n + 2:2 * n + 2], y[:, n:n + 2], y[:, 2 * n + 2:]
+            s, c, dX, dY = dynamics_numpy.kinematics(th, w, dp, P)
+            fx, fy = dynamics_numpy.drag_forces(s, c, dX, dY, P)
+            # added mass: -mu (a_n + theta' t.V) n with a_n the links' normal acceleration
+            d2 = w * w
+            ax = np.einsum('ij,rj->ri', mdl.Kt, c * d2 + s * q2[:, :n]) + q2[:, n:n + 1]
+            ay = np.einsum('ij,rj->ri', mdl.Kt, s * d2 - c * q2[:, :n]) + q2[:, n + 1:]
+            a_n = -s * ax + c * ay + w * (c * mdl.current[0] + s * mdl.current[1])
+            fx = fx + mdl.mu_n * a_n * s
+            fy = fy - mdl.mu_n * a_n * c
+            X, Y = mdl.link_positions(th, p)
+            rx, ry = X - p[:, :1], Y - p[:, 1:]
+            tau = -mdl.lambda1 * q2[:, :n] - mdl.lambda2 * w - mdl.lambda3 * np.abs(w) * w
+            out[f] = (rx * fy - ry * fx).sum(axis=1) + tau.sum(axis=1)
+        return out
+
+
+class Simulator:
+    """A batch of fish integrated together (one fish is a batch of one).
+
+    Args:
+        models: a :class:`FishModel` or a list (same number of links).
+        dt: integration step, s.
+        backend: ``'auto'`` (numba if installed), ``'numba'`` or ``'numpy'``.
+        poses: initial ``fish_head`` pose(s) (x, y, yaw).
+        parallel: spread a batch over all cores (numba backend).
+    """
+
+    def __init__(self, models=None, dt=DEFAULT_DT, backend='auto', poses=DEFAULT_POSE,
+                 parallel=True):
+        if models is None:
+            models = FishModel()
+        self.models = [models] if isinstance(models, FishModel) else list(models)
+        if not self.models:
+            raise SimulationError('a simulator needs at least one fish')
+        if not (np.isfinite(dt) and 0 < dt <= 0.05):
+            raise SimulationError(f'dt must be > 0 and <= 0.05 s, received {dt}')
+        self.dt = float(dt)
+        self.backend = backend_name(backend)
+        self.parallel = parallel
+        self.P = dynamics_numpy.pack(self.models)
+        self._pd = dynamics_numpy.pd_matrices(self.P) if self.backend == 'numpy' else None
+        self.time = 0.0
+        self.reset(poses)
+
+    @property
+    def n_fish(self):
+        return len(self.models)
+
+    @property
+    def n_joints(self):
+        return self.models[0].n_joints
+
+    def reset(self, poses=DEFAULT_POSE, joint_angles=None):
+        """Put every fish at rest at its pose; time back to 0."""
+        poses = np.asarray(poses, dtype=float)
+        if poses.ndim == 1:
+            poses = np.broadcast_to(poses, (self.n_fish, 3))
+        if poses.shape != (self.n_fish, 3) or not np.all(np.isfinite(poses)):
+            raise SimulationError(f'poses must be finite (x, y, yaw) per fish, got {poses}')
+        self.y = np.ascontiguousarray(np.stack(
+            [initial_state(m, pose, joint_angles) for m, pose in zip(self.models, poses,
+                                                                     strict=True)]))
+        self.time = 0.0
+
+    def run(self, times, tables, duration, record_dt=0.01, table_index=None):
+        """Integrate for ``duration`` s following joint-target series.
+
+        Args:
+            times: (T,) sample times of the targets, s (absolute, same clock as ``time``).
+            tables: (T, n-1) or (K, T, n-1) wire-order joint targets, rad.
+            table_index: which table each fish follows (default: table f for fish f, or
+                table 0 for all when there is one).
+            record_dt: recording interval, s (rounded to whole steps).
+
+        Returns:
+            :class:`Trajectory` from the current time to the end, first sample included.
+        """
+        times = np.ascontiguousarray(times, dtype=float)
+        tables = np.asarray(tables, dtype=float)
+        if tables.ndim == 2:
+            tables = tables[None]
+        if tables.shape[1] != times.size or tables.shape[2] != self.n_joints:
+            raise SimulationError(
+                f'targets must be (T, {self.n_joints}) for T = {times.size} times; got '
+                f'{tables.shape[1:]}')
+        if not (np.all(np.isfinite(tables)) and np.all(np.isfinite(times))):
+            raise SimulationError('joint targets hold a non-finite value')
+        if table_index is None:
+            table_index = (np.zeros(self.n_fish, dtype=np.int64) if tables.shape[0] == 1
+                           else np.arange(self.n_fish))
+        table_index = np.ascontiguousarray(table_index, dtype=np.int64)
+        if table_index.shape != (self.n_fish,) or table_index.max() >= tables.shape[0]:
+            raise SimulationError('table_index must name a table for every fish')
+        tables_model = np.ascontiguousarray(model_order(tables))
+        n_steps = int(round(duration / self.dt))
+        every = max(1, int(round(record_dt / self.dt)))
+        t0 = self.time
+        if self.backend == 'numba':
+            rec_y, rec_u, status, fail = dynamics_numba.integrate(
+                self.y, times, tables_model, table_index, self.P, t0, self.dt, n_steps,
+                every, parallel=self.parallel)
+        else:
+            rec_y, rec_u, status, fail = self._run_numpy(times, tables_model, table_index,
+                                                         t0, n_steps, every)
+        bad = np.nonzero(status != dynamics_numba.OK)[0]
+        if bad.size:
+            f = int(bad[0])
+            raise SimulationError(
+                f'fish {f} went non-finite at t = {t0 + fail[f] * self.dt:.4f} s: the '
+                f'integration diverged. Lower K_p or K_d, or the step dt (now {self.dt} s), '
+                f'or check the joint targets.')
+        self.time = t0 + n_steps * self.dt
+        n_rec = n_steps // every + 1
+        t = t0 + np.arange(n_rec) * every * self.dt
+        return Trajectory(t=t, y=rec_y[:, :n_rec], u=rec_u[:, :n_rec], models=self.models)
+
+    def _run_numpy(self, times, tables, table_index, t0, n_steps, every):
+        N, dim = self.y.shape
+        n_rec = n_steps // every + 1
+        rec_y = np.zeros((N, n_rec, dim))
+        rec_u = np.zeros((N, n_rec, self.n_joints))
+        status = np.zeros(N, dtype=np.int64)
+        fail = np.zeros(N, dtype=np.int64)
+        per_fish = tables[table_index]  # (N, T, n-1)
+
+        def targets_at(t):
+            i = np.clip(np.searchsorted(times, t, side='right') - 1, 0, times.size - 1)
+            j = min(i + 1, times.size - 1)
+            w = 0.0 if j == i else np.clip((t - times[i]) / (times[j] - times[i]), 0.0, 1.0)
+            return (1 - w) * per_fish[:, i] + w * per_fish[:, j]
+
+        n = self.models[0].n
+        y = self.y
+
+        def torques(y, t):
+            return dynamics_numpy.joint_torques(y[:, :n], y[:, n + 2:2 * n + 2], targets_at(t),
+                                                self.P)
+        rec_y[:, 0], rec_u[:, 0] = y, torques(y, t0)
+        k = 1
+        for step in range(n_steps):
+            t = t0 + step * self.dt
+            try:
+                with np.errstate(all='raise'):
+                    y_new = dynamics_numpy.ros2_step(y, targets_at(t), targets_at(t + self.dt),
+                                                     self.P, self.dt, self._pd)
+            except (FloatingPointError, np.linalg.LinAlgError):
+                y_new = np.full_like(y, np.nan)
+            broken = ~np.all(np.isfinite(y_new), axis=1) | np.any(
+                np.abs(y_new[:, n + 2:2 * n + 2]) > dynamics_numba.RATE_LIMIT, axis=1)
+            if np.any(broken):
+                status[broken] = dynamics_numba.NON_FINITE
+                fail[broken] = step
+                break
+            y = y_new
+            if (step + 1) % every == 0:
+                rec_y[:, k], rec_u[:, k] = y, torques(y, t + self.dt)
+                k += 1
+        self.y = np.ascontiguousarray(y)
+        return rec_y, rec_u, status, fail
