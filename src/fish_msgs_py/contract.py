@@ -23,6 +23,11 @@ Sign convention (used by the cpg, the sim, the servo calibration and the tracker
   clockwise seen from above, a negative yaw rate in ``tank``
   (:data:`YAW_SIGN_OF_POSITIVE_B` = -1). The paper's sign agrees: its positive-B S-turn turns
   the fish clockwise (section IV-B).
+* The mirror image of a gait is not B -> -B alone: alpha = b + m cos(phi) is mirrored by
+  B -> -B together with R -> 1/R (and the phase shifted by pi), which keeps the fast stroke
+  the one towards the bent side. A C-turn to the left is therefore B = -5, M = 5, R = 0.1,
+  k = pi/8, which Table I as written (R > 1 for C-turns) reports as ``unclassified``;
+  B = -5 with R = 10 bends slowly and restores fast, and turns the fish far less.
 """
 
 NAMESPACE = '/fish'
