@@ -193,11 +193,11 @@ def ros2_step(y, targets0, targets1, P, dt, pd=None):
         (H + g dt (C + Kd') + g^2 dt^2 Kp') k_v = H F_v - g dt Kp' F_q,  k_q = F_q + g dt k_v
 
     with Kp' = D^T K_p D on the theta block, an SPD system solved by Cholesky.
-    ``targets0`` and ``targets1`` are the joint targets at the start and the end of the step. The targets move, so F depends on t: W
-    gets the time column dF/dt = H^-1 D^T K_p alpha*' (t taken as a state with t' = 1), which
-    adds +g dF/dt to the first stage and -g dF/dt to the second. Without it the method
-    drops to first order on this stiff, forced system (20 % speed error at 2 ms instead of
-    well under 1 %).
+    ``targets0`` and ``targets1`` are the joint targets at the start and the end of the
+    step. The targets move, so F depends on t: W gets the time column
+    dF/dt = H^-1 D^T K_p alpha*' (t taken as a state with t' = 1), which adds +g dF/dt to
+    the first stage and -g dF/dt to the second. Without it the method drops to first order
+    on this stiff, forced system (20 % speed error at 2 ms instead of well under 1 %).
     """
     n = P['m'].shape[1]
     Kp, Kd = pd if pd is not None else pd_matrices(P)

@@ -7,7 +7,7 @@ import pytest
 
 from fish_dynamics_sim import dynamics_numba
 from fish_dynamics_sim.metrics import angular_impulse_per_cycle
-from fish_dynamics_sim.model import FishModel, JointControl
+from fish_dynamics_sim.model import FishModel
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError, Simulator
 from fish_dynamics_sim.targets import gait_targets
 from fish_msgs_py import contract
