@@ -50,6 +50,54 @@ def build_parser():
     pc.add_argument('--frames', type=int, default=20, help='U, frames per cycle (default 20)')
 
     p = sub.add_parser(
+        'simulate', help='offline simulation of one fish (no ROS graph)',
+        description='Simulate the N-link hydrodynamic fish of the paper (section III) '
+                    'driven by a gait through the real gait generator, from rest at the '
+                    'centre of the 3 x 2 m tank. Writes trajectory.csv, metrics.json and '
+                    'trajectory.png into --output.',
+        epilog='metrics (over the whole cycles of the last half): mean_speed_m_s, '
+               'mean_yaw_rate_deg_s (CCW +), turning_radius_m (null when straight), '
+               'mean_forward_speed_m_s, angular_impulse_per_cycle_N_m_s, duration_s, '
+               'wall_time_s. Model parameters for --set: '
+               + ', '.join(f'{k} ({v})' for k, v in _model_parameters().items()))
+    p.add_argument('--gait', metavar='PRESET|YAML', help=GAIT_HELP)
+    p.add_argument('--joint-targets', metavar='CSV',
+                   help='replay joint targets from a CSV (t,joint_1..joint_5, s and rad) '
+                        'instead of a gait')
+    p.add_argument('--duration', type=float, default=20.0, help='s (default %(default)s)')
+    p.add_argument('--switch', action='append', default=[], metavar='T=GAIT',
+                   help="apply another gait command at T s, e.g. --switch '4={B: 3, R: 0.7}'"
+                        ' (repeatable)')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='a model parameter (repeatable), e.g. --set C_D=0.3')
+    p.add_argument('--dt', type=float, default=None, help='integration step, s (default 1 ms)')
+    p.add_argument('--period', type=float, default=None,
+                   help="swimming period for the metrics, s (default: the gait's; 1 s for "
+                        '--joint-targets)')
+    p.add_argument('--output', '-o', default='sim_output', help='folder (default %(default)s)')
+    p.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
+    p.add_argument('--backend', default='auto', choices=['auto', 'numba', 'numpy'])
+
+    p = sub.add_parser(
+        'sweep', help='parameter sweep, one fish per point in one batch (Fig. 22)',
+        description='Sweep gait fields or model parameters; every point is one fish of '
+                    'one batched run over all cores. Writes sweep.csv and sweep.png. '
+                    'Several --vary are swept one at a time around the base gait (as in '
+                    'Fig. 22), or as a full grid with --grid.',
+        epilog='example (Fig. 22): fish sweep --gait small_radius_turn --vary B=6:10:9 '
+               '--vary R=6:10:9')
+    p.add_argument('--gait', metavar='PRESET|YAML', required=True, help=GAIT_HELP)
+    p.add_argument('--vary', action='append', required=True, metavar='NAME=START:STOP:COUNT',
+                   help='a gait field or model parameter and its values (repeatable)')
+    p.add_argument('--grid', action='store_true', help='sweep the product of all --vary')
+    p.add_argument('--duration', type=float, default=20.0, help='s (default %(default)s)')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='a fixed model parameter (repeatable)')
+    p.add_argument('--dt', type=float, default=None, help='integration step, s (default 1 ms)')
+    p.add_argument('--output', '-o', default='sweep_output', help='folder (default %(default)s)')
+    p.add_argument('--backend', default='auto', choices=['auto', 'numba', 'numpy'])
+
+    p = sub.add_parser(
         'demo', help='the main job: preset plots and a live cpg run',
         description='Plot the five free-swimming presets, then start fish-cpg, switch it '
                     'through cruising_straight, c_turn and s_turn over DDS and show the '
@@ -59,6 +107,12 @@ def build_parser():
     p.add_argument('--duration', type=float, default=12.0,
                    help='seconds of live run (default: %(default)s)')
     return parser
+
+
+def _model_parameters():
+    from fish_dynamics_sim.offline import MODEL_PARAMETERS
+
+    return MODEL_PARAMETERS
 
 
 def _resolve_gait(text):
@@ -87,6 +141,10 @@ def main(argv=None):
         output = args.output or f'curve_{name or "custom"}.png'
         print(plot_body_curve(gait, output, title=name, frames=args.frames))
         return 0
+    if args.command in ('simulate', 'sweep'):
+        from fish_bringup import offline_cli
+
+        return getattr(offline_cli, args.command)(args)
     if args.command == 'demo':
         from fish_bringup import demo
 

@@ -1,0 +1,89 @@
+"""`fish simulate` and `fish sweep`: argument handling around fish_dynamics_sim.offline."""
+
+import json
+import sys
+
+from fish_dynamics_sim import offline
+from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
+from fish_dynamics_sim.targets import TargetError, read_csv
+from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.gait import GaitCommand
+
+
+def _fail(message):
+    print(f'fish: {message}', file=sys.stderr)
+    return 2
+
+
+def _schedule(args):
+    command = GaitCommand.parse(args.gait)
+    gait = command.resolve()
+    schedule = [(0.0, gait)]
+    for item in args.switch:
+        when, sep, text = item.partition('=')
+        try:
+            t = float(when)
+            if not sep or t <= 0:
+                raise ValueError
+        except ValueError:
+            raise offline.OfflineError(
+                f"--switch takes T=GAIT with T > 0 s, e.g. '4={{B: 3}}'; received {item!r}"
+            ) from None
+        gait = GaitCommand.parse(text).resolve(gait)
+        schedule.append((t, gait))
+    return sorted(schedule, key=lambda s: s[0])
+
+
+def simulate(args):
+    try:
+        settings = dict(offline.parse_assignment(s) for s in args.set)
+        model = offline.build_model(settings)
+        targets = None
+        schedule = None
+        if args.joint_targets:
+            targets = read_csv(args.joint_targets)
+            if targets[1].shape[1] != model.n_joints:
+                raise TargetError(f'{args.joint_targets} has {targets[1].shape[1]} joints; '
+                                  f'the fish has {model.n_joints}')
+        elif args.gait:
+            schedule = _schedule(args)
+        else:
+            raise offline.OfflineError('give --gait PRESET|YAML or --joint-targets CSV')
+        result = offline.simulate(
+            schedule, args.duration, dt=args.dt or DEFAULT_DT, model=model,
+            joint_targets=targets, period=args.period, backend=args.backend,
+            progress=not args.json)
+        paths = offline.write_outputs(result, args.output)
+    except (GaitCommandError, offline.OfflineError, TargetError, SimulationError) as exc:
+        return _fail(str(exc))
+    if args.json:
+        print(json.dumps(result.metrics))
+    else:
+        m = result.metrics
+        radius = m['turning_radius_m']
+        print(f"mean speed {m['mean_speed_m_s']:.4f} m/s, mean yaw rate "
+              f"{m['mean_yaw_rate_deg_s']:.2f} deg/s (CCW +), turning radius "
+              f"{'straight' if radius is None else f'{radius:.3f} m'}, over "
+              f"{m['cycles']} cycles; {m['duration_s']:g} s simulated in "
+              f"{m['wall_time_s']:.2f} s ({m['backend']})")
+        for path in paths.values():
+            print(path)
+    return 0
+
+
+def sweep(args):
+    try:
+        base = GaitCommand.parse(args.gait).resolve()
+        varies = [offline.parse_vary(v) for v in args.vary]
+        settings = dict(offline.parse_assignment(s) for s in args.set)
+        offline.build_model(settings)  # validate before the long run
+        rows, info = offline.sweep(base, varies, args.duration, dt=args.dt or DEFAULT_DT,
+                                   settings=settings, grid=args.grid, backend=args.backend)
+        paths = offline.write_sweep(rows, varies, args.output, args.gait, args.grid)
+    except (GaitCommandError, offline.OfflineError, SimulationError, TargetError) as exc:
+        return _fail(str(exc))
+    print(f"{info['fish']} fish, {args.duration:g} s each, in {info['wall_time_s']:.1f} s "
+          f"({info['fish_steps_per_s']:,.0f} fish-steps/s, {info['backend']})")
+    for path in paths.values():
+        print(path)
+    return 0

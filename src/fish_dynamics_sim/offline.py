@@ -1,0 +1,331 @@
+"""Offline tools (no ROS graph): `fish simulate` and `fish sweep`.
+
+Both build joint targets with the real gait generator (fish_cpg), run the batched simulator
+(numba over all cores when installed) and write plain files: CSV, JSON and PNG.
+"""
+
+import itertools
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fish_dynamics_sim.metrics import angular_impulse_per_cycle, swimming_metrics
+from fish_dynamics_sim.model import Body, FishModel, Fluid, JointControl, ModelError
+from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError, Simulator
+from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
+from fish_msgs_py.gait import FIELDS, Gait
+
+#: Scalar model parameters that `--set` and `--vary` accept, with their meaning.
+MODEL_PARAMETERS = {
+    'C_f': 'tangential drag coefficient', 'C_D': 'normal drag coefficient',
+    'C_M': 'added inertia coefficient', 'C_A': 'normal added-mass coefficient',
+    'rho': 'water density, kg/m^3', 'K_p': 'PD stiffness, N m/rad (all joints)',
+    'K_d': 'PD damping, N m s/rad (all joints)', 'current_x': 'current along tank x, m/s',
+    'current_y': 'current along tank y, m/s',
+}
+
+
+class OfflineError(ValueError):
+    """A bad argument of an offline tool, with what to do."""
+
+
+def build_model(settings=None):
+    """A :class:`FishModel` with scalar parameters from ``settings`` (name -> value)."""
+    settings = dict(settings or {})
+    unknown = sorted(set(settings) - set(MODEL_PARAMETERS))
+    if unknown:
+        raise OfflineError(f'unknown model parameter(s) {unknown}; known: '
+                           f'{", ".join(MODEL_PARAMETERS)}')
+    current = (settings.pop('current_x', 0.0), settings.pop('current_y', 0.0))
+    fluid_keys = {'C_f', 'C_D', 'C_M', 'C_A', 'rho'}
+    try:
+        return FishModel(
+            Body(),
+            Fluid(current_m_s=current, **{k: v for k, v in settings.items() if k in fluid_keys}),
+            JointControl(**{k: v for k, v in settings.items() if k in ('K_p', 'K_d')}))
+    except ModelError as exc:
+        raise OfflineError(str(exc)) from None
+
+
+def parse_assignment(text):
+    """``NAME=VALUE`` -> (name, float)."""
+    name, sep, value = text.partition('=')
+    try:
+        if not sep:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise OfflineError(f'expected NAME=VALUE, received {text!r}') from None
+
+
+def parse_vary(text):
+    """``NAME=START:STOP:COUNT`` -> (name, values) (COUNT evenly spaced values, ends in)."""
+    name, sep, spec = text.partition('=')
+    parts = spec.split(':')
+    try:
+        if not sep or len(parts) != 3:
+            raise ValueError
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+        if count < 1 or not (math.isfinite(start) and math.isfinite(stop)):
+            raise ValueError
+    except ValueError:
+        raise OfflineError(
+            f'--vary takes NAME=START:STOP:COUNT (e.g. B=6:10:9), received {text!r}') from None
+    name = name.strip()
+    if name not in FIELDS and name not in MODEL_PARAMETERS:
+        raise OfflineError(f'cannot vary {name!r}: choose a gait field ({", ".join(FIELDS)}) '
+                           f'or a model parameter ({", ".join(MODEL_PARAMETERS)})')
+    return name, np.linspace(start, stop, count)
+
+
+class Progress:
+    """A progress bar on stderr (a line every 10 % when stderr is not a terminal)."""
+
+    def __init__(self, total, label, stream=None, enabled=True):
+        self.total, self.label, self.enabled = total, label, enabled
+        self.stream = stream or sys.stderr
+        self.start = time.monotonic()
+        self.tty = hasattr(self.stream, 'isatty') and self.stream.isatty()
+        self.last_decile = -1
+
+    def update(self, done):
+        if not self.enabled:
+            return
+        frac = min(done / self.total, 1.0) if self.total else 1.0
+        elapsed = time.monotonic() - self.start
+        eta = elapsed / frac - elapsed if frac > 0 else float('nan')
+        bar = '#' * int(30 * frac) + '.' * (30 - int(30 * frac))
+        text = (f'{self.label} [{bar}] {100 * frac:5.1f} %  {done:g}/{self.total:g} s  '
+                f'elapsed {elapsed:5.1f} s  eta {eta:5.1f} s')
+        if self.tty:
+            self.stream.write('\r' + text + ('\n' if frac >= 1 else ''))
+            self.stream.flush()
+        elif int(frac * 10) > self.last_decile:
+            self.last_decile = int(frac * 10)
+            self.stream.write(text + '\n')
+            self.stream.flush()
+
+
+def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=1.0,
+                table_index=None):
+    """Run ``sim`` for ``duration`` s in chunks (for progress) and join the trajectories."""
+    parts, done = [], 0.0
+    while done < duration - 1e-12:
+        step = min(chunk_s, duration - done)
+        part = sim.run(times, tables, step, record_dt=record_dt, table_index=table_index)
+        parts.append(part if not parts else _drop_first(part))
+        done += step
+        if progress:
+            progress.update(done)
+    if not parts:
+        return sim.run(times, tables, 0.0, record_dt=record_dt, table_index=table_index)
+    first = parts[0]
+    first.t = np.concatenate([p.t for p in parts])
+    first.y = np.concatenate([p.y for p in parts], axis=1)
+    first.u = np.concatenate([p.u for p in parts], axis=1)
+    return first
+
+
+def _drop_first(part):
+    part.t, part.y, part.u = part.t[1:], part.y[:, 1:], part.u[:, 1:]
+    return part
+
+
+@dataclass
+class SimulationResult:
+    """One offline run: the trajectory (a batch of one) and its metrics."""
+
+    trajectory: object
+    metrics: dict
+    period: float
+
+
+def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targets=None,
+             period=None, target_rate=DEFAULT_TARGET_RATE_HZ, record_dt=0.01, backend='auto',
+             progress=False):
+    """Simulate one fish for ``duration`` s from rest at the tank centre.
+
+    Args:
+        schedule: a :class:`Gait` or a list of (time, Gait) (see targets.gait_targets).
+        joint_targets: instead of a gait, (times, table) to replay (wire order, rad).
+        period: swimming period for the metrics (default: the last gait's).
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        raise OfflineError(f'--duration must be > 0 s, received {duration}')
+    model = model or FishModel()
+    if joint_targets is not None:
+        times, table = joint_targets
+        period = period or 1.0
+    else:
+        if isinstance(schedule, Gait):
+            schedule = [(0.0, schedule)]
+        times, table = gait_targets(schedule, duration + 1.0 / target_rate, target_rate,
+                                    link_lengths=model.body.lengths_m[1:])
+        period = period or schedule[-1][1].period
+    try:
+        sim = Simulator(model, dt=dt, backend=backend)
+    except SimulationError as exc:
+        raise OfflineError(str(exc)) from None
+    started = time.perf_counter()
+    bar = Progress(duration, 'simulate', enabled=progress)
+    traj = run_chunked(sim, times, table, duration, record_dt, bar,
+                       chunk_s=max(1.0, duration / 20))
+    wall = time.perf_counter() - started
+    metrics = _metrics(traj, 0, period, duration)
+    metrics.update(wall_time_s=wall, dt_s=dt, backend=sim.backend)
+    return SimulationResult(traj, metrics, period)
+
+
+def _metrics(traj, f, period, duration):
+    heading = traj.link_angles()[f, :, 0]
+    try:
+        out = swimming_metrics(traj.t, traj.cm[f], heading, period)
+    except ValueError as exc:
+        raise OfflineError(f'{exc} (duration {duration:g} s, period {period:g} s)') from None
+    out['duration_s'] = float(duration)
+    half = traj.t >= out['window_s'][0]
+    out['mean_forward_speed_m_s'] = float(traj.forward_speed()[f, half].mean())
+    starts, impulse = angular_impulse_per_cycle(traj.t, traj.angular_momentum()[f], period)
+    out['angular_impulse_per_cycle_N_m_s'] = [float(v) for v in impulse]
+    return out
+
+
+def write_trajectory_csv(path, traj, f=0):
+    """Trajectory CSV of fish ``f``: time, CM, head pose, speeds, moment, joints."""
+    head = traj.head_pose()[f]
+    columns = {
+        't_s': traj.t, 'cm_x_m': traj.cm[f, :, 0], 'cm_y_m': traj.cm[f, :, 1],
+        'head_x_m': head[:, 0], 'head_y_m': head[:, 1], 'heading_rad': head[:, 2],
+        'forward_speed_m_s': traj.forward_speed()[f], 'yaw_rate_rad_s': traj.yaw_rate()[f],
+        'hydrodynamic_moment_N_m': traj.hydrodynamic_moment()[f],
+    }
+    angles, rates, torques = traj.joint_angles()[f], traj.joint_rates()[f], \
+        traj.joint_torques()[f]
+    for j in range(angles.shape[1]):
+        columns[f'joint_{j + 1}_rad'] = angles[:, j]
+        columns[f'joint_{j + 1}_rate_rad_s'] = rates[:, j]
+        columns[f'joint_{j + 1}_torque_N_m'] = torques[:, j]
+    data = np.column_stack(list(columns.values()))
+    np.savetxt(path, data, delimiter=',', header=','.join(columns), comments='', fmt='%.9g')
+    return path
+
+
+def write_outputs(result, output):
+    """Write trajectory.csv, metrics.json and trajectory.png into ``output``; return paths."""
+    out = Path(output)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        'csv': write_trajectory_csv(out / 'trajectory.csv', result.trajectory),
+        'json': out / 'metrics.json',
+    }
+    paths['json'].write_text(json.dumps(result.metrics, indent=2) + '\n')
+    try:
+        from fish_dynamics_sim.plots import plot_trajectory
+    except ImportError:
+        return paths
+    paths['png'] = plot_trajectory(result, out / 'trajectory.png')
+    return paths
+
+
+def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=False,
+          target_rate=DEFAULT_TARGET_RATE_HZ, backend='auto', progress=True):
+    """Sweep gait fields or model parameters; each point is one fish of one batch.
+
+    Args:
+        varies: list of (name, values). Several are swept one at a time (each around the
+            base), or as their full product with ``grid``.
+
+    Returns:
+        (rows, names): one dict per point with the varied values and the metrics.
+    """
+    settings = dict(settings or {})
+    points = []  # list of {name: value}
+    names = [n for n, _ in varies]
+    if grid:
+        points = [dict(zip(names, combo, strict=True))
+                  for combo in itertools.product(*(v for _, v in varies))]
+        swept = ['grid'] * len(points)
+    else:
+        points = [{name: float(v)} for name, values in varies for v in values]
+        swept = [name for name, values in varies for _ in values]
+    if not points:
+        raise OfflineError('nothing to sweep: give at least one --vary')
+    models, gaits = [], []
+    for point in points:
+        gait_changes = {k: v for k, v in point.items() if k in FIELDS}
+        model_changes = {k: v for k, v in point.items() if k in MODEL_PARAMETERS}
+        try:
+            gaits.append(base_gait.replace(**gait_changes))
+        except ValueError as exc:
+            raise OfflineError(f'sweep point {point}: {exc}') from None
+        models.append(build_model({**settings, **model_changes}))
+    # one target table per distinct gait
+    unique, index = [], []
+    for g in gaits:
+        if g not in unique:
+            unique.append(g)
+        index.append(unique.index(g))
+    tables = []
+    times = None
+    for g in unique:
+        try:
+            times, table = gait_targets(g, duration + 1.0 / target_rate, target_rate,
+                                        link_lengths=models[0].body.lengths_m[1:])
+        except (TargetError, ValueError) as exc:
+            raise OfflineError(str(exc)) from None
+        tables.append(table)
+    sim = Simulator(models, dt=dt, backend=backend)
+    started = time.perf_counter()
+    bar = Progress(duration, f'sweep of {len(points)} fish', enabled=progress)
+    traj = run_chunked(sim, times, np.stack(tables), duration, 0.02, bar,
+                       table_index=np.array(index))
+    wall = time.perf_counter() - started
+    base_model = build_model(settings)
+    rows = []
+    for f, point in enumerate(points):
+        metrics = _metrics(traj, f, gaits[f].period, duration)
+        metrics.pop('angular_impulse_per_cycle_N_m_s')
+        metrics.pop('window_s')
+        # every row names all swept parameters: the base value where this row keeps it
+        full = {n: point.get(n, _base_value(n, base_gait, base_model)) for n in names}
+        rows.append({'swept': swept[f], **full, **metrics})
+    n_steps = int(round(duration / dt)) * len(points)
+    info = {'fish': len(points), 'wall_time_s': wall, 'fish_steps_per_s': n_steps / wall,
+            'backend': sim.backend}
+    return rows, info
+
+
+def _base_value(name, gait, model):
+    if name in FIELDS:
+        return getattr(gait, name)
+    if name in ('current_x', 'current_y'):
+        return model.fluid.current_m_s[0 if name == 'current_x' else 1]
+    if name in ('K_p', 'K_d'):
+        return float(np.mean(getattr(model, name)))
+    return getattr(model.fluid, name)
+
+
+def write_sweep(rows, varies, output, base_label='', grid=False):
+    """CSV of the rows and (for one-at-a-time sweeps) a plot per varied parameter."""
+    out = Path(output)
+    out.mkdir(parents=True, exist_ok=True)
+    keys = list(rows[0])
+    lines = [','.join(keys)]
+    for row in rows:
+        lines.append(','.join('' if row.get(k) is None else f'{row.get(k):.9g}'
+                              if isinstance(row.get(k), float) else str(row.get(k, ''))
+                              for k in keys))
+    csv_path = out / 'sweep.csv'
+    csv_path.write_text('\n'.join(lines) + '\n')
+    paths = {'csv': csv_path}
+    try:
+        from fish_dynamics_sim.plots import plot_sweep
+    except ImportError:
+        return paths
+    paths['png'] = plot_sweep(rows, varies, out / 'sweep.png', base_label, grid)
+    return paths

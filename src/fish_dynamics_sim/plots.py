@@ -1,0 +1,100 @@
+"""Figures of simulated runs (needs matplotlib: the ``[plot]`` extra)."""
+
+import math
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+TANK_M = (3.0, 2.0)
+
+
+def plot_trajectory(result, output, outlines_every_s=1.0):
+    """Trajectory in the tank with body outlines (Fig. 16/21 style), speed and yaw rate,
+    the hydrodynamic moment (Fig. 14) and the angular impulse per cycle (Fig. 15)."""
+    traj, metrics = result.trajectory, result.metrics
+    X, Y = traj.link_positions()
+    cm, t = traj.cm[0], traj.t
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
+    ax = axes[0, 0]
+    ax.add_patch(plt.Rectangle((0, 0), *TANK_M, fill=False, color='0.5', lw=1))
+    ax.plot(cm[:, 0], cm[:, 1], color='tab:blue', lw=1, label='centre of mass')
+    head = traj.head_pose()[0]
+    ax.plot(head[:, 0], head[:, 1], color='tab:orange', lw=0.6, alpha=0.7, label='head')
+    every = max(1, int(round(outlines_every_s / (t[1] - t[0])))) if t.size > 1 else 1
+    for i in range(0, t.size, every):
+        model = traj.models[0]
+        th = traj.link_angles()[0, i]
+        half = model.l[::-1]
+        xs = np.concatenate([[X[0, i, 0] + half[0] * math.cos(th[0])],
+                             X[0, i] - half * np.cos(th)])
+        ys = np.concatenate([[Y[0, i, 0] + half[0] * math.sin(th[0])],
+                             Y[0, i] - half * np.sin(th)])
+        ax.plot(xs, ys, color='0.2', lw=1.2, alpha=0.35 + 0.65 * i / max(t.size - 1, 1))
+    ax.set_aspect('equal')
+    ax.set_xlim(-0.1, TANK_M[0] + 0.1)
+    ax.set_ylim(-0.1, TANK_M[1] + 0.1)
+    ax.set_xlabel('tank x (m)')
+    ax.set_ylabel('tank y (m)')
+    radius = metrics.get('turning_radius_m')
+    ax.set_title(f'(a) trajectory, outline every {outlines_every_s:g} s; '
+                 f'speed {metrics["mean_speed_m_s"]:.3f} m/s, '
+                 f'yaw {metrics["mean_yaw_rate_deg_s"]:.1f} deg/s'
+                 + (f', R {radius:.2f} m' if radius else ''), fontsize=9)
+    ax.legend(fontsize=8, loc='upper right')
+
+    ax = axes[0, 1]
+    ax.plot(t, traj.forward_speed()[0], color='tab:blue', lw=0.8, label='forward speed (m/s)')
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('forward speed (m/s)', color='tab:blue')
+    ax2 = ax.twinx()
+    ax2.plot(t, np.degrees(traj.yaw_rate()[0]), color='tab:red', lw=0.6, alpha=0.7)
+    ax2.set_ylabel('yaw rate (deg/s, CCW +)', color='tab:red')
+    ax.set_title('(b) forward speed and yaw rate', fontsize=9)
+
+    ax = axes[1, 0]
+    ax.plot(t, traj.hydrodynamic_moment()[0] * 1e3, color='tab:purple', lw=0.6)
+    ax.axhline(0, color='0.6', lw=0.6)
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('moment about the CM (mN m, CCW +)')
+    ax.set_title('(c) hydrodynamic moment (cf. Fig. 14, which counts clockwise +)', fontsize=9)
+
+    ax = axes[1, 1]
+    impulse = np.array(metrics['angular_impulse_per_cycle_N_m_s']) * 1e3
+    ax.bar(np.arange(1, impulse.size + 1), impulse, color='tab:green')
+    ax.axhline(0, color='0.6', lw=0.6)
+    ax.set_xlabel('swimming cycle')
+    ax.set_ylabel('angular impulse (mN m s, CCW +)')
+    ax.set_title('(d) angular impulse per cycle (cf. Fig. 15)', fontsize=9)
+    fig.tight_layout()
+    fig.savefig(output, dpi=100)
+    plt.close(fig)
+    return output
+
+
+def plot_sweep(rows, varies, output, label='', grid=False):
+    """One panel per varied parameter: turning radius, yaw rate and speed (Fig. 22 style)."""
+    names = [n for n, _ in varies]
+    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.2), squeeze=False)
+    for ax, name in zip(axes[0], names, strict=True):
+        sel = [r for r in rows if grid or r['swept'] == name]
+        x = np.array([r[name] for r in sel])
+        radius = np.array([np.nan if r['turning_radius_m'] is None else r['turning_radius_m']
+                           for r in sel])
+        yaw = np.array([abs(r['mean_yaw_rate_deg_s']) for r in sel])
+        speed = np.array([r['mean_speed_m_s'] for r in sel])
+        ax.plot(x, radius, 'o-', color='tab:blue', label='turning radius (m)')
+        ax.set_xlabel(name)
+        ax.set_ylabel('turning radius (m)', color='tab:blue')
+        ax2 = ax.twinx()
+        ax2.plot(x, yaw, 's--', color='tab:red', label='|yaw rate| (deg/s)')
+        ax2.set_ylabel('|mean yaw rate| (deg/s)', color='tab:red')
+        ax.set_title(f'effect of {name}; speed {speed.min():.3f}-{speed.max():.3f} m/s',
+                     fontsize=9)
+    fig.suptitle(f'sweep {label}', fontsize=10)
+    fig.tight_layout()
+    fig.savefig(output, dpi=100)
+    plt.close(fig)
+    return output
