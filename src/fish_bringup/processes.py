@@ -9,6 +9,7 @@ import threading
 #: Python module of each node executable.
 NODE_MODULES = {
     'cpg': 'fish_cpg.node',
+    'sim': 'fish_dynamics_sim.node',
 }
 
 

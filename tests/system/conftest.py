@@ -72,3 +72,22 @@ def cpg_node(node_log):
         yield proc
         code = stop_node(proc)
     assert code == 0, f'cpg node exited with {code}:\n{node_log.read_text()}'
+
+
+@pytest.fixture
+def launch(tmp_path):
+    """Start nodes of the suite (name, ros_args); all are stopped and checked at the end."""
+    started = []
+
+    def start(name, ros_args=()):
+        log_path = tmp_path / f'{name}.log'
+        log = open(log_path, 'wb')
+        proc = start_node(name, ros_args=ros_args, stdout=log, stderr=subprocess.STDOUT)
+        started.append((name, proc, log, log_path))
+        return proc
+
+    yield start
+    for name, proc, log, log_path in started:
+        code = stop_node(proc)
+        log.close()
+        assert code == 0, f'{name} node exited with {code}:\n{log_path.read_text()}'

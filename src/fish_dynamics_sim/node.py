@@ -1,0 +1,253 @@
+"""The sim node: joint targets in; joint states, odometry and the clock out.
+
+It stands in for the water and the robot: the N-link hydrodynamic fish with PD joints,
+integrated by :class:`~fish_dynamics_sim.simulator.Simulator`. It holds the last joint
+targets (zero before the first) between messages, as a servo board would.
+"""
+
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from fish_dynamics_sim.model import (
+    PROTOTYPE_HEIGHT_SEMI_AXIS_M,
+    PROTOTYPE_LENGTHS_M,
+    PROTOTYPE_MASSES_KG,
+    PROTOTYPE_WIDTH_SEMI_AXIS_M,
+    Body,
+    FishModel,
+    Fluid,
+    JointControl,
+    ModelError,
+)
+from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
+from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.errors import FishMsgsError
+
+NODE_NAME = 'sim'
+
+
+def _range(low, high):
+    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+
+
+#: name -> (default, description, range or None); all read-only: set them at start-up.
+PARAMETERS = {
+    'lengths_m': (list(PROTOTYPE_LENGTHS_M), 'full link lengths, head first [m]', None),
+    'masses_kg': (list(PROTOTYPE_MASSES_KG), 'link masses, head first [kg]', None),
+    'height_m': (list(PROTOTYPE_HEIGHT_SEMI_AXIS_M),
+                 'ellipse semi-axis a normal to the swimming plane, per link [m]', None),
+    'width_m': (list(PROTOTYPE_WIDTH_SEMI_AXIS_M),
+                'ellipse semi-axis b in the swimming plane, per link [m]', None),
+    'C_f': (0.03, 'tangential drag coefficient (eqs. 35, 41)', _range(0, 100)),
+    'C_D': (0.2, 'normal drag coefficient (eq. 41)', _range(0, 100)),
+    'C_M': (1.0, 'added inertia coefficient of the fluid torque (eq. 35)', _range(0, 100)),
+    'C_A': (0.0, 'normal added-mass coefficient (eq. 40)', _range(0, 100)),
+    'rho': (1000.0, 'water density [kg/m^3]', _range(0, 1e5)),
+    'current_x': (0.0, 'constant current along tank x [m/s]', _range(-10, 10)),
+    'current_y': (0.0, 'constant current along tank y [m/s]', _range(-10, 10)),
+    'K_p': (100.0, 'PD stiffness of every joint (eq. 47) [N m/rad]', _range(0, 1e6)),
+    'K_d': (0.1, 'PD damping of every joint (eq. 47) [N m s/rad]', _range(0, 1e4)),
+    'dt': (DEFAULT_DT, 'integration step [s]', _range(1e-5, 0.01)),
+    'real_time_factor': (1.0, 'simulated seconds per wall second; /clock is published '
+                              'when it is not 1', _range(0.01, 1000)),
+    'publish_clock': (False, 'publish /clock even at real time', None),
+    'publish_rate': (50.0, 'rate of joint_states and odom in simulated time [Hz]',
+                     _range(1, 1000)),
+    'initial_x': (DEFAULT_POSE[0], 'initial x of fish_head in tank [m] (tank centre)',
+                  _range(-100, 100)),
+    'initial_y': (DEFAULT_POSE[1], 'initial y of fish_head in tank [m]', _range(-100, 100)),
+    'initial_yaw': (DEFAULT_POSE[2], 'initial heading of fish_head in tank [rad] (+x)',
+                    _range(-10, 10)),
+    'backend': ('auto', 'integrator backend: auto, numba or numpy', None),
+}
+
+
+class SimNode(Node):
+    """ROS wrapper of the simulator."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
+        for name, (default, text, rng) in PARAMETERS.items():
+            desc = ParameterDescriptor(description=text, read_only=True)
+            if rng:
+                desc.floating_point_range = rng
+            self.declare_parameter(name, default, desc)
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        model = FishModel(
+            Body(p['lengths_m'], p['masses_kg'], p['height_m'], p['width_m']),
+            Fluid(p['C_f'], p['C_D'], p['C_M'], p['C_A'], p['rho'],
+                  (p['current_x'], p['current_y'])),
+            JointControl(p['K_p'], p['K_d']))
+        self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
+        self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
+        self.joint_names = contract.joint_names(model.n_joints)
+        self.targets = np.zeros(model.n_joints)
+        self.rtf = p['real_time_factor']
+        self.use_clock = p['publish_clock'] or self.rtf != 1.0
+        self.sim_period = 1.0 / p['publish_rate']
+        wall_period = max(self.sim_period / self.rtf, 0.001)
+        self.sim_per_tick = wall_period * self.rtf
+        self.sim_time = 0.0
+        self._targets_received = 0
+        self._targets_refused = 0
+        self._last_refusal = ''
+        self._last_target_wall = None
+        self._wall_start = time.monotonic()
+        self._error = ''
+
+        self.pub_states = self.create_publisher(JointState, contract.TOPIC_JOINT_STATES,
+                                                qos.for_topic(contract.TOPIC_JOINT_STATES))
+        self.pub_odom = self.create_publisher(Odometry, contract.TOPIC_ODOM,
+                                              qos.for_topic(contract.TOPIC_ODOM))
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
+                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
+        self.pub_clock = (self.create_publisher(Clock, contract.TOPIC_CLOCK, 10)
+                          if self.use_clock else None)
+        self.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, self._on_targets,
+                                 qos.for_topic(contract.TOPIC_JOINT_TARGETS))
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_timer(wall_period, self._tick)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._publish_state()
+        self.get_logger().info(
+            f'sim up: {model.n} links, dt {self.sim.dt * 1e3:g} ms ({self.sim.backend}), '
+            f'real_time_factor {self.rtf:g}, fish_head at {self.pose}')
+
+    def _on_targets(self, msg):
+        try:
+            positions, _, _ = convert.joint_state_arrays(msg, self.joint_names)
+        except FishMsgsError as exc:
+            self._targets_refused += 1
+            self._last_refusal = str(exc)
+            self.get_logger().warn(f'joint targets refused, holding the last: {exc}',
+                                   throttle_duration_sec=2.0)
+            return
+        self.targets = positions
+        self._targets_received += 1
+        self._last_target_wall = time.monotonic()
+
+    def _on_reset(self, request, response):
+        t = self.sim.time
+        self.sim.reset(self.pose)
+        self.sim.time = t
+        self.targets = np.zeros_like(self.targets)
+        self._error = ''
+        response.success = True
+        response.message = f'fish reset to {self.pose} at sim time {self.sim_time:.3f} s'
+        self.get_logger().info(response.message)
+        return response
+
+    def _tick(self):
+        if self._error:
+            return
+        try:
+            self.traj = self.sim.run(np.array([self.sim.time]), self.targets[None, :],
+                                     self.sim_per_tick, record_dt=self.sim_per_tick)
+        except SimulationError as exc:
+            self._error = str(exc)
+            self.get_logger().error(f'simulation stopped: {exc} Call ~/reset to go on.')
+            self._publish_diagnostics()
+            return
+        self.sim_time = self.sim.time
+        self._publish_state()
+
+    def _stamp(self):
+        if self.use_clock:
+            return convert.time_msg(self.sim_time)
+        return self.get_clock().now().to_msg()
+
+    def _publish_state(self):
+        traj = getattr(self, 'traj', None)
+        if traj is None:
+            traj = self.sim.run(np.array([self.sim.time]), self.targets[None, :], 0.0)
+            self.traj = traj
+        stamp = self._stamp()
+        if self.pub_clock is not None:
+            self.pub_clock.publish(Clock(clock=stamp))
+        i = -1
+        msg = convert.joint_state(traj.joint_angles()[0, i], self.joint_names,
+                                  velocities=traj.joint_rates()[0, i],
+                                  efforts=traj.joint_torques()[0, i], stamp=stamp)
+        self.pub_states.publish(msg)
+        x, y, yaw = traj.head_pose()[0, i]
+        vx, vy = traj.head_velocity()[0, i]
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = contract.FRAME_TANK
+        odom.child_frame_id = contract.FRAME_FISH_HEAD
+        odom.pose.pose.position.x, odom.pose.pose.position.y = float(x), float(y)
+        odom.pose.pose.orientation.z = math.sin(yaw / 2)
+        odom.pose.pose.orientation.w = math.cos(yaw / 2)
+        # twist in the child frame (REP 105): forward and leftward speed of the head
+        odom.twist.twist.linear.x = float(vx * math.cos(yaw) + vy * math.sin(yaw))
+        odom.twist.twist.linear.y = float(-vx * math.sin(yaw) + vy * math.cos(yaw))
+        odom.twist.twist.angular.z = float(traj.yaw_rate()[0, i])
+        self.pub_odom.publish(odom)
+
+    def _publish_diagnostics(self):
+        wall = time.monotonic() - self._wall_start
+        level = DiagnosticStatus.ERROR if self._error else (
+            DiagnosticStatus.WARN if self._last_refusal else DiagnosticStatus.OK)
+        status = DiagnosticStatus(
+            name=f'{self.get_fully_qualified_name()}: dynamics', hardware_id='sim',
+            level=level,
+            message=self._error or (f'joint targets refused: {self._last_refusal}'
+                                    if self._last_refusal else 'simulating'))
+        age = (time.monotonic() - self._last_target_wall) if self._last_target_wall else None
+        values = {
+            'sim_time_s': f'{self.sim_time:.3f}',
+            'real_time_factor_achieved': f'{self.sim_time / wall:.3f}' if wall > 0 else '0',
+            'targets_received': self._targets_received,
+            'targets_refused': self._targets_refused,
+            'last_target_age_s': 'never' if age is None else f'{age:.3f}',
+            'backend': self.sim.backend,
+        }
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self._stamp()
+        self.pub_diag.publish(msg)
+
+
+def main(args=None):
+    """Entry point of ``fish-sim`` (takes ``--ros-args`` like any ROS node)."""
+    argv = sys.argv if args is None else args
+    if any(a in ('-h', '--help') for a in argv[1:]) and '--ros-args' not in argv:
+        print('usage: fish-sim [--ros-args -p NAME:=VALUE ... --params-file FILE]\n\n'
+              'The dynamics-sim node: subscribes /fish/joint_targets; publishes\n'
+              '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when\n'
+              'real_time_factor != 1, /diagnostics; service /fish/sim/reset.\n\nparameters:')
+        for name, (default, text, _) in PARAMETERS.items():
+            print(f'  {name:<17} default {default!s:<40.40} {text}')
+        return 0
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ModelError, SimulationError, InvalidParameterValueException) as exc:
+        print(f'fish-sim: bad parameter: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

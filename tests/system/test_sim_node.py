@@ -1,0 +1,97 @@
+"""The sim node in its own process, alone and driven by the cpg node, over real DDS."""
+
+import math
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy', reason='system tests need the [ros] extra')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from fish_msgs_py import contract, convert, qos  # noqa: E402
+
+pytestmark = pytest.mark.system
+
+
+def yaw_of(msg):
+    q = msg.pose.pose.orientation
+    return 2.0 * math.atan2(q.z, q.w)
+
+
+def test_a_c_turn_command_turns_the_simulated_fish_steadily_to_the_documented_side(
+        launch, probe):
+    launch('sim')
+    launch('cpg')
+    odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
+    gaits = probe.subscribe(String, '/fish/gait', qos.LATCHED)
+    pub = probe.node.create_publisher(String, '/fish/gait_command', qos.COMMAND)
+    probe.spin_until(lambda: odom and gaits and pub.get_subscription_count(), 20.0,
+                     'both nodes up')
+    pub.publish(String(data='c_turn'))
+    probe.spin_until(lambda: 'motion_class: c_turn' in gaits[-1].data, 5.0, 'the c_turn gait')
+    probe.spin_for(1.0)  # the turn builds up (b and m converge in about 1.6 s)
+    n0 = len(odom)
+    probe.spin_for(4.0)
+    samples = odom[n0:]
+    assert len(samples) > 150  # 50 Hz
+    t = np.array([convert.time_seconds(m.header.stamp) for m in samples])
+    yaw = np.unwrap([yaw_of(m) for m in samples])
+    per_second = [yaw[(t >= t[0] + k) & (t < t[0] + k + 1)] for k in range(3)]
+    changes = [w[-1] - w[0] for w in per_second]
+    expected = contract.YAW_SIGN_OF_POSITIVE_B
+    assert all(np.sign(c) == expected for c in changes), changes
+    assert abs(yaw[-1] - yaw[0]) > math.radians(30)
+    assert all(m.header.frame_id == 'tank' and m.child_frame_id == 'fish_head'
+               for m in samples[:5])
+
+
+def test_the_sim_publishes_states_refuses_bad_targets_and_resets(launch, probe):
+    launch('sim')
+    states = probe.subscribe(JointState, '/fish/joint_states', qos.SENSOR)
+    odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
+    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
+    pub = probe.node.create_publisher(JointState, '/fish/joint_targets', qos.TARGETS)
+    probe.spin_until(lambda: states and odom and pub.get_subscription_count(), 20.0, 'sim up')
+    assert list(states[-1].name) == list(contract.JOINT_NAMES)
+    assert len(states[-1].effort) == 5
+    first = odom[-1].pose.pose.position
+    assert (first.x, first.y) == pytest.approx((1.5, 1.0), abs=1e-3)
+    pub.publish(convert.joint_state([0, 0, 0, 0, 0.6]))
+    probe.spin_until(lambda: states[-1].position[4] > 0.4, 5.0, 'the tail to follow')
+    for bad, words in ((convert.joint_state([0.0, 0.0, 0.0, 0.0, math.nan]), 'non-finite'),
+                       (convert.joint_state([0.1, 0.2]), 'lacks joint')):
+        pub.publish(bad)
+
+        def refused(words=words):
+            return any(words in s.message for d in diag for s in d.status)
+        probe.spin_until(refused, 5.0, f'a refusal saying {words!r}')
+    probe.spin_for(0.3)
+    assert states[-1].position[4] > 0.4  # the last good target is held
+    reset = probe.node.create_client(Trigger, '/fish/sim/reset')
+    assert reset.wait_for_service(timeout_sec=10)
+    future = reset.call_async(Trigger.Request())
+    probe.spin_until(future.done, 10.0, 'the reset reply')
+    assert future.result().success
+    n = len(odom)
+    probe.spin_until(lambda: len(odom) > n + 2, 5.0, 'odom after reset')
+    pos = odom[-1].pose.pose.position
+    assert (pos.x, pos.y) == pytest.approx((1.5, 1.0), abs=0.01)
+    assert abs(states[-1].position[4]) < 0.2
+
+
+def test_faster_than_real_time_publishes_the_clock(launch, probe):
+    launch('sim', ['-p', 'real_time_factor:=5.0'])
+    clock = probe.subscribe(Clock, '/clock', 10)
+    probe.spin_until(lambda: len(clock) > 5, 20.0, '/clock')
+    c0 = convert.time_seconds(clock[-1].clock)
+    import time
+    w0 = time.monotonic()
+    probe.spin_for(2.0)
+    rate = (convert.time_seconds(clock[-1].clock) - c0) / (time.monotonic() - w0)
+    assert 3.0 < rate < 6.0
