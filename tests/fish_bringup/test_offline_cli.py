@@ -1,0 +1,92 @@
+"""`fish simulate` and `fish sweep` as a user runs them."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fish_dynamics_sim.targets import gait_targets, write_csv
+from fish_msgs_py.gait import PRESETS
+
+DESIGN_KEYS = {'mean_speed_m_s', 'mean_yaw_rate_deg_s', 'turning_radius_m', 'duration_s',
+               'wall_time_s'}
+
+
+def fish(*args, cwd=None):
+    return subprocess.run([sys.executable, '-m', 'fish_bringup.cli', *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_simulate_json_prints_the_design_keys_and_writes_its_files(tmp_path):
+    out = fish('simulate', '--gait', 'cruising_straight', '--duration', '20', '--json',
+               '--output', str(tmp_path / 'run'))
+    assert out.returncode == 0, out.stderr
+    metrics = json.loads(out.stdout)
+    assert DESIGN_KEYS <= set(metrics)
+    assert metrics['turning_radius_m'] is None  # straight
+    assert 0.05 < metrics['mean_speed_m_s'] < 0.5 and metrics['duration_s'] == 20
+    for name in ('trajectory.csv', 'metrics.json', 'trajectory.png'):
+        assert (tmp_path / 'run' / name).stat().st_size > 500
+    header = (tmp_path / 'run' / 'trajectory.csv').read_text().splitlines()[0]
+    assert header.startswith('t_s,cm_x_m,cm_y_m,head_x_m') and 'joint_5_torque_N_m' in header
+
+
+def test_replaying_the_gait_s_joint_targets_from_csv_gives_the_same_swim(tmp_path):
+    times, table = gait_targets(PRESETS['s_turn'], 8.5)
+    write_csv(tmp_path / 'targets.csv', times, table)
+    by_gait = json.loads(fish('simulate', '--gait', 's_turn', '--duration', '8', '--json',
+                              '-o', str(tmp_path / 'a')).stdout)
+    out = fish('simulate', '--joint-targets', str(tmp_path / 'targets.csv'), '--duration', '8',
+               '--json', '-o', str(tmp_path / 'b'))
+    assert out.returncode == 0, out.stderr
+    by_csv = json.loads(out.stdout)
+    assert by_csv['turning_radius_m'] is not None
+    for key in ('mean_speed_m_s', 'mean_yaw_rate_deg_s', 'turning_radius_m'):
+        assert by_csv[key] == pytest.approx(by_gait[key], rel=1e-6)
+
+
+@pytest.mark.parametrize('content, words', [
+    ('time,a,b\n0,1,2\n', 'joint columns must be joint_1'),
+    ('t,joint_1,joint_2,joint_3,joint_4,joint_5\n0,0,0,0,0,x\n', ':2: not a number'),
+    ('t,joint_1,joint_2,joint_3,joint_4,joint_5\n1,0,0,0,0,0\n0,0,0,0,0,0\n', 'increase'),
+    ('t,joint_1,joint_2\n0,0,0\n', 'has 2 joints; the fish has 5'),
+])
+def test_a_bad_joint_target_csv_is_refused_with_the_line(tmp_path, content, words):
+    path = tmp_path / 'bad.csv'
+    path.write_text(content)
+    out = fish('simulate', '--joint-targets', str(path), '--duration', '2', '-o',
+               str(tmp_path / 'o'))
+    assert out.returncode == 2 and words in out.stderr
+
+
+@pytest.mark.parametrize('args, words', [
+    (['--gait', '{R: 0}'], "'R' must be > 0"),
+    (['--gait', 'c_turn', '--set', 'C_D=-1'], 'C_D must be finite and >= 0'),
+    (['--gait', 'c_turn', '--set', 'Q=1'], 'unknown model parameter'),
+    (['--gait', 'c_turn', '--switch', 'x={B: 1}'], '--switch takes T=GAIT'),
+    (['--gait', 'c_turn', '--duration', '0.5'], 'no whole cycle'),
+    ([], 'give --gait'),
+])
+def test_bad_simulate_arguments_say_what_is_wrong(tmp_path, args, words):
+    out = fish('simulate', *args, '-o', str(tmp_path / 'o'))
+    assert out.returncode == 2 and words in out.stderr, out.stderr
+
+
+def test_sweep_writes_one_row_per_point_and_a_plot(tmp_path):
+    out = fish('sweep', '--gait', 'small_radius_turn', '--vary', 'B=6:10:3', '--vary',
+               'K_p=50:100:2', '--duration', '4', '-o', str(tmp_path / 's'))
+    assert out.returncode == 0, out.stderr
+    assert 'fish-steps/s' in out.stdout
+    lines = (tmp_path / 's' / 'sweep.csv').read_text().splitlines()
+    assert lines[0].startswith('swept,B,K_p,mean_speed_m_s')
+    rows = [line.split(',') for line in lines[1:]]
+    assert [r[0] for r in rows] == ['B'] * 3 + ['K_p'] * 2
+    assert [float(r[1]) for r in rows[:3]] == [6, 8, 10]
+    assert all(float(r[2]) == 100 for r in rows[:3])  # the base K_p kept
+    yaw = np.array([float(r[4]) for r in rows[:3]])
+    assert np.all(yaw < 0)  # every positive-B turn is clockwise
+    assert (tmp_path / 's' / 'sweep.png').stat().st_size > 10000
+    bad = fish('sweep', '--gait', 'c_turn', '--vary', 'B=1:2', '-o', str(tmp_path / 'x'))
+    assert bad.returncode == 2 and 'NAME=START:STOP:COUNT' in bad.stderr
