@@ -335,18 +335,27 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     return OK, n_steps, n_rec
 
 
-def _integrate_batch(y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2, lam3, K_p,
-                     K_d, V, m_total, Kt, G, t0, dt, n_steps, record_every, rec_y, rec_u,
-                     status, fail_step):
-    N = y.shape[0]
-    n = m.shape[1]
-    for f in prange(N):
-        code, at, _ = _integrate_one(
-            y[f], times, tables[table_index[f]], n, m[f], J1[f], c_t[f], c_n[f], mu[f],
-            lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], t0, dt,
-            n_steps, record_every, rec_y[f], rec_u[f])
-        status[f] = code
-        fail_step[f] = at
+def _one_of_batch(f, y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2, lam3, K_p,
+                  K_d, V, m_total, Kt, G, t0, dt, n_steps, record_every, rec_y, rec_u, status,
+                  fail_step):
+    code, at, _ = _integrate_one(
+        y[f], times, tables[table_index[f]], m.shape[1], m[f], J1[f], c_t[f], c_n[f], mu[f],
+        lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], t0, dt, n_steps,
+        record_every, rec_y[f], rec_u[f])
+    status[f] = code
+    fail_step[f] = at
+
+
+# Two loops with their own source, so numba's on-disk cache keeps the serial and the
+# parallel compilation apart (one function compiled twice would share a cache entry).
+def _integrate_batch_serial(y, *args):
+    for f in range(y.shape[0]):
+        _one_of_batch(f, y, *args)
+
+
+def _integrate_batch_parallel(y, *args):
+    for f in prange(y.shape[0]):
+        _one_of_batch(f, y, *args)
 
 
 if numba is not None:
@@ -360,8 +369,9 @@ if numba is not None:
     _kp_times = njit(**_opts)(_kp_times)
     _add_target_rate = njit(**_opts)(_add_target_rate)
     _integrate_one = njit(**_opts)(_integrate_one)
-    _integrate_batch_serial = njit(**_opts)(_integrate_batch)
-    _integrate_batch_parallel = njit(parallel=True, **_opts)(_integrate_batch)
+    _one_of_batch = njit(**_opts)(_one_of_batch)
+    _integrate_batch_serial = njit(**_opts)(_integrate_batch_serial)
+    _integrate_batch_parallel = njit(parallel=True, **_opts)(_integrate_batch_parallel)
     AVAILABLE = True
 else:
     AVAILABLE = False

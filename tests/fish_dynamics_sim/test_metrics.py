@@ -1,0 +1,66 @@
+"""Swimming metrics on synthetic trajectories with known answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fish_dynamics_sim.metrics import (
+    angular_impulse_per_cycle,
+    fit_circle,
+    swimming_metrics,
+    whole_cycles,
+)
+
+
+def circle_run(radius, omega, period=1.0, duration=20.0, wobble=0.0):
+    t = np.arange(0, duration + 1e-9, 0.01)
+    ang = omega * t
+    cm = np.column_stack([1.5 + radius * np.sin(ang), 1.0 - radius * np.cos(ang)])
+    cm += wobble * np.sin(2 * np.pi * t / period)[:, None] * np.array([[0.3, 1.0]])
+    return t, cm, ang
+
+
+def test_a_circle_at_known_radius_and_rate_is_measured_back():
+    t, cm, heading = circle_run(0.4, math.radians(12))
+    m = swimming_metrics(t, cm, heading, 1.0)
+    assert m['turning_radius_m'] == pytest.approx(0.4, rel=1e-6)
+    assert m['mean_yaw_rate_deg_s'] == pytest.approx(12.0, rel=1e-9)
+    chord = 2 * 0.4 * math.sin(math.radians(12) / 2)  # CM sampled once per cycle
+    assert m['mean_speed_m_s'] == pytest.approx(chord, rel=1e-9)
+    assert m['cycles'] == 10 and m['window_s'] == [10.0, 20.0]
+
+
+def test_sampling_once_per_cycle_removes_the_in_cycle_wobble():
+    t, cm, heading = circle_run(0.4, math.radians(12), wobble=0.02)
+    m = swimming_metrics(t, cm, heading, 1.0)
+    assert m['turning_radius_m'] == pytest.approx(0.4, rel=1e-6)
+
+
+def test_a_straight_run_has_no_turning_radius():
+    t = np.arange(0, 10.001, 0.01)
+    cm = np.column_stack([0.1 * t, np.full_like(t, 1.0)])
+    m = swimming_metrics(t, cm, np.zeros_like(t), 1.0)
+    assert m['turning_radius_m'] is None
+    assert m['mean_speed_m_s'] == pytest.approx(0.1)
+
+
+def test_cycles_are_counted_from_zero_and_too_short_a_run_is_refused():
+    np.testing.assert_allclose(whole_cycles(np.linspace(0, 4.3, 50), 0.5), [2.5, 3.0, 3.5, 4.0])
+    with pytest.raises(ValueError, match='no whole cycle'):
+        swimming_metrics(np.linspace(0, 1.5, 20), np.zeros((20, 2)), np.zeros(20), 1.0)
+
+
+def test_fit_circle_needs_three_points_and_finds_the_centre():
+    with pytest.raises(ValueError, match='at least 3'):
+        fit_circle([[0, 0], [1, 1]])
+    a = np.linspace(0.3, 2.0, 7)
+    cx, cy, r = fit_circle(np.column_stack([2 + 0.7 * np.cos(a), -1 + 0.7 * np.sin(a)]))
+    assert (cx, cy, r) == pytest.approx((2, -1, 0.7), abs=1e-9)
+
+
+def test_angular_impulse_is_the_change_of_momentum_per_cycle():
+    t = np.linspace(0, 3, 301)
+    starts, impulse = angular_impulse_per_cycle(t, 0.5 * t ** 2, 1.0)
+    np.testing.assert_allclose(starts, [0, 1, 2])
+    np.testing.assert_allclose(impulse, [0.5, 1.5, 2.5])
