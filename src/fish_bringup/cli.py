@@ -21,7 +21,8 @@ def build_parser():
         prog='fish',
         description='Robotic fish suite: the general kinematic model (CPG + travelling wave) '
                     'on ROS 2 Jazzy.',
-        epilog='Nodes run as their own executables: fish-cpg. Each takes --ros-args.')
+        epilog='Nodes run as their own executables: fish-cpg, fish-sim. Each takes '
+               '--ros-args.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
 
     p = sub.add_parser(
@@ -98,13 +99,15 @@ def build_parser():
     p.add_argument('--backend', default='auto', choices=['auto', 'numba', 'numpy'])
 
     p = sub.add_parser(
-        'demo', help='the main job: preset plots and a live cpg run',
-        description='Plot the five free-swimming presets, then start fish-cpg, switch it '
-                    'through cruising_straight, c_turn and s_turn over DDS and show the '
-                    'joint targets flowing.')
+        'demo', help='the main job: the model and the simulated fish, live and offline',
+        description='Plot the five free-swimming presets; start fish-sim and fish-cpg in '
+                    'their own processes and switch the fish over DDS from '
+                    "cruising_straight to the paper's S-turn switch {B: 3, R: 0.7} and "
+                    'to c_turn, printing and plotting its odometry; then simulate the '
+                    'switch offline and run the Fig. 22 sweep.')
     p.add_argument('--output', '-o', default='demo_output',
                    help='folder for the figures (default: %(default)s)')
-    p.add_argument('--duration', type=float, default=12.0,
+    p.add_argument('--duration', type=float, default=18.0,
                    help='seconds of live run (default: %(default)s)')
     return parser
 

@@ -72,6 +72,11 @@ PARAMETERS = {
     'initial_yaw': (DEFAULT_POSE[2], 'initial heading of fish_head in tank [rad] (+x)',
                     _range(-10, 10)),
     'backend': ('auto', 'integrator backend: auto, numba or numpy', None),
+    'target_interpolation': (
+        'linear', 'how targets move between messages: linear (ramp from the last target to '
+                  'the new one over one message interval: the continuous model, one '
+                  'interval late) or hold (steps, as a bare servo board; at 50 Hz the '
+                  'jerky tail adds about 30 % to the cruising speed)', None),
 }
 
 
@@ -95,6 +100,14 @@ class SimNode(Node):
         self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
         self.joint_names = contract.joint_names(model.n_joints)
         self.targets = np.zeros(model.n_joints)
+        if p['target_interpolation'] not in ('linear', 'hold'):
+            raise SimulationError(
+                f"target_interpolation must be 'linear' or 'hold', received "
+                f"{p['target_interpolation']!r}")
+        self.interpolate = p['target_interpolation'] == 'linear'
+        # the ramp between the last two targets: from (value, sim time) to (value, + interval)
+        self._ramp = (self.targets.copy(), 0.0, self.targets.copy(), 1.0 / 50.0)
+        self._last_arrival = None
         self.rtf = p['real_time_factor']
         self.use_clock = p['publish_clock'] or self.rtf != 1.0
         self.sim_period = 1.0 / p['publish_rate']
@@ -135,15 +148,35 @@ class SimNode(Node):
             self.get_logger().warn(f'joint targets refused, holding the last: {exc}',
                                    throttle_duration_sec=2.0)
             return
+        now = self.sim.time
+        interval = self._ramp[3]
+        if self._last_arrival is not None and now > self._last_arrival:
+            # follow the sender's rate (smoothed), in simulated time
+            interval = 0.8 * interval + 0.2 * min(now - self._last_arrival, 1.0)
+        self._last_arrival = now
+        self._ramp = (self._target_at(now), now, positions, interval)
         self.targets = positions
         self._targets_received += 1
         self._last_target_wall = time.monotonic()
+
+    def _target_at(self, t):
+        start_value, start, end_value, interval = self._ramp
+        w = min(max((t - start) / interval, 0.0), 1.0) if interval > 0 else 1.0
+        return start_value + w * (end_value - start_value)
+
+    def _target_table(self):
+        """(times, table) for the simulator: the ramp (held at its end) or the last target."""
+        if not self.interpolate:
+            return np.array([self.sim.time]), self.targets[None, :]
+        start_value, start, end_value, interval = self._ramp
+        return np.array([start, start + interval]), np.stack([start_value, end_value])
 
     def _on_reset(self, request, response):
         t = self.sim.time
         self.sim.reset(self.pose)
         self.sim.time = t
         self.targets = np.zeros_like(self.targets)
+        self._ramp = (self.targets.copy(), t, self.targets.copy(), self._ramp[3])
         self._error = ''
         response.success = True
         response.message = f'fish reset to {self.pose} at sim time {self.sim_time:.3f} s'
@@ -154,8 +187,9 @@ class SimNode(Node):
         if self._error:
             return
         try:
-            self.traj = self.sim.run(np.array([self.sim.time]), self.targets[None, :],
-                                     self.sim_per_tick, record_dt=self.sim_per_tick)
+            times, table = self._target_table()
+            self.traj = self.sim.run(times, table, self.sim_per_tick,
+                                     record_dt=self.sim_per_tick)
         except SimulationError as exc:
             self._error = str(exc)
             self.get_logger().error(f'simulation stopped: {exc} Call ~/reset to go on.')
