@@ -98,6 +98,7 @@ class SimNode(Node):
             JointControl(p['K_p'], p['K_d']))
         self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
         self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
+        self.sim.warm_up()
         self.joint_names = contract.joint_names(model.n_joints)
         self.targets = np.zeros(model.n_joints)
         if p['target_interpolation'] not in ('linear', 'hold'):

@@ -171,6 +171,7 @@ def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targ
         sim = Simulator(model, dt=dt, backend=backend)
     except SimulationError as exc:
         raise OfflineError(str(exc)) from None
+    sim.warm_up()
     started = time.perf_counter()
     bar = Progress(duration, 'simulate', enabled=progress)
     traj = run_chunked(sim, times, table, duration, record_dt, bar,
@@ -280,6 +281,7 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
             raise OfflineError(str(exc)) from None
         tables.append(table)
     sim = Simulator(models, dt=dt, backend=backend)
+    sim.warm_up()
     started = time.perf_counter()
     bar = Progress(duration, f'sweep of {len(points)} fish', enabled=progress)
     traj = run_chunked(sim, times, np.stack(tables), duration, 0.02, bar,

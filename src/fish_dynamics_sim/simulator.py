@@ -222,6 +222,16 @@ class Simulator:
     def n_fish(self):
         return len(self.models)
 
+    def warm_up(self):
+        """Compile the numba kernels now (seconds on a fresh install, cached after) with a
+        run of no steps, so that timing and real-time stepping start without it."""
+        saved = self.y.copy(), self.time
+        targets = np.zeros((1, self.n_joints))
+        self.run(np.array([self.time]), targets, 0.0)
+        if self.n_fish > 1:
+            self.run(np.array([self.time]), targets, self.dt)
+        self.y, self.time = saved
+
     @property
     def n_joints(self):
         return self.models[0].n_joints
