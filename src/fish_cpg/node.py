@@ -9,7 +9,6 @@ from ``ros2 param set`` or from a parameter file. All paths go through the same 
 import math
 import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PolygonStamped
 from rcl_interfaces.msg import (
@@ -18,8 +17,6 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -30,6 +27,7 @@ from fish_cpg.generator import GaitGenerator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, Gait, GaitCommand
+from fish_msgs_py.runner import run_node
 
 NODE_NAME = 'cpg'
 
@@ -215,25 +213,7 @@ def _text(value):
 
 def main(args=None):
     """Entry point of ``fish-cpg`` (takes ``--ros-args`` like any ROS node)."""
-    argv = sys.argv if args is None else args
-    if any(a in ('-h', '--help') for a in argv[1:]) and '--ros-args' not in argv:
-        print(_help())
-        return 0
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = CpgNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (GaitCommandError, InvalidParameterValueException) as exc:
-        print(f'fish-cpg: bad parameter: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(CpgNode, 'fish-cpg', _help(), (GaitCommandError,), args)
 
 
 def _help():

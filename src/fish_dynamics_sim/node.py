@@ -10,12 +10,9 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -35,6 +32,7 @@ from fish_dynamics_sim.model import (
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import FishMsgsError
+from fish_msgs_py.runner import run_node
 
 NODE_NAME = 'sim'
 
@@ -256,32 +254,21 @@ class SimNode(Node):
         self.pub_diag.publish(msg)
 
 
+def _help():
+    lines = ['usage: fish-sim [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
+             'The dynamics-sim node: subscribes /fish/joint_targets; publishes',
+             '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when',
+             'real_time_factor != 1, /diagnostics; service /fish/sim/reset.', '',
+             'parameters (read-only):']
+    for name, (default, text, _) in PARAMETERS.items():
+        lines.append(f'  {name:<21} default {default!s:<40.40}')
+        lines.append(f'  {"":<21} {text}')
+    return '\n'.join(lines)
+
+
 def main(args=None):
     """Entry point of ``fish-sim`` (takes ``--ros-args`` like any ROS node)."""
-    argv = sys.argv if args is None else args
-    if any(a in ('-h', '--help') for a in argv[1:]) and '--ros-args' not in argv:
-        print('usage: fish-sim [--ros-args -p NAME:=VALUE ... --params-file FILE]\n\n'
-              'The dynamics-sim node: subscribes /fish/joint_targets; publishes\n'
-              '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when\n'
-              'real_time_factor != 1, /diagnostics; service /fish/sim/reset.\n\nparameters:')
-        for name, (default, text, _) in PARAMETERS.items():
-            print(f'  {name:<17} default {default!s:<40.40} {text}')
-        return 0
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ModelError, SimulationError, InvalidParameterValueException) as exc:
-        print(f'fish-sim: bad parameter: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimNode, 'fish-sim', _help(), (ModelError, SimulationError), args)
 
 
 if __name__ == '__main__':

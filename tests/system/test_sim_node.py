@@ -95,3 +95,13 @@ def test_faster_than_real_time_publishes_the_clock(launch, probe):
     probe.spin_for(2.0)
     rate = (convert.time_seconds(clock[-1].clock) - c0) / (time.monotonic() - w0)
     assert 3.0 < rate < 6.0
+
+
+def test_a_bad_parameter_stops_the_sim_at_start_up_with_the_reason():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, '-m', 'fish_dynamics_sim.node', '--ros-args', '-p',
+                          'masses_kg:=[1.0, 2.0]'], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert 'bad parameter: masses_kg has 2 values for 6 links' in out.stderr

@@ -1,0 +1,41 @@
+"""The one `main()` of every node of the suite (imports rclpy; nodes only)."""
+
+import sys
+
+import rclpy
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+
+
+def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):
+    """Init rclpy, build the node, spin until Ctrl-C or SIGTERM, shut down cleanly.
+
+    Args:
+        factory: builds the node (called after ``rclpy.init``).
+        prog: the executable's name, for messages.
+        help_text: printed for ``-h``/``--help`` outside ``--ros-args``.
+        bad_parameter_errors: exceptions that mean a bad parameter at start-up; they are
+            printed as one line and exit 2 (rclpy's InvalidParameterValueException always is).
+
+    Returns:
+        The exit code.
+    """
+    argv = sys.argv if args is None else args
+    if any(a in ('-h', '--help') for a in argv[1:]) and '--ros-args' not in argv:
+        print(help_text)
+        return 0
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (InvalidParameterValueException, *bad_parameter_errors) as exc:
+        print(f'{prog}: bad parameter: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
