@@ -1,0 +1,39 @@
+"""The pure cores never import rclpy or message packages (design.md, Layout)."""
+
+import subprocess
+import sys
+
+CORES = [
+    'fish_msgs_py', 'fish_msgs_py.contract', 'fish_msgs_py.gait',
+    'fish_cpg', 'fish_cpg.oscillator', 'fish_cpg.body_wave', 'fish_cpg.motions',
+    'fish_cpg.chain', 'fish_cpg.generator',
+    'fish_dynamics_sim', 'fish_dynamics_sim.model', 'fish_dynamics_sim.dynamics_numpy',
+    'fish_dynamics_sim.dynamics_numba', 'fish_dynamics_sim.simulator',
+    'fish_dynamics_sim.targets', 'fish_dynamics_sim.metrics', 'fish_dynamics_sim.offline',
+    'fish_bringup.cli',
+]
+BLOCKER = '''
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        root = name.split('.')[0]
+        if root == 'rclpy' or root.endswith('_msgs') or root in ('builtin_interfaces',
+                                                               'rcl_interfaces', 'std_srvs'):
+            raise ImportError(f'{name} imported by a pure core')
+sys.meta_path.insert(0, Block())
+'''
+
+
+def test_every_core_module_imports_without_ros():
+    code = BLOCKER + ''.join(f'import {m}\n' for m in CORES) + 'print("ok")'
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == 'ok'
+
+
+def test_the_blocker_does_block_a_node():
+    code = BLOCKER + 'import fish_cpg.node\n'
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode != 0 and 'imported by a pure core' in out.stderr
