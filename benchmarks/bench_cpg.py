@@ -24,24 +24,30 @@ def best_of(fn, repeat):
 
 
 def bench_fits(repeat):
+    from fish_cpg import _chain_numba
+
+    backends = ['numba', 'numpy'] if _chain_numba.AVAILABLE else ['numpy']
     print('chain fit (eqs. 43-46), 5 links, samples spread over one cycle, best of '
           f'{repeat} runs')
     for name in ('cruising_straight', 'c_turn_stationary', 's_turn'):
         gait = PRESETS[name]
         gen = GaitGenerator(gait, settled=True)
-        args = (gait.k, gait.c0, gait.c1, gait.c2, gen.link_lengths, gait.driven_joints)
-        for n in (1000, 10000):
-            _, b, m, phi = gen.cycle(n)
-            t = best_of(lambda b=b, m=m, phi=phi, args=args: joint_angles(b, m, phi, *args),
-                        repeat)
-            print(f'  {name:<20} batched  S={n:>6}: {n / t:>12,.0f} fits/s')
-        _, b, m, phi = gen.cycle(200)
+        for backend in backends:
+            args = (gait.k, gait.c0, gait.c1, gait.c2, gen.link_lengths, gait.driven_joints)
+            kw = {'backend': backend}
+            joint_angles(*gen.cycle(2)[1:], *args, **kw)  # compile
+            for n in (1000, 10000):
+                _, b, m, phi = gen.cycle(n)
+                t = best_of(lambda b=b, m=m, phi=phi, args=args, kw=kw:
+                            joint_angles(b, m, phi, *args, **kw), repeat)
+                print(f'  {name:<18} {backend:<5} batched  S={n:>6}: {n / t:>10,.0f} fits/s')
+            _, b, m, phi = gen.cycle(200)
 
-        def one_by_one(b=b, m=m, phi=phi, args=args):
-            for i in range(b.size):
-                joint_angles(b[i], m[i], phi[i], *args)
-        t = best_of(one_by_one, repeat)
-        print(f'  {name:<20} one at a time    : {200 / t:>12,.0f} fits/s')
+            def one_by_one(b=b, m=m, phi=phi, args=args, kw=kw):
+                for i in range(b.size):
+                    joint_angles(b[i], m[i], phi[i], *args, **kw)
+            t = best_of(one_by_one, repeat)
+            print(f'  {name:<18} {backend:<5} one at a time    : {200 / t:>10,.0f} fits/s')
 
 
 def bench_tick(repeat, ticks=500):

@@ -12,7 +12,7 @@ CORES = [
     'fish_dynamics_sim.targets', 'fish_dynamics_sim.metrics', 'fish_dynamics_sim.offline',
     'fish_bringup.cli',
 ]
-BLOCKER = '''
+BLOCKER = """
 import sys
 class Block:
     def find_spec(self, name, path=None, target=None):
@@ -21,7 +21,7 @@ class Block:
                                                                'rcl_interfaces', 'std_srvs'):
             raise ImportError(f'{name} imported by a pure core')
 sys.meta_path.insert(0, Block())
-'''
+"""
 
 
 def test_every_core_module_imports_without_ros():

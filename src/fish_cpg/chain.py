@@ -1,4 +1,4 @@
-"""Fitting the robot's links onto the body curve (eqs. 43-46), vectorised over samples.
+"""Fitting the robot's links onto the body curve (eqs. 43-46), over many samples at once.
 
 At each sample the joint points p_0 = (0, 0), p_1, ..., p_n lie on y = h(x) with
 |p_i - p_(i-1)| = l_i; the tail tip is the last point. Each point is the first crossing, to
@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fish_cpg import _chain_numba
 from fish_cpg.body_wave import lateral_displacement, lateral_slope
 
 #: Grid cells per link used to bracket the first crossing.
@@ -43,7 +44,7 @@ class ChainFit:
     alpha: np.ndarray
 
 
-def fit_chain(b, m, phi, k, c0, c1, c2, lengths, tol=1e-14):
+def fit_chain(b, m, phi, k, c0, c1, c2, lengths, tol=1e-14, backend='auto'):
     """Fit links of normalised ``lengths`` onto the curve at each sample (b, m, phi).
 
     Args:
@@ -51,6 +52,8 @@ def fit_chain(b, m, phi, k, c0, c1, c2, lengths, tol=1e-14):
         k, c0, c1, c2: gait constants of eq. 7.
         lengths: (n,) link lengths in the curve's normalised x units (e.g. summing to 1).
         tol: stop when every bracket is narrower than ``tol`` times the link length.
+        backend: ``'numba'`` (compiled, one sample at a time), ``'numpy'`` (vectorised over
+            samples) or ``'auto'`` (numba when installed). Both run the same algorithm.
 
     Returns:
         :class:`ChainFit`.
@@ -60,7 +63,20 @@ def fit_chain(b, m, phi, k, c0, c1, c2, lengths, tol=1e-14):
         raise ChainFitError(f'link lengths must be finite and > 0, received {lengths}')
     b, m, phi = np.broadcast_arrays(*(np.atleast_1d(np.asarray(a, dtype=float))
                                       for a in (b, m, phi)))
-    b, m, phi = (a.ravel() for a in (b, m, phi))
+    b, m, phi = (np.ascontiguousarray(a.ravel()) for a in (b, m, phi))
+    if backend == 'auto':
+        backend = 'numba' if _chain_numba.AVAILABLE else 'numpy'
+    if backend == 'numba':
+        xs, ys = _chain_numba.fit(b, m, phi, float(k), float(c0), float(c1), float(c2),
+                                  lengths, float(tol), BRACKET_CELLS, MAX_ITERATIONS)
+    elif backend == 'numpy':
+        xs, ys = _fit_numpy(b, m, phi, k, c0, c1, c2, lengths, tol)
+    else:
+        raise ChainFitError(f"backend must be 'auto', 'numba' or 'numpy', not {backend!r}")
+    return _angles(xs, ys)
+
+
+def _fit_numpy(b, m, phi, k, c0, c1, c2, lengths, tol):
     n_samples, n_links = b.size, lengths.size
     xs = np.zeros((n_samples, n_links + 1))
     ys = np.zeros((n_samples, n_links + 1))
@@ -102,6 +118,11 @@ def fit_chain(b, m, phi, k, c0, c1, c2, lengths, tol=1e-14):
                 break
         xs[:, i + 1] = x
         ys[:, i + 1] = lateral_displacement(x, b, m, phi, k, c0, c1, c2)
+    return xs, ys
+
+
+def _angles(xs, ys):
+    n_samples = xs.shape[0]
     theta = np.arctan2(np.diff(ys, axis=1), np.diff(xs, axis=1))
     alpha = np.diff(np.concatenate([np.zeros((n_samples, 1)), theta], axis=1), axis=1)
     alpha = np.mod(alpha + np.pi, 2.0 * np.pi) - np.pi
@@ -120,7 +141,7 @@ def driven_lengths(link_lengths, driven_joints=0):
     return link_lengths[n - n_driven:], n - n_driven
 
 
-def joint_angles(b, m, phi, k, c0, c1, c2, link_lengths, driven_joints=0):
+def joint_angles(b, m, phi, k, c0, c1, c2, link_lengths, driven_joints=0, backend='auto'):
     """Joint angles (S, n_links) for the robot: undriven joints 0, the rest fitted.
 
     Args:
@@ -132,7 +153,7 @@ def joint_angles(b, m, phi, k, c0, c1, c2, link_lengths, driven_joints=0):
         part in x normalised by the driven length.
     """
     drv, n_undriven = driven_lengths(link_lengths, driven_joints)
-    fit = fit_chain(b, m, phi, k, c0, c1, c2, drv / drv.sum())
+    fit = fit_chain(b, m, phi, k, c0, c1, c2, drv / drv.sum(), backend=backend)
     alpha = np.zeros((fit.alpha.shape[0], n_undriven + drv.size))
     alpha[:, n_undriven:] = fit.alpha
     return alpha, fit

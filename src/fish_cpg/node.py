@@ -81,6 +81,7 @@ class CpgNode(Node):
         self.generator = GaitGenerator(
             gait, self.get_parameter('link_lengths').value,
             self.get_parameter('head_length').value)
+        self.generator.outputs(2)  # compile the chain fit now, not in the first tick
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._last_refusal = ''

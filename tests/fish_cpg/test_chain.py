@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from fish_cpg import _chain_numba
 from fish_cpg.chain import fit_chain, joint_angles
 from fish_cpg.generator import GaitGenerator
 from fish_msgs_py.gait import PRESETS
@@ -33,13 +34,18 @@ def brute_force_chain(b, m, phi, g, lengths, scan=4000):
     return np.array(points)
 
 
+BACKENDS = ['numpy'] + (['numba'] if _chain_numba.AVAILABLE else [])
+
+
+@pytest.mark.parametrize('backend', BACKENDS)
 @pytest.mark.parametrize('name', sorted(PRESETS))
-def test_every_joint_is_on_the_curve_and_every_link_has_its_length_over_a_cycle(name):
+def test_every_joint_is_on_the_curve_and_every_link_has_its_length_over_a_cycle(name,
+                                                                                backend):
     gait = PRESETS[name]
     gen = GaitGenerator(gait, settled=True)
     _, b, m, phi = gen.cycle(frames=40)
     alpha, fit = joint_angles(b, m, phi, gait.k, gait.c0, gait.c1, gait.c2,
-                              gen.link_lengths, gait.driven_joints)
+                              gen.link_lengths, gait.driven_joints, backend=backend)
     lengths = gen.link_lengths[gen.link_lengths.size - (gait.driven_joints or 5):]
     lengths = lengths / lengths.sum()
     for j in range(b.size):
@@ -96,3 +102,17 @@ def test_bad_link_lengths_are_refused():
         fit_chain(0, 1, 0, 1, 0, 0.05, 0.15, [0.2, -0.1])
     with pytest.raises(ValueError, match='driven_joints'):
         joint_angles(0, 1, 0, 1, 0, 0.05, 0.15, [0.2] * 5, driven_joints=6)
+
+
+@pytest.mark.skipif(not _chain_numba.AVAILABLE, reason='numba is not installed')
+@pytest.mark.parametrize('name', sorted(PRESETS))
+def test_the_compiled_and_the_vectorised_fit_agree(name):
+    gait = PRESETS[name]
+    gen = GaitGenerator(gait, settled=True)
+    _, b, m, phi = gen.cycle(97)
+    args = (b, m, phi, gait.k, gait.c0, gait.c1, gait.c2, gen.link_lengths,
+            gait.driven_joints)
+    a, fa = joint_angles(*args, backend='numpy')
+    c, fc = joint_angles(*args, backend='numba')
+    np.testing.assert_allclose(a, c, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(fa.x, fc.x, rtol=0, atol=1e-13)
