@@ -3,7 +3,7 @@
 import sys
 
 import rclpy
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 
 
@@ -31,6 +31,10 @@ def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except InvalidParameterTypeException as exc:
+        print(f'{prog}: bad parameter: {exc}. Write floating-point values with a decimal '
+              'point (1.0, not 1) and lists as [0.1, 0.2].', file=sys.stderr)
+        return 2
     except (InvalidParameterValueException, *bad_parameter_errors) as exc:
         print(f'{prog}: bad parameter: {exc}', file=sys.stderr)
         return 2

@@ -97,7 +97,7 @@ def test_faster_than_real_time_publishes_the_clock(launch, probe):
     assert 3.0 < rate < 6.0
 
 
-def test_a_bad_parameter_stops_the_sim_at_start_up_with_the_reason():
+def test_a_bad_parameter_stops_a_node_at_start_up_with_the_reason():
     import subprocess
     import sys
 
@@ -105,3 +105,7 @@ def test_a_bad_parameter_stops_the_sim_at_start_up_with_the_reason():
                           'masses_kg:=[1.0, 2.0]'], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert 'bad parameter: masses_kg has 2 values for 6 links' in out.stderr
+    out = subprocess.run([sys.executable, '-m', 'fish_cpg.node', '--ros-args', '-p', 'B:=1'],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "parameter 'B'" in out.stderr and 'decimal point' in out.stderr
