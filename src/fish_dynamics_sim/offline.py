@@ -98,6 +98,8 @@ class Progress:
             return
         frac = min(done / self.total, 1.0) if self.total else 1.0
         elapsed = time.monotonic() - self.start
+        if elapsed < 1.0:  # a run this short needs no progress report
+            return
         eta = elapsed / frac - elapsed if frac > 0 else float('nan')
         bar = '#' * int(30 * frac) + '.' * (30 - int(30 * frac))
         text = (f'{self.label} [{bar}] {100 * frac:5.1f} %  {done:g}/{self.total:g} s  '

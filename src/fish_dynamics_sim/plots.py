@@ -75,8 +75,11 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
 
 
 def plot_sweep(rows, varies, output, label='', grid=False):
-    """One panel per varied parameter: turning radius, yaw rate and speed (Fig. 22 style)."""
+    """One panel per varied parameter: turning radius, yaw rate and speed (Fig. 22 style);
+    a two-parameter grid is drawn as maps of speed and yaw rate instead."""
     names = [n for n, _ in varies]
+    if grid and len(names) == 2:
+        return _plot_grid(rows, varies, output, label)
     fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.2), squeeze=False)
     for ax, name in zip(axes[0], names, strict=True):
         sel = [r for r in rows if grid or r['swept'] == name]
@@ -98,3 +101,28 @@ def plot_sweep(rows, varies, output, label='', grid=False):
     fig.savefig(output, dpi=100)
     plt.close(fig)
     return output
+
+
+def _plot_grid(rows, varies, output, label):
+    (nx, xs), (ny, ys) = varies
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for ax, key, title in ((axes[0], 'mean_speed_m_s', 'mean speed (m/s)'),
+                           (axes[1], 'mean_yaw_rate_deg_s', 'mean yaw rate (deg/s, CCW +)')):
+        grid = np.array([r[key] for r in rows]).reshape(len(xs), len(ys))
+        image = ax.imshow(grid.T, origin='lower', aspect='auto', cmap='viridis',
+                          extent=(*_cell_edges(xs), *_cell_edges(ys)))
+        fig.colorbar(image, ax=ax, label=title)
+        ax.set_xlabel(nx)
+        ax.set_ylabel(ny)
+        ax.set_title(title, fontsize=9)
+    fig.suptitle(f'sweep {label}: {nx} x {ny}', fontsize=10)
+    fig.tight_layout()
+    fig.savefig(output, dpi=100)
+    plt.close(fig)
+    return output
+
+
+def _cell_edges(values):
+    """The outer edges of cells centred on evenly spaced ``values``."""
+    half = 0.5 * (values[1] - values[0]) if len(values) > 1 else 0.5
+    return values[0] - half, values[-1] + half
