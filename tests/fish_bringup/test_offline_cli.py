@@ -90,3 +90,14 @@ def test_sweep_writes_one_row_per_point_and_a_plot(tmp_path):
     assert (tmp_path / 's' / 'sweep.png').stat().st_size > 10000
     bad = fish('sweep', '--gait', 'c_turn', '--vary', 'B=1:2', '-o', str(tmp_path / 'x'))
     assert bad.returncode == 2 and 'NAME=START:STOP:COUNT' in bad.stderr
+
+
+def test_a_grid_sweep_covers_every_combination(tmp_path):
+    out = fish('sweep', '--gait', 'cruising_turn', '--vary', 'frequency=0.5:1.5:2', '--vary',
+               'B=0.5:1:2', '--grid', '--duration', '4', '-o', str(tmp_path / 'g'))
+    assert out.returncode == 0, out.stderr
+    lines = (tmp_path / 'g' / 'sweep.csv').read_text().splitlines()
+    combos = {(float(r.split(',')[1]), float(r.split(',')[2])) for r in lines[1:]}
+    assert combos == {(0.5, 0.5), (0.5, 1.0), (1.5, 0.5), (1.5, 1.0)}
+    assert all(r.startswith('grid,') for r in lines[1:])
+    assert (tmp_path / 'g' / 'sweep.png').stat().st_size > 10000
