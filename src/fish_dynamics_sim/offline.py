@@ -166,6 +166,8 @@ def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targ
     else:
         if isinstance(schedule, Gait):
             schedule = [(0.0, schedule)]
+        if not schedule:
+            raise OfflineError('give a gait (or a schedule of gaits) or joint targets')
         times, table = gait_targets(schedule, duration + 1.0 / target_rate, target_rate,
                                     link_lengths=model.body.lengths_m[1:])
         period = period or schedule[-1][1].period
