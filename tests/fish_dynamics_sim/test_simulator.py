@@ -15,8 +15,8 @@ from fish_msgs_py.gait import PRESETS
 
 needs_numba = pytest.mark.skipif(
     not dynamics_numba.AVAILABLE,
-    reason='20 s at 0.1 ms takes minutes on the numpy backend; the backends are shown '
-           'equal step for step in test_backends_agree_step_for_step')
+    reason='the 10x finer reference (20 s at 0.1 ms) takes minutes on the numpy backend; '
+           'the backends are shown equal step for step in test_backends_agree_step_for_step')
 
 
 def run(gait, duration, dt=DEFAULT_DT, backend='auto', model=None, record_dt=0.01):
@@ -27,9 +27,10 @@ def run(gait, duration, dt=DEFAULT_DT, backend='auto', model=None, record_dt=0.0
 
 @needs_numba
 @pytest.mark.parametrize('name', ['cruising_straight', 'c_turn'])
-def test_the_default_step_is_within_1_percent_of_a_ten_times_finer_run(name):
-    coarse = run(PRESETS[name], 20.0)
-    fine = run(PRESETS[name], 20.0, dt=DEFAULT_DT / 10)
+def test_the_default_step_is_within_1_percent_of_a_ten_times_finer_run(name, backend):
+    # the fine reference runs on numba (minutes on numpy); the coarse run on each backend
+    coarse = run(PRESETS[name], 20.0, backend=backend)
+    fine = run(PRESETS[name], 20.0, dt=DEFAULT_DT / 10, backend='numba')
     speed_c, speed_f = coarse.forward_speed()[0].mean(), fine.forward_speed()[0].mean()
     assert abs(speed_c - speed_f) <= 0.01 * abs(speed_f)
     path = np.sum(np.linalg.norm(np.diff(fine.cm[0], axis=0), axis=1))
