@@ -60,6 +60,7 @@ def test_the_sim_publishes_states_refuses_bad_targets_and_resets(launch, probe):
     probe.spin_until(lambda: states and odom and pub.get_subscription_count(), 20.0, 'sim up')
     assert list(states[-1].name) == list(contract.JOINT_NAMES)
     assert len(states[-1].effort) == 5
+    assert max(abs(p) for p in states[-1].position) < 1e-9  # zero targets before the first
     first = odom[-1].pose.pose.position
     assert (first.x, first.y) == pytest.approx((1.5, 1.0), abs=1e-3)
     pub.publish(convert.joint_state([0, 0, 0, 0, 0.6]))
