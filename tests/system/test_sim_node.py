@@ -86,16 +86,26 @@ def test_the_sim_publishes_states_refuses_bad_targets_and_resets(launch, probe):
     assert abs(states[-1].position[4]) < 0.2
 
 
-def test_faster_than_real_time_publishes_the_clock(launch, probe):
-    launch('sim', ['-p', 'real_time_factor:=5.0'])
-    clock = probe.subscribe(Clock, '/clock', 10)
-    probe.spin_until(lambda: len(clock) > 5, 20.0, '/clock')
-    c0 = convert.time_seconds(clock[-1].clock)
+def test_faster_than_real_time_the_sim_drives_the_clock_and_the_cpg_follows_it(launch,
+                                                                                  probe):
     import time
+
+    launch('sim', ['-p', 'real_time_factor:=5.0'])
+    launch('cpg', ['-p', 'use_sim_time:=true'])
+    clock = probe.subscribe(Clock, '/clock', 10)
+    targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
+    probe.spin_until(lambda: len(clock) > 5 and len(targets) > 5, 20.0, '/clock and targets')
+    c0, n0 = convert.time_seconds(clock[-1].clock), len(targets)
+    s0 = convert.time_seconds(targets[-1].header.stamp)
     w0 = time.monotonic()
     probe.spin_for(2.0)
-    rate = (convert.time_seconds(clock[-1].clock) - c0) / (time.monotonic() - w0)
-    assert 3.0 < rate < 6.0
+    wall = time.monotonic() - w0
+    clock_rate = (convert.time_seconds(clock[-1].clock) - c0) / wall
+    stamp_rate = (convert.time_seconds(targets[-1].header.stamp) - s0) / wall
+    assert 3.0 < clock_rate < 6.0
+    assert 3.0 < stamp_rate < 6.0  # the cpg's clock is the sim's
+    # 50 Hz of simulated time is about 250 targets per wall second
+    assert 150 < (len(targets) - n0) / wall < 300
 
 
 def test_a_bad_parameter_stops_a_node_at_start_up_with_the_reason():
