@@ -8,6 +8,7 @@ packages. Every function takes an optional ``stamp`` (seconds as float, or a
 import math
 
 import numpy as np
+import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Point32, PolygonStamped
 from sensor_msgs.msg import JointState
@@ -55,8 +56,6 @@ def gait_to_string(gait, motion_class=None):
 
 def string_to_gait(msg):
     """The :class:`Gait` of a ``gait`` message (its ``motion_class`` key is ignored)."""
-    import yaml
-
     data = yaml.safe_load(msg.data)
     if not isinstance(data, dict):
         raise FishMsgsError(f'a gait message holds a YAML mapping, received {msg.data[:40]!r}')
