@@ -35,6 +35,8 @@ from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.runner import run_node
 
 NODE_NAME = 'sim'
+#: Joint targets older than this (wall s) are reported as stale on /diagnostics.
+STALE_TARGETS_S = 1.0
 
 
 def _range(low, high):
@@ -116,6 +118,7 @@ class SimNode(Node):
         self._targets_received = 0
         self._targets_refused = 0
         self._last_refusal = ''
+        self._refusing = False
         self._last_target_wall = None
         self._wall_start = time.monotonic()
         self._error = ''
@@ -144,6 +147,7 @@ class SimNode(Node):
         except FishMsgsError as exc:
             self._targets_refused += 1
             self._last_refusal = str(exc)
+            self._refusing = True
             self.get_logger().warn(f'joint targets refused, holding the last: {exc}',
                                    throttle_duration_sec=2.0)
             return
@@ -155,6 +159,7 @@ class SimNode(Node):
         self._last_arrival = now
         self._ramp = (self._target_at(now), now, positions, interval)
         self.targets = positions
+        self._refusing = False
         self._targets_received += 1
         self._last_target_wall = time.monotonic()
 
@@ -232,19 +237,28 @@ class SimNode(Node):
 
     def _publish_diagnostics(self):
         wall = time.monotonic() - self._wall_start
+        age = (time.monotonic() - self._last_target_wall) if self._last_target_wall else None
+        stale = age is not None and age > STALE_TARGETS_S
         level = DiagnosticStatus.ERROR if self._error else (
-            DiagnosticStatus.WARN if self._last_refusal else DiagnosticStatus.OK)
+            DiagnosticStatus.WARN if (self._refusing or stale) else DiagnosticStatus.OK)
+        if self._error:
+            message = self._error
+        elif self._refusing:
+            message = f'joint targets refused: {self._last_refusal}'
+        elif stale:
+            message = (f'no joint targets for {age:.1f} s: holding the last (is the cpg or '
+                       'your controller running?)')
+        else:
+            message = 'simulating'
         status = DiagnosticStatus(
             name=f'{self.get_fully_qualified_name()}: dynamics', hardware_id='sim',
-            level=level,
-            message=self._error or (f'joint targets refused: {self._last_refusal}'
-                                    if self._last_refusal else 'simulating'))
-        age = (time.monotonic() - self._last_target_wall) if self._last_target_wall else None
+            level=level, message=message)
         values = {
             'sim_time_s': f'{self.sim_time:.3f}',
             'real_time_factor_achieved': f'{self.sim_time / wall:.3f}' if wall > 0 else '0',
             'targets_received': self._targets_received,
             'targets_refused': self._targets_refused,
+            'last_refusal': self._last_refusal,
             'last_target_age_s': 'never' if age is None else f'{age:.3f}',
             'backend': self.sim.backend,
         }

@@ -74,6 +74,12 @@ def test_the_sim_publishes_states_refuses_bad_targets_and_resets(launch, probe):
         probe.spin_until(refused, 5.0, f'a refusal saying {words!r}')
     probe.spin_for(0.3)
     assert states[-1].position[4] > 0.4  # the last good target is held
+    pub.publish(convert.joint_state([0, 0, 0, 0, 0.6]))  # then the targets stop coming
+
+    def stale():
+        return any('no joint targets for' in s.message and s.level == s.WARN
+                   for d in diag[-3:] for s in d.status)
+    probe.spin_until(stale, 5.0, 'the stale-targets warning')
     reset = probe.node.create_client(Trigger, '/fish/sim/reset')
     assert reset.wait_for_service(timeout_sec=10)
     future = reset.call_async(Trigger.Request())
