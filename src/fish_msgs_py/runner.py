@@ -38,6 +38,12 @@ def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):
     except (InvalidParameterValueException, *bad_parameter_errors) as exc:
         print(f'{prog}: bad parameter: {exc}', file=sys.stderr)
         return 2
+    except Exception as exc:
+        if rclpy.ok():
+            raise
+        # Ctrl-C or SIGTERM shut the context down while a callback was publishing: that is
+        # a clean stop, not a crash.
+        print(f'{prog}: stopped during a callback ({type(exc).__name__})', file=sys.stderr)
     finally:
         if node is not None:
             node.destroy_node()
