@@ -69,15 +69,11 @@ def build_parser():
     p.add_argument('--switch', action='append', default=[], metavar='T=GAIT',
                    help="apply another gait command at T s, e.g. --switch '4={B: 3, R: 0.7}'"
                         ' (repeatable)')
-    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                   help='a model parameter (repeatable), e.g. --set C_D=0.3')
-    p.add_argument('--dt', type=float, default=None, help='integration step, s (default 1 ms)')
+    _add_run_arguments(p, 'sim_output')
     p.add_argument('--period', type=float, default=None,
                    help="swimming period for the metrics, s (default: the gait's; 1 s for "
                         '--joint-targets)')
-    p.add_argument('--output', '-o', default='sim_output', help='folder (default %(default)s)')
     p.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
-    p.add_argument('--backend', default='auto', choices=['auto', 'numba', 'numpy'])
 
     p = sub.add_parser(
         'sweep', help='parameter sweep, one fish per point in one batch (Fig. 22)',
@@ -92,11 +88,7 @@ def build_parser():
                    help='a gait field or model parameter and its values (repeatable)')
     p.add_argument('--grid', action='store_true', help='sweep the product of all --vary')
     p.add_argument('--duration', type=float, default=20.0, help='s (default %(default)s)')
-    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                   help='a fixed model parameter (repeatable)')
-    p.add_argument('--dt', type=float, default=None, help='integration step, s (default 1 ms)')
-    p.add_argument('--output', '-o', default='sweep_output', help='folder (default %(default)s)')
-    p.add_argument('--backend', default='auto', choices=['auto', 'numba', 'numpy'])
+    _add_run_arguments(p, 'sweep_output')
 
     p = sub.add_parser(
         'demo', help='the main job: the model and the simulated fish, live and offline',
@@ -110,6 +102,16 @@ def build_parser():
     p.add_argument('--duration', type=float, default=18.0,
                    help='seconds of live run (default: %(default)s)')
     return parser
+
+
+def _add_run_arguments(p, output):
+    """The options `fish simulate` and `fish sweep` share."""
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='a model parameter (repeatable), e.g. --set C_D=0.3')
+    p.add_argument('--dt', type=float, default=None, help='integration step, s (default 1 ms)')
+    p.add_argument('--output', '-o', default=output, help='folder (default %(default)s)')
+    p.add_argument('--backend', default='auto', choices=['auto', 'numba', 'numpy'],
+                   help='simulator backend (default: numba when installed)')
 
 
 def _model_parameters():
