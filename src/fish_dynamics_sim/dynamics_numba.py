@@ -327,8 +327,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
         if (step + 1) % record_every == 0:
             for d in range(dim):
                 rec_y[n_rec, d] = y[d]
-            _interp_targets(times, table, t + dt, tg1)
-            _torques(y, tg1, n, K_p, K_d, u1)
+            _torques(y, tg1, n, K_p, K_d, u1)  # tg1 holds the targets at t + dt already
             for j in range(n - 1):
                 rec_u[n_rec, j] = u1[j]
             n_rec += 1
