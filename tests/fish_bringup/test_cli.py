@@ -23,7 +23,7 @@ def test_help_lists_the_commands_and_the_gait_keys():
 
 
 def test_plot_curve_writes_a_png(tmp_path):
-    pytest.importorskip('matplotlib')
+    pytest.importorskip('matplotlib', reason='plots need the [plot] extra')
     target = tmp_path / 'c.png'
     assert main(['plot', 'curve', '{motion: c_turn, M: 4}', '--output', str(target)]) == 0
     data = target.read_bytes()
