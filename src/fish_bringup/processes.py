@@ -10,6 +10,7 @@ import threading
 NODE_MODULES = {
     'cpg': 'fish_cpg.node',
     'sim': 'fish_dynamics_sim.node',
+    'servo_driver': 'fish_servo_driver.node',
 }
 
 

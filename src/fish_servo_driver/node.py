@@ -1,0 +1,294 @@
+"""The servo-driver node: joint targets in, serial frames to the board out, joint states back.
+
+The safety logic is :class:`~fish_servo_driver.controller.ServoController`; the serial link,
+with its reconnecting thread and watchdog, is :class:`~fish_servo_driver.transport.SerialLink`.
+This node maps topics and parameters onto them and never blocks on the port.
+"""
+
+import sys
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.errors import FishMsgsError
+from fish_msgs_py.runner import run_node
+from fish_servo_driver.calibration import Calibration, JointCalibration
+from fish_servo_driver.controller import ON_TIMEOUT, ServoController
+from fish_servo_driver.errors import ServoError
+from fish_servo_driver.protocols import PROTOCOLS, make_protocol
+from fish_servo_driver.transport import SerialLink
+
+NODE_NAME = 'servo_driver'
+#: A read-back older than this many read periods is not reported as measured.
+STALE_READS = 3.0
+
+
+def _frange(low, high):
+    return {'floating_point_range': [FloatingPointRange(from_value=float(low),
+                                                        to_value=float(high), step=0.0)]}
+
+
+def _irange(low, high):
+    return {'integer_range': [IntegerRange(from_value=int(low), to_value=int(high), step=1)]}
+
+
+_D = JointCalibration(channel=0)
+_N = contract.N_JOINTS
+#: name -> (default, description, descriptor extras); all read-only (set them at start-up).
+PARAMETERS = {
+    'port': ('/dev/ttyACM0', 'serial device of the board (or the emulator\'s pty/symlink)', {}),
+    'baud': (115200, 'baud rate', _irange(300, 4_000_000)),
+    'protocol': ('maestro', 'board protocol: ' + '; '.join(f'{k}: {v}' for k, v in
+                                                            PROTOCOLS.items()), {}),
+    'device_number': (12, 'Maestro device number (maestro_pololu only)', _irange(0, 127)),
+    'calibration_file': ('', 'YAML calibration ({joints: {joint_1: {channel: 0, ...}}}); '
+                             'when set it replaces the per-joint array parameters', {}),
+    'channel': (list(range(_N)), 'board channel per joint, head to tail', {}),
+    'neutral_us': ([_D.neutral_us] * _N, 'pulse at joint angle 0, per joint [us]', {}),
+    'direction': ([_D.direction] * _N, '+1 if a longer pulse turns the link behind the joint '
+                                       'to the fish\'s right (positive angle), else -1', {}),
+    'us_per_rad': ([_D.us_per_rad] * _N, 'pulse change per radian, per joint [us/rad]', {}),
+    'min_rad': ([_D.min_rad] * _N, 'lowest joint angle sent, per joint [rad]', {}),
+    'max_rad': ([_D.max_rad] * _N, 'highest joint angle sent, per joint [rad]', {}),
+    'min_us': ([_D.min_us] * _N, 'shortest pulse sent, per joint [us]', {}),
+    'max_us': ([_D.max_us] * _N, 'longest pulse sent, per joint [us]', {}),
+    'max_speed_rad_s': ([_D.max_speed_rad_s] * _N, 'rate limit per joint [rad/s]', {}),
+    'command_timeout': (0.5, 'seconds without joint_targets before on_timeout acts [s]',
+                        _frange(0.01, 60)),
+    'on_timeout': ('hold', 'on a command timeout: ' + ', '.join(ON_TIMEOUT) + ' (hold: keep '
+                           'the last pulses; neutral: go to neutral at the rate limit; limp: '
+                           'stop the pulses)', {}),
+    'send_rate': (100.0, 'most frames sent a second [Hz]', _frange(1, 1000)),
+    'read_rate': (50.0, 'position read-back and joint_states rate [Hz]; 0: no read-back',
+                  _frange(0, 1000)),
+    'reply_timeout': (0.05, 'seconds to wait for a reply of the board [s]', _frange(0.001, 5)),
+    'link_timeout': (0.3, 'seconds without a good reply before the link counts as lost [s]',
+                     _frange(0.01, 60)),
+    'board_speed_limit': (True, 'also set max_speed_rad_s as the board\'s own speed limit '
+                                '(Maestro Set Speed) on every connect', {}),
+}
+
+
+class ServoDriverNode(Node):
+    """ROS wrapper of the controller and the serial link."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
+        for name, (default, text, extras) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=text, read_only=True, **extras))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.protocol = make_protocol(p['protocol'], device_number=p['device_number'])
+        if p['calibration_file']:
+            self.cal = Calibration.from_yaml(p['calibration_file'])
+        else:
+            self.cal = Calibration.from_arrays(
+                contract.joint_names(len(p['channel'])),
+                **{f: list(p[f]) for f in ('channel', 'neutral_us', 'direction', 'us_per_rad',
+                                           'min_rad', 'max_rad', 'min_us', 'max_us',
+                                           'max_speed_rad_s')})
+        self.controller = ServoController(self.cal, self.protocol, p['command_timeout'],
+                                          p['on_timeout'], p['send_rate'])
+        self.link = SerialLink(p['port'], p['baud'], reply_timeout=p['reply_timeout'],
+                               link_timeout=p['link_timeout'], on_result=self._on_result)
+        if p['board_speed_limit']:
+            self.link.set_connect_frames(self.protocol.set_speeds(
+                dict(zip(self.cal.channels, self.cal.speeds_us_s().tolist(), strict=True))))
+        self.read_rate = p['read_rate']
+        if self.read_rate > 0:
+            query = self.protocol.position_query(self.cal.channels)
+            if query is not None:
+                self.link.add_query(query, 1.0 / self.read_rate)
+        self.has_read_back = self.read_rate > 0 and (
+            self.protocol.position_query(self.cal.channels) is not None)
+        errors = self.protocol.error_query()
+        if errors is not None:
+            self.link.add_query(errors, 1.0)
+        self.board_errors = ''
+        self.board_error_count = 0
+        self.last_link_state = None
+
+        self.pub_states = self.create_publisher(JointState, contract.TOPIC_JOINT_STATES,
+                                                qos.for_topic(contract.TOPIC_JOINT_STATES))
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
+                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
+        self.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, self._on_targets,
+                                 qos.for_topic(contract.TOPIC_JOINT_TARGETS))
+        self.create_subscription(Bool, contract.TOPIC_ESTOP, self._on_estop,
+                                 qos.for_topic(contract.TOPIC_ESTOP))
+        self.create_service(Trigger, '~/neutral', self._on_neutral)
+        self.create_timer(self.controller.period, self._tick)
+        self.create_timer(1.0 / (self.read_rate or 20.0), self._publish_states)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.link.start()
+        self.get_logger().info(
+            f'servo driver up: {self.protocol.name} on {p["port"]} at {p["baud"]} baud, '
+            f'{len(self.cal)} joints on channels {self.cal.channels}; nothing moves before '
+            'the first joint_targets (or ~/neutral)')
+
+    # --- inputs ------------------------------------------------------------------------
+
+    def _on_targets(self, msg):
+        now = time.monotonic()
+        try:
+            positions, _, _ = convert.joint_state_arrays(msg, self.cal.names)
+        except FishMsgsError as exc:
+            self.controller.targets_refused += 1
+            self.controller.last_refusal = str(exc)
+            self.get_logger().warn(f'joint targets refused, keeping the last: {exc}',
+                                   throttle_duration_sec=2.0)
+            return
+        self.controller.on_targets(positions, now)
+        self._send(self.controller.poll(now), now)
+
+    def _on_estop(self, msg):
+        now = time.monotonic()
+        frame = self.controller.on_estop(bool(msg.data), now)
+        self._send(frame, now)
+        if msg.data:
+            self.get_logger().warn('e-stop engaged: neutral sent; targets are ignored until '
+                                   'it is released')
+        else:
+            self.get_logger().info('e-stop released: waiting for new joint targets')
+
+    def _on_neutral(self, request, response):
+        now = time.monotonic()
+        frame = self.controller.neutral(now)
+        if frame is None:
+            response.success = False
+            response.message = 'e-stop engaged: release it first'
+        else:
+            self._send(frame, now)
+            response.success = True
+            response.message = 'neutral sent; waiting for joint targets'
+        return response
+
+    def _on_result(self, what, value, timestamp):
+        # link thread: plain assignments only
+        if what == 'positions':
+            self.controller.on_positions(value)
+            self._measured_at = timestamp
+        elif what == 'errors':
+            code, texts = value
+            if code:
+                self.board_error_count += 1
+                self.board_errors = f'0x{code:04x}: ' + '; '.join(texts)
+
+    def _send(self, frame, tag):
+        if frame:
+            self.link.send(frame, tag)
+
+    def _tick(self):
+        now = time.monotonic()
+        state_before = self.controller.state
+        self._send(self.controller.poll(now), None)
+        if self.controller.state == 'timed_out' and state_before == 'running':
+            self.get_logger().warn(
+                f'no joint_targets for {self.controller.command_timeout:g} s: '
+                f'{self.controller.on_timeout}')
+        if self.link.state != self.last_link_state:
+            if self.link.state == 'lost':
+                self.get_logger().error(f'servo link lost: {self.link.last_error}; '
+                                        'reconnecting')
+                self._publish_diagnostics()
+            elif self.link.state == 'connected' and self.last_link_state is not None:
+                self.get_logger().info('servo link connected')
+                self._publish_diagnostics()
+            self.last_link_state = self.link.state
+
+    # --- outputs -----------------------------------------------------------------------
+
+    def _measured_fresh(self):
+        at = getattr(self, '_measured_at', None)
+        return (self.has_read_back and at is not None and self.link.connected
+                and time.monotonic() - at < STALE_READS / self.read_rate
+                and self.controller.measured is not None
+                and np.all(np.isfinite(self.controller.measured)))
+
+    def _publish_states(self):
+        if self._measured_fresh():
+            positions = self.controller.measured
+            self.position_source = 'measured (board read-back)'
+        elif self.controller.commanded is not None:
+            positions = self.controller.commanded
+            self.position_source = 'commanded (no fresh read-back)'
+        else:
+            self.position_source = 'none (nothing commanded, no read-back)'
+            return
+        self.pub_states.publish(convert.joint_state(positions, self.cal.names,
+                                                    stamp=self.get_clock().now()))
+
+    def _publish_diagnostics(self):
+        c, link = self.controller, self.link.status()
+        if self.link.state != 'connected':
+            level, message = DiagnosticStatus.ERROR, (
+                f'servo link {self.link.state}: {self.link.last_error or "opening the port"}')
+        elif c.state == 'estop':
+            level, message = DiagnosticStatus.WARN, 'e-stop engaged: neutral held'
+        elif c.state == 'timed_out':
+            level, message = DiagnosticStatus.WARN, (
+                f'no joint_targets for {c.command_timeout:g} s: {c.on_timeout}')
+        elif self.board_errors:
+            level, message = DiagnosticStatus.WARN, f'board reports {self.board_errors}'
+        elif c.state == 'waiting':
+            level, message = DiagnosticStatus.OK, 'connected; waiting for joint targets'
+        else:
+            level, message = DiagnosticStatus.OK, 'driving'
+        values = {
+            'state': c.state,
+            'protocol': self.protocol.name,
+            'joint_states_source': getattr(self, 'position_source', 'none'),
+            'targets_received': c.targets_received,
+            'targets_refused': c.targets_refused,
+            'last_refusal': c.last_refusal,
+            'targets_ignored_in_estop': c.targets_ignored,
+            'clamp_events': ','.join(map(str, c.clamp_events)),
+            'last_clamp': c.last_clamp,
+            'rate_limit_events': ','.join(map(str, c.rate_limit_events)),
+            'timeouts': c.timeouts,
+            'frames_sent': c.frames_sent,
+            'board_errors': self.board_errors,
+            'board_error_reports': self.board_error_count,
+            **link,
+        }
+        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: servo board',
+                                  hardware_id=f'{self.protocol.name}:{link["port"]}',
+                                  level=level, message=message)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+    def destroy_node(self):
+        self.link.stop()
+        return super().destroy_node()
+
+
+def _help():
+    lines = ['usage: fish-servo-driver [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
+             'The servo-driver node: subscribes /fish/joint_targets and /fish/estop; sends',
+             'the calibrated pulses to the servo board over serial; publishes',
+             '/fish/joint_states (read back where the board can, else commanded) and',
+             '/diagnostics; service /fish/servo_driver/neutral. Nothing moves before the',
+             'first target. Dry run: fish-servo-emulator --link /tmp/fish-servo, then',
+             '-p port:=/tmp/fish-servo.', '', 'parameters (read-only):']
+    for name, (default, text, _) in PARAMETERS.items():
+        lines.append(f'  {name:<18} default {default!s:<40.40}')
+        lines.append(f'  {"":<18} {text}')
+    return '\n'.join(lines)
+
+
+def main(args=None):
+    """Entry point of ``fish-servo-driver`` (takes ``--ros-args`` like any ROS node)."""
+    return run_node(ServoDriverNode, 'fish-servo-driver', _help(), (ServoError,), args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
