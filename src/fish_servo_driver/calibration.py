@@ -220,7 +220,11 @@ def _joint(name, values):
 
 
 def _as_int(value, name, field):
-    if isinstance(value, bool) or not float(value).is_integer():
+    try:
+        ok = not isinstance(value, bool) and float(value).is_integer()
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
         raise CalibrationError(f'calibration of {name}: {field} must be an integer, received '
                                f'{value!r}')
     return int(value)

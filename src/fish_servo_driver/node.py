@@ -43,7 +43,7 @@ _D = JointCalibration(channel=0)
 _N = contract.N_JOINTS
 #: name -> (default, description, descriptor extras); all read-only (set them at start-up).
 PARAMETERS = {
-    'port': ('/dev/ttyACM0', 'serial device of the board (or the emulator\'s pty/symlink)', {}),
+    'port': ('/dev/ttyACM0', "serial device of the board (or the emulator's pty/symlink)", {}),
     'baud': (115200, 'baud rate', _irange(300, 4_000_000)),
     'protocol': ('maestro', 'board protocol: ' + '; '.join(f'{k}: {v}' for k, v in
                                                             PROTOCOLS.items()), {}),
@@ -53,7 +53,7 @@ PARAMETERS = {
     'channel': (list(range(_N)), 'board channel per joint, head to tail', {}),
     'neutral_us': ([_D.neutral_us] * _N, 'pulse at joint angle 0, per joint [us]', {}),
     'direction': ([_D.direction] * _N, '+1 if a longer pulse turns the link behind the joint '
-                                       'to the fish\'s right (positive angle), else -1', {}),
+                                       "to the fish's right (positive angle), else -1", {}),
     'us_per_rad': ([_D.us_per_rad] * _N, 'pulse change per radian, per joint [us/rad]', {}),
     'min_rad': ([_D.min_rad] * _N, 'lowest joint angle sent, per joint [rad]', {}),
     'max_rad': ([_D.max_rad] * _N, 'highest joint angle sent, per joint [rad]', {}),
@@ -71,7 +71,7 @@ PARAMETERS = {
     'reply_timeout': (0.05, 'seconds to wait for a reply of the board [s]', _frange(0.001, 5)),
     'link_timeout': (0.3, 'seconds without a good reply before the link counts as lost [s]',
                      _frange(0.01, 60)),
-    'board_speed_limit': (True, 'also set max_speed_rad_s as the board\'s own speed limit '
+    'board_speed_limit': (True, "also set max_speed_rad_s as the board's own speed limit "
                                 '(Maestro Set Speed) on every connect', {}),
 }
 

@@ -122,6 +122,9 @@ class SerialLink:
         """Bytes written after every (re)connect, before anything else."""
         self._connect_frames = bytes(frames)
 
+    def thread_alive(self):
+        return self._thread is not None and self._thread.is_alive()
+
     @property
     def connected(self):
         return self.state == 'connected'
@@ -155,11 +158,11 @@ class SerialLink:
     # --- the link thread ---------------------------------------------------------------
 
     def _set_state(self, state, error=''):
+        if error:
+            self.last_error = error
         if state != self.state:
             self.state = state
             self.state_since = self.clock()
-            if error:
-                self.last_error = error
             (log.warning if state == 'lost' else log.info)(
                 'servo link %s%s', state, f': {error}' if error else '')
 
@@ -295,5 +298,9 @@ class SerialLink:
 
 
 def _reason(exc):
-    text = getattr(exc, 'strerror', None) or str(exc) or type(exc).__name__
+    text = str(exc) or type(exc).__name__
+    if 'returned no data' in text:
+        return f'the port went away (board unplugged or powered off?): {text}'
+    if 'exclusively lock' in text:
+        return f'the port is in use by another program (another driver?): {text}'
     return text

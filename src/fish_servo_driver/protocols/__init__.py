@@ -11,8 +11,8 @@ that do not decode). Pulse widths cross this interface in microseconds (float); 
 rounds to its own resolution.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from fish_servo_driver.errors import ServoError
 
