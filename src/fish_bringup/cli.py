@@ -21,7 +21,8 @@ def build_parser():
         prog='fish',
         description='Robotic fish suite: the general kinematic model (CPG + travelling wave) '
                     'on ROS 2 Jazzy.',
-        epilog='Nodes run as their own executables: fish-cpg, fish-sim. Each takes '
+        epilog='Nodes run as their own executables: fish-cpg, fish-sim, '
+               'fish-servo-driver (and fish-servo-emulator for dry runs). Each takes '
                '--ros-args.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
 
@@ -38,6 +39,16 @@ def build_parser():
                    help='seconds to wait for the cpg node (default: %(default)s)')
     p.add_argument('--node', default=f'{contract.NAMESPACE}/cpg',
                    help='fully qualified name of the cpg node (default: %(default)s)')
+
+    p = sub.add_parser(
+        'estop', help='latch or release the e-stop',
+        description='Publish the latched e-stop on /fish/estop. "on": the servo driver sends '
+                    'neutral at once and ignores joint targets, the sim holds the joints at '
+                    'zero; "off": they wait for new joint targets (nothing moves before).',
+        epilog='exit status: 0 delivered, 2 nobody subscribes the e-stop.')
+    p.add_argument('state', choices=['on', 'off'])
+    p.add_argument('--timeout', type=float, default=10.0,
+                   help='seconds to wait for a subscriber (default: %(default)s)')
 
     p = sub.add_parser('plot', help='figures of the model',
                        description='Figures of the kinematic model.')
@@ -137,6 +148,10 @@ def main(argv=None):
         from fish_bringup import gait_client
 
         return gait_client.main(args)
+    if args.command == 'estop':
+        from fish_bringup import estop_client
+
+        return estop_client.main(args)
     if args.command == 'plot':
         from fish_bringup.plotting import plot_body_curve
 

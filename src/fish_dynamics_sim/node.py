@@ -16,6 +16,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from fish_dynamics_sim.model import (
@@ -122,6 +123,8 @@ class SimNode(Node):
         self._last_target_wall = None
         self._wall_start = time.monotonic()
         self._error = ''
+        self.estop = False
+        self._ignored_in_estop = 0
 
         self.pub_states = self.create_publisher(JointState, contract.TOPIC_JOINT_STATES,
                                                 qos.for_topic(contract.TOPIC_JOINT_STATES))
@@ -133,6 +136,8 @@ class SimNode(Node):
                           if self.use_clock else None)
         self.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, self._on_targets,
                                  qos.for_topic(contract.TOPIC_JOINT_TARGETS))
+        self.create_subscription(Bool, contract.TOPIC_ESTOP, self._on_estop,
+                                 qos.for_topic(contract.TOPIC_ESTOP))
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_timer(wall_period, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -141,7 +146,21 @@ class SimNode(Node):
             f'sim up: {model.n} links, dt {self.sim.dt * 1e3:g} ms ({self.sim.backend}), '
             f'real_time_factor {self.rtf:g}, fish_head at {self.pose}')
 
+    def _on_estop(self, msg):
+        if msg.data and not self.estop:
+            # as the servo driver does: every joint to neutral at once, targets ignored
+            now = self.sim.time
+            self.targets = np.zeros_like(self.targets)
+            self._ramp = (self.targets.copy(), now, self.targets.copy(), self._ramp[3])
+            self.get_logger().warn('e-stop engaged: joints held at 0; targets ignored')
+        elif not msg.data and self.estop:
+            self.get_logger().info('e-stop released: waiting for new joint targets')
+        self.estop = bool(msg.data)
+
     def _on_targets(self, msg):
+        if self.estop:
+            self._ignored_in_estop += 1
+            return
         try:
             positions, _, _ = convert.joint_state_arrays(msg, self.joint_names)
         except FishMsgsError as exc:
@@ -240,9 +259,12 @@ class SimNode(Node):
         age = (time.monotonic() - self._last_target_wall) if self._last_target_wall else None
         stale = age is not None and age > STALE_TARGETS_S
         level = DiagnosticStatus.ERROR if self._error else (
-            DiagnosticStatus.WARN if (self._refusing or stale) else DiagnosticStatus.OK)
+            DiagnosticStatus.WARN if (self._refusing or stale or self.estop)
+            else DiagnosticStatus.OK)
         if self._error:
             message = self._error
+        elif self.estop:
+            message = 'e-stop engaged: joints held at 0'
         elif self._refusing:
             message = f'joint targets refused: {self._last_refusal}'
         elif stale:
@@ -261,6 +283,8 @@ class SimNode(Node):
             'last_refusal': self._last_refusal,
             'last_target_age_s': 'never' if age is None else f'{age:.3f}',
             'backend': self.sim.backend,
+            'estop': self.estop,
+            'targets_ignored_in_estop': self._ignored_in_estop,
         }
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
@@ -272,6 +296,7 @@ def _help():
     lines = ['usage: fish-sim [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
              'The dynamics-sim node: subscribes /fish/joint_targets; publishes',
              '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when',
+             '(and /fish/estop: engaged, the joints are held at 0 and targets ignored)',
              'real_time_factor != 1, /diagnostics; service /fish/sim/reset.', '',
              'parameters (read-only):']
     for name, (default, text, _) in PARAMETERS.items():

@@ -166,8 +166,8 @@ def test_an_estop_reaches_neutral_within_one_send_period_and_holds(probe, launch
     probe.spin_for(0.1)
     probe.spin_until(lambda: len(pulses_received(emulator.board, 0)) > n, 2,
                      'motion after the release and a new target')
-    status, values = d.status()
-    assert int(values['targets_ignored_in_estop']) >= 20
+    probe.spin_until(lambda: int(d.status()[1].get('targets_ignored_in_estop', 0)) >= 20, 3,
+                     'the ignored targets in diagnostics')
 
 
 def test_unplug_is_reported_survived_and_recovered(probe, launch, emulator):
@@ -216,3 +216,33 @@ def test_a_bad_protocol_stops_the_driver_at_start_up_with_the_reason(tmp_path):
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 2
     assert "unknown protocol 'dynamixel'; known: maestro" in out.decode()
+
+
+def test_fish_estop_from_the_command_line_reaches_the_board(probe, launch, emulator):
+    import subprocess
+    import sys
+
+    launch('servo_driver', ros_args(emulator.path, max_speed_rad_s=[100.0] * 5))
+    d = Driver(probe)
+    d.current = [0.4] * 5
+    probe.spin_until(lambda: pulses_received(emulator.board, 0), 5, 'frames')
+    fish = [sys.executable, '-m', 'fish_bringup.cli', 'estop']
+    on = subprocess.Popen(fish + ['on'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    probe.spin_until(lambda: on.poll() is not None, 20.0, 'fish estop on to finish')
+    assert on.returncode == 0, on.stdout.read().decode()
+    assert pulses_received(emulator.board, 0)[-1][1] == NEUTRAL[0]
+    probe.spin_until(lambda: d.status()[0] is not None and 'e-stop' in d.status()[0].message,
+                     3, 'the e-stop in diagnostics')
+    subprocess.run(fish + ['off'], capture_output=True, timeout=30, check=True)
+    want = expected_pulses(d.current)[0]
+    probe.spin_until(lambda: pulses_received(emulator.board, 0)[-1][1] == want, 3,
+                     'targets again after the release')
+
+
+def test_fish_estop_without_a_listener_says_so():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'estop', 'on',
+                          '--timeout', '1'], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2 and 'nobody subscribes /fish/estop' in out.stderr

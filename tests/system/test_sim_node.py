@@ -126,3 +126,26 @@ def test_a_bad_parameter_stops_a_node_at_start_up_with_the_reason():
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert "parameter 'B'" in out.stderr and 'decimal point' in out.stderr
+
+
+def test_fish_estop_holds_the_simulated_joints_at_zero_until_released(launch, probe):
+    import subprocess
+    import sys
+
+    launch('sim')
+    states = probe.subscribe(JointState, '/fish/joint_states', qos.SENSOR)
+    pub = probe.node.create_publisher(JointState, '/fish/joint_targets', qos.TARGETS)
+    probe.spin_until(lambda: states and pub.get_subscription_count(), 20.0, 'sim up')
+    probe.node.create_timer(0.02, lambda: pub.publish(convert.joint_state([0, 0, 0, 0, 0.6])))
+    probe.spin_until(lambda: states[-1].position[4] > 0.4, 5.0, 'the tail to follow')
+    fish = [sys.executable, '-m', 'fish_bringup.cli', 'estop']
+    on = subprocess.Popen(fish + ['on'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    probe.spin_until(lambda: on.poll() is not None, 20.0, 'fish estop on to finish')
+    assert on.returncode == 0, on.stdout.read().decode()
+    assert 'e-stop engaged' in on.stdout.read().decode()
+    probe.spin_until(lambda: abs(states[-1].position[4]) < 0.05, 5.0, 'the tail back at 0')
+    probe.spin_for(0.5)  # targets of 0.6 rad keep coming and are ignored
+    assert abs(states[-1].position[4]) < 0.05
+    off = subprocess.run(fish + ['off'], capture_output=True, text=True, timeout=30)
+    assert off.returncode == 0, off.stderr
+    probe.spin_until(lambda: states[-1].position[4] > 0.4, 5.0, 'the tail following again')
