@@ -9,7 +9,7 @@ CORES = [
     'fish_cpg.chain', 'fish_cpg.generator',
     'fish_dynamics_sim', 'fish_dynamics_sim.model', 'fish_dynamics_sim.dynamics_numpy',
     'fish_dynamics_sim.dynamics_numba', 'fish_dynamics_sim.simulator',
-    'fish_dynamics_sim.targets', 'fish_dynamics_sim.metrics', 'fish_dynamics_sim.offline',
+    'fish_dynamics_sim.targets', 'fish_msgs_py.metrics', 'fish_dynamics_sim.offline',
     'fish_servo_driver', 'fish_servo_driver.protocols', 'fish_servo_driver.protocols.maestro',
     'fish_servo_driver.protocols.ssc32', 'fish_servo_driver.calibration',
     'fish_servo_driver.controller', 'fish_servo_driver.transport', 'fish_servo_driver.emulator',

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fish_dynamics_sim.metrics import angular_impulse_per_cycle, swimming_metrics
+from fish_msgs_py.metrics import angular_impulse_per_cycle, swimming_metrics
 from fish_dynamics_sim.model import Body, FishModel, Fluid, JointControl, ModelError
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError, Simulator
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets

@@ -1,8 +1,9 @@
 """Swimming metrics of a trajectory: speed, yaw rate, turning radius, angular impulse.
 
-Used by `fish simulate` and `fish sweep` on simulated runs, and by the tracker's analysis on
-measured ones: everything here works on plain arrays (times, CM or head positions,
-headings), whatever produced them.
+The definitions of design.md's metrics (``fish simulate --json``), so they live with the
+contract: `fish simulate` and `fish sweep` use them on simulated runs, `fish analyze` on
+tracked ones, and neither the sim nor the tracker depends on the other. Everything here
+works on plain arrays (times, CM or head positions, headings), whatever produced them.
 """
 
 import math

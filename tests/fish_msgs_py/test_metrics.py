@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fish_dynamics_sim.metrics import (
+from fish_msgs_py.metrics import (
     angular_impulse_per_cycle,
     fit_circle,
     swimming_metrics,

@@ -1,0 +1,335 @@
+"""The head tracker: two markers -> the head's pose, velocity and yaw rate, frame by frame.
+
+Per frame (:meth:`Tracker.process`):
+
+1. **Region of interest.** After a good frame, the markers are searched first in a box
+   around their last pixel positions (``roi_margin_px`` around both), at full resolution.
+2. **Full-frame search** when the region finds no valid pair (or there is no last pose):
+   the colour thresholds run on every ``stride``-th pixel, each coarse component is
+   refined at full resolution in its neighbourhood.
+3. **Pair choice.** Among the front-colour and rear-colour candidates, the pair whose
+   distance in the tank is within ``distance_tolerance`` of ``marker_distance_m`` and
+   nearest to it (and, when there is a last pose, near it) wins; extra blobs of a marker's
+   colour that break the distance constraint are ignored.
+4. **Pose.** The position is the midpoint of the two markers (``position: midpoint``, the
+   head centre when the markers sit symmetrically about it, as on the prototype and in the
+   virtual camera) or the front marker (``position: front``); the heading points from the
+   rear marker to the front one. An alpha-beta filter gives velocity and yaw rate; the pose
+   itself is the frame's measurement, unfiltered.
+5. **State.** ``tracking`` when a pair is found, else ``lost`` with the reason (which marker
+   is missing, or no pair at the marker distance); the next good frame recovers.
+
+mono8 frames carry no colour: the markers are then the bright blobs (value >=
+``mono_threshold``), and the larger blob is the front marker (make the front marker the
+bigger one on a monochrome rig).
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fish_tracker.detect import (
+    GREEN,
+    RED,
+    BlobLimits,
+    MarkerColour,
+    bright_mask,
+    colour_masks,
+    components,
+    find_blobs,
+)
+from fish_tracker.errors import TrackerError
+from fish_tracker.homography import Homography
+
+POSITIONS = ('midpoint', 'front')
+_COARSE = BlobLimits(min_area=1.0, max_area=1e12, min_fill=0.0, max_aspect=1e12)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of the tracker (see the module doc); lengths in m, pixels in px."""
+
+    front: MarkerColour = RED
+    rear: MarkerColour = GREEN
+    limits: BlobLimits = field(default_factory=BlobLimits)
+    marker_distance_m: float = 0.08
+    marker_radius_m: float = 0.012
+    distance_tolerance: float = 0.3
+    position: str = 'midpoint'
+    roi_margin_px: float = 40.0
+    coarse_stride: int = 0  # 0: from the marker's size in pixels
+    mono_threshold: float = 0.55
+    filter_alpha: float = 0.7
+    filter_beta: float = 0.25
+    filter_reset_s: float = 0.5
+    image_points: tuple | None = None  # None: the image corners
+    tank_points: tuple | None = None  # None: the 3 x 2 m tank's corners
+
+    def check(self):
+        self.front.check('front marker')
+        self.rear.check('rear marker')
+        if not (self.marker_distance_m > 0 and math.isfinite(self.marker_distance_m)):
+            raise TrackerError(f'marker_distance_m must be > 0, received '
+                               f'{self.marker_distance_m}')
+        if not 0 < self.distance_tolerance < 1:
+            raise TrackerError(f'distance_tolerance is a fraction 0..1 of the marker '
+                               f'distance, received {self.distance_tolerance}')
+        if self.position not in POSITIONS:
+            raise TrackerError(f'position must be one of {", ".join(POSITIONS)}, received '
+                               f'{self.position!r}')
+        if not 0 <= self.coarse_stride <= 16:
+            raise TrackerError(f'coarse_stride must be 0 (auto) .. 16, received '
+                               f'{self.coarse_stride}')
+        if (self.image_points is None) != (self.tank_points is None):
+            raise TrackerError('give both image_points and tank_points, or neither')
+        return self
+
+
+@dataclass
+class TrackResult:
+    """What one frame gave. Angles in rad (CCW, tank frame), lengths in m, times in s."""
+
+    found: bool
+    state: str
+    reason: str = ''
+    x: float = math.nan
+    y: float = math.nan
+    yaw: float = math.nan
+    vx: float = math.nan
+    vy: float = math.nan
+    yaw_rate: float = math.nan
+    confidence: float = 0.0
+    front_px: tuple | None = None
+    rear_px: tuple | None = None
+    search: str = ''
+    candidates: tuple = (0, 0)
+    processing_s: float = 0.0
+    stamp: float = 0.0
+
+
+class AlphaBeta:
+    """An alpha-beta filter of one coordinate (position and rate)."""
+
+    def __init__(self, alpha, beta):
+        self.alpha, self.beta = alpha, beta
+        self.value = self.rate = None
+
+    def update(self, measured, dt):
+        if self.value is None or dt <= 0:
+            self.value, self.rate = measured, 0.0 if self.rate is None else self.rate
+            return self.value, self.rate
+        predicted = self.value + self.rate * dt
+        residual = measured - predicted
+        self.value = predicted + self.alpha * residual
+        self.rate = self.rate + self.beta * residual / dt
+        return self.value, self.rate
+
+    def reset(self):
+        self.value = self.rate = None
+
+
+class Tracker:
+    """Frame-by-frame head tracker (see the module doc).
+
+    Args:
+        config: a :class:`TrackerConfig`.
+    """
+
+    def __init__(self, config=None):
+        self.config = (config or TrackerConfig()).check()
+        self._homography = None
+        self._size = None
+        self._last = None  # (front_px, rear_px, mid_tank) of the last good frame
+        self._last_stamp = None
+        self._yaw_unwrapped = None
+        self._filters = [AlphaBeta(self.config.filter_alpha, self.config.filter_beta)
+                         for _ in range(3)]
+        self.frames = 0
+        self.found = 0
+        self.lost = 0
+        self.last_reason = ''
+
+    # --- calibration -------------------------------------------------------------------
+
+    def homography(self, width, height):
+        """The pixel -> tank homography for frames of this size."""
+        if self._size != (width, height):
+            c = self.config
+            if c.image_points is None:
+                self._homography = Homography.default(width, height)
+            else:
+                self._homography = Homography.from_points(c.image_points, c.tank_points)
+            self._size = (width, height)
+            self._last = None
+        return self._homography
+
+    def stride(self, width, height):
+        if self.config.coarse_stride:
+            return self.config.coarse_stride
+        H = self.homography(width, height)
+        centre = H.to_tank([width / 2, height / 2])
+        diameter_px = 2 * self.config.marker_radius_m * H.pixels_per_metre(centre)
+        # at least two coarse samples across a marker
+        return int(np.clip(diameter_px // 2.5, 1, 4))
+
+    # --- per frame ---------------------------------------------------------------------
+
+    def process(self, image, kind='colour', timestamp=None):
+        """Track one frame.
+
+        Args:
+            image: (H, W, 3) uint8 RGB (``kind='colour'``) or (H, W) uint8 (``'mono'``).
+            timestamp: the frame's time, s (default: 1/30 s after the last frame).
+
+        Returns:
+            a :class:`TrackResult`.
+        """
+        start = time.perf_counter()
+        image = np.asarray(image)
+        if kind == 'colour' and (image.ndim != 3 or image.shape[2] != 3):
+            raise TrackerError(f'a colour frame is (H, W, 3), received shape {image.shape}')
+        if kind == 'mono' and image.ndim != 2:
+            raise TrackerError(f'a mono frame is (H, W), received shape {image.shape}')
+        if kind not in ('colour', 'mono'):
+            raise TrackerError(f"kind is 'colour' or 'mono', received {kind!r}")
+        if timestamp is None:
+            timestamp = (self._last_stamp or 0.0) + 1 / 30
+        h, w = image.shape[:2]
+        H = self.homography(w, h)
+        self.frames += 1
+        result = None
+        if self._last is not None:
+            result = self._search_roi(image, kind, H)
+        if result is None or not result.found:
+            result = self._search_full(image, kind, H)
+        result.stamp = float(timestamp)
+        self._finish(result, timestamp)
+        result.processing_s = time.perf_counter() - start
+        return result
+
+    def _search_roi(self, image, kind, H):
+        front, rear, _ = self._last
+        m = self.config.roi_margin_px
+        h, w = image.shape[:2]
+        u0 = int(max(min(front[0], rear[0]) - m, 0))
+        u1 = int(min(max(front[0], rear[0]) + m, w))
+        v0 = int(max(min(front[1], rear[1]) - m, 0))
+        v1 = int(min(max(front[1], rear[1]) + m, h))
+        if u1 - u0 < 2 or v1 - v0 < 2:
+            return None
+        patch = image[v0:v1, u0:u1]
+        fronts, rears = self._candidates(patch, kind, (v0, u0), image.shape[:2])
+        result = self._pair(fronts, rears, H)
+        result.search = 'roi'
+        return result
+
+    def _search_full(self, image, kind, H):
+        h, w = image.shape[:2]
+        s = self.stride(w, h)
+        coarse = image[::s, ::s]
+        pad = s + 3
+        found = ([], [])
+        for which, mask in enumerate(self._masks(coarse, kind)):
+            _, slices = components(mask)
+            for sl in slices:
+                if sl is None:
+                    continue
+                r0, r1 = max(sl[0].start * s - pad, 0), min(sl[0].stop * s + pad, h)
+                c0, c1 = max(sl[1].start * s - pad, 0), min(sl[1].stop * s + pad, w)
+                patch = image[r0:r1, c0:c1]
+                blobs = self._candidates(patch, kind, (r0, c0), image.shape[:2])[which]
+                for b in blobs:  # a blob found from two coarse components counts once
+                    if all(abs(b.u - o.u) > 1 or abs(b.v - o.v) > 1 for o in found[which]):
+                        found[which].append(b)
+        result = self._pair(found[0], None if kind == 'mono' else found[1], H)
+        result.search = 'full'
+        return result
+
+    def _masks(self, image, kind):
+        if kind == 'mono':
+            mask = bright_mask(image, self.config.mono_threshold)
+            return (mask, np.zeros_like(mask))
+        return tuple(colour_masks(image, (self.config.front, self.config.rear)))
+
+    def _candidates(self, patch, kind, offset, frame_shape):
+        limits = self.config.limits
+        front_mask, rear_mask = self._masks(patch, kind)
+        fronts = find_blobs(patch, front_mask, limits, offset, frame_shape=frame_shape)
+        rears = (find_blobs(patch, rear_mask, limits, offset, frame_shape=frame_shape)
+                 if kind == 'colour' else None)
+        return fronts, rears
+
+    def _pair(self, fronts, rears, H):
+        c = self.config
+        mono = rears is None
+        if mono:
+            pairs = [(a, b) for i, a in enumerate(fronts) for b in fronts[i + 1:]]
+            pairs = [(a, b) if a.area >= b.area else (b, a) for a, b in pairs]
+            counts = (len(fronts), len(fronts))
+        else:
+            pairs = [(f, r) for f in fronts for r in rears]
+            counts = (len(fronts), len(rears))
+        if not pairs:
+            if mono:
+                reason = f'{len(fronts)} bright blob(s): need two markers'
+            elif not fronts and not rears:
+                reason = 'neither marker found'
+            elif not fronts:
+                reason = 'front marker not found (occluded or out of its colour range?)'
+            else:
+                reason = 'rear marker not found (occluded or out of its colour range?)'
+            return TrackResult(False, 'lost', reason, candidates=counts)
+        best, best_score = None, math.inf
+        for f, r in pairs:
+            pf, pr = H.to_tank(f.uv), H.to_tank(r.uv)
+            d = float(np.linalg.norm(pf - pr))
+            rel = abs(d - c.marker_distance_m) / c.marker_distance_m
+            if rel > c.distance_tolerance:
+                continue
+            score = rel
+            if self._last is not None:
+                mid = 0.5 * (pf + pr)
+                score += 0.5 * float(np.linalg.norm(mid - self._last[2])) / c.marker_distance_m
+            if score < best_score:
+                best, best_score = (f, r, pf, pr, rel), score
+        if best is None:
+            return TrackResult(False, 'lost', f'no pair of markers {c.marker_distance_m:g} m '
+                               f'(+/- {c.distance_tolerance:.0%}) apart among '
+                               f'{counts[0]} front and {counts[1]} rear candidates',
+                               candidates=counts)
+        f, r, pf, pr, rel = best
+        yaw = math.atan2(pf[1] - pr[1], pf[0] - pr[0])
+        pos = 0.5 * (pf + pr) if c.position == 'midpoint' else pf
+        return TrackResult(True, 'tracking', x=float(pos[0]), y=float(pos[1]), yaw=yaw,
+                           confidence=float(max(0.0, 1.0 - rel / c.distance_tolerance)),
+                           front_px=(f.u, f.v), rear_px=(r.u, r.v), candidates=counts)
+
+    def _finish(self, result, timestamp):
+        dt = None if self._last_stamp is None else timestamp - self._last_stamp
+        if not result.found:
+            self.lost += 1
+            self.last_reason = result.reason
+            if dt is not None and dt > self.config.filter_reset_s:
+                for f in self._filters:
+                    f.reset()
+            return
+        self.found += 1
+        if dt is None or dt > self.config.filter_reset_s or self._yaw_unwrapped is None:
+            for f in self._filters:
+                f.reset()
+            self._yaw_unwrapped = result.yaw
+            dt = 0.0
+        else:
+            self._yaw_unwrapped += (result.yaw - self._yaw_unwrapped + math.pi) % (
+                2 * math.pi) - math.pi
+        (_, result.vx), (_, result.vy), (_, result.yaw_rate) = (
+            f.update(v, dt) for f, v in zip(self._filters, (result.x, result.y,
+                                                            self._yaw_unwrapped), strict=True))
+        mid = np.array([result.x, result.y])
+        if self.config.position == 'front':
+            mid = mid - 0.5 * self.config.marker_distance_m * np.array(
+                [math.cos(result.yaw), math.sin(result.yaw)])
+        self._last = (result.front_px, result.rear_px, mid)
+        self._last_stamp = timestamp
