@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fish_msgs_py.metrics import angular_impulse_per_cycle, swimming_metrics
 from fish_dynamics_sim.model import Body, FishModel, Fluid, JointControl, ModelError
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError, Simulator
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.gait import FIELDS, Gait
+from fish_msgs_py.metrics import angular_impulse_per_cycle, swimming_metrics
 
 #: Scalar model parameters that `--set` and `--vary` accept, with their meaning.
 MODEL_PARAMETERS = {

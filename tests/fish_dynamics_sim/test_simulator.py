@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from fish_dynamics_sim import dynamics_numba
-from fish_msgs_py.metrics import angular_impulse_per_cycle
 from fish_dynamics_sim.model import FishModel
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError, Simulator
 from fish_dynamics_sim.targets import gait_targets
 from fish_msgs_py import contract
 from fish_msgs_py.gait import PRESETS
+from fish_msgs_py.metrics import angular_impulse_per_cycle
 
 needs_numba = pytest.mark.skipif(
     not dynamics_numba.AVAILABLE,
