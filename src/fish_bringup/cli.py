@@ -22,8 +22,8 @@ def build_parser():
         description='Robotic fish suite: the general kinematic model (CPG + travelling wave) '
                     'on ROS 2 Jazzy.',
         epilog='Nodes run as their own executables: fish-cpg, fish-sim, '
-               'fish-servo-driver (and fish-servo-emulator for dry runs). Each takes '
-               '--ros-args.')
+               'fish-servo-driver (and fish-servo-emulator for dry runs), fish-tracker. '
+               'Each takes --ros-args.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
 
     p = sub.add_parser(
@@ -49,6 +49,31 @@ def build_parser():
     p.add_argument('state', choices=['on', 'off'])
     p.add_argument('--timeout', type=float, default=10.0,
                    help='seconds to wait for a subscriber (default: %(default)s)')
+
+    p = sub.add_parser(
+        'track', help='track the head markers in a recorded bag or a video',
+        description='Run the tracker offline over every frame of a rosbag2 bag (its '
+                    '/camera/image_raw; rosbags, no ROS graph needed) or of a video file '
+                    '(needs opencv-python-headless) and write the head track as CSV '
+                    '(t, found, x, y, yaw, vx, vy, yaw_rate, confidence).')
+    p.add_argument('source', metavar='VIDEO|BAG')
+    p.add_argument('--output', '-o', required=True, metavar='CSV')
+    p.add_argument('--topic', default=contract.TOPIC_IMAGE,
+                   help='image topic in the bag (default: %(default)s)')
+
+    p = sub.add_parser(
+        'analyze', help='speed, yaw rate and turning radius of a run (Fig. 21)',
+        description='Per swimming cycle and overall: linear speed, yaw rate and turning '
+                    'radius of the head, from a bag (its /fish/head_pose, else its images '
+                    'tracked, else /fish/odom) or a track CSV; writes analysis.json and '
+                    "track.png (the path and speed/yaw rate over time, like the paper's Fig. "
+                    '21; with the odom path underneath when the bag has both).')
+    p.add_argument('source', metavar='BAG|CSV')
+    p.add_argument('--period', type=float, default=None,
+                   help="swimming period, s (default: the bag's gait, else 1 s)")
+    p.add_argument('--topic', default=None, help='pose topic of the bag to analyse')
+    p.add_argument('--output', '-o', default='analysis', help='folder (default %(default)s)')
+    p.add_argument('--json', action='store_true', help='print the overall metrics as JSON')
 
     p = sub.add_parser('plot', help='figures of the model',
                        description='Figures of the kinematic model.')
@@ -148,6 +173,10 @@ def main(argv=None):
         from fish_bringup import gait_client
 
         return gait_client.main(args)
+    if args.command in ('track', 'analyze'):
+        from fish_bringup import track_cli
+
+        return getattr(track_cli, args.command)(args)
     if args.command == 'estop':
         from fish_bringup import estop_client
 

@@ -11,6 +11,7 @@ NODE_MODULES = {
     'cpg': 'fish_cpg.node',
     'sim': 'fish_dynamics_sim.node',
     'servo_driver': 'fish_servo_driver.node',
+    'tracker': 'fish_tracker.node',
 }
 
 

@@ -113,8 +113,10 @@ class VirtualCamera:
         for dx, dy, which in c.distractors:
             self._draw(frame, [('disc', (dx, dy, radius[which]), marker_rgb[which])])
         if c.noise_sigma > 0:
-            noise = self.rng.normal(0.0, c.noise_sigma, frame.shape).astype(np.float32)
-            frame = np.clip(frame + noise, 0, 255).astype(np.uint8)
+            noise = self.rng.standard_normal(frame.shape, dtype=np.float32)
+            noise *= c.noise_sigma
+            noise += frame
+            frame = np.clip(noise, 0, 255, out=noise).astype(np.uint8)
         if mono:
             return np.clip(frame.astype(np.float32) @ np.array([0.299, 0.587, 0.114],
                                                                dtype=np.float32),

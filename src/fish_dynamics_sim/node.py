@@ -15,10 +15,11 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
+from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
 from fish_dynamics_sim.model import (
     PROTOTYPE_HEIGHT_SEMI_AXIS_M,
     PROTOTYPE_LENGTHS_M,
@@ -78,6 +79,21 @@ PARAMETERS = {
                   'the new one over one message interval: the continuous model, one '
                   'interval late) or hold (steps, as a bare servo board; at 50 Hz the '
                   'jerky tail adds about 30 % to the cruising speed)', None),
+    'camera_rate': (0.0, 'virtual overhead camera frames per simulated second on '
+                         '/camera/image_raw; 0: no camera [Hz]', _range(0, 240)),
+    'camera_width': (640, 'virtual camera image width [px] (the image spans the 3 m tank)',
+                     None),
+    'camera_height': (480, 'virtual camera image height [px] (spans the 2 m tank)', None),
+    'camera_encoding': ('rgb8', 'virtual camera encoding: rgb8, bgr8 or mono8', None),
+    'camera_noise': (0.0, 'virtual camera sensor noise, sigma per channel (0..255)',
+                     _range(0, 100)),
+    'camera_blur_px': (0.0, 'virtual camera blur, Gaussian sigma [px]', _range(0, 20)),
+    'camera_lighting_gradient': (0.0, 'brightness falls by this fraction across the image',
+                                 _range(0, 0.95)),
+    'camera_occlude': ('', "hide a marker: '', 'front' or 'rear'", None),
+    'camera_distractors': ([0.0], 'flat x0, y0, x1, y1, ... [m] of blobs of the front '
+                                  "marker's colour; [0.0]: none", None),
+    'camera_seed': (0, 'seed of the camera noise', None),
 }
 
 
@@ -100,6 +116,10 @@ class SimNode(Node):
         self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
         self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
         self.sim.warm_up()
+        self.camera = self._make_camera(p)
+        self.camera_period = 1.0 / p['camera_rate'] if p['camera_rate'] > 0 else None
+        self._next_frame = 0.0
+        self.frames_published = 0
         self.joint_names = contract.joint_names(model.n_joints)
         self.targets = np.zeros(model.n_joints)
         if p['target_interpolation'] not in ('linear', 'hold'):
@@ -134,6 +154,9 @@ class SimNode(Node):
                                               qos.for_topic(contract.TOPIC_DIAGNOSTICS))
         self.pub_clock = (self.create_publisher(Clock, contract.TOPIC_CLOCK, 10)
                           if self.use_clock else None)
+        self.pub_image = (self.create_publisher(Image, contract.TOPIC_IMAGE,
+                                                qos.for_topic(contract.TOPIC_IMAGE))
+                          if self.camera is not None else None)
         self.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, self._on_targets,
                                  qos.for_topic(contract.TOPIC_JOINT_TARGETS))
         self.create_subscription(Bool, contract.TOPIC_ESTOP, self._on_estop,
@@ -145,6 +168,39 @@ class SimNode(Node):
         self.get_logger().info(
             f'sim up: {model.n} links, dt {self.sim.dt * 1e3:g} ms ({self.sim.backend}), '
             f'real_time_factor {self.rtf:g}, fish_head at {self.pose}')
+
+    @staticmethod
+    def _make_camera(p):
+        if p['camera_rate'] <= 0:
+            return None
+        flat = list(p['camera_distractors'])
+        flat = [] if flat == [0.0] else flat
+        if len(flat) % 2:
+            raise SimulationError(f'camera_distractors is a flat x, y list; received {flat}')
+        try:
+            config = CameraConfig(
+                width=p['camera_width'], height=p['camera_height'],
+                encoding=p['camera_encoding'], noise_sigma=p['camera_noise'],
+                blur_sigma_px=p['camera_blur_px'],
+                lighting_gradient=p['camera_lighting_gradient'],
+                occlude=p['camera_occlude'],
+                distractors=[(x, y, 'front') for x, y in zip(flat[::2], flat[1::2],
+                                                            strict=True)])
+            return VirtualCamera(config, rng=p['camera_seed'])
+        except ValueError as exc:
+            raise SimulationError(str(exc)) from None
+
+    def _publish_frame(self, stamp, x, y, yaw):
+        pixels = self.camera.render(x, y, yaw)
+        msg = Image()
+        msg.header.stamp = stamp
+        msg.header.frame_id = contract.FRAME_CAMERA
+        msg.height, msg.width = pixels.shape[:2]
+        msg.encoding = self.camera.config.encoding
+        msg.step = msg.width * (1 if pixels.ndim == 2 else 3)
+        msg.data = pixels.tobytes()
+        self.pub_image.publish(msg)
+        self.frames_published += 1
 
     def _on_estop(self, msg):
         if msg.data and not self.estop:
@@ -253,6 +309,10 @@ class SimNode(Node):
         odom.twist.twist.linear.y = float(-vx * math.sin(yaw) + vy * math.cos(yaw))
         odom.twist.twist.angular.z = float(traj.yaw_rate()[0, i])
         self.pub_odom.publish(odom)
+        if self.camera is not None and self.sim_time + 1e-9 >= self._next_frame:
+            # the frame shows the state odom reports, with the same stamp
+            self._publish_frame(stamp, x, y, yaw)
+            self._next_frame = max(self._next_frame + self.camera_period, self.sim_time)
 
     def _publish_diagnostics(self):
         wall = time.monotonic() - self._wall_start
@@ -284,6 +344,7 @@ class SimNode(Node):
             'last_target_age_s': 'never' if age is None else f'{age:.3f}',
             'backend': self.sim.backend,
             'estop': self.estop,
+            'camera_frames': self.frames_published,
             'targets_ignored_in_estop': self._ignored_in_estop,
         }
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]

@@ -42,6 +42,8 @@ TOPIC_JOINT_TARGETS = 'joint_targets'
 TOPIC_JOINT_STATES = 'joint_states'
 TOPIC_ODOM = 'odom'
 TOPIC_HEAD_POSE = 'head_pose'
+TOPIC_HEAD_TWIST = 'head_twist'
+TOPIC_TRACKER_STATE = 'tracker_state'
 TOPIC_IMAGE = '/camera/image_raw'
 TOPIC_CLOCK = '/clock'
 TOPIC_DIAGNOSTICS = '/diagnostics'
@@ -66,6 +68,8 @@ TOPICS = {
     TOPIC_JOINT_STATES: ('sensor_msgs/msg/JointState', QOS_SENSOR),
     TOPIC_ODOM: ('nav_msgs/msg/Odometry', QOS_RELIABLE),
     TOPIC_HEAD_POSE: ('geometry_msgs/msg/PoseStamped', QOS_SENSOR),
+    TOPIC_HEAD_TWIST: ('geometry_msgs/msg/TwistStamped', QOS_SENSOR),
+    TOPIC_TRACKER_STATE: ('std_msgs/msg/String', QOS_LATCHED),
     TOPIC_IMAGE: ('sensor_msgs/msg/Image', QOS_SENSOR),
     TOPIC_CLOCK: ('rosgraph_msgs/msg/Clock', QOS_DEFAULT),
     TOPIC_DIAGNOSTICS: ('diagnostic_msgs/msg/DiagnosticArray', QOS_DEFAULT),
@@ -74,6 +78,7 @@ TOPICS = {
 
 FRAME_TANK = 'tank'
 FRAME_FISH_HEAD = 'fish_head'
+FRAME_CAMERA = 'camera'
 
 #: Number of actuated joints of the prototype (five servos, head to tail).
 N_JOINTS = 5

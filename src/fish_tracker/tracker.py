@@ -41,7 +41,7 @@ from fish_tracker.detect import (
     find_blobs,
 )
 from fish_tracker.errors import TrackerError
-from fish_tracker.homography import Homography
+from fish_tracker.homography import TANK_SIZE_M, Homography
 
 POSITIONS = ('midpoint', 'front')
 _COARSE = BlobLimits(min_area=1.0, max_area=1e12, min_fill=0.0, max_aspect=1e12)
@@ -65,7 +65,8 @@ class TrackerConfig:
     filter_beta: float = 0.25
     filter_reset_s: float = 0.5
     image_points: tuple | None = None  # None: the image corners
-    tank_points: tuple | None = None  # None: the 3 x 2 m tank's corners
+    tank_points: tuple | None = None  # None: the tank's corners
+    tank_size: tuple = TANK_SIZE_M  # for the default calibration, m
 
     def check(self):
         self.front.check('front marker')
@@ -158,7 +159,7 @@ class Tracker:
         if self._size != (width, height):
             c = self.config
             if c.image_points is None:
-                self._homography = Homography.default(width, height)
+                self._homography = Homography.default(width, height, c.tank_size)
             else:
                 self._homography = Homography.from_points(c.image_points, c.tank_points)
             self._size = (width, height)

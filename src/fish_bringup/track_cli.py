@@ -1,0 +1,131 @@
+"""`fish track` and `fish analyze`: offline tracking and trajectory metrics."""
+
+import json
+import sys
+from pathlib import Path
+
+from fish_msgs_py import contract
+from fish_tracker.errors import TrackerError
+
+HEAD_POSE = f'{contract.NAMESPACE}/{contract.TOPIC_HEAD_POSE}'
+ODOM = f'{contract.NAMESPACE}/{contract.TOPIC_ODOM}'
+
+
+def _fail(message):
+    print(f'fish: {message}', file=sys.stderr)
+    return 2
+
+
+def _is_bag(path):
+    p = Path(path)
+    return p.is_dir() or p.suffix in ('.mcap', '.db3')
+
+
+def _progress(label):
+    state = {'last': -1}
+
+    def show(done, total):
+        pct = int(100 * done / total) if total else -1
+        if pct != state['last'] and (pct % 10 == 0 or done == total):
+            state['last'] = pct
+            print(f'{label}: {done}/{total or "?"} frames', file=sys.stderr, flush=True)
+    return show
+
+
+def track(args):
+    from fish_tracker import offline
+    from fish_tracker.trajectory import write_track_csv
+
+    try:
+        if _is_bag(args.source):
+            results = offline.track_bag(args.source, topic=args.topic,
+                                        progress=_progress('tracking'))
+        else:
+            results = offline.track_video(args.source, progress=_progress('tracking'))
+    except TrackerError as exc:
+        return _fail(str(exc))
+    if not results:
+        return _fail(f'{args.source}: no frames to track')
+    write_track_csv(args.output, results)
+    found = sum(r.found for r in results)
+    print(f'{args.output}: {len(results)} frames, markers found in {found} '
+          f'({100 * found / len(results):.1f} %)')
+    reasons = {}
+    for r in results:
+        if not r.found:
+            reasons[r.reason] = reasons.get(r.reason, 0) + 1
+    for reason, n in sorted(reasons.items(), key=lambda kv: -kv[1])[:5]:
+        print(f'  lost {n} x: {reason}')
+    return 0
+
+
+def _load(args):
+    """(track, reference or None, period, label) from a bag or a CSV."""
+    from fish_tracker import offline
+    from fish_tracker.trajectory import read_track_csv
+
+    if not _is_bag(args.source):
+        return read_track_csv(args.source), None, args.period or 1.0, Path(args.source).name
+    topics = offline.bag_topics(args.source)
+    topic = args.topic
+    if topic is None:
+        for candidate in (HEAD_POSE, contract.TOPIC_IMAGE, ODOM):
+            if candidate in topics:
+                topic = candidate
+                break
+        else:
+            raise TrackerError(f'{args.source} holds none of {HEAD_POSE}, '
+                               f'{contract.TOPIC_IMAGE}, {ODOM}: nothing to analyse (its '
+                               f'topics: {", ".join(sorted(topics)) or "none"})')
+    if topic not in topics:
+        raise TrackerError(f'{args.source} has no {topic}; its topics: '
+                           f'{", ".join(sorted(topics))}')
+    if topic == contract.TOPIC_IMAGE:
+        import numpy as np
+        results = [r for r in offline.track_bag(args.source) if r.found]
+        track = {k: np.array([getattr(r, 'stamp' if k == 't' else k) for r in results])
+                 for k in ('t', 'x', 'y', 'yaw')}
+    else:
+        track = offline.poses_from_bag(args.source, topic)
+    reference = offline.poses_from_bag(args.source, ODOM) if (
+        ODOM in topics and topic != ODOM) else None
+    period = args.period or offline.gait_period_from_bag(args.source) or 1.0
+    return track, reference, period, f'{Path(args.source).name} {topic}'
+
+
+def analyze(args):
+    from fish_tracker.trajectory import analyze as analyze_track
+
+    try:
+        track, reference, period, label = _load(args)
+        result = analyze_track(track['t'], track['x'], track['y'], track['yaw'], period)
+    except (TrackerError, ValueError) as exc:
+        return _fail(str(exc))
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'analysis.json').write_text(json.dumps(result, indent=2))
+    figure = None
+    try:
+        from fish_tracker.plots import plot_track
+        figure = plot_track(track, result, out / 'track.png', title=label,
+                            reference=reference)
+    except ImportError:
+        print('fish: matplotlib is not installed: no figure (pip install matplotlib)',
+              file=sys.stderr)
+    if args.json:
+        print(json.dumps(result['overall']))
+        return 0
+    o = result['overall']
+    print(f'{label}: {result["samples"]} samples over {result["tracked_s"]:.1f} s, period '
+          f'{period:g} s, {len(result["cycles"])} cycles')
+    print('  cycle      t (s)    speed (m/s)  yaw rate (deg/s)  radius (m)')
+    for i, c in enumerate(result['cycles']):
+        radius = f'{c["turning_radius_m"]:.3f}' if c['turning_radius_m'] else '-'
+        print(f'  {i + 1:5d}  {c["t0"]:6.1f}-{c["t1"]:<6.1f} {c["speed_m_s"]:9.3f}  '
+              f'{c["yaw_rate_deg_s"]:14.1f}  {radius:>10}')
+    radius = o['turning_radius_m']
+    print(f'  overall: speed {o["mean_speed_m_s"]:.3f} m/s, yaw rate '
+          f'{o["mean_yaw_rate_deg_s"]:.1f} deg/s, turning radius '
+          + (f'{radius:.3f} m' if radius else '- (straight)'))
+    print(f'  wrote {out / "analysis.json"}' + (f' and {figure}' if figure else ''))
+    return 0

@@ -1,0 +1,228 @@
+"""The tracker node: overhead frames in; the head pose, its velocity and the track state out.
+
+Publishes ``head_pose`` only when both markers are found (stamped with the image's stamp),
+``head_twist`` (the filter's velocity and yaw rate, in ``tank``), ``tracker_state``
+(latched: ``tracking`` or ``lost: <reason>``, on every change) and ``/diagnostics``.
+"""
+
+import math
+import sys
+import time
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from std_msgs.msg import String
+
+from fish_msgs_py import contract, qos
+from fish_msgs_py.runner import run_node
+from fish_tracker.detect import GREEN, RED, BlobLimits, MarkerColour
+from fish_tracker.errors import TrackerError
+from fish_tracker.image import decode
+from fish_tracker.tracker import POSITIONS, Tracker, TrackerConfig
+
+NODE_NAME = 'tracker'
+
+
+def _f(low, high):
+    return {'floating_point_range': [FloatingPointRange(from_value=float(low),
+                                                        to_value=float(high), step=0.0)]}
+
+
+def _i(low, high):
+    return {'integer_range': [IntegerRange(from_value=int(low), to_value=int(high), step=1)]}
+
+
+_L = BlobLimits()
+_C = TrackerConfig()
+#: name -> (default, description, descriptor extras); read-only: set them at start-up.
+PARAMETERS = {
+    'front_hue_min': (RED.hue_min, 'front marker hue range start [deg] (wraps past 360)',
+                      _f(0, 360)),
+    'front_hue_max': (RED.hue_max, 'front marker hue range end [deg]', _f(0, 360)),
+    'front_sat_min': (RED.sat_min, 'front marker lowest saturation (0..1)', _f(0, 1)),
+    'front_val_min': (RED.val_min, 'front marker lowest value (0..1)', _f(0, 1)),
+    'rear_hue_min': (GREEN.hue_min, 'rear marker hue range start [deg]', _f(0, 360)),
+    'rear_hue_max': (GREEN.hue_max, 'rear marker hue range end [deg]', _f(0, 360)),
+    'rear_sat_min': (GREEN.sat_min, 'rear marker lowest saturation (0..1)', _f(0, 1)),
+    'rear_val_min': (GREEN.val_min, 'rear marker lowest value (0..1)', _f(0, 1)),
+    'min_area': (_L.min_area, 'smallest marker blob [px]', _f(1, 1e6)),
+    'max_area': (_L.max_area, 'largest marker blob [px]', _f(1, 1e7)),
+    'min_fill': (_L.min_fill, 'lowest blob area over its bounding box (a disc: 0.785)',
+                 _f(0, 1)),
+    'max_aspect': (_L.max_aspect, 'highest bounding-box aspect ratio of a blob', _f(1, 100)),
+    'marker_distance_m': (_C.marker_distance_m, 'distance between the two markers [m]',
+                          _f(0.001, 10)),
+    'marker_radius_m': (_C.marker_radius_m, 'marker radius, for the coarse search [m]',
+                        _f(0.0005, 1)),
+    'distance_tolerance': (_C.distance_tolerance, 'accepted relative error of the marker '
+                                                  'distance', _f(0.01, 0.99)),
+    'position': (_C.position, 'head position: ' + ' or '.join(POSITIONS) + ' (midpoint: the '
+                              'centre between the markers)', {}),
+    'roi_margin_px': (_C.roi_margin_px, 'margin of the region of interest around the last '
+                                        'markers [px]', _f(2, 10000)),
+    'coarse_stride': (_C.coarse_stride, 'pixel step of the full-frame search; 0: from the '
+                                        'marker size', _i(0, 16)),
+    'mono_threshold': (_C.mono_threshold, 'mono8 frames: lowest brightness of a marker '
+                                          '(0..1)', _f(0, 1)),
+    'filter_alpha': (_C.filter_alpha, 'alpha of the velocity filter', _f(0.01, 1)),
+    'filter_beta': (_C.filter_beta, 'beta of the velocity filter', _f(0.0, 2)),
+    'tank_length_m': (3.0, 'tank x extent for the default calibration [m]', _f(0.01, 1000)),
+    'tank_width_m': (2.0, 'tank y extent for the default calibration [m]', _f(0.01, 1000)),
+    'image_points': ([0.0], 'calibration: flat u0, v0, u1, v1, ... [px] of >= 4 points; [0.0]: '
+                            'the image corners (top-left, top-right, bottom-right, '
+                            'bottom-left)', {}),
+    'tank_points': ([0.0], 'calibration: flat x0, y0, ... [m] of the same points in tank; '
+                           '[0.0]: the tank corners', {}),
+}
+
+
+class TrackerNode(Node):
+    """ROS wrapper of :class:`~fish_tracker.tracker.Tracker`."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
+        for name, (default, text, extras) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=text, read_only=True, **extras))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.tracker = Tracker(config_from_parameters(p))
+        self.pub_pose = self.create_publisher(PoseStamped, contract.TOPIC_HEAD_POSE,
+                                              qos.for_topic(contract.TOPIC_HEAD_POSE))
+        self.pub_twist = self.create_publisher(TwistStamped, contract.TOPIC_HEAD_TWIST,
+                                               qos.for_topic(contract.TOPIC_HEAD_TWIST))
+        self.pub_state = self.create_publisher(String, contract.TOPIC_TRACKER_STATE,
+                                               qos.for_topic(contract.TOPIC_TRACKER_STATE))
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
+                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
+        self.create_subscription(Image, contract.TOPIC_IMAGE, self._on_image,
+                                 qos.for_topic(contract.TOPIC_IMAGE))
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.state = None
+        self.bad_images = 0
+        self.last_bad_image = ''
+        self.lost_streak = 0
+        self.arrivals = deque(maxlen=100)
+        self.processing = deque(maxlen=300)
+        self._set_state('waiting for images')
+        self.get_logger().info(f'tracker up: {contract.TOPIC_IMAGE} -> '
+                               f'{self.get_namespace()}/{contract.TOPIC_HEAD_POSE}')
+
+    def _set_state(self, state):
+        if state != self.state:
+            self.state = state
+            self.pub_state.publish(String(data=state))
+
+    def _on_image(self, msg):
+        self.arrivals.append(time.monotonic())
+        try:
+            pixels, kind = decode(msg.encoding, msg.height, msg.width, msg.step, msg.data)
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            result = self.tracker.process(pixels, kind, stamp)
+        except TrackerError as exc:
+            self.bad_images += 1
+            self.last_bad_image = str(exc)
+            self.get_logger().warn(f'image refused: {exc}', throttle_duration_sec=2.0)
+            self._set_state(f'lost: image refused: {exc}')
+            return
+        self.processing.append(result.processing_s)
+        if not result.found:
+            self.lost_streak += 1
+            self._set_state(f'lost: {result.reason}')
+            return
+        self.lost_streak = 0
+        self._set_state('tracking')
+        pose = PoseStamped()
+        pose.header.stamp = msg.header.stamp
+        pose.header.frame_id = contract.FRAME_TANK
+        pose.pose.position.x, pose.pose.position.y = result.x, result.y
+        pose.pose.orientation.z = math.sin(result.yaw / 2)
+        pose.pose.orientation.w = math.cos(result.yaw / 2)
+        self.pub_pose.publish(pose)
+        twist = TwistStamped()
+        twist.header = pose.header
+        twist.twist.linear.x, twist.twist.linear.y = result.vx, result.vy
+        twist.twist.angular.z = result.yaw_rate
+        self.pub_twist.publish(twist)
+
+    def _publish_diagnostics(self):
+        t = self.tracker
+        arrivals = list(self.arrivals)
+        rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) if len(arrivals) > 1 else 0.0
+        ms = np.asarray(self.processing) * 1e3
+        if self.state == 'tracking':
+            level, message = DiagnosticStatus.OK, 'tracking'
+        elif self.state == 'waiting for images':
+            level, message = DiagnosticStatus.WARN, (
+                f"no images on {contract.TOPIC_IMAGE} yet (is the camera or the sim's "
+                'virtual camera running?)')
+        else:
+            level, message = DiagnosticStatus.WARN, self.state
+        values = {
+            'frame_rate_hz': f'{rate:.1f}',
+            'frames': t.frames, 'found': t.found, 'lost_frames': t.lost,
+            'lost_streak': self.lost_streak, 'last_lost_reason': t.last_reason,
+            'images_refused': self.bad_images, 'last_refused_image': self.last_bad_image,
+            'processing_ms_median': f'{np.median(ms):.2f}' if ms.size else 'n/a',
+            'processing_ms_p99': f'{np.percentile(ms, 99):.2f}' if ms.size else 'n/a',
+        }
+        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: head markers',
+                                  hardware_id='camera', level=level, message=message)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+
+def config_from_parameters(p):
+    """A :class:`TrackerConfig` from the node's parameter values (a dict)."""
+    image_points, tank_points = list(p['image_points']), list(p['tank_points'])
+    if image_points == [0.0] and tank_points == [0.0]:
+        image_points = tank_points = None
+    else:
+        if image_points == [0.0] or tank_points == [0.0]:
+            raise TrackerError('set image_points and tank_points together (the same >= 4 '
+                               'points in the image and in the tank), or neither')
+        if len(image_points) % 2 or len(tank_points) != len(image_points):
+            raise TrackerError(
+                f'image_points ({len(image_points)} values) and tank_points '
+                f'({len(tank_points)} values) must be equally long flat x, y lists')
+        image_points = tuple(zip(image_points[::2], image_points[1::2], strict=True))
+        tank_points = tuple(zip(tank_points[::2], tank_points[1::2], strict=True))
+    return TrackerConfig(
+        front=MarkerColour(p['front_hue_min'], p['front_hue_max'], p['front_sat_min'],
+                           p['front_val_min']),
+        rear=MarkerColour(p['rear_hue_min'], p['rear_hue_max'], p['rear_sat_min'],
+                          p['rear_val_min']),
+        limits=BlobLimits(p['min_area'], p['max_area'], p['min_fill'], p['max_aspect']),
+        marker_distance_m=p['marker_distance_m'], marker_radius_m=p['marker_radius_m'],
+        distance_tolerance=p['distance_tolerance'], position=p['position'],
+        roi_margin_px=p['roi_margin_px'], coarse_stride=p['coarse_stride'],
+        mono_threshold=p['mono_threshold'], filter_alpha=p['filter_alpha'],
+        filter_beta=p['filter_beta'], image_points=image_points, tank_points=tank_points,
+        tank_size=(p['tank_length_m'], p['tank_width_m']))
+
+
+def _help():
+    lines = ['usage: fish-tracker [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
+             'The camera-tracker node: subscribes /camera/image_raw (rgb8, bgr8, mono8);',
+             'publishes /fish/head_pose (only when both markers are found),',
+             '/fish/head_twist, /fish/tracker_state (latched) and /diagnostics.', '',
+             'parameters (read-only):']
+    for name, (default, text, _) in PARAMETERS.items():
+        lines.append(f'  {name:<19} default {default!s:<40.40}')
+        lines.append(f'  {"":<19} {text}')
+    return '\n'.join(lines)
+
+
+def main(args=None):
+    """Entry point of ``fish-tracker`` (takes ``--ros-args`` like any ROS node)."""
+    return run_node(TrackerNode, 'fish-tracker', _help(), (TrackerError,), args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
