@@ -22,6 +22,10 @@ import numpy as np
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 200)))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from fish_msgs_py.dds import use_suite_profile  # noqa: E402
+
+use_suite_profile()
+
 import rclpy  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402

@@ -14,3 +14,7 @@ else:
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+from fish_msgs_py.dds import use_suite_profile  # noqa: E402
+
+use_suite_profile()

@@ -82,6 +82,9 @@ def run(output='demo_output', duration=18.0, log=print):
 
 
 def _live(duration, log):
+    from fish_msgs_py.dds import use_suite_profile
+
+    use_suite_profile()
     import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.node import Node

@@ -16,6 +16,9 @@ EXIT_NO_LISTENER = 2
 
 def publish_estop(engaged, timeout=10.0, hold=0.5, context=None):
     """Publish the e-stop; return the number of subscribers that matched (0 = nobody)."""
+    from fish_msgs_py.dds import use_suite_profile
+
+    use_suite_profile()
     import rclpy
     from std_msgs.msg import Bool
 

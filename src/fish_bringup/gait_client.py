@@ -32,6 +32,9 @@ def apply_gait(text, node_path=f'{contract.NAMESPACE}/cpg', timeout=10.0, contex
         GaitCommandError: the command was refused (locally or by the node), with the reason.
         GaitClientError: the node did not answer within ``timeout`` s.
     """
+    from fish_msgs_py.dds import use_suite_profile
+
+    use_suite_profile()
     import rclpy
     from rcl_interfaces.srv import GetParameters, SetParametersAtomically
     from rclpy.parameter import Parameter, parameter_value_to_python

@@ -2,9 +2,16 @@
 
 import sys
 
-import rclpy
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from fish_msgs_py.dds import use_suite_profile
+
+use_suite_profile()  # before rclpy creates a participant: large frames over shared memory
+
+import rclpy  # noqa: E402
+from rclpy.exceptions import (  # noqa: E402
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+)
+from rclpy.executors import ExternalShutdownException  # noqa: E402
 
 
 def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):

@@ -1,0 +1,34 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!--
+  Fast DDS profile of the robofish suite (loaded by every node unless you set your own
+  FASTDDS_DEFAULT_PROFILES_FILE / FASTRTPS_DEFAULT_PROFILES_FILE).
+
+  Why: Fast DDS's default shared-memory segment is 0.5 MB, smaller than one 640 x 480 rgb8
+  frame (0.9 MB) or a 1280 x 720 one (2.8 MB). Larger messages fall back to fragmented UDP,
+  where best-effort camera frames at 30 Hz are mostly lost (measured: 29 of 90 at 640 x 480,
+  2 of 90 at 1280 x 720). A 32 MB segment carries them whole; UDP stays for discovery and for
+  other hosts.
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>robofish_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>33554432</segment_size>
+      <maxMessageSize>16777216</maxMessageSize>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>robofish_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="robofish_participant" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>robofish_shm</transport_id>
+        <transport_id>robofish_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
