@@ -13,6 +13,9 @@ CORES = [
     'fish_servo_driver', 'fish_servo_driver.protocols', 'fish_servo_driver.protocols.maestro',
     'fish_servo_driver.protocols.ssc32', 'fish_servo_driver.calibration',
     'fish_servo_driver.controller', 'fish_servo_driver.transport', 'fish_servo_driver.emulator',
+    'fish_tracker', 'fish_tracker.image', 'fish_tracker.homography', 'fish_tracker.detect',
+    'fish_tracker.tracker', 'fish_tracker.trajectory', 'fish_tracker.offline',
+    'fish_dynamics_sim.camera', 'fish_msgs_py.dds',
     'fish_bringup.cli',
 ]
 BLOCKER = """
@@ -33,6 +36,16 @@ def test_every_core_module_imports_without_ros():
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == 'ok'
+
+
+def test_the_tracker_does_not_depend_on_the_sim():
+    code = ('import sys\nimport fish_tracker.tracker, fish_tracker.trajectory, '
+            'fish_tracker.offline, fish_tracker.node\n'
+            'print(sorted(m for m in sys.modules if m.startswith("fish_dynamics_sim")))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == '[]'
 
 
 def test_the_blocker_does_block_a_node():

@@ -36,6 +36,8 @@ def track(args):
     from fish_tracker import offline
     from fish_tracker.trajectory import write_track_csv
 
+    if not Path(args.source).exists():
+        return _fail(f'{args.source}: no such bag or video')
     try:
         if _is_bag(args.source):
             results = offline.track_bag(args.source, topic=args.topic,
@@ -96,6 +98,8 @@ def _load(args):
 def analyze(args):
     from fish_tracker.trajectory import analyze as analyze_track
 
+    if not Path(args.source).exists():
+        return _fail(f'{args.source}: no such bag or CSV')
     try:
         track, reference, period, label = _load(args)
         result = analyze_track(track['t'], track['x'], track['y'], track['yaw'], period)

@@ -4,6 +4,7 @@ Neither needs a ROS graph: bags are read with rosbags, which deserialises
 ``sensor_msgs/Image`` without rclpy.
 """
 
+import contextlib
 import math
 from pathlib import Path
 
@@ -15,35 +16,42 @@ from fish_tracker.image import decode
 from fish_tracker.tracker import Tracker
 
 
-def _reader(path):
-    from rosbags.highlevel import AnyReader
+@contextlib.contextmanager
+def open_bag(path):
+    """An open rosbags AnyReader; a missing or broken bag raises TrackerError."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.typesys import Stores, get_typestore
 
     path = Path(path)
     if not path.exists():
         raise TrackerError(f'{path}: no such bag')
     try:
-        return AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
-    except Exception as exc:  # rosbags raises several types for a broken bag
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except AnyReaderError as exc:
         raise TrackerError(f'{path}: not a readable rosbag2 bag ({exc})') from None
+    try:
+        yield reader
+    finally:
+        reader.close()
 
 
 def bag_messages(path, topics):
     """(topic, stamp s, message) of ``topics`` in a bag, in log-time order."""
     from rosbags.highlevel import AnyReaderError
 
-    try:
-        with _reader(path) as reader:
-            conns = [c for c in reader.connections if c.topic in topics]
+    with open_bag(path) as reader:
+        conns = [c for c in reader.connections if c.topic in topics]
+        try:
             for conn, stamp_ns, raw in reader.messages(connections=conns):
                 yield conn.topic, stamp_ns * 1e-9, reader.deserialize(raw, conn.msgtype)
-    except AnyReaderError as exc:
-        raise TrackerError(f'{path}: not a readable rosbag2 bag ({exc})') from None
+        except AnyReaderError as exc:
+            raise TrackerError(f'{path}: a message does not read ({exc})') from None
 
 
 def bag_topics(path):
     """{topic: (type, count)} of a bag."""
-    with _reader(path) as reader:
+    with open_bag(path) as reader:
         return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
 
 
