@@ -50,6 +50,40 @@ def build_parser():
     p.add_argument('--timeout', type=float, default=10.0,
                    help='seconds to wait for a subscriber (default: %(default)s)')
 
+    p = sub.add_parser('bag', help='record, play and inspect rosbag2 bags (rosbags)',
+                       description='rosbag2 bags (version 9, MCAP or sqlite3) through '
+                                   'rosbags; stock ros2 bag and Foxglove read them.')
+    bag_sub = p.add_subparsers(dest='what', metavar='ACTION', required=True)
+    b = bag_sub.add_parser(
+        'record', help='record topics into a new bag',
+        description='Record the wire bytes of topics (every topic but /rosout and '
+                    '/parameter_events unless --topics), with the QoS each publisher offers. '
+                    'New topics are picked up every 0.5 s. SIGINT or SIGTERM closes the bag.',
+        epilog='With --split-seconds the directory holds complete bags part_0000, part_0001, '
+               '...: a hard kill loses at most the part being written.')
+    b.add_argument('directory', metavar='DIR', help='the bag to create (must not exist)')
+    group = b.add_mutually_exclusive_group()
+    group.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics to record')
+    group.add_argument('--all', action='store_true', help='every topic (the default)')
+    b.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap',
+                   help='storage plugin (default: %(default)s, as Jazzy)')
+    b.add_argument('--split-seconds', type=float, default=0.0, metavar='S',
+                   help='close a complete part every S seconds (default: one bag)')
+    b = bag_sub.add_parser('play', help='republish a bag with its recorded timing',
+                           description='Republish the recorded bytes of a bag (or a '
+                                       'directory of parts) with the recorded timing and '
+                                       "each topic's recorded QoS.")
+    b.add_argument('directory', metavar='DIR')
+    b.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
+    b.add_argument('--loop', action='store_true', help='play again and again until Ctrl-C')
+    b.add_argument('--clock', action='store_true', help='publish /clock with the bag time')
+    b.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics')
+    b.add_argument('--wait', type=float, default=2.0,
+                   help='seconds to wait for subscribers before playing (default 2)')
+    b = bag_sub.add_parser('info', help='topics, types, counts and duration of a bag')
+    b.add_argument('directory', metavar='DIR')
+    b.add_argument('--json', action='store_true', help='print as JSON')
+
     p = sub.add_parser(
         'track', help='track the head markers in a recorded bag or a video',
         description='Run the tracker offline over every frame of a rosbag2 bag (its '
@@ -173,6 +207,11 @@ def main(argv=None):
         from fish_bringup import gait_client
 
         return gait_client.main(args)
+    if args.command == 'bag':
+        from fish_bringup import bag
+
+        return {'record': bag.record_main, 'play': bag.play_main,
+                'info': bag.info_main}[args.what](args)
     if args.command in ('track', 'analyze'):
         from fish_bringup import track_cli
 

@@ -6,7 +6,6 @@ Neither needs a ROS graph: bags are read with rosbags, which deserialises
 
 import contextlib
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -22,11 +21,14 @@ def open_bag(path):
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.typesys import Stores, get_typestore
 
-    path = Path(path)
-    if not path.exists():
-        raise TrackerError(f'{path}: no such bag')
+    from fish_msgs_py.bags import BagLayoutError, bag_parts
+
     try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        parts = bag_parts(path)
+    except BagLayoutError as exc:
+        raise TrackerError(str(exc)) from None
+    try:
+        reader = AnyReader(parts, default_typestore=get_typestore(Stores.ROS2_JAZZY))
         reader.open()
     except AnyReaderError as exc:
         raise TrackerError(f'{path}: not a readable rosbag2 bag ({exc})') from None

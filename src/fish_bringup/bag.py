@@ -1,0 +1,450 @@
+"""`fish bag record | play | info`: rosbag2 bags through rosbags, from raw subscriptions.
+
+The recorder subscribes every topic it is asked for with ``raw=True`` and writes the bytes
+as they came off the wire (``serialize_message`` can add trailing bytes and padding that
+rosbags refuses), with the QoS the publishers offer recorded per topic; it finds new topics
+every half second. The bag is rosbag2 version 9, MCAP (Jazzy's default) or sqlite3, and
+is closed properly on SIGINT and SIGTERM. ``--split-seconds`` writes complete parts
+(``part_0000``, ...): a hard kill then loses at most the part being written.
+
+The player republishes the recorded bytes with the recorded timing (scaled by ``--rate``),
+with each topic's recorded QoS, optionally ``/clock`` and in a loop.
+"""
+
+import importlib
+import sys
+import time
+from pathlib import Path
+
+from fish_msgs_py.bags import BagLayoutError, bag_parts, part_path
+
+#: Topics left out of ``--all`` (every node has them; they swamp a bag).
+EXCLUDED = ('/rosout', '/parameter_events')
+STORAGES = ('mcap', 'sqlite3')
+
+
+class BagError(RuntimeError):
+    """A bag that cannot be written or read (the message says why and what to do)."""
+
+
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def message_class(msgtype):
+    """The Python class of ``pkg/msg/Name`` (rosidl_runtime_py is not on PyPI)."""
+    pkg, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+# --- QoS: rclpy <-> rosbags ---------------------------------------------------------------
+
+def to_bag_qos(profile):
+    """An rclpy QoSProfile as rosbags' Qos (for metadata.yaml's offered_qos_profiles)."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    def t(d):
+        ns = d.nanoseconds
+        return QosTime(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+    return Qos(history=QosHistory[profile.history.name],
+               depth=int(profile.depth),
+               reliability=QosReliability[profile.reliability.name],
+               durability=QosDurability[profile.durability.name],
+               deadline=t(profile.deadline), lifespan=t(profile.lifespan),
+               liveliness=QosLiveliness[profile.liveliness.name],
+               liveliness_lease_duration=t(profile.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def from_bag_qos(qos_list, depth=10):
+    """The rclpy QoSProfile to republish with: reliable/latched if every recorded offer was."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    reliable = bool(qos_list) and all(q.reliability.name == 'RELIABLE' for q in qos_list)
+    latched = bool(qos_list) and all(q.durability.name == 'TRANSIENT_LOCAL' for q in qos_list)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def subscription_qos(offered):
+    """What a recorder asks for so it matches every publisher and drops nothing it can keep."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    reliable = bool(offered) and all(p.reliability == ReliabilityPolicy.RELIABLE
+                                     for p in offered)
+    latched = bool(offered) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                                    for p in offered)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=200,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+# --- recording ----------------------------------------------------------------------------
+
+class Recorder:
+    """Records topics of the graph that ``node`` sees into a bag (see the module doc).
+
+    Args:
+        node: an rclpy node (its executor must spin for messages to arrive).
+        path: the bag (or, split, the directory of parts); must not exist.
+        topics: topics to record (None: every topic but :data:`EXCLUDED`).
+        storage: ``'mcap'`` or ``'sqlite3'``.
+        split_seconds: > 0 to write complete parts of that length.
+        log: a function taking one line.
+    """
+
+    def __init__(self, node, path, topics=None, storage='mcap', split_seconds=0.0, log=print):
+        from rosbags.rosbag2 import StoragePlugin
+
+        if storage not in STORAGES:
+            raise BagError(f'storage must be one of {", ".join(STORAGES)}, received '
+                           f'{storage!r}')
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f'{self.path} exists already: rosbag2 bags are never overwritten; '
+                           'give a new directory')
+        self.node = node
+        self.topics = None if topics is None else {self._absolute(t) for t in topics}
+        self.plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+        self.split_seconds = float(split_seconds)
+        self.log = log
+        self.typestore = _typestore()
+        self.subscribed = {}  # topic -> (msgtype, [rosbags Qos])
+        self.counts = {}
+        self.skipped = {}
+        self.part = 0
+        self.parts_closed = 0
+        self.writer = None
+        self.connections = {}
+        self.bytes = 0
+        if self.split_seconds > 0:
+            self.path.mkdir(parents=True)
+        self._open_part()
+        self.scan()
+        self._scan_timer = node.create_timer(0.5, self.scan)
+        self._split_timer = (node.create_timer(self.split_seconds, self._split)
+                             if self.split_seconds > 0 else None)
+
+    def _absolute(self, topic):
+        return topic if topic.startswith('/') else '/' + topic
+
+    def _open_part(self):
+        from rosbags.rosbag2 import Writer
+
+        where = part_path(self.path, self.part) if self.split_seconds > 0 else self.path
+        self.writer = Writer(where, version=9, storage_plugin=self.plugin)
+        self.writer.open()
+        self.connections = {}
+        for topic, (msgtype, qos) in self.subscribed.items():
+            self._add_connection(topic, msgtype, qos)
+        self.part_started = time.monotonic()
+        self.part_dir = where
+
+    def _add_connection(self, topic, msgtype, qos):
+        self.connections[topic] = self.writer.add_connection(
+            topic, msgtype, typestore=self.typestore, offered_qos_profiles=qos)
+
+    def _split(self):
+        self.writer.close()
+        self.parts_closed += 1
+        self.log(f'bag part {self.part_dir.name} closed ({sum(self.counts.values())} messages '
+                 'so far)')
+        self.part += 1
+        self._open_part()
+
+    def wanted(self, topic):
+        if self.topics is not None:
+            return topic in self.topics
+        return topic not in EXCLUDED
+
+    def scan(self):
+        """Subscribe topics that appeared since the last scan."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self.subscribed or topic in self.skipped or not self.wanted(topic):
+                continue
+            msgtype = types[0]
+            try:
+                cls = message_class(msgtype)
+                self.typestore.types[msgtype]  # noqa: B018 - rosbags must know the type too
+            except (ImportError, AttributeError, KeyError, ValueError) as exc:
+                self.skipped[topic] = f'{msgtype}: {exc}'
+                self.log(f'not recording {topic}: type {msgtype} unknown here ({exc})')
+                continue
+            offered = [i.qos_profile for i in self.node.get_publishers_info_by_topic(topic)]
+            if not offered:
+                continue  # only subscribers so far: wait for a publisher's QoS
+            qos = [to_bag_qos(p) for p in offered]
+            self.subscribed[topic] = (msgtype, qos)
+            self.counts[topic] = 0
+            self._add_connection(topic, msgtype, qos)
+            self.node.create_subscription(cls, topic, self._callback(topic),
+                                          subscription_qos(offered), raw=True)
+            self.log(f'recording {topic} [{msgtype}]')
+
+    def _callback(self, topic):
+        def on_message(data):
+            self.writer.write(self.connections[topic], self.node.get_clock().now().nanoseconds,
+                              data)
+            self.counts[topic] += 1
+            self.bytes += len(data)
+        return on_message
+
+    def close(self):
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+            self.parts_closed += 1
+
+
+# --- playing ------------------------------------------------------------------------------
+
+def open_reader(path):
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    try:
+        parts = bag_parts(path)
+    except BagLayoutError as exc:
+        raise BagError(str(exc)) from None
+    try:
+        reader = AnyReader(parts, default_typestore=_typestore())
+        reader.open()
+    except AnyReaderError as exc:
+        raise BagError(f'{path}: not a readable rosbag2 bag ({exc})') from None
+    return reader
+
+
+def bag_info(path):
+    """A dict describing a bag: parts, storage, duration, and per topic type and count."""
+    reader = open_reader(path)
+    try:
+        topics = {}
+        for c in reader.connections:
+            t = topics.setdefault(c.topic, {'type': c.msgtype, 'count': 0, 'qos': []})
+            t['count'] += c.msgcount
+            ext = getattr(c, 'ext', None)
+            for q in getattr(ext, 'offered_qos_profiles', None) or []:
+                t['qos'].append(f'{q.reliability.name.lower()}/{q.durability.name.lower()}')
+        start, end = reader.start_time, reader.end_time
+        parts = bag_parts(path)
+        storages = sorted({p.suffix.lstrip('.') for part in parts for p in (
+            part.iterdir() if part.is_dir() else [part]) if p.suffix in ('.mcap', '.db3')})
+        size = sum(p.stat().st_size for part in parts for p in (
+            part.rglob('*') if part.is_dir() else [part]) if p.is_file())
+        return {'path': str(path), 'parts': len(parts), 'storage': storages,
+                'start_s': start * 1e-9, 'end_s': end * 1e-9,
+                'duration_s': max(end - start, 0) * 1e-9,
+                'messages': sum(t['count'] for t in topics.values()),
+                'size_bytes': size, 'topics': topics}
+    finally:
+        reader.close()
+
+
+class Player:
+    """Republishes a bag's recorded bytes with the recorded timing.
+
+    Args:
+        node: an rclpy node used for the publishers.
+        path: a bag or a directory of parts.
+        rate: playback speed factor (2.0 plays twice as fast).
+        topics: topics to play (None: all).
+        clock: publish /clock (rosgraph_msgs/Clock) at ``clock_rate`` Hz with the bag time.
+    """
+
+    def __init__(self, node, path, rate=1.0, topics=None, clock=False, clock_rate=100.0,
+                 log=print):
+        if not rate > 0:
+            raise BagError(f'--rate must be > 0, received {rate}')
+        self.node, self.path, self.rate, self.log = node, path, float(rate), log
+        self.reader = open_reader(path)
+        self.connections = [c for c in self.reader.connections
+                            if topics is None or c.topic in set(topics)]
+        if not self.connections:
+            have = sorted({c.topic for c in self.reader.connections})
+            raise BagError(f'{path}: none of the topics {topics} is in the bag; it has '
+                           f'{", ".join(have)}')
+        self.publishers = {}
+        for c in self.connections:
+            if c.topic in self.publishers:
+                continue
+            ext = getattr(c, 'ext', None)
+            qos = from_bag_qos(getattr(ext, 'offered_qos_profiles', None) or [])
+            self.publishers[c.topic] = node.create_publisher(message_class(c.msgtype),
+                                                             c.topic, qos)
+        self.clock_pub = None
+        if clock:
+            from rosgraph_msgs.msg import Clock
+
+            self.clock_pub = node.create_publisher(Clock, '/clock', 10)
+            self.clock_period = 1.0 / clock_rate
+        self.published = 0
+
+    def wait_for_subscribers(self, timeout):
+        """Wait until every topic has a subscriber (or ``timeout`` s); return the missing."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            missing = [t for t, p in self.publishers.items() if p.get_subscription_count() == 0]
+            if not missing:
+                return []
+            time.sleep(0.02)
+        return [t for t, p in self.publishers.items() if p.get_subscription_count() == 0]
+
+    def play_once(self, stop=lambda: False):
+        """Play the bag once; returns the number of messages published."""
+        from fish_msgs_py.convert import time_msg
+
+        start_bag = None
+        start_wall = time.monotonic()
+        next_clock = start_wall
+        count = 0
+        for conn, stamp_ns, raw in self.reader.messages(connections=self.connections):
+            if stop():
+                break
+            if start_bag is None:
+                start_bag = stamp_ns
+            due = start_wall + (stamp_ns - start_bag) * 1e-9 / self.rate
+            while True:
+                now = time.monotonic()
+                if self.clock_pub is not None and now >= next_clock:
+                    bag_now = start_bag * 1e-9 + (now - start_wall) * self.rate
+                    from rosgraph_msgs.msg import Clock
+
+                    self.clock_pub.publish(Clock(clock=time_msg(bag_now)))
+                    next_clock += self.clock_period
+                wake = min(due, next_clock) if self.clock_pub is not None else due
+                if now >= due:
+                    break
+                time.sleep(max(0.0, min(wake - now, 0.05)))
+            self.publishers[conn.topic].publish(bytes(raw))
+            count += 1
+        self.published += count
+        return count
+
+    def close(self):
+        self.reader.close()
+
+
+# --- the command line ---------------------------------------------------------------------
+
+def _graceful_stop():
+    """A flag set by SIGINT and SIGTERM (rclpy's own handlers stay out of the way, so a
+    callback is never cut short between writing a message and counting it)."""
+    import signal
+    import threading
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def _init_rclpy():
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from fish_msgs_py.dds import use_suite_profile
+
+    use_suite_profile()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    return _graceful_stop()
+
+
+def record_main(args):
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    stop = _init_rclpy()
+    node = rclpy.create_node('fish_bag_recorder', start_parameter_services=False)
+    recorder = None
+    try:
+        recorder = Recorder(node, args.directory, topics=None if args.all else args.topics,
+                            storage=args.storage, split_seconds=args.split_seconds)
+        print(f'recording into {args.directory} ({args.storage}'
+              + (f', parts of {args.split_seconds:g} s' if args.split_seconds > 0 else '')
+              + '); Ctrl-C stops and closes the bag', flush=True)
+        last = time.monotonic()
+        while rclpy.ok() and not stop.is_set():
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if time.monotonic() - last >= 5.0:
+                last = time.monotonic()
+                print(f'  {sum(recorder.counts.values())} messages, '
+                      f'{recorder.bytes / 1e6:.1f} MB, {len(recorder.counts)} topics',
+                      flush=True)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except BagError as exc:
+        print(f'fish bag record: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if recorder is not None:
+            recorder.close()
+            total = sum(recorder.counts.values())
+            print(f'bag closed: {args.directory}, {total} messages on {len(recorder.counts)} '
+                  f'topics, {recorder.bytes / 1e6:.1f} MB', flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def play_main(args):
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    stop = _init_rclpy()
+    node = rclpy.create_node('fish_bag_player', start_parameter_services=False)
+    player = None
+    try:
+        player = Player(node, args.directory, rate=args.rate, topics=args.topics,
+                        clock=args.clock)
+        missing = player.wait_for_subscribers(args.wait)
+        if missing:
+            print(f'no subscriber yet on {", ".join(missing)}: playing anyway', flush=True)
+        while rclpy.ok() and not stop.is_set():
+            n = player.play_once(stop=stop.is_set)
+            print(f'played {n} messages from {args.directory}', flush=True)
+            if not args.loop:
+                break
+        time.sleep(0.2)  # let the last messages leave before the node goes
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except BagError as exc:
+        print(f'fish bag play: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if player is not None:
+            player.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def info_main(args):
+    try:
+        info = bag_info(args.directory)
+    except BagError as exc:
+        print(f'fish bag info: {exc}', file=sys.stderr)
+        return 2
+    if args.json:
+        import json
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f'bag:      {info["path"]} ({info["parts"]} part{"s" if info["parts"] != 1 else ""},'
+          f' {", ".join(info["storage"]) or "?"}, {info["size_bytes"] / 1e6:.1f} MB)')
+    print(f'duration: {info["duration_s"]:.3f} s ({info["messages"]} messages)')
+    width = max((len(t) for t in info['topics']), default=5)
+    for topic, t in sorted(info['topics'].items()):
+        qos = ', '.join(sorted(set(t['qos']))) or '-'
+        print(f'  {topic:<{width}}  {t["count"]:>7}  {t["type"]}  ({qos})')
+    return 0
