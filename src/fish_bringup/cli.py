@@ -50,6 +50,44 @@ def build_parser():
     p.add_argument('--timeout', type=float, default=10.0,
                    help='seconds to wait for a subscriber (default: %(default)s)')
 
+    p = sub.add_parser(
+        'up', help='start the whole fish (the orchestrator)',
+        description='Start the nodes of a system description as supervised processes: the '
+                    'cpg, the tracker and the backend (sim: fish-sim with its virtual camera; '
+                    'hardware: fish-servo-driver). Says "ready" once every node is in the '
+                    'graph, forwards their logs, respawns a node that dies (at most 5 times a '
+                    'minute), and stops everything on Ctrl-C, SIGTERM or after --duration.',
+        epilog='examples: fish up; fish up --record runs/today --duration 60; fish up '
+               '--backend hardware --port /dev/ttyACM0; fish up --backend hardware --port '
+               'emulator (a dry run); fish up --nodes tracker (the camera PC of a two-host '
+               'rig, with --network).')
+    p.add_argument('--backend', choices=['sim', 'hardware'], default='sim',
+                   help='sim (default) or hardware: the only difference')
+    p.add_argument('--params', metavar='FILE',
+                   help='system description YAML (default: fish_bringup/config/system.yaml)')
+    p.add_argument('--record', metavar='DIR', help='record every topic into a new bag')
+    p.add_argument('--split-seconds', type=float, default=10.0,
+                   help='length of the recorded parts, s (default %(default)s)')
+    p.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap')
+    p.add_argument('--duration', type=float, default=None, metavar='S',
+                   help='stop after S seconds of ready')
+    p.add_argument('--domain-id', type=int, default=None,
+                   help="ROS_DOMAIN_ID of the run (default: the environment's, else 0)")
+    p.add_argument('--network', action='store_true',
+                   help='discover beyond this host (default: this host only)')
+    p.add_argument('--nodes', metavar='A,B', help='start only these nodes of the system')
+    p.add_argument('--port', metavar='PATH|emulator',
+                   help='hardware: the servo board\'s port, or "emulator" for a board '
+                        'emulator on a pseudo-terminal')
+    p.add_argument('--protocol', choices=['maestro', 'maestro_pololu', 'ssc32'],
+                   default=None, help='hardware: the board protocol (default: the params '
+                                      "file's, maestro)")
+    p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                   help='override a node parameter, e.g. --set sim.camera_rate:=0.0 is '
+                        'written --set sim.camera_rate=0.0 (repeatable)')
+    p.add_argument('--ready-timeout', type=float, default=30.0,
+                   help='seconds to wait for every node (default %(default)s)')
+
     p = sub.add_parser('bag', help='record, play and inspect rosbag2 bags (rosbags)',
                        description='rosbag2 bags (version 9, MCAP or sqlite3) through '
                                    'rosbags; stock ros2 bag and Foxglove read them.')
@@ -207,6 +245,10 @@ def main(argv=None):
         from fish_bringup import gait_client
 
         return gait_client.main(args)
+    if args.command == 'up':
+        from fish_bringup.orchestrator import up_main
+
+        return up_main(args)
     if args.command == 'bag':
         from fish_bringup import bag
 

@@ -198,8 +198,8 @@ class ServoDriverNode(Node):
                 self.get_logger().error(f'servo link lost: {self.link.last_error}; '
                                         'reconnecting')
                 self._publish_diagnostics()
-            elif self.link.state == 'connected' and self.last_link_state is not None:
-                self.get_logger().info('servo link connected')
+            elif self.link.state == 'connected':
+                self.get_logger().info(f'servo link connected: {self.link.port_spec}')
                 self._publish_diagnostics()
             self.last_link_state = self.link.state
 

@@ -91,3 +91,90 @@ def launch(tmp_path):
         code = stop_node(proc)
         log.close()
         assert code == 0, f'{name} node exited with {code}:\n{log_path.read_text()}'
+
+
+class FishUp:
+    """`fish up` in its own process; every process it starts carries a marker in its
+    environment, so the test can find them all (and check that none is left)."""
+
+    def __init__(self, args, tmp_path, marker):
+        import os
+        import sys
+
+        self.marker = marker
+        self.log_path = tmp_path / f'fish-up-{marker}.log'
+        self.log = open(self.log_path, 'wb')
+        env = os.environ.copy()
+        env['FISH_TEST_RUN'] = marker
+        self.proc = subprocess.Popen([sys.executable, '-u', '-m', 'fish_bringup.cli', 'up',
+                                      *args], env=env, stdout=self.log,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+
+    def text(self):
+        return self.log_path.read_text(errors='replace')
+
+    def wait_for(self, text, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.text():
+                return time.monotonic()
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f'fish up never printed {text!r}:\n{self.text()[-3000:]}')
+
+    def pids(self, module=''):
+        """PIDs of live processes started for this run (optionally running ``module``)."""
+        import os
+
+        found = []
+        for entry in os.listdir('/proc'):
+            if not entry.isdigit() or int(entry) == self.proc.pid:
+                continue
+            try:
+                with open(f'/proc/{entry}/environ', 'rb') as f:
+                    environ = f.read()
+                with open(f'/proc/{entry}/cmdline', 'rb') as f:
+                    cmdline = f.read().replace(b'\0', b' ').decode(errors='replace')
+                with open(f'/proc/{entry}/stat') as f:
+                    state = f.read().split(') ')[-1].split()[0]
+            except OSError:
+                continue
+            if f'FISH_TEST_RUN={self.marker}'.encode() in environ and module in cmdline and (
+                    state != 'Z'):
+                found.append(int(entry))
+        return found
+
+    def stop(self, sig=2, timeout=10):
+        import signal as sg
+
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.send_signal(sg.SIGKILL)
+                self.proc.wait(5)
+        self.log.close()
+        return self.proc.returncode
+
+
+@pytest.fixture
+def fish_up(tmp_path):
+    """Start `fish up ARGS...` (stopped with SIGINT at the end; leftovers are killed)."""
+    import os
+    import signal as sg
+    import uuid
+
+    runs = []
+
+    def start(*args):
+        run = FishUp([str(a) for a in args], tmp_path, uuid.uuid4().hex[:12])
+        runs.append(run)
+        return run
+
+    yield start
+    for run in runs:
+        run.stop()
+        for pid in run.pids():
+            os.kill(pid, sg.SIGKILL)

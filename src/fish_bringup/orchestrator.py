@@ -1,0 +1,435 @@
+"""`fish up`: the whole fish as processes, supervised (ros2 launch is not on PyPI).
+
+A system description (``config/system.yaml``: the namespace, the nodes with their
+parameter files, and what each backend adds) becomes one process per node. The
+orchestrator
+
+* runs privately by default: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (``--network``
+  lifts it) and the ``ROS_DOMAIN_ID`` of ``--domain-id`` (else the environment's, else 0);
+* with ``--backend hardware --port emulator`` first starts a board emulator on a
+  pseudo-terminal and points the servo driver at it;
+* with ``--record DIR`` first starts the bag recorder (parts of ``--split-seconds``);
+* prefixes and forwards every process's log (``[cpg] ...``);
+* says ``ready`` once every node is visible in the ROS graph;
+* respawns a node that dies, at most ``max_restarts`` times in ``restart_window`` seconds,
+  then gives up loudly and stops everything; a respawned cpg gets the last gait it
+  published back as parameters, so the fish swims on as commanded;
+* stops on Ctrl-C, SIGTERM or after ``--duration``: SIGINT to every process, then SIGTERM,
+  then SIGKILL, leaving none behind (the recorder last, so it keeps the final messages).
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from fish_bringup.processes import (
+    NODE_MODULES,
+    forward_output,
+    node_command_args,
+    start_module,
+    stop_all,
+)
+from fish_msgs_py import contract
+from fish_msgs_py.gait import FIELDS
+
+CONFIG_DIR = Path(__file__).resolve().parent / 'config'
+DEFAULT_SYSTEM = CONFIG_DIR / 'system.yaml'
+BACKENDS = ('sim', 'hardware')
+EXIT_GAVE_UP = 1
+EXIT_NOT_READY = 3
+
+
+class SystemError_(ValueError):
+    """A system description or option that cannot be run (says what and how to fix it)."""
+
+
+@dataclass
+class NodeSpec:
+    """One node of a system: its name, parameter file and extra --ros-args."""
+
+    name: str
+    params_file: Path | None = None
+    ros_args: list = field(default_factory=list)
+
+
+def load_system(path=DEFAULT_SYSTEM, backend='sim'):
+    """(namespace, [NodeSpec]) of a system description for ``backend``."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise SystemError_(f'system description {path}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise SystemError_(f'system description {path} is not valid YAML: {exc}') from None
+    if not isinstance(data, dict) or not isinstance(data.get('nodes', {}), dict):
+        raise SystemError_(f'{path}: expected a mapping with "nodes" (and "backends", '
+                           '"namespace"); see fish_bringup/config/system.yaml')
+    if backend not in BACKENDS:
+        raise SystemError_(f'--backend must be one of {", ".join(BACKENDS)}, received '
+                           f'{backend!r}')
+    backends = data.get('backends') or {}
+    if backend not in backends:
+        raise SystemError_(f'{path} has no backend {backend!r} (it has '
+                           f'{", ".join(backends) or "none"})')
+    nodes = {**(data.get('nodes') or {}), **(backends[backend] or {})}
+    specs = []
+    for name, settings in nodes.items():
+        if name not in NODE_MODULES:
+            raise SystemError_(f'{path}: unknown node {name!r}; known: '
+                               f'{", ".join(NODE_MODULES)}')
+        settings = settings or {}
+        params = settings.get('params')
+        params_file = None
+        if params:
+            params_file = Path(params) if Path(params).is_absolute() else path.parent / params
+            if not params_file.exists():
+                raise SystemError_(f'{path}: parameter file {params_file} of {name} is missing')
+        specs.append(NodeSpec(name, params_file, [str(a) for a in settings.get('args', [])]))
+    return data.get('namespace', contract.NAMESPACE), specs
+
+
+class Managed:
+    """A supervised process: how to (re)start it, its restarts."""
+
+    def __init__(self, name, start, is_node=True):
+        self.name, self._start, self.is_node = name, start, is_node
+        self.proc = None
+        self.restarts = deque()
+        self.starts = 0
+
+    def start(self, extra=()):
+        self.proc = self._start(extra)
+        self.starts += 1
+        return self.proc
+
+
+class Orchestrator:
+    """Starts, watches and stops the processes of a system (see the module doc).
+
+    Args:
+        specs: the :class:`NodeSpec` list; namespace: the nodes' namespace.
+        record: a bag directory, or None. split_seconds: its parts' length.
+        emulator: a protocol name to start a board emulator for, or None.
+        env: the environment of every process (ROS_DOMAIN_ID etc. already set).
+        log: a function taking one line.
+    """
+
+    def __init__(self, specs, namespace=contract.NAMESPACE, record=None, split_seconds=10.0,
+                 storage='mcap', emulator=None, env=None, log=None, max_restarts=5,
+                 restart_window=60.0):
+        self.specs, self.namespace = specs, namespace
+        self.record, self.split_seconds, self.storage = record, split_seconds, storage
+        self.emulator = emulator
+        self.env = dict(env if env is not None else os.environ)
+        self.log = log or (lambda line: print(line, flush=True))
+        self.max_restarts, self.restart_window = max_restarts, restart_window
+        self.managed = []
+        self.stopping = threading.Event()
+        self.gave_up = None
+        self.last_gait = None
+        self._rcl = None
+        self._tmp = None
+
+    # --- starting ----------------------------------------------------------------------
+
+    def _spawn(self, name, module, args, prefix):
+        proc = start_module(module, args, env=self.env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+        forward_output(proc, prefix, self.log)
+        return proc
+
+    def start(self):
+        if self.emulator:
+            self._start_emulator()
+        if self.record:
+            rec = Managed('bag', lambda extra: self._spawn(
+                'bag', 'fish_bringup.cli', ['bag', 'record', str(self.record), '--storage',
+                                            self.storage, '--split-seconds',
+                                            str(self.split_seconds)], '[bag] '), is_node=False)
+            rec.start()
+            self.managed.append(rec)
+        for spec in self.specs:
+            m = Managed(spec.name, self._node_starter(spec))
+            m.start()
+            self.managed.append(m)
+
+    def _node_starter(self, spec):
+        def start(extra):
+            args = node_command_args([*spec.ros_args, *extra], spec.params_file,
+                                     self.namespace)
+            return self._spawn(spec.name, NODE_MODULES[spec.name], args, f'[{spec.name}] ')
+        return start
+
+    def _start_emulator(self):
+        self._tmp = tempfile.mkdtemp(prefix='fish-up-')
+        link = Path(self._tmp) / 'servo-board'
+        protocol = self.emulator
+        proc = start_module('fish_servo_driver.emulator', ['--protocol', protocol, '--link',
+                                                           str(link)],
+                            env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        first = proc.stdout.readline().decode(errors='replace').strip()
+        if not link.exists():
+            raise SystemError_(f'the board emulator did not start: {first}')
+        self.log(f'[emulator] {first}')
+        forward_output(proc, '[emulator] ', self.log)
+        m = Managed('emulator', lambda extra: proc, is_node=False)
+        m.proc = proc
+        self.managed.insert(0, m)
+        for spec in self.specs:
+            if spec.name == 'servo_driver':
+                spec.ros_args += ['-p', f'port:={link}', '-p', f'protocol:={protocol}']
+
+    # --- the graph ---------------------------------------------------------------------
+
+    def _graph(self):
+        if self._rcl is None:
+            import rclpy
+            from rclpy.executors import SingleThreadedExecutor
+            from rclpy.signals import SignalHandlerOptions
+            from std_msgs.msg import String
+
+            from fish_msgs_py import qos
+
+            context = rclpy.Context()
+            rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+            node = rclpy.create_node('fish_up', context=context,
+                                     start_parameter_services=False)
+            node.create_subscription(
+                String, f'{self.namespace}/{contract.TOPIC_GAIT}',
+                lambda msg: setattr(self, 'last_gait', msg.data),
+                qos.for_topic(contract.TOPIC_GAIT))
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            self._rcl = (context, node, executor)
+        return self._rcl
+
+    def visible_nodes(self):
+        _, node, executor = self._graph()
+        executor.spin_once(timeout_sec=0.02)
+        return {(ns.rstrip('/') or '/') + '/' + n if ns != '/' else '/' + n
+                for n, ns in node.get_node_names_and_namespaces()}
+
+    def expected_nodes(self):
+        ns = self.namespace.rstrip('/')
+        return {f'{ns}/{m.name}' for m in self.managed if m.is_node}
+
+    def wait_ready(self, timeout=30.0):
+        """Block until every node is in the graph; returns the seconds it took."""
+        start = time.monotonic()
+        while time.monotonic() - start < timeout and not self.stopping.is_set():
+            missing = self.expected_nodes() - self.visible_nodes()
+            if not missing:
+                return time.monotonic() - start
+            self.supervise_once()
+            if self.gave_up:
+                return None
+            time.sleep(0.05)
+        return None
+
+    # --- supervision -------------------------------------------------------------------
+
+    def supervise_once(self):
+        """Respawn what died (bounded); returns False once it gave up."""
+        if self._rcl is not None:
+            self._rcl[2].spin_once(timeout_sec=0)
+        for m in self.managed:
+            code = m.proc.poll()
+            if code is None or self.stopping.is_set():
+                continue
+            now = time.monotonic()
+            while m.restarts and now - m.restarts[0] > self.restart_window:
+                m.restarts.popleft()
+            if len(m.restarts) >= self.max_restarts or not (m.is_node or m.name == 'bag'):
+                self.gave_up = (f'{m.name} exited with {code} and was restarted '
+                                f'{len(m.restarts)} times in the last {self.restart_window:g} '
+                                's: giving up' if m.is_node or m.name == 'bag' else
+                                f'{m.name} exited with {code}')
+                self.log(f'[fish up] ERROR: {self.gave_up}; stopping everything')
+                return False
+            m.restarts.append(now)
+            extra = self._gait_arguments() if m.name == 'cpg' else []
+            self.log(f'[fish up] {m.name} exited with {code}: restarting ({len(m.restarts)} '
+                     f'of at most {self.max_restarts} in {self.restart_window:g} s)')
+            if m.name == 'bag':
+                self.log('[fish up] the recorder restarts into a new part directory')
+                m._start = self._bag_restarter(len(m.restarts))
+            m.start(extra)
+        return True
+
+    def _bag_restarter(self, n):
+        path = f'{self.record}.restart{n}'
+        return lambda extra: self._spawn('bag', 'fish_bringup.cli', [
+            'bag', 'record', path, '--storage', self.storage, '--split-seconds',
+            str(self.split_seconds)], '[bag] ')
+
+    def _gait_arguments(self):
+        if not self.last_gait:
+            return []
+        try:
+            gait = yaml.safe_load(self.last_gait)
+        except yaml.YAMLError:
+            return []
+        args = []
+        for name, value in gait.items():
+            if name in FIELDS:
+                v = float(value) if not isinstance(value, int) or name != 'driven_joints' else (
+                    int(value))
+                args += ['-p', f'{name}:={v}']
+        if args:
+            self.log('[fish up] the cpg gets back its last gait: '
+                     + ', '.join(a.split(':=')[0] + '=' + a.split(':=')[1]
+                                 for a in args[1::2]))
+        return args
+
+    # --- stopping ----------------------------------------------------------------------
+
+    def stop(self):
+        """Stop every process (the nodes first, then the recorder and the emulator).
+
+        Returns {name: exit code}.
+        """
+        self.stopping.set()
+        nodes = [m for m in self.managed if m.name not in ('bag', 'emulator')]
+        rest = [m for m in self.managed if m.name in ('bag', 'emulator')]
+        codes = dict(zip([m.name for m in nodes], stop_all([m.proc for m in nodes]),
+                         strict=True))
+        codes.update(zip([m.name for m in rest], stop_all([m.proc for m in rest], timeout=5.0),
+                         strict=True))
+        if self._rcl is not None:
+            import rclpy
+
+            context, node, executor = self._rcl
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+            self._rcl = None
+        if self._tmp:
+            import shutil
+            shutil.rmtree(self._tmp, ignore_errors=True)
+        return codes
+
+    def alive(self):
+        return [m.name for m in self.managed if m.proc.poll() is None]
+
+
+def private_environment(domain_id=None, network=False, base=None):
+    """The environment of a private run (see the module doc)."""
+    env = dict(os.environ if base is None else base)
+    if domain_id is not None:
+        if not 0 <= domain_id <= 232:
+            raise SystemError_(f'--domain-id must be 0..232, received {domain_id}')
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_DOMAIN_ID', '0')
+    if not network:
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    from fish_msgs_py.dds import use_suite_profile
+    use_suite_profile(env)
+    return env
+
+
+def _params_value(params_file, name, default):
+    """A parameter's value in a ROS parameter file (any node section), or ``default``."""
+    if params_file is None:
+        return default
+    try:
+        data = yaml.safe_load(Path(params_file).read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return default
+    for section in data.values():
+        value = ((section or {}).get('ros__parameters') or {}).get(name)
+        if value is not None:
+            return value
+    return default
+
+
+def up_main(args):
+    """`fish up`."""
+    try:
+        namespace, specs = load_system(args.params or DEFAULT_SYSTEM, args.backend)
+        if args.nodes:
+            wanted = [n.strip() for n in args.nodes.split(',') if n.strip()]
+            unknown = set(wanted) - {s.name for s in specs}
+            if unknown:
+                raise SystemError_(f'--nodes names {sorted(unknown)}, not in this system '
+                                   f'({", ".join(s.name for s in specs)})')
+            specs = [s for s in specs if s.name in wanted]
+        for item in args.set:
+            target, sep, value = item.partition('=')
+            node, dot, param = target.partition('.')
+            match = [s for s in specs if s.name == node]
+            if not (sep and dot and match):
+                raise SystemError_(f'--set takes NODE.PARAM=VALUE for a node of this system, '
+                                   f'received {item!r}')
+            match[0].ros_args += ['-p', f'{param}:={value}']
+        emulator = None
+        if args.port:
+            driver = [s for s in specs if s.name == 'servo_driver']
+            if not driver:
+                raise SystemError_('--port is for --backend hardware (the servo driver)')
+            if args.port == 'emulator':
+                emulator = args.protocol or _params_value(driver[0].params_file, 'protocol',
+                                                          'maestro')
+            else:
+                driver[0].ros_args += ['-p', f'port:={args.port}']
+        if args.protocol and not args.port:
+            for s in specs:
+                if s.name == 'servo_driver':
+                    s.ros_args += ['-p', f'protocol:={args.protocol}']
+        env = private_environment(args.domain_id, args.network)
+        if args.record and Path(args.record).exists():
+            raise SystemError_(f'{args.record} exists already: give a new bag directory')
+    except SystemError_ as exc:
+        print(f'fish up: {exc}', file=sys.stderr)
+        return 2
+    os.environ.update(env)  # this process joins the same private graph
+    orch = Orchestrator(specs, namespace, record=args.record, split_seconds=args.split_seconds,
+                        storage=args.storage, emulator=emulator, env=env)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    code = 0
+    try:
+        orch.log(f'[fish up] starting {", ".join(s.name for s in specs)} ({args.backend} '
+                 f'backend) in {namespace}, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}'
+                 + ('' if args.network else ', this host only')
+                 + (f', recording into {args.record}' if args.record else ''))
+        orch.start()
+        took = orch.wait_ready(args.ready_timeout)
+        if took is None:
+            if not stop.is_set():
+                missing = orch.expected_nodes() - orch.visible_nodes()
+                orch.log(f'[fish up] ERROR: not ready after {args.ready_timeout:g} s; missing '
+                         f'{", ".join(sorted(missing))} (see their logs above)')
+                code = EXIT_NOT_READY if not orch.gave_up else EXIT_GAVE_UP
+        else:
+            orch.log(f'[fish up] ready in {took:.1f} s: '
+                     + ', '.join(f'{m.name} (pid {m.proc.pid})' for m in orch.managed)
+                     + (f'; stopping after {args.duration:g} s' if args.duration else
+                        '; Ctrl-C stops'))
+            deadline = time.monotonic() + args.duration if args.duration else None
+            while not stop.is_set():
+                if deadline is not None and time.monotonic() >= deadline:
+                    break
+                if not orch.supervise_once():
+                    code = EXIT_GAVE_UP
+                    break
+                stop.wait(0.05)
+    except SystemError_ as exc:
+        orch.log(f'[fish up] ERROR: {exc}')
+        code = 2
+    finally:
+        orch.log('[fish up] stopping')
+        codes = orch.stop()
+        left = orch.alive()
+        orch.log('[fish up] stopped: ' + ', '.join(f'{k} exit {v}' for k, v in codes.items()) + (
+            f'; STILL RUNNING: {left}' if left else ''))
+    return code

@@ -1,0 +1,119 @@
+"""`fish up` over real DDS: ready, commanded, swapped to hardware, respawning, stopping."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from fish_msgs_py import qos
+
+NO_CAMERA = ['--set', 'sim.camera_rate=0.0']
+
+
+def yaw_of(msg):
+    q = msg.pose.pose.orientation
+    return 2.0 * math.atan2(q.z, q.w)
+
+
+def fish(*args, timeout=30):
+    return subprocess.run([sys.executable, '-m', 'fish_bringup.cli', *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_ready_within_10_s_commanded_from_another_process_and_all_gone_after_sigint(
+        fish_up, probe):
+    run = fish_up(*NO_CAMERA)
+    started = time.monotonic()
+    ready = run.wait_for('[fish up] ready', 30)
+    assert ready - started <= 10.0, run.text()
+    assert len(run.pids('fish_')) == 3  # cpg, tracker, sim
+    odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
+    gaits = probe.subscribe(String, '/fish/gait', qos.LATCHED)
+    probe.spin_until(lambda: odom and gaits, 10, 'odom and the gait')
+    assert 'motion_class: cruising_straight' in gaits[-1].data
+    out = fish('gait', 'c_turn')
+    assert out.returncode == 0, out.stderr
+    probe.spin_until(lambda: 'motion_class: c_turn' in gaits[-1].data, 5, 'the c_turn gait')
+    probe.spin_for(2.0)
+    n = len(odom)
+    probe.spin_for(2.0)
+    turn = yaw_of(odom[-1]) - yaw_of(odom[n])
+    turn = (turn + math.pi) % (2 * math.pi) - math.pi
+    assert turn < -math.radians(20)  # clockwise: the c_turn has B > 0
+    run.proc.send_signal(signal.SIGINT)
+    stopped = time.monotonic()
+    run.proc.wait(10)
+    while run.pids() and time.monotonic() - stopped < 5:
+        time.sleep(0.05)
+    assert run.pids() == [] and time.monotonic() - stopped <= 5.0
+    assert run.proc.returncode == 0
+    assert 'sim exit 0' in run.text() and 'cpg exit 0' in run.text()
+
+
+def test_the_hardware_backend_with_the_emulator_needs_no_other_change(fish_up, probe):
+    run = fish_up('--backend', 'hardware', '--port', 'emulator')
+    run.wait_for('[fish up] ready', 30)
+    assert run.pids('fish_dynamics_sim') == [] and run.pids('fish_servo_driver.node')
+    assert run.pids('fish_servo_driver.emulator')
+    states = probe.subscribe(JointState, '/fish/joint_states', qos.SENSOR)
+    probe.spin_until(lambda: len(states) > 20, 15, 'joint states from the servo driver')
+    positions = [max(abs(p) for p in s.position) for s in states[-20:]]
+    assert max(positions) > 0.05  # the fish is beating its tail on the emulated board
+    out = fish('gait', 's_turn')
+    assert out.returncode == 0, out.stderr
+    run.stop()
+    assert 'servo link connected: ' in run.text()
+    assert run.pids() == []
+
+
+def test_a_killed_node_is_respawned_within_2_s_and_the_fish_swims_on(fish_up, probe):
+    run = fish_up(*NO_CAMERA)
+    run.wait_for('[fish up] ready', 30)
+    targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
+    gaits = probe.subscribe(String, '/fish/gait', qos.LATCHED)
+    probe.spin_until(lambda: targets, 10, 'joint targets')
+    assert fish('gait', '{motion: s_turn, frequency: 1.5}').returncode == 0
+    probe.spin_until(lambda: gaits and 'frequency: 1.5' in gaits[-1].data, 10, 'the new gait')
+    gaits_before = len(gaits)
+    (old,) = run.pids('fish_cpg.node')
+    os.kill(old, signal.SIGKILL)
+    killed = time.monotonic()
+    while time.monotonic() - killed < 5:
+        new = [p for p in run.pids('fish_cpg.node') if p != old]
+        if new:
+            break
+        time.sleep(0.02)
+    assert new and time.monotonic() - killed <= 2.0
+    n = len(targets)
+    probe.spin_until(lambda: len(targets) > n + 10, 10, 'joint targets from the new cpg')
+    probe.spin_until(lambda: len(gaits) > gaits_before, 10, "the respawned cpg's gait")
+    assert 'frequency: 1.5' in gaits[-1].data and 'motion_class: s_turn' in gaits[-1].data
+    assert 'cpg exited with -9: restarting' in run.text()
+
+
+def test_a_node_that_keeps_dying_makes_fish_up_give_up_loudly(fish_up, tmp_path):
+    bad = tmp_path / 'system.yaml'
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text('/**:\n  ros__parameters:\n    dt: -1.0\n')  # refused at start-up
+    bad.write_text(f'namespace: /fish\nnodes: {{}}\nbackends:\n  sim:\n    sim: '
+                   f'{{params: {broken}}}\n  hardware: {{}}\n')
+    run = fish_up('--params', bad, '--ready-timeout', '60')
+    run.proc.wait(60)
+    assert run.proc.returncode == 1
+    assert 'restarted 5 times in the last 60 s: giving up' in run.text()
+    assert run.pids() == []
+
+
+def test_bad_options_are_refused_before_anything_starts(tmp_path):
+    out = fish('up', '--nodes', 'cpg,camera')
+    assert out.returncode == 2 and "--nodes names ['camera']" in out.stderr
+    out = fish('up', '--port', 'emulator')
+    assert out.returncode == 2 and '--port is for --backend hardware' in out.stderr
+    out = fish('up', '--params', str(tmp_path / 'none.yaml'))
+    assert out.returncode == 2 and 'No such file' in out.stderr
