@@ -67,10 +67,11 @@ def to_bag_qos(profile):
 
 
 def from_bag_qos(qos_list, depth=10):
-    """The rclpy QoSProfile to republish with: reliable/latched if every recorded offer was."""
+    """The rclpy QoSProfile to republish with: reliable/latched if every recorded offer was
+    (reliable and volatile, rosbag2's default, when the bag recorded none)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    reliable = bool(qos_list) and all(q.reliability.name == 'RELIABLE' for q in qos_list)
+    reliable = not qos_list or all(q.reliability.name == 'RELIABLE' for q in qos_list)
     latched = bool(qos_list) and all(q.durability.name == 'TRANSIENT_LOCAL' for q in qos_list)
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=depth,

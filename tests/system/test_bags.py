@@ -1,0 +1,180 @@
+"""Bags over real DDS: record what was published, read it with rosbags and mcap, play it
+back with the recorded timing, survive SIGTERM and SIGKILL."""
+
+import glob
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from fish_msgs_py import qos
+
+PUBLISHER = r'''
+import sys, time
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import Image, JointState
+from fish_msgs_py import convert, qos
+from fish_msgs_py.dds import use_suite_profile
+use_suite_profile()
+n_targets, n_images, seconds = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+rclpy.init()
+node = Node('bag_test_publisher')
+targets = node.create_publisher(JointState, '/fish/joint_targets', qos.TARGETS)
+images = node.create_publisher(Image, '/camera/image_raw', qos.SENSOR)
+deadline = time.monotonic() + 30
+while (targets.get_subscription_count() == 0 or (n_images and images.get_subscription_count()
+       == 0)) and time.monotonic() < deadline:
+    time.sleep(0.05)
+time.sleep(0.3)
+img = Image(width=1280, height=720, encoding='rgb8', step=3840)
+img.data = bytes(1280 * 720 * 3)
+start = time.monotonic()
+events = sorted([(i * seconds / n_targets, 't', i) for i in range(n_targets)]
+                + [(i * seconds / max(n_images, 1), 'i', i) for i in range(n_images)])
+for at, kind, i in events:
+    time.sleep(max(0.0, start + at - time.monotonic()))
+    if kind == 't':
+        targets.publish(convert.joint_state([i * 1e-3] * 5, stamp=1.0 + at))
+    else:
+        images.publish(img)
+print('published', n_targets, n_images, flush=True)
+time.sleep(1.0)
+node.destroy_node()
+rclpy.try_shutdown()
+'''
+
+
+def publish(n_targets, n_images, seconds):
+    return subprocess.Popen([sys.executable, '-c', PUBLISHER, str(n_targets), str(n_images),
+                             str(seconds)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
+def record(path, *extra):
+    return subprocess.Popen([sys.executable, '-u', '-m', 'fish_bringup.cli', 'bag', 'record',
+                             str(path), *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+
+
+def rosbags_counts(path):
+    from rosbags.highlevel import AnyReader
+
+    from fish_msgs_py.bags import bag_parts
+
+    with AnyReader(bag_parts(path)) as reader:
+        counts = {}
+        for conn, _, _ in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+    return counts
+
+
+def mcap_counts(path):
+    from mcap_ros2.reader import read_ros2_messages
+
+    counts = {}
+    for f in sorted(glob.glob(f'{path}/**/*.mcap', recursive=True)):
+        for m in read_ros2_messages(f):
+            counts[m.channel.topic] = counts.get(m.channel.topic, 0) + 1
+    return counts
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_recorded_bag_holds_every_message_published_with_valid_metadata(tmp_path, storage):
+    bag = tmp_path / 'run'
+    rec = record(bag, '--storage', storage)
+    pub = publish(n_targets=300, n_images=90, seconds=3.0)  # 100 Hz targets, 30 Hz 1280x720
+    out, _ = pub.communicate(timeout=60)
+    assert pub.returncode == 0, out.decode()
+    time.sleep(0.5)
+    rec.send_signal(signal.SIGINT)
+    log, _ = rec.communicate(timeout=30)
+    assert rec.returncode == 0, log.decode()
+    counts = rosbags_counts(bag)
+    assert counts.get('/fish/joint_targets') == 300
+    assert counts.get('/camera/image_raw') == 90, log.decode()
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 9 and meta['storage_identifier'] == storage
+    topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
+    assert topics['/fish/joint_targets']['message_count'] == 300
+    offered = topics['/fish/joint_targets']['topic_metadata']['offered_qos_profiles']
+    assert 'reliability: reliable' in offered or offered[0]['reliability'] == 'reliable'
+    if storage == 'mcap':
+        assert mcap_counts(bag) == counts
+
+
+def test_sigterm_leaves_a_readable_bag_and_sigkill_loses_at_most_the_last_part(tmp_path):
+    bag = tmp_path / 'term'
+    rec = record(bag)
+    pub = publish(n_targets=200, n_images=0, seconds=2.0)
+    pub.communicate(timeout=60)
+    rec.send_signal(signal.SIGTERM)
+    rec.communicate(timeout=30)
+    assert rec.returncode == 0
+    assert rosbags_counts(bag)['/fish/joint_targets'] == 200
+
+    bag = tmp_path / 'kill'
+    rec = record(bag, '--split-seconds', '1')
+    pub = publish(n_targets=500, n_images=0, seconds=5.0)
+    pub.communicate(timeout=60)
+    time.sleep(0.3)
+    rec.send_signal(signal.SIGKILL)
+    rec.communicate(timeout=30)
+    parts = sorted(p.name for p in bag.iterdir())
+    complete = [p for p in parts if (bag / p / 'metadata.yaml').exists()]
+    assert len(parts) - len(complete) <= 1  # only the part being written is lost
+    assert len(complete) >= 4
+    got = rosbags_counts(bag)['/fish/joint_targets']
+    assert 500 - got <= 100 + 5, got  # at most a 1 s part of 100 Hz messages (and the tail)
+
+
+def test_a_played_bag_reaches_a_subscriber_with_the_recorded_timing(tmp_path, probe):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / 'timed'
+    rng = np.random.default_rng(5)
+    offsets = np.cumsum(rng.uniform(0.005, 0.08, 60))  # irregular, 5-80 ms apart
+    JS = ts.types['sensor_msgs/msg/JointState']
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState',
+                                typestore=ts)
+        for i, t in enumerate(offsets):
+            msg = JS(header=ts.types['std_msgs/msg/Header'](
+                stamp=ts.types['builtin_interfaces/msg/Time'](sec=i, nanosec=0), frame_id=''),
+                name=['joint_1'], position=np.array([float(i)]), velocity=np.array([]),
+                effort=np.array([]))
+            w.write(conn, int(1e18 + t * 1e9), ts.serialize_cdr(msg, JS.__msgtype__))
+    arrivals = []
+    probe.node.create_subscription(JointState, '/fish/joint_targets',
+                                   lambda m: arrivals.append((time.monotonic(), m)),
+                                   qos.RELIABLE)
+    clocks = probe.subscribe(Clock, '/clock', 10)
+    play = subprocess.Popen([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'play',
+                             str(bag), '--clock'], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+    probe.spin_until(lambda: len(arrivals) == 60, 30, 'every played message')
+    play.wait(30)
+    assert [int(m.position[0]) for _, m in arrivals] == list(range(60))
+    got = np.array([t for t, _ in arrivals])
+    error = (got - got[0]) - (offsets - offsets[0])
+    assert np.max(np.abs(error)) <= 0.010, np.max(np.abs(error))
+    assert clocks and abs(clocks[-1].clock.sec + clocks[-1].clock.nanosec * 1e-9 - (
+        1e9 + offsets[-1])) < 0.1
+
+
+def test_fish_bag_info_lists_topics_and_refuses_what_is_not_a_bag(tmp_path):
+    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info',
+                          str(tmp_path)], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2 and 'not a bag (no metadata.yaml)' in out.stderr
+    Path(tmp_path / 'x').mkdir()
+    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'record',
+                          str(tmp_path / 'x')], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2 and 'exists already' in out.stderr
