@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 
 from fish_msgs_py import qos
 
-PUBLISHER = r'''
+PUBLISHER = r"""
 import sys, time
 import rclpy
 from rclpy.node import Node
@@ -49,7 +49,7 @@ print('published', n_targets, n_images, flush=True)
 time.sleep(1.0)
 node.destroy_node()
 rclpy.try_shutdown()
-'''
+"""
 
 
 def publish(n_targets, n_images, seconds):
