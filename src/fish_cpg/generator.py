@@ -15,18 +15,39 @@ from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, Gait
 
 
+#: Seconds over which a change of the curve's shape (k, c0-c2, driven_joints) is blended.
+DEFAULT_SHAPE_TRANSITION_S = 0.5
+#: The gait fields that shape the curve rather than drive the oscillator.
+SHAPE_FIELDS = ('k', 'c0', 'c1', 'c2', 'driven_joints')
+
+
+def smoothstep(u):
+    """3 u^2 - 2 u^3 on [0, 1]: from 0 to 1 with zero slope at both ends."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
 class GaitGenerator:
     """Joint targets from a gait for a robot with the given links.
+
+    B, M, omega and R act through the oscillator and change the targets smoothly by
+    themselves (eqs. 2-6). The shape fields k, c0-c2 and driven_joints enter the curve
+    directly, so changing them would step the joint targets; a change is therefore blended:
+    for ``shape_transition_s`` seconds the targets move from the old shape's angles to the new
+    shape's (both for the same oscillator state) along a smoothstep. 0 switches at once, as
+    the paper's equations do.
 
     Args:
         gait: the initial :class:`~fish_msgs_py.gait.Gait`.
         link_lengths: full lengths of the links behind the head, head to tail, m.
         head_length: full length of the rigid head, m (places the curve in ``fish_head``).
         settled: start with b = B and m = M (the steady gait) instead of at rest.
+        shape_transition_s: blend time of shape changes, s.
     """
 
     def __init__(self, gait=DEFAULT_GAIT, link_lengths=contract.DRIVEN_LINK_LENGTHS_M,
-                 head_length=contract.HEAD_LENGTH_M, settled=False):
+                 head_length=contract.HEAD_LENGTH_M, settled=False,
+                 shape_transition_s=DEFAULT_SHAPE_TRANSITION_S):
         self.link_lengths = np.asarray(link_lengths, dtype=float).ravel()
         if self.link_lengths.size < 1 or np.any(~np.isfinite(self.link_lengths)) or np.any(
                 self.link_lengths <= 0):
@@ -38,8 +59,14 @@ class GaitGenerator:
                 f'head_length must be finite and >= 0 m, received {head_length}', 'head_length')
         self.head_length = float(head_length)
         self.joint_names = contract.joint_names(self.link_lengths.size)
+        if not (np.isfinite(shape_transition_s) and shape_transition_s >= 0):
+            raise GaitCommandError(f'shape_transition_s must be >= 0 s, received '
+                                   f'{shape_transition_s}', 'shape_transition_s')
+        self.shape_transition_s = float(shape_transition_s)
         self.oscillator = Oscillator()
         self.gait = None
+        self._previous_shape = None  # (k, c0, c1, c2, driven_joints) being blended out
+        self.transition_elapsed = 0.0
         self.set_gait(gait)
         if settled:
             self.oscillator.settle()
@@ -60,6 +87,12 @@ class GaitGenerator:
         if not isinstance(gait, Gait):
             raise TypeError(f'expected a Gait, received {type(gait).__name__}')
         self.check_gait(gait)
+        if self.gait is not None and self.shape_transition_s > 0 and any(
+                getattr(gait, f) != getattr(self.gait, f) for f in SHAPE_FIELDS):
+            # blend from the shape being sent now (a blend still under way is cut short: two
+            # shape changes within shape_transition_s step by what the first had left)
+            self._previous_shape = self._shape(self.gait)
+            self.transition_elapsed = 0.0
         self.gait = gait
         self.oscillator.set_targets(B=gait.B, M=gait.M, omega=gait.omega, R=gait.R,
                                     k_b=gait.k_b, k_m=gait.k_m)
@@ -77,14 +110,45 @@ class GaitGenerator:
 
     def advance(self, dt):
         """Advance the oscillator by ``dt`` s (exact at any step)."""
+        self.transition_elapsed += dt
+        if self._previous_shape is not None and (
+                self.transition_elapsed >= self.shape_transition_s):
+            self._previous_shape = None
         return self.oscillator.advance(dt)
+
+    @property
+    def in_transition(self):
+        return self._previous_shape is not None
+
+    @staticmethod
+    def _shape(gait):
+        return (gait.k, gait.c0, gait.c1, gait.c2, gait.driven_joints)
+
+    def _angles(self, b, m, phi, shape):
+        k, c0, c1, c2, driven = shape
+        alpha, fit = joint_angles(b, m, phi, k, c0, c1, c2, self.link_lengths, driven)
+        return alpha, fit
+
+    def _blended(self, b, m, phi, elapsed, previous):
+        """Angles of the current shape, blended from the ``previous`` shape if any."""
+        alpha, fit = self._angles(b, m, phi, self._shape(self.gait))
+        if previous is None:
+            return alpha, fit
+        old, _ = self._angles(b, m, phi, previous)
+        w = smoothstep(np.asarray(elapsed, dtype=float) / self.shape_transition_s)
+        w = np.reshape(w, (-1, 1)) if np.ndim(w) else w
+        return (1.0 - w) * old + w * alpha, fit
 
     def _curve_args(self):
         g = self.gait
         return g.k, g.c0, g.c1, g.c2
 
-    def joint_targets(self, b=None, m=None, phi=None):
+    def joint_targets(self, b=None, m=None, phi=None, elapsed=None):
         """Joint angles (rad, head to tail) for the current state, or for arrays b, m, phi.
+
+        Args:
+            elapsed: for arrays, the seconds since the last gait change of each sample (so a
+                shape change under way is blended as it would be live); default: now.
 
         Returns an (n_joints,) array for the current state, else (S, n_joints).
         """
@@ -92,8 +156,9 @@ class GaitGenerator:
         if single:
             s = self.oscillator.state
             b, m, phi = s.b, s.m, s.phi
-        alpha, _ = joint_angles(b, m, phi, *self._curve_args(), self.link_lengths,
-                                self.gait.driven_joints)
+        if elapsed is None:
+            elapsed = self.transition_elapsed
+        alpha, _ = self._blended(b, m, phi, elapsed, self._previous_shape)
         return alpha[0] if single else alpha
 
     def tail_displacement_m(self):
@@ -125,8 +190,8 @@ class GaitGenerator:
     def outputs(self, samples=41):
         """(joint targets, midline in ``fish_head``) of the current state from one fit."""
         s = self.oscillator.state
-        alpha, fit = joint_angles(s.b, s.m, s.phi, *self._curve_args(), self.link_lengths,
-                                  self.gait.driven_joints)
+        alpha, fit = self._blended(s.b, s.m, s.phi, self.transition_elapsed,
+                                   self._previous_shape)
         return alpha[0], self.midline_fish_head(samples, fit=fit)
 
     def midline_fish_head(self, samples=41, b=None, m=None, phi=None, fit=None):

@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import Marker
 
-from fish_cpg.generator import GaitGenerator
+from fish_cpg.generator import DEFAULT_SHAPE_TRANSITION_S, GaitGenerator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, Gait, GaitCommand
@@ -73,6 +73,12 @@ class CpgNode(Node):
         self.declare_parameter('curve_samples', 41, ParameterDescriptor(
             description='points of body_curve along the driven part',
             integer_range=[IntegerRange(from_value=2, to_value=1000, step=1)]))
+        self.declare_parameter('shape_transition_s', DEFAULT_SHAPE_TRANSITION_S,
+                               ParameterDescriptor(
+            description='seconds over which a change of k, c0-c2 or driven_joints is blended '
+                        '(those enter the curve directly and would step the joint targets); '
+                        '0: at once, as the bare equations', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0, step=0.0)]))
         self.declare_parameter('diagnostics_period', 1.0, ParameterDescriptor(
             description='period of /diagnostics [s]', read_only=True,
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=60.0, step=0.0)]))
@@ -80,7 +86,8 @@ class CpgNode(Node):
         gait = self._gait_from({})
         self.generator = GaitGenerator(
             gait, self.get_parameter('link_lengths').value,
-            self.get_parameter('head_length').value)
+            self.get_parameter('head_length').value,
+            shape_transition_s=self.get_parameter('shape_transition_s').value)
         self.generator.outputs(2)  # compile the chain fit now, not in the first tick
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)

@@ -56,8 +56,9 @@ def gait_targets(schedule, duration, rate_hz=DEFAULT_TARGET_RATE_HZ,
         gen.set_gait(gait)
         idx = np.nonzero((times >= start) & (times < end))[0]
         if idx.size:
-            b, m, phi = gen.oscillator.sample(times[idx] - start)
-            table[idx] = gen.joint_targets(b, m, phi)
+            since = times[idx] - start
+            b, m, phi = gen.oscillator.sample(since)
+            table[idx] = gen.joint_targets(b, m, phi, elapsed=gen.transition_elapsed + since)
     return times, table
 
 

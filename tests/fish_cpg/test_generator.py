@@ -95,3 +95,49 @@ def test_driven_joints_beyond_the_robot_are_refused():
     with pytest.raises(ValueError, match='driven_joints'):
         gen.set_gait(gen.gait.replace(driven_joints=6))
     assert gen.gait == PRESETS['cruising_straight']
+
+
+def largest_step_across_shape_change(dt, transition):
+    """Largest tick-to-tick joint-target change around a switch that changes k, c and the
+    driven joints (cruising_straight -> c_turn), with the given blend time."""
+    gen = GaitGenerator(PRESETS['cruising_straight'], settled=True,
+                        shape_transition_s=transition)
+    before = run(gen, 2.0, dt)
+    gen.set_gait(PRESETS['c_turn'])
+    after = run(gen, 1.0, dt)
+    return np.abs(np.diff(np.vstack([before[-1:], after]), axis=0)).max(), gen
+
+
+def test_a_shape_change_is_blended_without_a_jump():
+    coarse, _ = largest_step_across_shape_change(DT, 0.5)
+    fine, _ = largest_step_across_shape_change(DT / 4, 0.5)
+    assert fine <= 0.35 * coarse  # continuous: the steps shrink with the tick
+    jump_coarse, _ = largest_step_across_shape_change(DT, 0.0)
+    jump_fine, _ = largest_step_across_shape_change(DT / 4, 0.0)
+    assert jump_fine > 0.7 * jump_coarse  # without the blend it is a jump (the test can fail)
+
+
+def test_after_the_blend_the_targets_are_the_new_gaits_exactly():
+    _, gen = largest_step_across_shape_change(DT, 0.5)
+    assert not gen.in_transition
+    plain = GaitGenerator(PRESETS['c_turn'], shape_transition_s=0.0)
+    plain.oscillator.state = gen.state
+    np.testing.assert_allclose(gen.joint_targets(), plain.joint_targets(), atol=1e-12)
+
+
+def test_offline_targets_blend_the_same_way_as_live_ticks():
+    from fish_dynamics_sim.targets import gait_targets
+
+    times, table = gait_targets([(0.0, PRESETS['cruising_straight']),
+                                 (2.0, PRESETS['c_turn'])], 3.0, rate_hz=50.0, settled=True)
+    gen = GaitGenerator(PRESETS['cruising_straight'], settled=True)
+    live = [gen.joint_targets()]
+    for i in range(1, times.size):
+        if abs(times[i] - 2.0) < 1e-9:
+            gen.advance(0.02)
+            gen.set_gait(PRESETS['c_turn'])
+            live.append(gen.joint_targets())
+            continue
+        gen.advance(0.02)
+        live.append(gen.joint_targets())
+    np.testing.assert_allclose(np.array(live), table, atol=1e-9)
