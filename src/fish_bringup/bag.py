@@ -107,7 +107,8 @@ class Recorder:
         log: a function taking one line.
     """
 
-    def __init__(self, node, path, topics=None, storage='mcap', split_seconds=0.0, log=print):
+    def __init__(self, node, path, topics=None, storage='mcap', split_seconds=0.0, log=print,
+                 exclude=()):
         from rosbags.rosbag2 import StoragePlugin
 
         if storage not in STORAGES:
@@ -119,6 +120,7 @@ class Recorder:
                            'give a new directory')
         self.node = node
         self.topics = None if topics is None else {self._absolute(t) for t in topics}
+        self.exclude = {self._absolute(t) for t in exclude}
         self.plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
         self.split_seconds = float(split_seconds)
         self.log = log
@@ -167,6 +169,8 @@ class Recorder:
         self._open_part()
 
     def wanted(self, topic):
+        if topic in self.exclude:
+            return False
         if self.topics is not None:
             return topic in self.topics
         return topic not in EXCLUDED
@@ -371,7 +375,8 @@ def record_main(args):
     recorder = None
     try:
         recorder = Recorder(node, args.directory, topics=None if args.all else args.topics,
-                            storage=args.storage, split_seconds=args.split_seconds)
+                            storage=args.storage, split_seconds=args.split_seconds,
+                            exclude=args.exclude or ())
         print(f'recording into {args.directory} ({args.storage}'
               + (f', parts of {args.split_seconds:g} s' if args.split_seconds > 0 else '')
               + '); Ctrl-C stops and closes the bag', flush=True)

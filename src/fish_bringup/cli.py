@@ -68,6 +68,8 @@ def build_parser():
     p.add_argument('--record', metavar='DIR', help='record every topic into a new bag')
     p.add_argument('--split-seconds', type=float, default=10.0,
                    help='length of the recorded parts, s (default %(default)s)')
+    p.add_argument('--record-exclude', nargs='+', metavar='TOPIC', default=[],
+                   help='topics not to record (e.g. /camera/image_raw: 28 MB/s at 640x480)')
     p.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap')
     p.add_argument('--duration', type=float, default=None, metavar='S',
                    help='stop after S seconds of ready')
@@ -103,6 +105,7 @@ def build_parser():
     group = b.add_mutually_exclusive_group()
     group.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics to record')
     group.add_argument('--all', action='store_true', help='every topic (the default)')
+    b.add_argument('--exclude', nargs='+', metavar='TOPIC', help='topics not to record')
     b.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap',
                    help='storage plugin (default: %(default)s, as Jazzy)')
     b.add_argument('--split-seconds', type=float, default=0.0, metavar='S',
@@ -173,6 +176,10 @@ def build_parser():
     p.add_argument('--joint-targets', metavar='CSV',
                    help='replay joint targets from a CSV (t,joint_1..joint_5, s and rad) '
                         'instead of a gait')
+    p.add_argument('--from-bag', metavar='DIR',
+                   help="replay a recorded run's /fish/joint_targets from its starting pose "
+                        'and lay the simulated path over its head_pose (or odom): replay.png, '
+                        'replay.json')
     p.add_argument('--duration', type=float, default=20.0, help='s (default %(default)s)')
     p.add_argument('--switch', action='append', default=[], metavar='T=GAIT',
                    help="apply another gait command at T s, e.g. --switch '4={B: 3, R: 0.7}'"
@@ -199,15 +206,17 @@ def build_parser():
     _add_run_arguments(p, 'sweep_output')
 
     p = sub.add_parser(
-        'demo', help='the main job: the model and the simulated fish, live and offline',
-        description='Plot the five free-swimming presets; start fish-sim and fish-cpg in '
-                    'their own processes and switch the fish over DDS from '
-                    "cruising_straight to the paper's S-turn switch {B: 3, R: 0.7} and "
-                    'to c_turn, printing and plotting its odometry; then simulate the '
-                    'switch offline and run the Fig. 22 sweep.')
+        'demo', help='the main job: the whole fish, end to end, on the simulator',
+        description='Plot the body curves of the five presets; start `fish up` with the sim '
+                    'backend (cpg, sim with its virtual camera, tracker) recording a bag; '
+                    'swim a scripted sequence (cruising_straight, cruising_turn, c_turn, '
+                    's_turn) with gait commands; read the bag back and plot the path (odom '
+                    'against the tracked head), the joints and the switches; replay the '
+                    'recorded joint targets through the offline simulator; then the '
+                    "paper's S-turn switch and the Fig. 22 sweep offline.")
     p.add_argument('--output', '-o', default='demo_output',
-                   help='folder for the figures (default: %(default)s)')
-    p.add_argument('--duration', type=float, default=18.0,
+                   help='folder for the bag and the figures (default: %(default)s)')
+    p.add_argument('--duration', type=float, default=27.0,
                    help='seconds of live run (default: %(default)s)')
     return parser
 

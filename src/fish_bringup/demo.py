@@ -1,15 +1,23 @@
-"""`fish demo`: the main job: the kinematic model and the simulated fish, live and offline.
+"""`fish demo`: the main job, end to end, on the simulated fish.
 
 1. Body curves of the five free-swimming presets (the paper's Figs. 2-7).
-2. A live run over real DDS: fish-sim and fish-cpg in their own processes; gait commands
-   switch the fish from Cruising-straight to the paper's S-turn switch and to a C-turn,
-   and the odometry of the simulated fish is printed and plotted as it arrives.
-3. Offline: the paper's switch simulated at full speed, and the Fig. 22 sweep.
+2. `fish up` with the sim backend: fish-cpg, fish-sim with its virtual overhead camera and
+   fish-tracker in their own processes over real DDS, every topic recorded into a bag. A
+   scripted gait sequence (Cruising-straight, Cruising-turn, C-turn, S-turn) is applied
+   with gait commands; every switch is smooth (the oscillator for B, M, omega, R; a blend
+   for k, c and the driven joints). The fish's odometry and its tracked head are printed as
+   they arrive.
+3. The bag, read back with rosbags: the path from odom against the tracked head pose, joint
+   targets against joint states, the gait switches, and the speed, yaw rate and turning
+   radius of each gait.
+4. The recorded joint targets replayed through the offline simulator from the run's
+   starting pose, laid over the recorded path.
+5. Offline: the paper's switch Cruising-straight -> S-turn at 4 s, and the Fig. 22 sweep.
 """
 
 import math
 import os
-import subprocess
+import shutil
 import threading
 import time
 from pathlib import Path
@@ -19,10 +27,12 @@ import numpy as np
 from fish_msgs_py import contract
 from fish_msgs_py.gait import PRESETS
 
-#: (time into the live run in s, gait command).
-SCRIPT = ((0.0, 'cruising_straight'), (5.0, '{B: 3, R: 0.7}'), (12.0, 'c_turn'))
-#: Where the live fish starts (x, y in tank, m), so the whole run stays in the tank.
-START_POSE = (0.5, 1.3)
+#: (time into the live run in s, gait command): the scripted sequence.
+SCRIPT = ((0.0, 'cruising_straight'), (8.0, 'cruising_turn'), (14.0, 'c_turn'),
+          (19.0, 's_turn'))
+#: Where the live fish starts (x, y in tank, m; heading +x), so the run stays in the tank.
+START_POSE = (0.45, 1.45)
+NS = contract.NAMESPACE
 
 
 def _serialised(log):
@@ -34,32 +44,52 @@ def _serialised(log):
     return out
 
 
-def run(output='demo_output', duration=18.0, log=print):
+def run(output='demo_output', duration=27.0, log=print):
     """Run the demo; returns 0 when every part worked, 1 otherwise."""
     from fish_bringup.plotting import plot_body_curve
 
     log = _serialised(log)
-
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
-    log(f'[1/3] body curves of the five free-swimming presets (Table III) -> {out}/')
+    log(f'[1/5] body curves of the five free-swimming presets (Table III) -> {out}/')
     for name in ('cruising_straight', 'cruising_turn', 'c_turn', 'small_radius_turn',
                  's_turn'):
         log(f'      {plot_body_curve(PRESETS[name], out / f"curve_{name}.png", title=name)}')
 
-    log(f'[2/3] live run over DDS: fish-sim and fish-cpg in their own processes, '
-        f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}, {duration:g} s')
-    live = _live(duration, log)
-    ok = live is not None
-    if ok:
-        times, targets, odom, events = live
-        rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 else 0.0
-        log(f'      {len(times)} joint_targets ({rate:.1f} Hz) and {len(odom)} odom messages')
-        paths = _plot_live(times, targets, odom, events, out)
-        for path in paths:
-            log(f'      {path}')
+    bag = out / 'run_bag'
+    if bag.exists():
+        shutil.rmtree(bag)
+    log(f'[2/5] fish up (sim backend, virtual camera, tracker), recording into {bag}; '
+        f'{duration:g} s of gaits: ' + ', '.join(f'{c} at {t:g} s' for t, c in SCRIPT))
+    events = _live(bag, duration, log)
+    if events is None:
+        return 1
 
-    log("[3/3] offline: the paper's switch Cruising-straight -> S-turn at 4 s, and Fig. 22")
+    log(f'[3/5] the bag, read back with rosbags: {bag}')
+    from fish_bringup.bag import bag_info
+
+    info = bag_info(bag)
+    log(f'      {info["messages"]} messages in {info["parts"]} parts, '
+        f'{info["duration_s"]:.1f} s, {info["size_bytes"] / 1e6:.0f} MB')
+    for topic in (f'{NS}/joint_targets', f'{NS}/joint_states', f'{NS}/odom',
+                  f'{NS}/head_pose', f'{NS}/gait'):
+        t = info['topics'].get(topic)
+        log(f'      {topic:<22} {t["count"] if t else 0:>6} messages')
+    run_data = _read_run(bag)
+    for line in _segment_table(run_data, events):
+        log(f'      {line}')
+    for path in _plot_run(run_data, events, out):
+        log(f'      {path}')
+
+    log('[4/5] replay: the recorded joint targets through the offline simulator')
+    from fish_bringup.replay import describe, replay
+
+    _, report, paths = replay(bag, out / 'replay')
+    for line in describe(report).splitlines():
+        log(f'      {line}')
+    log(f'      {paths.get("replay_png", paths["json"])}')
+
+    log("[5/5] offline: the paper's switch Cruising-straight -> S-turn at 4 s, and Fig. 22")
     from fish_dynamics_sim import offline
 
     gait = PRESETS['cruising_straight']
@@ -78,124 +108,205 @@ def run(output='demo_output', duration=18.0, log=print):
     for path in offline.write_sweep(rows, varies, out / 'fig22_sweep',
                                     'small_radius_turn').values():
         log(f'      {path}')
-    return 0 if ok else 1
+    log(f'done: everything is in {out}/ (the bag plays with `fish bag play {bag}`)')
+    return 0
 
 
-def _live(duration, log):
+def _live(bag, duration, log):
+    """Start the system, run the script, stop; returns [(t, command)] or None."""
+    from fish_bringup.orchestrator import Orchestrator, load_system, private_environment
+
+    namespace, specs = load_system()
+    for spec in specs:
+        if spec.name == 'sim':
+            spec.ros_args += ['-p', f'initial_x:={START_POSE[0]}', '-p',
+                              f'initial_y:={START_POSE[1]}']
+        if spec.name == 'cpg':
+            spec.ros_args += ['-p', 'M:=0.0']  # at rest until the script's first command
+    env = private_environment(int(os.environ.get('ROS_DOMAIN_ID', '0')))
+    os.environ.update(env)
+    # the camera's frames (28 MB/s) stay out of the demo's bag: the tracked poses are in it
+    orch = Orchestrator(specs, namespace, record=bag, split_seconds=10.0, env=env,
+                        record_exclude=[contract.TOPIC_IMAGE],
+                        log=lambda line: log(f'      {line}') if _worth_showing(line)
+                        else None)
+    events = []
+    try:
+        orch.start()
+        took = orch.wait_ready(60.0)
+        if took is None:
+            log('      the nodes did not come up (see their logs above)')
+            return None
+        log(f'      ready in {took:.1f} s')
+        events = _script(duration, log)
+    finally:
+        codes = orch.stop()
+        log('      stopped: ' + ', '.join(f'{k} exit {v}' for k, v in codes.items()))
+    return events if events else None
+
+
+def _worth_showing(line):
+    return not ('[INFO]' in line and ('[bag]' not in line)) and 'recording /' not in line
+
+
+def _script(duration, log):
     from fish_msgs_py.dds import use_suite_profile
 
     use_suite_profile()
     import rclpy
+    from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
-    from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
-    from fish_bringup.processes import forward_output, start_node, stop_node
     from fish_msgs_py import qos
 
-    procs = []
-    ros_args = {'sim': ['-p', f'initial_x:={START_POSE[0]}', '-p', f'initial_y:={START_POSE[1]}'],
-                'cpg': []}
-    for name in ('sim', 'cpg'):
-        proc = start_node(name, ros_args[name], stdout=subprocess.PIPE,
-                          stderr=subprocess.STDOUT)
-        forward_output(proc, f'      [{name}] ', log)
-        procs.append(proc)
     context = rclpy.Context()
     rclpy.init(context=context)
-    node = Node('fish_demo', context=context, namespace=contract.NAMESPACE)
+    node = Node('fish_demo', context=context, namespace=NS)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    times, targets, odom, gaits, events = [], [], [], [], []
-
-    def on_targets(msg):
-        times.append(time.monotonic())
-        targets.append(list(msg.position))
-
-    def on_odom(msg):
-        q = msg.pose.pose.orientation
-        odom.append((time.monotonic(), msg.pose.pose.position.x, msg.pose.pose.position.y,
-                     2 * math.atan2(q.z, q.w), msg.twist.twist.linear.x))
-
-    node.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, on_targets,
-                             qos.for_topic(contract.TOPIC_JOINT_TARGETS))
-    node.create_subscription(Odometry, contract.TOPIC_ODOM, on_odom,
+    odom, poses, gaits, events = [], [], [], []
+    node.create_subscription(Odometry, contract.TOPIC_ODOM, odom.append,
                              qos.for_topic(contract.TOPIC_ODOM))
+    node.create_subscription(PoseStamped, contract.TOPIC_HEAD_POSE, poses.append,
+                             qos.for_topic(contract.TOPIC_HEAD_POSE))
     node.create_subscription(String, contract.TOPIC_GAIT, lambda m: gaits.append(m.data),
                              qos.for_topic(contract.TOPIC_GAIT))
     pub = node.create_publisher(String, contract.TOPIC_GAIT_COMMAND,
                                 qos.for_topic(contract.TOPIC_GAIT_COMMAND))
     try:
         start = time.monotonic()
-        while not (times and odom and pub.get_subscription_count() > 0):
+        while not (odom and poses and pub.get_subscription_count() > 0):
             executor.spin_once(timeout_sec=0.05)
-            if any(p.poll() is not None for p in procs) or time.monotonic() - start > 30:
-                log('      the nodes did not come up (see their logs above)')
-                return None
-        log(f'      both nodes up, messages flowing after {time.monotonic() - start:.1f} s')
+            if time.monotonic() - start > 30:
+                log('      no odometry or head pose arrived: is another process using '
+                    'this ROS domain?')
+                return []
         t0 = time.monotonic()
-        del times[:], targets[:], odom[:]
         script = list(SCRIPT)
         next_print = 0.0
         while (elapsed := time.monotonic() - t0) < duration:
             if script and elapsed >= script[0][0]:
                 _, command = script.pop(0)
-                n_gaits = len(gaits)
+                n = len(gaits)
                 pub.publish(String(data=command))
-                events.append((elapsed, command))
                 deadline = time.monotonic() + 3.0
-                while len(gaits) == n_gaits and time.monotonic() < deadline:
+                while len(gaits) == n and time.monotonic() < deadline:
                     executor.spin_once(timeout_sec=0.02)
+                events.append((time.time(), command))
                 cls = [ln.split(': ')[1] for ln in (gaits[-1] if gaits else '').splitlines()
                        if ln.startswith('motion_class')]
                 log(f'      t={elapsed:5.2f} s  gait_command {command!r} -> '
                     f'{cls[0] if cls else "no gait published"}')
             executor.spin_once(timeout_sec=0.01)
-            if elapsed >= next_print and odom:
-                _, x, y, yaw, v = odom[-1]
-                degs = ' '.join(f'{math.degrees(a):+5.0f}' for a in targets[-1])
-                log(f'      t={elapsed:5.2f} s  fish at ({x:.2f}, {y:.2f}) m, heading '
-                    f'{math.degrees(yaw):+6.1f} deg, {v:+.3f} m/s; targets (deg) {degs}')
-                next_print += 1.0
+            if elapsed >= next_print:
+                o = odom[-1].pose.pose
+                yaw = 2 * math.atan2(o.orientation.z, o.orientation.w)
+                p = poses[-1].pose.position
+                log(f'      t={elapsed:5.2f} s  odom ({o.position.x:.3f}, {o.position.y:.3f}) '
+                    f'm, heading {math.degrees(yaw):+6.1f} deg; tracked head '
+                    f'({p.x:.3f}, {p.y:.3f}) m')
+                next_print += 2.0
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-        for proc in procs:
-            stop_node(proc)
-    if len(times) < 2 or len(odom) < 2:
-        log('      no messages arrived: is another process using this ROS domain?')
-        return None
-    return (np.array(times) - t0, np.array(targets),
-            np.column_stack([np.array(odom)[:, 0] - t0, np.array(odom)[:, 1:]]), events)
+    return events
 
 
-def _plot_live(times, targets, odom, events, out):
-    from fish_bringup.plotting import _pyplot, plot_joint_targets
+def _read_run(bag):
+    """Arrays of the recorded run (times in s of the ROS clock)."""
+    from fish_tracker.offline import bag_messages, poses_from_bag
 
-    paths = [plot_joint_targets(times, targets, contract.joint_names(targets.shape[1]),
-                                out / 'live_joint_targets.png', events)]
+    data = {'odom': poses_from_bag(bag, f'{NS}/odom'),
+            'head': poses_from_bag(bag, f'{NS}/head_pose')}
+    for topic, key in ((f'{NS}/joint_targets', 'targets'), (f'{NS}/joint_states', 'states')):
+        t, q = [], []
+        for _, logged, msg in bag_messages(bag, [topic]):
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            t.append(stamp or logged)
+            q.append(list(msg.position))
+        data[key] = (np.array(t), np.array(q))
+    return data
+
+
+def _segment_table(data, events):
+    """Speed, yaw rate and turning radius of each scripted gait, from odom."""
+    from fish_tracker.trajectory import analyze
+
+    o = data['odom']
+    ends = [e[0] for e in events[1:]] + [o['t'][-1]]
+    lines = ['gait               speed (m/s)  yaw rate (deg/s)  radius (m)  '
+             'tracked vs odom (mm)']
+    for (start, command), end in zip(events, ends, strict=True):
+        sel = (o['t'] >= start + 1.0) & (o['t'] <= end)  # after a second of settling
+        if sel.sum() < 10:
+            continue
+        try:
+            r = analyze(o['t'][sel], o['x'][sel], o['y'][sel], o['yaw'][sel], 1.0)['overall']
+        except ValueError:
+            continue
+        h = data['head']
+        hs = (h['t'] >= start) & (h['t'] <= end)
+        gap = np.hypot(np.interp(h['t'][hs], o['t'], o['x']) - h['x'][hs],
+                       np.interp(h['t'][hs], o['t'], o['y']) - h['y'][hs])
+        radius = r['turning_radius_m']
+        lines.append(f'{command:<18} {r["mean_speed_m_s"]:11.3f}  '
+                     f'{r["mean_yaw_rate_deg_s"]:16.1f}  '
+                     f'{radius if radius is None else round(radius, 3)!s:>10}  '
+                     f'{np.median(gap) * 1e3 if gap.size else float("nan"):8.2f} median')
+    return lines
+
+
+def _plot_run(data, events, out):
+    from fish_bringup.plotting import _pyplot
+
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 5.6))
-    ax.add_patch(plt.Rectangle((0, 0), 3.0, 2.0, fill=False, color='0.5'))
-    bounds = [e[0] for e in events] + [odom[-1, 0] + 1]
+    o, h = data['odom'], data['head']
+    t0 = o['t'][0]
+    starts = [e[0] for e in events] + [o['t'][-1] + 1]
     colours = plt.cm.tab10(np.arange(len(events)))
-    for k, (t_ev, label) in enumerate(events):
-        sel = (odom[:, 0] >= t_ev) & (odom[:, 0] < bounds[k + 1])
-        ax.plot(odom[sel, 1], odom[sel, 2], color=colours[k], lw=1.5, label=label)
-    every = max(1, len(odom) // 25)
-    ax.quiver(odom[::every, 1], odom[::every, 2], np.cos(odom[::every, 3]),
-              np.sin(odom[::every, 3]), scale=30, width=0.003, color='0.3')
+    fig, ax = plt.subplots(figsize=(9, 6.2))
+    ax.add_patch(plt.Rectangle((0, 0), 3.0, 2.0, fill=False, color='0.5'))
+    for k, (start, command) in enumerate(events):
+        sel = (o['t'] >= start) & (o['t'] < starts[k + 1])
+        ax.plot(o['x'][sel], o['y'][sel], color=colours[k], lw=3, alpha=0.45,
+                label=f'{command} (odom)')
+    ax.plot(h['x'], h['y'], 'k.', ms=1.2, label='tracked head pose (camera)')
+    for start, _ in events:
+        x, y = np.interp(start, o['t'], o['x']), np.interp(start, o['t'], o['y'])
+        ax.plot(x, y, 'kx', ms=7)
     ax.set_aspect('equal')
-    ax.set_xlim(-0.1, 3.1)
-    ax.set_ylim(-0.1, 2.1)
+    ax.set_xlim(-0.05, 3.05)
+    ax.set_ylim(-0.05, 2.05)
     ax.set_xlabel('tank x (m)')
     ax.set_ylabel('tank y (m)')
-    ax.set_title('live run: /fish/odom of the simulated fish (arrows: heading)')
-    ax.legend(fontsize=8)
+    ax.set_title('the run: odom (ground truth) and the tracked head pose; x: gait switches',
+                 fontsize=10)
+    ax.legend(fontsize=8, loc='lower left')
     fig.tight_layout()
-    path = out / 'live_trajectory.png'
-    fig.savefig(path, dpi=110)
+    paths = [out / 'run_path.png']
+    fig.savefig(paths[0], dpi=110)
     plt.close(fig)
-    return paths + [path]
+
+    (tt, qt), (ts, qs) = data['targets'], data['states']
+    fig, axes = plt.subplots(3, 1, figsize=(11, 7), sharex=True)
+    for ax, j in zip(axes, (0, 2, 4), strict=True):
+        ax.plot(tt - t0, np.degrees(qt[:, j]), color='tab:blue', lw=0.8, label='joint_targets')
+        ax.plot(ts - t0, np.degrees(qs[:, j]), color='tab:orange', lw=0.8, alpha=0.8,
+                label='joint_states')
+        for start, command in events:
+            ax.axvline(start - t0, color='0.4', lw=0.8, ls='--')
+            if j == 0:
+                ax.text(start - t0 + 0.1, ax.get_ylim()[1], command, fontsize=8, va='top')
+        ax.set_ylabel(f'joint_{j + 1} (deg)')
+    axes[0].legend(fontsize=8, loc='lower right')
+    axes[-1].set_xlabel('t (s)')
+    fig.suptitle('joint targets (cpg) against joint states (sim); dashed: gait switches',
+                 fontsize=10)
+    fig.tight_layout()
+    paths.append(out / 'run_joints.png')
+    fig.savefig(paths[1], dpi=110)
+    plt.close(fig)
+    return paths

@@ -35,6 +35,8 @@ def _schedule(args):
 
 
 def simulate(args):
+    if getattr(args, 'from_bag', None):
+        return _from_bag(args)
     try:
         settings = dict(offline.parse_assignment(s) for s in args.set)
         model = offline.build_model(settings)
@@ -68,6 +70,29 @@ def simulate(args):
               f"{m['wall_time_s']:.2f} s ({m['backend']})")
         for path in paths.values():
             print(path)
+    return 0
+
+
+def _from_bag(args):
+    from fish_bringup.replay import ReplayError, describe, replay
+    from fish_tracker.errors import TrackerError
+
+    if args.gait or args.joint_targets:
+        return _fail('--from-bag replays the recorded joint targets: drop --gait and '
+                     '--joint-targets')
+    try:
+        settings = dict(offline.parse_assignment(s) for s in args.set)
+        model = offline.build_model(settings)
+        result, report, paths = replay(args.from_bag, args.output, dt=args.dt,
+                                       backend=args.backend, period=args.period, model=model)
+    except (ReplayError, TrackerError, offline.OfflineError, SimulationError) as exc:
+        return _fail(str(exc))
+    if args.json:
+        print(json.dumps({**result.metrics, 'replay': report}))
+        return 0
+    print(describe(report))
+    for path in paths.values():
+        print(path)
     return 0
 
 

@@ -125,9 +125,10 @@ class Orchestrator:
 
     def __init__(self, specs, namespace=contract.NAMESPACE, record=None, split_seconds=10.0,
                  storage='mcap', emulator=None, env=None, log=None, max_restarts=5,
-                 restart_window=60.0):
+                 restart_window=60.0, record_exclude=()):
         self.specs, self.namespace = specs, namespace
         self.record, self.split_seconds, self.storage = record, split_seconds, storage
+        self.record_exclude = list(record_exclude)
         self.emulator = emulator
         self.env = dict(env if env is not None else os.environ)
         self.log = log or (lambda line: print(line, flush=True))
@@ -152,9 +153,8 @@ class Orchestrator:
             self._start_emulator()
         if self.record:
             rec = Managed('bag', lambda extra: self._spawn(
-                'bag', 'fish_bringup.cli', ['bag', 'record', str(self.record), '--storage',
-                                            self.storage, '--split-seconds',
-                                            str(self.split_seconds)], '[bag] '), is_node=False)
+                'bag', 'fish_bringup.cli', self._bag_args(self.record), '[bag] '),
+                is_node=False)
             rec.start()
             self.managed.append(rec)
         for spec in self.specs:
@@ -265,11 +265,15 @@ class Orchestrator:
             m.start(extra)
         return True
 
+    def _bag_args(self, path):
+        args = ['bag', 'record', str(path), '--storage', self.storage, '--split-seconds',
+                str(self.split_seconds)]
+        return args + (['--exclude', *self.record_exclude] if self.record_exclude else [])
+
     def _bag_restarter(self, n):
         path = f'{self.record}.restart{n}'
-        return lambda extra: self._spawn('bag', 'fish_bringup.cli', [
-            'bag', 'record', path, '--storage', self.storage, '--split-seconds',
-            str(self.split_seconds)], '[bag] ')
+        return lambda extra: self._spawn('bag', 'fish_bringup.cli', self._bag_args(path),
+                                         '[bag] ')
 
     def _gait_arguments(self):
         if not self.last_gait:
@@ -392,7 +396,8 @@ def up_main(args):
         return 2
     os.environ.update(env)  # this process joins the same private graph
     orch = Orchestrator(specs, namespace, record=args.record, split_seconds=args.split_seconds,
-                        storage=args.storage, emulator=emulator, env=env)
+                        storage=args.storage, emulator=emulator, env=env,
+                        record_exclude=args.record_exclude)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

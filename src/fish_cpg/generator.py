@@ -14,7 +14,6 @@ from fish_msgs_py import contract
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, Gait
 
-
 #: Seconds over which a change of the curve's shape (k, c0-c2, driven_joints) is blended.
 DEFAULT_SHAPE_TRANSITION_S = 0.5
 #: The gait fields that shape the curve rather than drive the oscillator.

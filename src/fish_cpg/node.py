@@ -26,7 +26,7 @@ from visualization_msgs.msg import Marker
 from fish_cpg.generator import DEFAULT_SHAPE_TRANSITION_S, GaitGenerator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import GaitCommandError
-from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, Gait, GaitCommand
+from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, PRESETS, Gait, GaitCommand
 from fish_msgs_py.runner import run_node
 
 NODE_NAME = 'cpg'
@@ -52,8 +52,18 @@ class CpgNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
+        # the preset named by `motion` gives the defaults; gait parameters given explicitly
+        # (a parameter file, -p) still win over it
+        self.declare_parameter('motion', 'cruising_straight', ParameterDescriptor(
+            description='start-up preset whose values are the defaults of the gait '
+                        'parameters: ' + ', '.join(PRESETS) + '; switch at run time with '
+                        'gait commands', read_only=True))
+        motion = self.get_parameter('motion').value
+        if motion not in PRESETS:
+            raise GaitCommandError(f"parameter 'motion' must be a preset ({', '.join(PRESETS)})"
+                                   f', received {motion!r}', 'motion')
         for name, spec in FIELDS.items():
-            self.declare_parameter(name, getattr(DEFAULT_GAIT, name),
+            self.declare_parameter(name, getattr(PRESETS[motion], name),
                                    gait_parameter_descriptor(spec))
         self.declare_parameter(
             'link_lengths', list(contract.DRIVEN_LINK_LENGTHS_M), ParameterDescriptor(
@@ -231,6 +241,9 @@ def _help():
         'The CPG node of the robotic fish: gait commands in (/fish/gait_command), the body',
         'curve and joint targets out (/fish/joint_targets at control_rate).',
         '',
+        'motion: the start-up preset whose values the gait parameters default to',
+        '(default cruising_straight): ' + ', '.join(PRESETS) + '.',
+        '',
         'gait parameters (apply several at once with `fish gait`):',
     ]
     for name, spec in FIELDS.items():
@@ -241,7 +254,8 @@ def _help():
     lines += [
         '',
         'robot parameters: link_lengths (m, head to tail), head_length (m), control_rate',
-        '(Hz), curve_samples, diagnostics_period (s).',
+        '(Hz), curve_samples, shape_transition_s (s: the blend of k, c and driven_joints',
+        'changes), diagnostics_period (s).',
     ]
     return '\n'.join(lines)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from fish_dynamics_sim.model import Body, FishModel, Fluid, JointControl, ModelError
-from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError, Simulator
+from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.gait import FIELDS, Gait
 from fish_msgs_py.metrics import angular_impulse_per_cycle, swimming_metrics
@@ -149,13 +149,14 @@ class SimulationResult:
 
 def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targets=None,
              period=None, target_rate=DEFAULT_TARGET_RATE_HZ, record_dt=0.01, backend='auto',
-             progress=False):
-    """Simulate one fish for ``duration`` s from rest at the tank centre.
+             progress=False, pose=DEFAULT_POSE):
+    """Simulate one fish for ``duration`` s from rest (default: at the tank centre).
 
     Args:
         schedule: a :class:`Gait` or a list of (time, Gait) (see targets.gait_targets).
         joint_targets: instead of a gait, (times, table) to replay (wire order, rad).
         period: swimming period for the metrics (default: the last gait's).
+        pose: initial (x, y, yaw) of ``fish_head`` in ``tank``, body straight behind it.
     """
     if not (math.isfinite(duration) and duration > 0):
         raise OfflineError(f'--duration must be > 0 s, received {duration}')
@@ -172,7 +173,7 @@ def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targ
                                     link_lengths=model.body.lengths_m[1:])
         period = period or schedule[-1][1].period
     try:
-        sim = Simulator(model, dt=dt, backend=backend)
+        sim = Simulator(model, dt=dt, backend=backend, poses=pose)
     except SimulationError as exc:
         raise OfflineError(str(exc)) from None
     sim.warm_up()
