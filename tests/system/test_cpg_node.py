@@ -53,7 +53,8 @@ def test_a_c_turn_command_changes_the_gait_and_the_joint_targets(cpg_node, probe
     gait = gait_of(seen['gait'][-1])
     assert (gait['B'], gait['M'], gait['R'], gait['driven_joints']) == (5, 5, 10, 2)
     n = len(seen['targets'])
-    probe.spin_until(lambda: len(seen['targets']) > n + 25, 5.0, 'half a second of targets')
+    # the shape change (k, driven_joints) is blended over shape_transition_s = 0.5 s
+    probe.spin_until(lambda: len(seen['targets']) > n + 60, 5.0, 'over a second of targets')
     for msg in seen['targets'][-20:]:
         assert list(msg.name) == list(contract.JOINT_NAMES)
         assert list(msg.position[:3]) == [0.0, 0.0, 0.0]  # only the last two driven
@@ -175,3 +176,28 @@ def test_parameters_carry_descriptors_and_go_through_the_same_validation(cpg_nod
     reply = call(setter, SetParameters.Request(
         parameters=[Parameter('frequency', value=2.0).to_parameter_msg()]))
     assert reply.results[0].successful
+
+
+def test_the_motion_parameter_sets_the_start_up_preset_and_explicit_fields_win(launch,
+                                                                             probe):
+    from std_msgs.msg import String as Str
+
+    from fish_msgs_py import qos as q
+
+    launch('cpg', ['-p', 'motion:=c_turn', '-p', 'frequency:=2.0'])
+    gaits = probe.subscribe(Str, '/fish/gait', q.LATCHED)
+    probe.spin_until(lambda: gaits, 20, 'the latched gait')
+    text = gaits[-1].data
+    assert 'motion_class: c_turn' in text and 'frequency: 2.0' in text
+    assert 'driven_joints: 2' in text
+
+
+def test_an_unknown_start_up_motion_stops_the_cpg_with_the_reason():
+    import subprocess
+
+    from fish_bringup.processes import start_node
+    proc = start_node('cpg', ['-p', 'motion:=backflip'], stdout=subprocess.PIPE,
+                      stderr=subprocess.STDOUT)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert "parameter 'motion' must be a preset" in out.decode()

@@ -117,3 +117,28 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
     assert out.returncode == 2 and '--port is for --backend hardware' in out.stderr
     out = fish('up', '--params', str(tmp_path / 'none.yaml'))
     assert out.returncode == 2 and 'No such file' in out.stderr
+
+
+def test_a_recorded_run_replays_through_the_sim_onto_its_own_path(fish_up, tmp_path):
+    import json
+
+    bag = tmp_path / 'run'
+    # at rest and straight (M = 0, B = 0) until the gait command: the replay starts from
+    # rest too, so the two runs start alike
+    run = fish_up('--record', bag, '--record-exclude', '/camera/image_raw',
+                  '--set', 'cpg.M=0.0')
+    run.wait_for('[fish up] ready', 30)
+    time.sleep(2.0)  # at rest, recorded
+    assert fish('gait', 'cruising_turn').returncode == 0
+    time.sleep(6.0)
+    assert run.stop() == 0
+    assert 'bag closed' in run.text()
+    out = fish('simulate', '--from-bag', str(bag), '--output', str(tmp_path / 'replay'),
+               '--json', timeout=120)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)['replay']
+    assert report['compared_with'] == '/fish/head_pose'
+    assert report['targets'] > 300  # 50 Hz for 8 s and more
+    # the same model from the same start: the paths agree to a few millimetres
+    assert report['gap_rms_m'] < 0.01 and report['gap_final_m'] < 0.02, report
+    assert (tmp_path / 'replay' / 'replay.png').exists()
