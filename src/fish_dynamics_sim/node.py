@@ -12,7 +12,6 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
@@ -34,15 +33,13 @@ from fish_dynamics_sim.model import (
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import FishMsgsError
+from fish_msgs_py.params import declare_read_only, help_text
+from fish_msgs_py.params import float_range as _range
 from fish_msgs_py.runner import run_node
 
 NODE_NAME = 'sim'
 #: Joint targets older than this (wall s) are reported as stale on /diagnostics.
 STALE_TARGETS_S = 1.0
-
-
-def _range(low, high):
-    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
 
 
 #: name -> (default, description, range or None); all read-only: set them at start-up.
@@ -102,12 +99,7 @@ class SimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
-        for name, (default, text, rng) in PARAMETERS.items():
-            desc = ParameterDescriptor(description=text, read_only=True)
-            if rng:
-                desc.floating_point_range = rng
-            self.declare_parameter(name, default, desc)
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_read_only(self, PARAMETERS)
         model = FishModel(
             Body(p['lengths_m'], p['masses_kg'], p['height_m'], p['width_m']),
             Fluid(p['C_f'], p['C_D'], p['C_M'], p['C_A'], p['rho'],
@@ -354,16 +346,13 @@ class SimNode(Node):
 
 
 def _help():
-    lines = ['usage: fish-sim [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
-             'The dynamics-sim node: subscribes /fish/joint_targets; publishes',
-             '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when',
-             '(and /fish/estop: engaged, the joints are held at 0 and targets ignored)',
-             'real_time_factor != 1, /diagnostics; service /fish/sim/reset.', '',
-             'parameters (read-only):']
-    for name, (default, text, _) in PARAMETERS.items():
-        lines.append(f'  {name:<21} default {default!s:<40.40}')
-        lines.append(f'  {"":<21} {text}')
-    return '\n'.join(lines)
+    return help_text([
+        'usage: fish-sim [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
+        'The dynamics-sim node: subscribes /fish/joint_targets; publishes',
+        '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when',
+        'real_time_factor != 1, /diagnostics, and with camera_rate > 0 the virtual',
+        'overhead camera on /camera/image_raw; obeys /fish/estop (the joints held at 0,',
+        'targets ignored); service /fish/sim/reset.'], PARAMETERS)
 
 
 def main(args=None):

@@ -10,7 +10,6 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -18,6 +17,9 @@ from std_srvs.srv import Trigger
 
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import FishMsgsError
+from fish_msgs_py.params import declare_read_only, help_text
+from fish_msgs_py.params import float_range as _frange
+from fish_msgs_py.params import int_range as _irange
 from fish_msgs_py.runner import run_node
 from fish_servo_driver.calibration import Calibration, JointCalibration
 from fish_servo_driver.controller import ON_TIMEOUT, ServoController
@@ -28,15 +30,6 @@ from fish_servo_driver.transport import SerialLink
 NODE_NAME = 'servo_driver'
 #: A read-back older than this many read periods is not reported as measured.
 STALE_READS = 3.0
-
-
-def _frange(low, high):
-    return {'floating_point_range': [FloatingPointRange(from_value=float(low),
-                                                        to_value=float(high), step=0.0)]}
-
-
-def _irange(low, high):
-    return {'integer_range': [IntegerRange(from_value=int(low), to_value=int(high), step=1)]}
 
 
 _D = JointCalibration(channel=0)
@@ -81,10 +74,7 @@ class ServoDriverNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
-        for name, (default, text, extras) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=text, read_only=True, **extras))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_read_only(self, PARAMETERS)
         self.protocol = make_protocol(p['protocol'], device_number=p['device_number'])
         if p['calibration_file']:
             self.cal = Calibration.from_yaml(p['calibration_file'])
@@ -272,17 +262,14 @@ class ServoDriverNode(Node):
 
 
 def _help():
-    lines = ['usage: fish-servo-driver [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
-             'The servo-driver node: subscribes /fish/joint_targets and /fish/estop; sends',
-             'the calibrated pulses to the servo board over serial; publishes',
-             '/fish/joint_states (read back where the board can, else commanded) and',
-             '/diagnostics; service /fish/servo_driver/neutral. Nothing moves before the',
-             'first target. Dry run: fish-servo-emulator --link /tmp/fish-servo, then',
-             '-p port:=/tmp/fish-servo.', '', 'parameters (read-only):']
-    for name, (default, text, _) in PARAMETERS.items():
-        lines.append(f'  {name:<18} default {default!s:<40.40}')
-        lines.append(f'  {"":<18} {text}')
-    return '\n'.join(lines)
+    return help_text([
+        'usage: fish-servo-driver [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
+        'The servo-driver node: subscribes /fish/joint_targets and /fish/estop; sends',
+        'the calibrated pulses to the servo board over serial; publishes',
+        '/fish/joint_states (read back where the board can, else commanded) and',
+        '/diagnostics; service /fish/servo_driver/neutral. Nothing moves before the',
+        'first target. Dry run: fish-servo-emulator --link /tmp/fish-servo, then',
+        '-p port:=/tmp/fish-servo.'], PARAMETERS, width=18)
 
 
 def main(args=None):

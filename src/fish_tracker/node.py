@@ -13,12 +13,14 @@ from collections import deque
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, qos
+from fish_msgs_py.params import declare_read_only, help_text
+from fish_msgs_py.params import float_range as _f
+from fish_msgs_py.params import int_range as _i
 from fish_msgs_py.runner import run_node
 from fish_tracker.detect import GREEN, RED, BlobLimits, MarkerColour
 from fish_tracker.errors import TrackerError
@@ -26,15 +28,6 @@ from fish_tracker.image import decode
 from fish_tracker.tracker import POSITIONS, Tracker, TrackerConfig
 
 NODE_NAME = 'tracker'
-
-
-def _f(low, high):
-    return {'floating_point_range': [FloatingPointRange(from_value=float(low),
-                                                        to_value=float(high), step=0.0)]}
-
-
-def _i(low, high):
-    return {'integer_range': [IntegerRange(from_value=int(low), to_value=int(high), step=1)]}
 
 
 _L = BlobLimits()
@@ -86,10 +79,7 @@ class TrackerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
-        for name, (default, text, extras) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=text, read_only=True, **extras))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_read_only(self, PARAMETERS)
         self.tracker = Tracker(config_from_parameters(p))
         self.pub_pose = self.create_publisher(PoseStamped, contract.TOPIC_HEAD_POSE,
                                               qos.for_topic(contract.TOPIC_HEAD_POSE))
@@ -208,15 +198,12 @@ def config_from_parameters(p):
 
 
 def _help():
-    lines = ['usage: fish-tracker [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
-             'The camera-tracker node: subscribes /camera/image_raw (rgb8, bgr8, mono8);',
-             'publishes /fish/head_pose (only when both markers are found),',
-             '/fish/head_twist, /fish/tracker_state (latched) and /diagnostics.', '',
-             'parameters (read-only):']
-    for name, (default, text, _) in PARAMETERS.items():
-        lines.append(f'  {name:<19} default {default!s:<40.40}')
-        lines.append(f'  {"":<19} {text}')
-    return '\n'.join(lines)
+    return help_text([
+        'usage: fish-tracker [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
+        'The camera-tracker node: subscribes /camera/image_raw (rgb8, bgr8, mono8);',
+        'publishes /fish/head_pose (only when both markers are found),',
+        '/fish/head_twist, /fish/tracker_state (latched) and /diagnostics.'],
+        PARAMETERS, width=19)
 
 
 def main(args=None):

@@ -11,6 +11,7 @@ that do not decode). Pulse widths cross this interface in microseconds (float); 
 rounds to its own resolution.
 """
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -34,7 +35,7 @@ class Query:
     what: str
 
 
-class BoardProtocol:
+class BoardProtocol(ABC):
     """Interface of a servo-board protocol (subclass it; see :mod:`.maestro`, :mod:`.ssc32`).
 
     Attributes:
@@ -49,13 +50,13 @@ class BoardProtocol:
     pulse_range_us = (500.0, 2500.0)
     channels = 24
 
+    @abstractmethod
     def set_targets(self, pulses_us, move_time_s=None):
         """Bytes that set ``{channel: pulse_us}`` in one go."""
-        raise NotImplementedError
 
+    @abstractmethod
     def limp(self, channels):
         """Bytes that stop the pulses on ``channels`` (the servos go limp)."""
-        raise NotImplementedError
 
     def set_speeds(self, speeds_us_s):
         """Bytes that set a board-side speed limit ``{channel: us per s}`` (b'' if none)."""
