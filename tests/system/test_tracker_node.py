@@ -28,11 +28,12 @@ def test_head_pose_follows_odom_within_10_mm(launch, probe):
                                    lambda m: odom.__setitem__(key(m), m), qos.RELIABLE)
     poses = probe.subscribe(PoseStamped, '/fish/head_pose', qos.SENSOR)
     states = probe.subscribe(String, '/fish/tracker_state', qos.LATCHED)
-    probe.spin_until(lambda: len(poses) > 10, 30, 'head poses')
+    # both streams matched (discovery can take seconds) before the window starts
+    probe.spin_until(lambda: len(poses) > 10 and len(odom) > 10, 30, 'head poses and odom')
     n0 = len(poses)
     probe.spin_for(3.0)
     matched = [(p, odom[key(p)]) for p in poses[n0:] if key(p) in odom]
-    assert len(matched) > 50  # about 30 a second
+    assert len(matched) > 50, (len(matched), len(poses[n0:]), len(odom))  # 30 a second
     errors = [math.hypot(p.pose.position.x - o.pose.pose.position.x,
                          p.pose.position.y - o.pose.pose.position.y) for p, o in matched]
     assert max(errors) <= 0.010, max(errors)
