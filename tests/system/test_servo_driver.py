@@ -67,6 +67,8 @@ class Driver:
         self.states = probe.subscribe(JointState, '/fish/joint_states', qos.SENSOR)
         probe.spin_until(lambda: self.targets.get_subscription_count() > 0, 20,
                          'the driver to subscribe joint_targets')
+        # its diagnostics matched too (discovery can take seconds), so no report is missed
+        probe.spin_until(lambda: self.status()[0] is not None, 10, 'the driver diagnostics')
         self.current = None
         self.published = []
         probe.node.create_timer(0.02, self._tick)
