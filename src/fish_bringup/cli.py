@@ -85,8 +85,8 @@ def build_parser():
                    default=None, help='hardware: the board protocol (default: the params '
                                       "file's, maestro)")
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
-                   help='override a node parameter, e.g. --set sim.camera_rate:=0.0 is '
-                        'written --set sim.camera_rate=0.0 (repeatable)')
+                   help='override a parameter of one node, e.g. --set sim.camera_rate=0.0 '
+                        '(repeatable)')
     p.add_argument('--ready-timeout', type=float, default=30.0,
                    help='seconds to wait for every node (default %(default)s)')
 
