@@ -134,7 +134,8 @@ def test_sigterm_leaves_a_readable_bag_and_sigkill_loses_at_most_the_last_part(t
     assert 500 - got <= 100 + 5, got  # at most a 1 s part of 100 Hz messages (and the tail)
 
 
-def test_a_played_bag_reaches_a_subscriber_with_the_recorded_timing(tmp_path, probe):
+@pytest.mark.parametrize('storage', ['MCAP', 'SQLITE3'])
+def test_a_played_bag_reaches_a_subscriber_with_the_recorded_timing(tmp_path, probe, storage):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -143,7 +144,7 @@ def test_a_played_bag_reaches_a_subscriber_with_the_recorded_timing(tmp_path, pr
     rng = np.random.default_rng(5)
     offsets = np.cumsum(rng.uniform(0.005, 0.08, 60))  # irregular, 5-80 ms apart
     JS = ts.types['sensor_msgs/msg/JointState']
-    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+    with Writer(bag, version=9, storage_plugin=StoragePlugin[storage]) as w:
         conn = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState',
                                 typestore=ts)
         for i, t in enumerate(offsets):
