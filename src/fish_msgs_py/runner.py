@@ -29,7 +29,10 @@ def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):
     """
     argv = sys.argv if args is None else args
     if any(a in ('-h', '--help') for a in argv[1:]) and '--ros-args' not in argv:
-        print(help_text)
+        try:
+            print(help_text, flush=True)
+        except BrokenPipeError:  # `fish-sim --help | head`
+            sys.stdout = None
         return 0
     rclpy.init(args=argv)
     node = None
