@@ -40,6 +40,8 @@ from fish_msgs_py.runner import run_node
 NODE_NAME = 'sim'
 #: Joint targets older than this (wall s) are reported as stale on /diagnostics.
 STALE_TARGETS_S = 1.0
+#: A late tick integrates at most this many ticks' worth of time to catch up with the clock.
+MAX_CATCH_UP_TICKS = 5
 
 
 #: name -> (default, description, range or None); all read-only: set them at start-up.
@@ -134,6 +136,8 @@ class SimNode(Node):
         self._refusing = False
         self._last_target_wall = None
         self._wall_start = time.monotonic()
+        self._clock_origin = self._wall_start - self.sim.time / self.rtf
+        self._time_dropped = 0.0
         self._error = ''
         self.estop = False
         self._ignored_in_estop = 0
@@ -257,10 +261,21 @@ class SimNode(Node):
     def _tick(self):
         if self._error:
             return
+        # follow the wall clock, not the timer's count: a late tick catches up (up to
+        # MAX_CATCH_UP_TICKS), so odom stamped with the wall time shows the state of that time
+        behind = (time.monotonic() - self._clock_origin) * self.rtf - self.sim.time
+        cap = MAX_CATCH_UP_TICKS * self.sim_per_tick
+        if behind > cap:  # a stall (the process was stopped, say): drop the lost time
+            self._clock_origin += (behind - cap) / self.rtf
+            self._time_dropped += behind - cap
+            behind = cap
+        steps = int(behind / self.sim.dt + 1e-9)
+        if steps < 1:
+            return
+        duration = steps * self.sim.dt
         try:
             times, table = self._target_table()
-            self.traj = self.sim.run(times, table, self.sim_per_tick,
-                                     record_dt=self.sim_per_tick)
+            self.traj = self.sim.run(times, table, duration, record_dt=duration)
         except SimulationError as exc:
             self._error = str(exc)
             self.get_logger().error(f'simulation stopped: {exc} Call ~/reset to go on.')
@@ -330,6 +345,7 @@ class SimNode(Node):
         values = {
             'sim_time_s': f'{self.sim_time:.3f}',
             'real_time_factor_achieved': f'{self.sim_time / wall:.3f}' if wall > 0 else '0',
+            'sim_time_dropped_s': f'{self._time_dropped:.3f}',
             'targets_received': self._targets_received,
             'targets_refused': self._targets_refused,
             'last_refusal': self._last_refusal,
