@@ -8,6 +8,7 @@ targets (zero before the first) between messages, as a servo board would.
 import math
 import sys
 import time
+from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -122,8 +123,10 @@ class SimNode(Node):
                 f"{p['target_interpolation']!r}")
         self.interpolate = p['target_interpolation'] == 'linear'
         # the ramp between the last two targets: from (value, sim time) to (value, + interval)
-        self._ramp = (self.targets.copy(), 0.0, self.targets.copy(), 1.0 / 50.0)
-        self._last_arrival = None
+        # linear: the targets as a polyline through (sent + interval, value), in sim time
+        self._points = deque([(0.0, self.targets.copy())], maxlen=4)
+        self._interval = 1.0 / 50.0
+        self._last_sent = None
         self.rtf = p['real_time_factor']
         self.use_clock = p['publish_clock'] or self.rtf != 1.0
         self.sim_period = 1.0 / p['publish_rate']
@@ -201,9 +204,8 @@ class SimNode(Node):
     def _on_estop(self, msg):
         if msg.data and not self.estop:
             # as the servo driver does: every joint to neutral at once, targets ignored
-            now = self.sim.time
             self.targets = np.zeros_like(self.targets)
-            self._ramp = (self.targets.copy(), now, self.targets.copy(), self._ramp[3])
+            self._points = deque([(self.sim.time, self.targets.copy())], maxlen=4)
             self.get_logger().warn('e-stop engaged: joints held at 0; targets ignored')
         elif not msg.data and self.estop:
             self.get_logger().info('e-stop released: waiting for new joint targets')
@@ -222,36 +224,46 @@ class SimNode(Node):
             self.get_logger().warn(f'joint targets refused, holding the last: {exc}',
                                    throttle_duration_sec=2.0)
             return
-        now = self.sim.time
-        interval = self._ramp[3]
-        if self._last_arrival is not None and now > self._last_arrival:
+        sent = self._sent_time(msg)
+        if self._last_sent is not None and 0 < sent - self._last_sent < 1.0:
             # follow the sender's rate (smoothed), in simulated time
-            interval = 0.8 * interval + 0.2 * min(now - self._last_arrival, 1.0)
-        self._last_arrival = now
-        self._ramp = (self._target_at(now), now, positions, interval)
+            self._interval = 0.8 * self._interval + 0.2 * (sent - self._last_sent)
+        self._last_sent = sent
+        at = max(sent + self._interval, self._points[-1][0] + 1e-6)
+        self._points.append((at, positions))
         self.targets = positions
         self._refusing = False
         self._targets_received += 1
         self._last_target_wall = time.monotonic()
 
-    def _target_at(self, t):
-        start_value, start, end_value, interval = self._ramp
-        w = min(max((t - start) / interval, 0.0), 1.0) if interval > 0 else 1.0
-        return start_value + w * (end_value - start_value)
+    def _sent_time(self, msg):
+        """The sim time a target was sent at: its stamp mapped onto the sim's clock (so the
+        ramps do not depend on when the message happened to arrive), else its arrival."""
+        stamp = convert.time_seconds(msg.header.stamp)
+        if stamp <= 0:
+            return self.sim.time
+        if self.use_clock:
+            sent = stamp  # a sender on /clock stamps in sim time
+        else:
+            clock_now = (time.monotonic() - self._clock_origin) * self.rtf
+            sent = clock_now - (self.get_clock().now().nanoseconds * 1e-9 - stamp)
+        # another host's clock, or a stale stamp: fall back to the arrival
+        return sent if abs(sent - self.sim.time) < 0.5 else self.sim.time
 
     def _target_table(self):
-        """(times, table) for the simulator: the ramp (held at its end) or the last target."""
+        """(times, table) for the simulator: the polyline of the latest targets (held at
+        its end), or the last target (hold)."""
         if not self.interpolate:
             return np.array([self.sim.time]), self.targets[None, :]
-        start_value, start, end_value, interval = self._ramp
-        return np.array([start, start + interval]), np.stack([start_value, end_value])
+        return (np.array([t for t, _ in self._points]),
+                np.stack([v for _, v in self._points]))
 
     def _on_reset(self, request, response):
         t = self.sim.time
         self.sim.reset(self.pose)
         self.sim.time = t
         self.targets = np.zeros_like(self.targets)
-        self._ramp = (self.targets.copy(), t, self.targets.copy(), self._ramp[3])
+        self._points = deque([(t, self.targets.copy())], maxlen=4)
         self._error = ''
         response.success = True
         response.message = f'fish reset to {self.pose} at sim time {self.sim_time:.3f} s'
