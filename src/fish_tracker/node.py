@@ -96,6 +96,7 @@ class TrackerNode(Node):
         self.bad_images = 0
         self.last_bad_image = ''
         self.lost_streak = 0
+        self.last_confidence = 0.0
         self.arrivals = deque(maxlen=100)
         self.processing = deque(maxlen=300)
         self._set_state('waiting for images')
@@ -120,6 +121,7 @@ class TrackerNode(Node):
             self._set_state(f'lost: image refused: {exc}')
             return
         self.processing.append(result.processing_s)
+        self.last_confidence = result.confidence
         if not result.found:
             self.lost_streak += 1
             self._set_state(f'lost: {result.reason}')
@@ -156,6 +158,7 @@ class TrackerNode(Node):
             'frame_rate_hz': f'{rate:.1f}',
             'frames': t.frames, 'found': t.found, 'lost_frames': t.lost,
             'lost_streak': self.lost_streak, 'last_lost_reason': t.last_reason,
+            'confidence': f'{self.last_confidence:.2f}',
             'images_refused': self.bad_images, 'last_refused_image': self.last_bad_image,
             'processing_ms_median': f'{np.median(ms):.2f}' if ms.size else 'n/a',
             'processing_ms_p99': f'{np.percentile(ms, 99):.2f}' if ms.size else 'n/a',
