@@ -66,7 +66,7 @@ def to_bag_qos(profile):
                avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
 
-def from_bag_qos(qos_list, depth=10):
+def from_bag_qos(qos_list, depth=100):
     """The rclpy QoSProfile to republish with: reliable/latched if every recorded offer was
     (reliable and volatile, rosbag2's default, when the bag recorded none)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -296,12 +296,17 @@ class Player:
             self.clock_period = 1.0 / clock_rate
         self.published = 0
 
-    def wait_for_subscribers(self, timeout):
-        """Wait until every topic has a subscriber (or ``timeout`` s); return the missing."""
+    def wait_for_subscribers(self, timeout, settle=0.3):
+        """Wait until every topic has a subscriber (or ``timeout`` s); return the missing.
+
+        ``settle`` s more once they have: discovery completes on the subscriber's side a
+        little after the publisher's, and a sample sent before that can be missed.
+        """
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             missing = [t for t, p in self.publishers.items() if p.get_subscription_count() == 0]
             if not missing:
+                time.sleep(settle)
                 return []
             time.sleep(0.02)
         return [t for t, p in self.publishers.items() if p.get_subscription_count() == 0]

@@ -158,8 +158,9 @@ def test_a_played_bag_reaches_a_subscriber_with_the_recorded_timing(tmp_path, pr
                                    lambda m: arrivals.append((time.monotonic(), m)),
                                    qos.RELIABLE)
     clocks = probe.subscribe(Clock, '/clock', 10)
+    # --wait: discovery now and then takes seconds; play once the subscriber is matched
     play = subprocess.Popen([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'play',
-                             str(bag), '--clock'], stdout=subprocess.PIPE,
+                             str(bag), '--clock', '--wait', '20'], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT)
     probe.spin_until(lambda: len(arrivals) == 60, 30, 'every played message')
     play.wait(30)
