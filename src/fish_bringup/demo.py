@@ -166,7 +166,7 @@ def _script(duration, log):
     node = Node('fish_demo', context=context, namespace=NS)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    odom, poses, gaits, events = [], [], [], []
+    odom, poses, gaits, events, failed = [], [], [], [], []
     node.create_subscription(Odometry, contract.TOPIC_ODOM, odom.append,
                              qos.for_topic(contract.TOPIC_ODOM))
     node.create_subscription(PoseStamped, contract.TOPIC_HEAD_POSE, poses.append,
@@ -189,16 +189,14 @@ def _script(duration, log):
         while (elapsed := time.monotonic() - t0) < duration:
             if script and elapsed >= script[0][0]:
                 _, command = script.pop(0)
-                n = len(gaits)
-                pub.publish(String(data=command))
-                deadline = time.monotonic() + 3.0
-                while len(gaits) == n and time.monotonic() < deadline:
-                    executor.spin_once(timeout_sec=0.02)
+                applied = _command(pub, String(data=command), gaits, executor)
                 events.append((time.time(), command))
+                if not applied:
+                    failed.append(command)
                 cls = [ln.split(': ')[1] for ln in (gaits[-1] if gaits else '').splitlines()
                        if ln.startswith('motion_class')]
                 log(f'      t={elapsed:5.2f} s  gait_command {command!r} -> '
-                    f'{cls[0] if cls else "no gait published"}')
+                    + (cls[0] if applied and cls else 'NOT APPLIED (no new gait published)'))
             executor.spin_once(timeout_sec=0.01)
             if elapsed >= next_print:
                 o = odom[-1].pose.pose
@@ -212,7 +210,26 @@ def _script(duration, log):
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+    if failed:
+        log(f'      ERROR: the cpg never took {failed}: is another process using this ROS '
+            'domain?')
+        return []
     return events
+
+
+def _command(pub, msg, gaits, executor, tries=3, wait=1.0):
+    """Publish a gait command until the cpg publishes a new gait (a command sent just as a
+    subscription matches can be missed; a preset command is idempotent, so resending is
+    safe). Returns whether it was applied."""
+    for _ in range(tries):
+        n = len(gaits)
+        pub.publish(msg)
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+            if len(gaits) > n:
+                return True
+    return False
 
 
 def _read_run(bag):

@@ -10,7 +10,8 @@ orchestrator
   pseudo-terminal and points the servo driver at it;
 * with ``--record DIR`` first starts the bag recorder (parts of ``--split-seconds``);
 * prefixes and forwards every process's log (``[cpg] ...``);
-* says ``ready`` once every node is visible in the ROS graph;
+* says ``ready`` once every node is visible in the ROS graph with its own topics (and,
+  recording, once the recorder subscribes every one of them);
 * respawns a node that dies, at most ``max_restarts`` times in ``restart_window`` seconds,
   then gives up loudly and stops everything; a respawned cpg gets the last gait it
   published back as parameters, so the fish swims on as commanded;
@@ -213,21 +214,53 @@ class Orchestrator:
         return self._rcl
 
     def visible_nodes(self):
+        """Nodes in the graph that offer topics of their own (beyond /rosout and
+        /parameter_events): a node appears as soon as it is created, but offers its topics
+        only once its set-up (the sim's compiled kernels, say) is done."""
+        from rclpy._rclpy_pybind11 import NodeNameNonExistentError
+
         _, node, executor = self._graph()
         executor.spin_once(timeout_sec=0.02)
-        return {(ns.rstrip('/') or '/') + '/' + n if ns != '/' else '/' + n
-                for n, ns in node.get_node_names_and_namespaces()}
+        out = set()
+        for name, ns in node.get_node_names_and_namespaces():
+            try:
+                topics = node.get_publisher_names_and_types_by_node(name, ns)
+            except NodeNameNonExistentError:  # it left between the two calls
+                continue
+            if any(t not in ('/rosout', '/parameter_events') for t, _ in topics):
+                out.add((ns.rstrip('/') or '') + '/' + name)
+        return out
 
     def expected_nodes(self):
         ns = self.namespace.rstrip('/')
         return {f'{ns}/{m.name}' for m in self.managed if m.is_node}
 
+    def unrecorded_topics(self):
+        """Topics the nodes offer that the recorder does not subscribe yet (when recording)."""
+        if not self.record:
+            return set()
+        from rclpy._rclpy_pybind11 import NodeNameNonExistentError
+
+        _, node, _ = self._graph()
+        offered = set()
+        for full in self.expected_nodes():
+            ns, _, name = full.rpartition('/')
+            try:
+                topics = node.get_publisher_names_and_types_by_node(name, ns or '/')
+            except NodeNameNonExistentError:  # not in the graph (yet)
+                continue
+            offered |= {t for t, _ in topics}
+        offered -= {'/rosout', '/parameter_events', *self.record_exclude}
+        return {t for t in offered if not any(
+            i.node_name == 'fish_bag_recorder' for i in node.get_subscriptions_info_by_topic(t))}
+
     def wait_ready(self, timeout=30.0):
-        """Block until every node is in the graph; returns the seconds it took."""
+        """Block until every node is in the graph (and, when recording, every topic they
+        offer is being recorded); returns the seconds it took."""
         start = time.monotonic()
         while time.monotonic() - start < timeout and not self.stopping.is_set():
             missing = self.expected_nodes() - self.visible_nodes()
-            if not missing:
+            if not missing and not self.unrecorded_topics():
                 return time.monotonic() - start
             self.supervise_once()
             if self.gave_up:
@@ -412,8 +445,11 @@ def up_main(args):
         if took is None:
             if not stop.is_set():
                 missing = orch.expected_nodes() - orch.visible_nodes()
+                unrecorded = orch.unrecorded_topics()
                 orch.log(f'[fish up] ERROR: not ready after {args.ready_timeout:g} s; missing '
-                         f'{", ".join(sorted(missing))} (see their logs above)')
+                         f'{", ".join(sorted(missing)) or "no node"}'
+                         + (f', not yet recorded: {", ".join(sorted(unrecorded))}'
+                            if unrecorded else '') + ' (see the logs above)')
                 code = EXIT_NOT_READY if not orch.gave_up else EXIT_GAVE_UP
         else:
             orch.log(f'[fish up] ready in {took:.1f} s: '

@@ -83,7 +83,13 @@ def replay(path, output, dt=None, backend='auto', period=None, model=None):
         **({'pose': pose} if pose else {}))
     report = {'bag': str(path), 'targets': int(times.size),
               'target_interval_s': interval, 'duration_s': duration,
-              'initial_pose': pose, 'compared_with': topic}
+              'initial_pose': pose, 'compared_with': topic, 'warning': ''}
+    if np.abs(table[0]).max() > 1e-3:
+        report['warning'] = (
+            'the recording starts with the fish already swimming (its first joint target is '
+            'not straight): the replay starts from rest, so the two paths part; record from '
+            'rest (fish up --record --set cpg.M=0.0, then a gait command) to compare like with '
+            'like')
     if rec is not None:
         traj = result.trajectory
         head = traj.head_pose()[0]
@@ -138,6 +144,8 @@ def describe(report):
         x, y, yaw = report['initial_pose']
         lines.append(f'  start pose ({x:.3f}, {y:.3f}) m, {math.degrees(yaw):.1f} deg, from '
                      f"{report['compared_with']}")
+    if report.get('warning'):
+        lines.append(f"  warning: {report['warning']}")
     if 'gap_rms_m' in report:
         lines.append(f"  simulated vs recorded head: rms {report['gap_rms_m'] * 1e3:.1f} mm, "
                      f"max {report['gap_max_m'] * 1e3:.1f} mm, final "

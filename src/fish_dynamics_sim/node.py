@@ -13,6 +13,7 @@ from collections import deque
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
@@ -43,6 +44,8 @@ NODE_NAME = 'sim'
 STALE_TARGETS_S = 1.0
 #: A late tick integrates at most this many ticks' worth of time to catch up with the clock.
 MAX_CATCH_UP_TICKS = 5
+#: Targets younger than this (wall s) count as flowing: the sim does not run past the newest.
+TARGETS_FLOWING_S = 0.2
 
 
 #: name -> (default, description, range or None); all read-only: set them at start-up.
@@ -273,14 +276,19 @@ class SimNode(Node):
     def _tick(self):
         if self._error:
             return
-        # follow the wall clock, not the timer's count: a late tick catches up (up to
-        # MAX_CATCH_UP_TICKS), so odom stamped with the wall time shows the state of that time
+        # follow the clock, not the timer's count: a late tick catches up (up to
+        # MAX_CATCH_UP_TICKS)
         behind = (time.monotonic() - self._clock_origin) * self.rtf - self.sim.time
         cap = MAX_CATCH_UP_TICKS * self.sim_per_tick
         if behind > cap:  # a stall (the process was stopped, say): drop the lost time
             self._clock_origin += (behind - cap) / self.rtf
             self._time_dropped += behind - cap
             behind = cap
+        if self.interpolate and self._last_target_wall is not None and (
+                time.monotonic() - self._last_target_wall < TARGETS_FLOWING_S):
+            # while targets flow, never run past the newest one: after a stall the targets
+            # that came meanwhile wait in the queue, and holding the last would bend the run
+            behind = min(behind, self._points[-1][0] - self.sim.time)
         steps = int(behind / self.sim.dt + 1e-9)
         if steps < 1:
             return
@@ -297,9 +305,12 @@ class SimNode(Node):
         self._publish_state()
 
     def _stamp(self):
+        """The time of the state published now: sim time on /clock, else the wall time the
+        state belongs to (now, less any lag behind the clock)."""
         if self.use_clock:
             return convert.time_msg(self.sim_time)
-        return self.get_clock().now().to_msg()
+        lag_ns = int(((time.monotonic() - self._clock_origin) * self.rtf - self.sim.time) * 1e9)
+        return (self.get_clock().now() - Duration(nanoseconds=max(lag_ns, 0))).to_msg()
 
     def _publish_state(self):
         traj = getattr(self, 'traj', None)
