@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from fish_msgs_py import bags
 from fish_msgs_py.bags import BagLayoutError, bag_parts, part_path
 
 #: Topics left out of ``--all`` (every node has them; they swamp a bag).
@@ -217,18 +218,10 @@ class Recorder:
 # --- playing ------------------------------------------------------------------------------
 
 def open_reader(path):
-    from rosbags.highlevel import AnyReader, AnyReaderError
-
     try:
-        parts = bag_parts(path)
+        return bags.open_reader(path)
     except BagLayoutError as exc:
         raise BagError(str(exc)) from None
-    try:
-        reader = AnyReader(parts, default_typestore=_typestore())
-        reader.open()
-    except AnyReaderError as exc:
-        raise BagError(f'{path}: not a readable rosbag2 bag ({exc})') from None
-    return reader
 
 
 def bag_info(path):

@@ -12,7 +12,7 @@ PART_PREFIX = 'part_'
 
 
 class BagLayoutError(ValueError):
-    """A path that is neither a bag nor a directory of bag parts."""
+    """A path that is neither a bag nor a directory of bag parts, or one rosbags cannot read."""
 
 
 def part_path(root, index):
@@ -47,3 +47,21 @@ def qos_dict(reliability, durability, history, depth):
     """A QoS as plain names (``'reliable'``, ``'transient_local'``, ``'keep_last'``, depth)."""
     return {'reliability': str(reliability).lower(), 'durability': str(durability).lower(),
             'history': str(history).lower(), 'depth': int(depth)}
+
+
+def open_reader(path):
+    """An open rosbags ``AnyReader`` over a recording's parts (close it when done).
+
+    Raises:
+        BagLayoutError: nothing readable at ``path`` (the message says why).
+    """
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    parts = bag_parts(path)
+    try:
+        reader = AnyReader(parts, default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except AnyReaderError as exc:
+        raise BagLayoutError(f'{path}: not a readable rosbag2 bag ({exc})') from None
+    return reader

@@ -18,20 +18,12 @@ from fish_tracker.tracker import Tracker
 @contextlib.contextmanager
 def open_bag(path):
     """An open rosbags AnyReader; a missing or broken bag raises TrackerError."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.typesys import Stores, get_typestore
-
-    from fish_msgs_py.bags import BagLayoutError, bag_parts
+    from fish_msgs_py.bags import BagLayoutError, open_reader
 
     try:
-        parts = bag_parts(path)
+        reader = open_reader(path)
     except BagLayoutError as exc:
         raise TrackerError(str(exc)) from None
-    try:
-        reader = AnyReader(parts, default_typestore=get_typestore(Stores.ROS2_JAZZY))
-        reader.open()
-    except AnyReaderError as exc:
-        raise TrackerError(f'{path}: not a readable rosbag2 bag ({exc})') from None
     try:
         yield reader
     finally:
