@@ -41,6 +41,7 @@ from fish_bringup.processes import (
 )
 from fish_msgs_py import contract
 from fish_msgs_py.gait import FIELDS
+from fish_servo_driver.controller import MAX_SHUTDOWN_S
 
 CONFIG_DIR = Path(__file__).resolve().parent / 'config'
 DEFAULT_SYSTEM = CONFIG_DIR / 'system.yaml'
@@ -337,8 +338,11 @@ class Orchestrator:
         self.stopping.set()
         nodes = [m for m in self.managed if m.name not in ('bag', 'emulator')]
         rest = [m for m in self.managed if m.name in ('bag', 'emulator')]
-        codes = dict(zip([m.name for m in nodes], stop_all([m.proc for m in nodes]),
-                         strict=True))
+        # the servo driver ramps the servos to neutral and stops the pulses on SIGINT,
+        # within its shutdown_timeout (at most MAX_SHUTDOWN_S): give it that before SIGTERM
+        grace = 3.0 if all(m.name != 'servo_driver' for m in nodes) else MAX_SHUTDOWN_S + 1.0
+        codes = dict(zip([m.name for m in nodes], stop_all([m.proc for m in nodes],
+                                                           timeout=grace), strict=True))
         codes.update(zip([m.name for m in rest], stop_all([m.proc for m in rest], timeout=5.0),
                          strict=True))
         if self._rcl is not None:

@@ -181,7 +181,10 @@ class Calibration:
         """
         step = self.max_speed_rad_s * max(float(dt), 0.0)
         previous = np.asarray(previous, dtype=float)
-        out = np.clip(np.asarray(angles, dtype=float), previous - step, previous + step)
+        angles = np.asarray(angles, dtype=float)
+        out = np.clip(angles, previous - step, previous + step)
+        # within rounding of a whole step: the goal itself (no crumb of a frame after it)
+        out = np.where(np.abs(angles - previous) <= step * (1 + 1e-9), angles, out)
         return out, out != angles
 
     def to_pulses(self, angles):

@@ -43,6 +43,8 @@ class Received:
     command: str
     channel: int | None = None
     value: float | None = None
+    speed: float | None = None  # the SSC-32's S of a move, us/s
+    move_time: float | None = None  # the SSC-32's T of a move, s
 
 
 class _Board:
@@ -55,8 +57,8 @@ class _Board:
     def commands(self, command=None):
         return [r for r in list(self.received) if command is None or r.command == command]
 
-    def _record(self, command, channel=None, value=None):
-        self.received.append(Received(self.clock(), command, channel, value))
+    def _record(self, command, channel=None, value=None, speed=None, move_time=None):
+        self.received.append(Received(self.clock(), command, channel, value, speed, move_time))
 
 
 class MaestroBoard(_Board):
@@ -103,6 +105,11 @@ class MaestroBoard(_Board):
                 step = self.speed[ch] * dt / 0.010
                 pos = self.position[ch]
                 self.position[ch] = min(pos + step, tgt) if tgt > pos else max(pos - step, tgt)
+
+    def output(self, ch):
+        """The pulse the board puts out on channel ``ch`` now, us (0: no pulses)."""
+        self._advance()
+        return self.position[ch] / 4.0
 
     def feed(self, data):
         """Bytes from the host -> the bytes the board answers."""
@@ -203,7 +210,15 @@ class Ssc32Board(_Board):
     """A Lynxmotion SSC-32U as a line parser (commands end with a carriage return).
 
     A line that does not parse whole is ignored, as the board ignores it (``rejected``
-    counts them). Pulses outside 500-2500 us are ignored too.
+    counts them). Pulses outside 500-2500 us are ignored too, except ``P0``, which stops the
+    channel's pulses (as ``#<ch>L`` does).
+
+    Motion, as the SSC-32U guide describes the group move: a line's moves start together and
+    arrive together, after the longest of its ``T`` time and of each channel's distance over
+    its ``S`` speed (us/s); a move with neither jumps. A channel that had no pulses jumps to
+    its first pulse (the board cannot know where the servo is). :meth:`output` is the pulse
+    the board puts out on a channel at any moment, so a test can tell a ramp the board does
+    from a jump it shows.
     """
 
     VERSION = b'SSC32-V2.50USB\r'
@@ -212,18 +227,25 @@ class Ssc32Board(_Board):
         super().__init__(channels, clock)
         self.pulse = [0.0] * channels  # commanded, us; 0 = no pulses
         self._from = [0.0] * channels
-        self._move_start = 0.0
-        self._move_time = 0.0
+        self._start = [0.0] * channels
+        self._duration = [0.0] * channels
         self._line = bytearray()
 
-    def position(self, ch):
-        """The pulse now on channel ``ch``, us (a group move interpolates over its T)."""
-        now = self.clock()
-        if self._move_time <= 0 or now >= self._move_start + self._move_time or (
-                self._from[ch] == 0):
+    def position(self, ch, now=None):
+        """The pulse now on channel ``ch``, us (a move interpolates over its duration)."""
+        now = self.clock() if now is None else now
+        end = self._start[ch] + self._duration[ch]
+        if self._duration[ch] <= 0 or now >= end or self._from[ch] == 0 or self.pulse[ch] == 0:
             return self.pulse[ch]
-        w = (now - self._move_start) / self._move_time
+        w = (now - self._start[ch]) / self._duration[ch]
         return self._from[ch] + w * (self.pulse[ch] - self._from[ch])
+
+    output = position
+
+    def moving(self, now=None):
+        now = self.clock() if now is None else now
+        return any(d > 0 and now < s + d and f and p for s, d, f, p in zip(
+            self._start, self._duration, self._from, self.pulse, strict=True))
 
     def feed(self, data):
         out = bytearray()
@@ -256,7 +278,7 @@ class Ssc32Board(_Board):
                 return b''
             tokens.append(m)
             pos = m.end()
-        moves, move_time, reply = {}, None, bytearray()
+        moves, speeds, move_time, reply = {}, {}, None, bytearray()
         for m in tokens:
             if m['ch'] is not None:
                 ch = int(m['ch'])
@@ -267,10 +289,12 @@ class Ssc32Board(_Board):
                     moves[ch] = 0.0
                 else:
                     pw = int(m['pw'])
-                    if not (ssc32.PULSE_MIN_US <= pw <= ssc32.PULSE_MAX_US):
+                    if pw != 0 and not (ssc32.PULSE_MIN_US <= pw <= ssc32.PULSE_MAX_US):
                         self.rejected += 1
                         return b''
                     moves[ch] = float(pw)
+                    if m['spd'] is not None and int(m['spd']) > 0:
+                        speeds[ch] = float(m['spd'])
             elif m['time'] is not None:
                 move_time = min(int(m['time']), ssc32.MAX_TIME_MS) / 1000.0
             elif m['qp'] is not None:
@@ -282,23 +306,27 @@ class Ssc32Board(_Board):
                 reply.append(int(round(self.position(ch) / ssc32.QUERY_UNIT_US)) & 0xFF)
             elif m['q'] is not None:
                 self._record('query_motion')
-                moving = self._move_time > 0 and self.clock() < self._move_start + (
-                    self._move_time)
-                reply += b'+' if moving else b'.'
+                reply += b'+' if self.moving() else b'.'
             elif m['ver'] is not None:
                 reply += self.VERSION
             elif m['stop'] is not None:
                 ch = int(m['stop'])
                 if ch < self.n_channels:
                     self.pulse[ch] = self.position(ch)
+                    self._duration[ch] = 0.0
                     self._record('stop', ch)
         if moves:
-            self._from = [self.position(ch) for ch in range(self.n_channels)]
-            self._move_start = self.clock()
-            self._move_time = move_time or 0.0
+            now = self.clock()
+            start = {ch: self.position(ch, now) for ch in moves}
+            duration = move_time or 0.0
+            for ch, speed in speeds.items():
+                if start[ch] and moves[ch]:
+                    duration = max(duration, abs(moves[ch] - start[ch]) / speed)
             for ch, pw in moves.items():
+                self._from[ch], self._start[ch], self._duration[ch] = start[ch], now, duration
                 self.pulse[ch] = pw
-                self._record('pulse' if pw else 'off', ch, pw if pw else None)
+                self._record('pulse' if pw else 'off', ch, pw if pw else None,
+                             speeds.get(ch), move_time)
         return bytes(reply)
 
 

@@ -22,7 +22,12 @@ from fish_msgs_py.params import float_range as _frange
 from fish_msgs_py.params import int_range as _irange
 from fish_msgs_py.runner import run_node
 from fish_servo_driver.calibration import Calibration, JointCalibration
-from fish_servo_driver.controller import ON_TIMEOUT, ServoController
+from fish_servo_driver.controller import (
+    MAX_SHUTDOWN_S,
+    ON_SHUTDOWN,
+    ON_TIMEOUT,
+    ServoController,
+)
 from fish_servo_driver.errors import ServoError
 from fish_servo_driver.protocols import PROTOCOLS, make_protocol
 from fish_servo_driver.transport import SerialLink
@@ -52,20 +57,29 @@ PARAMETERS = {
     'max_rad': ([_D.max_rad] * _N, 'highest joint angle sent, per joint [rad]', {}),
     'min_us': ([_D.min_us] * _N, 'shortest pulse sent, per joint [us]', {}),
     'max_us': ([_D.max_us] * _N, 'longest pulse sent, per joint [us]', {}),
-    'max_speed_rad_s': ([_D.max_speed_rad_s] * _N, 'rate limit per joint [rad/s]', {}),
+    'max_speed_rad_s': ([_D.max_speed_rad_s] * _N, 'rate limit per joint: the commanded '
+                        'angle never moves faster, at any moment [rad/s]', {}),
     'command_timeout': (0.5, 'seconds without joint_targets before on_timeout acts [s]',
                         _frange(0.01, 60)),
     'on_timeout': ('hold', 'on a command timeout: ' + ', '.join(ON_TIMEOUT) + ' (hold: keep '
                            'the last pulses; neutral: go to neutral at the rate limit; limp: '
                            'stop the pulses)', {}),
-    'send_rate': (100.0, 'most frames sent a second [Hz]', _frange(1, 1000)),
+    'on_shutdown': ('neutral', 'on SIGINT/SIGTERM, before the port closes: '
+                               + ', '.join(ON_SHUTDOWN) + ' (neutral: go to neutral at the '
+                               'rate limit, then stop the pulses; limp: stop the pulses; '
+                               'hold: keep the last pulses, powered)', {}),
+    'shutdown_timeout': (2.0, 'longest time on_shutdown may take; past it the pulses stop '
+                              '[s]', _frange(0.1, MAX_SHUTDOWN_S)),
+    'send_rate': (100.0, 'frames a second while a joint moves (each moves at most '
+                         'max_speed_rad_s / send_rate per frame) [Hz]', _frange(1, 1000)),
     'read_rate': (50.0, 'position read-back and joint_states rate [Hz]; 0: no read-back',
                   _frange(0, 1000)),
     'reply_timeout': (0.05, 'seconds to wait for a reply of the board [s]', _frange(0.001, 5)),
     'link_timeout': (0.3, 'seconds without a good reply before the link counts as lost [s]',
                      _frange(0.01, 60)),
-    'board_speed_limit': (True, "also set max_speed_rad_s as the board's own speed limit "
-                                '(Maestro Set Speed) on every connect', {}),
+    'board_speed_limit': (True, 'also give the board max_speed_rad_s as its own speed limit, '
+                                'so it ramps between frames too: Maestro Set Speed on every '
+                                'connect, SSC-32 S on every move', {}),
 }
 
 
@@ -85,7 +99,9 @@ class ServoDriverNode(Node):
                                            'min_rad', 'max_rad', 'min_us', 'max_us',
                                            'max_speed_rad_s')})
         self.controller = ServoController(self.cal, self.protocol, p['command_timeout'],
-                                          p['on_timeout'], p['send_rate'])
+                                          p['on_timeout'], p['send_rate'], p['on_shutdown'],
+                                          board_ramp=p['board_speed_limit'])
+        self.shutdown_timeout = p['shutdown_timeout']
         self.link = SerialLink(p['port'], p['baud'], reply_timeout=p['reply_timeout'],
                                link_timeout=p['link_timeout'], on_result=self._on_result)
         if p['board_speed_limit']:
@@ -136,7 +152,7 @@ class ServoDriverNode(Node):
                                    throttle_duration_sec=2.0)
             return
         self.controller.on_targets(positions, now)
-        self._send(self.controller.poll(now), now)
+        self._poll(now, now)
 
     def _on_estop(self, msg):
         now = time.monotonic()
@@ -150,14 +166,15 @@ class ServoDriverNode(Node):
 
     def _on_neutral(self, request, response):
         now = time.monotonic()
-        frame = self.controller.neutral(now)
-        if frame is None:
+        try:
+            self.controller.neutral(now)
+        except ServoError as exc:
             response.success = False
-            response.message = 'e-stop engaged: release it first'
-        else:
-            self._send(frame, now)
-            response.success = True
-            response.message = 'neutral sent; waiting for joint targets'
+            response.message = str(exc)
+            return response
+        self._poll(now, now)
+        response.success = True
+        response.message = 'ramping to neutral at the rate limit; then waiting for joint targets'
         return response
 
     def _on_result(self, what, value, timestamp):
@@ -175,10 +192,16 @@ class ServoDriverNode(Node):
         if frame:
             self.link.send(frame, tag)
 
+    def _poll(self, now, tag=None):
+        # A ramp frame only once the last one is written: the link replaces a frame not yet
+        # written, which would make two steps one at the board.
+        if not self.link.pending():
+            self._send(self.controller.poll(now), tag)
+
     def _tick(self):
         now = time.monotonic()
         state_before = self.controller.state
-        self._send(self.controller.poll(now), None)
+        self._poll(now)
         if self.controller.state == 'timed_out' and state_before == 'running':
             self.get_logger().warn(
                 f'no joint_targets for {self.controller.command_timeout:g} s: '
@@ -256,9 +279,55 @@ class ServoDriverNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(msg)
 
+    def shut_down_servos(self):
+        """``on_shutdown`` at the board, bounded by ``shutdown_timeout`` (no ROS needed)."""
+        c = self.controller
+        say = _quiet(self.get_logger())
+        if not self.link.connected:
+            say('error', f'stopping with the servo link {self.link.state}: on_shutdown '
+                         f'({c.on_shutdown}) cannot reach the board')
+            return
+        self.link.clear_queries()
+        start = time.monotonic()
+        deadline = start + min(c.shutdown_time() + 0.25, self.shutdown_timeout)
+        try:
+            self.link.wait_written(0.1)  # a ramp frame in flight goes first
+            self._send(c.shutdown(time.monotonic()), None)
+            while not c.done and time.monotonic() < deadline:
+                self.link.wait_written(deadline - time.monotonic())
+                wake = (c._last_send_time or start) + c.period
+                time.sleep(max(0.0, min(wake, deadline) - time.monotonic()))
+                self._poll(time.monotonic())
+            self.link.wait_written(max(deadline - time.monotonic(), 0.2))
+        except KeyboardInterrupt:  # a second Ctrl-C: pulses off now
+            deadline = 0.0
+        if not c.done:
+            self.link.send(self.protocol.limp(self.cal.channels))
+            self.link.wait_written(0.5)
+            say('error', f'on_shutdown {c.on_shutdown} did not finish within '
+                         f'{self.shutdown_timeout:g} s: pulses stopped')
+        else:
+            say('info', {'neutral': 'stopped: servos ramped to neutral, then pulses off',
+                         'limp': 'stopped: pulses off', 'hold': 'stopped: servos hold their '
+                         'last pulse (on_shutdown hold)'}[c.on_shutdown]
+                + f' ({time.monotonic() - start:.2f} s)')
+
     def destroy_node(self):
-        self.link.stop()
+        try:
+            self.shut_down_servos()
+        finally:
+            self.link.stop()
         return super().destroy_node()
+
+
+def _quiet(logger):
+    """log(level, text) that survives a shut-down context (then it prints to stderr)."""
+    def say(level, text):
+        try:
+            getattr(logger, level)(text)
+        except Exception:  # noqa: BLE001 - logging must not stop the shutdown
+            print(f'[servo_driver] {text}', file=sys.stderr, flush=True)
+    return say
 
 
 def _help():
@@ -268,7 +337,9 @@ def _help():
         'the calibrated pulses to the servo board over serial; publishes',
         '/fish/joint_states (read back where the board can, else commanded) and',
         '/diagnostics; service /fish/servo_driver/neutral. Nothing moves before the',
-        'first target. Dry run: fish-servo-emulator --link /tmp/fish-servo, then',
+        'first target; every move ramps at max_speed_rad_s (the e-stop alone goes to',
+        'neutral at once); on Ctrl-C or SIGTERM it does on_shutdown, then closes the',
+        'port. Dry run: fish-servo-emulator --link /tmp/fish-servo, then',
         '-p port:=/tmp/fish-servo.'], PARAMETERS, width=18)
 
 

@@ -1,8 +1,9 @@
 """The serial link to the board, on its own thread so the ROS executor never blocks.
 
 :class:`SerialLink` owns the port. Callers hand it frames with :meth:`SerialLink.send`
-(non-blocking; the newest frame replaces one not yet written) and periodic queries with
-:meth:`SerialLink.add_query`. Its thread
+(non-blocking; the newest frame replaces one not yet written, so the driver hands it a
+ramp frame only once :meth:`SerialLink.pending` says the last one went out) and periodic
+queries with :meth:`SerialLink.add_query`. Its thread
 
 * opens the port (pyserial, ``exclusive=True``) and retries with back-off while it is
   missing or busy, then writes the connect frames (a board-side speed limit, say);
@@ -110,6 +111,27 @@ class SerialLink:
             if self._frame is not None:
                 self.frames_replaced += 1
             self._frame = (bytes(frame), tag)
+            self._wake.notify_all()
+
+    def pending(self):
+        """True while a frame handed to :meth:`send` is not yet written."""
+        return self._frame is not None
+
+    def wait_written(self, timeout):
+        """Wait until the last frame is written (or the link drops it). Returns True if so."""
+        deadline = self.clock() + max(float(timeout), 0.0)
+        with self._wake:
+            while self._frame is not None and self.connected and not self._stop:
+                left = deadline - self.clock()
+                if left <= 0:
+                    return False
+                self._wake.wait(min(left, 0.01))
+            return self._frame is None
+
+    def clear_queries(self):
+        """Stop the periodic queries (frames then go out without waiting behind a reply)."""
+        with self._wake:
+            self._queries.clear()
             self._wake.notify_all()
 
     def add_query(self, query, period):
@@ -224,6 +246,8 @@ class SerialLink:
             self.frames_written += 1
             if tag is not None:
                 self.write_latency_s.append(self.clock() - tag)
+            with self._wake:
+                self._wake.notify_all()
         now = self.clock()
         for q in list(self._queries):
             query, period, next_due = q

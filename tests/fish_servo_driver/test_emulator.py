@@ -121,3 +121,42 @@ def test_unplugging_closes_the_port_and_replugging_restores_the_same_path(tmp_pa
         with serial.Serial(str(link), 115200, timeout=0.5) as port:
             port.write(b'Q\r')
             assert port.read(1) == b'.'
+
+
+def test_ssc32_speed_ramps_the_output_and_a_bare_move_jumps():
+    clock = Clock()
+    board = Ssc32Board(clock=clock)
+    board.feed(b'#0P1000#1P1000\r')
+    board.feed(b'#0P2000S1000#1P1200S1000\r')  # a group: both arrive after 1000 us / 1000 us/s
+    clock.t = 0.25
+    assert board.output(0) == 1250.0 and board.output(1) == 1050.0
+    assert board.feed(b'Q\r') == b'+'
+    clock.t = 1.0
+    assert (board.output(0), board.output(1)) == (2000.0, 1200.0)
+    board.feed(b'#0P1000\r')  # no S, no T: the board jumps
+    assert board.output(0) == 1000.0
+    (move,) = [r for r in board.commands('pulse') if r.channel == 0 and r.speed == 1000.0]
+    assert move.value == 2000.0
+
+
+def test_ssc32_takes_the_longer_of_time_and_speed():
+    clock = Clock()
+    board = Ssc32Board(clock=clock)
+    board.feed(b'#0P1000\r')
+    board.feed(b'#0P1500S1000T200\r')  # 0.5 s by speed, 0.2 s by time: 0.5 s
+    clock.t = 0.2
+    assert board.output(0) == pytest.approx(1200.0)
+    board.feed(b'#0P0\r')  # pulse width 0: no pulses
+    assert board.output(0) == 0.0 and board.commands('off')
+
+
+def test_maestro_output_follows_its_speed_limit_between_commands():
+    clock = Clock()
+    board = MaestroBoard(clock=clock)
+    board.feed(bytes([0x84, 0x00, 0x70, 0x2E]))  # 1500 us: the first target jumps
+    board.feed(bytes([0x87, 0x00, 0x28, 0x00]))  # speed 40: 0.25 us * 40 per 10 ms = 1000 us/s
+    board.feed(bytes([0x84, 0x00, 0x40, 0x3E]))  # 2000 us
+    clock.t = 0.1
+    assert board.output(0) == pytest.approx(1600.0)
+    clock.t = 1.0
+    assert board.output(0) == 2000.0

@@ -103,8 +103,8 @@ def test_ssc32_group_move_matches_the_manual():
     assert p.set_targets({2: 2499.6}) == b'#2P2500\r'
 
 
-def test_ssc32_limp_is_the_discrete_low_output():
-    assert Ssc32Protocol().limp([3, 4]) == b'#3L#4L\r'
+def test_ssc32_limp_is_pulse_width_zero():
+    assert Ssc32Protocol().limp([3, 4]) == b'#3P0#4P0\r'
 
 
 def test_ssc32_queries_and_replies():

@@ -43,16 +43,27 @@ class BoardProtocol(ABC):
         resolution_us: the smallest pulse step the board takes, us.
         pulse_range_us: (lowest, highest) pulse the protocol can express, us.
         channels: number of channels addressable.
+        move_speed: True if a move can carry its own speed (``set_targets(speeds_us_s=)``),
+            so the board ramps between frames; False if the protocol ignores it.
+        board_ramp: how the board itself limits the servo speed, for the README and
+            diagnostics.
     """
 
     name = ''
     resolution_us = 1.0
     pulse_range_us = (500.0, 2500.0)
     channels = 24
+    move_speed = False
+    board_ramp = "none: the driver's ramp alone"
 
     @abstractmethod
-    def set_targets(self, pulses_us, move_time_s=None):
-        """Bytes that set ``{channel: pulse_us}`` in one go."""
+    def set_targets(self, pulses_us, move_time_s=None, speeds_us_s=None):
+        """Bytes that set ``{channel: pulse_us}`` in one go.
+
+        ``move_time_s``: the whole move takes this long, where the board can time a move;
+        ``speeds_us_s``: ``{channel: us per second}``, each channel's speed for this move,
+        where the board takes one (see :attr:`move_speed`); others ignore both.
+        """
 
     @abstractmethod
     def limp(self, channels):

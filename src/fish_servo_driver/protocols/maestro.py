@@ -117,6 +117,8 @@ class MaestroProtocol(BoardProtocol):
     resolution_us = 0.25
     pulse_range_us = (0.25, MAX_14_BIT / 4.0)
     channels = 24
+    board_ramp = ('Set Speed per channel on every connect (board_speed_limit): the board '
+                  'ramps at the rate limit')
 
     def __init__(self, device_number=None):
         if device_number is not None and not (isinstance(device_number, int)
@@ -138,7 +140,7 @@ class MaestroProtocol(BoardProtocol):
         self.check_channel(channel)
         return self.command(SET_TARGET, channel, *split_14_bit(quarter_us(pulse_us)))
 
-    def set_targets(self, pulses_us, move_time_s=None):
+    def set_targets(self, pulses_us, move_time_s=None, speeds_us_s=None):
         return b''.join(self.set_target(ch, p) for ch, p in pulses_us.items())
 
     def limp(self, channels):

@@ -9,7 +9,8 @@ command                                        does
 ``#<ch>P<pw>[S<spd>] ... [T<time>]\\r``         group move: pulse 500-2500 us per channel,
                                                optional speed (us/s), the whole group
                                                arriving together after ``time`` ms
-``#<ch>L\\r``                                   discrete output low: no pulses (limp)
+``#<ch>P0\\r``                                  pulse width 0: no pulses (the servo goes
+                                               limp; ``#<ch>L``, output low, does the same)
 ``QP<ch> [QP<ch> ...]\\r``                       one reply byte per channel: pulse / 10 us
 ``Q\\r``                                        reply ``.`` (move done) or ``+`` (moving)
 ``VER\\r``                                      the firmware version text
@@ -23,6 +24,8 @@ CR = b'\r'
 PULSE_MIN_US = 500
 PULSE_MAX_US = 2500
 MAX_TIME_MS = 65535
+#: Largest speed ``S`` the driver writes, us/s (the board takes 16 bits).
+MAX_SPEED_US_S = 65535
 #: QP replies in units of this many us.
 QUERY_UNIT_US = 10
 
@@ -54,8 +57,11 @@ class Ssc32Protocol(BoardProtocol):
     resolution_us = 1.0
     pulse_range_us = (float(PULSE_MIN_US), float(PULSE_MAX_US))
     channels = 32
+    move_speed = True
+    board_ramp = ('S<us per second> on every move: the board ramps between frames at the '
+                  'rate limit')
 
-    def set_targets(self, pulses_us, move_time_s=None):
+    def set_targets(self, pulses_us, move_time_s=None, speeds_us_s=None):
         parts = []
         for ch, pulse in pulses_us.items():
             self.check_channel(ch)
@@ -64,7 +70,14 @@ class Ssc32Protocol(BoardProtocol):
                 raise ProtocolError(
                     f'ssc32: pulse on channel {ch} must be {PULSE_MIN_US}-{PULSE_MAX_US} us, '
                     f'received {pulse}')
-            parts.append(f'#{ch}P{pw}')
+            part = f'#{ch}P{pw}'
+            if speeds_us_s is not None and ch in speeds_us_s:
+                speed = speeds_us_s[ch]
+                if not speed > 0:
+                    raise ProtocolError(f'ssc32: speed on channel {ch} must be > 0 us/s, '
+                                        f'received {speed}')
+                part += f'S{min(max(int(round(speed)), 1), MAX_SPEED_US_S)}'
+            parts.append(part)
         if move_time_s is not None:
             parts.append(f'T{min(max(int(round(move_time_s * 1000)), 0), MAX_TIME_MS)}')
         return ''.join(parts).encode('ascii') + CR
@@ -73,7 +86,7 @@ class Ssc32Protocol(BoardProtocol):
         parts = []
         for ch in channels:
             self.check_channel(ch)
-            parts.append(f'#{ch}L')
+            parts.append(f'#{ch}P0')
         return ''.join(parts).encode('ascii') + CR
 
     def position_query(self, channels):
