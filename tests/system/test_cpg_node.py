@@ -5,6 +5,7 @@ import random
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 
@@ -72,10 +73,13 @@ def test_all_outputs_are_published_with_the_contract_types(cpg_node, probe):
     points = convert.polygon_points(curve[-1])
     assert points.shape[0] >= 10 and points[0, 0] > 0 > points[-1, 0]
     assert marker[-1].type == Marker.LINE_STRIP
-    # 50 Hz control rate, measured on the receive side
-    n0 = len(seen['targets'])
-    probe.spin_for(2.0)
-    assert 80 <= len(seen['targets']) - n0 <= 120
+    # 50 Hz control rate, from the targets' own stamps (a loaded machine may delay or skip
+    # a tick, so the median spacing, not a count per wall second)
+    probe.spin_until(lambda: len(seen['targets']) > 60, 30, 'sixty targets')
+    stamps = [convert.time_seconds(m.header.stamp) for m in seen['targets']]
+    gaps = np.diff(stamps)
+    assert np.all(gaps > 0)  # in order, never twice the same
+    assert np.median(gaps) == pytest.approx(0.02, abs=0.001)
 
 
 def test_fish_gait_applies_a_preset_and_prints_the_resolved_gait(cpg_node, probe):

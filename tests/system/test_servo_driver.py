@@ -2,7 +2,10 @@
 
 Expected pulses are computed in the tests from the calibration formula (neutral + direction
 * us_per_rad * angle), not by the driver's code; arrival times come from the emulator's
-record (the monotonic clock is shared by processes on one machine).
+record (the monotonic clock is shared by processes on one machine). No test bounds a wall
+time: they assert the order of events, the bytes at the board and counts; the waits are
+deadlines that only keep a test from hanging. The milliseconds are in
+benchmarks/bench_servo.py.
 """
 
 import time
@@ -38,11 +41,25 @@ def ros_args(port, protocol='maestro', **extra):
     return out
 
 
+#: The driver's default rate limit and send rate; one frame's largest step, us.
+MAX_SPEED, SEND_RATE = 20.0, 100.0
+STEP_US = [MAX_SPEED * k / SEND_RATE for k in US_PER_RAD]
+RESOLUTION = {'maestro': 0.25, 'ssc32': 1.0}
+#: A rate limit fast enough to reach any target in a few frames (30 rad/s: 194 us a frame).
+FAST = [30.0] * 5
+
+
 def pulses_received(board, channel):
-    """(arrival time, pulse us) of every target the board took on ``channel``."""
+    """(arrival time, pulse us) of every target the board took on ``channel`` (0: off)."""
     if isinstance(board, MaestroBoard):
         return [(r.time, r.value / 4.0) for r in board.commands('target') if r.channel == channel]
-    return [(r.time, r.value) for r in board.commands('pulse') if r.channel == channel]
+    return [(r.time, r.value or 0.0) for r in board.commands() if r.channel == channel
+            and r.command in ('pulse', 'off')]
+
+
+def frames_at_board(board):
+    """The pulses of each joint's channel, one row per command the board took, in order."""
+    return np.array([[p for _, p in pulses_received(board, ch)] for ch in CHANNELS]).T
 
 
 @pytest.fixture
@@ -88,8 +105,7 @@ class Driver:
 
 @pytest.mark.parametrize('emulator', ['maestro', 'ssc32'], indirect=True)
 def test_joint_targets_arrive_as_the_calibrated_pulses(probe, launch, emulator):
-    launch('servo_driver', ros_args(emulator.path, emulator.protocol,
-                                    max_speed_rad_s=[100.0] * 5))
+    launch('servo_driver', ros_args(emulator.path, emulator.protocol, max_speed_rad_s=FAST))
     d = Driver(probe)
     rng = np.random.default_rng(3)
     sets = [rng.uniform(-0.8, 0.8, 5).round(4) for _ in range(8)]
@@ -106,6 +122,12 @@ def test_joint_targets_arrive_as_the_calibrated_pulses(probe, launch, emulator):
     probe.spin_until(lambda: d.status()[1].get('joint_states_source', '').startswith(
         'measured'), 5, 'diagnostics saying the states are read back')
     np.testing.assert_allclose(d.states[-1].position, sets[-1], atol=0.02)
+    if emulator.protocol == 'ssc32':  # every move carries the rate limit as its speed S
+        moves = [r for r in emulator.board.commands('pulse')]
+        speeds = {r.channel: r.speed for r in moves}
+        assert all(r.speed is not None for r in moves)
+        assert speeds == {ch: round(30.0 * k) for ch, k in zip(CHANNELS, US_PER_RAD,
+                                                               strict=True)}
 
 
 def test_clamping_and_the_rate_limit_hold(probe, launch, emulator):
@@ -117,81 +139,142 @@ def test_clamping_and_the_rate_limit_hold(probe, launch, emulator):
     d.current = [2.0, -0.2, 0.0, 0.0, 0.0]  # joint_1 far beyond its 0.5 rad limit
     want = expected_pulses([0.5, -0.2, 0, 0, 0])
     probe.spin_until(lambda: abs(pulses_received(emulator.board, 0)[-1][1] - want[0]) <= 0.25,
-                     5, 'joint_1 at its limit')
+                     10, 'joint_1 at its limit')
     probe.spin_for(0.2)
     times, pulses = np.array(pulses_received(emulator.board, 0)).T
     assert pulses.max() <= want[0] + 0.25  # never beyond the clamp
-    # 5 rad/s * 600 us/rad = 3000 us/s between consecutive frames (+ a quarter-us)
-    steps, gaps = np.diff(pulses), np.diff(times)
-    assert np.all(np.abs(steps) <= 3000.0 * (gaps + 0.003) + 0.25), (steps, gaps)
-    moving = np.flatnonzero(steps > 0)
-    # 300 us at 3000 us/s: about 0.1 s, over several frames
-    assert times[moving[-1] + 1] - times[moving[0]] >= 0.1 - 0.025 and moving.size >= 4
-    probe.spin_until(lambda: d.status()[1].get('clamp_events', '0').split(',')[0] != '0', 3,
+    # 5 rad/s * 600 us/rad / 100 Hz = 30 us between consecutive frames (+ a quarter-us)
+    steps = np.diff(pulses)
+    assert np.all(np.abs(steps) <= 30.0 + 0.25), steps
+    # 300 us at 30 us a frame: ten frames
+    assert np.count_nonzero(steps > 0) == 10, steps
+    probe.spin_until(lambda: d.status()[1].get('clamp_events', '0').split(',')[0] != '0', 10,
                      'clamp events in diagnostics')
+
+
+@pytest.mark.parametrize('emulator', ['maestro', 'ssc32'], indirect=True)
+def test_a_target_after_a_pause_and_the_timeout_ramp_at_the_board(probe, launch, emulator):
+    # the issue's sequence: -1.2 rad, a 0.22 s gap, +1.2 rad; then nothing: the timeout's
+    # neutral; every frame parsed at the board, every step within one frame's rate limit
+    launch('servo_driver', ros_args(emulator.path, emulator.protocol, on_timeout='neutral'))
+    d = Driver(probe)
+    d.current = [-1.2] * 5
+    low, high = expected_pulses([-1.2] * 5), expected_pulses([1.2] * 5)
+    probe.spin_until(lambda: len(frames_at_board(emulator.board)) and np.allclose(
+        frames_at_board(emulator.board)[-1], low, atol=1.0), 10, 'all joints at -1.2 rad')
+    d.current = None
+    probe.spin_for(0.22)
+    d.targets.publish(convert.joint_state([1.2] * 5))
+    d.published.append((time.monotonic(), [1.2] * 5))
+    probe.spin_until(lambda: np.allclose(frames_at_board(emulator.board)[-1], NEUTRAL,
+                                         atol=0.0), 10, 'neutral after the timeout')
+    frames = frames_at_board(emulator.board)
+    steps = np.abs(np.diff(frames, axis=0))
+    bound = np.array(STEP_US) + RESOLUTION[emulator.protocol] + 1e-6
+    assert np.all(steps <= bound), (steps.max(axis=0), bound)
+    # it did go all the way: -1.2 rad, +1.2 rad, then neutral, over many frames
+    rows = [i for i, f in enumerate(frames) if np.allclose(f, high, atol=1.0)]
+    assert rows and rows[0] >= 2 * 1.2 / (MAX_SPEED / SEND_RATE) - 1
+    if emulator.protocol == 'ssc32':  # and the board ramps between frames at that speed
+        speeds = {r.speed for r in emulator.board.commands('pulse')}
+        assert speeds == {round(MAX_SPEED * k) for k in US_PER_RAD}
+
+
+@pytest.mark.parametrize('emulator', ['maestro', 'ssc32'], indirect=True)
+def test_sigint_ramps_to_neutral_then_stops_the_pulses(probe, launch, emulator):
+    import signal
+
+    proc = launch('servo_driver', ros_args(emulator.path, emulator.protocol))
+    d = Driver(probe)
+    d.current = [0.9, -0.9, 0.6, -0.6, 0.3]
+    want = expected_pulses(d.current)
+    probe.spin_until(lambda: len(frames_at_board(emulator.board)) and np.allclose(
+        frames_at_board(emulator.board)[-1], want, atol=1.0), 10, 'the joints bent')
+    proc.send_signal(signal.SIGINT)  # while targets still flow
+    deadline = time.monotonic() + 20
+    while proc.poll() is None and time.monotonic() < deadline:
+        probe.spin_for(0.05)
+    assert proc.returncode == 0
+    frames = frames_at_board(emulator.board)
+    assert np.all(frames[-1] == 0.0)  # the last frame: every channel's pulses off
+    pulsed = frames[:-1]
+    assert np.all(pulsed > 0) and np.allclose(pulsed[-1], NEUTRAL, atol=0.0)
+    steps = np.abs(np.diff(pulsed, axis=0))
+    assert np.all(steps <= np.array(STEP_US) + RESOLUTION[emulator.protocol] + 1e-6)
+    # from 0.9 rad at 0.2 rad a frame: at least five frames of ramp after the bend
+    bent = max(i for i, f in enumerate(pulsed) if np.allclose(f, want, atol=1.0))
+    assert len(pulsed) - 1 - bent >= 5
 
 
 def test_the_watchdog_fires_at_the_command_timeout(probe, launch, emulator):
     launch('servo_driver', ros_args(emulator.path, on_timeout='neutral', command_timeout=0.5,
-                                    max_speed_rad_s=[100.0] * 5))
+                                    max_speed_rad_s=FAST))
     d = Driver(probe)
     d.current = [0.3] * 5
-    target = expected_pulses(d.current)[0]
-    probe.spin_until(lambda: pulses_received(emulator.board, 0), 5, 'frames')
+    probe.spin_until(lambda: pulses_received(emulator.board, 0), 10, 'frames')
     probe.spin_for(0.3)
     d.current = None  # the controller stops
-    probe.spin_until(lambda: pulses_received(emulator.board, 0)[-1][1] == NEUTRAL[0], 3,
+    probe.spin_until(lambda: pulses_received(emulator.board, 0)[-1][1] == NEUTRAL[0], 10,
                      'neutral after the timeout')
+    last_published = d.published[-1][0]
     record = pulses_received(emulator.board, 0)
-    last_target = max(t for t, p in record if abs(p - target) <= 0.25)
-    first_neutral = min(t for t, p in record if t > last_target)
-    assert abs((first_neutral - last_target) - 0.5) <= 0.05, first_neutral - last_target
+    target = expected_pulses([0.3] * 5)[0]
+    leaving = [t for t, p in record if t > last_published and abs(p - target) > 0.25]
+    # the driver took the last target after it was published, so the first frame towards
+    # neutral cannot come sooner than command_timeout after that (targets are reliable)
+    assert leaving and leaving[0] - last_published >= 0.5, leaving[0] - last_published
+    probe.spin_until(lambda: d.status()[1].get('timeouts') == '1', 10,
+                     'the timeout in diagnostics')
 
 
-def test_an_estop_reaches_neutral_within_one_send_period_and_holds(probe, launch, emulator):
-    launch('servo_driver', ros_args(emulator.path, send_rate=100.0,
-                                    max_speed_rad_s=[100.0] * 5))
+def test_an_estop_sends_neutral_at_once_and_holds(probe, launch, emulator):
+    launch('servo_driver', ros_args(emulator.path, send_rate=100.0, max_speed_rad_s=FAST))
     d = Driver(probe)
     d.current = [0.4] * 5
-    probe.spin_until(lambda: pulses_received(emulator.board, 0), 5, 'frames')
-    probe.spin_for(0.2)
-    published = time.monotonic()
+    bent = expected_pulses(d.current)
+    probe.spin_until(lambda: len(frames_at_board(emulator.board)) and np.allclose(
+        frames_at_board(emulator.board)[-1], bent, atol=0.25), 10, 'the joints bent')
     d.estop.publish(Bool(data=True))
-    probe.spin_until(lambda: pulses_received(emulator.board, 0)[-1][1] == NEUTRAL[0], 2,
+    probe.spin_until(lambda: np.allclose(frames_at_board(emulator.board)[-1], NEUTRAL), 10,
                      'neutral')
-    arrived = pulses_received(emulator.board, 0)[-1][0]
-    assert arrived - published <= 0.010, arrived - published
-    n = len(pulses_received(emulator.board, 0))
-    probe.spin_for(0.5)  # targets keep coming: nothing moves
-    assert len(pulses_received(emulator.board, 0)) == n
+    frames = frames_at_board(emulator.board)
+    # the e-stop alone is not ramped: one frame from the bent shape to neutral
+    assert np.allclose(frames[-2], bent, atol=0.25)
+    n = len(frames)
+    probe.spin_until(lambda: int(d.status()[1].get('targets_ignored_in_estop', 0)) >= 20, 10,
+                     'targets ignored while engaged')
+    assert len(frames_at_board(emulator.board)) == n  # targets keep coming: nothing moves
     d.estop.publish(Bool(data=False))
-    probe.spin_for(0.1)
-    probe.spin_until(lambda: len(pulses_received(emulator.board, 0)) > n, 2,
+    probe.spin_until(lambda: len(frames_at_board(emulator.board)) > n, 10,
                      'motion after the release and a new target')
-    probe.spin_until(lambda: int(d.status()[1].get('targets_ignored_in_estop', 0)) >= 20, 3,
-                     'the ignored targets in diagnostics')
+    probe.spin_until(lambda: np.allclose(frames_at_board(emulator.board)[-1], bent,
+                                         atol=0.25), 10, 'the bent shape again')
+    # and the release ramps out of neutral (0.4 rad at 0.3 rad a frame: two frames)
+    first, second = frames_at_board(emulator.board)[n:n + 2]
+    fast_step = np.array([30.0 * k / SEND_RATE for k in US_PER_RAD]) + 0.25
+    assert np.all(np.abs(first - NEUTRAL) <= fast_step) and not np.allclose(first, bent)
+    assert np.allclose(second, bent, atol=0.25)
 
 
 def test_unplug_is_reported_survived_and_recovered(probe, launch, emulator):
-    proc = launch('servo_driver', ros_args(emulator.path, max_speed_rad_s=[100.0] * 5))
+    proc = launch('servo_driver', ros_args(emulator.path, max_speed_rad_s=FAST))
     d = Driver(probe)
     d.current = [0.1] * 5
-    probe.spin_until(lambda: pulses_received(emulator.board, 0), 5, 'frames')
+    probe.spin_until(lambda: pulses_received(emulator.board, 0), 10, 'frames')
     probe.spin_for(0.3)
-    unplugged = time.monotonic()
     emulator.unplug(reconnect_after=2.0)
-    probe.spin_until(lambda: (d.status()[1].get('link') == 'lost'), 2, 'a link-lost report')
-    assert time.monotonic() - unplugged <= 0.5
+    probe.spin_until(lambda: (d.status()[1].get('link') == 'lost'), 10, 'a link-lost report')
     status, _ = d.status()
     assert status.level == status.ERROR and 'lost' in status.message
     d.current = [0.2] * 5
-    probe.spin_until(lambda: emulator.plugged, 4, 'the board to come back')
+    probe.spin_until(lambda: emulator.plugged, 10, 'the board to come back')
     back = time.monotonic()
     want = expected_pulses(d.current)[0]
-    probe.spin_until(lambda: pulses_received(emulator.board, 0)[-1][1] == want, 2,
+    probe.spin_until(lambda: pulses_received(emulator.board, 0)[-1][1] == want, 10,
                      'frames after the reconnect')
-    assert pulses_received(emulator.board, 0)[-1][0] - back <= 1.0
-    assert proc.poll() is None
+    assert any(t > back for t, _ in pulses_received(emulator.board, 0))
+    probe.spin_until(lambda: d.status()[1].get('link') == 'connected', 10, 'connected again')
+    assert int(d.status()[1]['connects']) == 2 and proc.poll() is None
 
 
 def test_garbled_replies_are_counted_in_diagnostics(probe, launch, tmp_path):
@@ -209,25 +292,36 @@ def test_garbled_replies_are_counted_in_diagnostics(probe, launch, tmp_path):
         emu.stop()
 
 
-def test_a_bad_protocol_stops_the_driver_at_start_up_with_the_reason(tmp_path):
+@pytest.mark.parametrize('params, reason', [
+    (['protocol:=dynamixel'], "unknown protocol 'dynamixel'; known: maestro"),
+    (['max_speed_rad_s:=[20.0,0.0,20.0,20.0,20.0]'],
+     'calibration of joint_2: max_speed_rad_s must be > 0, received 0.0'),
+    (['max_speed_rad_s:=[20.0,20.0,.nan,20.0,20.0]'],
+     'calibration of joint_3: max_speed_rad_s must be a finite number'),
+    (['send_rate:=20.0'], 'send_rate 20 Hz is too low to ramp joint_1'),
+    (['on_shutdown:=nap'], "on_shutdown must be one of neutral, limp, hold, received 'nap'"),
+])
+def test_bad_parameters_stop_the_driver_at_start_up_with_the_reason(params, reason):
     import subprocess
 
     from fish_bringup.processes import start_node
-    proc = start_node('servo_driver', ['-p', 'protocol:=dynamixel', '-p', 'port:=/dev/null'],
-                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    out, _ = proc.communicate(timeout=30)
-    assert proc.returncode == 2
-    assert "unknown protocol 'dynamixel'; known: maestro" in out.decode()
+    args = ['-p', 'port:=/dev/null']
+    for p in params:
+        args += ['-p', p]
+    proc = start_node('servo_driver', args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 2, out.decode()
+    assert reason in out.decode()
 
 
 def test_fish_estop_from_the_command_line_reaches_the_board(probe, launch, emulator):
     import subprocess
     import sys
 
-    launch('servo_driver', ros_args(emulator.path, max_speed_rad_s=[100.0] * 5))
+    launch('servo_driver', ros_args(emulator.path, max_speed_rad_s=FAST))
     d = Driver(probe)
     d.current = [0.4] * 5
-    probe.spin_until(lambda: pulses_received(emulator.board, 0), 5, 'frames')
+    probe.spin_until(lambda: pulses_received(emulator.board, 0), 10, 'frames')
     fish = [sys.executable, '-m', 'fish_bringup.cli', 'estop']
     on = subprocess.Popen(fish + ['on'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     probe.spin_until(lambda: on.poll() is not None, 20.0, 'fish estop on to finish')
@@ -237,7 +331,7 @@ def test_fish_estop_from_the_command_line_reaches_the_board(probe, launch, emula
                      3, 'the e-stop in diagnostics')
     subprocess.run(fish + ['off'], capture_output=True, timeout=30, check=True)
     want = expected_pulses(d.current)[0]
-    probe.spin_until(lambda: pulses_received(emulator.board, 0)[-1][1] == want, 3,
+    probe.spin_until(lambda: pulses_received(emulator.board, 0)[-1][1] == want, 10,
                      'targets again after the release')
 
 

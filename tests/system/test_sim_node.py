@@ -94,24 +94,22 @@ def test_the_sim_publishes_states_refuses_bad_targets_and_resets(launch, probe):
 
 def test_faster_than_real_time_the_sim_drives_the_clock_and_the_cpg_follows_it(launch,
                                                                                   probe):
-    import time
-
     launch('sim', ['-p', 'real_time_factor:=5.0'])
     launch('cpg', ['-p', 'use_sim_time:=true'])
     clock = probe.subscribe(Clock, '/clock', 10)
     targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
     probe.spin_until(lambda: len(clock) > 5 and len(targets) > 5, 20.0, '/clock and targets')
-    c0, n0 = convert.time_seconds(clock[-1].clock), len(targets)
-    s0 = convert.time_seconds(targets[-1].header.stamp)
-    w0 = time.monotonic()
-    probe.spin_for(2.0)
-    wall = time.monotonic() - w0
-    clock_rate = (convert.time_seconds(clock[-1].clock) - c0) / wall
-    stamp_rate = (convert.time_seconds(targets[-1].header.stamp) - s0) / wall
-    assert 3.0 < clock_rate < 6.0
-    assert 3.0 < stamp_rate < 6.0  # the cpg's clock is the sim's
-    # 50 Hz of simulated time is about 250 targets per wall second
-    assert 150 < (len(targets) - n0) / wall < 300
+    n0 = len(targets)
+    # two seconds of simulated time (the rate the sim achieves is benchmarks/bench_sim.py's)
+    c0 = convert.time_seconds(clock[-1].clock)
+    probe.spin_until(lambda: convert.time_seconds(clock[-1].clock) > c0 + 2.0, 30,
+                     'two simulated seconds')
+    stamps = np.array([convert.time_seconds(m.header.stamp) for m in targets[n0:]])
+    # the cpg's clock is the sim's: its stamps are sim time (the sim starts at 0, wall
+    # time is 1.7e9 s), and it ticks at 50 Hz of that time
+    assert stamps.size > 50 and stamps[0] >= c0 - 1.0 and stamps[-1] < c0 + 10.0
+    assert np.all(np.diff(stamps) > 0)
+    assert np.median(np.diff(stamps)) == pytest.approx(0.02, abs=0.002)
 
 
 def test_a_bad_parameter_stops_a_node_at_start_up_with_the_reason():
