@@ -9,6 +9,7 @@ import sys
 
 from fish_msgs_py import contract
 from fish_msgs_py.gait import FIELDS, PRESETS
+from fish_msgs_py.robot import shipped_robots
 
 GAIT_HELP = (
     'a preset name (' + ', '.join(PRESETS) + ') or a YAML/JSON mapping such as '
@@ -89,6 +90,9 @@ def build_parser():
                         '(repeatable)')
     p.add_argument('--ready-timeout', type=float, default=30.0,
                    help='seconds to wait for every node (default %(default)s)')
+    p.add_argument('--robot', metavar='FILE|NAME', default=None,
+                   help='robot description given to every node (a YAML file, or a shipped '
+                        'one: prototype, eel; default: the prototype)')
 
     p = sub.add_parser('bag', help='record, play and inspect rosbag2 bags (rosbags)',
                        description='rosbag2 bags (version 9, MCAP or sqlite3) through '
@@ -135,6 +139,7 @@ def build_parser():
     p.add_argument('--output', '-o', required=True, metavar='CSV')
     p.add_argument('--topic', default=contract.TOPIC_IMAGE,
                    help='image topic in the bag (default: %(default)s)')
+    _add_robot_argument(p)
 
     p = sub.add_parser(
         'analyze', help='speed, yaw rate and turning radius of a run (Fig. 21)',
@@ -149,6 +154,7 @@ def build_parser():
     p.add_argument('--topic', default=None, help='pose topic of the bag to analyse')
     p.add_argument('--output', '-o', default='analysis', help='folder (default %(default)s)')
     p.add_argument('--json', action='store_true', help='print the overall metrics as JSON')
+    _add_robot_argument(p)
 
     p = sub.add_parser('plot', help='figures of the model',
                        description='Figures of the kinematic model.')
@@ -160,13 +166,14 @@ def build_parser():
     pc.add_argument('gait', metavar='PRESET|YAML', help=GAIT_HELP)
     pc.add_argument('--output', '-o', help='PNG to write (default: curve_<name>.png)')
     pc.add_argument('--frames', type=int, default=20, help='U, frames per cycle (default 20)')
+    _add_robot_argument(pc)
 
     p = sub.add_parser(
         'simulate', help='offline simulation of one fish (no ROS graph)',
         description='Simulate the N-link hydrodynamic fish of the paper (section III) '
                     'driven by a gait through the real gait generator, from rest at the '
-                    'centre of the 3 x 2 m tank. Writes trajectory.csv, metrics.json and '
-                    'trajectory.png into --output.',
+                    "centre of the robot's tank (the prototype's: 3 x 2 m). Writes "
+                    'trajectory.csv, metrics.json and trajectory.png into --output.',
         epilog='metrics (over the whole cycles of the last half): mean_speed_m_s, '
                'mean_yaw_rate_deg_s (CCW +), turning_radius_m (null when straight), '
                'mean_forward_speed_m_s, angular_impulse_per_cycle_N_m_s, duration_s, '
@@ -221,8 +228,15 @@ def build_parser():
     return parser
 
 
+def _add_robot_argument(p):
+    p.add_argument('--robot', metavar='FILE|NAME', default=None,
+                   help='robot description (a YAML file, or a shipped one: '
+                        + ', '.join(shipped_robots()) + '; default: the prototype)')
+
+
 def _add_run_arguments(p, output):
     """The options `fish simulate` and `fish sweep` share."""
+    _add_robot_argument(p)
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='a model parameter (repeatable), e.g. --set C_D=0.3')
     p.add_argument('--dt', type=float, default=None, help='integration step, s (default 1 ms)')
@@ -277,8 +291,13 @@ def main(argv=None):
         gait, name = _resolve_gait(args.gait)
         if args.frames < 2:
             raise SystemExit('fish: --frames must be at least 2')
+        from fish_msgs_py.robot import RobotError, load_robot
+        try:
+            robot = load_robot(args.robot)
+        except RobotError as exc:
+            raise SystemExit(f'fish: {exc}') from None
         output = args.output or f'curve_{name or "custom"}.png'
-        print(plot_body_curve(gait, output, title=name, frames=args.frames))
+        print(plot_body_curve(gait, output, title=name, frames=args.frames, robot=robot))
         return 0
     if args.command in ('simulate', 'sweep'):
         from fish_bringup import offline_cli

@@ -8,6 +8,7 @@ from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_dynamics_sim.targets import TargetError, read_csv
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import GaitCommand
+from fish_msgs_py.robot import RobotError, load_robot
 
 
 def _fail(message):
@@ -38,8 +39,9 @@ def simulate(args):
     if getattr(args, 'from_bag', None):
         return _from_bag(args)
     try:
+        robot = load_robot(args.robot)
         settings = dict(offline.parse_assignment(s) for s in args.set)
-        model = offline.build_model(settings)
+        model = offline.build_model(settings, robot)
         targets = None
         schedule = None
         if args.joint_targets:
@@ -54,9 +56,10 @@ def simulate(args):
         result = offline.simulate(
             schedule, args.duration, dt=args.dt or DEFAULT_DT, model=model,
             joint_targets=targets, period=args.period, backend=args.backend,
-            progress=not args.json)
+            progress=not args.json, pose=(*robot.tank.centre, 0.0))
         paths = offline.write_outputs(result, args.output)
-    except (GaitCommandError, offline.OfflineError, TargetError, SimulationError) as exc:
+    except (GaitCommandError, offline.OfflineError, TargetError, SimulationError,
+            RobotError) as exc:
         return _fail(str(exc))
     if args.json:
         print(json.dumps(result.metrics))
@@ -82,10 +85,11 @@ def _from_bag(args):
                      '--joint-targets')
     try:
         settings = dict(offline.parse_assignment(s) for s in args.set)
-        model = offline.build_model(settings)
+        model = offline.build_model(settings, load_robot(args.robot))
         result, report, paths = replay(args.from_bag, args.output, dt=args.dt,
                                        backend=args.backend, period=args.period, model=model)
-    except (ReplayError, TrackerError, offline.OfflineError, SimulationError) as exc:
+    except (ReplayError, TrackerError, offline.OfflineError, SimulationError,
+            RobotError) as exc:
         return _fail(str(exc))
     if args.json:
         print(json.dumps({**result.metrics, 'replay': report}))
@@ -98,14 +102,17 @@ def _from_bag(args):
 
 def sweep(args):
     try:
+        robot = load_robot(args.robot)
         base = GaitCommand.parse(args.gait).resolve()
         varies = [offline.parse_vary(v) for v in args.vary]
         settings = dict(offline.parse_assignment(s) for s in args.set)
-        offline.build_model(settings)  # validate before the long run
+        offline.build_model(settings, robot)  # validate before the long run
         rows, info = offline.sweep(base, varies, args.duration, dt=args.dt or DEFAULT_DT,
-                                   settings=settings, grid=args.grid, backend=args.backend)
+                                   settings=settings, grid=args.grid, backend=args.backend,
+                                   robot=robot)
         paths = offline.write_sweep(rows, varies, args.output, args.gait, args.grid)
-    except (GaitCommandError, offline.OfflineError, SimulationError, TargetError) as exc:
+    except (GaitCommandError, offline.OfflineError, SimulationError, TargetError,
+            RobotError) as exc:
         return _fail(str(exc))
     print(f"{info['fish']} fish, {args.duration:g} s each, in {info['wall_time_s']:.1f} s "
           f"({info['fish_steps_per_s']:,.0f} fish-steps/s, {info['backend']})")

@@ -411,6 +411,14 @@ def up_main(args):
                 raise SystemError_(f'--set takes NODE.PARAM=VALUE for a node of this system, '
                                    f'received {item!r}')
             match[0].ros_args += ['-p', f'{param}:={value}']
+        if getattr(args, 'robot', None):
+            from fish_msgs_py.robot import RobotError, load_robot
+            try:
+                robot = load_robot(args.robot)
+            except RobotError as exc:
+                raise SystemError_(str(exc)) from None
+            for s in specs:  # the same description for every node
+                s.ros_args += ['-p', f'robot:={robot.source}']
         emulator = None
         if args.port:
             driver = [s for s in specs if s.name == 'servo_driver']
@@ -441,7 +449,8 @@ def up_main(args):
     code = 0
     try:
         orch.log(f'[fish up] starting {", ".join(s.name for s in specs)} ({args.backend} '
-                 f'backend) in {namespace}, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}'
+                 f'backend) in {namespace}, robot {args.robot or "prototype"}, '
+                 f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}'
                  + ('' if args.network else ', this host only')
                  + (f', recording into {args.record}' if args.record else ''))
         orch.start()

@@ -19,7 +19,7 @@ def _pyplot():
     return plt
 
 
-def plot_body_curve(gait, output, title=None, frames=20, cycles=3):
+def plot_body_curve(gait, output, title=None, frames=20, cycles=3, robot=None):
     """Write a PNG of the gait's midline over one cycle and its tail displacement.
 
     Panel (a): the curve h(x) of eq. 7 at U = ``frames`` instants of one steady cycle
@@ -31,7 +31,11 @@ def plot_body_curve(gait, output, title=None, frames=20, cycles=3):
         The output path.
     """
     plt = _pyplot()
-    gen = GaitGenerator(gait, settled=True)
+    if robot is None:
+        gen = GaitGenerator(gait, settled=True)
+    else:
+        gen = GaitGenerator(gait, robot.driven_link_lengths_m, robot.head_length_m,
+                            settled=True, joint_names=robot.joints)
     t, b, m, phi = gen.cycle(frames)
     _, fit = _fit(gen, b, m, phi)
     x = np.linspace(0.0, 1.0, 200)

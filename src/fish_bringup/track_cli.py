@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 from fish_msgs_py import contract
+from fish_msgs_py.robot import RobotError, load_robot
 from fish_tracker.errors import TrackerError
 
 HEAD_POSE = f'{contract.NAMESPACE}/{contract.TOPIC_HEAD_POSE}'
@@ -39,12 +40,13 @@ def track(args):
     if not Path(args.source).exists():
         return _fail(f'{args.source}: no such bag or video')
     try:
+        tracker = _tracker(args)
         if _is_bag(args.source):
-            results = offline.track_bag(args.source, topic=args.topic,
+            results = offline.track_bag(args.source, tracker, topic=args.topic,
                                         progress=_progress('tracking'))
         else:
-            results = offline.track_video(args.source, progress=_progress('tracking'))
-    except TrackerError as exc:
+            results = offline.track_video(args.source, tracker, progress=_progress('tracking'))
+    except (TrackerError, RobotError) as exc:
         return _fail(str(exc))
     if not results:
         return _fail(f'{args.source}: no frames to track')
@@ -59,6 +61,16 @@ def track(args):
     for reason, n in sorted(reasons.items(), key=lambda kv: -kv[1])[:5]:
         print(f'  lost {n} x: {reason}')
     return 0
+
+
+def _tracker(args):
+    """A tracker for the markers and the tank of ``--robot``."""
+    from fish_tracker.tracker import Tracker, TrackerConfig
+
+    robot = load_robot(getattr(args, 'robot', None))
+    return Tracker(TrackerConfig(marker_distance_m=robot.markers.distance_m,
+                                 marker_radius_m=robot.markers.radius_m,
+                                 tank_size=robot.tank.size))
 
 
 def _load(args):
@@ -84,7 +96,7 @@ def _load(args):
                            f'{", ".join(sorted(topics))}')
     if topic == contract.TOPIC_IMAGE:
         import numpy as np
-        results = [r for r in offline.track_bag(args.source) if r.found]
+        results = [r for r in offline.track_bag(args.source, _tracker(args)) if r.found]
         track = {k: np.array([getattr(r, 'stamp' if k == 't' else k) for r in results])
                  for k in ('t', 'x', 'y', 'yaw')}
     else:
@@ -103,6 +115,7 @@ def analyze(args):
     try:
         track, reference, period, label = _load(args)
         result = analyze_track(track['t'], track['x'], track['y'], track['yaw'], period)
+        tank = load_robot(args.robot).tank.size
     except (TrackerError, ValueError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
@@ -112,7 +125,7 @@ def analyze(args):
     try:
         from fish_tracker.plots import plot_track
         figure = plot_track(track, result, out / 'track.png', title=label,
-                            reference=reference)
+                            reference=reference, tank=tank)
     except ImportError:
         print('fish: matplotlib is not installed: no figure (pip install matplotlib)',
               file=sys.stderr)

@@ -42,11 +42,12 @@ class GaitGenerator:
         head_length: full length of the rigid head, m (places the curve in ``fish_head``).
         settled: start with b = B and m = M (the steady gait) instead of at rest.
         shape_transition_s: blend time of shape changes, s.
+        joint_names: the joints' names, head to tail (default ``joint_1`` ..).
     """
 
     def __init__(self, gait=DEFAULT_GAIT, link_lengths=contract.DRIVEN_LINK_LENGTHS_M,
                  head_length=contract.HEAD_LENGTH_M, settled=False,
-                 shape_transition_s=DEFAULT_SHAPE_TRANSITION_S):
+                 shape_transition_s=DEFAULT_SHAPE_TRANSITION_S, joint_names=None):
         self.link_lengths = np.asarray(link_lengths, dtype=float).ravel()
         if self.link_lengths.size < 1 or np.any(~np.isfinite(self.link_lengths)) or np.any(
                 self.link_lengths <= 0):
@@ -57,7 +58,11 @@ class GaitGenerator:
             raise GaitCommandError(
                 f'head_length must be finite and >= 0 m, received {head_length}', 'head_length')
         self.head_length = float(head_length)
-        self.joint_names = contract.joint_names(self.link_lengths.size)
+        self.joint_names = (list(joint_names) if joint_names is not None
+                            else contract.joint_names(self.link_lengths.size))
+        if len(self.joint_names) != self.link_lengths.size:
+            raise GaitCommandError(f'{self.link_lengths.size} links need as many joint names, '
+                                   f'received {self.joint_names}', 'link_lengths')
         if not (np.isfinite(shape_transition_s) and shape_transition_s >= 0):
             raise GaitCommandError(f'shape_transition_s must be >= 0 s, received '
                                    f'{shape_transition_s}', 'shape_transition_s')

@@ -27,7 +27,18 @@ from fish_cpg.generator import DEFAULT_SHAPE_TRANSITION_S, GaitGenerator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, PRESETS, Gait, GaitCommand
+from fish_msgs_py.params import declare_robot, robot_help_lines
 from fish_msgs_py.runner import run_node
+
+#: Parameters that mirror the robot description: name -> (robot -> value, text, extras).
+ROBOT_PARAMETERS = {
+    'link_lengths': (lambda r: r.driven_link_lengths_m,
+                     'full lengths of the links behind the head, head to tail [m]; one joint '
+                     "per link; x of the curve is normalised by the driven links' total length",
+                     None),
+    'head_length': (lambda r: r.head_length_m, 'full length of the rigid head [m]; places '
+                                               'the curve in fish_head', None),
+}
 
 NODE_NAME = 'cpg'
 
@@ -65,16 +76,7 @@ class CpgNode(Node):
         for name, spec in FIELDS.items():
             self.declare_parameter(name, getattr(PRESETS[motion], name),
                                    gait_parameter_descriptor(spec))
-        self.declare_parameter(
-            'link_lengths', list(contract.DRIVEN_LINK_LENGTHS_M), ParameterDescriptor(
-                description='full lengths of the links behind the head, head to tail [m]; '
-                            'one joint per link (joint_1 .. joint_n); x of the curve is '
-                            "normalised by the driven links' total length",
-                read_only=True))
-        self.declare_parameter('head_length', contract.HEAD_LENGTH_M, ParameterDescriptor(
-            description='full length of the rigid head [m]; places the curve in fish_head',
-            read_only=True, floating_point_range=[
-                FloatingPointRange(from_value=0.0, to_value=10.0, step=0.0)]))
+        self.robot, _ = declare_robot(self, ROBOT_PARAMETERS)
         self.declare_parameter('control_rate', 50.0, ParameterDescriptor(
             description='rate of joint_targets, cpg_state and body_curve [Hz]; the '
                         'oscillator is integrated exactly, so this sets only the output rate',
@@ -97,7 +99,8 @@ class CpgNode(Node):
         self.generator = GaitGenerator(
             gait, self.get_parameter('link_lengths').value,
             self.get_parameter('head_length').value,
-            shape_transition_s=self.get_parameter('shape_transition_s').value)
+            shape_transition_s=self.get_parameter('shape_transition_s').value,
+            joint_names=self.robot.joints)
         self.generator.outputs(2)  # compile the chain fit now, not in the first tick
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -251,11 +254,12 @@ def _help():
         lines.append(f'  {name:<14} default {getattr(DEFAULT_GAIT, name)!s:<10} '
                      f'{spec.limits_text()}{unit}')
         lines.append(f'  {"":<14} {spec.description}')
+    lines += ['', 'the robot (read-only; the cpg sends one target per joint of it):']
+    lines += robot_help_lines(ROBOT_PARAMETERS, width=14)
     lines += [
         '',
-        'robot parameters: link_lengths (m, head to tail), head_length (m), control_rate',
-        '(Hz), curve_samples, shape_transition_s (s: the blend of k, c and driven_joints',
-        'changes), diagnostics_period (s).',
+        'other parameters: control_rate (Hz), curve_samples, shape_transition_s (s: the',
+        'blend of k, c and driven_joints changes), diagnostics_period (s).',
     ]
     return '\n'.join(lines)
 

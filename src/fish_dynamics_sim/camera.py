@@ -18,7 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-TANK_SIZE_M = (3.0, 2.0)
+from fish_msgs_py.robot import PROTOTYPE
+
+TANK_SIZE_M = PROTOTYPE.tank.size
 ENCODINGS = ('rgb8', 'bgr8', 'mono8')
 
 
@@ -30,13 +32,14 @@ class CameraConfig:
     height: int = 480
     tank_size: tuple = TANK_SIZE_M
     encoding: str = 'rgb8'
-    marker_distance_m: float = 0.08
-    marker_radius_m: float = 0.012
+    marker_distance_m: float = PROTOTYPE.markers.distance_m
+    marker_radius_m: float = PROTOTYPE.markers.radius_m
     front_rgb: tuple = (225, 45, 40)
     rear_rgb: tuple = (40, 190, 75)
     water_rgb: tuple = (95, 115, 130)
     head_rgb: tuple = (70, 72, 78)
-    head_semi_axes_m: tuple = (0.0575, 0.02)  # half the 0.115 m head; its half width
+    head_semi_axes_m: tuple = (0.5 * PROTOTYPE.head_length_m, 0.02)  # half the head; half
+    # its width
     noise_sigma: float = 0.0  # per channel, in 0..255 units
     blur_sigma_px: float = 0.0
     lighting_gradient: float = 0.0  # brightness falls by this fraction from left to right

@@ -17,10 +17,13 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-PROTOTYPE_LENGTHS_M = (0.115, 0.08, 0.08, 0.08, 0.08, 0.11)
-PROTOTYPE_MASSES_KG = (0.2, 0.16, 0.16, 0.16, 0.16, 0.01)
-PROTOTYPE_HEIGHT_SEMI_AXIS_M = (0.045,) * 6  # a: normal to the swimming plane
-PROTOTYPE_WIDTH_SEMI_AXIS_M = (0.04, 0.04, 0.04, 0.04, 0.04, 0.005)  # b: in-plane width
+from fish_msgs_py.robot import PROTOTYPE
+
+# The prototype's body, from its robot file (fish_msgs_py/data/robots/prototype.yaml)
+PROTOTYPE_LENGTHS_M = PROTOTYPE.lengths_m
+PROTOTYPE_MASSES_KG = PROTOTYPE.masses_kg
+PROTOTYPE_HEIGHT_SEMI_AXIS_M = PROTOTYPE.height_m  # a: normal to the swimming plane
+PROTOTYPE_WIDTH_SEMI_AXIS_M = PROTOTYPE.width_m  # b: in-plane width
 
 
 class ModelError(ValueError):
@@ -63,6 +66,11 @@ class Body:
     @property
     def n_links(self):
         return len(self.lengths_m)
+
+    @classmethod
+    def from_robot(cls, robot):
+        """The body of a :class:`fish_msgs_py.robot.Robot`."""
+        return cls(robot.lengths_m, robot.masses_kg, robot.height_m, robot.width_m)
 
 
 @dataclass(frozen=True)

@@ -22,10 +22,6 @@ from std_srvs.srv import Trigger
 
 from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
 from fish_dynamics_sim.model import (
-    PROTOTYPE_HEIGHT_SEMI_AXIS_M,
-    PROTOTYPE_LENGTHS_M,
-    PROTOTYPE_MASSES_KG,
-    PROTOTYPE_WIDTH_SEMI_AXIS_M,
     Body,
     FishModel,
     Fluid,
@@ -35,7 +31,7 @@ from fish_dynamics_sim.model import (
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import FishMsgsError
-from fish_msgs_py.params import declare_read_only, help_text
+from fish_msgs_py.params import declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _range
 from fish_msgs_py.runner import run_node
 
@@ -48,14 +44,18 @@ MAX_CATCH_UP_TICKS = 5
 TARGETS_FLOWING_S = 0.2
 
 
+#: Parameters that mirror the robot description: name -> (robot -> value, text, extras).
+ROBOT_PARAMETERS = {
+    'lengths_m': (lambda r: r.lengths_m, 'full link lengths, head first [m]', None),
+    'masses_kg': (lambda r: r.masses_kg, 'link masses, head first [kg]', None),
+    'height_m': (lambda r: r.height_m,
+                 'ellipse semi-axis a normal to the swimming plane, per link [m]', None),
+    'width_m': (lambda r: r.width_m,
+                'ellipse semi-axis b in the swimming plane, per link [m]', None),
+}
+
 #: name -> (default, description, range or None); all read-only: set them at start-up.
 PARAMETERS = {
-    'lengths_m': (list(PROTOTYPE_LENGTHS_M), 'full link lengths, head first [m]', None),
-    'masses_kg': (list(PROTOTYPE_MASSES_KG), 'link masses, head first [kg]', None),
-    'height_m': (list(PROTOTYPE_HEIGHT_SEMI_AXIS_M),
-                 'ellipse semi-axis a normal to the swimming plane, per link [m]', None),
-    'width_m': (list(PROTOTYPE_WIDTH_SEMI_AXIS_M),
-                'ellipse semi-axis b in the swimming plane, per link [m]', None),
     'C_f': (0.03, 'tangential drag coefficient (eqs. 35, 41)', _range(0, 100)),
     'C_D': (0.2, 'normal drag coefficient (eq. 41)', _range(0, 100)),
     'C_M': (1.0, 'added inertia coefficient of the fluid torque (eq. 35)', _range(0, 100)),
@@ -71,9 +71,10 @@ PARAMETERS = {
     'publish_clock': (False, 'publish /clock even at real time', None),
     'publish_rate': (50.0, 'rate of joint_states and odom in simulated time [Hz]',
                      _range(1, 1000)),
-    'initial_x': (DEFAULT_POSE[0], 'initial x of fish_head in tank [m] (tank centre)',
-                  _range(-100, 100)),
-    'initial_y': (DEFAULT_POSE[1], 'initial y of fish_head in tank [m]', _range(-100, 100)),
+    'initial_x': (DEFAULT_POSE[0], "initial x of fish_head in tank [m] (default: the robot's "
+                                   'tank centre)', _range(-100, 100)),
+    'initial_y': (DEFAULT_POSE[1], "initial y of fish_head in tank [m] (default: the robot's "
+                                   'tank centre)', _range(-100, 100)),
     'initial_yaw': (DEFAULT_POSE[2], 'initial heading of fish_head in tank [rad] (+x)',
                     _range(-10, 10)),
     'backend': ('auto', 'integrator backend: auto, numba or numpy', None),
@@ -84,9 +85,9 @@ PARAMETERS = {
                   'jerky tail adds about 30 % to the cruising speed)', None),
     'camera_rate': (0.0, 'virtual overhead camera frames per simulated second on '
                          '/camera/image_raw; 0: no camera [Hz]', _range(0, 240)),
-    'camera_width': (640, 'virtual camera image width [px] (the image spans the 3 m tank)',
+    'camera_width': (640, "virtual camera image width [px] (the image spans the robot's tank)",
                      None),
-    'camera_height': (480, 'virtual camera image height [px] (spans the 2 m tank)', None),
+    'camera_height': (480, 'virtual camera image height [px] (spans the tank)', None),
     'camera_encoding': ('rgb8', 'virtual camera encoding: rgb8, bgr8 or mono8', None),
     'camera_noise': (0.0, 'virtual camera sensor noise, sigma per channel (0..255)',
                      _range(0, 100)),
@@ -105,20 +106,23 @@ class SimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
-        p = declare_read_only(self, PARAMETERS)
+        self.robot, _ = declare_robot(self, ROBOT_PARAMETERS)
+        centre = dict(zip(('initial_x', 'initial_y'), self.robot.tank.centre, strict=True))
+        p = declare_read_only(self, {name: (centre.get(name, default), text, extras)
+                                     for name, (default, text, extras) in PARAMETERS.items()})
         model = FishModel(
-            Body(p['lengths_m'], p['masses_kg'], p['height_m'], p['width_m']),
+            Body.from_robot(self.robot),
             Fluid(p['C_f'], p['C_D'], p['C_M'], p['C_A'], p['rho'],
                   (p['current_x'], p['current_y'])),
             JointControl(p['K_p'], p['K_d']))
         self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
         self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
         self.sim.warm_up()
-        self.camera = self._make_camera(p)
+        self.camera = self._make_camera(p, self.robot)
         self.camera_period = 1.0 / p['camera_rate'] if p['camera_rate'] > 0 else None
         self._next_frame = 0.0
         self.frames_published = 0
-        self.joint_names = contract.joint_names(model.n_joints)
+        self.joint_names = list(self.robot.joints)
         self.targets = np.zeros(model.n_joints)
         if p['target_interpolation'] not in ('linear', 'hold'):
             raise SimulationError(
@@ -172,7 +176,7 @@ class SimNode(Node):
             f'real_time_factor {self.rtf:g}, fish_head at {self.pose}')
 
     @staticmethod
-    def _make_camera(p):
+    def _make_camera(p, robot):
         if p['camera_rate'] <= 0:
             return None
         flat = list(p['camera_distractors'])
@@ -182,6 +186,9 @@ class SimNode(Node):
         try:
             config = CameraConfig(
                 width=p['camera_width'], height=p['camera_height'],
+                tank_size=robot.tank.size, marker_distance_m=robot.markers.distance_m,
+                marker_radius_m=robot.markers.radius_m,
+                head_semi_axes_m=(0.5 * robot.head_length_m, 0.02),
                 encoding=p['camera_encoding'], noise_sigma=p['camera_noise'],
                 blur_sigma_px=p['camera_blur_px'],
                 lighting_gradient=p['camera_lighting_gradient'],
@@ -391,7 +398,7 @@ def _help():
         '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when',
         'real_time_factor != 1, /diagnostics, and with camera_rate > 0 the virtual',
         'overhead camera on /camera/image_raw; obeys /fish/estop (the joints held at 0,',
-        'targets ignored); service /fish/sim/reset.'], PARAMETERS)
+        'targets ignored); service /fish/sim/reset.'], PARAMETERS, derived=ROBOT_PARAMETERS)
 
 
 def main(args=None):

@@ -34,8 +34,9 @@ class OfflineError(ValueError):
     """A bad argument of an offline tool, with what to do."""
 
 
-def build_model(settings=None):
-    """A :class:`FishModel` with scalar parameters from ``settings`` (name -> value)."""
+def build_model(settings=None, robot=None):
+    """A :class:`FishModel` of ``robot`` (default: the prototype) with scalar parameters from
+    ``settings`` (name -> value)."""
     settings = dict(settings or {})
     unknown = sorted(set(settings) - set(MODEL_PARAMETERS))
     if unknown:
@@ -45,7 +46,7 @@ def build_model(settings=None):
     fluid_keys = {'C_f', 'C_D', 'C_M', 'C_A', 'rho'}
     try:
         return FishModel(
-            Body(),
+            Body.from_robot(robot) if robot is not None else Body(),
             Fluid(current_m_s=current, **{k: v for k, v in settings.items() if k in fluid_keys}),
             JointControl(**{k: v for k, v in settings.items() if k in ('K_p', 'K_d')}))
     except ModelError as exc:
@@ -239,7 +240,7 @@ def write_outputs(result, output):
 
 
 def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=False,
-          target_rate=DEFAULT_TARGET_RATE_HZ, backend='auto', progress=True):
+          target_rate=DEFAULT_TARGET_RATE_HZ, backend='auto', progress=True, robot=None):
     """Sweep gait fields or model parameters; each point is one fish of one batch.
 
     Args:
@@ -269,7 +270,7 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
             gaits.append(base_gait.replace(**gait_changes))
         except ValueError as exc:
             raise OfflineError(f'sweep point {point}: {exc}') from None
-        models.append(build_model({**settings, **model_changes}))
+        models.append(build_model({**settings, **model_changes}, robot))
     # one target table per distinct gait
     unique, index = [], []
     for g in gaits:
@@ -285,14 +286,15 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
         except (TargetError, ValueError) as exc:
             raise OfflineError(str(exc)) from None
         tables.append(table)
-    sim = Simulator(models, dt=dt, backend=backend)
+    pose = DEFAULT_POSE if robot is None else (*robot.tank.centre, 0.0)
+    sim = Simulator(models, dt=dt, backend=backend, poses=pose)
     sim.warm_up()
     started = time.perf_counter()
     bar = Progress(duration, f'sweep of {len(points)} fish', enabled=progress)
     traj = run_chunked(sim, times, np.stack(tables), duration, 0.02, bar,
                        table_index=np.array(index))
     wall = time.perf_counter() - started
-    base_model = build_model(settings)
+    base_model = build_model(settings, robot)
     rows = []
     for f, point in enumerate(points):
         metrics = _metrics(traj, f, gaits[f].period, duration)

@@ -14,11 +14,13 @@ import numpy as np
 
 from fish_dynamics_sim import dynamics_numba, dynamics_numpy
 from fish_dynamics_sim.model import FishModel, model_order, model_to_wire_joints
+from fish_msgs_py.robot import PROTOTYPE
 
 #: Default integration step, s.
 DEFAULT_DT = 0.001
-#: Default pose of ``fish_head`` in ``tank``: the centre of the 3.0 x 2.0 m tank, heading +x.
-DEFAULT_POSE = (1.5, 1.0, 0.0)
+#: Default pose of ``fish_head`` in ``tank``: the centre of the prototype's 3.0 x 2.0 m tank,
+#: heading +x.
+DEFAULT_POSE = (*PROTOTYPE.tank.centre, 0.0)
 
 
 class SimulationError(RuntimeError):

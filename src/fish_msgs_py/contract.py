@@ -30,6 +30,8 @@ Sign convention (used by the cpg, the sim, the servo calibration and the tracker
   B = -5 with R = 10 bends slowly and restores fast, and turns the fish far less.
 """
 
+from fish_msgs_py.robot import PROTOTYPE
+
 NAMESPACE = '/fish'
 
 # Topics, relative to the node namespace unless they start with '/'.
@@ -80,13 +82,13 @@ FRAME_TANK = 'tank'
 FRAME_FISH_HEAD = 'fish_head'
 FRAME_CAMERA = 'camera'
 
+# The prototype's numbers, from its robot file (fish_msgs_py/data/robots/prototype.yaml):
 #: Number of actuated joints of the prototype (five servos, head to tail).
-N_JOINTS = 5
-
+N_JOINTS = PROTOTYPE.n_joints
 #: Full lengths of the prototype's links behind the head, head to tail (section IV-D), m.
-DRIVEN_LINK_LENGTHS_M = (0.08, 0.08, 0.08, 0.08, 0.11)
+DRIVEN_LINK_LENGTHS_M = PROTOTYPE.driven_link_lengths_m
 #: Full length of the rigid head link, m.
-HEAD_LENGTH_M = 0.115
+HEAD_LENGTH_M = PROTOTYPE.head_length_m
 
 #: Sign of the tank-frame yaw rate that a positive offset B produces (see module doc).
 YAW_SIGN_OF_POSITIVE_B = -1

@@ -13,6 +13,8 @@ from rclpy.exceptions import (  # noqa: E402
 )
 from rclpy.executors import ExternalShutdownException  # noqa: E402
 
+from fish_msgs_py.robot import RobotError  # noqa: E402
+
 
 def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):
     """Init rclpy, build the node, spin until Ctrl-C or SIGTERM, shut down cleanly.
@@ -45,7 +47,7 @@ def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):
         print(f'{prog}: bad parameter: {exc}. Write floating-point values with a decimal '
               'point (1.0, not 1) and lists as [0.1, 0.2].', file=sys.stderr)
         return 2
-    except (InvalidParameterValueException, *bad_parameter_errors) as exc:
+    except (InvalidParameterValueException, RobotError, *bad_parameter_errors) as exc:
         print(f'{prog}: bad parameter: {exc}', file=sys.stderr)
         return 2
     except Exception as exc:

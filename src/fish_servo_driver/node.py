@@ -17,7 +17,7 @@ from std_srvs.srv import Trigger
 
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import FishMsgsError
-from fish_msgs_py.params import declare_read_only, help_text
+from fish_msgs_py.params import declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _frange
 from fish_msgs_py.params import int_range as _irange
 from fish_msgs_py.runner import run_node
@@ -83,21 +83,35 @@ PARAMETERS = {
 }
 
 
+#: The per-joint calibration arrays of the table.
+JOINT_ARRAYS = ('channel', 'neutral_us', 'direction', 'us_per_rad', 'min_rad', 'max_rad',
+                'min_us', 'max_us', 'max_speed_rad_s')
+
+
+def parameter_table(n):
+    """:data:`PARAMETERS` with the per-joint arrays sized for a robot of ``n`` joints."""
+    table = dict(PARAMETERS)
+    for name in JOINT_ARRAYS:
+        default, text, extras = PARAMETERS[name]
+        table[name] = (list(range(n)) if name == 'channel' else default[:1] * n, text, extras)
+    return table
+
+
 class ServoDriverNode(Node):
     """ROS wrapper of the controller and the serial link."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
-        p = declare_read_only(self, PARAMETERS)
+        self.robot, _ = declare_robot(self)
+        p = declare_read_only(self, parameter_table(self.robot.n_joints))
         self.protocol = make_protocol(p['protocol'], device_number=p['device_number'])
         if p['calibration_file']:
             self.cal = Calibration.from_yaml(p['calibration_file'])
+            self.robot.check_agrees(f'the joints of calibration_file {p["calibration_file"]}',
+                                    self.cal.names, list(self.robot.joints))
         else:
             self.cal = Calibration.from_arrays(
-                contract.joint_names(len(p['channel'])),
-                **{f: list(p[f]) for f in ('channel', 'neutral_us', 'direction', 'us_per_rad',
-                                           'min_rad', 'max_rad', 'min_us', 'max_us',
-                                           'max_speed_rad_s')})
+                list(self.robot.joints), **{f: list(p[f]) for f in JOINT_ARRAYS})
         self.controller = ServoController(self.cal, self.protocol, p['command_timeout'],
                                           p['on_timeout'], p['send_rate'], p['on_shutdown'],
                                           board_ramp=p['board_speed_limit'])
@@ -340,7 +354,7 @@ def _help():
         'first target; every move ramps at max_speed_rad_s (the e-stop alone goes to',
         'neutral at once); on Ctrl-C or SIGTERM it does on_shutdown, then closes the',
         'port. Dry run: fish-servo-emulator --link /tmp/fish-servo, then',
-        '-p port:=/tmp/fish-servo.'], PARAMETERS, width=18)
+        '-p port:=/tmp/fish-servo.'], PARAMETERS, width=18, derived={})
 
 
 def main(args=None):

@@ -14,10 +14,11 @@ towards the tank's edges; calibrate with points at marker depth to absorb most o
 
 import numpy as np
 
+from fish_msgs_py.robot import PROTOTYPE
 from fish_tracker.errors import TrackerError
 
-#: The paper's tank: 3.0 x 2.0 m (length x width).
-TANK_SIZE_M = (3.0, 2.0)
+#: The paper's tank: 3.0 x 2.0 m (length x width), from the prototype's robot file.
+TANK_SIZE_M = PROTOTYPE.tank.size
 
 
 def _normaliser(points):

@@ -18,7 +18,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, qos
-from fish_msgs_py.params import declare_read_only, help_text
+from fish_msgs_py.params import declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.params import int_range as _i
 from fish_msgs_py.runner import run_node
@@ -32,6 +32,18 @@ NODE_NAME = 'tracker'
 
 _L = BlobLimits()
 _C = TrackerConfig()
+#: Parameters that mirror the robot description: name -> (robot -> value, text, extras).
+ROBOT_PARAMETERS = {
+    'marker_distance_m': (lambda r: r.markers.distance_m, 'distance between the two markers '
+                                                          '[m]', _f(0.001, 10)),
+    'marker_radius_m': (lambda r: r.markers.radius_m, 'marker radius, for the coarse search '
+                                                      '[m]', _f(0.0005, 1)),
+    'tank_length_m': (lambda r: r.tank.length_m, 'tank x extent for the default calibration '
+                                                 '[m]', _f(0.01, 1000)),
+    'tank_width_m': (lambda r: r.tank.width_m, 'tank y extent for the default calibration [m]',
+                     _f(0.01, 1000)),
+}
+
 #: name -> (default, description, descriptor extras); read-only: set them at start-up.
 PARAMETERS = {
     'front_hue_min': (RED.hue_min, 'front marker hue range start [deg] (wraps past 360)',
@@ -48,10 +60,6 @@ PARAMETERS = {
     'min_fill': (_L.min_fill, 'lowest blob area over its bounding box (a disc: 0.785)',
                  _f(0, 1)),
     'max_aspect': (_L.max_aspect, 'highest bounding-box aspect ratio of a blob', _f(1, 100)),
-    'marker_distance_m': (_C.marker_distance_m, 'distance between the two markers [m]',
-                          _f(0.001, 10)),
-    'marker_radius_m': (_C.marker_radius_m, 'marker radius, for the coarse search [m]',
-                        _f(0.0005, 1)),
     'distance_tolerance': (_C.distance_tolerance, 'accepted relative error of the marker '
                                                   'distance', _f(0.01, 0.99)),
     'position': (_C.position, 'head position: ' + ' or '.join(POSITIONS) + ' (midpoint: the '
@@ -64,8 +72,6 @@ PARAMETERS = {
                                           '(0..1)', _f(0, 1)),
     'filter_alpha': (_C.filter_alpha, 'alpha of the velocity filter', _f(0.01, 1)),
     'filter_beta': (_C.filter_beta, 'beta of the velocity filter', _f(0.0, 2)),
-    'tank_length_m': (3.0, 'tank x extent for the default calibration [m]', _f(0.01, 1000)),
-    'tank_width_m': (2.0, 'tank y extent for the default calibration [m]', _f(0.01, 1000)),
     'image_points': ([0.0], 'calibration: flat u0, v0, u1, v1, ... [px] of >= 4 points; [0.0]: '
                             'the image corners (top-left, top-right, bottom-right, '
                             'bottom-left)', {}),
@@ -79,7 +85,8 @@ class TrackerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
-        p = declare_read_only(self, PARAMETERS)
+        self.robot, p = declare_robot(self, ROBOT_PARAMETERS)
+        p.update(declare_read_only(self, PARAMETERS))
         self.tracker = Tracker(config_from_parameters(p))
         self.pub_pose = self.create_publisher(PoseStamped, contract.TOPIC_HEAD_POSE,
                                               qos.for_topic(contract.TOPIC_HEAD_POSE))
@@ -206,7 +213,7 @@ def _help():
         'The camera-tracker node: subscribes /camera/image_raw (rgb8, bgr8, mono8);',
         'publishes /fish/head_pose (only when both markers are found),',
         '/fish/head_twist, /fish/tracker_state (latched) and /diagnostics.'],
-        PARAMETERS, width=19)
+        PARAMETERS, width=19, derived=ROBOT_PARAMETERS)
 
 
 def main(args=None):

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fish_msgs_py.robot import PROTOTYPE
 from fish_tracker.detect import (
     GREEN,
     RED,
@@ -54,8 +55,8 @@ class TrackerConfig:
     front: MarkerColour = RED
     rear: MarkerColour = GREEN
     limits: BlobLimits = field(default_factory=BlobLimits)
-    marker_distance_m: float = 0.08
-    marker_radius_m: float = 0.012
+    marker_distance_m: float = PROTOTYPE.markers.distance_m
+    marker_radius_m: float = PROTOTYPE.markers.radius_m
     distance_tolerance: float = 0.3
     position: str = 'midpoint'
     roi_margin_px: float = 40.0

@@ -101,3 +101,20 @@ def test_a_grid_sweep_covers_every_combination(tmp_path):
     assert combos == {(0.5, 0.5), (0.5, 1.0), (1.5, 0.5), (1.5, 1.0)}
     assert all(r.startswith('grid,') for r in lines[1:])
     assert (tmp_path / 'g' / 'sweep.png').stat().st_size > 10000
+
+
+def test_the_eel_robot_swims_offline_with_its_eight_joints_in_its_own_tank(tmp_path):
+    out = fish('simulate', '--robot', 'eel', '--gait', 'cruising_straight', '--duration', '6',
+               '--json', '--output', str(tmp_path / 'eel'))
+    assert out.returncode == 0, out.stderr
+    metrics = json.loads(out.stdout)
+    assert 0.05 < metrics['mean_speed_m_s'] < 0.5
+    import csv
+    with open(tmp_path / 'eel' / 'trajectory.csv') as f:
+        rows = list(csv.DictReader(f))
+    assert 'joint_8_rad' in rows[0] and 'joint_9_rad' not in rows[0]
+    # from the centre of its 4 x 2 m tank (the prototype's is 3 x 2 m)
+    assert float(rows[0]['head_x_m']) == pytest.approx(2.0, abs=1e-3)
+    assert max(abs(float(r['joint_8_rad'])) for r in rows) > 0.05  # the tail beats
+    out = fish('simulate', '--robot', str(tmp_path / 'missing.yaml'), '--gait', 'c_turn')
+    assert out.returncode == 2 and 'robot file' in out.stderr and 'No such file' in out.stderr

@@ -119,7 +119,7 @@ def test_a_bad_parameter_stops_a_node_at_start_up_with_the_reason():
     out = subprocess.run([sys.executable, '-m', 'fish_dynamics_sim.node', '--ros-args', '-p',
                           'masses_kg:=[1.0, 2.0]'], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
-    assert 'bad parameter: masses_kg has 2 values for 6 links' in out.stderr
+    assert 'bad parameter: masses_kg = [1, 2] contradicts the robot file' in out.stderr
     out = subprocess.run([sys.executable, '-m', 'fish_cpg.node', '--ros-args', '-p', 'B:=1'],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
