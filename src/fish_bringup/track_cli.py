@@ -135,6 +135,11 @@ def analyze(args):
     o = result['overall']
     print(f'{label}: {result["samples"]} samples over {result["tracked_s"]:.1f} s, period '
           f'{period:g} s, {len(result["cycles"])} cycles')
+    if result['gaps']:
+        print(f'  tracked {100 * result["coverage"]:.0f} % of {result["span_s"]:.1f} s; '
+              f'{len(result["gaps"])} gaps longer than a period (no cycle crosses them): '
+              + ', '.join(f'{a:.1f}-{b:.1f} s' for a, b in result['gaps'][:5])
+              + (' ...' if len(result['gaps']) > 5 else ''))
     print('  cycle      t (s)    speed (m/s)  yaw rate (deg/s)  radius (m)')
     for i, c in enumerate(result['cycles']):
         radius = f'{c["turning_radius_m"]:.3f}' if c['turning_radius_m'] else '-'

@@ -44,9 +44,13 @@ def bag_messages(path, topics):
 
 
 def bag_topics(path):
-    """{topic: (type, count)} of a bag."""
+    """{topic: (type, count)} of a bag, the counts summed over every part of a split one."""
+    out = {}
     with open_bag(path) as reader:
-        return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
+        for c in reader.connections:  # one connection per topic and part
+            _, count = out.get(c.topic, (c.msgtype, 0))
+            out[c.topic] = (c.msgtype, count + c.msgcount)
+    return out
 
 
 def header_seconds(msg):

@@ -9,6 +9,11 @@ the period) and the turning radius (the circle through the two boundary position
 heading turns by the cycle's heading change: chord / (2 sin(|turn| / 2)); None when the
 heading changed by less than 5 degrees in the cycle). Overall: design.md's metrics
 (fish_msgs_py.metrics) over every whole cycle of the track.
+
+A gap in the track longer than one period (the fish out of the camera's view, the camera
+gone) splits it: cycles are counted within each tracked stretch only, never across a gap
+(bridging 173 s of nothing gave hundreds of "cycles" of a few mm/s), and the result reports
+the gaps and the coverage (tracked time over the run's span).
 """
 
 import csv
@@ -16,7 +21,12 @@ import math
 
 import numpy as np
 
-from fish_msgs_py.metrics import STRAIGHT_HEADING_CHANGE_DEG, swimming_metrics, whole_cycles
+from fish_msgs_py.metrics import (
+    STRAIGHT_HEADING_CHANGE_DEG,
+    fit_circle,
+    swimming_metrics,
+    whole_cycles,
+)
 from fish_tracker.errors import TrackerError
 
 CSV_COLUMNS = ('t', 'found', 'x', 'y', 'yaw', 'vx', 'vy', 'yaw_rate', 'confidence')
@@ -68,37 +78,74 @@ def clean_track(t, x, y, yaw):
 
 
 def analyze(t, x, y, yaw, period):
-    """Per-cycle and overall swimming metrics of a track.
+    """Per-cycle and overall swimming metrics of a track, split at its gaps.
 
     Returns:
         dict: ``overall`` (design.md's metrics over every whole cycle), ``cycles`` (list of
         dicts: ``t0``, ``t1``, ``speed_m_s``, ``yaw_rate_deg_s``, ``turning_radius_m``),
-        ``period_s``, ``samples``, ``tracked_s``.
+        ``period_s``, ``samples``, ``tracked_s`` (time within the tracked stretches),
+        ``span_s`` (first to last sample), ``coverage`` (tracked_s / span_s) and ``gaps``
+        (list of ``[t0, t1]`` longer than a period, which no cycle crosses).
     """
     if not (period > 0 and math.isfinite(period)):
         raise TrackerError(f'the swimming period must be > 0 s, received {period}')
     t, x, y, yaw = clean_track(t, x, y, yaw)
     if t.size < 2:
         raise TrackerError(f'a track needs at least 2 tracked samples, received {t.size}')
-    bounds = whole_cycles(t, period, start=t[0])
-    if bounds.size < 2:
-        raise TrackerError(f'the track ({t[0]:.2f}-{t[-1]:.2f} s) holds no whole cycle of '
-                           f'{period:g} s: give a longer run or --period')
-    px, py = np.interp(bounds, t, x), np.interp(bounds, t, y)
-    head = np.interp(bounds, t, yaw)
-    cycles = []
-    for k in range(bounds.size - 1):
-        speed = math.hypot(px[k + 1] - px[k], py[k + 1] - py[k]) / period
-        turn = head[k + 1] - head[k]
-        rate = math.degrees(turn) / period
-        radius = (speed * period / (2 * abs(math.sin(turn / 2)))
-                  if abs(math.degrees(turn)) >= STRAIGHT_HEADING_CHANGE_DEG else None)
-        cycles.append({'t0': float(bounds[k]), 't1': float(bounds[k + 1]),
-                       'speed_m_s': speed, 'yaw_rate_deg_s': rate,
-                       'turning_radius_m': radius})
-    overall = swimming_metrics(t, np.column_stack([x, y]), yaw, period, start=t[0])
+    breaks = np.flatnonzero(np.diff(t) > period) + 1
+    stretches = np.split(np.arange(t.size), breaks)
+    gaps = [[float(t[i - 1]), float(t[i])] for i in breaks]
+    cycles, samples, heads, pieces = [], [], [], []
+    for idx in stretches:
+        ts = t[idx]
+        if ts.size < 2:
+            continue
+        bounds = whole_cycles(ts, period, start=ts[0])
+        if bounds.size < 2:
+            continue
+        px, py = np.interp(bounds, ts, x[idx]), np.interp(bounds, ts, y[idx])
+        head = np.interp(bounds, ts, yaw[idx])
+        pieces.append(idx)
+        samples.append(np.column_stack([px, py]))
+        heads.append(head)
+        for k in range(bounds.size - 1):
+            speed = math.hypot(px[k + 1] - px[k], py[k + 1] - py[k]) / period
+            turn = head[k + 1] - head[k]
+            radius = (speed * period / (2 * abs(math.sin(turn / 2)))
+                      if abs(math.degrees(turn)) >= STRAIGHT_HEADING_CHANGE_DEG else None)
+            cycles.append({'t0': float(bounds[k]), 't1': float(bounds[k + 1]),
+                           'speed_m_s': speed, 'yaw_rate_deg_s': math.degrees(turn) / period,
+                           'turning_radius_m': radius})
+    if not cycles:
+        raise TrackerError(f'the track ({t[0]:.2f}-{t[-1]:.2f} s'
+                           + (f', {len(gaps)} gaps longer than a period' if gaps else '')
+                           + f') holds no whole cycle of {period:g} s: give a longer run or '
+                           '--period')
+    if len(pieces) == 1:
+        idx = pieces[0]
+        overall = swimming_metrics(t[idx], np.column_stack([x[idx], y[idx]]), yaw[idx],
+                                   period, start=t[idx][0])
+    else:
+        overall = _overall(cycles, samples, heads, period)
+    tracked = float(sum(t[idx][-1] - t[idx][0] for idx in stretches))
+    span = float(t[-1] - t[0])
     return {'overall': overall, 'cycles': cycles, 'period_s': float(period),
-            'samples': int(t.size), 'tracked_s': float(t[-1] - t[0])}
+            'samples': int(t.size), 'tracked_s': tracked, 'span_s': span,
+            'coverage': tracked / span if span > 0 else 1.0, 'gaps': gaps}
+
+
+def _overall(cycles, samples, heads, period):
+    """design.md's metrics over the whole cycles of several stretches (none across a gap)."""
+    path = sum(float(np.sum(np.linalg.norm(np.diff(s, axis=0), axis=1))) for s in samples)
+    turn_deg = math.degrees(sum(float(h[-1] - h[0]) for h in heads))
+    span = len(cycles) * period
+    points = np.concatenate(samples)
+    radius = None
+    if abs(turn_deg) >= STRAIGHT_HEADING_CHANGE_DEG and points.shape[0] >= 3:
+        radius = fit_circle(points)[2]
+    return {'mean_speed_m_s': path / span, 'mean_yaw_rate_deg_s': turn_deg / span,
+            'turning_radius_m': radius, 'cycles': len(cycles),
+            'window_s': [cycles[0]['t0'], cycles[-1]['t1']]}
 
 
 def smoothed_rates(t, x, y, yaw, window_s=0.2):

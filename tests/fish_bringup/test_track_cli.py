@@ -138,3 +138,36 @@ def test_fish_track_reads_a_video_when_opencv_is_installed(tmp_path, capsys):
     for r in rows:  # JPEG-compressed: looser than the raw frames
         x, y, _ = truth(float(r['t']))
         assert math.hypot(float(r['x']) - x, float(r['y']) - y) <= 0.010
+
+
+def write_pose_part(path, topics, t0=0.0):
+    """One bag part holding {topic: n} PoseStamped messages (1 s apart)."""
+    T = TS.types
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        for topic, n in topics.items():
+            conn = w.add_connection(topic, 'geometry_msgs/msg/PoseStamped', typestore=TS)
+            for i in range(n):
+                t = t0 + i
+                msg = T['geometry_msgs/msg/PoseStamped'](
+                    header=header(t, 'tank'), pose=T['geometry_msgs/msg/Pose'](
+                        position=T['geometry_msgs/msg/Point'](x=t, y=1.0, z=0.0),
+                        orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0,
+                                                                      w=1.0)))
+                w.write(conn, int(t * 1e9), TS.serialize_cdr(
+                    msg, 'geometry_msgs/msg/PoseStamped'))
+
+
+def test_topic_counts_of_a_split_bag_are_summed_over_every_part(tmp_path):
+    from fish_bringup.replay import recorded_path
+    from fish_msgs_py.bags import part_path
+    from fish_tracker.offline import bag_topics
+
+    root = tmp_path / 'split'
+    root.mkdir()
+    write_pose_part(part_path(root, 0), {'/fish/head_pose': 10, '/fish/odom': 10})
+    # the last part, as the recorder writes it: every topic's connection, no head pose in it
+    write_pose_part(part_path(root, 1), {'/fish/head_pose': 0, '/fish/odom': 10}, t0=10.0)
+    topics = bag_topics(root)
+    assert topics['/fish/head_pose'][1] == 10 and topics['/fish/odom'][1] == 20
+    topic, _ = recorded_path(root)
+    assert topic == '/fish/head_pose'  # not odom or nothing because the last part lacks it

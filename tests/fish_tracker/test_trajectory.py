@@ -63,3 +63,26 @@ def test_tracks_too_short_or_badly_formed_say_so(tmp_path):
     bad.write_text('time,x,y\n0,1,2\n')
     with pytest.raises(TrackerError, match="missing \\['t', 'yaw'\\]"):
         read_track_csv(bad)
+
+
+def test_a_gap_longer_than_a_period_splits_the_analysis_and_is_reported():
+    # a fish swimming straight at 0.15 m/s, out of view from 8 s to 181 s (173 s, as in the
+    # issue), then back: no cycle may bridge the gap, where it "swam" a few mm/s
+    t = np.concatenate([np.arange(0, 8, 1 / 30), np.arange(181, 189, 1 / 30)])
+    x = np.where(t < 100, 0.2 + 0.15 * t, 0.2 + 0.15 * 8 + 0.15 * (t - 181))
+    out = analyze(t, x, np.full_like(t, 1.0), np.zeros_like(t), period=1.0)
+    assert out['gaps'] == [pytest.approx([8 - 1 / 30, 181.0])]
+    assert all(c['t1'] <= 8.0 or c['t0'] >= 181.0 for c in out['cycles'])
+    assert len(out['cycles']) == 7 + 7
+    assert all(c['speed_m_s'] == pytest.approx(0.15, rel=1e-6) for c in out['cycles'])
+    assert out['overall']['mean_speed_m_s'] == pytest.approx(0.15, rel=1e-6)
+    assert out['overall']['cycles'] == 14
+    assert out['coverage'] == pytest.approx(2 * (8 - 1 / 30) / (189 - 1 / 30 - 0), rel=1e-6)
+
+
+def test_a_gap_shorter_than_a_period_is_bridged_as_before():
+    t, x, y, yaw = circle_track()
+    keep = (t < 5.0) | (t > 5.5)  # half a period lost
+    out = analyze(t[keep], x[keep], y[keep], yaw[keep], period=1.0)
+    assert out['gaps'] == [] and len(out['cycles']) == 11
+    assert out['overall']['turning_radius_m'] == pytest.approx(0.4, rel=5e-3)
