@@ -28,6 +28,8 @@ from fish_tracker.image import decode
 from fish_tracker.tracker import POSITIONS, Tracker, TrackerConfig
 
 NODE_NAME = 'tracker'
+#: ``tracker_state`` after ``image_timeout`` without an image.
+NO_IMAGES = 'lost: no images'
 
 
 _L = BlobLimits()
@@ -72,6 +74,8 @@ PARAMETERS = {
                                           '(0..1)', _f(0, 1)),
     'filter_alpha': (_C.filter_alpha, 'alpha of the velocity filter', _f(0.01, 1)),
     'filter_beta': (_C.filter_beta, 'beta of the velocity filter', _f(0.0, 2)),
+    'image_timeout': (1.0, 'seconds without an image before tracker_state says "lost: no '
+                           'images" and /diagnostics warns with the age [s]', _f(0.05, 600)),
     'image_points': ([0.0], 'calibration: flat u0, v0, u1, v1, ... [px] of >= 4 points; [0.0]: '
                             'the image corners (top-left, top-right, bottom-right, '
                             'bottom-left)', {}),
@@ -99,6 +103,8 @@ class TrackerNode(Node):
         self.create_subscription(Image, contract.TOPIC_IMAGE, self._on_image,
                                  qos.for_topic(contract.TOPIC_IMAGE))
         self.create_timer(1.0, self._publish_diagnostics)
+        self.image_timeout = p['image_timeout']
+        self.create_timer(min(0.1, self.image_timeout / 2), self._watch_images)
         self.state = None
         self.bad_images = 0
         self.last_bad_image = ''
@@ -148,12 +154,31 @@ class TrackerNode(Node):
         twist.twist.angular.z = result.yaw_rate
         self.pub_twist.publish(twist)
 
+    def _image_age(self):
+        return time.monotonic() - self.arrivals[-1] if self.arrivals else None
+
+    def _watch_images(self):
+        age = self._image_age()
+        if age is not None and age > self.image_timeout and self.state != NO_IMAGES:
+            self.get_logger().warn(f'no image on {contract.TOPIC_IMAGE} for {age:.1f} s '
+                                   '(camera stopped, link down?): tracking lost')
+            self._set_state(NO_IMAGES)
+            self._publish_diagnostics()
+
     def _publish_diagnostics(self):
         t = self.tracker
-        arrivals = list(self.arrivals)
-        rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) if len(arrivals) > 1 else 0.0
+        age = self._image_age()
+        stale = age is not None and age > self.image_timeout
+        # the rate over the last second of arrivals; a stale stream has none
+        now = time.monotonic()
+        recent = [a for a in self.arrivals if now - a <= 2.0]
+        rate = ((len(recent) - 1) / (recent[-1] - recent[0])
+                if len(recent) > 1 and recent[-1] > recent[0] and not stale else 0.0)
         ms = np.asarray(self.processing) * 1e3
-        if self.state == 'tracking':
+        if stale:
+            level, message = DiagnosticStatus.WARN, (
+                f'no images for {age:.1f} s (camera stopped, or its link down?)')
+        elif self.state == 'tracking':
             level, message = DiagnosticStatus.OK, 'tracking'
         elif self.state == 'waiting for images':
             level, message = DiagnosticStatus.WARN, (
@@ -163,6 +188,7 @@ class TrackerNode(Node):
             level, message = DiagnosticStatus.WARN, self.state
         values = {
             'frame_rate_hz': f'{rate:.1f}',
+            'last_image_age_s': 'n/a' if age is None else f'{age:.2f}',
             'frames': t.frames, 'found': t.found, 'lost_frames': t.lost,
             'lost_streak': self.lost_streak, 'last_lost_reason': t.last_reason,
             'confidence': f'{self.last_confidence:.2f}',

@@ -83,3 +83,44 @@ def test_an_occluded_marker_is_reported_lost(launch, probe):
                      'the lost state')
     probe.spin_for(0.5)
     assert not poses
+
+
+def test_no_images_for_the_timeout_is_reported_lost_and_stale(launch, probe):
+    from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
+
+    launch('tracker', ['-p', 'image_timeout:=0.5'])
+    pub = probe.node.create_publisher(Image, '/camera/image_raw', qos.SENSOR)
+    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
+    states = probe.subscribe(String, '/fish/tracker_state', qos.LATCHED)
+    probe.spin_until(lambda: pub.get_subscription_count() > 0 and states, 20, 'the tracker')
+    frame = VirtualCamera(CameraConfig(width=640, height=480)).render(1.0, 1.0, 0.3)
+
+    def image(t):
+        msg = Image(encoding='rgb8', width=640, height=480, step=640 * 3)
+        msg.data = frame.tobytes()
+        msg.header.stamp = convert.time_msg(t)
+        return msg
+
+    for i in range(10):  # the camera runs ...
+        pub.publish(image(1.0 + i / 30))
+        probe.spin_for(1 / 30)
+    probe.spin_until(lambda: states[-1].data == 'tracking', 10, 'tracking')
+    # ... and stops: after image_timeout the state says so, and diagnostics warn with the age
+    probe.spin_until(lambda: states[-1].data == 'lost: no images', 10, 'lost: no images')
+
+    def stale_report():
+        for d in reversed(diag):
+            for s in d.status:
+                if 'head markers' in s.name:
+                    values = {kv.key: kv.value for kv in s.values}
+                    return s, values
+        return None, {}
+
+    probe.spin_until(lambda: 'no images for' in (stale_report()[0].message
+                                                 if stale_report()[0] else ''), 10,
+                     'a stale warning in diagnostics')
+    status, values = stale_report()
+    assert status.level == status.WARN
+    assert values['frame_rate_hz'] == '0.0' and float(values['last_image_age_s']) > 0.5
+    pub.publish(image(5.0))  # the camera is back
+    probe.spin_until(lambda: states[-1].data == 'tracking', 10, 'tracking again')
