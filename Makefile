@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench stress clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,12 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_cpg.py
+
+# Not part of CI: the system tests RUNS times unloaded and RUNS times with every core busy,
+# a table of test x run and every failure's message (see benchmarks/stress.py).
+RUNS ?= 5
+stress: $(STAMP)
+	$(BIN)/python benchmarks/stress.py --runs $(RUNS)
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache
