@@ -82,7 +82,7 @@ def main():
     parser.add_argument('--load', type=int, default=os.cpu_count() or 2,
                         help='busy processes while loaded (default: one per core)')
     parser.add_argument('--only', choices=['loaded', 'unloaded'], default=None)
-    parser.add_argument('-k', default=None, help="pytest -k expression (default: all)")
+    parser.add_argument('-k', default=None, help='pytest -k expression (default: all)')
     parser.add_argument('--timeout', type=float, default=1800, help='s per run (1800)')
     opts = parser.parse_args()
     extra = ['-k', opts.k] if opts.k else []
