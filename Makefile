@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint bench stress clean
+.PHONY: setup demo test lint bench stress soak clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,12 @@ bench: $(STAMP)
 RUNS ?= 5
 stress: $(STAMP)
 	$(BIN)/python benchmarks/stress.py --runs $(RUNS)
+
+# Not part of CI: fish up --record for MINUTES with gait changes and a loaded middle third,
+# then the bag checked (see benchmarks/soak.py).
+MINUTES ?= 10
+soak: $(STAMP)
+	$(BIN)/python benchmarks/soak.py --minutes $(MINUTES)
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache
