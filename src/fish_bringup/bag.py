@@ -24,6 +24,10 @@ EXCLUDED = ('/rosout', '/parameter_events')
 STORAGES = ('mcap', 'sqlite3')
 
 
+#: Exit code of `fish bag record` when a write failed (a full disk): not worth restarting.
+EXIT_WRITE_FAILED = 4
+
+
 class BagError(RuntimeError):
     """A bag that cannot be written or read (the message says why and what to do)."""
 
@@ -134,6 +138,7 @@ class Recorder:
         self.writer = None
         self.connections = {}
         self.bytes = 0
+        self.failed = None  # the OSError that stopped the recording (a full disk)
         if self.split_seconds > 0:
             self.path.mkdir(parents=True)
         self._open_part()
@@ -162,12 +167,21 @@ class Recorder:
             topic, msgtype, typestore=self.typestore, offered_qos_profiles=qos)
 
     def _split(self):
-        self.writer.close()
+        if self.failed:
+            return
+        try:
+            self.writer.close()
+        except OSError as exc:
+            self._fail(exc)
+            return
         self.parts_closed += 1
         self.log(f'bag part {self.part_dir.name} closed ({sum(self.counts.values())} messages '
                  'so far)')
         self.part += 1
-        self._open_part()
+        try:
+            self._open_part()
+        except OSError as exc:
+            self._fail(exc)
 
     def wanted(self, topic):
         if topic in self.exclude:
@@ -202,15 +216,44 @@ class Recorder:
 
     def _callback(self, topic):
         def on_message(data):
-            self.writer.write(self.connections[topic], self.node.get_clock().now().nanoseconds,
-                              data)
+            if self.failed:
+                return
+            try:
+                self.writer.write(self.connections[topic],
+                                  self.node.get_clock().now().nanoseconds, data)
+            except OSError as exc:
+                self._fail(exc)
+                return
             self.counts[topic] += 1
             self.bytes += len(data)
         return on_message
 
+    def _fail(self, exc):
+        """A write failed: stop recording; the part being written cannot be closed."""
+        self.failed = exc
+        writer, self.writer = self.writer, None
+        if writer is not None:
+            try:
+                writer.close()
+            except (OSError, Exception):  # noqa: BLE001 - the disk is full: it cannot close
+                pass
+        # a metadata.yaml cut short would make the whole recording unreadable
+        meta = Path(self.part_dir) / 'metadata.yaml'
+        if meta.exists():
+            try:
+                import yaml
+                yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+            except Exception:  # noqa: BLE001 - any damage: drop it, the part is lost
+                meta.unlink(missing_ok=True)
+        self.log(f'recording stopped: writing {self.part_dir} failed: {exc.strerror or exc}')
+
     def close(self):
         if self.writer is not None:
-            self.writer.close()
+            try:
+                self.writer.close()
+            except OSError as exc:
+                self._fail(exc)
+                return
             self.writer = None
             self.parts_closed += 1
 
@@ -379,7 +422,7 @@ def record_main(args):
               + (f', parts of {args.split_seconds:g} s' if args.split_seconds > 0 else '')
               + '); Ctrl-C stops and closes the bag', flush=True)
         last = time.monotonic()
-        while rclpy.ok() and not stop.is_set():
+        while rclpy.ok() and not stop.is_set() and not recorder.failed:
             rclpy.spin_once(node, timeout_sec=0.05)
             if time.monotonic() - last >= 5.0:
                 last = time.monotonic()
@@ -391,6 +434,10 @@ def record_main(args):
     except BagError as exc:
         print(f'fish bag record: {exc}', file=sys.stderr)
         return 2
+    except OSError as exc:  # the first part could not even be created
+        print(f'fish bag record: cannot write {args.directory}: {exc.strerror or exc}',
+              file=sys.stderr)
+        return EXIT_WRITE_FAILED
     finally:
         if recorder is not None:
             recorder.close()
@@ -399,6 +446,15 @@ def record_main(args):
                   f'topics, {recorder.bytes / 1e6:.1f} MB', flush=True)
         node.destroy_node()
         rclpy.try_shutdown()
+    if recorder is not None and recorder.failed:
+        exc = recorder.failed
+        print(f'fish bag record: recording stopped: {exc.strerror or exc} '
+              f'({recorder.part_dir}); '
+              + (f'the bag holds the {recorder.parts_closed} complete parts before it'
+                 if recorder.split_seconds > 0 else 'the bag is incomplete (record with '
+                 '--split-seconds to keep the parts before a failure)'),
+              file=sys.stderr, flush=True)
+        return EXIT_WRITE_FAILED
     return 0
 
 

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import yaml
 
+from fish_bringup.bag import EXIT_WRITE_FAILED
 from fish_bringup.processes import (
     NODE_MODULES,
     forward_output,
@@ -214,6 +215,21 @@ class Orchestrator:
             self._rcl = (context, node, executor)
         return self._rcl
 
+    def engage_estop(self):
+        """Publish the latched e-stop (the servo driver sends neutral, the sim holds 0) and
+        give it a moment to be delivered."""
+        from std_msgs.msg import Bool
+
+        from fish_msgs_py import qos
+
+        _, node, executor = self._graph()
+        pub = node.create_publisher(Bool, f'{self.namespace}/{contract.TOPIC_ESTOP}',
+                                    qos.for_topic(contract.TOPIC_ESTOP))
+        pub.publish(Bool(data=True))
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+
     def visible_nodes(self):
         """Nodes in the graph that offer topics of their own (beyond /rosout and
         /parameter_events): a node appears as soon as it is created, but offers its topics
@@ -282,6 +298,13 @@ class Orchestrator:
             now = time.monotonic()
             while m.restarts and now - m.restarts[0] > self.restart_window:
                 m.restarts.popleft()
+            if m.name == 'bag' and code == EXIT_WRITE_FAILED:
+                self.gave_up = ('the recorder stopped: it could not write (disk full?); the '
+                                'bag holds the parts before that')
+                self.log(f'[fish up] ERROR: {self.gave_up}; engaging the e-stop (the fish '
+                         'holds neutral) and stopping everything')
+                self.engage_estop()
+                return False
             if len(m.restarts) >= self.max_restarts or not (m.is_node or m.name == 'bag'):
                 self.gave_up = (f'{m.name} exited with {code} and was restarted '
                                 f'{len(m.restarts)} times in the last {self.restart_window:g} '

@@ -188,3 +188,35 @@ def test_fish_bag_info_lists_topics_and_refuses_what_is_not_a_bag(tmp_path):
     out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'record',
                           str(tmp_path / 'x')], capture_output=True, text=True, timeout=30)
     assert out.returncode == 2 and 'exists already' in out.stderr
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 12 MB tmpfs (root only: the test skips with the reason otherwise)."""
+    import os
+    mount = tmp_path / 'small'
+    mount.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip('a full disk is a small tmpfs, and mounting one needs root')
+    out = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=12m', 'tmpfs', str(mount)],
+                         capture_output=True, text=True)
+    if out.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs here: {out.stderr.strip()}')
+    yield mount
+    subprocess.run(['umount', '-l', str(mount)], capture_output=True)
+
+
+def test_a_full_disk_stops_the_recorder_clearly_and_keeps_the_complete_parts(small_disk):
+    bag = small_disk / 'full'
+    rec = record(bag, '--split-seconds', '1')
+    # 2.8 MB frames at 30 Hz: 12 MB hold about four of them
+    pub = publish(n_targets=400, n_images=120, seconds=4.0)
+    log, _ = rec.communicate(timeout=60)
+    pub.communicate(timeout=60)
+    text = log.decode()
+    assert rec.returncode == 4, text
+    assert 'recording stopped' in text and 'No space left on device' in text, text
+    assert 'complete parts before it' in text
+    # what closed reads back: every part with a metadata.yaml, nothing half-written
+    counts = rosbags_counts(bag)
+    assert counts.get('/fish/joint_targets', 0) > 0, counts
