@@ -192,13 +192,13 @@ def test_fish_bag_info_lists_topics_and_refuses_what_is_not_a_bag(tmp_path):
 
 @pytest.fixture
 def small_disk(tmp_path):
-    """A 12 MB tmpfs (root only: the test skips with the reason otherwise)."""
+    """A 40 MB tmpfs (root only: the test skips with the reason otherwise)."""
     import os
     mount = tmp_path / 'small'
     mount.mkdir()
     if os.geteuid() != 0:
         pytest.skip('a full disk is a small tmpfs, and mounting one needs root')
-    out = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=12m', 'tmpfs', str(mount)],
+    out = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=40m', 'tmpfs', str(mount)],
                          capture_output=True, text=True)
     if out.returncode != 0:
         pytest.skip(f'cannot mount a tmpfs here: {out.stderr.strip()}')
@@ -208,8 +208,8 @@ def small_disk(tmp_path):
 
 def test_a_full_disk_stops_the_recorder_clearly_and_keeps_the_complete_parts(small_disk):
     bag = small_disk / 'full'
-    rec = record(bag, '--split-seconds', '1')
-    # 2.8 MB frames at 30 Hz: 12 MB hold about four of them
+    rec = record(bag, '--split-seconds', '0.25')
+    # 2.8 MB frames at 30 Hz: a part of 0.25 s holds about 20 MB, the disk two such parts
     pub = publish(n_targets=400, n_images=120, seconds=4.0)
     log, _ = rec.communicate(timeout=60)
     pub.communicate(timeout=60)
