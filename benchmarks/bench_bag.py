@@ -33,7 +33,7 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64MultiArray
 from fish_msgs_py import convert, qos
 from fish_msgs_py.dds import use_suite_profile
-use_suite_profile()
+use_suite_profile(large_data=True)
 seconds = float(sys.argv[1])
 rclpy.init()
 node = Node('bench_bag_publisher')

@@ -17,4 +17,4 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 
 from fish_msgs_py.dds import use_suite_profile  # noqa: E402
 
-use_suite_profile()
+use_suite_profile(large_data=True)  # the probes publish and subscribe camera frames too

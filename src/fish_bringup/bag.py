@@ -402,7 +402,7 @@ def _init_rclpy():
 
     from fish_msgs_py.dds import use_suite_profile
 
-    use_suite_profile()
+    use_suite_profile(large_data=True)  # bags carry camera frames
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     return _graceful_stop()
 

@@ -195,6 +195,9 @@ class Orchestrator:
 
     def _graph(self):
         if self._rcl is None:
+            from fish_msgs_py.dds import use_suite_profile
+
+            use_suite_profile()  # this process watches the graph: no shared memory
             import rclpy
             from rclpy.executors import SingleThreadedExecutor
             from rclpy.signals import SignalHandlerOptions
@@ -387,7 +390,9 @@ class Orchestrator:
 
 def private_environment(domain_id=None, network=False, base=None):
     """The environment of a private run (see the module doc)."""
-    env = dict(os.environ if base is None else base)
+    from fish_msgs_py.dds import clear_suite_choice
+
+    env = clear_suite_choice(dict(os.environ if base is None else base))
     if domain_id is not None:
         if not 0 <= domain_id <= 232:
             raise SystemError_(f'--domain-id must be 0..232, received {domain_id}')
@@ -395,9 +400,7 @@ def private_environment(domain_id=None, network=False, base=None):
     env.setdefault('ROS_DOMAIN_ID', '0')
     if not network:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    from fish_msgs_py.dds import use_suite_profile
-    use_suite_profile(env)
-    return env
+    return env  # each process chooses its Fast DDS profile for its role (fish_msgs_py.dds)
 
 
 def _params_value(params_file, name, default):

@@ -6,6 +6,8 @@ targets (zero before the first) between messages, as a servo board would.
 """
 
 import math
+import signal
+import subprocess
 import sys
 import time
 from collections import deque
@@ -16,11 +18,12 @@ from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Image, JointState
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
+from fish_dynamics_sim.camera_node import PARAMETERS as CAMERA_PARAMETERS
+from fish_dynamics_sim.camera_node import camera_from_parameters
 from fish_dynamics_sim.model import (
     Body,
     FishModel,
@@ -118,10 +121,11 @@ class SimNode(Node):
         self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
         self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
         self.sim.warm_up()
-        self.camera = self._make_camera(p, self.robot)
-        self.camera_period = 1.0 / p['camera_rate'] if p['camera_rate'] > 0 else None
-        self._next_frame = 0.0
-        self.frames_published = 0
+        self.camera_process = None
+        if p['camera_rate'] > 0:
+            camera_from_parameters(p, self.robot)  # a bad camera parameter stops us here
+            self._camera_args = _camera_arguments(p, self.get_namespace(),
+                                                  self.get_parameter('robot').value)
         self.joint_names = list(self.robot.joints)
         self.targets = np.zeros(model.n_joints)
         if p['target_interpolation'] not in ('linear', 'hold'):
@@ -160,9 +164,6 @@ class SimNode(Node):
                                               qos.for_topic(contract.TOPIC_DIAGNOSTICS))
         self.pub_clock = (self.create_publisher(Clock, contract.TOPIC_CLOCK, 10)
                           if self.use_clock else None)
-        self.pub_image = (self.create_publisher(Image, contract.TOPIC_IMAGE,
-                                                qos.for_topic(contract.TOPIC_IMAGE))
-                          if self.camera is not None else None)
         self.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, self._on_targets,
                                  qos.for_topic(contract.TOPIC_JOINT_TARGETS))
         self.create_subscription(Bool, contract.TOPIC_ESTOP, self._on_estop,
@@ -171,45 +172,23 @@ class SimNode(Node):
         self.create_timer(wall_period, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self._publish_state()
+        if p['camera_rate'] > 0:
+            self.camera_process = _start_camera(self._camera_args)
         self.get_logger().info(
             f'sim up: {model.n} links, dt {self.sim.dt * 1e3:g} ms ({self.sim.backend}), '
-            f'real_time_factor {self.rtf:g}, fish_head at {self.pose}')
+            f'real_time_factor {self.rtf:g}, fish_head at {self.pose}'
+            + (f'; virtual camera at {p["camera_rate"]:g} Hz in process '
+               f'{self.camera_process.pid}' if self.camera_process else ''))
 
-    @staticmethod
-    def _make_camera(p, robot):
-        if p['camera_rate'] <= 0:
-            return None
-        flat = list(p['camera_distractors'])
-        flat = [] if flat == [0.0] else flat
-        if len(flat) % 2:
-            raise SimulationError(f'camera_distractors is a flat x, y list; received {flat}')
-        try:
-            config = CameraConfig(
-                width=p['camera_width'], height=p['camera_height'],
-                tank_size=robot.tank.size, marker_distance_m=robot.markers.distance_m,
-                marker_radius_m=robot.markers.radius_m,
-                head_semi_axes_m=(0.5 * robot.head_length_m, 0.02),
-                encoding=p['camera_encoding'], noise_sigma=p['camera_noise'],
-                blur_sigma_px=p['camera_blur_px'],
-                lighting_gradient=p['camera_lighting_gradient'],
-                occlude=p['camera_occlude'],
-                distractors=[(x, y, 'front') for x, y in zip(flat[::2], flat[1::2],
-                                                            strict=True)])
-            return VirtualCamera(config, rng=p['camera_seed'])
-        except ValueError as exc:
-            raise SimulationError(str(exc)) from None
-
-    def _publish_frame(self, stamp, x, y, yaw):
-        pixels = self.camera.render(x, y, yaw)
-        msg = Image()
-        msg.header.stamp = stamp
-        msg.header.frame_id = contract.FRAME_CAMERA
-        msg.height, msg.width = pixels.shape[:2]
-        msg.encoding = self.camera.config.encoding
-        msg.step = msg.width * (1 if pixels.ndim == 2 else 3)
-        msg.data = pixels.tobytes()
-        self.pub_image.publish(msg)
-        self.frames_published += 1
+    def destroy_node(self):
+        proc, self.camera_process = self.camera_process, None
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(3.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        return super().destroy_node()
 
     def _on_estop(self, msg):
         if msg.data and not self.estop:
@@ -345,11 +324,7 @@ class SimNode(Node):
         odom.twist.twist.linear.x = float(vx * math.cos(yaw) + vy * math.sin(yaw))
         odom.twist.twist.linear.y = float(-vx * math.sin(yaw) + vy * math.cos(yaw))
         odom.twist.twist.angular.z = float(traj.yaw_rate()[0, i])
-        self.pub_odom.publish(odom)
-        if self.camera is not None and self.sim_time + 1e-9 >= self._next_frame:
-            # the frame shows the state odom reports, with the same stamp
-            self._publish_frame(stamp, x, y, yaw)
-            self._next_frame = max(self._next_frame + self.camera_period, self.sim_time)
+        self.pub_odom.publish(odom)  # the camera process draws its frames from it
 
     def _publish_diagnostics(self):
         wall = time.monotonic() - self._wall_start
@@ -382,13 +357,45 @@ class SimNode(Node):
             'last_target_age_s': 'never' if age is None else f'{age:.3f}',
             'backend': self.sim.backend,
             'estop': self.estop,
-            'camera_frames': self.frames_published,
+            'camera': ('off' if self.camera_process is None else
+                       f'process {self.camera_process.pid}, ' + (
+                           'running' if self.camera_process.poll() is None else
+                           f'exited with {self.camera_process.returncode}')),
             'targets_ignored_in_estop': self._ignored_in_estop,
         }
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self._stamp()
         self.pub_diag.publish(msg)
+
+
+def _camera_arguments(p, namespace, robot):
+    """The camera process's command line: the sim's camera parameters and robot."""
+    args = ['--ros-args', '-r', f'__ns:={namespace}']
+    for name in CAMERA_PARAMETERS:
+        value = p[name]
+        if isinstance(value, (list, tuple)):
+            value = '[' + ', '.join(repr(float(v)) for v in value) + ']'
+        elif isinstance(value, str):
+            value = repr(value) if value == '' else value
+        args += ['-p', f'{name}:={value}']
+    if robot:
+        args += ['-p', f'robot:={robot}']
+    return args
+
+
+def _start_camera(args):
+    """Start the camera process; it ends with the sim, even a killed one (PDEATHSIG)."""
+    import ctypes
+    import os
+
+    def die_with_parent():
+        libc = ctypes.CDLL('libc.so.6', use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+    env = dict(os.environ, FISH_DDS_LARGE_DATA='1')
+    return subprocess.Popen([sys.executable, '-m', 'fish_dynamics_sim.camera_node', *args],
+                            env=env, preexec_fn=die_with_parent)
 
 
 def _help():

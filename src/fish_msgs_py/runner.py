@@ -2,21 +2,18 @@
 
 import sys
 
-from fish_msgs_py.dds import use_suite_profile
-
-use_suite_profile()  # before rclpy creates a participant: large frames over shared memory
-
-import rclpy  # noqa: E402
-from rclpy.exceptions import (  # noqa: E402
+import rclpy
+from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
 )
-from rclpy.executors import ExternalShutdownException  # noqa: E402
+from rclpy.executors import ExternalShutdownException
 
-from fish_msgs_py.robot import RobotError  # noqa: E402
+from fish_msgs_py.dds import use_suite_profile
+from fish_msgs_py.robot import RobotError
 
 
-def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):
+def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None, large_data=False):
     """Init rclpy, build the node, spin until Ctrl-C or SIGTERM, shut down cleanly.
 
     Args:
@@ -25,6 +22,8 @@ def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):
         help_text: printed for ``-h``/``--help`` outside ``--ros-args``.
         bad_parameter_errors: exceptions that mean a bad parameter at start-up; they are
             printed as one line and exit 2 (rclpy's InvalidParameterValueException always is).
+        large_data: the node carries camera frames: the shared-memory Fast DDS profile
+            (else one without shared memory; see :mod:`fish_msgs_py.dds`).
 
     Returns:
         The exit code.
@@ -36,6 +35,7 @@ def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None):
         except BrokenPipeError:  # `fish-sim --help | head`
             sys.stdout = None
         return 0
+    use_suite_profile(large_data=large_data)  # before rclpy creates the participant
     rclpy.init(args=argv)
     node = None
     try:

@@ -244,7 +244,8 @@ def _help():
 
 def main(args=None):
     """Entry point of ``fish-tracker`` (takes ``--ros-args`` like any ROS node)."""
-    return run_node(TrackerNode, 'fish-tracker', _help(), (TrackerError,), args)
+    return run_node(TrackerNode, 'fish-tracker', _help(), (TrackerError,), args,
+                    large_data=True)  # camera frames over shared memory
 
 
 if __name__ == '__main__':

@@ -1,14 +1,55 @@
-"""The suite's Fast DDS profile is used unless the user chose their own."""
+"""The suite's Fast DDS profiles: shared memory only where frames flow; a user's own kept."""
 
+import os
 import xml.etree.ElementTree as ET
 
-from fish_msgs_py.dds import PROFILE, use_suite_profile
+from fish_msgs_py.dds import (
+    CONTROL_LOCALHOST_PROFILE,
+    CONTROL_PROFILE,
+    PROFILE,
+    clear_suite_choice,
+    use_suite_profile,
+)
+
+NS = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
 
 
-def test_the_profile_is_set_when_nothing_else_is():
+def transports(path):
+    root = ET.parse(path).getroot()
+    return {t.find('p:type', NS).text for t in root.iterfind('.//p:transport_descriptor', NS)}
+
+
+def test_frame_carriers_get_shared_memory_and_the_rest_do_not():
     env = {}
-    assert use_suite_profile(env) == str(PROFILE)
+    assert use_suite_profile(env, large_data=True) == str(PROFILE)
     assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == env['FASTDDS_DEFAULT_PROFILES_FILE']
+    env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
+    assert use_suite_profile(env) == str(CONTROL_PROFILE)
+    assert transports(PROFILE) == {'SHM', 'UDPv4'}
+    assert transports(CONTROL_PROFILE) == transports(CONTROL_LOCALHOST_PROFILE) == {'UDPv4'}
+
+
+def test_a_localhost_run_keeps_to_127_0_0_1_without_rmw_s_own_shared_memory():
+    # under LOCALHOST rmw_fastrtps adds a shared-memory transport to any profile: the
+    # control participants go SUBNET with a profile that keeps to the loopback interface
+    env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    assert use_suite_profile(env) == str(CONTROL_LOCALHOST_PROFILE)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    root = ET.parse(CONTROL_LOCALHOST_PROFILE).getroot()
+    assert [a.text for a in root.iterfind('.//p:interfaceWhiteList/p:address', NS)] == [
+        '127.0.0.1']
+    # a child process of this one chooses again, for its own role, from the original range
+    child = dict(env)
+    assert use_suite_profile(child, large_data=True) == str(PROFILE)
+    assert child['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert clear_suite_choice(dict(env))['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+
+
+def test_the_large_data_switch_overrides_the_role():
+    env = {'FISH_DDS_LARGE_DATA': '1', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
+    assert use_suite_profile(env) == str(PROFILE)
+    env = {'FISH_DDS_LARGE_DATA': '0', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
+    assert use_suite_profile(env, large_data=True) == str(CONTROL_PROFILE)
 
 
 def test_a_users_profile_or_another_rmw_is_kept():
@@ -19,9 +60,14 @@ def test_a_users_profile_or_another_rmw_is_kept():
     assert use_suite_profile(env) is None and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env
 
 
+def test_this_process_chose_large_data_for_the_probes():
+    # tests/conftest.py: the test process publishes and subscribes frames
+    assert os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] == str(PROFILE)
+    assert use_suite_profile() == str(PROFILE)  # chosen once: a second call keeps it
+
+
 def test_the_profile_gives_shared_memory_room_for_a_1280_x_720_frame():
-    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
     root = ET.parse(PROFILE).getroot()
-    shm = [t for t in root.iterfind('.//p:transport_descriptor', ns)
-           if t.find('p:type', ns).text == 'SHM']
-    assert int(shm[0].find('p:maxMessageSize', ns).text) >= 1280 * 720 * 3
+    shm = [t for t in root.iterfind('.//p:transport_descriptor', NS)
+           if t.find('p:type', NS).text == 'SHM']
+    assert int(shm[0].find('p:maxMessageSize', NS).text) >= 1280 * 720 * 3

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 from fish_msgs_py import convert, qos
 from fish_msgs_py.dds import use_suite_profile
-use_suite_profile()
+use_suite_profile(large_data=True)
 n_targets, n_images, seconds = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
 rclpy.init()
 node = Node('bag_test_publisher')

@@ -146,8 +146,9 @@ def test_clamping_and_the_rate_limit_hold(probe, launch, emulator):
     # 5 rad/s * 600 us/rad / 100 Hz = 30 us between consecutive frames (+ a quarter-us)
     steps = np.diff(pulses)
     assert np.all(np.abs(steps) <= 30.0 + 0.25), steps
-    # 300 us at 30 us a frame: ten frames
-    assert np.count_nonzero(steps > 0) == 10, steps
+    # 300 us at no more than 30 us a frame: ten frames at least (a frame that comes early
+    # of its period moves less)
+    assert np.count_nonzero(steps > 0) >= 10, steps
     probe.spin_until(lambda: d.status()[1].get('clamp_events', '0').split(',')[0] != '0', 10,
                      'clamp events in diagnostics')
 

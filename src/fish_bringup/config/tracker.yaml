@@ -1,4 +1,4 @@
 /**:
   ros__parameters:
-    marker_distance_m: 0.08
+    # the marker layout and the tank come from the robot file (fish up --robot)
     position: midpoint

@@ -1,0 +1,123 @@
+"""The sim's virtual overhead camera as a process of its own: odom in, camera frames out.
+
+``fish-sim`` starts it when ``camera_rate`` > 0 (with the sim's camera parameters and robot)
+and stops it with itself. It stands where a real camera driver stands: frames are large, so
+this participant loads the shared-memory Fast DDS profile, while the sim's 50 Hz loop has
+none and can never be held up by a shared-memory port opening when a participant joins (see
+:mod:`fish_msgs_py.dds`). Each frame shows the head pose of an odom message and carries its
+stamp, at ``camera_rate`` frames per second of the sim's time, so the tracker's poses match
+odom by stamp exactly, as when the sim drew the frames itself.
+"""
+
+import math
+import sys
+
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+
+from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
+from fish_dynamics_sim.simulator import SimulationError
+from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.params import declare_read_only, declare_robot, help_text
+from fish_msgs_py.params import float_range as _range
+
+NODE_NAME = 'sim_camera'
+
+#: name -> (default, description, range); the sim passes its own values on.
+PARAMETERS = {
+    'camera_rate': (30.0, 'frames per simulated second on /camera/image_raw [Hz]',
+                    _range(0.1, 240)),
+    'camera_width': (640, "image width [px] (the image spans the robot's tank)", None),
+    'camera_height': (480, 'image height [px] (spans the tank)', None),
+    'camera_encoding': ('rgb8', 'rgb8, bgr8 or mono8', None),
+    'camera_noise': (0.0, 'sensor noise, sigma per channel (0..255)', _range(0, 100)),
+    'camera_blur_px': (0.0, 'blur, Gaussian sigma [px]', _range(0, 20)),
+    'camera_lighting_gradient': (0.0, 'brightness falls by this fraction across the image',
+                                 _range(0, 0.95)),
+    'camera_occlude': ('', "hide a marker: '', 'front' or 'rear'", None),
+    'camera_distractors': ([0.0], 'flat x0, y0, x1, y1, ... [m] of blobs of the front '
+                                  "marker's colour; [0.0]: none", None),
+    'camera_seed': (0, 'seed of the camera noise', None),
+}
+
+
+def camera_from_parameters(p, robot):
+    """The :class:`VirtualCamera` of the camera parameters ``p`` and a robot."""
+    flat = list(p['camera_distractors'])
+    flat = [] if flat == [0.0] else flat
+    if len(flat) % 2:
+        raise SimulationError(f'camera_distractors is a flat x, y list; received {flat}')
+    try:
+        config = CameraConfig(
+            width=p['camera_width'], height=p['camera_height'],
+            tank_size=robot.tank.size, marker_distance_m=robot.markers.distance_m,
+            marker_radius_m=robot.markers.radius_m,
+            head_semi_axes_m=(0.5 * robot.head_length_m, 0.02),
+            encoding=p['camera_encoding'], noise_sigma=p['camera_noise'],
+            blur_sigma_px=p['camera_blur_px'],
+            lighting_gradient=p['camera_lighting_gradient'], occlude=p['camera_occlude'],
+            distractors=[(x, y, 'front') for x, y in zip(flat[::2], flat[1::2], strict=True)])
+        return VirtualCamera(config, rng=p['camera_seed'])
+    except ValueError as exc:
+        raise SimulationError(str(exc)) from None
+
+
+class CameraNode(Node):
+    """Renders a frame from odom every 1 / camera_rate seconds of the odom stamps."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
+        robot, _ = declare_robot(self)
+        p = declare_read_only(self, PARAMETERS)
+        self.camera = camera_from_parameters(p, robot)
+        self.period = 1.0 / p['camera_rate']
+        self._next = None
+        self.frames = 0
+        self.pub = self.create_publisher(Image, contract.TOPIC_IMAGE,
+                                         qos.for_topic(contract.TOPIC_IMAGE))
+        self.create_subscription(Odometry, contract.TOPIC_ODOM, self._on_odom,
+                                 qos.for_topic(contract.TOPIC_ODOM))
+        self.get_logger().info(f'virtual camera up: {p["camera_width"]} x '
+                               f'{p["camera_height"]} {p["camera_encoding"]} at '
+                               f'{p["camera_rate"]:g} Hz of sim time')
+
+    def _on_odom(self, msg):
+        t = convert.time_seconds(msg.header.stamp)
+        if self._next is None or t < self._next - 2 * self.period:  # first, or time went back
+            self._next = t
+        if t + 1e-9 < self._next:
+            return
+        # the sim's own schedule: a frame at the first state at or after one is due
+        self._next = max(self._next + self.period, t)
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        yaw = 2.0 * math.atan2(q.z, q.w)
+        pixels = self.camera.render(p.x, p.y, yaw)
+        image = Image()
+        image.header.stamp = msg.header.stamp
+        image.header.frame_id = contract.FRAME_CAMERA
+        image.height, image.width = pixels.shape[:2]
+        image.encoding = self.camera.config.encoding
+        image.step = image.width * (1 if pixels.ndim == 2 else 3)
+        image.data = pixels.tobytes()
+        self.pub.publish(image)
+        self.frames += 1
+
+
+def _help():
+    return help_text([
+        'usage: python -m fish_dynamics_sim.camera_node [--ros-args -p NAME:=VALUE ...]', '',
+        "The sim's virtual overhead camera (fish-sim starts it when camera_rate > 0):",
+        'subscribes /fish/odom; publishes /camera/image_raw with the odom stamps.'],
+        PARAMETERS, derived={})
+
+
+def main(args=None):
+    from fish_msgs_py.runner import run_node
+
+    return run_node(CameraNode, 'fish-sim camera', _help(), (SimulationError,), args,
+                    large_data=True)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
