@@ -77,6 +77,13 @@ def main():
             return 1
         time.sleep(0.2)
     pids = children_by_name(log_path.read_text(errors='replace'))
+    if 'sim' in pids:  # the sim's virtual camera runs in a child process of the sim
+        try:
+            with open(f'/proc/{pids["sim"]}/task/{pids["sim"]}/children') as f:
+                for child in f.read().split():
+                    pids['sim_camera'] = int(child)
+        except OSError:
+            pass
     rss_start = {n: rss_kb(p) for n, p in pids.items()}
     presets = [p for p in PRESETS if not p.endswith('_stationary')]
     sent, failed, load = [], 0, []
