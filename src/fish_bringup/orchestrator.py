@@ -41,6 +41,7 @@ from fish_bringup.processes import (
     stop_all,
 )
 from fish_msgs_py import contract
+from fish_msgs_py.dds import UDP_BUFFER_BYTES, socket_buffer_limits
 from fish_msgs_py.gait import FIELDS
 from fish_servo_driver.controller import MAX_SHUTDOWN_S
 
@@ -422,12 +423,14 @@ def up_main(args):
     """`fish up`."""
     try:
         namespace, specs = load_system(args.params or DEFAULT_SYSTEM, args.backend)
+        elsewhere = []
         if args.nodes:
             wanted = [n.strip() for n in args.nodes.split(',') if n.strip()]
             unknown = set(wanted) - {s.name for s in specs}
             if unknown:
                 raise SystemError_(f'--nodes names {sorted(unknown)}, not in this system '
                                    f'({", ".join(s.name for s in specs)})')
+            elsewhere = [s.name for s in specs if s.name not in wanted]
             specs = [s for s in specs if s.name in wanted]
         for item in args.set:
             target, sep, value = item.partition('=')
@@ -479,6 +482,19 @@ def up_main(args):
                  f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}'
                  + ('' if args.network else ', this host only')
                  + (f', recording into {args.record}' if args.record else ''))
+        if elsewhere:
+            orch.log(f'[fish up] --nodes: {", ".join(elsewhere)} not started here (on another '
+                     'host, say); "ready" does not wait for them'
+                     + ('' if args.network else ' (and without --network this run cannot '
+                        'see other hosts)'))
+        if args.network:
+            limits = socket_buffer_limits()
+            if limits is not None and min(limits) < UDP_BUFFER_BYTES:
+                orch.log(f'[fish up] WARNING: net.core.rmem_max / wmem_max are {limits[0]} / '
+                         f'{limits[1]} bytes, below the {UDP_BUFFER_BYTES} the camera frames '
+                         'ask for: frames that cross to another host over UDP will be lost '
+                         '(sudo sysctl -w net.core.rmem_max=4194304 '
+                         'net.core.wmem_max=4194304)')
         orch.start()
         took = orch.wait_ready(args.ready_timeout)
         if took is None:

@@ -43,6 +43,8 @@ NODE_NAME = 'sim'
 STALE_TARGETS_S = 1.0
 #: A late tick integrates at most this many ticks' worth of time to catch up with the clock.
 MAX_CATCH_UP_TICKS = 5
+#: Restarts of a camera process that died, before the sim reports it lost for good.
+CAMERA_RESTARTS = 5
 #: Targets younger than this (wall s) count as flowing: the sim does not run past the newest.
 TARGETS_FLOWING_S = 0.2
 
@@ -326,15 +328,33 @@ class SimNode(Node):
         odom.twist.twist.angular.z = float(traj.yaw_rate()[0, i])
         self.pub_odom.publish(odom)  # the camera process draws its frames from it
 
+    def _watch_camera(self):
+        """Restart a camera process that died (at most CAMERA_RESTARTS times); returns an
+        error text once it is given up."""
+        proc = self.camera_process
+        if proc is None or proc.poll() is None:
+            return getattr(self, '_camera_error', '')
+        restarts = getattr(self, '_camera_restarts', 0)
+        if restarts >= CAMERA_RESTARTS:
+            self._camera_error = (f'the virtual camera process exited with {proc.returncode} '
+                                  f'and was restarted {restarts} times: no camera frames')
+            return self._camera_error
+        self._camera_restarts = restarts + 1
+        self.get_logger().error(f'the virtual camera process exited with {proc.returncode}: '
+                                f'restarting it ({self._camera_restarts} of {CAMERA_RESTARTS})')
+        self.camera_process = _start_camera(self._camera_args)
+        return ''
+
     def _publish_diagnostics(self):
         wall = time.monotonic() - self._wall_start
         age = (time.monotonic() - self._last_target_wall) if self._last_target_wall else None
         stale = age is not None and age > STALE_TARGETS_S
-        level = DiagnosticStatus.ERROR if self._error else (
+        camera_error = self._watch_camera()
+        level = DiagnosticStatus.ERROR if (self._error or camera_error) else (
             DiagnosticStatus.WARN if (self._refusing or stale or self.estop)
             else DiagnosticStatus.OK)
-        if self._error:
-            message = self._error
+        if self._error or camera_error:
+            message = self._error or camera_error
         elif self.estop:
             message = 'e-stop engaged: joints held at 0'
         elif self._refusing:
@@ -389,9 +409,13 @@ def _start_camera(args):
     import ctypes
     import os
 
-    def die_with_parent():
-        libc = ctypes.CDLL('libc.so.6', use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    prctl = ctypes.CDLL('libc.so.6', use_errno=True).prctl  # loaded here, not after fork
+    parent = os.getpid()
+
+    def die_with_parent():  # runs in the child between fork and exec: no imports, no dlopen
+        prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # the sim died before the line above
+            os._exit(1)
 
     env = dict(os.environ, FISH_DDS_LARGE_DATA='1')
     return subprocess.Popen([sys.executable, '-m', 'fish_dynamics_sim.camera_node', *args],

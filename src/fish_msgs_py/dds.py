@@ -35,8 +35,10 @@ DATA = Path(__file__).resolve().parent / 'data'
 PROFILE = DATA / 'fastdds_profile.xml'  # large data: camera frames over 32 MB shared memory
 CONTROL_PROFILE = DATA / 'fastdds_control.xml'  # no frames: UDPv4 only
 CONTROL_LOCALHOST_PROFILE = DATA / 'fastdds_control_localhost.xml'  # the same, on 127.0.0.1
+UDP_PROFILE = DATA / 'fastdds_udp.xml'  # FISH_DDS_UDP_ONLY=1: UDPv4, 4 MB buffers, for all
 _VARIABLES = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
 _RANGE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+_LOCALHOST_ONLY = 'ROS_LOCALHOST_ONLY'
 #: Set when the suite chose the profile: the pid of the process it was chosen for (a child
 #: process of the suite chooses again).
 AUTO = 'FISH_DDS_AUTO'
@@ -44,6 +46,10 @@ AUTO = 'FISH_DDS_AUTO'
 _SAVED_RANGE = 'FISH_DDS_RANGE'
 #: ``1`` or ``0`` forces the large-data profile on or off for a process.
 LARGE_DATA = 'FISH_DDS_LARGE_DATA'
+#: ``1``: every participant UDP only with large buffers (hosts that share one /dev/shm).
+UDP_ONLY = 'FISH_DDS_UDP_ONLY'
+#: The socket buffer the frame profiles ask for, bytes.
+UDP_BUFFER_BYTES = 4 * 1024 * 1024
 
 
 def use_suite_profile(environ=None, large_data=False):
@@ -70,15 +76,23 @@ def use_suite_profile(environ=None, large_data=False):
         return None
     if env.get(LARGE_DATA) in ('0', '1'):
         large_data = env[LARGE_DATA] == '1'
-    if large_data:
+    localhost = env.get(_RANGE) == 'LOCALHOST' or env.get(_LOCALHOST_ONLY) == '1'
+    if env.get(UDP_ONLY) == '1':
+        path = UDP_PROFILE
+    elif large_data:
         path = PROFILE
-    elif env.get(_RANGE) == 'LOCALHOST' or (
-            not env.get(_RANGE) and env.get('ROS_LOCALHOST_ONLY') == '1'):
+    elif localhost:
         path = CONTROL_LOCALHOST_PROFILE
-        env[_SAVED_RANGE] = env.get(_RANGE, 'LOCALHOST')
-        env[_RANGE] = 'SUBNET'  # the profile itself keeps to 127.0.0.1
     else:
         path = CONTROL_PROFILE
+    if localhost and path != PROFILE:
+        # rmw adds its own shared memory under LOCALHOST (and ROS_LOCALHOST_ONLY=1 overrides
+        # any range): go SUBNET, the profile itself keeps to 127.0.0.1 (or, UDP_PROFILE, to
+        # the hosts it is for); the originals are saved for a child's own choice
+        env[_SAVED_RANGE] = f'{env.get(_RANGE, "")},{env.get(_LOCALHOST_ONLY, "")}'
+        env[_RANGE] = 'SUBNET'
+        if _LOCALHOST_ONLY in env:
+            env[_LOCALHOST_ONLY] = '0'
     for v in _VARIABLES:
         env[v] = str(path)
     env[AUTO] = mine if environ is None else 'parent'
@@ -87,14 +101,33 @@ def use_suite_profile(environ=None, large_data=False):
 
 def clear_suite_choice(env):
     """Undo a choice the suite made in ``env`` (for another process): its profile variables
-    and the discovery range it replaced. A user's own profile is left as it is."""
+    and the discovery settings it replaced. A profile of the user's own is left as it is."""
     if env.get(AUTO):
+        ours = {str(p) for p in (PROFILE, CONTROL_PROFILE, CONTROL_LOCALHOST_PROFILE,
+                                 UDP_PROFILE)}
         for v in _VARIABLES:
-            env.pop(v, None)
+            if env.get(v) in ours:
+                env.pop(v)
         if _SAVED_RANGE in env:
-            env[_RANGE] = env.pop(_SAVED_RANGE)
+            saved = (env.pop(_SAVED_RANGE).split(',') + ['', ''])[:2]
+            for name, value in zip((_RANGE, _LOCALHOST_ONLY), saved, strict=True):
+                if value:
+                    env[name] = value
+                else:
+                    env.pop(name, None)
         env.pop(AUTO, None)
     return env
+
+
+def socket_buffer_limits():
+    """(rmem_max, wmem_max) of this host in bytes, or None where they cannot be read."""
+    out = []
+    for name in ('rmem_max', 'wmem_max'):
+        try:
+            out.append(int(Path(f'/proc/sys/net/core/{name}').read_text()))
+        except (OSError, ValueError):
+            return None
+    return tuple(out)
 
 
 def describe(environ=None):
@@ -104,7 +137,8 @@ def describe(environ=None):
     if not path:
         return 'Fast DDS defaults'
     role = {str(PROFILE): 'camera frames: shared memory', str(CONTROL_PROFILE): 'control: UDP',
-            str(CONTROL_LOCALHOST_PROFILE): 'control: UDP on 127.0.0.1'}.get(path)
+            str(CONTROL_LOCALHOST_PROFILE): 'control: UDP on 127.0.0.1',
+            str(UDP_PROFILE): 'UDP only, large buffers'}.get(path)
     return f'{Path(path).name} ({role})' if role else f'{path} (your own profile)'
 
 

@@ -56,6 +56,9 @@ class JointCalibration:
             bad('max_speed_rad_s', '> 0', self.max_speed_rad_s)
         if not self.min_rad < self.max_rad:
             bad('min_rad', f'below max_rad ({self.max_rad})', self.min_rad)
+        if not self.min_rad <= 0.0 <= self.max_rad:
+            bad('min_rad..max_rad', 'a range that holds 0 rad (neutral: where the timeout, '
+                'the e-stop and the shutdown take the joint)', (self.min_rad, self.max_rad))
         if not 0 < self.min_us < self.max_us:
             bad('min_us', f'> 0 and below max_us ({self.max_us})', self.min_us)
         if not self.min_us <= self.neutral_us <= self.max_us:

@@ -74,10 +74,14 @@ class ServoController:
         board_ramp: also give each ramp frame the rate limit as the board's own per-move
             speed, where the protocol has one (the SSC-32's ``S``), so the board ramps
             between frames too.
+        position_wait_s: with a board that reports its positions, how long the first ramp
+            (at start-up, after a reconnect) waits for a read-back to start from, s; the
+            servos may still hold a pose (a driver restarted mid-swim). 0: no wait.
     """
 
     def __init__(self, calibration, protocol, command_timeout=0.5, on_timeout='hold',
-                 send_rate=100.0, on_shutdown='neutral', board_ramp=True):
+                 send_rate=100.0, on_shutdown='neutral', board_ramp=True,
+                 position_wait_s=0.0):
         if on_timeout not in ON_TIMEOUT:
             raise ServoError(f'on_timeout must be one of {", ".join(ON_TIMEOUT)}, received '
                              f'{on_timeout!r}')
@@ -116,6 +120,11 @@ class ServoController:
         self._reached_at = None  # when the shutdown ramp reached neutral
         self._last_target_time = None
         self._last_send_time = None
+        self.position_wait_s = float(position_wait_s)
+        self._wait_position_until = None  # set by :meth:`expect_position`
+        self._wait_position_since = None
+        self.measured_at = None
+        self.reconnects = 0
         self.targets_received = 0
         self.targets_refused = 0
         self.targets_ignored = 0  # while the e-stop is engaged or the driver stops
@@ -217,12 +226,34 @@ class ServoController:
         frames = math.ceil(ramp / self.period + 1e-9)
         return (frames + 2) * self.period + SETTLE_S
 
-    def on_positions(self, pulses_by_channel):
-        """Positions read back from the board ({channel: us}; 0 = no pulses)."""
+    def on_positions(self, pulses_by_channel, timestamp=None):
+        """Positions read back from the board ({channel: us}; 0 = no pulses).
+
+        Called from the serial link's thread: the array is built whole, then swapped in.
+        """
         pulses = np.array([pulses_by_channel.get(ch, np.nan) for ch in self.cal.channels])
         angles = self.cal.to_angles(pulses)
         angles[pulses == 0] = np.nan
         self.measured = angles
+        self.measured_at = timestamp
+
+    def expect_position(self, timestamp):
+        """A ramp about to start from unknown servos (start-up, a reconnect): wait up to
+        ``position_wait_s`` for a read-back newer than ``timestamp`` to start from."""
+        if self.position_wait_s > 0:
+            self._wait_position_until = timestamp + self.position_wait_s
+            self._wait_position_since = timestamp
+
+    def on_reconnect(self, timestamp):
+        """The link came back: the board may have lost power and its pulses, or missed the
+        frames written into the failing port. Start the next ramp afresh: from a read-back
+        (waiting for one as at start-up), else from where the joints were last commanded."""
+        self.reconnects += 1
+        if self.commanded is not None:
+            self._resume = self.commanded
+        self.commanded = None
+        self.measured = None
+        self.expect_position(timestamp)
 
     # --- output ------------------------------------------------------------------------
 
@@ -258,16 +289,36 @@ class ServoController:
             return self._limp_frame(timestamp)
         if not (moving or self._new_target):
             return None
+        if self.commanded is None and self._waiting_for_position(timestamp):
+            return None
         return self._step(timestamp)
+
+    def _waiting_for_position(self, timestamp):
+        until = self._wait_position_until
+        if until is None:
+            return False
+        at = self.measured_at
+        fresh = (self.measured is not None and at is not None
+                 and at >= self._wait_position_since)
+        if fresh or timestamp >= until:
+            self._wait_position_until = None
+            return False
+        return True
 
     def _start_angles(self):
         if self.commanded is not None:
             return self.commanded
-        if self.measured is not None and np.all(np.isfinite(self.measured)):
-            return self.measured
-        if self._resume is not None:  # limp servos in water mostly stay where they were
-            return self._resume
-        return np.zeros_like(self.desired)
+        measured = self.measured  # once: the link thread may swap in a new array
+        if measured is not None and np.all(np.isfinite(measured)):
+            start = measured
+        elif self._resume is not None:  # limp servos in water mostly stay where they were
+            start = self._resume
+        else:
+            start = np.zeros_like(self.desired)
+        # a read-back beyond the limits: start at the nearest sendable angle (the board is
+        # beyond what this driver may send; the first frame brings it inside, the one step
+        # of the ramp that cannot be helped)
+        return self.cal.limit_angles(start)[0]
 
     def _step(self, timestamp):
         previous = self._start_angles()
@@ -282,6 +333,7 @@ class ServoController:
         return frame
 
     def _frame_for(self, angles, timestamp, board_ramp):
+        angles = np.asarray(angles, dtype=float)
         pulses = self.cal.to_pulses(angles)
         if not np.all(np.isfinite(pulses)):  # cannot happen after the checks; never send it
             raise ServoError(f'refusing to send non-finite pulses {pulses.tolist()}')

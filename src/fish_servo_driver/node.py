@@ -35,6 +35,8 @@ from fish_servo_driver.transport import SerialLink
 NODE_NAME = 'servo_driver'
 #: A read-back older than this many read periods is not reported as measured.
 STALE_READS = 3.0
+#: Longest wait for a first read-back before the first ramp (start-up, reconnect), s.
+POSITION_WAIT_S = 0.5
 
 
 _D = JointCalibration(channel=0)
@@ -112,9 +114,16 @@ class ServoDriverNode(Node):
         else:
             self.cal = Calibration.from_arrays(
                 list(self.robot.joints), **{f: list(p[f]) for f in JOINT_ARRAYS})
+        has_read_back = p['read_rate'] > 0 and (
+            self.protocol.position_query(self.cal.channels) is not None)
         self.controller = ServoController(self.cal, self.protocol, p['command_timeout'],
                                           p['on_timeout'], p['send_rate'], p['on_shutdown'],
-                                          board_ramp=p['board_speed_limit'])
+                                          board_ramp=p['board_speed_limit'],
+                                          position_wait_s=(POSITION_WAIT_S if has_read_back
+                                                           else 0.0))
+        # the servos may hold a pose (a driver restarted mid-swim): the first ramp starts
+        # from the board's read-back, waiting for one up to POSITION_WAIT_S
+        self.controller.expect_position(time.monotonic())
         self.shutdown_timeout = p['shutdown_timeout']
         self.link = SerialLink(p['port'], p['baud'], reply_timeout=p['reply_timeout'],
                                link_timeout=p['link_timeout'], on_result=self._on_result)
@@ -194,7 +203,7 @@ class ServoDriverNode(Node):
     def _on_result(self, what, value, timestamp):
         # link thread: plain assignments only
         if what == 'positions':
-            self.controller.on_positions(value)
+            self.controller.on_positions(value, timestamp)
             self._measured_at = timestamp
         elif what == 'errors':
             code, texts = value
@@ -221,7 +230,13 @@ class ServoDriverNode(Node):
                 f'no joint_targets for {self.controller.command_timeout:g} s: '
                 f'{self.controller.on_timeout}')
         if self.link.state != self.last_link_state:
-            if self.link.state == 'lost':
+            if self.link.state == 'connected' and self.last_link_state == 'lost':
+                # the board may have lost power, or the frames written into the failing
+                # port: ramp afresh from its read-back (or the last command), and an
+                # engaged e-stop sends its neutral again
+                self.controller.on_reconnect(now)
+                if self.controller.state == 'estop':
+                    self._send(self.controller.on_estop(True, now), now)
                 self.get_logger().error(f'servo link lost: {self.link.last_error}; '
                                         'reconnecting')
                 self._publish_diagnostics()
@@ -233,18 +248,24 @@ class ServoDriverNode(Node):
     # --- outputs -----------------------------------------------------------------------
 
     def _measured_fresh(self):
+        """The read-back, if fresh and whole, else None (read once: the link thread swaps
+        it)."""
         at = getattr(self, '_measured_at', None)
-        return (self.has_read_back and at is not None and self.link.connected
+        measured = self.controller.measured
+        if (self.has_read_back and at is not None and self.link.connected
                 and time.monotonic() - at < STALE_READS / self.read_rate
-                and self.controller.measured is not None
-                and np.all(np.isfinite(self.controller.measured)))
+                and measured is not None and np.all(np.isfinite(measured))):
+            return measured
+        return None
 
     def _publish_states(self):
-        if self._measured_fresh():
-            positions = self.controller.measured
+        measured = self._measured_fresh()
+        commanded = self.controller.commanded
+        if measured is not None:
+            positions = measured
             self.position_source = 'measured (board read-back)'
-        elif self.controller.commanded is not None:
-            positions = self.controller.commanded
+        elif commanded is not None:
+            positions = commanded
             self.position_source = 'commanded (no fresh read-back)'
         else:
             self.position_source = 'none (nothing commanded, no read-back)'
@@ -301,30 +322,36 @@ class ServoDriverNode(Node):
             say('error', f'stopping with the servo link {self.link.state}: on_shutdown '
                          f'({c.on_shutdown}) cannot reach the board')
             return
-        self.link.clear_queries()
         start = time.monotonic()
         deadline = start + min(c.shutdown_time() + 0.25, self.shutdown_timeout)
         try:
+            self.link.clear_queries()
             self.link.wait_written(0.1)  # a ramp frame in flight goes first
             self._send(c.shutdown(time.monotonic()), None)
-            while not c.done and time.monotonic() < deadline:
+            while not c.done and time.monotonic() < deadline and self.link.connected:
                 self.link.wait_written(deadline - time.monotonic())
                 wake = (c._last_send_time or start) + c.period
-                time.sleep(max(0.0, min(wake, deadline) - time.monotonic()))
+                # at least a little sleep: a link that dropped returns at once
+                time.sleep(max(0.002, min(wake, deadline) - time.monotonic()))
                 self._poll(time.monotonic())
             self.link.wait_written(max(deadline - time.monotonic(), 0.2))
         except KeyboardInterrupt:  # a second Ctrl-C: pulses off now
-            deadline = 0.0
-        if not c.done:
+            pass
+        try:
+            if not c.done:
+                self.link.send(self.protocol.limp(self.cal.channels))
+                self.link.wait_written(0.5)
+                say('error', f'on_shutdown {c.on_shutdown} did not finish within '
+                             f'{self.shutdown_timeout:g} s (or was cut short): pulses stopped')
+            else:
+                say('info', {'neutral': 'stopped: servos ramped to neutral, then pulses off',
+                             'limp': 'stopped: pulses off',
+                             'hold': 'stopped: servos hold their last pulse (on_shutdown '
+                                     'hold)'}[c.on_shutdown]
+                    + f' ({time.monotonic() - start:.2f} s)')
+        except KeyboardInterrupt:
             self.link.send(self.protocol.limp(self.cal.channels))
             self.link.wait_written(0.5)
-            say('error', f'on_shutdown {c.on_shutdown} did not finish within '
-                         f'{self.shutdown_timeout:g} s: pulses stopped')
-        else:
-            say('info', {'neutral': 'stopped: servos ramped to neutral, then pulses off',
-                         'limp': 'stopped: pulses off', 'hold': 'stopped: servos hold their '
-                         'last pulse (on_shutdown hold)'}[c.on_shutdown]
-                + f' ({time.monotonic() - start:.2f} s)')
 
     def destroy_node(self):
         try:

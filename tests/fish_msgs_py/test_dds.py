@@ -71,3 +71,19 @@ def test_the_profile_gives_shared_memory_room_for_a_1280_x_720_frame():
     shm = [t for t in root.iterfind('.//p:transport_descriptor', NS)
            if t.find('p:type', NS).text == 'SHM']
     assert int(shm[0].find('p:maxMessageSize', NS).text) >= 1280 * 720 * 3
+
+
+def test_localhost_only_is_lifted_too_and_restored_for_a_child():
+    # ROS_LOCALHOST_ONLY=1 overrides any discovery range in Jazzy's rcl: it must go as well
+    env = {'ROS_LOCALHOST_ONLY': '1'}
+    assert use_suite_profile(env) == str(CONTROL_LOCALHOST_PROFILE)
+    assert env['ROS_LOCALHOST_ONLY'] == '0' and env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    child = clear_suite_choice(dict(env))
+    assert child.get('ROS_LOCALHOST_ONLY') == '1' and 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in child
+
+
+def test_a_users_own_profile_survives_the_suite_s_marker():
+    env = {'FISH_DDS_AUTO': '1234', 'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml',
+           'FASTDDS_DEFAULT_PROFILES_FILE': str(CONTROL_PROFILE)}
+    assert use_suite_profile(env) is None
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/mine.xml'

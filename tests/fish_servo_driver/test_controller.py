@@ -449,3 +449,52 @@ def test_after_limp_the_ramp_resumes_from_where_the_servos_were():
     c.poll(1.0)
     # one frame's step from 0.5 rad, not a jump from neutral or to the target
     np.testing.assert_allclose(c.commanded, 0.5 - SPEED / SEND_RATE)
+
+
+def test_a_read_back_beyond_the_limits_starts_the_ramp_at_the_nearest_sendable_angle():
+    cal = Calibration({'joint_1': JointCalibration(channel=0, us_per_rad=500.0,
+                                                   max_us=1800.0, max_speed_rad_s=10.0)})
+    c = ServoController(cal, make_protocol('maestro'))
+    c.on_positions({0: 2300.0}, 0.0)  # the board holds 1.6 rad; the driver may send 0.6
+    c.on_targets([0.0], 0.0)
+    c.poll(0.0)
+    # one step down from the limit (0.6 rad), and what is reported is what was sent
+    np.testing.assert_allclose(c.commanded, [0.6 - 0.1])
+    np.testing.assert_allclose(c.commanded_pulses(), [1750.0])
+
+
+def test_the_first_ramp_waits_for_a_read_back_then_starts_from_it():
+    c = ServoController(ramp_calibration(), make_protocol('maestro'), position_wait_s=0.5)
+    c.expect_position(0.0)
+    c.on_targets([0.0, 0.0, 0.0], 0.01)
+    assert c.poll(0.01) is None and c.poll(0.2) is None  # no read-back yet: nothing moves
+    c.on_positions({0: 1800.0, 1: 1510.0, 2: 1520.0}, 0.25)  # joint_1 held at 0.6 rad
+    assert c.poll(0.25) is not None
+    np.testing.assert_allclose(c.commanded[0], 0.6 - SPEED[0] / SEND_RATE)
+    # without any read-back it gives up waiting after position_wait_s and ramps from neutral
+    c = ServoController(ramp_calibration(), make_protocol('maestro'), position_wait_s=0.5)
+    c.expect_position(0.0)
+    c.on_targets([0.5, 0.5, 0.5], 0.0)
+    assert c.poll(0.3) is None
+    c.on_targets([0.5, 0.5, 0.5], 0.45)
+    assert c.poll(0.49) is None and c.poll(0.5) is not None
+
+
+def test_after_a_reconnect_the_ramp_starts_again_from_the_board():
+    c = ServoController(ramp_calibration(), make_protocol('maestro'), position_wait_s=0.5)
+    c.on_targets([0.5, 0.5, 0.5], 0.0)
+    for i in range(30):
+        c.poll(i * 0.01)
+    c.on_reconnect(0.3)  # the board was power-cycled: it reads back no pulses
+    assert c.commanded is None and c.reconnects == 1
+    c.on_targets([0.5, 0.5, 0.5], 0.31)
+    assert c.poll(0.31) is None  # waiting for the read-back
+    c.on_positions({0: 0.0, 1: 0.0, 2: 0.0}, 0.33)  # no pulses: position unknown
+    assert c.poll(0.33) is not None
+    np.testing.assert_allclose(c.commanded, [0.5, 0.5, 0.5])  # from the last command
+
+
+def test_a_calibration_whose_limits_exclude_neutral_is_refused():
+    from fish_servo_driver.errors import CalibrationError
+    with pytest.raises(CalibrationError, match='a range that holds 0 rad'):
+        Calibration({'joint_1': JointCalibration(channel=0, min_rad=0.1, max_rad=1.0)})

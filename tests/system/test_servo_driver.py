@@ -173,6 +173,10 @@ def test_a_target_after_a_pause_and_the_timeout_ramp_at_the_board(probe, launch,
     steps = np.abs(np.diff(frames, axis=0))
     bound = np.array(STEP_US) + RESOLUTION[emulator.protocol] + 1e-6
     assert np.all(steps <= bound), (steps.max(axis=0), bound)
+    # and the link never dropped a ramp frame for a newer one (that would be two steps)
+    probe.spin_until(lambda: d.status()[1].get('frames_replaced_before_write') is not None,
+                     10, 'the link figures in diagnostics')
+    assert d.status()[1]['frames_replaced_before_write'] == '0'
     # it did go all the way: -1.2 rad, +1.2 rad, then neutral, over many frames
     rows = [i for i, f in enumerate(frames) if np.allclose(f, high, atol=1.0)]
     assert rows and rows[0] >= 2 * 1.2 / (MAX_SPEED / SEND_RATE) - 1

@@ -7,7 +7,7 @@
   frame (0.9 MB) or a 1280 x 720 one (2.8 MB). Larger messages fall back to fragmented UDP,
   where best-effort camera frames at 30 Hz are mostly lost (measured: 29 of 90 at 640 x 480,
   2 of 90 at 1280 x 720). A 32 MB segment carries them whole; UDP stays for discovery and for
-  other hosts.
+  other hosts. Only the participants that carry frames load this file (fish_msgs_py.dds).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -18,8 +18,13 @@
       <maxMessageSize>16777216</maxMessageSize>
     </transport_descriptor>
     <transport_descriptor>
+      <!-- 4 MB socket buffers: a frame that crosses to another host goes over UDP, and the
+           system's default buffers (smaller than one frame) lost 44 % of them. Linux grants
+           at most net.core.rmem_max / wmem_max (fish up with network on says when that is less) -->
       <transport_id>robofish_udp</transport_id>
       <type>UDPv4</type>
+      <sendBufferSize>4194304</sendBufferSize>
+      <receiveBufferSize>4194304</receiveBufferSize>
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="robofish_participant" is_default_profile="true">

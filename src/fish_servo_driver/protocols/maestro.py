@@ -149,7 +149,8 @@ class MaestroProtocol(BoardProtocol):
     def set_speed(self, channel, us_per_s):
         """Set Speed (0x87): a limit in 0.25 us per 10 ms (us/s / 25); 0 = no limit."""
         self.check_channel(channel)
-        units = min(int(round(us_per_s / 25.0)), MAX_14_BIT) if us_per_s > 0 else 0
+        # at least 1 unit: 0 would mean no limit at all
+        units = min(max(int(round(us_per_s / 25.0)), 1), MAX_14_BIT) if us_per_s > 0 else 0
         return self.command(SET_SPEED, channel, *split_14_bit(units))
 
     def set_speeds(self, speeds_us_s):
