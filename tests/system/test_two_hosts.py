@@ -89,17 +89,22 @@ def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(tw
     env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
     bag = tmp_path / 'robot_bag'
     robot_log, camera_log = tmp_path / 'robot.log', tmp_path / 'camera.log'
+    # an S-turn circles (radius about 0.6 m, clockwise) inside the camera's view for the
+    # whole test; straight on, the fish would leave the tank before the link comes back
     robot = fish_up_in(two_hosts['robot'], ['--nodes', 'cpg,sim', '--record', str(bag),
                                             '--record-exclude', '/camera/image_raw',
-                                            '--split-seconds', '5'], robot_log, env)
+                                            '--split-seconds', '5', '--set', 'cpg.motion=s_turn',
+                                            '--set', 'sim.initial_y=1.4'], robot_log, env)
     camera = fish_up_in(two_hosts['camera'], ['--nodes', 'tracker'], camera_log, env)
     procs = (robot, camera)
     try:
         wait_for(robot_log, '[fish up] ready', robot, 90)
         wait_for(camera_log, '[fish up] ready', camera, 90)
+        both_ready = time.monotonic()
         assert 'tracker not started here' in robot_log.read_text()
         # the recorder on the robot host picks the remote head_pose up once discovered
         wait_for(robot_log, f'recording {HEAD_POSE}', robot, 60)
+        discovered = time.monotonic() - both_ready
         started = time.time()
         time.sleep(8.0)
         cut = time.time()
@@ -145,4 +150,5 @@ def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(tw
     assert back < 10.0, back
     late = after[after > after[0] + 2.0]
     assert late.size / max(t[-1] - after[0] - 2.0, 1e-9) > 24.0  # the full rate again
-    print(f'head_pose over the link: {rate:.1f} Hz; back {back:.2f} s after the link')
+    print(f'head_pose over the link: {rate:.1f} Hz; recorded {discovered:.2f} s after both '
+          f'sides were ready; back {back:.2f} s after the link')
