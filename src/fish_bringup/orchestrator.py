@@ -264,7 +264,9 @@ class Orchestrator:
 
         _, node, _ = self._graph()
         offered = set()
-        for full in self.expected_nodes():
+        # the sim's virtual camera is a process of the sim's own: its frames count too
+        helpers = {f'{self.namespace.rstrip("/")}/sim_camera'} & self.visible_nodes()
+        for full in self.expected_nodes() | helpers:
             ns, _, name = full.rpartition('/')
             try:
                 topics = node.get_publisher_names_and_types_by_node(name, ns or '/')
