@@ -73,6 +73,9 @@ def run_once(label, extra, timeout):
             out[name] = (outcome, message.splitlines()[0][:200] if message else '')
         print(f'  {label}: {sum(o == "." for o, _ in out.values())} passed, '
               f'{sum(o in "FE" for o, _ in out.values())} failed in {wall:.0f} s', flush=True)
+        for name, (outcome, message) in out.items():
+            if outcome in 'FE':
+                print(f'    {name}: {message}', flush=True)
         return out, wall
 
 
