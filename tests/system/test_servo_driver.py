@@ -104,7 +104,7 @@ class Driver:
 
 
 @pytest.mark.parametrize('emulator', ['maestro', 'ssc32'], indirect=True)
-def test_joint_targets_arrive_as_the_calibrated_pulses(probe, launch, emulator):
+def test_joint_targets_arrive_as_the_calibrated_pulses(probe, emulator, launch):
     launch('servo_driver', ros_args(emulator.path, emulator.protocol, max_speed_rad_s=FAST))
     d = Driver(probe)
     rng = np.random.default_rng(3)
@@ -130,7 +130,7 @@ def test_joint_targets_arrive_as_the_calibrated_pulses(probe, launch, emulator):
                                                                strict=True)}
 
 
-def test_clamping_and_the_rate_limit_hold(probe, launch, emulator):
+def test_clamping_and_the_rate_limit_hold(probe, emulator, launch):
     launch('servo_driver', ros_args(emulator.path, max_rad=[0.5] * 5,
                                     max_speed_rad_s=[5.0] * 5))
     d = Driver(probe)
@@ -154,7 +154,7 @@ def test_clamping_and_the_rate_limit_hold(probe, launch, emulator):
 
 
 @pytest.mark.parametrize('emulator', ['maestro', 'ssc32'], indirect=True)
-def test_a_target_after_a_pause_and_the_timeout_ramp_at_the_board(probe, launch, emulator):
+def test_a_target_after_a_pause_and_the_timeout_ramp_at_the_board(probe, emulator, launch):
     # the sequence: -1.2 rad, a 0.22 s gap, +1.2 rad; then nothing: the timeout's
     # neutral; every frame parsed at the board, every step within one frame's rate limit
     launch('servo_driver', ros_args(emulator.path, emulator.protocol, on_timeout='neutral'))
@@ -186,7 +186,7 @@ def test_a_target_after_a_pause_and_the_timeout_ramp_at_the_board(probe, launch,
 
 
 @pytest.mark.parametrize('emulator', ['maestro', 'ssc32'], indirect=True)
-def test_sigint_ramps_to_neutral_then_stops_the_pulses(probe, launch, emulator):
+def test_sigint_ramps_to_neutral_then_stops_the_pulses(probe, emulator, launch):
     import signal
 
     proc = launch('servo_driver', ros_args(emulator.path, emulator.protocol))
@@ -211,7 +211,7 @@ def test_sigint_ramps_to_neutral_then_stops_the_pulses(probe, launch, emulator):
     assert len(pulsed) - 1 - bent >= 5
 
 
-def test_the_watchdog_fires_at_the_command_timeout(probe, launch, emulator):
+def test_the_watchdog_fires_at_the_command_timeout(probe, emulator, launch):
     launch('servo_driver', ros_args(emulator.path, on_timeout='neutral', command_timeout=0.5,
                                     max_speed_rad_s=FAST))
     d = Driver(probe)
@@ -232,7 +232,7 @@ def test_the_watchdog_fires_at_the_command_timeout(probe, launch, emulator):
                      'the timeout in diagnostics')
 
 
-def test_an_estop_sends_neutral_at_once_and_holds(probe, launch, emulator):
+def test_an_estop_sends_neutral_at_once_and_holds(probe, emulator, launch):
     launch('servo_driver', ros_args(emulator.path, send_rate=100.0, max_speed_rad_s=FAST))
     d = Driver(probe)
     d.current = [0.4] * 5
@@ -261,7 +261,7 @@ def test_an_estop_sends_neutral_at_once_and_holds(probe, launch, emulator):
     assert np.allclose(second, bent, atol=0.25)
 
 
-def test_unplug_is_reported_survived_and_recovered(probe, launch, emulator):
+def test_unplug_is_reported_survived_and_recovered(probe, emulator, launch):
     proc = launch('servo_driver', ros_args(emulator.path, max_speed_rad_s=FAST))
     d = Driver(probe)
     d.current = [0.1] * 5
@@ -319,7 +319,7 @@ def test_bad_parameters_stop_the_driver_at_start_up_with_the_reason(params, reas
     assert reason in out.decode()
 
 
-def test_fish_estop_from_the_command_line_reaches_the_board(probe, launch, emulator):
+def test_fish_estop_from_the_command_line_reaches_the_board(probe, emulator, launch):
     import subprocess
     import sys
 
