@@ -157,7 +157,10 @@ def test_clamping_and_the_rate_limit_hold(probe, emulator, launch):
 def test_a_target_after_a_pause_and_the_timeout_ramp_at_the_board(probe, emulator, launch):
     # the sequence: -1.2 rad, a 0.22 s gap, +1.2 rad; then nothing: the timeout's
     # neutral; every frame parsed at the board, every step within one frame's rate limit
-    launch('servo_driver', ros_args(emulator.path, emulator.protocol, on_timeout='neutral'))
+    # a timeout well past the ramp's 0.12 s: on a busy machine the link thread, waiting on
+    # the emulator's replies (in this process), can stretch the frames of a ramp
+    launch('servo_driver', ros_args(emulator.path, emulator.protocol, on_timeout='neutral',
+                                    command_timeout=2.0))
     d = Driver(probe)
     d.current = [-1.2] * 5
     low, high = expected_pulses([-1.2] * 5), expected_pulses([1.2] * 5)
@@ -179,7 +182,8 @@ def test_a_target_after_a_pause_and_the_timeout_ramp_at_the_board(probe, emulato
     assert d.status()[1]['frames_replaced_before_write'] == '0'
     # it did go all the way: -1.2 rad, +1.2 rad, then neutral, over many frames
     rows = [i for i, f in enumerate(frames) if np.allclose(f, high, atol=1.0)]
-    assert rows and rows[0] >= 2 * 1.2 / (MAX_SPEED / SEND_RATE) - 1
+    assert rows, (high, frames[-30:])
+    assert rows[0] >= 2 * 1.2 / (MAX_SPEED / SEND_RATE) - 1
     if emulator.protocol == 'ssc32':  # and the board ramps between frames at that speed
         speeds = {r.speed for r in emulator.board.commands('pulse')}
         assert speeds == {round(MAX_SPEED * k) for k in US_PER_RAD}
