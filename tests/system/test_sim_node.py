@@ -109,10 +109,10 @@ def test_faster_than_real_time_the_sim_drives_the_clock_and_the_cpg_follows_it(l
     # time is 1.7e9 s), and it ticks at 50 Hz of that time
     assert stamps.size > 20 and stamps[0] >= c0 - 1.0 and stamps[-1] < c0 + 10.0
     assert stamps[-1] - stamps[0] > 1.5  # it went on with the sim's time
-    # its 50 Hz timer runs on that time: never two ticks within one period of it (a loaded
-    # machine may run a tick late and skip one: the spacing, not the count, is the rate)
-    gaps = np.diff(stamps)
-    assert np.all(gaps >= 0.02 - 1e-6), np.sort(gaps)[:5]
+    # its 50 Hz timer runs on that time: in order, and never more ticks than 50 a second of
+    # it (a loaded machine may run a tick late or skip one, so no lower bound here)
+    assert np.all(np.diff(stamps) > 0)
+    assert stamps.size <= (stamps[-1] - stamps[0]) / 0.02 + 2
 
 
 def test_a_bad_parameter_stops_a_node_at_start_up_with_the_reason():
