@@ -168,8 +168,10 @@ def test_a_target_after_a_pause_and_the_timeout_ramp_at_the_board(probe, emulato
         frames_at_board(emulator.board)[-1], low, atol=1.0), 10, 'all joints at -1.2 rad')
     d.current = None
     probe.spin_for(0.22)
-    d.targets.publish(convert.joint_state([1.2] * 5))
-    d.published.append((time.monotonic(), [1.2] * 5))
+    d.current = [1.2] * 5  # the stream resumes at +1.2 rad, as a cpg's would
+    probe.spin_until(lambda: np.allclose(frames_at_board(emulator.board)[-1], high, atol=1.0),
+                     10, 'all joints at +1.2 rad')
+    d.current = None
     probe.spin_until(lambda: np.allclose(frames_at_board(emulator.board)[-1], NEUTRAL,
                                          atol=0.0), 10, 'neutral after the timeout')
     frames = frames_at_board(emulator.board)
@@ -182,7 +184,7 @@ def test_a_target_after_a_pause_and_the_timeout_ramp_at_the_board(probe, emulato
     assert d.status()[1]['frames_replaced_before_write'] == '0'
     # it did go all the way: -1.2 rad, +1.2 rad, then neutral, over many frames
     rows = [i for i, f in enumerate(frames) if np.allclose(f, high, atol=1.0)]
-    assert rows, (high, frames[-30:])
+    assert rows, (high, frames[:, 0].tolist())
     assert rows[0] >= 2 * 1.2 / (MAX_SPEED / SEND_RATE) - 1
     if emulator.protocol == 'ssc32':  # and the board ramps between frames at that speed
         speeds = {r.speed for r in emulator.board.commands('pulse')}
