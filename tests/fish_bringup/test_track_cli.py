@@ -10,7 +10,7 @@ import pytest
 from fish_bringup.cli import main
 from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
 
-pytest.importorskip('rosbags')
+pytest.importorskip('rosbags', reason='bags are written and read with rosbags (the [ros] extra)')
 from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 

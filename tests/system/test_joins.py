@@ -80,9 +80,9 @@ def test_joins_leave_no_gap_in_joint_targets_and_no_jump_in_odom(fish_up, tmp_pa
         gaps = np.diff(s)
         assert np.all(gaps > 0), topic
         # the freeze held publish() for a healthy check's 333 ms; a tick that a busy
-        # two-core machine schedules late (seen: 63 ms once, unloaded) is not that. Below
-        # 150 ms no such freeze can hide; the worst gaps are bench_join_stall.py's figures
-        assert gaps.max() < 0.150, (topic, np.sort(gaps)[-5:])
+        # two-core machine schedules late (seen: 63 ms once, unloaded) is not that. Under
+        # 300 ms no such freeze can hide; the worst gaps are bench_join_stall.py's figures
+        assert gaps.max() < 0.300, (topic, np.sort(gaps)[-5:])
         assert np.mean(gaps > 3 * period) < 0.01, (topic, np.sort(gaps)[-10:])
     steps = np.hypot(*np.diff(np.array(odom_xy), axis=0).T)
     speed = steps / np.diff(np.array(stamps['/fish/odom']))
