@@ -90,19 +90,8 @@ PARAMETERS = {
                   'jerky tail adds about 30 % to the cruising speed)', None),
     'camera_rate': (0.0, 'virtual overhead camera frames per simulated second on '
                          '/camera/image_raw; 0: no camera [Hz]', _range(0, 240)),
-    'camera_width': (640, "virtual camera image width [px] (the image spans the robot's tank)",
-                     None),
-    'camera_height': (480, 'virtual camera image height [px] (spans the tank)', None),
-    'camera_encoding': ('rgb8', 'virtual camera encoding: rgb8, bgr8 or mono8', None),
-    'camera_noise': (0.0, 'virtual camera sensor noise, sigma per channel (0..255)',
-                     _range(0, 100)),
-    'camera_blur_px': (0.0, 'virtual camera blur, Gaussian sigma [px]', _range(0, 20)),
-    'camera_lighting_gradient': (0.0, 'brightness falls by this fraction across the image',
-                                 _range(0, 0.95)),
-    'camera_occlude': ('', "hide a marker: '', 'front' or 'rear'", None),
-    'camera_distractors': ([0.0], 'flat x0, y0, x1, y1, ... [m] of blobs of the front '
-                                  "marker's colour; [0.0]: none", None),
-    'camera_seed': (0, 'seed of the camera noise', None),
+    # the rest of the camera: the camera process's own parameters, passed on to it
+    **{name: spec for name, spec in CAMERA_PARAMETERS.items() if name != 'camera_rate'},
 }
 
 
