@@ -114,13 +114,15 @@ class ServoDriverNode(Node):
         else:
             self.cal = Calibration.from_arrays(
                 list(self.robot.joints), **{f: list(p[f]) for f in JOINT_ARRAYS})
-        has_read_back = p['read_rate'] > 0 and (
-            self.protocol.position_query(self.cal.channels) is not None)
+        self.read_rate = p['read_rate']
+        position_query = (self.protocol.position_query(self.cal.channels)
+                          if self.read_rate > 0 else None)
+        self.has_read_back = position_query is not None
         self.controller = ServoController(self.cal, self.protocol, p['command_timeout'],
                                           p['on_timeout'], p['send_rate'], p['on_shutdown'],
                                           board_ramp=p['board_speed_limit'],
-                                          position_wait_s=(POSITION_WAIT_S if has_read_back
-                                                           else 0.0))
+                                          position_wait_s=(POSITION_WAIT_S
+                                                           if self.has_read_back else 0.0))
         # the servos may hold a pose (a driver restarted mid-swim): the first ramp starts
         # from the board's read-back, waiting for one up to POSITION_WAIT_S
         self.controller.expect_position(time.monotonic())
@@ -130,13 +132,8 @@ class ServoDriverNode(Node):
         if p['board_speed_limit']:
             self.link.set_connect_frames(self.protocol.set_speeds(
                 dict(zip(self.cal.channels, self.cal.speeds_us_s().tolist(), strict=True))))
-        self.read_rate = p['read_rate']
-        if self.read_rate > 0:
-            query = self.protocol.position_query(self.cal.channels)
-            if query is not None:
-                self.link.add_query(query, 1.0 / self.read_rate)
-        self.has_read_back = self.read_rate > 0 and (
-            self.protocol.position_query(self.cal.channels) is not None)
+        if self.has_read_back:
+            self.link.add_query(position_query, 1.0 / self.read_rate)
         errors = self.protocol.error_query()
         if errors is not None:
             self.link.add_query(errors, 1.0)
