@@ -1,0 +1,5 @@
+"""The pilot's errors."""
+
+
+class PilotError(ValueError):
+    """A request (goal, path, command, setting) the pilot refuses; the message says why."""

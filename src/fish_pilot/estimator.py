@@ -1,0 +1,159 @@
+"""The swimming direction under the wobble: a per-cycle average of the head pose.
+
+A swimming fish's head swings from side to side at the tail-beat frequency f, by several
+degrees of yaw and a centimetre or two. Steering on the raw yaw would chase that swing. The
+filter therefore averages the head pose (position and unwrapped yaw) over exactly one
+tail-beat period T = 1/f, which removes the swing and all its harmonics (a boxcar of length
+T has zeros at f, 2f, ...). A boxcar is T/2 late, so the estimate is moved forward by the
+per-cycle mean rates ((value now - value one period ago) / T, wobble-free for the same
+reason) times T/2 plus the pose's age.
+
+Poses that jump further than the fish could swim since the last good one (a mis-tracked
+frame, the markers swapped) are dropped and counted; after ``reacquire_after`` such poses in
+a row the fish is taken to really be there (the filter restarts from them).
+"""
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from fish_pilot.geometry import wrap
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The filtered swimming state, moved forward to the time asked for.
+
+    Attributes:
+        t: time of the estimate, s.
+        x, y: position of the head centre, m (``tank``).
+        heading: swimming direction (per-cycle mean of the head yaw), rad, unwrapped.
+        vx, vy: per-cycle mean velocity, m/s.
+        yaw_rate: per-cycle mean yaw rate, rad/s.
+        age: time since the newest pose, s.
+        full: whether a whole period of poses is in (otherwise a shorter average).
+    """
+
+    t: float
+    x: float
+    y: float
+    heading: float
+    vx: float
+    vy: float
+    yaw_rate: float
+    age: float
+    full: bool
+
+    @property
+    def position(self):
+        return (self.x, self.y)
+
+    @property
+    def speed(self):
+        return math.hypot(self.vx, self.vy)
+
+
+class PoseFilter:
+    """Per-cycle average of head poses with jump rejection (see the module doc).
+
+    Args:
+        max_speed: fastest the fish can swim, m/s; a pose further from the last good one than
+            ``max_speed`` times the time between them plus ``jump_tolerance`` is dropped.
+        jump_tolerance: allowance for tracking noise, m.
+        max_yaw_jump: largest yaw change accepted between two poses, rad (a marker swap
+            flips the yaw by pi).
+        reacquire_after: dropped poses in a row after which the filter restarts.
+        history: seconds of poses kept (at least the longest period used).
+    """
+
+    def __init__(self, max_speed=0.6, jump_tolerance=0.05, max_yaw_jump=1.5,
+                 reacquire_after=5, history=4.0):
+        self.max_speed = float(max_speed)
+        self.jump_tolerance = float(jump_tolerance)
+        self.max_yaw_jump = float(max_yaw_jump)
+        self.reacquire_after = int(reacquire_after)
+        self.history = float(history)
+        self.samples = deque()  # (t, x, y, unwrapped yaw)
+        self.dropped = 0
+        self.dropped_in_row = 0
+        self.restarts = 0
+
+    def reset(self):
+        """Forget every pose (after a gap, or the fish moved by hand)."""
+        self.samples.clear()
+        self.dropped_in_row = 0
+
+    @property
+    def newest_time(self):
+        return self.samples[-1][0] if self.samples else None
+
+    def add(self, t, x, y, yaw):
+        """Add a pose; returns False when it was dropped as a jump (or out of order)."""
+        if not all(math.isfinite(v) for v in (t, x, y, yaw)):
+            self.dropped += 1
+            return False
+        if self.samples:
+            t0, x0, y0, yaw0 = self.samples[-1]
+            if t <= t0:
+                self.dropped += 1  # out of order or repeated: not news
+                return False
+            step = wrap(yaw - yaw0)
+            reach = self.max_speed * (t - t0) + self.jump_tolerance
+            if math.hypot(x - x0, y - y0) > reach or abs(step) > self.max_yaw_jump:
+                self.dropped += 1
+                self.dropped_in_row += 1
+                if self.dropped_in_row < self.reacquire_after:
+                    return False
+                self.restarts += 1
+                self.reset()
+                self.samples.append((t, x, y, yaw))
+                return True
+            yaw = yaw0 + step
+        self.dropped_in_row = 0
+        self.samples.append((t, x, y, yaw))
+        while self.samples and self.samples[0][0] < t - self.history:
+            self.samples.popleft()
+        return True
+
+    def span(self):
+        """Seconds of poses held."""
+        return self.samples[-1][0] - self.samples[0][0] if self.samples else 0.0
+
+    def estimate(self, period, now=None):
+        """The :class:`Estimate` at ``now`` (default: the newest pose) over ``period`` s, or
+        None with fewer than two poses."""
+        if len(self.samples) < 2 or not period > 0:
+            return None
+        t1 = self.samples[-1][0]
+        now = t1 if now is None else now
+        window = min(period, self.span())
+        t0 = t1 - window
+        means, starts = _window(self.samples, t0, t1)
+        mx, my, myaw = (m / window for m in means)
+        last = self.samples[-1]
+        rates = [(last[i + 1] - starts[i]) / window for i in range(3)]
+        lead = window / 2.0 + (now - t1)
+        return Estimate(t=now, x=mx + rates[0] * lead, y=my + rates[1] * lead,
+                        heading=myaw + rates[2] * lead, vx=rates[0], vy=rates[1],
+                        yaw_rate=rates[2], age=now - t1, full=window >= period * 0.999)
+
+
+def _window(samples, t0, t1):
+    """Integrals of x, y, yaw over [t0, t1] (linear between samples) and their values at t0."""
+    sums = [0.0, 0.0, 0.0]
+    start = None
+    previous = None
+    for sample in samples:
+        if previous is not None and sample[0] > t0:
+            ta, tb = previous[0], sample[0]
+            lo = max(ta, t0)
+            u = (lo - ta) / (tb - ta)
+            va = [previous[i] + u * (sample[i] - previous[i]) for i in (1, 2, 3)]
+            if start is None:
+                start = va
+            for i in range(3):
+                sums[i] += 0.5 * (va[i] + sample[i + 1]) * (tb - lo)
+        previous = sample
+    if start is None:  # t0 is the newest sample itself (a zero window)
+        start = list(samples[-1][1:])
+    return sums, start

@@ -1,0 +1,550 @@
+"""The pilot: modes, goals and paths, keep-in-tank and lost pose, on an injected clock.
+
+:class:`Pilot` is fed head poses (:meth:`Pilot.add_pose`) and stepped (:meth:`Pilot.step`)
+with the time of the caller's clock; a step returns the gait command to send, if any, as
+``gait_command`` text. Requests (:meth:`Pilot.request` and the methods it dispatches to)
+either switch the mode or raise :class:`PilotError` with the reason and change nothing.
+
+Modes: ``idle`` (sends nothing: a user's own gait commands rule), ``heading`` (hold a
+heading), ``goto`` (reach a point, then stop or hold), ``path`` (follow a polyline, optionally
+looped), ``stop`` (the stationary gait: the body straight, amplitude 0).
+
+Every active mode steers by a desired heading: the goal's bearing (goto), line-of-sight
+guidance along the current segment (path) or the heading asked for. Keep-in-tank overrides
+it with the bearing of the tank centre while the predicted position (``fence_horizon``
+ahead) lies within ``margin`` of a wall. A heading error above ``turn_enter`` switches to the
+turn-in-place gait until the error is under ``turn_exit``.
+"""
+
+import math
+from dataclasses import dataclass
+
+import yaml
+
+from fish_msgs_py.gait import PRESETS
+from fish_pilot.config import PilotConfig
+from fish_pilot.control import HeadingController, LineOfSight
+from fish_pilot.errors import PilotError
+from fish_pilot.estimator import PoseFilter
+from fish_pilot.geometry import Tank, polyline_length, track, wrap
+
+MODES = ('idle', 'heading', 'goto', 'path', 'stop')
+#: The stationary gait of ``stop``: the cruising shape with no amplitude and no offset.
+STOP_COMMAND = {'motion': 'cruising_straight', 'B': 0.0, 'M': 0.0}
+#: Most waypoints in one path.
+MAX_WAYPOINTS = 10000
+#: Smallest change of B worth a new gait command.
+B_DEADBAND = 0.05
+#: Shortest window of the velocity that keep-in-tank predicts with, s.
+FENCE_WINDOW_S = 1.0
+#: Digits of B and frequency sent.
+DIGITS = 3
+
+COMMAND_HELP = ('heading DEG | goto X Y [stop|hold] | path X1 Y1 X2 Y2 ... [loop] | stop | '
+                'idle')
+
+
+@dataclass
+class Request:
+    count: int = 0
+    text: str = ''
+    result: str = ''
+    reason: str = ''
+    stamp: float = 0.0
+
+
+class Pilot:
+    """The pilot's core (see the module doc).
+
+    Args:
+        config: :class:`PilotConfig`.
+        tank: the tank's (length, width), m; the margin comes from ``config``.
+        body_length: the fish's length, m (scales the look-ahead).
+    """
+
+    def __init__(self, config=None, tank=(3.0, 2.0), body_length=0.545):
+        self.body_length = float(body_length)
+        self.tank_size = (float(tank[0]), float(tank[1]))
+        self.filter = PoseFilter()
+        self.mode = 'idle'
+        self.status = 'idle'
+        self.reason = ''
+        self.goal = None  # (x, y)
+        self.goal_heading = None  # rad
+        self.arrival = None
+        self.waypoints = []
+        self.loop = False
+        self.segment = 0  # index into self._segments
+        self._segments = []  # [(a, b)] once the path has a start
+        self.passed = []  # times the waypoints were passed
+        self.laps = 0
+        self.started = None
+        self.turning = 0  # 0, +1 (turning left) or -1 (right)
+        self.fenced = False
+        self.request_info = Request()
+        self.last_command = None  # the dict last sent
+        self.last_command_time = -math.inf
+        self.last_step = None
+        self.gait_frequency = None  # of the gait the cpg runs (from its `gait` topic)
+        self.cross_track = None
+        self.estimate = None
+        self.lost = False
+        self.commands_sent = 0
+        self.finished = None
+        self.configure(config or PilotConfig())
+
+    # --- settings -------------------------------------------------------------------------
+    def configure(self, config):
+        """Apply new settings (validated by :class:`PilotConfig`) without losing the goal."""
+        tank = Tank(*self.tank_size, margin=config.margin)  # raises on a margin too wide
+        self.config = config
+        self.tank = tank
+        self.filter.max_speed = config.max_speed
+        self.heading_ctl = HeadingController(config.kp, config.ki, config.kd, config.b_max)
+        self.los = LineOfSight(config.lookahead * self.body_length, config.los_sigma,
+                               config.los_integral_limit)
+
+    # --- requests -------------------------------------------------------------------------
+    def request(self, text, now):
+        """A text command (:data:`COMMAND_HELP`); raises :class:`PilotError` when refused."""
+        words = str(text).split()
+        try:
+            if not words:
+                raise PilotError(f'empty pilot command; send one of: {COMMAND_HELP}')
+            word, args = words[0].lower(), words[1:]
+            if word == 'heading':
+                if len(args) != 1:
+                    raise PilotError(f'heading takes one angle in degrees, received {args}')
+                self.set_heading(math.radians(_number(args[0], 'heading')), now, text)
+            elif word == 'goto':
+                if len(args) not in (2, 3) or (len(args) == 3 and args[2] not in
+                                               ('stop', 'hold')):
+                    raise PilotError(f'goto takes X Y [stop|hold], received {args}')
+                self.goto((_number(args[0], 'x'), _number(args[1], 'y')), now,
+                          arrival=args[2] if len(args) == 3 else None, text=text)
+            elif word == 'path':
+                loop = bool(args) and args[-1] == 'loop'
+                values = [_number(a, 'path coordinate') for a in (args[:-1] if loop else args)]
+                if len(values) % 2:
+                    raise PilotError(f'path takes pairs X Y, received {len(values)} numbers')
+                self.follow(list(zip(values[::2], values[1::2], strict=True)), now, loop, text)
+            elif word in ('stop', 'idle'):
+                if args:
+                    raise PilotError(f'{word} takes no arguments, received {args}')
+                self.set_mode(word, now, text)
+            else:
+                raise PilotError(f'unknown pilot command {words[0]!r}; send one of: '
+                                 f'{COMMAND_HELP}')
+        except PilotError as exc:
+            self._refuse(text, now, exc)
+            raise
+
+    def set_heading(self, heading, now, text=None):
+        if not math.isfinite(heading):
+            raise self._refuse(text or 'heading', now, PilotError(
+                f'the heading must be finite, received {heading}'))
+        self._start('heading', now, text or f'heading {math.degrees(heading):g}')
+        self.goal_heading = wrap(heading)
+
+    def goto(self, point, now, arrival=None, text=None):
+        point = (float(point[0]), float(point[1]))
+        why = self.tank.why_not(point, 'the goal')
+        if why:
+            raise self._refuse(text or f'goto {point[0]:g} {point[1]:g}', now, PilotError(why))
+        self._start('goto', now, text or f'goto {point[0]:g} {point[1]:g}')
+        self.goal = point
+        self.arrival = arrival or self.config.arrival
+
+    def follow(self, points, now, loop=False, text=None):
+        """Follow the polyline ``points`` [(x, y), ...] (from where the fish is to the first)."""
+        label = text or f'path of {len(points)} point(s){" loop" if loop else ""}'
+        try:
+            points = check_waypoints(points, self.tank)
+        except PilotError as exc:
+            raise self._refuse(label, now, exc) from None
+        self._start('path', now, label)
+        self.waypoints = points
+        self.loop = bool(loop)
+        self.arrival = self.config.arrival
+        self._segments = []
+        self.segment = 0
+        self.passed = []
+        self.laps = 0
+
+    def set_mode(self, mode, now, text=None):
+        if mode not in ('stop', 'idle'):
+            raise self._refuse(text or mode, now, PilotError(
+                f'set_mode takes stop or idle; {mode!r} needs a goal'))
+        self._start(mode, now, text or mode)
+
+    def set_gait_frequency(self, frequency):
+        """The frequency of the gait the cpg runs (its latched ``gait``), for the filter."""
+        if frequency and math.isfinite(frequency) and frequency > 0:
+            self.gait_frequency = float(frequency)
+
+    def _start(self, mode, now, text):
+        self.mode = mode
+        self.status = {'idle': 'idle', 'stop': 'stopped'}.get(mode, 'swimming')
+        self.reason = ''
+        self.goal = self.goal_heading = None
+        self.waypoints, self._segments = [], []
+        self.turning = 0
+        self.fenced = False
+        self.started = now
+        self.cross_track = None
+        self.heading_ctl.reset()
+        self.los.reset()
+        self.request_info = Request(self.request_info.count + 1, text, 'accepted', '', now)
+        self.last_command_time = -math.inf  # a new mode acts at once
+
+    def _refuse(self, text, now, exc):
+        self.request_info = Request(self.request_info.count + 1, str(text), 'refused',
+                                    str(exc), now)
+        return exc
+
+    # --- poses ----------------------------------------------------------------------------
+    def add_pose(self, t, x, y, yaw):
+        """A head pose (``tank``, the frame's stamp); False when dropped as a jump."""
+        return self.filter.add(float(t), float(x), float(y), float(yaw))
+
+    @property
+    def period(self):
+        """Tail-beat period of the gait in force, s (the filter's window)."""
+        sent = self.last_command
+        if sent is not None and sent.get('frequency'):
+            return 1.0 / sent['frequency']
+        return 1.0 / (self.gait_frequency or self.config.cruise_frequency)
+
+    # --- the step -------------------------------------------------------------------------
+    def step(self, now):
+        """Advance to ``now``; returns gait command text to publish, or None."""
+        dt = 0.0 if self.last_step is None else min(1.0, max(0.0, now - self.last_step))
+        self.last_step = now
+        newest = self.filter.newest_time
+        lost = newest is None or now - newest > self.config.pose_timeout
+        if lost and not self.lost and newest is not None:
+            self.filter.reset()  # the next poses start a fresh average
+        self.lost = lost
+        self.estimate = None if lost else self.filter.estimate(self.period, now)
+        if self.mode == 'idle':
+            return None
+        if self.mode == 'stop':
+            return self._send(STOP_COMMAND, now)
+        if self.config.goal_timeout and now - self.started > self.config.goal_timeout and (
+                self.status not in ('reached', 'holding', 'failed')):
+            self._finish('failed', f'gave up after goal_timeout '
+                         f'{self.config.goal_timeout:g} s', now)
+        if self.status == 'failed':
+            return self._send(STOP_COMMAND, now)
+        if newest is None and now - self.started <= self.config.pose_timeout:
+            self.status, self.reason = 'acquiring', 'waiting for the first pose'
+            return None
+        if lost:
+            self.status = 'lost_pose'
+            self.reason = (f'no pose for more than pose_timeout {self.config.pose_timeout:g} s'
+                           f' (tracker lost the fish?): {self.config.lost_action}')
+            self.heading_ctl.reset()
+            if self.config.lost_action == 'stop':
+                return self._send(STOP_COMMAND, now)
+            return None
+        est = self.estimate
+        if est is None or not est.full:
+            if self.status in ('lost_pose', 'acquiring'):
+                self.status = 'acquiring'
+                self.reason = 'averaging one tail-beat period of poses before steering'
+            return None
+        if self.status in ('lost_pose', 'acquiring'):
+            self.status, self.reason = 'swimming', ''
+        desired, frequency = self._guide(est, dt, now)
+        if desired is None:  # arrived and stopping
+            return self._send(STOP_COMMAND, now)
+        desired = self._fence(est, desired)
+        if self.fenced and self.config.fence_action == 'stop':
+            return self._send(STOP_COMMAND, now)
+        return self._send(self._steer(est, desired, frequency, dt), now)
+
+    def _guide(self, est, dt, now):
+        """(desired heading or None to stop, frequency) of the mode."""
+        cfg = self.config
+        if self.mode == 'heading':
+            return self.goal_heading, cfg.cruise_frequency
+        if self.mode == 'goto':
+            return self._toward(est, self.goal, now)
+        return self._along_path(est, dt, now)
+
+    def _toward(self, est, goal, now):
+        cfg = self.config
+        d = math.dist(est.position, goal)
+        if self.status in ('reached', 'holding'):
+            if self.arrival == 'stop' or d <= 2 * cfg.goal_tolerance:
+                return None, cfg.slow_frequency
+            self.status = 'swimming'  # drifted off: come back
+        elif d <= cfg.goal_tolerance:
+            self._finish('reached' if self.arrival == 'stop' else 'holding',
+                         f'within {cfg.goal_tolerance:g} m of the goal', now)
+            return None, cfg.slow_frequency
+        frequency = cfg.slow_frequency + (cfg.cruise_frequency - cfg.slow_frequency) * min(
+            1.0, d / cfg.slow_radius if cfg.slow_radius > 0 else 1.0)
+        return math.atan2(goal[1] - est.y, goal[0] - est.x), frequency
+
+    def _along_path(self, est, dt, now):
+        cfg = self.config
+        if not self._segments:  # the first segment runs from where the fish is
+            points = [est.position, *self.waypoints]
+            if self.loop:
+                points.append(self.waypoints[0])
+            self._segments = [(a, b) for a, b in zip(points[:-1], points[1:], strict=True)
+                              if math.dist(a, b) > 1e-9]
+            self.segment = 0
+            if not self._segments:  # already at the only waypoint
+                self.passed.append(now)
+                return self._toward(est, self.waypoints[-1], now)
+        if self.segment >= len(self._segments):  # the end of an open path
+            return self._toward(est, self.waypoints[-1], now)
+        a, b = self._segments[self.segment]
+        tr = track(est.position, a, b)
+        if tr.to_go <= cfg.switch_distance or math.dist(est.position, b) <= cfg.goal_tolerance:
+            self.passed.append(now)
+            self.segment += 1
+            self.los.reset()
+            if self.segment >= len(self._segments):
+                if self.loop:
+                    self.laps += 1
+                    lap = [(p, q) for p, q in zip(
+                        [*self.waypoints], [*self.waypoints[1:], self.waypoints[0]],
+                        strict=True) if math.dist(p, q) > 1e-9]
+                    self._segments = lap or self._segments
+                    self.segment = 0
+                else:
+                    return self._toward(est, self.waypoints[-1], now)
+            a, b = self._segments[self.segment]
+            tr = track(est.position, a, b)
+        self.cross_track = tr.cross
+        return self.los.heading(tr, dt), cfg.cruise_frequency
+
+    def _fence(self, est, desired):
+        """The desired heading, or the bearing of the tank centre while the predicted
+        position is within the margin (with a hysteresis of a quarter margin)."""
+        cfg = self.config
+        # the velocity over whole periods spanning at least FENCE_WINDOW_S: a turn in place
+        # swings the head fast within a cycle but moves it little over several
+        period = self.period
+        est = self.filter.estimate(period * max(1, math.ceil(FENCE_WINDOW_S / period - 1e-9)),
+                                   est.t) or est
+        # a turn in place swings the head round an arc: its velocity says nothing of where
+        # the fish goes, so only the position now is checked
+        horizon = 0.0 if self.turning else cfg.fence_horizon
+        if self.mode == 'goto' and self.goal is not None and est.speed > 1e-6:
+            horizon = min(horizon, math.dist(est.position, self.goal) / est.speed)
+        ahead = (est.x + est.vx * horizon, est.y + est.vy * horizon)
+        margin = self.tank.margin
+        if self.fenced:
+            # held until the fish has turned (no turn in place under way) and its prediction
+            # is clear by a quarter margin more
+            trip = self.turning or self.tank.clearance(ahead) < 1.25 * margin
+        else:
+            inward = self.tank.inward(est.position)
+            outward = est.vx * math.cos(inward) + est.vy * math.sin(inward) < 0
+            trip = self.tank.clearance(ahead) < margin and (
+                outward or self.tank.clearance(est.position) < margin)
+        if trip:
+            if not self.fenced:
+                self.heading_ctl.reset()
+                self.reason = (f'predicted position ({ahead[0]:.2f}, {ahead[1]:.2f}) m within '
+                               f'the {margin:g} m margin: '
+                               + ('turning to the tank centre' if cfg.fence_action == 'turn'
+                                  else 'stopped'))
+            self.fenced = True
+            self.status = 'fence'
+            return self.tank.inward(est.position)
+        if self.fenced:
+            self.fenced = False
+            self.status, self.reason = 'swimming', ''
+        return desired
+
+    def _steer(self, est, desired, frequency, dt):
+        """The gait command that turns the swimming direction towards ``desired``."""
+        cfg = self.config
+        error = wrap(desired - est.heading)
+        degrees = abs(math.degrees(error))
+        if self.turning and degrees < cfg.turn_exit:
+            self.turning = 0
+            self.heading_ctl.reset()
+        elif not self.turning and degrees > cfg.turn_enter:
+            self.turning = 1 if error > 0 else -1
+        if self.turning:
+            return turn_command(cfg.turn_motion, self.turning, cfg.turn_frequency)
+        B = self.heading_ctl.update(error, dt, est.yaw_rate)
+        return {'motion': 'cruising_straight', 'B': round(B, DIGITS),
+                'M': cfg.cruise_amplitude, 'frequency': round(frequency, DIGITS)}
+
+    def _finish(self, status, reason, now):
+        self.status, self.reason = status, reason
+        self.finished = now
+
+    def _send(self, command, now):
+        """``command`` as text if it differs enough from the last and the rate allows."""
+        last = self.last_command
+        if last is not None and _close(command, last):
+            return None
+        if now - self.last_command_time < 1.0 / self.config.command_rate:
+            return None
+        self.last_command = dict(command)
+        self.last_command_time = now
+        self.commands_sent += 1
+        return command_text(command)
+
+    # --- the state ------------------------------------------------------------------------
+    def progress(self):
+        """(fraction done 0..1 or None, distance to go in m or None)."""
+        est = self.estimate
+        if self.mode == 'goto' and self.goal is not None:
+            if est is None:
+                return None, None
+            d = math.dist(est.position, self.goal)
+            return (1.0 if self.status in ('reached', 'holding') else None), d
+        if self.mode == 'path' and self.waypoints:
+            n = len(self.waypoints)
+            if not self._segments or est is None:
+                return 0.0, None
+            if self.segment >= len(self._segments):
+                return 1.0, math.dist(est.position, self.waypoints[-1])
+            a, b = self._segments[self.segment]
+            rest = polyline_length([b for _, b in self._segments[self.segment:]])
+            to_go = max(0.0, track(est.position, a, b).to_go) + rest
+            done = min(len(self.passed), n) / n if not self.loop else (len(self.passed) % (
+                n + 1)) / n
+            return min(1.0, done), to_go
+        return None, None
+
+    def state(self, now):
+        """The state as a plain dict (the node publishes it as YAML on ``pilot/state``)."""
+        done, to_go = self.progress()
+        est = self.estimate
+        out = {
+            'mode': self.mode,
+            'status': self.status,
+            'reason': self.reason,
+            'goal': None if self.goal is None else [round(v, 4) for v in self.goal],
+            'heading_goal_deg': (None if self.goal_heading is None
+                                 else round(math.degrees(self.goal_heading), 2)),
+            'waypoints': len(self.waypoints),
+            'waypoints_passed': len(self.passed),
+            'loop': self.loop,
+            'laps': self.laps,
+            'progress': None if done is None else round(done, 4),
+            'distance_to_go_m': None if to_go is None else round(to_go, 4),
+            'cross_track_m': None if self.cross_track is None else round(self.cross_track, 4),
+            'turning': self.turning != 0,
+            'fence': self.fenced,
+            'pose': 'lost' if self.lost else 'ok',
+            'position': None if est is None else [round(est.x, 4), round(est.y, 4)],
+            'heading_deg': None if est is None else round(math.degrees(wrap(est.heading)), 2),
+            'speed_m_s': None if est is None else round(est.speed, 4),
+            'poses_dropped': self.filter.dropped,
+            'commands_sent': self.commands_sent,
+            'command': self.last_command,
+            'request': {'count': self.request_info.count, 'text': self.request_info.text,
+                        'result': self.request_info.result,
+                        'reason': self.request_info.reason},
+        }
+        return out
+
+    def path_points(self):
+        """The polyline to show: the current segments (or the waypoints), as (x, y)."""
+        if self._segments:
+            return [self._segments[0][0], *(b for _, b in self._segments)]
+        if self.goal is not None:
+            return [self.goal]
+        return list(self.waypoints)
+
+
+def command_text(command):
+    """A gait command mapping as one line of YAML (flow style)."""
+    return yaml.safe_dump(dict(command), default_flow_style=True, sort_keys=False).strip()
+
+
+def turn_command(motion, direction, frequency):
+    """The turn-in-place gait turning left (``direction`` +1) or right (-1)."""
+    gait = PRESETS[motion]
+    B, R = gait.B, gait.R
+    if (direction > 0) == (B > 0):  # a positive B turns right; mirror it: B -> -B, R -> 1/R
+        B, R = -B, 1.0 / R
+    return {'motion': motion, 'B': B, 'R': round(R, 6), 'frequency': frequency}
+
+
+def check_waypoints(points, tank):
+    """Waypoints as a list of (x, y) floats, or :class:`PilotError` naming the bad one."""
+    try:
+        points = [(float(p[0]), float(p[1])) for p in points]
+    except (TypeError, ValueError, IndexError):
+        raise PilotError('waypoints must be pairs of numbers (x, y) in m') from None
+    if not points:
+        raise PilotError('a path needs at least one waypoint')
+    if len(points) > MAX_WAYPOINTS:
+        raise PilotError(f'a path holds at most {MAX_WAYPOINTS} waypoints, received '
+                         f'{len(points)}')
+    for i, p in enumerate(points):
+        why = tank.why_not(p, f'waypoint {i + 1}')
+        if why:
+            raise PilotError(why)
+    return points
+
+
+def load_path(path):
+    """Waypoints and the loop flag from a YAML path file.
+
+    The file holds ``waypoints: [[x, y], ...]`` (m, in ``tank``) and optionally
+    ``loop: true``; a bare list of pairs is taken too.
+    """
+    try:
+        with open(path) as fh:
+            data = yaml.safe_load(fh)
+    except OSError as exc:
+        raise PilotError(f'cannot read the path file {path}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise PilotError(f'the path file {path} is not YAML: {exc}') from None
+    if isinstance(data, list):
+        data = {'waypoints': data}
+    if not isinstance(data, dict) or 'waypoints' not in data:
+        raise PilotError(f'{path}: expected a mapping with waypoints: [[x, y], ...] (m) and '
+                         'optionally loop: true')
+    unknown = sorted(set(data) - {'waypoints', 'loop'})
+    if unknown:
+        raise PilotError(f'{path}: unknown key(s) {", ".join(unknown)}; a path file holds '
+                         'waypoints and loop')
+    points = data['waypoints']
+    if not isinstance(points, list) or not all(
+            isinstance(p, (list, tuple)) and len(p) == 2 for p in points):
+        raise PilotError(f'{path}: waypoints must be a list of [x, y] pairs (m)')
+    loop = data.get('loop', False)
+    if not isinstance(loop, bool):
+        raise PilotError(f'{path}: loop must be true or false, received {loop!r}')
+    for i, p in enumerate(points):
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                   for v in p):
+            raise PilotError(f'{path}: waypoint {i + 1} {p} is not a pair of finite numbers')
+    return [tuple(map(float, p)) for p in points], loop
+
+
+def _number(text, what):
+    try:
+        value = float(text)
+    except ValueError:
+        raise PilotError(f'{what} must be a number, received {text!r}') from None
+    if not math.isfinite(value):
+        raise PilotError(f'{what} must be finite, received {text!r}')
+    return value
+
+
+def _close(a, b):
+    if set(a) != set(b):
+        return False
+    for key, value in a.items():
+        other = b[key]
+        if key == 'B':
+            if abs(value - other) >= B_DEADBAND:
+                return False
+        elif value != other:
+            return False
+    return True
