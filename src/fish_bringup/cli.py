@@ -23,7 +23,8 @@ def build_parser():
         description='Robotic fish suite: the general kinematic model (CPG + travelling wave) '
                     'on ROS 2 Jazzy.',
         epilog='Nodes run as their own executables: fish-cpg, fish-sim, '
-               'fish-servo-driver (and fish-servo-emulator for dry runs), fish-tracker. '
+               'fish-servo-driver (and fish-servo-emulator for dry runs), fish-tracker, '
+               'fish-pilot. '
                'Each takes --ros-args.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
 
@@ -40,6 +41,10 @@ def build_parser():
                    help='seconds to wait for the cpg node (default: %(default)s)')
     p.add_argument('--node', default=f'{contract.NAMESPACE}/cpg',
                    help='fully qualified name of the cpg node (default: %(default)s)')
+
+    from fish_bringup.pilot_client import add_parser as add_pilot_parser
+
+    add_pilot_parser(sub)
 
     p = sub.add_parser(
         'estop', help='latch or release the e-stop',
@@ -93,6 +98,10 @@ def build_parser():
     p.add_argument('--robot', metavar='FILE|NAME', default=None,
                    help='robot description given to every node (a YAML file, or a shipped '
                         'one: prototype, eel; default: the prototype)')
+    p.add_argument('--real-time-factor', type=float, default=None, metavar='F',
+                   help='sim: run F simulated seconds per wall second, every node on the '
+                        "sim's /clock (use_sim_time); the virtual camera and the tracker "
+                        'then work F times as hard (default: real time)')
 
     p = sub.add_parser('bag', help='record, play and inspect rosbag2 bags (rosbags)',
                        description='rosbag2 bags (version 9, MCAP or sqlite3) through '
@@ -281,6 +290,10 @@ def main(argv=None):
         from fish_bringup import track_cli
 
         return getattr(track_cli, args.command)(args)
+    if args.command == 'pilot':
+        from fish_bringup import pilot_client
+
+        return pilot_client.main(args)
     if args.command == 'estop':
         from fish_bringup import estop_client
 

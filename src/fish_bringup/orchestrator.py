@@ -19,6 +19,7 @@ orchestrator
   then SIGKILL, leaving none behind (the recorder last, so it keeps the final messages).
 """
 
+import math
 import os
 import signal
 import subprocess
@@ -442,6 +443,17 @@ def up_main(args):
                 raise SystemError_(f'--set takes NODE.PARAM=VALUE for a node of this system, '
                                    f'received {item!r}')
             match[0].ros_args += ['-p', f'{param}:={value}']
+        rtf = getattr(args, 'real_time_factor', None)
+        if rtf is not None:
+            if not (math.isfinite(rtf) and 0 < rtf <= 100):
+                raise SystemError_(f'--real-time-factor must be > 0 and <= 100, received {rtf}')
+            if not any(s.name == 'sim' for s in specs):
+                raise SystemError_('--real-time-factor is for the sim backend (the sim '
+                                   'publishes /clock)')
+            for s in specs:  # the sim publishes /clock; every node runs on it
+                s.ros_args += (['-p', f'real_time_factor:={float(rtf)!r}',
+                                '-p', 'publish_clock:=true'] if s.name == 'sim'
+                               else ['-p', 'use_sim_time:=true'])
         if getattr(args, 'robot', None):
             from fish_msgs_py.robot import RobotError, load_robot
             try:

@@ -13,6 +13,7 @@ NODE_MODULES = {
     'sim': 'fish_dynamics_sim.node',
     'servo_driver': 'fish_servo_driver.node',
     'tracker': 'fish_tracker.node',
+    'pilot': 'fish_pilot.node',
 }
 
 

@@ -50,6 +50,11 @@ TOPIC_IMAGE = '/camera/image_raw'
 TOPIC_CLOCK = '/clock'
 TOPIC_DIAGNOSTICS = '/diagnostics'
 TOPIC_ESTOP = 'estop'
+TOPIC_PILOT_GOAL = 'pilot/goal'
+TOPIC_PILOT_WAYPOINTS = 'pilot/waypoints'
+TOPIC_PILOT_COMMAND = 'pilot/command'
+TOPIC_PILOT_STATE = 'pilot/state'
+TOPIC_PILOT_PATH = 'pilot/path'
 
 # QoS kinds (see fish_msgs_py.qos for the profiles).
 QOS_COMMAND = 'command'  # reliable, volatile, depth 10
@@ -76,6 +81,11 @@ TOPICS = {
     TOPIC_CLOCK: ('rosgraph_msgs/msg/Clock', QOS_DEFAULT),
     TOPIC_DIAGNOSTICS: ('diagnostic_msgs/msg/DiagnosticArray', QOS_DEFAULT),
     TOPIC_ESTOP: ('std_msgs/msg/Bool', QOS_LATCHED),
+    TOPIC_PILOT_GOAL: ('geometry_msgs/msg/PoseStamped', QOS_COMMAND),
+    TOPIC_PILOT_WAYPOINTS: ('nav_msgs/msg/Path', QOS_COMMAND),
+    TOPIC_PILOT_COMMAND: ('std_msgs/msg/String', QOS_COMMAND),
+    TOPIC_PILOT_STATE: ('std_msgs/msg/String', QOS_LATCHED),
+    TOPIC_PILOT_PATH: ('nav_msgs/msg/Path', QOS_LATCHED),
 }
 
 FRAME_TANK = 'tank'

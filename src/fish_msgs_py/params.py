@@ -69,6 +69,11 @@ def robot_help_lines(derived, width=21):
     return _lines(table, width)
 
 
+def parameter_lines(table, width=21):
+    """``--help`` lines of a parameter table: each name, default and description."""
+    return _lines(table, width)
+
+
 def _lines(table, width):
     lines = []
     for name, (default, text, _) in table.items():

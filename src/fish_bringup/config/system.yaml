@@ -7,6 +7,7 @@ namespace: /fish
 nodes:
   cpg: {params: cpg.yaml}
   tracker: {params: tracker.yaml}
+  pilot: {params: pilot.yaml}
 backends:
   sim:
     sim: {params: sim.yaml}

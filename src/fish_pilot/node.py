@@ -1,0 +1,298 @@
+"""The pilot node: head poses and goals in; gait commands, the pilot's state and path out.
+
+A thin wrapper of :class:`fish_pilot.pilot.Pilot`. The pilot commands the cpg only through
+``gait_command``, like any user, at most ``command_rate`` times a second; in ``idle`` it
+publishes nothing there. Every setting of :data:`fish_pilot.config.SETTINGS` is a ROS
+parameter with its descriptor and range, settable at run time (``ros2 param set``) through
+the same validation as at start-up.
+"""
+
+import math
+import sys
+
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.params import declare_read_only, declare_robot, help_text, parameter_lines
+from fish_msgs_py.params import float_range as _f
+from fish_msgs_py.runner import run_node
+from fish_pilot.config import SETTINGS, PilotConfig
+from fish_pilot.errors import PilotError
+from fish_pilot.pilot import COMMAND_HELP, Pilot
+
+NODE_NAME = 'pilot'
+POSE_SOURCES = ('head_pose', 'odom')
+
+#: Parameters that mirror the robot description: name -> (robot -> value, text, extras).
+ROBOT_PARAMETERS = {
+    'tank_length_m': (lambda r: r.tank.length_m, 'tank x extent [m]', _f(0.01, 1000)),
+    'tank_width_m': (lambda r: r.tank.width_m, 'tank y extent [m]', _f(0.01, 1000)),
+}
+
+#: Read-only parameters: name -> (default, description, descriptor extras).
+PARAMETERS = {
+    'pose_source': ('head_pose', "where poses come from: 'head_pose' (the tracker, as on the "
+                                 "real fish) or 'odom' (the sim's ground truth)", None),
+    'control_rate': (10.0, 'rate of the control step when no pose arrives (timeouts) [Hz]; '
+                           'a pose is acted on as it arrives', _f(1, 200)),
+    'state_rate': (2.0, 'rate of pilot/state while nothing changes [Hz]; a change of mode, '
+                        'status or request is published at once', _f(0.1, 50)),
+    'diagnostics_period': (1.0, 'period of /diagnostics [s]', _f(0.1, 60)),
+}
+
+
+def _descriptor(setting):
+    unit = f' [{setting.unit}]' if setting.unit and setting.unit != '1' else ''
+    if setting.choices:
+        return ParameterDescriptor(description=f'{setting.description}',
+                                   additional_constraints='one of ' + ', '.join(
+                                       setting.choices))
+    return ParameterDescriptor(description=f'{setting.description}{unit}',
+                               floating_point_range=_f(setting.low, setting.high)[
+                                   'floating_point_range'])
+
+
+def yaw_of(q):
+    """Yaw (rad) of a geometry_msgs Quaternion."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+class PilotNode(Node):
+    """ROS wrapper of :class:`~fish_pilot.pilot.Pilot`."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
+        self.robot, tank = declare_robot(self, ROBOT_PARAMETERS)
+        p = declare_read_only(self, PARAMETERS)
+        if p['pose_source'] not in POSE_SOURCES:
+            raise PilotError(f"pose_source must be 'head_pose' or 'odom', received "
+                             f"{p['pose_source']!r}")
+        for name, setting in SETTINGS.items():
+            self.declare_parameter(name, setting.default, _descriptor(setting))
+        config = PilotConfig(**{n: self.get_parameter(n).value for n in SETTINGS})
+        self.pilot = Pilot(config, tank=(tank['tank_length_m'], tank['tank_width_m']),
+                           body_length=sum(self.robot.lengths_m))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        def pub(msg_type, topic):
+            return self.create_publisher(msg_type, topic, qos.for_topic(topic))
+
+        self.pub_gait = pub(String, contract.TOPIC_GAIT_COMMAND)
+        self.pub_state = pub(String, contract.TOPIC_PILOT_STATE)
+        self.pub_path = pub(Path, contract.TOPIC_PILOT_PATH)
+        self.pub_diag = pub(DiagnosticArray, contract.TOPIC_DIAGNOSTICS)
+        if p['pose_source'] == 'odom':
+            self.create_subscription(Odometry, contract.TOPIC_ODOM, self._on_odom,
+                                     qos.for_topic(contract.TOPIC_ODOM))
+        else:
+            self.create_subscription(PoseStamped, contract.TOPIC_HEAD_POSE, self._on_pose,
+                                     qos.for_topic(contract.TOPIC_HEAD_POSE))
+        self.create_subscription(String, contract.TOPIC_GAIT, self._on_gait,
+                                 qos.for_topic(contract.TOPIC_GAIT))
+        self.create_subscription(PoseStamped, contract.TOPIC_PILOT_GOAL, self._on_goal,
+                                 qos.for_topic(contract.TOPIC_PILOT_GOAL))
+        self.create_subscription(Path, contract.TOPIC_PILOT_WAYPOINTS, self._on_waypoints,
+                                 qos.for_topic(contract.TOPIC_PILOT_WAYPOINTS))
+        self.create_subscription(String, contract.TOPIC_PILOT_COMMAND, self._on_command,
+                                 qos.for_topic(contract.TOPIC_PILOT_COMMAND))
+        self.poses = 0
+        self.poses_refused = 0
+        self.last_refused_pose = ''
+        self.last_published = None
+        self.last_state_time = -math.inf
+        self.state_period = 1.0 / p['state_rate']
+        self.create_timer(1.0 / p['control_rate'], self._step)
+        self.create_timer(p['diagnostics_period'], self._publish_diagnostics)
+        self._step()
+        self.get_logger().info(
+            f'pilot up: {p["pose_source"]} -> {self.get_namespace()}/'
+            f'{contract.TOPIC_GAIT_COMMAND}, tank {self.pilot.tank.length:g} x '
+            f'{self.pilot.tank.width:g} m, margin {self.pilot.tank.margin:g} m, idle')
+
+    def _now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- parameters -----------------------------------------------------------------------
+    def _validate_parameters(self, params):
+        changes = {q.name: q.value for q in params if q.name in SETTINGS}
+        if changes:
+            try:
+                self._config_with(changes)
+            except (PilotError, ValueError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _config_with(self, changes):
+        config = self.pilot.config.replace(**changes)
+        Pilot(config, tank=self.pilot.tank_size)  # the margin must fit the tank
+        return config
+
+    def _apply_parameters(self, params):
+        changes = {q.name: q.value for q in params if q.name in SETTINGS}
+        if changes:
+            self.pilot.configure(self._config_with(changes))
+            self.get_logger().info('pilot settings changed: ' + ', '.join(
+                f'{k}={v}' for k, v in changes.items()))
+
+    # --- inputs ---------------------------------------------------------------------------
+    def _on_pose(self, msg):
+        self._pose(msg.header, msg.pose)
+
+    def _on_odom(self, msg):
+        self._pose(msg.header, msg.pose.pose)
+
+    def _pose(self, header, pose):
+        if header.frame_id not in ('', contract.FRAME_TANK):
+            self.poses_refused += 1
+            self.last_refused_pose = (f"pose in frame {header.frame_id!r}, not "
+                                      f"'{contract.FRAME_TANK}'")
+            return
+        self.poses += 1
+        self.pilot.add_pose(convert.time_seconds(header.stamp), pose.position.x,
+                            pose.position.y, yaw_of(pose.orientation))
+        self._step()
+
+    def _on_gait(self, msg):
+        try:
+            gait = yaml.safe_load(msg.data)
+            self.pilot.set_gait_frequency(float(gait['frequency']))
+        except (yaml.YAMLError, TypeError, KeyError, ValueError):
+            pass  # not the cpg's gait: the filter keeps the frequency it has
+
+    def _on_command(self, msg):
+        self._request(lambda now: self.pilot.request(msg.data, now), msg.data)
+
+    def _on_goal(self, msg):
+        p = msg.pose.position
+        text = f'goto {p.x:g} {p.y:g}'
+        if msg.header.frame_id not in ('', contract.FRAME_TANK):
+            self._refused(text, PilotError(
+                f"the goal is in frame {msg.header.frame_id!r}; send it in "
+                f"'{contract.FRAME_TANK}'"))
+            return
+        self._request(lambda now: self.pilot.goto((p.x, p.y), now, text=text), text)
+
+    def _on_waypoints(self, msg):
+        frames = {ps.header.frame_id for ps in msg.poses} | {msg.header.frame_id}
+        text = f'path of {len(msg.poses)} point(s)'
+        if frames - {'', contract.FRAME_TANK}:
+            self._refused(text, PilotError(
+                f'the path is in frame(s) {sorted(frames - {""})}; send it in '
+                f"'{contract.FRAME_TANK}'"))
+            return
+        points = [(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]
+        self._request(lambda now: self.pilot.follow(points, now, loop=False, text=text), text)
+
+    def _request(self, call, text):
+        try:
+            call(self._now())
+        except PilotError as exc:
+            self.get_logger().error(f'pilot request {text!r} refused, mode unchanged: {exc}')
+            self._publish_diagnostics()
+        else:
+            self.get_logger().info(f'pilot: {text} accepted')
+        self._step(force_state=True)
+
+    def _refused(self, text, exc):
+        self.pilot._refuse(text, self._now(), exc)
+        self.get_logger().error(f'pilot request {text!r} refused, mode unchanged: {exc}')
+        self._publish_diagnostics()
+        self._step(force_state=True)
+
+    # --- the step and the outputs ---------------------------------------------------------
+    def _step(self, force_state=False):
+        now = self._now()
+        text = self.pilot.step(now)
+        if text is not None:
+            self.pub_gait.publish(String(data=text))
+        state = self.pilot.state(now)
+        key = (state['mode'], state['status'], state['request']['count'], state['fence'],
+               state['turning'], state['waypoints_passed'], state['pose'])
+        if force_state or key != self.last_published or (
+                now - self.last_state_time >= self.state_period):
+            self.pub_state.publish(String(data=yaml.safe_dump(state, sort_keys=False)))
+            if key[:3] != (self.last_published or (None,) * 3)[:3] or force_state:
+                self._publish_path()
+            if self.last_published and key[1] != self.last_published[1]:
+                self.get_logger().info(f'pilot {state["mode"]}: {state["status"]}'
+                                       + (f' ({state["reason"]})' if state['reason'] else ''))
+            self.last_published = key
+            self.last_state_time = now
+
+    def _publish_path(self):
+        msg = Path()
+        msg.header.frame_id = contract.FRAME_TANK
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for x, y in self.pilot.path_points():
+            ps = PoseStamped()
+            ps.header = msg.header
+            ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+            ps.pose.orientation.w = 1.0
+            msg.poses.append(ps)
+        self.pub_path.publish(msg)
+
+    def _publish_diagnostics(self):
+        pilot = self.pilot
+        state = pilot.state(self._now())
+        request = state['request']
+        if pilot.status in ('lost_pose', 'failed'):
+            level, message = DiagnosticStatus.WARN, f'{pilot.status}: {pilot.reason}'
+        elif request['result'] == 'refused':
+            level, message = DiagnosticStatus.WARN, (f'refused {request["text"]!r}: '
+                                                     f'{request["reason"]}')
+        elif pilot.fenced:
+            level, message = DiagnosticStatus.WARN, pilot.reason
+        else:
+            level, message = DiagnosticStatus.OK, f'{pilot.mode}: {pilot.status}'
+        values = {k: v for k, v in state.items() if k not in ('request', 'command')}
+        values.update(poses=self.poses, poses_refused=self.poses_refused,
+                      last_refused_pose=self.last_refused_pose,
+                      last_request=request['text'], last_request_result=request['result'],
+                      last_request_reason=request['reason'],
+                      last_command=pilot.last_command)
+        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: pilot',
+                                  hardware_id='pilot', level=level, message=message)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+
+def main(args=None):
+    """Entry point of ``fish-pilot`` (takes ``--ros-args`` like any ROS node)."""
+    return run_node(PilotNode, 'fish-pilot', _help(), (PilotError,), args)
+
+
+def _help():
+    settings = {name: (s.default, f'{s.description}'
+                       + (f' [{s.unit}]' if s.unit and s.unit != '1' else '')
+                       + (f' ({s.low:g}..{s.high:g})' if not s.choices else
+                          f' ({" | ".join(s.choices)})'), None)
+                for name, s in SETTINGS.items()}
+    intro = [
+        'usage: fish-pilot [--ros-args -p NAME:=VALUE ... --params-file FILE -r __ns:=/NS]',
+        '',
+        "The pilot of the robotic fish: closes the loop on the head pose (the tracker's",
+        "/fish/head_pose, or the sim's /fish/odom) and steers through /fish/gait_command.",
+        'It starts idle (publishes nothing). Drive it with `fish pilot ...`, or:',
+        '  /fish/pilot/goal       geometry_msgs/PoseStamped in tank: go there',
+        '  /fish/pilot/waypoints  nav_msgs/Path in tank: follow it',
+        f'  /fish/pilot/command    std_msgs/String: {COMMAND_HELP}',
+        'It publishes /fish/pilot/state (latched YAML), /fish/pilot/path, /diagnostics.',
+        '',
+    ]
+    lines = help_text(intro, PARAMETERS, width=20, derived=ROBOT_PARAMETERS).split('\n')
+    lines += ['', 'control settings (read-write: ros2 param set /fish/pilot NAME VALUE):']
+    lines += parameter_lines(settings, width=20)
+    return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
