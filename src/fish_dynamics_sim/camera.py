@@ -23,6 +23,9 @@ from fish_msgs_py.robot import PROTOTYPE
 TANK_SIZE_M = PROTOTYPE.tank.size
 ENCODINGS = ('rgb8', 'bgr8', 'mono8')
 
+#: What ``occlude`` may hide.
+OCCLUDE = ('', 'front', 'rear', 'both')
+
 
 @dataclass
 class CameraConfig:
@@ -43,7 +46,7 @@ class CameraConfig:
     noise_sigma: float = 0.0  # per channel, in 0..255 units
     blur_sigma_px: float = 0.0
     lighting_gradient: float = 0.0  # brightness falls by this fraction from left to right
-    occlude: str = ''  # '', 'front' or 'rear'
+    occlude: str = ''  # '', 'front', 'rear' or 'both'
     distractors: list = field(default_factory=list)  # [(x, y, 'front'|'rear'), ...]
     supersample: int = 4
 
@@ -51,8 +54,8 @@ class CameraConfig:
         if self.encoding not in ENCODINGS:
             raise ValueError(f'camera encoding must be one of {", ".join(ENCODINGS)}, '
                              f'received {self.encoding!r}')
-        if self.occlude not in ('', 'front', 'rear'):
-            raise ValueError(f"camera occlude must be '', 'front' or 'rear', received "
+        if self.occlude not in OCCLUDE:
+            raise ValueError(f"camera occlude must be '', 'front', 'rear' or 'both', received "
                              f'{self.occlude!r}')
         if not (16 <= self.width <= 8192 and 16 <= self.height <= 8192):
             raise ValueError(f'camera size must be 16..8192 px a side, received '
@@ -110,7 +113,7 @@ class VirtualCamera:
         radius = {'front': c.marker_radius_m * (1.4 if mono else 1.0),
                   'rear': c.marker_radius_m}
         for name, pos in (('front', front), ('rear', rear)):
-            if c.occlude != name:
+            if c.occlude not in (name, 'both'):
                 shapes.append(('disc', (pos[0], pos[1], radius[name]), marker_rgb[name]))
         self._draw(frame, shapes)
         for dx, dy, which in c.distractors:

@@ -9,14 +9,16 @@ stamp, at ``camera_rate`` frames per second of the sim's time, so the tracker's 
 odom by stamp exactly, as when the sim drew the frames itself.
 """
 
+import dataclasses
 import math
 import sys
 
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
-from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
+from fish_dynamics_sim.camera import OCCLUDE, CameraConfig, VirtualCamera
 from fish_dynamics_sim.simulator import SimulationError
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.params import declare_read_only, declare_robot, help_text
@@ -35,7 +37,8 @@ PARAMETERS = {
     'camera_blur_px': (0.0, 'blur, Gaussian sigma [px]', _range(0, 20)),
     'camera_lighting_gradient': (0.0, 'brightness falls by this fraction across the image',
                                  _range(0, 0.95)),
-    'camera_occlude': ('', "hide a marker: '', 'front' or 'rear'", None),
+    'camera_occlude': ('', "hide a marker: '', 'front', 'rear' or 'both' (settable at run "
+                           'time on /fish/sim_camera, to test losing the fish)', None),
     'camera_distractors': ([0.0], 'flat x0, y0, x1, y1, ... [m] of blobs of the front '
                                   "marker's colour; [0.0]: none", None),
     'camera_seed': (0, 'seed of the camera noise', None),
@@ -69,8 +72,14 @@ class CameraNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
         robot, _ = declare_robot(self)
-        p = declare_read_only(self, PARAMETERS)
+        p = declare_read_only(self, {k: v for k, v in PARAMETERS.items()
+                                     if k != 'camera_occlude'})
+        self.declare_parameter('camera_occlude', '', ParameterDescriptor(
+            description=PARAMETERS['camera_occlude'][1],
+            additional_constraints="one of '', front, rear, both"))
+        p['camera_occlude'] = self.get_parameter('camera_occlude').value
         self.camera = camera_from_parameters(p, robot)
+        self.add_on_set_parameters_callback(self._on_parameters)
         self.period = 1.0 / p['camera_rate']
         self._next = None
         self.frames = 0
@@ -81,6 +90,18 @@ class CameraNode(Node):
         self.get_logger().info(f'virtual camera up: {p["camera_width"]} x '
                                f'{p["camera_height"]} {p["camera_encoding"]} at '
                                f'{p["camera_rate"]:g} Hz of sim time')
+
+    def _on_parameters(self, params):
+        for param in params:
+            if param.name == 'camera_occlude':
+                if param.value not in OCCLUDE:
+                    return SetParametersResult(
+                        successful=False, reason=f"camera_occlude must be one of '', front, "
+                                                 f'rear, both; received {param.value!r}')
+                self.camera.config = dataclasses.replace(self.camera.config,
+                                                         occlude=param.value)
+                self.get_logger().info(f'camera_occlude now {param.value!r}')
+        return SetParametersResult(successful=True)
 
     def _on_odom(self, msg):
         t = convert.time_seconds(msg.header.stamp)

@@ -100,9 +100,9 @@ class PoseFilter:
             step = wrap(yaw - yaw0)
             reach = self.max_speed * (t - t0) + self.jump_tolerance
             if math.hypot(x - x0, y - y0) > reach or abs(step) > self.max_yaw_jump:
-                self.dropped += 1
                 self.dropped_in_row += 1
                 if self.dropped_in_row < self.reacquire_after:
+                    self.dropped += 1
                     return False
                 self.restarts += 1
                 self.reset()

@@ -10,8 +10,12 @@ from dataclasses import dataclass
 
 
 def wrap(angle):
-    """``angle`` wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    """``angle`` wrapped to [-pi, pi] (the nearest remainder of 2 pi)."""
+    return math.remainder(angle, 2.0 * math.pi)
+
+
+#: Rounding allowance at the margin's edge, m (so x = length - margin is inside).
+EDGE_M = 1e-9
 
 
 @dataclass(frozen=True)
@@ -92,7 +96,8 @@ class Tank:
 
     def allows(self, point):
         """Whether ``point`` is finite and at least ``margin`` from every wall."""
-        return all(math.isfinite(v) for v in point) and self.clearance(point) >= self.margin
+        return all(math.isfinite(v) for v in point) and (
+            self.clearance(point) >= self.margin - EDGE_M)
 
     def why_not(self, point, what='the point'):
         """Why ``point`` is refused (a sentence), or None when :meth:`allows` it."""

@@ -91,12 +91,16 @@ class Pilot:
         self.lost = False
         self.commands_sent = 0
         self.finished = None
+        self.last_pose_time = None
         self.configure(config or PilotConfig())
 
     # --- settings -------------------------------------------------------------------------
     def configure(self, config):
         """Apply new settings (validated by :class:`PilotConfig`) without losing the goal."""
-        tank = Tank(*self.tank_size, margin=config.margin)  # raises on a margin too wide
+        try:
+            tank = Tank(*self.tank_size, margin=config.margin)
+        except ValueError as exc:  # a margin too wide for the tank
+            raise PilotError(str(exc)) from None
         self.config = config
         self.tank = tank
         self.filter.max_speed = config.max_speed
@@ -107,37 +111,41 @@ class Pilot:
     # --- requests -------------------------------------------------------------------------
     def request(self, text, now):
         """A text command (:data:`COMMAND_HELP`); raises :class:`PilotError` when refused."""
-        words = str(text).split()
         try:
-            if not words:
-                raise PilotError(f'empty pilot command; send one of: {COMMAND_HELP}')
-            word, args = words[0].lower(), words[1:]
-            if word == 'heading':
-                if len(args) != 1:
-                    raise PilotError(f'heading takes one angle in degrees, received {args}')
-                self.set_heading(math.radians(_number(args[0], 'heading')), now, text)
-            elif word == 'goto':
-                if len(args) not in (2, 3) or (len(args) == 3 and args[2] not in
-                                               ('stop', 'hold')):
-                    raise PilotError(f'goto takes X Y [stop|hold], received {args}')
-                self.goto((_number(args[0], 'x'), _number(args[1], 'y')), now,
-                          arrival=args[2] if len(args) == 3 else None, text=text)
-            elif word == 'path':
-                loop = bool(args) and args[-1] == 'loop'
-                values = [_number(a, 'path coordinate') for a in (args[:-1] if loop else args)]
-                if len(values) % 2:
-                    raise PilotError(f'path takes pairs X Y, received {len(values)} numbers')
-                self.follow(list(zip(values[::2], values[1::2], strict=True)), now, loop, text)
-            elif word in ('stop', 'idle'):
-                if args:
-                    raise PilotError(f'{word} takes no arguments, received {args}')
-                self.set_mode(word, now, text)
-            else:
-                raise PilotError(f'unknown pilot command {words[0]!r}; send one of: '
-                                 f'{COMMAND_HELP}')
+            call = self._parse(str(text), now)
         except PilotError as exc:
-            self._refuse(text, now, exc)
-            raise
+            raise self._refuse(text, now, exc) from None
+        call()  # each request records its own acceptance or refusal
+
+    def _parse(self, text, now):
+        """The request ``text`` as a call, or :class:`PilotError` when it does not parse."""
+        words = text.split()
+        if not words:
+            raise PilotError(f'empty pilot command; send one of: {COMMAND_HELP}')
+        word, args = words[0].lower(), words[1:]
+        if word == 'heading':
+            if len(args) != 1:
+                raise PilotError(f'heading takes one angle in degrees, received {args}')
+            heading = math.radians(_number(args[0], 'heading'))
+            return lambda: self.set_heading(heading, now, text)
+        if word == 'goto':
+            if len(args) not in (2, 3) or (len(args) == 3 and args[2] not in ('stop', 'hold')):
+                raise PilotError(f'goto takes X Y [stop|hold], received {args}')
+            point = (_number(args[0], 'x'), _number(args[1], 'y'))
+            arrival = args[2] if len(args) == 3 else None
+            return lambda: self.goto(point, now, arrival=arrival, text=text)
+        if word == 'path':
+            loop = bool(args) and args[-1] == 'loop'
+            values = [_number(a, 'path coordinate') for a in (args[:-1] if loop else args)]
+            if len(values) % 2:
+                raise PilotError(f'path takes pairs X Y, received {len(values)} numbers')
+            points = list(zip(values[::2], values[1::2], strict=True))
+            return lambda: self.follow(points, now, loop, text)
+        if word in ('stop', 'idle'):
+            if args:
+                raise PilotError(f'{word} takes no arguments, received {args}')
+            return lambda: self.set_mode(word, now, text)
+        raise PilotError(f'unknown pilot command {words[0]!r}; send one of: {COMMAND_HELP}')
 
     def set_heading(self, heading, now, text=None):
         if not math.isfinite(heading):
@@ -195,7 +203,6 @@ class Pilot:
         self.heading_ctl.reset()
         self.los.reset()
         self.request_info = Request(self.request_info.count + 1, text, 'accepted', '', now)
-        self.last_command_time = -math.inf  # a new mode acts at once
 
     def _refuse(self, text, now, exc):
         self.request_info = Request(self.request_info.count + 1, str(text), 'refused',
@@ -205,15 +212,22 @@ class Pilot:
     # --- poses ----------------------------------------------------------------------------
     def add_pose(self, t, x, y, yaw):
         """A head pose (``tank``, the frame's stamp); False when dropped as a jump."""
-        return self.filter.add(float(t), float(x), float(y), float(yaw))
+        kept = self.filter.add(float(t), float(x), float(y), float(yaw))
+        if kept:
+            self.last_pose_time = float(t)
+        return kept
 
     @property
     def period(self):
         """Tail-beat period of the gait in force, s (the filter's window)."""
         sent = self.last_command
         if sent is not None and sent.get('frequency'):
-            return 1.0 / sent['frequency']
-        return 1.0 / (self.gait_frequency or self.config.cruise_frequency)
+            period = 1.0 / sent['frequency']
+        else:
+            period = 1.0 / (self.gait_frequency or self.config.cruise_frequency)
+        # the filter keeps two periods (and at least its default)
+        self.filter.history = max(self.filter.history, 2.0 * period)
+        return period
 
     # --- the step -------------------------------------------------------------------------
     def step(self, now):
@@ -422,6 +436,7 @@ class Pilot:
         done, to_go = self.progress()
         est = self.estimate
         out = {
+            'time': round(now, 4),
             'mode': self.mode,
             'status': self.status,
             'reason': self.reason,
@@ -438,6 +453,7 @@ class Pilot:
             'turning': self.turning != 0,
             'fence': self.fenced,
             'pose': 'lost' if self.lost else 'ok',
+            'last_pose_time': self.last_pose_time,
             'position': None if est is None else [round(est.x, 4), round(est.y, 4)],
             'heading_deg': None if est is None else round(math.degrees(wrap(est.heading)), 2),
             'speed_m_s': None if est is None else round(est.speed, 4),

@@ -29,7 +29,7 @@ def fish(*args, timeout=30):
 def test_ready_commanded_from_another_process_and_all_gone_after_sigint(fish_up, probe):
     run = fish_up(*NO_CAMERA)
     run.wait_for('[fish up] ready', 60)  # how soon: the note's figures, not a bound here
-    assert len(run.pids('fish_')) == 3  # cpg, tracker, sim
+    assert len(run.pids('fish_')) == 4  # cpg, tracker, pilot, sim
     odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
     gaits = probe.subscribe(String, '/fish/gait', qos.LATCHED)
     probe.spin_until(lambda: odom and gaits, 10, 'odom and the gait')
