@@ -205,6 +205,7 @@ def build_parser():
                    help="swimming period for the metrics, s (default: the gait's; 1 s for "
                         '--joint-targets)')
     p.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
+    _add_pilot_arguments(p)
 
     p = sub.add_parser(
         'sweep', help='parameter sweep, one fish per point in one batch (Fig. 22)',
@@ -214,12 +215,15 @@ def build_parser():
                     'Fig. 22), or as a full grid with --grid.',
         epilog='example (Fig. 22): fish sweep --gait small_radius_turn --vary B=6:10:9 '
                '--vary R=6:10:9')
-    p.add_argument('--gait', metavar='PRESET|YAML', required=True, help=GAIT_HELP)
+    p.add_argument('--gait', metavar='PRESET|YAML',
+                   help=GAIT_HELP + ' (required, except with --pilot)')
     p.add_argument('--vary', action='append', required=True, metavar='NAME=START:STOP:COUNT',
-                   help='a gait field or model parameter and its values (repeatable)')
+                   help='a gait field or model parameter and its values (repeatable); with '
+                        '--pilot, a pilot setting (e.g. kp=4:20:5)')
     p.add_argument('--grid', action='store_true', help='sweep the product of all --vary')
     p.add_argument('--duration', type=float, default=20.0, help='s (default %(default)s)')
     _add_run_arguments(p, 'sweep_output')
+    _add_pilot_arguments(p)
 
     p = sub.add_parser(
         'demo', help='the main job: the whole fish, end to end, on the simulator',
@@ -258,6 +262,27 @@ def _model_parameters():
     from fish_dynamics_sim.offline import MODEL_PARAMETERS
 
     return MODEL_PARAMETERS
+
+
+def _add_pilot_arguments(p):
+    g = p.add_argument_group(
+        'closed loop (the pilot core in the loop, fed from the simulated head pose)')
+    g.add_argument('--pilot', metavar='REQUEST|FILE.yaml',
+                   help="a pilot request ('goto 2.5 1.5', 'heading 90', 'path X1 Y1 X2 Y2 ... "
+                        "[loop]') or a path file (waypoints: [[x, y], ...], loop: true); "
+                        'writes pilot.png and the pilot figures into metrics.json. '
+                        '--gait is then the gait before the first command (default: at rest)')
+    g.add_argument('--pilot-set', action='append', default=[], metavar='NAME=VALUE',
+                   help='a pilot setting (fish-pilot --help lists them), e.g. --pilot-set '
+                        'kp=8 (repeatable)')
+    g.add_argument('--pose', nargs=3, type=float, metavar=('X', 'Y', 'YAW'),
+                   help="start pose of fish_head (m, m, rad; default: the tank's centre, +x)")
+    g.add_argument('--camera-noise', type=float, default=0.0, metavar='M',
+                   help='sigma of the camera position noise, m (yaw: M / 0.04 rad)')
+    g.add_argument('--camera-delay', type=float, default=0.0, metavar='S',
+                   help="delay from a frame's stamp to its pose at the pilot, s")
+    g.add_argument('--camera-rate', type=float, default=30.0, metavar='HZ',
+                   help='camera frames per second (default %(default)s)')
 
 
 def _resolve_gait(text):

@@ -38,6 +38,10 @@ def _schedule(args):
 def simulate(args):
     if getattr(args, 'from_bag', None):
         return _from_bag(args)
+    if getattr(args, 'pilot', None):
+        from fish_bringup.pilot_offline import simulate_pilot
+
+        return simulate_pilot(args)
     try:
         robot = load_robot(args.robot)
         settings = dict(offline.parse_assignment(s) for s in args.set)
@@ -101,6 +105,12 @@ def _from_bag(args):
 
 
 def sweep(args):
+    if getattr(args, 'pilot', None):
+        from fish_bringup.pilot_offline import sweep_pilot
+
+        return sweep_pilot(args)
+    if not args.gait:
+        return _fail('fish sweep needs --gait PRESET|YAML (or --pilot REQUEST)')
     try:
         robot = load_robot(args.robot)
         base = GaitCommand.parse(args.gait).resolve()

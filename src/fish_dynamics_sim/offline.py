@@ -64,8 +64,12 @@ def parse_assignment(text):
         raise OfflineError(f'expected NAME=VALUE, received {text!r}') from None
 
 
-def parse_vary(text):
-    """``NAME=START:STOP:COUNT`` -> (name, values) (COUNT evenly spaced values, ends in)."""
+def parse_vary(text, names=None):
+    """``NAME=START:STOP:COUNT`` -> (name, values) (COUNT evenly spaced values, ends in).
+
+    Args:
+        names: the names that may vary (default: the gait fields and model parameters).
+    """
     name, sep, spec = text.partition('=')
     parts = spec.split(':')
     try:
@@ -78,7 +82,10 @@ def parse_vary(text):
         raise OfflineError(
             f'--vary takes NAME=START:STOP:COUNT (e.g. B=6:10:9), received {text!r}') from None
     name = name.strip()
-    if name not in FIELDS and name not in MODEL_PARAMETERS:
+    if names is not None:
+        if name not in names:
+            raise OfflineError(f'cannot vary {name!r}: choose one of {", ".join(names)}')
+    elif name not in FIELDS and name not in MODEL_PARAMETERS:
         raise OfflineError(f'cannot vary {name!r}: choose a gait field ({", ".join(FIELDS)}) '
                            f'or a model parameter ({", ".join(MODEL_PARAMETERS)})')
     return name, np.linspace(start, stop, count)

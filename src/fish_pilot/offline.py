@@ -64,6 +64,7 @@ class FlightResult:
     commands: list
     states: list
     pilot: Pilot
+    start_time: float = 0.0
 
     def status_times(self, status):
         """Times at which the pilot's status became ``status``."""
@@ -145,7 +146,7 @@ def fly(pilot, requests, duration, model=None, pose=None, dt=0.001, camera=None,
             progress(now - t0)
     traj = _join(parts)
     traj.t = traj.t - t0
-    return FlightResult(traj, np.array(ts), np.array(seen), commands, states, pilot)
+    return FlightResult(traj, np.array(ts), np.array(seen), commands, states, pilot, t0)
 
 
 def _drop_first(part):
@@ -183,3 +184,117 @@ def default_pilot(robot=None, **settings):
     robot = robot or PROTOTYPE
     return Pilot(PilotConfig().replace(**settings), tank=robot.tank.size,
                  body_length=sum(robot.lengths_m))
+
+
+def flight_metrics(result, wall_time_s=None):
+    """Figures of a :class:`FlightResult` (a JSON-able dict)."""
+    pilot, states = result.pilot, result.states
+    traj = result.trajectory
+    X, Y = traj.link_positions()
+    tank = pilot.tank
+    clearance = float(np.min(np.minimum.reduce([X[0], tank.length - X[0], Y[0],
+                                                tank.width - Y[0]])))
+    cross = np.array([s['cross_track_m'] for _, s in states if s['cross_track_m'] is not None])
+    reached = [t for t, s in states if s['status'] in ('reached', 'holding')]
+    final = states[-1][1] if states else {}
+    out = {
+        'duration_s': float(result.t[-1]) if result.t.size else 0.0,
+        'mode': final.get('mode'),
+        'status': final.get('status'),
+        'reason': final.get('reason'),
+        'reached_at_s': round(reached[0], 3) if reached else None,
+        'waypoints_passed_at_s': [round(t, 3) for t in _relative(pilot.passed, result)],
+        'laps': final.get('laps'),
+        'distance_to_go_m': final.get('distance_to_go_m'),
+        'cross_track_rms_m': float(np.sqrt(np.mean(cross ** 2))) if cross.size else None,
+        'cross_track_max_m': float(np.max(np.abs(cross))) if cross.size else None,
+        'min_link_clearance_m': clearance,
+        'fence_events': len(result.status_times('fence')),
+        'lost_pose_events': len(result.status_times('lost_pose')),
+        'commands_sent': len(result.commands),
+        'poses_dropped': pilot.filter.dropped,
+    }
+    if wall_time_s is not None:
+        out['wall_time_s'] = round(wall_time_s, 3)
+    return out
+
+
+def _relative(times, result):
+    start = result.start_time
+    return [t - start for t in times]
+
+
+def plot_flight(result, output, title=''):
+    """The run in the tank (path, goal, head and body), the cross-track error and the
+    commands over time; returns the path written (needs matplotlib)."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    pilot, traj = result.pilot, result.trajectory
+    tank = pilot.tank
+    head = traj.head_pose()[0]
+    t = traj.t
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8),
+                             gridspec_kw={'width_ratios': [1.45, 1, 1]})
+    ax = axes[0]
+    ax.add_patch(plt.Rectangle((0, 0), tank.length, tank.width, fill=False, color='0.3', lw=1.2))
+    ax.add_patch(plt.Rectangle((tank.margin, tank.margin), tank.length - 2 * tank.margin,
+                               tank.width - 2 * tank.margin, fill=False, color='0.6', lw=0.8,
+                               ls='--', label=f'margin {tank.margin:g} m'))
+    points = pilot.waypoints or ([pilot.goal] if pilot.goal else [])
+    if points:
+        px = [p[0] for p in points] + ([points[0][0]] if pilot.loop else [])
+        py = [p[1] for p in points] + ([points[0][1]] if pilot.loop else [])
+        ax.plot(px, py, 'o-', color='tab:green', lw=1.2, ms=5, label='path / goal')
+        for cx, cy in points:
+            ax.add_patch(plt.Circle((cx, cy), pilot.config.goal_tolerance, fill=False,
+                                    color='tab:green', lw=0.6, alpha=0.6))
+    ax.plot(head[:, 0], head[:, 1], color='tab:orange', lw=0.7, label='head')
+    X, Y = traj.link_positions()
+    every = max(1, int(round(4.0 / (t[1] - t[0])))) if t.size > 1 else 1
+    for i in range(0, t.size, every):
+        ax.plot(X[0, i], Y[0, i], color='0.25', lw=1.0, alpha=0.25 + 0.75 * i / max(t.size, 1))
+    ax.set_aspect('equal')
+    ax.set_xlim(-0.1, tank.length + 0.1)
+    ax.set_ylim(-0.1, tank.width + 0.1)
+    ax.set_xlabel('tank x (m)')
+    ax.set_ylabel('tank y (m)')
+    ax.set_title(title or 'closed loop: path and head track (body every 4 s)', fontsize=9)
+    ax.legend(fontsize=7, loc='upper right')
+
+    ts = np.array([tt for tt, _ in result.states])
+    cross = np.array([np.nan if s['cross_track_m'] is None else s['cross_track_m']
+                      for _, s in result.states])
+    ax = axes[1]
+    ax.plot(ts, cross * 100, color='tab:blue', lw=0.8)
+    ax.axhline(0, color='0.6', lw=0.6)
+    for tp in _relative(pilot.passed, result):
+        ax.axvline(tp, color='tab:green', lw=0.6, ls=':')
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('cross-track error (cm, + left of the path)')
+    ax.set_title('cross-track error (dotted: waypoint passed)', fontsize=9)
+
+    ax = axes[2]
+    cmd_t = [0.0] + [tt for tt, _ in result.commands] + [ts[-1] if ts.size else 0.0]
+    import yaml
+
+    bs, fs = [0.0], [0.0]
+    for _, text in result.commands:
+        c = yaml.safe_load(text)
+        bs.append(float(c.get('B', 0.0)))
+        fs.append(float(c.get('frequency', fs[-1])) if c.get('M', 1.0) else 0.0)
+    bs.append(bs[-1])
+    fs.append(fs[-1])
+    ax.step(cmd_t, bs, where='post', color='tab:red', lw=0.9, label='B (> 0 turns clockwise)')
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('B', color='tab:red')
+    ax2 = ax.twinx()
+    ax2.step(cmd_t, fs, where='post', color='tab:purple', lw=0.8)
+    ax2.set_ylabel('frequency (Hz; 0: stopped)', color='tab:purple')
+    ax.set_title('gait commands of the pilot', fontsize=9)
+    fig.tight_layout()
+    fig.savefig(output, dpi=110)
+    plt.close(fig)
+    return output
