@@ -15,3 +15,10 @@ def test_readme_names_every_gait_field_and_preset():
 def test_readme_shows_the_ci_test_command():
     ci = (Path(__file__).resolve().parents[1] / '.ci' / 'run').read_text()
     assert 'make test' in ci and 'make test' in README
+
+
+def test_readme_documents_every_pilot_setting():
+    from fish_pilot.config import SETTINGS
+
+    missing = [f'`{name}`' for name in SETTINGS if f'| `{name}` |' not in README]
+    assert not missing, f'README does not document the pilot settings {missing}'
