@@ -249,7 +249,7 @@ class Pilot:
             self._finish('failed', f'gave up after goal_timeout '
                          f'{self.config.goal_timeout:g} s', now)
         if self.status == 'failed':
-            return self._send(STOP_COMMAND, now)
+            return self._send(STOP_COMMAND, now, urgent=True)
         if newest is None and now - self.started <= self.config.pose_timeout:
             self.status, self.reason = 'acquiring', 'waiting for the first pose'
             return None
@@ -259,7 +259,7 @@ class Pilot:
                            f' (tracker lost the fish?): {self.config.lost_action}')
             self.heading_ctl.reset()
             if self.config.lost_action == 'stop':
-                return self._send(STOP_COMMAND, now)
+                return self._send(STOP_COMMAND, now, urgent=True)
             return None
         est = self.estimate
         if est is None or not est.full:
@@ -274,7 +274,7 @@ class Pilot:
             return self._send(STOP_COMMAND, now)
         desired = self._fence(est, desired)
         if self.fenced and self.config.fence_action == 'stop':
-            return self._send(STOP_COMMAND, now)
+            return self._send(STOP_COMMAND, now, urgent=True)
         return self._send(self._steer(est, desired, frequency, dt), now)
 
     def _guide(self, est, dt, now):
@@ -396,12 +396,13 @@ class Pilot:
         self.status, self.reason = status, reason
         self.finished = now
 
-    def _send(self, command, now):
-        """``command`` as text if it differs enough from the last and the rate allows."""
+    def _send(self, command, now, urgent=False):
+        """``command`` as text if it differs enough from the last and the rate allows
+        (``urgent``: going safe, which does not wait for the rate)."""
         last = self.last_command
         if last is not None and _close(command, last):
             return None
-        if now - self.last_command_time < 1.0 / self.config.command_rate:
+        if not urgent and now - self.last_command_time < 1.0 / self.config.command_rate:
             return None
         self.last_command = dict(command)
         self.last_command_time = now

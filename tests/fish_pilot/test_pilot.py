@@ -221,13 +221,13 @@ def test_a_lost_pose_is_said_within_pose_timeout_plus_one_step(lost_action):
 
 def test_a_lost_pose_sends_the_stop_gait_with_lost_action_stop():
     p, out = lost_pose_run('stop')
-    timeout, rate = p.config.pose_timeout, p.config.command_rate
+    timeout = p.config.pose_timeout
     during = [(t, text) for t, text, _ in out if LAST_POSE < t < BACK and text is not None]
     assert len(during) >= 1
     stops = [(t, text) for t, text in during if gait_of(text).M == 0.0]
     assert stops == during[-1:]  # the stop gait, once, and nothing after it
-    # safe within pose_timeout plus one command period (the rate limit) plus one step
-    assert stops[0][0] <= LAST_POSE + timeout + 1.0 / rate + STEP + 1e-9
+    # safe within pose_timeout plus one step: going safe does not wait for the rate limit
+    assert stops[0][0] <= LAST_POSE + timeout + STEP + 1e-9
 
 
 def test_a_lost_pose_sends_nothing_new_with_lost_action_hold():

@@ -192,9 +192,10 @@ def test_a_lost_fish_makes_the_pilot_safe_and_it_picks_up_again(fish_up, probe):
     assert track.wait_state(lambda s: s['status'] == 'swimming' and s['command'], 20.0,
                             'the pilot swimming')
     track.wait_sim(3.0, 'a few seconds of swimming')
+    seen = len(track.states)
     set_parameter(probe, '/fish/sim_camera', 'camera_occlude', 'both')
     assert track.wait_state(lambda s: s['status'] == 'lost_pose', 10.0, 'lost_pose')
-    states = [yaml.safe_load(m.data) for m in track.states]
+    states = [yaml.safe_load(m.data) for m in track.states[seen:]]
     lost = next(s for s in states if s['status'] == 'lost_pose')
     # safe within pose_timeout (0.5 s) + one control period (0.1 s) of the last pose, on the
     # pilot's clock (/clock, published every 20 ms of sim time)
