@@ -4,6 +4,9 @@ Same mathematics as :mod:`fish_dynamics_sim.dynamics_numpy` (read that module's 
 derivation), written as explicit loops so numba compiles one fish's step into a few
 microseconds; :func:`integrate` runs a batch of fish in parallel over the machine's cores.
 The tests run both backends against the same brute-force solve and against each other.
+The walls are the same penalty contact as there (see dynamics_numpy's doc); a contact point
+is indexed (link * 2 + end) * 4 + wall, ends rear then front, walls x = 0, x = L, y = 0,
+y = W.
 """
 
 import math
@@ -21,13 +24,18 @@ GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 OK, NON_FINITE = 0, 1
 #: Largest link angular rate, rad/s, taken as a sign the integration has diverged.
 RATE_LIMIT = 1.0e5
+#: See dynamics_numpy: the count's release gap, m, and the redos of a step with new contacts.
+CONTACT_RELEASE_M = 1.0e-3
+MAX_CONTACT_REDOS = 4
 
 
-def _system(y, u, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G,
-            s, c, dX, dY, fx, fy, bx, by, cn, Nm, H, r, with_normal_map):
+def _system(y, u, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
+            s, c, dX, dY, fx, fy, bx, by, cn, Nm, H, r, with_normal_map, pen, rate, vtan, tq):
     """Fill H ((n+2) x (n+2), lower triangle) and r (n+2) of H q'' = r for one fish (see
     dynamics_numpy). ``Nm`` (the normal-velocity map) is filled when added mass needs it
-    or ``with_normal_map`` is set."""
+    or ``with_normal_map`` is set. ``wall`` holds the walls (see :func:`_near_walls`); when
+    the fish is near one, ``pen``, ``rate`` and ``vtan`` are left with its contact points
+    (see :func:`_wall_points`)."""
     size = n + 2
     sw = fx  # scratch: fx, fy are written only after their last use below
     cw = fy
@@ -67,6 +75,10 @@ def _system(y, u, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G,
         cn[i] = -s[i] * bx[i] + c[i] * by[i]
         if mu[i] != 0.0:
             any_mu = True
+    near = _near_walls(y, n, wall)
+    if near:
+        _wall_points(y, n, Kt, wall, s, c, dX, dY, pen, rate, vtan)
+        _wall_forces(n, wall, s, c, pen, rate, vtan, fx, fy, tq)
     for a in range(size):
         r[a] = 0.0
         for b in range(a + 1):
@@ -101,6 +113,8 @@ def _system(y, u, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G,
         if i > 0:
             torque -= u[i - 1]
         r[i] += s[i] * kfx - c[i] * kfy + torque - lam2[i] * wi - lam3[i] * abs(wi) * wi
+        if near:
+            r[i] += tq[i]
         # inertia G_ij cos(theta_i - theta_j) and Coriolis -G_ij sin(theta_i - theta_j) w_j^2,
         # from the lower triangle (G symmetric, the sine antisymmetric)
         for j in range(i):
@@ -117,6 +131,242 @@ def _system(y, u, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G,
     r[n + 1] += sy
     H[n, n] += m_total
     H[n + 1, n + 1] += m_total
+
+
+# The walls of one fish as one array (dynamics_numpy.wall_table): walls_on, L, W, reach,
+# k, c, mu, v_s, eps, then the half lengths l (n) and the half-widths b (n), model order.
+def _near_walls(y, n, wall):
+    """True when the fish has walls and its CM is within its reach of one."""
+    if wall[0] == 0.0:
+        return False
+    reach = wall[3]
+    px = y[n]
+    py = y[n + 1]
+    return px < reach or px > wall[1] - reach or py < reach or py > wall[2] - reach
+
+
+def _kinematics(y, n, Kt, s, c, dX, dY):
+    """Sines, cosines and link CM velocities of one state (as _system computes them)."""
+    size = n + 2
+    for i in range(n):
+        s[i] = math.sin(y[i])
+        c[i] = math.cos(y[i])
+    for i in range(n):
+        ax = 0.0
+        ay = 0.0
+        for j in range(n):
+            w = y[size + j]
+            ax += Kt[i, j] * s[j] * w
+            ay += Kt[i, j] * c[j] * w
+        dX[i] = ax + y[2 * n + 2]
+        dY[i] = -ay + y[2 * n + 3]
+
+
+def _wall_points(y, n, Kt, wall, s, c, dX, dY, pen, rate, vt):
+    """Penetration delta, its rate and the tangential speed of the surface point of every
+    link end against every wall (see dynamics_numpy.wall_points)."""
+    length = wall[1]
+    width = wall[2]
+    for i in range(n):
+        X = y[n]
+        Y = y[n + 1]
+        for j in range(n):
+            X -= Kt[i, j] * c[j]
+            Y -= Kt[i, j] * s[j]
+        w = y[n + 2 + i]
+        half = wall[9 + i]
+        b = wall[9 + n + i]
+        for e in range(2):
+            sg = 2.0 * e - 1.0
+            lc = sg * half * c[i]
+            ls = sg * half * s[i]
+            px = X + lc
+            py = Y + ls
+            vx = dX[i] - ls * w
+            vy = dY[i] + lc * w
+            k = (i * 2 + e) * 4
+            pen[k] = b - px  # x = 0: N = (1, 0), T = (0, 1)
+            rate[k] = -vx
+            vt[k] = vy - b * w
+            pen[k + 1] = b - (length - px)  # x = L: N = (-1, 0), T = (0, -1)
+            rate[k + 1] = vx
+            vt[k + 1] = -vy - b * w
+            pen[k + 2] = b - py  # y = 0: N = (0, 1), T = (-1, 0)
+            rate[k + 2] = -vy
+            vt[k + 2] = -vx - b * w
+            pen[k + 3] = b - (width - py)  # y = W: N = (0, -1), T = (1, 0)
+            rate[k + 3] = vy
+            vt[k + 3] = vx - b * w
+
+
+def _wall_normal(k):
+    """The inward normal (x, y) of the wall of contact point k."""
+    side = k % 4
+    if side == 0:
+        return 1.0, 0.0
+    if side == 1:
+        return -1.0, 0.0
+    if side == 2:
+        return 0.0, 1.0
+    return 0.0, -1.0
+
+
+def _fade(pen, eps):
+    """The share of a contact's stiffness and damping at penetration pen (0 to 1 over eps)."""
+    if pen <= 0.0:
+        return 0.0
+    return min(pen / eps, 1.0)
+
+
+def _normal_force(pen, rate, stiff, damp, eps):
+    """f_n of a point in contact (see dynamics_numpy.wall_normal_force)."""
+    if pen >= eps:
+        spring = stiff * (pen - 0.5 * eps)
+    else:
+        spring = stiff * pen * pen / (2.0 * eps)
+    return max(0.0, spring + damp * _fade(pen, eps) * rate)
+
+
+def _wall_forces(n, wall, s, c, pen, rate, vt, fx, fy, tq):
+    """Add the contact forces to the link forces fx, fy; their moments into tq."""
+    stiff = wall[4]
+    damp = wall[5]
+    mu = wall[6]
+    vs = wall[7]
+    eps = wall[8]
+    for i in range(n):
+        tq[i] = 0.0
+        for k in range(i * 8, i * 8 + 8):
+            if pen[k] > 0.0:
+                fn = _normal_force(pen[k], rate[k], stiff, damp, eps)
+                ft = -mu * fn * vt[k] / math.sqrt(vt[k] * vt[k] + vs * vs)
+                nx, ny = _wall_normal(k)
+                Fx = fn * nx - ft * ny
+                Fy = fn * ny + ft * nx
+                fx[i] += Fx
+                fy[i] += Fy
+                arm = (2.0 * ((k // 4) % 2) - 1.0) * wall[9 + i]
+                tq[i] += arm * (c[i] * Fy - s[i] * Fx) - wall[9 + n + i] * ft
+
+
+def _deepen(n, pen, deep, eps):
+    """deep = max(deep, pen) per point; return how many points' fade grew."""
+    grew = 0
+    for k in range(8 * n):
+        if pen[k] > deep[k]:
+            if _fade(pen[k], eps) > _fade(deep[k], eps):
+                grew += 1
+            deep[k] = pen[k]
+    return grew
+
+
+def _add_wall_jacobian(n, Kt, wall, s, c, pen, rate, vt, deep, W, Kw, g, jn, jt, av):
+    """W += g Cw + g^2 Kw and Kw = sum k A J_n^T, both full (unsymmetric) matrices, over the
+    points the step found in a wall, each faded by its deepest penetration ``deep`` (see
+    dynamics_numpy.wall_jacobian); s, c, pen, rate, vt of the step's start. W comes in as a
+    lower triangle and leaves full."""
+    size = n + 2
+    stiff = wall[4]
+    damp = wall[5]
+    mu = wall[6]
+    vs = wall[7]
+    eps = wall[8]
+    for a in range(size):
+        for b in range(a):
+            W[b, a] = W[a, b]
+        for b in range(size):
+            Kw[a, b] = 0.0
+    for k in range(8 * n):
+        share = _fade(deep[k], eps)
+        if share == 0.0:
+            continue
+        i = k // 8
+        sg = 2.0 * ((k // 4) % 2) - 1.0
+        nx, ny = _wall_normal(k)
+        for j in range(n):
+            dpx = Kt[i, j] * s[j]
+            dpy = -Kt[i, j] * c[j]
+            if j == i:
+                dpx -= sg * wall[9 + i] * s[i]
+                dpy += sg * wall[9 + i] * c[i]
+            jn[j] = nx * dpx + ny * dpy
+            jt[j] = -ny * dpx + nx * dpy
+        jt[i] -= wall[9 + n + i]
+        jn[n] = nx
+        jn[n + 1] = ny
+        jt[n] = -ny
+        jt[n + 1] = nx
+        slope = 0.0
+        if pen[k] > 0.0:
+            fn = _normal_force(pen[k], rate[k], stiff, damp, eps)
+            slope = mu * fn * vs * vs / (vt[k] * vt[k] + vs * vs) ** 1.5
+        sigma = mu * vt[k] / math.sqrt(vt[k] * vt[k] + vs * vs)
+        for a in range(size):
+            av[a] = jn[a] - sigma * jt[a]
+        wn = share * (g * damp + g * g * stiff)
+        wt = g * slope
+        ks = share * stiff
+        for a in range(size):
+            for b in range(size):
+                W[a, b] += wn * av[a] * jn[b] + wt * jt[a] * jt[b]
+                Kw[a, b] += ks * av[a] * jn[b]
+
+
+def _mat_times(A, x, size, out, scale):
+    """out -= scale * A x, A a full matrix."""
+    for a in range(size):
+        v = 0.0
+        for b in range(size):
+            v += A[a, b] * x[b]
+        out[a] -= scale * v
+
+
+def _lu(A, piv, size):
+    """In-place LU factorisation with partial pivoting; False if A is singular."""
+    for j in range(size):
+        p = j
+        big = abs(A[j, j])
+        for i in range(j + 1, size):
+            if abs(A[i, j]) > big:
+                big = abs(A[i, j])
+                p = i
+        if not big > 0.0:
+            return False
+        piv[j] = p
+        if p != j:
+            for b in range(size):
+                tmp = A[j, b]
+                A[j, b] = A[p, b]
+                A[p, b] = tmp
+        inv = 1.0 / A[j, j]
+        for i in range(j + 1, size):
+            A[i, j] *= inv
+            f = A[i, j]
+            for b in range(j + 1, size):
+                A[i, b] -= f * A[j, b]
+    return True
+
+
+def _lu_solve(A, piv, b, x, size):
+    """Solve A x = b with the factor of :func:`_lu`."""
+    for i in range(size):
+        x[i] = b[i]
+    for j in range(size):
+        p = piv[j]
+        if p != j:
+            tmp = x[j]
+            x[j] = x[p]
+            x[p] = tmp
+    for i in range(size):
+        v = x[i]
+        for k in range(i):
+            v -= A[i, k] * x[k]
+        x[i] = v
+    for i in range(size - 1, -1, -1):
+        v = x[i]
+        for k in range(i + 1, size):
+            v -= A[i, k] * x[k]
+        x[i] = v / A[i, i]
 
 
 def _add_damping(y, n, Kt, c_t, c_n, lam2, lam3, V, s, c, dX, dY, Nm, Tm, W, g):
@@ -177,6 +427,14 @@ def _cho_solve(L, b, x, size):
         x[i] = v
 
 
+def _solve(W, piv, b, x, size, lu):
+    """Solve W x = b with W factorised by _lu (``lu``) or _cholesky."""
+    if lu:
+        _lu_solve(W, piv, b, x, size)
+    else:
+        _cho_solve(W, b, x, size)
+
+
 def _torques(y, target, n, K_p, K_d, u):
     for j in range(n - 1):
         phi = y[j] - y[j + 1]
@@ -224,7 +482,12 @@ def _add_target_rate(K_p, tg0, tg1, dt, n, out, scale):
 
 
 def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d, V,
-                   m_total, Kt, G, t0, dt, n_steps, record_every, rec_y, rec_u):
+                   m_total, Kt, G, wall, t0, dt, n_steps, record_every, rec_y, rec_u,
+                   touching):
+    """Integrate one fish; returns (status, steps done, records, wall contacts counted).
+
+    ``touching`` (n, int8) holds which links touch a wall, kept between runs for the count.
+    """
     size = n + 2
     dim = 2 * n + 4
     s = np.empty(n)
@@ -236,25 +499,37 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     bx = np.empty(n)
     by = np.empty(n)
     cn = np.empty(n)
+    tq = np.empty(n)
     Nm = np.empty((n, size))
     Tm = np.empty((n, size))
     H0 = np.empty((size, size))
     H1 = np.empty((size, size))
     W = np.empty((size, size))
+    Kw = np.empty((size, size))
     r0 = np.empty(size)
     r1 = np.empty(size)
     rhs = np.empty(size)
     kv = np.empty(size)
     a1 = np.empty(size)
+    jn = np.empty(size)
+    jt = np.empty(size)
+    av = np.empty(size)
+    piv = np.empty(size, dtype=np.int64)
     k1 = np.empty(dim)
     k2 = np.empty(dim)
     y1 = np.empty(dim)
+    y2 = np.empty(dim)
     u0 = np.empty(n - 1)
     u1 = np.empty(n - 1)
     tg0 = np.empty(n - 1)
     tg1 = np.empty(n - 1)
+    pen = np.empty(8 * n)
+    rate = np.empty(8 * n)
+    vt = np.empty(8 * n)
+    deep = np.empty(8 * n)  # the deepest penetration of each point found in the step
     g = GAMMA * dt
     n_rec = 0
+    contacts = 0
     _interp_targets(times, table, t0, tg0)
     _torques(y, tg0, n, K_p, K_d, u0)
     for d in range(dim):
@@ -266,64 +541,116 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
         t = t0 + step * dt
         _interp_targets(times, table, t, tg0)
         _interp_targets(times, table, t + dt, tg1)
-        _torques(y, tg0, n, K_p, K_d, u0)
-        _system(y, u0, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G,
-                s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, True)
-        for a in range(size):
-            for b in range(a + 1):
-                W[a, b] = H0[a, b]
-        _add_damping(y, n, Kt, c_t, c_n, lam2, lam3, V, s, c, dX, dY, Nm, Tm, W, g)
-        for j in range(n - 1):  # W += g Kd' + g^2 Kp' on the theta block
-            w = g * K_d[j] + g * g * K_p[j]
-            W[j, j] += w
-            W[j + 1, j + 1] += w
-            W[j + 1, j] -= w
-        if not _cholesky(W, size):
-            return NON_FINITE, step, n_rec
-        # stage 1: F = [v; H0^-1 r0]; H0 F_v = r0; + g dF/dt (the targets' motion)
-        for a in range(size):
-            rhs[a] = r0[a]
-        _kp_times(K_p, y[n + 2:], n, rhs, g)
-        _add_target_rate(K_p, tg0, tg1, dt, n, rhs, g)
-        _cho_solve(W, rhs, kv, size)
-        for a in range(size):
-            k1[size + a] = kv[a]
-            k1[a] = y[size + a] + g * kv[a]
+        near0 = _near_walls(y, n, wall)
+        n_found = 0
+        for attempt in range(MAX_CONTACT_REDOS + 1):
+            _torques(y, tg0, n, K_p, K_d, u0)
+            _system(y, u0, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
+                    s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, True, pen, rate, vt, tq)
+            if attempt == 0:
+                for k in range(8 * n):
+                    deep[k] = -1.0
+                if near0:
+                    n_found = _deepen(n, pen, deep, wall[8])
+            for a in range(size):
+                for b in range(a + 1):
+                    W[a, b] = H0[a, b]
+            _add_damping(y, n, Kt, c_t, c_n, lam2, lam3, V, s, c, dX, dY, Nm, Tm, W, g)
+            for j in range(n - 1):  # W += g Kd' + g^2 Kp' on the theta block
+                w = g * K_d[j] + g * g * K_p[j]
+                W[j, j] += w
+                W[j + 1, j + 1] += w
+                W[j + 1, j] -= w
+            if n_found > 0:  # the walls' stiffness and damping (s, c and the points: of y)
+                if not near0:
+                    _wall_points(y, n, Kt, wall, s, c, dX, dY, pen, rate, vt)
+                _add_wall_jacobian(n, Kt, wall, s, c, pen, rate, vt, deep, W, Kw, g, jn, jt,
+                                   av)
+                if not _lu(W, piv, size):
+                    return NON_FINITE, step, n_rec, contacts
+            elif not _cholesky(W, size):
+                return NON_FINITE, step, n_rec, contacts
+            # stage 1: F = [v; H0^-1 r0]; H0 F_v = r0; + g dF/dt (the targets' motion)
+            for a in range(size):
+                rhs[a] = r0[a]
+            _kp_times(K_p, y[n + 2:], n, rhs, g)
+            if n_found > 0:
+                _mat_times(Kw, y[n + 2:], size, rhs, g)
+            _add_target_rate(K_p, tg0, tg1, dt, n, rhs, g)
+            _solve(W, piv, rhs, kv, size, n_found > 0)
+            for a in range(size):
+                k1[size + a] = kv[a]
+                k1[a] = y[size + a] + g * kv[a]
+            for d in range(dim):
+                y1[d] = y[d] + dt * k1[d]
+            _torques(y1, tg1, n, K_p, K_d, u1)
+            _system(y1, u1, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
+                    s, c, dX, dY, fx, fy, bx, by, cn, Nm, H1, r1, False, pen, rate, vt, tq)
+            added = 0
+            if _near_walls(y1, n, wall):
+                added += _deepen(n, pen, deep, wall[8])
+            if not _cholesky(H1, size):
+                return NON_FINITE, step, n_rec, contacts
+            _cho_solve(H1, r1, a1, size)
+            # stage 2: F = F(y1) - 2 k1; the H0-weighted velocity part
+            for a in range(size):
+                a1[a] -= 2.0 * k1[size + a]
+                k2[a] = y1[size + a] - 2.0 * k1[a]  # F_q, kept in k2[:size] for now
+            for a in range(size):  # rhs = H0 a1 from the lower triangle of H0
+                v = 0.0
+                for b in range(a + 1):
+                    v += H0[a, b] * a1[b]
+                for b in range(a + 1, size):
+                    v += H0[b, a] * a1[b]
+                rhs[a] = v
+            _kp_times(K_p, k2, n, rhs, g)
+            if n_found > 0:
+                _mat_times(Kw, k2, size, rhs, g)
+            _add_target_rate(K_p, tg0, tg1, dt, n, rhs, -g)
+            _solve(W, piv, rhs, kv, size, n_found > 0)
+            for a in range(size):
+                k2[size + a] = kv[a]
+                k2[a] = k2[a] + g * kv[a]
+            ok = True
+            for d in range(dim):
+                y2[d] = y[d] + dt * (1.5 * k1[d] + 0.5 * k2[d])
+                if not math.isfinite(y2[d]):
+                    ok = False
+            for i in range(n):
+                if abs(y2[size + i]) > RATE_LIMIT:
+                    ok = False
+            if not ok:
+                return NON_FINITE, step, n_rec, contacts
+            near2 = _near_walls(y2, n, wall)
+            if near2:
+                _kinematics(y2, n, Kt, s, c, dX, dY)
+                _wall_points(y2, n, Kt, wall, s, c, dX, dY, pen, rate, vt)
+                added += _deepen(n, pen, deep, wall[8])
+            if added == 0:
+                break
+            n_found += added
         for d in range(dim):
-            y1[d] = y[d] + dt * k1[d]
-        _torques(y1, tg1, n, K_p, K_d, u1)
-        _system(y1, u1, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G,
-                s, c, dX, dY, fx, fy, bx, by, cn, Nm, H1, r1, False)
-        if not _cholesky(H1, size):
-            return NON_FINITE, step, n_rec
-        _cho_solve(H1, r1, a1, size)
-        # stage 2: F = F(y1) - 2 k1; the H0-weighted velocity part
-        for a in range(size):
-            a1[a] -= 2.0 * k1[size + a]
-            k2[a] = y1[size + a] - 2.0 * k1[a]  # F_q, kept in k2[:size] for now
-        for a in range(size):  # rhs = H0 a1 from the lower triangle of H0
-            v = 0.0
-            for b in range(a + 1):
-                v += H0[a, b] * a1[b]
-            for b in range(a + 1, size):
-                v += H0[b, a] * a1[b]
-            rhs[a] = v
-        _kp_times(K_p, k2, n, rhs, g)
-        _add_target_rate(K_p, tg0, tg1, dt, n, rhs, -g)
-        _cho_solve(W, rhs, kv, size)
-        for a in range(size):
-            k2[size + a] = kv[a]
-            k2[a] = k2[a] + g * kv[a]
-        ok = True
-        for d in range(dim):
-            y[d] = y[d] + dt * (1.5 * k1[d] + 0.5 * k2[d])
-            if not math.isfinite(y[d]):
-                ok = False
+            y[d] = y2[d]
+        # the contact count: a link touches when the step found any of its points in a wall;
+        # it is free again once all its surface is CONTACT_RELEASE_M clear
         for i in range(n):
-            if abs(y[size + i]) > RATE_LIMIT:
-                ok = False
-        if not ok:
-            return NON_FINITE, step, n_rec
+            hit = False
+            for k in range(i * 8, i * 8 + 8):
+                if deep[k] > 0.0:
+                    hit = True
+            if hit:
+                if touching[i] == 0:
+                    contacts += 1
+                touching[i] = 1
+                continue
+            if not near2:
+                touching[i] = 0
+                continue
+            deepest = pen[i * 8]
+            for k in range(i * 8 + 1, i * 8 + 8):
+                deepest = max(deepest, pen[k])
+            if deepest < -CONTACT_RELEASE_M:
+                touching[i] = 0
         if (step + 1) % record_every == 0:
             for d in range(dim):
                 rec_y[n_rec, d] = y[d]
@@ -331,18 +658,19 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
             for j in range(n - 1):
                 rec_u[n_rec, j] = u1[j]
             n_rec += 1
-    return OK, n_steps, n_rec
+    return OK, n_steps, n_rec, contacts
 
 
 def _one_of_batch(f, y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2, lam3, K_p,
-                  K_d, V, m_total, Kt, G, t0, dt, n_steps, record_every, rec_y, rec_u, status,
-                  fail_step):
-    code, at, _ = _integrate_one(
+                  K_d, V, m_total, Kt, G, wall, t0, dt, n_steps, record_every, rec_y, rec_u,
+                  touching, contacts, status, fail_step):
+    code, at, _, count = _integrate_one(
         y[f], times, tables[table_index[f]], m.shape[1], m[f], J1[f], c_t[f], c_n[f], mu[f],
-        lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], t0, dt, n_steps,
-        record_every, rec_y[f], rec_u[f])
+        lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f], t0, dt,
+        n_steps, record_every, rec_y[f], rec_u[f], touching[f])
     status[f] = code
     fail_step[f] = at
+    contacts[f] = count
 
 
 # Two loops with their own source, so numba's on-disk cache keeps the serial and the
@@ -360,9 +688,22 @@ def _integrate_batch_parallel(y, *args):
 if numba is not None:
     _opts = dict(cache=True, fastmath={'contract', 'reassoc', 'arcp', 'nsz'}, error_model='numpy')
     _system = njit(**_opts)(_system)
+    _near_walls = njit(**_opts)(_near_walls)
+    _kinematics = njit(**_opts)(_kinematics)
+    _wall_points = njit(**_opts)(_wall_points)
+    _wall_normal = njit(**_opts)(_wall_normal)
+    _wall_forces = njit(**_opts)(_wall_forces)
+    _deepen = njit(**_opts)(_deepen)
+    _fade = njit(**_opts)(_fade)
+    _normal_force = njit(**_opts)(_normal_force)
+    _add_wall_jacobian = njit(**_opts)(_add_wall_jacobian)
+    _mat_times = njit(**_opts)(_mat_times)
+    _lu = njit(**_opts)(_lu)
+    _lu_solve = njit(**_opts)(_lu_solve)
     _cholesky = njit(**_opts)(_cholesky)
     _add_damping = njit(**_opts)(_add_damping)
     _cho_solve = njit(**_opts)(_cho_solve)
+    _solve = njit(**_opts)(_solve)
     _torques = njit(**_opts)(_torques)
     _interp_targets = njit(**_opts)(_interp_targets)
     _kp_times = njit(**_opts)(_kp_times)
@@ -390,22 +731,29 @@ def accelerations(y, u, P):
         _system(np.ascontiguousarray(y[f]), np.ascontiguousarray(u[f]), n, P['m'][f],
                 P['J1'][f], P['c_t'][f], P['c_n'][f], P['mu_n'][f], P['lambda2'][f],
                 P['lambda3'][f], P['current'][f], P['m_total'][f], P['Kt'][f], P['G'][f],
-                *tmp, np.empty((n, size)), H, r, False)
+                P['wall'][f], *tmp, np.empty((n, size)), H, r, False, np.empty(8 * n),
+                np.empty(8 * n), np.empty(8 * n), np.empty(n))
         _cholesky(H, size)
         _cho_solve(H, r, out[f], size)
     return out
 
 
 def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
-              parallel=True):
-    """Integrate a batch in place; returns (records of y, records of u, status, fail_step).
+              parallel=True, touching=None):
+    """Integrate a batch in place; returns (records of y, records of u, status, fail_step,
+    wall contacts).
 
     Args:
         y: (N, 2n+4) states, changed in place.
         times: (T,) target sample times, s. tables: (K, T, n-1) model-order targets;
         fish f follows tables[table_index[f]].
+        touching: (N, n) int8, the links touching a wall (changed in place), for the count
+            of wall contacts (N,): how often a link went from free to touching.
     """
     N, n = P['m'].shape
+    if touching is None:
+        touching = np.zeros((N, n), dtype=np.int8)
+    contacts = np.zeros(N, dtype=np.int64)
     n_rec = n_steps // record_every + 1
     rec_y = np.zeros((N, n_rec, 2 * n + 4))
     rec_u = np.zeros((N, n_rec, n - 1))
@@ -414,6 +762,6 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
     kernel = _integrate_batch_parallel if (parallel and N > 1) else _integrate_batch_serial
     kernel(y, times, tables, table_index, P['m'], P['J1'], P['c_t'], P['c_n'], P['mu_n'],
            P['lambda2'], P['lambda3'], P['K_p'], P['K_d'], P['current'], P['m_total'],
-           P['Kt'], P['G'], float(t0), float(dt), int(n_steps), int(record_every), rec_y,
-           rec_u, status, fail_step)
-    return rec_y, rec_u, status, fail_step
+           P['Kt'], P['G'], P['wall'], float(t0), float(dt), int(n_steps), int(record_every),
+           rec_y, rec_u, touching, contacts, status, fail_step)
+    return rec_y, rec_u, status, fail_step, contacts

@@ -15,6 +15,18 @@ where the added mass f_A = -mu (a_n + theta' t.V) n (normal only, model.md) ente
 N^T mu N. Because m^T Kt = 0, the inertia part is block diagonal: H_theta,theta has entries
 G_ij cos(theta_i - theta_j) and H_pp = m_total I; only added mass couples them.
 
+The tank's walls (:class:`fish_dynamics_sim.model.Walls`) are a penalty contact at both end
+points of every link against the four walls, with the link's half-width b as skin. A point's
+force F = f_n N + f_t T acts at its surface point C = P - b N (N the wall's inward normal,
+T = (-N_y, N_x) along it); it enters r as any link force does (Ax^T F + Ay^T F at the CMs)
+plus its moment about the link's CM, (C - CM) x F = e l (t x F) - b f_t: the virtual power of
+F at C. Its stiffness k J_n^T J_n and damping c J_n^T J_n (+ the friction's slope J_t^T J_t),
+J_n and J_t the rows of q' -> the normal and tangential speed of C, join the integrator's W
+for every point in contact at the step's start, at its stage point or at its end (a step
+that finds a new contact is done again with it), so the stiff contact stays stable at any
+step. With the walls off, or the fish farther than its reach from every wall, nothing is
+added: the dynamics are exactly those without walls.
+
 Every function takes arrays with a leading batch axis (N fish) and a parameter dict ``P``
 from :func:`pack` whose arrays also lead with N, so each fish may have its own parameters.
 """
@@ -23,7 +35,20 @@ import numpy as np
 
 #: Per-fish parameter arrays the kernels use (all in model order).
 PARAM_KEYS = ('m', 'J1', 'c_t', 'c_n', 'mu_n', 'lambda2', 'lambda3', 'K_p', 'K_d',
-              'current', 'm_total', 'Kt', 'G')
+              'current', 'm_total', 'Kt', 'G', 'l', 'skin', 'tank', 'walls_on', 'wall_k',
+              'wall_c', 'wall_mu', 'wall_v_slip', 'wall_eps', 'wall_reach')
+#: The walls, in the order of a contact point's last index: inward normals N (x, y) and the
+#: wall's offset o, so that a point P is N . P + o inside the wall (o = the tank's length or
+#: width for the far walls, scaled by WALL_FAR).
+WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+WALL_FAR = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])  # o = WALL_FAR @ tank
+#: Link ends: -1 the rear end, +1 the front end (P = CM + e l t).
+ENDS = np.array([-1.0, 1.0])
+#: A link stops touching a wall (for the contact count) once all its surface is this far
+#: from every wall, m: a link resting on a wall does not count a contact per jitter.
+CONTACT_RELEASE_M = 1.0e-3
+#: Times a step is done again with the contacts it found (each adds every new one to W).
+MAX_CONTACT_REDOS = 4
 
 
 def pack(models):
@@ -39,7 +64,17 @@ def pack(models):
         else:
             values = [getattr(mdl, key) for mdl in models]
         out[key] = np.ascontiguousarray(np.stack([np.asarray(v, dtype=float) for v in values]))
+    out['wall'] = wall_table(out)
     return out
+
+
+def wall_table(P):
+    """The walls of each fish as one row (N, 9 + 2n) for the numba kernels: walls_on,
+    tank length, tank width, reach, k, c, mu, v_s, eps, then l (n) and b (n), model
+    order."""
+    scalars = [P['walls_on'], P['tank'][:, 0], P['tank'][:, 1], P['wall_reach'], P['wall_k'],
+               P['wall_c'], P['wall_mu'], P['wall_v_slip'], P['wall_eps']]
+    return np.ascontiguousarray(np.column_stack(scalars + [P['l'], P['skin']]))
 
 
 def split(y, n):
@@ -111,6 +146,128 @@ def damping_matrix(y, P):
     return C
 
 
+def near_walls(y, P):
+    """(N,) True for a fish with walls whose CM is within its reach of a wall (only then can
+    a contact exist)."""
+    n = P['m'].shape[1]
+    p = y[:, n:n + 2]
+    reach = P['wall_reach'][:, None]
+    out = np.any((p < reach) | (p > P['tank'] - reach), axis=1)
+    return out & (P['walls_on'] > 0)
+
+
+def wall_points(y, P, s=None, c=None, dX=None, dY=None):
+    """Every link end against every wall: a dict of (N, n, 2, 4) arrays (link, end, wall).
+
+    ``pen``: the penetration delta of the surface (skin b) beyond the wall, m (> 0: in
+    contact); ``rate``: delta'; ``vt``: the surface point's speed along the wall (T).
+    Fish without walls get pen = -inf.
+    """
+    n = P['m'].shape[1]
+    theta, p, dtheta, dp = split(y, n)
+    if s is None:
+        s, c, dX, dY = kinematics(theta, dtheta, dp, P)
+    Kt, half, skin = P['Kt'], P['l'], P['skin']
+    X = -np.einsum('nij,nj->ni', Kt, c) + p[:, :1]
+    Y = -np.einsum('nij,nj->ni', Kt, s) + p[:, 1:]
+    e = ENDS[None, None, :]
+    lc, ls = (half * c)[:, :, None], (half * s)[:, :, None]
+    w = dtheta[:, :, None]
+    px, py = X[:, :, None] + e * lc, Y[:, :, None] + e * ls  # (N, n, 2)
+    vx, vy = dX[:, :, None] - e * ls * w, dY[:, :, None] + e * lc * w
+    Nx, Ny = WALL_NORMALS[:, 0], WALL_NORMALS[:, 1]
+    offset = P['tank'] @ WALL_FAR.T  # (N, 4)
+    dist = px[..., None] * Nx + py[..., None] * Ny + offset[:, None, None, :]
+    pen = skin[:, :, None, None] - dist
+    pen = np.where(P['walls_on'][:, None, None, None] > 0, pen, -np.inf)
+    rate = -(vx[..., None] * Nx + vy[..., None] * Ny)
+    vt = -vx[..., None] * Ny + vy[..., None] * Nx - skin[:, :, None, None] * w[..., None]
+    return {'pen': pen, 'rate': rate, 'vt': vt, 's': s, 'c': c}
+
+
+def fade(pen, eps):
+    """The share (0 to 1) of a contact's stiffness and damping at penetration ``pen``: it
+    grows linearly over the first ``eps`` (the model's wall_eps)."""
+    return np.clip(pen / eps, 0.0, 1.0)
+
+
+def wall_normal_force(pts, P):
+    """f_n (N, n, 2, 4) = max(0, S(delta) + c fade(delta) delta') where delta > 0, and f_t
+    along T. S is k (delta - eps/2) beyond eps and k delta^2 / (2 eps) within it: the
+    force and its stiffness k fade(delta) are continuous (so is the integrator's step in
+    the state)."""
+    k = P['wall_k'][:, None, None, None]
+    cw = P['wall_c'][:, None, None, None]
+    mu = P['wall_mu'][:, None, None, None]
+    vs = P['wall_v_slip'][:, None, None, None]
+    eps = P['wall_eps'][:, None, None, None]
+    pen, vt = pts['pen'], pts['vt']
+    spring = np.where(pen >= eps, k * (pen - 0.5 * eps), k * pen * pen / (2.0 * eps))
+    fn = np.where(pen > 0, np.maximum(0.0, spring + cw * fade(pen, eps) * pts['rate']), 0.0)
+    ft = -mu * fn * vt / np.sqrt(vt * vt + vs * vs)
+    return fn, ft
+
+
+def wall_link_forces(pts, P):
+    """The walls' force on each link (N, n) x and y in ``tank`` and moment about its CM."""
+    fn, ft = wall_normal_force(pts, P)
+    Nx, Ny = WALL_NORMALS[:, 0], WALL_NORMALS[:, 1]
+    Fx = fn * Nx - ft * Ny  # F = f_n N + f_t T, T = (-N_y, N_x)
+    Fy = fn * Ny + ft * Nx
+    s, c = pts['s'][:, :, None, None], pts['c'][:, :, None, None]
+    e = ENDS[None, None, :, None]
+    arm = P['l'][:, :, None, None] * e
+    moment = arm * (c * Fy - s * Fx) - P['skin'][:, :, None, None] * ft
+    return Fx.sum(axis=(2, 3)), Fy.sum(axis=(2, 3)), moment.sum(axis=(2, 3))
+
+
+def wall_jacobian(y, P, deep):
+    """Stiffness K = sum w k A J_n^T and damping C = sum (w c A J_n^T + slope J_t^T J_t)
+    (N, n+2, n+2) of the walls, w = fade(deep), ``deep`` (N, n, 2, 4) the deepest
+    penetration of each point the step found (at y, its stage point, its end): -dr/dq and
+    -dr/dq' of the walls at that depth (without the terms of the rows' own change with q).
+
+    A = J_n - mu sigma J_t, sigma = v_t / sqrt(v_t^2 + v_s^2): the wall's generalised force
+    is A f_n, its friction tied to its normal force, so the integrator's implicit part, which
+    carries most of a stiff contact's impulse, keeps |friction| <= mu normal as well (with
+    J_n alone, the friction of a stiff contact came out twice the Coulomb bound at 1 ms).
+    K and C are not symmetric; slope = mu f_n v_s^2 / (v_t^2 + v_s^2)^(3/2)."""
+    n = P['m'].shape[1]
+    N = y.shape[0]
+    pts = wall_points(y, P)
+    s, c = pts['s'], pts['c']
+    Kt, half = P['Kt'], P['l']
+    # dP/dtheta_j of the end e of link i: Kt_ij (s_j, -c_j) + [i = j] e l_i (-s_i, c_i)
+    dPx = np.einsum('nij,nj->nij', Kt, s)[:, :, None, :].repeat(2, axis=2)
+    dPy = -np.einsum('nij,nj->nij', Kt, c)[:, :, None, :].repeat(2, axis=2)
+    idx = np.arange(n)
+    dPx[:, idx, :, idx] -= ENDS[None, :] * (half * s).T[:, :, None]
+    dPy[:, idx, :, idx] += ENDS[None, :] * (half * c).T[:, :, None]
+    Nx, Ny = WALL_NORMALS[:, 0], WALL_NORMALS[:, 1]
+    Jn = np.zeros((N, n, 2, 4, n + 2))
+    Jn[..., :n] = dPx[:, :, :, None, :] * Nx[:, None] + dPy[:, :, :, None, :] * Ny[:, None]
+    Jn[..., n] = Nx
+    Jn[..., n + 1] = Ny
+    Jt = np.zeros_like(Jn)
+    Jt[..., :n] = -dPx[:, :, :, None, :] * Ny[:, None] + dPy[:, :, :, None, :] * Nx[:, None]
+    Jt[:, idx, :, :, idx] -= P['skin'].T[:, :, None, None]
+    Jt[..., n] = -Ny
+    Jt[..., n + 1] = Nx
+    fn, _ = wall_normal_force(pts, P)
+    vs2 = (P['wall_v_slip'] ** 2)[:, None, None, None]
+    mu = P['wall_mu'][:, None, None, None]
+    vt = pts['vt']
+    slope = mu * fn * vs2 / (vt ** 2 + vs2) ** 1.5
+    A = Jn - (mu * vt / np.sqrt(vt * vt + vs2))[..., None] * Jt
+    share = fade(deep, P['wall_eps'][:, None, None, None])
+    k = P['wall_k'][:, None, None, None] * share
+    cw = P['wall_c'][:, None, None, None] * share
+    K = np.einsum('niewa,niew,niewb->nab', A, k, Jn)
+    C = (np.einsum('niewa,niew,niewb->nab', A, cw, Jn)
+         + np.einsum('niewa,niew,niewb->nab', Jt, slope, Jt))
+    return K, C
+
+
 def system(y, u, P):
     """The matrix H (N, n+2, n+2) and right-hand side r (N, n+2) of H q'' = r."""
     n = P['m'].shape[1]
@@ -125,6 +282,12 @@ def system(y, u, P):
     tV = c * V[:, :1] + s * V[:, 1:]
     fx = fx + mu * dtheta * tV * s
     fy = fy - mu * dtheta * tV * c
+    wall_torque = None
+    if np.any(near_walls(y, P)):
+        pts = wall_points(y, P, s, c, dX, dY)
+        wx, wy, wall_torque = wall_link_forces(pts, P)
+        fx = fx + wx
+        fy = fy + wy
     d2 = dtheta * dtheta
     bx = np.einsum('nij,nj->ni', Kt, c * d2)  # X'' = Ax q'' + bx
     by = np.einsum('nij,nj->ni', Kt, s * d2)
@@ -143,6 +306,8 @@ def system(y, u, P):
     r[:, :n] += (s * np.einsum('nji,nj->ni', Kt, fx) - c * np.einsum('nji,nj->ni', Kt, fy)
                  - np.einsum('nij,nj->ni', G * sind, d2)
                  + _dt_u(u) - P['lambda2'] * dtheta - P['lambda3'] * np.abs(dtheta) * dtheta)
+    if wall_torque is not None:
+        r[:, :n] += wall_torque
     r[:, n] += fx.sum(axis=1) - np.einsum('ni,ni->n', P['m'], bx)
     r[:, n + 1] += fy.sum(axis=1) - np.einsum('ni,ni->n', P['m'], by)
     return H, r
@@ -181,24 +346,64 @@ def pd_matrices(P):
 GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
 
 
-def ros2_step(y, targets0, targets1, P, dt, pd=None):
+def ros2_step(y, targets0, targets1, P, dt, pd=None, info=None):
     """One step of Verwer's second-order L-stable Rosenbrock-W method (ROS2).
 
     y_(n+1) = y_n + 3/2 dt k1 + 1/2 dt k2, (I - g dt W) k1 = F(y_n),
     (I - g dt W) k2 = F(y_n + dt k1) - 2 k1, g = 1 + 1/sqrt(2). ROS2 keeps order 2 for any
     matrix W; here W is the Jacobian of the stiff parts: the PD torques (the fin's tiny
-    inertia against K_p and K_d) and the drag and fluid-torque damping
-    (:func:`damping_matrix`, C), so the linear solve for each stage is
+    inertia against K_p and K_d), the drag and fluid-torque damping
+    (:func:`damping_matrix`, C) and the wall contacts (:func:`wall_jacobian`: Kw, Cw), so
+    the linear solve for each stage is
 
-        (H + g dt (C + Kd') + g^2 dt^2 Kp') k_v = H F_v - g dt Kp' F_q,  k_q = F_q + g dt k_v
+        (H + g dt (C + Cw + Kd') + g^2 dt^2 (Kp' + Kw)) k_v = H F_v - g dt (Kp' + Kw) F_q,
+        k_q = F_q + g dt k_v
 
-    with Kp' = D^T K_p D on the theta block, an SPD system solved by Cholesky.
+    with Kp' = D^T K_p D on the theta block, an SPD system solved by Cholesky (by LU for a
+    fish with a contact in W: friction makes Kw and Cw unsymmetric).
     ``targets0`` and ``targets1`` are the joint targets at the start and the end of the
     step. The targets move, so F depends on t: W gets the time column
     dF/dt = H^-1 D^T K_p alpha*' (t taken as a state with t' = 1), which adds +g dF/dt to
     the first stage and -g dF/dt to the second. Without it the method drops to first order
     on this stiff, forced system (20 % speed error at 2 ms instead of well under 1 %).
+
+    W holds each contact at the deepest penetration the step finds: at y_n, and a step
+    whose stage point or end goes deeper (a larger fade) is done again with that depth (up
+    to MAX_CONTACT_REDOS times). ``info``, a dict, receives ``pen_end``: the penetrations
+    (N, n, 2, 4) at the step's end (None when no fish is near a wall) and ``deep``: the
+    deepest found (or None).
     """
+    shape = P['tank'].shape[:1] + (P['m'].shape[1], 2, 4)
+    eps = P['wall_eps'][:, None, None, None]
+    deep = None
+    near0 = near_walls(y, P)
+    if np.any(near0):
+        deep = np.where(near0[:, None, None, None], wall_points(y, P)['pen'], -1.0)
+    for _ in range(MAX_CONTACT_REDOS + 1):
+        y_new, y1 = _ros2_attempt(y, targets0, targets1, P, dt, pd, deep)
+        near1, near2 = near_walls(y1, P), near_walls(y_new, P)
+        pen_end = wall_points(y_new, P)['pen'] if np.any(near2) else None
+        if not (np.any(near1) or np.any(near2)):
+            break
+        found = np.full(shape, -1.0) if deep is None else deep
+        if np.any(near1):
+            found = np.maximum(found, np.where(near1[:, None, None, None],
+                                               wall_points(y1, P)['pen'], -1.0))
+        if pen_end is not None:
+            found = np.maximum(found, np.where(near2[:, None, None, None], pen_end, -1.0))
+        old = np.zeros(shape) if deep is None else fade(deep, eps)
+        deep = found
+        if not np.any(fade(found, eps) > old):
+            break
+    if info is not None:
+        info['pen_end'] = pen_end
+        info['deep'] = deep
+    return y_new
+
+
+def _ros2_attempt(y, targets0, targets1, P, dt, pd, deep):
+    """One ROS2 step with the walls in W at the depths ``deep``; returns (y_(n+1),
+    y_n + dt k1)."""
     n = P['m'].shape[1]
     Kp, Kd = pd if pd is not None else pd_matrices(P)
     theta, _, dtheta, _ = split(y, n)
@@ -207,7 +412,23 @@ def ros2_step(y, targets0, targets1, P, dt, pd=None):
     g = GAMMA * dt
     W = H0 + g * damping_matrix(y, P)
     W[:, :n, :n] += g * Kd + g * g * Kp
-    Wc = np.linalg.cholesky(W)
+    Kw = None
+    if deep is not None and np.any(deep > 0):
+        Kw, Cw = wall_jacobian(y, P, deep)
+        W += g * Cw + g * g * Kw
+        touching = np.any(deep > 0, axis=(1, 2, 3))
+        free = ~touching
+        Wc = np.linalg.cholesky(W[free])
+    else:
+        Wc = np.linalg.cholesky(W)
+
+    def solve(rhs):
+        if Kw is None:
+            return _cho_solve(Wc, rhs)
+        out = np.empty_like(rhs)
+        out[free] = _cho_solve(Wc, rhs[free])
+        out[touching] = np.linalg.solve(W[touching], rhs[touching][..., None])[..., 0]
+        return out
 
     # dF/dt: the targets move (linearly within the step); the time column of W (see doc)
     Ft = _dt_u(P['K_p'] * (targets1 - targets0) / dt)
@@ -215,8 +436,10 @@ def ros2_step(y, targets0, targets1, P, dt, pd=None):
     def stage(Fq, HFv, sign):
         rhs = HFv.copy()
         rhs[:, :n] -= g * np.einsum('nij,nj->ni', Kp, Fq[:, :n])
+        if Kw is not None:
+            rhs -= g * np.einsum('nij,nj->ni', Kw, Fq)
         rhs[:, :n] += sign * g * Ft
-        kv = _cho_solve(Wc, rhs)
+        kv = solve(rhs)
         return np.concatenate([Fq + g * kv, kv], axis=1)
 
     F1q = y[:, n + 2:]
@@ -229,7 +452,7 @@ def ros2_step(y, targets0, targets1, P, dt, pd=None):
     F2q = y1[:, n + 2:] - 2.0 * k1[:, :n + 2]
     F2v = a1 - 2.0 * k1[:, n + 2:]
     k2 = stage(F2q, np.einsum('nij,nj->ni', H0, F2v), -1.0)
-    return y + dt * (1.5 * k1 + 0.5 * k2)
+    return y + dt * (1.5 * k1 + 0.5 * k2), y1
 
 
 def _cho_solve(L, b):

@@ -11,6 +11,8 @@ Conventions (see ``../shared/docs/model.md`` section 5, which fixes the paper's 
   the mapping is written.
 * l_i is the **half** length (the link is 2 l_i long); J_i = m_i l_i^2 / 3.
 * Parameters are given head first, as in the paper's section IV-D.
+* The tank's walls (:class:`Walls`) are part of the model: x = 0 and x = tank_length_m,
+  y = 0 and y = tank_width_m of the ``tank`` frame (origin at a corner, x along the long side).
 """
 
 from dataclasses import dataclass, field, fields
@@ -24,6 +26,20 @@ PROTOTYPE_LENGTHS_M = PROTOTYPE.lengths_m
 PROTOTYPE_MASSES_KG = PROTOTYPE.masses_kg
 PROTOTYPE_HEIGHT_SEMI_AXIS_M = PROTOTYPE.height_m  # a: normal to the swimming plane
 PROTOTYPE_WIDTH_SEMI_AXIS_M = PROTOTYPE.width_m  # b: in-plane width
+
+#: Normal stiffness of a wall contact, N/m per contact point: a whole prototype (0.85 kg)
+#: driven nose first into a wall at 0.5 m/s sinks about 2 mm into it (0.5 sqrt(0.85 / k)).
+WALL_STIFFNESS_N_M = 5.0e4
+#: Normal damping of a wall contact, N s/m per point (damping ratio 0.24 for the whole
+#: prototype on one point, 0.5 for its head alone: a wet, mostly inelastic knock).
+WALL_DAMPING_N_S_M = 100.0
+#: Coulomb friction coefficient along a wall (wet fish skin on glass or acrylic).
+WALL_FRICTION = 0.2
+#: Slip speed of the regularised friction, m/s: below it friction falls linearly to zero.
+WALL_SLIP_M_S = 0.01
+#: Depth over which a contact's stiffness and damping fade in, m: the force and its
+#: stiffness are continuous in the penetration (and the integrator's step in the state).
+WALL_EPS_M = 1.0e-4
 
 
 class ModelError(ValueError):
@@ -123,6 +139,63 @@ class JointControl:
         return out
 
 
+@dataclass(frozen=True)
+class Walls:
+    """The tank's four walls as a hard boundary for every link (a penalty contact).
+
+    Each link is a capsule for the walls: its midline segment (both end points) with its
+    in-plane half-width ``Body.width_m`` (b) as skin, so the body's surface meets the wall.
+    At an end point whose skin reaches beyond a wall by the penetration delta > 0 (delta' its
+    rate), the wall pushes along its inward normal with f_n = max(0, k (delta - eps/2) +
+    c delta') (it never pulls; over the first eps of penetration the spring and the damper
+    fade in: k delta^2 / (2 eps) + c (delta / eps) delta') and rubs along itself with
+    f_t = -mu f_n v_t / sqrt(v_t^2 + v_s^2) (v_t the tangential speed of the surface point;
+    |f_t| < mu f_n), both acting at the surface point.
+
+    Attributes:
+        walls: False for open water (the model without walls, exactly).
+        tank_length_m, tank_width_m: the tank's inside extent along x and y, m.
+        wall_stiffness_N_m: k, per contact point. wall_damping_N_s_m: c, per point.
+        wall_friction: mu (at most 1). wall_slip_m_s: v_s, the regularisation of friction.
+        wall_eps_m: eps, the depth over which a contact fades in.
+    """
+
+    walls: bool = True
+    tank_length_m: float = PROTOTYPE.tank.length_m
+    tank_width_m: float = PROTOTYPE.tank.width_m
+    wall_stiffness_N_m: float = WALL_STIFFNESS_N_M
+    wall_damping_N_s_m: float = WALL_DAMPING_N_S_M
+    wall_friction: float = WALL_FRICTION
+    wall_slip_m_s: float = WALL_SLIP_M_S
+    wall_eps_m: float = WALL_EPS_M
+
+    def __post_init__(self):
+        walls = self.walls
+        if isinstance(walls, (int, float, np.integer, np.floating)) and not isinstance(
+                walls, bool) and walls in (0, 1):
+            walls = bool(walls)
+        if not isinstance(walls, (bool, np.bool_)):
+            raise ModelError(f'walls must be true or false (1 or 0), received {walls!r}')
+        object.__setattr__(self, 'walls', bool(walls))
+        for name, low in (('tank_length_m', 0.0), ('tank_width_m', 0.0),
+                          ('wall_stiffness_N_m', 0.0), ('wall_damping_N_s_m', None),
+                          ('wall_friction', None), ('wall_slip_m_s', 0.0),
+                          ('wall_eps_m', 0.0)):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or (value <= low if low is not None else value < 0):
+                raise ModelError(f'{name} must be finite and {">" if low is not None else ">="}'
+                                 f' 0, received {value}')
+            object.__setattr__(self, name, value)
+        if self.wall_friction > 1:
+            raise ModelError(f'wall_friction must be <= 1 (a friction that strong can jam a '
+                             f'link against a wall), received {self.wall_friction}')
+
+    @classmethod
+    def from_robot(cls, robot, walls=True):
+        """The walls of a :class:`fish_msgs_py.robot.Robot`'s tank."""
+        return cls(walls, robot.tank.length_m, robot.tank.width_m)
+
+
 def model_order(head_first):
     """Per-link (or per-joint) values from head-first order to the model's tail-first order."""
     return np.asarray(head_first, dtype=float)[..., ::-1].copy()
@@ -147,12 +220,17 @@ class FishModel:
 
     Derived arrays (tail first): ``l`` half lengths, ``m``, ``J``, ``c_t``, ``c_n``, ``mu_n``,
     ``lambda1..3``, ``K_p``, ``K_d``; matrices ``D`` ((n-1) x n), ``Kt`` = Q A L (positions:
-    X = -Kt cos(theta) + e p_x) and ``G`` = Kt^T M Kt (the link-inertia coupling).
+    X = -Kt cos(theta) + e p_x) and ``G`` = Kt^T M Kt (the link-inertia coupling); for the
+    walls ``skin`` (the in-plane half-widths b), ``tank`` (length, width), ``wall_reach`` (no
+    surface point is farther than this from the CM, m; the simulator skips the walls while
+    the CM is farther than it from all four) and ``walls_on``, ``wall_k``, ``wall_c``,
+    ``wall_mu``, ``wall_v_slip``.
     """
 
     body: Body = field(default_factory=Body)
     fluid: Fluid = field(default_factory=Fluid)
     control: JointControl = field(default_factory=JointControl)
+    walls: Walls = field(default_factory=Walls)
 
     def __post_init__(self):
         n = self.body.n_links
@@ -187,6 +265,13 @@ class FishModel:
         derived.update(D=D, A=A, Q=Q, Kt=Kt, G=Kt.T @ np.diag(m) @ Kt)
         K_p, K_d = self.control.gains(n - 1)
         derived.update(K_p=K_p, K_d=K_d)
+        w = self.walls
+        derived.update(
+            skin=b, tank=np.array([w.tank_length_m, w.tank_width_m]),
+            wall_reach=float(np.max(np.abs(Kt).sum(axis=1) + half + b)),
+            walls_on=1.0 if w.walls else 0.0, wall_k=w.wall_stiffness_N_m,
+            wall_c=w.wall_damping_N_s_m, wall_mu=w.wall_friction, wall_v_slip=w.wall_slip_m_s,
+            wall_eps=w.wall_eps_m)
         for key, value in derived.items():
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
@@ -210,9 +295,27 @@ class FishModel:
         dY = -(c * dtheta) @ self.Kt.T + np.asarray(dp)[..., 1:2]
         return dX, dY
 
+    def link_ends(self, theta, p):
+        """End points of every link (model order): (X, Y) each (..., n, 2), [..., 0] the rear
+        end, [..., 1] the front end."""
+        theta = np.asarray(theta, dtype=float)
+        X, Y = self.link_positions(theta, p)
+        side = np.array([-1.0, 1.0])
+        ex = X[..., None] + side * (self.l * np.cos(theta))[..., None]
+        ey = Y[..., None] + side * (self.l * np.sin(theta))[..., None]
+        return ex, ey
+
+    def wall_clearance(self, theta, p):
+        """(..., n) the gap between each link's surface (its capsule: the midline with the
+        half-width b as skin) and the nearest wall, m; negative: into the wall."""
+        ex, ey = self.link_ends(theta, p)
+        L, W = self.tank
+        gap = np.minimum(np.minimum(ex, L - ex), np.minimum(ey, W - ey)).min(axis=-1)
+        return gap - self.skin
+
     def with_changes(self, **changes):
-        """A copy with some body/fluid/control fields changed, by field name."""
-        groups = {'body': {}, 'fluid': {}, 'control': {}}
+        """A copy with some body/fluid/control/walls fields changed, by field name."""
+        groups = {'body': {}, 'fluid': {}, 'control': {}, 'walls': {}}
         for key, value in changes.items():
             for group in groups:
                 if key in {f.name for f in fields(getattr(self, group))}:
@@ -226,5 +329,5 @@ class FishModel:
 
 
 def model_fields():
-    """Names of every body, fluid and control parameter."""
-    return [f.name for cls in (Body, Fluid, JointControl) for f in fields(cls)]
+    """Names of every body, fluid, control and walls parameter."""
+    return [f.name for cls in (Body, Fluid, JointControl, Walls) for f in fields(cls)]

@@ -5,6 +5,12 @@ solves treat the PD joint torques implicitly (:func:`dynamics_numpy.ros2_step`).
 tiny inertia against K_d makes the system stiff; explicit RK4 diverges at a 1 ms step,
 ROS2 is stable and within 1 % of a ten times finer run at the default 1 ms (see the tests
 and ``benchmarks/bench_sim.py``).
+
+The tank's walls are part of each fish's model (:class:`~fish_dynamics_sim.model.Walls`); the
+simulator counts the **wall contacts**: every time a link goes from free to touching a wall
+(the step found a point of its surface in the wall). A link that touches stays
+touching until all its surface is ``CONTACT_RELEASE_M`` (1 mm) clear of every wall, so a
+link resting on a wall counts once, and a tail beating against it once per beat.
 """
 
 import os
@@ -13,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fish_dynamics_sim import dynamics_numba, dynamics_numpy
+from fish_dynamics_sim.dynamics_numpy import CONTACT_RELEASE_M
 from fish_dynamics_sim.model import FishModel, model_order, model_to_wire_joints
 from fish_msgs_py.robot import PROTOTYPE
 
@@ -72,12 +79,18 @@ class Trajectory:
         y: (N, R, 2n+4) states in model order.
         u: (N, R, n-1) joint torques in model order, N m.
         models: the N :class:`FishModel`.
+        wall_contacts: (N,) wall contacts during the run (see the module doc).
     """
 
     t: np.ndarray
     y: np.ndarray
     u: np.ndarray
     models: list
+    wall_contacts: np.ndarray = None
+
+    def __post_init__(self):
+        if self.wall_contacts is None:
+            self.wall_contacts = np.zeros(len(self.models), dtype=np.int64)
 
     @property
     def n(self):
@@ -110,6 +123,14 @@ class Trajectory:
         for f, mdl in enumerate(self.models):
             X[f], Y[f] = mdl.link_positions(self.theta[f], self.cm[f])
         return X[..., ::-1], Y[..., ::-1]
+
+    def wall_clearance(self):
+        """(N, R, n) the gap of each link's surface to the nearest wall, head first, m
+        (negative: into the wall; see FishModel.wall_clearance)."""
+        out = np.empty(self.theta.shape)
+        for f, mdl in enumerate(self.models):
+            out[f] = mdl.wall_clearance(self.theta[f], self.cm[f])
+        return out[..., ::-1]
 
     def link_angles(self):
         """(N, R, n) link headings, head first, rad (unwrapped in time)."""
@@ -238,16 +259,38 @@ class Simulator:
     def n_joints(self):
         return self.models[0].n_joints
 
+    @property
+    def links_touching(self):
+        """(N,) how many links of each fish touch a wall now."""
+        return self.touching.sum(axis=1)
+
     def reset(self, poses=DEFAULT_POSE, joint_angles=None):
-        """Put every fish at rest at its pose; time back to 0."""
+        """Put every fish at rest at its pose; time back to 0, the wall contacts to 0.
+
+        A fish with walls must lie wholly inside its tank."""
         poses = np.asarray(poses, dtype=float)
         if poses.ndim == 1:
             poses = np.broadcast_to(poses, (self.n_fish, 3))
         if poses.shape != (self.n_fish, 3) or not np.all(np.isfinite(poses)):
             raise SimulationError(f'poses must be finite (x, y, yaw) per fish, got {poses}')
-        self.y = np.ascontiguousarray(np.stack(
+        y = np.ascontiguousarray(np.stack(
             [initial_state(m, pose, joint_angles) for m, pose in zip(self.models, poses,
                                                                      strict=True)]))
+        for f, mdl in enumerate(self.models):
+            if not mdl.walls.walls:
+                continue
+            n = mdl.n
+            gap = mdl.wall_clearance(y[f, :n], y[f, n:n + 2])[::-1]  # head first
+            if gap.min() < 0:
+                link = int(np.argmin(gap))
+                raise SimulationError(
+                    f'fish {f} at (x, y, yaw) = {tuple(float(v) for v in poses[f])} reaches '
+                    f'{-gap[link] * 1e3:.1f} mm into a wall of its {mdl.walls.tank_length_m:g}'
+                    f' x {mdl.walls.tank_width_m:g} m tank (link {link}, head first): start '
+                    'it inside the tank, or turn the walls off')
+        self.y = y
+        self.touching = np.zeros((self.n_fish, self.models[0].n), dtype=np.int8)
+        self.wall_contacts = np.zeros(self.n_fish, dtype=np.int64)
         self.time = 0.0
 
     def run(self, times, tables, duration, record_dt=0.01, table_index=None):
@@ -284,12 +327,13 @@ class Simulator:
         every = max(1, int(round(record_dt / self.dt)))
         t0 = self.time
         if self.backend == 'numba':
-            rec_y, rec_u, status, fail = dynamics_numba.integrate(
+            rec_y, rec_u, status, fail, contacts = dynamics_numba.integrate(
                 self.y, times, tables_model, table_index, self.P, t0, self.dt, n_steps,
-                every, parallel=self.parallel)
+                every, parallel=self.parallel, touching=self.touching)
         else:
-            rec_y, rec_u, status, fail = self._run_numpy(times, tables_model, table_index,
-                                                         t0, n_steps, every)
+            rec_y, rec_u, status, fail, contacts = self._run_numpy(
+                times, tables_model, table_index, t0, n_steps, every)
+        self.wall_contacts += contacts
         bad = np.nonzero(status != dynamics_numba.OK)[0]
         if bad.size:
             f = int(bad[0])
@@ -300,7 +344,8 @@ class Simulator:
         self.time = t0 + n_steps * self.dt
         n_rec = n_steps // every + 1
         t = t0 + np.arange(n_rec) * every * self.dt
-        return Trajectory(t=t, y=rec_y[:, :n_rec], u=rec_u[:, :n_rec], models=self.models)
+        return Trajectory(t=t, y=rec_y[:, :n_rec], u=rec_u[:, :n_rec], models=self.models,
+                          wall_contacts=contacts)
 
     def _run_numpy(self, times, tables, table_index, t0, n_steps, every):
         N, dim = self.y.shape
@@ -309,6 +354,7 @@ class Simulator:
         rec_u = np.zeros((N, n_rec, self.n_joints))
         status = np.zeros(N, dtype=np.int64)
         fail = np.zeros(N, dtype=np.int64)
+        contacts = np.zeros(N, dtype=np.int64)
         per_fish = tables[table_index]  # (N, T, n-1)
 
         def targets_at(t):
@@ -327,10 +373,11 @@ class Simulator:
         k = 1
         for step in range(n_steps):
             t = t0 + step * self.dt
+            info = {}
             try:
                 with np.errstate(all='raise'):
                     y_new = dynamics_numpy.ros2_step(y, targets_at(t), targets_at(t + self.dt),
-                                                     self.P, self.dt, self._pd)
+                                                     self.P, self.dt, self._pd, info)
             except (FloatingPointError, np.linalg.LinAlgError):
                 y_new = np.full_like(y, np.nan)
             broken = ~np.all(np.isfinite(y_new), axis=1) | np.any(
@@ -340,8 +387,23 @@ class Simulator:
                 fail[broken] = step
                 break
             y = y_new
+            contacts += self._count_contacts(y, info['pen_end'], info['deep'])
             if (step + 1) % every == 0:
                 rec_y[:, k], rec_u[:, k] = y, torques(y, t + self.dt)
                 k += 1
         self.y = np.ascontiguousarray(y)
-        return rec_y, rec_u, status, fail
+        return rec_y, rec_u, status, fail, contacts
+
+    def _count_contacts(self, y, pen, deep):
+        """Update ``touching`` from a step's contacts (``deep``: the deepest penetration it
+        found per point) and the penetrations at its end; return the new contacts per fish
+        (the numba kernel's rule, see the module doc)."""
+        hit = (np.zeros(self.touching.shape, dtype=bool) if deep is None
+               else (deep > 0).any(axis=(2, 3)))
+        new = (hit & (self.touching == 0)).sum(axis=1)
+        free = ~dynamics_numpy.near_walls(y, self.P)[:, None] if pen is None else (
+            (pen.max(axis=(2, 3)) < -CONTACT_RELEASE_M)
+            | ~dynamics_numpy.near_walls(y, self.P)[:, None])
+        self.touching[free & ~hit] = 0
+        self.touching[hit] = 1
+        return new

@@ -8,16 +8,18 @@ from brute_force import link_kinematics, newton_euler
 from scipy.integrate import solve_ivp
 
 from fish_dynamics_sim import dynamics_numba, dynamics_numpy
-from fish_dynamics_sim.model import Body, FishModel, Fluid, JointControl, ModelError
+from fish_dynamics_sim.model import Body, FishModel, Fluid, JointControl, ModelError, Walls
 
 NO_FLUID = Fluid(C_f=0.0, C_D=0.0, C_M=0.0, C_A=0.0)
 
 
 def random_model(rng, fluid):
+    # open water: these states are random points of the plane, most of them outside any tank
+    # (the walls have their own tests in test_walls.py)
     n = int(rng.integers(3, 9))
     body = Body(lengths_m=rng.uniform(0.03, 0.2, n), masses_kg=rng.uniform(0.005, 0.4, n),
                 height_m=rng.uniform(0.01, 0.06, n), width_m=rng.uniform(0.002, 0.05, n))
-    return FishModel(body, fluid)
+    return FishModel(body, fluid, walls=Walls(walls=False))
 
 
 def accelerations(backend, model, y, u):
@@ -122,7 +124,9 @@ def test_with_fluid_and_no_torque_kinetic_energy_never_rises(backend):
     from fish_dynamics_sim.simulator import Simulator
 
     rng = np.random.default_rng(8)
-    model = FishModel(control=JointControl(K_p=0.0, K_d=0.0))
+    # open water: the random states below lie anywhere in the plane (the walls' own energy
+    # test is in test_walls.py)
+    model = FishModel(control=JointControl(K_p=0.0, K_d=0.0), walls=Walls(walls=False))
     sim = Simulator(model, backend=backend, dt=0.0005)
     sim.y[0, model.n + 2:] = np.concatenate([rng.normal(size=model.n) * 3, [0.4, -0.2]])
     traj = sim.run(np.array([0.0]), np.zeros((1, 5)), 2.0, record_dt=0.0005)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fish_dynamics_sim import dynamics_numba
-from fish_dynamics_sim.model import FishModel
+from fish_dynamics_sim.model import FishModel, Walls
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError, Simulator
 from fish_dynamics_sim.targets import gait_targets
 from fish_msgs_py import contract
@@ -28,9 +28,11 @@ def run(gait, duration, dt=DEFAULT_DT, backend='auto', model=None, record_dt=0.0
 @needs_numba
 @pytest.mark.parametrize('name', ['cruising_straight', 'c_turn'])
 def test_the_default_step_is_within_1_percent_of_a_ten_times_finer_run(name, backend):
-    # the fine reference runs on numba (minutes on numpy); the coarse run on each backend
-    coarse = run(PRESETS[name], 20.0, backend=backend)
-    fine = run(PRESETS[name], 20.0, dt=DEFAULT_DT / 10, backend='numba')
+    # the fine reference runs on numba (minutes on numpy); the coarse run on each backend.
+    # Open water: cruising straight for 20 s from the tank's centre would meet its wall.
+    model = FishModel(walls=Walls(walls=False))
+    coarse = run(PRESETS[name], 20.0, backend=backend, model=model)
+    fine = run(PRESETS[name], 20.0, dt=DEFAULT_DT / 10, backend='numba', model=model)
     speed_c, speed_f = coarse.forward_speed()[0].mean(), fine.forward_speed()[0].mean()
     assert abs(speed_c - speed_f) <= 0.01 * abs(speed_f)
     path = np.sum(np.linalg.norm(np.diff(fine.cm[0], axis=0), axis=1))
