@@ -172,12 +172,14 @@ def build_parser():
         'simulate', help='offline simulation of one fish (no ROS graph)',
         description='Simulate the N-link hydrodynamic fish of the paper (section III) '
                     'driven by a gait through the real gait generator, from rest at the '
-                    "centre of the robot's tank (the prototype's: 3 x 2 m). Writes "
-                    'trajectory.csv, metrics.json and trajectory.png into --output.',
+                    "centre of the robot's tank (the prototype's: 3 x 2 m), whose walls stop "
+                    'it (--set walls=false: open water). Writes trajectory.csv, metrics.json '
+                    'and trajectory.png into --output.',
         epilog='metrics (over the whole cycles of the last half): mean_speed_m_s, '
                'mean_yaw_rate_deg_s (CCW +), turning_radius_m (null when straight), '
                'mean_forward_speed_m_s, angular_impulse_per_cycle_N_m_s, duration_s, '
-               'wall_time_s. Model parameters for --set: '
+               "wall_time_s; over the whole run: wall_contacts (a link going from free to "
+               "touching the tank's walls counts one). Model parameters for --set: "
                + ', '.join(f'{k} ({v})' for k, v in _model_parameters().items()))
     p.add_argument('--gait', metavar='PRESET|YAML', help=GAIT_HELP)
     p.add_argument('--joint-targets', metavar='CSV',

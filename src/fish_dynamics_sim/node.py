@@ -1,8 +1,10 @@
 """The sim node: joint targets in; joint states, odometry and the clock out.
 
 It stands in for the water and the robot: the N-link hydrodynamic fish with PD joints,
-integrated by :class:`~fish_dynamics_sim.simulator.Simulator`. It holds the last joint
-targets (zero before the first) between messages, as a servo board would.
+integrated by :class:`~fish_dynamics_sim.simulator.Simulator`, in a tank whose walls stop it
+(``walls``, ``tank_length``, ``tank_width``; the wall contacts are counted on
+/diagnostics). It holds the last joint targets (zero before the first) between messages, as
+a servo board would.
 """
 
 import math
@@ -30,12 +32,14 @@ from fish_dynamics_sim.model import (
     Fluid,
     JointControl,
     ModelError,
+    Walls,
 )
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.params import declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _range
+from fish_msgs_py.robot import PROTOTYPE
 from fish_msgs_py.runner import run_node
 
 NODE_NAME = 'sim'
@@ -82,6 +86,13 @@ PARAMETERS = {
                                    'tank centre)', _range(-100, 100)),
     'initial_yaw': (DEFAULT_POSE[2], 'initial heading of fish_head in tank [rad] (+x)',
                     _range(-10, 10)),
+    'walls': (True, "the tank's walls stop every link (a contact force with friction along "
+                    'the wall, see the README); false: open water, the model without walls',
+              None),
+    'tank_length': (PROTOTYPE.tank.length_m, "the walls' extent along tank x, from the origin "
+                                             "[m] (default: the robot's tank)", _range(0.1, 100)),
+    'tank_width': (PROTOTYPE.tank.width_m, "the walls' extent along tank y, from the origin [m] "
+                                           "(default: the robot's tank)", _range(0.1, 100)),
     'backend': ('auto', 'integrator backend: auto, numba or numpy', None),
     'target_interpolation': (
         'linear', 'how targets move between messages: linear (ramp from the last target to '
@@ -101,14 +112,18 @@ class SimNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
         self.robot, _ = declare_robot(self, ROBOT_PARAMETERS)
-        centre = dict(zip(('initial_x', 'initial_y'), self.robot.tank.centre, strict=True))
-        p = declare_read_only(self, {name: (centre.get(name, default), text, extras)
+        tank = self.robot.tank
+        defaults = {'initial_x': tank.centre[0], 'initial_y': tank.centre[1],
+                    'tank_length': tank.length_m, 'tank_width': tank.width_m}
+        p = declare_read_only(self, {name: (defaults.get(name, default), text, extras)
                                      for name, (default, text, extras) in PARAMETERS.items()})
         model = FishModel(
             Body.from_robot(self.robot),
             Fluid(p['C_f'], p['C_D'], p['C_M'], p['C_A'], p['rho'],
                   (p['current_x'], p['current_y'])),
-            JointControl(p['K_p'], p['K_d']))
+            JointControl(p['K_p'], p['K_d']),
+            Walls(p['walls'], p['tank_length'], p['tank_width']))
+        self.walls = model.walls
         self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
         self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
         self.sim.warm_up()
@@ -146,6 +161,7 @@ class SimNode(Node):
         self._error = ''
         self.estop = False
         self._ignored_in_estop = 0
+        self._wall_contacts = 0
 
         self.pub_states = self.create_publisher(JointState, contract.TOPIC_JOINT_STATES,
                                                 qos.for_topic(contract.TOPIC_JOINT_STATES))
@@ -167,7 +183,9 @@ class SimNode(Node):
             self.camera_process = _start_camera(self._camera_args)
         self.get_logger().info(
             f'sim up: {model.n} links, dt {self.sim.dt * 1e3:g} ms ({self.sim.backend}), '
-            f'real_time_factor {self.rtf:g}, fish_head at {self.pose}'
+            f'real_time_factor {self.rtf:g}, fish_head at {self.pose}, '
+            + (f'walls of a {self.walls.tank_length_m:g} x {self.walls.tank_width_m:g} m tank'
+               if self.walls.walls else 'no walls')
             + (f'; virtual camera at {p["camera_rate"]:g} Hz in process '
                f'{self.camera_process.pid}' if self.camera_process else ''))
 
@@ -279,6 +297,7 @@ class SimNode(Node):
             self._publish_diagnostics()
             return
         self.sim_time = self.sim.time
+        self._wall_contacts += int(self.traj.wall_contacts[0])
         self._publish_state()
 
     def _stamp(self):
@@ -371,6 +390,12 @@ class SimNode(Node):
                            'running' if self.camera_process.poll() is None else
                            f'exited with {self.camera_process.returncode}')),
             'targets_ignored_in_estop': self._ignored_in_estop,
+            'walls': (f'{self.walls.tank_length_m:g} x {self.walls.tank_width_m:g} m'
+                      if self.walls.walls else 'off'),
+            'wall_contacts': self._wall_contacts,
+            'links_touching_wall': int(self.sim.links_touching[0]),
+            'wall_clearance_m': (f'{float(self.traj.wall_clearance()[0, -1].min()):.4f}'
+                                 if self.walls.walls else 'no walls'),
         }
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
@@ -418,7 +443,9 @@ def _help():
         '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when',
         'real_time_factor != 1, /diagnostics, and with camera_rate > 0 the virtual',
         'overhead camera on /camera/image_raw; obeys /fish/estop (the joints held at 0,',
-        'targets ignored); service /fish/sim/reset.'], PARAMETERS, derived=ROBOT_PARAMETERS)
+        "targets ignored); service /fish/sim/reset. The tank's walls stop the fish",
+        '(walls:=false for open water); /diagnostics counts its wall contacts.'], PARAMETERS,
+        derived=ROBOT_PARAMETERS)
 
 
 def main(args=None):

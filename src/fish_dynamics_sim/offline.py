@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fish_dynamics_sim.model import Body, FishModel, Fluid, JointControl, ModelError
+from fish_dynamics_sim.model import Body, FishModel, Fluid, JointControl, ModelError, Walls
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.gait import FIELDS, Gait
@@ -27,7 +27,12 @@ MODEL_PARAMETERS = {
     'rho': 'water density, kg/m^3', 'K_p': 'PD stiffness, N m/rad (all joints)',
     'K_d': 'PD damping, N m s/rad (all joints)', 'current_x': 'current along tank x, m/s',
     'current_y': 'current along tank y, m/s',
+    'walls': "1 or true: the tank's walls stop the fish (default); 0 or false: open water",
+    'tank_length': "the walls' extent along tank x, m (default: the robot's tank)",
+    'tank_width': "the walls' extent along tank y, m (default: the robot's tank)",
 }
+#: Words `--set walls=...` takes besides numbers.
+_BOOLEANS = {'true': 1.0, 'on': 1.0, 'yes': 1.0, 'false': 0.0, 'off': 0.0, 'no': 0.0}
 
 
 class OfflineError(ValueError):
@@ -44,22 +49,27 @@ def build_model(settings=None, robot=None):
                            f'{", ".join(MODEL_PARAMETERS)}')
     current = (settings.pop('current_x', 0.0), settings.pop('current_y', 0.0))
     fluid_keys = {'C_f', 'C_D', 'C_M', 'C_A', 'rho'}
+    tank = Walls() if robot is None else Walls.from_robot(robot)
     try:
         return FishModel(
             Body.from_robot(robot) if robot is not None else Body(),
             Fluid(current_m_s=current, **{k: v for k, v in settings.items() if k in fluid_keys}),
-            JointControl(**{k: v for k, v in settings.items() if k in ('K_p', 'K_d')}))
+            JointControl(**{k: v for k, v in settings.items() if k in ('K_p', 'K_d')}),
+            Walls(settings.get('walls', True),
+                  settings.get('tank_length', tank.tank_length_m),
+                  settings.get('tank_width', tank.tank_width_m)))
     except ModelError as exc:
         raise OfflineError(str(exc)) from None
 
 
 def parse_assignment(text):
-    """``NAME=VALUE`` -> (name, float)."""
+    """``NAME=VALUE`` -> (name, float); true/false (on/off, yes/no) read as 1 and 0."""
     name, sep, value = text.partition('=')
     try:
         if not sep:
             raise ValueError
-        return name.strip(), float(value)
+        word = value.strip().lower()
+        return name.strip(), _BOOLEANS[word] if word in _BOOLEANS else float(value)
     except ValueError:
         raise OfflineError(f'expected NAME=VALUE, received {text!r}') from None
 
@@ -131,6 +141,7 @@ def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=
     first.t = np.concatenate([p.t for p in parts])
     first.y = np.concatenate([p.y for p in parts], axis=1)
     first.u = np.concatenate([p.u for p in parts], axis=1)
+    first.wall_contacts = np.sum([p.wall_contacts for p in parts], axis=0)
     return first
 
 
@@ -199,6 +210,8 @@ def _metrics(traj, f, period, duration):
     out['mean_forward_speed_m_s'] = float(traj.forward_speed()[f, half].mean())
     starts, impulse = angular_impulse_per_cycle(traj.t, traj.angular_momentum()[f], period)
     out['angular_impulse_per_cycle_N_m_s'] = [float(v) for v in impulse]
+    # over the whole run: how often a link went from free to touching a wall
+    out['wall_contacts'] = int(traj.wall_contacts[f])
     return out
 
 
@@ -316,6 +329,8 @@ def _base_value(name, gait, model):
         return model.fluid.current_m_s[0 if name == 'current_x' else 1]
     if name in ('K_p', 'K_d'):
         return float(np.mean(getattr(model, name)))
+    if name in ('walls', 'tank_length', 'tank_width'):
+        return float(getattr(model.walls, name if name == 'walls' else f'{name}_m'))
     return getattr(model.fluid, name)
 
 

@@ -8,8 +8,6 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-TANK_M = (3.0, 2.0)
-
 
 def plot_trajectory(result, output, outlines_every_s=1.0):
     """Trajectory in the tank with body outlines (Fig. 16/21 style), speed and yaw rate,
@@ -19,7 +17,10 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
     cm, t = traj.cm[0], traj.t
     fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
     ax = axes[0, 0]
-    ax.add_patch(plt.Rectangle((0, 0), *TANK_M, fill=False, color='0.5', lw=1))
+    walls = traj.models[0].walls
+    tank = (walls.tank_length_m, walls.tank_width_m)
+    ax.add_patch(plt.Rectangle((0, 0), *tank, fill=False, color='0.3' if walls.walls else '0.6',
+                               lw=2 if walls.walls else 1, ls='-' if walls.walls else '--'))
     ax.plot(cm[:, 0], cm[:, 1], color='tab:blue', lw=1, label='centre of mass')
     head = traj.head_pose()[0]
     ax.plot(head[:, 0], head[:, 1], color='tab:orange', lw=0.6, alpha=0.7, label='head')
@@ -34,15 +35,18 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
                              Y[0, i] - half * np.sin(th)])
         ax.plot(xs, ys, color='0.2', lw=1.2, alpha=0.35 + 0.65 * i / max(t.size - 1, 1))
     ax.set_aspect('equal')
-    ax.set_xlim(-0.1, TANK_M[0] + 0.1)
-    ax.set_ylim(-0.1, TANK_M[1] + 0.1)
+    # the tank, and all of a path that left it (no walls)
+    ax.set_xlim(min(-0.1, X.min() - 0.1), max(tank[0] + 0.1, X.max() + 0.1))
+    ax.set_ylim(min(-0.1, Y.min() - 0.1), max(tank[1] + 0.1, Y.max() + 0.1))
     ax.set_xlabel('tank x (m)')
     ax.set_ylabel('tank y (m)')
     radius = metrics.get('turning_radius_m')
     ax.set_title(f'(a) trajectory, outline every {outlines_every_s:g} s; '
                  f'speed {metrics["mean_speed_m_s"]:.3f} m/s, '
                  f'yaw {metrics["mean_yaw_rate_deg_s"]:.1f} deg/s'
-                 + (f', R {radius:.2f} m' if radius else ''), fontsize=9)
+                 + (f', R {radius:.2f} m' if radius else '')
+                 + (f'; {metrics["wall_contacts"]} wall contacts' if walls.walls else
+                    '; no walls'), fontsize=9)
     ax.legend(fontsize=8, loc='upper right')
 
     ax = axes[0, 1]
