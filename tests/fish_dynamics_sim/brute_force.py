@@ -21,8 +21,11 @@ def link_kinematics(model, theta, dtheta, p, dp):
     return r, v, t, nrm
 
 
-def newton_euler(model, theta, dtheta, p, dp, u):
-    """theta'' (n) and p'' (2) from a (5n - 2) linear system with the joint forces unknown."""
+def newton_euler(model, theta, dtheta, p, dp, u, external=None):
+    """theta'' (n) and p'' (2) from a (5n - 2) linear system with the joint forces unknown.
+
+    ``external``: (forces (n, 2) at the link CMs, moments (n,) about them), such as a wall's.
+    """
     n, half, m = model.n, model.l, model.m
     r, v, t, nrm = link_kinematics(model, theta, dtheta, p, dp)
     V = np.asarray(model.current)
@@ -49,7 +52,7 @@ def newton_euler(model, theta, dtheta, p, dp, u):
                 A[row, F(i - 1)] -= 1.0
             if i < n - 1:
                 A[row, F(i)] += 1.0
-            b[row] = f[k]
+            b[row] = f[k] + (external[0][i, k] if external is not None else 0.0)
             row += 1
         # Euler about the CM: (J + lambda1) theta'' = torques of the joint forces + D^T u + tau
         A[row, al(i)] = model.J[i] + model.lambda1[i]
@@ -64,7 +67,7 @@ def newton_euler(model, theta, dtheta, p, dp, u):
             A[row, Fx(i)] = -arm[1]
             A[row, Fy(i)] = arm[0]
             torque += u[i]
-        b[row] = torque
+        b[row] = torque + (external[1][i] if external is not None else 0.0)
         row += 1
     for j in range(n - 1):
         # second derivative of r_j + l_j t_j = r_(j+1) - l_(j+1) t_(j+1)
