@@ -20,8 +20,9 @@ def fish(*args, cwd=None):
 
 
 def test_simulate_json_prints_the_design_keys_and_writes_its_files(tmp_path):
+    # open water: from the tank's centre the fish would meet the wall after about 11 s
     out = fish('simulate', '--gait', 'cruising_straight', '--duration', '20', '--json',
-               '--output', str(tmp_path / 'run'))
+               '--set', 'walls=false', '--output', str(tmp_path / 'run'))
     assert out.returncode == 0, out.stderr
     metrics = json.loads(out.stdout)
     assert DESIGN_KEYS <= set(metrics)
@@ -31,6 +32,27 @@ def test_simulate_json_prints_the_design_keys_and_writes_its_files(tmp_path):
         assert (tmp_path / 'run' / name).stat().st_size > 500
     header = (tmp_path / 'run' / 'trajectory.csv').read_text().splitlines()[0]
     assert header.startswith('t_s,cm_x_m,cm_y_m,head_x_m') and 'joint_5_torque_N_m' in header
+
+
+def test_the_tank_s_walls_stop_the_fish_and_are_counted_unless_turned_off(tmp_path):
+    import csv
+
+    heads = {}
+    for setting in ('walls=true', 'walls=false'):
+        out = fish('simulate', '--gait', 'cruising_straight', '--duration', '16', '--json',
+                   '--set', setting, '-o', str(tmp_path / setting))
+        assert out.returncode == 0, out.stderr
+        metrics = json.loads(out.stdout)
+        with open(tmp_path / setting / 'trajectory.csv') as f:
+            heads[setting] = max(float(r['head_x_m']) for r in csv.DictReader(f))
+        assert (metrics['wall_contacts'] >= 1) == (setting == 'walls=true')
+    assert heads['walls=true'] < 3.0 - 0.05 < 3.0 < heads['walls=false']
+    out = fish('simulate', '--gait', 'cruising_straight', '--set', 'walls=maybe', '-o',
+               str(tmp_path / 'bad'))
+    assert out.returncode == 2 and "expected NAME=VALUE, received 'walls=maybe'" in out.stderr
+    out = fish('simulate', '--gait', 'cruising_straight', '--set', 'tank_length=1.55', '-o',
+               str(tmp_path / 'small'))
+    assert out.returncode == 2 and 'into a wall of its 1.55 x 2 m tank' in out.stderr
 
 
 def test_replaying_the_gait_s_joint_targets_from_csv_gives_the_same_swim(tmp_path):
