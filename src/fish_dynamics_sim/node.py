@@ -70,8 +70,10 @@ PARAMETERS = {
     'C_M': (1.0, 'added inertia coefficient of the fluid torque (eq. 35)', _range(0, 100)),
     'C_A': (0.0, 'normal added-mass coefficient (eq. 40)', _range(0, 100)),
     'rho': (1000.0, 'water density [kg/m^3]', _range(0, 1e5)),
-    'current_x': (0.0, 'constant current along tank x [m/s]', _range(-10, 10)),
-    'current_y': (0.0, 'constant current along tank y [m/s]', _range(-10, 10)),
+    'current_x': (0.0, 'constant current along tank x [m/s] (settable at run time)',
+                  _range(-10, 10)),
+    'current_y': (0.0, 'constant current along tank y [m/s] (settable at run time)',
+                  _range(-10, 10)),
     'K_p': (100.0, 'PD stiffness of every joint (eq. 47) [N m/rad]', _range(0, 1e6)),
     'K_d': (0.1, 'PD damping of every joint (eq. 47) [N m s/rad]', _range(0, 1e4)),
     'dt': (DEFAULT_DT, 'integration step [s]', _range(1e-5, 0.01)),
@@ -106,6 +108,10 @@ PARAMETERS = {
 }
 
 
+#: The parameters of the current, settable at run time.
+CURRENT = ('current_x', 'current_y')
+
+
 class SimNode(Node):
     """ROS wrapper of the simulator."""
 
@@ -116,7 +122,8 @@ class SimNode(Node):
         defaults = {'initial_x': tank.centre[0], 'initial_y': tank.centre[1],
                     'tank_length': tank.length_m, 'tank_width': tank.width_m}
         p = declare_read_only(self, {name: (defaults.get(name, default), text, extras)
-                                     for name, (default, text, extras) in PARAMETERS.items()})
+                                     for name, (default, text, extras) in PARAMETERS.items()},
+                              writable=CURRENT)
         model = FishModel(
             Body.from_robot(self.robot),
             Fluid(p['C_f'], p['C_D'], p['C_M'], p['C_A'], p['rho'],
@@ -127,6 +134,7 @@ class SimNode(Node):
         self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
         self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
         self.sim.warm_up()
+        self.add_post_set_parameters_callback(self._on_current)
         self.camera_process = None
         if p['camera_rate'] > 0:
             camera_from_parameters(p, self.robot)  # a bad camera parameter stops us here
@@ -255,6 +263,14 @@ class SimNode(Node):
             return np.array([self.sim.time]), self.targets[None, :]
         return (np.array([t for t, _ in self._points]),
                 np.stack([v for _, v in self._points]))
+
+    def _on_current(self, params):
+        """A new current (``ros2 param set /fish/sim current_y 0.02``) acts from the next
+        step on; the descriptor's range has checked it."""
+        for param in params:
+            if param.name in CURRENT:
+                self.sim.P['current'][:, CURRENT.index(param.name)] = float(param.value)
+                self.get_logger().info(f'{param.name} now {param.value:g} m/s')
 
     def _on_reset(self, request, response):
         t = self.sim.time

@@ -19,11 +19,12 @@ def int_range(low, high):
     return {'integer_range': [IntegerRange(from_value=int(low), to_value=int(high), step=1)]}
 
 
-def declare_read_only(node, table):
-    """Declare every parameter of ``table`` read-only; return {name: value}."""
+def declare_read_only(node, table, writable=()):
+    """Declare every parameter of ``table`` read-only (but those named in ``writable``);
+    return {name: value}."""
     for name, (default, text, extras) in table.items():
         node.declare_parameter(name, default, ParameterDescriptor(
-            description=text, read_only=True, **(extras or {})))
+            description=text, read_only=name not in writable, **(extras or {})))
     return {name: node.get_parameter(name).value for name in table}
 
 

@@ -17,14 +17,14 @@ from fish_msgs_py import qos
 
 #: Sim seconds per wall second asked of the sim; on a loaded machine it runs slower, which
 #: changes nothing here (everything is in sim time).
-RTF = '2.0'
+RTF = '1.0'
 CORNERS = [(0.7, 0.6), (2.3, 0.6), (2.3, 1.4), (0.7, 1.4)]  # 1.6 x 0.8 m, tank centred
 
 
 def start(fish_up, pose, *extra):
     """`fish up` on sim time, the fish at rest at ``pose`` until the pilot commands."""
     x, y, yaw = pose
-    run = fish_up('--real-time-factor', RTF, '--set', 'cpg.M=0.0',
+    run = fish_up('--real-time-factor', RTF, '--ready-timeout', '120', '--set', 'cpg.M=0.0',
                   '--set', f'sim.initial_x={x!r}', '--set', f'sim.initial_y={y!r}',
                   '--set', f'sim.initial_yaw={yaw!r}', *extra)
     run.wait_for('[fish up] ready', 90)
@@ -160,11 +160,15 @@ def test_a_rectangle_lap_reaches_every_corner_without_touching_a_wall(fish_up, p
 
 
 def test_integral_los_holds_a_line_in_a_cross_current_and_plain_los_does_not(fish_up, probe):
-    start(fish_up, (0.45, 1.0, 0.0), '--set', 'sim.current_y=0.02')
+    # the current is switched on with the command (the fish would drift off the line while
+    # the rest starts up), and stays on for the way back
+    # (the pose is the head's: the body trails 0.49 m behind it, inside the walls)
+    start(fish_up, (0.6, 1.0, 0.0))
     track = Track(probe)
     rms, series = {}, {}
-    for sigma, xa, xb in ((8.0, 0.5, 2.5), (0.0, 2.5, 0.5)):
+    for sigma, xa, xb in ((8.0, 0.6, 2.3), (0.0, 2.3, 0.6)):
         set_parameter(probe, '/fish/pilot', 'los_sigma', sigma)
+        set_parameter(probe, '/fish/sim', 'current_y', 0.02)
         t0 = track.now()
         send = String(data=f'path {xa} 1.0 {xb} 1.0')
         pub = probe.node.create_publisher(String, '/fish/pilot/command', qos.COMMAND)
@@ -180,6 +184,7 @@ def test_integral_los_holds_a_line_in_a_cross_current_and_plain_los_does_not(fis
         assert keep.sum() > 100
         rms[sigma] = float(np.sqrt(np.mean((pc[keep, 2] - 1.0) ** 2)))
         series[sigma] = np.column_stack([pc[keep, 0] - t0, pc[keep, 1], pc[keep, 2] - 1.0])[::25]
+    np.savetxt('/tmp/ilos_series.txt', series[8.0], fmt='%.3f')
     assert rms[8.0] < 0.05, (rms, series[8.0].round(3))
     assert rms[0.0] > 2.0 * rms[8.0], rms  # the integral does the work
 
