@@ -77,7 +77,9 @@ SETTINGS = {s.name: s for s in (
     _S('switch_distance', 0.05, 'm', 0.0, 10.0,
        'a path waypoint counts as passed this far before it along the segment'),
     _S('goal_timeout', 0.0, 's', 0.0, 1e6, 'give a goal or path up after this long (0: never)'),
-    _S('margin', 0.3, 'm', 0.0, 100.0, 'distance from the walls that goals and the fish keep'),
+    _S('margin', 0.5, 'm', 0.0, 100.0,
+       'distance from the walls that goals and the fish (its head) keep; at least the body '
+       'behind the head (0.49 m on the prototype), so that it can turn in place'),
     _S('fence_horizon', 1.5, 's', 0.0, 60.0,
        'how far ahead the position is predicted for keep-in-tank'),
     _S('fence_action', 'turn', '', 0, 0, 'when the predicted position enters the margin: turn '

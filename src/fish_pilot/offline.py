@@ -98,10 +98,10 @@ def fly(pilot, requests, duration, model=None, pose=None, dt=0.001, camera=None,
         sim = Simulator(model, dt=dt, backend=backend, poses=pose)
     gen = GaitGenerator(gait, model.body.lengths_m[1:], head_length=model.body.lengths_m[0])
     rng = np.random.default_rng(camera.seed)
-    frame_dt = 1.0 / camera.rate
-    n_frames = int(math.floor(duration / frame_dt + 1e-9))
-    steps_per_frame = max(1, int(round(frame_dt / sim.dt)))
+    # a frame every whole number of steps (33 ms at 30 Hz and a 1 ms step)
+    steps_per_frame = max(1, int(round(1.0 / camera.rate / sim.dt)))
     frame_dt = steps_per_frame * sim.dt
+    n_frames = int(math.floor(duration / frame_dt + 1e-9))
     n_samples = max(2, int(math.ceil(frame_dt * TARGET_RATE_HZ)) + 1)
     pending = sorted(requests, key=lambda r: r[0])
     queue = []  # (delivery time, stamp, x, y, yaw)
@@ -159,21 +159,26 @@ def _join(parts):
     first.t = np.concatenate([p.t for p in parts])
     first.y = np.concatenate([p.y for p in parts], axis=1)
     first.u = np.concatenate([p.u for p in parts], axis=1)
+    first.wall_contacts = np.sum([p.wall_contacts for p in parts], axis=0)
     return first
 
 
 def per_cycle(t, values, period):
-    """The moving average of ``values`` (T, ...) over one ``period`` at times ``t``,
-    centred (what the swimming direction and position are measured on)."""
+    """The centred moving average of ``values`` (T, ...) over one ``period`` at times ``t``
+    (any spacing; what the swimming direction and position are measured on). Near the ends,
+    where a whole period is not there, the average is over what is."""
     t = np.asarray(t, float)
     values = np.asarray(values, float)
-    dt = float(np.median(np.diff(t)))
-    w = max(1, int(round(period / dt)))
-    kernel = np.ones(w) / w
-    if values.ndim == 1:
-        return np.convolve(values, kernel, mode='same')
-    return np.stack([np.convolve(values[:, j], kernel, mode='same')
-                     for j in range(values.shape[1])], axis=1)
+    flat = values.reshape(len(t), -1)
+    # the running integral (trapezoids), read at t -/+ period / 2
+    steps = 0.5 * (flat[1:] + flat[:-1]) * np.diff(t)[:, None]
+    integral = np.vstack([np.zeros((1, flat.shape[1])), np.cumsum(steps, axis=0)])
+    lo = np.clip(t - period / 2, t[0], t[-1])
+    hi = np.clip(t + period / 2, t[0], t[-1])
+    span = np.maximum(hi - lo, 1e-12)
+    out = np.stack([(np.interp(hi, t, integral[:, j]) - np.interp(lo, t, integral[:, j]))
+                    / span for j in range(flat.shape[1])], axis=1)
+    return out.reshape(values.shape)
 
 
 def default_pilot(robot=None, **settings):
@@ -209,6 +214,7 @@ def flight_metrics(result, wall_time_s=None):
         'cross_track_rms_m': float(np.sqrt(np.mean(cross ** 2))) if cross.size else None,
         'cross_track_max_m': float(np.max(np.abs(cross))) if cross.size else None,
         'min_link_clearance_m': clearance,
+        'wall_contacts': int(traj.wall_contacts[0]),
         'fence_events': len(result.status_times('fence')),
         'lost_pose_events': len(result.status_times('lost_pose')),
         'commands_sent': len(result.commands),

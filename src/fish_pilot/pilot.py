@@ -35,6 +35,8 @@ STOP_COMMAND = {'motion': 'cruising_straight', 'B': 0.0, 'M': 0.0}
 MAX_WAYPOINTS = 10000
 #: Smallest change of B worth a new gait command.
 B_DEADBAND = 0.05
+#: How far past the margin (in body lengths) the fish swims before the fence lets it go.
+FENCE_RELEASE_BODY_LENGTHS = 0.25
 #: Shortest window of the velocity that keep-in-tank predicts with, s.
 FENCE_WINDOW_S = 1.0
 #: Digits of B and frequency sent.
@@ -348,14 +350,19 @@ class Pilot:
         # a turn in place swings the head round an arc: its velocity says nothing of where
         # the fish goes, so only the position now is checked
         horizon = 0.0 if self.turning else cfg.fence_horizon
-        if self.mode == 'goto' and self.goal is not None and est.speed > 1e-6:
-            horizon = min(horizon, math.dist(est.position, self.goal) / est.speed)
+        # no further than the point it is sent to: a goal, or the end of the segment
+        target = self.goal if self.mode == 'goto' else self._segment_end()
+        if target is not None and est.speed > 1e-6:
+            horizon = min(horizon, math.dist(est.position, target) / est.speed)
         ahead = (est.x + est.vx * horizon, est.y + est.vy * horizon)
         margin = self.tank.margin
         if self.fenced:
-            # held until the fish has turned (no turn in place under way) and its prediction
-            # is clear by a quarter margin more
-            trip = self.turning or self.tank.clearance(ahead) < 1.25 * margin
+            # held until the fish has turned (no turn in place under way) and swum a body
+            # length clear of the margin: a turn back towards the wall swings the tail, which
+            # trails a body length behind the head, at the wall
+            clear = margin + FENCE_RELEASE_BODY_LENGTHS * self.body_length
+            trip = self.turning or min(self.tank.clearance(ahead),
+                                       self.tank.clearance(est.position)) < clear
         else:
             inward = self.tank.inward(est.position)
             outward = est.vx * math.cos(inward) + est.vy * math.sin(inward) < 0
@@ -375,6 +382,13 @@ class Pilot:
             self.fenced = False
             self.status, self.reason = 'swimming', ''
         return desired
+
+    def _segment_end(self):
+        if self.mode != 'path' or not self.waypoints:
+            return None
+        if self._segments and self.segment < len(self._segments):
+            return self._segments[self.segment][1]
+        return self.waypoints[-1]
 
     def _steer(self, est, desired, frequency, dt):
         """The gait command that turns the swimming direction towards ``desired``."""

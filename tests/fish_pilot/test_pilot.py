@@ -66,8 +66,8 @@ def test_the_request_count_rises_by_one_per_request():
 BAD = [
     ('goto 5 1', 'outside the tank'),
     ('goto 2 -0.5', 'outside the tank'),
-    ('goto 0.1 1', 'within the 0.3 m margin'),
-    ('goto 1.5 1.8', 'within the 0.3 m margin'),
+    ('goto 0.1 1', 'within the 0.5 m margin'),
+    ('goto 1.5 1.8', 'within the 0.5 m margin'),
     ('goto nan 1', 'must be finite'),
     ('goto 1 inf', 'must be finite'),
     ('goto a b', 'must be a number'),

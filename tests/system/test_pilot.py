@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from std_msgs.msg import String
 
@@ -19,6 +20,7 @@ from fish_msgs_py import qos
 #: changes nothing here (everything is in sim time).
 RTF = '1.0'
 CORNERS = [(0.7, 0.6), (2.3, 0.6), (2.3, 1.4), (0.7, 1.4)]  # 1.6 x 0.8 m, tank centred
+FREQUENCY = 0.4  # Hz, of the heading step
 
 
 def start(fish_up, pose, *extra):
@@ -47,7 +49,23 @@ class Track:
         self.probe = probe
         self.odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
         self.states = probe.subscribe(String, '/fish/pilot/state', qos.LATCHED)
+        self.diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
         probe.spin_until(lambda: self.odom and self.states, 30, 'odom and the pilot state')
+
+    def wall_contacts(self):
+        """The sim's count of wall contacts, from a /diagnostics sent after this call."""
+        seen = len(self.diagnostics)
+
+        def sim_status():
+            for msg in self.diagnostics[seen:]:
+                for status in msg.status:
+                    values = {kv.key: kv.value for kv in status.values}
+                    if status.name.startswith('/fish/sim') and 'wall_contacts' in values:
+                        return int(values['wall_contacts'])
+            return None
+
+        self.probe.spin_until(lambda: sim_status() is not None, 30, "the sim's diagnostics")
+        return sim_status()
 
     def now(self):
         s = self.odom[-1].header.stamp
@@ -110,10 +128,10 @@ def set_parameter(probe, node, name, value):
 
 def test_a_90_degree_heading_step_is_held_within_10_degrees(fish_up, probe):
     # the tank's diagonal (33.7 deg) leaves the most room to swim on; the fish starts 90 deg
-    # off it in the corner, and swims slowly (0.5 Hz) so 40 s fit in the tank
+    # off it in the corner, and swims slowly (0.4 Hz) so 40 s fit in the tank
     goal = math.degrees(math.atan2(2.0, 3.0))
-    run = start(fish_up, (0.45, 0.45, math.radians(goal - 90.0)),
-                '--set', 'pilot.cruise_frequency=0.5')
+    run = start(fish_up, (0.55, 0.55, math.radians(goal - 90.0)),
+                '--set', f'pilot.cruise_frequency={FREQUENCY!r}')
     track = Track(probe)
     t0 = track.now()
     out = pilot(probe, 'heading', f'{goal:.6f}')
@@ -121,7 +139,7 @@ def test_a_90_degree_heading_step_is_held_within_10_degrees(fish_up, probe):
     assert 'accepted' in out.stdout
     track.wait_sim(42.0, '42 s of the heading step')
     a = track.array(since=t0)
-    pc = per_cycle(a, 1.0 / 0.5)
+    pc = per_cycle(a, 1.0 / FREQUENCY)
     error = np.degrees((pc[:, 3] - math.radians(goal) + math.pi) % (2 * math.pi) - math.pi)
     # within 10 deg by 20 s after the step, and all of the next 20 s
     window = (pc[:, 0] >= t0 + 20.0) & (pc[:, 0] <= t0 + 40.0)
@@ -152,11 +170,8 @@ def test_a_rectangle_lap_reaches_every_corner_without_touching_a_wall(fish_up, p
     misses = [float(di[lap].min()) for di in d]
     assert max(misses) <= 0.15, f'closest approach to each corner: {misses}'
     assert a[later[0], 0] - a[first, 0] < 120.0
-    state = track.state()
-    assert state['laps'] >= 1 and state['fence'] is False
-    # the whole body stays off the walls (the head is 0.27 m from the tail's tip at most)
-    assert a[:, 1].min() > 0.3 and a[:, 1].max() < 2.7
-    assert a[:, 2].min() > 0.3 and a[:, 2].max() < 1.7
+    assert track.state()['laps'] >= 1
+    assert track.wall_contacts() == 0
 
 
 def test_integral_los_holds_a_line_in_a_cross_current_and_plain_los_does_not(fish_up, probe):
@@ -184,8 +199,8 @@ def test_integral_los_holds_a_line_in_a_cross_current_and_plain_los_does_not(fis
         assert keep.sum() > 100
         rms[sigma] = float(np.sqrt(np.mean((pc[keep, 2] - 1.0) ** 2)))
         series[sigma] = np.column_stack([pc[keep, 0] - t0, pc[keep, 1], pc[keep, 2] - 1.0])[::25]
-    np.savetxt('/tmp/ilos_series.txt', series[8.0], fmt='%.3f')
     assert rms[8.0] < 0.05, (rms, series[8.0].round(3))
+    assert track.wall_contacts() == 0
     assert rms[0.0] > 2.0 * rms[8.0], rms  # the integral does the work
 
 
