@@ -75,7 +75,8 @@ SETTINGS = {s.name: s for s in (
     _S('arrival', 'stop', '', 0, 0, 'at a goal (or a path end): stop, or hold (come back '
        'when it drifts past twice the tolerance)', ARRIVAL_ACTIONS),
     _S('switch_distance', 0.05, 'm', 0.0, 10.0,
-       'a path waypoint counts as passed this far before it along the segment'),
+       'a path waypoint counts as passed this far before it along the segment (if within '
+       'goal_tolerance of its line; else the fish swims to it first)'),
     _S('goal_timeout', 0.0, 's', 0.0, 1e6, 'give a goal or path up after this long (0: never)'),
     _S('margin', 0.5, 'm', 0.0, 100.0,
        'distance from the walls that goals and the fish (its head) keep; at least the body '

@@ -319,7 +319,12 @@ class Pilot:
             return self._toward(est, self.waypoints[-1], now)
         a, b = self._segments[self.segment]
         tr = track(est.position, a, b)
-        if tr.to_go <= cfg.switch_distance or math.dist(est.position, b) <= cfg.goal_tolerance:
+        near = math.dist(est.position, b) <= cfg.goal_tolerance
+        if not near and tr.to_go <= cfg.switch_distance and abs(tr.cross) > cfg.goal_tolerance:
+            # at the waypoint's line but off to the side: swim to the waypoint itself
+            self.cross_track = tr.cross
+            return math.atan2(b[1] - est.y, b[0] - est.x), cfg.cruise_frequency
+        if near or tr.to_go <= cfg.switch_distance:
             self.passed.append(now)
             self.segment += 1
             self.los.reset()
