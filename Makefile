@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint bench stress soak clean
+.PHONY: setup demo test lint bench stress soak pilot-tank clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,11 @@ stress: $(STAMP)
 MINUTES ?= 10
 soak: $(STAMP)
 	$(BIN)/python benchmarks/soak.py --minutes $(MINUTES)
+
+# Not part of CI: MINUTES of random gotos over DDS (fish up with the camera and the tracker,
+# the pilot on head_pose), the wall contacts and arrivals printed (see benchmarks/pilot_tank.py).
+pilot-tank: $(STAMP)
+	$(BIN)/python benchmarks/pilot_tank.py --minutes $(MINUTES)
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache
