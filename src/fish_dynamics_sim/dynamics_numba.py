@@ -136,9 +136,8 @@ def _system(y, u, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
 # The walls of one fish as one array (dynamics_numpy.wall_table): walls_on, L, W, reach,
 # k, c, mu, v_s, eps, then the half lengths l (n) and the half-widths b (n), model order.
 def _near_walls(y, n, wall):
-    """True when the fish has walls and its CM is within its reach of one."""
-    if wall[0] == 0.0:
-        return False
+    """True when the fish has walls and its CM is within its reach of one (a fish without
+    walls has them at infinity, see dynamics_numpy.wall_table: one code path for both)."""
     reach = wall[3]
     px = y[n]
     py = y[n + 1]
@@ -156,8 +155,8 @@ def _kinematics(y, n, Kt, s, c, dX, dY):
         ay = 0.0
         for j in range(n):
             w = y[size + j]
-            ax += Kt[i, j] * s[j] * w
-            ay += Kt[i, j] * c[j] * w
+            ax += Kt[i, j] * (s[j] * w)
+            ay += Kt[i, j] * (c[j] * w)
         dX[i] = ax + y[2 * n + 2]
         dY[i] = -ay + y[2 * n + 3]
 
@@ -505,6 +504,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     H0 = np.empty((size, size))
     H1 = np.empty((size, size))
     W = np.empty((size, size))
+    Wb = np.empty((size, size))
     Kw = np.empty((size, size))
     r0 = np.empty(size)
     r1 = np.empty(size)
@@ -543,26 +543,32 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
         _interp_targets(times, table, t + dt, tg1)
         near0 = _near_walls(y, n, wall)
         n_found = 0
+        _torques(y, tg0, n, K_p, K_d, u0)
+        _system(y, u0, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
+                s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, True, pen, rate, vt, tq)
+        for k in range(8 * n):
+            deep[k] = -1.0
+        if near0:
+            n_found = _deepen(n, pen, deep, wall[8])
+        for a in range(size):
+            for b in range(a + 1):
+                Wb[a, b] = H0[a, b]
+        _add_damping(y, n, Kt, c_t, c_n, lam2, lam3, V, s, c, dX, dY, Nm, Tm, Wb, g)
+        for j in range(n - 1):  # W += g Kd' + g^2 Kp' on the theta block
+            w = g * K_d[j] + g * g * K_p[j]
+            Wb[j, j] += w
+            Wb[j + 1, j + 1] += w
+            Wb[j + 1, j] -= w
+        # a step that finds a contact deeper than W holds is done again (H0, r0, u0 and the
+        # walls' part of W do not change: only W's wall terms)
         for attempt in range(MAX_CONTACT_REDOS + 1):
-            _torques(y, tg0, n, K_p, K_d, u0)
-            _system(y, u0, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
-                    s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, True, pen, rate, vt, tq)
-            if attempt == 0:
-                for k in range(8 * n):
-                    deep[k] = -1.0
-                if near0:
-                    n_found = _deepen(n, pen, deep, wall[8])
             for a in range(size):
                 for b in range(a + 1):
-                    W[a, b] = H0[a, b]
-            _add_damping(y, n, Kt, c_t, c_n, lam2, lam3, V, s, c, dX, dY, Nm, Tm, W, g)
-            for j in range(n - 1):  # W += g Kd' + g^2 Kp' on the theta block
-                w = g * K_d[j] + g * g * K_p[j]
-                W[j, j] += w
-                W[j + 1, j + 1] += w
-                W[j + 1, j] -= w
+                    W[a, b] = Wb[a, b]
             if n_found > 0:  # the walls' stiffness and damping (s, c and the points: of y)
-                if not near0:
+                if attempt > 0:
+                    _kinematics(y, n, Kt, s, c, dX, dY)
+                if attempt > 0 or not near0:
                     _wall_points(y, n, Kt, wall, s, c, dX, dY, pen, rate, vt)
                 _add_wall_jacobian(n, Kt, wall, s, c, pen, rate, vt, deep, W, Kw, g, jn, jt,
                                    av)

@@ -71,9 +71,14 @@ def pack(models):
 def wall_table(P):
     """The walls of each fish as one row (N, 9 + 2n) for the numba kernels: walls_on,
     tank length, tank width, reach, k, c, mu, v_s, eps, then l (n) and b (n), model
-    order."""
-    scalars = [P['walls_on'], P['tank'][:, 0], P['tank'][:, 1], P['wall_reach'], P['wall_k'],
-               P['wall_c'], P['wall_mu'], P['wall_v_slip'], P['wall_eps']]
+    order. A fish without walls has an infinite tank and a reach of -inf: it is never near
+    a wall, on the same code path as a fish far from its walls."""
+    off = P['walls_on'] == 0
+    length = np.where(off, np.inf, P['tank'][:, 0])
+    width = np.where(off, np.inf, P['tank'][:, 1])
+    reach = np.where(off, -np.inf, P['wall_reach'])
+    scalars = [P['walls_on'], length, width, reach, P['wall_k'], P['wall_c'], P['wall_mu'],
+               P['wall_v_slip'], P['wall_eps']]
     return np.ascontiguousarray(np.column_stack(scalars + [P['l'], P['skin']]))
 
 
