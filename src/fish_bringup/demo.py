@@ -30,8 +30,10 @@ from fish_msgs_py.gait import PRESETS
 #: (time into the live run in s, gait command): the scripted sequence.
 SCRIPT = ((0.0, 'cruising_straight'), (8.0, 'cruising_turn'), (14.0, 'c_turn'),
           (19.0, 's_turn'))
-#: Where the live fish starts (x, y in tank, m; heading +x), so the run stays in the tank.
-START_POSE = (0.45, 1.45)
+#: Where the live fish starts (x, y in tank, m; heading +x), so the run stays in the tank:
+#: its tail clear of the wall x = 0 (the sim refuses a start in a wall), and no wall met
+#: over the script (offline: 0 wall contacts, the body 0.1 m from a wall at its nearest).
+START_POSE = (0.6, 1.45)
 NS = contract.NAMESPACE
 
 

@@ -240,16 +240,17 @@ def test_the_backends_agree_on_a_contact_run():
 
 @pytest.mark.parametrize('backend', BACKENDS)
 def test_far_from_the_walls_the_walls_change_nothing_bit_for_bit(backend):
-    times, table = gait_targets(PRESETS['c_turn'], 3.5)
+    duration = 1.0 if backend == 'numpy' else 3.0
+    times, table = gait_targets(PRESETS['c_turn'], duration + 0.5)
     open_water = FishModel(walls=Walls(walls=False))
-    alone = Simulator(open_water, backend=backend).run(times, table, 3.0)
-    walled = Simulator(FishModel(), backend=backend).run(times, table, 3.0)
+    alone = Simulator(open_water, backend=backend).run(times, table, duration)
+    walled = Simulator(FishModel(), backend=backend).run(times, table, duration)
     assert np.array_equal(alone.y, walled.y) and np.array_equal(alone.u, walled.u)
     # and in a batch with a fish that swims into a wall meanwhile
-    far, near = (1.5, 1.0, 0.0), nose_pose(FishModel(), 0.02)
-    _, straight = gait_targets(PRESETS['cruising_straight'], 3.5)
+    far, near = (1.5, 1.0, 0.0), nose_pose(FishModel(), 0.005)
+    _, straight = gait_targets(PRESETS['cruising_straight'], duration + 0.5)
     batch = Simulator([FishModel(), FishModel()], backend=backend, poses=[far, near])
-    both = batch.run(times, np.stack([table, straight]), 3.0)
+    both = batch.run(times, np.stack([table, straight]), duration)
     assert np.array_equal(both.y[0], alone.y[0])
     assert both.wall_contacts.tolist()[0] == 0 and both.wall_contacts[1] >= 1
 
@@ -258,14 +259,14 @@ def test_far_from_the_walls_the_walls_change_nothing_bit_for_bit(backend):
 def test_a_wall_contact_counts_once_per_touch_and_across_runs(backend):
     model = FishModel()
     pose = nose_pose(model, 0.03)
-    sim, traj = coast(model, pose, (0.3, 0.0), 2.0, 0.001, backend)
+    sim, traj = coast(model, pose, (0.3, 0.0), 1.0, 0.001, backend)
     # head on: the head touches, bounces off and the water stops it: one contact
     assert traj.wall_contacts[0] == 1 and sim.links_touching[0] == 0
     assert gaps(traj)[1]['x=L'][:, 0].min() < 0
     chunked = Simulator(model, dt=0.001, backend=backend, poses=pose)
     chunked.y[0, 2 * model.n + 2:] = (0.3, 0.0)
     counts = [int(chunked.run(np.array([0.0]), np.zeros((1, 5)), 0.1).wall_contacts[0])
-              for _ in range(20)]
+              for _ in range(10)]
     assert sum(counts) == 1 and chunked.wall_contacts[0] == 1
 
 

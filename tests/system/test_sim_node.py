@@ -150,3 +150,27 @@ def test_fish_estop_holds_the_simulated_joints_at_zero_until_released(launch, pr
     off = subprocess.run(fish + ['off'], capture_output=True, text=True, timeout=30)
     assert off.returncode == 0, off.stderr
     probe.spin_until(lambda: states[-1].position[4] > 0.4, 5.0, 'the tail following again')
+
+
+def test_the_sim_s_walls_stop_a_cruising_fish_and_diagnostics_count_the_contact(launch,
+                                                                              probe):
+    # fish_head 0.2 m from the wall x = 3 (its nose's surface about 0.1 m), cruising at it
+    launch('sim', ['-p', 'initial_x:=2.7'])
+    launch('cpg')  # cruising_straight from the start
+    odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
+    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
+    probe.spin_until(lambda: odom, 20.0, 'odom')
+
+    def values():
+        for d in reversed(diag):
+            for s in d.status:
+                if s.name.endswith('sim: dynamics'):
+                    return {kv.key: kv.value for kv in s.values}
+        return {}
+    probe.spin_until(lambda: int(values().get('wall_contacts', 0)) >= 1, 30.0,
+                     'a wall contact counted on /diagnostics')
+    probe.spin_for(3.0)  # pushing against the wall
+    assert values()['walls'] == '3 x 2 m'
+    assert float(values()['wall_clearance_m']) < 0.1
+    # fish_head is the head's centre: its nose's surface is 0.0975 m ahead of it
+    assert max(m.pose.pose.position.x for m in odom) < 3.0 - 0.09
