@@ -34,19 +34,27 @@ def nose_pose(model, gap_m):
             - model.body.width_m[0], model.walls.tank_width_m / 2, 0.0)
 
 
-def cost_per_step(model, pose, dt, duration, backend='numba', repeat=3, n_fish=1):
+def cost_per_step(cases, dt, duration, backend='numba', repeat=5, n_fish=1):
+    """Wall s per fish-step of each (model, pose) case, the best of ``repeat`` rounds that
+    run every case in turn (so a busy spell of the machine hits them alike); and the last
+    trajectory of each."""
     times, table = gait_targets(PRESETS['cruising_straight'], duration + 0.5)
-    sim = Simulator([model] * n_fish, dt=dt, backend=backend, poses=pose,
-                    parallel=n_fish > 1)
-    sim.warm_up()
-    best = np.inf
+    sims = []
+    for model, pose in cases:
+        sim = Simulator([model] * n_fish, dt=dt, backend=backend, poses=pose,
+                        parallel=n_fish > 1)
+        sim.warm_up()
+        sims.append((sim, pose))
+    best = [np.inf] * len(cases)
+    trajs = [None] * len(cases)
     for _ in range(repeat):
-        sim.reset(pose)
-        t0 = time.perf_counter()
-        traj = sim.run(times, table, duration, record_dt=0.05)
-        best = min(best, time.perf_counter() - t0)
+        for k, (sim, pose) in enumerate(sims):
+            sim.reset(pose)
+            t0 = time.perf_counter()
+            trajs[k] = sim.run(times, table, duration, record_dt=0.05)
+            best[k] = min(best[k], time.perf_counter() - t0)
     steps = int(round(duration / dt)) * n_fish
-    return best / steps, traj
+    return [b / steps for b in best], trajs
 
 
 def contact_figures(speed, dt):
@@ -55,11 +63,8 @@ def contact_figures(speed, dt):
     n = model.n
     sim.y[0, 2 * n + 2:] = (speed, 0.0)
     traj = sim.run(np.array([0.0]), np.zeros((1, model.n_joints)), 1.0, record_dt=dt)
-    dX, dY = model.link_velocities(traj.theta[0], traj.dtheta[0], traj.cm_velocity[0])
-    kinetic = 0.5 * (model.m * (dX ** 2 + dY ** 2)).sum(axis=1) + 0.5 * (
-        (model.J + model.lambda1) * traj.dtheta[0] ** 2).sum(axis=1)
-    return (-traj.wall_clearance()[0].min(), traj.cm_velocity[0, -1, 0],
-            kinetic[-1] / kinetic[0], int(traj.wall_contacts[0]))
+    return (-traj.wall_clearance()[0].min(), -traj.cm_velocity[0, :, 0].min(),
+            int(traj.wall_contacts[0]))
 
 
 def main():
@@ -73,30 +78,28 @@ def main():
     walled, open_water = FishModel(), FishModel(walls=Walls(walls=False))
     centre = DEFAULT_POSE
     at_wall = nose_pose(walled, 0.01)
-    print(f'one fish, cruising_straight, {d:g} s, best of 3 (us per step)')
+    print(f'one fish, cruising_straight, {d:g} s, best of 5 interleaved rounds (us per step)')
     for dt in (0.001, 0.01):
-        free, _ = cost_per_step(open_water, centre, dt, d)
-        far, _ = cost_per_step(walled, centre, dt, d)
-        near, traj = cost_per_step(walled, at_wall, dt, d)
+        (free, far, near), trajs = cost_per_step(
+            [(open_water, centre), (walled, centre), (walled, at_wall)], dt, d)
         print(f'  numba dt {dt * 1e3:2.0f} ms: open water {free * 1e6:6.2f}, walls far '
               f'{far * 1e6:6.2f} ({100 * (far / free - 1):+.0f} %), against a wall '
               f'{near * 1e6:6.2f} ({100 * (near / free - 1):+.0f} %; '
-              f'{int(traj.wall_contacts[0])} contacts)')
-    free, _ = cost_per_step(open_water, centre, 0.01, 1.0, 'numpy', 1)
-    near, _ = cost_per_step(walled, at_wall, 0.01, 1.0, 'numpy', 1)
+              f'{int(trajs[2].wall_contacts[0])} contacts)')
+    (free, near), _ = cost_per_step([(open_water, centre), (walled, at_wall)], 0.01, 1.0,
+                                    'numpy', 1)
     print(f'  numpy dt 10 ms: open water {free * 1e6:6.0f}, against a wall {near * 1e6:6.0f} '
           f'({100 * (near / free - 1):+.0f} %)')
     print(f'100 fish cruising into a wall, dt 1 ms, {d:g} s, all cores')
-    for label, model in (('walls on ', walled), ('walls off', open_water)):
-        per_step, _ = cost_per_step(model, at_wall, 0.001, d, n_fish=100, repeat=2)
-        print(f'  {label}: {1 / per_step:12,.0f} fish-steps/s')
+    (on, off), _ = cost_per_step([(walled, at_wall), (open_water, at_wall)], 0.001, d,
+                                 n_fish=100, repeat=2)
+    print(f'  walls on {1 / on:12,.0f} fish-steps/s, walls off {1 / off:12,.0f}')
     print('a fish coasting nose first into a wall, joints held straight (1 s)')
     for speed in (0.3, 0.5):
         for dt in (0.001, 0.01):
-            depth, rebound, kept, contacts = contact_figures(speed, dt)
+            depth, rebound, contacts = contact_figures(speed, dt)
             print(f'  {speed:.1f} m/s, dt {dt * 1e3:2.0f} ms: deepest {depth * 1e3:5.2f} mm, '
-                  f'CM at {rebound:+.3f} m/s after, kinetic energy kept {100 * kept:5.1f} %, '
-                  f'{contacts} contact(s)')
+                  f'back at up to {rebound:.3f} m/s, {contacts} contact(s)')
     print('cruising_straight at a wall from 0.5 m (12 s)')
     for dt in (0.001, 0.01):
         model = FishModel()

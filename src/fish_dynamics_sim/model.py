@@ -28,7 +28,8 @@ PROTOTYPE_HEIGHT_SEMI_AXIS_M = PROTOTYPE.height_m  # a: normal to the swimming p
 PROTOTYPE_WIDTH_SEMI_AXIS_M = PROTOTYPE.width_m  # b: in-plane width
 
 #: Normal stiffness of a wall contact, N/m per contact point: a whole prototype (0.85 kg)
-#: driven nose first into a wall at 0.5 m/s sinks about 2 mm into it (0.5 sqrt(0.85 / k)).
+#: on one point at 0.5 m/s would sink 2 mm into the wall undamped (0.5 sqrt(0.85 / k));
+#: measured with the damping, 1.3 mm (benchmarks/bench_walls.py).
 WALL_STIFFNESS_N_M = 5.0e4
 #: Normal damping of a wall contact, N s/m per point (damping ratio 0.24 for the whole
 #: prototype on one point, 0.5 for its head alone: a wet, mostly inelastic knock).
