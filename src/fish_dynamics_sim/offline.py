@@ -138,12 +138,18 @@ def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=
     while done < duration - 1e-12:
         step = min(chunk_s, duration - done)
         part = sim.run(times, tables, step, record_dt=record_dt, table_index=table_index)
-        parts.append(part if not parts else _drop_first(part))
+        parts.append(part if not parts else drop_first(part))
         done += step
         if progress:
             progress.update(done)
     if not parts:
         return sim.run(times, tables, 0.0, record_dt=record_dt, table_index=table_index)
+    return join(parts)
+
+
+def join(parts):
+    """One trajectory of consecutive ``parts`` (each after the first without its first
+    sample, see :func:`drop_first`); the wall contacts add up."""
     first = parts[0]
     first.t = np.concatenate([p.t for p in parts])
     first.y = np.concatenate([p.y for p in parts], axis=1)
@@ -152,7 +158,8 @@ def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=
     return first
 
 
-def _drop_first(part):
+def drop_first(part):
+    """``part`` without its first sample (the last of the part before it)."""
     part.t, part.y, part.u = part.t[1:], part.y[:, 1:], part.u[:, 1:]
     return part
 

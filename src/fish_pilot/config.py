@@ -6,8 +6,9 @@ table is checked against it. The defaults are tuned on the simulator of the prot
 (``benchmarks/bench_pilot.py`` prints the figures they give).
 """
 
+import dataclasses
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields, make_dataclass
 
 from fish_pilot.errors import PilotError
 
@@ -90,34 +91,8 @@ SETTINGS = {s.name: s for s in (
 )}
 
 
-@dataclass(frozen=True)
-class PilotConfig:
-    command_rate: float = SETTINGS['command_rate'].default
-    pose_timeout: float = SETTINGS['pose_timeout'].default
-    lost_action: str = SETTINGS['lost_action'].default
-    kp: float = SETTINGS['kp'].default
-    ki: float = SETTINGS['ki'].default
-    kd: float = SETTINGS['kd'].default
-    b_max: float = SETTINGS['b_max'].default
-    cruise_frequency: float = SETTINGS['cruise_frequency'].default
-    cruise_amplitude: float = SETTINGS['cruise_amplitude'].default
-    slow_frequency: float = SETTINGS['slow_frequency'].default
-    slow_radius: float = SETTINGS['slow_radius'].default
-    turn_enter: float = SETTINGS['turn_enter'].default
-    turn_exit: float = SETTINGS['turn_exit'].default
-    turn_motion: str = SETTINGS['turn_motion'].default
-    turn_frequency: float = SETTINGS['turn_frequency'].default
-    lookahead: float = SETTINGS['lookahead'].default
-    los_sigma: float = SETTINGS['los_sigma'].default
-    los_integral_limit: float = SETTINGS['los_integral_limit'].default
-    goal_tolerance: float = SETTINGS['goal_tolerance'].default
-    arrival: str = SETTINGS['arrival'].default
-    switch_distance: float = SETTINGS['switch_distance'].default
-    goal_timeout: float = SETTINGS['goal_timeout'].default
-    margin: float = SETTINGS['margin'].default
-    fence_horizon: float = SETTINGS['fence_horizon'].default
-    fence_action: str = SETTINGS['fence_action'].default
-    max_speed: float = SETTINGS['max_speed'].default
+class _Checked:
+    """What every :class:`PilotConfig` does beyond its fields."""
 
     def __post_init__(self):
         for f in fields(self):
@@ -131,11 +106,16 @@ class PilotConfig:
         if unknown:
             raise PilotError(f'unknown pilot setting(s) {", ".join(unknown)}; known: '
                              f'{", ".join(SETTINGS)}')
-        return PilotConfig(**{**{f.name: getattr(self, f.name) for f in fields(self)},
-                              **changes})
+        return dataclasses.replace(self, **changes)
 
     def as_dict(self):
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-assert set(SETTINGS) == {f.name for f in fields(PilotConfig)}
+#: The pilot's settings as one frozen, validated value: a field per entry of
+#: :data:`SETTINGS`, its default from there.
+PilotConfig = make_dataclass(
+    'PilotConfig', [(name, type(s.default), field(default=s.default))
+                    for name, s in SETTINGS.items()],
+    bases=(_Checked,), frozen=True)
+PilotConfig.__module__ = __name__

@@ -14,6 +14,7 @@ import numpy as np
 
 from fish_cpg.generator import GaitGenerator
 from fish_dynamics_sim.model import FishModel
+from fish_dynamics_sim.offline import drop_first, join
 from fish_dynamics_sim.simulator import Simulator
 from fish_msgs_py.gait import DEFAULT_GAIT, GaitCommand
 from fish_pilot.pilot import Pilot
@@ -121,7 +122,7 @@ def fly(pilot, requests, duration, model=None, pose=None, dt=0.001, camera=None,
         table = gen.joint_targets(b, m, phi, elapsed=gen.transition_elapsed + since)
         part = sim.run(now + since, table, frame_dt, record_dt=record_dt)
         gen.advance(frame_dt)
-        parts.append(part if not parts else _drop_first(part))
+        parts.append(part if not parts else drop_first(part))
         now = sim.time
         x, y, yaw = part.head_pose()[0, -1]
         if not any(a <= now - t0 < b_ for a, b_ in camera.occlusions):
@@ -144,23 +145,9 @@ def fly(pilot, requests, duration, model=None, pose=None, dt=0.001, camera=None,
         if progress and int(now - t0) > last_second:
             last_second = int(now - t0)
             progress(now - t0)
-    traj = _join(parts)
+    traj = join(parts)
     traj.t = traj.t - t0
     return FlightResult(traj, np.array(ts), np.array(seen), commands, states, pilot, t0)
-
-
-def _drop_first(part):
-    part.t, part.y, part.u = part.t[1:], part.y[:, 1:], part.u[:, 1:]
-    return part
-
-
-def _join(parts):
-    first = parts[0]
-    first.t = np.concatenate([p.t for p in parts])
-    first.y = np.concatenate([p.y for p in parts], axis=1)
-    first.u = np.concatenate([p.u for p in parts], axis=1)
-    first.wall_contacts = np.sum([p.wall_contacts for p in parts], axis=0)
-    return first
 
 
 def per_cycle(t, values, period):
