@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from fish_dynamics_sim.dynamics_numpy import CONTACT_RELEASE_M, MAX_CONTACT_REDOS
+
 try:
     import numba
     from numba import njit, prange
@@ -24,9 +26,6 @@ GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 OK, NON_FINITE = 0, 1
 #: Largest link angular rate, rad/s, taken as a sign the integration has diverged.
 RATE_LIMIT = 1.0e5
-#: See dynamics_numpy: the count's release gap, m, and the redos of a step with new contacts.
-CONTACT_RELEASE_M = 1.0e-3
-MAX_CONTACT_REDOS = 4
 
 
 def _system(y, u, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,

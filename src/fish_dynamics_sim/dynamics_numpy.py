@@ -20,12 +20,15 @@ points of every link against the four walls, with the link's half-width b as ski
 force F = f_n N + f_t T acts at its surface point C = P - b N (N the wall's inward normal,
 T = (-N_y, N_x) along it); it enters r as any link force does (Ax^T F + Ay^T F at the CMs)
 plus its moment about the link's CM, (C - CM) x F = e l (t x F) - b f_t: the virtual power of
-F at C. Its stiffness k J_n^T J_n and damping c J_n^T J_n (+ the friction's slope J_t^T J_t),
-J_n and J_t the rows of q' -> the normal and tangential speed of C, join the integrator's W
-for every point in contact at the step's start, at its stage point or at its end (a step
-that finds a new contact is done again with it), so the stiff contact stays stable at any
-step. With the walls off, or the fish farther than its reach from every wall, nothing is
-added: the dynamics are exactly those without walls.
+F at C. Its stiffness w k A J_n^T and damping w c A J_n^T (+ the friction's slope
+J_t^T J_t) join the integrator's W (:func:`wall_jacobian`): J_n and J_t are the rows of
+q' -> the normal and tangential speed of C, A = J_n - mu sigma J_t ties the friction to the
+normal force, and w fades the contact in over its first eps of depth, taken at the deepest
+penetration the step finds (at its start, its stage point or its end: a step that finds a
+point deeper than its W assumed is done again), so the stiff contact stays stable at any
+step and the step stays continuous in the state. With the walls off, or the fish farther
+than its reach from every wall, nothing is added: the dynamics are exactly those without
+walls.
 
 Every function takes arrays with a leading batch axis (N fish) and a parameter dict ``P``
 from :func:`pack` whose arrays also lead with N, so each fish may have its own parameters.

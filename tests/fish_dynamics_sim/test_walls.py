@@ -224,16 +224,18 @@ def test_the_backends_agree_on_a_contact_run():
     if not dynamics_numba.AVAILABLE:
         pytest.skip('numba is not installed: only the numpy backend exists here')
     model = FishModel()
-    for dt, duration in ((0.01, 6.0), (0.001, 1.5)):
+    # Round-off grows in a contact: its stiffness fades in over eps = 0.1 mm, and at 10 ms it
+    # is stiff. Measured: the numba run itself, its start perturbed by 1e-15 (relative),
+    # moves by up to 1.7e-8 m and 1.8e-6 rad/s over these 6 s at 10 ms, 3e-14 m and 4e-12
+    # rad/s over 1.5 s at 1 ms; the tolerances are a hundred times that.
+    n = model.n
+    for dt, duration, atol_q, atol_v in ((0.01, 6.0, 2e-6, 2e-4), (0.001, 1.5, 3e-12, 4e-10)):
         runs = [cruise(model, nose_pose(model, 0.05), duration, dt, backend)
                 for backend in ('numpy', 'numba')]
         (sim_a, a), (sim_b, b) = runs
         assert a.wall_contacts[0] >= 1 and gaps(a)[1]['x=L'].min() < 1e-4  # with contacts
-        # round-off (1e-15) grows at a contact's onset, where its stiffness fades in over
-        # eps = 0.1 mm (measured: to 2e-9 m and 1e-7 rad/s at 10 ms, 1e-13 at 1 ms)
-        n = model.n
-        np.testing.assert_allclose(a.y[..., :n + 2], b.y[..., :n + 2], rtol=0, atol=1e-8)
-        np.testing.assert_allclose(a.y[..., n + 2:], b.y[..., n + 2:], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(a.y[..., :n + 2], b.y[..., :n + 2], rtol=0, atol=atol_q)
+        np.testing.assert_allclose(a.y[..., n + 2:], b.y[..., n + 2:], rtol=0, atol=atol_v)
         assert np.array_equal(a.wall_contacts, b.wall_contacts)
         assert np.array_equal(sim_a.touching, sim_b.touching)
 
