@@ -142,10 +142,10 @@ def _summary(state):
     return ', '.join(bits)
 
 
-def _done(state, text, tolerance_deg):
-    """(finished, exit code) of a --wait for ``text``."""
-    if state['request']['text'] != text:
-        return True, EXIT_REFUSED  # another request took over
+def _done(state, count, tolerance_deg):
+    """(finished, exit code) of a --wait for the request accepted as number ``count``."""
+    if state['request']['count'] != count and state['request']['result'] == 'accepted':
+        return True, EXIT_REFUSED  # another request took over (a refused one changes nothing)
     status = state['status']
     if status == 'failed':
         return True, EXIT_REFUSED
@@ -186,6 +186,7 @@ def main(args):
         if state['request']['result'] != 'accepted':
             print(f'fish pilot: refused: {state["request"]["reason"]}', file=sys.stderr)
             return EXIT_REFUSED
+        mine = state['request']['count']
         print(f'fish pilot: {text}: accepted ({_summary(state)})', flush=True)
         if not getattr(args, 'wait', False):
             return EXIT_OK
@@ -201,11 +202,11 @@ def main(args):
             if line.split(',')[0] != last:
                 print(f'fish pilot: {line}', flush=True)
                 last = line.split(',')[0]
-            finished, code = _done(state, text, args.tolerance)
+            finished, code = _done(state, mine, args.tolerance)
             if finished:
                 if code != EXIT_OK:
-                    why = state['reason'] or (f'superseded by {state["request"]["text"]!r}'
-                                              if state['request']['text'] != text else '')
+                    why = (f'superseded by {state["request"]["text"]!r}'
+                           if state['request']['count'] != mine else state['reason'])
                     print(f'fish pilot: gave up: {why}', file=sys.stderr)
                 return code
         print(f'fish pilot: still going after --wait-timeout {args.wait_timeout:g} s '

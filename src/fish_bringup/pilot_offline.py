@@ -142,8 +142,9 @@ def sweep_pilot(args):
         else:
             points = [{n: float(v)} for n, values in varies for v in values]
         request = request_of(args.pilot)
-        for point in points:  # every setting valid before the long run
-            PilotConfig().replace(**{**base, **point})
+        for point in points:  # every point's settings and the request valid before the run
+            Pilot(PilotConfig().replace(**{**base, **point}), tank=robot.tank.size,
+                  body_length=sum(robot.lengths_m)).request(request, 0.0)
         jobs = [(args, robot.source, {**base, **p}, request) for p in points]
         started = time.perf_counter()
         rows = []

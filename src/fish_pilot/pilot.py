@@ -93,6 +93,7 @@ class Pilot:
         self.lost = False
         self.commands_sent = 0
         self.finished = None
+        self.lap_start = 0
         self.last_pose_time = None
         self.configure(config or PilotConfig())
 
@@ -170,6 +171,9 @@ class Pilot:
         label = text or f'path of {len(points)} point(s){" loop" if loop else ""}'
         try:
             points = check_waypoints(points, self.tank)
+            if loop and len({tuple(p) for p in points}) < 2:
+                raise PilotError('a looped path needs two distinct waypoints (use goto X Y '
+                                 'hold to stay at one)')
         except PilotError as exc:
             raise self._refuse(label, now, exc) from None
         self._start('path', now, label)
@@ -201,6 +205,9 @@ class Pilot:
         self.turning = 0
         self.fenced = False
         self.started = now
+        self.finished = None
+        self.loop, self.laps, self.passed, self.lap_start = False, 0, [], 0
+        self.last_command = None  # the first command of the new mode is always sent
         self.cross_track = None
         self.heading_ctl.reset()
         self.los.reset()
@@ -246,8 +253,8 @@ class Pilot:
             return None
         if self.mode == 'stop':
             return self._send(STOP_COMMAND, now)
-        if self.config.goal_timeout and now - self.started > self.config.goal_timeout and (
-                self.status not in ('reached', 'holding', 'failed')):
+        if (self.config.goal_timeout and self.mode in ('goto', 'path') and self.finished is None
+                and now - self.started > self.config.goal_timeout):
             self._finish('failed', f'gave up after goal_timeout '
                          f'{self.config.goal_timeout:g} s', now)
         if self.status == 'failed':
@@ -260,6 +267,7 @@ class Pilot:
             self.reason = (f'no pose for more than pose_timeout {self.config.pose_timeout:g} s'
                            f' (tracker lost the fish?): {self.config.lost_action}')
             self.heading_ctl.reset()
+            self.turning = 0  # the turn is judged afresh when poses come back
             if self.config.lost_action == 'stop':
                 return self._send(STOP_COMMAND, now, urgent=True)
             return None
@@ -331,6 +339,7 @@ class Pilot:
             if self.segment >= len(self._segments):
                 if self.loop:
                     self.laps += 1
+                    self.lap_start = len(self.passed)
                     lap = [(p, q) for p, q in zip(
                         [*self.waypoints], [*self.waypoints[1:], self.waypoints[0]],
                         strict=True) if math.dist(p, q) > 1e-9]
@@ -376,6 +385,7 @@ class Pilot:
         if trip:
             if not self.fenced:
                 self.heading_ctl.reset()
+                self.turning = 0  # a new desired heading: the turn's side is chosen afresh
                 self.reason = (f'predicted position ({ahead[0]:.2f}, {ahead[1]:.2f}) m within '
                                f'the {margin:g} m margin: '
                                + ('turning to the tank centre' if cfg.fence_action == 'turn'
@@ -385,6 +395,7 @@ class Pilot:
             return self.tank.inward(est.position)
         if self.fenced:
             self.fenced = False
+            self.turning = 0
             self.status, self.reason = 'swimming', ''
         return desired
 
@@ -446,8 +457,8 @@ class Pilot:
             a, b = self._segments[self.segment]
             rest = polyline_length([b for _, b in self._segments[self.segment:]])
             to_go = max(0.0, track(est.position, a, b).to_go) + rest
-            done = min(len(self.passed), n) / n if not self.loop else (len(self.passed) % (
-                n + 1)) / n
+            done = min(len(self.passed), n) / n if not self.loop else (
+                len(self.passed) - self.lap_start) / n
             return min(1.0, done), to_go
         return None, None
 

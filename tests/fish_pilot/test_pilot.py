@@ -377,3 +377,35 @@ def test_a_slow_cruise_frequency_still_steers():
     p.request('heading 20', 0.0)
     out, _ = run(p, fish, 0.0, 15.0)
     assert [text for _, text, _ in out if text], 'no gait command in three periods'
+
+
+# --- found in review ----------------------------------------------------------------------
+def test_a_looped_path_of_one_distinct_point_is_refused():
+    p = Pilot()
+    with pytest.raises(PilotError, match='two distinct waypoints'):
+        p.request('path 1 1 1 1 loop', 0.0)
+    assert p.mode == 'idle' and p.state(0.0)['request']['result'] == 'refused'
+
+
+def test_the_first_command_after_idle_is_sent_even_if_it_equals_the_last():
+    p = Pilot()
+    feed_straight(p, 0.0, 2.0)
+    p.request('stop', 2.0)
+    assert gait_of(p.step(2.0)).M == 0.0
+    p.request('idle', 3.0)
+    assert p.step(3.0) is None
+    p.request('stop', 10.0)  # the user ran a gait of their own meanwhile
+    text = p.step(10.0)
+    assert text is not None and gait_of(text).M == 0.0
+
+
+def test_goal_timeout_gives_up_a_goal_but_not_a_heading():
+    p = Pilot(PilotConfig(goal_timeout=5.0))
+    p.request('heading 0', 0.0)
+    feed_straight(p, 0.0, 8.0)
+    p.step(8.0)
+    assert p.status != 'failed'
+    p.request('goto 2.4 1.4', 8.0)
+    feed_straight(p, 8.0, 14.0, start=(1.8, 1.0), heading=math.pi)  # swims away from it
+    p.step(14.0)
+    assert p.status == 'failed' and 'goal_timeout' in p.reason
