@@ -172,5 +172,7 @@ def test_the_sim_s_walls_stop_a_cruising_fish_and_diagnostics_count_the_contact(
     probe.spin_for(3.0)  # pushing against the wall
     assert values()['walls'] == '3 x 2 m'
     assert float(values()['wall_clearance_m']) < 0.1
-    # fish_head is the head's centre: its nose's surface is 0.0975 m ahead of it
-    assert max(m.pose.pose.position.x for m in odom) < 3.0 - 0.09
+    # fish_head is the head's centre: whichever way the head lies against the wall (nose
+    # first, 0.0975 m, or turned sideways by the push, its half-width 0.04 m), its surface
+    # keeps the centre that far off, less the contact's few millimetres
+    assert max(m.pose.pose.position.x for m in odom) < 3.0 - 0.04 + 0.005

@@ -11,6 +11,7 @@ aside for benchmarking networks). Root only: the test skips with the reason othe
 
 import os
 import random
+import re
 import subprocess
 import sys
 import time
@@ -101,7 +102,8 @@ def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(tw
         wait_for(robot_log, '[fish up] ready', robot, 90)
         wait_for(camera_log, '[fish up] ready', camera, 90)
         both_ready = time.monotonic()
-        assert 'tracker not started here' in robot_log.read_text()
+        assert re.search(r'--nodes: [a-z_, ]*tracker[a-z_, ]* not started here',
+                         robot_log.read_text())
         # the recorder on the robot host picks the remote head_pose up once discovered
         wait_for(robot_log, f'recording {HEAD_POSE}', robot, 60)
         discovered = time.monotonic() - both_ready
