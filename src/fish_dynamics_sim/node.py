@@ -17,7 +17,7 @@ from collections import deque
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rclpy.duration import Duration
+from rclpy.time import Time
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -165,6 +165,11 @@ class SimNode(Node):
         self._last_target_wall = None
         self._wall_start = time.monotonic()
         self._clock_origin = self._wall_start - self.sim.time / self.rtf
+        # the ROS time of sim time 0 (at real time without /clock): a state is stamped
+        # epoch + its sim time, so stamps rise with the sim (two clocks read one after the
+        # other, with a preemption between them, once stamped a state before the last one)
+        self._epoch_ns = (self.get_clock().now().nanoseconds
+                          - int((time.monotonic() - self._clock_origin) * 1e9))
         self._time_dropped = 0.0
         self._error = ''
         self.estop = False
@@ -251,8 +256,7 @@ class SimNode(Node):
         if self.use_clock:
             sent = stamp  # a sender on /clock stamps in sim time
         else:
-            clock_now = (time.monotonic() - self._clock_origin) * self.rtf
-            sent = clock_now - (self.get_clock().now().nanoseconds * 1e-9 - stamp)
+            sent = stamp - self._epoch_ns * 1e-9
         # another host's clock, or a stale stamp: fall back to the arrival
         return sent if abs(sent - self.sim.time) < 0.5 else self.sim.time
 
@@ -293,6 +297,7 @@ class SimNode(Node):
         cap = MAX_CATCH_UP_TICKS * self.sim_per_tick
         if behind > cap:  # a stall (the process was stopped, say): drop the lost time
             self._clock_origin += (behind - cap) / self.rtf
+            self._epoch_ns += int((behind - cap) / self.rtf * 1e9)
             self._time_dropped += behind - cap
             behind = cap
         if self.interpolate and self._last_target_wall is not None and (
@@ -317,12 +322,11 @@ class SimNode(Node):
         self._publish_state()
 
     def _stamp(self):
-        """The time of the state published now: sim time on /clock, else the wall time the
-        state belongs to (now, less any lag behind the clock)."""
+        """The time of the state published now: sim time on /clock, else the ROS time the
+        state belongs to (the epoch plus its sim time: behind now by any lag)."""
         if self.use_clock:
             return convert.time_msg(self.sim_time)
-        lag_ns = int(((time.monotonic() - self._clock_origin) * self.rtf - self.sim.time) * 1e9)
-        return (self.get_clock().now() - Duration(nanoseconds=max(lag_ns, 0))).to_msg()
+        return Time(nanoseconds=self._epoch_ns + round(self.sim.time * 1e9)).to_msg()
 
     def _publish_state(self):
         traj = getattr(self, 'traj', None)

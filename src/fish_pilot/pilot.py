@@ -481,6 +481,9 @@ class Pilot:
             'progress': None if done is None else round(done, 4),
             'distance_to_go_m': None if to_go is None else round(to_go, 4),
             'cross_track_m': None if self.cross_track is None else round(self.cross_track, 4),
+            # integral LOS's sigma * y_int: the offset it steers as if the fish were that far
+            # further left of the line (positive: it crabs right, into a current from the right)
+            'los_integral_m': round(self.los.sigma * self.los.y_int, 4),
             'turning': self.turning != 0,
             'fence': self.fenced,
             'pose': 'lost' if self.lost else 'ok',

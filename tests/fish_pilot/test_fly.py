@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fish_msgs_py.gait import GaitCommand
-from fish_pilot.offline import Camera, default_pilot, fly
+from fish_pilot.offline import Camera, default_pilot, fly, per_cycle
 
 GOAL = (2.0, 1.2)
 
@@ -72,3 +72,33 @@ def test_an_occluded_fish_goes_safe_and_the_goto_resumes_in_the_simulator():
     resumed = [t for t in r.status_times('swimming') if t > back]
     assert resumed and resumed[0] <= back + 1.0 / cfg.cruise_frequency + 2 * frame
     assert r.status_times('reached'), 'the goto did not finish after the occlusion'
+
+
+def test_in_a_cross_current_integral_los_holds_the_line_and_plain_los_drifts_downstream():
+    """The full simulator in a 2 cm/s current across the line (+y), a camera 50 ms late with
+    2 mm of noise. Plain LOS settles where the heading to the look-ahead point cancels the
+    drift, Delta tan(asin(Vc / U)) downstream (about 0.25 m at U = 0.13 m/s; the 1.7 m line
+    is too short to get all of it); integral LOS crabs into the current instead."""
+    from fish_dynamics_sim.model import FishModel, Fluid
+
+    model = FishModel(fluid=Fluid(current_m_s=(0.0, 0.02)))
+    offsets = {}
+    for sigma in (8.0, 0.0):
+        r = fly(default_pilot(los_sigma=sigma), [(0.0, 'path 0.6 1.0 2.3 1.0')], 25.0,
+                model=model, pose=(0.6, 1.0, 0.0), camera=Camera(delay_s=0.05, noise_m=0.002))
+        reached = r.status_times('reached')
+        assert reached, sigma
+        t = r.trajectory.t
+        pc = per_cycle(t, r.trajectory.head_pose()[0][:, :2], 1.0)
+        # from half a metre along the line to its end, one tail-beat average
+        keep = (pc[:, 0] >= 1.1) & (t <= reached[0])
+        offsets[sigma] = pc[keep, 1] - 1.0
+        crab = [s['los_integral_m'] for _, s in r.states if s['status'] == 'swimming']
+        if sigma:
+            assert max(crab) > 0.1  # into the current: steering as if further left
+        else:
+            assert max(np.abs(crab)) == 0.0
+    rms = {s: float(np.sqrt(np.mean(e ** 2))) for s, e in offsets.items()}
+    assert rms[8.0] < 0.05, rms
+    assert np.mean(offsets[0.0]) > 0.08, rms  # downstream, as the closed form says
+    assert rms[0.0] > 2.0 * rms[8.0], rms

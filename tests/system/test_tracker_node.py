@@ -31,9 +31,13 @@ def test_head_pose_follows_odom_within_10_mm(launch, probe):
     # both streams matched (discovery can take seconds) before the window starts
     probe.spin_until(lambda: len(poses) > 10 and len(odom) > 10, 30, 'head poses and odom')
     n0 = len(poses)
-    probe.spin_for(3.0)
-    matched = [(p, odom[key(p)]) for p in poses[n0:] if key(p) in odom]
-    assert len(matched) > 50, (len(matched), len(poses[n0:]), len(odom))  # 30 a second
+
+    def matched():
+        return [(p, odom[key(p)]) for p in poses[n0:] if key(p) in odom]
+
+    # 30 a second when the machine is free; a loaded one is slower, so wait for a count
+    probe.spin_until(lambda: len(matched()) > 50, 60, 'fifty head poses matched to odom')
+    matched = matched()
     errors = [math.hypot(p.pose.position.x - o.pose.pose.position.x,
                          p.pose.position.y - o.pose.pose.position.y) for p, o in matched]
     assert max(errors) <= 0.010, max(errors)
