@@ -85,8 +85,11 @@ def test_without_fluid_cm_and_angular_momentum_are_conserved_under_any_torques(b
         u = amp * np.sin(2 * np.pi * freq * t + phase)
         return np.concatenate([y[n + 2:], accelerations(backend, model, y, u)])
 
-    sol = solve_ivp(rhs, (0, 10), y0, method='DOP853', rtol=1e-12, atol=1e-12,
-                    t_eval=np.linspace(0, 10, 51))
+    # 5 s on numba; 3 s on numpy (a minute for 10), whose accelerations equal numba's
+    # (test_closed_form_accelerations_equal_a_brute_force_newton_euler_solve, both backends)
+    end = 5.0 if backend == 'numba' else 3.0
+    sol = solve_ivp(rhs, (0, end), y0, method='DOP853', rtol=1e-12, atol=1e-12,
+                    t_eval=np.linspace(0, end, 51))
     assert sol.success
     L0, _, cm0 = momentum_and_energy(model, y0)
     for y in sol.y.T:

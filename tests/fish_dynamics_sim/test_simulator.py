@@ -27,11 +27,12 @@ def run(gait, duration, dt=DEFAULT_DT, backend='auto', model=None, record_dt=0.0
 
 @needs_numba
 @pytest.mark.parametrize('name', ['cruising_straight', 'c_turn'])
-def test_the_default_step_is_within_1_percent_of_a_ten_times_finer_run(name, backend):
-    # the fine reference runs on numba (minutes on numpy); the coarse run on each backend.
+def test_the_default_step_is_within_1_percent_of_a_ten_times_finer_run(name):
+    # both on numba (the fine run takes minutes on numpy, the coarse one 45 s); the numpy
+    # backend takes the same steps to 1e-11 (test_backends_agree_step_for_step).
     # Open water: cruising straight for 20 s from the tank's centre would meet its wall.
     model = FishModel(walls=Walls(walls=False))
-    coarse = run(PRESETS[name], 20.0, backend=backend, model=model)
+    coarse = run(PRESETS[name], 20.0, backend='numba', model=model)
     fine = run(PRESETS[name], 20.0, dt=DEFAULT_DT / 10, backend='numba', model=model)
     speed_c, speed_f = coarse.forward_speed()[0].mean(), fine.forward_speed()[0].mean()
     assert abs(speed_c - speed_f) <= 0.01 * abs(speed_f)
