@@ -49,17 +49,24 @@ RESOLUTION = {'maestro': 0.25, 'ssc32': 1.0}
 FAST = [30.0] * 5
 
 
-def pulses_received(board, channel):
+def pulses_received(board, channel, records=None):
     """(arrival time, pulse us) of every target the board took on ``channel`` (0: off)."""
     if isinstance(board, MaestroBoard):
-        return [(r.time, r.value / 4.0) for r in board.commands('target') if r.channel == channel]
-    return [(r.time, r.value or 0.0) for r in board.commands() if r.channel == channel
+        records = board.commands('target') if records is None else records
+        return [(r.time, r.value / 4.0) for r in records if r.channel == channel]
+    records = board.commands() if records is None else records
+    return [(r.time, r.value or 0.0) for r in records if r.channel == channel
             and r.command in ('pulse', 'off')]
 
 
 def frames_at_board(board):
-    """The pulses of each joint's channel, one row per command the board took, in order."""
-    return np.array([[p for _, p in pulses_received(board, ch)] for ch in CHANNELS]).T
+    """The pulses of each joint's channel, one row per command the board took, in order.
+    One snapshot of the board's log, and whole frames only: the emulator's thread may be
+    in the middle of a frame's channels while the test reads."""
+    records = board.commands('target') if isinstance(board, MaestroBoard) else board.commands()
+    columns = [[p for _, p in pulses_received(board, ch, records)] for ch in CHANNELS]
+    rows = min(len(c) for c in columns)
+    return np.array([c[:rows] for c in columns]).T
 
 
 @pytest.fixture
