@@ -228,6 +228,33 @@ def build_parser():
     _add_pilot_arguments(p)
 
     p = sub.add_parser(
+        'fit', help="fit the model's coefficients to measured swims (model identification)",
+        description='Fit model parameters (--free) so that the simulated swims match the '
+                    'measured ones: every evaluation is one batched run of all the measured '
+                    'cases, compared by relative error of their metrics (speed, yaw rate, '
+                    'turning radius), searched in log space within bounds. Writes model.yaml '
+                    '(a ROS parameter file for fish-sim, and fish simulate --model), fit.json '
+                    '(the fitted values, uncertainties, correlations, every measurement before '
+                    'and after) and fit.png. The cases swim in open water unless --set '
+                    'walls=1.',
+        epilog='measurements: a metrics table CSV (columns gait, frequency, any of '
+               'mean_speed_m_s, mean_yaw_rate_deg_s, turning_radius_m; optional weight, '
+               'duration_s, label), a bag (joint targets and head_pose, from fish up '
+               '--record), or a fish track CSV with its gait: track.csv=cruising_turn. '
+               'example: fish fit runs.csv --free C_D --free C_f=0.005:0.3 -o fit')
+    p.add_argument('measurements', nargs='+', metavar='MEASUREMENT',
+                   help='a metrics CSV, a bag, or TRACK.csv=GAIT (repeatable, mixed)')
+    p.add_argument('--free', action='append', required=True, metavar='NAME[=LO:HI]',
+                   help='a parameter to fit (repeatable): C_f C_D C_M C_A K_p K_d; default '
+                        'bounds: a tenth to ten times the start')
+    p.add_argument('--method', choices=['lsq', 'cmaes'], default='lsq',
+                   help='weighted least squares (scipy, default) or CMA-ES (cma)')
+    p.add_argument('--evaluations', type=int, default=200, metavar='N',
+                   help='parameter sets simulated at most (default %(default)s)')
+    p.add_argument('--seed', type=int, default=1, help='seed of CMA-ES (default 1)')
+    _add_run_arguments(p, 'fit_output')
+
+    p = sub.add_parser(
         'demo', help='the main job: the whole fish, end to end, on the simulator',
         description='Plot the body curves of the five presets; start `fish up` with the sim '
                     'backend (cpg, sim with its virtual camera, tracker) recording a bag; '
@@ -252,6 +279,9 @@ def _add_robot_argument(p):
 def _add_run_arguments(p, output):
     """The options `fish simulate` and `fish sweep` share."""
     _add_robot_argument(p)
+    p.add_argument('--model', metavar='FILE',
+                   help="model parameters from a ROS parameter file (fish fit's model.yaml, "
+                        "or fish-sim's own); --set overrides them")
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='a model parameter (repeatable), e.g. --set C_D=0.3')
     p.add_argument('--dt', type=float, default=None, help='integration step, s (default 1 ms)')
@@ -339,6 +369,10 @@ def main(argv=None):
         output = args.output or f'curve_{name or "custom"}.png'
         print(plot_body_curve(gait, output, title=name, frames=args.frames, robot=robot))
         return 0
+    if args.command == 'fit':
+        from fish_bringup import fit_cli
+
+        return fit_cli.main(args)
     if args.command in ('simulate', 'sweep'):
         from fish_bringup import offline_cli
 

@@ -16,6 +16,18 @@ def _fail(message):
     return 2
 
 
+def model_settings(args):
+    """The model parameters of ``--model FILE`` (a ROS parameter file, as fish fit writes),
+    then ``--set NAME=VALUE`` over them."""
+    settings = {}
+    if getattr(args, 'model', None):
+        from fish_dynamics_sim.fit import read_model_file
+
+        settings.update(read_model_file(args.model))
+    settings.update(offline.parse_assignment(s) for s in args.set)
+    return settings
+
+
 def _schedule(args):
     command = GaitCommand.parse(args.gait)
     gait = command.resolve()
@@ -44,7 +56,7 @@ def simulate(args):
         return simulate_pilot(args)
     try:
         robot = load_robot(args.robot)
-        settings = dict(offline.parse_assignment(s) for s in args.set)
+        settings = model_settings(args)
         model = offline.build_model(settings, robot)
         targets = None
         schedule = None
@@ -88,7 +100,7 @@ def _from_bag(args):
         return _fail('--from-bag replays the recorded joint targets: drop --gait and '
                      '--joint-targets')
     try:
-        settings = dict(offline.parse_assignment(s) for s in args.set)
+        settings = model_settings(args)
         model = offline.build_model(settings, load_robot(args.robot))
         result, report, paths = replay(args.from_bag, args.output, dt=args.dt,
                                        backend=args.backend, period=args.period, model=model)
@@ -115,7 +127,7 @@ def sweep(args):
         robot = load_robot(args.robot)
         base = GaitCommand.parse(args.gait).resolve()
         varies = [offline.parse_vary(v) for v in args.vary]
-        settings = dict(offline.parse_assignment(s) for s in args.set)
+        settings = model_settings(args)
         offline.build_model(settings, robot)  # validate before the long run
         rows, info = offline.sweep(base, varies, args.duration, dt=args.dt or DEFAULT_DT,
                                    settings=settings, grid=args.grid, backend=args.backend,

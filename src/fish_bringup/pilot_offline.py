@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from fish_bringup.offline_cli import model_settings
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
@@ -56,7 +57,7 @@ def request_of(text):
 
 
 def _setup(args, robot, settings):
-    model = offline.build_model(dict(offline.parse_assignment(s) for s in args.set), robot)
+    model = offline.build_model(model_settings(args), robot)
     pilot = Pilot(PilotConfig().replace(**settings), tank=robot.tank.size,
                   body_length=sum(robot.lengths_m))
     gait = GaitCommand.parse(args.gait).resolve() if args.gait else AT_REST

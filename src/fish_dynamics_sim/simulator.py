@@ -293,7 +293,8 @@ class Simulator:
         self.wall_contacts = np.zeros(self.n_fish, dtype=np.int64)
         self.time = 0.0
 
-    def run(self, times, tables, duration, record_dt=0.01, table_index=None):
+    def run(self, times, tables, duration, record_dt=0.01, table_index=None,
+            raise_on_error=True):
         """Integrate for ``duration`` s following joint-target series.
 
         Args:
@@ -302,6 +303,9 @@ class Simulator:
             table_index: which table each fish follows (default: table f for fish f, or
                 table 0 for all when there is one).
             record_dt: recording interval, s (rounded to whole steps).
+            raise_on_error: raise :class:`SimulationError` when a fish goes non-finite;
+                with False, run on and mark it in the trajectory's ``failed`` (N,) (a fit
+                or a search counts it as infeasible; the others' rows are good).
 
         Returns:
             :class:`Trajectory` from the current time to the end, first sample included.
@@ -335,7 +339,7 @@ class Simulator:
                 times, tables_model, table_index, t0, n_steps, every)
         self.wall_contacts += contacts
         bad = np.nonzero(status != dynamics_numba.OK)[0]
-        if bad.size:
+        if bad.size and raise_on_error:
             f = int(bad[0])
             raise SimulationError(
                 f'fish {f} went non-finite at t = {t0 + fail[f] * self.dt:.4f} s: the '
@@ -344,8 +348,10 @@ class Simulator:
         self.time = t0 + n_steps * self.dt
         n_rec = n_steps // every + 1
         t = t0 + np.arange(n_rec) * every * self.dt
-        return Trajectory(t=t, y=rec_y[:, :n_rec], u=rec_u[:, :n_rec], models=self.models,
+        traj = Trajectory(t=t, y=rec_y[:, :n_rec], u=rec_u[:, :n_rec], models=self.models,
                           wall_contacts=contacts)
+        traj.failed = status != dynamics_numba.OK  # only with raise_on_error=False
+        return traj
 
     def _run_numpy(self, times, tables, table_index, t0, n_steps, every):
         N, dim = self.y.shape
