@@ -1,0 +1,92 @@
+"""Wall time and recovery of a `fish fit` of 4 parameters to 20 measured swims.
+
+The "measurements" are simulated with known coefficients (TRUTH) and 1 % noise on every
+metric; the fit starts from the paper's defaults. Prints the wall time, the evaluations,
+the fitted values against the truth with their uncertainties, and writes the worked
+example's files (fit.json, model.yaml, fit.png) into --output.
+
+    python benchmarks/bench_fit.py [--method lsq|cmaes] [--output DIR]
+"""
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fish_dynamics_sim import fit as F
+from fish_dynamics_sim.offline import build_model
+from fish_msgs_py.gait import PRESETS
+
+TRUTH = {'C_D': 0.5, 'C_f': 0.05, 'C_M': 0.6, 'K_d': 0.25}
+GAITS = ('cruising_straight', 'cruising_turn', 'small_radius_turn', 'c_turn', 's_turn')
+FREQUENCIES = (0.6, 0.9, 1.2, 1.5)
+
+
+def measured(noise=0.01, seed=7, duration=10.0):
+    cases = []
+    for name in GAITS:
+        for f in FREQUENCIES:
+            g = PRESETS[name].replace(frequency=f)
+            cases.append(F.Case(f'{name} {f:g} Hz', {}, gait=g, duration=duration,
+                                period=g.period))
+    truth = F.Evaluator(cases, list(TRUTH)).metrics([list(TRUTH.values())])[0]
+    rng = np.random.default_rng(seed)
+    for case, got in zip(cases, truth, strict=True):
+        keep = {'mean_speed_m_s': got['mean_speed_m_s']}
+        if not case.label.startswith('cruising_straight'):
+            keep['mean_yaw_rate_deg_s'] = got['mean_yaw_rate_deg_s']
+            if got['turning_radius_m']:
+                keep['turning_radius_m'] = got['turning_radius_m']
+        case.measured = {k: float(v * (1 + noise * rng.normal())) for k, v in keep.items()}
+    return cases
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--method', choices=['lsq', 'cmaes'], default='lsq')
+    ap.add_argument('--evaluations', type=int, default=400)
+    ap.add_argument('--output', default='fit_example')
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    cases = measured()
+    made = time.perf_counter() - t0
+    n = sum(len(c.measured) for c in cases)
+    print(f'{len(cases)} swims, {n} measured values, simulated with {TRUTH} in {made:.1f} s')
+    base = build_model({})
+    free = [F.parse_free(name, base) for name in TRUTH]
+
+    def progress(evaluations, best):
+        print(f'  {evaluations:4d} evaluations, best RMS relative error {100 * best:.2f} %',
+              file=sys.stderr, flush=True)
+
+    result = F.fit(cases, free, method=args.method, max_evaluations=args.evaluations,
+                   progress=progress)
+    report = result.as_dict(cases)
+    print(f'{args.method}: {result.evaluations} evaluations ({result.fish_simulated} fish of '
+          f'10 s) in {result.wall_time_s:.1f} s; RMS relative error '
+          f'{100 * result.rms_before:.1f} % -> {100 * result.rms_after:.2f} %')
+    print('  name   start     fitted    truth     error    1-sigma')
+    for p in report['parameters']:
+        truth = TRUTH[p['name']]
+        sigma = p['relative_uncertainty']
+        print(f"  {p['name']:5s} {p['start']:8.4g} {p['fitted']:9.4g} {truth:8.4g} "
+              f"{100 * math.log(p['fitted'] / truth):+7.2f} %  "
+              + (f'{100 * sigma:6.2f} %' if sigma is not None else '  unseen')
+              + ('  POORLY DETERMINED' if p['poorly_determined'] else ''))
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'fit.json').write_text(json.dumps(report, indent=2, default=float) + '\n')
+    (out / 'model.yaml').write_text(F.model_yaml(result))
+    try:
+        from fish_bringup.fit_cli import plot_fit
+        print(plot_fit(report, out / 'fit.png'))
+    except ImportError:
+        pass
+
+
+if __name__ == '__main__':
+    main()
