@@ -6,7 +6,8 @@ microseconds; :func:`integrate` runs a batch of fish in parallel over the machin
 The tests run both backends against the same brute-force solve and against each other.
 The walls are the same penalty contact as there (see dynamics_numpy's doc); a contact point
 is indexed (link * 2 + end) * 4 + wall, ends rear then front, walls x = 0, x = L, y = 0,
-y = W.
+y = W. The servos too (dynamics_numpy.joint_torques and slew): a limit that is off is
+skipped, so with every servo off each step is the PD's alone.
 """
 
 import math
@@ -433,11 +434,47 @@ def _solve(W, piv, b, x, size, lu):
         _cho_solve(W, b, x, size)
 
 
-def _torques(y, target, n, K_p, K_d, u):
+def _torques(y, target, n, K_p, K_d, band, limit, u):
+    """The PD torques with the servos' deadband and torque limit where they are on (see
+    dynamics_numpy.joint_torques)."""
     for j in range(n - 1):
         phi = y[j] - y[j + 1]
         dphi = y[n + 2 + j] - y[n + 2 + j + 1]
-        u[j] = K_p[j] * (target[j] - phi) - K_d[j] * dphi
+        error = target[j] - phi
+        if band[j] > 0.0:
+            if error > band[j]:
+                error -= band[j]
+            elif error < -band[j]:
+                error += band[j]
+            else:
+                error = 0.0
+        torque = K_p[j] * error - K_d[j] * dphi
+        if torque > limit[j]:
+            torque = limit[j]
+        elif torque < -limit[j]:
+            torque = -limit[j]
+        u[j] = torque
+
+
+def _slew(ref, target0, target1, speed, dt):
+    """A servo's reference at the end of a step (see dynamics_numpy.slew), speed finite."""
+    s = (target1 - target0) / dt
+    gap = target0 - ref
+    d = 0.0
+    if gap > 0.0:
+        d = 1.0
+    elif gap < 0.0:
+        d = -1.0
+    tau = 0.0
+    if d != 0.0:
+        closing = speed - d * s
+        if closing <= 0.0 or abs(gap) >= closing * dt:
+            return ref + d * speed * dt
+        tau = abs(gap) / closing
+    if abs(s) <= speed:
+        return target1
+    sign = 1.0 if s > 0.0 else -1.0
+    return ref + d * speed * tau + sign * speed * (dt - tau)
 
 
 def _interp_targets(times, table, t, out):
@@ -480,11 +517,13 @@ def _add_target_rate(K_p, tg0, tg1, dt, n, out, scale):
 
 
 def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d, V,
-                   m_total, Kt, G, wall, t0, dt, n_steps, record_every, rec_y, rec_u,
-                   touching):
+                   m_total, Kt, G, wall, speed, limit, band, t0, dt, n_steps, record_every,
+                   rec_y, rec_u, touching, ref, rec_r, limited):
     """Integrate one fish; returns (status, steps done, records, wall contacts counted).
 
-    ``touching`` (n, int8) holds which links touch a wall, kept between runs for the count.
+    ``touching`` (n, int8) holds which links touch a wall, kept between runs for the count;
+    ``ref`` (n-1) the servos' references (changed in place), ``limited`` (n-1) counts the
+    steps each was held back by its speed limit.
     """
     size = n + 2
     dim = 2 * n + 4
@@ -529,20 +568,37 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     g = GAMMA * dt
     n_rec = 0
     contacts = 0
+    slewed = False  # any servo with a speed limit
+    for j in range(n - 1):
+        if speed[j] < math.inf:
+            slewed = True
     _interp_targets(times, table, t0, tg0)
-    _torques(y, tg0, n, K_p, K_d, u0)
+    if slewed:
+        for j in range(n - 1):
+            if speed[j] < math.inf:
+                tg0[j] = ref[j]
+    _torques(y, tg0, n, K_p, K_d, band, limit, u0)
     for d in range(dim):
         rec_y[0, d] = y[d]
     for j in range(n - 1):
         rec_u[0, j] = u0[j]
+        rec_r[0, j] = tg0[j]
     n_rec = 1
     for step in range(n_steps):
         t = t0 + step * dt
         _interp_targets(times, table, t, tg0)
         _interp_targets(times, table, t + dt, tg1)
+        if slewed:  # the servos' references instead of their targets
+            for j in range(n - 1):
+                if speed[j] < math.inf:
+                    ref1 = _slew(ref[j], tg0[j], tg1[j], speed[j], dt)
+                    if ref1 != tg1[j]:
+                        limited[j] += 1
+                    tg0[j] = ref[j]
+                    tg1[j] = ref1
         near0 = _near_walls(y, n, wall)
         n_found = 0
-        _torques(y, tg0, n, K_p, K_d, u0)
+        _torques(y, tg0, n, K_p, K_d, band, limit, u0)
         _system(y, u0, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
                 s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, True, pen, rate, vt, tq)
         for k in range(8 * n):
@@ -588,7 +644,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
                 k1[a] = y[size + a] + g * kv[a]
             for d in range(dim):
                 y1[d] = y[d] + dt * k1[d]
-            _torques(y1, tg1, n, K_p, K_d, u1)
+            _torques(y1, tg1, n, K_p, K_d, band, limit, u1)
             _system(y1, u1, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
                     s, c, dX, dY, fx, fy, bx, by, cn, Nm, H1, r1, False, pen, rate, vt, tq)
             added = 0
@@ -636,6 +692,8 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
             n_found += added
         for d in range(dim):
             y[d] = y2[d]
+        for j in range(n - 1):
+            ref[j] = tg1[j]
         # the contact count: a link touches when the step found any of its points in a wall;
         # it is free again once all its surface is CONTACT_RELEASE_M clear
         for i in range(n):
@@ -659,20 +717,23 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
         if (step + 1) % record_every == 0:
             for d in range(dim):
                 rec_y[n_rec, d] = y[d]
-            _torques(y, tg1, n, K_p, K_d, u1)  # tg1 holds the targets at t + dt already
+            _torques(y, tg1, n, K_p, K_d, band, limit, u1)  # tg1: the references at t + dt
             for j in range(n - 1):
                 rec_u[n_rec, j] = u1[j]
+                rec_r[n_rec, j] = tg1[j]
             n_rec += 1
     return OK, n_steps, n_rec, contacts
 
 
 def _one_of_batch(f, y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2, lam3, K_p,
-                  K_d, V, m_total, Kt, G, wall, t0, dt, n_steps, record_every, rec_y, rec_u,
-                  touching, contacts, status, fail_step):
+                  K_d, V, m_total, Kt, G, wall, speed, limit, band, t0, dt, n_steps,
+                  record_every, rec_y, rec_u, touching, ref, rec_r, limited, contacts, status,
+                  fail_step):
     code, at, _, count = _integrate_one(
         y[f], times, tables[table_index[f]], m.shape[1], m[f], J1[f], c_t[f], c_n[f], mu[f],
-        lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f], t0, dt,
-        n_steps, record_every, rec_y[f], rec_u[f], touching[f])
+        lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f], speed[f],
+        limit[f], band[f], t0, dt, n_steps, record_every, rec_y[f], rec_u[f], touching[f],
+        ref[f], rec_r[f], limited[f])
     status[f] = code
     fail_step[f] = at
     contacts[f] = count
@@ -710,6 +771,7 @@ if numba is not None:
     _cho_solve = njit(**_opts)(_cho_solve)
     _solve = njit(**_opts)(_solve)
     _torques = njit(**_opts)(_torques)
+    _slew = njit(**_opts)(_slew)
     _interp_targets = njit(**_opts)(_interp_targets)
     _kp_times = njit(**_opts)(_kp_times)
     _add_target_rate = njit(**_opts)(_add_target_rate)
@@ -744,9 +806,9 @@ def accelerations(y, u, P):
 
 
 def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
-              parallel=True, touching=None):
+              parallel=True, touching=None, reference=None):
     """Integrate a batch in place; returns (records of y, records of u, status, fail_step,
-    wall contacts).
+    wall contacts, records of the servos' references, steps at the speed limit (N, n-1)).
 
     Args:
         y: (N, 2n+4) states, changed in place.
@@ -754,19 +816,26 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
         fish f follows tables[table_index[f]].
         touching: (N, n) int8, the links touching a wall (changed in place), for the count
             of wall contacts (N,): how often a link went from free to touching.
+        reference: (N, n-1) the servos' references, model order (changed in place; default
+            the joint angles of y).
     """
     N, n = P['m'].shape
     if touching is None:
         touching = np.zeros((N, n), dtype=np.int8)
+    if reference is None:
+        reference = np.ascontiguousarray(y[:, :n - 1] - y[:, 1:n])
+    limited = np.zeros((N, n - 1), dtype=np.int64)
     contacts = np.zeros(N, dtype=np.int64)
     n_rec = n_steps // record_every + 1
     rec_y = np.zeros((N, n_rec, 2 * n + 4))
     rec_u = np.zeros((N, n_rec, n - 1))
+    rec_r = np.zeros((N, n_rec, n - 1))
     status = np.zeros(N, dtype=np.int64)
     fail_step = np.zeros(N, dtype=np.int64)
     kernel = _integrate_batch_parallel if (parallel and N > 1) else _integrate_batch_serial
     kernel(y, times, tables, table_index, P['m'], P['J1'], P['c_t'], P['c_n'], P['mu_n'],
            P['lambda2'], P['lambda3'], P['K_p'], P['K_d'], P['current'], P['m_total'],
-           P['Kt'], P['G'], P['wall'], float(t0), float(dt), int(n_steps), int(record_every),
-           rec_y, rec_u, touching, contacts, status, fail_step)
-    return rec_y, rec_u, status, fail_step, contacts
+           P['Kt'], P['G'], P['wall'], P['servo_speed'], P['servo_torque'], P['servo_band'],
+           float(t0), float(dt), int(n_steps), int(record_every), rec_y, rec_u, touching,
+           reference, rec_r, limited, contacts, status, fail_step)
+    return rec_y, rec_u, status, fail_step, contacts, rec_r, limited

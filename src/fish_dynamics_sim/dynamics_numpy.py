@@ -30,6 +30,18 @@ step and the step stays continuous in the state. With the walls off, or the fish
 than its reach from every wall, nothing is added: the dynamics are exactly those without
 walls.
 
+The joints' servos (:class:`fish_dynamics_sim.model.Servos`) act on the joint torques and on
+their reference. The deadband and the torque limit are in :func:`joint_torques`: u =
+clip(K_p (e - clip(e, -d, d)) - K_d alpha', -u_max, u_max), e = r - alpha, continuous in the
+state, so the integrator evaluates them wherever it evaluates the torques and its W keeps
+the PD's K_p and K_d (the exact Jacobian inside the band or in saturation is smaller; ROS2
+stays second order for any W). The speed limit makes the reference r a state of its own
+that moves at most v towards the target: :func:`slew` advances it over a step exactly for a
+target linear within the step, and the step then drives the PD with r at its start and its
+end instead of the target (the time column of W with r' = (r1 - r0) / dt), as it does with
+the target itself. A limit that is off is skipped, not computed with inf or 0: the targets
+and the torques are then exactly those of the PD alone.
+
 Every function takes arrays with a leading batch axis (N fish) and a parameter dict ``P``
 from :func:`pack` whose arrays also lead with N, so each fish may have its own parameters.
 """
@@ -39,7 +51,8 @@ import numpy as np
 #: Per-fish parameter arrays the kernels use (all in model order).
 PARAM_KEYS = ('m', 'J1', 'c_t', 'c_n', 'mu_n', 'lambda2', 'lambda3', 'K_p', 'K_d',
               'current', 'm_total', 'Kt', 'G', 'l', 'skin', 'tank', 'walls_on', 'wall_k',
-              'wall_c', 'wall_mu', 'wall_v_slip', 'wall_eps', 'wall_reach')
+              'wall_c', 'wall_mu', 'wall_v_slip', 'wall_eps', 'wall_reach', 'servo_speed',
+              'servo_torque', 'servo_band')
 #: The walls, in the order of a contact point's last index: inward normals N (x, y) and the
 #: wall's offset o, so that a point P is N . P + o inside the wall (o = the tank's length or
 #: width for the far walls, scaled by WALL_FAR).
@@ -91,10 +104,51 @@ def split(y, n):
 
 
 def joint_torques(theta, dtheta, targets, P):
-    """PD torques u = K_p (alpha* - D theta) - K_d D theta' (eq. 47), model order."""
+    """PD torques u = K_p (alpha* - D theta) - K_d D theta' (eq. 47), model order, with the
+    servos' deadband d and torque limit u_max where they are on: the error e = alpha* - D
+    theta shrunk by d (no torque inside +-d) and u clipped to +-u_max (``targets``: the
+    servos' references where a speed limit is on)."""
     phi = theta[:, :-1] - theta[:, 1:]
     dphi = dtheta[:, :-1] - dtheta[:, 1:]
-    return P['K_p'] * (targets - phi) - P['K_d'] * dphi
+    error = targets - phi
+    band = P.get('servo_band')
+    if band is not None and np.any(band > 0):
+        error = np.where(band > 0, error - np.clip(error, -band, band), error)
+    u = P['K_p'] * error - P['K_d'] * dphi
+    limit = P.get('servo_torque')
+    if limit is not None and np.any(np.isfinite(limit)):
+        u = np.where(np.isfinite(limit), np.clip(u, -limit, limit), u)
+    return u
+
+
+def slew(ref, targets0, targets1, speed, dt):
+    """The servos' references at the end of a step: each moves towards its target at most
+    at ``speed`` (rad/s; inf: no limit, the reference is the target).
+
+    Exact for a target linear in the step (from ``targets0`` to ``targets1``): the reference
+    r (``ref`` at the start) moves at v sgn(alpha* - r) until it meets the target, then
+    follows it while the target moves slower than v, else goes on at v in the target's
+    direction (a target that overtakes it). So |r1 - r0| <= v dt.
+
+    Returns:
+        (r1, limited): the references at the step's end, and where a reference is not at
+        its target there (the servo at its speed limit).
+    """
+    out = np.array(targets1, dtype=float)
+    lim = np.isfinite(speed)
+    if not np.any(lim):
+        return out, np.zeros(out.shape, dtype=bool)
+    r, a, b, v = ref[lim], targets0[lim], targets1[lim], speed[lim]
+    s = (b - a) / dt  # the target's rate in the step
+    gap = a - r
+    d = np.sign(gap)
+    closing = v - d * s  # how fast the gap closes while r slews towards the target
+    never = (d != 0) & ((closing <= 0) | (np.abs(gap) >= closing * dt))
+    tau = np.where(d != 0, np.abs(gap) / np.where(closing > 0, closing, 1.0), 0.0)
+    met = r + d * v * tau
+    ends = np.where(np.abs(s) <= v, b, met + np.sign(s) * v * (dt - tau))
+    out[lim] = np.where(never, r + d * v * dt, ends)
+    return out, lim & (out != targets1)
 
 
 def _dt_u(u):

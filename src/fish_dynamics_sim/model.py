@@ -13,8 +13,11 @@ Conventions (see ``../shared/docs/model.md`` section 5, which fixes the paper's 
 * Parameters are given head first, as in the paper's section IV-D.
 * The tank's walls (:class:`Walls`) are part of the model: x = 0 and x = tank_length_m,
   y = 0 and y = tank_width_m of the ``tank`` frame (origin at a corner, x along the long side).
+* The joints' servos (:class:`Servos`: a speed limit, a torque limit and a deadband per joint)
+  are part of the model too; by default they are off, and the joints are the paper's PD.
 """
 
+import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -197,6 +200,83 @@ class Walls:
         return cls(walls, robot.tank.length_m, robot.tank.width_m)
 
 
+@dataclass(frozen=True)
+class Servos:
+    """The joints' servos: what a hobby servo adds to the PD joint of eq. 47.
+
+    Per joint, with alpha* the joint target (from the targets' series), alpha the joint angle:
+
+    * **speed limit** v (``max_speed_rad_s``): the servo's commanded position r (the
+      reference the PD acts on) follows alpha* at most at v: r' = v sgn(alpha* - r) while
+      r != alpha*, and r = alpha* while alpha* moves slower than v. A sinusoid alpha* = A sin
+      (omega t) faster than the servo (A omega > v) becomes a wave of lower amplitude, a
+      triangle of amplitude pi v / (2 omega) once v < 0.537 A omega.
+    * **deadband** d (``deadband_rad``): the error e = r - alpha gives no torque inside +-d
+      and is shrunk by d outside it: e_d = e - clip(e, -d, d) (continuous in e).
+    * **torque limit** u_max (``max_torque_N_m``): u = clip(K_p e_d - K_d alpha', -u_max, u_max).
+
+    Each is a scalar (every joint) or one value per joint, head to tail (joint_1 first).
+    0 turns a limit off (and so does inf for the speed and the torque); all off (the
+    default) is the paper's PD, bit for bit.
+
+    Attributes:
+        max_speed_rad_s: v, rad/s (a hobby servo's 0.1 s per 60 degrees is 10.5 rad/s).
+        max_torque_N_m: u_max, N m.
+        deadband_rad: d, rad.
+    """
+
+    max_speed_rad_s: object = 0.0
+    max_torque_N_m: object = 0.0
+    deadband_rad: object = 0.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            raw = getattr(self, f.name)
+            try:
+                values = np.atleast_1d(np.asarray(raw, dtype=float))
+            except (TypeError, ValueError):
+                raise ModelError(f'{f.name} must be a number or one number per joint, '
+                                 f'received {raw!r}') from None
+            finite_only = f.name == 'deadband_rad'
+            bad = np.isnan(values) | (values < 0) | (finite_only & np.isinf(values))
+            if values.ndim != 1 or values.size == 0 or np.any(bad):
+                limits = 'finite and >= 0' if finite_only else '>= 0 (0 or inf: off)'
+                raise ModelError(f'{f.name} must be {limits}, per joint or one for all; '
+                                 f'received {raw!r}')
+            object.__setattr__(self, f.name, float(values[0]) if np.ndim(raw) == 0
+                               else tuple(float(v) for v in values))
+
+    @property
+    def on(self):
+        """True when any limit of any joint is on."""
+        return any(np.any(np.asarray(getattr(self, f.name)) > 0) for f in fields(self))
+
+    def limits(self, n_joints):
+        """(speed, torque, band) per joint in model order: v and u_max with inf for off,
+        d with 0 for off."""
+        out = []
+        for f in fields(self):
+            values = np.asarray(getattr(self, f.name), dtype=float)
+            if values.ndim == 1 and values.size not in (1, n_joints):
+                raise ModelError(f'{f.name} has {values.size} values for {n_joints} joints: '
+                                 'give one for all joints or one per joint, head to tail')
+            values = np.broadcast_to(values.reshape(-1), (n_joints,)).copy()
+            if f.name != 'deadband_rad':
+                values[values == 0] = math.inf
+            out.append(model_order(values))
+        return out
+
+    def describe(self):
+        """A line for logs and diagnostics: the limits that are on, or 'off'."""
+        parts = []
+        for f, unit in zip(fields(self), ('rad/s', 'N m', 'rad'), strict=True):
+            values = np.atleast_1d(np.asarray(getattr(self, f.name), dtype=float))
+            if np.any((values > 0) & np.isfinite(values)):
+                text = ', '.join(f'{v:g}' for v in values)
+                parts.append(f'{f.name} {text} {unit}')
+        return '; '.join(parts) or 'off'
+
+
 def model_order(head_first):
     """Per-link (or per-joint) values from head-first order to the model's tail-first order."""
     return np.asarray(head_first, dtype=float)[..., ::-1].copy()
@@ -225,13 +305,15 @@ class FishModel:
     walls ``skin`` (the in-plane half-widths b), ``tank`` (length, width), ``wall_reach`` (no
     surface point is farther than this from the CM, m; the simulator skips the walls while
     the CM is farther than it from all four) and ``walls_on``, ``wall_k``, ``wall_c``,
-    ``wall_mu``, ``wall_v_slip``.
+    ``wall_mu``, ``wall_v_slip``; for the servos ``servo_speed`` (v, inf: off),
+    ``servo_torque`` (u_max, inf: off), ``servo_band`` (d) per joint.
     """
 
     body: Body = field(default_factory=Body)
     fluid: Fluid = field(default_factory=Fluid)
     control: JointControl = field(default_factory=JointControl)
     walls: Walls = field(default_factory=Walls)
+    servos: Servos = field(default_factory=Servos)
 
     def __post_init__(self):
         n = self.body.n_links
@@ -273,6 +355,8 @@ class FishModel:
             walls_on=1.0 if w.walls else 0.0, wall_k=w.wall_stiffness_N_m,
             wall_c=w.wall_damping_N_s_m, wall_mu=w.wall_friction, wall_v_slip=w.wall_slip_m_s,
             wall_eps=w.wall_eps_m)
+        speed, torque, band = self.servos.limits(n - 1)
+        derived.update(servo_speed=speed, servo_torque=torque, servo_band=band)
         for key, value in derived.items():
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
@@ -315,8 +399,8 @@ class FishModel:
         return gap - self.skin
 
     def with_changes(self, **changes):
-        """A copy with some body/fluid/control/walls fields changed, by field name."""
-        groups = {'body': {}, 'fluid': {}, 'control': {}, 'walls': {}}
+        """A copy with some body/fluid/control/walls/servos fields changed, by field name."""
+        groups = {'body': {}, 'fluid': {}, 'control': {}, 'walls': {}, 'servos': {}}
         for key, value in changes.items():
             for group in groups:
                 if key in {f.name for f in fields(getattr(self, group))}:
@@ -330,5 +414,5 @@ class FishModel:
 
 
 def model_fields():
-    """Names of every body, fluid, control and walls parameter."""
-    return [f.name for cls in (Body, Fluid, JointControl, Walls) for f in fields(cls)]
+    """Names of every body, fluid, control, walls and servos parameter."""
+    return [f.name for cls in (Body, Fluid, JointControl, Walls, Servos) for f in fields(cls)]

@@ -11,6 +11,13 @@ simulator counts the **wall contacts**: every time a link goes from free to touc
 (the step found a point of its surface in the wall). A link that touches stays
 touching until all its surface is ``CONTACT_RELEASE_M`` (1 mm) clear of every wall, so a
 link resting on a wall counts once, and a tail beating against it once per beat.
+
+The joints' servos are part of each fish's model too (:class:`~fish_dynamics_sim.model.Servos`,
+off by default). A servo with a speed limit has a commanded position of its own, the
+**reference** r that its PD acts on: it starts at the joint's angle (at :meth:`Simulator.reset`)
+and is kept between runs like the state. The simulator records it (the target itself for a
+servo without a speed limit) and counts the steps in which it was held back from its target
+(``speed_limited_steps``).
 """
 
 import os
@@ -80,6 +87,11 @@ class Trajectory:
         u: (N, R, n-1) joint torques in model order, N m.
         models: the N :class:`FishModel`.
         wall_contacts: (N,) wall contacts during the run (see the module doc).
+        references: (N, R, n-1) the servos' references in model order, rad (the joint
+            targets where no speed limit is on).
+        speed_limited_steps: (N, n-1) steps of the run in which a servo's reference was held
+            back from its target by its speed limit, model order.
+        steps: integration steps the run made.
     """
 
     t: np.ndarray
@@ -87,10 +99,18 @@ class Trajectory:
     u: np.ndarray
     models: list
     wall_contacts: np.ndarray = None
+    references: np.ndarray = None
+    speed_limited_steps: np.ndarray = None
+    steps: int = 0
 
     def __post_init__(self):
         if self.wall_contacts is None:
             self.wall_contacts = np.zeros(len(self.models), dtype=np.int64)
+        if self.references is None:
+            self.references = np.full(self.u.shape, np.nan)
+        if self.speed_limited_steps is None:
+            self.speed_limited_steps = np.zeros((len(self.models), self.u.shape[2]),
+                                                dtype=np.int64)
 
     @property
     def n(self):
@@ -153,6 +173,16 @@ class Trajectory:
     def joint_torques(self):
         """(N, R, n-1) PD torques, wire order, N m."""
         return model_to_wire_joints(self.u)
+
+    def joint_references(self):
+        """(N, R, n-1) the servos' references (the rate-limited targets the PD acts on),
+        wire order, rad."""
+        return model_to_wire_joints(self.references)
+
+    def speed_limited_share(self):
+        """(N, n-1) the share of the run's steps each servo spent at its speed limit, wire
+        order."""
+        return model_to_wire_joints(self.speed_limited_steps / max(self.steps, 1))
 
     def head_velocity(self):
         """(N, R, 2) velocity of the head centre in ``tank``, m/s."""
@@ -248,12 +278,12 @@ class Simulator:
     def warm_up(self):
         """Compile the numba kernels now (seconds on a fresh install, cached after) with a
         run of no steps, so that timing and real-time stepping start without it."""
-        saved = self.y.copy(), self.time
+        saved = self.y.copy(), self.time, self.servo_reference.copy()
         targets = np.zeros((1, self.n_joints))
         self.run(np.array([self.time]), targets, 0.0)
         if self.n_fish > 1:
             self.run(np.array([self.time]), targets, self.dt)
-        self.y, self.time = saved
+        self.y, self.time, self.servo_reference = saved
 
     @property
     def n_joints(self):
@@ -289,7 +319,10 @@ class Simulator:
                     f' x {mdl.walls.tank_width_m:g} m tank (link {link}, head first): start '
                     'it inside the tank, or turn the walls off')
         self.y = y
-        self.touching = np.zeros((self.n_fish, self.models[0].n), dtype=np.int8)
+        n = self.models[0].n
+        # the servos start where their joints are (model order)
+        self.servo_reference = np.ascontiguousarray(y[:, :n - 1] - y[:, 1:n])
+        self.touching = np.zeros((self.n_fish, n), dtype=np.int8)
         self.wall_contacts = np.zeros(self.n_fish, dtype=np.int64)
         self.time = 0.0
 
@@ -327,11 +360,12 @@ class Simulator:
         every = max(1, int(round(record_dt / self.dt)))
         t0 = self.time
         if self.backend == 'numba':
-            rec_y, rec_u, status, fail, contacts = dynamics_numba.integrate(
+            rec_y, rec_u, status, fail, contacts, rec_r, limited = dynamics_numba.integrate(
                 self.y, times, tables_model, table_index, self.P, t0, self.dt, n_steps,
-                every, parallel=self.parallel, touching=self.touching)
+                every, parallel=self.parallel, touching=self.touching,
+                reference=self.servo_reference)
         else:
-            rec_y, rec_u, status, fail, contacts = self._run_numpy(
+            rec_y, rec_u, status, fail, contacts, rec_r, limited = self._run_numpy(
                 times, tables_model, table_index, t0, n_steps, every)
         self.wall_contacts += contacts
         bad = np.nonzero(status != dynamics_numba.OK)[0]
@@ -345,17 +379,23 @@ class Simulator:
         n_rec = n_steps // every + 1
         t = t0 + np.arange(n_rec) * every * self.dt
         return Trajectory(t=t, y=rec_y[:, :n_rec], u=rec_u[:, :n_rec], models=self.models,
-                          wall_contacts=contacts)
+                          wall_contacts=contacts, references=rec_r[:, :n_rec],
+                          speed_limited_steps=limited, steps=n_steps)
 
     def _run_numpy(self, times, tables, table_index, t0, n_steps, every):
         N, dim = self.y.shape
         n_rec = n_steps // every + 1
         rec_y = np.zeros((N, n_rec, dim))
         rec_u = np.zeros((N, n_rec, self.n_joints))
+        rec_r = np.zeros((N, n_rec, self.n_joints))
         status = np.zeros(N, dtype=np.int64)
         fail = np.zeros(N, dtype=np.int64)
         contacts = np.zeros(N, dtype=np.int64)
+        limited = np.zeros((N, self.n_joints), dtype=np.int64)
         per_fish = tables[table_index]  # (N, T, n-1)
+        speed = self.P['servo_speed']
+        slewed = np.isfinite(speed)  # the servos with a speed limit
+        ref = self.servo_reference
 
         def targets_at(t):
             i = np.clip(np.searchsorted(times, t, side='right') - 1, 0, times.size - 1)
@@ -366,18 +406,24 @@ class Simulator:
         n = self.models[0].n
         y = self.y
 
-        def torques(y, t):
-            return dynamics_numpy.joint_torques(y[:, :n], y[:, n + 2:2 * n + 2], targets_at(t),
+        def torques(y, reference):
+            return dynamics_numpy.joint_torques(y[:, :n], y[:, n + 2:2 * n + 2], reference,
                                                 self.P)
-        rec_y[:, 0], rec_u[:, 0] = y, torques(y, t0)
+        r0 = np.where(slewed, ref, targets_at(t0))
+        rec_y[:, 0], rec_u[:, 0], rec_r[:, 0] = y, torques(y, r0), r0
         k = 1
         for step in range(n_steps):
             t = t0 + step * self.dt
             info = {}
+            target0, target1 = targets_at(t), targets_at(t + self.dt)
+            if np.any(slewed):  # the servos' references instead of the targets
+                r1, held = dynamics_numpy.slew(ref, target0, target1, speed, self.dt)
+                target0 = np.where(slewed, ref, target0)
+                target1 = r1
             try:
                 with np.errstate(all='raise'):
-                    y_new = dynamics_numpy.ros2_step(y, targets_at(t), targets_at(t + self.dt),
-                                                     self.P, self.dt, self._pd, info)
+                    y_new = dynamics_numpy.ros2_step(y, target0, target1, self.P, self.dt,
+                                                     self._pd, info)
             except (FloatingPointError, np.linalg.LinAlgError):
                 y_new = np.full_like(y, np.nan)
             broken = ~np.all(np.isfinite(y_new), axis=1) | np.any(
@@ -387,12 +433,16 @@ class Simulator:
                 fail[broken] = step
                 break
             y = y_new
+            ref = target1
+            if np.any(slewed):
+                limited += held
             contacts += self._count_contacts(y, info['pen_end'], info['deep'])
             if (step + 1) % every == 0:
-                rec_y[:, k], rec_u[:, k] = y, torques(y, t + self.dt)
+                rec_y[:, k], rec_u[:, k], rec_r[:, k] = y, torques(y, ref), ref
                 k += 1
         self.y = np.ascontiguousarray(y)
-        return rec_y, rec_u, status, fail, contacts
+        self.servo_reference = np.ascontiguousarray(ref)
+        return rec_y, rec_u, status, fail, contacts, rec_r, limited
 
     def _count_contacts(self, y, pen, deep):
         """Update ``touching`` from a step's contacts (``deep``: the deepest penetration it
