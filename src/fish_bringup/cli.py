@@ -188,7 +188,9 @@ def build_parser():
                'mean_yaw_rate_deg_s (CCW +), turning_radius_m (null when straight), '
                'mean_forward_speed_m_s, angular_impulse_per_cycle_N_m_s, duration_s, '
                "wall_time_s; over the whole run: wall_contacts (a link going from free to "
-               "touching the tank's walls counts one). Model parameters for --set: "
+               "touching the tank's walls counts one), servo_speed_limited_share (the share "
+               'of the steps the busiest servo spent at its speed limit). Model parameters '
+               'for --set: '
                + ', '.join(f'{k} ({v})' for k, v in _model_parameters().items()))
     p.add_argument('--gait', metavar='PRESET|YAML', help=GAIT_HELP)
     p.add_argument('--joint-targets', metavar='CSV',

@@ -3,8 +3,9 @@
 It stands in for the water and the robot: the N-link hydrodynamic fish with PD joints,
 integrated by :class:`~fish_dynamics_sim.simulator.Simulator`, in a tank whose walls stop it
 (``walls``, ``tank_length``, ``tank_width``; the wall contacts are counted on
-/diagnostics). It holds the last joint targets (zero before the first) between messages, as
-a servo board would.
+/diagnostics), its joints driven by servos that may have a speed limit, a torque limit and a
+deadband (``servo_*``, off by default). It holds the last joint targets (zero before the
+first) between messages, as a servo board would.
 """
 
 import math
@@ -32,6 +33,7 @@ from fish_dynamics_sim.model import (
     Fluid,
     JointControl,
     ModelError,
+    Servos,
     Walls,
 )
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
@@ -95,6 +97,14 @@ PARAMETERS = {
                                              "[m] (default: the robot's tank)", _range(0.1, 100)),
     'tank_width': (PROTOTYPE.tank.width_m, "the walls' extent along tank y, from the origin [m] "
                                            "(default: the robot's tank)", _range(0.1, 100)),
+    'servo_max_speed_rad_s': (
+        0.0, "every joint servo's speed limit: its commanded position follows the target at "
+             'most this fast, so a fast beat loses amplitude [rad/s] (0: off; a hobby servo '
+             'at 0.1 s per 60 degrees: 10.5)', _range(0, 1e4)),
+    'servo_max_torque_N_m': (0.0, "every joint servo's torque limit: the PD torque is clipped "
+                                  'to it [N m] (0: off)', _range(0, 1e4)),
+    'servo_deadband_rad': (0.0, "every joint servo's deadband: a position error inside it "
+                                'gives no torque [rad] (0: off)', _range(0, 0.5)),
     'backend': ('auto', 'integrator backend: auto, numba or numpy', None),
     'target_interpolation': (
         'linear', 'how targets move between messages: linear (ramp from the last target to '
@@ -129,8 +139,10 @@ class SimNode(Node):
             Fluid(p['C_f'], p['C_D'], p['C_M'], p['C_A'], p['rho'],
                   (p['current_x'], p['current_y'])),
             JointControl(p['K_p'], p['K_d']),
-            Walls(p['walls'], p['tank_length'], p['tank_width']))
+            Walls(p['walls'], p['tank_length'], p['tank_width']),
+            servos_from_parameters(p))
         self.walls = model.walls
+        self.servos = model.servos
         self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
         self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
         self.sim.warm_up()
@@ -170,6 +182,7 @@ class SimNode(Node):
         self.estop = False
         self._ignored_in_estop = 0
         self._wall_contacts = 0
+        self._speed_limited_steps = 0
 
         self.pub_states = self.create_publisher(JointState, contract.TOPIC_JOINT_STATES,
                                                 qos.for_topic(contract.TOPIC_JOINT_STATES))
@@ -194,6 +207,7 @@ class SimNode(Node):
             f'real_time_factor {self.rtf:g}, fish_head at {self.pose}, '
             + (f'walls of a {self.walls.tank_length_m:g} x {self.walls.tank_width_m:g} m tank'
                if self.walls.walls else 'no walls')
+            + f'; servos: {self.servos.describe()}'
             + (f'; virtual camera at {p["camera_rate"]:g} Hz in process '
                f'{self.camera_process.pid}' if self.camera_process else ''))
 
@@ -314,6 +328,7 @@ class SimNode(Node):
             return
         self.sim_time = self.sim.time
         self._wall_contacts += int(self.traj.wall_contacts[0])
+        self._speed_limited_steps += int(self.traj.speed_limited_steps[0].sum())
         self._publish_state()
 
     def _stamp(self):
@@ -412,11 +427,18 @@ class SimNode(Node):
             'links_touching_wall': int(self.sim.links_touching[0]),
             'wall_clearance_m': (f'{float(self.traj.wall_clearance()[0, -1].min()):.4f}'
                                  if self.walls.walls else 'no walls'),
+            'servos': self.servos.describe(),
+            'servo_speed_limited_steps': self._speed_limited_steps,
         }
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self._stamp()
         self.pub_diag.publish(msg)
+
+
+def servos_from_parameters(p):
+    """The :class:`Servos` of the node's ``servo_*`` parameters (the same for every joint)."""
+    return Servos(p['servo_max_speed_rad_s'], p['servo_max_torque_N_m'], p['servo_deadband_rad'])
 
 
 def _camera_arguments(p, namespace, robot):
@@ -460,7 +482,9 @@ def _help():
         'real_time_factor != 1, /diagnostics, and with camera_rate > 0 the virtual',
         'overhead camera on /camera/image_raw; obeys /fish/estop (the joints held at 0,',
         "targets ignored); service /fish/sim/reset. The tank's walls stop the fish",
-        '(walls:=false for open water); /diagnostics counts its wall contacts.'], PARAMETERS,
+        '(walls:=false for open water); /diagnostics counts its wall contacts. The',
+        "joints' servos may have a speed limit, a torque limit and a deadband (servo_*,",
+        'off by default).'], PARAMETERS,
         derived=ROBOT_PARAMETERS)
 
 

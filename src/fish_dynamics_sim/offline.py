@@ -14,7 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
-from fish_dynamics_sim.model import Body, FishModel, Fluid, JointControl, ModelError, Walls
+from fish_dynamics_sim.model import (
+    Body,
+    FishModel,
+    Fluid,
+    JointControl,
+    ModelError,
+    Servos,
+    Walls,
+)
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.gait import FIELDS, Gait
@@ -30,7 +38,14 @@ MODEL_PARAMETERS = {
     'walls': "1 or true: the tank's walls stop the fish (default); 0 or false: open water",
     'tank_length': "the walls' extent along tank x, m (default: the robot's tank)",
     'tank_width': "the walls' extent along tank y, m (default: the robot's tank)",
+    'servo_max_speed_rad_s': "every joint's servo speed limit, rad/s (0: off, the default; "
+                             'a hobby servo at 0.1 s per 60 degrees: 10.5)',
+    'servo_max_torque_N_m': "every joint's servo torque limit, N m (0: off, the default)",
+    'servo_deadband_rad': "every joint's servo deadband, rad (0: off, the default)",
 }
+#: The servo parameters of `--set` and `--vary`: name -> field of model.Servos.
+SERVO_PARAMETERS = {'servo_max_speed_rad_s': 'max_speed_rad_s',
+                    'servo_max_torque_N_m': 'max_torque_N_m', 'servo_deadband_rad': 'deadband_rad'}
 #: Words `--set walls=...` takes besides numbers.
 _BOOLEANS = {'true': 1.0, 'on': 1.0, 'yes': 1.0, 'false': 0.0, 'off': 0.0, 'no': 0.0}
 
@@ -57,7 +72,9 @@ def build_model(settings=None, robot=None):
             JointControl(**{k: v for k, v in settings.items() if k in ('K_p', 'K_d')}),
             Walls(settings.get('walls', True),
                   settings.get('tank_length', tank.tank_length_m),
-                  settings.get('tank_width', tank.tank_width_m)))
+                  settings.get('tank_width', tank.tank_width_m)),
+            Servos(**{field: settings[name] for name, field in SERVO_PARAMETERS.items()
+                      if name in settings}))
     except ModelError as exc:
         raise OfflineError(str(exc)) from None
 
@@ -149,18 +166,23 @@ def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=
 
 def join(parts):
     """One trajectory of consecutive ``parts`` (each after the first without its first
-    sample, see :func:`drop_first`); the wall contacts add up."""
+    sample, see :func:`drop_first`); the wall contacts, the steps and the steps at the
+    servos' speed limits add up."""
     first = parts[0]
     first.t = np.concatenate([p.t for p in parts])
     first.y = np.concatenate([p.y for p in parts], axis=1)
     first.u = np.concatenate([p.u for p in parts], axis=1)
+    first.references = np.concatenate([p.references for p in parts], axis=1)
     first.wall_contacts = np.sum([p.wall_contacts for p in parts], axis=0)
+    first.speed_limited_steps = np.sum([p.speed_limited_steps for p in parts], axis=0)
+    first.steps = sum(p.steps for p in parts)
     return first
 
 
 def drop_first(part):
     """``part`` without its first sample (the last of the part before it)."""
     part.t, part.y, part.u = part.t[1:], part.y[:, 1:], part.u[:, 1:]
+    part.references = part.references[:, 1:]
     return part
 
 
@@ -226,6 +248,8 @@ def _metrics(traj, f, period, duration):
     out['angular_impulse_per_cycle_N_m_s'] = [float(v) for v in impulse]
     # over the whole run: how often a link went from free to touching a wall
     out['wall_contacts'] = int(traj.wall_contacts[f])
+    # the share of the run's steps the busiest servo spent at its speed limit (0: none or off)
+    out['servo_speed_limited_share'] = float(traj.speed_limited_share()[f].max())
     return out
 
 
@@ -345,6 +369,8 @@ def _base_value(name, gait, model):
         return float(np.mean(getattr(model, name)))
     if name in ('walls', 'tank_length', 'tank_width'):
         return float(getattr(model.walls, name if name == 'walls' else f'{name}_m'))
+    if name in SERVO_PARAMETERS:
+        return float(np.max(getattr(model.servos, SERVO_PARAMETERS[name])))
     return getattr(model.fluid, name)
 
 
