@@ -456,6 +456,44 @@ def _torques(y, target, n, K_p, K_d, band, limit, u):
         u[j] = torque
 
 
+def _pd_activate(y, target, n, K_p, K_d, band, limit, act_p, act_d):
+    """Mark where the PD's stiffness and damping act at y (see dynamics_numpy.pd_activity);
+    return how many were newly marked."""
+    grew = 0
+    for j in range(n - 1):
+        error = target[j] - (y[j] - y[j + 1])
+        shrunk = error
+        if band[j] > 0.0:
+            if error > band[j]:
+                shrunk = error - band[j]
+            elif error < -band[j]:
+                shrunk = error + band[j]
+            else:
+                shrunk = 0.0
+        torque = K_p[j] * shrunk - K_d[j] * (y[n + 2 + j] - y[n + 3 + j])
+        if abs(torque) > limit[j]:
+            continue
+        if act_d[j] == 0:
+            act_d[j] = 1
+            grew += 1
+        if act_p[j] == 0 and (band[j] <= 0.0 or abs(error) > band[j]):
+            act_p[j] = 1
+            grew += 1
+    return grew
+
+
+def _add_pd(Wn, Wb, kp_w, kd_w, g, n, size):
+    """Wb = Wn + g Kd' + g^2 Kp' on the theta block (lower triangles), gains kp_w, kd_w."""
+    for a in range(size):
+        for b in range(a + 1):
+            Wb[a, b] = Wn[a, b]
+    for j in range(n - 1):
+        w = g * kd_w[j] + g * g * kp_w[j]
+        Wb[j, j] += w
+        Wb[j + 1, j + 1] += w
+        Wb[j + 1, j] -= w
+
+
 def _slew(ref, target0, target1, speed, dt):
     """A servo's reference at the end of a step (see dynamics_numpy.slew), speed finite."""
     s = (target1 - target0) / dt
@@ -543,6 +581,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     H1 = np.empty((size, size))
     W = np.empty((size, size))
     Wb = np.empty((size, size))
+    Wn = np.empty((size, size))
     Kw = np.empty((size, size))
     r0 = np.empty(size)
     r1 = np.empty(size)
@@ -569,9 +608,16 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     n_rec = 0
     contacts = 0
     slewed = False  # any servo with a speed limit
+    servo_pd = False  # any servo with a deadband or a torque limit: W takes the acting gains
     for j in range(n - 1):
         if speed[j] < math.inf:
             slewed = True
+        if band[j] > 0.0 or limit[j] < math.inf:
+            servo_pd = True
+    act_p = np.zeros(n - 1, dtype=np.int8)
+    act_d = np.zeros(n - 1, dtype=np.int8)
+    kp_w = K_p.copy()
+    kd_w = K_d.copy()
     _interp_targets(times, table, t0, tg0)
     if slewed:
         for j in range(n - 1):
@@ -607,15 +653,19 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
             n_found = _deepen(n, pen, deep, wall[8])
         for a in range(size):
             for b in range(a + 1):
-                Wb[a, b] = H0[a, b]
-        _add_damping(y, n, Kt, c_t, c_n, lam2, lam3, V, s, c, dX, dY, Nm, Tm, Wb, g)
-        for j in range(n - 1):  # W += g Kd' + g^2 Kp' on the theta block
-            w = g * K_d[j] + g * g * K_p[j]
-            Wb[j, j] += w
-            Wb[j + 1, j + 1] += w
-            Wb[j + 1, j] -= w
-        # a step that finds a contact deeper than W holds is done again (H0, r0, u0 and the
-        # walls' part of W do not change: only W's wall terms)
+                Wn[a, b] = H0[a, b]
+        _add_damping(y, n, Kt, c_t, c_n, lam2, lam3, V, s, c, dX, dY, Nm, Tm, Wn, g)
+        if servo_pd:
+            for j in range(n - 1):
+                act_p[j] = 0
+                act_d[j] = 0
+            _pd_activate(y, tg0, n, K_p, K_d, band, limit, act_p, act_d)
+            for j in range(n - 1):
+                kp_w[j] = K_p[j] * act_p[j]
+                kd_w[j] = K_d[j] * act_d[j]
+        _add_pd(Wn, Wb, kp_w, kd_w, g, n, size)
+        # a step that finds a contact deeper than W holds, or a PD gain acting that W left
+        # out, is done again (H0, r0, u0 and the rest of W do not change)
         for attempt in range(MAX_CONTACT_REDOS + 1):
             for a in range(size):
                 for b in range(a + 1):
@@ -634,10 +684,10 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
             # stage 1: F = [v; H0^-1 r0]; H0 F_v = r0; + g dF/dt (the targets' motion)
             for a in range(size):
                 rhs[a] = r0[a]
-            _kp_times(K_p, y[n + 2:], n, rhs, g)
+            _kp_times(kp_w, y[n + 2:], n, rhs, g)
             if n_found > 0:
                 _mat_times(Kw, y[n + 2:], size, rhs, g)
-            _add_target_rate(K_p, tg0, tg1, dt, n, rhs, g)
+            _add_target_rate(kp_w, tg0, tg1, dt, n, rhs, g)
             _solve(W, piv, rhs, kv, size, n_found > 0)
             for a in range(size):
                 k1[size + a] = kv[a]
@@ -648,6 +698,9 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
             _system(y1, u1, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
                     s, c, dX, dY, fx, fy, bx, by, cn, Nm, H1, r1, False, pen, rate, vt, tq)
             added = 0
+            grew = 0
+            if servo_pd:
+                grew += _pd_activate(y1, tg1, n, K_p, K_d, band, limit, act_p, act_d)
             if _near_walls(y1, n, wall):
                 added += _deepen(n, pen, deep, wall[8])
             if not _cholesky(H1, size):
@@ -664,10 +717,10 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
                 for b in range(a + 1, size):
                     v += H0[b, a] * a1[b]
                 rhs[a] = v
-            _kp_times(K_p, k2, n, rhs, g)
+            _kp_times(kp_w, k2, n, rhs, g)
             if n_found > 0:
                 _mat_times(Kw, k2, size, rhs, g)
-            _add_target_rate(K_p, tg0, tg1, dt, n, rhs, -g)
+            _add_target_rate(kp_w, tg0, tg1, dt, n, rhs, -g)
             _solve(W, piv, rhs, kv, size, n_found > 0)
             for a in range(size):
                 k2[size + a] = kv[a]
@@ -687,9 +740,16 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
                 _kinematics(y2, n, Kt, s, c, dX, dY)
                 _wall_points(y2, n, Kt, wall, s, c, dX, dY, pen, rate, vt)
                 added += _deepen(n, pen, deep, wall[8])
-            if added == 0:
+            if servo_pd:
+                grew += _pd_activate(y2, tg1, n, K_p, K_d, band, limit, act_p, act_d)
+            if added == 0 and grew == 0:
                 break
             n_found += added
+            if grew > 0:  # the next attempt's W with the gains found acting
+                for j in range(n - 1):
+                    kp_w[j] = K_p[j] * act_p[j]
+                    kd_w[j] = K_d[j] * act_d[j]
+                _add_pd(Wn, Wb, kp_w, kd_w, g, n, size)
         for d in range(dim):
             y[d] = y2[d]
         for j in range(n - 1):
@@ -772,6 +832,8 @@ if numba is not None:
     _solve = njit(**_opts)(_solve)
     _torques = njit(**_opts)(_torques)
     _slew = njit(**_opts)(_slew)
+    _pd_activate = njit(**_opts)(_pd_activate)
+    _add_pd = njit(**_opts)(_add_pd)
     _interp_targets = njit(**_opts)(_interp_targets)
     _kp_times = njit(**_opts)(_kp_times)
     _add_target_rate = njit(**_opts)(_add_target_rate)

@@ -441,11 +441,21 @@ def ros2_step(y, targets0, targets1, P, dt, pd=None, info=None):
     near0 = near_walls(y, P)
     if np.any(near0):
         deep = np.where(near0[:, None, None, None], wall_points(y, P)['pen'], -1.0)
+    active = pd_activity(y, targets0, P) if servo_pd(P) else None
     for _ in range(MAX_CONTACT_REDOS + 1):
-        y_new, y1 = _ros2_attempt(y, targets0, targets1, P, dt, pd, deep)
+        pd_step, gain = (pd, None) if active is None else _active_pd(P, active)
+        y_new, y1 = _ros2_attempt(y, targets0, targets1, P, dt, pd_step, deep, gain)
+        grew = False
+        if active is not None:
+            more = [a | b | c for a, b, c in zip(active, pd_activity(y1, targets1, P),
+                                                 pd_activity(y_new, targets1, P), strict=True)]
+            grew = any(np.any(m != a) for m, a in zip(more, active, strict=True))
+            active = more
         near1, near2 = near_walls(y1, P), near_walls(y_new, P)
         pen_end = wall_points(y_new, P)['pen'] if np.any(near2) else None
         if not (np.any(near1) or np.any(near2)):
+            if grew:
+                continue
             break
         found = np.full(shape, -1.0) if deep is None else deep
         if np.any(near1):
@@ -455,7 +465,7 @@ def ros2_step(y, targets0, targets1, P, dt, pd=None, info=None):
             found = np.maximum(found, np.where(near2[:, None, None, None], pen_end, -1.0))
         old = np.zeros(shape) if deep is None else fade(deep, eps)
         deep = found
-        if not np.any(fade(found, eps) > old):
+        if not (np.any(fade(found, eps) > old) or grew):
             break
     if info is not None:
         info['pen_end'] = pen_end
@@ -463,9 +473,36 @@ def ros2_step(y, targets0, targets1, P, dt, pd=None, info=None):
     return y_new
 
 
-def _ros2_attempt(y, targets0, targets1, P, dt, pd, deep):
+def servo_pd(P):
+    """True when a fish of the batch has a servo with a deadband or a torque limit."""
+    return bool(np.any(P['servo_band'] > 0) or np.any(np.isfinite(P['servo_torque'])))
+
+
+def pd_activity(y, targets, P):
+    """Where the PD's stiffness K_p and its damping K_d act at state y ((N, n-1) each): the
+    damping wherever the torque is inside its limit, the stiffness there and outside the
+    deadband. The integrator's W takes them where they act somewhere in the step (a saturated
+    or banded joint is not stiff: a W that held it stiff would slow it down by 1 + g dt
+    K / J, twenty times for the fin at 1 ms)."""
+    n = P['m'].shape[1]
+    theta, _, dtheta, _ = split(y, n)
+    error = targets - (theta[:, :-1] - theta[:, 1:])
+    band, limit = P['servo_band'], P['servo_torque']
+    shrunk = np.where(band > 0, error - np.clip(error, -band, band), error)
+    u = P['K_p'] * shrunk - P['K_d'] * (dtheta[:, :-1] - dtheta[:, 1:])
+    free = ~(np.abs(u) > limit)
+    return free & ((band <= 0) | (np.abs(error) > band)), free
+
+
+def _active_pd(P, active):
+    """The PD matrices of W and the stiffness per joint with only the acting gains."""
+    gain = P['K_p'] * active[0]
+    return pd_matrices({'K_p': gain, 'K_d': P['K_d'] * active[1]}), gain
+
+
+def _ros2_attempt(y, targets0, targets1, P, dt, pd, deep, gain=None):
     """One ROS2 step with the walls in W at the depths ``deep``; returns (y_(n+1),
-    y_n + dt k1)."""
+    y_n + dt k1). ``gain``: the PD stiffness per joint that W holds (default K_p)."""
     n = P['m'].shape[1]
     Kp, Kd = pd if pd is not None else pd_matrices(P)
     theta, _, dtheta, _ = split(y, n)
@@ -493,7 +530,7 @@ def _ros2_attempt(y, targets0, targets1, P, dt, pd, deep):
         return out
 
     # dF/dt: the targets move (linearly within the step); the time column of W (see doc)
-    Ft = _dt_u(P['K_p'] * (targets1 - targets0) / dt)
+    Ft = _dt_u((P['K_p'] if gain is None else gain) * (targets1 - targets0) / dt)
 
     def stage(Fq, HFv, sign):
         rhs = HFv.copy()

@@ -73,10 +73,21 @@ def build_model(settings=None, robot=None):
             Walls(settings.get('walls', True),
                   settings.get('tank_length', tank.tank_length_m),
                   settings.get('tank_width', tank.tank_width_m)),
-            Servos(**{field: settings[name] for name, field in SERVO_PARAMETERS.items()
-                      if name in settings}))
+            _servos(settings))
     except ModelError as exc:
         raise OfflineError(str(exc)) from None
+
+
+def _servos(settings):
+    """The Servos of the ``servo_*`` settings; an error names the setting as it was given."""
+    try:
+        return Servos(**{field: settings[name] for name, field in SERVO_PARAMETERS.items()
+                         if name in settings})
+    except ModelError as exc:
+        text = str(exc)
+        for name, field in SERVO_PARAMETERS.items():
+            text = text.replace(field, name)
+        raise ModelError(text) from None
 
 
 def parse_assignment(text):

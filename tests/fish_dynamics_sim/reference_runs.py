@@ -48,30 +48,32 @@ def fingerprint():
     return f'{platform.machine()} {cpu} numpy {np.__version__} numba {numba}'
 
 
-def runs(backend, models=None):
-    """{name: (y, u)} of every reference run on ``backend``; ``models`` (default: the default
-    FishModel) maps a run's name to the model to use, for the servo variants."""
+def runs(backend, models=None, names=None):
+    """{name: (y, u)} of the reference runs on ``backend`` (``names``: a subset, default
+    all); ``models`` (default: the default FishModel) maps a run's name to the model to use,
+    for the servo variants."""
     models = models or {}
+    names = names or (*GAITS, 'wall', 'batch')
     out = {}
-    for name in GAITS:
+    for name in (g for g in GAITS if g in names):
         model = models.get(name, FishModel())
         times, table = gait_targets(PRESETS[name], DURATION_S + 0.5)
         traj = Simulator(model, backend=backend).run(times, table, DURATION_S,
                                                      record_dt=RECORD_DT_S)
         out[name] = (traj.y, traj.u)
-    model = models.get('wall', FishModel())
     times, table = gait_targets(PRESETS['cruising_straight'], DURATION_S + 0.5)
-    sim = Simulator(model, backend=backend, poses=NEAR_WALL_POSE)
-    traj = sim.run(times, table, DURATION_S, record_dt=RECORD_DT_S)
-    assert traj.wall_contacts[0] >= 1
-    out['wall'] = (traj.y, traj.u)
-    # a batch of two different fish on two gaits (numba: the parallel kernel)
-    batch = models.get('batch', [FishModel(), FishModel().with_changes(K_p=50.0)])
-    tables = np.stack([gait_targets(PRESETS[g], DURATION_S + 0.5)[1]
-                       for g in ('c_turn', 's_turn')])
-    traj = Simulator(batch, backend=backend).run(times, tables, DURATION_S,
-                                                 record_dt=RECORD_DT_S)
-    out['batch'] = (traj.y, traj.u)
+    if 'wall' in names:
+        sim = Simulator(models.get('wall', FishModel()), backend=backend, poses=NEAR_WALL_POSE)
+        traj = sim.run(times, table, DURATION_S, record_dt=RECORD_DT_S)
+        assert traj.wall_contacts[0] >= 1
+        out['wall'] = (traj.y, traj.u)
+    if 'batch' in names:  # two different fish on two gaits (numba: the parallel kernel)
+        batch = models.get('batch', [FishModel(), FishModel().with_changes(K_p=50.0)])
+        tables = np.stack([gait_targets(PRESETS[g], DURATION_S + 0.5)[1]
+                           for g in ('c_turn', 's_turn')])
+        traj = Simulator(batch, backend=backend).run(times, tables, DURATION_S,
+                                                     record_dt=RECORD_DT_S)
+        out['batch'] = (traj.y, traj.u)
     return out
 
 
