@@ -247,7 +247,8 @@ def build_parser():
     p.add_argument('measurements', nargs='+', metavar='MEASUREMENT',
                    help='a metrics CSV, a bag, or TRACK.csv=GAIT (repeatable, mixed)')
     p.add_argument('--free', action='append', required=True, metavar='NAME[=LO:HI]',
-                   help='a parameter to fit (repeatable): C_f C_D C_M C_A K_p K_d; default '
+                   help='a parameter to fit (repeatable): C_f C_D C_M C_A K_p K_d '
+                        'servo_max_speed_rad_s servo_max_torque_N_m servo_deadband_rad; default '
                         'bounds: a tenth to ten times the start')
     p.add_argument('--method', choices=['lsq', 'cmaes'], default='lsq',
                    help='weighted least squares (scipy, default) or CMA-ES (cma)')

@@ -3,8 +3,9 @@
 A *case* is one measured swim: what drove the fish (a gait, or a recorded table of joint
 targets), where it started, and what was measured of it (any of the swimming metrics of
 design.md: ``mean_speed_m_s``, ``mean_yaw_rate_deg_s``, ``turning_radius_m``). A fit
-chooses the free parameters (``C_f C_D C_M C_A K_p K_d``, each within bounds) that make the
-simulated metrics of every case match the measured ones, in relative terms:
+chooses the free parameters (``C_f C_D C_M C_A K_p K_d`` and the servo limits, each within
+bounds) that make the simulated metrics of every case match the measured ones, in relative
+terms:
 
     r_ci = sqrt(w_c) (sim_ci - measured_ci) / max(|measured_ci|, floor_i)
 
@@ -48,12 +49,17 @@ METRICS = {'mean_speed_m_s': 0.01, 'mean_yaw_rate_deg_s': 1.0, 'turning_radius_m
 FITTABLE = {
     'C_f': (1e-4, 10.0), 'C_D': (1e-3, 100.0), 'C_M': (1e-3, 100.0), 'C_A': (1e-3, 100.0),
     'K_p': (1e-2, 1e6), 'K_d': (1e-5, 1e4),
+    # the servo model (off by default: a fit of one starts it within the bounds below)
+    'servo_max_speed_rad_s': (1e-2, 1e4), 'servo_max_torque_N_m': (1e-4, 1e4),
+    'servo_deadband_rad': (1e-5, 0.5),
 }
 DEFAULT_BOUND_FACTOR = 10.0
 #: Default bounds of a parameter whose start is 0 (C_A is 0 in the paper's model: no
 #: bounds around 0 in log space).
 ZERO_START_BOUNDS = {'C_f': (1e-3, 1.0), 'C_D': (1e-2, 10.0), 'C_M': (1e-2, 10.0),
-                     'C_A': (1e-2, 10.0), 'K_p': (1.0, 1e4), 'K_d': (1e-3, 10.0)}
+                     'C_A': (1e-2, 10.0), 'K_p': (1.0, 1e4), 'K_d': (1e-3, 10.0),
+                     'servo_max_speed_rad_s': (1.0, 100.0), 'servo_max_torque_N_m': (0.01, 10.0),
+                     'servo_deadband_rad': (1e-4, 0.1)}
 #: The relative residual given to each metric of a case the simulator could not finish
 #: (it went non-finite).
 INFEASIBLE = 10.0
@@ -305,8 +311,13 @@ def parse_free(text, base_model):
 
 
 def model_value(model, name):
+    from fish_dynamics_sim.offline import SERVO_PARAMETERS
+
     if name in ('K_p', 'K_d'):
         return float(np.mean(getattr(model, name)))
+    if name in SERVO_PARAMETERS:
+        value = float(np.mean(getattr(model.servos, SERVO_PARAMETERS[name])))
+        return value if math.isfinite(value) else 0.0  # inf is off, as 0 is
     return float(getattr(model.fluid, name))
 
 

@@ -216,3 +216,16 @@ def test_bad_fit_options_are_refused_before_any_work():
         F.fit(cases, [])
     with pytest.raises(F.FitError, match='at least 1'):
         F.fit(cases, free, max_evaluations=0)
+
+
+def test_a_servo_speed_limit_comes_back_from_where_the_speed_stops_growing():
+    # a hobby servo's speed limit: cruising faster than the servo can follow gains nothing;
+    # the speeds at 1 to 4 Hz say where, and so what the limit is
+    truth = {'servo_max_speed_rad_s': 6.0}
+    cases = swims(truth, noise=0.005, gaits=('cruising_straight',),
+                  frequencies=(1.0, 2.0, 3.0, 4.0))
+    p = F.parse_free('servo_max_speed_rad_s', build_model({}))  # off: 0
+    assert (p.lo, p.hi) == F.ZERO_START_BOUNDS['servo_max_speed_rad_s']
+    result = F.fit(cases, [p], max_evaluations=40)
+    assert result.fitted[0] == pytest.approx(6.0, rel=0.10)
+    assert result.rms_after < 0.01 < result.rms_before
