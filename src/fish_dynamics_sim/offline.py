@@ -26,7 +26,9 @@ from fish_dynamics_sim.model import (
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.gait import FIELDS, Gait
-from fish_msgs_py.metrics import angular_impulse_per_cycle, swimming_metrics
+from fish_msgs_py.metrics import (
+    angular_impulse_per_cycle, cost_of_transport, slip_ratio, strouhal, swimming_metrics,
+    tail_beat_amplitude)
 
 #: Scalar model parameters that `--set` and `--vary` accept, with their meaning.
 MODEL_PARAMETERS = {
@@ -241,12 +243,13 @@ def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targ
     traj = run_chunked(sim, times, table, duration, record_dt, bar,
                        chunk_s=max(1.0, duration / 20))
     wall = time.perf_counter() - started
-    metrics = _metrics(traj, 0, period, duration)
+    metrics = _metrics(traj, 0, period, duration,
+                       gait=schedule[-1][1] if schedule else None)
     metrics.update(wall_time_s=wall, dt_s=dt, backend=sim.backend)
     return SimulationResult(traj, metrics, period)
 
 
-def _metrics(traj, f, period, duration):
+def _metrics(traj, f, period, duration, gait=None):
     heading = traj.link_angles()[f, :, 0]
     try:
         out = swimming_metrics(traj.t, traj.cm[f], heading, period)
@@ -261,6 +264,43 @@ def _metrics(traj, f, period, duration):
     out['wall_contacts'] = int(traj.wall_contacts[f])
     # the share of the run's steps the busiest servo spent at its speed limit (0: none or off)
     out['servo_speed_limited_share'] = float(traj.speed_limited_share()[f].max())
+    out.update(biology_metrics(traj, f, period, out['window_s'][0], out['mean_speed_m_s'],
+                               gait))
+    return out
+
+
+def tail_tip(traj, f):
+    """(R, 2) the tail tip of fish ``f``: the last link's centre less its half length along
+    its heading."""
+    X, Y = traj.link_positions()
+    theta = traj.link_angles()[f, :, -1]
+    half = traj.models[f].body.lengths_m[-1] / 2.0
+    return np.column_stack([X[f, :, -1] - half * np.cos(theta),
+                            Y[f, :, -1] - half * np.sin(theta)])
+
+
+def biology_metrics(traj, f, period, start, speed, gait=None):
+    """Tail-beat amplitude (peak to peak of the tail tip), Strouhal number f A / U, cost of
+    transport (positive mechanical power of the joint torques over m g U) and, given the
+    gait, the slip ratio U / V of the body wave (README, "Metrics")."""
+    model = traj.models[f]
+    frequency = 1.0 / period
+    try:
+        amplitude = tail_beat_amplitude(traj.t, tail_tip(traj, f), traj.cm[f], period, start)
+    except ValueError:
+        amplitude = None
+    power = np.maximum(traj.joint_torques()[f] * traj.joint_rates()[f], 0.0).sum(axis=1)
+    out = {
+        'tail_beat_amplitude_m': amplitude,
+        'strouhal_number': (None if amplitude is None
+                            else strouhal(frequency, amplitude, speed)),
+        'mechanical_power_W': float(power[traj.t >= start].mean()),
+        'cost_of_transport': cost_of_transport(traj.t, power, float(np.sum(
+            model.body.masses_kg)), speed, start),
+    }
+    if gait is not None:
+        out['slip_ratio'] = slip_ratio(speed, frequency, gait.k,
+                                       float(np.sum(model.body.lengths_m[1:])))
     return out
 
 
@@ -359,7 +399,7 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
     base_model = build_model(settings, robot)
     rows = []
     for f, point in enumerate(points):
-        metrics = _metrics(traj, f, gaits[f].period, duration)
+        metrics = _metrics(traj, f, gaits[f].period, duration, gaits[f])
         metrics.pop('angular_impulse_per_cycle_N_m_s')
         metrics.pop('window_s')
         # every row names all swept parameters: the base value where this row keeps it

@@ -102,3 +102,65 @@ def angular_impulse_per_cycle(t, angular_momentum, period):
     bounds = whole_cycles(t, period, start=t[0])
     L = np.interp(bounds, t, angular_momentum)
     return bounds[:-1], np.diff(L)
+
+
+#: Standard gravity, m/s^2 (the weight in the cost of transport).
+GRAVITY = 9.80665
+
+
+def tail_beat_amplitude(t, tail, cm, period, start=None):
+    """Peak-to-peak lateral excursion of the tail tip, m, averaged over the whole cycles of
+    the window (default: the last half).
+
+    Per cycle, the tail tip's position relative to the centre of mass, across the cycle's
+    swimming direction (the CM's displacement over the cycle; the head-to-tail axis for a
+    fish that hardly moves): max - min of it.
+
+    Args:
+        t: (R,) s. tail, cm: (R, 2) m.
+    """
+    t = np.asarray(t, float)
+    tail, cm = np.asarray(tail, float), np.asarray(cm, float)
+    bounds = whole_cycles(t, period, start)
+    if bounds.size < 2:
+        raise ValueError(f'the analysed window holds no whole cycle of {period:g} s: run longer')
+    rel = tail - cm
+    amplitudes = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        sel = (t >= a - 1e-12) & (t <= b + 1e-12)
+        if sel.sum() < 3:
+            continue
+        move = interpolate(t, cm, [b])[0] - interpolate(t, cm, [a])[0]
+        if np.hypot(*move) < 1e-6:
+            move = -rel[sel].mean(axis=0)  # hardly moving: across the body's own axis
+        direction = move / max(np.hypot(*move), 1e-12)
+        across = rel[sel] @ np.array([-direction[1], direction[0]])
+        amplitudes.append(float(across.max() - across.min()))
+    if not amplitudes:
+        raise ValueError('too few samples per cycle to measure the tail beat')
+    return float(np.mean(amplitudes))
+
+
+def strouhal(frequency, amplitude, speed):
+    """St = f A / U (None for a fish that does not move)."""
+    return None if speed <= 1e-9 else float(frequency * amplitude / speed)
+
+
+def cost_of_transport(t, power, mass, speed, start):
+    """Mean positive mechanical power over ``t >= start`` / (m g U): dimensionless (None for
+    a fish that does not move). ``power`` (R,) W: the joints' sum of max(u alpha', 0)."""
+    t, power = np.asarray(t, float), np.asarray(power, float)
+    sel = t >= start
+    if speed <= 1e-9 or sel.sum() < 2:
+        return None
+    mean_power = float(np.trapezoid(power[sel], t[sel]) / (t[sel][-1] - t[sel][0]))
+    return mean_power / (mass * GRAVITY * speed)
+
+
+def slip_ratio(speed, frequency, k, driven_length):
+    """U / V with V = 2 pi f L / k the body wave's speed (phase phi - k x with x the position
+    along the driven length L, normalised: model.md eq. 7); None for k = 0 (no travelling
+    wave)."""
+    if k <= 0:
+        return None
+    return float(speed / (2 * math.pi * frequency * driven_length / k))

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from fish_msgs_py import metrics
 from fish_msgs_py.metrics import (
     angular_impulse_per_cycle,
     fit_circle,
@@ -64,3 +65,37 @@ def test_angular_impulse_is_the_change_of_momentum_per_cycle():
     starts, impulse = angular_impulse_per_cycle(t, 0.5 * t ** 2, 1.0)
     np.testing.assert_allclose(starts, [0, 1, 2])
     np.testing.assert_allclose(impulse, [0.5, 1.5, 2.5])
+
+
+@pytest.mark.parametrize('angle', [0.0, 0.7, -2.5])
+def test_the_tail_beat_amplitude_is_the_peak_to_peak_across_the_swimming_direction(angle):
+    # a fish swimming at 0.1 m/s along ``angle``, its tail tip 0.3 m behind the CM and
+    # beating +-0.04 m across (with a slow sway along, which must not count)
+    t = np.linspace(0.0, 10.0, 10001)
+    d = np.array([math.cos(angle), math.sin(angle)])
+    n = np.array([-d[1], d[0]])
+    cm = np.outer(0.1 * t, d)
+    beat = 0.04 * np.sin(2 * math.pi * t) + 0.01
+    along = -0.3 + 0.01 * np.cos(4 * math.pi * t)
+    tail = cm + np.outer(along, d) + np.outer(beat, n)
+    amplitude = metrics.tail_beat_amplitude(t, tail, cm, 1.0)
+    assert amplitude == pytest.approx(0.08, rel=1e-4)
+
+
+def test_a_fish_on_the_spot_is_measured_across_its_own_axis():
+    t = np.linspace(0.0, 6.0, 6001)
+    cm = np.zeros((t.size, 2))
+    tail = np.column_stack([np.full(t.size, -0.4), 0.05 * np.sin(2 * math.pi * t)])
+    assert metrics.tail_beat_amplitude(t, tail, cm, 1.0) == pytest.approx(0.1, rel=1e-4)
+
+
+def test_strouhal_cost_of_transport_and_slip_ratio_by_hand():
+    assert metrics.strouhal(1.5, 0.08, 0.2) == pytest.approx(0.6)
+    assert metrics.strouhal(1.5, 0.08, 0.0) is None
+    t = np.linspace(0.0, 4.0, 401)
+    power = np.full(t.size, 0.3)  # W
+    cot = metrics.cost_of_transport(t, power, 0.8, 0.15, start=2.0)
+    assert cot == pytest.approx(0.3 / (0.8 * 9.80665 * 0.15))
+    # V = 2 pi f L / k: a wave of k = pi over 0.4 m at 1 Hz runs at 0.8 m/s
+    assert metrics.slip_ratio(0.2, 1.0, math.pi, 0.4) == pytest.approx(0.25)
+    assert metrics.slip_ratio(0.2, 1.0, 0.0, 0.4) is None
