@@ -27,8 +27,13 @@ from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationErro
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.gait import FIELDS, Gait
 from fish_msgs_py.metrics import (
-    angular_impulse_per_cycle, cost_of_transport, slip_ratio, strouhal, swimming_metrics,
-    tail_beat_amplitude)
+    angular_impulse_per_cycle,
+    cost_of_transport,
+    slip_ratio,
+    strouhal,
+    swimming_metrics,
+    tail_beat_amplitude,
+)
 
 #: Scalar model parameters that `--set` and `--vary` accept, with their meaning.
 MODEL_PARAMETERS = {
