@@ -36,7 +36,10 @@ def build_parser():
                     'as YAML with its Table I motion class.',
         epilog='exit status: 0 applied, 1 refused (the reason is printed), 2 no cpg node '
                'answered.')
-    p.add_argument('gait', metavar='PRESET|YAML', help=GAIT_HELP)
+    p.add_argument('gait', metavar='PRESET|YAML', nargs='?', help=GAIT_HELP)
+    p.add_argument('--file', metavar='FILE.yaml',
+                   help="the gait from a file: a mapping of gait keys, or a ROS parameter file "
+                        "of the cpg (fish optimize's best_gait.yaml)")
     p.add_argument('--timeout', type=float, default=10.0,
                    help='seconds to wait for the cpg node (default: %(default)s)')
     p.add_argument('--node', default=f'{contract.NAMESPACE}/cpg',
@@ -258,6 +261,36 @@ def build_parser():
     _add_run_arguments(p, 'fit_output')
 
     p = sub.add_parser(
+        'optimize', help='search gait fields for an objective on the (fitted) model',
+        description='CMA-ES over gait fields (--vary) for an objective of the simulated swim, '
+                    'one batched run per population, simulated as fish simulate does (open '
+                    'water unless --set walls=1). Candidates whose joint targets leave the '
+                    "joint angle limits or outrun the servos' speed limits (the servo "
+                    "driver's calibration, --calibration) are infeasible, so what is found "
+                    "runs on the fish. Writes best_gait.yaml (fish gait --file, the cpg's "
+                    '--params-file, fish simulate --gait), optimize.json and optimize.png.',
+        epilog='objectives: speed, abs_yaw_rate (maximised), turning_radius, '
+               'cost_of_transport (minimised), or a target NAME=VALUE (e.g. '
+               'turning_radius_m=0.3). example: fish optimize --gait cruising_straight '
+               '--vary M=1:6 --vary k=1:6 --vary c1=0:0.2 --vary c2=0:0.3 --objective speed')
+    p.add_argument('--gait', required=True, metavar='PRESET|YAML|FILE',
+                   help='the base gait (the fields not varied)')
+    p.add_argument('--vary', action='append', required=True, metavar='NAME=LO:HI',
+                   help='a gait field and its bounds (repeatable): M B R k frequency c0 c1 c2 '
+                        'driven_joints')
+    p.add_argument('--objective', default='speed',
+                   help='what to optimise (default %(default)s; see below)')
+    p.add_argument('--calibration', metavar='FILE',
+                   help="the servo driver's calibration (joint angle and speed limits; "
+                        'default: its defaults, +-1.2 rad and 20 rad/s)')
+    p.add_argument('--duration', type=float, default=12.0,
+                   help='s simulated per candidate (default %(default)s)')
+    p.add_argument('--evaluations', type=int, default=400, metavar='N',
+                   help='candidates simulated at most (default %(default)s)')
+    p.add_argument('--seed', type=int, default=1, help='seed of CMA-ES (default 1)')
+    _add_run_arguments(p, 'optimize_output')
+
+    p = sub.add_parser(
         'demo', help='the main job: the whole fish, end to end, on the simulator',
         description='Plot the body curves of the five presets; start `fish up` with the sim '
                     'backend (cpg, sim with its virtual camera, tracker) recording a bag; '
@@ -376,6 +409,10 @@ def main(argv=None):
         from fish_bringup import fit_cli
 
         return fit_cli.main(args)
+    if args.command == 'optimize':
+        from fish_bringup import optimize_cli
+
+        return optimize_cli.main(args)
     if args.command in ('simulate', 'sweep'):
         from fish_bringup import offline_cli
 

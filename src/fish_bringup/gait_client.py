@@ -88,9 +88,17 @@ def _call(node, client, request, timeout, context):
 def main(args):
     """Run ``fish gait`` with parsed arguments; returns the exit code."""
     from fish_cpg.motions import classify
+    from fish_msgs_py.gait import read_gait_text
 
+    if (args.gait is None) == (args.file is None):
+        print('fish gait: give a gait (PRESET|YAML) or --file FILE, one of them',
+              file=sys.stderr)
+        return EXIT_REFUSED
     try:
-        gait = apply_gait(args.gait, node_path=args.node, timeout=args.timeout)
+        text = read_gait_text(args.file or args.gait)
+        if args.file and text == args.file:
+            raise GaitCommandError(f'--file {args.file}: no such YAML file')
+        gait = apply_gait(text, node_path=args.node, timeout=args.timeout)
     except GaitCommandError as exc:
         print(f'fish gait: refused: {exc}', file=sys.stderr)
         return EXIT_REFUSED

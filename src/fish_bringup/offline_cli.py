@@ -7,7 +7,7 @@ from fish_dynamics_sim import offline
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_dynamics_sim.targets import TargetError, read_csv
 from fish_msgs_py.errors import GaitCommandError
-from fish_msgs_py.gait import GaitCommand
+from fish_msgs_py.gait import GaitCommand, read_gait_text
 from fish_msgs_py.robot import RobotError, load_robot
 
 
@@ -29,7 +29,7 @@ def model_settings(args):
 
 
 def _schedule(args):
-    command = GaitCommand.parse(args.gait)
+    command = GaitCommand.parse(read_gait_text(args.gait))
     gait = command.resolve()
     schedule = [(0.0, gait)]
     for item in args.switch:
@@ -125,7 +125,7 @@ def sweep(args):
         return _fail('fish sweep needs --gait PRESET|YAML (or --pilot REQUEST)')
     try:
         robot = load_robot(args.robot)
-        base = GaitCommand.parse(args.gait).resolve()
+        base = GaitCommand.parse(read_gait_text(args.gait)).resolve()
         varies = [offline.parse_vary(v) for v in args.vary]
         settings = model_settings(args)
         offline.build_model(settings, robot)  # validate before the long run

@@ -167,18 +167,20 @@ class Progress:
 
 
 def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=1.0,
-                table_index=None):
-    """Run ``sim`` for ``duration`` s in chunks (for progress) and join the trajectories."""
+                table_index=None, raise_on_error=True):
+    """Run ``sim`` for ``duration`` s in chunks (for progress) and join the trajectories
+    (with ``raise_on_error=False``, a fish that went non-finite in any chunk is ``failed``)."""
     parts, done = [], 0.0
+    kw = dict(record_dt=record_dt, table_index=table_index, raise_on_error=raise_on_error)
     while done < duration - 1e-12:
         step = min(chunk_s, duration - done)
-        part = sim.run(times, tables, step, record_dt=record_dt, table_index=table_index)
+        part = sim.run(times, tables, step, **kw)
         parts.append(part if not parts else drop_first(part))
         done += step
         if progress:
             progress.update(done)
     if not parts:
-        return sim.run(times, tables, 0.0, record_dt=record_dt, table_index=table_index)
+        return sim.run(times, tables, 0.0, **kw)
     return join(parts)
 
 
@@ -194,6 +196,8 @@ def join(parts):
     first.wall_contacts = np.sum([p.wall_contacts for p in parts], axis=0)
     first.speed_limited_steps = np.sum([p.speed_limited_steps for p in parts], axis=0)
     first.steps = sum(p.steps for p in parts)
+    first.failed = np.logical_or.reduce([getattr(p, 'failed', np.zeros(p.y.shape[0], bool))
+                                         for p in parts])
     return first
 
 

@@ -294,6 +294,33 @@ def parse_gait_command(text):
     return GaitCommand.parse(text)
 
 
+def read_gait_text(text):
+    """The gait command text of ``text``: itself, or, when it names a YAML file, the file's
+    gait: a mapping of gait keys, or a ROS parameter file (``/**: ros__parameters: {...}``,
+    as `fish optimize` writes best_gait.yaml and the cpg's --params-file takes), whose
+    non-gait parameters (``control_rate`` ...) are left out."""
+    import os
+
+    if not (isinstance(text, str) and text.endswith(('.yaml', '.yml'))
+            and os.path.isfile(text)):
+        return text
+    try:
+        with open(text, encoding='utf-8') as f:
+            data = yaml.safe_load(f)
+    except OSError as exc:
+        raise GaitCommandError(f'gait file {text}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise GaitCommandError(f'gait file {text} is not valid YAML: {exc}') from None
+    if isinstance(data, dict) and len(data) == 1:
+        (body,) = data.values()
+        if isinstance(body, dict) and isinstance(body.get('ros__parameters'), dict):
+            data = {k: v for k, v in body['ros__parameters'].items() if k in COMMAND_KEYS}
+    if not isinstance(data, dict) or not data:
+        raise GaitCommandError(f'gait file {text}: a mapping of gait keys '
+                               f'({", ".join(COMMAND_KEYS)}) or a ROS parameter file of the cpg')
+    return yaml.safe_dump(data, default_flow_style=True, sort_keys=False)
+
+
 def dump_yaml(mapping):
     """Block-style YAML of a flat mapping, keys in the given order, floats round-tripping."""
     return yaml.safe_dump(dict(mapping), sort_keys=False, default_flow_style=False)

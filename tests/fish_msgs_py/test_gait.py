@@ -149,3 +149,24 @@ def test_random_text_gives_a_command_or_the_package_error_and_nothing_else(text)
         return
     gait = command.resolve(DEFAULT_GAIT)  # whatever parsed must resolve to a valid gait
     assert all(math.isfinite(v) for v in gait.as_dict().values())
+
+
+def test_a_gait_file_is_a_plain_mapping_or_a_ros_parameter_file(tmp_path):
+    from fish_msgs_py.gait import read_gait_text
+
+    plain = tmp_path / 'g.yaml'
+    plain.write_text('motion: c_turn\nfrequency: 1.5\n')
+    assert GaitCommand.parse(read_gait_text(str(plain))).resolve() == PRESETS['c_turn'].replace(
+        frequency=1.5)
+    ros = tmp_path / 'best_gait.yaml'
+    ros.write_text('/**:\n  ros__parameters:\n    M: 4.5\n    k: 1.6\n    control_rate: 50.0\n')
+    got = GaitCommand.parse(read_gait_text(str(ros))).resolve()
+    assert (got.M, got.k) == (4.5, 1.6)  # control_rate is the cpg's, not the gait's
+    assert read_gait_text('c_turn') == 'c_turn'  # not a file: the text itself
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('- 1\n')
+    with pytest.raises(GaitCommandError, match='a mapping of gait keys'):
+        read_gait_text(str(bad))
+    bad.write_text('{a: [\n')
+    with pytest.raises(GaitCommandError, match='not valid YAML'):
+        read_gait_text(str(bad))

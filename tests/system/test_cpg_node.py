@@ -205,3 +205,26 @@ def test_an_unknown_start_up_motion_stops_the_cpg_with_the_reason():
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 2
     assert "parameter 'motion' must be a preset" in out.decode()
+
+
+def test_a_best_gait_file_starts_the_cpg_and_fish_gait_file_applies_it(launch, probe,
+                                                                     tmp_path):
+    # best_gait.yaml as fish optimize writes it: a ROS parameter file of every gait field
+    best = tmp_path / 'best_gait.yaml'
+    best.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+        'B': 0.0, 'M': 4.5, 'R': 1.0, 'k': 1.6, 'frequency': 1.2, 'k_b': 10.0, 'k_m': 10.0,
+        'c0': 0.0, 'c1': 0.19, 'c2': 0.2, 'driven_joints': 0}}}))
+    launch('cpg', ['--params-file', str(best)])
+    gaits = probe.subscribe(String, topic('gait'), qos.LATCHED)
+    probe.spin_until(lambda: gaits, 20, 'the latched gait')
+    g = gait_of(gaits[-1])
+    assert (g['M'], g['k'], g['frequency'], g['c1']) == (4.5, 1.6, 1.2, 0.19)
+    # and fish gait --file of a plain mapping, while it runs
+    turn = tmp_path / 'turn.yaml'
+    turn.write_text('motion: c_turn\nfrequency: 0.8\n')
+    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'gait', '--file', str(turn),
+                          '--timeout', '20'], capture_output=True, text=True, timeout=60,
+                         env=os.environ.copy())
+    assert out.returncode == 0, out.stderr
+    probe.spin_until(lambda: gait_of(gaits[-1])['motion_class'] == 'c_turn'
+                     and gait_of(gaits[-1])['frequency'] == 0.8, 10, 'the c_turn from the file')

@@ -1,0 +1,177 @@
+"""`fish optimize`: a gait searched for an objective on the (fitted) model; best_gait.yaml,
+optimize.json and optimize.png out."""
+
+import json
+import signal
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from fish_bringup.offline_cli import model_settings
+from fish_dynamics_sim import offline
+from fish_dynamics_sim import optimize as O
+from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
+from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.gait import FIELDS, GaitCommand, read_gait_text
+from fish_msgs_py.robot import RobotError, load_robot
+
+
+def _fail(message):
+    print(f'fish: {message}', file=sys.stderr)
+    return 2
+
+
+def limits_of(args, n_joints):
+    """The joint angle and speed limits: the calibration file's, else the servo driver's
+    defaults (what it would enforce on the fish)."""
+    from fish_servo_driver.calibration import Calibration
+    from fish_servo_driver.errors import CalibrationError
+
+    try:
+        cal = (Calibration.from_yaml(args.calibration) if args.calibration
+               else Calibration.default(n_joints))
+    except CalibrationError as exc:
+        raise O.OptimizeError(str(exc)) from None
+    joints = cal.joints
+    if len(joints) != n_joints:
+        raise O.OptimizeError(f'{args.calibration}: {len(joints)} joints; the fish has '
+                              f'{n_joints}')
+    return O.Limits(np.array([j.min_rad for j in joints]), np.array([j.max_rad for j in joints]),
+                    np.array([j.max_speed_rad_s for j in joints]))
+
+
+def main(args):
+    try:
+        robot = load_robot(args.robot)
+        settings = model_settings(args)
+        settings.setdefault('walls', 0.0)  # open water: a wall would end a fast swim
+        model = offline.build_model(settings, robot)
+        base = GaitCommand.parse(read_gait_text(args.gait)).resolve()
+        bounds = [O.parse_bound(v) for v in args.vary]
+        objective = O.parse_objective(args.objective)
+        limits = limits_of(args, model.n_joints)
+        if args.evaluations < 1:
+            raise O.OptimizeError(f'--evaluations must be at least 1, received '
+                                  f'{args.evaluations}')
+    except (O.OptimizeError, offline.OfflineError, RobotError, GaitCommandError) as exc:
+        return _fail(str(exc))
+    print(f'optimizing {objective.text} of {args.gait} over '
+          f'{", ".join(f"{b.name} {b.lo:g}..{b.hi:g}" for b in bounds)} (CMA-ES, at most '
+          f'{args.evaluations} evaluations of {args.duration:g} s); Ctrl-C keeps the best so far',
+          file=sys.stderr)
+    state = {'last': 0}
+
+    def progress(evaluations, best):
+        if evaluations - state['last'] >= max(1, args.evaluations // 20):
+            state['last'] = evaluations
+            shown = 'none feasible yet' if best is None else f'{best:.6g}'
+            print(f'  optimize: {evaluations} evaluations, best {objective.metric} {shown}',
+                  file=sys.stderr, flush=True)
+
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        result = O.optimize(base, bounds, objective, settings=settings, robot=robot,
+                            limits=limits, duration=args.duration,
+                            max_evaluations=args.evaluations, seed=args.seed,
+                            dt=args.dt or DEFAULT_DT, backend=args.backend, progress=progress)
+    except (O.OptimizeError, offline.OfflineError, SimulationError) as exc:
+        return _fail(str(exc))
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    best = result.best_gait.as_dict()
+    (out / 'best_gait.yaml').write_text(
+        f'# fish optimize: {objective.text} = {result.best_value} ({args.gait}: '
+        f'{result.base_value})\n'
+        '# fish gait --file best_gait.yaml; fish-cpg --ros-args --params-file best_gait.yaml;\n'
+        f'# fish simulate --gait best_gait.yaml --duration {args.duration:g}'
+        + ''.join(f' --set {k}={v:g}' for k, v in settings.items()) + '\n'
+        + yaml.safe_dump({'/**': {'ros__parameters': best}}, sort_keys=False))
+    report = {
+        'objective': objective.text, 'metric': objective.metric,
+        'sense': {1: 'maximise', -1: 'minimise', 0: f'target {objective.target}'}[
+            objective.sense],
+        'best_value': result.best_value, 'base_value': result.base_value,
+        'base_gait': result.base_gait.as_dict(), 'best_gait': best,
+        'best_metrics': result.best_metrics,
+        'bounds': {b.name: [b.lo, b.hi] for b in bounds},
+        'model': settings, 'duration_s': args.duration,
+        'limits': {'min_rad': limits.min_rad.tolist(), 'max_rad': limits.max_rad.tolist(),
+                   'max_speed_rad_s': limits.max_speed_rad_s.tolist(),
+                   'from': args.calibration or 'the servo driver defaults'},
+        'evaluations': result.evaluations, 'infeasible': result.infeasible,
+        'non_finite': result.failed, 'wall_time_s': result.wall_time_s,
+        'message': result.message, 'interrupted': result.interrupted,
+        'history': [{'evaluation': e, 'value': v, 'feasible': f}
+                    for e, _, v, f in result.history],
+    }
+    (out / 'optimize.json').write_text(json.dumps(report, indent=2, default=float) + '\n')
+    paths = [out / 'best_gait.yaml', out / 'optimize.json']
+    try:
+        paths.append(plot_optimize(result, out / 'optimize.png', robot))
+    except ImportError:
+        print('fish: matplotlib is not installed: no optimize.png', file=sys.stderr)
+    base_v, best_v = result.base_value, result.best_value
+    print(f'{objective.text}: {args.gait} {_num(base_v)} -> best {_num(best_v)} in '
+          f'{result.evaluations} evaluations ({result.infeasible} outside the limits, '
+          f'{result.wall_time_s:.1f} s)' + (' [interrupted]' if result.interrupted else ''))
+    print('  best gait: ' + ', '.join(f'{k} {best[k]:.4g}' for k in FIELDS
+                                      if k in {b.name for b in bounds}))
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _num(value):
+    return 'n/a' if value is None else f'{value:.5g}'
+
+
+def plot_optimize(result, output, robot):
+    """The objective over the evaluations; the best gait's path against the base gait's."""
+    from fish_bringup.plotting import _pyplot
+
+    plt = _pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.4))
+    h = result.history
+    feasible = [(e, v) for e, _, v, f in h if f and v is not None]
+    if feasible:
+        e, v = zip(*feasible, strict=True)
+        a.plot(e, v, '.', color='0.6', ms=4, label='feasible candidates')
+        sense = result.objective.sense or -1
+        run = []
+        for value in v:
+            best = value if not run else (max(run[-1], value) if sense > 0
+                                          else min(run[-1], value))
+            if result.objective.target is not None:
+                t = result.objective.target
+                best = value if not run or abs(value - t) < abs(run[-1] - t) else run[-1]
+            run.append(best)
+        a.plot(e, run, color='tab:red', lw=1.5, label='best so far')
+    if result.objective.target is not None:
+        a.axhline(result.objective.target, color='k', lw=0.8, ls='--', label='target')
+    a.set_xlabel('evaluation')
+    a.set_ylabel(result.objective.metric)
+    a.legend(fontsize=8)
+    for (tr, f), label, colour in ((result.base_trajectory, 'base gait', '0.5'),
+                                   (result.best_trajectory, 'best gait', 'tab:red')):
+        if tr is None or f is None:
+            continue
+        head = tr.head_pose()[f]
+        b.plot(head[:, 0], head[:, 1], color=colour, lw=1.2, label=label)
+        b.plot(head[0, 0], head[0, 1], 'ko', ms=3)
+    b.set_aspect('equal', adjustable='datalim')
+    b.set_xlabel('x (m, open water)')
+    b.set_ylabel('y (m)')
+    b.legend(fontsize=8)
+    base_v, best_v = result.base_value, result.best_value
+    fig.suptitle(f'fish optimize {result.objective.text}: {_num(base_v)} -> {_num(best_v)}'
+                 f' in {result.evaluations} evaluations', fontsize=10)
+    fig.tight_layout()
+    fig.savefig(output, dpi=110)
+    plt.close(fig)
+    return output
+
