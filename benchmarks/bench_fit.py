@@ -1,11 +1,12 @@
-"""Wall time and recovery of a `fish fit` of 4 parameters to 20 measured swims.
+"""Wall time and recovery of a `fish fit` of 4 parameters to 20 measured swims, and the
+wall time of a 400-evaluation `fish optimize`.
 
 The "measurements" are simulated with known coefficients (TRUTH) and 1 % noise on every
 metric; the fit starts from the paper's defaults. Prints the wall time, the evaluations,
 the fitted values against the truth with their uncertainties, and writes the worked
 example's files (fit.json, model.yaml, fit.png) into --output.
 
-    python benchmarks/bench_fit.py [--method lsq|cmaes] [--output DIR]
+    python benchmarks/bench_fit.py [--method lsq|cmaes] [--output DIR] [--skip-fit]
 """
 
 import argparse
@@ -50,7 +51,30 @@ def main():
     ap.add_argument('--method', choices=['lsq', 'cmaes'], default='lsq')
     ap.add_argument('--evaluations', type=int, default=400)
     ap.add_argument('--output', default='fit_example')
+    ap.add_argument('--skip-fit', action='store_true', help='the optimisation only')
+    ap.add_argument('--optimize-evaluations', type=int, default=400)
     args = ap.parse_args()
+    if not args.skip_fit:
+        fit_figures(args)
+    optimize_figures(args.optimize_evaluations)
+
+
+def optimize_figures(evaluations):
+    from fish_dynamics_sim import optimize as O
+
+    limits = O.Limits(np.full(5, -1.2), np.full(5, 1.2), np.full(5, 20.0))
+    bounds = [O.parse_bound(b) for b in ('M=1:6', 'k=1:6', 'c1=0:0.2', 'c2=0:0.3')]
+    result = O.optimize(PRESETS['cruising_straight'], bounds, O.parse_objective('speed'),
+                        settings={'walls': 0.0}, limits=limits, duration=12.0,
+                        max_evaluations=evaluations)
+    print(f'optimize speed of cruising_straight over M, k, c1, c2: {result.evaluations} '
+          f'evaluations of 12 s ({result.infeasible} outside the limits) in '
+          f'{result.wall_time_s:.1f} s; {result.base_value:.4f} -> {result.best_value:.4f} m/s')
+    print('  best: ' + ', '.join(f'{b.name} {getattr(result.best_gait, b.name):.4g}'
+                                 for b in bounds))
+
+
+def fit_figures(args):
     t0 = time.perf_counter()
     cases = measured()
     made = time.perf_counter() - t0
