@@ -142,8 +142,10 @@ def test_a_recorded_run_replays_through_the_sim_onto_its_own_path(fish_up, tmp_p
     bag = tmp_path / 'run'
     # at rest and straight (M = 0, B = 0) until the gait command: the replay starts from
     # rest too, so the two runs start alike
+    # open water, live and replayed: a run that lasts long (a loaded machine stretched one to
+    # 28 s) reaches a wall, and a contact parts two runs that differ by a millimetre
     run = fish_up('--record', bag, '--record-exclude', '/camera/image_raw',
-                  '--set', 'cpg.M=0.0')
+                  '--set', 'cpg.M=0.0', '--set', 'sim.walls=false')
     run.wait_for('[fish up] ready', 30)
     time.sleep(2.0)  # at rest, recorded
     assert fish('gait', 'cruising_turn').returncode == 0
@@ -151,7 +153,7 @@ def test_a_recorded_run_replays_through_the_sim_onto_its_own_path(fish_up, tmp_p
     assert run.stop() == 0
     assert 'bag closed' in run.text()
     out = fish('simulate', '--from-bag', str(bag), '--output', str(tmp_path / 'replay'),
-               '--json', timeout=120)
+               '--set', 'walls=false', '--json', timeout=120)
     assert out.returncode == 0, out.stderr
     report = json.loads(out.stdout)['replay']
     assert report['compared_with'] == '/fish/head_pose'

@@ -46,8 +46,11 @@ def test_joins_leave_no_gap_in_joint_targets_and_no_jump_in_odom(fish_up, tmp_pa
     from fish_msgs_py.bags import bag_parts
 
     bag = tmp_path / 'joins'
+    # open water: 20 s of cruising from the centre meets the wall, whose contact jolts the
+    # head faster than the 1 m/s this test takes for a freeze's catch-up (seen: 1.09 m/s)
     run = fish_up('--record', bag, '--record-exclude', '/camera/image_raw',
-                  '--set', 'sim.camera_width=320', '--set', 'sim.camera_height=240')
+                  '--set', 'sim.camera_width=320', '--set', 'sim.camera_height=240',
+                  '--set', 'sim.walls=false')
     run.wait_for('[fish up] ready', 60)
     time.sleep(2.0)
     joiners = []
