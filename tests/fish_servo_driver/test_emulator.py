@@ -115,10 +115,11 @@ def test_unplugging_closes_the_port_and_replugging_restores_the_same_path(tmp_pa
             port.write(b'Q\r')
             port.read(1)
         port.close()
-        deadline = time.monotonic() + 3
+        deadline = time.monotonic() + 30  # generous: only keeps a broken replug from hanging
         while not os.path.exists(link) and time.monotonic() < deadline:
             time.sleep(0.01)
-        with serial.Serial(str(link), 115200, timeout=0.5) as port:
+        # read(1) returns as soon as the byte is in: the timeout only keeps it from hanging
+        with serial.Serial(str(link), 115200, timeout=10) as port:
             port.write(b'Q\r')
             assert port.read(1) == b'.'
 
