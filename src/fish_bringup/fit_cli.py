@@ -13,28 +13,18 @@ A measurement is one of:
 import csv
 import json
 import math
-import signal
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from fish_bringup.offline_cli import model_settings
+from fish_bringup.offline_cli import _fail, interruptible, model_settings
+from fish_bringup.track_cli import _is_bag
 from fish_dynamics_sim import fit as F
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.robot import RobotError, load_robot
-
-
-def _fail(message):
-    print(f'fish: {message}', file=sys.stderr)
-    return 2
-
-
-def _is_bag(path):
-    p = Path(path)
-    return p.is_dir() or p.suffix in ('.mcap', '.db3')
 
 
 def load_measurements(sources, robot=None):
@@ -151,16 +141,13 @@ def main(args):
             print(f'  fit: {evaluations} evaluations, best RMS relative error '
                   f'{100 * best:.2f} %', file=sys.stderr, flush=True)
 
-    previous = signal.getsignal(signal.SIGINT)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        result = F.fit(cases, free, settings=fixed, robot=robot, method=args.method,
-                       max_evaluations=args.evaluations, dt=args.dt or DEFAULT_DT,
-                       backend=args.backend, progress=progress, seed=args.seed)
+        with interruptible():
+            result = F.fit(cases, free, settings=fixed, robot=robot, method=args.method,
+                           max_evaluations=args.evaluations, dt=args.dt or DEFAULT_DT,
+                           backend=args.backend, progress=progress, seed=args.seed)
     except (F.FitError, offline.OfflineError, SimulationError) as exc:
         return _fail(str(exc))
-    finally:
-        signal.signal(signal.SIGINT, previous)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     report = result.as_dict(cases)

@@ -1,6 +1,8 @@
 """`fish simulate` and `fish sweep`: argument handling around fish_dynamics_sim.offline."""
 
+import contextlib
 import json
+import signal
 import sys
 
 from fish_dynamics_sim import offline
@@ -14,6 +16,18 @@ from fish_msgs_py.robot import RobotError, load_robot
 def _fail(message):
     print(f'fish: {message}', file=sys.stderr)
     return 2
+
+
+@contextlib.contextmanager
+def interruptible():
+    """Ctrl-C raises KeyboardInterrupt inside (a search ends with its best so far), whatever
+    handler was installed; the handler is put back after."""
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def model_settings(args):

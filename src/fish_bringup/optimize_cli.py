@@ -2,25 +2,19 @@
 optimize.json and optimize.png out."""
 
 import json
-import signal
 import sys
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from fish_bringup.offline_cli import model_settings
+from fish_bringup.offline_cli import _fail, interruptible, model_settings
 from fish_dynamics_sim import offline
 from fish_dynamics_sim import optimize as O
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import FIELDS, GaitCommand, read_gait_text
 from fish_msgs_py.robot import RobotError, load_robot
-
-
-def _fail(message):
-    print(f'fish: {message}', file=sys.stderr)
-    return 2
 
 
 def limits_of(args, n_joints):
@@ -70,17 +64,14 @@ def main(args):
             print(f'  optimize: {evaluations} evaluations, best {objective.metric} {shown}',
                   file=sys.stderr, flush=True)
 
-    previous = signal.getsignal(signal.SIGINT)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        result = O.optimize(base, bounds, objective, settings=settings, robot=robot,
-                            limits=limits, duration=args.duration,
-                            max_evaluations=args.evaluations, seed=args.seed,
-                            dt=args.dt or DEFAULT_DT, backend=args.backend, progress=progress)
+        with interruptible():
+            result = O.optimize(base, bounds, objective, settings=settings, robot=robot,
+                                limits=limits, duration=args.duration,
+                                max_evaluations=args.evaluations, seed=args.seed,
+                                dt=args.dt or DEFAULT_DT, backend=args.backend, progress=progress)
     except (O.OptimizeError, offline.OfflineError, SimulationError) as exc:
         return _fail(str(exc))
-    finally:
-        signal.signal(signal.SIGINT, previous)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     best = result.best_gait.as_dict()
