@@ -3,8 +3,9 @@
 The recorded ``/fish/joint_targets`` (a hardware run, say) drive the offline simulator from
 the pose the run started at (its first ``head_pose``, else its first ``odom``); the simulated
 head path is laid over the recorded one, and the gap between them is reported. Targets are
-replayed as the live sim takes them (``target_interpolation: linear``): each one ramped in
-over one message interval after it arrived.
+replayed as the live sim takes them (``target_interpolation: linear``), by the same
+:class:`fish_dynamics_sim.realtime.TargetRamp`: each one ramped in over one (smoothed)
+message interval after its stamp.
 """
 
 import json
@@ -63,6 +64,7 @@ def recorded_path(path):
 def replay(path, output, dt=None, backend='auto', period=None, model=None):
     """Run the replay; returns (SimulationResult, report dict)."""
     from fish_dynamics_sim import offline
+    from fish_dynamics_sim.realtime import TargetRamp
     from fish_dynamics_sim.simulator import DEFAULT_DT
 
     times, table = read_targets(path)
@@ -73,9 +75,12 @@ def replay(path, output, dt=None, backend='auto', period=None, model=None):
     if rec is not None:
         k = int(np.argmin(np.abs(rec['t'] - t0)))
         pose = (float(rec['x'][k]), float(rec['y'][k]), float(rec['yaw'][k]))
-    # the live sim ramps each target in over one interval after it arrives
-    sim_times = np.concatenate([[0.0], times - t0 + interval])
-    sim_table = np.vstack([np.zeros((1, table.shape[1])), table])
+    # placed on the sim's clock as the live sim places them: each ramped in over one
+    # (smoothed) interval after its stamp
+    ramp = TargetRamp(table.shape[1], keep=None)
+    for t, row in zip(times, table, strict=True):
+        ramp.add(t - t0, row)
+    sim_times, sim_table = ramp.series()
     duration = float(sim_times[-1])
     result = offline.simulate(
         None, duration, dt=dt or DEFAULT_DT, model=model,

@@ -4,8 +4,11 @@ It stands in for the water and the robot: the N-link hydrodynamic fish with PD j
 integrated by :class:`~fish_dynamics_sim.simulator.Simulator`, in a tank whose walls stop it
 (``walls``, ``tank_length``, ``tank_width``; the wall contacts are counted on
 /diagnostics), its joints driven by servos that may have a speed limit, a torque limit and a
-deadband (``servo_*``, off by default). It holds the last joint targets (zero before the
-first) between messages, as a servo board would.
+deadband (``servo_*``, off by default). It ramps each joint target in over one sender
+interval after its stamp (``target_interpolation: linear``, the default) or holds the last
+(``hold``, as a bare servo board would); zero before the first. The timing rules (catching up
+late ticks, never integrating past the newest target, stamps) are
+:mod:`fish_dynamics_sim.realtime`'s.
 """
 
 import math
@@ -13,7 +16,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -36,6 +38,7 @@ from fish_dynamics_sim.model import (
     Servos,
     Walls,
 )
+from fish_dynamics_sim.realtime import Pacer, TargetRamp, chunks
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import FishMsgsError
@@ -47,12 +50,8 @@ from fish_msgs_py.runner import run_node
 NODE_NAME = 'sim'
 #: Joint targets older than this (wall s) are reported as stale on /diagnostics.
 STALE_TARGETS_S = 1.0
-#: A late tick integrates at most this many ticks' worth of time to catch up with the clock.
-MAX_CATCH_UP_TICKS = 5
 #: Restarts of a camera process that died, before the sim reports it lost for good.
 CAMERA_RESTARTS = 5
-#: Targets younger than this (wall s) count as flowing: the sim does not run past the newest.
-TARGETS_FLOWING_S = 0.2
 
 
 #: Parameters that mirror the robot description: name -> (robot -> value, text, extras).
@@ -159,11 +158,7 @@ class SimNode(Node):
                 f"target_interpolation must be 'linear' or 'hold', received "
                 f"{p['target_interpolation']!r}")
         self.interpolate = p['target_interpolation'] == 'linear'
-        # the ramp between the last two targets: from (value, sim time) to (value, + interval)
-        # linear: the targets as a polyline through (sent + interval, value), in sim time
-        self._points = deque([(0.0, self.targets.copy())], maxlen=4)
-        self._interval = 1.0 / 50.0
-        self._last_sent = None
+        self.ramp = TargetRamp(model.n_joints)
         self.rtf = p['real_time_factor']
         self.use_clock = p['publish_clock'] or self.rtf != 1.0
         self.sim_period = 1.0 / p['publish_rate']
@@ -176,13 +171,8 @@ class SimNode(Node):
         self._refusing = False
         self._last_target_wall = None
         self._wall_start = time.monotonic()
-        self._clock_origin = self._wall_start - self.sim.time / self.rtf
-        # the ROS time of sim time 0 (at real time without /clock): a state is stamped
-        # epoch + its sim time, so stamps rise with the sim (two clocks read one after the
-        # other, with a preemption between them, once stamped a state before the last one)
-        self._epoch_ns = (self.get_clock().now().nanoseconds
-                          - int((time.monotonic() - self._clock_origin) * 1e9))
-        self._time_dropped = 0.0
+        self.pacer = Pacer(self._wall_start, self.get_clock().now().nanoseconds, self.sim.time,
+                           self.rtf, self.sim_per_tick, sim_clock=self.use_clock)
         self._error = ''
         self.estop = False
         self._ignored_in_estop = 0
@@ -230,7 +220,7 @@ class SimNode(Node):
         if msg.data and not self.estop:
             # as the servo driver does: every joint to neutral at once, targets ignored
             self.targets = np.zeros_like(self.targets)
-            self._points = deque([(self.sim.time, self.targets.copy())], maxlen=4)
+            self.ramp.reset(self.sim.time, self.targets)
             self.get_logger().warn('e-stop engaged: joints held at 0; targets ignored')
         elif not msg.data and self.estop:
             self.get_logger().info('e-stop released: waiting for new joint targets')
@@ -249,38 +239,20 @@ class SimNode(Node):
             self.get_logger().warn(f'joint targets refused, holding the last: {exc}',
                                    throttle_duration_sec=2.0)
             return
-        sent = self._sent_time(msg)
-        if self._last_sent is not None and 0 < sent - self._last_sent < 1.0:
-            # follow the sender's rate (smoothed), in simulated time
-            self._interval = 0.8 * self._interval + 0.2 * (sent - self._last_sent)
-        self._last_sent = sent
-        at = max(sent + self._interval, self._points[-1][0] + 1e-6)
-        self._points.append((at, positions))
+        sent = self.pacer.sent_time(convert.time_seconds(msg.header.stamp), self.sim.time,
+                                    time.monotonic())
+        self.ramp.add(self.sim.time if sent is None else sent, positions)
         self.targets = positions
         self._refusing = False
         self._targets_received += 1
         self._last_target_wall = time.monotonic()
-
-    def _sent_time(self, msg):
-        """The sim time a target was sent at: its stamp mapped onto the sim's clock (so the
-        ramps do not depend on when the message happened to arrive), else its arrival."""
-        stamp = convert.time_seconds(msg.header.stamp)
-        if stamp <= 0:
-            return self.sim.time
-        if self.use_clock:
-            sent = stamp  # a sender on /clock stamps in sim time
-        else:
-            sent = stamp - self._epoch_ns * 1e-9
-        # another host's clock, or a stale stamp: fall back to the arrival
-        return sent if abs(sent - self.sim.time) < 0.5 else self.sim.time
 
     def _target_table(self):
         """(times, table) for the simulator: the polyline of the latest targets (held at
         its end), or the last target (hold)."""
         if not self.interpolate:
             return np.array([self.sim.time]), self.targets[None, :]
-        return (np.array([t for t, _ in self._points]),
-                np.stack([v for _, v in self._points]))
+        return self.ramp.series()
 
     def _on_current(self, params):
         """A new current (``ros2 param set /fish/sim current_y 0.02``) acts from the next
@@ -295,7 +267,7 @@ class SimNode(Node):
         self.sim.reset(self.pose)
         self.sim.time = t
         self.targets = np.zeros_like(self.targets)
-        self._points = deque([(t, self.targets.copy())], maxlen=4)
+        self.ramp.reset(t, self.targets)
         self._error = ''
         response.success = True
         response.message = f'fish reset to {self.pose} at sim time {self.sim_time:.3f} s'
@@ -305,43 +277,34 @@ class SimNode(Node):
     def _tick(self):
         if self._error:
             return
-        # follow the clock, not the timer's count: a late tick catches up (up to
-        # MAX_CATCH_UP_TICKS)
-        behind = (time.monotonic() - self._clock_origin) * self.rtf - self.sim.time
-        cap = MAX_CATCH_UP_TICKS * self.sim_per_tick
-        if behind > cap:  # a stall (the process was stopped, say): drop the lost time
-            self._clock_origin += (behind - cap) / self.rtf
-            self._epoch_ns += int((behind - cap) / self.rtf * 1e9)
-            self._time_dropped += behind - cap
-            behind = cap
-        if self.interpolate and self._last_target_wall is not None and (
-                time.monotonic() - self._last_target_wall < TARGETS_FLOWING_S):
-            # while targets flow, never run past the newest one: after a stall the targets
-            # that came meanwhile wait in the queue, and holding the last would bend the run
-            behind = min(behind, self._points[-1][0] - self.sim.time)
-        steps = int(behind / self.sim.dt + 1e-9)
+        # follow the clock, not the timer's count: a late tick catches up, publishing every
+        # period it caught up on
+        now = time.monotonic()
+        due = self.pacer.due(now, self.sim.time,
+                             newest=self.ramp.newest if self.interpolate else None,
+                             arrived=self._last_target_wall)
+        steps = int((due - self.sim.time) / self.sim.dt + 1e-9)
         if steps < 1:
             return
-        duration = steps * self.sim.dt
-        try:
-            times, table = self._target_table()
-            self.traj = self.sim.run(times, table, duration, record_dt=duration)
-        except SimulationError as exc:
-            self._error = str(exc)
-            self.get_logger().error(f'simulation stopped: {exc} Call ~/reset to go on.')
-            self._publish_diagnostics()
-            return
-        self.sim_time = self.sim.time
-        self._wall_contacts += int(self.traj.wall_contacts[0])
-        self._speed_limited_steps += int(self.traj.speed_limited_steps[0].sum())
-        self._publish_state()
+        times, table = self._target_table()
+        for n in chunks(steps, round(self.sim_per_tick / self.sim.dt)):
+            duration = n * self.sim.dt
+            try:
+                self.traj = self.sim.run(times, table, duration, record_dt=duration)
+            except SimulationError as exc:
+                self._error = str(exc)
+                self.get_logger().error(f'simulation stopped: {exc} Call ~/reset to go on.')
+                self._publish_diagnostics()
+                return
+            self.sim_time = self.sim.time
+            self._wall_contacts += int(self.traj.wall_contacts[0])
+            self._speed_limited_steps += int(self.traj.speed_limited_steps[0].sum())
+            self._publish_state()
 
     def _stamp(self):
         """The time of the state published now: sim time on /clock, else the ROS time the
         state belongs to (the epoch plus its sim time: behind now by any lag)."""
-        if self.use_clock:
-            return convert.time_msg(self.sim_time)
-        return Time(nanoseconds=self._epoch_ns + round(self.sim.time * 1e9)).to_msg()
+        return Time(nanoseconds=self.pacer.stamp_ns(self.sim.time)).to_msg()
 
     def _publish_state(self):
         traj = getattr(self, 'traj', None)
@@ -413,7 +376,7 @@ class SimNode(Node):
         values = {
             'sim_time_s': f'{self.sim_time:.3f}',
             'real_time_factor_achieved': f'{self.sim_time / wall:.3f}' if wall > 0 else '0',
-            'sim_time_dropped_s': f'{self._time_dropped:.3f}',
+            'sim_time_dropped_s': f'{self.pacer.dropped:.3f}',
             'targets_received': self._targets_received,
             'targets_refused': self._targets_refused,
             'last_refusal': self._last_refusal,

@@ -82,6 +82,8 @@ def test_joins_leave_no_gap_in_joint_targets_and_no_jump_in_odom(fish_up, tmp_pa
         assert s.size > 20 / period * 0.9, (topic, s.size)  # the whole run is there
         gaps = np.diff(s)
         assert np.all(gaps > 0), topic
+        print(f'{topic}: {s.size} stamps, worst gaps {np.round(np.sort(gaps)[-3:] * 1e3, 1)} ms, '
+              f'{np.mean(gaps > 3 * period):.2%} over {3 * period * 1e3:.0f} ms')
         # the freeze held publish() for a healthy check's 333 ms; a tick that a busy
         # two-core machine schedules late (seen: 63 ms once, unloaded) is not that. Under
         # 300 ms no such freeze can hide; the worst gaps are bench_join_stall.py's figures
@@ -91,5 +93,6 @@ def test_joins_leave_no_gap_in_joint_targets_and_no_jump_in_odom(fish_up, tmp_pa
     speed = steps / np.diff(np.array(stamps['/fish/odom']))
     # the head moves (forward and side to side) at well under 1 m/s; the freeze's catch-up
     # jumped 4-6 cm from one sample to the next, 20 ms apart: 2-3 m/s
+    print(f'odom: fastest head {speed.max():.3f} m/s')
     assert speed.max() < 1.0, (speed.max(), steps.max())
     assert math.isfinite(steps.sum())

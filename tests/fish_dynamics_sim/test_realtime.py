@@ -1,0 +1,182 @@
+"""The sim node's timing rules (fish_dynamics_sim.realtime) with made-up clocks.
+
+A small event loop stands in for the node: a sender (the cpg) stamps a target with its ROS
+time every 20 ms, the target arrives a little later, and the sim ticks every 20 ms; either
+can be paused. Time is integer microseconds, so the loop itself adds no rounding.
+"""
+
+import numpy as np
+import pytest
+
+from fish_dynamics_sim.realtime import (
+    MAX_CATCH_UP_TICKS,
+    TARGETS_FLOWING_S,
+    Pacer,
+    TargetRamp,
+    chunks,
+)
+
+DT = 0.001
+TICK = 0.02
+ROS_OFFSET = 1.7e9  # the ROS clock reads wall + this
+
+
+def sender_value(t):
+    return np.array([np.sin(2 * np.pi * t), 0.5 * np.cos(2 * np.pi * t)])
+
+
+def run_loop(duration, sender_pauses=(), sim_pauses=(), delay=0.003, sim_clock=False):
+    """Run the sim loop for ``duration`` wall s. Pauses are (start, length) in wall s: a
+    paused sender sends nothing; a paused sim neither ticks nor takes messages (they queue).
+
+    Returns a dict: published (sim time, stamp s), targets (sent ROS s, arrival wall s,
+    placed sim s, its stamp mapped to sim s), and the pacer.
+    """
+    us = lambda s: int(round(s * 1e6))  # noqa: E731
+
+    def paused(t, pauses):
+        return any(us(a) <= t < us(a) + us(n) for a, n in pauses)
+
+    pacer = Pacer(0.0, int(ROS_OFFSET * 1e9), 0.0, 1.0, TICK, sim_clock=sim_clock)
+    ramp = TargetRamp(2)
+    sim_time, arrived_wall = 0.0, None
+    queue, published, targets = [], [], []
+    next_send, next_tick = us(TICK), us(TICK)
+    for t in range(0, us(duration) + 1, 1000):
+        wall = t * 1e-6
+        if t >= next_send:
+            next_send += us(TICK)
+            if not paused(t, sender_pauses):
+                sent_ros = wall + (0.0 if sim_clock else ROS_OFFSET)
+                queue.append((t + us(delay), sent_ros))
+        if paused(t, sim_pauses):
+            continue
+        for item in [q for q in queue if q[0] <= t]:  # the executor takes what arrived
+            queue.remove(item)
+            sent = pacer.sent_time(item[1], sim_time, wall)
+            at = ramp.add(sim_time if sent is None else sent, sender_value(item[1]))
+            arrived_wall = wall
+            targets.append((item[1], wall, at, sent))
+        if t < next_tick:
+            continue
+        next_tick = t + us(TICK)
+        due = pacer.due(wall, sim_time, newest=ramp.newest, arrived=arrived_wall)
+        steps = int((due - sim_time) / DT + 1e-9)
+        if steps < 1:
+            continue
+        for n in chunks(steps, round(TICK / DT)):
+            sim_time += n * DT
+            published.append((sim_time, pacer.stamp_ns(sim_time) * 1e-9))
+    return {'published': np.array(published), 'targets': targets, 'pacer': pacer,
+            'sim_time': sim_time}
+
+
+def stamp_offsets(out):
+    pub = out['published']
+    return pub[:, 1] - pub[:, 0]
+
+
+def test_steady_ticks_follow_the_clock_one_period_apart():
+    out = run_loop(3.0)
+    pub = out['published']
+    gaps = np.diff(pub[:, 1])
+    assert pub.shape[0] >= 3.0 / TICK - 3
+    np.testing.assert_allclose(gaps, TICK, atol=1.5 * DT)
+    assert out['pacer'].drops == 0
+    # a state at sim time s is stamped with the ROS time of s: the offset never moves
+    np.testing.assert_allclose(stamp_offsets(out), ROS_OFFSET, atol=1e-6)
+    # each target is placed one interval after it was sent, on the sim's clock
+    placed = np.array([(at - sent) for _, _, at, sent in out['targets']])
+    np.testing.assert_allclose(placed, TICK, atol=1e-6)
+
+
+def test_a_late_tick_publishes_every_period_it_caught_up_on():
+    out = run_loop(2.0, sim_pauses=[(1.0, 0.07)])
+    gaps = np.diff(out['published'][:, 1])
+    # caught up in pieces of about a period (chunks: at most one and a half): no gap of the
+    # 90 ms the pause left
+    assert gaps.max() <= 1.5 * TICK + DT, np.sort(gaps)[-3:]
+    assert out['pacer'].drops == 0
+    assert out['sim_time'] == pytest.approx(2.0, abs=TICK + 2 * DT)
+
+
+def test_a_sender_stall_holds_the_sim_without_shifting_stamps_or_clamping_targets():
+    # the Fast DDS join freeze held the cpg's publish() for 333 ms; longer than
+    # TARGETS_FLOWING_S, so the sim holds for the newest target, then runs on with it
+    out = run_loop(3.0, sender_pauses=[(1.0, 0.333)])
+    pacer = out['pacer']
+    assert pacer.drops == 0  # waiting for targets is not a stall: no time is dropped
+    np.testing.assert_allclose(stamp_offsets(out), ROS_OFFSET, atol=1e-6)
+    after = [(at, sent) for sent_ros, _, at, sent in out['targets'] if sent_ros - ROS_OFFSET > 1.33]
+    # the targets after the stall are placed by their stamps (one interval on), not piled
+    # up a microsecond after the last one (which made a step in the joint targets)
+    assert after and all(sent is not None for _, sent in after)
+    placed = np.array([at - sent for at, sent in after])
+    np.testing.assert_allclose(placed, TICK, rtol=0.25)
+    assert np.all(np.diff([at for at, _ in after]) > 0.9 * TICK)
+    pub = out['published']
+    hold = np.diff(pub[:, 1]).max()
+    # the hold lasted no longer than the targets counted as flowing (plus their interval
+    # and a tick), and the sim then caught up with the clock
+    assert hold <= TARGETS_FLOWING_S + 2 * TICK + 2 * DT, hold
+    assert out['sim_time'] == pytest.approx(3.0, abs=TICK + 2 * DT)
+
+
+def test_a_process_stall_drops_the_time_once_and_stamps_stay_on_the_ros_clock():
+    out = run_loop(14.0, sim_pauses=[(2.0, 10.0)])
+    pacer = out['pacer']
+    assert pacer.drops == 1
+    catch_up = MAX_CATCH_UP_TICKS * TICK
+    assert pacer.dropped == pytest.approx(10.0 - catch_up, abs=2 * TICK)
+    offsets = stamp_offsets(out)
+    # stamps rise strictly, and jump once by the dropped time
+    assert np.all(np.diff(out['published'][:, 1]) > 0)
+    assert offsets[0] == pytest.approx(ROS_OFFSET, abs=1e-6)
+    assert offsets[-1] == pytest.approx(ROS_OFFSET + pacer.dropped, abs=1e-6)
+    # after the stall, a target stamped now still maps onto the sim's clock: the sim's
+    # stamps and the targets' placing shifted together
+    last_ros, last_wall, _, sent = out['targets'][-1]
+    assert sent is not None
+    assert sent == pytest.approx(pacer.clock(last_wall) - (last_wall + ROS_OFFSET - last_ros),
+                                 abs=1e-6)
+
+
+def test_on_sim_clock_a_stall_leaves_the_stamps_as_sim_time():
+    out = run_loop(6.0, sim_pauses=[(1.0, 3.0)], sim_clock=True)
+    assert out['pacer'].drops == 1
+    np.testing.assert_allclose(stamp_offsets(out), 0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize('stamp, expected', [
+    (0.0, None),  # no stamp: placed at its arrival
+    (ROS_OFFSET + 10.0 - 3.0, None),  # three seconds stale
+    (ROS_OFFSET + 10.0 + 100.0, None),  # another host's clock
+    (ROS_OFFSET + 9.99, 9.99),
+])
+def test_sent_time_places_by_stamp_only_near_the_sims_clock(stamp, expected):
+    pacer = Pacer(10.0, int((ROS_OFFSET + 10.0) * 1e9), 10.0, 1.0, TICK)
+    got = pacer.sent_time(stamp, 10.0, 10.0)
+    assert (got is None) if expected is None else got == pytest.approx(expected, abs=1e-6)
+
+
+def test_the_ramp_follows_the_senders_rate_and_keeps_times_increasing():
+    ramp = TargetRamp(1)
+    for k in range(40):  # a 10 Hz sender
+        ramp.add(0.1 * k, [float(k)])
+    assert ramp.interval == pytest.approx(0.1, rel=1e-3)
+    newest = ramp.newest
+    at = ramp.add(0.5, [99.0])  # a late, reordered message goes just after the newest
+    assert at > newest and at - newest < 1e-5
+    times, table = ramp.series()
+    assert np.all(np.diff(times) > 0) and table[-1, 0] == 99.0
+    ramp.reset(7.0, [0.0])
+    times, table = ramp.series()
+    assert times.tolist() == [7.0] and table.tolist() == [[0.0]]
+
+
+@pytest.mark.parametrize('steps, per, expected', [
+    (20, 20, [20]), (21, 20, [21]), (19, 20, [19]), (1, 20, [1]),
+    (30, 20, [15, 15]), (39, 20, [20, 19]), (100, 20, [20] * 5),
+])
+def test_chunks(steps, per, expected):
+    assert chunks(steps, per) == expected
