@@ -37,9 +37,9 @@ class TargetRamp:
     """Joint targets as a polyline in sim time: each through (sent + interval, value).
 
     ``interval`` follows the sender's rate (smoothed, each gap counted as at most twice
-    the interval, so a sender's stall stretches the next ramps by at most a fifth); a target that would land at or
-    before the newest point (a late or reordered message) goes just after it, so the
-    polyline's times always increase.
+    the interval, so a sender's stall stretches the next ramps by at most a fifth); a
+    target that would land at or before the newest point (a late or reordered message) goes
+    just after it, so the polyline's times always increase.
     """
 
     def __init__(self, n_joints, t=0.0, interval=1.0 / 50.0, keep=KEEP_TARGETS):

@@ -107,7 +107,8 @@ def test_a_sender_stall_holds_the_sim_without_shifting_stamps_or_clamping_target
     pacer = out['pacer']
     assert pacer.drops == 0  # waiting for targets is not a stall: no time is dropped
     np.testing.assert_allclose(stamp_offsets(out), ROS_OFFSET, atol=1e-6)
-    after = [(at, sent) for sent_ros, _, at, sent in out['targets'] if sent_ros - ROS_OFFSET > 1.33]
+    after = [(at, sent) for sent_ros, _, at, sent in out['targets']
+             if sent_ros - ROS_OFFSET > 1.33]
     # the targets after the stall are placed by their stamps (one interval on), not piled
     # up a microsecond after the last one (which made a step in the joint targets)
     assert after and all(sent is not None for _, sent in after)
