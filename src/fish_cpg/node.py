@@ -17,7 +17,6 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -27,7 +26,7 @@ from fish_cpg.generator import DEFAULT_SHAPE_TRANSITION_S, GaitGenerator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, PRESETS, Gait, GaitCommand
-from fish_msgs_py.params import declare_robot, robot_help_lines
+from fish_msgs_py.params import FishNode, declare_robot, robot_help_lines
 from fish_msgs_py.runner import run_node
 
 #: Parameters that mirror the robot description: name -> (robot -> value, text, extras).
@@ -58,7 +57,7 @@ def gait_parameter_descriptor(spec):
     return desc
 
 
-class CpgNode(Node):
+class CpgNode(FishNode):
     """ROS wrapper of :class:`~fish_cpg.generator.GaitGenerator`."""
 
     def __init__(self, **kwargs):

@@ -15,13 +15,12 @@ import sys
 
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from fish_dynamics_sim.camera import OCCLUDE, CameraConfig, VirtualCamera
 from fish_dynamics_sim.simulator import SimulationError
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.params import declare_read_only, declare_robot, help_text
+from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _range
 
 NODE_NAME = 'sim_camera'
@@ -66,7 +65,7 @@ def camera_from_parameters(p, robot):
         raise SimulationError(str(exc)) from None
 
 
-class CameraNode(Node):
+class CameraNode(FishNode):
     """Renders a frame from odom every 1 / camera_rate seconds of the odom stamps."""
 
     def __init__(self, **kwargs):

@@ -20,7 +20,6 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -42,7 +41,7 @@ from fish_dynamics_sim.realtime import Pacer, TargetRamp, chunks
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import FishMsgsError
-from fish_msgs_py.params import declare_read_only, declare_robot, help_text
+from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _range
 from fish_msgs_py.robot import PROTOTYPE
 from fish_msgs_py.runner import run_node
@@ -121,7 +120,7 @@ PARAMETERS = {
 CURRENT = ('current_x', 'current_y')
 
 
-class SimNode(Node):
+class SimNode(FishNode):
     """ROS wrapper of the simulator."""
 
     def __init__(self, **kwargs):

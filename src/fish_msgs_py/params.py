@@ -1,4 +1,4 @@
-"""Tables of read-only node parameters: declaration with descriptors, and --help text.
+"""Node parameters: the suite's node base, declaration with descriptors, and --help text.
 
 A table maps a parameter name to ``(default, description, extras)``, where ``extras`` holds
 ParameterDescriptor fields such as a range (:func:`float_range`, :func:`int_range`).
@@ -6,6 +6,48 @@ Imports rclpy: nodes only.
 """
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+#: A whole number given for a floating-point parameter (or a list of them for a list of
+#: floats) is taken as that float: `ros2 param set /fish/cpg frequency 2`, `-p K_p:=5`.
+_WHOLE_TO_FLOAT = {Parameter.Type.INTEGER: Parameter.Type.DOUBLE,
+                   Parameter.Type.INTEGER_ARRAY: Parameter.Type.DOUBLE_ARRAY}
+
+
+def as_declared_type(param, declared):
+    """``param`` as a floating-point one when it is a whole number (or list of them) given
+    for a parameter of type ``declared`` (a :class:`Parameter.Type`); else unchanged."""
+    if _WHOLE_TO_FLOAT.get(param.type_) == declared:
+        value = param.value
+        value = float(value) if declared == Parameter.Type.DOUBLE else [float(v) for v in value]
+        return Parameter(param.name, declared, value)
+    return param
+
+
+class FishNode(Node):
+    """A node of the suite: rclpy's Node, taking whole numbers for floating-point
+    parameters, at start-up (``-p frequency:=2``) and at run time (``ros2 param set``),
+    before any check of the node's own (rclpy would refuse them as the wrong type)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.add_pre_set_parameters_callback(self._whole_numbers_as_floats)
+
+    def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
+        override = self._parameter_overrides.get(name)
+        if override is not None and value is not None and not ignore_override:
+            declared = Parameter.Type.from_parameter_value(value)
+            self._parameter_overrides[name] = as_declared_type(override, declared)
+        return super().declare_parameter(name, value, descriptor, ignore_override)
+
+    def _whole_numbers_as_floats(self, parameters):
+        out = []
+        for param in parameters:
+            if self.has_parameter(param.name):
+                param = as_declared_type(param, self.get_parameter(param.name).type_)
+            out.append(param)
+        return out
 
 
 def float_range(low, high):

@@ -15,11 +15,16 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.params import declare_read_only, declare_robot, help_text, parameter_lines
+from fish_msgs_py.params import (
+    FishNode,
+    declare_read_only,
+    declare_robot,
+    help_text,
+    parameter_lines,
+)
 from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.runner import run_node
 from fish_pilot.config import SETTINGS, PilotConfig
@@ -63,7 +68,7 @@ def yaw_of(q):
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
-class PilotNode(Node):
+class PilotNode(FishNode):
     """ROS wrapper of :class:`~fish_pilot.pilot.Pilot`."""
 
     def __init__(self, **kwargs):

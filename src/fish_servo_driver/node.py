@@ -10,14 +10,13 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.errors import FishMsgsError
-from fish_msgs_py.params import declare_read_only, declare_robot, help_text
+from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _frange
 from fish_msgs_py.params import int_range as _irange
 from fish_msgs_py.runner import run_node
@@ -99,7 +98,7 @@ def parameter_table(n):
     return table
 
 
-class ServoDriverNode(Node):
+class ServoDriverNode(FishNode):
     """ROS wrapper of the controller and the serial link."""
 
     def __init__(self, **kwargs):

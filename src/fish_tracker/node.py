@@ -13,12 +13,11 @@ from collections import deque
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, qos
-from fish_msgs_py.params import declare_read_only, declare_robot, help_text
+from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.params import int_range as _i
 from fish_msgs_py.runner import run_node
@@ -84,7 +83,7 @@ PARAMETERS = {
 }
 
 
-class TrackerNode(Node):
+class TrackerNode(FishNode):
     """ROS wrapper of :class:`~fish_tracker.tracker.Tracker`."""
 
     def __init__(self, **kwargs):
