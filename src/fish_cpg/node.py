@@ -9,7 +9,7 @@ from ``ros2 param set`` or from a parameter file. All paths go through the same 
 import math
 import sys
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PolygonStamped
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -24,6 +24,7 @@ from visualization_msgs.msg import Marker
 
 from fish_cpg.generator import DEFAULT_SHAPE_TRANSITION_S, GaitGenerator
 from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.diagnostics import REFUSAL_WARN_S, Refusals, diagnostic_array
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, PRESETS, Gait, GaitCommand
 from fish_msgs_py.params import FishNode, declare_robot, robot_help_lines
@@ -42,15 +43,20 @@ ROBOT_PARAMETERS = {
 NODE_NAME = 'cpg'
 
 
-def gait_parameter_descriptor(spec):
-    """The ROS ParameterDescriptor of a gait field."""
+def gait_parameter_descriptor(spec, robot=None):
+    """The ROS ParameterDescriptor of a gait field: its real limits (an open end, which a
+    range cannot say, in the constraints; ``driven_joints`` up to the robot's joints)."""
     unit = '' if spec.unit == '1' else f' [{spec.unit}]'
+    limits = spec.limits_text()
+    maximum = spec.maximum
+    if spec.name == 'driven_joints' and robot is not None:
+        maximum = robot.n_joints
+        limits = f'>= 0 and <= {maximum} (the joints of the robot)'
     desc = ParameterDescriptor(
-        description=f'{spec.description}{unit}',
-        additional_constraints=f'must be {spec.limits_text()}')
+        description=f'{spec.description}{unit}', additional_constraints=f'must be {limits}')
     if spec.kind is int:
         desc.integer_range = [IntegerRange(
-            from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
+            from_value=int(spec.minimum), to_value=int(maximum), step=1)]
     else:
         desc.floating_point_range = [FloatingPointRange(
             from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
@@ -72,10 +78,10 @@ class CpgNode(FishNode):
         if motion not in PRESETS:
             raise GaitCommandError(f"parameter 'motion' must be a preset ({', '.join(PRESETS)})"
                                    f', received {motion!r}', 'motion')
+        self.robot, _ = declare_robot(self, ROBOT_PARAMETERS)
         for name, spec in FIELDS.items():
             self.declare_parameter(name, getattr(PRESETS[motion], name),
-                                   gait_parameter_descriptor(spec))
-        self.robot, _ = declare_robot(self, ROBOT_PARAMETERS)
+                                   gait_parameter_descriptor(spec, self.robot))
         self.declare_parameter('control_rate', 50.0, ParameterDescriptor(
             description='rate of joint_targets, cpg_state and body_curve [Hz]; the '
                         'oscillator is integrated exactly, so this sets only the output rate',
@@ -103,9 +109,8 @@ class CpgNode(FishNode):
         self.generator.outputs(2)  # compile the chain fit now, not in the first tick
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self._last_refusal = ''
+        self.refusals = Refusals()
         self._commands_applied = 0
-        self._commands_refused = 0
 
         self.pub_gait = self.create_publisher(String, contract.TOPIC_GAIT,
                                               qos.for_topic(contract.TOPIC_GAIT))
@@ -177,10 +182,9 @@ class CpgNode(FishNode):
             self._refuse(result.reason)
 
     def _refuse(self, reason):
-        self._commands_refused += 1
-        self._last_refusal = reason
+        self.refusals.note(reason)
         self.get_logger().error(f'gait command refused, running gait unchanged: {reason}')
-        self._publish_diagnostics(refusal=reason)
+        self._publish_diagnostics()
 
     # --- outputs --------------------------------------------------------------------------
 
@@ -207,22 +211,19 @@ class CpgNode(FishNode):
         self.pub_curve.publish(convert.polygon_stamped(points, stamp=stamp))
         self.pub_marker.publish(convert.line_strip_marker(points, stamp=stamp))
 
-    def _publish_diagnostics(self, refusal=None):
+    def _publish_diagnostics(self):
         gen = self.generator
-        status = DiagnosticStatus(
-            name=f'{self.get_fully_qualified_name()}: gait',
-            hardware_id='cpg',
-            level=DiagnosticStatus.WARN if refusal else DiagnosticStatus.OK,
-            message=(f'gait command refused: {refusal}' if refusal
-                     else f'running {gen.motion_class}'))
+        refusal = self.refusals.recent()  # WARN for REFUSAL_WARN_S after a refusal
         values = {**gen.gait.as_dict(), 'motion_class': gen.motion_class,
                   'commands_applied': self._commands_applied,
-                  'commands_refused': self._commands_refused,
-                  'last_refusal': self._last_refusal}
-        status.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+                  'commands_refused': self.refusals.count,
+                  'last_refusal': self.refusals.last}
+        self.pub_diag.publish(diagnostic_array(
+            f'{self.get_fully_qualified_name()}: gait', 'cpg',
+            DiagnosticStatus.WARN if refusal else DiagnosticStatus.OK,
+            (f'gait command refused (shown for {REFUSAL_WARN_S:g} s): {refusal}' if refusal
+             else f'running {gen.motion_class}'),
+            {k: _text(v) for k, v in values.items()}, self.get_clock().now().to_msg()))
 
 
 def _text(value):

@@ -18,7 +18,7 @@ import sys
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
@@ -40,6 +40,7 @@ from fish_dynamics_sim.model import (
 from fish_dynamics_sim.realtime import Pacer, TargetRamp, chunks
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.diagnostics import REFUSAL_WARN_S, Refusals, diagnostic_array
 from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _range
@@ -165,9 +166,7 @@ class SimNode(FishNode):
         self.sim_per_tick = wall_period * self.rtf
         self.sim_time = 0.0
         self._targets_received = 0
-        self._targets_refused = 0
-        self._last_refusal = ''
-        self._refusing = False
+        self.refusals = Refusals()
         self._last_target_wall = None
         self._wall_start = time.monotonic()
         self.pacer = Pacer(self._wall_start, self.get_clock().now().nanoseconds, self.sim.time,
@@ -232,17 +231,14 @@ class SimNode(FishNode):
         try:
             positions, _, _ = convert.joint_state_arrays(msg, self.joint_names)
         except FishMsgsError as exc:
-            self._targets_refused += 1
-            self._last_refusal = str(exc)
-            self._refusing = True
+            self.refusals.note(exc)
             self.get_logger().warn(f'joint targets refused, holding the last: {exc}',
                                    throttle_duration_sec=2.0)
             return
         sent = self.pacer.sent_time(convert.time_seconds(msg.header.stamp), self.sim.time,
                                     time.monotonic())
-        self.ramp.add(self.sim.time if sent is None else sent, positions)
+        self.ramp.add(self.sim.time if sent is None else sent, positions, now=self.sim.time)
         self.targets = positions
-        self._refusing = False
         self._targets_received += 1
         self._last_target_wall = time.monotonic()
 
@@ -355,30 +351,28 @@ class SimNode(FishNode):
         age = (time.monotonic() - self._last_target_wall) if self._last_target_wall else None
         stale = age is not None and age > STALE_TARGETS_S
         camera_error = self._watch_camera()
+        refusal = self.refusals.recent()
         level = DiagnosticStatus.ERROR if (self._error or camera_error) else (
-            DiagnosticStatus.WARN if (self._refusing or stale or self.estop)
+            DiagnosticStatus.WARN if (refusal or stale or self.estop)
             else DiagnosticStatus.OK)
         if self._error or camera_error:
             message = self._error or camera_error
         elif self.estop:
             message = 'e-stop engaged: joints held at 0'
-        elif self._refusing:
-            message = f'joint targets refused: {self._last_refusal}'
+        elif refusal:
+            message = f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): {refusal}'
         elif stale:
             message = (f'no joint targets for {age:.1f} s: holding the last (is the cpg or '
                        'your controller running?)')
         else:
             message = 'simulating'
-        status = DiagnosticStatus(
-            name=f'{self.get_fully_qualified_name()}: dynamics', hardware_id='sim',
-            level=level, message=message)
         values = {
             'sim_time_s': f'{self.sim_time:.3f}',
             'real_time_factor_achieved': f'{self.sim_time / wall:.3f}' if wall > 0 else '0',
             'sim_time_dropped_s': f'{self.pacer.dropped:.3f}',
             'targets_received': self._targets_received,
-            'targets_refused': self._targets_refused,
-            'last_refusal': self._last_refusal,
+            'targets_refused': self.refusals.count,
+            'last_refusal': self.refusals.last,
             'last_target_age_s': 'never' if age is None else f'{age:.3f}',
             'backend': self.sim.backend,
             'estop': self.estop,
@@ -396,10 +390,9 @@ class SimNode(FishNode):
             'servos': self.servos.describe(),
             'servo_speed_limited_steps': self._speed_limited_steps,
         }
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self._stamp()
-        self.pub_diag.publish(msg)
+        self.pub_diag.publish(diagnostic_array(
+            f'{self.get_fully_qualified_name()}: dynamics', 'sim', level, message, values,
+            self._stamp()))
 
 
 def servos_from_parameters(p):

@@ -62,14 +62,26 @@ class TargetRamp:
         """Values of the newest target."""
         return self.points[-1][1]
 
-    def add(self, sent, values):
-        """Add a target sent at sim time ``sent``; returns the sim time it is reached at."""
+    def add(self, sent, values, now=None):
+        """Add a target sent at sim time ``sent``; returns the sim time it is reached at.
+
+        Args:
+            now: the sim's time, when it may have run past the newest point (holding it:
+                the sender stalled, or this process did while targets queued). The polyline
+                is never changed at or before ``now``: the target ramps in from the held
+                value, from ``now``, over one interval, rather than stepping the joint
+                targets (which jolts the body: 2 m/s at the head).
+        """
         if self.last_sent is not None and 0 < sent - self.last_sent < 1.0:
             # a gap of a stall is not the rate: it counts as at most twice the interval
             gap = min(sent - self.last_sent, 2 * self.interval)
             self.interval = 0.8 * self.interval + 0.2 * gap
         self.last_sent = sent
-        at = max(sent + self.interval, self.newest + 1e-6)
+        earliest = self.newest + 1e-6
+        if now is not None and now > self.newest:
+            self.points.append((float(now), self.latest))
+            earliest = now + self.interval
+        at = max(sent + self.interval, earliest)
         self.points.append((at, np.array(values, dtype=float)))
         return at
 

@@ -11,13 +11,14 @@ import math
 import sys
 
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.diagnostics import REFUSAL_WARN_S, diagnostic_array
 from fish_msgs_py.params import (
     FishNode,
     declare_read_only,
@@ -249,7 +250,8 @@ class PilotNode(FishNode):
         request = state['request']
         if pilot.status in ('lost_pose', 'failed'):
             level, message = DiagnosticStatus.WARN, f'{pilot.status}: {pilot.reason}'
-        elif request['result'] == 'refused':
+        elif request['result'] == 'refused' and (
+                self._now() - pilot.request_info.stamp < REFUSAL_WARN_S):
             level, message = DiagnosticStatus.WARN, (f'refused {request["text"]!r}: '
                                                      f'{request["reason"]}')
         elif pilot.fenced:
@@ -262,11 +264,8 @@ class PilotNode(FishNode):
                       last_request=request['text'], last_request_result=request['result'],
                       last_request_reason=request['reason'],
                       last_command=pilot.last_command)
-        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: pilot',
-                                  hardware_id='pilot', level=level, message=message)
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg = diagnostic_array(f'{self.get_fully_qualified_name()}: pilot', 'pilot', level,
+                               message, values, self.get_clock().now().to_msg())
         self.pub_diag.publish(msg)
 
 

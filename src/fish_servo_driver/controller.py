@@ -42,6 +42,7 @@ import math
 
 import numpy as np
 
+from fish_msgs_py.diagnostics import Refusals
 from fish_servo_driver.errors import ServoError
 
 ON_TIMEOUT = ('hold', 'neutral', 'limp')
@@ -126,14 +127,21 @@ class ServoController:
         self.measured_at = None
         self.reconnects = 0
         self.targets_received = 0
-        self.targets_refused = 0
+        self.refusals = Refusals()
         self.targets_ignored = 0  # while the e-stop is engaged or the driver stops
         self.clamp_events = np.zeros(n, dtype=int)
         self.rate_limit_events = np.zeros(n, dtype=int)
         self.last_clamp = ''
-        self.last_refusal = ''
         self.timeouts = 0
         self.frames_sent = 0
+
+    @property
+    def targets_refused(self):
+        return self.refusals.count
+
+    @property
+    def last_refusal(self):
+        return self.refusals.last
 
     # --- inputs ------------------------------------------------------------------------
 
@@ -141,9 +149,8 @@ class ServoController:
         """A new set of joint targets (rad, calibration order). Returns False if refused."""
         angles = np.asarray(angles, dtype=float)
         if angles.shape != self.desired.shape or not np.all(np.isfinite(angles)):
-            self.targets_refused += 1
-            self.last_refusal = (f'expected {self.desired.size} finite angles, received '
-                                 f'{angles.tolist()}')
+            self.refusals.note(f'expected {self.desired.size} finite angles, received '
+                               f'{angles.tolist()}')
             return False
         if self.state in ('estop', 'stopping', 'stopped'):
             self.targets_ignored += 1

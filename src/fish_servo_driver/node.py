@@ -9,12 +9,13 @@ import sys
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.diagnostics import REFUSAL_WARN_S, diagnostic_array
 from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _frange
@@ -165,8 +166,7 @@ class ServoDriverNode(FishNode):
         try:
             positions, _, _ = convert.joint_state_arrays(msg, self.cal.names)
         except FishMsgsError as exc:
-            self.controller.targets_refused += 1
-            self.controller.last_refusal = str(exc)
+            self.controller.refusals.note(exc)
             self.get_logger().warn(f'joint targets refused, keeping the last: {exc}',
                                    throttle_duration_sec=2.0)
             return
@@ -281,6 +281,10 @@ class ServoDriverNode(FishNode):
                 f'no joint_targets for {c.command_timeout:g} s: {c.on_timeout}')
         elif self.board_errors:
             level, message = DiagnosticStatus.WARN, f'board reports {self.board_errors}'
+        elif c.refusals.recent():
+            level, message = DiagnosticStatus.WARN, (
+                f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): '
+                f'{c.refusals.recent()}')
         elif c.state == 'waiting':
             level, message = DiagnosticStatus.OK, 'connected; waiting for joint targets'
         else:
@@ -302,12 +306,9 @@ class ServoDriverNode(FishNode):
             'board_error_reports': self.board_error_count,
             **link,
         }
-        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: servo board',
-                                  hardware_id=f'{self.protocol.name}:{link["port"]}',
-                                  level=level, message=message)
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg = diagnostic_array(f'{self.get_fully_qualified_name()}: servo board',
+                               f'{self.protocol.name}:{link["port"]}', level, message, values,
+                               self.get_clock().now().to_msg())
         self.pub_diag.publish(msg)
 
     def shut_down_servos(self):

@@ -30,7 +30,8 @@ def run_loop(duration, sender_pauses=(), sim_pauses=(), delay=0.003, sim_clock=F
     paused sender sends nothing; a paused sim neither ticks nor takes messages (they queue).
 
     Returns a dict: published (sim time, stamp s), targets (sent ROS s, arrival wall s,
-    placed sim s, its stamp mapped to sim s), and the pacer.
+    placed sim s, its stamp mapped to sim s), followed (the joint targets the simulator
+    integrated, one row per 1 ms step), and the pacer.
     """
     us = lambda s: int(round(s * 1e6))  # noqa: E731
 
@@ -40,7 +41,7 @@ def run_loop(duration, sender_pauses=(), sim_pauses=(), delay=0.003, sim_clock=F
     pacer = Pacer(0.0, int(ROS_OFFSET * 1e9), 0.0, 1.0, TICK, sim_clock=sim_clock)
     ramp = TargetRamp(2)
     sim_time, arrived_wall = 0.0, None
-    queue, published, targets = [], [], []
+    queue, published, targets, followed = [], [], [], []
     next_send, next_tick = us(TICK), us(TICK)
     for t in range(0, us(duration) + 1, 1000):
         wall = t * 1e-6
@@ -54,7 +55,8 @@ def run_loop(duration, sender_pauses=(), sim_pauses=(), delay=0.003, sim_clock=F
         for item in [q for q in queue if q[0] <= t]:  # the executor takes what arrived
             queue.remove(item)
             sent = pacer.sent_time(item[1], sim_time, wall)
-            at = ramp.add(sim_time if sent is None else sent, sender_value(item[1]))
+            at = ramp.add(sim_time if sent is None else sent, sender_value(item[1]),
+                          now=sim_time)
             arrived_wall = wall
             targets.append((item[1], wall, at, sent))
         if t < next_tick:
@@ -64,11 +66,15 @@ def run_loop(duration, sender_pauses=(), sim_pauses=(), delay=0.003, sim_clock=F
         steps = int((due - sim_time) / DT + 1e-9)
         if steps < 1:
             continue
+        times, table = ramp.series()
         for n in chunks(steps, round(TICK / DT)):
+            # the targets the simulator integrates over this run, on its 1 ms steps
+            grid = sim_time + DT * np.arange(1, n + 1)
+            followed.append(np.column_stack([np.interp(grid, times, col) for col in table.T]))
             sim_time += n * DT
             published.append((sim_time, pacer.stamp_ns(sim_time) * 1e-9))
     return {'published': np.array(published), 'targets': targets, 'pacer': pacer,
-            'sim_time': sim_time}
+            'sim_time': sim_time, 'followed': np.vstack(followed)}
 
 
 def stamp_offsets(out):
@@ -121,6 +127,24 @@ def test_a_sender_stall_holds_the_sim_without_shifting_stamps_or_clamping_target
     # and a tick), and the sim then caught up with the clock
     assert hold <= TARGETS_FLOWING_S + 2 * TICK + 2 * DT, hold
     assert out['sim_time'] == pytest.approx(3.0, abs=TICK + 2 * DT)
+    # after running on with the last target held, the next target ramps in from the held
+    # value over one interval: the values the sim follows change by at most the largest
+    # jump (2: sines of amplitude 1 and 0.5) over 20 steps per step, never at once (the
+    # held 0.0 met -0.87 within a step before, a jolt of 2 m/s at the head)
+    steps = np.abs(np.diff(out['followed'], axis=0)).max()
+    assert steps <= 2.0 * DT / TICK + 1e-9, steps
+
+
+def test_a_target_after_a_long_silence_ramps_in_from_the_held_value():
+    # the first target reaches a sim that has held zeros for a second (a late discovery)
+    pacer = Pacer(0.0, int(ROS_OFFSET * 1e9), 0.0, 1.0, TICK)
+    ramp = TargetRamp(2)
+    at = ramp.add(1.0, [0.8, -0.4], now=1.0)
+    times, table = ramp.series()
+    assert at == pytest.approx(1.0 + TICK)
+    assert np.interp(1.0, times, table[:, 0]) == 0.0  # still held at the sim's time
+    assert np.interp(1.0 + TICK / 2, times, table[:, 0]) == pytest.approx(0.4)
+    assert pacer.drops == 0
 
 
 def test_a_process_stall_drops_the_time_once_and_stamps_stay_on_the_ros_clock():

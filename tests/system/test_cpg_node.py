@@ -147,6 +147,12 @@ def test_bad_commands_are_refused_with_a_reason_and_the_gait_goes_on(cpg_node, p
     assert cpg_node.poll() is None
     log = node_log.read_text(errors='replace')
     assert log.count('gait command refused') == len(BAD_COMMANDS)
+    # the last refusal stays WARN on the 1 Hz diagnostics for a while (REFUSAL_WARN_S; the
+    # return to OK is tests/fish_msgs_py/test_diagnostics.py's, on a made-up clock)
+    n = len(seen['diag'])
+    probe.spin_until(lambda: len(seen['diag']) >= n + 2, 10.0, 'two more diagnostics')
+    assert all(s.level == s.WARN and BAD_COMMANDS[-1][1] in s.message
+               for d in seen['diag'][n:n + 2] for s in d.status)
 
 
 def test_parameters_carry_descriptors_and_go_through_the_same_validation(cpg_node, probe):
@@ -180,6 +186,24 @@ def test_parameters_carry_descriptors_and_go_through_the_same_validation(cpg_nod
     reply = call(setter, SetParameters.Request(
         parameters=[Parameter('frequency', value=2.0).to_parameter_msg()]))
     assert reply.results[0].successful
+    # a whole number for a float (`ros2 param set /fish/cpg frequency 1`) is taken as 1.0,
+    # then checked as any value: the range still refuses 20
+    reply = call(setter, SetParameters.Request(
+        parameters=[Parameter('frequency', value=1).to_parameter_msg()]))
+    assert reply.results[0].successful, reply.results[0].reason
+    reply = call(setter, SetParameters.Request(
+        parameters=[Parameter('frequency', value=20).to_parameter_msg()]))
+    assert not reply.results[0].successful
+    from rcl_interfaces.srv import GetParameters
+    getter = probe.node.create_client(GetParameters, f'{NS}/cpg/get_parameters')
+    assert getter.wait_for_service(timeout_sec=10)
+    value = call(getter, GetParameters.Request(names=['frequency'])).values[0]
+    assert (value.type, value.double_value) == (Parameter.Type.DOUBLE.value, 1.0)
+    # the descriptors state the real limits: R's open end, driven_joints up to the robot's
+    reply = call(describe, DescribeParameters.Request(names=['R', 'driven_joints']))
+    r, driven = reply.descriptors
+    assert '> 0' in r.additional_constraints
+    assert driven.integer_range[0].to_value == 2  # the prototype's joints
 
 
 def test_the_motion_parameter_sets_the_start_up_preset_and_explicit_fields_win(launch,
@@ -188,7 +212,8 @@ def test_the_motion_parameter_sets_the_start_up_preset_and_explicit_fields_win(l
 
     from fish_msgs_py import qos as q
 
-    launch('cpg', ['-p', 'motion:=c_turn', '-p', 'frequency:=2.0'])
+    # frequency:=2, a whole number, is taken for the float 2.0 (rclpy alone refuses it)
+    launch('cpg', ['-p', 'motion:=c_turn', '-p', 'frequency:=2'])
     gaits = probe.subscribe(Str, '/fish/gait', q.LATCHED)
     probe.spin_until(lambda: gaits, 20, 'the latched gait')
     text = gaits[-1].data

@@ -53,6 +53,7 @@ def test_joins_leave_no_gap_in_joint_targets_and_no_jump_in_odom(fish_up, tmp_pa
                   '--set', 'sim.walls=false')
     run.wait_for('[fish up] ready', 60)
     time.sleep(2.0)
+    joins_from = time.time()  # the stamps are ROS (system) time
     joiners = []
     for k in range(8):
         if k % 2:
@@ -89,10 +90,13 @@ def test_joins_leave_no_gap_in_joint_targets_and_no_jump_in_odom(fish_up, tmp_pa
         # 300 ms no such freeze can hide; the worst gaps are bench_join_stall.py's figures
         assert gaps.max() < 0.300, (topic, np.sort(gaps)[-5:])
         assert np.mean(gaps > 3 * period) < 0.01, (topic, np.sort(gaps)[-10:])
+    t_odom = np.array(stamps['/fish/odom'])
     steps = np.hypot(*np.diff(np.array(odom_xy), axis=0).T)
-    speed = steps / np.diff(np.array(stamps['/fish/odom']))
+    speed = (steps / np.diff(t_odom))[t_odom[1:] > joins_from - 1.0]
     # the head moves (forward and side to side) at well under 1 m/s; the freeze's catch-up
-    # jumped 4-6 cm from one sample to the next, 20 ms apart: 2-3 m/s
-    print(f'odom: fastest head {speed.max():.3f} m/s')
+    # jumped 4-6 cm from one sample to the next, 20 ms apart: 2-3 m/s. Checked from the
+    # joins on: a sim that meets the cpg late at start-up takes its first target at full
+    # swing, ramped in over one interval, a jolt of about 1 m/s that is not a join's
+    print(f'odom: fastest head {speed.max():.3f} m/s from the joins on')
     assert speed.max() < 1.0, (speed.max(), steps.max())
     assert math.isfinite(steps.sum())

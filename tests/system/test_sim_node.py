@@ -123,10 +123,11 @@ def test_a_bad_parameter_stops_a_node_at_start_up_with_the_reason():
                           'masses_kg:=[1.0, 2.0]'], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert 'bad parameter: masses_kg = [1, 2] contradicts the robot file' in out.stderr
-    out = subprocess.run([sys.executable, '-m', 'fish_cpg.node', '--ros-args', '-p', 'B:=1'],
-                         capture_output=True, text=True, timeout=60)
+    # a whole number is a float's value now (B:=1 starts the cpg); a word is not
+    out = subprocess.run([sys.executable, '-m', 'fish_cpg.node', '--ros-args', '-p',
+                          'B:=fast'], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
-    assert "parameter 'B'" in out.stderr and 'decimal point' in out.stderr
+    assert "parameter 'B'" in out.stderr and 'a whole 2' in out.stderr
 
 
 def test_fish_estop_holds_the_simulated_joints_at_zero_until_released(launch, probe):
