@@ -359,11 +359,12 @@ class SimNode(FishNode):
             message = self._error or camera_error
         elif self.estop:
             message = 'e-stop engaged: joints held at 0'
-        elif refusal:
-            message = f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): {refusal}'
-        elif stale:
-            message = (f'no joint targets for {age:.1f} s: holding the last (is the cpg or '
-                       'your controller running?)')
+        elif stale or refusal:  # both, when both: the refused targets are not targets
+            message = '; '.join(
+                ([f'no joint targets for {age:.1f} s: holding the last (is the cpg or your '
+                  'controller running?)'] if stale else [])
+                + ([f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): {refusal}']
+                   if refusal else []))
         else:
             message = 'simulating'
         values = {

@@ -97,7 +97,10 @@ def test_fish_gait_applies_a_preset_and_prints_the_resolved_gait(cpg_node, probe
 
 def test_fish_gait_prints_the_refusal_and_exits_1(cpg_node, probe):
     attach(probe)
-    for text, field in (('{R: -1}', "'R'"), ('{driven_joints: 9}', "'driven_joints'")):
+    # R = -1 fails the gait's own rule; driven_joints = 9 the range the descriptor states
+    # (the robot's five joints), checked by rclpy with its own words
+    for text, field in (('{R: -1}', "'R'"), ('{driven_joints: 9}', 'driven_joints out of '
+                                                                  'range. Min: 0, Max: 5')):
         out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'gait', text,
                               '--timeout', '20'], capture_output=True, text=True, timeout=60)
         assert out.returncode == 1
@@ -203,7 +206,7 @@ def test_parameters_carry_descriptors_and_go_through_the_same_validation(cpg_nod
     reply = call(describe, DescribeParameters.Request(names=['R', 'driven_joints']))
     r, driven = reply.descriptors
     assert '> 0' in r.additional_constraints
-    assert driven.integer_range[0].to_value == 2  # the prototype's joints
+    assert driven.integer_range[0].to_value == 5  # the prototype's joints
 
 
 def test_the_motion_parameter_sets_the_start_up_preset_and_explicit_fields_win(launch,
