@@ -6,7 +6,7 @@ import sys
 CORES = [
     'fish_msgs_py', 'fish_msgs_py.contract', 'fish_msgs_py.gait',
     'fish_cpg', 'fish_cpg.oscillator', 'fish_cpg.body_wave', 'fish_cpg.motions',
-    'fish_cpg.chain', 'fish_cpg.generator',
+    'fish_cpg.chain', 'fish_cpg.generator', 'fish_cpg.kinematics',
     'fish_dynamics_sim', 'fish_dynamics_sim.model', 'fish_dynamics_sim.dynamics_numpy',
     'fish_dynamics_sim.dynamics_numba', 'fish_dynamics_sim.simulator',
     'fish_dynamics_sim.targets', 'fish_msgs_py.metrics', 'fish_dynamics_sim.offline',

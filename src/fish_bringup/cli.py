@@ -290,6 +290,10 @@ def build_parser():
     p.add_argument('--seed', type=int, default=1, help='seed of CMA-ES (default 1)')
     _add_run_arguments(p, 'optimize_output')
 
+    from fish_bringup.kinematics_cli import add_parser as add_kinematics_parser
+
+    add_kinematics_parser(sub, GAIT_HELP, _add_robot_argument)
+
     p = sub.add_parser(
         'demo', help='the main job: the whole fish, end to end, on the simulator',
         description='Plot the body curves of the five presets; start `fish up` with the sim '
@@ -417,6 +421,10 @@ def main(argv=None):
         from fish_bringup import offline_cli
 
         return getattr(offline_cli, args.command)(args)
+    if args.command == 'kinematics':
+        from fish_bringup import kinematics_cli
+
+        return kinematics_cli.main(args)
     if args.command == 'demo':
         from fish_bringup import demo
 

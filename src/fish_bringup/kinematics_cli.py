@@ -1,0 +1,175 @@
+"""`fish kinematics`: a gait's body kinematics for a CFD solver (CSV, .npz and a JSON header).
+
+The numbers come from :mod:`fish_cpg.kinematics` (the closed-form generator), so two runs
+write identical files.
+"""
+
+import csv
+import io
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+FORMAT_VERSION = 1
+
+
+def add_parser(sub, gait_help, add_robot_argument):
+    p = sub.add_parser(
+        'kinematics', help="a gait's body kinematics for a CFD solver (midline, outline)",
+        description='Write the body kinematics of a gait, sampled exactly from the closed-form '
+                    'generator: per time step the midline points (positions and velocities in '
+                    'fish_head, evenly spaced from the nose to the tail tip), the joint points, '
+                    "the joint targets and the body outline (the links' widths) as a closed "
+                    'polygon. Files: kinematics.json (the header: units, frames, sign '
+                    'convention, gait, sample rate), midline.csv, outline.csv, '
+                    'kinematics.npz.',
+        epilog='t = 0 is the phase phi = 0 of the steady gait (b = B, m = M); rows run to '
+               'cycles x T inclusive, so the last row of a steady cycle repeats the first: '
+               'one cycle is the whole motion. Example: fish kinematics cruising_straight '
+               '--points 201 --steps-per-cycle 200 -o cfd_in')
+    p.add_argument('gait', metavar='PRESET|YAML', help=gait_help)
+    p.add_argument('--points', type=int, default=101,
+                   help='midline points from the nose to the tail tip, 2..10000 '
+                        '(default %(default)s)')
+    p.add_argument('--steps-per-cycle', type=int, default=100,
+                   help='time steps per swimming period T (default %(default)s)')
+    p.add_argument('--cycles', type=float, default=1.0,
+                   help='periods to write (default %(default)s; one is enough for a steady '
+                        'gait)')
+    p.add_argument('--from-rest', action='store_true',
+                   help='start at rest (b = m = 0) instead of the steady gait: the start-up '
+                        'transient, not periodic')
+    p.add_argument('--phase', type=float, default=0.0,
+                   help='the phase phi at t = 0, rad (default 0)')
+    p.add_argument('--format', choices=['all', 'csv', 'npz'], default='all',
+                   help='which data files to write besides kinematics.json (default all)')
+    p.add_argument('--output', '-o', default='kinematics', help='folder (default %(default)s)')
+    add_robot_argument(p)
+    return p
+
+
+def _fail(message):
+    print(f'fish: {message}', file=sys.stderr)
+    return 2
+
+
+def header(gait, motion, robot, args, data):
+    t = data['t']
+    return {
+        'format': 'robofish body kinematics', 'format_version': FORMAT_VERSION,
+        'generator': 'fish_cpg closed form (oscillator eqs. 2-6 exact, chain fit eqs. 43-46)',
+        'units': {'t': 's', 's': 'm', 'position': 'm', 'velocity': 'm/s',
+                  'joint_targets': 'rad', 'outline': 'm'},
+        'frames': {
+            'body': 'fish_head: origin at the centre of the rigid head, x forward along the '
+                    "head, y to the fish's left, z up (REP 103); the head does not move in it",
+            'tank': 'not written: a gait alone does not say how the fish swims; impose the '
+                    "body frame on the solver's free-swimming body (or a tow)"},
+        'sign_convention': "a positive joint angle swings the tail to the fish's right "
+                           '(negative y in fish_head); a positive B bends the body to its '
+                           'right and turns the fish clockwise',
+        'time_origin': 't = 0 is the oscillator at phi = ' + repr(args.phase) + ' rad'
+                       + (' from rest (b = m = 0)' if args.from_rest else
+                          ' on the steady gait (b = B, m = M)'),
+        'periodic': not args.from_rest,
+        'period_s': gait.period,
+        'steps': int(t.size), 'steps_per_cycle': args.steps_per_cycle, 'cycles': args.cycles,
+        'sample_rate_hz': args.steps_per_cycle / gait.period, 'dt_s': gait.period
+        / args.steps_per_cycle,
+        'rows': 'time steps t_j = j T / steps_per_cycle, j = 0 .. steps - 1 (the last '
+                'repeats the first for a whole number of steady cycles)',
+        'points': int(data['s'].size),
+        'midline': "the robot's body: the rigid head and the straight links through the "
+                   'joint points fitted to the curve of eq. 7; points evenly spaced in arc '
+                   'length s from the nose (s = 0) to the tail tip; velocities are exact '
+                   "time derivatives (phi' jumps at sin(phi) = 0 when R != 1, so do the "
+                   'velocities there)',
+        'joints': ['nose', *robot.joints, 'tail_tip'],
+        'outline': 'closed polygon, counter-clockwise, the last vertex joins the first: the '
+                   "fish's left side nose to tail tip, then its right side back; each link a "
+                   'strip of its in-plane half width (width_m), mitred where widths are '
+                   'equal, a corner of each link where they change; '
+                   f'{data["outline"].shape[1]} vertices',
+        'gait': gait.as_dict(), 'motion': motion,
+        'robot': {'name': robot.name, 'source': robot.source,
+                  'lengths_m': list(robot.lengths_m), 'width_m': list(robot.width_m),
+                  'height_m': list(robot.height_m), 'body_length_m': robot.body_length_m},
+        'files': {'midline.csv': 'step, t, point, s, x, y, vx, vy',
+                  'outline.csv': 'step, t, vertex, x, y',
+                  'kinematics.npz': 't (S), s (P), position (S,P,2), velocity (S,P,2), '
+                                    'joint_position (S,J,2), joint_velocity (S,J,2), '
+                                    'joint_targets (S,n), outline (S,V,2), header (JSON text)'},
+    }
+
+
+def _rows_csv(path, head, rows):
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator='\n')
+    w.writerow(head)
+    w.writerows(rows)
+    Path(path).write_text(buf.getvalue())
+
+
+def write(out, head, data, fmt='all'):
+    """Write the header and the data files into ``out``; returns the paths written."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(head, indent=2, sort_keys=True)
+    written = [out / 'kinematics.json']
+    written[0].write_text(text + '\n')
+    t, s = data['t'], data['s']
+    if fmt in ('all', 'csv'):
+        S, P = data['position'].shape[:2]
+        step = np.repeat(np.arange(S), P)
+        block = np.column_stack([t[step], np.tile(s, S), data['position'].reshape(-1, 2),
+                                 data['velocity'].reshape(-1, 2)])
+        _rows_csv(out / 'midline.csv', ['step', 't', 'point', 's', 'x', 'y', 'vx', 'vy'],
+                  ([int(j), repr(float(r[0])), int(i), *(repr(float(v)) for v in r[1:])]
+                   for j, i, r in zip(step, np.tile(np.arange(P), S), block, strict=True)))
+        V = data['outline'].shape[1]
+        ostep = np.repeat(np.arange(S), V)
+        vertices = zip(ostep, np.tile(np.arange(V), S), data['outline'].reshape(-1, 2),
+                       strict=True)
+        _rows_csv(out / 'outline.csv', ['step', 't', 'vertex', 'x', 'y'],
+                  ([int(j), repr(float(t[j])), int(i), repr(float(x)), repr(float(y))]
+                   for j, i, (x, y) in vertices))
+        written += [out / 'midline.csv', out / 'outline.csv']
+    if fmt in ('all', 'npz'):
+        path = out / 'kinematics.npz'
+        # np.savez_compressed stamps the zip entries with the time; plain savez does not
+        np.savez(path, header=np.array(text), **{k: data[k] for k in (
+            't', 's', 'position', 'velocity', 'joint_position', 'joint_velocity',
+            'joint_targets', 'outline')})
+        written.append(path)
+    return written
+
+
+def main(args):
+    from fish_cpg.kinematics import KinematicsError, gait_kinematics
+    from fish_msgs_py.errors import GaitCommandError
+    from fish_msgs_py.gait import GaitCommand
+    from fish_msgs_py.robot import RobotError, load_robot
+
+    try:
+        command = GaitCommand.parse(args.gait)
+        gait = command.resolve()
+        robot = load_robot(args.robot)
+    except (GaitCommandError, RobotError) as exc:
+        return _fail(f'bad gait or robot: {exc}')
+    if gait.driven_joints > robot.n_joints:
+        return _fail(f'driven_joints {gait.driven_joints} > the {robot.n_joints} joints of '
+                     f'{robot.name}')
+    try:
+        data = gait_kinematics(gait, robot, points=args.points,
+                               steps_per_cycle=args.steps_per_cycle, cycles=args.cycles,
+                               settled=not args.from_rest, phase=args.phase)
+    except KinematicsError as exc:
+        return _fail(str(exc))
+    head = header(gait, command.motion, robot, args, data)
+    written = write(args.output, head, data, args.format)
+    print(f'{len(data["t"])} steps x {data["s"].size} points of {command.motion or "gait"} on '
+          f'{robot.name} ({head["sample_rate_hz"]:g} Hz, T = {gait.period:g} s): '
+          + ', '.join(str(p) for p in written))
+    return 0
