@@ -166,6 +166,19 @@ def build_parser():
     p.add_argument('--topic', default=None, help='pose topic of the bag to analyse')
     p.add_argument('--output', '-o', default='analysis', help='folder (default %(default)s)')
     p.add_argument('--json', action='store_true', help='print the overall metrics as JSON')
+    g = p.add_argument_group(
+        'midline (a bag: the measured body against the commanded one, like Fig. 18)')
+    g.add_argument('--midline', action='store_true',
+                   help='compare the measured joint angles with the recorded joint targets: '
+                        'per joint the lag, amplitude ratio and RMS error, and the midlines '
+                        'at --phases phases of a cycle of each motion; writes midline.json '
+                        'and midline.png')
+    g.add_argument('--measured', metavar='TOPIC', default=None,
+                   help='measured JointState topic (default: /fish/measured_joint_states '
+                        'when the bag has it, else /fish/joint_states)')
+    g.add_argument('--phases', type=int, default=8, help='phases per cycle (default 8)')
+    g.add_argument('--cycles', type=int, default=3,
+                   help='the last N whole cycles of each motion are compared (default 3)')
     _add_robot_argument(p)
 
     p = sub.add_parser('plot', help='figures of the model',

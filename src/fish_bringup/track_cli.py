@@ -110,6 +110,10 @@ def _load(args):
 def analyze(args):
     from fish_tracker.trajectory import analyze as analyze_track
 
+    if getattr(args, 'midline', False):
+        from fish_bringup import midline_cli
+
+        return midline_cli.main(args)
     if not Path(args.source).exists():
         return _fail(f'{args.source}: no such bag or CSV')
     try:

@@ -55,6 +55,7 @@ TOPIC_PILOT_WAYPOINTS = 'pilot/waypoints'
 TOPIC_PILOT_COMMAND = 'pilot/command'
 TOPIC_PILOT_STATE = 'pilot/state'
 TOPIC_PILOT_PATH = 'pilot/path'
+TOPIC_MEASURED_JOINT_STATES = 'measured_joint_states'
 
 # QoS kinds (see fish_msgs_py.qos for the profiles).
 QOS_COMMAND = 'command'  # reliable, volatile, depth 10

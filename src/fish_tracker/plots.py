@@ -1,6 +1,7 @@
 """Figures of tracked runs, like the paper's Fig. 21 (needs matplotlib: the [plot] extra)."""
 
 import math
+from pathlib import Path
 
 import matplotlib
 
@@ -61,6 +62,55 @@ def plot_track(track, analysis, output, title='', reference=None, tank=(3.0, 2.0
     ax2.set_ylabel('yaw rate (deg/s, CCW +)', color='tab:red')
     ax.legend(fontsize=8, loc='upper left')
     ax.set_title('speed and yaw rate', fontsize=9)
+    fig.tight_layout()
+    fig.savefig(output, dpi=110)
+    plt.close(fig)
+    return output
+
+
+def plot_midlines(report, output):
+    """Fig. 18: per motion, the measured joint points over the commanded midline at each phase
+    of a cycle (normalised: the links behind the head span a unit line), and per joint the
+    lag and amplitude ratio.
+
+    Args:
+        report: :func:`fish_bringup.midline_cli.analyze`'s dict (``motions``).
+    """
+    motions = report['motions']
+    fig, axes = plt.subplots(2, len(motions), figsize=(4.2 * len(motions) + 1, 7.5),
+                             squeeze=False, gridspec_kw={'height_ratios': [1.6, 1]})
+    for col, m in enumerate(motions):
+        ax = axes[0, col]
+        colours = plt.cm.viridis(np.linspace(0, 0.9, len(m['phases'])))
+        for c, ph in zip(colours, m['phases'], strict=True):
+            cmd = np.array(ph['commanded'], dtype=float)
+            meas = np.array([[np.nan if v is None else v for v in p] for p in ph['measured']])
+            ax.plot(cmd[:, 0], cmd[:, 1], '-', color=c, lw=1.2)
+            ax.plot(meas[:, 0], meas[:, 1], 'o', color=c, ms=4, mfc='none')
+        ax.plot([], [], 'k-', lw=1.2, label='commanded (theory)')
+        ax.plot([], [], 'ko', ms=4, mfc='none', label='measured')
+        ax.set_title(f'{m["motion"]} ({len(m["phases"])} phases)')
+        ax.set_xlabel('x / L (joint_1 to the tail)')
+        ax.set_ylabel("y / L (fish's right +)")
+        ax.set_aspect('equal', adjustable='datalim')
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc='best')
+        ax = axes[1, col]
+        names = [j['joint'] for j in m['joints']]
+        lag = [np.nan if j['lag_s'] is None else 1e3 * j['lag_s'] for j in m['joints']]
+        ratio = [np.nan if j['amplitude_ratio'] is None else j['amplitude_ratio']
+                 for j in m['joints']]
+        x = np.arange(len(names))
+        ax.bar(x - 0.2, lag, 0.4, color='tab:blue', label='lag, ms')
+        ax.set_xticks(x, names, fontsize=8)
+        ax.set_ylabel('lag, ms', color='tab:blue')
+        twin = ax.twinx()
+        twin.plot(x + 0.2, ratio, 's', color='tab:red')
+        twin.axhline(1.0, color='tab:red', lw=0.8, ls=':')
+        twin.set_ylabel('amplitude ratio', color='tab:red')
+        twin.set_ylim(0, max(1.2, np.nanmax(ratio) * 1.1 if np.isfinite(ratio).any() else 1))
+    fig.suptitle(f'{Path(report["source"]).name}: {report["measured"]} against '
+                 f'{report["commanded"]}', fontsize=10)
     fig.tight_layout()
     fig.savefig(output, dpi=110)
     plt.close(fig)
