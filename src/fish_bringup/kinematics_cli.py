@@ -43,6 +43,13 @@ def add_parser(sub, gait_help, add_robot_argument):
                         'transient, not periodic')
     p.add_argument('--phase', type=float, default=0.0,
                    help='the phase phi at t = 0, rad (default 0)')
+    p.add_argument('--simulate', type=float, default=None, metavar='SECONDS',
+                   help='instead of the gait alone, a free swim: the offline simulator swims '
+                        'the gait from rest for SECONDS (open water, from the tank centre '
+                        "heading +x) and the simulated body's last --cycles periods are "
+                        'written in fish_head and in tank')
+    p.add_argument('--walls', action='store_true',
+                   help="--simulate: keep the tank's walls (default: open water)")
     p.add_argument('--format', choices=['all', 'csv', 'npz'], default='all',
                    help='which data files to write besides kinematics.json (default all)')
     p.add_argument('--output', '-o', default='kinematics', help='folder (default %(default)s)')
@@ -96,7 +103,8 @@ def header(gait, motion, robot, args, data):
         'robot': {'name': robot.name, 'source': robot.source,
                   'lengths_m': list(robot.lengths_m), 'width_m': list(robot.width_m),
                   'height_m': list(robot.height_m), 'body_length_m': robot.body_length_m},
-        'files': {'midline.csv': 'step, t, point, s, x, y, vx, vy',
+        'files': {'midline.csv': 'step, t, point, s, x, y, vx, vy (+ x_tank, y_tank, '
+                                 'vx_tank, vy_tank for a free swim)',
                   'outline.csv': 'step, t, vertex, x, y',
                   'kinematics.npz': 't (S), s (P), position (S,P,2), velocity (S,P,2), '
                                     'joint_position (S,J,2), joint_velocity (S,J,2), '
@@ -112,7 +120,7 @@ def _rows_csv(path, head, rows):
     Path(path).write_text(buf.getvalue())
 
 
-def write(out, head, data, fmt='all'):
+def write(out, head, data, fmt='all', tank=False):
     """Write the header and the data files into ``out``; returns the paths written."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -123,9 +131,15 @@ def write(out, head, data, fmt='all'):
     if fmt in ('all', 'csv'):
         S, P = data['position'].shape[:2]
         step = np.repeat(np.arange(S), P)
-        block = np.column_stack([t[step], np.tile(s, S), data['position'].reshape(-1, 2),
-                                 data['velocity'].reshape(-1, 2)])
-        _rows_csv(out / 'midline.csv', ['step', 't', 'point', 's', 'x', 'y', 'vx', 'vy'],
+        columns = [t[step], np.tile(s, S), data['position'].reshape(-1, 2),
+                   data['velocity'].reshape(-1, 2)]
+        names = ['step', 't', 'point', 's', 'x', 'y', 'vx', 'vy']
+        if tank:
+            columns += [data['tank_position'].reshape(-1, 2),
+                        data['tank_velocity'].reshape(-1, 2)]
+            names += ['x_tank', 'y_tank', 'vx_tank', 'vy_tank']
+        block = np.column_stack(columns)
+        _rows_csv(out / 'midline.csv', names,
                   ([int(j), repr(float(r[0])), int(i), *(repr(float(v)) for v in r[1:])]
                    for j, i, r in zip(step, np.tile(np.arange(P), S), block, strict=True)))
         V = data['outline'].shape[1]
@@ -139,9 +153,13 @@ def write(out, head, data, fmt='all'):
     if fmt in ('all', 'npz'):
         path = out / 'kinematics.npz'
         # np.savez_compressed stamps the zip entries with the time; plain savez does not
-        np.savez(path, header=np.array(text), **{k: data[k] for k in (
-            't', 's', 'position', 'velocity', 'joint_position', 'joint_velocity',
-            'joint_targets', 'outline')})
+        keys = ['t', 's', 'position', 'velocity', 'joint_position', 'joint_velocity',
+                'joint_targets', 'outline']
+        if tank:
+            keys += ['tank_position', 'tank_velocity', 'tank_joint_position',
+                     'tank_joint_velocity', 'tank_outline', 'head_pose', 'head_twist',
+                     'joint_angles']
+        np.savez(path, header=np.array(text), **{k: data[k] for k in keys})
         written.append(path)
     return written
 
@@ -161,6 +179,8 @@ def main(args):
     if gait.driven_joints > robot.n_joints:
         return _fail(f'driven_joints {gait.driven_joints} > the {robot.n_joints} joints of '
                      f'{robot.name}')
+    if args.simulate is not None:
+        return _simulated(args, gait, command.motion, robot)
     try:
         data = gait_kinematics(gait, robot, points=args.points,
                                steps_per_cycle=args.steps_per_cycle, cycles=args.cycles,
@@ -171,5 +191,59 @@ def main(args):
     written = write(args.output, head, data, args.format)
     print(f'{len(data["t"])} steps x {data["s"].size} points of {command.motion or "gait"} on '
           f'{robot.name} ({head["sample_rate_hz"]:g} Hz, T = {gait.period:g} s): '
+          + ', '.join(str(p) for p in written))
+    return 0
+
+
+def _simulated(args, gait, motion, robot):
+    """`--simulate`: a free swim of the offline simulator, the body in both frames."""
+    from fish_cpg.kinematics import KinematicsError, check_request
+    from fish_dynamics_sim.kinematics import run_kinematics
+    from fish_dynamics_sim.offline import OfflineError, build_model, simulate
+    from fish_dynamics_sim.simulator import DEFAULT_DT
+
+    if not (np.isfinite(args.simulate) and args.simulate > 0):
+        return _fail(f'--simulate must be > 0 s, received {args.simulate}')
+    if args.steps_per_cycle < 2 or not (np.isfinite(args.cycles) and args.cycles > 0):
+        return _fail('--steps-per-cycle must be >= 2 and --cycles > 0')
+    interval = gait.period / args.steps_per_cycle
+    per = max(1, int(np.ceil(interval / DEFAULT_DT - 1e-9)))  # steps of at most 1 ms
+    steps = int(np.floor(args.cycles * args.steps_per_cycle + 1e-9)) + 1
+    if (steps - 1) * interval > args.simulate + 1e-9:
+        return _fail(f'--simulate {args.simulate:g} s is shorter than --cycles {args.cycles:g} '
+                     f'of the gait (T = {gait.period:g} s)')
+    try:
+        check_request(args.points, steps)
+        model = build_model({} if args.walls else {'walls': 0.0}, robot)
+        result = simulate(gait, duration=args.simulate, dt=interval / per, model=model,
+                          record_dt=interval, pose=(*robot.tank.centre, 0.0))
+    except (KinematicsError, OfflineError) as exc:
+        return _fail(str(exc))
+    traj = result.trajectory
+    keep = slice(traj.t.size - steps, traj.t.size)
+    data = run_kinematics(traj, robot, args.points)
+    data = {k: (v[keep] if k != 's' else v) for k, v in data.items()}
+    head = header(gait, motion, robot, args, data)
+    head.update(
+        periodic=False,
+        time_origin='t = 0 is the start of the simulated run: the fish at rest, straight, at '
+                    f'the tank centre heading +x, the gait starting from rest (b = m = 0); the '
+                    f'rows are the last {args.cycles:g} periods of {args.simulate:g} s',
+        frames={**head['frames'],
+                'tank': 'tank: x along the long side, y to the left, z up, origin at a corner '
+                        '(REP 103); the simulated fish (the N-link model of section III), '
+                        'x_tank, y_tank, vx_tank, vy_tank and tank_* arrays'},
+        simulation={'duration_s': args.simulate, 'dt_s': interval / per,
+                    'walls': bool(args.walls), 'metrics': {
+                        k: result.metrics[k] for k in ('mean_speed_m_s', 'mean_yaw_rate_deg_s',
+                                                       'turning_radius_m')}},
+        midline=head['midline'].replace(
+            'joint points fitted to the curve of eq. 7', "simulated links' joint points")
+        .replace("; velocities are exact time derivatives (phi' jumps at sin(phi) = 0 when "
+                 'R != 1, so do the velocities there)', "; velocities of the simulator's "
+                 'state (rigid links)'))
+    written = write(args.output, head, data, args.format, tank=True)
+    print(f'{len(data["t"])} steps x {data["s"].size} points of a simulated {motion or "gait"}'
+          f' on {robot.name} (last {args.cycles:g} periods of {args.simulate:g} s): '
           + ', '.join(str(p) for p in written))
     return 0

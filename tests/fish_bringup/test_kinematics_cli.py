@@ -52,3 +52,22 @@ def test_bad_requests_are_refused_with_the_reason(tmp_path, capsys, extra, reaso
 def test_a_bad_gait_is_refused(tmp_path, capsys):
     assert main(['kinematics', '{B: nan}', '-o', str(tmp_path / 'k')]) == 2
     assert 'bad gait' in capsys.readouterr().err
+
+
+def test_a_simulated_free_swim_is_written_in_both_frames(tmp_path, capsys):
+    out = tmp_path / 'swim'
+    assert main(['kinematics', 'cruising_straight', '--simulate', '3', '--points', '11',
+                 '--steps-per-cycle', '20', '-o', str(out)]) == 0
+    head = json.loads((out / 'kinematics.json').read_text())
+    assert head['periodic'] is False and 'tank' in head['frames']['tank']
+    assert head['steps'] == 21 and head['simulation']['walls'] is False
+    data = np.load(out / 'kinematics.npz')
+    assert data['t'][0] == pytest.approx(2.0) and data['t'][-1] == pytest.approx(3.0)
+    assert data['tank_position'].shape == (21, 11, 2)
+    # the fish starts at the tank centre heading +x and swims forward: its nose moves to +x
+    assert data['tank_position'][-1, 0, 0] > 1.5 + ROBOT_HEAD / 2
+    with open(out / 'midline.csv') as f:
+        assert next(csv.reader(f))[-4:] == ['x_tank', 'y_tank', 'vx_tank', 'vy_tank']
+
+
+ROBOT_HEAD = 0.115
