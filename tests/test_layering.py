@@ -16,6 +16,7 @@ CORES = [
     'fish_tracker', 'fish_tracker.image', 'fish_tracker.homography', 'fish_tracker.detect',
     'fish_tracker.tracker', 'fish_tracker.trajectory', 'fish_tracker.offline',
     'fish_tracker.midline', 'fish_bringup.kinematics_cli', 'fish_bringup.midline_cli',
+    'fish_dynamics_sim.kinematics',
     'fish_dynamics_sim.camera', 'fish_msgs_py.dds', 'fish_msgs_py.bags', 'fish_msgs_py.robot',
     'fish_bringup.cli',
 ]
