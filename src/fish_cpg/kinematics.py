@@ -30,7 +30,8 @@ from fish_cpg.oscillator import Oscillator, critically_damped, phase_rates
 #: finer than any flow grid around it, and more only multiplies the files.
 MAX_POINTS = 10_000
 #: At most this many numbers in one export (time steps x points x 8, plus the outline): about
-#: 400 MB as .npz and more than 1 GB as CSV. Fewer steps or points, or several exports.
+#: 400 MB as .npz and 600 MB as CSV (measured: 95 bytes a row). Fewer steps or points, or
+#: several exports.
 MAX_VALUES = 50_000_000
 
 
@@ -51,7 +52,7 @@ def check_request(points, steps):
     if values > MAX_VALUES:
         raise KinematicsError(
             f'{steps} time steps x {points} points x 8 values = {values:,} numbers is more '
-            f'than the {MAX_VALUES:,} one export may hold (about 400 MB as .npz, over 1 GB as '
+            f'than the {MAX_VALUES:,} one export may hold (about 400 MB as .npz, 600 MB as '
             'CSV): give fewer points or steps, or export in several pieces')
 
 
