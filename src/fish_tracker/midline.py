@@ -18,6 +18,9 @@ themselves, the commanded one interpolated linearly at the measured stamps.
 import numpy as np
 
 TWO_PI = 2.0 * np.pi
+#: A commanded joint whose fundamental is smaller than this (rad) is not driven (held at 0,
+#: or an undriven joint of a carangiform gait): no lag or ratio is reported for it.
+UNDRIVEN_RAD = 1e-6
 
 
 class MidlineError(ValueError):
@@ -64,11 +67,12 @@ def fundamental(t, values, frequency):
 def lag_and_ratio(t_cmd, cmd, t_meas, meas, frequency):
     """(lag s, amplitude ratio) of ``meas`` against ``cmd`` at ``frequency`` (Hz).
 
-    The lag is within (-T/2, T/2]; positive: the measured signal is behind.
+    The lag is within (-T/2, T/2]; positive: the measured signal is behind. Both are NaN
+    for a command with no fundamental (below ``UNDRIVEN_RAD``) or too few samples.
     """
     a_c, p_c, _ = fundamental(t_cmd, cmd, frequency)
     a_m, p_m, _ = fundamental(t_meas, meas, frequency)
-    if not (np.isfinite(a_c) and np.isfinite(a_m)) or a_c == 0:
+    if not (np.isfinite(a_c) and np.isfinite(a_m)) or a_c < UNDRIVEN_RAD:
         return np.nan, np.nan
     dphi = np.mod(p_m - p_c + np.pi, TWO_PI) - np.pi
     if dphi == -np.pi:

@@ -174,3 +174,41 @@ def test_a_bag_without_measured_angles_or_a_whole_cycle_is_refused(tmp_path, cap
     bag = write_bag(tmp_path / 'short', times[short], table[short], traj)
     assert main(['analyze', str(bag), '--midline', '-o', str(tmp_path / 'o')]) == 2
     assert 'no motion lasted a whole period' in capsys.readouterr().err
+
+
+def test_each_motion_of_a_run_is_compared_on_its_own(tmp_path):
+    schedule = [(0.0, PRESETS['cruising_straight']), (4.0, PRESETS['c_turn'])]
+    duration = 9.0
+    times, table = gait_targets(schedule, duration, rate_hz=RATE_HZ)
+    ramp = TargetRamp(5, t=0.0, interval=1.0 / RATE_HZ, keep=times.size + 1)
+    for t, row in zip(times, table, strict=True):
+        ramp.add(t, row)
+    sim = Simulator(build_model({'walls': 0.0}))
+    traj = sim.run(*ramp.series(), duration, record_dt=1.0 / RATE_HZ)
+    path = tmp_path / 'two'
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c_gait = w.add_connection('/fish/gait', 'std_msgs/msg/String', typestore=TS)
+        for start, name in ((0.0, 'cruising_straight'), (4.0, 'c_turn')):
+            w.write(c_gait, int((START + start) * 1e9), TS.serialize_cdr(
+                T['std_msgs/msg/String'](data=f'{{frequency: 1.0, motion_class: {name}}}'),
+                'std_msgs/msg/String'))
+        c_t = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState',
+                               typestore=TS)
+        for t, row in zip(times, table, strict=True):
+            w.write(c_t, int((START + t) * 1e9) + 1, joint_state(START + t, row))
+        c_s = w.add_connection('/fish/joint_states', 'sensor_msgs/msg/JointState',
+                               typestore=TS)
+        for t, row in zip(traj.t, traj.joint_angles()[0], strict=True):
+            w.write(c_s, int((START + t) * 1e9) + 2, joint_state(START + t, row))
+    report = run_midline(path, tmp_path / 'out')
+    first, second = report['motions']
+    assert (first['motion'], second['motion']) == ('cruising_straight', 'c_turn')
+    assert first['window_s'][1] == pytest.approx(START + 4.0)
+    assert second['window_s'][1] <= START + duration + 1e-9
+    assert all(j['lag_s'] == pytest.approx(0.02, abs=0.005) for j in first['joints'])
+    # the c_turn drives only the last two joints: the others have no lag to report
+    assert [j['lag_s'] is None for j in second['joints']] == [True, True, True, False, False]
+    for j in second['joints'][3:]:
+        assert j['lag_s'] == pytest.approx(0.02, abs=0.005)
+        assert j['amplitude_ratio'] == pytest.approx(1.0, abs=0.02)
+    assert (tmp_path / 'out' / 'midline.png').stat().st_size > 10_000
