@@ -103,6 +103,7 @@ def plot_midlines(report, output):
         x = np.arange(len(names))
         ax.bar(x - 0.2, lag, 0.4, color='tab:blue', label='lag, ms')
         ax.set_xticks(x, names, fontsize=8)
+        ax.set_xlim(-0.6, len(names) - 0.4)  # undriven joints (no lag) keep their place
         ax.set_ylabel('lag, ms', color='tab:blue')
         twin = ax.twinx()
         twin.plot(x + 0.2, ratio, 's', color='tab:red')
