@@ -6,7 +6,7 @@ import sys
 CORES = [
     'fish_msgs_py', 'fish_msgs_py.contract', 'fish_msgs_py.gait',
     'fish_cpg', 'fish_cpg.oscillator', 'fish_cpg.body_wave', 'fish_cpg.motions',
-    'fish_cpg.chain', 'fish_cpg.generator',
+    'fish_cpg.chain', 'fish_cpg.generator', 'fish_cpg.kinematics',
     'fish_dynamics_sim', 'fish_dynamics_sim.model', 'fish_dynamics_sim.dynamics_numpy',
     'fish_dynamics_sim.dynamics_numba', 'fish_dynamics_sim.simulator',
     'fish_dynamics_sim.targets', 'fish_msgs_py.metrics', 'fish_dynamics_sim.offline',
@@ -15,6 +15,8 @@ CORES = [
     'fish_servo_driver.controller', 'fish_servo_driver.transport', 'fish_servo_driver.emulator',
     'fish_tracker', 'fish_tracker.image', 'fish_tracker.homography', 'fish_tracker.detect',
     'fish_tracker.tracker', 'fish_tracker.trajectory', 'fish_tracker.offline',
+    'fish_tracker.midline', 'fish_bringup.kinematics_cli', 'fish_bringup.midline_cli',
+    'fish_dynamics_sim.kinematics',
     'fish_dynamics_sim.camera', 'fish_msgs_py.dds', 'fish_msgs_py.bags', 'fish_msgs_py.robot',
     'fish_bringup.cli',
 ]

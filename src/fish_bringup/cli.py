@@ -166,6 +166,19 @@ def build_parser():
     p.add_argument('--topic', default=None, help='pose topic of the bag to analyse')
     p.add_argument('--output', '-o', default='analysis', help='folder (default %(default)s)')
     p.add_argument('--json', action='store_true', help='print the overall metrics as JSON')
+    g = p.add_argument_group(
+        'midline (a bag: the measured body against the commanded one, like Fig. 18)')
+    g.add_argument('--midline', action='store_true',
+                   help='compare the measured joint angles with the recorded joint targets: '
+                        'per joint the lag, amplitude ratio and RMS error, and the midlines '
+                        'at --phases phases of a cycle of each motion; writes midline.json '
+                        'and midline.png')
+    g.add_argument('--measured', metavar='TOPIC', default=None,
+                   help='measured JointState topic (default: /fish/measured_joint_states '
+                        'when the bag has it, else /fish/joint_states)')
+    g.add_argument('--phases', type=int, default=8, help='phases per cycle (default 8)')
+    g.add_argument('--cycles', type=int, default=3,
+                   help='the last N whole cycles of each motion are compared (default 3)')
     _add_robot_argument(p)
 
     p = sub.add_parser('plot', help='figures of the model',
@@ -289,6 +302,10 @@ def build_parser():
                    help='candidates simulated at most (default %(default)s)')
     p.add_argument('--seed', type=int, default=1, help='seed of CMA-ES (default 1)')
     _add_run_arguments(p, 'optimize_output')
+
+    from fish_bringup.kinematics_cli import add_parser as add_kinematics_parser
+
+    add_kinematics_parser(sub, GAIT_HELP, _add_robot_argument)
 
     p = sub.add_parser(
         'demo', help='the main job: the whole fish, end to end, on the simulator',
@@ -417,6 +434,10 @@ def main(argv=None):
         from fish_bringup import offline_cli
 
         return getattr(offline_cli, args.command)(args)
+    if args.command == 'kinematics':
+        from fish_bringup import kinematics_cli
+
+        return kinematics_cli.main(args)
     if args.command == 'demo':
         from fish_bringup import demo
 
