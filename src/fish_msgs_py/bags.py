@@ -1,14 +1,24 @@
 """Where the suite's bags live on disk, and QoS as rosbag2 records it (no rclpy).
 
-A recording is one rosbag2 bag (a directory with ``metadata.yaml``, version 9, written by
-rosbags), or, when it is split, a directory of complete bags ``part_0000``, ``part_0001``,
-... so that a hard kill loses at most the part being written. Every reader of the suite
-(``fish bag``, ``fish track``, ``fish analyze``, ``fish simulate --from-bag``) takes either.
+A recording is one rosbag2 bag: a directory with ``metadata.yaml`` (version 9, written by
+rosbags) and one storage file, or, split, rosbag2's own split layout: several storage files
+``NAME_0.mcap``, ``NAME_1.mcap``, ... listed in one ``metadata.yaml`` that is rewritten as
+each file closes (:mod:`fish_msgs_py.split_bag`), so that a hard kill loses at most the file
+being written. Recordings of the suite before that are a directory of complete bags
+``part_0000``, ``part_0001``, ...; they still read. Every reader of the suite (``fish bag``,
+``fish track``, ``fish analyze``, ``fish simulate --from-bag``) takes any of these.
 """
 
-from pathlib import Path
+import logging
+from pathlib import Path, PurePath
+
+from fish_msgs_py.split_bag import METADATA, STAGING
+
+log = logging.getLogger(__name__)
 
 PART_PREFIX = 'part_'
+STORAGE_SUFFIXES = ('.mcap', '.db3')
+_warned = set()
 
 
 class BagLayoutError(ValueError):
@@ -16,31 +26,107 @@ class BagLayoutError(ValueError):
 
 
 def part_path(root, index):
-    """The directory of split part ``index`` of a recording at ``root``."""
+    """The directory of part ``index`` of a recording in the old split layout at ``root``."""
     return Path(root) / f'{PART_PREFIX}{index:04d}'
 
 
+def _listed(bag):
+    """The storage files ``bag/metadata.yaml`` lists, or None when it does not read (rosbags
+    then says why)."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / METADATA).read_text())['rosbag2_bagfile_information']
+        return [bag / PurePath(str(p)).name for p in info['relative_file_paths'] or []]
+    except (OSError, yaml.YAMLError, TypeError, KeyError):
+        return None
+
+
+def _warn_once(key, message):
+    if key not in _warned:
+        _warned.add(key)
+        log.warning(message)
+
+
+def _check_files(bag):
+    """The storage files of one bag directory that exist, warning about the rest."""
+    listed = _listed(bag)
+    if listed is None:
+        return None
+    missing = [p for p in listed if not p.exists()]
+    if missing:
+        _warn_once((str(bag.resolve()), 'missing', tuple(missing)),
+                   f'{bag}: {METADATA} lists {", ".join(p.name for p in missing)} but '
+                   f'{"it is" if len(missing) == 1 else "they are"} not there: reading the '
+                   f'{len(listed) - len(missing)} files that are')
+    unlisted = sorted(p for p in bag.iterdir() if p.suffix in STORAGE_SUFFIXES
+                      and p not in listed)
+    if unlisted:
+        _warn_once((str(bag.resolve()), 'unlisted', tuple(unlisted)),
+                   f'{bag}: {", ".join(p.name for p in unlisted)} not listed in {METADATA} '
+                   '(closed as the recorder was killed?): not read')
+    writing = sorted(p for p in (bag / STAGING).glob('*/*') if p.suffix in STORAGE_SUFFIXES)
+    if writing:
+        _warn_once((str(bag.resolve()), 'writing', tuple(writing)),
+                   f'{bag}: {", ".join(p.name for p in writing)} was being written when the '
+                   'recorder stopped and is not part of the bag')
+    return [p for p in listed if p.exists()], bool(missing)
+
+
 def bag_parts(path):
-    """The bag directories of a recording, in order: [path] or its parts.
+    """What rosbags' ``AnyReader`` opens for a recording, in order.
+
+    ``[path]`` for a bag (one storage file or rosbag2's split layout); when its
+    ``metadata.yaml`` lists files that are not there, a warning naming them and the storage
+    files that are (rosbags would refuse the whole bag); the bags ``part_NNNN`` of the old
+    split layout.
 
     Raises:
-        BagLayoutError: nothing at ``path``, or no ``metadata.yaml`` in it or its parts (a
-            part still being written, or lost to a hard kill, has none and is skipped).
+        BagLayoutError: nothing at ``path``, no ``metadata.yaml`` in it or its parts (a part
+            still being written, or lost to a hard kill, has none and is skipped), or none of
+            the files its metadata lists.
     """
     path = Path(path)
     if not path.exists():
         raise BagLayoutError(f'{path}: no such bag')
     if path.is_file():
         return [path]  # a bare .mcap or .db3
-    if (path / 'metadata.yaml').exists():
-        return [path]
-    parts = sorted(p for p in path.glob(f'{PART_PREFIX}*') if (p / 'metadata.yaml').exists())
+    if (path / METADATA).exists():
+        checked = _check_files(path)
+        if checked is None or not checked[1]:
+            return [path]
+        present = checked[0]
+        if not present:
+            raise BagLayoutError(f'{path}: none of the storage files its {METADATA} lists is '
+                                 'there')
+        return present
+    parts = sorted(p for p in path.glob(f'{PART_PREFIX}*') if (p / METADATA).exists())
     if not parts:
         raise BagLayoutError(
             f'{path}: not a bag (no metadata.yaml) and holds no complete parts '
             f'({PART_PREFIX}NNNN/metadata.yaml); was the recorder killed before the first '
             'part closed?')
     return parts
+
+
+def storage_files(path):
+    """The storage files (``.mcap``, ``.db3``) of a recording that are read, in order: one
+    per closed file of a split bag, the files of every part of the old layout.
+
+    Raises:
+        BagLayoutError: as :func:`bag_parts`.
+    """
+    out = []
+    for item in bag_parts(path):
+        if item.is_file():
+            out.append(item)
+            continue
+        checked = _check_files(item)
+        if checked is None:  # metadata rosbags will refuse: whatever storage is there
+            out.extend(sorted(p for p in item.iterdir() if p.suffix in STORAGE_SUFFIXES))
+        else:
+            out.extend(checked[0])
+    return out
 
 
 def qos_dict(reliability, durability, history, depth):
@@ -50,7 +136,7 @@ def qos_dict(reliability, durability, history, depth):
 
 
 def open_reader(path):
-    """An open rosbags ``AnyReader`` over a recording's parts (close it when done).
+    """An open rosbags ``AnyReader`` over a recording (close it when done).
 
     Raises:
         BagLayoutError: nothing readable at ``path`` (the message says why).
