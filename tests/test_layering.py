@@ -16,7 +16,7 @@ CORES = [
     'fish_tracker', 'fish_tracker.image', 'fish_tracker.homography', 'fish_tracker.detect',
     'fish_tracker.tracker', 'fish_tracker.trajectory', 'fish_tracker.offline',
     'fish_dynamics_sim.camera', 'fish_msgs_py.dds', 'fish_msgs_py.bags', 'fish_msgs_py.robot',
-    'fish_bringup.cli',
+    'fish_msgs_py.split_bag', 'fish_bringup.cli',
 ]
 BLOCKER = """
 import sys

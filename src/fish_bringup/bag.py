@@ -4,8 +4,10 @@ The recorder subscribes every topic it is asked for with ``raw=True`` and writes
 as they came off the wire (``serialize_message`` can add trailing bytes and padding that
 rosbags refuses), with the QoS the publishers offer recorded per topic; it finds new topics
 every half second. The bag is rosbag2 version 9, MCAP (Jazzy's default) or sqlite3, and
-is closed properly on SIGINT and SIGTERM. ``--split-seconds`` writes complete parts
-(``part_0000``, ...): a hard kill then loses at most the part being written.
+is closed properly on SIGINT and SIGTERM. ``--split-seconds`` splits it as rosbag2 does
+(``NAME_0.mcap``, ``NAME_1.mcap``, ... in one bag, :mod:`fish_msgs_py.split_bag`), with
+``metadata.yaml`` rewritten as each file closes: a hard kill then loses at most the file
+being written, and ``ros2 bag info/play`` take the whole bag.
 
 The player republishes the recorded bytes with the recorded timing (scaled by ``--rate``),
 with each topic's recorded QoS, optionally ``/clock`` and in a loop.
@@ -17,7 +19,7 @@ import time
 from pathlib import Path
 
 from fish_msgs_py import bags
-from fish_msgs_py.bags import BagLayoutError, bag_parts, part_path
+from fish_msgs_py.bags import BagLayoutError, bag_parts, storage_files
 
 #: Topics left out of ``--all`` (every node has them; they swamp a bag).
 EXCLUDED = ('/rosout', '/parameter_events')
@@ -103,18 +105,22 @@ def subscription_qos(offered):
 class Recorder:
     """Records topics of the graph that ``node`` sees into a bag (see the module doc).
 
+    The bag is written by :class:`fish_msgs_py.split_bag.SplitWriter` in rosbag2's layout:
+    one storage file ``NAME_0.mcap`` unsplit, and ``NAME_0.mcap``, ``NAME_1.mcap``, ...
+    with ``--split-seconds``, each listed in ``metadata.yaml`` as it closes.
+
     Args:
         node: an rclpy node (its executor must spin for messages to arrive).
-        path: the bag (or, split, the directory of parts); must not exist.
+        path: the bag directory; must not exist.
         topics: topics to record (None: every topic but :data:`EXCLUDED`).
         storage: ``'mcap'`` or ``'sqlite3'``.
-        split_seconds: > 0 to write complete parts of that length.
+        split_seconds: > 0 to close a storage file of the bag every that many seconds.
         log: a function taking one line.
     """
 
     def __init__(self, node, path, topics=None, storage='mcap', split_seconds=0.0, log=print,
                  exclude=()):
-        from rosbags.rosbag2 import StoragePlugin
+        from fish_msgs_py.split_bag import SplitWriter
 
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {", ".join(STORAGES)}, received '
@@ -126,62 +132,45 @@ class Recorder:
         self.node = node
         self.topics = None if topics is None else {self._absolute(t) for t in topics}
         self.exclude = {self._absolute(t) for t in exclude}
-        self.plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
         self.split_seconds = float(split_seconds)
         self.log = log
         self.typestore = _typestore()
         self.subscribed = {}  # topic -> (msgtype, [rosbags Qos])
         self.counts = {}
         self.skipped = {}
-        self.part = 0
-        self.parts_closed = 0
-        self.writer = None
-        self.connections = {}
+        self.connections = {}  # topic -> the split writer's handle
         self.bytes = 0
         self.failed = None  # the OSError that stopped the recording (a full disk)
-        if self.split_seconds > 0:
-            self.path.mkdir(parents=True)
-        self._open_part()
+        self.writer = SplitWriter(self.path, storage=storage)
+        self.writer.open()
         self.scan()
         self._scan_timer = node.create_timer(0.5, self.scan)
         self._split_timer = (node.create_timer(self.split_seconds, self._split)
                              if self.split_seconds > 0 else None)
 
+    @property
+    def files_closed(self):
+        """Storage files closed and listed in the bag's metadata.yaml."""
+        return self.writer.files_closed
+
+    @property
+    def current_file(self):
+        return self.writer.current_file
+
     def _absolute(self, topic):
         return topic if topic.startswith('/') else '/' + topic
-
-    def _open_part(self):
-        from rosbags.rosbag2 import Writer
-
-        where = part_path(self.path, self.part) if self.split_seconds > 0 else self.path
-        self.writer = Writer(where, version=9, storage_plugin=self.plugin)
-        self.writer.open()
-        self.connections = {}
-        for topic, (msgtype, qos) in self.subscribed.items():
-            self._add_connection(topic, msgtype, qos)
-        self.part_started = time.monotonic()
-        self.part_dir = where
-
-    def _add_connection(self, topic, msgtype, qos):
-        self.connections[topic] = self.writer.add_connection(
-            topic, msgtype, typestore=self.typestore, offered_qos_profiles=qos)
 
     def _split(self):
         if self.failed:
             return
+        name = self.writer.current_file.name
         try:
-            self.writer.close()
+            closed = self.writer.split()
         except OSError as exc:
             self._fail(exc)
             return
-        self.parts_closed += 1
-        self.log(f'bag part {self.part_dir.name} closed ({sum(self.counts.values())} messages '
-                 'so far)')
-        self.part += 1
-        try:
-            self._open_part()
-        except OSError as exc:
-            self._fail(exc)
+        if closed:
+            self.log(f'bag file {name} closed ({sum(self.counts.values())} messages so far)')
 
     def wanted(self, topic):
         if topic in self.exclude:
@@ -192,6 +181,8 @@ class Recorder:
 
     def scan(self):
         """Subscribe topics that appeared since the last scan."""
+        if self.failed:
+            return
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.subscribed or topic in self.skipped or not self.wanted(topic):
                 continue
@@ -209,7 +200,8 @@ class Recorder:
             qos = [to_bag_qos(p) for p in offered]
             self.subscribed[topic] = (msgtype, qos)
             self.counts[topic] = 0
-            self._add_connection(topic, msgtype, qos)
+            self.connections[topic] = self.writer.add_connection(
+                topic, msgtype, typestore=self.typestore, offered_qos_profiles=qos)
             self.node.create_subscription(cls, topic, self._callback(topic),
                                           subscription_qos(offered), raw=True)
             self.log(f'recording {topic} [{msgtype}]')
@@ -229,33 +221,21 @@ class Recorder:
         return on_message
 
     def _fail(self, exc):
-        """A write failed: stop recording; the part being written cannot be closed."""
+        """A write failed: stop recording. The file being written cannot be closed and is
+        given up; metadata.yaml (rewritten atomically) still lists every file closed."""
         self.failed = exc
-        writer, self.writer = self.writer, None
-        if writer is not None:
-            try:
-                writer.close()
-            except (OSError, Exception):  # noqa: BLE001 - the disk is full: it cannot close
-                pass
-        # a metadata.yaml cut short would make the whole recording unreadable
-        meta = Path(self.part_dir) / 'metadata.yaml'
-        if meta.exists():
-            try:
-                import yaml
-                yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
-            except Exception:  # noqa: BLE001 - any damage: drop it, the part is lost
-                meta.unlink(missing_ok=True)
-        self.log(f'recording stopped: writing {self.part_dir} failed: {exc.strerror or exc}')
+        self.failed_file = self.writer.current_file
+        self.writer.abort()
+        self.log(f'recording stopped: writing {self.failed_file} failed: '
+                 f'{exc.strerror or exc}')
 
     def close(self):
-        if self.writer is not None:
-            try:
-                self.writer.close()
-            except OSError as exc:
-                self._fail(exc)
-                return
-            self.writer = None
-            self.parts_closed += 1
+        if self.failed:
+            return
+        try:
+            self.writer.close()
+        except OSError as exc:
+            self._fail(exc)
 
 
 # --- playing ------------------------------------------------------------------------------
@@ -268,7 +248,8 @@ def open_reader(path):
 
 
 def bag_info(path):
-    """A dict describing a bag: parts, storage, duration, and per topic type and count."""
+    """A dict describing a bag: storage files, storage, duration, per topic type and count
+    (``parts``: the bags read, more than 1 only for the old ``part_NNNN`` layout)."""
     reader = open_reader(path)
     try:
         topics = {}
@@ -280,11 +261,11 @@ def bag_info(path):
                 t['qos'].append(f'{q.reliability.name.lower()}/{q.durability.name.lower()}')
         start, end = reader.start_time, reader.end_time
         parts = bag_parts(path)
-        storages = sorted({p.suffix.lstrip('.') for part in parts for p in (
-            part.iterdir() if part.is_dir() else [part]) if p.suffix in ('.mcap', '.db3')})
-        size = sum(p.stat().st_size for part in parts for p in (
-            part.rglob('*') if part.is_dir() else [part]) if p.is_file())
-        return {'path': str(path), 'parts': len(parts), 'storage': storages,
+        files = storage_files(path)
+        storages = sorted({p.suffix.lstrip('.') for p in files})
+        size = sum(p.stat().st_size for p in files)
+        return {'path': str(path), 'parts': len(parts), 'files': len(files),
+                'storage': storages,
                 'start_s': start * 1e-9, 'end_s': end * 1e-9,
                 'duration_s': max(end - start, 0) * 1e-9,
                 'messages': sum(t['count'] for t in topics.values()),
@@ -419,7 +400,7 @@ def record_main(args):
                             storage=args.storage, split_seconds=args.split_seconds,
                             exclude=args.exclude or ())
         print(f'recording into {args.directory} ({args.storage}'
-              + (f', parts of {args.split_seconds:g} s' if args.split_seconds > 0 else '')
+              + (f', files of {args.split_seconds:g} s' if args.split_seconds > 0 else '')
               + '); Ctrl-C stops and closes the bag', flush=True)
         last = time.monotonic()
         while rclpy.ok() and not stop.is_set() and not recorder.failed:
@@ -449,10 +430,10 @@ def record_main(args):
     if recorder is not None and recorder.failed:
         exc = recorder.failed
         print(f'fish bag record: recording stopped: {exc.strerror or exc} '
-              f'({recorder.part_dir}); '
-              + (f'the bag holds the {recorder.parts_closed} complete parts before it'
+              f'({recorder.failed_file}); '
+              + (f'the bag holds the {recorder.files_closed} complete files before it'
                  if recorder.split_seconds > 0 else 'the bag is incomplete (record with '
-                 '--split-seconds to keep the parts before a failure)'),
+                 '--split-seconds to keep the files before a failure)'),
               file=sys.stderr, flush=True)
         return EXIT_WRITE_FAILED
     return 0
@@ -500,7 +481,7 @@ def info_main(args):
         import json
         print(json.dumps(info, indent=2))
         return 0
-    print(f'bag:      {info["path"]} ({info["parts"]} part{"s" if info["parts"] != 1 else ""},'
+    print(f'bag:      {info["path"]} ({info["files"]} file{"s" if info["files"] != 1 else ""},'
           f' {", ".join(info["storage"]) or "?"}, {info["size_bytes"] / 1e6:.1f} MB)')
     print(f'duration: {info["duration_s"]:.3f} s ({info["messages"]} messages)')
     width = max((len(t) for t in info['topics']), default=5)

@@ -42,11 +42,24 @@ def file_name(bag, index, storage):
     return f'{Path(bag).name}_{index}.{"mcap" if storage == "mcap" else "db3"}'
 
 
-def _topic_key(entry):
-    meta = entry['topic_metadata']
-    return (meta['name'], meta['type'], meta.get('serialization_format', 'cdr'),
-            yaml.safe_dump(meta.get('offered_qos_profiles', [])),
-            meta.get('type_description_hash', ''))
+def qos_string(profiles):
+    """``offered_qos_profiles`` as rosbag2 writes it into ``metadata.yaml``: one YAML string
+    (rosbags writes a list there, and a string of the same profiles into an MCAP channel),
+    keys in rosbag2's order."""
+    if isinstance(profiles, str):
+        return profiles
+    return yaml.safe_dump(list(profiles or []), sort_keys=False,
+                          default_flow_style=False).strip()
+
+
+def _topic_metadata(topic):
+    out = {k: topic[k] for k in TOPIC_KEYS if k in topic}
+    out['offered_qos_profiles'] = qos_string(topic.get('offered_qos_profiles'))
+    return out
+
+
+def _topic_key(topic):
+    return tuple(topic.get(k, '') for k in TOPIC_KEYS)
 
 
 def merge_metadata(file_metadata, storage):
@@ -61,19 +74,19 @@ def merge_metadata(file_metadata, storage):
         The merged ``rosbag2_bagfile_information`` mapping, keys in rosbag2's order: the
         bag's start (earliest file start), duration (to the latest file end) and message
         count; per topic (name, type, format, QoS, hash) the summed count; every file in
-        ``relative_file_paths`` and ``files``.
+        ``relative_file_paths`` and ``files``. ``offered_qos_profiles`` is a YAML string,
+        as rosbag2 writes it (see :func:`qos_string`).
     """
     files, topics = [], {}
     for meta in file_metadata:
         files.extend({k: f[k] for k in FILE_KEYS} for f in meta['files'])
         for entry in meta['topics_with_message_count']:
-            key = _topic_key(entry)
+            topic = _topic_metadata(entry['topic_metadata'])
+            key = _topic_key(topic)
             if key in topics:
                 topics[key]['message_count'] += entry['message_count']
             else:
-                topic = entry['topic_metadata']
-                topics[key] = {'topic_metadata': {k: topic[k] for k in TOPIC_KEYS if k in topic},
-                               'message_count': entry['message_count']}
+                topics[key] = {'topic_metadata': topic, 'message_count': entry['message_count']}
     spans = [(f['starting_time']['nanoseconds_since_epoch'],
               f['starting_time']['nanoseconds_since_epoch'] + f['duration']['nanoseconds'])
              for f in files if f['message_count'] > 0]
