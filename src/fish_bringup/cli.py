@@ -76,7 +76,7 @@ def build_parser():
                    help='system description YAML (default: fish_bringup/config/system.yaml)')
     p.add_argument('--record', metavar='DIR', help='record every topic into a new bag')
     p.add_argument('--split-seconds', type=float, default=10.0,
-                   help='length of the recorded parts, s (default %(default)s)')
+                   help='length of the files of the recorded bag, s (default %(default)s)')
     p.add_argument('--record-exclude', nargs='+', metavar='TOPIC', default=[],
                    help='topics not to record (e.g. /camera/image_raw: 28 MB/s at 640x480)')
     p.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap')
@@ -115,8 +115,9 @@ def build_parser():
         description='Record the wire bytes of topics (every topic but /rosout and '
                     '/parameter_events unless --topics), with the QoS each publisher offers. '
                     'New topics are picked up every 0.5 s. SIGINT or SIGTERM closes the bag.',
-        epilog='With --split-seconds the directory holds complete bags part_0000, part_0001, '
-               '...: a hard kill loses at most the part being written.')
+        epilog='With --split-seconds the bag is split as rosbag2 splits it: storage files '
+               'DIR_0.mcap, DIR_1.mcap, ... listed in one metadata.yaml that is rewritten as '
+               'each file closes, so a hard kill loses at most the file being written.')
     b.add_argument('directory', metavar='DIR', help='the bag to create (must not exist)')
     group = b.add_mutually_exclusive_group()
     group.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics to record')
@@ -125,7 +126,7 @@ def build_parser():
     b.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap',
                    help='storage plugin (default: %(default)s, as Jazzy)')
     b.add_argument('--split-seconds', type=float, default=0.0, metavar='S',
-                   help='close a complete part every S seconds (default: one bag)')
+                   help='close a storage file of the bag every S seconds (default: one file)')
     b = bag_sub.add_parser('play', help='republish a bag with its recorded timing',
                            description='Republish the recorded bytes of a bag (or a '
                                        'directory of parts) with the recorded timing and '

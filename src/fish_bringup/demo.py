@@ -71,7 +71,7 @@ def run(output='demo_output', duration=27.0, log=print):
     from fish_bringup.bag import bag_info
 
     info = bag_info(bag)
-    log(f'      {info["messages"]} messages in {info["parts"]} parts, '
+    log(f'      {info["messages"]} messages in {info["files"]} files, '
         f'{info["duration_s"]:.1f} s, {info["size_bytes"] / 1e6:.0f} MB')
     for topic in (f'{NS}/joint_targets', f'{NS}/joint_states', f'{NS}/odom',
                   f'{NS}/head_pose', f'{NS}/gait'):

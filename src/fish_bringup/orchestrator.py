@@ -8,7 +8,7 @@ orchestrator
   lifts it) and the ``ROS_DOMAIN_ID`` of ``--domain-id`` (else the environment's, else 0);
 * with ``--backend hardware --port emulator`` first starts a board emulator on a
   pseudo-terminal and points the servo driver at it;
-* with ``--record DIR`` first starts the bag recorder (parts of ``--split-seconds``);
+* with ``--record DIR`` first starts the bag recorder (a new file every ``--split-seconds``);
 * prefixes and forwards every process's log (``[cpg] ...``);
 * says ``ready`` once every node is visible in the ROS graph with its own topics (and,
   recording, once the recorder subscribes every one of them);
@@ -122,7 +122,7 @@ class Orchestrator:
 
     Args:
         specs: the :class:`NodeSpec` list; namespace: the nodes' namespace.
-        record: a bag directory, or None. split_seconds: its parts' length.
+        record: a bag directory, or None. split_seconds: the length of its files.
         emulator: a protocol name to start a board emulator for, or None.
         env: the environment of every process (ROS_DOMAIN_ID etc. already set).
         log: a function taking one line.
@@ -307,7 +307,7 @@ class Orchestrator:
                 m.restarts.popleft()
             if m.name == 'bag' and code == EXIT_WRITE_FAILED:
                 self.gave_up = ('the recorder stopped: it could not write (disk full?); the '
-                                'bag holds the parts before that')
+                                'bag holds the files closed before that')
                 self.log(f'[fish up] ERROR: {self.gave_up}; engaging the e-stop (the fish '
                          'holds neutral) and stopping everything')
                 self.engage_estop()

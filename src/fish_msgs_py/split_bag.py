@@ -239,13 +239,13 @@ class SplitWriter:
     def abort(self):
         """Give up the file being written (a write failed): the closed files stay listed."""
         writer, self.writer = self.writer, None
-        if writer is None:
-            return
-        try:
-            writer.abort()
-        except Exception as exc:  # noqa: BLE001 - a full disk: the file cannot close at all
-            log.debug('aborting %s: %s', writer.path, exc)
-        shutil.rmtree(writer.path, ignore_errors=True)
+        if writer is not None:
+            try:
+                writer.abort()
+            except Exception as exc:  # noqa: BLE001 - a full disk: the file cannot close
+                log.debug('aborting %s: %s', writer.path, exc)
+        # also when its close failed half way: nothing of it is listed, and it takes space
+        shutil.rmtree(self._staging(self.index), ignore_errors=True)
         self._remove_staging()
 
     def _remove_staging(self):

@@ -407,3 +407,46 @@ def test_sigkill_with_one_second_files_loses_at_most_the_file_being_written(tmp_
     if last is None:
         assert written_at_kill > len(seq)
     assert 'was being written' in caplog.text
+
+
+def test_a_failure_while_a_file_closes_keeps_the_files_closed_before_listed(tmp_path,
+                                                                           monkeypatch):
+    bag = tmp_path / 'full'
+    writer = SplitWriter(bag)
+    writer.open()
+    h = writer.add_connection('/a', STRING, typestore=TS)
+    for i in range(5):
+        writer.write(h, 10**9 + i, message(str(i)))
+    writer.split()
+    for i in range(5, 8):
+        writer.write(h, 10**9 + i, message(str(i)))
+
+    def full(*_args, **_kwargs):
+        raise OSError(28, 'No space left on device')
+
+    monkeypatch.setattr(Path, 'write_text', full)  # every metadata write: rosbags' and ours
+    with pytest.raises(OSError, match='No space left'):
+        writer.split()
+    monkeypatch.undo()
+    writer.abort()
+    assert not (bag / split_bag.STAGING).exists()
+    with Reader(bag) as reader:
+        assert reader.message_count == 5
+        assert [int(TS.deserialize_cdr(raw, c.msgtype).data)
+                for c, _, raw in reader.messages()] == list(range(5))
+
+
+def test_a_metadata_rewrite_that_fails_leaves_the_previous_file_whole(tmp_path, monkeypatch):
+    split_bag.write_metadata(tmp_path, split_bag.merge_metadata([], 'mcap'))
+    before = (tmp_path / 'metadata.yaml').read_text()
+
+    def full(*_args):
+        raise OSError(28, 'No space left on device')
+
+    monkeypatch.setattr(split_bag.os, 'replace', full)
+    info = split_bag.merge_metadata([], 'mcap')
+    info['message_count'] = 99
+    with pytest.raises(OSError, match='No space left'):
+        split_bag.write_metadata(tmp_path, info)
+    assert (tmp_path / 'metadata.yaml').read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['metadata.yaml']  # no .tmp left
