@@ -2,8 +2,8 @@
 change every 10 s through every preset, both cores loaded for the middle third; then the bag
 is checked and the figures printed.
 
-Printed: messages per topic per part against the nominal rates; gaps over 100 ms in the
-stamps of the 30-50 Hz topics; jumps of odom (more than the fish swims in a period of 20 ms
+Printed: messages per topic per storage file against the nominal rates; gaps over 100 ms in
+the stamps of the 30-50 Hz topics; jumps of odom (more than the fish swims in a period of 20 ms
 at 1 m/s); gait commands sent against the changes seen on /fish/gait; every node's RSS at
 the start and the end (a leak shows as growth); the sim's achieved real-time factor (its
 odom stamps over the recorder's log time). The camera runs and is tracked, but its frames
@@ -128,12 +128,12 @@ def report(bag, sent, rss_start, rss_end):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    from fish_msgs_py.bags import bag_parts
+    from fish_msgs_py.bags import storage_files
 
     ts = get_typestore(Stores.ROS2_JAZZY)
-    parts = bag_parts(bag)
-    print(f'bag: {len(parts)} parts')
-    print(f'{"part":>5} ' + ' '.join(f'{t.split("/")[-1][:11]:>11}' for t in NOMINAL_HZ)
+    parts = storage_files(bag)  # one storage file at a time: rates per file
+    print(f'bag: {len(parts)} files')
+    print(f'{"file":>5} ' + ' '.join(f'{t.split("/")[-1][:11]:>11}' for t in NOMINAL_HZ)
           + '   (messages per s; nominal ' + ', '.join(f'{v}' for v in NOMINAL_HZ.values())
           + ')')
     stamps = {t: [] for t in STAMPED}

@@ -113,7 +113,7 @@ def test_a_recorded_bag_holds_every_message_published_with_valid_metadata(tmp_pa
         assert mcap_counts(bag) == counts
 
 
-def test_sigterm_leaves_a_readable_bag_and_sigkill_loses_at_most_the_last_part(tmp_path):
+def test_sigterm_leaves_a_readable_bag_and_sigkill_loses_at_most_the_last_file(tmp_path):
     bag = tmp_path / 'term'
     rec = record(bag)
     pub = publish(n_targets=200, n_images=0, seconds=2.0)
@@ -130,12 +130,16 @@ def test_sigterm_leaves_a_readable_bag_and_sigkill_loses_at_most_the_last_part(t
     time.sleep(0.3)
     rec.send_signal(signal.SIGKILL)
     rec.communicate(timeout=30)
-    parts = sorted(p.name for p in bag.iterdir())
-    complete = [p for p in parts if (bag / p / 'metadata.yaml').exists()]
-    assert len(parts) - len(complete) <= 1  # only the part being written is lost
-    assert len(complete) >= 4
+    # rosbag2's split layout: kill_0.mcap, kill_1.mcap, ... listed in one metadata.yaml
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    listed = meta['relative_file_paths']
+    assert listed == [f'kill_{i}.mcap' for i in range(len(listed))]
+    assert len(listed) >= 4
+    assert sorted(p.name for p in bag.glob('*.mcap')) == sorted(listed)
+    assert len(list((bag / '.writing').glob('*/*.mcap'))) <= 1  # only the file being written
     got = rosbags_counts(bag)['/fish/joint_targets']
-    assert 500 - got <= 100 + 5, got  # at most a 1 s part of 100 Hz messages (and the tail)
+    assert got == sum(f['message_count'] for f in meta['files'])
+    assert 500 - got <= 100 + 5, got  # at most a 1 s file of 100 Hz messages (and the tail)
 
 
 @pytest.mark.parametrize('storage', ['MCAP', 'SQLITE3'])
@@ -206,17 +210,17 @@ def small_disk(tmp_path):
     subprocess.run(['umount', '-l', str(mount)], capture_output=True)
 
 
-def test_a_full_disk_stops_the_recorder_clearly_and_keeps_the_complete_parts(small_disk):
+def test_a_full_disk_stops_the_recorder_clearly_and_keeps_the_complete_files(small_disk):
     bag = small_disk / 'full'
     rec = record(bag, '--split-seconds', '0.25')
-    # 2.8 MB frames at 30 Hz: a part of 0.25 s holds about 20 MB, the disk two such parts
+    # 2.8 MB frames at 30 Hz: a file of 0.25 s holds about 20 MB, the disk two such files
     pub = publish(n_targets=400, n_images=120, seconds=4.0)
     log, _ = rec.communicate(timeout=60)
     pub.communicate(timeout=60)
     text = log.decode()
     assert rec.returncode == 4, text
     assert 'recording stopped' in text and 'No space left on device' in text, text
-    assert 'complete parts before it' in text
-    # what closed reads back: every part with a metadata.yaml, nothing half-written
+    assert 'complete files before it' in text
+    # what closed reads back: every file metadata.yaml lists, nothing half-written
     counts = rosbags_counts(bag)
     assert counts.get('/fish/joint_targets', 0) > 0, counts

@@ -21,7 +21,7 @@ def test_killed_nodes_are_respawned_and_the_bag_reads_back_whole(fish_up, probe,
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    from fish_msgs_py.bags import bag_parts
+    from fish_msgs_py.bags import bag_parts, storage_files
 
     bag = tmp_path / 'chaos'
     run = fish_up('--record', bag, '--split-seconds', '4', '--record-exclude',
@@ -62,9 +62,9 @@ def test_killed_nodes_are_respawned_and_the_bag_reads_back_whole(fish_up, probe,
     probe.spin_for(2.0)
     assert 'frequency: 1.5' in gaits[-1].data and 'motion_class: s_turn' in gaits[-1].data
     assert run.stop() == 0, run.text()[-3000:]
-    # the bag reads back whole: every closed part, and no stamp twice or backwards per topic
+    # the bag reads back whole: every closed file, and no stamp twice or backwards per topic
+    assert len(storage_files(bag)) >= 5
     parts = bag_parts(bag)
-    assert len(parts) >= 5
     stamps = {t: [] for t in STAMPED}
     with AnyReader(parts, default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         conns = [c for c in reader.connections if c.topic in STAMPED]
