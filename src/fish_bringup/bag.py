@@ -141,6 +141,7 @@ class Recorder:
         self.connections = {}  # topic -> the split writer's handle
         self.bytes = 0
         self.failed = None  # the OSError that stopped the recording (a full disk)
+        self.failed_file = None
         self.writer = SplitWriter(self.path, storage=storage)
         self.writer.open()
         self.scan()
