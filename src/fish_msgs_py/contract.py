@@ -46,6 +46,8 @@ TOPIC_ODOM = 'odom'
 TOPIC_HEAD_POSE = 'head_pose'
 TOPIC_HEAD_TWIST = 'head_twist'
 TOPIC_TRACKER_STATE = 'tracker_state'
+TOPIC_MEASURED_JOINT_STATES = 'measured_joint_states'
+TOPIC_MEASURED_BODY = 'measured_body'
 TOPIC_IMAGE = '/camera/image_raw'
 TOPIC_CLOCK = '/clock'
 TOPIC_DIAGNOSTICS = '/diagnostics'
@@ -77,6 +79,8 @@ TOPICS = {
     TOPIC_HEAD_POSE: ('geometry_msgs/msg/PoseStamped', QOS_SENSOR),
     TOPIC_HEAD_TWIST: ('geometry_msgs/msg/TwistStamped', QOS_SENSOR),
     TOPIC_TRACKER_STATE: ('std_msgs/msg/String', QOS_LATCHED),
+    TOPIC_MEASURED_JOINT_STATES: ('sensor_msgs/msg/JointState', QOS_SENSOR),
+    TOPIC_MEASURED_BODY: ('geometry_msgs/msg/PolygonStamped', QOS_SENSOR),
     TOPIC_IMAGE: ('sensor_msgs/msg/Image', QOS_SENSOR),
     TOPIC_CLOCK: ('rosgraph_msgs/msg/Clock', QOS_DEFAULT),
     TOPIC_DIAGNOSTICS: ('diagnostic_msgs/msg/DiagnosticArray', QOS_DEFAULT),

@@ -15,10 +15,16 @@ the default; ``--robot FILE`` (offline tools, ``fish up``) or the ``robot`` para
       ...
     joints: [joint_1, joint_2, ...]   # optional: one fewer than links, head to tail
     markers: {distance_m: 0.08, radius_m: 0.012}  # on the head's axis, centred on it
+    body_markers:     # optional (none without it): markers of a third colour on the body
+      radius_m: 0.005
+      points: [joint_1, joint_2, joint_3, joint_4, joint_5, tail_tip]
     tank: {length_m: 3.0, width_m: 2.0}
 
 ``length_m`` is a link's full length, ``height_m`` the ellipse semi-axis normal to the
-swimming plane (the paper's a), ``width_m`` the in-plane semi-axis (b). Nothing here
+swimming plane (the paper's a), ``width_m`` the in-plane semi-axis (b). The body markers
+sit on the midline at chain points: ``joint_1`` .. ``joint_n`` (the joints, head to tail)
+and ``tail_tip`` (the end of the last link); ``points`` is a run of consecutive chain points
+from ``joint_1`` (the tracker chains them from the head, one link length apart). Nothing here
 imports rclpy.
 """
 
@@ -58,6 +64,25 @@ class Markers:
     radius_m: float = 0.012
 
 
+#: The name of the end of the last link among the chain points (after the joints).
+TAIL_TIP = 'tail_tip'
+
+
+@dataclass(frozen=True)
+class BodyMarkers:
+    """Markers of a third colour on the body's midline, at chain points (names), head first.
+
+    ``points`` holds joint names and :data:`TAIL_TIP`; empty: no body markers.
+    """
+
+    radius_m: float = 0.005
+    points: tuple = ()
+
+    @property
+    def count(self):
+        return len(self.points)
+
+
 @dataclass(frozen=True)
 class Tank:
     """The tank's inside extent along x (length) and y (width) of the ``tank`` frame."""
@@ -88,6 +113,7 @@ class Robot:
     markers: Markers
     tank: Tank
     source: str = ''
+    body_markers: BodyMarkers = BodyMarkers()
 
     @property
     def n_links(self):
@@ -127,6 +153,34 @@ class Robot:
     @property
     def body_length_m(self):
         return sum(self.lengths_m)
+
+    @property
+    def chain_point_names(self):
+        """The points of the chain behind the head: every joint, then :data:`TAIL_TIP`."""
+        return tuple(self.joints) + (TAIL_TIP,)
+
+    def chain_points(self, x, y, yaw, joint_angles):
+        """Tank positions (n_joints + 1, 2) of the joints and the tail tip, head to tail.
+
+        Args:
+            x, y, yaw: the head's pose in ``tank`` (the origin of ``fish_head``: the centre of
+                the head link), m and rad.
+            joint_angles: n_joints angles, head to tail, rad (the contract's sign: a positive
+                angle turns the link behind counter-clockwise, the tail to the fish's right).
+        """
+        angles = [float(a) for a in joint_angles]
+        if len(angles) != self.n_joints:
+            raise RobotError(f'{self.name} has {self.n_joints} joints, received '
+                             f'{len(angles)} joint angles')
+        theta = yaw + math.pi  # the head link, pointing backwards
+        px = x + 0.5 * self.head_length_m * math.cos(theta)
+        py = y + 0.5 * self.head_length_m * math.sin(theta)
+        out = [(px, py)]
+        for length, alpha in zip(self.driven_link_lengths_m, angles, strict=True):
+            theta += alpha
+            px, py = px + length * math.cos(theta), py + length * math.sin(theta)
+            out.append((px, py))
+        return out
 
     def describe(self):
         return (f'{self.name} ({self.n_links} links, {self.n_joints} joints, '
@@ -184,7 +238,8 @@ def _mapping(value, where, allowed):
 
 def robot_from_mapping(data, source='robot description'):
     """A :class:`Robot` from a robot file's content; every fault names the key and value."""
-    data = _mapping(data, source, ('name', 'links', 'joints', 'markers', 'tank'))
+    data = _mapping(data, source, ('name', 'links', 'joints', 'markers', 'body_markers',
+                                   'tank'))
     links_data = data.get('links')
     if not isinstance(links_data, list) or len(links_data) < 2:
         raise RobotError(f'{source}: links must be a list of at least 2 links (the head and '
@@ -219,8 +274,38 @@ def robot_from_mapping(data, source='robot description'):
             f'{markers.radius_m:g} m) do not fit on the head ({links[0].length_m:g} m long)')
     t = _mapping(data.get('tank', {}), f'{source}: tank', ('length_m', 'width_m'))
     tank = Tank(**{k: _number(v, f'{source}: tank.{k}') for k, v in t.items()})
+    body = _body_markers(data.get('body_markers'), source, links, tuple(joints), markers)
     return Robot(str(data.get('name', Path(str(source)).stem)), tuple(links), tuple(joints),
-                 markers, tank, str(source))
+                 markers, tank, str(source), body)
+
+
+def _body_markers(data, source, links, joints, markers):
+    where = f'{source}: body_markers'
+    if data is None:
+        return BodyMarkers()
+    data = _mapping(data, where, ('radius_m', 'points'))
+    radius = _number(data.get('radius_m', BodyMarkers.radius_m), f'{where}.radius_m')
+    points = data.get('points', [])
+    chain = list(joints) + [TAIL_TIP]
+    if not isinstance(points, list) or not all(isinstance(p, str) for p in points):
+        raise RobotError(f'{where}.points must be a list of chain point names ({chain[0]} .. '
+                         f'{TAIL_TIP}), received {points!r}')
+    if points and (len(points) < 2 or points != chain[:len(points)]):
+        raise RobotError(
+            f'{where}.points must be a run of at least 2 consecutive chain points from '
+            f'{chain[0]}, head to tail ({", ".join(chain)}), received {points}: the tracker '
+            'chains them from the head one link length apart')
+    if points:
+        gap = links[0].length_m / 2 - markers.distance_m / 2 - markers.radius_m
+        if radius > gap + 1e-12:
+            raise RobotError(
+                f'{where}.radius_m = {radius:g} m: the marker at {chain[0]} would touch the '
+                f'rear head marker ({gap:g} m of the head are free behind it)')
+        shortest = min(link.length_m for link in links[1:len(points)])
+        if 2 * radius >= shortest:
+            raise RobotError(f'{where}.radius_m = {radius:g} m: neighbouring body markers '
+                             f'would touch (the shortest link is {shortest:g} m)')
+    return BodyMarkers(radius, tuple(points))
 
 
 def shipped_robots():

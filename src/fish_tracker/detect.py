@@ -129,12 +129,18 @@ def components(mask):
     return labels, ndimage.find_objects(labels) if n else []
 
 
-def _coverage(patch, inside, others):
-    """Per-pixel covered fraction of a marker in ``patch`` (float weights 0..1)."""
+def _coverage(patch, inside, others, foreign=None):
+    """Per-pixel covered fraction of a marker in ``patch`` (float weights 0..1).
+
+    ``foreign``: pixels of another marker's colour beside this one. Its colour then joins
+    the background and the marker's as a third end member, so an edge pixel that mixes the
+    two markers is weighted by the marker's share alone (not pulled down by the other's).
+    """
     x = patch.astype(np.float32)
     if x.ndim == 2:
         x = x[..., None]
-    outside = ~ndimage.binary_dilation(inside | others, iterations=1)
+    busy = inside | others if foreign is None else inside | others | foreign
+    outside = ~ndimage.binary_dilation(busy, iterations=1)
     if outside.sum() < 3:
         return inside.astype(np.float32)
     background = np.median(x[outside], axis=0)
@@ -144,12 +150,30 @@ def _coverage(patch, inside, others):
     norm = float(span @ span)
     if norm < 1.0:
         return inside.astype(np.float32)
-    w = np.clip(((x - background) @ span) / norm, 0.0, 1.0)
+    d = x - background
+    if foreign is not None and foreign.any() and x.shape[-1] == 3:
+        other = x[foreign].mean(axis=0) - background
+        gram = np.array([[norm, float(span @ other)], [float(span @ other), float(other @ other)]])
+        if abs(np.linalg.det(gram)) > 1e-3 * norm * max(float(other @ other), 1.0):
+            # least squares d = a span + b other; a is the marker's share
+            a_row = np.linalg.solve(gram, np.eye(2))[0]
+            w = (d @ span) * a_row[0] + (d @ other) * a_row[1]
+            return _denoised(w, outside, others).astype(np.float32)
+    return _denoised((d @ span) / norm, outside, others)
+
+
+def _denoised(w, outside, others):
+    """Weights clipped to 0..1, less the sensor noise: the background pixels' spread of the
+    weight (a robust sigma) is subtracted from every weight and the rest rescaled, so the
+    many background pixels of a small marker's window add little noise to its centroid."""
+    sigma = 1.4826 * float(np.median(np.abs(w[outside] - np.median(w[outside]))))
+    t = min(2.0 * sigma, 0.5)
+    w = np.clip((w - t) / (1.0 - t), 0.0, 1.0)
     w[others] = 0.0
     return w
 
 
-def find_blobs(image, mask, limits, offset=(0, 0), pad=3, frame_shape=None):
+def find_blobs(image, mask, limits, offset=(0, 0), pad=3, frame_shape=None, exclude=None):
     """Candidate markers among the components of ``mask`` (both of shape H x W).
 
     Args:
@@ -161,6 +185,8 @@ def find_blobs(image, mask, limits, offset=(0, 0), pad=3, frame_shape=None):
         frame_shape: (H, W) of the full frame when ``image`` is a patch of it: a component
             that touches a patch edge inside the frame is cut off, so it is skipped (the
             search that made the patch finds it whole from another patch).
+        exclude: optional boolean (H, W) of pixels of other markers' colours: no background,
+            and their colour is unmixed from the marker's in the edge pixels they share.
 
     Returns:
         list of :class:`Blob` in full-frame pixel coordinates, largest first.
@@ -188,7 +214,8 @@ def find_blobs(image, mask, limits, offset=(0, 0), pad=3, frame_shape=None):
         lab = labels[r0:r1, c0:c1]
         inside = lab == label
         others = (lab != 0) & ~inside
-        weights = _coverage(image[r0:r1, c0:c1], inside, others)
+        foreign = None if exclude is None else exclude[r0:r1, c0:c1] & ~inside
+        weights = _coverage(image[r0:r1, c0:c1], inside, others, foreign)
         total = float(weights.sum())
         if total <= 0:
             continue

@@ -18,6 +18,13 @@ Per frame (:meth:`Tracker.process`):
    itself is the frame's measurement, unfiltered.
 5. **State.** ``tracking`` when a pair is found, else ``lost`` with the reason (which marker
    is missing, or no pair at the marker distance); the next good frame recovers.
+6. **Body markers** (``body``, a :class:`~fish_tracker.body.BodyConfig`; None: none, and
+   nothing of the above changes). With the head found, the blobs of the body colour are
+   searched at full resolution in a box around the last frame's body markers (when all were
+   found), else in the box the body can reach from the head; ordered head to tail along the
+   chain and turned into joint angles and the midline by :mod:`fish_tracker.body`. A frame
+   whose markers cannot be ordered gives no joints (``body_state`` says why), never a
+   guessed order.
 
 mono8 frames carry no colour: the markers are then the bright blobs (value >=
 ``mono_threshold``), and the larger blob is the front marker (make the front marker the
@@ -31,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fish_msgs_py.robot import PROTOTYPE
+from fish_tracker.body import BodyConfig, OrderError, measure
 from fish_tracker.detect import (
     GREEN,
     RED,
@@ -68,6 +76,7 @@ class TrackerConfig:
     image_points: tuple | None = None  # None: the image corners
     tank_points: tuple | None = None  # None: the tank's corners
     tank_size: tuple = TANK_SIZE_M  # for the default calibration, m
+    body: BodyConfig | None = None  # the body markers; None: none
 
     def check(self):
         self.front.check('front marker')
@@ -86,6 +95,8 @@ class TrackerConfig:
                                f'{self.coarse_stride}')
         if (self.image_points is None) != (self.tank_points is None):
             raise TrackerError('give both image_points and tank_points, or neither')
+        if self.body is not None:
+            self.body.check((self.front, self.rear))
         return self
 
 
@@ -109,6 +120,14 @@ class TrackResult:
     candidates: tuple = (0, 0)
     processing_s: float = 0.0
     stamp: float = 0.0
+    #: body markers (when configured): joint angles (n_joints,) rad, NaN where unmeasured,
+    #: or None when the frame gave no body (no head, mono, or the markers not orderable)
+    joint_angles: np.ndarray | None = None
+    body_points: np.ndarray | None = None  # (count, 2) in tank, NaN where missing
+    midline: np.ndarray | None = None  # the same points in fish_head
+    body_state: str = ''  # '' (no body markers), 'measured', or why not
+    body_missing: int = 0  # markers missing from the ordered chain
+    body_candidates: int = 0  # blobs of the body colour searched
 
 
 class AlphaBeta:
@@ -152,6 +171,13 @@ class Tracker:
         self.found = 0
         self.lost = 0
         self.last_reason = ''
+        # body markers: frames measured, frames not orderable, markers and joints missing
+        self.body_measured = 0
+        self.body_unordered = 0
+        self.body_markers_missing = 0
+        self.body_joints_unmeasured = 0
+        self.last_body_reason = ''
+        self._last_body_px = None  # (count, 2) pixels of the last complete body
 
     # --- calibration -------------------------------------------------------------------
 
@@ -207,6 +233,8 @@ class Tracker:
         if result is None or not result.found:
             result = self._search_full(image, kind, H)
         result.stamp = float(timestamp)
+        if self.config.body is not None:
+            self._measure_body(image, kind, H, result)
         self._finish(result, timestamp)
         result.processing_s = time.perf_counter() - start
         return result
@@ -307,6 +335,102 @@ class Tracker:
         return TrackResult(True, 'tracking', x=float(pos[0]), y=float(pos[1]), yaw=yaw,
                            confidence=float(max(0.0, 1.0 - rel / c.distance_tolerance)),
                            front_px=(f.u, f.v), rear_px=(r.u, r.v), candidates=counts)
+
+    # --- body markers ----------------------------------------------------------------
+
+    def _measure_body(self, image, kind, H, result):
+        c = self.config.body
+        if kind == 'mono' or not result.found:
+            result.body_state = ('mono frame: no colour for the body markers' if kind == 'mono'
+                                 else 'no head pose')
+            self._last_body_px = None
+            return
+        pf, pr = H.to_tank(np.array(result.front_px)), H.to_tank(np.array(result.rear_px))
+        x, y = 0.5 * (pf + pr)
+        yaw = result.yaw
+        boxes = [self._body_box(H, image.shape, x, y, result)]
+        if boxes[0] is not None:
+            boxes.append(None)  # the region first, then the whole reach when it falls short
+        bodies, reason = [], ''
+        for box in boxes:
+            pts = self._body_candidates(image, H, box or self._body_reach_box(H, image.shape,
+                                                                              x, y))
+            result.body_candidates = len(pts)
+            try:
+                bodies.append(measure(pts, x, y, yaw, c))
+            except OrderError as exc:
+                reason = f'body markers not ordered: {exc}'
+                continue
+            if bodies[-1].missing == 0:
+                break
+        if not bodies:
+            self.body_unordered += 1
+            self.last_body_reason = result.body_state = reason
+            self._last_body_px = None
+            return
+        body = min(bodies, key=lambda b: b.missing)
+        result.joint_angles, result.body_points, result.midline = (
+            body.joint_angles, body.points, body.midline)
+        result.body_missing = body.missing
+        unmeasured = len(c.joint_names) - body.measured_joints
+        self.body_measured += 1
+        self.body_markers_missing += body.missing
+        self.body_joints_unmeasured += unmeasured
+        if body.missing:
+            result.body_state = (f'{body.missing} of {c.count} body markers missing: '
+                                 f'{unmeasured} joint(s) unmeasured')
+            self.last_body_reason = result.body_state
+            self._last_body_px = None
+        else:
+            result.body_state = 'measured'
+            self._last_body_px = H.to_image(body.points)
+
+    def _body_box(self, H, shape, x, y, result):
+        if self._last_body_px is None:
+            return None
+        m = self.config.roi_margin_px
+        px = np.vstack([self._last_body_px, [result.front_px, result.rear_px]])
+        return self._clip_box(px.min(axis=0) - m, px.max(axis=0) + m, shape)
+
+    def _body_reach_box(self, H, shape, x, y):
+        c = self.config.body
+        reach = (c.first_offset_m + sum(c.spacings_m[:c.count - 1])) * (
+            1 + c.spacing_tolerance) + 2 * c.radius_m
+        corners = H.to_image(np.array([[x - reach, y - reach], [x + reach, y - reach],
+                                       [x + reach, y + reach], [x - reach, y + reach]]))
+        return self._clip_box(corners.min(axis=0), corners.max(axis=0), shape)
+
+    @staticmethod
+    def _clip_box(lo, hi, shape):
+        h, w = shape[:2]
+        return (int(max(lo[0], 0)), int(min(np.ceil(hi[0]), w)), int(max(lo[1], 0)),
+                int(min(np.ceil(hi[1]), h)))
+
+    def _body_candidates(self, image, H, box):
+        u0, u1, v0, v1 = box
+        if u1 - u0 < 2 or v1 - v0 < 2:
+            return np.empty((0, 2))
+        patch = image[v0:v1, u0:u1]
+        c = self.config
+        # the head markers' pixels are no background of a body marker beside them
+        mask, front, rear = colour_masks(patch, [c.body.colour, c.front, c.rear])
+        blobs = find_blobs(patch, mask, self._body_limits(H, image.shape), (v0, u0),
+                           frame_shape=image.shape[:2], exclude=front | rear)
+        if not blobs:
+            return np.empty((0, 2))
+        return H.to_tank(np.array([b.uv for b in blobs])).reshape(-1, 2)
+
+    def _body_limits(self, H, shape):
+        key = (id(H), shape[:2])
+        if getattr(self, '_body_limits_key', None) != key:
+            h, w = shape[:2]
+            r_px = self.config.body.radius_m * H.pixels_per_metre(H.to_tank([w / 2, h / 2]))
+            area = math.pi * r_px * r_px
+            base = self.config.limits
+            self._body_limits_cache = BlobLimits(max(1.0, 0.25 * area), 4.0 * area + 20.0,
+                                                 base.min_fill, base.max_aspect)
+            self._body_limits_key = key
+        return self._body_limits_cache
 
     def _finish(self, result, timestamp):
         dt = None if self._last_stamp is None else timestamp - self._last_stamp

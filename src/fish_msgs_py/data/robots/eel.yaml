@@ -13,4 +13,7 @@ links:
   - {name: link_7, length_m: 0.070, mass_kg: 0.05, height_m: 0.022, width_m: 0.015}
   - {name: tail,   length_m: 0.080, mass_kg: 0.01, height_m: 0.030, width_m: 0.004}
 markers: {distance_m: 0.06, radius_m: 0.01}
+body_markers:
+  radius_m: 0.005
+  points: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6, joint_7, joint_8, tail_tip]
 tank: {length_m: 4.0, width_m: 2.0}
