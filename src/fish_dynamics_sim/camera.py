@@ -9,7 +9,10 @@ image corners are the tank corners, the tank's x to the right of the image and y
 integers). It does not import the tracker.
 
 Markers sit on the head's axis, ``marker_distance_m / 2`` ahead of and behind the centre of
-the head (the origin of ``fish_head``): the front one red, the rear one green.
+the head (the origin of ``fish_head``): the front one red, the rear one green. Body markers
+(``body_points``: chain point names, ``joint_1`` .. ``joint_n`` and ``tail_tip``; blue by
+default) sit on the midline at those points of the link chain laid out from the head pose
+and the joint angles (``render(x, y, yaw, joint_angles)``; without angles none are drawn).
 """
 
 import math
@@ -49,6 +52,12 @@ class CameraConfig:
     occlude: str = ''  # '', 'front', 'rear' or 'both'
     distractors: list = field(default_factory=list)  # [(x, y, 'front'|'rear'), ...]
     supersample: int = 4
+    body_points: tuple = ()  # chain point names to draw body markers at; () none
+    body_rgb: tuple = (45, 60, 225)
+    body_marker_radius_m: float = PROTOTYPE.body_markers.radius_m
+    head_length_m: float = PROTOTYPE.head_length_m
+    link_lengths_m: tuple = PROTOTYPE.driven_link_lengths_m
+    joint_names: tuple = PROTOTYPE.joints
 
     def check(self):
         if self.encoding not in ENCODINGS:
@@ -65,6 +74,17 @@ class CameraConfig:
                              f'{self.lighting_gradient}')
         if self.noise_sigma < 0 or self.blur_sigma_px < 0:
             raise ValueError('noise_sigma and blur_sigma_px must be >= 0')
+        known = tuple(self.joint_names) + ('tail_tip',)
+        unknown = [p for p in self.body_points if p not in known]
+        if unknown:
+            raise ValueError(f'camera body marker points {unknown} are not chain points; '
+                             f'known: {", ".join(known)}')
+        if self.body_points and not 0 < self.body_marker_radius_m < 0.5:
+            raise ValueError(f'camera body marker radius must be 0..0.5 m, received '
+                             f'{self.body_marker_radius_m}')
+        if len(self.body_rgb) != 3 or not all(0 <= v <= 255 for v in self.body_rgb):
+            raise ValueError(f'camera body marker colour is three values 0..255, received '
+                             f'{list(self.body_rgb)}')
         return self
 
 
@@ -100,8 +120,24 @@ class VirtualCamera:
         d = np.array([math.cos(yaw), math.sin(yaw)])
         return np.array([x, y]) + half * d, np.array([x, y]) - half * d
 
-    def render(self, x, y, yaw):
-        """One frame for head pose (x, y, yaw) in ``tank``: (H, W, 3) or (H, W) uint8."""
+    def chain_points(self, x, y, yaw, joint_angles):
+        """{chain point name: tank (x, y)} of the joints and the tail tip (contract's sign)."""
+        c = self.config
+        theta = yaw + math.pi
+        p = np.array([x, y]) + 0.5 * c.head_length_m * np.array([math.cos(theta),
+                                                                  math.sin(theta)])
+        out = {}
+        names = tuple(c.joint_names) + ('tail_tip',)
+        for name, length, alpha in zip(names, tuple(c.link_lengths_m) + (0.0,),
+                                       tuple(joint_angles) + (0.0,), strict=True):
+            out[name] = p
+            theta += alpha
+            p = p + length * np.array([math.cos(theta), math.sin(theta)])
+        return out
+
+    def render(self, x, y, yaw, joint_angles=None):
+        """One frame for head pose (x, y, yaw) in ``tank`` and, when body markers are drawn,
+        the joint angles (rad, head to tail): (H, W, 3) or (H, W) uint8."""
         c = self.config
         frame = self._bg_frame.copy()
         front, rear = self.marker_positions(x, y, yaw)
@@ -116,6 +152,12 @@ class VirtualCamera:
             if c.occlude not in (name, 'both'):
                 shapes.append(('disc', (pos[0], pos[1], radius[name]), marker_rgb[name]))
         self._draw(frame, shapes)
+        if c.body_points and joint_angles is not None:
+            points = self.chain_points(x, y, yaw, joint_angles)
+            rgb = (160, 160, 160) if mono else c.body_rgb
+            for name in c.body_points:  # one small patch each, not one over the whole body
+                self._draw(frame, [('disc', (points[name][0], points[name][1],
+                                             c.body_marker_radius_m), rgb)])
         for dx, dy, which in c.distractors:
             self._draw(frame, [('disc', (dx, dy, radius[which]), marker_rgb[which])])
         if c.noise_sigma > 0:

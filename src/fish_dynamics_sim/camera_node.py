@@ -6,7 +6,10 @@ this participant loads the shared-memory Fast DDS profile, while the sim's 50 Hz
 none and can never be held up by a shared-memory port opening when a participant joins (see
 :mod:`fish_msgs_py.dds`). Each frame shows the head pose of an odom message and carries its
 stamp, at ``camera_rate`` frames per second of the sim's time, so the tracker's poses match
-odom by stamp exactly, as when the sim drew the frames itself.
+odom by stamp exactly, as when the sim drew the frames itself. With body markers
+(``camera_body_markers``) it also takes ``joint_states`` and draws a frame with the joint
+angles of the same stamp (the sim stamps both alike); a frame whose joint states have not
+come by the next due frame is drawn without body markers.
 """
 
 import dataclasses
@@ -16,7 +19,7 @@ import sys
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import Image, JointState
 
 from fish_dynamics_sim.camera import OCCLUDE, CameraConfig, VirtualCamera
 from fish_dynamics_sim.simulator import SimulationError
@@ -42,7 +45,24 @@ PARAMETERS = {
     'camera_distractors': ([0.0], 'flat x0, y0, x1, y1, ... [m] of blobs of the front '
                                   "marker's colour; [0.0]: none", None),
     'camera_seed': (0, 'seed of the camera noise', None),
+    'camera_body_markers': ('robot', "body markers to draw: 'robot' (the robot file's "
+                                     "points), 'none', or chain point names joined by commas "
+                                     '(joint_1, ..., tail_tip)', None),
+    'camera_body_marker_rgb': ([45.0, 60.0, 225.0], 'body marker colour, R, G, B (0..255)',
+                               None),
+    'camera_body_marker_radius_m': (0.0, "body marker radius [m]; 0: the robot's",
+                                    _range(0, 0.5)),
 }
+
+
+def body_points(value, robot):
+    """The chain points of ``camera_body_markers`` (see its description)."""
+    value = str(value).strip()
+    if value in ('robot', ''):
+        return tuple(robot.body_markers.points)
+    if value == 'none':
+        return ()
+    return tuple(v.strip() for v in value.split(',') if v.strip())
 
 
 def camera_from_parameters(p, robot):
@@ -60,7 +80,13 @@ def camera_from_parameters(p, robot):
             encoding=p['camera_encoding'], noise_sigma=p['camera_noise'],
             blur_sigma_px=p['camera_blur_px'],
             lighting_gradient=p['camera_lighting_gradient'], occlude=p['camera_occlude'],
-            distractors=[(x, y, 'front') for x, y in zip(flat[::2], flat[1::2], strict=True)])
+            distractors=[(x, y, 'front') for x, y in zip(flat[::2], flat[1::2], strict=True)],
+            body_points=body_points(p['camera_body_markers'], robot),
+            body_rgb=tuple(int(v) for v in p['camera_body_marker_rgb']),
+            body_marker_radius_m=p['camera_body_marker_radius_m'] or (
+                robot.body_markers.radius_m),
+            head_length_m=robot.head_length_m, link_lengths_m=robot.driven_link_lengths_m,
+            joint_names=tuple(robot.joints))
         return VirtualCamera(config, rng=p['camera_seed'])
     except ValueError as exc:
         raise SimulationError(str(exc)) from None
@@ -87,6 +113,12 @@ class CameraNode(Node):
                                          qos.for_topic(contract.TOPIC_IMAGE))
         self.create_subscription(Odometry, contract.TOPIC_ODOM, self._on_odom,
                                  qos.for_topic(contract.TOPIC_ODOM))
+        self.joint_names = list(robot.joints)
+        self._angles = {}  # stamp -> joint angles, the last few
+        self._pending = None  # (stamp, odom) of a due frame waiting for its joint states
+        if self.camera.config.body_points:
+            self.create_subscription(JointState, contract.TOPIC_JOINT_STATES, self._on_joints,
+                                     qos.for_topic(contract.TOPIC_JOINT_STATES))
         self.get_logger().info(f'virtual camera up: {p["camera_width"]} x '
                                f'{p["camera_height"]} {p["camera_encoding"]} at '
                                f'{p["camera_rate"]:g} Hz of sim time')
@@ -111,9 +143,36 @@ class CameraNode(Node):
             return
         # the sim's own schedule: a frame at the first state at or after one is due
         self._next = max(self._next + self.period, t)
+        if not self.camera.config.body_points:
+            self._publish(msg)
+            return
+        if self._pending is not None:  # its joint states never came: draw it without them
+            self._publish(self._pending[1])
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if key in self._angles:
+            self._pending = None
+            self._publish(msg, self._angles[key])
+        else:
+            self._pending = (key, msg)
+
+    def _on_joints(self, msg):
+        try:
+            by_name = dict(zip(msg.name, msg.position, strict=True))
+            angles = [float(by_name[n]) for n in self.joint_names]
+        except (KeyError, ValueError):
+            return
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        self._angles[key] = angles
+        while len(self._angles) > 50:
+            self._angles.pop(next(iter(self._angles)))
+        if self._pending is not None and self._pending[0] == key:
+            odom, self._pending = self._pending[1], None
+            self._publish(odom, angles)
+
+    def _publish(self, msg, joint_angles=None):
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         yaw = 2.0 * math.atan2(q.z, q.w)
-        pixels = self.camera.render(p.x, p.y, yaw)
+        pixels = self.camera.render(p.x, p.y, yaw, joint_angles)
         image = Image()
         image.header.stamp = msg.header.stamp
         image.header.frame_id = contract.FRAME_CAMERA

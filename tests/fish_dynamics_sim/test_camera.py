@@ -59,3 +59,32 @@ def test_the_same_seed_gives_the_same_noisy_frame_and_a_gradient_darkens_the_rig
 def test_bad_camera_settings_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         VirtualCamera(CameraConfig(**kwargs))
+
+
+def test_body_markers_are_drawn_at_the_chain_points_of_the_joint_angles():
+    # the chain laid out here: joint_1 half the head (0.115 m) behind the head's centre, then
+    # links of 0.08 m (four) and 0.11 m, each turned counter-clockwise by its joint angle
+    names = ('joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'tail_tip')
+    cam = VirtualCamera(CameraConfig(width=1280, height=720, body_points=names,
+                                     body_marker_radius_m=0.006))
+    x, y, yaw, alphas = 1.5, 1.0, 0.4, [0.3, -0.2, 0.25, -0.3, 0.5]
+    theta = yaw + math.pi
+    p = (x + 0.0575 * math.cos(theta), y + 0.0575 * math.sin(theta))
+    points = [p]
+    for length, a in zip((0.08, 0.08, 0.08, 0.08, 0.11), alphas, strict=True):
+        theta += a
+        p = (p[0] + length * math.cos(theta), p[1] + length * math.sin(theta))
+        points.append(p)
+    frame = cam.render(x, y, yaw, alphas)
+    for px, py in points:
+        assert pixel(frame, cam, px, py).tolist() == list(cam.config.body_rgb)
+    # between two markers: water; without joint angles no body markers at all
+    mid = 0.5 * (np.array(points[2]) + np.array(points[3]))
+    assert pixel(frame, cam, *mid).tolist() == list(cam.config.water_rgb)
+    plain = cam.render(x, y, yaw)
+    assert pixel(plain, cam, *points[3]).tolist() == list(cam.config.water_rgb)
+
+
+def test_unknown_body_marker_points_are_refused():
+    with pytest.raises(ValueError, match=r"points \['fin'\] are not chain points"):
+        CameraConfig(body_points=('joint_1', 'fin')).check()

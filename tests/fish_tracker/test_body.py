@@ -267,3 +267,18 @@ def test_a_marker_count_that_does_not_fit_the_robot_is_refused(count):
 def test_a_count_beyond_the_joints_is_refused_by_the_core():
     with pytest.raises(TrackerError, match='7 do not fit a robot of 5 joints'):
         BodyConfig(count=7).check()
+
+
+def test_virtual_camera_frames_with_body_markers_give_the_joint_angles_within_1_degree():
+    from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
+
+    cam = VirtualCamera(CameraConfig(width=W, height=H, body_points=PROTOTYPE.body_markers.points,
+                                     noise_sigma=4.0, blur_sigma_px=0.8), rng=2)
+    rng = np.random.default_rng(9)
+    tracker = body_tracker()
+    for i in range(15):
+        x, y, yaw, alphas = random_fish(rng)
+        r = tracker.process(cam.render(x, y, yaw, alphas), 'colour', i / 30)
+        assert r.body_state == 'measured', r.body_state
+        assert np.all(np.degrees([angle_error(a, b) for a, b in zip(
+            r.joint_angles, alphas, strict=True)]) <= 1.0)
