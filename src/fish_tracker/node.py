@@ -2,7 +2,12 @@
 
 Publishes ``head_pose`` only when both markers are found (stamped with the image's stamp),
 ``head_twist`` (the filter's velocity and yaw rate, in ``tank``), ``tracker_state``
-(latched: ``tracking`` or ``lost: <reason>``, on every change) and ``/diagnostics``.
+(latched: ``tracking`` or ``lost: <reason>``, on every change) and ``/diagnostics``. With
+body markers (``body_markers`` > 0, by default the robot file's), also
+``measured_joint_states`` (the joint angles, the image's stamp; NaN for a joint whose two
+links were not both seen) and ``measured_body`` (the head's centre and the body markers
+found, head to tail, in ``tank``), for every frame whose head was found and whose body
+markers could be ordered; ``/diagnostics`` counts the rest.
 """
 
 import math
@@ -12,16 +17,19 @@ from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import String
 
-from fish_msgs_py import contract, qos
+from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.params import declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.params import int_range as _i
+from fish_msgs_py.robot import PROTOTYPE
 from fish_msgs_py.runner import run_node
+from fish_tracker.body import BLUE, BodyConfig
 from fish_tracker.detect import GREEN, RED, BlobLimits, MarkerColour
 from fish_tracker.errors import TrackerError
 from fish_tracker.image import decode
@@ -57,6 +65,15 @@ PARAMETERS = {
     'rear_hue_max': (GREEN.hue_max, 'rear marker hue range end [deg]', _f(0, 360)),
     'rear_sat_min': (GREEN.sat_min, 'rear marker lowest saturation (0..1)', _f(0, 1)),
     'rear_val_min': (GREEN.val_min, 'rear marker lowest value (0..1)', _f(0, 1)),
+    'body_hue_min': (BLUE.hue_min, 'body marker hue range start [deg]', _f(0, 360)),
+    'body_hue_max': (BLUE.hue_max, 'body marker hue range end [deg]', _f(0, 360)),
+    'body_sat_min': (BLUE.sat_min, 'body marker lowest saturation (0..1)', _f(0, 1)),
+    'body_val_min': (BLUE.val_min, 'body marker lowest value (0..1)', _f(0, 1)),
+    'body_spacing_tolerance': (BodyConfig.spacing_tolerance, 'accepted relative error of '
+                               'the distance between neighbouring body markers',
+                               _f(0.01, 0.49)),
+    'body_max_joint_angle': (BodyConfig.max_joint_angle, 'largest joint angle the body '
+                             'marker chain accepts [rad]', _f(0.05, 3.1)),
     'min_area': (_L.min_area, 'smallest marker blob [px]', _f(1, 1e6)),
     'max_area': (_L.max_area, 'largest marker blob [px]', _f(1, 1e7)),
     'min_fill': (_L.min_fill, 'lowest blob area over its bounding box (a disc: 0.785)',
@@ -91,7 +108,19 @@ class TrackerNode(Node):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
         self.robot, p = declare_robot(self, ROBOT_PARAMETERS)
         p.update(declare_read_only(self, PARAMETERS))
-        self.tracker = Tracker(config_from_parameters(p))
+        self.declare_parameter('body_markers', self.robot.body_markers.count,
+                               ParameterDescriptor(description=BODY_MARKERS_HELP,
+                                                   read_only=True))
+        p['body_markers'] = self.get_parameter('body_markers').value
+        self.tracker = Tracker(config_from_parameters(p, self.robot))
+        self.pub_joints = self.pub_body = None
+        if self.tracker.config.body is not None:
+            self.pub_joints = self.create_publisher(
+                JointState, contract.TOPIC_MEASURED_JOINT_STATES,
+                qos.for_topic(contract.TOPIC_MEASURED_JOINT_STATES))
+            self.pub_body = self.create_publisher(
+                PolygonStamped, contract.TOPIC_MEASURED_BODY,
+                qos.for_topic(contract.TOPIC_MEASURED_BODY))
         self.pub_pose = self.create_publisher(PoseStamped, contract.TOPIC_HEAD_POSE,
                                               qos.for_topic(contract.TOPIC_HEAD_POSE))
         self.pub_twist = self.create_publisher(TwistStamped, contract.TOPIC_HEAD_TWIST,
@@ -153,6 +182,14 @@ class TrackerNode(Node):
         twist.twist.linear.x, twist.twist.linear.y = result.vx, result.vy
         twist.twist.angular.z = result.yaw_rate
         self.pub_twist.publish(twist)
+        if self.pub_joints is not None and result.joint_angles is not None:
+            joints = convert.joint_state(result.joint_angles, self.tracker.config.body.joint_names,
+                                         stamp=msg.header.stamp)
+            self.pub_joints.publish(joints)
+            points = result.body_points[np.isfinite(result.body_points).all(axis=1)]
+            self.pub_body.publish(convert.polygon_stamped(
+                np.vstack([result.head_centre, points]),
+                frame_id=contract.FRAME_TANK, stamp=msg.header.stamp))
 
     def _image_age(self):
         return time.monotonic() - self.arrivals[-1] if self.arrivals else None
@@ -199,13 +236,36 @@ class TrackerNode(Node):
         status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: head markers',
                                   hardware_id='camera', level=level, message=message)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[status])
+        msg = DiagnosticArray(status=[status] + self._body_status())
         msg.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(msg)
 
 
-def config_from_parameters(p):
-    """A :class:`TrackerConfig` from the node's parameter values (a dict)."""
+    def _body_status(self):
+        t, body = self.tracker, self.tracker.config.body
+        if body is None:
+            return []
+        trouble = t.body_unordered or t.body_joints_unmeasured
+        status = DiagnosticStatus(
+            name=f'{self.get_fully_qualified_name()}: body markers', hardware_id='camera',
+            level=DiagnosticStatus.WARN if trouble and t.last_body_reason else
+            DiagnosticStatus.OK, message=t.last_body_reason or 'measured')
+        values = {'body_markers': body.count, 'frames_measured': t.body_measured,
+                  'frames_unordered': t.body_unordered,
+                  'markers_missing': t.body_markers_missing,
+                  'joints_unmeasured': t.body_joints_unmeasured,
+                  'last_body_reason': t.last_body_reason}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        return [status]
+
+
+BODY_MARKERS_HELP = ("body markers to find: the robot file's count (default; the prototype's "
+                     '6: one per joint and the tail tip) or 0 for none')
+
+
+def config_from_parameters(p, robot=None):
+    """A :class:`TrackerConfig` from the node's parameter values (a dict) and the robot."""
+    robot = robot or PROTOTYPE
     image_points, tank_points = list(p['image_points']), list(p['tank_points'])
     if image_points == [0.0] and tank_points == [0.0]:
         image_points = tank_points = None
@@ -230,7 +290,13 @@ def config_from_parameters(p):
         roi_margin_px=p['roi_margin_px'], coarse_stride=p['coarse_stride'],
         mono_threshold=p['mono_threshold'], filter_alpha=p['filter_alpha'],
         filter_beta=p['filter_beta'], image_points=image_points, tank_points=tank_points,
-        tank_size=(p['tank_length_m'], p['tank_width_m']))
+        tank_size=(p['tank_length_m'], p['tank_width_m']),
+        body=BodyConfig.from_robot(
+            robot, p.get('body_markers', robot.body_markers.count),
+            colour=MarkerColour(p['body_hue_min'], p['body_hue_max'], p['body_sat_min'],
+                                p['body_val_min']),
+            spacing_tolerance=p['body_spacing_tolerance'],
+            max_joint_angle=p['body_max_joint_angle']))
 
 
 def _help():
@@ -238,7 +304,10 @@ def _help():
         'usage: fish-tracker [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
         'The camera-tracker node: subscribes /camera/image_raw (rgb8, bgr8, mono8);',
         'publishes /fish/head_pose (only when both markers are found),',
-        '/fish/head_twist, /fish/tracker_state (latched) and /diagnostics.'],
+        '/fish/head_twist, /fish/tracker_state (latched) and /diagnostics; with body',
+        'markers /fish/measured_joint_states and /fish/measured_body.', '',
+        f"  body_markers        default the robot's ({PROTOTYPE.body_markers.count})",
+        f'  {"":19} ' + BODY_MARKERS_HELP],
         PARAMETERS, width=19, derived=ROBOT_PARAMETERS)
 
 

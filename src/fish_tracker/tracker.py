@@ -125,6 +125,7 @@ class TrackResult:
     joint_angles: np.ndarray | None = None
     body_points: np.ndarray | None = None  # (count, 2) in tank, NaN where missing
     midline: np.ndarray | None = None  # the same points in fish_head
+    head_centre: tuple | None = None  # the origin of fish_head in tank (the markers' middle)
     body_state: str = ''  # '' (no body markers), 'measured', or why not
     body_missing: int = 0  # markers missing from the ordered chain
     body_candidates: int = 0  # blobs of the body colour searched
@@ -348,6 +349,7 @@ class Tracker:
         pf, pr = H.to_tank(np.array(result.front_px)), H.to_tank(np.array(result.rear_px))
         x, y = 0.5 * (pf + pr)
         yaw = result.yaw
+        result.head_centre = (float(x), float(y))
         boxes = [self._body_box(H, image.shape, x, y, result)]
         if boxes[0] is not None:
             boxes.append(None)  # the region first, then the whole reach when it falls short
