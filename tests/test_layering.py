@@ -14,6 +14,7 @@ CORES = [
     'fish_servo_driver.protocols.ssc32', 'fish_servo_driver.calibration',
     'fish_servo_driver.controller', 'fish_servo_driver.transport', 'fish_servo_driver.emulator',
     'fish_tracker', 'fish_tracker.image', 'fish_tracker.homography', 'fish_tracker.detect',
+    'fish_tracker.body',
     'fish_tracker.tracker', 'fish_tracker.trajectory', 'fish_tracker.offline',
     'fish_dynamics_sim.camera', 'fish_msgs_py.dds', 'fish_msgs_py.bags', 'fish_msgs_py.robot',
     'fish_bringup.cli',
