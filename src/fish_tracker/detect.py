@@ -129,6 +129,29 @@ def components(mask):
     return labels, ndimage.find_objects(labels) if n else []
 
 
+def _dilate(mask):
+    """``ndimage.binary_dilation(mask)`` (the 4-neighbour cross, once), without its overhead
+    on the small patches of a marker."""
+    out = mask.copy()
+    out[1:] |= mask[:-1]
+    out[:-1] |= mask[1:]
+    out[:, 1:] |= mask[:, :-1]
+    out[:, :-1] |= mask[:, 1:]
+    return out
+
+
+def _erode(mask):
+    """``ndimage.binary_erosion(mask)`` (the cross, once; outside the patch counts as 0)."""
+    out = mask.copy()
+    out[0] = out[-1] = False
+    out[:, 0] = out[:, -1] = False
+    out[1:] &= mask[:-1]
+    out[:-1] &= mask[1:]
+    out[:, 1:] &= mask[:, :-1]
+    out[:, :-1] &= mask[:, 1:]
+    return out
+
+
 def _coverage(patch, inside, others, foreign=None):
     """Per-pixel covered fraction of a marker in ``patch`` (float weights 0..1).
 
@@ -140,11 +163,11 @@ def _coverage(patch, inside, others, foreign=None):
     if x.ndim == 2:
         x = x[..., None]
     busy = inside | others if foreign is None else inside | others | foreign
-    outside = ~ndimage.binary_dilation(busy, iterations=1)
+    outside = ~_dilate(busy)
     if outside.sum() < 3:
         return inside.astype(np.float32)
     background = np.median(x[outside], axis=0)
-    core = ndimage.binary_erosion(inside)
+    core = _erode(inside)
     marker = x[core].mean(axis=0) if core.sum() >= 1 else x[inside].mean(axis=0)
     span = marker - background
     norm = float(span @ span)
@@ -153,20 +176,26 @@ def _coverage(patch, inside, others, foreign=None):
     d = x - background
     if foreign is not None and foreign.any() and x.shape[-1] == 3:
         other = x[foreign].mean(axis=0) - background
-        gram = np.array([[norm, float(span @ other)], [float(span @ other), float(other @ other)]])
-        if abs(np.linalg.det(gram)) > 1e-3 * norm * max(float(other @ other), 1.0):
+        so, oo = float(span @ other), float(other @ other)
+        det = norm * oo - so * so
+        if abs(det) > 1e-3 * norm * max(oo, 1.0):
             # least squares d = a span + b other; a is the marker's share
-            a_row = np.linalg.solve(gram, np.eye(2))[0]
-            w = (d @ span) * a_row[0] + (d @ other) * a_row[1]
+            w = ((d @ span) * oo - (d @ other) * so) / det
             return _denoised(w, outside, others).astype(np.float32)
     return _denoised((d @ span) / norm, outside, others)
+
+
+def _median(values):
+    """The (upper) median of a 1-d array, without ``np.median``'s overhead on a few pixels."""
+    k = values.size // 2
+    return float(np.partition(values, k)[k])
 
 
 def _denoised(w, outside, others):
     """Weights clipped to 0..1, less the sensor noise: the background pixels' spread of the
     weight (a robust sigma) is subtracted from every weight and the rest rescaled, so the
     many background pixels of a small marker's window add little noise to its centroid."""
-    sigma = 1.4826 * float(np.median(np.abs(w[outside] - np.median(w[outside]))))
+    sigma = 1.4826 * _median(np.abs(w[outside] - _median(w[outside])))
     t = min(2.0 * sigma, 0.5)
     w = np.clip((w - t) / (1.0 - t), 0.0, 1.0)
     w[others] = 0.0

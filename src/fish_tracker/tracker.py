@@ -355,8 +355,8 @@ class Tracker:
             boxes.append(None)  # the region first, then the whole reach when it falls short
         bodies, reason = [], ''
         for box in boxes:
-            pts = self._body_candidates(image, H, box or self._body_reach_box(H, image.shape,
-                                                                              x, y))
+            box = box or self._body_reach_box(H, image.shape, x, y)
+            pts = self._body_candidates(image, H, box, result)
             result.body_candidates = len(pts)
             try:
                 bodies.append(measure(pts, x, y, yaw, c))
@@ -408,16 +408,26 @@ class Tracker:
         return (int(max(lo[0], 0)), int(min(np.ceil(hi[0]), w)), int(max(lo[1], 0)),
                 int(min(np.ceil(hi[1]), h)))
 
-    def _body_candidates(self, image, H, box):
+    def _body_candidates(self, image, H, box, result):
         u0, u1, v0, v1 = box
         if u1 - u0 < 2 or v1 - v0 < 2:
             return np.empty((0, 2))
         patch = image[v0:v1, u0:u1]
         c = self.config
-        # the head markers' pixels are no background of a body marker beside them
-        mask, front, rear = colour_masks(patch, [c.body.colour, c.front, c.rear])
+        mask = colour_masks(patch, [c.body.colour])[0]
+        # the head markers' pixels are no background of a body marker beside them (only the
+        # one at joint_1 can be): their colours are masked around the head alone
+        exclude = np.zeros_like(mask)
+        head = np.array([result.front_px, result.rear_px]) - (u0, v0)
+        reach = c.marker_radius_m * H.pixels_per_metre(H.to_tank(np.array(result.rear_px)))
+        hu0, hv0 = np.maximum(np.floor(head.min(axis=0) - reach - 4), 0).astype(int)
+        hu1, hv1 = np.minimum(np.ceil(head.max(axis=0) + reach + 4), (u1 - u0, v1 - v0)
+                              ).astype(int)
+        if hu1 > hu0 and hv1 > hv0:
+            front, rear = colour_masks(patch[hv0:hv1, hu0:hu1], [c.front, c.rear])
+            exclude[hv0:hv1, hu0:hu1] = front | rear
         blobs = find_blobs(patch, mask, self._body_limits(H, image.shape), (v0, u0),
-                           frame_shape=image.shape[:2], exclude=front | rear)
+                           frame_shape=image.shape[:2], exclude=exclude)
         if not blobs:
             return np.empty((0, 2))
         return H.to_tank(np.array([b.uv for b in blobs])).reshape(-1, 2)

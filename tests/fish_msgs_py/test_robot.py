@@ -1,5 +1,7 @@
 """The robot description: the prototype file holds the paper's numbers; bad files say why."""
 
+import math
+
 import pytest
 import yaml
 
@@ -62,6 +64,11 @@ def good():
     (lambda d: d.update(markers={'distance_m': 0.2}), 'do not fit on the head'),
     (lambda d: d.update(tank={'length_m': float('inf')}), 'tank.length_m must be a finite'),
     (lambda d: d.update(fins=3), r"unknown key\(s\) \['fins'\]"),
+    (lambda d: d['body_markers'].update(points=['joint_2', 'joint_3']),
+     'a run of at least 2 consecutive chain points from joint_1'),
+    (lambda d: d['body_markers'].update(points=['joint_1', 'fin']), 'consecutive chain points'),
+    (lambda d: d['body_markers'].update(radius_m=0.006), 'would touch the rear head marker'),
+    (lambda d: d['body_markers'].update(colour='blue'), r"unknown key\(s\) \['colour'\]"),
 ])
 def test_a_bad_robot_file_is_refused_with_the_key_and_value(change, match):
     data = good()
@@ -84,3 +91,23 @@ def test_a_parameter_that_contradicts_the_file_is_named():
     with pytest.raises(RobotError, match=r'lengths_m = \[0.1, 0.08\] contradicts the robot file'
                                          r' .*prototype.yaml \(lengths_m = \[0.115, 0.08'):
         PROTOTYPE.check_agrees('lengths_m', [0.1, 0.08], PROTOTYPE.lengths_m)
+
+
+def test_the_prototype_carries_a_body_marker_at_every_joint_and_the_tail_tip():
+    body = load_robot().body_markers
+    assert body.points == ('joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'tail_tip')
+    assert body.radius_m == 0.005
+    data = good()
+    del data['body_markers']
+    assert robot_from_mapping(data, 'my_fish.yaml').body_markers.count == 0  # none: as before
+
+
+def test_chain_points_lay_the_links_out_from_the_head_pose():
+    robot = load_robot()
+    # heading +y; joint_1 half the head behind the centre, each link turned by its angle
+    pts = robot.chain_points(1.0, 1.0, math.pi / 2, [math.pi / 2, 0, 0, 0, 0])
+    assert pts[0] == pytest.approx((1.0, 1.0 - 0.0575))
+    # a positive joint_1 turns link_1 counter-clockwise from pointing -y: it points +x,
+    # to the fish's right (the fish heads +y, its right is +x)
+    assert pts[1] == pytest.approx((1.08, 1.0 - 0.0575))
+    assert pts[-1] == pytest.approx((1.0 + 0.32 + 0.11, 1.0 - 0.0575))

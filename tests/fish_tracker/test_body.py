@@ -183,13 +183,14 @@ def _plausible(pts, alphas, shortest):
 
 
 def _check_never_wrong(config, links, rng, trials, distractors, max_angle):
-    placed = wrong = refused = 0
+    placed = wrong = refused = bodies = 0
     for _ in range(trials):
         x, y, yaw = rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-math.pi, math.pi)
         alphas = rng.uniform(-max_angle, max_angle, len(links))
         pts = chain(x, y, yaw, alphas, head=2 * config.first_offset_m, links=links)
         if not _plausible(pts, alphas, min(links)):
             continue
+        bodies += 1
         # blobs of the body colour elsewhere on a complete body (a distractor where a marker
         # is missing would stand in for it unseen, as it would for a person)
         keep = (rng.random(len(pts)) > rng.uniform(0, 0.5)) if not distractors else (
@@ -210,22 +211,22 @@ def _check_never_wrong(config, links, rng, trials, distractors, max_angle):
             c = perm[c]
             placed += 1
             wrong += not (c < len(truth) and truth[c] == marker)
-    return placed, wrong, refused
+    return placed / (bodies * (len(links) + 1)), wrong, refused / bodies
 
 
-# The prototype at up to the servos' +-1.2 rad on every joint; the eel (nine links) at up to
-# 1.0 rad: beyond that it can curl past a full turn, and a tail tip that comes back beside
-# the body with a marker missing can then be walked backwards (see README, body markers).
-@pytest.mark.parametrize('links, max_angle', [(LINKS_M, 1.2), ((0.07,) * 8 + (0.08,), 1.0)])
-def test_random_bodies_missing_and_extra_blobs_never_give_a_wrong_order(links, max_angle):
+# Joints up to the servos' +-1.2 rad, on the prototype and on a nine-link eel; bodies that
+# fold back past a U-turn or come back beside themselves are left out (the gates refuse
+# their markers, and a blob there could then stand in for one: see README, body markers).
+@pytest.mark.parametrize('links', [LINKS_M, (0.07,) * 8 + (0.08,)])
+def test_random_bodies_missing_and_extra_blobs_never_give_a_wrong_order(links):
     config = BodyConfig(count=len(links) + 1, spacings_m=links, first_offset_m=0.05,
                         joint_names=tuple(f'joint_{i + 1}' for i in range(len(links))))
     rng = np.random.default_rng(5)
-    placed, wrong, refused = _check_never_wrong(config, links, rng, 3000, 0, max_angle)
+    placed, wrong, refused = _check_never_wrong(config, links, rng, 3000, 0, 1.2)
     # refused: a step over a missing marker that also fits a later one (a bent body)
-    assert wrong == 0 and placed > 3000 * len(links) * 0.4 and refused < 300
-    placed, wrong, refused = _check_never_wrong(config, links, rng, 3000, 3, max_angle)
-    assert wrong == 0 and placed > 3000 * len(links) * 0.4
+    assert wrong == 0 and placed > 0.4 and refused < 0.1
+    placed, wrong, refused = _check_never_wrong(config, links, rng, 3000, 3, 1.2)
+    assert wrong == 0 and placed > 0.5
 
 
 def test_two_missing_markers_in_a_row_on_equal_links_are_not_shifted():
