@@ -139,6 +139,7 @@ class TrackerNode(Node):
         self.last_bad_image = ''
         self.lost_streak = 0
         self.last_confidence = 0.0
+        self.body_state = ''
         self.arrivals = deque(maxlen=100)
         self.processing = deque(maxlen=300)
         self._set_state('waiting for images')
@@ -164,6 +165,7 @@ class TrackerNode(Node):
             return
         self.processing.append(result.processing_s)
         self.last_confidence = result.confidence
+        self.body_state = result.body_state
         if not result.found:
             self.lost_streak += 1
             self._set_state(f'lost: {result.reason}')
@@ -245,11 +247,11 @@ class TrackerNode(Node):
         t, body = self.tracker, self.tracker.config.body
         if body is None:
             return []
-        trouble = t.body_unordered or t.body_joints_unmeasured
+        # the level and message are the last frame's; the counts are since the start
         status = DiagnosticStatus(
             name=f'{self.get_fully_qualified_name()}: body markers', hardware_id='camera',
-            level=DiagnosticStatus.WARN if trouble and t.last_body_reason else
-            DiagnosticStatus.OK, message=t.last_body_reason or 'measured')
+            level=DiagnosticStatus.OK if self.body_state == 'measured' else
+            DiagnosticStatus.WARN, message=self.body_state or 'no frame yet')
         values = {'body_markers': body.count, 'frames_measured': t.body_measured,
                   'frames_unordered': t.body_unordered,
                   'markers_missing': t.body_markers_missing,
