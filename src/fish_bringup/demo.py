@@ -9,7 +9,8 @@
    they arrive.
 3. The bag, read back with rosbags: the path from odom against the tracked head pose, joint
    targets against joint states, the gait switches, and the speed, yaw rate and turning
-   radius of each gait.
+   radius of each gait; the body markers' measured midline against the commanded one
+   (`fish analyze --midline`: midline.png, like the paper's Fig. 18).
 4. The recorded joint targets replayed through the offline simulator from the run's
    starting pose, laid over the recorded path.
 5. Offline: the paper's switch Cruising-straight -> S-turn at 4 s, and the Fig. 22 sweep.
@@ -74,7 +75,7 @@ def run(output='demo_output', duration=27.0, log=print):
     log(f'      {info["messages"]} messages in {info["files"]} files, '
         f'{info["duration_s"]:.1f} s, {info["size_bytes"] / 1e6:.0f} MB')
     for topic in (f'{NS}/joint_targets', f'{NS}/joint_states', f'{NS}/odom',
-                  f'{NS}/head_pose', f'{NS}/gait'):
+                  f'{NS}/head_pose', f'{NS}/measured_joint_states', f'{NS}/gait'):
         t = info['topics'].get(topic)
         log(f'      {topic:<22} {t["count"] if t else 0:>6} messages')
     run_data = _read_run(bag)
@@ -82,6 +83,8 @@ def run(output='demo_output', duration=27.0, log=print):
         log(f'      {line}')
     for path in _plot_run(run_data, events, out):
         log(f'      {path}')
+    for line in _midline(bag, out):
+        log(f'      {line}')
 
     log('[4/5] replay: the recorded joint targets through the offline simulator')
     from fish_bringup.replay import describe, replay
@@ -145,6 +148,36 @@ def _live(bag, duration, log):
         codes = orch.stop()
         log('      stopped: ' + ', '.join(f'{k} exit {v}' for k, v in codes.items()))
     return events if events else None
+
+
+def _midline(bag, out):
+    """The body markers' midline against the commanded one (fish analyze --midline):
+    lines to log, and midline.png / midline.json in ``out``."""
+    import json
+
+    from fish_bringup.midline_cli import analyze
+    from fish_msgs_py.robot import load_robot
+    from fish_tracker.errors import TrackerError
+    from fish_tracker.midline import MidlineError
+
+    try:
+        report = analyze(bag, load_robot(None))
+    except (MidlineError, TrackerError) as exc:
+        return [f'midline: not compared ({exc})']
+    (out / 'midline.json').write_text(json.dumps(report, indent=2))
+    lines = [f'midline: {report["measured"]} against {report["commanded"]}']
+    for m in report['motions']:
+        lags = [j['lag_s'] for j in m['joints'] if j['lag_s'] is not None]
+        lag = f', joint lag {1e3 * min(lags):.0f}-{1e3 * max(lags):.0f} ms' if lags else ''
+        distance = m['midline_rms_distance']
+        lines.append(f'  {m["motion"]:<18} RMS distance '
+                     + ('-' if distance is None else f'{distance:.4f}') + f' (unit line){lag}')
+    try:
+        from fish_tracker.plots import plot_midlines
+        lines.append(str(plot_midlines(report, out / 'midline.png')))
+    except ImportError:
+        pass
+    return lines
 
 
 def _worth_showing(line):

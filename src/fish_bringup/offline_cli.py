@@ -4,6 +4,7 @@ import contextlib
 import json
 import signal
 import sys
+from pathlib import Path
 
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
@@ -101,8 +102,9 @@ def simulate(args):
               f"{'straight' if radius is None else f'{radius:.3f} m'}, over "
               f"{m['cycles']} cycles; {m['duration_s']:g} s simulated in "
               f"{m['wall_time_s']:.2f} s ({m['backend']})")
+        print(f'written into {Path(args.output).resolve()}:')
         for path in paths.values():
-            print(path)
+            print(f'  {path}')
     return 0
 
 
@@ -125,8 +127,9 @@ def _from_bag(args):
         print(json.dumps({**result.metrics, 'replay': report}))
         return 0
     print(describe(report))
+    print(f'written into {Path(args.output).resolve()}:')
     for path in paths.values():
-        print(path)
+        print(f'  {path}')
     return 0
 
 
@@ -152,6 +155,7 @@ def sweep(args):
         return _fail(str(exc))
     print(f"{info['fish']} fish, {args.duration:g} s each, in {info['wall_time_s']:.1f} s "
           f"({info['fish_steps_per_s']:,.0f} fish-steps/s, {info['backend']})")
+    print(f'written into {Path(args.output).resolve()}:')
     for path in paths.values():
-        print(path)
+        print(f'  {path}')
     return 0
