@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from fish_bringup.errors import BringupError
 from fish_msgs_py import bags
 from fish_msgs_py.bags import BagLayoutError, bag_parts, storage_files
 
@@ -30,7 +31,7 @@ STORAGES = ('mcap', 'sqlite3')
 EXIT_WRITE_FAILED = 4
 
 
-class BagError(RuntimeError):
+class BagError(BringupError, RuntimeError):
     """A bag that cannot be written or read (the message says why and what to do)."""
 
 

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fish_bringup.offline_cli import _fail, interruptible, model_settings
+from fish_bringup.errors import fail as _fail
+from fish_bringup.offline_cli import interruptible, model_settings
 from fish_bringup.track_cli import _is_bag
 from fish_dynamics_sim import fit as F
 from fish_dynamics_sim import offline

@@ -2,6 +2,7 @@
 
 import sys
 
+from fish_bringup.errors import BringupError
 from fish_msgs_py import contract
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import FIELDS, Gait, GaitCommand
@@ -10,7 +11,7 @@ EXIT_REFUSED = 1
 EXIT_UNREACHABLE = 2
 
 
-class GaitClientError(RuntimeError):
+class GaitClientError(BringupError, RuntimeError):
     """The cpg node could not be reached or did not answer."""
 
 

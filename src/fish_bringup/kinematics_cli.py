@@ -7,10 +7,11 @@ write identical files.
 import csv
 import io
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
+
+from fish_bringup.errors import fail as _fail
 
 FORMAT_VERSION = 1
 
@@ -56,10 +57,6 @@ def add_parser(sub, gait_help, add_robot_argument):
     add_robot_argument(p)
     return p
 
-
-def _fail(message):
-    print(f'fish: {message}', file=sys.stderr)
-    return 2
 
 
 def header(gait, motion, robot, args, data):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fish_bringup.errors import fail as _fail
 from fish_msgs_py import contract
 
 NS = contract.NAMESPACE
@@ -22,10 +23,6 @@ JOINT_STATES = f'{NS}/{contract.TOPIC_JOINT_STATES}'
 MEASURED = f'{NS}/{contract.TOPIC_MEASURED_JOINT_STATES}'
 GAIT = f'{NS}/{contract.TOPIC_GAIT}'
 
-
-def _fail(message):
-    print(f'fish: {message}', file=sys.stderr)
-    return 2
 
 
 def read_joint_topic(path, topic, names):

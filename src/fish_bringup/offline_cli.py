@@ -3,20 +3,15 @@
 import contextlib
 import json
 import signal
-import sys
 from pathlib import Path
 
+from fish_bringup.errors import fail as _fail
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_dynamics_sim.targets import TargetError, read_csv
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import GaitCommand, read_gait_text
 from fish_msgs_py.robot import RobotError, load_robot
-
-
-def _fail(message):
-    print(f'fish: {message}', file=sys.stderr)
-    return 2
 
 
 @contextlib.contextmanager

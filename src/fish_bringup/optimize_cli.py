@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from fish_bringup.offline_cli import _fail, interruptible, model_settings
+from fish_bringup.errors import fail as _fail
+from fish_bringup.offline_cli import interruptible, model_settings
 from fish_dynamics_sim import offline
 from fish_dynamics_sim import optimize as O
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError

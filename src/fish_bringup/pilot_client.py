@@ -12,6 +12,7 @@ import time
 
 import yaml
 
+from fish_bringup.errors import BringupError
 from fish_msgs_py import contract
 
 EXIT_OK = 0
@@ -20,7 +21,7 @@ EXIT_UNREACHABLE = 2
 EXIT_TIMEOUT = 3
 
 
-class PilotClientError(RuntimeError):
+class PilotClientError(BringupError, RuntimeError):
     """No pilot answered."""
 
 

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from fish_bringup.errors import fail as _fail
 from fish_bringup.offline_cli import model_settings
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
@@ -22,10 +23,6 @@ from fish_pilot.pilot import Pilot, load_path
 #: The gait before the pilot's first command: at rest.
 AT_REST = PRESETS['cruising_straight'].replace(M=0.0)
 
-
-def _fail(message):
-    print(f'fish: {message}', file=sys.stderr)
-    return 2
 
 
 def pilot_settings(items):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fish_bringup.errors import BringupError
 from fish_msgs_py import contract
 
 TARGETS = f'{contract.NAMESPACE}/{contract.TOPIC_JOINT_TARGETS}'
@@ -21,7 +22,7 @@ HEAD_POSE = f'{contract.NAMESPACE}/{contract.TOPIC_HEAD_POSE}'
 ODOM = f'{contract.NAMESPACE}/{contract.TOPIC_ODOM}'
 
 
-class ReplayError(ValueError):
+class ReplayError(BringupError, ValueError):
     """A bag that cannot be replayed (says what it lacks)."""
 
 

@@ -4,6 +4,7 @@ import json
 import sys
 from pathlib import Path
 
+from fish_bringup.errors import fail as _fail
 from fish_msgs_py import contract
 from fish_msgs_py.robot import RobotError, load_robot
 from fish_tracker.errors import TrackerError
@@ -11,10 +12,6 @@ from fish_tracker.errors import TrackerError
 HEAD_POSE = f'{contract.NAMESPACE}/{contract.TOPIC_HEAD_POSE}'
 ODOM = f'{contract.NAMESPACE}/{contract.TOPIC_ODOM}'
 
-
-def _fail(message):
-    print(f'fish: {message}', file=sys.stderr)
-    return 2
 
 
 def _is_bag(path):

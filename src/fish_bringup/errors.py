@@ -1,0 +1,13 @@
+"""fish_bringup's errors: one base to catch, and how the ``fish`` command reports one."""
+
+import sys
+
+
+class BringupError(Exception):
+    """Base of the errors of fish_bringup (bags, replay, the gait and pilot clients)."""
+
+
+def fail(message, code=2):
+    """Print ``fish: message`` on stderr; return the exit code (2: bad input)."""
+    print(f'fish: {message}', file=sys.stderr)
+    return code
