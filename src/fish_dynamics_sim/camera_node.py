@@ -18,6 +18,7 @@ import sys
 
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Image, JointState
 
 from fish_dynamics_sim.camera import OCCLUDE, CameraConfig, VirtualCamera
@@ -26,6 +27,11 @@ from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _range
 
+#: Joint states kept to draw the body markers with the angles of a frame's stamp.
+ANGLES_KEPT = 50
+#: A frame whose own joint states were not taken is drawn with those interpolated between
+#: the two around it, or the nearest, within this, s.
+NEAREST_S = 0.05
 NODE_NAME = 'sim_camera'
 
 #: name -> (default, description, range); the sim passes its own values on.
@@ -110,14 +116,24 @@ class CameraNode(FishNode):
         self.frames = 0
         self.pub = self.create_publisher(Image, contract.TOPIC_IMAGE,
                                          qos.for_topic(contract.TOPIC_IMAGE))
+        # the newest odom only: a camera slower than its rate (1280 x 720 with noise takes
+        # 150 ms a frame on a busy machine) drops frames, as a real one would, rather than
+        # drawing a backlog later and later
+        reliable = qos.for_topic(contract.TOPIC_ODOM)
         self.create_subscription(Odometry, contract.TOPIC_ODOM, self._on_odom,
-                                 qos.for_topic(contract.TOPIC_ODOM))
+                                 QoSProfile(depth=1, reliability=reliable.reliability,
+                                            durability=reliable.durability))
         self.joint_names = list(robot.joints)
         self._angles = {}  # stamp -> joint angles, the last few
         self._pending = None  # (stamp, odom) of a due frame waiting for its joint states
         if self.camera.config.body_points:
-            self.create_subscription(JointState, contract.TOPIC_JOINT_STATES, self._on_joints,
-                                     qos.for_topic(contract.TOPIC_JOINT_STATES))
+            # the newest joint states too: a frame's angles are its stamp's, else those
+            # interpolated between the two around it
+            sensor = qos.for_topic(contract.TOPIC_JOINT_STATES)
+            self.create_subscription(
+                JointState, contract.TOPIC_JOINT_STATES, self._on_joints,
+                QoSProfile(depth=1, reliability=sensor.reliability,
+                           durability=sensor.durability))
         self.get_logger().info(f'virtual camera up: {p["camera_width"]} x '
                                f'{p["camera_height"]} {p["camera_encoding"]} at '
                                f'{p["camera_rate"]:g} Hz of sim time')
@@ -145,12 +161,13 @@ class CameraNode(FishNode):
         if not self.camera.config.body_points:
             self._publish(msg)
             return
-        if self._pending is not None:  # its joint states never came: draw it without them
-            self._publish(self._pending[1])
+        if self._pending is not None:  # its joint states never came: the nearest ones
+            self._publish(self._pending[1], self._angles_at(self._pending[0]))
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
-        if key in self._angles:
+        angles = self._angles_at(key, exact=True)
+        if angles is not None:
             self._pending = None
-            self._publish(msg, self._angles[key])
+            self._publish(msg, angles)
         else:
             self._pending = (key, msg)
 
@@ -162,11 +179,36 @@ class CameraNode(FishNode):
             return
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         self._angles[key] = angles
-        while len(self._angles) > 50:
+        while len(self._angles) > ANGLES_KEPT:
             self._angles.pop(next(iter(self._angles)))
-        if self._pending is not None and self._pending[0] == key:
-            odom, self._pending = self._pending[1], None
-            self._publish(odom, angles)
+        if self._pending is not None and self._pending[0] <= key:
+            # its own, or one after it (its own was not taken): interpolated to its stamp
+            (pending, odom), self._pending = self._pending, None
+            self._publish(odom, self._angles_at(pending))
+
+    def _angles_at(self, key, exact=False):
+        """The joint angles at stamp ``key``: its own; else (unless ``exact``, and then
+        also when the two around it are known) interpolated between the stored ones around
+        it, or the nearest, within NEAREST_S; None when there are none."""
+        if key in self._angles:
+            return self._angles[key]
+        t = key[0] + key[1] * 1e-9
+        before = after = None
+        for k in self._angles:
+            s = k[0] + k[1] * 1e-9
+            if s < t and (before is None or s > before[0]):
+                before = (s, k)
+            elif s > t and (after is None or s < after[0]):
+                after = (s, k)
+        if before and after and after[0] - before[0] <= 2 * NEAREST_S:
+            w = (t - before[0]) / (after[0] - before[0])
+            a, b = self._angles[before[1]], self._angles[after[1]]
+            return [(1 - w) * x + w * y for x, y in zip(a, b, strict=True)]
+        if exact:
+            return None
+        near = min((x for x in (before, after) if x), default=None,
+                   key=lambda x: abs(x[0] - t))
+        return self._angles[near[1]] if near and abs(near[0] - t) <= NEAREST_S else None
 
     def _publish(self, msg, joint_angles=None):
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
