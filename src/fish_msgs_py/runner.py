@@ -1,6 +1,7 @@
 """The one `main()` of every node of the suite (imports rclpy; nodes only)."""
 
 import sys
+import time
 
 import rclpy
 from rclpy.exceptions import (
@@ -51,13 +52,25 @@ def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None, large
         print(f'{prog}: bad parameter: {exc}', file=sys.stderr)
         return 2
     except Exception as exc:
-        if rclpy.ok():
+        if not _shutting_down():
             raise
-        # Ctrl-C or SIGTERM shut the context down while a callback was publishing: that is
-        # a clean stop, not a crash.
+        # Ctrl-C or SIGTERM shut the context down while a callback was publishing, or while
+        # the executor took a message: that is a clean stop, not a crash.
         print(f'{prog}: stopped during a callback ({type(exc).__name__})', file=sys.stderr)
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _shutting_down(wait_s=1.0):
+    """Whether the context is down or going down: rclpy's signal handler shuts it down from
+    its own thread, so an exception raised by the stop (a take from a subscription being
+    torn down, seen in CI) can come a moment before rclpy.ok() turns False."""
+    deadline = time.monotonic() + wait_s
+    while rclpy.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True

@@ -89,7 +89,9 @@ def test_joins_leave_no_gap_in_joint_targets_and_no_jump_in_odom(fish_up, tmp_pa
         # two-core machine schedules late (seen: 63 ms once, unloaded) is not that. Under
         # 300 ms no such freeze can hide; the worst gaps are bench_join_stall.py's figures
         assert gaps.max() < 0.300, (topic, np.sort(gaps)[-5:])
-        assert np.mean(gaps > 3 * period) < 0.01, (topic, np.sort(gaps)[-10:])
+        # and the stream stays regular: late ticks are rare (seen: 0.2 % idle, 1.4 % with
+        # both cores busy with other test runs), a freeze's repeats would not be
+        assert np.mean(gaps > 3 * period) < 0.05, (topic, np.sort(gaps)[-10:])
     t_odom = np.array(stamps['/fish/odom'])
     steps = np.hypot(*np.diff(np.array(odom_xy), axis=0).T)
     speed = (steps / np.diff(t_odom))[t_odom[1:] > joins_from - 1.0]
