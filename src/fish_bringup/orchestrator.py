@@ -36,6 +36,8 @@ import yaml
 from fish_bringup.bag import EXIT_WRITE_FAILED
 from fish_bringup.processes import (
     NODE_MODULES,
+    ExecutableNotFoundError,
+    find_executable,
     forward_output,
     node_command_args,
     start_module,
@@ -44,9 +46,11 @@ from fish_bringup.processes import (
 from fish_msgs_py import contract
 from fish_msgs_py.dds import UDP_BUFFER_BYTES, socket_buffer_limits
 from fish_msgs_py.gait import FIELDS
+from fish_msgs_py.resources import data_dir
 from fish_servo_driver.controller import MAX_SHUTDOWN_S
 
-CONFIG_DIR = Path(__file__).resolve().parent / 'config'
+# share/fish_bringup/config in a colcon workspace, fish_bringup/config in a pip install
+CONFIG_DIR = data_dir('fish_bringup', __file__, 'config')
 DEFAULT_SYSTEM = CONFIG_DIR / 'system.yaml'
 BACKENDS = ('sim', 'hardware')
 EXIT_GAVE_UP = 1
@@ -477,6 +481,12 @@ def up_main(args):
                 if s.name == 'servo_driver':
                     s.ros_args += ['-p', f'protocol:={args.protocol}']
         env = private_environment(args.domain_id, args.network)
+        for module in [NODE_MODULES[s.name] for s in specs] + (
+                ['fish_servo_driver.emulator'] if emulator else []):
+            try:  # every executable found before any is started
+                find_executable(module, env)
+            except ExecutableNotFoundError as exc:
+                raise SystemError_(str(exc)) from None
         if args.record and Path(args.record).exists():
             raise SystemError_(f'{args.record} exists already: give a new bag directory')
     except SystemError_ as exc:

@@ -1,11 +1,15 @@
 """Starting and stopping node processes (used by the demo, the orchestrator and the tests)."""
 
+import importlib.util
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
+
+from fish_msgs_py.resources import AMENT_PREFIX_PATH, ament_prefixes, workspace_prefix
 
 #: Python module of each node executable.
 NODE_MODULES = {
@@ -16,13 +20,102 @@ NODE_MODULES = {
     'pilot': 'fish_pilot.node',
 }
 
+#: Python module -> (ROS package, executable) of every program ``fish up`` starts, as
+#: ``ros2 run PACKAGE EXECUTABLE`` names it (the console scripts of pyproject.toml and of
+#: ros/*/setup.py).
+EXECUTABLES = {
+    'fish_cpg.node': ('fish_cpg', 'fish-cpg'),
+    'fish_dynamics_sim.node': ('fish_dynamics_sim', 'fish-sim'),
+    'fish_servo_driver.node': ('fish_servo_driver', 'fish-servo-driver'),
+    'fish_servo_driver.emulator': ('fish_servo_driver', 'fish-servo-emulator'),
+    'fish_tracker.node': ('fish_tracker', 'fish-tracker'),
+    'fish_pilot.node': ('fish_pilot', 'fish-pilot'),
+}
+
+
+class ExecutableNotFoundError(RuntimeError):
+    """A node executable found neither in a ROS workspace nor in the Python environment."""
+
+
+def _in_workspace(module, env):
+    package, executable = EXECUTABLES[module]
+    for prefix in ament_prefixes(package, env):
+        path = prefix / 'lib' / package / executable
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
+    return None
+
+
+def _in_python(module, python):
+    # Looked up without importing the package (its __init__ may be costly).
+    top, _, rest = module.partition('.')
+    try:
+        spec = importlib.util.find_spec(top)
+    except (ImportError, ValueError):
+        spec = None
+    found = spec is not None and (not rest or any(
+        (Path(location) / (rest.replace('.', os.sep) + '.py')).is_file()
+        for location in spec.submodule_search_locations or ()))
+    return [python, '-u', '-m', module] if found else None
+
+
+def find_executable(module, env=None, python=None):
+    """The command that starts ``module``'s program, looked up in two places.
+
+    * the ROS workspace: ``<prefix>/lib/<package>/<executable>`` for every prefix on
+      ``AMENT_PREFIX_PATH`` whose ament index registers the package (what ``ros2 run``
+      runs);
+    * the Python environment: ``python -u -m module``, when this interpreter imports it
+      (a pip install, or a source tree on the path).
+
+    The place this ``fish_bringup`` itself is installed in is searched first, so a pip
+    install starts its own nodes even in a shell where a workspace is sourced, and a
+    workspace install its own. Modules without an executable run as ``python -u -m``.
+
+    Args:
+        module: a Python module, e.g. ``'fish_cpg.node'``.
+        env: the environment to read ``AMENT_PREFIX_PATH`` from (default: this process's).
+        python: the interpreter (default: this one).
+
+    Raises:
+        ExecutableNotFoundError: found in neither place; the message names both.
+    """
+    env = os.environ if env is None else env
+    python = python or sys.executable
+    if module not in EXECUTABLES:
+        return [python, '-u', '-m', module]
+    places = [lambda: _in_workspace(module, env), lambda: _in_python(module, python)]
+    if workspace_prefix('fish_bringup', __file__, env) is None:
+        places.reverse()
+    for place in places:
+        cmd = place()
+        if cmd:
+            return cmd
+    package, executable = EXECUTABLES[module]
+    prefixes = env.get(AMENT_PREFIX_PATH, '')
+    workspace = (f'{AMENT_PREFIX_PATH}={prefixes}' if prefixes else
+                 f'{AMENT_PREFIX_PATH} is not set: no workspace is sourced')
+    raise ExecutableNotFoundError(
+        f'cannot find {executable} (ROS package {package}, Python module {module}). Looked '
+        f'in the ROS workspace: no lib/{package}/{executable} under any prefix that '
+        f'registers {package} ({workspace}); and in the Python environment: {python} cannot '
+        f'import {module}. Build {package} in your workspace and source its '
+        'install/setup.bash, or pip install robofish into this Python environment')
+
 
 def start_module(module, args=(), env=None, stdout=None, stderr=None):
-    """``python -u -m module args...`` in its own session (Ctrl-C in a terminal does not
-    reach it: whoever started it stops it)."""
-    cmd = [sys.executable, '-u', '-m', module, *args]
-    return subprocess.Popen(cmd, env=env if env is not None else os.environ.copy(),
-                            stdout=stdout, stderr=stderr, start_new_session=True)
+    """Start ``module``'s program with ``args`` in its own session (Ctrl-C in a terminal
+    does not reach it: whoever started it stops it).
+
+    The program is a node executable of a sourced ROS workspace or ``python -u -m module``
+    (see :func:`find_executable`); raises :class:`ExecutableNotFoundError` if neither.
+    """
+    env = dict(env if env is not None else os.environ)
+    cmd = [*find_executable(module, env), *args]
+    if cmd[0] != sys.executable:  # a workspace's console script: unbuffered like -u
+        env['PYTHONUNBUFFERED'] = '1'
+    return subprocess.Popen(cmd, env=env, stdout=stdout, stderr=stderr,
+                            start_new_session=True)
 
 
 def node_command_args(ros_args=(), params_file=None, namespace=None):

@@ -31,7 +31,10 @@ import os
 import sys
 from pathlib import Path
 
-DATA = Path(__file__).resolve().parent / 'data'
+from fish_msgs_py.resources import data_dir
+
+# share/fish_msgs_py/data in a colcon workspace, fish_msgs_py/data in a pip install
+DATA = data_dir('fish_msgs_py', __file__, 'data')
 PROFILE = DATA / 'fastdds_profile.xml'  # large data: camera frames over 32 MB shared memory
 CONTROL_PROFILE = DATA / 'fastdds_control.xml'  # no frames: UDPv4 only
 CONTROL_LOCALHOST_PROFILE = DATA / 'fastdds_control_localhost.xml'  # the same, on 127.0.0.1

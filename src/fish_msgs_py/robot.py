@@ -35,8 +35,9 @@ from pathlib import Path
 import yaml
 
 from fish_msgs_py.errors import FishMsgsError
+from fish_msgs_py.resources import data_dir
 
-ROBOTS_DIR = Path(__file__).resolve().parent / 'data' / 'robots'
+ROBOTS_DIR = data_dir('fish_msgs_py', __file__, 'data', 'robots')  # see fish_msgs_py.resources
 PROTOTYPE_FILE = ROBOTS_DIR / 'prototype.yaml'
 LINK_FIELDS = ('length_m', 'mass_kg', 'height_m', 'width_m')
 

@@ -1,0 +1,26 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>fish_tracker</name>
+  <version>0.1.0</version>
+  <description>The overhead-camera tracker of the robotic fish: marker detection by colour, the pixel-to-tank homography, head pose and body markers, trajectory metrics, offline tracking and the tracker node, fish-tracker.</description>
+  <maintainer email="maintainers@users.noreply.robofish.example">robofish maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>fish_msgs_py</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
