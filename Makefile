@@ -20,11 +20,11 @@ demo: $(STAMP)
 	$(BIN)/fish demo --output demo_output
 
 test: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks ros
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks ros
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_cpg.py

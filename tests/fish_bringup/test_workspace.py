@@ -116,7 +116,33 @@ def test_colcon_builds_every_package_without_warnings(colcon_workspace):
     for package in PACKAGES:
         assert f'Finished <<< {package}' in out
     # no missing dependency (robofish_ament), no implicit marker or manifest (colcon-ros)
-    assert 'WARNING' not in out and '--- stderr' not in out, out
+    assert 'WARNING' not in out, out
+
+
+def test_a_workspace_build_with_a_missing_dependency_says_which(tmp_path):
+    # fish_cpg as a lab would have it, with one more dependency that nothing provides
+    src = tmp_path / 'src'
+    (src / 'fish_cpg').mkdir(parents=True)
+    (src / 'robofish_ament.py').write_bytes((ROS / 'robofish_ament.py').read_bytes())
+    for name in ('setup.py', 'setup.cfg'):
+        (src / 'fish_cpg' / name).write_bytes((ROS / 'fish_cpg' / name).read_bytes())
+    os.symlink(ROS / 'fish_cpg' / 'resource', src / 'fish_cpg' / 'resource')
+    os.symlink(REPO / 'src' / 'fish_cpg', src / 'fish_cpg' / 'fish_cpg')
+    manifest = (ROS / 'fish_cpg' / 'package.xml').read_text()
+    (src / 'fish_cpg' / 'package.xml').write_text(manifest.replace(
+        '<exec_depend>rclpy</exec_depend>',
+        '<exec_depend>rclpy</exec_depend>\n  <exec_depend>fish_ghost</exec_depend>'))
+    env = {k: v for k, v in os.environ.items() if k not in ('AMENT_PREFIX_PATH',
+                                                             'COLCON_PREFIX_PATH')}
+    env['COLCON_HOME'] = str(tmp_path / 'colcon_home')
+    out = subprocess.run([str(Path(sys.executable).parent / 'colcon'), '--log-base', 'log',
+                          'build', '--base-paths', 'src'], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stdout  # colcon itself does not check exec_depends
+    assert '--- stderr: fish_cpg' in out.stdout
+    assert f'WARNING: fish_cpg: {sys.executable} cannot import its dependencies fish_ghost' in (
+        out.stdout), out.stdout
 
 
 @pytest.mark.parametrize('package', PACKAGES)
