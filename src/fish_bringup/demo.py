@@ -27,6 +27,7 @@ import numpy as np
 
 from fish_msgs_py import contract
 from fish_msgs_py.gait import PRESETS
+from fish_msgs_py.robot import PROTOTYPE
 
 #: (time into the live run in s, gait command): the scripted sequence.
 SCRIPT = ((0.0, 'cruising_straight'), (8.0, 'cruising_turn'), (14.0, 'c_turn'),
@@ -124,8 +125,12 @@ def _live(bag, duration, log):
     namespace, specs = load_system()
     for spec in specs:
         if spec.name == 'sim':
+            # the virtual camera draws the body markers, the tracker measures them
             spec.ros_args += ['-p', f'initial_x:={START_POSE[0]}', '-p',
-                              f'initial_y:={START_POSE[1]}']
+                              f'initial_y:={START_POSE[1]}', '-p',
+                              'camera_body_markers:=robot']
+        if spec.name == 'tracker':
+            spec.ros_args += ['-p', f'body_markers:={PROTOTYPE.body_markers.count}']
         if spec.name == 'cpg':
             spec.ros_args += ['-p', 'M:=0.0']  # at rest until the script's first command
     env = private_environment(int(os.environ.get('ROS_DOMAIN_ID', '0')))

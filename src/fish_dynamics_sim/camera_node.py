@@ -50,9 +50,10 @@ PARAMETERS = {
     'camera_distractors': ([0.0], 'flat x0, y0, x1, y1, ... [m] of blobs of the front '
                                   "marker's colour; [0.0]: none", None),
     'camera_seed': (0, 'seed of the camera noise', None),
-    'camera_body_markers': ('robot', "body markers to draw: 'robot' (the robot file's "
-                                     "points), 'none', or chain point names joined by commas "
-                                     '(joint_1, ..., tail_tip)', None),
+    'camera_body_markers': ('none', "body markers to draw: 'none' (default: a camera as "
+                                    "light as before), 'robot' (the robot file's points), "
+                                    'or chain point names joined by commas (joint_1, ..., '
+                                    'tail_tip)', None),
     'camera_body_marker_rgb': ([45.0, 60.0, 225.0], 'body marker colour, R, G, B (0..255)',
                                None),
     'camera_body_marker_radius_m': (0.0, "body marker radius [m]; 0: the robot's",
@@ -63,9 +64,9 @@ PARAMETERS = {
 def body_points(value, robot):
     """The chain points of ``camera_body_markers`` (see its description)."""
     value = str(value).strip()
-    if value in ('robot', ''):
+    if value == 'robot':
         return tuple(robot.body_markers.points)
-    if value == 'none':
+    if value in ('none', ''):
         return ()
     return tuple(v.strip() for v in value.split(',') if v.strip())
 

@@ -107,7 +107,7 @@ class TrackerNode(FishNode):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
         self.robot, p = declare_robot(self, ROBOT_PARAMETERS)
         p.update(declare_read_only(self, PARAMETERS))
-        self.declare_parameter('body_markers', self.robot.body_markers.count,
+        self.declare_parameter('body_markers', 0,
                                ParameterDescriptor(description=BODY_MARKERS_HELP,
                                                    read_only=True))
         p['body_markers'] = self.get_parameter('body_markers').value
@@ -260,8 +260,9 @@ class TrackerNode(FishNode):
         return [status]
 
 
-BODY_MARKERS_HELP = ("body markers to find: the robot file's count (default; the prototype's "
-                     '6: one per joint and the tail tip) or 0 for none')
+BODY_MARKERS_HELP = ("body markers to find: 0 for none (default: the tracker as light as "
+                     "before), or the robot file's count (the prototype's 6: one per joint "
+                     'and the tail tip)')
 
 
 def config_from_parameters(p, robot=None):
@@ -293,7 +294,7 @@ def config_from_parameters(p, robot=None):
         filter_beta=p['filter_beta'], image_points=image_points, tank_points=tank_points,
         tank_size=(p['tank_length_m'], p['tank_width_m']),
         body=BodyConfig.from_robot(
-            robot, p.get('body_markers', robot.body_markers.count),
+            robot, p.get('body_markers', 0),
             colour=MarkerColour(p['body_hue_min'], p['body_hue_max'], p['body_sat_min'],
                                 p['body_val_min']),
             spacing_tolerance=p['body_spacing_tolerance'],
