@@ -11,6 +11,9 @@ skipped, so with every servo off each step is the PD's alone.
 """
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 
@@ -25,6 +28,8 @@ except ImportError:  # the numpy backend stands in
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 #: Error codes of :func:`integrate` per fish.
 OK, NON_FINITE = 0, 1
+#: The compiled batch loops :func:`integrate` can run.
+KERNELS = ('serial', 'parallel')
 #: Largest link angular rate, rad/s, taken as a sign the integration has diverged.
 RATE_LIMIT = 1.0e5
 
@@ -868,7 +873,7 @@ def accelerations(y, u, P):
 
 
 def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
-              parallel=True, touching=None, reference=None):
+              parallel=True, touching=None, reference=None, kernel=None):
     """Integrate a batch in place; returns (records of y, records of u, status, fail_step,
     wall contacts, records of the servos' references, steps at the speed limit (N, n-1)).
 
@@ -880,6 +885,10 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
             of wall contacts (N,): how often a link went from free to touching.
         reference: (N, n-1) the servos' references, model order (changed in place; default
             the joint angles of y).
+        kernel: ``'serial'`` or ``'parallel'`` to choose the compiled loop whatever N (a
+            batch split over workers runs the variant the whole batch would have run: the two
+            are compiled apart and differ in the last digits); default: parallel when
+            ``parallel`` and N > 1.
     """
     N, n = P['m'].shape
     if touching is None:
@@ -894,10 +903,74 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
     rec_r = np.zeros((N, n_rec, n - 1))
     status = np.zeros(N, dtype=np.int64)
     fail_step = np.zeros(N, dtype=np.int64)
-    kernel = _integrate_batch_parallel if (parallel and N > 1) else _integrate_batch_serial
-    kernel(y, times, tables, table_index, P['m'], P['J1'], P['c_t'], P['c_n'], P['mu_n'],
-           P['lambda2'], P['lambda3'], P['K_p'], P['K_d'], P['current'], P['m_total'],
-           P['Kt'], P['G'], P['wall'], P['servo_speed'], P['servo_torque'], P['servo_band'],
-           float(t0), float(dt), int(n_steps), int(record_every), rec_y, rec_u, touching,
-           reference, rec_r, limited, contacts, status, fail_step)
+    if kernel is None:
+        kernel = 'parallel' if (parallel and N > 1) else 'serial'
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, not {kernel!r}")
+    fixed = (times, tables, table_index, P['m'], P['J1'], P['c_t'], P['c_n'], P['mu_n'],
+             P['lambda2'], P['lambda3'], P['K_p'], P['K_d'], P['current'], P['m_total'],
+             P['Kt'], P['G'], P['wall'], P['servo_speed'], P['servo_torque'],
+             P['servo_band'], float(t0), float(dt))
+    state = (y, rec_y, rec_u, touching, reference, rec_r, limited, contacts, status,
+             fail_step)
+    loop = _loaded(kernel, fixed, state)
+    loop(y, *fixed, int(n_steps), int(record_every), rec_y, rec_u, touching, reference,
+         rec_r, limited, contacts, status, fail_step)
     return rec_y, rec_u, status, fail_step, contacts, rec_r, limited
+
+
+#: kernel -> the dispatcher this process runs (see :func:`_loaded`).
+_LOADED = {}
+#: kernel -> True when this process runs the kernel's code as loaded from numba's on-disk
+#: cache, False when the cache could not be used (results may then differ from another
+#: process's in the last digits).
+FROM_CACHE = {}
+#: Set in the child process that fills the cache (it compiles; it must not spawn another).
+_PRIMING_ENV = 'FISH_SIM_PRIMING_CACHE'
+
+
+def _loaded(kernel, fixed, state):
+    """The ``kernel``'s dispatcher with its code loaded from numba's on-disk cache.
+
+    Code numba has just compiled in a process and the same code loaded from its cache by
+    another differ in the last digits (1e-13 in the state after seconds of swimming), so a
+    batch split over processes would not match one run in one. Every process therefore runs
+    the cached code: on the first use, the kernel is loaded from the cache; when the cache
+    is stale (a fresh install, an edited source), a child process compiles it into the cache
+    first, and this process then loads it from there, as every Dask worker will.
+    """
+    disp = _LOADED.get(kernel)
+    if disp is not None:
+        return disp
+    disp = _integrate_batch_parallel if kernel == 'parallel' else _integrate_batch_serial
+    args = (state[0], *fixed, 0, 1, *state[1:])
+    try:
+        sig = tuple(disp.typeof_pyval(a) for a in args)
+        if sig not in disp.overloads and not os.environ.get(_PRIMING_ENV):
+            cres = disp._cache.load_overload(sig, disp.targetctx)
+            if cres is None:
+                _fill_cache(kernel)
+                cres = disp._cache.load_overload(sig, disp.targetctx)
+            if cres is not None:
+                disp._cache_hits[sig] += 1
+                disp.targetctx.insert_user_function(cres.entry_point, cres.fndesc,
+                                                    [cres.library])
+                disp.add_overload(cres)
+    except (AttributeError, TypeError):  # another numba's internals: compile as usual
+        pass
+    y, *rest = (np.array(a, copy=True) for a in state)
+    disp(y, *fixed, 0, 1, *rest)
+    FROM_CACHE[kernel] = not sum(disp.stats.cache_misses.values())
+    _LOADED[kernel] = disp
+    return disp
+
+
+def _fill_cache(kernel):
+    """Compile ``kernel`` in a child process, which writes it into numba's cache."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, **{_PRIMING_ENV: '1'})
+    env['PYTHONPATH'] = os.pathsep.join([root, *filter(None, [env.get('PYTHONPATH')])])
+    code = ('from fish_dynamics_sim.simulator import Simulator; from fish_dynamics_sim.model '
+            f'import FishModel; Simulator([FishModel()] * 2, kernel={kernel!r}).warm_up()')
+    subprocess.run([sys.executable, '-c', code], env=env, check=False,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -252,10 +252,13 @@ class Simulator:
         backend: ``'auto'`` (numba if installed), ``'numba'`` or ``'numpy'``.
         poses: initial ``fish_head`` pose(s) (x, y, yaw).
         parallel: spread a batch over all cores (numba backend).
+        kernel: ``'serial'`` or ``'parallel'``: the numba loop to run whatever the batch's
+            size (default: parallel for a batch of several with ``parallel``); a part of a
+            batch run elsewhere takes the whole batch's (see dynamics_numba.integrate).
     """
 
     def __init__(self, models=None, dt=DEFAULT_DT, backend='auto', poses=DEFAULT_POSE,
-                 parallel=True):
+                 parallel=True, kernel=None):
         if models is None:
             models = FishModel()
         self.models = [models] if isinstance(models, FishModel) else list(models)
@@ -266,6 +269,10 @@ class Simulator:
         self.dt = float(dt)
         self.backend = backend_name(backend)
         self.parallel = parallel
+        if kernel is not None and kernel not in dynamics_numba.KERNELS:
+            raise SimulationError(f"kernel must be one of {', '.join(dynamics_numba.KERNELS)},"
+                                  f' not {kernel!r}')
+        self.kernel = kernel
         self.P = dynamics_numpy.pack(self.models)
         self._pd = dynamics_numpy.pd_matrices(self.P) if self.backend == 'numpy' else None
         self.time = 0.0
@@ -367,7 +374,7 @@ class Simulator:
             rec_y, rec_u, status, fail, contacts, rec_r, limited = dynamics_numba.integrate(
                 self.y, times, tables_model, table_index, self.P, t0, self.dt, n_steps,
                 every, parallel=self.parallel, touching=self.touching,
-                reference=self.servo_reference)
+                reference=self.servo_reference, kernel=self.kernel)
         else:
             rec_y, rec_u, status, fail, contacts, rec_r, limited = self._run_numpy(
                 times, tables_model, table_index, t0, n_steps, every)
