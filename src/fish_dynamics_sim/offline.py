@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fish_dynamics_sim.cluster import Runner, kernel_of
+from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.model import (
     Body,
     FishModel,
@@ -23,7 +25,13 @@ from fish_dynamics_sim.model import (
     Servos,
     Walls,
 )
-from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
+from fish_dynamics_sim.simulator import (
+    DEFAULT_DT,
+    DEFAULT_POSE,
+    SimulationError,
+    Simulator,
+    backend_name,
+)
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.gait import FIELDS, Gait
 from fish_msgs_py.metrics import (
@@ -139,14 +147,14 @@ def parse_vary(text, names=None):
 class Progress:
     """A progress bar on stderr (a line every 10 % when stderr is not a terminal)."""
 
-    def __init__(self, total, label, stream=None, enabled=True):
-        self.total, self.label, self.enabled = total, label, enabled
+    def __init__(self, total, label, stream=None, enabled=True, unit=' s'):
+        self.total, self.label, self.enabled, self.unit = total, label, enabled, unit
         self.stream = stream or sys.stderr
         self.start = time.monotonic()
         self.tty = hasattr(self.stream, 'isatty') and self.stream.isatty()
         self.last_decile = -1
 
-    def update(self, done):
+    def update(self, done, total=None):
         if not self.enabled:
             return
         frac = min(done / self.total, 1.0) if self.total else 1.0
@@ -155,8 +163,8 @@ class Progress:
             return
         eta = elapsed / frac - elapsed if frac > 0 else float('nan')
         bar = '#' * int(30 * frac) + '.' * (30 - int(30 * frac))
-        text = (f'{self.label} [{bar}] {100 * frac:5.1f} %  {done:g}/{self.total:g} s  '
-                f'elapsed {elapsed:5.1f} s  eta {eta:5.1f} s')
+        text = (f'{self.label} [{bar}] {100 * frac:5.1f} %  '
+                f'{done:g}/{self.total:g}{self.unit}  elapsed {elapsed:5.1f} s  eta {eta:5.1f} s')
         if self.tty:
             self.stream.write('\r' + text + ('\n' if frac >= 1 else ''))
             self.stream.flush()
@@ -351,12 +359,15 @@ def write_outputs(result, output):
 
 
 def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=False,
-          target_rate=DEFAULT_TARGET_RATE_HZ, backend='auto', progress=True, robot=None):
+          target_rate=DEFAULT_TARGET_RATE_HZ, backend='auto', progress=True, robot=None,
+          runner=None):
     """Sweep gait fields or model parameters; each point is one fish of one batch.
 
     Args:
         varies: list of (name, values). Several are swept one at a time (each around the
             base), or as their full product with ``grid``.
+        runner: a :class:`~fish_dynamics_sim.cluster.Runner` spreading the batch over Dask
+            (default: serial, in this process); the rows are the same either way.
 
     Returns:
         (rows, names): one dict per point with the varied values and the metrics.
@@ -398,26 +409,50 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
             raise OfflineError(str(exc)) from None
         tables.append(table)
     pose = DEFAULT_POSE if robot is None else (*robot.tank.centre, 0.0)
-    sim = Simulator(models, dt=dt, backend=backend, poses=pose)
-    sim.warm_up()
+    runner = runner or Runner()
+    n_fish = len(points)
+    tables, index = np.stack(tables), np.array(index)
+    if runner.serial:  # compiled (or loaded) before the clock starts, as before
+        Simulator(models[:2], dt=dt, backend=backend, poses=pose).warm_up()
     started = time.perf_counter()
-    bar = Progress(duration, f'sweep of {len(points)} fish', enabled=progress)
-    traj = run_chunked(sim, times, np.stack(tables), duration, 0.02, bar,
-                       table_index=np.array(index))
+    parts = runner.split(n_fish)
+    bar = Progress(duration if runner.serial else len(parts),
+                   f'sweep of {n_fish} fish' + ('' if runner.serial
+                                                else f' in {len(parts)} tasks'),
+                   enabled=progress, unit=' s' if runner.serial else ' tasks')
+    shared = runner.share(tables)
+    jobs = [dict(models=models[a:b], poses=pose, times=times, tables=shared,
+                 table_index=index[a:b], duration=duration, dt=dt, backend=backend,
+                 kernel=kernel_of(n_fish), record_dt=0.02, chunk_s=1.0, raise_on_error=True,
+                 progress=bar if runner.serial else None, numba_threads=runner.numba_threads,
+                 reduce=sweep_metrics, reduce_args=([g.period for g in gaits[a:b]],
+                                                     gaits[a:b], duration))
+            for a, b in parts]
+    per_fish = [m for part in runner.map(simulate_batch, jobs, bar.update) for m in part]
     wall = time.perf_counter() - started
     base_model = build_model(settings, robot)
     rows = []
     for f, point in enumerate(points):
-        metrics = _metrics(traj, f, gaits[f].period, duration, gaits[f])
-        metrics.pop('angular_impulse_per_cycle_N_m_s')
-        metrics.pop('window_s')
+        metrics = per_fish[f]
         # every row names all swept parameters: the base value where this row keeps it
         full = {n: point.get(n, _base_value(n, base_gait, base_model)) for n in names}
         rows.append({'swept': swept[f], **full, **metrics})
     n_steps = int(round(duration / dt)) * len(points)
     info = {'fish': len(points), 'wall_time_s': wall, 'fish_steps_per_s': n_steps / wall,
-            'backend': sim.backend}
+            'backend': backend_name(backend), 'scheduler': runner.scheduler,
+            'tasks': len(parts), 'identical': runner.identical}
     return rows, info
+
+
+def sweep_metrics(traj, periods, gaits, duration):
+    """The sweep's metrics of every fish of ``traj`` (a task's part of the batch)."""
+    out = []
+    for f, (period, gait) in enumerate(zip(periods, gaits, strict=True)):
+        metrics = _metrics(traj, f, period, duration, gait)
+        metrics.pop('angular_impulse_per_cycle_N_m_s')
+        metrics.pop('window_s')
+        out.append(metrics)
+    return out
 
 
 def _base_value(name, gait, model):
