@@ -244,6 +244,7 @@ def build_parser():
     p.add_argument('--grid', action='store_true', help='sweep the product of all --vary')
     p.add_argument('--duration', type=float, default=20.0, help='s (default %(default)s)')
     _add_run_arguments(p, 'sweep_output')
+    _add_scheduler_arguments(p, 'the sweep points')
     _add_pilot_arguments(p)
 
     p = sub.add_parser(
@@ -273,6 +274,8 @@ def build_parser():
                    help='parameter sets simulated at most (default %(default)s)')
     p.add_argument('--seed', type=int, default=1, help='seed of CMA-ES (default 1)')
     _add_run_arguments(p, 'fit_output')
+    _add_scheduler_arguments(p, "each evaluation's cases (the Jacobian's columns, a CMA-ES "
+                                'population)')
 
     p = sub.add_parser(
         'optimize', help='search gait fields for an objective on the (fitted) model',
@@ -303,6 +306,7 @@ def build_parser():
                    help='candidates simulated at most (default %(default)s)')
     p.add_argument('--seed', type=int, default=1, help='seed of CMA-ES (default 1)')
     _add_run_arguments(p, 'optimize_output')
+    _add_scheduler_arguments(p, 'each CMA-ES population')
 
     from fish_bringup.kinematics_cli import add_parser as add_kinematics_parser
 
@@ -342,6 +346,20 @@ def _add_run_arguments(p, output):
     p.add_argument('--output', '-o', default=output, help='folder (default %(default)s)')
     p.add_argument('--backend', default='auto', choices=['auto', 'numba', 'numpy'],
                    help='simulator backend (default: numba when installed)')
+
+
+def _add_scheduler_arguments(p, what):
+    """`--scheduler` and `--workers` of the batched commands (sweep, fit, optimize)."""
+    p.add_argument('--scheduler', metavar='serial|processes|threads|tcp://HOST:PORT',
+                   default=None,
+                   help=f'where {what} are simulated: serial (default: in this process, numba '
+                        'over all cores), processes (a local Dask cluster of --workers '
+                        'processes), threads (one process, --workers threads), or the address '
+                        'of a running Dask scheduler; the results are the same (README, "Scale '
+                        'out on Dask")')
+    p.add_argument('--workers', type=int, default=None, metavar='N',
+                   help='workers of a local Dask cluster (alone: --scheduler processes; '
+                        'default: the cores)')
 
 
 def _model_parameters():

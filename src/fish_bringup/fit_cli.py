@@ -22,6 +22,7 @@ from fish_bringup.offline_cli import _fail, interruptible, model_settings
 from fish_bringup.track_cli import _is_bag
 from fish_dynamics_sim import fit as F
 from fish_dynamics_sim import offline
+from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.robot import RobotError, load_robot
@@ -127,7 +128,9 @@ def main(args):
         cases = load_measurements(args.measurements, robot)
         if args.evaluations < 1:
             raise F.FitError(f'--evaluations must be at least 1, received {args.evaluations}')
-    except (F.FitError, offline.OfflineError, RobotError, GaitCommandError) as exc:
+        scheduler = parse_scheduler(args.scheduler, args.workers)
+    except (F.FitError, offline.OfflineError, RobotError, GaitCommandError,
+            SchedulerError) as exc:
         return _fail(str(exc))
     n = sum(len(c.measured) for c in cases)
     print(f'fitting {", ".join(p.name for p in free)} to {n} measured values of '
@@ -142,11 +145,12 @@ def main(args):
                   f'{100 * best:.2f} %', file=sys.stderr, flush=True)
 
     try:
-        with interruptible():
+        with Runner(*scheduler) as runner, interruptible():
             result = F.fit(cases, free, settings=fixed, robot=robot, method=args.method,
                            max_evaluations=args.evaluations, dt=args.dt or DEFAULT_DT,
-                           backend=args.backend, progress=progress, seed=args.seed)
-    except (F.FitError, offline.OfflineError, SimulationError) as exc:
+                           backend=args.backend, progress=progress, seed=args.seed,
+                           runner=runner)
+    except (F.FitError, offline.OfflineError, SimulationError, SchedulerError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)

@@ -6,6 +6,7 @@ import signal
 import sys
 
 from fish_dynamics_sim import offline
+from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_dynamics_sim.targets import TargetError, read_csv
 from fish_msgs_py.errors import GaitCommandError
@@ -134,6 +135,10 @@ def sweep(args):
     if getattr(args, 'pilot', None):
         from fish_bringup.pilot_offline import sweep_pilot
 
+        if args.scheduler or args.workers:
+            return _fail('--scheduler and --workers spread gait and model sweeps; a --pilot '
+                         'sweep runs in this process: drop them')
+
         return sweep_pilot(args)
     if not args.gait:
         return _fail('fish sweep needs --gait PRESET|YAML (or --pilot REQUEST)')
@@ -143,15 +148,19 @@ def sweep(args):
         varies = [offline.parse_vary(v) for v in args.vary]
         settings = model_settings(args)
         offline.build_model(settings, robot)  # validate before the long run
-        rows, info = offline.sweep(base, varies, args.duration, dt=args.dt or DEFAULT_DT,
-                                   settings=settings, grid=args.grid, backend=args.backend,
-                                   robot=robot)
+        scheduler = parse_scheduler(args.scheduler, args.workers)
+        with Runner(*scheduler) as runner:
+            rows, info = offline.sweep(base, varies, args.duration, dt=args.dt or DEFAULT_DT,
+                                       settings=settings, grid=args.grid,
+                                       backend=args.backend, robot=robot, runner=runner)
         paths = offline.write_sweep(rows, varies, args.output, args.gait, args.grid)
     except (GaitCommandError, offline.OfflineError, SimulationError, TargetError,
-            RobotError) as exc:
+            RobotError, SchedulerError) as exc:
         return _fail(str(exc))
+    where = '' if info['scheduler'] == 'serial' else (
+        f", {info['tasks']} tasks on Dask ({info['scheduler']})")
     print(f"{info['fish']} fish, {args.duration:g} s each, in {info['wall_time_s']:.1f} s "
-          f"({info['fish_steps_per_s']:,.0f} fish-steps/s, {info['backend']})")
+          f"({info['fish_steps_per_s']:,.0f} fish-steps/s, {info['backend']}{where})")
     for path in paths.values():
         print(path)
     return 0

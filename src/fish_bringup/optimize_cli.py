@@ -11,6 +11,7 @@ import yaml
 from fish_bringup.offline_cli import _fail, interruptible, model_settings
 from fish_dynamics_sim import offline
 from fish_dynamics_sim import optimize as O
+from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import FIELDS, GaitCommand, read_gait_text
@@ -49,7 +50,9 @@ def main(args):
         if args.evaluations < 1:
             raise O.OptimizeError(f'--evaluations must be at least 1, received '
                                   f'{args.evaluations}')
-    except (O.OptimizeError, offline.OfflineError, RobotError, GaitCommandError) as exc:
+        scheduler = parse_scheduler(args.scheduler, args.workers)
+    except (O.OptimizeError, offline.OfflineError, RobotError, GaitCommandError,
+            SchedulerError) as exc:
         return _fail(str(exc))
     print(f'optimizing {objective.text} of {args.gait} over '
           f'{", ".join(f"{b.name} {b.lo:g}..{b.hi:g}" for b in bounds)} (CMA-ES, at most '
@@ -65,12 +68,13 @@ def main(args):
                   file=sys.stderr, flush=True)
 
     try:
-        with interruptible():
+        with Runner(*scheduler) as runner, interruptible():
             result = O.optimize(base, bounds, objective, settings=settings, robot=robot,
                                 limits=limits, duration=args.duration,
                                 max_evaluations=args.evaluations, seed=args.seed,
-                                dt=args.dt or DEFAULT_DT, backend=args.backend, progress=progress)
-    except (O.OptimizeError, offline.OfflineError, SimulationError) as exc:
+                                dt=args.dt or DEFAULT_DT, backend=args.backend, progress=progress,
+                                runner=runner)
+    except (O.OptimizeError, offline.OfflineError, SimulationError, SchedulerError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)

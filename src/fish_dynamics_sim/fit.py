@@ -34,8 +34,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
+from fish_dynamics_sim.cluster import Runner, SimulationFailed, kernel_of
+from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.offline import OfflineError, build_model
-from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
+from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import GaitCommand
@@ -328,7 +330,7 @@ class Evaluator:
     set in ``values`` (S, P) in one batched run and returns S lists of metric dicts."""
 
     def __init__(self, cases, names, settings=None, robot=None, dt=DEFAULT_DT,
-                 backend='auto'):
+                 backend='auto', runner=None):
         if not cases:
             raise FitError('no measurements to fit')
         self.cases, self.names = list(cases), list(names)
@@ -337,6 +339,9 @@ class Evaluator:
         # (and a measured swim that touched a wall is not one to fit on)
         self.settings.setdefault('walls', 0.0)
         self.dt, self.backend = dt, backend
+        # the batches of an evaluation spread over Dask (default: in this process)
+        self.runner = runner or Runner()
+        self._tables = None
         base = build_model(self.settings, robot)
         self.duration = max(c.duration for c in self.cases)
         any_table = any(c.targets is not None for c in self.cases)
@@ -379,35 +384,48 @@ class Evaluator:
         models = [m for m in per_set for _ in self.cases]
         poses = np.array([p for _ in per_set for p in self.poses], float)
         index = np.tile(np.arange(len(self.cases)), len(per_set))
-        results = [[None] * len(self.cases) for _ in per_set]
-        try:
-            sim = Simulator(models, dt=self.dt, backend=self.backend, poses=poses)
-            traj = sim.run(self.times, self.tables, self.duration, record_dt=0.02,
-                           table_index=index, raise_on_error=False)
-        except SimulationError:
-            traj = None
+        windows = [(c.period, c.duration) for _ in per_set for c in self.cases]
+        if self._tables is None:
+            self._tables = self.runner.share(self.tables)
+        jobs = [dict(models=models[a:b], poses=poses[a:b], times=self.times,
+                     tables=self._tables, table_index=index[a:b], duration=self.duration,
+                     dt=self.dt, backend=self.backend, kernel=kernel_of(len(models)),
+                     record_dt=0.02, chunk_s=None, raise_on_error=False,
+                     catch_simulation_error=True, numba_threads=self.runner.numba_threads,
+                     reduce=case_metrics, reduce_args=(windows[a:b],))
+                for a, b in self.runner.split(len(models))]
+        parts = self.runner.map(simulate_batch, jobs)
+        if any(isinstance(p, SimulationFailed) for p in parts):  # as the whole batch would
+            flat = [None] * len(models)
+        else:
+            flat = [m for part in parts for m in part]
         self.evaluations += len(per_set)
         self.fish_simulated += len(models)
+        results = [flat[k * len(self.cases):(k + 1) * len(self.cases)]
+                   for k in range(len(per_set))]
         for k in range(len(per_set)):
             for c, case in enumerate(self.cases):
-                f = k * len(self.cases) + c
-                results[k][c] = self._case_metrics(traj, f, case)
                 if results[k][c] is None:
                     self.infeasible.append(
                         (dict(zip(self.names, map(float, values[k]), strict=True)), case.label))
         return results
 
-    def _case_metrics(self, traj, f, case):
-        if traj is None:
-            return None
+
+def case_metrics(traj, windows):
+    """The metrics of every fish of ``traj`` (a task's part of an evaluation), None for a
+    fish that went non-finite; ``windows``: (period, duration) of each fish's case."""
+    out = []
+    for f, (period, duration) in enumerate(windows):
         head = traj.head_pose()[f]
         if traj.failed[f] or not np.all(np.isfinite(head)):
-            return None
+            out.append(None)
+            continue
         try:
-            return run_metrics(traj.t, head[:, 0], head[:, 1], head[:, 2], case.period,
-                               case.duration)
+            out.append(run_metrics(traj.t, head[:, 0], head[:, 1], head[:, 2], period,
+                                   duration))
         except FitError:
-            return None
+            out.append(None)
+    return out
 
 
 def residuals(cases, results):
@@ -451,7 +469,7 @@ class _Tracker:
 
 
 def fit(cases, free, settings=None, robot=None, method='lsq', max_evaluations=200,
-        dt=DEFAULT_DT, backend='auto', progress=None, seed=1, diff_step=0.01):
+        dt=DEFAULT_DT, backend='auto', progress=None, seed=1, diff_step=0.01, runner=None):
     """Fit the ``free`` :class:`Parameter` list to the ``cases``.
 
     Args:
@@ -459,6 +477,9 @@ def fit(cases, free, settings=None, robot=None, method='lsq', max_evaluations=20
         max_evaluations: parameter sets simulated at most (each a batched run of the cases).
         progress: callable(evaluations, rms relative error of the best so far) or None.
         diff_step: the forward-difference step of the Jacobian, in log parameter.
+        runner: a :class:`~fish_dynamics_sim.cluster.Runner`: every evaluation's batch (the
+            cases of one or of several parameter sets, as the Jacobian's columns or a CMA-ES
+            population) cut into tasks over Dask; the result is the same (default: serial).
 
     Returns:
         :class:`FitResult`. Ctrl-C during the search ends it with the best so far.
@@ -471,7 +492,7 @@ def fit(cases, free, settings=None, robot=None, method='lsq', max_evaluations=20
         raise FitError(f'--evaluations must be at least 1, received {max_evaluations}')
     started = time.perf_counter()
     names = [p.name for p in free]
-    ev = Evaluator(cases, names, settings, robot, dt, backend)
+    ev = Evaluator(cases, names, settings, robot, dt, backend, runner)
     z0 = np.log([p.start for p in free])
     lo = np.array([p.z_bounds[0] for p in free])
     hi = np.array([p.z_bounds[1] for p in free])

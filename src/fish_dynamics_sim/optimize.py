@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fish_dynamics_sim.cluster import Runner, kernel_of
+from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.offline import (
     DEFAULT_TARGET_RATE_HZ,
     OfflineError,
@@ -175,13 +177,14 @@ class GaitEvaluator:
     """Simulates candidate gaits as `fish simulate` does, one batched run per population."""
 
     def __init__(self, settings=None, robot=None, duration=12.0, dt=DEFAULT_DT,
-                 backend='auto', limits=None):
+                 backend='auto', limits=None, runner=None):
         if not (math.isfinite(duration) and duration > 0):
             raise OptimizeError(f'--duration must be > 0 s, received {duration}')
         self.model = build_model(settings, robot)
         self.pose = (*robot.tank.centre, 0.0) if robot is not None else (1.5, 1.0, 0.0)
         self.duration, self.dt, self.backend = duration, dt, backend
         self.limits = limits
+        self.runner = runner or Runner()
         self.evaluations = self.infeasible = self.failed = 0
 
     def targets(self, gait):
@@ -206,32 +209,57 @@ class GaitEvaluator:
             index.append(i)
         self.evaluations += len(gaits)
         traj = None
-        if index:
+        if index and keep:  # the trajectories are wanted here: one run in this process
             sim = Simulator([self.model] * len(index), dt=self.dt, backend=self.backend,
                             poses=self.pose)
             traj = run_chunked(sim, times, np.stack(tables), self.duration, 0.01,
                                chunk_s=max(1.0, self.duration / 20),
                                table_index=np.arange(len(index)), raise_on_error=False)
-            for f, i in enumerate(index):
-                if traj.failed[f]:
-                    self.failed += 1
-                    out[i] = (None, 0.0, 'went non-finite')
-                    continue
-                try:
-                    out[i] = (_metrics(traj, f, gaits[i].period, self.duration, gaits[i]),
-                              0.0, '')
-                except OfflineError as exc:
-                    out[i] = (None, 0.0, str(exc))
+            rows = candidate_metrics(traj, [gaits[i] for i in index], self.duration)
+        elif index:
+            tables = np.stack(tables)
+            jobs = [dict(models=[self.model] * (b - a), poses=self.pose, times=times,
+                         tables=tables[a:b], table_index=np.arange(b - a),
+                         duration=self.duration, dt=self.dt, backend=self.backend,
+                         kernel=kernel_of(len(index)), record_dt=0.01,
+                         chunk_s=max(1.0, self.duration / 20), raise_on_error=False,
+                         numba_threads=self.runner.numba_threads, reduce=candidate_metrics,
+                         reduce_args=([gaits[i] for i in index[a:b]], self.duration))
+                    for a, b in self.runner.split(len(index))]
+            rows = [r for part in self.runner.map(simulate_batch, jobs) for r in part]
+        if index:
+            for i, (failed, metrics, why) in zip(index, rows, strict=True):
+                self.failed += failed
+                out[i] = (metrics, 0.0, why)
         self.infeasible += sum(1 for o in out if o[1] > 0)
         if keep:
             return out, traj, index
         return out
 
 
+def candidate_metrics(traj, gaits, duration):
+    """(went non-finite, metrics or None, why not) of every fish of ``traj`` (a task's part of
+    a population)."""
+    out = []
+    for f, gait in enumerate(gaits):
+        if traj.failed[f]:
+            out.append((True, None, 'went non-finite'))
+            continue
+        try:
+            out.append((False, _metrics(traj, f, gait.period, duration, gait), ''))
+        except OfflineError as exc:
+            out.append((False, None, str(exc)))
+    return out
+
+
 def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=None,
              duration=12.0, max_evaluations=400, seed=1, dt=DEFAULT_DT, backend='auto',
-             progress=None, popsize=None):
-    """CMA-ES over the ``bounds`` (a unit box, integers rounded) from the base gait."""
+             progress=None, popsize=None, runner=None):
+    """CMA-ES over the ``bounds`` (a unit box, integers rounded) from the base gait.
+
+    ``runner``: a :class:`~fish_dynamics_sim.cluster.Runner` cutting each population into
+    tasks over Dask (default: serial, in this process); the search is the same either way.
+    """
     import cma
 
     if not bounds:
@@ -241,7 +269,7 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
     if max_evaluations < 1:
         raise OptimizeError(f'--evaluations must be at least 1, received {max_evaluations}')
     started = time.perf_counter()
-    ev = GaitEvaluator(settings, robot, duration, dt, backend, limits)
+    ev = GaitEvaluator(settings, robot, duration, dt, backend, limits, runner)
     lo = np.array([b.lo for b in bounds])
     span = np.array([b.hi - b.lo for b in bounds])
 

@@ -11,6 +11,7 @@ import pytest
 from fish_bringup.cli import main
 from fish_bringup.fit_cli import load_measurements
 from fish_dynamics_sim import fit as F
+from fish_dynamics_sim.simulator import Simulator
 from fish_dynamics_sim.targets import gait_targets
 from fish_msgs_py.gait import PRESETS
 
@@ -85,7 +86,7 @@ def recorded_swim(tmp_path, start=100.0):
     case = F.Case('truth', {}, targets=(sim_times, sim_table), duration=12.0,
                   period=gait.period, pose=pose)
     ev = F.Evaluator([case], ['C_D'])
-    sim = F.Simulator(ev.models([[TRUE_C_D]]), poses=np.array([pose]))
+    sim = Simulator(ev.models([[TRUE_C_D]]), poses=np.array([pose]))
     traj = sim.run(ev.times, ev.tables, 12.0, record_dt=1 / 30)
     head = traj.head_pose()[0]
     T = TS.types

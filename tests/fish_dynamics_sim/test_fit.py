@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from fish_dynamics_sim import cluster
 from fish_dynamics_sim import fit as F
 from fish_dynamics_sim.offline import build_model
 from fish_msgs_py.gait import PRESETS
@@ -103,7 +104,7 @@ def test_cma_es_recovers_them_too():
 
 def test_a_run_that_goes_non_finite_is_infeasible_and_the_fit_goes_on(monkeypatch):
     cases = swims({'C_D': 0.5}, noise=0.0, gaits=('c_turn',), frequencies=(1.0,))
-    real = F.Simulator
+    real = cluster.Simulator  # every batch is simulated there, serial or on Dask
 
     class Failing(real):
         def run(self, *args, **kwargs):
@@ -112,7 +113,7 @@ def test_a_run_that_goes_non_finite_is_infeasible_and_the_fit_goes_on(monkeypatc
             traj.failed = traj.failed | np.array([m.fluid.C_D > 1.0 for m in self.models])
             return traj
 
-    monkeypatch.setattr(F, 'Simulator', Failing)
+    monkeypatch.setattr(cluster, 'Simulator', Failing)
     ev = F.Evaluator(cases, ['C_D'])
     good, bad = ev.metrics([[0.5], [2.0]])
     assert good[0] is not None and bad[0] is None
