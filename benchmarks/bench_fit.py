@@ -7,6 +7,8 @@ the fitted values against the truth with their uncertainties, and writes the wor
 example's files (fit.json, model.yaml, fit.png) into --output.
 
     python benchmarks/bench_fit.py [--method lsq|cmaes] [--output DIR] [--skip-fit]
+        [--scheduler processes --workers 2]   (on a local Dask cluster; bench_dask.py
+                                               compares the two)
 """
 
 import argparse
@@ -53,20 +55,26 @@ def main():
     ap.add_argument('--output', default='fit_example')
     ap.add_argument('--skip-fit', action='store_true', help='the optimisation only')
     ap.add_argument('--optimize-evaluations', type=int, default=400)
+    ap.add_argument('--scheduler', default=None, help='as fish fit --scheduler (default serial)')
+    ap.add_argument('--workers', type=int, default=None)
     args = ap.parse_args()
-    if not args.skip_fit:
-        fit_figures(args)
-    optimize_figures(args.optimize_evaluations)
+    from fish_dynamics_sim.cluster import Runner
+
+    with Runner(args.scheduler, args.workers) as runner:
+        print(f'scheduler: {runner.scheduler}')
+        if not args.skip_fit:
+            fit_figures(args, runner)
+        optimize_figures(args.optimize_evaluations, runner)
 
 
-def optimize_figures(evaluations):
+def optimize_figures(evaluations, runner=None):
     from fish_dynamics_sim import optimize as O
 
     limits = O.Limits(np.full(5, -1.2), np.full(5, 1.2), np.full(5, 20.0))
     bounds = [O.parse_bound(b) for b in ('M=1:6', 'k=1:6', 'c1=0:0.2', 'c2=0:0.3')]
     result = O.optimize(PRESETS['cruising_straight'], bounds, O.parse_objective('speed'),
                         settings={'walls': 0.0}, limits=limits, duration=12.0,
-                        max_evaluations=evaluations)
+                        max_evaluations=evaluations, runner=runner)
     print(f'optimize speed of cruising_straight over M, k, c1, c2: {result.evaluations} '
           f'evaluations of 12 s ({result.infeasible} outside the limits) in '
           f'{result.wall_time_s:.1f} s; {result.base_value:.4f} -> {result.best_value:.4f} m/s')
@@ -74,7 +82,7 @@ def optimize_figures(evaluations):
                                  for b in bounds))
 
 
-def fit_figures(args):
+def fit_figures(args, runner=None):
     t0 = time.perf_counter()
     cases = measured()
     made = time.perf_counter() - t0
@@ -88,7 +96,7 @@ def fit_figures(args):
               file=sys.stderr, flush=True)
 
     result = F.fit(cases, free, method=args.method, max_evaluations=args.evaluations,
-                   progress=progress)
+                   progress=progress, runner=runner)
     report = result.as_dict(cases)
     print(f'{args.method}: {result.evaluations} evaluations ({result.fish_simulated} fish of '
           f'10 s) in {result.wall_time_s:.1f} s; RMS relative error '
