@@ -7,10 +7,11 @@ cases, a population); :class:`Runner` cuts it into tasks of consecutive fish and
 - ``serial`` (the default): in this process, one task of the whole batch, numba over all
   cores; no Dask needed.
 - ``processes``: a local Dask cluster of ``--workers N`` processes (default: the cores).
-- ``threads``: a local Dask cluster of one process with N threads (the kernels hold the GIL,
-  so this is no faster; it checks the plumbing without new processes).
+- ``threads``: a local Dask cluster of one process with N threads, its tasks' simulations
+  one at a time (numba's parallel loops may not be launched from two threads at once with
+  its workqueue layer), so no faster: it checks the plumbing without new processes.
 - ``tcp://HOST:PORT`` (or ``tls://``): a running ``dask scheduler`` and its ``dask worker``
-  processes (each with robofish installed).
+  processes (each with the same robofish installed).
 
 Why the results are the same whichever way (bit for bit on one machine): every fish of a
 batch is integrated alone (its own state and targets; the batch loop only hands out fish),
@@ -24,11 +25,13 @@ worker runs a short reference swim whose bits are compared with this process's
 says so (``Runner.identical``) instead of pretending.
 """
 
+import functools
 import hashlib
 import math
 import os
 import re
 import sys
+import threading
 
 import numpy as np
 
@@ -199,6 +202,10 @@ class Runner:
         if self.serial:
             return [function(job) for job in jobs]
         distributed = _dask()
+        if self.scheduler == 'threads':
+            # one process: numba's workqueue threading layer aborts on parallel loops
+            # launched from two threads at once, and the kernels hold the GIL anyway
+            function = functools.partial(_one_at_a_time, function)
         futures = self.client.map(function, jobs, pure=False)
         where = {f.key: i for i, f in enumerate(futures)}
         out = [None] * len(futures)
@@ -252,6 +259,14 @@ def simulate(job):
             return SimulationFailed(str(exc))
         raise
     return job['reduce'](traj, *job.get('reduce_args', ()))
+
+
+_KERNEL_LOCK = threading.Lock()
+
+
+def _one_at_a_time(function, job):
+    with _KERNEL_LOCK:
+        return function(job)
 
 
 class SimulationFailed:
