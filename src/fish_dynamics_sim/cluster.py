@@ -293,8 +293,10 @@ def _set_numba_threads(n):
 
 
 def fingerprint(numba_threads=None):
-    """A hash of the bits of a short reference swim (two fish, both numba loops, walls and a
-    servo limit on): equal in two processes when they integrate alike."""
+    """A hash of the bits of a short reference swim (two fish on the parallel loop, the one a
+    batch of several runs; walls and a servo limit on): equal in two processes when they
+    integrate alike. (Loading a kernel from the cache takes seconds, so the serial loop, for
+    batches of one, is loaded only where one is run.)"""
     from fish_dynamics_sim.offline import build_model
     from fish_dynamics_sim.simulator import backend_name
 
@@ -302,9 +304,7 @@ def fingerprint(numba_threads=None):
     models = [build_model({'C_D': c, 'servo_max_speed_rad_s': 8.0}) for c in (0.3, 0.6)]
     times = np.linspace(0.0, 0.3, 31)
     table = 0.4 * np.sin(2 * math.pi * 1.5 * times)[:, None] * np.linspace(0.3, 1.0, 5)
-    digest = hashlib.sha1()
-    kernels = ('serial', 'parallel') if backend_name('auto') == 'numba' else (None,)
-    for kernel in kernels:
-        traj = Simulator(models, kernel=kernel).run(times, table, 0.25, record_dt=0.05)
-        digest.update(np.ascontiguousarray(traj.y).tobytes())
+    traj = Simulator(models, kernel=kernel_of(2) if backend_name('auto') == 'numba'
+                     else None).run(times, table, 0.25, record_dt=0.05)
+    digest = hashlib.sha1(np.ascontiguousarray(traj.y).tobytes())
     return f'{backend_name("auto")}:{digest.hexdigest()[:16]}'

@@ -38,19 +38,43 @@ def test_a_batch_is_cut_into_consecutive_tasks_that_cover_it(two_workers):
     assert two_workers.split(1) == [(0, 1)]
 
 
-@pytest.mark.parametrize('scheduler', [['--scheduler', 'processes', '--workers', '2'],
-                                       ['--scheduler', 'threads', '--workers', '2']])
-def test_the_sweep_csv_on_a_local_cluster_equals_the_serial_one(tmp_path, scheduler, capsys):
+SWEEP = ['sweep', '--gait', 'small_radius_turn', '--vary', 'B=6:10:3', '--vary',
+         'C_D=0.3:0.7:2', '--duration', '3']
+
+
+@pytest.fixture(scope='module')
+def serial_sweep(tmp_path_factory):
     from fish_bringup.cli import main
 
-    common = ['sweep', '--gait', 'small_radius_turn', '--vary', 'B=6:10:3', '--vary',
-              'C_D=0.3:0.7:2', '--duration', '3']
-    assert main(common + ['-o', str(tmp_path / 'serial')]) == 0
-    assert main(common + ['-o', str(tmp_path / 'dask')] + scheduler) == 0
+    out = tmp_path_factory.mktemp('serial')
+    assert main(SWEEP + ['-o', str(out)]) == 0
+    return (out / 'sweep.csv').read_bytes()
+
+
+def _sweep_on(tmp_path, scheduler, capsys):
+    from fish_bringup.cli import main
+
+    assert main(SWEEP + ['-o', str(tmp_path)] + scheduler) == 0
     assert 'tasks on Dask' in capsys.readouterr().out
-    serial = (tmp_path / 'serial' / 'sweep.csv').read_bytes()
-    assert serial == (tmp_path / 'dask' / 'sweep.csv').read_bytes()
-    assert serial.count(b'\n') == 6
+    return (tmp_path / 'sweep.csv').read_bytes()
+
+
+def test_the_sweep_csv_with_two_local_processes_equals_the_serial_one(tmp_path, serial_sweep,
+                                                                     capsys):
+    got = _sweep_on(tmp_path, ['--scheduler', 'processes', '--workers', '2'], capsys)
+    assert got == serial_sweep and serial_sweep.count(b'\n') == 6
+
+
+def test_the_sweep_csv_on_a_scheduler_s_address_equals_the_serial_one(tmp_path, serial_sweep,
+                                                                     two_workers, capsys):
+    address = two_workers.cluster.scheduler_address
+    assert address.startswith('tcp://')
+    assert _sweep_on(tmp_path, ['--scheduler', address], capsys) == serial_sweep
+
+
+def test_the_sweep_csv_on_threads_equals_the_serial_one(tmp_path, serial_sweep, capsys):
+    got = _sweep_on(tmp_path, ['--scheduler', 'threads', '--workers', '2'], capsys)
+    assert got == serial_sweep
 
 
 def _cases():
