@@ -204,7 +204,7 @@ class Runner:
         distributed = _dask()
         if self.scheduler == 'threads':
             # one process: numba's workqueue threading layer aborts on parallel loops
-            # launched from two threads at once, and the kernels hold the GIL anyway
+            # launched from two threads at once
             function = functools.partial(_one_at_a_time, function)
         futures = self.client.map(function, jobs, pure=False)
         where = {f.key: i for i, f in enumerate(futures)}
