@@ -266,8 +266,9 @@ def build_parser():
                    help='a metrics CSV, a bag, or TRACK.csv=GAIT (repeatable, mixed)')
     p.add_argument('--free', action='append', required=True, metavar='NAME[=LO:HI]',
                    help='a parameter to fit (repeatable): C_f C_D C_M C_A K_p K_d '
-                        'servo_max_speed_rad_s servo_max_torque_N_m servo_deadband_rad; default '
-                        'bounds: a tenth to ten times the start')
+                        'servo_max_speed_rad_s servo_max_torque_N_m servo_deadband_rad, and per '
+                        'link mass_kg.LINK height_m.LINK width_m.LINK (e.g. mass_kg.tail: '
+                        'written to robot.yaml); default bounds: a tenth to ten times the start')
     p.add_argument('--method', choices=['lsq', 'cmaes'], default='lsq',
                    help='weighted least squares (scipy, default) or CMA-ES (cma)')
     p.add_argument('--evaluations', type=int, default=200, metavar='N',
@@ -341,7 +342,9 @@ def _add_run_arguments(p, output):
                    help="model parameters from a ROS parameter file (fish fit's model.yaml, "
                         "or fish-sim's own); --set overrides them")
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                   help='a model parameter (repeatable), e.g. --set C_D=0.3')
+                   help="a model parameter (repeatable), e.g. --set C_D=0.3, or a link's "
+                        "mass or semi-axis in place of the robot file's, e.g. "
+                        '--set mass_kg.tail=0.02')
     p.add_argument('--dt', type=float, default=None, help='integration step, s (default 1 ms)')
     p.add_argument('--output', '-o', default=output, help='folder (default %(default)s)')
     p.add_argument('--backend', default='auto', choices=['auto', 'numba', 'numpy'],

@@ -122,7 +122,7 @@ def main(args):
         robot = load_robot(args.robot)
         settings = model_settings(args)
         base = offline.build_model(settings, robot)
-        free = [F.parse_free(text, base) for text in args.free]
+        free = [F.parse_free(text, base, robot) for text in args.free]
         if len({p.name for p in free}) != len(free):
             raise F.FitError('a parameter is named twice in --free')
         fixed = {k: v for k, v in settings.items() if k not in {p.name for p in free}}
@@ -162,6 +162,12 @@ def main(args):
         '# fitted by fish fit; fish-sim --ros-args --params-file model.yaml, or\n'
         '# fish simulate --model model.yaml\n' + F.model_yaml(result, fixed))
     paths = [out / 'fit.json', out / 'model.yaml']
+    body = F.body_values(result, fixed)
+    if body:  # per-link values: the sim node takes them from a robot file, not parameters
+        (out / 'robot.yaml').write_text(
+            f'# fitted by fish fit ({", ".join(body)}): --robot robot.yaml of fish up, the '
+            'nodes and fish simulate\n' + F.robot_yaml(robot, body))
+        paths.append(out / 'robot.yaml')
     try:
         paths.append(plot_fit(report, out / 'fit.png'))
     except ImportError:

@@ -55,6 +55,8 @@ FITTABLE = {
     'servo_max_speed_rad_s': (1e-2, 1e4), 'servo_max_torque_N_m': (1e-4, 1e4),
     'servo_deadband_rad': (1e-5, 0.5),
 }
+#: Per-link body values (``FIELD.LINK``, e.g. ``mass_kg.tail``) and their valid ranges.
+BODY_FITTABLE = {'mass_kg': (1e-5, 100.0), 'height_m': (1e-4, 1.0), 'width_m': (1e-4, 1.0)}
 DEFAULT_BOUND_FACTOR = 10.0
 #: Default bounds of a parameter whose start is 0 (C_A is 0 in the paper's model: no
 #: bounds around 0 in log space).
@@ -280,15 +282,28 @@ def run_metrics(t, x, y, yaw, period, duration):
 
 # --- parameters ----------------------------------------------------------------------------
 
-def parse_free(text, base_model):
-    """``NAME`` or ``NAME=LO:HI`` -> :class:`Parameter` (start from ``base_model``)."""
+def parse_free(text, base_model, robot=None):
+    """``NAME`` or ``NAME=LO:HI`` -> :class:`Parameter` (start from ``base_model``).
+
+    ``NAME`` is one of :data:`FITTABLE`, or a per-link body value ``FIELD.LINK`` (FIELD one
+    of :data:`BODY_FITTABLE`, LINK a link of ``robot``, default the prototype: e.g.
+    ``mass_kg.tail``).
+    """
+    from fish_dynamics_sim.offline import body_setting
+
     name, sep, bounds = text.partition('=')
     name = name.strip()
-    if name not in FITTABLE:
+    body = body_setting(name)
+    if body is None and name not in FITTABLE:
         raise FitError(f'--free {text!r}: {name!r} cannot be fitted; fittable: '
-                       f'{", ".join(FITTABLE)}')
-    start = model_value(base_model, name)
-    valid_lo, valid_hi = FITTABLE[name]
+                       f'{", ".join(FITTABLE)}, and per link '
+                       f'{", ".join(f + ".LINK" for f in BODY_FITTABLE)} (e.g. mass_kg.tail)')
+    if body is None:
+        start = model_value(base_model, name)
+        valid_lo, valid_hi = FITTABLE[name]
+    else:
+        start = _link_value(base_model, robot, text, *body)
+        valid_lo, valid_hi = BODY_FITTABLE[body[0]]
     if sep:
         lo_text, colon, hi_text = bounds.partition(':')
         try:
@@ -310,6 +325,19 @@ def parse_free(text, base_model):
     if not lo <= start <= hi:
         start = math.sqrt(lo * hi)  # the model's value is outside: start mid-range
     return Parameter(name, float(start), float(lo), float(hi))
+
+
+def _link_value(model, robot, text, field, link):
+    """The ``field`` of link ``link`` in ``model`` (its links named as ``robot``'s)."""
+    from fish_msgs_py.robot import PROTOTYPE
+
+    names = [item.name for item in (robot or PROTOTYPE).links]
+    if link not in names or len(names) != model.body.n_links:
+        raise FitError(f'--free {text!r}: the robot has no link {link!r}; its links: '
+                       f'{", ".join(names)}')
+    arrays = {'mass_kg': model.body.masses_kg, 'height_m': model.body.height_m,
+              'width_m': model.body.width_m}
+    return float(arrays[field][names.index(link)])
 
 
 def model_value(model, name):
@@ -630,10 +658,44 @@ def model_yaml(result, settings=None):
     """The fitted model as a ROS parameter file for fish-sim (also ``fish simulate --model``):
     the fixed ``--set`` values and the fitted ones."""
     # typed as fish-sim declares them (walls is a bool there)
-    params = {k: (bool(v) if k == 'walls' else float(v)) for k, v in (settings or {}).items()}
+    from fish_dynamics_sim.offline import body_setting
+
+    params = {k: (bool(v) if k == 'walls' else float(v)) for k, v in (settings or {}).items()
+              if not body_setting(k)}
     for p, v in zip(result.parameters, result.fitted, strict=True):
-        params[p.name] = float(v)
+        if not body_setting(p.name):  # per-link values go to the robot file (robot_yaml)
+            params[p.name] = float(v)
     return yaml.safe_dump({'/**': {'ros__parameters': params}}, sort_keys=False)
+
+
+def body_values(result, settings=None):
+    """{FIELD.LINK: value} of the fixed and fitted per-link body values (empty: none)."""
+    from fish_dynamics_sim.offline import body_setting
+
+    out = {k: float(v) for k, v in (settings or {}).items() if body_setting(k)}
+    out.update({p.name: float(v) for p, v in zip(result.parameters, result.fitted, strict=True)
+                if body_setting(p.name)})
+    return out
+
+
+def robot_yaml(robot, values):
+    """A robot file: ``robot`` with the per-link ``values`` ({FIELD.LINK: value}) in place
+    of its own (``--robot FILE`` of every node and tool takes it)."""
+    from fish_dynamics_sim.offline import apply_body_settings
+
+    fitted = apply_body_settings(values, robot)
+    data = {'name': f'{fitted.name}_fitted',
+            'links': [{'name': link.name, 'length_m': link.length_m, 'mass_kg': link.mass_kg,
+                       'height_m': link.height_m, 'width_m': link.width_m}
+                      for link in fitted.links],
+            'joints': list(fitted.joints),
+            'markers': {'distance_m': fitted.markers.distance_m,
+                        'radius_m': fitted.markers.radius_m},
+            'tank': {'length_m': fitted.tank.length_m, 'width_m': fitted.tank.width_m}}
+    if fitted.body_markers.points:
+        data['body_markers'] = {'radius_m': fitted.body_markers.radius_m,
+                                'points': list(fitted.body_markers.points)}
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
 
 
 def read_model_file(path):
@@ -649,11 +711,12 @@ def read_model_file(path):
         raise FitError(f'{path}: not YAML: {exc}') from None
     if not isinstance(data, dict):
         raise FitError(f'{path}: a ROS parameter file maps a node name to ros__parameters')
-    out = {}
+    out, seen = {}, 0
     for node, body in data.items():
         params = body.get('ros__parameters') if isinstance(body, dict) else None
         if not isinstance(params, dict):
             raise FitError(f'{path}: {node!r} has no ros__parameters mapping')
+        seen += len(params)
         for k, v in params.items():
             if k in MODEL_PARAMETERS:
                 if isinstance(v, bool):
@@ -661,7 +724,7 @@ def read_model_file(path):
                 if not isinstance(v, (int, float)) or not math.isfinite(v):
                     raise FitError(f'{path}: {k} must be a finite number, received {v!r}')
                 out[k] = float(v)
-    if not out:
+    if seen and not out:  # (empty: a fit of link values only, which are in robot.yaml)
         raise FitError(f'{path}: no model parameter in it (known: '
                        f'{", ".join(MODEL_PARAMETERS)})')
     return out

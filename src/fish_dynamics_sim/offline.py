@@ -9,7 +9,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +59,10 @@ MODEL_PARAMETERS = {
     'servo_deadband_rad': "every joint's servo deadband, rad (0: off, the default)",
 }
 #: The servo parameters of `--set` and `--vary`: name -> field of model.Servos.
+#: Per-link body values that `--set FIELD.LINK=VALUE` (e.g. mass_kg.tail) and `fish fit
+#: --free` take in place of the robot file's: the link's mass and its ellipse semi-axes.
+#: (Lengths stay the robot file's: they shape the gait's joint targets too.)
+BODY_FIELDS = ('mass_kg', 'height_m', 'width_m')
 SERVO_PARAMETERS = {'servo_max_speed_rad_s': 'max_speed_rad_s',
                     'servo_max_torque_N_m': 'max_torque_N_m', 'servo_deadband_rad': 'deadband_rad'}
 #: Words `--set walls=...` takes besides numbers.
@@ -69,14 +73,51 @@ class OfflineError(ValueError):
     """A bad argument of an offline tool, with what to do."""
 
 
+def body_setting(name):
+    """(field, link) of a per-link body setting such as ``mass_kg.tail``, else None."""
+    field, dot, link = name.partition('.')
+    return (field, link) if dot and field in BODY_FIELDS else None
+
+
+def apply_body_settings(settings, robot=None):
+    """``robot`` (default: the prototype) with the per-link ``FIELD.LINK`` values of
+    ``settings`` in place of its own (the other settings are ignored)."""
+    from fish_msgs_py.robot import PROTOTYPE
+
+    robot = robot or PROTOTYPE
+    changes = {}
+    for name, value in settings.items():
+        key = body_setting(name)
+        if key is None:
+            continue
+        field, link = key
+        names = [item.name for item in robot.links]
+        if link not in names:
+            raise OfflineError(f'{name}: the robot {robot.name!r} has no link {link!r}; its '
+                               f'links: {", ".join(names)}')
+        value = float(value)
+        if not (math.isfinite(value) and value > 0):
+            raise OfflineError(f'{name} must be finite and > 0, received {value:g}')
+        changes.setdefault(link, {})[field] = value
+    if not changes:
+        return robot
+    links = tuple(replace(item, **changes.get(item.name, {})) for item in robot.links)
+    return replace(robot, links=links)
+
+
 def build_model(settings=None, robot=None):
     """A :class:`FishModel` of ``robot`` (default: the prototype) with scalar parameters from
-    ``settings`` (name -> value)."""
+    ``settings`` (name -> value), and per-link body values named ``FIELD.LINK``
+    (:data:`BODY_FIELDS`, e.g. ``mass_kg.tail``) in place of the robot's."""
     settings = dict(settings or {})
-    unknown = sorted(set(settings) - set(MODEL_PARAMETERS))
+    unknown = sorted(k for k in set(settings) - set(MODEL_PARAMETERS) if not body_setting(k))
     if unknown:
         raise OfflineError(f'unknown model parameter(s) {unknown}; known: '
-                           f'{", ".join(MODEL_PARAMETERS)}')
+                           f'{", ".join(MODEL_PARAMETERS)}, and per link '
+                           f'{", ".join(f + ".LINK" for f in BODY_FIELDS)} (e.g. mass_kg.tail)')
+    if any(body_setting(k) for k in settings):
+        robot = apply_body_settings(settings, robot)
+        settings = {k: v for k, v in settings.items() if not body_setting(k)}
     current = (settings.pop('current_x', 0.0), settings.pop('current_y', 0.0))
     fluid_keys = {'C_f', 'C_D', 'C_M', 'C_A', 'rho'}
     tank = Walls() if robot is None else Walls.from_robot(robot)

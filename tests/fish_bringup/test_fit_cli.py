@@ -69,6 +69,33 @@ def test_fish_fit_recovers_c_d_from_a_table_and_writes_its_files(tmp_path, capsy
     assert via_model['mean_speed_m_s'] == via_set['mean_speed_m_s']
 
 
+def test_a_fitted_link_value_goes_to_a_robot_file_that_fish_simulate_takes(tmp_path, capsys):
+    table = measured_table(tmp_path / 'runs.csv')
+    out = tmp_path / 'fit'
+    assert main(['fit', str(table), '--free', 'width_m.tail', '--set', 'mass_kg.head=0.25',
+                 '--evaluations', '4', '-o', str(out)]) == 0
+    report = json.loads((out / 'fit.json').read_text())
+    (width,) = report['parameters']
+    assert width['name'] == 'width_m.tail'
+    assert width['start'] == pytest.approx(0.005, rel=1e-12)
+    # the link values live in robot.yaml only: the sim node refuses link arrays that
+    # contradict its robot file
+    model = (out / 'model.yaml').read_text()
+    assert 'width_m' not in model and 'mass_kg' not in model
+    assert F.read_model_file(out / 'model.yaml') == {}
+    robot = out / 'robot.yaml'
+    assert str(robot) in capsys.readouterr().out
+    a, b = tmp_path / 'a', tmp_path / 'b'
+    assert main(['simulate', '--gait', 'c_turn', '--duration', '4', '--robot', str(robot),
+                 '--json', '-o', str(a)]) == 0
+    via_robot = json.loads(capsys.readouterr().out)
+    assert main(['simulate', '--gait', 'c_turn', '--duration', '4', '--set',
+                 f'width_m.tail={width["fitted"]!r}', '--set', 'mass_kg.head=0.25', '--json',
+                 '-o', str(b)]) == 0
+    via_set = json.loads(capsys.readouterr().out)
+    assert via_robot['mean_speed_m_s'] == via_set['mean_speed_m_s']
+
+
 def stamp(t):
     return TS.types['builtin_interfaces/msg/Time'](sec=int(t), nanosec=int(round(
         (t - int(t)) * 1e9)))
