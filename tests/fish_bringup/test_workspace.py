@@ -31,6 +31,9 @@ EXECUTABLES = {ep.name: ep.value.split('.')[0]
 UNDECLARED = {
     'cv2': 'optional: only for video files and camera devices (README)',
     'cma': 'no rosdep key: pip-only, named in the README and checked by setup.py',
+    'distributed': 'optional: --scheduler/--workers of sweep, fit and optimize (the dask '
+                   'extra); without it they run in-process, and --scheduler says what to install',
+    'dask': 'optional, as distributed',
 }
 
 sys.path.insert(0, str(ROS))
