@@ -1,0 +1,552 @@
+"""`fish-foxglove`: the ROS graph live in Foxglove and Lichtblick (imports rclpy; the node).
+
+Every topic of the graph is advertised as it appears (polled every ``discovery_period``):
+a channel of ``cdr`` messages with the type's ``ros2msg`` schema text. A topic is subscribed
+in ROS (raw: the wire bytes are forwarded untouched) only while a client subscribes to it;
+a transient-local topic (``/fish/gait``, ``/fish/estop``, ...) is subscribed from the start
+and its last message is sent to each client that subscribes. A client may publish only the
+topics of :mod:`.policy`; it may get and set every node's parameters (through the nodes'
+own parameter services: their validation, their refusals) and call the services named in
+``services``. How a slow client is handled: :mod:`.compat` and :mod:`.buffer`.
+"""
+
+import importlib
+import sys
+import threading
+import time
+
+import foxglove
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from foxglove import (
+    MessageSchema,
+    Parameter,
+    ParameterType,
+    Schema,
+    Service,
+    ServiceSchema,
+    StatusLevel,
+)
+from foxglove.websocket import Capability
+from rcl_interfaces.msg import Parameter as RosParameter
+from rcl_interfaces.msg import ParameterEvent, ParameterValue
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+
+from fish_bringup.foxglove_bridge import parameters as pv
+from fish_bringup.foxglove_bridge.buffer import DEFAULT_MAX_BYTES, DEFAULT_MAX_FRAMES
+from fish_bringup.foxglove_bridge.compat import UPSTREAM, FrontServer
+from fish_bringup.foxglove_bridge.gate import ClientGate, cdr_payload_check
+from fish_bringup.foxglove_bridge.policy import ClientPublishPolicy, canonical_type
+from fish_bringup.foxglove_bridge.schema import (
+    SchemaError,
+    message_definition,
+    service_definitions,
+)
+from fish_msgs_py import contract, qos
+from fish_msgs_py.diagnostics import REFUSAL_WARN_S, Refusals, diagnostic_array
+from fish_msgs_py.params import (
+    FishNode,
+    declare_read_only,
+    float_range,
+    int_range,
+    parameter_lines,
+)
+from fish_msgs_py.runner import run_node
+
+NODE_NAME = 'foxglove'
+DEFAULT_PORT = 8765
+#: Topics never advertised (the graph's own bookkeeping).
+ALWAYS_EXCLUDED = ('/parameter_events', '/rosout')
+
+PARAMETERS = {
+    'port': (DEFAULT_PORT, 'TCP port of the WebSocket server (0: any free one, logged)',
+             int_range(0, 65535)),
+    'host': ('127.0.0.1', "address to listen on: '127.0.0.1' this host only, '0.0.0.0' "
+                          'every interface (fish up --network)', None),
+    'discovery_period': (0.5, 'period of the look at the ROS graph for new topics, services '
+                              'and nodes [s]', float_range(0.05, 60.0)),
+    'client_buffer_bytes': (DEFAULT_MAX_BYTES, 'bytes of messages waiting for one client; '
+                            'past it its oldest data frames are dropped (and counted)',
+                            int_range(1024, 1 << 31)),
+    'client_buffer_frames': (DEFAULT_MAX_FRAMES, 'frames waiting for one client, at most',
+                             int_range(1, 1 << 20)),
+    'client_publish_topics': ('', 'comma-separated topics a client may publish besides '
+                              '/fish/gait_command, /fish/estop and (with the pilot) its goal '
+                              'topics', None),
+    'services': ('sim/reset,servo_driver/neutral',
+                 'comma-separated services offered to clients (relative: in the namespace), '
+                 'when they are in the graph', None),
+    'exclude_topics': ('', 'comma-separated topics not to advertise', None),
+    'ros_timeout': (3.0, 'how long a parameter or service call to a node may take [s]',
+                    float_range(0.1, 60.0)),
+    'diagnostics_period': (1.0, 'period of /diagnostics [s]', float_range(0.1, 60.0)),
+}
+
+
+class BridgeError(RuntimeError):
+    """The bridge cannot serve (the port is taken, the SDK failed): says what to do."""
+
+
+def _csv(text):
+    return [t.strip() for t in (text or '').split(',') if t.strip()]
+
+
+def import_type(name):
+    """The Python class of ``pkg/msg/Type`` or ``pkg/srv/Type``."""
+    pkg, kind, base = name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), base)
+
+
+class _Topic:
+    """A ROS topic advertised as a Foxglove channel."""
+
+    def __init__(self, name, type_name, channel):
+        self.name, self.type_name, self.channel = name, type_name, channel
+        self.subscription = None
+        self.clients = set()
+        self.latched = False
+        self.last = None
+        self.received = 0
+
+
+class FoxgloveBridge(FishNode):
+    """The Foxglove bridge node (see the module doc)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
+        self.p = declare_read_only(self, PARAMETERS)
+        ns = self.get_namespace().rstrip('/')
+        self._ns = ns
+        self._lock = threading.RLock()
+        self._topics = {}  # topic -> _Topic
+        self._by_channel = {}  # channel id -> _Topic
+        self._schemas = {}  # type -> text or None (no definition)
+        self._client_pubs = {}  # topic -> rclpy publisher
+        self._client_channels = {}  # (client id, client channel id) -> (topic, publisher)
+        self._offered_services = {}  # name -> type, offered to clients
+        self._service_clients = {}
+        self._param_clients = {}
+        self._param_subscribed = set()
+        self._node_names = set()
+        self.refusals = Refusals()
+        self.client_messages = 0
+        self._last_dropped = 0
+        self._excluded = set(ALWAYS_EXCLUDED) | set(_csv(self.p['exclude_topics']))
+        self.policy = ClientPublishPolicy(
+            ns or '/', [self._absolute(t) for t in _csv(self.p['client_publish_topics'])],
+            pilot_present=lambda: f'{ns}/pilot' in self._node_names,
+            graph_type=self._graph_type)
+
+        self.fx_context = foxglove.Context()
+        try:
+            self.sdk = foxglove.start_server(
+                name='fish-foxglove', host='127.0.0.1', port=0, context=self.fx_context,
+                server_listener=self,
+                capabilities=[Capability.ClientPublish, Capability.Parameters,
+                              Capability.Services],
+                supported_encodings=['cdr'], message_backlog_size=256)
+        except Exception as exc:
+            raise BridgeError(f'the foxglove-sdk server did not start: {exc}') from None
+        self.front = FrontServer(
+            self.sdk.port, self.p['host'], self.p['port'], gate_factory=self._new_gate,
+            max_bytes=self.p['client_buffer_bytes'], max_frames=self.p['client_buffer_frames'])
+        try:
+            self.port = self.front.start()
+        except OSError as exc:
+            self.sdk.stop()
+            raise BridgeError(f"cannot listen on {self.p['host']}:{self.p['port']}: "
+                              f'{exc.strerror or exc} (another bridge running? give another '
+                              'port: -p port:=8766, or fish up --foxglove 8766)') from None
+
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
+                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
+        self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
+                                 QoSProfile(depth=100))
+        self._discover()
+        self.create_timer(self.p['discovery_period'], self._discover)
+        self.create_timer(self.p['diagnostics_period'], self._publish_diagnostics)
+        self.get_logger().info(
+            f'serving ws://{self.p["host"]}:{self.port} (subprotocols '
+            f'{", ".join(UPSTREAM)}); open it in Foxglove or Lichtblick: Open connection, '
+            f'Foxglove WebSocket, ws://localhost:{self.port}')
+
+    def _absolute(self, topic):
+        return topic if topic.startswith('/') else f'{self._ns}/{topic}'
+
+    def _new_gate(self):
+        return ClientGate(self.policy, cdr_payload_check)
+
+    # --- the graph ------------------------------------------------------------------------
+
+    def _graph_type(self, topic):
+        with self._lock:
+            rec = self._topics.get(topic)
+        return rec.type_name if rec else None
+
+    def _discover(self):
+        names = self.get_topic_names_and_types()
+        self._node_names = {(ns.rstrip('/') + '/' + n) for n, ns in
+                            self.get_node_names_and_namespaces()}
+        present = set()
+        for topic, types in names:
+            if topic in self._excluded or len(types) != 1:
+                continue
+            present.add(topic)
+            with self._lock:
+                rec = self._topics.get(topic)
+            if rec is None:
+                rec = self._advertise(topic, types[0])
+            if rec is not None and not rec.latched and rec.subscription is None:
+                self._check_latched(rec)
+        with self._lock:
+            gone = [rec for t, rec in self._topics.items() if t not in present]
+        for rec in gone:
+            self._unadvertise(rec)
+        self._discover_services()
+
+    def _advertise(self, topic, type_name):
+        if type_name not in self._schemas:
+            try:
+                self._schemas[type_name] = message_definition(type_name)
+                import_type(type_name)
+            except (SchemaError, ImportError, AttributeError, ValueError) as exc:
+                self._schemas[type_name] = None
+                self.get_logger().warn(f'{type_name} is not advertised: {exc}')
+        text = self._schemas[type_name]
+        if text is None:
+            return None
+        channel = foxglove.Channel(topic, message_encoding='cdr', schema=Schema(
+            name=type_name, encoding='ros2msg', data=text.encode()), context=self.fx_context)
+        rec = _Topic(topic, type_name, channel)
+        with self._lock:
+            self._topics[topic] = rec
+            self._by_channel[channel.id()] = rec
+        return rec
+
+    def _unadvertise(self, rec):
+        with self._lock:
+            self._topics.pop(rec.name, None)
+            self._by_channel.pop(rec.channel.id(), None)
+            sub, rec.subscription = rec.subscription, None
+        if sub is not None:
+            self.destroy_subscription(sub)
+        rec.channel.close()
+
+    def _publisher_qos(self, topic):
+        """(QoS matching what the publishers offer, whether they all latch)."""
+        infos = [i for i in self.get_publishers_info_by_topic(topic)
+                 if i.node_name != NODE_NAME or i.node_namespace.rstrip('/') != self._ns]
+        if not infos:
+            return None, False
+        reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+        latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                      for i in infos)
+        profile = QoSProfile(
+            depth=10 if reliable else 5,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else
+            ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else
+            DurabilityPolicy.VOLATILE)
+        return profile, latched
+
+    def _check_latched(self, rec):
+        profile, latched = self._publisher_qos(rec.name)
+        if latched:  # subscribed from the start: its last message for late clients
+            with self._lock:
+                rec.latched = True
+                self._subscribe_ros(rec, profile)
+
+    def _subscribe_ros(self, rec, profile=None):
+        """Subscribe ``rec`` in ROS (raw) with the QoS its publishers offer (under the lock)."""
+        if rec.subscription is not None:
+            return
+        if profile is None:
+            profile, latched = self._publisher_qos(rec.name)
+            rec.latched = rec.latched or latched
+            profile = profile or QoSProfile(depth=10)
+
+        def forward(data, rec=rec):
+            rec.received += 1
+            if rec.latched:
+                rec.last = data
+            rec.channel.log(data, log_time=time.time_ns())
+
+        rec.subscription = self.create_subscription(import_type(rec.type_name), rec.name,
+                                                    forward, profile, raw=True)
+
+    # --- the SDK's callbacks (its threads) ------------------------------------------------
+
+    def on_subscribe(self, client, channel):
+        with self._lock:
+            rec = self._by_channel.get(channel.id)
+            if rec is None:
+                return
+            rec.clients.add(client.id)
+            if rec.subscription is None:
+                self._subscribe_ros(rec)
+            last = rec.last
+        if last is not None:
+            rec.channel.log(last, log_time=time.time_ns(), sink_id=client.id)
+
+    def on_unsubscribe(self, client, channel):
+        with self._lock:
+            rec = self._by_channel.get(channel.id)
+            if rec is None:
+                return
+            rec.clients.discard(client.id)
+            sub = None
+            if not rec.clients and not rec.latched:
+                sub, rec.subscription = rec.subscription, None
+        if sub is not None:
+            self.destroy_subscription(sub)
+
+    def on_client_advertise(self, client, channel):
+        reason = self.policy.check(channel.topic, channel.encoding, channel.schema_name)
+        if reason:  # the front server's gate refused it already; this is the second line
+            self.refusals.note(reason)
+            return
+        topic = channel.topic
+        with self._lock:
+            pub = self._client_pubs.get(topic)
+            if pub is None:
+                type_name = canonical_type(channel.schema_name)
+                short = topic[len(self._ns) + 1:] if topic.startswith(self._ns + '/') else topic
+                profile = (qos.for_topic(short) if short in contract.TOPICS else
+                           QoSProfile(depth=10))
+                pub = self.create_publisher(import_type(type_name), topic, profile)
+                self._client_pubs[topic] = pub
+            self._client_channels[(client.id, channel.id)] = (topic, pub)
+        self.get_logger().info(f'client {client.id} publishes {topic}')
+
+    def on_client_unadvertise(self, client, client_channel_id):
+        with self._lock:
+            self._client_channels.pop((client.id, client_channel_id), None)
+
+    def on_message_data(self, client, client_channel_id, data):
+        with self._lock:
+            entry = self._client_channels.get((client.id, client_channel_id))
+        if entry is None or len(data) < 4:
+            return
+        try:
+            entry[1].publish(bytes(data))
+        except Exception as exc:  # the node is shutting down under the SDK's thread
+            self.get_logger().warn(f'client message on {entry[0]} not published: {exc}')
+            return
+        self.client_messages += 1
+
+    # --- parameters -----------------------------------------------------------------------
+
+    def _call(self, cache, srv_type, name, request):
+        """Call service ``name`` and wait (from an SDK thread: the executor answers)."""
+        with self._lock:
+            cli = cache.get(name)
+            if cli is None:
+                cli = cache[name] = self.create_client(srv_type, name)
+        if not cli.wait_for_service(timeout_sec=self.p['ros_timeout']):
+            raise TimeoutError(f'{name} is not available')
+        done = threading.Event()
+        future = cli.call_async(request)
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(self.p['ros_timeout']):
+            future.cancel()
+            raise TimeoutError(f'{name} did not answer within {self.p["ros_timeout"]:g} s')
+        return future.result()
+
+    def _parameter_nodes(self):
+        services = {name for name, _ in self.get_service_names_and_types()}
+        return sorted(n for n in self._node_names if f'{n}/get_parameters' in services)
+
+    def _get(self, node, names=None):
+        if names is None:
+            listed = self._call(self._param_clients, ListParameters,
+                                f'{node}/list_parameters', ListParameters.Request())
+            names = list(listed.result.names)
+        if not names:
+            return []
+        got = self._call(self._param_clients, GetParameters, f'{node}/get_parameters',
+                         GetParameters.Request(names=names))
+        out = []
+        for name, value in zip(names, got.values, strict=False):
+            out.append(_to_foxglove(f'{node}.{name}', value))
+        return out
+
+    def on_get_parameters(self, client, param_names, request_id=None):
+        wanted = {}
+        for full in param_names or ():
+            try:
+                node, param = pv.split_name(full)
+            except pv.ParameterValueError as exc:
+                self._status(str(exc))
+                continue
+            wanted.setdefault(node, []).append(param)
+        nodes = wanted or dict.fromkeys(self._parameter_nodes())
+        out = []
+        for node, names in nodes.items():
+            try:
+                out += self._get(node, names)
+            except Exception as exc:
+                self.get_logger().warn(f'parameters of {node}: {exc}')
+        return out
+
+    def on_set_parameters(self, client, parameters, request_id=None):
+        by_node = {}
+        for p in parameters:
+            try:
+                node, name = pv.split_name(p.name)
+                hint = ('float64' if p.type == ParameterType.Float64 else 'float64_array'
+                        if p.type == ParameterType.Float64Array else None)
+                code, value = pv.from_plain(p.get_value(), hint, p.name)
+            except pv.ParameterValueError as exc:
+                self._status(f'parameter not set: {exc}')
+                continue
+            msg = ParameterValue(type=code)
+            setattr(msg, pv.FIELDS[code], value)
+            by_node.setdefault(node, []).append(RosParameter(name=name, value=msg))
+        out = []
+        for node, params in by_node.items():
+            try:
+                result = self._call(self._param_clients, SetParameters,
+                                    f'{node}/set_parameters',
+                                    SetParameters.Request(parameters=params))
+                for param, res in zip(params, result.results, strict=False):
+                    if not res.successful:
+                        self._status(f'{node}.{param.name} not set: {res.reason}')
+                out += self._get(node, [p.name for p in params])
+            except Exception as exc:
+                self._status(f'parameters of {node} not set: {exc}')
+        return out
+
+    def on_parameters_subscribe(self, param_names):
+        with self._lock:
+            self._param_subscribed |= set(param_names)
+
+    def on_parameters_unsubscribe(self, param_names):
+        with self._lock:
+            self._param_subscribed -= set(param_names)
+
+    def _on_parameter_event(self, event):
+        node = event.node.rstrip('/')
+        changed = [_to_foxglove(f'{node}.{p.name}', p.value)
+                   for p in (*event.new_parameters, *event.changed_parameters)]
+        with self._lock:
+            wanted = [p for p in changed if p.name in self._param_subscribed]
+        if wanted:
+            self.sdk.publish_parameter_values(wanted)
+
+    def _status(self, message, level=StatusLevel.Error):
+        self.refusals.note(message)
+        self.get_logger().warn(message)
+        self.sdk.publish_status(message, level)
+
+    # --- services -------------------------------------------------------------------------
+
+    def _discover_services(self):
+        wanted = {self._absolute(s) for s in _csv(self.p['services'])}
+        present = {n: t[0] for n, t in self.get_service_names_and_types()
+                   if n in wanted and len(t) == 1}
+        for name in [n for n in self._offered_services if n not in present]:
+            self.sdk.remove_services([name])
+            del self._offered_services[name]
+        for name, type_name in present.items():
+            if name in self._offered_services:
+                continue
+            try:
+                self.sdk.add_services([self._service(name, type_name)])
+            except Exception as exc:
+                self.get_logger().warn(f'service {name} not offered: {exc}')
+                continue
+            self._offered_services[name] = type_name
+
+    def _service(self, name, type_name):
+        srv = import_type(type_name)
+        request_text, response_text = service_definitions(type_name)
+
+        def schema(suffix, text):
+            return MessageSchema(encoding='cdr', schema=Schema(
+                name=f'{type_name}{suffix}', encoding='ros2msg', data=text.encode()))
+
+        def handler(request):
+            message = deserialize_message(bytes(request.payload), srv.Request)
+            response = self._call(self._service_clients, srv, name, message)
+            return serialize_message(response)
+
+        return Service(name, schema=ServiceSchema(
+            type_name, request=schema('_Request', request_text),
+            response=schema('_Response', response_text)), handler=handler)
+
+    # --- diagnostics ----------------------------------------------------------------------
+
+    def _publish_diagnostics(self):
+        clients = self.front.snapshot()
+        dropped = self.front.dropped_total()
+        new_drops = dropped - self._last_dropped
+        self._last_dropped = dropped
+        with self._lock:
+            subscribed = sorted(t for t, r in self._topics.items() if r.clients)
+            channels = len(self._topics)
+        values = {'url': f'ws://{self.p["host"]}:{self.port}', 'clients': len(clients),
+                  'channels': channels, 'subscribed_topics': ', '.join(subscribed),
+                  'client_buffer_bytes': self.p['client_buffer_bytes'],
+                  'client_buffer_frames': self.p['client_buffer_frames'],
+                  'dropped_total': dropped, 'dropped_last_period': new_drops,
+                  'client_messages_published': self.client_messages,
+                  'refused': self.refusals.count + sum(c['refused'] for c in clients),
+                  'last_refusal': self.refusals.last}
+        for c in clients:
+            values[f'client {c["id"]}'] = (
+                f'{c["peer"]} {c["subprotocol"]}: sent {c["sent"]}, dropped {c["dropped"]} '
+                + ' '.join(f'({t}: {n})' for t, n in c['dropped_by_topic'].items()))
+        refusal = self.refusals.recent()
+        if new_drops:
+            level, message = DiagnosticStatus.WARN, (
+                f'{new_drops} messages dropped for slow clients in the last period')
+        elif refusal:
+            level, message = DiagnosticStatus.WARN, (
+                f'refused (shown for {REFUSAL_WARN_S:g} s): {refusal}')
+        else:
+            level, message = DiagnosticStatus.OK, f'serving {len(clients)} clients'
+        self.pub_diag.publish(diagnostic_array(
+            f'{self.get_fully_qualified_name()}: bridge', 'foxglove', level, message, values,
+            self.get_clock().now().to_msg()))
+
+    def destroy_node(self):
+        self.front.stop()
+        self.sdk.stop()
+        super().destroy_node()
+
+
+def _to_foxglove(name, value):
+    """A foxglove Parameter of a rcl_interfaces ParameterValue."""
+    plain, hint = pv.to_plain(value.type, getattr(value, pv.FIELDS.get(value.type, 'type')))
+    if plain is None:
+        return Parameter(name)
+    kind = {'float64': ParameterType.Float64, 'float64_array': ParameterType.Float64Array,
+            'byte_array': ParameterType.ByteArray}.get(hint)
+    return Parameter(name, value=plain, type=kind) if kind else Parameter(name, value=plain)
+
+
+def main(args=None):
+    """Entry point of ``fish-foxglove`` (takes ``--ros-args`` like any ROS node)."""
+    return run_node(FoxgloveBridge, 'fish-foxglove', _help(), (BridgeError,), args,
+                    large_data=True)
+
+
+def _help():
+    lines = [
+        'usage: fish-foxglove [--ros-args -p port:=8765 -p host:=127.0.0.1 ...]',
+        '',
+        'The Foxglove bridge: every topic of the ROS graph over the Foxglove WebSocket',
+        'protocol (foxglove-sdk), for Foxglove and Lichtblick (subprotocols '
+        + ', '.join(UPSTREAM) + ').',
+        'Clients may publish /fish/gait_command, /fish/estop and the pilot goal topics,',
+        "get and set the nodes' parameters and call /fish/sim/reset and",
+        '/fish/servo_driver/neutral. `fish up --foxglove [PORT]` starts it with the fish.',
+        '',
+        'parameters (read-only):',
+    ]
+    return '\n'.join(lines + parameter_lines(PARAMETERS))
+
+
+if __name__ == '__main__':
+    sys.exit(main())
