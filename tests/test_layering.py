@@ -20,6 +20,10 @@ CORES = [
     'fish_dynamics_sim.kinematics',
     'fish_dynamics_sim.camera', 'fish_msgs_py.dds', 'fish_msgs_py.bags', 'fish_msgs_py.robot',
     'fish_msgs_py.split_bag', 'fish_bringup.cli',
+    'fish_bringup.foxglove_bridge', 'fish_bringup.foxglove_bridge.schema',
+    'fish_bringup.foxglove_bridge.policy', 'fish_bringup.foxglove_bridge.buffer',
+    'fish_bringup.foxglove_bridge.gate', 'fish_bringup.foxglove_bridge.compat',
+    'fish_bringup.foxglove_bridge.parameters',
 ]
 BLOCKER = """
 import sys

@@ -3,7 +3,7 @@
 <package format="3">
   <name>fish_bringup</name>
   <version>0.1.0</version>
-  <description>The robotic fish as a system: the fish command line (fish up, the orchestrator, with its parameter and system files; gait, estop, pilot, simulate, sweep, plot, bag record/play/info, track, analyze, fit, optimize, kinematics, demo).</description>
+  <description>The robotic fish as a system: the fish command line (fish up, the orchestrator, with its parameter and system files; gait, estop, pilot, simulate, sweep, plot, bag record/play/info, track, analyze, fit, optimize, kinematics, demo) and fish-foxglove, the Foxglove bridge.</description>
   <maintainer email="maintainers@users.noreply.robofish.example">robofish maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -19,6 +19,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

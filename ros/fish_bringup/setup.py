@@ -9,9 +9,13 @@ from robofish_ament import setup_package  # noqa: E402
 
 setup_package(
     __file__,
-    executables={'fish': 'fish_bringup.cli:main'},
-    # share/fish_bringup/config: the system description and the nodes' parameter files
-    data={'config': ['*.yaml'], 'config/paths': ['*.yaml']},
+    executables={'fish': 'fish_bringup.cli:main',
+                 'fish-foxglove': 'fish_bringup.foxglove_bridge.node:main'},
+    # share/fish_bringup/config: the system description, the nodes' parameter files and the
+    # Foxglove layout
+    data={'config': ['*.yaml', '*.json'], 'config/paths': ['*.yaml']},
     # `fish` on PATH once install/setup.bash is sourced (ros2 run fish_bringup fish works too)
     bin_scripts=['bin/fish'],
+    # the Foxglove bridge's SDK has no rosdep key
+    pip_only=['foxglove'],
 )

@@ -85,7 +85,11 @@ def build_parser():
     p.add_argument('--domain-id', type=int, default=None,
                    help="ROS_DOMAIN_ID of the run (default: the environment's, else 0)")
     p.add_argument('--network', action='store_true',
-                   help='discover beyond this host (default: this host only)')
+                   help='discover beyond this host (default: this host only); with '
+                        '--foxglove the bridge listens on every interface too')
+    p.add_argument('--foxglove', nargs='?', type=int, const=8765, default=None, metavar='PORT',
+                   help='also start fish-foxglove, the Foxglove/Lichtblick bridge, on PORT '
+                        '(default 8765; localhost only unless --network)')
     p.add_argument('--nodes', metavar='A,B', help='start only these nodes of the system')
     p.add_argument('--port', metavar='PATH|emulator',
                    help='hardware: the servo board\'s port, or "emulator" for a board '

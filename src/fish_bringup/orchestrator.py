@@ -466,6 +466,14 @@ def up_main(args):
                 raise SystemError_(str(exc)) from None
             for s in specs:  # the same description for every node
                 s.ros_args += ['-p', f'robot:={robot.source}']
+        foxglove_port = getattr(args, 'foxglove', None)
+        if foxglove_port is not None:  # the bridge: a node like the others, not in system.yaml
+            if not 0 <= foxglove_port <= 65535:
+                raise SystemError_(f'--foxglove takes a TCP port 0..65535, received '
+                                   f'{foxglove_port}')
+            specs.append(NodeSpec('foxglove', None, [
+                '-p', f'port:={foxglove_port}',
+                '-p', f'host:={"0.0.0.0" if args.network else "127.0.0.1"}']))
         emulator = None
         if args.port:
             driver = [s for s in specs if s.name == 'servo_driver']

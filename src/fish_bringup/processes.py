@@ -18,6 +18,7 @@ NODE_MODULES = {
     'servo_driver': 'fish_servo_driver.node',
     'tracker': 'fish_tracker.node',
     'pilot': 'fish_pilot.node',
+    'foxglove': 'fish_bringup.foxglove_bridge.node',
 }
 
 #: Python module -> (ROS package, executable) of every program ``fish up`` starts, as
@@ -30,6 +31,7 @@ EXECUTABLES = {
     'fish_servo_driver.emulator': ('fish_servo_driver', 'fish-servo-emulator'),
     'fish_tracker.node': ('fish_tracker', 'fish-tracker'),
     'fish_pilot.node': ('fish_pilot', 'fish-pilot'),
+    'fish_bringup.foxglove_bridge.node': ('fish_bringup', 'fish-foxglove'),
 }
 
 

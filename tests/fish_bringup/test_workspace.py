@@ -34,6 +34,7 @@ UNDECLARED = {
     'distributed': 'optional: --scheduler/--workers of sweep, fit and optimize (the dask '
                    'extra); without it they run in-process, and --scheduler says what to install',
     'dask': 'optional, as distributed',
+    'foxglove': 'foxglove-sdk has no rosdep key: pip-only, checked by setup.py (README)',
 }
 
 sys.path.insert(0, str(ROS))

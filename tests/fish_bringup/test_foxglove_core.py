@@ -1,0 +1,344 @@
+"""The Foxglove bridge's pure parts: schema text, allow-list, client buffer, gate,
+subprotocols, parameter values, the front server against the real foxglove-sdk server, and
+the shipped layout (no ROS graph here; the bridge over DDS: tests/system/test_foxglove.py)."""
+
+import asyncio
+import json
+import os
+import socket
+import struct
+import time
+
+import pytest
+
+from fish_bringup.foxglove_bridge import parameters as pv
+from fish_bringup.foxglove_bridge.buffer import ClientTooSlow, DropBuffer
+from fish_bringup.foxglove_bridge.compat import choose_subprotocol
+from fish_bringup.foxglove_bridge.gate import ClientGate, cdr_payload_check
+from fish_bringup.foxglove_bridge.policy import ClientPublishPolicy
+from fish_bringup.foxglove_bridge.schema import (
+    SEPARATOR,
+    DefinitionFiles,
+    SchemaError,
+    message_definition,
+    service_definitions,
+)
+from fish_bringup.orchestrator import CONFIG_DIR
+from fish_msgs_py import contract
+
+STRING_C_TURN = b'\x00\x01\x00\x00\x07\x00\x00\x00c_turn\x00'
+
+
+def _store():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+# --- schema -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('name', ['nav_msgs/msg/Odometry', 'sensor_msgs/msg/Image',
+                                  'visualization_msgs/msg/Marker',
+                                  'diagnostic_msgs/msg/DiagnosticArray'])
+def test_the_schema_text_holds_every_dependency_once_named_without_msg(name):
+    text = message_definition(name)
+    ours = [line for line in text.splitlines() if line.startswith('MSG: ')]
+    theirs_text, _ = _store().generate_msgdef(name, ros_version=2)
+    theirs = [line for line in theirs_text.splitlines() if line.startswith('MSG: ')]
+    assert sorted(ours) == sorted(theirs) and len(set(ours)) == len(ours)
+    assert all(line.count('/') == 1 for line in ours)  # pkg/Type, never pkg/msg/Type
+    assert text.count(SEPARATOR) == len(ours)
+
+
+def test_each_part_of_the_schema_text_has_the_fields_rosbags_knows():
+    from rosbags.typesys import get_types_from_msg
+
+    store = _store()
+    text = message_definition('nav_msgs/msg/Odometry')
+    parts = text.split(SEPARATOR + '\n')
+    names = ['nav_msgs/msg/Odometry'] + [
+        p.splitlines()[0][len('MSG: '):].replace('/', '/msg/') for p in parts[1:]]
+    for name, part in zip(names, parts, strict=True):
+        body = part if name == names[0] else part.split('\n', 1)[1]
+        fields = get_types_from_msg(body, name)[name][1]
+        assert [f[0] for f in fields] == [f[0] for f in store.fielddefs[name][1]], name
+
+
+def test_the_schema_text_is_the_shipped_msg_file_with_its_comments():
+    text = message_definition('nav_msgs/msg/Odometry')
+    assert text.startswith('# This represents an estimate of a position and velocity')
+
+
+def test_a_type_without_a_definition_says_where_it_looked(tmp_path):
+    read = DefinitionFiles([tmp_path], fallback=None)
+    with pytest.raises(SchemaError, match=r'no share/fish_ghost/msg/Ghost.msg under .*'
+                                          r'AMENT_PREFIX_PATH'):
+        message_definition('fish_ghost/msg/Ghost', read)
+
+
+def test_a_local_dependency_is_of_the_same_package(tmp_path):
+    (tmp_path / 'share/pkg/msg').mkdir(parents=True)
+    (tmp_path / 'share/pkg/msg/A.msg').write_text('B[] items  # local\nint32 X=3\n')
+    (tmp_path / 'share/pkg/msg/B.msg').write_text('string<=8 name\n')
+    text = message_definition('pkg/A', DefinitionFiles([tmp_path], fallback=None))
+    assert text == f'B[] items  # local\nint32 X=3\n{SEPARATOR}\nMSG: pkg/B\nstring<=8 name\n'
+
+
+def test_a_service_schema_is_split_into_request_and_response():
+    request, response = service_definitions('std_srvs/srv/Trigger')
+    assert request.strip() == ''
+    assert 'bool success' in response and 'string message' in response
+
+
+# --- who may publish ----------------------------------------------------------------------
+
+def test_a_client_may_publish_the_fish_commands_only():
+    policy = ClientPublishPolicy()
+    assert policy.check('/fish/gait_command', 'cdr', 'std_msgs/msg/String') is None
+    assert policy.check('/fish/estop', 'cdr', 'std_msgs/Bool') is None
+    reason = policy.check('/fish/joint_targets', 'cdr', 'sensor_msgs/msg/JointState')
+    assert reason.startswith('client publish to /fish/joint_targets refused: a client may '
+                             'publish only /fish/estop, /fish/gait_command')
+    assert 'wrong' not in (policy.check('/fish/estop', 'cdr', 'std_msgs/msg/String') or 'x')
+    assert 'the topic is std_msgs/msg/Bool' in policy.check('/fish/estop', 'cdr',
+                                                            'std_msgs/msg/String')
+    assert "encoding 'json'" in policy.check('/fish/gait_command', 'json', 'std_msgs/String')
+
+
+def test_the_pilot_topics_are_open_while_the_pilot_runs_and_extra_topics_by_parameter():
+    running = [False]
+    policy = ClientPublishPolicy(extra_topics=['/cmd'], pilot_present=lambda: running[0],
+                                 graph_type=lambda t: 'std_msgs/msg/Float64')
+    assert '(the pilot is not running)' in policy.check(
+        '/fish/pilot/goal', 'cdr', 'geometry_msgs/msg/PoseStamped')
+    running[0] = True
+    assert policy.check('/fish/pilot/goal', 'cdr', 'geometry_msgs/msg/PoseStamped') is None
+    assert policy.check('/fish/pilot/command', 'cdr', 'std_msgs/msg/String') is None
+    assert policy.check('/cmd', 'cdr', 'std_msgs/msg/Float64') is None
+    assert 'the topic is std_msgs/msg/Float64' in policy.check('/cmd', 'cdr', 'std_msgs/String')
+
+
+# --- the client buffer --------------------------------------------------------------------
+
+def test_a_full_buffer_drops_the_oldest_data_and_counts_it_per_subscription():
+    buf = DropBuffer(max_bytes=1000, max_frames=100)
+    buf.push('{"op":"advertise"}')
+    for i in range(5):
+        buf.push(bytes([i]) * 300, key=7 if i % 2 else 8, data=True)
+    assert buf.dropped == 2 and buf.dropped_by_key == {8: 1, 7: 1}
+    assert buf.bytes <= 1000
+    assert buf.pop() == '{"op":"advertise"}'  # control frames are never dropped
+    assert [buf.pop()[0] for _ in range(len(buf))] == [2, 3, 4]  # the newest kept, in order
+
+
+def test_a_frame_larger_than_the_buffer_is_dropped_and_the_frame_count_is_bounded():
+    buf = DropBuffer(max_bytes=100, max_frames=3)
+    assert buf.push(b'x' * 101, key=1, data=True) == 1 and len(buf) == 0
+    for _ in range(10):
+        buf.push(b'y', key=2, data=True)
+    assert len(buf) == 3 and buf.dropped == 1 + 7
+
+
+def test_a_client_that_lets_control_frames_pile_up_is_too_slow():
+    buf = DropBuffer(max_control=3)
+    for _ in range(3):
+        buf.push('{}')
+    with pytest.raises(ClientTooSlow, match='it does not read'):
+        buf.push('{}')
+
+
+# --- the gate ------------------------------------------------------------------------------
+
+def _advertise(*channels):
+    return json.dumps({'op': 'advertise', 'channels': [
+        {'id': cid, 'topic': topic, 'encoding': 'cdr', 'schemaName': schema}
+        for cid, topic, schema in channels]})
+
+
+def _data(cid, payload):
+    return b'\x01' + struct.pack('<I', cid) + payload
+
+
+def test_the_gate_refuses_a_forbidden_channel_and_passes_the_allowed_one():
+    gate = ClientGate(ClientPublishPolicy(), cdr_payload_check)
+    forward, replies = gate.from_client(_advertise(
+        (1, '/fish/gait_command', 'std_msgs/msg/String'),
+        (2, '/fish/joint_targets', 'sensor_msgs/msg/JointState')))
+    assert [c['id'] for c in json.loads(forward)['channels']] == [1]
+    assert json.loads(replies[0])['level'] == 2
+    assert 'refused' in json.loads(replies[0])['message']
+    assert gate.from_client(_data(1, STRING_C_TURN)) == (_data(1, STRING_C_TURN), [])
+    forward, replies = gate.from_client(_data(2, b'\x00\x01\x00\x00'))
+    assert forward is None and 'did not advertise or was refused' in replies[0]
+
+
+def test_the_gate_drops_a_message_that_does_not_decode_for_its_schema():
+    gate = ClientGate(ClientPublishPolicy(), cdr_payload_check)
+    gate.from_client(_advertise((1, '/fish/estop', 'std_msgs/msg/Bool')))
+    gate.from_client(_advertise((3, '/fish/gait_command', 'std_msgs/msg/String')))
+    for payload in (b'', b'\x07\x07\x07\x07\x01', b'\x00\x01\x00\x00\xff\xff\xff\x00ab'):
+        forward, replies = gate.from_client(_data(3, payload))
+        assert forward is None
+        assert 'does not decode as std_msgs/msg/String' in json.loads(replies[0])['message']
+    assert gate.from_client(_data(1, b'\x00\x01\x00\x00\x01'))[0] is not None
+    assert gate.refused == 3 and gate.forwarded_messages == 1
+
+
+def test_the_gate_passes_what_the_sdk_answers_itself():
+    gate = ClientGate(ClientPublishPolicy(), cdr_payload_check)
+    for frame in ('not json', '[1]', b'\x07junk', b'\x01\x00'):
+        assert gate.from_client(frame) == (frame, [])
+
+
+# --- subprotocols and parameters ----------------------------------------------------------
+
+def test_the_legacy_subprotocol_is_served_and_the_newest_preferred():
+    assert choose_subprotocol(['foxglove.websocket.v1']) == 'foxglove.websocket.v1'
+    assert choose_subprotocol(['foxglove.websocket.v1', 'foxglove.sdk.v1']) == (
+        'foxglove.sdk.v1')
+    assert choose_subprotocol(['foxglove.sdk.v1', 'foxglove.sdk.v1.1']) == 'foxglove.sdk.v1.1'
+    assert choose_subprotocol(['mqtt']) is None and choose_subprotocol([]) is None
+
+
+def test_parameter_values_keep_their_ros_types():
+    assert pv.from_plain(2, 'float64') == (pv.DOUBLE, 2.0)
+    assert pv.from_plain(2) == (pv.INTEGER, 2)
+    assert pv.from_plain(True) == (pv.BOOL, True)
+    assert pv.from_plain([1, 2.5]) == (pv.DOUBLE_ARRAY, [1.0, 2.5])
+    assert pv.from_plain(['a']) == (pv.STRING_ARRAY, ['a'])
+    with pytest.raises(pv.ParameterValueError, match='/fish/cpg.x: a ROS parameter is'):
+        pv.from_plain({'a': 1}, name='/fish/cpg.x')
+    assert pv.to_plain(pv.DOUBLE, 1) == (1.0, 'float64')
+    assert pv.split_name('/fish/cpg.qos_overrides./x.depth') == (
+        '/fish/cpg', 'qos_overrides./x.depth')
+    with pytest.raises(pv.ParameterValueError):
+        pv.split_name('frequency')
+
+
+# --- the front server against the real SDK server -----------------------------------------
+
+foxglove = pytest.importorskip('foxglove', reason='the foxglove extra is not installed')
+websockets = pytest.importorskip('websockets', reason='the foxglove extra is not installed')
+
+
+@pytest.fixture
+def sdk_and_front():
+    from foxglove import Schema
+    from foxglove.websocket import Capability
+
+    from fish_bringup.foxglove_bridge.compat import FrontServer
+
+    ctx = foxglove.Context()
+    sdk = foxglove.start_server(port=0, context=ctx, capabilities=[Capability.ClientPublish],
+                                supported_encodings=['cdr'])
+    channel = foxglove.Channel('/fish/odom', message_encoding='cdr', context=ctx, schema=Schema(
+        name='std_msgs/msg/String', encoding='ros2msg', data=b'string data'))
+    front = FrontServer(sdk.port, port=0, max_bytes=64 * 1024, max_frames=16,
+                        gate_factory=lambda: ClientGate(ClientPublishPolicy(),
+                                                        cdr_payload_check))
+    front.start()
+    yield sdk, front, channel
+    front.stop()
+    sdk.stop()
+
+
+def _raw_handshake(port, protocol):
+    sock = socket.create_connection(('127.0.0.1', port), timeout=10)
+    sock.sendall(('GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
+                  'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
+                  f'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {protocol}\r\n\r\n'
+                  ).encode())
+    head = b''
+    while b'\r\n\r\n' not in head:
+        head += sock.recv(1)
+    return sock, head.decode()
+
+
+def _masked_text(text):
+    data, mask = text.encode(), os.urandom(4)
+    assert len(data) < 126
+    return bytes([0x81, 0x80 | len(data)]) + mask + bytes(
+        b ^ mask[i % 4] for i, b in enumerate(data))
+
+
+def test_the_front_server_serves_the_legacy_subprotocol_and_refuses_others(sdk_and_front):
+    _, front, _ = sdk_and_front
+    sock, head = _raw_handshake(front.port, 'foxglove.websocket.v1')
+    assert head.startswith('HTTP/1.1 101') and 'foxglove.websocket.v1' in head
+    sock.close()
+    sock, head = _raw_handshake(front.port, 'foxglove.websocket.v0')
+    assert head.startswith('HTTP/1.1 400')
+    sock.close()
+
+
+def test_a_client_that_never_reads_loses_counted_frames_and_another_gets_them_all(
+        sdk_and_front):
+    _, front, channel = sdk_and_front
+    stuck, head = _raw_handshake(front.port, 'foxglove.websocket.v1')
+    assert head.startswith('HTTP/1.1 101')
+    stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    stuck.sendall(_masked_text(json.dumps({'op': 'subscribe', 'subscriptions': [
+        {'id': 1, 'channelId': channel.id()}]})))
+    n = 200
+
+    async def reader():
+        async with websockets.connect(f'ws://127.0.0.1:{front.port}', max_size=None,
+                                      subprotocols=['foxglove.sdk.v1']) as ws:
+            while True:
+                msg = json.loads(await ws.recv())
+                if msg['op'] == 'advertise':
+                    break
+            await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                {'id': 5, 'channelId': channel.id()}]}))
+            deadline = time.monotonic() + 30
+            while len(front.snapshot()) < 2 or not all(
+                    c['sent'] >= 2 for c in front.snapshot()):
+                assert time.monotonic() < deadline
+                await asyncio.sleep(0.05)
+            await asyncio.sleep(0.5)  # both subscriptions reach the SDK
+            got = []
+            for i in range(n):  # in lockstep with the reader: only the stuck client lags
+                channel.log(struct.pack('<I', i) + b'z' * 60000)
+                while len(got) <= i:
+                    frame = await asyncio.wait_for(ws.recv(), 30)
+                    if isinstance(frame, bytes) and frame[0] == 1:
+                        got.append(struct.unpack_from('<I', frame, 13)[0])
+            return got
+
+    got = asyncio.run(reader())
+    assert got == list(range(n))  # every one, in order, for the client that reads
+    stuck_stats = [c for c in front.snapshot() if c['subprotocol'] == 'foxglove.websocket.v1']
+    assert stuck_stats and stuck_stats[0]['dropped'] > 0
+    assert stuck_stats[0]['dropped_by_topic'] == {'/fish/odom': stuck_stats[0]['dropped']}
+    assert stuck_stats[0]['buffered_bytes'] <= 64 * 1024
+    stuck.close()
+
+
+# --- the layout ---------------------------------------------------------------------------
+
+def _leaves(node):
+    if isinstance(node, str):
+        return [node]
+    return _leaves(node['first']) + _leaves(node['second'])
+
+
+def test_the_shipped_layout_shows_the_fish_and_publishes_only_what_a_client_may():
+    layout = json.loads((CONFIG_DIR / 'foxglove_layout.json').read_text())
+    leaves = _leaves(layout['layout'])
+    assert sorted(leaves) == sorted(layout['configById'])
+    kinds = {leaf.split('!')[0] for leaf in leaves}
+    assert {'Image', 'Plot', 'DiagnosticSummary', 'Publish', 'Parameters', '3D'} <= kinds
+    text = json.dumps(layout)
+    topics = {'/fish/' + t for t in contract.TOPICS} | {contract.TOPIC_IMAGE,
+                                                        contract.TOPIC_DIAGNOSTICS}
+    import re
+    used = set(re.findall(r'"(/[a-z_/]+)[.\[]', text)) | set(re.findall(
+        r'"topicName": "([^"]+)"', text))
+    assert used <= topics, used - topics
+    policy = ClientPublishPolicy()
+    buttons = [c for k, c in layout['configById'].items() if k.startswith('Publish!')]
+    assert {json.loads(b['value'])['data'] for b in buttons} >= {
+        'cruising_straight', 'cruising_turn', 'c_turn', 'small_radius_turn', 's_turn', True,
+        False}
+    for b in buttons:
+        assert policy.check(b['topicName'], 'cdr', b['datatype']) is None
