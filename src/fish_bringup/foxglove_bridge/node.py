@@ -106,6 +106,7 @@ class _Topic:
         self.subscription = None
         self.clients = set()
         self.latched = False
+        self.matched = False  # subscribed with the QoS of publishers (not a guess)
         self.last = None
         self.received = 0
 
@@ -199,6 +200,8 @@ class FoxgloveBridge(FishNode):
                 rec = self._advertise(topic, types[0])
             if rec is not None and not rec.latched and rec.subscription is None:
                 self._check_latched(rec)
+            elif rec is not None and rec.subscription is not None and not rec.matched:
+                self._resubscribe_when_published(rec)
         with self._lock:
             gone = [rec for t, rec in self._topics.items() if t not in present]
         for rec in gone:
@@ -257,6 +260,19 @@ class FoxgloveBridge(FishNode):
                 rec.latched = True
                 self._subscribe_ros(rec, profile)
 
+    def _resubscribe_when_published(self, rec):
+        """A topic subscribed before it had a publisher got a guessed QoS: once publishers
+        appear, subscribe again with theirs (a reliable guess misses best-effort ones)."""
+        profile, latched = self._publisher_qos(rec.name)
+        if profile is None:
+            return
+        with self._lock:
+            sub, rec.subscription = rec.subscription, None
+            rec.latched = rec.latched or latched
+            self._subscribe_ros(rec, profile)
+        if sub is not None:
+            self.destroy_subscription(sub)
+
     def _subscribe_ros(self, rec, profile=None):
         """Subscribe ``rec`` in ROS (raw) with the QoS its publishers offer (under the lock)."""
         if rec.subscription is not None:
@@ -264,7 +280,8 @@ class FoxgloveBridge(FishNode):
         if profile is None:
             profile, latched = self._publisher_qos(rec.name)
             rec.latched = rec.latched or latched
-            profile = profile or QoSProfile(depth=10)
+        rec.matched = profile is not None
+        profile = profile or QoSProfile(depth=10)
 
         def forward(data, rec=rec):
             rec.received += 1

@@ -1,0 +1,133 @@
+"""fish-foxglove: messages per second and latency from ROS publish to a Foxglove client.
+
+Starts the sim (its virtual camera at 30 Hz, 640 x 480 rgb8), the cpg and the bridge as
+processes over DDS, connects one protocol client (over `websockets`, offering
+foxglove.websocket.v1 as @foxglove/ws-protocol does), subscribes the camera and the fish's
+streams, and prints per topic: messages per second at the client, MB/s, and the latency from
+the message's header stamp (the publisher's clock; for the cpg's joint targets the moment
+of publishing, for the camera the simulated moment the frame shows) to its arrival at the
+client; then the bridge's own drop count from its /diagnostics, read through the bridge.
+
+    python benchmarks/bench_foxglove.py [--duration 20]
+"""
+
+import argparse
+import json
+import os
+import random
+import socket
+import statistics
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+TOPICS = ['/camera/image_raw', '/fish/joint_targets', '/fish/joint_states', '/fish/odom',
+          '/fish/body_curve', '/diagnostics']
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--duration', type=float, default=20.0, help='measured seconds')
+    args = ap.parse_args()
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(101, 200)))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    from websockets.sync.client import connect
+
+    from fish_bringup.processes import start_node, stop_all
+
+    port = free_port()
+    logs = open(os.devnull, 'wb')
+    procs = [start_node('sim', ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=640',
+                                '-p', 'camera_height:=480'], stdout=logs,
+                        stderr=subprocess.STDOUT),
+             start_node('cpg', stdout=logs, stderr=subprocess.STDOUT),
+             start_node('foxglove', ['-p', f'port:={port}'], stdout=logs,
+                        stderr=subprocess.STDOUT)]
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                ws = connect(f'ws://127.0.0.1:{port}', subprotocols=['foxglove.websocket.v1'],
+                             max_size=None, open_timeout=30).__enter__()
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.3)
+        channels, subs = {}, {}
+        got = {t: [] for t in TOPICS}  # (arrival wall s, stamp s, bytes)
+        last_diag = {}
+        measuring = threading.Event()
+
+        def read():
+            for frame in ws:
+                now = time.time()
+                if isinstance(frame, str):
+                    msg = json.loads(frame)
+                    if msg.get('op') == 'advertise':
+                        for ch in msg['channels']:
+                            channels[ch['topic']] = ch['id']
+                    continue
+                if frame[0] != 1:
+                    continue
+                sub_id = struct.unpack_from('<I', frame, 1)[0]
+                topic = subs.get(sub_id)
+                payload = frame[13:]
+                if topic == '/diagnostics':
+                    if b'fish/foxglove' in payload:
+                        last_diag['raw'] = bytes(payload)
+                    continue
+                if topic and measuring.is_set():
+                    sec, nsec = struct.unpack_from('<iI', payload, 4)
+                    got[topic].append((now, sec + nsec * 1e-9, len(payload)))
+
+        threading.Thread(target=read, daemon=True).start()
+        while not all(t in channels for t in TOPICS):
+            if time.monotonic() > deadline:
+                raise SystemExit(f'not advertised: {sorted(set(TOPICS) - set(channels))}')
+            time.sleep(0.2)
+        for i, topic in enumerate(TOPICS, 1):
+            subs[i] = topic
+        ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+            {'id': i, 'channelId': channels[t]} for i, t in subs.items()]}))
+        time.sleep(3.0)  # the ROS subscriptions match
+        measuring.set()
+        start = time.time()
+        time.sleep(args.duration)
+        measuring.clear()
+        took = time.time() - start
+        print(f'fish-foxglove, one client, {took:.1f} s, sim camera 30 Hz 640x480 rgb8, '
+              f'{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}')
+        print(f'{"topic":<22} {"msg/s":>7} {"MB/s":>6} {"latency median":>15} '
+              f'{"p99":>8} {"max":>8}')
+        for topic in TOPICS[:-1]:
+            rows = got[topic]
+            if not rows:
+                print(f'{topic:<22} none')
+                continue
+            lat = sorted((a - s) * 1e3 for a, s, _ in rows)
+            p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
+            mb_s = sum(r[2] for r in rows) / took / 1e6
+            print(f'{topic:<22} {len(rows) / took:7.1f} {mb_s:6.2f}'
+                  f' {statistics.median(lat):12.1f} ms {p99:6.1f} ms {lat[-1]:6.1f} ms')
+        raw = last_diag.get('raw', b'')
+        text = raw.decode(errors='replace')
+        drops = text.split('dropped_total')[1][:40] if 'dropped_total' in text else '?'
+        print('bridge /diagnostics dropped_total field (raw CDR tail):',
+              ''.join(c for c in drops if c.isprintable()).strip()[:20])
+        ws.close()
+    finally:
+        stop_all(procs, timeout=5.0)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

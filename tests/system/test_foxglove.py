@@ -1,0 +1,224 @@
+"""fish-foxglove over real DDS, read by a client of the protocol written from its spec
+(foxglove_client.py) and by the npm @foxglove/ws-protocol client (test_foxglove_npm.py)."""
+
+import statistics
+
+import pytest
+import yaml
+
+pytest.importorskip('foxglove', reason='the bridge needs the foxglove extra')
+pytest.importorskip('websockets', reason='the bridge needs the foxglove extra')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from foxglove_client import (  # noqa: E402
+    LEGACY,
+    SpecClient,
+    cdr_string,
+    free_port,
+    wait_for_server,
+)
+from nav_msgs.msg import Odometry  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+from sensor_msgs.msg import Image, JointState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from fish_msgs_py import convert, qos  # noqa: E402
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+@pytest.fixture
+def bridge(launch):
+    """fish-foxglove on a free port; returns a function connecting a new client."""
+    port = free_port()
+    launch('foxglove', ['-p', f'port:={port}', '-p', 'discovery_period:=0.2'])
+    wait_for_server(port)
+    clients = []
+
+    def client(subprotocol=LEGACY):
+        c = SpecClient(port, subprotocol)
+        clients.append(c)
+        return c
+
+    client.port = port
+    yield client
+    for c in clients:
+        c.close()
+
+
+def _stamp(msg):
+    return (msg.header.stamp.sec, msg.header.stamp.nanosec)
+
+
+def test_a_subscribed_odom_arrives_and_decodes_to_what_a_ros_subscriber_sees(
+        launch, probe, bridge):
+    launch('sim')
+    client = bridge()
+    assert client.subprotocol == LEGACY  # what @foxglove/ws-protocol and Lichtblick offer
+    assert {'clientPublish', 'parameters', 'services'} <= set(
+        client.server_info['capabilities'])
+    odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
+    probe.spin_until(lambda: odom, 180.0, 'the sim up')  # it compiles its kernels first
+    client.subscribe('/fish/odom')
+    channel = client.channels['/fish/odom']
+    assert (channel['encoding'], channel['schemaName'], channel['schemaEncoding']) == (
+        'cdr', 'nav_msgs/msg/Odometry', 'ros2msg')
+    assert 'MSG: geometry_msgs/TwistWithCovariance' in channel['schema']
+    assert 'MSG: geometry_msgs/msg/' not in channel['schema']
+    probe.spin_until(lambda: len(client.messages.get('/fish/odom', ())) >= 50 and len(odom)
+                     >= 50, 60.0, '50 odometry messages on both sides')
+    ros = {_stamp(m): m for m in odom}
+    matched = 0
+    for _, payload in client.messages['/fish/odom']:
+        m = STORE.deserialize_cdr(payload, 'nav_msgs/msg/Odometry')
+        theirs = ros.get((m.header.stamp.sec, m.header.stamp.nanosec))
+        if theirs is None:
+            continue
+        matched += 1
+        p, q = m.pose.pose.position, theirs.pose.pose.position
+        assert (p.x, p.y, p.z) == (q.x, q.y, q.z)
+        assert m.twist.twist.angular.z == theirs.twist.twist.angular.z
+        assert (m.header.frame_id, m.child_frame_id) == (theirs.header.frame_id,
+                                                         theirs.child_frame_id)
+    assert matched >= 40
+    stamps = [STORE.deserialize_cdr(p, 'nav_msgs/msg/Odometry').header.stamp
+              for _, p in client.messages['/fish/odom']]
+    ns = [s.sec * 10**9 + s.nanosec for s in stamps]
+    assert ns == sorted(ns)  # in order
+
+
+def test_a_client_published_c_turn_changes_the_gait_and_a_late_client_gets_the_gait(
+        launch, probe, bridge):
+    launch('cpg')
+    gait = probe.subscribe(String, '/fish/gait', qos.LATCHED)
+    probe.spin_until(lambda: gait, 120.0, 'the latched gait')
+    watcher = bridge()
+    watcher.subscribe('/fish/gait')  # a transient-local topic: its last message comes at once
+    watcher.wait_for(lambda: watcher.messages.get('/fish/gait'), 30.0, 'the last gait')
+    first = STORE.deserialize_cdr(watcher.messages['/fish/gait'][0][1], 'std_msgs/msg/String')
+    assert yaml.safe_load(first.data)['motion_class'] == 'cruising_straight'
+    commands = probe.subscribe(String, '/fish/gait_command', qos.COMMAND)
+    pilot = bridge()
+    cid = pilot.advertise('/fish/gait_command', 'std_msgs/msg/String')
+    probe.spin_until(lambda: any(i.node_name == 'foxglove' for i in
+                                 probe.node.get_publishers_info_by_topic('/fish/gait_command')),
+                     30.0, 'the bridge publishing gait_command')
+    # the cpg and the probe must have matched the bridge's publisher (volatile QoS)
+    probe.spin_for(1.0)
+    pilot.publish(cid, cdr_string('c_turn'))
+    probe.spin_until(lambda: any(yaml.safe_load(m.data)['motion_class'] == 'c_turn'
+                                 for m in gait), 30.0, 'the c_turn gait')
+    assert [m.data for m in commands] == ['c_turn']
+    watcher.wait_for(lambda: any(
+        'motion_class: c_turn' in STORE.deserialize_cdr(p, 'std_msgs/msg/String').data
+        for _, p in watcher.messages['/fish/gait']), 30.0, 'the c_turn gait at the client')
+    assert pilot.statuses == []
+
+
+def test_a_parameter_set_from_the_client_is_applied_or_refused_with_the_nodes_reason(
+        launch, probe, bridge):
+    launch('cpg')
+    client = bridge()
+    client.wait_for(lambda: '/fish/gait' in client.channels, 120.0, 'the cpg in the graph')
+    client.send({'op': 'getParameters', 'parameterNames': [], 'id': 'all'})
+    client.wait_for(lambda: 'all' in client.parameters, 30.0, 'every parameter')
+    names = {p['name'] for p in client.parameters['all']}
+    assert {'/fish/cpg.frequency', '/fish/cpg.B', '/fish/foxglove.port'} <= names
+    client.send({'op': 'setParameters', 'id': 'ok',
+                 'parameters': [{'name': '/fish/cpg.frequency', 'value': 2}]})
+    client.wait_for(lambda: 'ok' in client.parameters, 30.0, 'the set answered')
+    assert client.parameters['ok'] == [{'name': '/fish/cpg.frequency', 'type': 'float64',
+                                        'value': 2.0}]
+    gait = probe.subscribe(String, '/fish/gait', qos.LATCHED)
+    probe.spin_until(lambda: gait and yaml.safe_load(gait[-1].data)['frequency'] == 2.0, 30.0,
+                     'the cpg running at 2 Hz')
+    client.send({'op': 'setParameters', 'id': 'bad',
+                 'parameters': [{'name': '/fish/cpg.frequency', 'value': 50.0}]})
+    client.wait_for(lambda: 'bad' in client.parameters, 30.0, 'the refusal answered')
+    assert client.parameters['bad'][0]['value'] == 2.0  # unchanged
+    assert any('/fish/cpg.frequency not set' in s['message'] and s['level'] == 2
+               for s in client.statuses)
+    client.send({'op': 'setParameters', 'id': 'ro',
+                 'parameters': [{'name': '/fish/cpg.control_rate', 'value': 10.0}]})
+    client.wait_for(lambda: 'ro' in client.parameters, 30.0, 'the read-only refusal')
+    assert any('control_rate' in s['message'] and 'read-only' in s['message']
+               for s in client.statuses), client.statuses
+
+
+def test_bad_input_gets_status_errors_reaches_no_topic_and_others_are_still_served(
+        launch, probe, bridge):
+    launch('cpg')
+    targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
+    commands = probe.subscribe(String, '/fish/gait_command', qos.COMMAND)
+    probe.spin_until(lambda: targets, 120.0, 'the cpg up')
+    bad = bridge()
+    bad.wait_for(lambda: '/fish/joint_targets' in bad.channels, 30.0, 'the cpg in the graph')
+    bad.send('{"op": "subscribe", "subscriptions": [{"id": 1, "channelId": 99999}]}')
+    bad.send('this is not JSON')
+    bad.send(b'\x55\x00\x01')
+    bad.advertise('/fish/joint_targets', 'sensor_msgs/msg/JointState', channel_id=7)
+    bad.publish(7, b'\x00\x01\x00\x00' + b'\0' * 40)
+    cid = bad.advertise('/fish/gait_command', 'std_msgs/msg/String', channel_id=8)
+    bad.publish(cid, b'\x00\x01\x00\x00\xff\xff\xff\x7fc_turn')  # a string length past the end
+    bad.publish(cid, b'garbage')
+    bad.wait_for(lambda: len(bad.statuses) >= 7, 30.0, 'seven status errors')
+    text = [s['message'] for s in bad.statuses]
+    assert all(s['level'] == 2 for s in bad.statuses)
+    assert any('99999' in t for t in text)
+    assert any('client publish to /fish/joint_targets refused' in t for t in text)
+    assert any('did not advertise or was refused' in t for t in text)
+    assert sum('does not decode as std_msgs/msg/String' in t for t in text) == 2
+    probe.spin_for(1.0)
+    assert commands == []
+    assert all(i.node_name != 'foxglove'
+               for i in probe.node.get_publishers_info_by_topic('/fish/joint_targets'))
+    assert targets  # the cpg's own, still coming
+    good = bridge()
+    good.subscribe('/fish/joint_targets')
+    good.wait_for(lambda: len(good.messages.get('/fish/joint_targets', ())) > 10, 30.0,
+                  'joint targets for a well-behaved client')
+
+
+def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
+    import json
+    import socket
+
+    launch('sim', ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=640',
+                   '-p', 'camera_height:=480'])
+    launch('cpg')
+    targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
+    images = probe.subscribe(Image, '/camera/image_raw', qos.SENSOR)
+    probe.spin_until(lambda: targets and images, 180.0, 'the cpg and the camera up')
+    reading = bridge()
+    reading.wait_for(lambda: '/camera/image_raw' in reading.channels, 60.0, 'the camera')
+    image_id = reading.channels['/camera/image_raw']['id']
+    targets_id = reading.channels.get('/fish/joint_targets', {}).get('id')
+    stuck = socket.create_connection(('127.0.0.1', bridge.port))
+    stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    stuck.sendall(b'GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
+                   b'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
+                   b'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1'
+                   b'\r\n\r\n')
+    subs = [{'id': 1, 'channelId': image_id}] + (
+        [{'id': 2, 'channelId': targets_id}] if targets_id else [])
+    data = json.dumps({'op': 'subscribe', 'subscriptions': subs}).encode()
+    stuck.sendall(bytes([0x81, 0xFE]) + len(data).to_bytes(2, 'big') + b'\0\0\0\0' + data)
+    reading.subscribe('/camera/image_raw')
+    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
+
+    def dropped():
+        return max([int(v.value) for d in diag for s in d.status if 'foxglove' in s.name
+                    for v in s.values if v.key == 'dropped_total'] or [0])
+    probe.spin_until(lambda: dropped() > 20, 60.0, 'camera frames dropped for the stuck client')
+    start = len(targets)
+    probe.spin_for(8.0)
+    stamps = [convert.time_seconds(m.header.stamp) for m in targets[start:]]
+    gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+    assert len(stamps) > 100
+    assert statistics.median(gaps) == pytest.approx(0.02, abs=0.002)
+    assert max(gaps) < 0.2, max(gaps)
+    # the cpg's stamps span the window at 50 Hz: none skipped
+    assert len(stamps) == pytest.approx((stamps[-1] - stamps[0]) / 0.02 + 1, rel=0.05)
+    reading.wait_for(lambda: len(reading.messages.get('/camera/image_raw', ())) > 30, 60.0,
+                     'camera frames at the client that reads')
+    stuck.close()
