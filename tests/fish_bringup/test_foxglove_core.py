@@ -342,3 +342,38 @@ def test_the_shipped_layout_shows_the_fish_and_publishes_only_what_a_client_may(
         False}
     for b in buttons:
         assert policy.check(b['topicName'], 'cdr', b['datatype']) is None
+
+
+# --- fish up --foxglove -------------------------------------------------------------------
+
+class _Started(Exception):
+    pass
+
+
+@pytest.mark.parametrize('args, wanted', [
+    (['--foxglove'], ['-p', 'port:=8765', '-p', 'host:=127.0.0.1']),
+    (['--foxglove', '9000', '--network'], ['-p', 'port:=9000', '-p', 'host:=0.0.0.0'])])
+def test_fish_up_foxglove_starts_the_bridge_on_its_port_local_unless_network(
+        monkeypatch, args, wanted):
+    from fish_bringup import orchestrator
+    from fish_bringup.cli import main as fish_main
+
+    seen = {}
+
+    def fake(specs, *a, **k):
+        seen['specs'] = specs
+        raise _Started
+
+    monkeypatch.setattr(orchestrator, 'Orchestrator', fake)
+    monkeypatch.setattr(orchestrator.os, 'environ', dict(os.environ))  # up_main updates it
+    with pytest.raises(_Started):
+        fish_main(['up', *args, '--duration', '1'])
+    bridge = [s for s in seen['specs'] if s.name == 'foxglove']
+    assert len(bridge) == 1 and bridge[0].ros_args == wanted
+
+
+def test_fish_up_refuses_a_foxglove_port_out_of_range(capsys):
+    from fish_bringup.cli import main as fish_main
+
+    assert fish_main(['up', '--foxglove', '70000']) == 2
+    assert '--foxglove takes a TCP port 0..65535, received 70000' in capsys.readouterr().err

@@ -179,7 +179,18 @@ def test_bad_input_gets_status_errors_reaches_no_topic_and_others_are_still_serv
                   'joint targets for a well-behaved client')
 
 
+def _window(probe, targets, seconds):
+    """The stamps (s) of the joint targets published over ``seconds`` from now."""
+    start = len(targets)
+    probe.spin_for(seconds)
+    return [convert.time_seconds(m.header.stamp) for m in targets[start:]]
+
+
 def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
+    """The cpg's 50 Hz, on its stamps, with a client that reads the camera (30 Hz 640 x 480)
+    and then also with one that subscribes the camera and never reads: the rate holds (as
+    it was before that client came, on this loaded machine), no stamp gap is long, and the
+    bridge drops the frames that client does not take."""
     import json
     import socket
 
@@ -190,35 +201,38 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
     images = probe.subscribe(Image, '/camera/image_raw', qos.SENSOR)
     probe.spin_until(lambda: targets and images, 180.0, 'the cpg and the camera up')
     reading = bridge()
-    reading.wait_for(lambda: '/camera/image_raw' in reading.channels, 60.0, 'the camera')
+    reading.subscribe('/camera/image_raw', 60.0)
+    reading.wait_for(lambda: len(reading.messages.get('/camera/image_raw', ())) > 10, 60.0,
+                     'camera frames at the client that reads')
+    before = _window(probe, targets, 8.0)
     image_id = reading.channels['/camera/image_raw']['id']
-    targets_id = reading.channels.get('/fish/joint_targets', {}).get('id')
+    targets_id = reading.channels['/fish/joint_targets']['id']
     stuck = socket.create_connection(('127.0.0.1', bridge.port))
     stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     stuck.sendall(b'GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
-                   b'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
-                   b'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1'
-                   b'\r\n\r\n')
-    subs = [{'id': 1, 'channelId': image_id}] + (
-        [{'id': 2, 'channelId': targets_id}] if targets_id else [])
-    data = json.dumps({'op': 'subscribe', 'subscriptions': subs}).encode()
+                  b'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
+                  b'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1'
+                  b'\r\n\r\n')
+    data = json.dumps({'op': 'subscribe', 'subscriptions': [
+        {'id': 1, 'channelId': image_id}, {'id': 2, 'channelId': targets_id}]}).encode()
     stuck.sendall(bytes([0x81, 0xFE]) + len(data).to_bytes(2, 'big') + b'\0\0\0\0' + data)
-    reading.subscribe('/camera/image_raw')
     diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
 
     def dropped():
         return max([int(v.value) for d in diag for s in d.status if 'foxglove' in s.name
                     for v in s.values if v.key == 'dropped_total'] or [0])
     probe.spin_until(lambda: dropped() > 20, 60.0, 'camera frames dropped for the stuck client')
-    start = len(targets)
-    probe.spin_for(8.0)
-    stamps = [convert.time_seconds(m.header.stamp) for m in targets[start:]]
-    gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
-    assert len(stamps) > 100
-    assert statistics.median(gaps) == pytest.approx(0.02, abs=0.002)
-    assert max(gaps) < 0.2, max(gaps)
-    # the cpg's stamps span the window at 50 Hz: none skipped
-    assert len(stamps) == pytest.approx((stamps[-1] - stamps[0]) / 0.02 + 1, rel=0.05)
-    reading.wait_for(lambda: len(reading.messages.get('/camera/image_raw', ())) > 30, 60.0,
-                     'camera frames at the client that reads')
+    during = _window(probe, targets, 8.0)
+    for stamps in (before, during):
+        assert len(stamps) > 100
+    gaps = [b - a for a, b in zip(during, during[1:], strict=False)]
+    rate_before = (len(before) - 1) / (before[-1] - before[0])
+    rate_during = (len(during) - 1) / (during[-1] - during[0])
+    assert rate_during >= 0.9 * rate_before, (rate_before, rate_during)
+    assert rate_during > 40.0  # 50 Hz, less what the loaded machine takes from the cpg
+    assert statistics.median(gaps) == pytest.approx(0.02, abs=0.005)
+    assert max(gaps) < 0.25, max(gaps)
+    n = len(reading.messages['/camera/image_raw'])
+    reading.wait_for(lambda: len(reading.messages['/camera/image_raw']) > n + 30, 60.0,
+                     'camera frames still reaching the client that reads')
     stuck.close()

@@ -62,7 +62,8 @@ def test_the_npm_client_decodes_odom_as_ros_sees_it_and_its_c_turn_changes_the_g
     ros = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in odom}
     matched = 0
     for m in odoms:
-        theirs = ros.get((m['header']['stamp']['sec'], m['header']['stamp']['nanosec']))
+        stamp = m['header']['stamp']  # rosmsg2-serialization names it {sec, nsec}
+        theirs = ros.get((stamp['sec'], stamp.get('nanosec', stamp.get('nsec'))))
         if theirs is None:
             continue
         matched += 1
