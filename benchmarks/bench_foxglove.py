@@ -33,6 +33,38 @@ def free_port():
         return s.getsockname()[1]
 
 
+def _ros_reference(measuring):
+    """A direct ROS subscriber (raw) of the camera and the joint targets, spun on a thread:
+    the rate and latency the graph itself delivers, for comparison."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import Image, JointState
+
+    from fish_msgs_py import qos
+    from fish_msgs_py.dds import use_suite_profile
+
+    use_suite_profile(large_data=True)
+    rclpy.init()
+    node = rclpy.create_node('bench_foxglove_reference')
+    got = {'/camera/image_raw': [], '/fish/joint_targets': []}
+
+    def on(topic):
+        def cb(data):
+            if measuring.is_set():
+                sec, nsec = struct.unpack_from('<iI', data, 4)
+                got[topic].append((time.time(), sec + nsec * 1e-9))
+        return cb
+
+    node.create_subscription(Image, '/camera/image_raw', on('/camera/image_raw'), qos.SENSOR,
+                             raw=True)
+    node.create_subscription(JointState, '/fish/joint_targets', on('/fish/joint_targets'),
+                             qos.TARGETS, raw=True)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    return got
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=20.0, help='measured seconds')
@@ -90,6 +122,7 @@ def main():
                     got[topic].append((now, sec + nsec * 1e-9, len(payload)))
 
         threading.Thread(target=read, daemon=True).start()
+        ros_got = _ros_reference(measuring)
         while not all(t in channels for t in TOPICS):
             if time.monotonic() > deadline:
                 raise SystemExit(f'not advertised: {sorted(set(TOPICS) - set(channels))}')
@@ -118,11 +151,23 @@ def main():
             mb_s = sum(r[2] for r in rows) / took / 1e6
             print(f'{topic:<22} {len(rows) / took:7.1f} {mb_s:6.2f}'
                   f' {statistics.median(lat):12.1f} ms {p99:6.1f} ms {lat[-1]:6.1f} ms')
-        raw = last_diag.get('raw', b'')
-        text = raw.decode(errors='replace')
-        drops = text.split('dropped_total')[1][:40] if 'dropped_total' in text else '?'
-        print('bridge /diagnostics dropped_total field (raw CDR tail):',
-              ''.join(c for c in drops if c.isprintable()).strip()[:20])
+        if last_diag.get('raw'):
+            from rosbags.typesys import Stores, get_typestore
+
+            diag = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(
+                last_diag['raw'], 'diagnostic_msgs/msg/DiagnosticArray')
+            for status in diag.status:
+                if 'foxglove' in status.name:
+                    values = {v.key: v.value for v in status.values}
+                    print(f"bridge /diagnostics: dropped_total {values.get('dropped_total')}, "
+                          f"clients {values.get('clients')}")
+        print(f'{"direct ROS subscriber":<22} {"msg/s":>7} {"latency median":>15} {"p99":>8}')
+        for topic, rows in ros_got.items():
+            if rows:
+                lat = sorted((a - s) * 1e3 for a, s in rows)
+                p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
+                print(f'{topic:<22} {len(rows) / took:7.1f} {statistics.median(lat):12.1f} ms '
+                      f'{p99:6.1f} ms')
         ws.close()
     finally:
         stop_all(procs, timeout=5.0)

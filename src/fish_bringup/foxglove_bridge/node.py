@@ -56,6 +56,8 @@ from fish_msgs_py.runner import run_node
 
 NODE_NAME = 'foxglove'
 DEFAULT_PORT = 8765
+#: How long a client's message may wait for a new publisher of the bridge to match, s.
+MATCH_WAIT_S = 5.0
 #: Topics never advertised (the graph's own bookkeeping).
 ALWAYS_EXCLUDED = ('/parameter_events', '/rosout')
 
@@ -125,6 +127,7 @@ class FoxgloveBridge(FishNode):
         self._schemas = {}  # type -> text or None (no definition)
         self._client_pubs = {}  # topic -> rclpy publisher
         self._client_channels = {}  # (client id, client channel id) -> (topic, publisher)
+        self._created = {}  # topic -> when the bridge's publisher of it was created
         self._offered_services = {}  # name -> type, offered to clients
         self._service_clients = {}
         self._param_clients = {}
@@ -160,6 +163,8 @@ class FoxgloveBridge(FishNode):
                               f'{exc.strerror or exc} (another bridge running? give another '
                               'port: -p port:=8766, or fish up --foxglove 8766)') from None
 
+        for topic, type_name in self.policy.fixed.items():  # matched before a client comes
+            self._publisher(topic, type_name)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
                                               qos.for_topic(contract.TOPIC_DIAGNOSTICS))
         self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
@@ -324,17 +329,23 @@ class FoxgloveBridge(FishNode):
             self.refusals.note(reason)
             return
         topic = channel.topic
+        pub = self._publisher(topic, canonical_type(channel.schema_name))
+        with self._lock:
+            self._client_channels[(client.id, channel.id)] = (topic, pub)
+        self.get_logger().info(f'client {client.id} publishes {topic}')
+
+    def _publisher(self, topic, type_name):
+        """The bridge's publisher of ``topic`` (the contract's QoS for a contract topic)."""
         with self._lock:
             pub = self._client_pubs.get(topic)
             if pub is None:
-                type_name = canonical_type(channel.schema_name)
                 short = topic[len(self._ns) + 1:] if topic.startswith(self._ns + '/') else topic
                 profile = (qos.for_topic(short) if short in contract.TOPICS else
                            QoSProfile(depth=10))
                 pub = self.create_publisher(import_type(type_name), topic, profile)
                 self._client_pubs[topic] = pub
-            self._client_channels[(client.id, channel.id)] = (topic, pub)
-        self.get_logger().info(f'client {client.id} publishes {topic}')
+                self._created[topic] = time.monotonic()
+            return pub
 
     def on_client_unadvertise(self, client, client_channel_id):
         with self._lock:
@@ -345,6 +356,11 @@ class FoxgloveBridge(FishNode):
             entry = self._client_channels.get((client.id, client_channel_id))
         if entry is None or len(data) < 4:
             return
+        # a publisher created for this client matches its subscribers after discovery (up
+        # to seconds): a volatile message sent before that would be lost, so wait for it
+        deadline = self._created.get(entry[0], 0.0) + MATCH_WAIT_S
+        while entry[1].get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
         try:
             entry[1].publish(bytes(data))
         except Exception as exc:  # the node is shutting down under the SDK's thread
