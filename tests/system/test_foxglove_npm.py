@@ -50,7 +50,7 @@ def test_the_npm_client_decodes_odom_as_ros_sees_it_and_its_c_turn_changes_the_g
     gait = probe.subscribe(String, '/fish/gait', qos.LATCHED)
     probe.spin_until(lambda: odom and gait, 180.0, 'the sim and the cpg up')
     wait_for_server(port)
-    proc = _run(npm_client, port, 12, '--publish', 'c_turn', '/fish/odom', '/fish/gait')
+    proc = _run(npm_client, port, 30, '--publish', 'c_turn', '/fish/odom', '/fish/gait')
     probe.spin_until(lambda: proc.poll() is not None, 120.0, 'the npm client to finish')
     out, err = proc.communicate()
     assert proc.returncode == 0, err
