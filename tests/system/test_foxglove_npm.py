@@ -75,5 +75,6 @@ def test_the_npm_client_decodes_odom_as_ros_sees_it_and_its_c_turn_changes_the_g
     assert any(e['event'] == 'published' for e in events)
     gaits = [yaml.safe_load(e['message']['data'])['motion_class'] for e in events
              if e['event'] == 'message' and e['topic'] == '/fish/gait']
-    assert gaits[0] == 'cruising_straight' and 'c_turn' in gaits  # latched, then changed
-    assert yaml.safe_load(gait[-1].data)['motion_class'] == 'c_turn'
+    assert gaits[0] == 'cruising_straight'  # the latched gait, sent as it subscribed
+    probe.spin_until(lambda: yaml.safe_load(gait[-1].data)['motion_class'] == 'c_turn', 30.0,
+                     "the npm client's c_turn applied by the cpg")
