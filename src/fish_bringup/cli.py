@@ -44,10 +44,11 @@ def build_parser():
                    help='seconds to wait for the cpg node (default: %(default)s)')
     p.add_argument('--node', default=f'{contract.NAMESPACE}/cpg',
                    help='fully qualified name of the cpg node (default: %(default)s)')
+    p.set_defaults(func=_run_gait)
 
     from fish_bringup.pilot_client import add_parser as add_pilot_parser
 
-    add_pilot_parser(sub)
+    add_pilot_parser(sub).set_defaults(func=_run_pilot)
 
     p = sub.add_parser(
         'estop', help='latch or release the e-stop',
@@ -58,6 +59,7 @@ def build_parser():
     p.add_argument('state', choices=['on', 'off'])
     p.add_argument('--timeout', type=float, default=10.0,
                    help='seconds to wait for a subscriber (default: %(default)s)')
+    p.set_defaults(func=_run_estop)
 
     p = sub.add_parser(
         'up', help='start the whole fish (the orchestrator)',
@@ -105,6 +107,7 @@ def build_parser():
                    help='sim: run F simulated seconds per wall second, every node on the '
                         "sim's /clock (use_sim_time); the virtual camera and the tracker "
                         'then work F times as hard (default: real time)')
+    p.set_defaults(func=_run_up)
 
     p = sub.add_parser('bag', help='record, play and inspect rosbag2 bags (rosbags)',
                        description='rosbag2 bags (version 9, MCAP or sqlite3) through '
@@ -127,6 +130,7 @@ def build_parser():
                    help='storage plugin (default: %(default)s, as Jazzy)')
     b.add_argument('--split-seconds', type=float, default=0.0, metavar='S',
                    help='close a storage file of the bag every S seconds (default: one file)')
+    b.set_defaults(func=_run_bag_record)
     b = bag_sub.add_parser('play', help='republish a bag with its recorded timing',
                            description='Republish the recorded bytes of a bag (or a '
                                        'directory of parts) with the recorded timing and '
@@ -138,9 +142,11 @@ def build_parser():
     b.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics')
     b.add_argument('--wait', type=float, default=2.0,
                    help='seconds to wait for subscribers before playing (default 2)')
+    b.set_defaults(func=_run_bag_play)
     b = bag_sub.add_parser('info', help='topics, types, counts and duration of a bag')
     b.add_argument('directory', metavar='DIR')
     b.add_argument('--json', action='store_true', help='print as JSON')
+    b.set_defaults(func=_run_bag_info)
 
     p = sub.add_parser(
         'track', help='track the head markers in a recorded bag or a video',
@@ -153,6 +159,7 @@ def build_parser():
     p.add_argument('--topic', default=contract.TOPIC_IMAGE,
                    help='image topic in the bag (default: %(default)s)')
     _add_robot_argument(p)
+    p.set_defaults(func=_run_track)
 
     p = sub.add_parser(
         'analyze', help='speed, yaw rate and turning radius of a run (Fig. 21)',
@@ -181,6 +188,7 @@ def build_parser():
     g.add_argument('--cycles', type=int, default=3,
                    help='the last N whole cycles of each motion are compared (default 3)')
     _add_robot_argument(p)
+    p.set_defaults(func=_run_analyze)
 
     p = sub.add_parser('plot', help='figures of the model',
                        description='Figures of the kinematic model.')
@@ -193,6 +201,7 @@ def build_parser():
     pc.add_argument('--output', '-o', help='PNG to write (default: curve_<name>.png)')
     pc.add_argument('--frames', type=int, default=20, help='U, frames per cycle (default 20)')
     _add_robot_argument(pc)
+    pc.set_defaults(func=_run_plot_curve)
 
     p = sub.add_parser(
         'simulate', help='offline simulation of one fish (no ROS graph)',
@@ -227,6 +236,7 @@ def build_parser():
                         '--joint-targets)')
     p.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     _add_pilot_arguments(p)
+    p.set_defaults(func=_run_simulate)
 
     p = sub.add_parser(
         'sweep', help='parameter sweep, one fish per point in one batch (Fig. 22)',
@@ -246,6 +256,7 @@ def build_parser():
     _add_run_arguments(p, 'sweep_output')
     _add_scheduler_arguments(p, 'the sweep points')
     _add_pilot_arguments(p)
+    p.set_defaults(func=_run_sweep)
 
     p = sub.add_parser(
         'fit', help="fit the model's coefficients to measured swims (model identification)",
@@ -276,6 +287,7 @@ def build_parser():
     _add_run_arguments(p, 'fit_output')
     _add_scheduler_arguments(p, "each evaluation's cases (the Jacobian's columns, a CMA-ES "
                                 'population)')
+    p.set_defaults(func=_run_fit)
 
     p = sub.add_parser(
         'optimize', help='search gait fields for an objective on the (fitted) model',
@@ -307,10 +319,12 @@ def build_parser():
     p.add_argument('--seed', type=int, default=1, help='seed of CMA-ES (default 1)')
     _add_run_arguments(p, 'optimize_output')
     _add_scheduler_arguments(p, 'each CMA-ES population')
+    p.set_defaults(func=_run_optimize)
 
     from fish_bringup.kinematics_cli import add_parser as add_kinematics_parser
 
-    add_kinematics_parser(sub, GAIT_HELP, _add_robot_argument)
+    add_kinematics_parser(sub, GAIT_HELP, _add_robot_argument).set_defaults(
+        func=_run_kinematics)
 
     p = sub.add_parser(
         'demo', help='the main job: the whole fish, end to end, on the simulator',
@@ -325,6 +339,7 @@ def build_parser():
                    help='folder for the bag and the figures (default: %(default)s)')
     p.add_argument('--duration', type=float, default=27.0,
                    help='seconds of live run (default: %(default)s)')
+    p.set_defaults(func=_run_demo)
     return parser
 
 
@@ -400,68 +415,117 @@ def _resolve_gait(text):
     return command.resolve(), command.motion
 
 
+# What each subcommand runs (set as its parser's ``func``): each imports its module only
+# when it runs, so `fish --help` and the offline tools work without ROS.
+def _run_gait(args):
+    from fish_bringup import gait_client
+
+    return gait_client.main(args)
+
+
+def _run_pilot(args):
+    from fish_bringup import pilot_client
+
+    return pilot_client.main(args)
+
+
+def _run_estop(args):
+    from fish_bringup import estop_client
+
+    return estop_client.main(args)
+
+
+def _run_up(args):
+    from fish_bringup.orchestrator import up_main
+
+    return up_main(args)
+
+
+def _run_bag_record(args):
+    from fish_bringup import bag
+
+    return bag.record_main(args)
+
+
+def _run_bag_play(args):
+    from fish_bringup import bag
+
+    return bag.play_main(args)
+
+
+def _run_bag_info(args):
+    from fish_bringup import bag
+
+    return bag.info_main(args)
+
+
+def _run_track(args):
+    from fish_bringup import track_cli
+
+    return track_cli.track(args)
+
+
+def _run_analyze(args):
+    from fish_bringup import track_cli
+
+    return track_cli.analyze(args)
+
+
+def _run_plot_curve(args):
+    from fish_bringup.plotting import plot_body_curve
+
+    gait, name = _resolve_gait(args.gait)
+    if args.frames < 2:
+        raise SystemExit('fish: --frames must be at least 2')
+    from fish_msgs_py.robot import RobotError, load_robot
+    try:
+        robot = load_robot(args.robot)
+    except RobotError as exc:
+        raise SystemExit(f'fish: {exc}') from None
+    output = args.output or f'curve_{name or "custom"}.png'
+    print(plot_body_curve(gait, output, title=name, frames=args.frames, robot=robot))
+    return 0
+
+
+def _run_simulate(args):
+    from fish_bringup import offline_cli
+
+    return offline_cli.simulate(args)
+
+
+def _run_sweep(args):
+    from fish_bringup import offline_cli
+
+    return offline_cli.sweep(args)
+
+
+def _run_fit(args):
+    from fish_bringup import fit_cli
+
+    return fit_cli.main(args)
+
+
+def _run_optimize(args):
+    from fish_bringup import optimize_cli
+
+    return optimize_cli.main(args)
+
+
+def _run_kinematics(args):
+    from fish_bringup import kinematics_cli
+
+    return kinematics_cli.main(args)
+
+
+def _run_demo(args):
+    from fish_bringup import demo
+
+    return demo.run(args.output, args.duration)
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
-    if args.command == 'gait':
-        from fish_bringup import gait_client
-
-        return gait_client.main(args)
-    if args.command == 'up':
-        from fish_bringup.orchestrator import up_main
-
-        return up_main(args)
-    if args.command == 'bag':
-        from fish_bringup import bag
-
-        return {'record': bag.record_main, 'play': bag.play_main,
-                'info': bag.info_main}[args.what](args)
-    if args.command in ('track', 'analyze'):
-        from fish_bringup import track_cli
-
-        return getattr(track_cli, args.command)(args)
-    if args.command == 'pilot':
-        from fish_bringup import pilot_client
-
-        return pilot_client.main(args)
-    if args.command == 'estop':
-        from fish_bringup import estop_client
-
-        return estop_client.main(args)
-    if args.command == 'plot':
-        from fish_bringup.plotting import plot_body_curve
-
-        gait, name = _resolve_gait(args.gait)
-        if args.frames < 2:
-            raise SystemExit('fish: --frames must be at least 2')
-        from fish_msgs_py.robot import RobotError, load_robot
-        try:
-            robot = load_robot(args.robot)
-        except RobotError as exc:
-            raise SystemExit(f'fish: {exc}') from None
-        output = args.output or f'curve_{name or "custom"}.png'
-        print(plot_body_curve(gait, output, title=name, frames=args.frames, robot=robot))
-        return 0
-    if args.command == 'fit':
-        from fish_bringup import fit_cli
-
-        return fit_cli.main(args)
-    if args.command == 'optimize':
-        from fish_bringup import optimize_cli
-
-        return optimize_cli.main(args)
-    if args.command in ('simulate', 'sweep'):
-        from fish_bringup import offline_cli
-
-        return getattr(offline_cli, args.command)(args)
-    if args.command == 'kinematics':
-        from fish_bringup import kinematics_cli
-
-        return kinematics_cli.main(args)
-    if args.command == 'demo':
-        from fish_bringup import demo
-
-        return demo.run(args.output, args.duration)
-    return 2
+    return args.func(args)
 
 
 if __name__ == '__main__':
