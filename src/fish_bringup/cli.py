@@ -18,6 +18,8 @@ GAIT_HELP = (
 
 
 def build_parser():
+    """The `fish` parser: each subcommand is added by its ``_add_*`` function, which sets
+    the ``func`` that runs it (``main`` calls ``args.func(args)``)."""
     parser = argparse.ArgumentParser(
         prog='fish',
         description='Robotic fish suite: the general kinematic model (CPG + travelling wave) '
@@ -27,7 +29,15 @@ def build_parser():
                'fish-pilot. '
                'Each takes --ros-args.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+    for add in (_add_gait, _add_pilot, _add_estop, _add_up, _add_bag, _add_track, _add_analyze,
+                _add_plot, _add_simulate, _add_sweep, _add_fit, _add_optimize, _add_kinematics,
+                _add_demo):  # in the order `fish --help` lists them
+        add(sub)
+    return parser
 
+
+def _add_gait(sub):
+    """`fish gait`."""
     p = sub.add_parser(
         'gait', help='apply a gait atomically to the running cpg node',
         description='Apply a gait to the running cpg node in one atomic parameter change. '
@@ -46,10 +56,28 @@ def build_parser():
                    help='fully qualified name of the cpg node (default: %(default)s)')
     p.set_defaults(func=_run_gait)
 
+
+def _run_gait(args):
+    from fish_bringup import gait_client
+
+    return gait_client.main(args)
+
+
+def _add_pilot(sub):
+    """`fish pilot` (its parser is pilot_client's)."""
     from fish_bringup.pilot_client import add_parser as add_pilot_parser
 
     add_pilot_parser(sub).set_defaults(func=_run_pilot)
 
+
+def _run_pilot(args):
+    from fish_bringup import pilot_client
+
+    return pilot_client.main(args)
+
+
+def _add_estop(sub):
+    """`fish estop`."""
     p = sub.add_parser(
         'estop', help='latch or release the e-stop',
         description='Publish the latched e-stop on /fish/estop. "on": the servo driver sends '
@@ -61,6 +89,15 @@ def build_parser():
                    help='seconds to wait for a subscriber (default: %(default)s)')
     p.set_defaults(func=_run_estop)
 
+
+def _run_estop(args):
+    from fish_bringup import estop_client
+
+    return estop_client.main(args)
+
+
+def _add_up(sub):
+    """`fish up`."""
     p = sub.add_parser(
         'up', help='start the whole fish (the orchestrator)',
         description='Start the nodes of a system description as supervised processes: the '
@@ -109,6 +146,15 @@ def build_parser():
                         'then work F times as hard (default: real time)')
     p.set_defaults(func=_run_up)
 
+
+def _run_up(args):
+    from fish_bringup.orchestrator import up_main
+
+    return up_main(args)
+
+
+def _add_bag(sub):
+    """`fish bag` and its actions."""
     p = sub.add_parser('bag', help='record, play and inspect rosbag2 bags (rosbags)',
                        description='rosbag2 bags (version 9, MCAP or sqlite3) through '
                                    'rosbags; stock ros2 bag and Foxglove read them.')
@@ -148,6 +194,27 @@ def build_parser():
     b.add_argument('--json', action='store_true', help='print as JSON')
     b.set_defaults(func=_run_bag_info)
 
+
+def _run_bag_record(args):
+    from fish_bringup import bag
+
+    return bag.record_main(args)
+
+
+def _run_bag_play(args):
+    from fish_bringup import bag
+
+    return bag.play_main(args)
+
+
+def _run_bag_info(args):
+    from fish_bringup import bag
+
+    return bag.info_main(args)
+
+
+def _add_track(sub):
+    """`fish track`."""
     p = sub.add_parser(
         'track', help='track the head markers in a recorded bag or a video',
         description='Run the tracker offline over every frame of a rosbag2 bag (its '
@@ -161,6 +228,15 @@ def build_parser():
     _add_robot_argument(p)
     p.set_defaults(func=_run_track)
 
+
+def _run_track(args):
+    from fish_bringup import track_cli
+
+    return track_cli.track(args)
+
+
+def _add_analyze(sub):
+    """`fish analyze`."""
     p = sub.add_parser(
         'analyze', help='speed, yaw rate and turning radius of a run (Fig. 21)',
         description='Per swimming cycle and overall: linear speed, yaw rate and turning '
@@ -190,6 +266,15 @@ def build_parser():
     _add_robot_argument(p)
     p.set_defaults(func=_run_analyze)
 
+
+def _run_analyze(args):
+    from fish_bringup import track_cli
+
+    return track_cli.analyze(args)
+
+
+def _add_plot(sub):
+    """`fish plot` and its actions."""
     p = sub.add_parser('plot', help='figures of the model',
                        description='Figures of the kinematic model.')
     plot_sub = p.add_subparsers(dest='what', metavar='WHAT', required=True)
@@ -203,6 +288,25 @@ def build_parser():
     _add_robot_argument(pc)
     pc.set_defaults(func=_run_plot_curve)
 
+
+def _run_plot_curve(args):
+    from fish_bringup.plotting import plot_body_curve
+
+    gait, name = _resolve_gait(args.gait)
+    if args.frames < 2:
+        raise SystemExit('fish: --frames must be at least 2')
+    from fish_msgs_py.robot import RobotError, load_robot
+    try:
+        robot = load_robot(args.robot)
+    except RobotError as exc:
+        raise SystemExit(f'fish: {exc}') from None
+    output = args.output or f'curve_{name or "custom"}.png'
+    print(plot_body_curve(gait, output, title=name, frames=args.frames, robot=robot))
+    return 0
+
+
+def _add_simulate(sub):
+    """`fish simulate`."""
     p = sub.add_parser(
         'simulate', help='offline simulation of one fish (no ROS graph)',
         description='Simulate the N-link hydrodynamic fish of the paper (section III) '
@@ -238,6 +342,15 @@ def build_parser():
     _add_pilot_arguments(p)
     p.set_defaults(func=_run_simulate)
 
+
+def _run_simulate(args):
+    from fish_bringup import offline_cli
+
+    return offline_cli.simulate(args)
+
+
+def _add_sweep(sub):
+    """`fish sweep`."""
     p = sub.add_parser(
         'sweep', help='parameter sweep, one fish per point in one batch (Fig. 22)',
         description='Sweep gait fields or model parameters; every point is one fish of '
@@ -258,6 +371,15 @@ def build_parser():
     _add_pilot_arguments(p)
     p.set_defaults(func=_run_sweep)
 
+
+def _run_sweep(args):
+    from fish_bringup import offline_cli
+
+    return offline_cli.sweep(args)
+
+
+def _add_fit(sub):
+    """`fish fit`."""
     p = sub.add_parser(
         'fit', help="fit the model's coefficients to measured swims (model identification)",
         description='Fit model parameters (--free) so that the simulated swims match the '
@@ -289,6 +411,15 @@ def build_parser():
                                 'population)')
     p.set_defaults(func=_run_fit)
 
+
+def _run_fit(args):
+    from fish_bringup import fit_cli
+
+    return fit_cli.main(args)
+
+
+def _add_optimize(sub):
+    """`fish optimize`."""
     p = sub.add_parser(
         'optimize', help='search gait fields for an objective on the (fitted) model',
         description='CMA-ES over gait fields (--vary) for an objective of the simulated swim, '
@@ -321,11 +452,29 @@ def build_parser():
     _add_scheduler_arguments(p, 'each CMA-ES population')
     p.set_defaults(func=_run_optimize)
 
+
+def _run_optimize(args):
+    from fish_bringup import optimize_cli
+
+    return optimize_cli.main(args)
+
+
+def _add_kinematics(sub):
+    """`fish kinematics` (its parser is kinematics_cli's)."""
     from fish_bringup.kinematics_cli import add_parser as add_kinematics_parser
 
     add_kinematics_parser(sub, GAIT_HELP, _add_robot_argument).set_defaults(
         func=_run_kinematics)
 
+
+def _run_kinematics(args):
+    from fish_bringup import kinematics_cli
+
+    return kinematics_cli.main(args)
+
+
+def _add_demo(sub):
+    """`fish demo`."""
     p = sub.add_parser(
         'demo', help='the main job: the whole fish, end to end, on the simulator',
         description='Plot the body curves of the five presets; start `fish up` with the sim '
@@ -340,7 +489,12 @@ def build_parser():
     p.add_argument('--duration', type=float, default=27.0,
                    help='seconds of live run (default: %(default)s)')
     p.set_defaults(func=_run_demo)
-    return parser
+
+
+def _run_demo(args):
+    from fish_bringup import demo
+
+    return demo.run(args.output, args.duration)
 
 
 def _add_robot_argument(p):
@@ -413,114 +567,6 @@ def _resolve_gait(text):
     except GaitCommandError as exc:
         raise SystemExit(f'fish: bad gait: {exc}') from None
     return command.resolve(), command.motion
-
-
-# What each subcommand runs (set as its parser's ``func``): each imports its module only
-# when it runs, so `fish --help` and the offline tools work without ROS.
-def _run_gait(args):
-    from fish_bringup import gait_client
-
-    return gait_client.main(args)
-
-
-def _run_pilot(args):
-    from fish_bringup import pilot_client
-
-    return pilot_client.main(args)
-
-
-def _run_estop(args):
-    from fish_bringup import estop_client
-
-    return estop_client.main(args)
-
-
-def _run_up(args):
-    from fish_bringup.orchestrator import up_main
-
-    return up_main(args)
-
-
-def _run_bag_record(args):
-    from fish_bringup import bag
-
-    return bag.record_main(args)
-
-
-def _run_bag_play(args):
-    from fish_bringup import bag
-
-    return bag.play_main(args)
-
-
-def _run_bag_info(args):
-    from fish_bringup import bag
-
-    return bag.info_main(args)
-
-
-def _run_track(args):
-    from fish_bringup import track_cli
-
-    return track_cli.track(args)
-
-
-def _run_analyze(args):
-    from fish_bringup import track_cli
-
-    return track_cli.analyze(args)
-
-
-def _run_plot_curve(args):
-    from fish_bringup.plotting import plot_body_curve
-
-    gait, name = _resolve_gait(args.gait)
-    if args.frames < 2:
-        raise SystemExit('fish: --frames must be at least 2')
-    from fish_msgs_py.robot import RobotError, load_robot
-    try:
-        robot = load_robot(args.robot)
-    except RobotError as exc:
-        raise SystemExit(f'fish: {exc}') from None
-    output = args.output or f'curve_{name or "custom"}.png'
-    print(plot_body_curve(gait, output, title=name, frames=args.frames, robot=robot))
-    return 0
-
-
-def _run_simulate(args):
-    from fish_bringup import offline_cli
-
-    return offline_cli.simulate(args)
-
-
-def _run_sweep(args):
-    from fish_bringup import offline_cli
-
-    return offline_cli.sweep(args)
-
-
-def _run_fit(args):
-    from fish_bringup import fit_cli
-
-    return fit_cli.main(args)
-
-
-def _run_optimize(args):
-    from fish_bringup import optimize_cli
-
-    return optimize_cli.main(args)
-
-
-def _run_kinematics(args):
-    from fish_bringup import kinematics_cli
-
-    return kinematics_cli.main(args)
-
-
-def _run_demo(args):
-    from fish_bringup import demo
-
-    return demo.run(args.output, args.duration)
 
 
 def main(argv=None):
