@@ -426,123 +426,159 @@ def _params_value(params_file, name, default):
     return default
 
 
+@dataclass
+class UpPlan:
+    """What `fish up` runs, from its options (see :func:`plan_up`).
+
+    Attributes:
+        namespace: the nodes' namespace.
+        specs: the :class:`NodeSpec` to start, their ``ros_args`` with the options applied.
+        env: the environment of every process (:func:`private_environment`).
+        emulator: the protocol of a board emulator to start first, or None.
+        elsewhere: the system's nodes that --nodes leaves out (started on another host).
+    """
+
+    namespace: str
+    specs: list
+    env: dict
+    emulator: str | None = None
+    elsewhere: list = field(default_factory=list)
+
+
+def plan_up(args, base_env=None):
+    """The nodes of a `fish up` run and their parameters, from its parsed options (no
+    process started, no ROS graph); raises :class:`SystemError_` on an option that cannot
+    be run. ``base_env``: the environment to start from (default: this process's)."""
+    namespace, specs = load_system(args.params or DEFAULT_SYSTEM, args.backend)
+    specs, elsewhere = _select_nodes(specs, args.nodes)
+    _apply_sets(specs, args.set)
+    _apply_real_time_factor(specs, getattr(args, 'real_time_factor', None))
+    _apply_robot(specs, getattr(args, 'robot', None))
+    emulator = _apply_port(specs, args.port, args.protocol)
+    env = private_environment(args.domain_id, args.network, base=base_env)
+    return UpPlan(namespace, specs, env, emulator, elsewhere)
+
+
+def _select_nodes(specs, nodes):
+    """(the specs --nodes names, the names of the others); all of them without --nodes."""
+    if not nodes:
+        return specs, []
+    wanted = [n.strip() for n in nodes.split(',') if n.strip()]
+    unknown = set(wanted) - {s.name for s in specs}
+    if unknown:
+        raise SystemError_(f'--nodes names {sorted(unknown)}, not in this system '
+                           f'({", ".join(s.name for s in specs)})')
+    return [s for s in specs if s.name in wanted], [s.name for s in specs if s.name not in wanted]
+
+
+def _apply_sets(specs, items):
+    """--set NODE.PARAM=VALUE: a -p PARAM:=VALUE for that node."""
+    for item in items:
+        target, sep, value = item.partition('=')
+        node, dot, param = target.partition('.')
+        match = [s for s in specs if s.name == node]
+        if not (sep and dot and match):
+            raise SystemError_(f'--set takes NODE.PARAM=VALUE for a node of this system, '
+                               f'received {item!r}')
+        match[0].ros_args += ['-p', f'{param}:={value}']
+
+
+def _apply_real_time_factor(specs, rtf):
+    """--real-time-factor: the sim publishes /clock at that rate; every node runs on it."""
+    if rtf is None:
+        return
+    if not (math.isfinite(rtf) and 0 < rtf <= 100):
+        raise SystemError_(f'--real-time-factor must be > 0 and <= 100, received {rtf}')
+    if not any(s.name == 'sim' for s in specs):
+        raise SystemError_('--real-time-factor is for the sim backend (the sim '
+                           'publishes /clock)')
+    for s in specs:
+        s.ros_args += (['-p', f'real_time_factor:={float(rtf)!r}',
+                        '-p', 'publish_clock:=true'] if s.name == 'sim'
+                       else ['-p', 'use_sim_time:=true'])
+
+
+def _apply_robot(specs, name):
+    """--robot: the same robot description for every node."""
+    if not name:
+        return
+    from fish_msgs_py.robot import RobotError, load_robot
+    try:
+        robot = load_robot(name)
+    except RobotError as exc:
+        raise SystemError_(str(exc)) from None
+    for s in specs:
+        s.ros_args += ['-p', f'robot:={robot.source}']
+
+
+def _apply_port(specs, port, protocol):
+    """--port and --protocol of the servo driver; returns the protocol of the board
+    emulator to start (--port emulator), else None."""
+    emulator = None
+    if port:
+        driver = [s for s in specs if s.name == 'servo_driver']
+        if not driver:
+            raise SystemError_('--port is for --backend hardware (the servo driver)')
+        if port == 'emulator':
+            emulator = protocol or _params_value(driver[0].params_file, 'protocol', 'maestro')
+        else:
+            driver[0].ros_args += ['-p', f'port:={port}']
+    if protocol and not port:
+        for s in specs:
+            if s.name == 'servo_driver':
+                s.ros_args += ['-p', f'protocol:={protocol}']
+    return emulator
+
+
+def check_startable(plan, record=None):
+    """Raise :class:`SystemError_` unless every executable of ``plan`` is found (before any
+    is started) and the bag directory ``record`` is new."""
+    for module in [NODE_MODULES[s.name] for s in plan.specs] + (
+            ['fish_servo_driver.emulator'] if plan.emulator else []):
+        try:
+            find_executable(module, plan.env)
+        except ExecutableNotFoundError as exc:
+            raise SystemError_(str(exc)) from None
+    if record and Path(record).exists():
+        raise SystemError_(f'{record} exists already: give a new bag directory')
+
+
 def up_main(args):
     """`fish up`."""
     try:
-        namespace, specs = load_system(args.params or DEFAULT_SYSTEM, args.backend)
-        elsewhere = []
-        if args.nodes:
-            wanted = [n.strip() for n in args.nodes.split(',') if n.strip()]
-            unknown = set(wanted) - {s.name for s in specs}
-            if unknown:
-                raise SystemError_(f'--nodes names {sorted(unknown)}, not in this system '
-                                   f'({", ".join(s.name for s in specs)})')
-            elsewhere = [s.name for s in specs if s.name not in wanted]
-            specs = [s for s in specs if s.name in wanted]
-        for item in args.set:
-            target, sep, value = item.partition('=')
-            node, dot, param = target.partition('.')
-            match = [s for s in specs if s.name == node]
-            if not (sep and dot and match):
-                raise SystemError_(f'--set takes NODE.PARAM=VALUE for a node of this system, '
-                                   f'received {item!r}')
-            match[0].ros_args += ['-p', f'{param}:={value}']
-        rtf = getattr(args, 'real_time_factor', None)
-        if rtf is not None:
-            if not (math.isfinite(rtf) and 0 < rtf <= 100):
-                raise SystemError_(f'--real-time-factor must be > 0 and <= 100, received {rtf}')
-            if not any(s.name == 'sim' for s in specs):
-                raise SystemError_('--real-time-factor is for the sim backend (the sim '
-                                   'publishes /clock)')
-            for s in specs:  # the sim publishes /clock; every node runs on it
-                s.ros_args += (['-p', f'real_time_factor:={float(rtf)!r}',
-                                '-p', 'publish_clock:=true'] if s.name == 'sim'
-                               else ['-p', 'use_sim_time:=true'])
-        if getattr(args, 'robot', None):
-            from fish_msgs_py.robot import RobotError, load_robot
-            try:
-                robot = load_robot(args.robot)
-            except RobotError as exc:
-                raise SystemError_(str(exc)) from None
-            for s in specs:  # the same description for every node
-                s.ros_args += ['-p', f'robot:={robot.source}']
-        emulator = None
-        if args.port:
-            driver = [s for s in specs if s.name == 'servo_driver']
-            if not driver:
-                raise SystemError_('--port is for --backend hardware (the servo driver)')
-            if args.port == 'emulator':
-                emulator = args.protocol or _params_value(driver[0].params_file, 'protocol',
-                                                          'maestro')
-            else:
-                driver[0].ros_args += ['-p', f'port:={args.port}']
-        if args.protocol and not args.port:
-            for s in specs:
-                if s.name == 'servo_driver':
-                    s.ros_args += ['-p', f'protocol:={args.protocol}']
-        env = private_environment(args.domain_id, args.network)
-        for module in [NODE_MODULES[s.name] for s in specs] + (
-                ['fish_servo_driver.emulator'] if emulator else []):
-            try:  # every executable found before any is started
-                find_executable(module, env)
-            except ExecutableNotFoundError as exc:
-                raise SystemError_(str(exc)) from None
-        if args.record and Path(args.record).exists():
-            raise SystemError_(f'{args.record} exists already: give a new bag directory')
+        plan = plan_up(args)
+        check_startable(plan, args.record)
     except SystemError_ as exc:
         print(f'fish up: {exc}', file=sys.stderr)
         return 2
-    os.environ.update(env)  # this process joins the same private graph
-    orch = Orchestrator(specs, namespace, record=args.record, split_seconds=args.split_seconds,
-                        storage=args.storage, emulator=emulator, env=env,
-                        record_exclude=args.record_exclude)
+    os.environ.update(plan.env)  # this process joins the same private graph
+    orch = Orchestrator(plan.specs, plan.namespace, record=args.record,
+                        split_seconds=args.split_seconds, storage=args.storage,
+                        emulator=plan.emulator, env=plan.env, record_exclude=args.record_exclude)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    return supervise(orch, plan, args, stop)
+
+
+def supervise(orch, plan, args, stop):
+    """Start ``orch``, wait until it is ready, then supervise it until ``stop`` is set,
+    --duration has passed or it gave up; stop everything. Returns the exit status."""
     code = 0
     try:
-        orch.log(f'[fish up] starting {", ".join(s.name for s in specs)} ({args.backend} '
-                 f'backend) in {namespace}, robot {args.robot or "prototype"}, '
-                 f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}'
-                 + ('' if args.network else ', this host only')
-                 + (f', recording into {args.record}' if args.record else ''))
-        if elsewhere:
-            orch.log(f'[fish up] --nodes: {", ".join(elsewhere)} not started here (on another '
-                     'host, say); "ready" does not wait for them'
-                     + ('' if args.network else ' (and without --network this run cannot '
-                        'see other hosts)'))
-        if args.network:
-            limits = socket_buffer_limits()
-            if limits is not None and min(limits) < UDP_BUFFER_BYTES:
-                orch.log(f'[fish up] WARNING: net.core.rmem_max / wmem_max are {limits[0]} / '
-                         f'{limits[1]} bytes, below the {UDP_BUFFER_BYTES} the camera frames '
-                         'ask for: frames that cross to another host over UDP will be lost '
-                         '(sudo sysctl -w net.core.rmem_max=4194304 '
-                         'net.core.wmem_max=4194304)')
+        _log_start(orch, plan, args)
         orch.start()
         took = orch.wait_ready(args.ready_timeout)
         if took is None:
             if not stop.is_set():
-                missing = orch.expected_nodes() - orch.visible_nodes()
-                unrecorded = orch.unrecorded_topics()
-                orch.log(f'[fish up] ERROR: not ready after {args.ready_timeout:g} s; missing '
-                         f'{", ".join(sorted(missing)) or "no node"}'
-                         + (f', not yet recorded: {", ".join(sorted(unrecorded))}'
-                            if unrecorded else '') + ' (see the logs above)')
+                _log_not_ready(orch, args.ready_timeout)
                 code = EXIT_NOT_READY if not orch.gave_up else EXIT_GAVE_UP
         else:
             orch.log(f'[fish up] ready in {took:.1f} s: '
                      + ', '.join(f'{m.name} (pid {m.proc.pid})' for m in orch.managed)
                      + (f'; stopping after {args.duration:g} s' if args.duration else
                         '; Ctrl-C stops'))
-            deadline = time.monotonic() + args.duration if args.duration else None
-            while not stop.is_set():
-                if deadline is not None and time.monotonic() >= deadline:
-                    break
-                if not orch.supervise_once():
-                    code = EXIT_GAVE_UP
-                    break
-                stop.wait(0.05)
+            code = _supervise_until(orch, stop, args.duration)
     except SystemError_ as exc:
         orch.log(f'[fish up] ERROR: {exc}')
         code = 2
@@ -553,3 +589,48 @@ def up_main(args):
         orch.log('[fish up] stopped: ' + ', '.join(f'{k} exit {v}' for k, v in codes.items()) + (
             f'; STILL RUNNING: {left}' if left else ''))
     return code
+
+
+def _supervise_until(orch, stop, duration):
+    """Respawn what dies until ``stop`` is set or ``duration`` s (None: no end) have passed;
+    EXIT_GAVE_UP when the orchestrator gave up, else 0."""
+    deadline = time.monotonic() + duration if duration else None
+    while not stop.is_set():
+        if deadline is not None and time.monotonic() >= deadline:
+            break
+        if not orch.supervise_once():
+            return EXIT_GAVE_UP
+        stop.wait(0.05)
+    return 0
+
+
+def _log_start(orch, plan, args):
+    """The run's first lines: what starts where, and a warning of small UDP buffers."""
+    orch.log(f'[fish up] starting {", ".join(s.name for s in plan.specs)} ({args.backend} '
+             f'backend) in {plan.namespace}, robot {args.robot or "prototype"}, '
+             f'ROS_DOMAIN_ID={plan.env["ROS_DOMAIN_ID"]}'
+             + ('' if args.network else ', this host only')
+             + (f', recording into {args.record}' if args.record else ''))
+    if plan.elsewhere:
+        orch.log(f'[fish up] --nodes: {", ".join(plan.elsewhere)} not started here (on another '
+                 'host, say); "ready" does not wait for them'
+                 + ('' if args.network else ' (and without --network this run cannot '
+                    'see other hosts)'))
+    if args.network:
+        limits = socket_buffer_limits()
+        if limits is not None and min(limits) < UDP_BUFFER_BYTES:
+            orch.log(f'[fish up] WARNING: net.core.rmem_max / wmem_max are {limits[0]} / '
+                     f'{limits[1]} bytes, below the {UDP_BUFFER_BYTES} the camera frames '
+                     'ask for: frames that cross to another host over UDP will be lost '
+                     '(sudo sysctl -w net.core.rmem_max=4194304 '
+                     'net.core.wmem_max=4194304)')
+
+
+def _log_not_ready(orch, timeout):
+    """What is missing when the run is not ready in time."""
+    missing = orch.expected_nodes() - orch.visible_nodes()
+    unrecorded = orch.unrecorded_topics()
+    orch.log(f'[fish up] ERROR: not ready after {timeout:g} s; missing '
+             f'{", ".join(sorted(missing)) or "no node"}'
+             + (f', not yet recorded: {", ".join(sorted(unrecorded))}'
+                if unrecorded else '') + ' (see the logs above)')
