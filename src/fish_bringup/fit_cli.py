@@ -21,9 +21,11 @@ import numpy as np
 from fish_bringup.errors import fail as _fail
 from fish_bringup.offline_cli import interruptible, model_settings
 from fish_bringup.track_cli import _is_bag
+from fish_cpg.errors import CpgError
 from fish_dynamics_sim import fit as F
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
+from fish_dynamics_sim.errors import SimError
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.robot import RobotError, load_robot
@@ -130,8 +132,7 @@ def main(args):
         if args.evaluations < 1:
             raise F.FitError(f'--evaluations must be at least 1, received {args.evaluations}')
         scheduler = parse_scheduler(args.scheduler, args.workers)
-    except (F.FitError, offline.OfflineError, RobotError, GaitCommandError,
-            SchedulerError) as exc:
+    except (SimError, RobotError, GaitCommandError, CpgError) as exc:
         return _fail(str(exc))
     n = sum(len(c.measured) for c in cases)
     print(f'fitting {", ".join(p.name for p in free)} to {n} measured values of '

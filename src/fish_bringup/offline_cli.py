@@ -6,8 +6,10 @@ import signal
 from pathlib import Path
 
 from fish_bringup.errors import fail as _fail
+from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
-from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
+from fish_dynamics_sim.cluster import Runner, parse_scheduler
+from fish_dynamics_sim.errors import SimError
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_dynamics_sim.targets import TargetError, read_csv
 from fish_msgs_py.errors import GaitCommandError
@@ -85,8 +87,7 @@ def simulate(args):
             joint_targets=targets, period=args.period, backend=args.backend,
             progress=not args.json, pose=(*robot.tank.centre, 0.0))
         paths = offline.write_outputs(result, args.output)
-    except (GaitCommandError, offline.OfflineError, TargetError, SimulationError,
-            RobotError) as exc:
+    except (GaitCommandError, CpgError, SimError, RobotError) as exc:
         return _fail(str(exc))
     if args.json:
         print(json.dumps(result.metrics))
@@ -152,8 +153,7 @@ def sweep(args):
                                        settings=settings, grid=args.grid,
                                        backend=args.backend, robot=robot, runner=runner)
         paths = offline.write_sweep(rows, varies, args.output, args.gait, args.grid)
-    except (GaitCommandError, offline.OfflineError, SimulationError, TargetError,
-            RobotError, SchedulerError) as exc:
+    except (GaitCommandError, CpgError, SimError, RobotError) as exc:
         return _fail(str(exc))
     where = '' if info['scheduler'] == 'serial' else (
         f", {info['tasks']} tasks on Dask ({info['scheduler']})")

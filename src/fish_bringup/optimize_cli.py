@@ -10,9 +10,11 @@ import yaml
 
 from fish_bringup.errors import fail as _fail
 from fish_bringup.offline_cli import interruptible, model_settings
+from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
 from fish_dynamics_sim import optimize as O
 from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
+from fish_dynamics_sim.errors import SimError
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import FIELDS, GaitCommand, read_gait_text
@@ -52,8 +54,7 @@ def main(args):
             raise O.OptimizeError(f'--evaluations must be at least 1, received '
                                   f'{args.evaluations}')
         scheduler = parse_scheduler(args.scheduler, args.workers)
-    except (O.OptimizeError, offline.OfflineError, RobotError, GaitCommandError,
-            SchedulerError) as exc:
+    except (SimError, RobotError, GaitCommandError, CpgError) as exc:
         return _fail(str(exc))
     print(f'optimizing {objective.text} of {args.gait} over '
           f'{", ".join(f"{b.name} {b.lo:g}..{b.hi:g}" for b in bounds)} (CMA-ES, at most '

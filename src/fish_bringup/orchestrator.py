@@ -34,6 +34,7 @@ from pathlib import Path
 import yaml
 
 from fish_bringup.bag import EXIT_WRITE_FAILED
+from fish_bringup.errors import BringupError
 from fish_bringup.processes import (
     NODE_MODULES,
     ExecutableNotFoundError,
@@ -57,7 +58,7 @@ EXIT_GAVE_UP = 1
 EXIT_NOT_READY = 3
 
 
-class SystemError_(ValueError):
+class SystemConfigError(BringupError, ValueError):
     """A system description or option that cannot be run (says what and how to fix it)."""
 
 
@@ -76,32 +77,33 @@ def load_system(path=DEFAULT_SYSTEM, backend='sim'):
     try:
         data = yaml.safe_load(path.read_text())
     except OSError as exc:
-        raise SystemError_(f'system description {path}: {exc.strerror}') from None
+        raise SystemConfigError(f'system description {path}: {exc.strerror}') from None
     except yaml.YAMLError as exc:
-        raise SystemError_(f'system description {path} is not valid YAML: {exc}') from None
+        raise SystemConfigError(f'system description {path} is not valid YAML: {exc}') from None
     if not isinstance(data, dict) or not isinstance(data.get('nodes', {}), dict):
-        raise SystemError_(f'{path}: expected a mapping with "nodes" (and "backends", '
-                           '"namespace"); see fish_bringup/config/system.yaml')
+        raise SystemConfigError(f'{path}: expected a mapping with "nodes" (and "backends", '
+                                '"namespace"); see fish_bringup/config/system.yaml')
     if backend not in BACKENDS:
-        raise SystemError_(f'--backend must be one of {", ".join(BACKENDS)}, received '
-                           f'{backend!r}')
+        raise SystemConfigError(f'--backend must be one of {", ".join(BACKENDS)}, received '
+                                f'{backend!r}')
     backends = data.get('backends') or {}
     if backend not in backends:
-        raise SystemError_(f'{path} has no backend {backend!r} (it has '
-                           f'{", ".join(backends) or "none"})')
+        raise SystemConfigError(f'{path} has no backend {backend!r} (it has '
+                                f'{", ".join(backends) or "none"})')
     nodes = {**(data.get('nodes') or {}), **(backends[backend] or {})}
     specs = []
     for name, settings in nodes.items():
         if name not in NODE_MODULES:
-            raise SystemError_(f'{path}: unknown node {name!r}; known: '
-                               f'{", ".join(NODE_MODULES)}')
+            raise SystemConfigError(f'{path}: unknown node {name!r}; known: '
+                                    f'{", ".join(NODE_MODULES)}')
         settings = settings or {}
         params = settings.get('params')
         params_file = None
         if params:
             params_file = Path(params) if Path(params).is_absolute() else path.parent / params
             if not params_file.exists():
-                raise SystemError_(f'{path}: parameter file {params_file} of {name} is missing')
+                raise SystemConfigError(
+                    f'{path}: parameter file {params_file} of {name} is missing')
         specs.append(NodeSpec(name, params_file, [str(a) for a in settings.get('args', [])]))
     return data.get('namespace', contract.NAMESPACE), specs
 
@@ -187,7 +189,7 @@ class Orchestrator:
                             env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         first = proc.stdout.readline().decode(errors='replace').strip()
         if not link.exists():
-            raise SystemError_(f'the board emulator did not start: {first}')
+            raise SystemConfigError(f'the board emulator did not start: {first}')
         self.log(f'[emulator] {first}')
         forward_output(proc, '[emulator] ', self.log)
         m = Managed('emulator', lambda extra: proc, is_node=False)
@@ -403,7 +405,7 @@ def private_environment(domain_id=None, network=False, base=None):
     env = clear_suite_choice(dict(os.environ if base is None else base))
     if domain_id is not None:
         if not 0 <= domain_id <= 232:
-            raise SystemError_(f'--domain-id must be 0..232, received {domain_id}')
+            raise SystemConfigError(f'--domain-id must be 0..232, received {domain_id}')
         env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_DOMAIN_ID', '0')
     if not network:
@@ -435,8 +437,8 @@ def up_main(args):
             wanted = [n.strip() for n in args.nodes.split(',') if n.strip()]
             unknown = set(wanted) - {s.name for s in specs}
             if unknown:
-                raise SystemError_(f'--nodes names {sorted(unknown)}, not in this system '
-                                   f'({", ".join(s.name for s in specs)})')
+                raise SystemConfigError(f'--nodes names {sorted(unknown)}, not in this system '
+                                        f'({", ".join(s.name for s in specs)})')
             elsewhere = [s.name for s in specs if s.name not in wanted]
             specs = [s for s in specs if s.name in wanted]
         for item in args.set:
@@ -444,16 +446,17 @@ def up_main(args):
             node, dot, param = target.partition('.')
             match = [s for s in specs if s.name == node]
             if not (sep and dot and match):
-                raise SystemError_(f'--set takes NODE.PARAM=VALUE for a node of this system, '
-                                   f'received {item!r}')
+                raise SystemConfigError(f'--set takes NODE.PARAM=VALUE for a node of this system, '
+                                        f'received {item!r}')
             match[0].ros_args += ['-p', f'{param}:={value}']
         rtf = getattr(args, 'real_time_factor', None)
         if rtf is not None:
             if not (math.isfinite(rtf) and 0 < rtf <= 100):
-                raise SystemError_(f'--real-time-factor must be > 0 and <= 100, received {rtf}')
+                raise SystemConfigError(
+                    f'--real-time-factor must be > 0 and <= 100, received {rtf}')
             if not any(s.name == 'sim' for s in specs):
-                raise SystemError_('--real-time-factor is for the sim backend (the sim '
-                                   'publishes /clock)')
+                raise SystemConfigError('--real-time-factor is for the sim backend (the sim '
+                                        'publishes /clock)')
             for s in specs:  # the sim publishes /clock; every node runs on it
                 s.ros_args += (['-p', f'real_time_factor:={float(rtf)!r}',
                                 '-p', 'publish_clock:=true'] if s.name == 'sim'
@@ -463,14 +466,14 @@ def up_main(args):
             try:
                 robot = load_robot(args.robot)
             except RobotError as exc:
-                raise SystemError_(str(exc)) from None
+                raise SystemConfigError(str(exc)) from None
             for s in specs:  # the same description for every node
                 s.ros_args += ['-p', f'robot:={robot.source}']
         emulator = None
         if args.port:
             driver = [s for s in specs if s.name == 'servo_driver']
             if not driver:
-                raise SystemError_('--port is for --backend hardware (the servo driver)')
+                raise SystemConfigError('--port is for --backend hardware (the servo driver)')
             if args.port == 'emulator':
                 emulator = args.protocol or _params_value(driver[0].params_file, 'protocol',
                                                           'maestro')
@@ -486,10 +489,10 @@ def up_main(args):
             try:  # every executable found before any is started
                 find_executable(module, env)
             except ExecutableNotFoundError as exc:
-                raise SystemError_(str(exc)) from None
+                raise SystemConfigError(str(exc)) from None
         if args.record and Path(args.record).exists():
-            raise SystemError_(f'{args.record} exists already: give a new bag directory')
-    except SystemError_ as exc:
+            raise SystemConfigError(f'{args.record} exists already: give a new bag directory')
+    except SystemConfigError as exc:
         print(f'fish up: {exc}', file=sys.stderr)
         return 2
     os.environ.update(env)  # this process joins the same private graph
@@ -543,7 +546,7 @@ def up_main(args):
                     code = EXIT_GAVE_UP
                     break
                 stop.wait(0.05)
-    except SystemError_ as exc:
+    except SystemConfigError as exc:
         orch.log(f'[fish up] ERROR: {exc}')
         code = 2
     finally:

@@ -10,8 +10,10 @@ from pathlib import Path
 
 from fish_bringup.errors import fail as _fail
 from fish_bringup.offline_cli import model_settings
+from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
-from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
+from fish_dynamics_sim.errors import SimError
+from fish_dynamics_sim.simulator import DEFAULT_DT
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import PRESETS, GaitCommand
 from fish_msgs_py.robot import RobotError, load_robot
@@ -95,8 +97,7 @@ def simulate_pilot(args):
             paths.append(plot_flight(result, out / 'pilot.png', title=request[:80]))
         except ImportError:
             pass
-    except (PilotError, GaitCommandError, offline.OfflineError, SimulationError,
-            RobotError) as exc:
+    except (PilotError, GaitCommandError, CpgError, SimError, RobotError) as exc:
         return _fail(str(exc))
     if args.json:
         print(json.dumps(metrics))
@@ -152,8 +153,7 @@ def sweep_pilot(args):
                 print(f'\r[sweep] {i}/{len(jobs)} runs', end='', file=sys.stderr, flush=True)
         print(file=sys.stderr)
         wall = time.perf_counter() - started
-    except (PilotError, GaitCommandError, offline.OfflineError, SimulationError,
-            RobotError) as exc:
+    except (PilotError, GaitCommandError, CpgError, SimError, RobotError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)

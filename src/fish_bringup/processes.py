@@ -9,6 +9,7 @@ import threading
 import time
 from pathlib import Path
 
+from fish_bringup.errors import BringupError
 from fish_msgs_py.resources import AMENT_PREFIX_PATH, ament_prefixes, workspace_prefix
 
 #: Python module of each node executable.
@@ -33,7 +34,7 @@ EXECUTABLES = {
 }
 
 
-class ExecutableNotFoundError(RuntimeError):
+class ExecutableNotFoundError(BringupError, RuntimeError):
     """A node executable found neither in a ROS workspace nor in the Python environment."""
 
 

@@ -17,15 +17,13 @@ import numpy as np
 
 from fish_cpg import _chain_numba
 from fish_cpg.body_wave import lateral_displacement, lateral_slope
+from fish_cpg.errors import ChainFitError
 
 #: Grid cells per link used to bracket the first crossing.
 BRACKET_CELLS = 32
 #: Newton / bisection iterations at most; convergence usually takes 4-6.
 MAX_ITERATIONS = 60
 
-
-class ChainFitError(ValueError):
-    """Bad input to the chain fit (link lengths, array shapes)."""
 
 
 @dataclass

@@ -8,6 +8,7 @@ import numpy as np
 
 from fish_cpg.body_wave import lateral_displacement, tail_displacement
 from fish_cpg.chain import driven_lengths, joint_angles
+from fish_cpg.errors import RobotSetupError
 from fish_cpg.motions import classify
 from fish_cpg.oscillator import Oscillator
 from fish_msgs_py import contract
@@ -51,21 +52,21 @@ class GaitGenerator:
         self.link_lengths = np.asarray(link_lengths, dtype=float).ravel()
         if self.link_lengths.size < 1 or np.any(~np.isfinite(self.link_lengths)) or np.any(
                 self.link_lengths <= 0):
-            raise GaitCommandError(
+            raise RobotSetupError(
                 f'link_lengths must be one or more finite lengths > 0 m, received '
                 f'{list(self.link_lengths)}', 'link_lengths')
         if not (np.isfinite(head_length) and head_length >= 0):
-            raise GaitCommandError(
+            raise RobotSetupError(
                 f'head_length must be finite and >= 0 m, received {head_length}', 'head_length')
         self.head_length = float(head_length)
         self.joint_names = (list(joint_names) if joint_names is not None
                             else contract.joint_names(self.link_lengths.size))
         if len(self.joint_names) != self.link_lengths.size:
-            raise GaitCommandError(f'{self.link_lengths.size} links need as many joint names, '
-                                   f'received {self.joint_names}', 'link_lengths')
+            raise RobotSetupError(f'{self.link_lengths.size} links need as many joint names, '
+                                 f'received {self.joint_names}', 'link_lengths')
         if not (np.isfinite(shape_transition_s) and shape_transition_s >= 0):
-            raise GaitCommandError(f'shape_transition_s must be >= 0 s, received '
-                                   f'{shape_transition_s}', 'shape_transition_s')
+            raise RobotSetupError(f'shape_transition_s must be >= 0 s, received '
+                                 f'{shape_transition_s}', 'shape_transition_s')
         self.shape_transition_s = float(shape_transition_s)
         self.oscillator = Oscillator()
         self.gait = None

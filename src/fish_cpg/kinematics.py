@@ -23,6 +23,7 @@ import numpy as np
 
 from fish_cpg.body_wave import envelope, lateral_slope
 from fish_cpg.chain import driven_lengths, joint_angles
+from fish_cpg.errors import KinematicsError
 from fish_cpg.oscillator import Oscillator, critically_damped, phase_rates
 
 #: At most this many midline points per time step. The points are for a solver's body
@@ -34,9 +35,6 @@ MAX_POINTS = 10_000
 #: several exports.
 MAX_VALUES = 50_000_000
 
-
-class KinematicsError(ValueError):
-    """A kinematics request that cannot be met (the message says what to change)."""
 
 
 def check_request(points, steps):

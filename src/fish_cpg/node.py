@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import Marker
 
+from fish_cpg.errors import CpgError
 from fish_cpg.generator import DEFAULT_SHAPE_TRANSITION_S, GaitGenerator
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.diagnostics import REFUSAL_WARN_S, Refusals, diagnostic_array
@@ -234,7 +235,7 @@ def _text(value):
 
 def main(args=None):
     """Entry point of ``fish-cpg`` (takes ``--ros-args`` like any ROS node)."""
-    return run_node(CpgNode, 'fish-cpg', _help(), (GaitCommandError,), args)
+    return run_node(CpgNode, 'fish-cpg', _help(), (GaitCommandError, CpgError), args)
 
 
 def _help():

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fish_cpg.errors import OscillatorError
+
 TWO_PI = 2.0 * np.pi
 
 
@@ -118,7 +120,7 @@ class Oscillator:
     def set_targets(self, B, M, omega, R, k_b, k_m):
         """Change the commands (not the state): the output stays continuous."""
         if not (omega > 0 and R > 0 and k_b > 0 and k_m > 0):
-            raise ValueError(
+            raise OscillatorError(
                 f'omega, R, k_b and k_m must be > 0; received omega={omega}, R={R}, '
                 f'k_b={k_b}, k_m={k_m}')
         self.B, self.M, self.omega, self.R = float(B), float(M), float(omega), float(R)
@@ -127,7 +129,7 @@ class Oscillator:
     def advance(self, dt):
         """Advance the state by ``dt`` seconds (exact; any step size)."""
         if dt < 0:
-            raise ValueError(f'dt must be >= 0 s, received {dt}')
+            raise OscillatorError(f'dt must be >= 0 s, received {dt}')
         s = self.state
         b, db = critically_damped(s.b, s.db, self.B, self.k_b, dt)
         m, dm = critically_damped(s.m, s.dm, self.M, self.k_m, dt)
@@ -145,7 +147,7 @@ class Oscillator:
         """
         t = np.asarray(t, dtype=float)
         if np.any(t < 0):
-            raise ValueError('sample times must be >= 0 s (from the current state on)')
+            raise OscillatorError('sample times must be >= 0 s (from the current state on)')
         s = self.state
         b, _ = critically_damped(s.b, s.db, self.B, self.k_b, t)
         m, _ = critically_damped(s.m, s.dm, self.M, self.k_m, t)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from fish_dynamics_sim.errors import CameraError
 from fish_msgs_py.robot import PROTOTYPE
 
 TANK_SIZE_M = PROTOTYPE.tank.size
@@ -61,29 +62,29 @@ class CameraConfig:
 
     def check(self):
         if self.encoding not in ENCODINGS:
-            raise ValueError(f'camera encoding must be one of {", ".join(ENCODINGS)}, '
+            raise CameraError(f'camera encoding must be one of {", ".join(ENCODINGS)}, '
                              f'received {self.encoding!r}')
         if self.occlude not in OCCLUDE:
-            raise ValueError(f"camera occlude must be '', 'front', 'rear' or 'both', received "
+            raise CameraError(f"camera occlude must be '', 'front', 'rear' or 'both', received "
                              f'{self.occlude!r}')
         if not (16 <= self.width <= 8192 and 16 <= self.height <= 8192):
-            raise ValueError(f'camera size must be 16..8192 px a side, received '
+            raise CameraError(f'camera size must be 16..8192 px a side, received '
                              f'{self.width} x {self.height}')
         if not 0 <= self.lighting_gradient < 1:
-            raise ValueError(f'lighting_gradient must be 0..1, received '
+            raise CameraError(f'lighting_gradient must be 0..1, received '
                              f'{self.lighting_gradient}')
         if self.noise_sigma < 0 or self.blur_sigma_px < 0:
-            raise ValueError('noise_sigma and blur_sigma_px must be >= 0')
+            raise CameraError('noise_sigma and blur_sigma_px must be >= 0')
         known = tuple(self.joint_names) + ('tail_tip',)
         unknown = [p for p in self.body_points if p not in known]
         if unknown:
-            raise ValueError(f'camera body marker points {unknown} are not chain points; '
+            raise CameraError(f'camera body marker points {unknown} are not chain points; '
                              f'known: {", ".join(known)}')
         if self.body_points and not 0 < self.body_marker_radius_m < 0.5:
-            raise ValueError(f'camera body marker radius must be 0..0.5 m, received '
+            raise CameraError(f'camera body marker radius must be 0..0.5 m, received '
                              f'{self.body_marker_radius_m}')
         if len(self.body_rgb) != 3 or not all(0 <= v <= 255 for v in self.body_rgb):
-            raise ValueError(f'camera body marker colour is three values 0..255, received '
+            raise CameraError(f'camera body marker colour is three values 0..255, received '
                              f'{list(self.body_rgb)}')
         return self
 

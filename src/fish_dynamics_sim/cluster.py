@@ -35,6 +35,7 @@ import threading
 
 import numpy as np
 
+from fish_dynamics_sim.errors import SchedulerError
 from fish_dynamics_sim.simulator import SimulationError, Simulator
 
 #: The schedulers besides an address.
@@ -46,10 +47,6 @@ CONNECT_TIMEOUT_S = 10.0
 #: Tasks per worker a batch is cut into (more: finer progress and balance, more overhead).
 TASKS_PER_WORKER = 2
 
-
-class SchedulerError(ValueError):
-    """A bad ``--scheduler`` or ``--workers``, a cluster that cannot be reached or lost a
-    worker, or Dask missing: said with what to do."""
 
 
 def parse_scheduler(scheduler=None, workers=None):

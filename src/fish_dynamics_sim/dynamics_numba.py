@@ -18,6 +18,7 @@ import sys
 import numpy as np
 
 from fish_dynamics_sim.dynamics_numpy import CONTACT_RELEASE_M, MAX_CONTACT_REDOS
+from fish_dynamics_sim.errors import ModelError, SimulationError
 
 try:
     import numba
@@ -854,7 +855,7 @@ else:
 def accelerations(y, u, P):
     """q'' for a batch (the numba twin of dynamics_numpy.accelerations)."""
     if not AVAILABLE:
-        raise RuntimeError('numba is not installed')
+        raise SimulationError('numba is not installed')
     N, n = P['m'].shape
     size = n + 2
     out = np.empty((N, size))
@@ -906,7 +907,7 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
     if kernel is None:
         kernel = 'parallel' if (parallel and N > 1) else 'serial'
     if kernel not in KERNELS:
-        raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, not {kernel!r}")
+        raise ModelError(f"kernel must be one of {', '.join(KERNELS)}, not {kernel!r}")
     fixed = (times, tables, table_index, P['m'], P['J1'], P['c_t'], P['c_n'], P['mu_n'],
              P['lambda2'], P['lambda3'], P['K_p'], P['K_d'], P['current'], P['m_total'],
              P['Kt'], P['G'], P['wall'], P['servo_speed'], P['servo_torque'],

@@ -48,6 +48,8 @@ from :func:`pack` whose arrays also lead with N, so each fish may have its own p
 
 import numpy as np
 
+from fish_dynamics_sim.errors import ModelError
+
 #: Per-fish parameter arrays the kernels use (all in model order).
 PARAM_KEYS = ('m', 'J1', 'c_t', 'c_n', 'mu_n', 'lambda2', 'lambda3', 'K_p', 'K_d',
               'current', 'm_total', 'Kt', 'G', 'l', 'skin', 'tank', 'walls_on', 'wall_k',
@@ -72,7 +74,7 @@ def pack(models):
     models = list(models)
     n = {mdl.n for mdl in models}
     if len(n) != 1:
-        raise ValueError(f'every fish of a batch needs the same number of links, got {n}')
+        raise ModelError(f'every fish of a batch needs the same number of links, got {n}')
     out = {}
     for key in PARAM_KEYS:
         if key == 'J1':

@@ -36,7 +36,8 @@ import yaml
 
 from fish_dynamics_sim.cluster import Runner, SimulationFailed, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
-from fish_dynamics_sim.offline import OfflineError, build_model
+from fish_dynamics_sim.errors import FitError
+from fish_dynamics_sim.offline import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.errors import GaitCommandError
@@ -74,9 +75,6 @@ POORLY_DETERMINED_FACTOR = 2.0
 #: the start: far from it the relative errors saturate into plateaus that mislead it).
 CMA_SIGMA0 = 0.1
 
-
-class FitError(OfflineError):
-    """A bad measurement, bound or option of a fit, said with where and what is valid."""
 
 
 @dataclass

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from fish_dynamics_sim.errors import ModelError
 from fish_msgs_py.robot import PROTOTYPE
 
 # The prototype's body, from its robot file (fish_msgs_py/data/robots/prototype.yaml)
@@ -45,9 +46,6 @@ WALL_SLIP_M_S = 0.01
 #: stiffness are continuous in the penetration (and the integrator's step in the state).
 WALL_EPS_M = 1.0e-4
 
-
-class ModelError(ValueError):
-    """A body, fluid or control parameter that the model cannot use."""
 
 
 def _tuple(values):

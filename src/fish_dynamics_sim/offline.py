@@ -16,6 +16,7 @@ import numpy as np
 
 from fish_dynamics_sim.cluster import Runner, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
+from fish_dynamics_sim.errors import OfflineError
 from fish_dynamics_sim.model import (
     Body,
     FishModel,
@@ -64,9 +65,6 @@ SERVO_PARAMETERS = {'servo_max_speed_rad_s': 'max_speed_rad_s',
 #: Words `--set walls=...` takes besides numbers.
 _BOOLEANS = {'true': 1.0, 'on': 1.0, 'yes': 1.0, 'false': 0.0, 'off': 0.0, 'no': 0.0}
 
-
-class OfflineError(ValueError):
-    """A bad argument of an offline tool, with what to do."""
 
 
 def build_model(settings=None, robot=None):

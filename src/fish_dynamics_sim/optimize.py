@@ -17,6 +17,7 @@ import numpy as np
 
 from fish_dynamics_sim.cluster import Runner, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
+from fish_dynamics_sim.errors import OptimizeError
 from fish_dynamics_sim.offline import (
     DEFAULT_TARGET_RATE_HZ,
     OfflineError,
@@ -45,9 +46,6 @@ TARGETABLE = ('mean_speed_m_s', 'mean_yaw_rate_deg_s', 'turning_radius_m',
 INFEASIBLE = 1e6
 CMA_SIGMA0 = 0.25  # of each range: a global search within the user's bounds
 
-
-class OptimizeError(OfflineError):
-    """A bad objective, bound or option of `fish optimize`."""
 
 
 @dataclass

@@ -27,6 +27,7 @@ import numpy as np
 
 from fish_dynamics_sim import dynamics_numba, dynamics_numpy
 from fish_dynamics_sim.dynamics_numpy import CONTACT_RELEASE_M
+from fish_dynamics_sim.errors import SimulationError
 from fish_dynamics_sim.model import FishModel, model_order, model_to_wire_joints
 from fish_msgs_py.robot import PROTOTYPE
 
@@ -36,9 +37,6 @@ DEFAULT_DT = 0.001
 #: heading +x.
 DEFAULT_POSE = (*PROTOTYPE.tank.centre, 0.0)
 
-
-class SimulationError(RuntimeError):
-    """The integration cannot go on (a state went non-finite, bad inputs)."""
 
 
 def backend_name(backend='auto'):

@@ -10,15 +10,13 @@ import csv
 import numpy as np
 
 from fish_cpg.generator import GaitGenerator
+from fish_dynamics_sim.errors import TargetError
 from fish_msgs_py import contract
 from fish_msgs_py.gait import Gait
 
 #: Default rate at which offline runs sample the joint targets, Hz.
 DEFAULT_TARGET_RATE_HZ = 100.0
 
-
-class TargetError(ValueError):
-    """A joint-target series that cannot drive the simulator."""
 
 
 def gait_targets(schedule, duration, rate_hz=DEFAULT_TARGET_RATE_HZ,

@@ -12,6 +12,7 @@ being written. Recordings of the suite before that are a directory of complete b
 import logging
 from pathlib import Path, PurePath
 
+from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.split_bag import METADATA, STAGING
 
 log = logging.getLogger(__name__)
@@ -21,7 +22,7 @@ STORAGE_SUFFIXES = ('.mcap', '.db3')
 _warned = set()
 
 
-class BagLayoutError(ValueError):
+class BagLayoutError(FishMsgsError):
     """A path that is neither a bag nor a directory of bag parts, or one rosbags cannot read."""
 
 

@@ -30,6 +30,7 @@ Sign convention (used by the cpg, the sim, the servo calibration and the tracker
   B = -5 with R = 10 bends slowly and restores fast, and turns the fish far less.
 """
 
+from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.robot import PROTOTYPE
 
 NAMESPACE = '/fish'
@@ -114,7 +115,7 @@ POSITIVE_BEND_SIDE = 'right'
 def joint_names(n=N_JOINTS):
     """Joint names ``joint_1`` .. ``joint_n``, head to tail."""
     if n < 1:
-        raise ValueError(f'a fish has at least one joint; received n={n}')
+        raise FishMsgsError(f'a fish has at least one joint; received n={n}')
     return [f'joint_{i}' for i in range(1, n + 1)]
 
 

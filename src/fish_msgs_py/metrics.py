@@ -11,6 +11,8 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
+from fish_msgs_py.errors import FishMsgsError
+
 #: Below this heading change over the analysed window (deg) a run counts as straight and has
 #: no turning radius.
 STRAIGHT_HEADING_CHANGE_DEG = 5.0
@@ -43,7 +45,7 @@ def fit_circle(points):
     """
     points = np.asarray(points, dtype=float)
     if points.shape[0] < 3:
-        raise ValueError(f'a circle needs at least 3 points, received {points.shape[0]}')
+        raise FishMsgsError(f'a circle needs at least 3 points, received {points.shape[0]}')
     x, y = points[:, 0], points[:, 1]
     A = np.column_stack([x, y, np.ones_like(x)])
     sol, *_ = np.linalg.lstsq(A, x * x + y * y, rcond=None)
@@ -73,7 +75,7 @@ def swimming_metrics(t, cm, heading, period, start=None):
     """
     bounds = whole_cycles(t, period, start)
     if bounds.size < 2:
-        raise ValueError(
+        raise FishMsgsError(
             f'the analysed window holds no whole cycle of {period:g} s: run longer')
     samples = interpolate(t, cm, bounds)
     head = np.interp(bounds, t, heading)
@@ -123,7 +125,8 @@ def tail_beat_amplitude(t, tail, cm, period, start=None):
     tail, cm = np.asarray(tail, float), np.asarray(cm, float)
     bounds = whole_cycles(t, period, start)
     if bounds.size < 2:
-        raise ValueError(f'the analysed window holds no whole cycle of {period:g} s: run longer')
+        raise FishMsgsError(
+            f'the analysed window holds no whole cycle of {period:g} s: run longer')
     rel = tail - cm
     amplitudes = []
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
@@ -137,7 +140,7 @@ def tail_beat_amplitude(t, tail, cm, period, start=None):
         across = rel[sel] @ np.array([-direction[1], direction[0]])
         amplitudes.append(float(across.max() - across.min()))
     if not amplitudes:
-        raise ValueError('too few samples per cycle to measure the tail beat')
+        raise FishMsgsError('too few samples per cycle to measure the tail beat')
     return float(np.mean(amplitudes))
 
 

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import yaml
 
+from fish_msgs_py.errors import FishMsgsError
+
 log = logging.getLogger(__name__)
 
 #: The staging directory, inside the bag, of the storage file being written.
@@ -144,7 +146,7 @@ class SplitWriter:
 
     def __init__(self, path, storage='mcap'):
         if storage not in ('mcap', 'sqlite3'):
-            raise ValueError(f'storage must be mcap or sqlite3, received {storage!r}')
+            raise FishMsgsError(f'storage must be mcap or sqlite3, received {storage!r}')
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(f'{self.path} exists already: rosbag2 bags are never '

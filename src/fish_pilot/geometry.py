@@ -8,6 +8,8 @@ point is to the **left** of the path direction.
 import math
 from dataclasses import dataclass
 
+from fish_pilot.errors import PilotError
+
 
 def wrap(angle):
     """``angle`` wrapped to [-pi, pi] (the nearest remainder of 2 pi)."""
@@ -45,7 +47,7 @@ def track(point, a, b):
     dx, dy = b[0] - a[0], b[1] - a[1]
     length = math.hypot(dx, dy)
     if length == 0.0:
-        raise ValueError(f'a segment needs two distinct points, received {a} twice')
+        raise PilotError(f'a segment needs two distinct points, received {a} twice')
     ux, uy = dx / length, dy / length
     px, py = point[0] - a[0], point[1] - a[1]
     return Track(along=px * ux + py * uy, cross=-px * uy + py * ux, length=length,
@@ -76,11 +78,11 @@ class Tank:
         for name in ('length', 'width', 'margin'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f'tank {name} must be finite and >= 0 m, received {value}')
+                raise PilotError(f'tank {name} must be finite and >= 0 m, received {value}')
         if self.length <= 0 or self.width <= 0:
-            raise ValueError(f'a tank needs a size > 0, received {self.length} x {self.width} m')
+            raise PilotError(f'a tank needs a size > 0, received {self.length} x {self.width} m')
         if 2 * self.margin >= min(self.length, self.width):
-            raise ValueError(
+            raise PilotError(
                 f'a margin of {self.margin:g} m leaves no room in a {self.length:g} x '
                 f'{self.width:g} m tank; use a margin under {min(self.length, self.width) / 2:g}'
                 ' m')

@@ -17,13 +17,15 @@ themselves, the commanded one interpolated linearly at the measured stamps.
 
 import numpy as np
 
+from fish_tracker.errors import TrackerError
+
 TWO_PI = 2.0 * np.pi
 #: A commanded joint whose fundamental is smaller than this (rad) is not driven (held at 0,
 #: or an undriven joint of a carangiform gait): no lag or ratio is reported for it.
 UNDRIVEN_RAD = 1e-6
 
 
-class MidlineError(ValueError):
+class MidlineError(TrackerError):
     """Data that cannot be compared (the message says what is missing)."""
 
 
