@@ -13,7 +13,6 @@ The player republishes the recorded bytes with the recorded timing (scaled by ``
 with each topic's recorded QoS, optionally ``/clock`` and in a loop.
 """
 
-import importlib
 import sys
 import time
 from pathlib import Path
@@ -39,66 +38,6 @@ def _typestore():
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_JAZZY)
-
-
-def message_class(msgtype):
-    """The Python class of ``pkg/msg/Name`` (rosidl_runtime_py is not on PyPI)."""
-    pkg, _, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
-
-
-# --- QoS: rclpy <-> rosbags ---------------------------------------------------------------
-
-def to_bag_qos(profile):
-    """An rclpy QoSProfile as rosbags' Qos (for metadata.yaml's offered_qos_profiles)."""
-    from rosbags.interfaces import (
-        Qos,
-        QosDurability,
-        QosHistory,
-        QosLiveliness,
-        QosReliability,
-        QosTime,
-    )
-
-    def t(d):
-        ns = d.nanoseconds
-        return QosTime(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
-
-    return Qos(history=QosHistory[profile.history.name],
-               depth=int(profile.depth),
-               reliability=QosReliability[profile.reliability.name],
-               durability=QosDurability[profile.durability.name],
-               deadline=t(profile.deadline), lifespan=t(profile.lifespan),
-               liveliness=QosLiveliness[profile.liveliness.name],
-               liveliness_lease_duration=t(profile.liveliness_lease_duration),
-               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
-
-
-def from_bag_qos(qos_list, depth=100):
-    """The rclpy QoSProfile to republish with: reliable/latched if every recorded offer was
-    (reliable and volatile, rosbag2's default, when the bag recorded none)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    reliable = not qos_list or all(q.reliability.name == 'RELIABLE' for q in qos_list)
-    latched = bool(qos_list) and all(q.durability.name == 'TRANSIENT_LOCAL' for q in qos_list)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-
-
-def subscription_qos(offered):
-    """What a recorder asks for so it matches every publisher and drops nothing it can keep."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    reliable = bool(offered) and all(p.reliability == ReliabilityPolicy.RELIABLE
-                                     for p in offered)
-    latched = bool(offered) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                                    for p in offered)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=200,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
 # --- recording ----------------------------------------------------------------------------
@@ -183,6 +122,8 @@ class Recorder:
 
     def scan(self):
         """Subscribe topics that appeared since the last scan."""
+        from fish_msgs_py.qos import message_class, subscription_qos, to_bag_qos
+
         if self.failed:
             return
         for topic, types in self.node.get_topic_names_and_types():
@@ -289,6 +230,8 @@ class Player:
 
     def __init__(self, node, path, rate=1.0, topics=None, clock=False, clock_rate=100.0,
                  log=print):
+        from fish_msgs_py.qos import from_bag_qos, message_class
+
         if not rate > 0:
             raise BagError(f'--rate must be > 0, received {rate}')
         self.node, self.path, self.rate, self.log = node, path, float(rate), log
@@ -309,9 +252,9 @@ class Player:
                                                              c.topic, qos)
         self.clock_pub = None
         if clock:
-            from rosgraph_msgs.msg import Clock
+            from fish_msgs_py import contract, qos
 
-            self.clock_pub = node.create_publisher(Clock, '/clock', 10)
+            self.clock_pub = qos.publisher(node, contract.TOPIC_CLOCK)
             self.clock_period = 1.0 / clock_rate
         self.published = 0
 
@@ -367,35 +310,17 @@ class Player:
 
 # --- the command line ---------------------------------------------------------------------
 
-def _graceful_stop():
-    """A flag set by SIGINT and SIGTERM (rclpy's own handlers stay out of the way, so a
-    callback is never cut short between writing a message and counting it)."""
-    import signal
-    import threading
-
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
-
-
-def _init_rclpy():
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    from fish_msgs_py.dds import use_suite_profile
-
-    use_suite_profile(large_data=True)  # bags carry camera frames
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    return _graceful_stop()
-
-
 def record_main(args):
+    from fish_msgs_py.runner import command_node
+
+    with command_node('fish_bag_recorder') as (node, stop):
+        return _record(args, node, stop)
+
+
+def _record(args, node, stop):
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    stop = _init_rclpy()
-    node = rclpy.create_node('fish_bag_recorder', start_parameter_services=False)
     recorder = None
     try:
         recorder = Recorder(node, args.directory, topics=None if args.all else args.topics,
@@ -427,8 +352,6 @@ def record_main(args):
             total = sum(recorder.counts.values())
             print(f'bag closed: {args.directory}, {total} messages on {len(recorder.counts)} '
                   f'topics, {recorder.bytes / 1e6:.1f} MB', flush=True)
-        node.destroy_node()
-        rclpy.try_shutdown()
     if recorder is not None and recorder.failed:
         exc = recorder.failed
         print(f'fish bag record: recording stopped: {exc.strerror or exc} '
@@ -442,11 +365,16 @@ def record_main(args):
 
 
 def play_main(args):
+    from fish_msgs_py.runner import command_node
+
+    with command_node('fish_bag_player') as (node, stop):
+        return _play(args, node, stop)
+
+
+def _play(args, node, stop):
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    stop = _init_rclpy()
-    node = rclpy.create_node('fish_bag_player', start_parameter_services=False)
     player = None
     try:
         player = Player(node, args.directory, rate=args.rate, topics=args.topics,
@@ -468,8 +396,6 @@ def play_main(args):
     finally:
         if player is not None:
             player.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
     return 0
 
 

@@ -28,6 +28,7 @@ import numpy as np
 from fish_msgs_py import contract
 from fish_msgs_py.gait import PRESETS
 from fish_msgs_py.robot import PROTOTYPE
+from fish_msgs_py.units import header_seconds, yaw_of
 
 #: (time into the live run in s, gait command): the scripted sequence.
 SCRIPT = ((0.0, 'cruising_straight'), (8.0, 'cruising_turn'), (14.0, 'c_turn'),
@@ -213,8 +214,7 @@ def _script(duration, log):
                              qos.for_topic(contract.TOPIC_HEAD_POSE))
     node.create_subscription(String, contract.TOPIC_GAIT, lambda m: gaits.append(m.data),
                              qos.for_topic(contract.TOPIC_GAIT))
-    pub = node.create_publisher(String, contract.TOPIC_GAIT_COMMAND,
-                                qos.for_topic(contract.TOPIC_GAIT_COMMAND))
+    pub = qos.publisher(node, contract.TOPIC_GAIT_COMMAND)
     try:
         start = time.monotonic()
         while not (odom and poses and pub.get_subscription_count() > 0):
@@ -240,7 +240,7 @@ def _script(duration, log):
             executor.spin_once(timeout_sec=0.01)
             if elapsed >= next_print:
                 o = odom[-1].pose.pose
-                yaw = 2 * math.atan2(o.orientation.z, o.orientation.w)
+                yaw = yaw_of(o.orientation)
                 p = poses[-1].pose.position
                 log(f'      t={elapsed:5.2f} s  odom ({o.position.x:.3f}, {o.position.y:.3f}) '
                     f'm, heading {math.degrees(yaw):+6.1f} deg; tracked head '
@@ -281,7 +281,7 @@ def _read_run(bag):
     for topic, key in ((f'{NS}/joint_targets', 'targets'), (f'{NS}/joint_states', 'states')):
         t, q = [], []
         for _, logged, msg in bag_messages(bag, [topic]):
-            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            stamp = header_seconds(msg)
             t.append(stamp or logged)
             q.append(list(msg.position))
         data[key] = (np.array(t), np.array(q))

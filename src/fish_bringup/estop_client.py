@@ -31,8 +31,7 @@ def publish_estop(engaged, timeout=10.0, hold=0.5, context=None):
     node = rclpy.create_node('fish_estop', namespace=contract.NAMESPACE, context=context,
                              start_parameter_services=False)
     try:
-        pub = node.create_publisher(Bool, contract.TOPIC_ESTOP,
-                                    qos.for_topic(contract.TOPIC_ESTOP))
+        pub = qos.publisher(node, contract.TOPIC_ESTOP)
         pub.publish(Bool(data=bool(engaged)))
         deadline = time.monotonic() + timeout
         while pub.get_subscription_count() == 0 and time.monotonic() < deadline:

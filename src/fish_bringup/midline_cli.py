@@ -28,7 +28,8 @@ GAIT = f'{NS}/{contract.TOPIC_GAIT}'
 def read_joint_topic(path, topic, names):
     """(t, angles) of a JointState topic, by header stamp (else log time), columns in the
     order ``names``; a joint a message lacks, or a NaN, is NaN."""
-    from fish_tracker.offline import bag_messages, header_seconds
+    from fish_msgs_py.units import header_seconds
+    from fish_tracker.offline import bag_messages
 
     t, rows = [], []
     for _, logged, msg in bag_messages(path, [topic]):

@@ -234,8 +234,7 @@ class Orchestrator:
         from fish_msgs_py import qos
 
         _, node, executor = self._graph()
-        pub = node.create_publisher(Bool, f'{self.namespace}/{contract.TOPIC_ESTOP}',
-                                    qos.for_topic(contract.TOPIC_ESTOP))
+        pub = qos.publisher(node, contract.TOPIC_ESTOP, f'{self.namespace}/{contract.TOPIC_ESTOP}')
         pub.publish(Bool(data=True))
         deadline = time.monotonic() + 1.0
         while time.monotonic() < deadline:

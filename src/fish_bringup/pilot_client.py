@@ -49,8 +49,7 @@ class PilotClient:
         self.states = []
         self.node.create_subscription(String, contract.TOPIC_PILOT_STATE, self._on_state,
                                       qos.for_topic(contract.TOPIC_PILOT_STATE))
-        self.pub = self.node.create_publisher(String, contract.TOPIC_PILOT_COMMAND,
-                                              qos.for_topic(contract.TOPIC_PILOT_COMMAND))
+        self.pub = qos.publisher(self.node, contract.TOPIC_PILOT_COMMAND)
         self.namespace = namespace
         self.timeout = timeout
 

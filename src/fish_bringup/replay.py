@@ -16,6 +16,7 @@ import numpy as np
 
 from fish_bringup.errors import BringupError
 from fish_msgs_py import contract
+from fish_msgs_py.units import header_seconds
 
 TARGETS = f'{contract.NAMESPACE}/{contract.TOPIC_JOINT_TARGETS}'
 HEAD_POSE = f'{contract.NAMESPACE}/{contract.TOPIC_HEAD_POSE}'
@@ -27,7 +28,7 @@ class ReplayError(BringupError, ValueError):
 
 
 def _stamp(msg, logged):
-    s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    s = header_seconds(msg)
     return s if s > 0 else logged
 
 

@@ -9,8 +9,6 @@ from ``ros2 param set`` or from a parameter file. All paths go through the same 
 import math
 import sys
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PolygonStamped
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -18,14 +16,12 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
-from visualization_msgs.msg import Marker
+from std_msgs.msg import String
 
 from fish_cpg.errors import CpgError
 from fish_cpg.generator import DEFAULT_SHAPE_TRANSITION_S, GaitGenerator
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import REFUSAL_WARN_S, Refusals, diagnostic_array
+from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN, Refusals, diagnostic_array
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, PRESETS, Gait, GaitCommand
 from fish_msgs_py.params import FishNode, declare_robot, robot_help_lines
@@ -113,19 +109,12 @@ class CpgNode(FishNode):
         self.refusals = Refusals()
         self._commands_applied = 0
 
-        self.pub_gait = self.create_publisher(String, contract.TOPIC_GAIT,
-                                              qos.for_topic(contract.TOPIC_GAIT))
-        self.pub_state = self.create_publisher(Float64MultiArray, contract.TOPIC_CPG_STATE,
-                                               qos.for_topic(contract.TOPIC_CPG_STATE))
-        self.pub_curve = self.create_publisher(PolygonStamped, contract.TOPIC_BODY_CURVE,
-                                               qos.for_topic(contract.TOPIC_BODY_CURVE))
-        self.pub_marker = self.create_publisher(
-            Marker, contract.TOPIC_BODY_CURVE_MARKER,
-            qos.for_topic(contract.TOPIC_BODY_CURVE_MARKER))
-        self.pub_targets = self.create_publisher(JointState, contract.TOPIC_JOINT_TARGETS,
-                                                 qos.for_topic(contract.TOPIC_JOINT_TARGETS))
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
-                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
+        self.pub_gait = qos.publisher(self, contract.TOPIC_GAIT)
+        self.pub_state = qos.publisher(self, contract.TOPIC_CPG_STATE)
+        self.pub_curve = qos.publisher(self, contract.TOPIC_BODY_CURVE)
+        self.pub_marker = qos.publisher(self, contract.TOPIC_BODY_CURVE_MARKER)
+        self.pub_targets = qos.publisher(self, contract.TOPIC_JOINT_TARGETS)
+        self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         self.create_subscription(String, contract.TOPIC_GAIT_COMMAND, self._on_gait_command,
                                  qos.for_topic(contract.TOPIC_GAIT_COMMAND))
         self._last_tick = None
@@ -221,7 +210,7 @@ class CpgNode(FishNode):
                   'last_refusal': self.refusals.last}
         self.pub_diag.publish(diagnostic_array(
             f'{self.get_fully_qualified_name()}: gait', 'cpg',
-            DiagnosticStatus.WARN if refusal else DiagnosticStatus.OK,
+            WARN if refusal else OK,
             (f'gait command refused (shown for {REFUSAL_WARN_S:g} s): {refusal}' if refusal
              else f'running {gen.motion_class}'),
             {k: _text(v) for k, v in values.items()}, self.get_clock().now().to_msg()))

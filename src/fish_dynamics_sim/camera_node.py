@@ -13,7 +13,6 @@ come by the next due frame is drawn without body markers.
 """
 
 import dataclasses
-import math
 import sys
 
 from nav_msgs.msg import Odometry
@@ -115,8 +114,7 @@ class CameraNode(FishNode):
         self.period = 1.0 / p['camera_rate']
         self._next = None
         self.frames = 0
-        self.pub = self.create_publisher(Image, contract.TOPIC_IMAGE,
-                                         qos.for_topic(contract.TOPIC_IMAGE))
+        self.pub = qos.publisher(self, contract.TOPIC_IMAGE)
         # the newest odom only: a camera slower than its rate (1280 x 720 with noise takes
         # 150 ms a frame on a busy machine) drops frames, as a real one would, rather than
         # drawing a backlog later and later
@@ -213,7 +211,7 @@ class CameraNode(FishNode):
 
     def _publish(self, msg, joint_angles=None):
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        yaw = 2.0 * math.atan2(q.z, q.w)
+        yaw = convert.yaw_of(q)
         pixels = self.camera.render(p.x, p.y, yaw, joint_angles)
         image = Image()
         image.header.stamp = msg.header.stamp

@@ -18,7 +18,6 @@ import sys
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
@@ -40,7 +39,7 @@ from fish_dynamics_sim.model import (
 from fish_dynamics_sim.realtime import Pacer, TargetRamp, chunks
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import REFUSAL_WARN_S, Refusals, diagnostic_array
+from fish_msgs_py.diagnostics import ERROR, OK, REFUSAL_WARN_S, WARN, Refusals, diagnostic_array
 from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _range
@@ -177,13 +176,10 @@ class SimNode(FishNode):
         self._wall_contacts = 0
         self._speed_limited_steps = 0
 
-        self.pub_states = self.create_publisher(JointState, contract.TOPIC_JOINT_STATES,
-                                                qos.for_topic(contract.TOPIC_JOINT_STATES))
-        self.pub_odom = self.create_publisher(Odometry, contract.TOPIC_ODOM,
-                                              qos.for_topic(contract.TOPIC_ODOM))
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
-                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
-        self.pub_clock = (self.create_publisher(Clock, contract.TOPIC_CLOCK, 10)
+        self.pub_states = qos.publisher(self, contract.TOPIC_JOINT_STATES)
+        self.pub_odom = qos.publisher(self, contract.TOPIC_ODOM)
+        self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
+        self.pub_clock = (qos.publisher(self, contract.TOPIC_CLOCK)
                           if self.use_clock else None)
         self.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, self._on_targets,
                                  qos.for_topic(contract.TOPIC_JOINT_TARGETS))
@@ -321,8 +317,7 @@ class SimNode(FishNode):
         odom.header.frame_id = contract.FRAME_TANK
         odom.child_frame_id = contract.FRAME_FISH_HEAD
         odom.pose.pose.position.x, odom.pose.pose.position.y = float(x), float(y)
-        odom.pose.pose.orientation.z = math.sin(yaw / 2)
-        odom.pose.pose.orientation.w = math.cos(yaw / 2)
+        odom.pose.pose.orientation = convert.quaternion(float(yaw))
         # twist in the child frame (REP 105): forward and leftward speed of the head
         odom.twist.twist.linear.x = float(vx * math.cos(yaw) + vy * math.sin(yaw))
         odom.twist.twist.linear.y = float(-vx * math.sin(yaw) + vy * math.cos(yaw))
@@ -352,9 +347,9 @@ class SimNode(FishNode):
         stale = age is not None and age > STALE_TARGETS_S
         camera_error = self._watch_camera()
         refusal = self.refusals.recent()
-        level = DiagnosticStatus.ERROR if (self._error or camera_error) else (
-            DiagnosticStatus.WARN if (refusal or stale or self.estop)
-            else DiagnosticStatus.OK)
+        level = ERROR if (self._error or camera_error) else (
+            WARN if (refusal or stale or self.estop)
+            else OK)
         if self._error or camera_error:
             message = self._error or camera_error
         elif self.estop:

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import yaml
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Point32, PolygonStamped
+from geometry_msgs.msg import Point, Point32, PolygonStamped, Quaternion
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension, String
 from visualization_msgs.msg import Marker
@@ -18,6 +18,7 @@ from visualization_msgs.msg import Marker
 from fish_msgs_py import contract
 from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.gait import Gait, GaitCommand
+from fish_msgs_py.units import header_seconds, time_seconds, yaw_of, yaw_quaternion  # noqa: F401
 
 #: The layout labels of ``cpg_state`` (b, m, phi, tail displacement).
 CPG_STATE_LABELS = ('b', 'm', 'phi', 'h_tail')
@@ -41,9 +42,10 @@ def time_msg(stamp=None):
     return Time(sec=sec, nanosec=nanosec)
 
 
-def time_seconds(msg):
-    """Seconds of a ``builtin_interfaces/Time``."""
-    return msg.sec + msg.nanosec * 1e-9
+def quaternion(yaw):
+    """A ``geometry_msgs/Quaternion`` of a rotation by ``yaw`` rad about z."""
+    x, y, z, w = yaw_quaternion(yaw)
+    return Quaternion(x=x, y=y, z=z, w=w)
 
 
 # --- gait ---------------------------------------------------------------------------------

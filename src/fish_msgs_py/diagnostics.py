@@ -41,14 +41,27 @@ class Refusals:
         return self.last
 
 
-def diagnostic_array(name, hardware_id, level, message, values, stamp):
-    """A DiagnosticArray of one status; ``values`` a mapping, each value shown with str()
-    (the message types are imported here: :class:`Refusals` serves the pure cores too)."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+#: The levels of a status (``diagnostic_msgs/DiagnosticStatus``'s OK, WARN, ERROR).
+OK, WARN, ERROR = b'\x00', b'\x01', b'\x02'
+
+
+def diagnostic_status(name, hardware_id, level, message, values):
+    """One DiagnosticStatus; ``values`` a mapping, each value shown with str()."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
     status = DiagnosticStatus(name=name, hardware_id=hardware_id, level=level,
                               message=message)
     status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
-    msg = DiagnosticArray(status=[status])
+    return status
+
+
+def diagnostic_array(name, hardware_id, level, message, values, stamp, more=()):
+    """A DiagnosticArray of one status, then the statuses of ``more`` (each made by
+    :func:`diagnostic_status`); the message types are imported here: :class:`Refusals`
+    serves the pure cores too."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    msg = DiagnosticArray(
+        status=[diagnostic_status(name, hardware_id, level, message, values), *more])
     msg.header.stamp = stamp
     return msg

@@ -1,4 +1,6 @@
-"""QoS profiles of the contract (imports rclpy; nodes only)."""
+"""QoS profiles of the contract, and publishers set up from it (imports rclpy; nodes only)."""
+
+import importlib
 
 from rclpy.qos import (
     DurabilityPolicy,
@@ -10,19 +12,20 @@ from rclpy.qos import (
 
 from fish_msgs_py import contract
 
-COMMAND = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE)
-LATCHED = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+def keep_last(depth, reliable=True, latched=False):
+    """A keep-last profile: reliable or best effort, transient local or volatile."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+COMMAND = keep_last(10)
+LATCHED = keep_last(1, latched=True)
 SENSOR = qos_profile_sensor_data
-TARGETS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE)
-RELIABLE = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE)
+TARGETS = keep_last(5)
+RELIABLE = keep_last(10)
 DEFAULT = QoSProfile(depth=10)
 
 _BY_KIND = {
@@ -43,3 +46,74 @@ def for_topic(topic):
         raise KeyError(
             f'{topic!r} is not a topic of the contract; known: {sorted(contract.TOPICS)}'
         ) from None
+
+
+def message_class(msgtype):
+    """The Python class of ``pkg/msg/Name`` (rosidl_runtime_py is not on PyPI)."""
+    pkg, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def publisher(node, topic, name=None):
+    """A publisher of a contract topic with the contract's type and QoS.
+
+    Args:
+        node: the rclpy node.
+        topic: a key of :data:`contract.TOPICS` (relative to the node's namespace).
+        name: the name to publish on when it is not ``topic`` (an absolute one).
+    """
+    profile = for_topic(topic)  # a topic not in the contract: a KeyError naming the known
+    return node.create_publisher(message_class(contract.TOPICS[topic][0]),
+                                 topic if name is None else name, profile)
+
+
+# --- QoS as rosbag2 records it -------------------------------------------------------------
+
+def to_bag_qos(profile):
+    """An rclpy QoSProfile as rosbags' Qos (for metadata.yaml's offered_qos_profiles)."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    def t(d):
+        ns = d.nanoseconds
+        return QosTime(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+    return Qos(history=QosHistory[profile.history.name],
+               depth=int(profile.depth),
+               reliability=QosReliability[profile.reliability.name],
+               durability=QosDurability[profile.durability.name],
+               deadline=t(profile.deadline), lifespan=t(profile.lifespan),
+               liveliness=QosLiveliness[profile.liveliness.name],
+               liveliness_lease_duration=t(profile.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def matching(offers, depth, reliable_when_none):
+    """The profile that matches every offer and keeps all it can: reliable if every offer
+    is, latched if every offer is (and there is one). ``offers``: (reliable, latched) pairs.
+    """
+    offers = list(offers)
+    reliable = all(r for r, _ in offers) if offers else reliable_when_none
+    latched = bool(offers) and all(lt for _, lt in offers)
+    return keep_last(depth, reliable=reliable, latched=latched)
+
+
+def from_bag_qos(qos_list, depth=100):
+    """The profile to republish with: reliable/latched if every recorded offer (rosbags
+    Qos) was (reliable and volatile, rosbag2's default, when the bag recorded none)."""
+    return matching(((q.reliability.name == 'RELIABLE', q.durability.name == 'TRANSIENT_LOCAL')
+                     for q in qos_list), depth, reliable_when_none=True)
+
+
+def subscription_qos(offered):
+    """What a recorder asks for so it matches every publisher (rclpy profiles offered) and
+    drops nothing it can keep."""
+    return matching(((p.reliability == ReliabilityPolicy.RELIABLE,
+                      p.durability == DurabilityPolicy.TRANSIENT_LOCAL) for p in offered),
+                    200, reliable_when_none=False)

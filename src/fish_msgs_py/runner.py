@@ -1,6 +1,9 @@
 """The one `main()` of every node of the suite (imports rclpy; nodes only)."""
 
+import contextlib
+import signal
 import sys
+import threading
 import time
 
 import rclpy
@@ -9,6 +12,7 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
 )
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
 from fish_msgs_py.dds import use_suite_profile
 from fish_msgs_py.robot import RobotError
@@ -74,3 +78,27 @@ def _shutting_down(wait_s=1.0):
             return False
         time.sleep(0.02)
     return True
+
+
+@contextlib.contextmanager
+def command_node(name, large_data=True):
+    """rclpy and one node for a command (``fish bag record``, ``fish bag play``), torn down
+    after; yields ``(node, stop)``, ``stop`` a threading.Event that SIGINT and SIGTERM set.
+
+    rclpy's own signal handlers stay out of the way, so a callback is never cut short
+    between writing a message and counting it; the command polls ``stop`` instead.
+    ``large_data``: the shared-memory Fast DDS profile (bags carry camera frames).
+    """
+    use_suite_profile(large_data=large_data)  # before rclpy creates the participant
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = None
+    try:
+        node = rclpy.create_node(name, start_parameter_services=False)
+        yield node, stop
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

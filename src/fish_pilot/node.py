@@ -11,14 +11,13 @@ import math
 import sys
 
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import REFUSAL_WARN_S, diagnostic_array
+from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN, diagnostic_array
 from fish_msgs_py.params import (
     FishNode,
     declare_read_only,
@@ -64,11 +63,6 @@ def _descriptor(setting):
                                    'floating_point_range'])
 
 
-def yaw_of(q):
-    """Yaw (rad) of a geometry_msgs Quaternion."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
 class PilotNode(FishNode):
     """ROS wrapper of :class:`~fish_pilot.pilot.Pilot`."""
 
@@ -87,13 +81,10 @@ class PilotNode(FishNode):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
-        def pub(msg_type, topic):
-            return self.create_publisher(msg_type, topic, qos.for_topic(topic))
-
-        self.pub_gait = pub(String, contract.TOPIC_GAIT_COMMAND)
-        self.pub_state = pub(String, contract.TOPIC_PILOT_STATE)
-        self.pub_path = pub(Path, contract.TOPIC_PILOT_PATH)
-        self.pub_diag = pub(DiagnosticArray, contract.TOPIC_DIAGNOSTICS)
+        self.pub_gait = qos.publisher(self, contract.TOPIC_GAIT_COMMAND)
+        self.pub_state = qos.publisher(self, contract.TOPIC_PILOT_STATE)
+        self.pub_path = qos.publisher(self, contract.TOPIC_PILOT_PATH)
+        self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         if p['pose_source'] == 'odom':
             self.create_subscription(Odometry, contract.TOPIC_ODOM, self._on_odom,
                                      qos.for_topic(contract.TOPIC_ODOM))
@@ -162,7 +153,7 @@ class PilotNode(FishNode):
             return
         self.poses += 1
         self.pilot.add_pose(convert.time_seconds(header.stamp), pose.position.x,
-                            pose.position.y, yaw_of(pose.orientation))
+                            pose.position.y, convert.yaw_of(pose.orientation))
         self._step()
 
     def _on_gait(self, msg):
@@ -249,15 +240,15 @@ class PilotNode(FishNode):
         state = pilot.state(self._now())
         request = state['request']
         if pilot.status in ('lost_pose', 'failed'):
-            level, message = DiagnosticStatus.WARN, f'{pilot.status}: {pilot.reason}'
+            level, message = WARN, f'{pilot.status}: {pilot.reason}'
         elif request['result'] == 'refused' and (
                 self._now() - pilot.request_info.stamp < REFUSAL_WARN_S):
-            level, message = DiagnosticStatus.WARN, (f'refused {request["text"]!r}: '
+            level, message = WARN, (f'refused {request["text"]!r}: '
                                                      f'{request["reason"]}')
         elif pilot.fenced:
-            level, message = DiagnosticStatus.WARN, pilot.reason
+            level, message = WARN, pilot.reason
         else:
-            level, message = DiagnosticStatus.OK, f'{pilot.mode}: {pilot.status}'
+            level, message = OK, f'{pilot.mode}: {pilot.status}'
         values = {k: v for k, v in state.items() if k not in ('request', 'command')}
         values.update(poses=self.poses, poses_refused=self.poses_refused,
                       last_refused_pose=self.last_refused_pose,

@@ -9,13 +9,12 @@ import sys
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import REFUSAL_WARN_S, diagnostic_array
+from fish_msgs_py.diagnostics import ERROR, OK, REFUSAL_WARN_S, WARN, diagnostic_array
 from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _frange
@@ -141,10 +140,8 @@ class ServoDriverNode(FishNode):
         self.board_error_count = 0
         self.last_link_state = None
 
-        self.pub_states = self.create_publisher(JointState, contract.TOPIC_JOINT_STATES,
-                                                qos.for_topic(contract.TOPIC_JOINT_STATES))
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
-                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
+        self.pub_states = qos.publisher(self, contract.TOPIC_JOINT_STATES)
+        self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         self.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, self._on_targets,
                                  qos.for_topic(contract.TOPIC_JOINT_TARGETS))
         self.create_subscription(Bool, contract.TOPIC_ESTOP, self._on_estop,
@@ -272,23 +269,23 @@ class ServoDriverNode(FishNode):
     def _publish_diagnostics(self):
         c, link = self.controller, self.link.status()
         if self.link.state != 'connected':
-            level, message = DiagnosticStatus.ERROR, (
+            level, message = ERROR, (
                 f'servo link {self.link.state}: {self.link.last_error or "opening the port"}')
         elif c.state == 'estop':
-            level, message = DiagnosticStatus.WARN, 'e-stop engaged: neutral held'
+            level, message = WARN, 'e-stop engaged: neutral held'
         elif c.state == 'timed_out':
-            level, message = DiagnosticStatus.WARN, (
+            level, message = WARN, (
                 f'no joint_targets for {c.command_timeout:g} s: {c.on_timeout}')
         elif self.board_errors:
-            level, message = DiagnosticStatus.WARN, f'board reports {self.board_errors}'
+            level, message = WARN, f'board reports {self.board_errors}'
         elif c.refusals.recent():
-            level, message = DiagnosticStatus.WARN, (
+            level, message = WARN, (
                 f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): '
                 f'{c.refusals.recent()}')
         elif c.state == 'waiting':
-            level, message = DiagnosticStatus.OK, 'connected; waiting for joint targets'
+            level, message = OK, 'connected; waiting for joint targets'
         else:
-            level, message = DiagnosticStatus.OK, 'driving'
+            level, message = OK, 'driving'
         values = {
             'state': c.state,
             'protocol': self.protocol.name,

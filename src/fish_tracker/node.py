@@ -10,19 +10,18 @@ found, head to tail, in ``tank``), for every frame whose head was found and whos
 markers could be ordered; ``/diagnostics`` counts the rest.
 """
 
-import math
 import sys
 import time
 from collections import deque
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from sensor_msgs.msg import Image, JointState
+from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.diagnostics import OK, WARN, diagnostic_array, diagnostic_status
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.params import int_range as _i
@@ -114,20 +113,12 @@ class TrackerNode(FishNode):
         self.tracker = Tracker(config_from_parameters(p, self.robot))
         self.pub_joints = self.pub_body = None
         if self.tracker.config.body is not None:
-            self.pub_joints = self.create_publisher(
-                JointState, contract.TOPIC_MEASURED_JOINT_STATES,
-                qos.for_topic(contract.TOPIC_MEASURED_JOINT_STATES))
-            self.pub_body = self.create_publisher(
-                PolygonStamped, contract.TOPIC_MEASURED_BODY,
-                qos.for_topic(contract.TOPIC_MEASURED_BODY))
-        self.pub_pose = self.create_publisher(PoseStamped, contract.TOPIC_HEAD_POSE,
-                                              qos.for_topic(contract.TOPIC_HEAD_POSE))
-        self.pub_twist = self.create_publisher(TwistStamped, contract.TOPIC_HEAD_TWIST,
-                                               qos.for_topic(contract.TOPIC_HEAD_TWIST))
-        self.pub_state = self.create_publisher(String, contract.TOPIC_TRACKER_STATE,
-                                               qos.for_topic(contract.TOPIC_TRACKER_STATE))
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
-                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
+            self.pub_joints = qos.publisher(self, contract.TOPIC_MEASURED_JOINT_STATES)
+            self.pub_body = qos.publisher(self, contract.TOPIC_MEASURED_BODY)
+        self.pub_pose = qos.publisher(self, contract.TOPIC_HEAD_POSE)
+        self.pub_twist = qos.publisher(self, contract.TOPIC_HEAD_TWIST)
+        self.pub_state = qos.publisher(self, contract.TOPIC_TRACKER_STATE)
+        self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         self.create_subscription(Image, contract.TOPIC_IMAGE, self._on_image,
                                  qos.for_topic(contract.TOPIC_IMAGE))
         self.create_timer(1.0, self._publish_diagnostics)
@@ -154,7 +145,7 @@ class TrackerNode(FishNode):
         self.arrivals.append(time.monotonic())
         try:
             pixels, kind = decode(msg.encoding, msg.height, msg.width, msg.step, msg.data)
-            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            stamp = convert.header_seconds(msg)
             result = self.tracker.process(pixels, kind, stamp)
         except TrackerError as exc:
             self.bad_images += 1
@@ -175,8 +166,7 @@ class TrackerNode(FishNode):
         pose.header.stamp = msg.header.stamp
         pose.header.frame_id = contract.FRAME_TANK
         pose.pose.position.x, pose.pose.position.y = result.x, result.y
-        pose.pose.orientation.z = math.sin(result.yaw / 2)
-        pose.pose.orientation.w = math.cos(result.yaw / 2)
+        pose.pose.orientation = convert.quaternion(result.yaw)
         self.pub_pose.publish(pose)
         twist = TwistStamped()
         twist.header = pose.header
@@ -214,16 +204,16 @@ class TrackerNode(FishNode):
                 if len(recent) > 1 and recent[-1] > recent[0] and not stale else 0.0)
         ms = np.asarray(self.processing) * 1e3
         if stale:
-            level, message = DiagnosticStatus.WARN, (
+            level, message = WARN, (
                 f'no images for {age:.1f} s (camera stopped, or its link down?)')
         elif self.state == 'tracking':
-            level, message = DiagnosticStatus.OK, 'tracking'
+            level, message = OK, 'tracking'
         elif self.state == 'waiting for images':
-            level, message = DiagnosticStatus.WARN, (
+            level, message = WARN, (
                 f"no images on {contract.TOPIC_IMAGE} yet (is the camera or the sim's "
                 'virtual camera running?)')
         else:
-            level, message = DiagnosticStatus.WARN, self.state
+            level, message = WARN, self.state
         values = {
             'frame_rate_hz': f'{rate:.1f}',
             'last_image_age_s': 'n/a' if age is None else f'{age:.2f}',
@@ -234,12 +224,9 @@ class TrackerNode(FishNode):
             'processing_ms_median': f'{np.median(ms):.2f}' if ms.size else 'n/a',
             'processing_ms_p99': f'{np.percentile(ms, 99):.2f}' if ms.size else 'n/a',
         }
-        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: head markers',
-                                  hardware_id='camera', level=level, message=message)
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[status] + self._body_status())
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        self.pub_diag.publish(diagnostic_array(
+            f'{self.get_fully_qualified_name()}: head markers', 'camera', level, message,
+            values, self.get_clock().now().to_msg(), more=self._body_status()))
 
 
     def _body_status(self):
@@ -247,17 +234,15 @@ class TrackerNode(FishNode):
         if body is None:
             return []
         # the level and message are the last frame's; the counts are since the start
-        status = DiagnosticStatus(
-            name=f'{self.get_fully_qualified_name()}: body markers', hardware_id='camera',
-            level=DiagnosticStatus.OK if self.body_state == 'measured' else
-            DiagnosticStatus.WARN, message=self.body_state or 'no frame yet')
         values = {'body_markers': body.count, 'frames_measured': t.body_measured,
                   'frames_unordered': t.body_unordered,
                   'markers_missing': t.body_markers_missing,
                   'joints_unmeasured': t.body_joints_unmeasured,
                   'last_body_reason': t.last_body_reason}
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        return [status]
+        return [diagnostic_status(
+            f'{self.get_fully_qualified_name()}: body markers', 'camera',
+            OK if self.body_state == 'measured' else WARN,
+            self.body_state or 'no frame yet', values)]
 
 
 BODY_MARKERS_HELP = ("body markers to find: 0 for none (default: the tracker as light as "

@@ -5,11 +5,11 @@ Neither needs a ROS graph: bags are read with rosbags, which deserialises
 """
 
 import contextlib
-import math
 
 import numpy as np
 
 from fish_msgs_py import contract
+from fish_msgs_py.units import header_seconds, yaw_of
 from fish_tracker.errors import TrackerError
 from fish_tracker.image import decode
 from fish_tracker.tracker import Tracker
@@ -51,10 +51,6 @@ def bag_topics(path):
             _, count = out.get(c.topic, (c.msgtype, 0))
             out[c.topic] = (c.msgtype, count + c.msgcount)
     return out
-
-
-def header_seconds(msg):
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
 def track_bag(path, tracker=None, topic=contract.TOPIC_IMAGE, progress=None):
@@ -120,7 +116,7 @@ def poses_from_bag(path, topic):
         pose = msg.pose.pose if hasattr(msg.pose, 'pose') else msg.pose
         q = pose.orientation
         rows.append((header_seconds(msg) or logged, pose.position.x, pose.position.y,
-                     2 * math.atan2(q.z, q.w)))
+                     yaw_of(q)))
     a = np.array(rows, dtype=float).reshape(-1, 4)
     return {'t': a[:, 0], 'x': a[:, 1], 'y': a[:, 2], 'yaw': a[:, 3]}
 
