@@ -105,7 +105,7 @@ def main():
         cpu1 = cpu_seconds(rec.pid)
         rec.send_signal(signal.SIGINT)
         rec.communicate(timeout=60)
-        from fish_bringup.bag import bag_info
+        from fish_bringup.bag_record_play import bag_info
 
         info = bag_info(bag)
     print(f'{"topic":<22} {"published":>9} {"recorded":>9} {"dropped":>8}')

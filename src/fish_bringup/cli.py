@@ -411,7 +411,7 @@ def main(argv=None):
 
         return up_main(args)
     if args.command == 'bag':
-        from fish_bringup import bag
+        from fish_bringup import bag_record_play as bag
 
         return {'record': bag.record_main, 'play': bag.play_main,
                 'info': bag.info_main}[args.what](args)

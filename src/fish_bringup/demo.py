@@ -71,7 +71,7 @@ def run(output='demo_output', duration=27.0, log=print):
         return 1
 
     log(f'[3/5] the bag, read back with rosbags: {bag}')
-    from fish_bringup.bag import bag_info
+    from fish_bringup.bag_record_play import bag_info
 
     info = bag_info(bag)
     log(f'      {info["messages"]} messages in {info["files"]} files, '
@@ -274,13 +274,13 @@ def _command(pub, msg, gaits, executor, tries=3, wait=1.0):
 
 def _read_run(bag):
     """Arrays of the recorded run (times in s of the ROS clock)."""
-    from fish_tracker.offline import bag_messages, poses_from_bag
+    from fish_msgs_py import bags
 
-    data = {'odom': poses_from_bag(bag, f'{NS}/odom'),
-            'head': poses_from_bag(bag, f'{NS}/head_pose')}
+    data = {'odom': bags.poses(bag, f'{NS}/odom'),
+            'head': bags.poses(bag, f'{NS}/head_pose')}
     for topic, key in ((f'{NS}/joint_targets', 'targets'), (f'{NS}/joint_states', 'states')):
         t, q = [], []
-        for _, logged, msg in bag_messages(bag, [topic]):
+        for _, logged, msg in bags.messages(bag, [topic]):
             stamp = header_seconds(msg)
             t.append(stamp or logged)
             q.append(list(msg.position))

@@ -10,9 +10,9 @@ from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.cluster import Runner, parse_scheduler
 from fish_dynamics_sim.errors import SimError
-from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
+from fish_dynamics_sim.simulator import DEFAULT_DT
 from fish_dynamics_sim.targets import TargetError, read_csv
-from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.errors import FishMsgsError, GaitCommandError
 from fish_msgs_py.gait import GaitCommand, read_gait_text
 from fish_msgs_py.robot import RobotError, load_robot
 
@@ -107,7 +107,6 @@ def simulate(args):
 
 def _from_bag(args):
     from fish_bringup.replay import ReplayError, describe, replay
-    from fish_tracker.errors import TrackerError
 
     if args.gait or args.joint_targets:
         return _fail('--from-bag replays the recorded joint targets: drop --gait and '
@@ -117,8 +116,7 @@ def _from_bag(args):
         model = offline.build_model(settings, load_robot(args.robot))
         result, report, paths = replay(args.from_bag, args.output, dt=args.dt,
                                        backend=args.backend, period=args.period, model=model)
-    except (ReplayError, TrackerError, offline.OfflineError, SimulationError,
-            RobotError) as exc:
+    except (ReplayError, FishMsgsError, SimError) as exc:
         return _fail(str(exc))
     if args.json:
         print(json.dumps({**result.metrics, 'replay': report}))

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import yaml
 
-from fish_bringup.bag import EXIT_WRITE_FAILED
+from fish_bringup.bag_record_play import EXIT_WRITE_FAILED
 from fish_bringup.errors import BringupError
 from fish_bringup.processes import (
     NODE_MODULES,

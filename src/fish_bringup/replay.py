@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from fish_bringup.errors import BringupError
-from fish_msgs_py import contract
+from fish_msgs_py import bags, contract
 from fish_msgs_py.units import header_seconds
 
 TARGETS = f'{contract.NAMESPACE}/{contract.TOPIC_JOINT_TARGETS}'
@@ -34,13 +34,11 @@ def _stamp(msg, logged):
 
 def read_targets(path, names=contract.JOINT_NAMES):
     """(times s, (K, n) angles) of the bag's joint targets, ordered by name."""
-    from fish_tracker.offline import bag_messages, bag_topics
-
-    if TARGETS not in bag_topics(path):
+    if TARGETS not in bags.topics(path):
         raise ReplayError(f'{path} has no {TARGETS}: record the run with `fish up --record` '
                           f'or `fish bag record --topics {TARGETS} ...`')
     times, rows = [], []
-    for _, logged, msg in bag_messages(path, [TARGETS]):
+    for _, logged, msg in bags.messages(path, [TARGETS]):
         got = list(msg.name)
         if not set(names) <= set(got):
             continue
@@ -54,12 +52,10 @@ def read_targets(path, names=contract.JOINT_NAMES):
 
 def recorded_path(path):
     """(topic, dict t, x, y, yaw) of the bag's head_pose, else odom, else None."""
-    from fish_tracker.offline import bag_topics, poses_from_bag
-
-    topics = bag_topics(path)
+    topics = bags.topics(path)
     for topic in (HEAD_POSE, ODOM):
         if topic in topics and topics[topic][1] > 0:
-            return topic, poses_from_bag(path, topic)
+            return topic, bags.poses(path, topic)
     return None, None
 
 

@@ -1,4 +1,4 @@
-"""Where the suite's bags live on disk, and QoS as rosbag2 records it (no rclpy).
+"""Reading the suite's bags: where they live on disk, opening them, their messages (no rclpy).
 
 A recording is one rosbag2 bag: a directory with ``metadata.yaml`` (version 9, written by
 rosbags) and one storage file, or, split, rosbag2's own split layout: several storage files
@@ -6,9 +6,12 @@ rosbags) and one storage file, or, split, rosbag2's own split layout: several st
 each file closes (:mod:`fish_msgs_py.split_bag`), so that a hard kill loses at most the file
 being written. Recordings of the suite before that are a directory of complete bags
 ``part_0000``, ``part_0001``, ...; they still read. Every reader of the suite (``fish bag``,
-``fish track``, ``fish analyze``, ``fish simulate --from-bag``) takes any of these.
+``fish track``, ``fish analyze``, ``fish simulate --from-bag``, the demo) takes any of these,
+and opens them here: no other module of the suite opens a bag to read it (writing one is
+:mod:`fish_msgs_py.split_bag`'s; recording and playing, ``fish_bringup.bag_record_play``'s).
 """
 
+import contextlib
 import logging
 from pathlib import Path, PurePath
 
@@ -130,12 +133,6 @@ def storage_files(path):
     return out
 
 
-def qos_dict(reliability, durability, history, depth):
-    """A QoS as plain names (``'reliable'``, ``'transient_local'``, ``'keep_last'``, depth)."""
-    return {'reliability': str(reliability).lower(), 'durability': str(durability).lower(),
-            'history': str(history).lower(), 'depth': int(depth)}
-
-
 def open_reader(path):
     """An open rosbags ``AnyReader`` over a recording (close it when done).
 
@@ -152,3 +149,57 @@ def open_reader(path):
     except AnyReaderError as exc:
         raise BagLayoutError(f'{path}: not a readable rosbag2 bag ({exc})') from None
     return reader
+
+
+@contextlib.contextmanager
+def opened(path):
+    """:func:`open_reader` as a context: the reader is closed on leaving it."""
+    reader = open_reader(path)
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def messages(path, topics):
+    """(topic, log time s, message) of ``topics`` in a bag, in log-time order, deserialised
+    by rosbags (no rclpy).
+
+    Raises:
+        BagLayoutError: nothing readable at ``path``, or a message that does not read.
+    """
+    from rosbags.highlevel import AnyReaderError
+
+    with opened(path) as reader:
+        conns = [c for c in reader.connections if c.topic in topics]
+        try:
+            for conn, stamp_ns, raw in reader.messages(connections=conns):
+                yield conn.topic, stamp_ns * 1e-9, reader.deserialize(raw, conn.msgtype)
+        except AnyReaderError as exc:
+            raise BagLayoutError(f'{path}: a message does not read ({exc})') from None
+
+
+def topics(path):
+    """{topic: (type, count)} of a bag, the counts summed over every part of a split one."""
+    out = {}
+    with opened(path) as reader:
+        for c in reader.connections:  # one connection per topic and part
+            _, count = out.get(c.topic, (c.msgtype, 0))
+            out[c.topic] = (c.msgtype, count + c.msgcount)
+    return out
+
+
+def poses(path, topic):
+    """Arrays t, x, y, yaw (s, m, m, rad) of a PoseStamped or Odometry topic of a bag; t is
+    the header's stamp, or the log time where the stamp is zero."""
+    import numpy as np
+
+    from fish_msgs_py.units import header_seconds, yaw_of
+
+    rows = []
+    for _, logged, msg in messages(path, [topic]):
+        pose = msg.pose.pose if hasattr(msg.pose, 'pose') else msg.pose
+        rows.append((header_seconds(msg) or logged, pose.position.x, pose.position.y,
+                     yaw_of(pose.orientation)))
+    a = np.array(rows, dtype=float).reshape(-1, 4)
+    return {'t': a[:, 0], 'x': a[:, 1], 'y': a[:, 2], 'yaw': a[:, 3]}

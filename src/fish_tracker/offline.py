@@ -4,53 +4,31 @@ Neither needs a ROS graph: bags are read with rosbags, which deserialises
 ``sensor_msgs/Image`` without rclpy.
 """
 
-import contextlib
 
 import numpy as np
 
-from fish_msgs_py import contract
-from fish_msgs_py.units import header_seconds, yaw_of
+from fish_msgs_py import bags, contract
+from fish_msgs_py.units import header_seconds
 from fish_tracker.errors import TrackerError
 from fish_tracker.image import decode
 from fish_tracker.tracker import Tracker
 
 
-@contextlib.contextmanager
-def open_bag(path):
-    """An open rosbags AnyReader; a missing or broken bag raises TrackerError."""
-    from fish_msgs_py.bags import BagLayoutError, open_reader
-
-    try:
-        reader = open_reader(path)
-    except BagLayoutError as exc:
-        raise TrackerError(str(exc)) from None
-    try:
-        yield reader
-    finally:
-        reader.close()
-
-
 def bag_messages(path, topics):
-    """(topic, stamp s, message) of ``topics`` in a bag, in log-time order."""
-    from rosbags.highlevel import AnyReaderError
-
-    with open_bag(path) as reader:
-        conns = [c for c in reader.connections if c.topic in topics]
-        try:
-            for conn, stamp_ns, raw in reader.messages(connections=conns):
-                yield conn.topic, stamp_ns * 1e-9, reader.deserialize(raw, conn.msgtype)
-        except AnyReaderError as exc:
-            raise TrackerError(f'{path}: a message does not read ({exc})') from None
+    """(topic, stamp s, message) of ``topics`` in a bag (:func:`fish_msgs_py.bags.messages`),
+    a bag that does not read raising TrackerError."""
+    try:
+        yield from bags.messages(path, topics)
+    except bags.BagLayoutError as exc:
+        raise TrackerError(str(exc)) from None
 
 
 def bag_topics(path):
-    """{topic: (type, count)} of a bag, the counts summed over every part of a split one."""
-    out = {}
-    with open_bag(path) as reader:
-        for c in reader.connections:  # one connection per topic and part
-            _, count = out.get(c.topic, (c.msgtype, 0))
-            out[c.topic] = (c.msgtype, count + c.msgcount)
-    return out
+    """{topic: (type, count)} of a bag (:func:`fish_msgs_py.bags.topics`), or TrackerError."""
+    try:
+        return bags.topics(path)
+    except bags.BagLayoutError as exc:
+        raise TrackerError(str(exc)) from None
 
 
 def track_bag(path, tracker=None, topic=contract.TOPIC_IMAGE, progress=None):
@@ -110,15 +88,12 @@ def _lost(stamp, reason):
 
 
 def poses_from_bag(path, topic):
-    """Arrays t, x, y, yaw of a PoseStamped or Odometry topic of a bag."""
-    rows = []
-    for _, logged, msg in bag_messages(path, [topic]):
-        pose = msg.pose.pose if hasattr(msg.pose, 'pose') else msg.pose
-        q = pose.orientation
-        rows.append((header_seconds(msg) or logged, pose.position.x, pose.position.y,
-                     yaw_of(q)))
-    a = np.array(rows, dtype=float).reshape(-1, 4)
-    return {'t': a[:, 0], 'x': a[:, 1], 'y': a[:, 2], 'yaw': a[:, 3]}
+    """Arrays t, x, y, yaw of a PoseStamped or Odometry topic of a bag
+    (:func:`fish_msgs_py.bags.poses`), or TrackerError."""
+    try:
+        return bags.poses(path, topic)
+    except bags.BagLayoutError as exc:
+        raise TrackerError(str(exc)) from None
 
 
 def gait_period_from_bag(path):

@@ -10,7 +10,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from fish_bringup.bag import Recorder
+from fish_bringup.bag_record_play import Recorder
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 STRING = 'std_msgs/msg/String'
@@ -113,7 +113,7 @@ def test_a_failed_write_stops_the_recorder_and_keeps_the_closed_files(tmp_path, 
 
 
 def test_the_recorder_never_overwrites_a_bag(tmp_path):
-    from fish_bringup.bag import BagError
+    from fish_bringup.bag_record_play import BagError
 
     with pytest.raises(BagError, match='exists already'):
         Recorder(StandInNode({}), tmp_path)
