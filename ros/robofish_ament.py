@@ -30,6 +30,7 @@ ROSDEP_MODULES = {
     'python3-numba': 'numba',
     'python3-matplotlib': 'matplotlib',
     'python3-rosbags-pip': 'rosbags',
+    'python3-tqdm': 'tqdm',
 }
 #: ROS dependencies that are not Python modules (not checked here).
 NOT_PYTHON = {'rmw_fastrtps_cpp'}

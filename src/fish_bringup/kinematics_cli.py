@@ -4,14 +4,13 @@ The numbers come from :mod:`fish_cpg.kinematics` (the closed-form generator), so
 write identical files.
 """
 
-import csv
-import io
 import json
 from pathlib import Path
 
 import numpy as np
 
 from fish_bringup.errors import fail as _fail
+from fish_msgs_py.tables import write_csv
 
 FORMAT_VERSION = 1
 
@@ -109,14 +108,6 @@ def header(gait, motion, robot, args, data):
     }
 
 
-def _rows_csv(path, head, rows):
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator='\n')
-    w.writerow(head)
-    w.writerows(rows)
-    Path(path).write_text(buf.getvalue())
-
-
 def write(out, head, data, fmt='all', tank=False):
     """Write the header and the data files into ``out``; returns the paths written."""
     out = Path(out)
@@ -136,14 +127,14 @@ def write(out, head, data, fmt='all', tank=False):
                         data['tank_velocity'].reshape(-1, 2)]
             names += ['x_tank', 'y_tank', 'vx_tank', 'vy_tank']
         block = np.column_stack(columns)
-        _rows_csv(out / 'midline.csv', names,
+        write_csv(out / 'midline.csv', names,
                   ([int(j), repr(float(r[0])), int(i), *(repr(float(v)) for v in r[1:])]
                    for j, i, r in zip(step, np.tile(np.arange(P), S), block, strict=True)))
         V = data['outline'].shape[1]
         ostep = np.repeat(np.arange(S), V)
         vertices = zip(ostep, np.tile(np.arange(V), S), data['outline'].reshape(-1, 2),
                        strict=True)
-        _rows_csv(out / 'outline.csv', ['step', 't', 'vertex', 'x', 'y'],
+        write_csv(out / 'outline.csv', ['step', 't', 'vertex', 'x', 'y'],
                   ([int(j), repr(float(t[j])), int(i), repr(float(x)), repr(float(y))]
                    for j, i, (x, y) in vertices))
         written += [out / 'midline.csv', out / 'outline.csv']

@@ -17,6 +17,7 @@ from fish_dynamics_sim.simulator import DEFAULT_DT
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import PRESETS, GaitCommand
 from fish_msgs_py.robot import RobotError, load_robot
+from fish_msgs_py.tables import cell, write_csv
 from fish_pilot.config import SETTINGS, PilotConfig
 from fish_pilot.errors import PilotError
 from fish_pilot.offline import Camera, flight_metrics, fly, plot_flight
@@ -159,9 +160,8 @@ def sweep_pilot(args):
     out.mkdir(parents=True, exist_ok=True)
     columns = list(dict.fromkeys(k for row in rows for k in row if not isinstance(
         row[k], (list, dict))))
-    lines = [','.join(columns)] + [','.join('' if row.get(c) is None else str(row.get(c))
-                                            for c in columns) for row in rows]
-    (out / 'sweep.csv').write_text('\n'.join(lines) + '\n')
+    write_csv(out / 'sweep.csv', columns,
+              ([cell(row.get(c), float_format=None) for c in columns] for row in rows))
     print(f'{len(rows)} closed-loop runs of {args.duration:g} s in {wall:.1f} s')
     print(out / 'sweep.csv')
     return 0

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from fish_bringup.errors import fail as _fail
 from fish_msgs_py import contract
+from fish_msgs_py.progress import Progress
 from fish_msgs_py.robot import RobotError, load_robot
 from fish_tracker.errors import TrackerError
 
@@ -19,17 +20,6 @@ def _is_bag(path):
     return p.is_dir() or p.suffix in ('.mcap', '.db3')
 
 
-def _progress(label):
-    state = {'last': -1}
-
-    def show(done, total):
-        pct = int(100 * done / total) if total else -1
-        if pct != state['last'] and (pct % 10 == 0 or done == total):
-            state['last'] = pct
-            print(f'{label}: {done}/{total or "?"} frames', file=sys.stderr, flush=True)
-    return show
-
-
 def track(args):
     from fish_tracker import offline
     from fish_tracker.trajectory import write_track_csv
@@ -40,9 +30,10 @@ def track(args):
         tracker = _tracker(args)
         if _is_bag(args.source):
             results = offline.track_bag(args.source, tracker, topic=args.topic,
-                                        progress=_progress('tracking'))
+                                        progress=Progress(0, 'tracking', unit=' frames'))
         else:
-            results = offline.track_video(args.source, tracker, progress=_progress('tracking'))
+            results = offline.track_video(args.source, tracker,
+                                          progress=Progress(0, 'tracking', unit=' frames'))
     except (TrackerError, RobotError) as exc:
         return _fail(str(exc))
     if not results:

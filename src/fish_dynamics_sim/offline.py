@@ -7,7 +7,6 @@ Both build joint targets with the real gait generator (fish_cpg), run the batche
 import itertools
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +42,8 @@ from fish_msgs_py.metrics import (
     swimming_metrics,
     tail_beat_amplitude,
 )
+from fish_msgs_py.progress import Progress
+from fish_msgs_py.tables import cell, write_csv
 
 #: Scalar model parameters that `--set` and `--vary` accept, with their meaning.
 MODEL_PARAMETERS = {
@@ -140,36 +141,6 @@ def parse_vary(text, names=None):
         raise OfflineError(f'cannot vary {name!r}: choose a gait field ({", ".join(FIELDS)}) '
                            f'or a model parameter ({", ".join(MODEL_PARAMETERS)})')
     return name, np.linspace(start, stop, count)
-
-
-class Progress:
-    """A progress bar on stderr (a line every 10 % when stderr is not a terminal)."""
-
-    def __init__(self, total, label, stream=None, enabled=True, unit=' s'):
-        self.total, self.label, self.enabled, self.unit = total, label, enabled, unit
-        self.stream = stream or sys.stderr
-        self.start = time.monotonic()
-        self.tty = hasattr(self.stream, 'isatty') and self.stream.isatty()
-        self.last_decile = -1
-
-    def update(self, done, total=None):
-        if not self.enabled:
-            return
-        frac = min(done / self.total, 1.0) if self.total else 1.0
-        elapsed = time.monotonic() - self.start
-        if elapsed < 1.0:  # a run this short needs no progress report
-            return
-        eta = elapsed / frac - elapsed if frac > 0 else float('nan')
-        bar = '#' * int(30 * frac) + '.' * (30 - int(30 * frac))
-        text = (f'{self.label} [{bar}] {100 * frac:5.1f} %  '
-                f'{done:g}/{self.total:g}{self.unit}  elapsed {elapsed:5.1f} s  eta {eta:5.1f} s')
-        if self.tty:
-            self.stream.write('\r' + text + ('\n' if frac >= 1 else ''))
-            self.stream.flush()
-        elif int(frac * 10) > self.last_decile:
-            self.last_decile = int(frac * 10)
-            self.stream.write(text + '\n')
-            self.stream.flush()
 
 
 def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=1.0,
@@ -335,8 +306,7 @@ def write_trajectory_csv(path, traj, f=0):
         columns[f'joint_{j + 1}_rate_rad_s'] = rates[:, j]
         columns[f'joint_{j + 1}_torque_N_m'] = torques[:, j]
     data = np.column_stack(list(columns.values()))
-    np.savetxt(path, data, delimiter=',', header=','.join(columns), comments='', fmt='%.9g')
-    return path
+    return write_csv(path, list(columns), ([cell(float(v)) for v in row] for row in data))
 
 
 def write_outputs(result, output):
@@ -472,13 +442,8 @@ def write_sweep(rows, varies, output, base_label='', grid=False):
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     keys = list(rows[0])
-    lines = [','.join(keys)]
-    for row in rows:
-        lines.append(','.join('' if row.get(k) is None else f'{row.get(k):.9g}'
-                              if isinstance(row.get(k), float) else str(row.get(k, ''))
-                              for k in keys))
-    csv_path = out / 'sweep.csv'
-    csv_path.write_text('\n'.join(lines) + '\n')
+    csv_path = write_csv(out / 'sweep.csv', keys,
+                         ([cell(row.get(k)) for k in keys] for row in rows))
     paths = {'csv': csv_path}
     try:
         from fish_dynamics_sim.plots import plot_sweep

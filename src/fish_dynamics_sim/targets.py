@@ -11,7 +11,7 @@ import numpy as np
 
 from fish_cpg.generator import GaitGenerator
 from fish_dynamics_sim.errors import TargetError
-from fish_msgs_py import contract
+from fish_msgs_py import contract, tables
 from fish_msgs_py.gait import Gait
 
 #: Default rate at which offline runs sample the joint targets, Hz.
@@ -100,8 +100,6 @@ def read_csv(path):
 
 def write_csv(path, times, table):
     """Write a joint-target CSV readable by :func:`read_csv`."""
-    with open(path, 'w', newline='') as fh:
-        writer = csv.writer(fh)
-        writer.writerow(['t', *contract.joint_names(table.shape[1])])
-        for t, row in zip(times, table, strict=True):
-            writer.writerow([f'{t:.6f}', *(f'{v:.9g}' for v in row)])
+    tables.write_csv(path, ['t', *contract.joint_names(table.shape[1])],
+                     ([f'{t:.6f}', *(f'{v:.9g}' for v in row)]
+                      for t, row in zip(times, table, strict=True)), lineterminator='\r\n')

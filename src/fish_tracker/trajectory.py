@@ -27,6 +27,7 @@ from fish_msgs_py.metrics import (
     swimming_metrics,
     whole_cycles,
 )
+from fish_msgs_py.tables import write_csv
 from fish_tracker.errors import TrackerError
 
 CSV_COLUMNS = ('t', 'found', 'x', 'y', 'yaw', 'vx', 'vy', 'yaw_rate', 'confidence')
@@ -34,14 +35,13 @@ CSV_COLUMNS = ('t', 'found', 'x', 'y', 'yaw', 'vx', 'vy', 'yaw_rate', 'confidenc
 
 def write_track_csv(path, rows):
     """Write track rows (dicts or :class:`~fish_tracker.tracker.TrackResult`) to CSV."""
-    with open(path, 'w', newline='', encoding='utf-8') as f:
-        w = csv.writer(f)
-        w.writerow(CSV_COLUMNS)
-        for r in rows:
-            get = r.get if isinstance(r, dict) else (lambda k, r=r: getattr(
-                r, 'stamp' if k == 't' else k))
-            w.writerow([f'{float(get("t")):.6f}', int(bool(get('found')))] + [
-                f'{float(get(k)):.6f}' for k in CSV_COLUMNS[2:]])
+    def cells(r):
+        get = r.get if isinstance(r, dict) else (lambda k: getattr(
+            r, 'stamp' if k == 't' else k))
+        return [f'{float(get("t")):.6f}', int(bool(get('found')))] + [
+            f'{float(get(k)):.6f}' for k in CSV_COLUMNS[2:]]
+
+    write_csv(path, CSV_COLUMNS, (cells(r) for r in rows), lineterminator='\r\n')
 
 
 def read_track_csv(path):
