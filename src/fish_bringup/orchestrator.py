@@ -244,7 +244,7 @@ class Orchestrator:
         """Nodes in the graph that offer topics of their own (beyond /rosout and
         /parameter_events): a node appears as soon as it is created, but offers its topics
         only once its set-up (the sim's compiled kernels, say) is done."""
-        from rclpy._rclpy_pybind11 import NodeNameNonExistentError
+        from rclpy.node import NodeNameNonExistentError  # rclpy re-exports its C error
 
         _, node, executor = self._graph()
         executor.spin_once(timeout_sec=0.02)
@@ -266,7 +266,7 @@ class Orchestrator:
         """Topics the nodes offer that the recorder does not subscribe yet (when recording)."""
         if not self.record:
             return set()
-        from rclpy._rclpy_pybind11 import NodeNameNonExistentError
+        from rclpy.node import NodeNameNonExistentError  # rclpy re-exports its C error
 
         _, node, _ = self._graph()
         offered = set()

@@ -84,23 +84,3 @@ def _fit(gen, b, m, phi):
 
     g = gen.gait
     return joint_angles(b, m, phi, g.k, g.c0, g.c1, g.c2, gen.link_lengths, g.driven_joints)
-
-
-def plot_joint_targets(times, targets, names, output, events=()):
-    """Write a PNG of joint targets (rad) over time, with labelled vertical event lines."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(10, 4))
-    targets = np.asarray(targets)
-    for i, name in enumerate(names):
-        ax.plot(times, np.degrees(targets[:, i]), lw=1.0, label=name)
-    for t, label in events:
-        ax.axvline(t, color='0.4', ls=':', lw=1)
-        ax.text(t, ax.get_ylim()[1], f' {label}', va='top', fontsize=8)
-    ax.set_xlabel('t (s)')
-    ax.set_ylabel('joint target (deg, > 0: tail to the right)')
-    ax.legend(ncol=len(names), fontsize=8, loc='lower left')
-    ax.set_title('joint_targets received over DDS')
-    fig.tight_layout()
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output

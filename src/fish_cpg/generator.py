@@ -101,7 +101,7 @@ class GaitGenerator:
         self.gait = gait
         self.oscillator.set_targets(B=gait.B, M=gait.M, omega=gait.omega, R=gait.R,
                                     k_b=gait.k_b, k_m=gait.k_m)
-        drv, self._n_undriven = driven_lengths(self.link_lengths, gait.driven_joints)
+        drv, _ = driven_lengths(self.link_lengths, gait.driven_joints)
         self.driven_length = float(drv.sum())
 
     @property

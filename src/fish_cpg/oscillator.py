@@ -114,7 +114,6 @@ class Oscillator:
     def __init__(self, B=0.0, M=0.0, omega=2.0 * np.pi, R=1.0, k_b=10.0, k_m=10.0,
                  state=None):
         self.state = state if state is not None else CpgState()
-        self.time = 0.0
         self.set_targets(B=B, M=M, omega=omega, R=R, k_b=k_b, k_m=k_m)
 
     def set_targets(self, B, M, omega, R, k_b, k_m):
@@ -136,7 +135,6 @@ class Oscillator:
         phi, cycles = advance_phase(s.phi, dt, self.omega, self.R)
         self.state = CpgState(float(b), float(db), float(m), float(dm), float(phi),
                               s.cycles + int(cycles))
-        self.time += dt
         return self.state
 
     def sample(self, t):

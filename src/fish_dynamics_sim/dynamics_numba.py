@@ -397,7 +397,7 @@ def _add_damping(y, n, Kt, c_t, c_n, lam2, lam3, V, s, c, dX, dY, Nm, Tm, W, g):
         W[i, i] += g * (lam2[i] + 2.0 * lam3[i] * abs(y[n + 2 + i]))
 
 
-def _cholesky(A, size):
+def _ldlt(A, size):
     """In-place LDL^T factorisation of a symmetric positive definite matrix (no square
     roots): unit lower L below the diagonal, D on it. False if a pivot is not > 0."""
     for j in range(size):
@@ -416,8 +416,8 @@ def _cholesky(A, size):
     return True
 
 
-def _cho_solve(L, b, x, size):
-    """Solve (L D L^T) x = b with the factor of :func:`_cholesky`."""
+def _ldlt_solve(L, b, x, size):
+    """Solve (L D L^T) x = b with the factor of :func:`_ldlt`."""
     for i in range(size):
         v = b[i]
         for k in range(i):
@@ -433,11 +433,11 @@ def _cho_solve(L, b, x, size):
 
 
 def _solve(W, piv, b, x, size, lu):
-    """Solve W x = b with W factorised by _lu (``lu``) or _cholesky."""
+    """Solve W x = b with W factorised by _lu (``lu``) or _ldlt."""
     if lu:
         _lu_solve(W, piv, b, x, size)
     else:
-        _cho_solve(W, b, x, size)
+        _ldlt_solve(W, b, x, size)
 
 
 def _torques(y, target, n, K_p, K_d, band, limit, u):
@@ -685,7 +685,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
                                    av)
                 if not _lu(W, piv, size):
                     return NON_FINITE, step, n_rec, contacts
-            elif not _cholesky(W, size):
+            elif not _ldlt(W, size):
                 return NON_FINITE, step, n_rec, contacts
             # stage 1: F = [v; H0^-1 r0]; H0 F_v = r0; + g dF/dt (the targets' motion)
             for a in range(size):
@@ -709,9 +709,9 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
                 grew += _pd_activate(y1, tg1, n, K_p, K_d, band, limit, act_p, act_d)
             if _near_walls(y1, n, wall):
                 added += _deepen(n, pen, deep, wall[8])
-            if not _cholesky(H1, size):
+            if not _ldlt(H1, size):
                 return NON_FINITE, step, n_rec, contacts
-            _cho_solve(H1, r1, a1, size)
+            _ldlt_solve(H1, r1, a1, size)
             # stage 2: F = F(y1) - 2 k1; the H0-weighted velocity part
             for a in range(size):
                 a1[a] -= 2.0 * k1[size + a]
@@ -832,9 +832,9 @@ if numba is not None:
     _mat_times = njit(**_opts)(_mat_times)
     _lu = njit(**_opts)(_lu)
     _lu_solve = njit(**_opts)(_lu_solve)
-    _cholesky = njit(**_opts)(_cholesky)
+    _ldlt = njit(**_opts)(_ldlt)
     _add_damping = njit(**_opts)(_add_damping)
-    _cho_solve = njit(**_opts)(_cho_solve)
+    _ldlt_solve = njit(**_opts)(_ldlt_solve)
     _solve = njit(**_opts)(_solve)
     _torques = njit(**_opts)(_torques)
     _slew = njit(**_opts)(_slew)
@@ -868,8 +868,8 @@ def accelerations(y, u, P):
                 P['lambda3'][f], P['current'][f], P['m_total'][f], P['Kt'][f], P['G'][f],
                 P['wall'][f], *tmp, np.empty((n, size)), H, r, False, np.empty(8 * n),
                 np.empty(8 * n), np.empty(8 * n), np.empty(n))
-        _cholesky(H, size)
-        _cho_solve(H, r, out[f], size)
+        _ldlt(H, size)
+        _ldlt_solve(H, r, out[f], size)
     return out
 
 

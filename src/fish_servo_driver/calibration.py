@@ -200,9 +200,6 @@ class Calibration:
         return (np.asarray(pulses, dtype=float) - self.neutral_us) / (
             self.direction * self.us_per_rad)
 
-    def neutral_pulses(self):
-        return self.neutral_us.copy()
-
     def speeds_us_s(self):
         """The rate limit in us/s per joint (for boards with their own speed limit)."""
         return self.max_speed_rad_s * self.us_per_rad

@@ -363,9 +363,6 @@ class ServoController:
         self.frames_sent += 1
         return self.protocol.limp(self.cal.channels)
 
-    def commanded_pulses(self):
-        return None if self.commanded is None else self.cal.to_pulses(self.commanded)
-
 
 def _check_ramp(cal, send_rate):
     """Refuse a send rate whose frames would move a joint by more than a tenth of its span."""

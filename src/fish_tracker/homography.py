@@ -78,7 +78,6 @@ class Homography:
         (length, width), (W, H) to (length, 0) and (0, H) to the origin: an overhead camera
         looking down with the tank's x to the right of the image and y up it.
         """
-        length, breadth = tank_size
         return cls.from_points(default_image_points(width, height),
                                default_tank_points(tank_size))
 

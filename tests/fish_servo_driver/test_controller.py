@@ -182,7 +182,7 @@ def test_an_explicit_neutral_ramps_and_is_refused_in_an_estop():
     pulses = []
     for i in range(20):
         if c.poll(t + i * 0.01) is not None:
-            pulses.append(c.commanded_pulses()[0])
+            pulses.append(c.cal.to_pulses(c.commanded)[0])
     # 400 us to neutral at 50 us a frame: 8 frames, then nothing
     np.testing.assert_allclose(np.diff([1900.0] + pulses), -50.0)
     assert len(pulses) == 8 and pulses[-1] == 1500.0
@@ -371,7 +371,7 @@ def test_the_timeout_ramps_to_neutral(protocol):
     pulses = []
     for i in range(46, 200):
         if c.poll(i * 0.01) is not None:
-            pulses.append(c.commanded_pulses())
+            pulses.append(c.cal.to_pulses(c.commanded))
     pulses = np.array(pulses)
     per_frame = SPEED * US_PER_RAD / SEND_RATE
     assert np.all(np.abs(np.diff(pulses, axis=0)) <= per_frame + 1e-9)
@@ -460,7 +460,7 @@ def test_a_read_back_beyond_the_limits_starts_the_ramp_at_the_nearest_sendable_a
     c.poll(0.0)
     # one step down from the limit (0.6 rad), and what is reported is what was sent
     np.testing.assert_allclose(c.commanded, [0.6 - 0.1])
-    np.testing.assert_allclose(c.commanded_pulses(), [1750.0])
+    np.testing.assert_allclose(c.cal.to_pulses(c.commanded), [1750.0])
 
 
 def test_the_first_ramp_waits_for_a_read_back_then_starts_from_it():
