@@ -60,7 +60,7 @@ def recorded_path(path):
 
 
 def replay(path, output, dt=None, backend='auto', period=None, model=None):
-    """Run the replay; returns (SimulationResult, report dict)."""
+    """Run the replay; returns (SimulationResult, report dict, {name: path written})."""
     from fish_dynamics_sim import offline
     from fish_dynamics_sim.realtime import TargetRamp
     from fish_dynamics_sim.simulator import DEFAULT_DT

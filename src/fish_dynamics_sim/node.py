@@ -121,7 +121,9 @@ CURRENT = ('current_x', 'current_y')
 
 
 class SimNode(FishNode):
-    """ROS wrapper of the simulator."""
+    """ROS wrapper of the simulator: each joint target ramps in over one sender interval
+    after its stamp (``target_interpolation: linear``, the default), or the last one is held
+    (``hold``); see the module doc."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)

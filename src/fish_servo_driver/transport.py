@@ -82,7 +82,7 @@ class SerialLink:
         self.last_protocol_error = ''
         self.results = {}  # what -> (value, timestamp)
         self._last_good_reply = None
-        self.write_latency_s = deque(maxlen=1000)  # tag -> bytes written
+        self.write_latency_s = deque(maxlen=1000)  # s from a frame's tag to its write
         self.query_round_trip_s = deque(maxlen=1000)
 
     # --- API (any thread) --------------------------------------------------------------
