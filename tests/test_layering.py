@@ -1,7 +1,9 @@
 """The pure cores never import rclpy or message packages (design.md, Layout)."""
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
 
 CORES = [
     'fish_msgs_py', 'fish_msgs_py.contract', 'fish_msgs_py.gait',
@@ -56,3 +58,47 @@ def test_the_blocker_does_block_a_node():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode != 0 and 'imported by a pure core' in out.stderr
+
+
+SRC = Path(__file__).resolve().parents[1] / 'src'
+#: What opens a bag (to read or to write one) or builds the /diagnostics message: only
+#: fish_msgs_py does (bags.py, split_bag.py, diagnostics.py); the others call it.
+BAG_MODULES = ('rosbags.rosbag1', 'rosbags.rosbag2', 'rosbags.highlevel', 'mcap')
+BAG_NAMES = {'Reader', 'Writer', 'AnyReader'}
+
+
+def _imports(tree):
+    """(module, name) of every import of a module's AST, name None for `import module`."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            yield from ((a.name, None) for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            yield from ((node.module, a.name) for a in node.names)
+
+
+def test_only_fish_msgs_py_opens_a_bag_or_builds_a_diagnostic_array():
+    offenders = []
+    for path in sorted(SRC.rglob('*.py')):
+        if path.relative_to(SRC).parts[0] == 'fish_msgs_py':
+            continue
+        tree = ast.parse(path.read_text(encoding='utf-8'))
+        where = path.relative_to(SRC)
+        for module, name in _imports(tree):
+            if module.startswith(BAG_MODULES) or (module.startswith('rosbags')
+                                                  and name in BAG_NAMES):
+                offenders.append(f'{where}: opens a bag ({module} {name or ""})')
+            if name in ('DiagnosticArray', 'DiagnosticStatus', 'KeyValue'):
+                offenders.append(f'{where}: builds /diagnostics ({module}.{name})')
+        offenders += [f'{where}: builds /diagnostics (DiagnosticArray)'
+                      for node in ast.walk(tree)
+                      if isinstance(node, ast.Name) and node.id == 'DiagnosticArray']
+    assert offenders == [], 'use fish_msgs_py.bags / .split_bag / .diagnostics:\n' + '\n'.join(
+        offenders)
+
+
+def test_the_check_above_sees_a_bag_opened_and_a_diagnostic_array_built():
+    tree = ast.parse('from rosbags.highlevel import AnyReader\n'
+                     'from diagnostic_msgs.msg import DiagnosticArray\n')
+    found = list(_imports(tree))
+    assert ('rosbags.highlevel', 'AnyReader') in found
+    assert ('diagnostic_msgs.msg', 'DiagnosticArray') in found
