@@ -21,7 +21,9 @@ CORES = [
     'fish_tracker.midline', 'fish_bringup.kinematics_cli', 'fish_bringup.midline_cli',
     'fish_dynamics_sim.kinematics',
     'fish_dynamics_sim.camera', 'fish_msgs_py.dds', 'fish_msgs_py.bags', 'fish_msgs_py.robot',
-    'fish_msgs_py.split_bag', 'fish_msgs_py.units', 'fish_msgs_py.diagnostics', 'fish_bringup.cli',
+    'fish_msgs_py.split_bag', 'fish_msgs_py.units', 'fish_msgs_py.diagnostics',
+    'fish_msgs_py.progress', 'fish_msgs_py.tables', 'fish_cpg.errors', 'fish_dynamics_sim.errors',
+    'fish_bringup.cli',
 ]
 BLOCKER = """
 import sys
