@@ -200,19 +200,19 @@ def _add_bag(sub):
 
 
 def _run_bag_record(args):
-    from fish_bringup import bag
+    from fish_bringup import bag_record_play as bag
 
     return bag.record_main(args)
 
 
 def _run_bag_play(args):
-    from fish_bringup import bag
+    from fish_bringup import bag_record_play as bag
 
     return bag.play_main(args)
 
 
 def _run_bag_info(args):
-    from fish_bringup import bag
+    from fish_bringup import bag_record_play as bag
 
     return bag.info_main(args)
 

@@ -33,7 +33,8 @@ from pathlib import Path
 
 import yaml
 
-from fish_bringup.bag import EXIT_WRITE_FAILED
+from fish_bringup.bag_record_play import EXIT_WRITE_FAILED
+from fish_bringup.errors import BringupError
 from fish_bringup.processes import (
     NODE_MODULES,
     ExecutableNotFoundError,
@@ -57,7 +58,7 @@ EXIT_GAVE_UP = 1
 EXIT_NOT_READY = 3
 
 
-class SystemError_(ValueError):
+class SystemConfigError(BringupError, ValueError):
     """A system description or option that cannot be run (says what and how to fix it)."""
 
 
@@ -76,32 +77,33 @@ def load_system(path=DEFAULT_SYSTEM, backend='sim'):
     try:
         data = yaml.safe_load(path.read_text())
     except OSError as exc:
-        raise SystemError_(f'system description {path}: {exc.strerror}') from None
+        raise SystemConfigError(f'system description {path}: {exc.strerror}') from None
     except yaml.YAMLError as exc:
-        raise SystemError_(f'system description {path} is not valid YAML: {exc}') from None
+        raise SystemConfigError(f'system description {path} is not valid YAML: {exc}') from None
     if not isinstance(data, dict) or not isinstance(data.get('nodes', {}), dict):
-        raise SystemError_(f'{path}: expected a mapping with "nodes" (and "backends", '
-                           '"namespace"); see fish_bringup/config/system.yaml')
+        raise SystemConfigError(f'{path}: expected a mapping with "nodes" (and "backends", '
+                                '"namespace"); see fish_bringup/config/system.yaml')
     if backend not in BACKENDS:
-        raise SystemError_(f'--backend must be one of {", ".join(BACKENDS)}, received '
-                           f'{backend!r}')
+        raise SystemConfigError(f'--backend must be one of {", ".join(BACKENDS)}, received '
+                                f'{backend!r}')
     backends = data.get('backends') or {}
     if backend not in backends:
-        raise SystemError_(f'{path} has no backend {backend!r} (it has '
-                           f'{", ".join(backends) or "none"})')
+        raise SystemConfigError(f'{path} has no backend {backend!r} (it has '
+                                f'{", ".join(backends) or "none"})')
     nodes = {**(data.get('nodes') or {}), **(backends[backend] or {})}
     specs = []
     for name, settings in nodes.items():
         if name not in NODE_MODULES:
-            raise SystemError_(f'{path}: unknown node {name!r}; known: '
-                               f'{", ".join(NODE_MODULES)}')
+            raise SystemConfigError(f'{path}: unknown node {name!r}; known: '
+                                    f'{", ".join(NODE_MODULES)}')
         settings = settings or {}
         params = settings.get('params')
         params_file = None
         if params:
             params_file = Path(params) if Path(params).is_absolute() else path.parent / params
             if not params_file.exists():
-                raise SystemError_(f'{path}: parameter file {params_file} of {name} is missing')
+                raise SystemConfigError(
+                    f'{path}: parameter file {params_file} of {name} is missing')
         specs.append(NodeSpec(name, params_file, [str(a) for a in settings.get('args', [])]))
     return data.get('namespace', contract.NAMESPACE), specs
 
@@ -187,7 +189,7 @@ class Orchestrator:
                             env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         first = proc.stdout.readline().decode(errors='replace').strip()
         if not link.exists():
-            raise SystemError_(f'the board emulator did not start: {first}')
+            raise SystemConfigError(f'the board emulator did not start: {first}')
         self.log(f'[emulator] {first}')
         forward_output(proc, '[emulator] ', self.log)
         m = Managed('emulator', lambda extra: proc, is_node=False)
@@ -232,8 +234,7 @@ class Orchestrator:
         from fish_msgs_py import qos
 
         _, node, executor = self._graph()
-        pub = node.create_publisher(Bool, f'{self.namespace}/{contract.TOPIC_ESTOP}',
-                                    qos.for_topic(contract.TOPIC_ESTOP))
+        pub = qos.publisher(node, contract.TOPIC_ESTOP, f'{self.namespace}/{contract.TOPIC_ESTOP}')
         pub.publish(Bool(data=True))
         deadline = time.monotonic() + 1.0
         while time.monotonic() < deadline:
@@ -243,7 +244,7 @@ class Orchestrator:
         """Nodes in the graph that offer topics of their own (beyond /rosout and
         /parameter_events): a node appears as soon as it is created, but offers its topics
         only once its set-up (the sim's compiled kernels, say) is done."""
-        from rclpy._rclpy_pybind11 import NodeNameNonExistentError
+        from rclpy.node import NodeNameNonExistentError  # rclpy re-exports its C error
 
         _, node, executor = self._graph()
         executor.spin_once(timeout_sec=0.02)
@@ -265,7 +266,7 @@ class Orchestrator:
         """Topics the nodes offer that the recorder does not subscribe yet (when recording)."""
         if not self.record:
             return set()
-        from rclpy._rclpy_pybind11 import NodeNameNonExistentError
+        from rclpy.node import NodeNameNonExistentError  # rclpy re-exports its C error
 
         _, node, _ = self._graph()
         offered = set()
@@ -403,7 +404,7 @@ def private_environment(domain_id=None, network=False, base=None):
     env = clear_suite_choice(dict(os.environ if base is None else base))
     if domain_id is not None:
         if not 0 <= domain_id <= 232:
-            raise SystemError_(f'--domain-id must be 0..232, received {domain_id}')
+            raise SystemConfigError(f'--domain-id must be 0..232, received {domain_id}')
         env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_DOMAIN_ID', '0')
     if not network:
@@ -447,7 +448,7 @@ class UpPlan:
 
 def plan_up(args, base_env=None):
     """The nodes of a `fish up` run and their parameters, from its parsed options (no
-    process started, no ROS graph); raises :class:`SystemError_` on an option that cannot
+    process started, no ROS graph); raises :class:`SystemConfigError` on an option that cannot
     be run. ``base_env``: the environment to start from (default: this process's)."""
     namespace, specs = load_system(args.params or DEFAULT_SYSTEM, args.backend)
     specs, elsewhere = _select_nodes(specs, args.nodes)
@@ -467,7 +468,7 @@ def _select_nodes(specs, nodes):
     wanted = [n.strip() for n in nodes.split(',') if n.strip()]
     unknown = set(wanted) - {s.name for s in specs}
     if unknown:
-        raise SystemError_(f'--nodes names {sorted(unknown)}, not in this system '
+        raise SystemConfigError(f'--nodes names {sorted(unknown)}, not in this system '
                            f'({", ".join(s.name for s in specs)})')
     return [s for s in specs if s.name in wanted], [s.name for s in specs if s.name not in wanted]
 
@@ -479,7 +480,7 @@ def _apply_sets(specs, items):
         node, dot, param = target.partition('.')
         match = [s for s in specs if s.name == node]
         if not (sep and dot and match):
-            raise SystemError_(f'--set takes NODE.PARAM=VALUE for a node of this system, '
+            raise SystemConfigError(f'--set takes NODE.PARAM=VALUE for a node of this system, '
                                f'received {item!r}')
         match[0].ros_args += ['-p', f'{param}:={value}']
 
@@ -489,9 +490,9 @@ def _apply_real_time_factor(specs, rtf):
     if rtf is None:
         return
     if not (math.isfinite(rtf) and 0 < rtf <= 100):
-        raise SystemError_(f'--real-time-factor must be > 0 and <= 100, received {rtf}')
+        raise SystemConfigError(f'--real-time-factor must be > 0 and <= 100, received {rtf}')
     if not any(s.name == 'sim' for s in specs):
-        raise SystemError_('--real-time-factor is for the sim backend (the sim '
+        raise SystemConfigError('--real-time-factor is for the sim backend (the sim '
                            'publishes /clock)')
     for s in specs:
         s.ros_args += (['-p', f'real_time_factor:={float(rtf)!r}',
@@ -507,7 +508,7 @@ def _apply_robot(specs, name):
     try:
         robot = load_robot(name)
     except RobotError as exc:
-        raise SystemError_(str(exc)) from None
+        raise SystemConfigError(str(exc)) from None
     for s in specs:
         s.ros_args += ['-p', f'robot:={robot.source}']
 
@@ -518,7 +519,7 @@ def _apply_foxglove(specs, port, network):
     if port is None:
         return
     if not 0 <= port <= 65535:
-        raise SystemError_(f'--foxglove takes a TCP port 0..65535, received {port}')
+        raise SystemConfigError(f'--foxglove takes a TCP port 0..65535, received {port}')
     specs.append(NodeSpec('foxglove', None, [
         '-p', f'port:={port}', '-p', f'host:={"0.0.0.0" if network else "127.0.0.1"}']))
 
@@ -530,7 +531,7 @@ def _apply_port(specs, port, protocol):
     if port:
         driver = [s for s in specs if s.name == 'servo_driver']
         if not driver:
-            raise SystemError_('--port is for --backend hardware (the servo driver)')
+            raise SystemConfigError('--port is for --backend hardware (the servo driver)')
         if port == 'emulator':
             emulator = protocol or _params_value(driver[0].params_file, 'protocol', 'maestro')
         else:
@@ -543,16 +544,16 @@ def _apply_port(specs, port, protocol):
 
 
 def check_startable(plan, record=None):
-    """Raise :class:`SystemError_` unless every executable of ``plan`` is found (before any
+    """Raise :class:`SystemConfigError` unless every executable of ``plan`` is found (before any
     is started) and the bag directory ``record`` is new."""
     for module in [NODE_MODULES[s.name] for s in plan.specs] + (
             ['fish_servo_driver.emulator'] if plan.emulator else []):
         try:
             find_executable(module, plan.env)
         except ExecutableNotFoundError as exc:
-            raise SystemError_(str(exc)) from None
+            raise SystemConfigError(str(exc)) from None
     if record and Path(record).exists():
-        raise SystemError_(f'{record} exists already: give a new bag directory')
+        raise SystemConfigError(f'{record} exists already: give a new bag directory')
 
 
 def up_main(args):
@@ -560,7 +561,7 @@ def up_main(args):
     try:
         plan = plan_up(args)
         check_startable(plan, args.record)
-    except SystemError_ as exc:
+    except SystemConfigError as exc:
         print(f'fish up: {exc}', file=sys.stderr)
         return 2
     os.environ.update(plan.env)  # this process joins the same private graph
@@ -591,7 +592,7 @@ def supervise(orch, plan, args, stop):
                      + (f'; stopping after {args.duration:g} s' if args.duration else
                         '; Ctrl-C stops'))
             code = _supervise_until(orch, stop, args.duration)
-    except SystemError_ as exc:
+    except SystemConfigError as exc:
         orch.log(f'[fish up] ERROR: {exc}')
         code = 2
     finally:

@@ -10,11 +10,14 @@ from pathlib import Path
 
 from fish_bringup.errors import fail as _fail
 from fish_bringup.offline_cli import model_settings
+from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
-from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
+from fish_dynamics_sim.errors import SimError
+from fish_dynamics_sim.simulator import DEFAULT_DT
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import PRESETS, GaitCommand
 from fish_msgs_py.robot import RobotError, load_robot
+from fish_msgs_py.tables import cell, write_csv
 from fish_pilot.config import SETTINGS, PilotConfig
 from fish_pilot.errors import PilotError
 from fish_pilot.offline import Camera, flight_metrics, fly, plot_flight
@@ -95,8 +98,7 @@ def simulate_pilot(args):
             paths.append(plot_flight(result, out / 'pilot.png', title=request[:80]))
         except ImportError:
             pass
-    except (PilotError, GaitCommandError, offline.OfflineError, SimulationError,
-            RobotError) as exc:
+    except (PilotError, GaitCommandError, CpgError, SimError, RobotError) as exc:
         return _fail(str(exc))
     if args.json:
         print(json.dumps(metrics))
@@ -152,16 +154,14 @@ def sweep_pilot(args):
                 print(f'\r[sweep] {i}/{len(jobs)} runs', end='', file=sys.stderr, flush=True)
         print(file=sys.stderr)
         wall = time.perf_counter() - started
-    except (PilotError, GaitCommandError, offline.OfflineError, SimulationError,
-            RobotError) as exc:
+    except (PilotError, GaitCommandError, CpgError, SimError, RobotError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     columns = list(dict.fromkeys(k for row in rows for k in row if not isinstance(
         row[k], (list, dict))))
-    lines = [','.join(columns)] + [','.join('' if row.get(c) is None else str(row.get(c))
-                                            for c in columns) for row in rows]
-    (out / 'sweep.csv').write_text('\n'.join(lines) + '\n')
+    write_csv(out / 'sweep.csv', columns,
+              ([cell(row.get(c), float_format=None) for c in columns] for row in rows))
     print(f'{len(rows)} closed-loop runs of {args.duration:g} s in {wall:.1f} s')
     print(out / 'sweep.csv')
     return 0

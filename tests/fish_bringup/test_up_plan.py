@@ -10,7 +10,7 @@ from fish_bringup.cli import build_parser
 from fish_bringup.orchestrator import (
     EXIT_GAVE_UP,
     EXIT_NOT_READY,
-    SystemError_,
+    SystemConfigError,
     UpPlan,
     check_startable,
     plan_up,
@@ -44,7 +44,7 @@ def test_domain_id_and_network_set_the_environment_of_the_run():
     assert result.env['ROS_DOMAIN_ID'] == '7'
     assert 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in result.env
     assert plan(env={'ROS_DOMAIN_ID': '3'}).env['ROS_DOMAIN_ID'] == '3'
-    with pytest.raises(SystemError_, match='--domain-id must be 0..232, received 300'):
+    with pytest.raises(SystemConfigError, match='--domain-id must be 0..232, received 300'):
         plan('--domain-id', '300')
 
 
@@ -52,7 +52,7 @@ def test_nodes_keeps_the_named_nodes_and_names_the_others():
     result = plan('--nodes', 'tracker, cpg')
     assert [s.name for s in result.specs] == ['cpg', 'tracker']
     assert result.elsewhere == ['pilot', 'sim']
-    with pytest.raises(SystemError_, match=r"--nodes names \['camera'\], not in this system "
+    with pytest.raises(SystemConfigError, match=r"--nodes names \['camera'\], not in this system "
                                            r'\(cpg, tracker, pilot, sim\)'):
         plan('--nodes', 'cpg,camera')
 
@@ -62,7 +62,7 @@ def test_set_gives_one_node_a_parameter():
     assert args_of(result) == {'cpg': ['-p', 'frequency:=2'], 'tracker': [], 'pilot': [],
                                'sim': ['-p', 'camera_rate:=0.0']}
     for bad in ('sim=1', 'camera.rate=1', 'sim.rate'):
-        with pytest.raises(SystemError_, match='--set takes NODE.PARAM=VALUE for a node of '
+        with pytest.raises(SystemConfigError, match='--set takes NODE.PARAM=VALUE for a node of '
                                                f"this system, received '{bad}'"):
             plan('--set', bad)
 
@@ -72,9 +72,9 @@ def test_real_time_factor_puts_every_node_on_the_sims_clock():
     assert args_of(result)['sim'] == ['-p', 'real_time_factor:=5.0', '-p', 'publish_clock:=true']
     for name in ('cpg', 'tracker', 'pilot'):
         assert args_of(result)[name] == ['-p', 'use_sim_time:=true']
-    with pytest.raises(SystemError_, match='must be > 0 and <= 100, received 0.0'):
+    with pytest.raises(SystemConfigError, match='must be > 0 and <= 100, received 0.0'):
         plan('--real-time-factor', '0')
-    with pytest.raises(SystemError_, match='--real-time-factor is for the sim backend'):
+    with pytest.raises(SystemConfigError, match='--real-time-factor is for the sim backend'):
         plan('--real-time-factor', '2', '--backend', 'hardware')
 
 
@@ -82,7 +82,7 @@ def test_robot_gives_every_node_the_same_description():
     result = plan('--robot', 'eel')
     source = load_robot('eel').source
     assert all(s.ros_args == ['-p', f'robot:={source}'] for s in result.specs)
-    with pytest.raises(SystemError_):
+    with pytest.raises(SystemConfigError):
         plan('--robot', 'no_such_robot')
 
 
@@ -93,7 +93,7 @@ def test_port_and_protocol_go_to_the_servo_driver():
     assert result.emulator is None
     result = plan('--backend', 'hardware', '--protocol', 'ssc32')
     assert args_of(result)['servo_driver'] == ['-p', 'protocol:=ssc32']
-    with pytest.raises(SystemError_, match=r'--port is for --backend hardware'):
+    with pytest.raises(SystemConfigError, match=r'--port is for --backend hardware'):
         plan('--port', 'emulator')
 
 
@@ -106,12 +106,12 @@ def test_port_emulator_starts_an_emulator_of_the_params_files_protocol():
 
 
 def test_a_missing_system_description_is_refused(tmp_path):
-    with pytest.raises(SystemError_, match='No such file'):
+    with pytest.raises(SystemConfigError, match='No such file'):
         plan('--params', str(tmp_path / 'none.yaml'))
 
 
 def test_an_existing_bag_directory_is_refused_before_anything_starts(tmp_path):
-    with pytest.raises(SystemError_, match='exists already: give a new bag directory'):
+    with pytest.raises(SystemConfigError, match='exists already: give a new bag directory'):
         check_startable(UpPlan('/fish', [], {}), str(tmp_path))
 
 

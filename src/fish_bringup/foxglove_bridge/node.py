@@ -16,7 +16,6 @@ import threading
 import time
 
 import foxglove
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from foxglove import (
     MessageSchema,
     Parameter,
@@ -43,7 +42,7 @@ from fish_bringup.foxglove_bridge.schema import (
     message_definition,
     service_definitions,
 )
-from fish_msgs_py import contract, qos
+from fish_msgs_py import contract, diagnostics, qos
 from fish_msgs_py.diagnostics import REFUSAL_WARN_S, Refusals, diagnostic_array
 from fish_msgs_py.params import (
     FishNode,
@@ -165,8 +164,7 @@ class FoxgloveBridge(FishNode):
 
         for topic, type_name in self.policy.fixed.items():  # matched before a client comes
             self._publisher(topic, type_name)
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
-                                              qos.for_topic(contract.TOPIC_DIAGNOSTICS))
+        self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
                                  QoSProfile(depth=100))
         self._discover()
@@ -532,13 +530,13 @@ class FoxgloveBridge(FishNode):
                 + ' '.join(f'({t}: {n})' for t, n in c['dropped_by_topic'].items()))
         refusal = self.refusals.recent()
         if new_drops:
-            level, message = DiagnosticStatus.WARN, (
+            level, message = diagnostics.WARN, (
                 f'{new_drops} messages dropped for slow clients in the last period')
         elif refusal:
-            level, message = DiagnosticStatus.WARN, (
+            level, message = diagnostics.WARN, (
                 f'refused (shown for {REFUSAL_WARN_S:g} s): {refusal}')
         else:
-            level, message = DiagnosticStatus.OK, f'serving {len(clients)} clients'
+            level, message = diagnostics.OK, f'serving {len(clients)} clients'
         self.pub_diag.publish(diagnostic_array(
             f'{self.get_fully_qualified_name()}: bridge', 'foxglove', level, message, values,
             self.get_clock().now().to_msg()))
