@@ -168,7 +168,7 @@ def test_the_config_and_data_files_are_installed_under_share(colcon_workspace):
         source = REPO / 'src' / package / subdir
         share = colcon_workspace.install / package / 'share' / package / subdir
         wanted = sorted(str(p.relative_to(source)) for p in source.rglob('*')
-                        if p.is_file() and p.suffix in ('.yaml', '.xml'))
+                        if p.is_file() and p.suffix in ('.yaml', '.xml', '.json'))
         assert wanted, source
         assert sorted(str(p.relative_to(share)) for p in share.rglob('*') if p.is_file()) == (
             wanted)
