@@ -126,14 +126,16 @@ class CameraNode(FishNode):
         self._angles = {}  # stamp -> joint angles, the last few
         self._pending = None  # (stamp, odom) of a due frame waiting for its joint states
         if self.camera.config.body_points:
-            # every joint state, not the newest only: a frame's angles are its stamp's (the
-            # sim stamps odom and joint states alike). With depth 1 the ones that came while
-            # a frame was drawn were lost, and a frame took the nearest, up to a period
-            # away: 2-4 degrees on the tail joint. They are small and cheap to store.
+            # the newest joint states too: a frame's angles are its stamp's, else those
+            # interpolated between the two around it. (Not a deeper queue: the executor
+            # takes one message per subscription per wait, so while slow frames are drawn
+            # in the callback a deep queue falls behind by up to its depth, and frames then
+            # have no angles within NEAREST_S: no markers at all, with noise at 1280 x 720.
+            # Drawing in a thread of its own would let it keep every state.)
             sensor = qos.for_topic(contract.TOPIC_JOINT_STATES)
             self.create_subscription(
                 JointState, contract.TOPIC_JOINT_STATES, self._on_joints,
-                QoSProfile(depth=ANGLES_KEPT, reliability=sensor.reliability,
+                QoSProfile(depth=1, reliability=sensor.reliability,
                            durability=sensor.durability))
         self.get_logger().info(f'virtual camera up: {p["camera_width"]} x '
                                f'{p["camera_height"]} {p["camera_encoding"]} at '
