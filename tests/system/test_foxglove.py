@@ -103,7 +103,11 @@ def test_a_client_published_c_turn_changes_the_gait_and_a_late_client_gets_the_g
     probe.spin_until(lambda: any(i.node_name == 'foxglove' for i in
                                  probe.node.get_publishers_info_by_topic('/fish/gait_command')),
                      30.0, 'the bridge publishing gait_command')
-    # the cpg and the probe must have matched the bridge's publisher (volatile QoS)
+    # the cpg and the probe must have matched the bridge's publisher (volatile QoS): wait
+    # for the match, not a fixed time (1 s alone missed it with both cores busy)
+    sub = [s for s in probe.node.subscriptions if s.topic_name == '/fish/gait_command'][0]
+    probe.spin_until(lambda: sub.get_publisher_count() >= 1, 60.0,
+                     "the probe matched to the bridge's gait_command publisher")
     probe.spin_for(1.0)
     pilot.publish(cid, cdr_string('c_turn'))
     probe.spin_until(lambda: any(yaml.safe_load(m.data)['motion_class'] == 'c_turn'
