@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint bench stress soak pilot-tank clean
+.PHONY: setup demo test lint bench long stress soak pilot-tank clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_cpg.py
+
+# Not part of CI: the minutes-long scenarios over DDS (the live rectangle lap); their short
+# offline counterparts run in `make test`.
+long: $(STAMP)
+	$(BIN)/python -m pytest -q -m long --durations=10
 
 # Not part of CI: the system tests RUNS times unloaded and RUNS times with every core busy,
 # a table of test x run and every failure's message (see benchmarks/stress.py).

@@ -317,6 +317,22 @@ def record_main(args):
         return _record(args, node, stop)
 
 
+def _drain(node, recorder, quiet_s=0.2, limit_s=1.0):
+    """On Ctrl-C, write what had already reached the recorder's queues: spin until nothing
+    more came for ``quiet_s`` (at most ``limit_s``), so a stop loses no delivered message."""
+    import rclpy
+
+    deadline = time.monotonic() + limit_s
+    seen, quiet_since = -1, time.monotonic()
+    while rclpy.ok() and time.monotonic() < deadline and not recorder.failed:
+        rclpy.spin_once(node, timeout_sec=0.02)
+        total = sum(recorder.counts.values())
+        if total != seen:
+            seen, quiet_since = total, time.monotonic()
+        elif time.monotonic() - quiet_since >= quiet_s:
+            return
+
+
 def _record(args, node, stop):
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -337,6 +353,8 @@ def _record(args, node, stop):
                 print(f'  {sum(recorder.counts.values())} messages, '
                       f'{recorder.bytes / 1e6:.1f} MB, {len(recorder.counts)} topics',
                       flush=True)
+        if stop.is_set() and not recorder.failed:
+            _drain(node, recorder)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BagError as exc:

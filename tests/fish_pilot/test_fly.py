@@ -102,3 +102,30 @@ def test_in_a_cross_current_integral_los_holds_the_line_and_plain_los_drifts_dow
     assert rms[8.0] < 0.05, rms
     assert np.mean(offsets[0.0]) > 0.08, rms  # downstream, as the closed form says
     assert rms[0.0] > 2.0 * rms[8.0], rms
+
+
+LAP = [(0.7, 0.6), (2.3, 0.6), (2.3, 1.4), (0.7, 1.4)]  # 1.6 x 0.8 m, the tank centred
+
+
+@pytest.mark.parametrize('camera', [
+    Camera(),
+    # what a busy machine gives the live loop: frames at half the rate, 150 ms late, noisy
+    Camera(rate=15.0, delay_s=0.15, noise_m=0.003, noise_rad=0.02, seed=1),
+], ids=['clean', 'late_noisy'])
+def test_a_looped_rectangle_is_lapped_through_every_corner_inside_the_walls(camera):
+    """The live lap (tests/system/test_closed_loop.py, `make long`) in the offline loop,
+    where its time is the simulator's and so can be bounded: one lap within 120 s."""
+    pilot = default_pilot()
+    text = 'path ' + ' '.join(f'{x} {y}' for x, y in LAP) + ' loop'
+    r = fly(pilot, [(0.0, text)], 130.0, pose=(1.5, 1.0, 0.0), camera=camera)
+    head, t = r.trajectory.head_pose()[0], r.trajectory.t
+    d = [np.hypot(head[:, 0] - cx, head[:, 1] - cy) for cx, cy in LAP]
+    first = int(np.argmax(d[0] <= 0.15))
+    assert d[0][first] <= 0.15, f'first corner missed by {d[0].min():.3f} m'
+    later = np.nonzero((d[0] <= 0.15) & (t > t[first] + 10.0))[0]
+    assert later.size, 'the first corner was not reached a second time'
+    misses = [float(di[first:later[0] + 1].min()) for di in d]
+    assert max(misses) <= 0.15, f'closest approach to each corner: {misses}'
+    assert t[later[0]] - t[first] < 120.0
+    assert r.states[-1][1]['laps'] >= 1
+    assert int(r.trajectory.wall_contacts[0]) == 0

@@ -145,7 +145,9 @@ class FishUp:
                 found.append(int(entry))
         return found
 
-    def stop(self, sig=2, timeout=10):
+    def stop(self, sig=2, timeout=60):
+        """Signal `fish up` and wait for it (``timeout`` s, then SIGKILL): it stops its
+        nodes within its own graces (up to ~15 s), longer on a busy machine."""
         import signal as sg
 
         if self.proc.poll() is None:

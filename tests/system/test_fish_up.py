@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -19,6 +20,10 @@ NO_CAMERA = ['--set', 'sim.camera_rate=0.0']
 def yaw_of(msg):
     q = msg.pose.pose.orientation
     return 2.0 * math.atan2(q.z, q.w)
+
+
+def stamp_of(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
 def fish(*args, timeout=30):
@@ -36,11 +41,16 @@ def test_ready_commanded_from_another_process_and_all_gone_after_sigint(fish_up,
     assert 'motion_class: cruising_straight' in gaits[-1].data
     out = fish('gait', 'c_turn')
     assert out.returncode == 0, out.stderr
-    probe.spin_until(lambda: 'motion_class: c_turn' in gaits[-1].data, 5, 'the c_turn gait')
-    probe.spin_for(2.0)
-    n = len(odom)
-    probe.spin_for(2.0)
-    turn = yaw_of(odom[-1]) - yaw_of(odom[n])
+    probe.spin_until(lambda: 'motion_class: c_turn' in gaits[-1].data, 30, 'the c_turn gait')
+    # the turn over 2 s of the sim's stamps, from 2 s after the gait came: on a busy machine
+    # the sim runs slower than the wall clock, and a wall-clock window saw less of the turn
+    t0 = stamp_of(odom[-1])
+    probe.spin_until(lambda: stamp_of(odom[-1]) >= t0 + 4.0, 120, '4 s of sim time')
+    at = [stamp_of(m) for m in odom]
+    a = odom[next(i for i, t in enumerate(at) if t >= t0 + 2.0)]
+    b = odom[next(i for i, t in enumerate(at) if t >= t0 + 4.0)]
+    assert stamp_of(b) - stamp_of(a) == pytest.approx(2.0, abs=0.05)
+    turn = yaw_of(b) - yaw_of(a)
     turn = (turn + math.pi) % (2 * math.pi) - math.pi
     assert turn < -math.radians(20)  # clockwise: the c_turn has B > 0
     run.proc.send_signal(signal.SIGINT)

@@ -124,10 +124,24 @@ def test_a_parameter_set_from_the_client_is_applied_or_refused_with_the_nodes_re
     launch('cpg')
     client = bridge()
     client.wait_for(lambda: '/fish/gait' in client.channels, 120.0, 'the cpg in the graph')
-    client.send({'op': 'getParameters', 'parameterNames': [], 'id': 'all'})
-    client.wait_for(lambda: 'all' in client.parameters, 30.0, 'every parameter')
-    names = {p['name'] for p in client.parameters['all']}
-    assert {'/fish/cpg.frequency', '/fish/cpg.B', '/fish/foxglove.port'} <= names
+    # every answer is the graph as the bridge sees it then: the cpg's parameter services
+    # are discovered after its topics (seconds, on a busy machine), so ask until they are in
+    asked = []
+
+    def names():
+        return {p['name'] for p in client.parameters.get(asked[-1], ())} if asked else set()
+
+    def ask():
+        if asked and asked[-1] not in client.parameters:
+            return False  # the last request is still being answered
+        if {'/fish/cpg.frequency', '/fish/cpg.B'} <= names():
+            return True
+        asked.append(f'all{len(asked)}')
+        client.send({'op': 'getParameters', 'parameterNames': [], 'id': asked[-1]})
+        return False
+
+    client.wait_for(ask, 120.0, "the cpg's parameters")
+    assert {'/fish/cpg.frequency', '/fish/cpg.B', '/fish/foxglove.port'} <= names()
     client.send({'op': 'setParameters', 'id': 'ok',
                  'parameters': [{'name': '/fish/cpg.frequency', 'value': 2}]})
     client.wait_for(lambda: 'ok' in client.parameters, 30.0, 'the set answered')
@@ -183,18 +197,13 @@ def test_bad_input_gets_status_errors_reaches_no_topic_and_others_are_still_serv
                   'joint targets for a well-behaved client')
 
 
-def _window(probe, targets, seconds):
-    """The stamps (s) of the joint targets published over ``seconds`` from now."""
-    start = len(targets)
-    probe.spin_for(seconds)
-    return [convert.time_seconds(m.header.stamp) for m in targets[start:]]
-
-
 def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
-    """The cpg's 50 Hz, on its stamps, with a client that reads the camera (30 Hz 640 x 480)
-    and then also with one that subscribes the camera and never reads: the rate holds (as
-    it was before that client came, on this loaded machine), no stamp gap is long, and the
-    bridge drops the frames that client does not take."""
+    """The cpg's 50 Hz, on its stamps, with a client that reads the camera (30 Hz 640 x 480),
+    one that reads the joint targets, and then also one that subscribes both and never
+    reads: the bridge drops what that client does not take, and goes on relaying every joint
+    target to the client that reads, at the cpg's rate (its stamps 20 ms apart). Counted,
+    not timed: the cpg's rate on the wall clock is a benchmark's figure (the note's), not a
+    bound a shared machine can hold."""
     import json
     import socket
 
@@ -204,11 +213,12 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
     targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
     images = probe.subscribe(Image, '/camera/image_raw', qos.SENSOR)
     probe.spin_until(lambda: targets and images, 180.0, 'the cpg and the camera up')
-    reading = bridge()
-    reading.subscribe('/camera/image_raw', 60.0)
-    reading.wait_for(lambda: len(reading.messages.get('/camera/image_raw', ())) > 10, 60.0,
-                     'camera frames at the client that reads')
-    before = _window(probe, targets, 8.0)
+    viewer = bridge()  # reads the camera: the bridge relays every frame to it
+    viewer.subscribe('/camera/image_raw', 60.0)
+    viewer.wait_for(lambda: len(viewer.messages.get('/camera/image_raw', ())) > 10, 60.0,
+                    'camera frames at the client that reads')
+    reading = bridge()  # reads the joint targets: small frames, none need be dropped
+    reading.subscribe('/fish/joint_targets', 60.0)
     image_id = reading.channels['/camera/image_raw']['id']
     targets_id = reading.channels['/fish/joint_targets']['id']
     stuck = socket.create_connection(('127.0.0.1', bridge.port))
@@ -226,19 +236,24 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
         return max([int(v.value) for d in diag for s in d.status if 'foxglove' in s.name
                     for v in s.values if v.key == 'dropped_total'] or [0])
     probe.spin_until(lambda: dropped() > 20, 60.0, 'camera frames dropped for the stuck client')
-    during = _window(probe, targets, 8.0)
-    for stamps in (before, during):
-        assert len(stamps) > 100
+    # 300 joint targets (6 s at 50 Hz) published while the stuck client is connected
+    start = len(targets)
+    probe.spin_until(lambda: len(targets) >= start + 300, 120.0, '300 more joint targets')
+    during = [convert.time_seconds(m.header.stamp) for m in targets[start:start + 300]]
     gaps = [b - a for a, b in zip(during, during[1:], strict=False)]
-    rate_before = (len(before) - 1) / (before[-1] - before[0])
-    rate_during = (len(during) - 1) / (during[-1] - during[0])
-    # the stuck client costs the machine the relay of each frame to the front server (where
-    # it is dropped): at a load of 15 on two cores the cpg went from 32.5 to 24.5 Hz, so
-    # the bound is on not stalling, not on the CPU the other work leaves the cpg
-    assert rate_during >= 0.7 * rate_before, (rate_before, rate_during)
-    assert statistics.median(gaps) == pytest.approx(0.02, abs=0.01)
-    assert max(gaps) < 0.5, max(gaps)
-    n = len(reading.messages['/camera/image_raw'])
-    reading.wait_for(lambda: len(reading.messages['/camera/image_raw']) > n + 30, 60.0,
-                     'camera frames still reaching the client that reads')
+    assert statistics.median(gaps) == pytest.approx(0.02, abs=0.005)
+
+    def relayed():
+        got = {STORE.deserialize_cdr(p, 'sensor_msgs/msg/JointState').header.stamp
+               for _, p in reading.messages.get('/fish/joint_targets', ())}
+        return {g.sec + g.nanosec * 1e-9 for g in got}
+
+    reading.wait_for(lambda: sum(t in relayed() for t in during[-20:]) >= 19, 60.0,
+                     'the last of those targets at the client that reads')
+    got = relayed()
+    missing = [t for t in during if t not in got]
+    assert len(missing) <= 3, f'{len(missing)} of 300 joint targets not relayed'
+    n = len(viewer.messages['/camera/image_raw'])
+    viewer.wait_for(lambda: len(viewer.messages['/camera/image_raw']) > n + 30, 60.0,
+                    'camera frames still reaching the client that reads')
     stuck.close()

@@ -355,9 +355,11 @@ class FoxgloveBridge(FishNode):
         if entry is None or len(data) < 4:
             return
         # a publisher created for this client matches its subscribers after discovery (up
-        # to seconds): a volatile message sent before that would be lost, so wait for it
+        # to seconds): a volatile message sent before that would be lost, so wait until it
+        # has matched every subscription the graph shows (or MATCH_WAIT_S has passed)
         deadline = self._created.get(entry[0], 0.0) + MATCH_WAIT_S
-        while entry[1].get_subscription_count() == 0 and time.monotonic() < deadline:
+        while time.monotonic() < deadline and entry[1].get_subscription_count() < max(
+                1, self.count_subscribers(entry[0])):
             time.sleep(0.05)
         try:
             entry[1].publish(bytes(data))
@@ -368,21 +370,28 @@ class FoxgloveBridge(FishNode):
 
     # --- parameters -----------------------------------------------------------------------
 
-    def _call(self, cache, srv_type, name, request):
-        """Call service ``name`` and wait (from an SDK thread: the executor answers)."""
+    def _call(self, cache, srv_type, name, request, tries=1):
+        """Call service ``name`` and wait (from an SDK thread: the executor answers).
+
+        ``tries`` > 1 for a call that may be repeated (a get or a list): a new client's
+        first request can reach a node before the node's reply writer has matched the
+        client, and that reply is lost (ROS 2 checks only the request side on
+        wait_for_service), so a call that timed out is sent again."""
         with self._lock:
             cli = cache.get(name)
             if cli is None:
                 cli = cache[name] = self.create_client(srv_type, name)
         if not cli.wait_for_service(timeout_sec=self.p['ros_timeout']):
             raise TimeoutError(f'{name} is not available')
-        done = threading.Event()
-        future = cli.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(self.p['ros_timeout']):
+        for _ in range(tries):
+            done = threading.Event()
+            future = cli.call_async(request)
+            future.add_done_callback(lambda _, d=done: d.set())
+            if done.wait(self.p['ros_timeout']):
+                return future.result()
             future.cancel()
-            raise TimeoutError(f'{name} did not answer within {self.p["ros_timeout"]:g} s')
-        return future.result()
+        raise TimeoutError(f'{name} did not answer within {self.p["ros_timeout"]:g} s'
+                           + (f' ({tries} tries)' if tries > 1 else ''))
 
     def _parameter_nodes(self):
         services = {name for name, _ in self.get_service_names_and_types()}
@@ -391,12 +400,12 @@ class FoxgloveBridge(FishNode):
     def _get(self, node, names=None):
         if names is None:
             listed = self._call(self._param_clients, ListParameters,
-                                f'{node}/list_parameters', ListParameters.Request())
+                                f'{node}/list_parameters', ListParameters.Request(), tries=3)
             names = list(listed.result.names)
         if not names:
             return []
         got = self._call(self._param_clients, GetParameters, f'{node}/get_parameters',
-                         GetParameters.Request(names=names))
+                         GetParameters.Request(names=names), tries=3)
         out = []
         for name, value in zip(names, got.values, strict=False):
             out.append(_to_foxglove(f'{node}.{name}', value))
