@@ -243,10 +243,15 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
     gaps = [b - a for a, b in zip(during, during[1:], strict=False)]
     assert statistics.median(gaps) == pytest.approx(0.02, abs=0.005)
 
+    seen, decoded = set(), [0]
+
     def relayed():
-        got = {STORE.deserialize_cdr(p, 'sensor_msgs/msg/JointState').header.stamp
-               for _, p in reading.messages.get('/fish/joint_targets', ())}
-        return {g.sec + g.nanosec * 1e-9 for g in got}
+        frames = reading.messages.get('/fish/joint_targets', [])
+        for _, p in frames[decoded[0]:]:
+            s = STORE.deserialize_cdr(p, 'sensor_msgs/msg/JointState').header.stamp
+            seen.add(s.sec + s.nanosec * 1e-9)
+        decoded[0] = len(frames)
+        return seen
 
     reading.wait_for(lambda: sum(t in relayed() for t in during[-20:]) >= 19, 60.0,
                      'the last of those targets at the client that reads')
