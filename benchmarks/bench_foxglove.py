@@ -8,7 +8,11 @@ the message's header stamp (the publisher's clock; for the cpg's joint targets t
 of publishing, for the camera the simulated moment the frame shows) to its arrival at the
 client; then the bridge's own drop count from its /diagnostics, read through the bridge.
 
-    python benchmarks/bench_foxglove.py [--duration 20]
+    python benchmarks/bench_foxglove.py [--duration 20] [--stuck]
+
+``--stuck``: then a second client connects, subscribes the camera and the joint targets and
+never reads; the same figures again (the cpg's rate as a direct ROS subscriber sees it, on
+the wall clock: the figure tests/system/test_foxglove.py leaves to this script).
 """
 
 import argparse
@@ -68,6 +72,8 @@ def _ros_reference(measuring):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=20.0, help='measured seconds')
+    ap.add_argument('--stuck', action='store_true',
+                    help='measure again with a second client that never reads')
     args = ap.parse_args()
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(101, 200)))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -132,46 +138,75 @@ def main():
         ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
             {'id': i, 'channelId': channels[t]} for i, t in subs.items()]}))
         time.sleep(3.0)  # the ROS subscriptions match
-        measuring.set()
-        start = time.time()
-        time.sleep(args.duration)
-        measuring.clear()
-        took = time.time() - start
-        print(f'fish-foxglove, one client, {took:.1f} s, sim camera 30 Hz 640x480 rgb8, '
-              f'{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}')
-        print(f'{"topic":<22} {"msg/s":>7} {"MB/s":>6} {"latency median":>15} '
-              f'{"p99":>8} {"max":>8}')
-        for topic in TOPICS[:-1]:
-            rows = got[topic]
-            if not rows:
-                print(f'{topic:<22} none')
-                continue
-            lat = sorted((a - s) * 1e3 for a, s, _ in rows)
-            p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
-            mb_s = sum(r[2] for r in rows) / took / 1e6
-            print(f'{topic:<22} {len(rows) / took:7.1f} {mb_s:6.2f}'
-                  f' {statistics.median(lat):12.1f} ms {p99:6.1f} ms {lat[-1]:6.1f} ms')
-        if last_diag.get('raw'):
-            from rosbags.typesys import Stores, get_typestore
-
-            diag = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(
-                last_diag['raw'], 'diagnostic_msgs/msg/DiagnosticArray')
-            for status in diag.status:
-                if 'foxglove' in status.name:
-                    values = {v.key: v.value for v in status.values}
-                    print(f"bridge /diagnostics: dropped_total {values.get('dropped_total')}, "
-                          f"clients {values.get('clients')}")
-        print(f'{"direct ROS subscriber":<22} {"msg/s":>7} {"latency median":>15} {"p99":>8}')
-        for topic, rows in ros_got.items():
-            if rows:
-                lat = sorted((a - s) * 1e3 for a, s in rows)
-                p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
-                print(f'{topic:<22} {len(rows) / took:7.1f} {statistics.median(lat):12.1f} ms '
-                      f'{p99:6.1f} ms')
+        for phase in ('one client', 'and a client that never reads')[:2 if args.stuck else 1]:
+            if phase != 'one client':
+                stuck = _never_reading_client(port, channels)
+                time.sleep(3.0)
+            for rows in (*got.values(), *ros_got.values()):
+                rows.clear()
+            _measure(args.duration, measuring, got, ros_got, last_diag, phase)
+        if args.stuck:
+            stuck.close()
         ws.close()
     finally:
         stop_all(procs, timeout=5.0)
     return 0
+
+
+def _never_reading_client(port, channels):
+    """A client that subscribes the camera and the joint targets and never reads (its
+    receive buffer 4 kB), as tests/system/test_foxglove.py's."""
+    stuck = socket.create_connection(('127.0.0.1', port))
+    stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    stuck.sendall(b'GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
+                  b'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
+                  b'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1'
+                  b'\r\n\r\n')
+    data = json.dumps({'op': 'subscribe', 'subscriptions': [
+        {'id': 1, 'channelId': channels['/camera/image_raw']},
+        {'id': 2, 'channelId': channels['/fish/joint_targets']}]}).encode()
+    stuck.sendall(bytes([0x81, 0xFE]) + len(data).to_bytes(2, 'big') + b'\0\0\0\0' + data)
+    return stuck
+
+
+def _measure(duration, measuring, got, ros_got, last_diag, phase):
+    """One measured phase: the client's and a direct ROS subscriber's figures."""
+    measuring.set()
+    start = time.time()
+    time.sleep(duration)
+    measuring.clear()
+    took = time.time() - start
+    print(f'fish-foxglove, {phase}, {took:.1f} s, sim camera 30 Hz 640x480 rgb8, '
+          f'{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}')
+    print(f'{"topic":<22} {"msg/s":>7} {"MB/s":>6} {"latency median":>15} '
+          f'{"p99":>8} {"max":>8}')
+    for topic in TOPICS[:-1]:
+        rows = got[topic]
+        if not rows:
+            print(f'{topic:<22} none')
+            continue
+        lat = sorted((a - s) * 1e3 for a, s, _ in rows)
+        p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
+        mb_s = sum(r[2] for r in rows) / took / 1e6
+        print(f'{topic:<22} {len(rows) / took:7.1f} {mb_s:6.2f}'
+              f' {statistics.median(lat):12.1f} ms {p99:6.1f} ms {lat[-1]:6.1f} ms')
+    if last_diag.get('raw'):
+        from rosbags.typesys import Stores, get_typestore
+
+        diag = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(
+            last_diag['raw'], 'diagnostic_msgs/msg/DiagnosticArray')
+        for status in diag.status:
+            if 'foxglove' in status.name:
+                values = {v.key: v.value for v in status.values}
+                print(f"bridge /diagnostics: dropped_total {values.get('dropped_total')}, "
+                      f"clients {values.get('clients')}")
+    print(f'{"direct ROS subscriber":<22} {"msg/s":>7} {"latency median":>15} {"p99":>8}')
+    for topic, rows in ros_got.items():
+        if rows:
+            lat = sorted((a - s) * 1e3 for a, s in rows)
+            p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
+            print(f'{topic:<22} {len(rows) / took:7.1f} {statistics.median(lat):12.1f} ms '
+                  f'{p99:6.1f} ms')
 
 
 if __name__ == '__main__':
