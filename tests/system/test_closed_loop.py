@@ -1,6 +1,7 @@
 """The closed loop over real DDS: `fish up` with the sim, its virtual camera, the tracker and the
-pilot on head_pose, every node in its own process and on the sim's /clock. Every figure is taken from the odom stamps (sim time), never from a
-wall clock; the deadlines are generous waits, not bounds.
+pilot on head_pose, every node in its own process and on the sim's /clock. Every figure is
+taken from the odom stamps (sim time), never from a wall clock; the deadlines are generous
+waits, not bounds.
 """
 
 import math
