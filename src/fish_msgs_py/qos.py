@@ -113,7 +113,15 @@ def from_bag_qos(qos_list, depth=100):
 
 def subscription_qos(offered):
     """What a recorder asks for so it matches every publisher (rclpy profiles offered) and
-    drops nothing it can keep."""
-    return matching(((p.reliability == ReliabilityPolicy.RELIABLE,
-                      p.durability == DurabilityPolicy.TRANSIENT_LOCAL) for p in offered),
-                    200, reliable_when_none=False)
+    drops nothing it can keep.
+
+    Depth: 1000 for a reliable topic, 200 for a best-effort one. A reliable reader holds
+    the samples after a gap until the writer repairs it (Fast DDS's heartbeat comes every
+    3 s by default, later on a busy machine); with 200 at 100 Hz the gap was given up as lost
+    (12 of 300 joint targets, once, with both cores loaded). Best-effort topics carry the
+    camera's frames (2.7 MB each at 1280 x 720): 200 of them is already 540 MB.
+    """
+    offers = [(p.reliability == ReliabilityPolicy.RELIABLE,
+               p.durability == DurabilityPolicy.TRANSIENT_LOCAL) for p in offered]
+    reliable = bool(offers) and all(r for r, _ in offers)
+    return matching(offers, 1000 if reliable else 200, reliable_when_none=False)

@@ -30,7 +30,7 @@ node = Node('bag_test_publisher')
 # the contract's targets QoS keeps 5 messages for a reader that has not acknowledged them:
 # on a busy machine the recorder (writing 2.7 MB frames) fell behind that and 24 of 300
 # were lost before they reached it; here the writer keeps them all, so what is counted is
-# the recorder's keeping of what reached it (its own queue is 200 deep)
+# the recorder's keeping of what reached it (its own queue is 1000 deep: qos.subscription_qos)
 targets = node.create_publisher(JointState, '/fish/joint_targets',
                                 qos.keep_last(1000))
 images = node.create_publisher(Image, '/camera/image_raw', qos.SENSOR)
@@ -52,7 +52,8 @@ for at, kind, i in events:
         images.publish(img)
 print('published', n_targets, n_images, flush=True)
 from rclpy.duration import Duration
-targets.wait_for_all_acked(Duration(seconds=30))  # every target is in the recorder's queue
+acked = targets.wait_for_all_acked(Duration(seconds=30))  # every target at the recorder
+print('all acknowledged' if acked else 'NOT all acknowledged within 30 s', flush=True)
 time.sleep(0.5)
 node.destroy_node()
 rclpy.try_shutdown()
@@ -104,7 +105,7 @@ def test_a_recorded_bag_holds_every_message_published_with_valid_metadata(tmp_pa
     log, _ = rec.communicate(timeout=30)
     assert rec.returncode == 0, log.decode()
     counts = rosbags_counts(bag)
-    assert counts.get('/fish/joint_targets') == 300  # reliable: every one
+    assert counts.get('/fish/joint_targets') == 300, (out + log).decode()  # reliable: all
     # best effort: a frame the recorder is too busy to take is dropped by design. All 90
     # arrive on an idle machine (benchmarks/bench_bag.py); two thirds is a floor that a
     # machine with both cores loaded still meets, and far above the 2 of 90 that fragmented
