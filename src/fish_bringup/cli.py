@@ -224,12 +224,23 @@ def _add_track(sub):
         description='Run the tracker offline over every frame of a rosbag2 bag (its '
                     '/camera/image_raw; rosbags, no ROS graph needed) or of a video file '
                     '(needs opencv-python-headless) and write the head track as CSV '
-                    '(t, found, x, y, yaw, vx, vy, yaw_rate, confidence).')
+                    '(t, found, x, y, yaw, vx, vy, yaw_rate, confidence); with --body-markers '
+                    "also the measured joint angles, one column per joint of the robot "
+                    "(joint_1 .. joint_n, rad, the contract's sign: positive swings the tail "
+                    "to the fish's right; nan where not measured), for fish analyze --midline.")
     p.add_argument('source', metavar='VIDEO|BAG')
     p.add_argument('--output', '-o', required=True, metavar='CSV')
     p.add_argument('--topic', default=contract.TOPIC_IMAGE,
                    help='image topic in the bag (default: %(default)s)')
     _add_robot_argument(p)
+    from fish_tracker.body import BODY_MARKERS_HELP, BODY_PARAMETERS
+
+    g = p.add_argument_group("body markers (as the tracker node's parameters of these names)")
+    g.add_argument('--body-markers', type=int, default=0, metavar='N',
+                   help=BODY_MARKERS_HELP + '; default 0')
+    for name, (default, text, (low, high)) in BODY_PARAMETERS.items():
+        g.add_argument('--' + name.replace('_', '-'), type=float, default=None,
+                       metavar='VALUE', help=f'{text}; {low:g} .. {high:g}, default {default:g}')
     p.set_defaults(func=_run_track)
 
 
@@ -255,15 +266,26 @@ def _add_analyze(sub):
     p.add_argument('--output', '-o', default='analysis', help='folder (default %(default)s)')
     p.add_argument('--json', action='store_true', help='print the overall metrics as JSON')
     g = p.add_argument_group(
-        'midline (a bag: the measured body against the commanded one, like Fig. 18)')
+        'midline (the measured body against the commanded one, like Fig. 18: a bag, or a '
+        'track CSV of fish track --body-markers with --gait)')
     g.add_argument('--midline', action='store_true',
-                   help='compare the measured joint angles with the recorded joint targets: '
-                        'per joint the lag, amplitude ratio and RMS error, and the midlines '
-                        'at --phases phases of a cycle of each motion; writes midline.json '
-                        'and midline.png')
+                   help='compare the measured joint angles with the commanded ones (a bag: its '
+                        "recorded joint targets; a track CSV: --gait's steady cycle, its phase "
+                        'fitted): per joint the lag, amplitude ratio and RMS error, and the '
+                        'midlines at --phases phases of a cycle of each motion; writes '
+                        'midline.json and midline.png')
     g.add_argument('--measured', metavar='TOPIC', default=None,
-                   help='measured JointState topic (default: /fish/measured_joint_states '
-                        'when the bag has it, else /fish/joint_states)')
+                   help="a bag's measured JointState topic (default: "
+                        '/fish/measured_joint_states when the bag has it, else '
+                        '/fish/joint_states)')
+    g.add_argument('--gait', metavar='PRESET|YAML|FILE', default=None,
+                   help='a track CSV: the gait the fish swam (its commanded angles are this '
+                        "gait's steady cycle from the generator; the time offset that fits "
+                        'them best is reported, and the lags are from the joint that lags '
+                        'least): ' + GAIT_HELP + ' Or a YAML file of them (as fish gait '
+                        '--file takes). A bag needs none: its joint targets are recorded')
+    g.add_argument('--frequency', type=float, default=None, metavar='HZ',
+                   help="a track CSV: the frequency the fish swam at, in place of the gait's")
     g.add_argument('--phases', type=int, default=8, help='phases per cycle (default 8)')
     g.add_argument('--cycles', type=int, default=3,
                    help='the last N whole cycles of each motion are compared (default 3)')

@@ -1,10 +1,15 @@
-"""`fish analyze --midline BAG`: the measured midline against the commanded one (Fig. 18).
+"""`fish analyze --midline BAG|TRACK.csv`: the measured midline against the commanded one
+(Fig. 18).
 
-Reads the bag with rosbags (no ROS graph): the commanded joint angles from
+A bag is read with rosbags (no ROS graph): the commanded joint angles from
 ``/fish/joint_targets``, the measured ones from ``/fish/measured_joint_states`` (the tracker's
 body markers) when the bag has it, else ``/fish/joint_states`` (the sim's or the servo
-board's read-back), or ``--measured TOPIC``; the motions from ``/fish/gait``. The analysis is
-:mod:`fish_tracker.midline`.
+board's read-back), or ``--measured TOPIC``; the motions from ``/fish/gait``.
+
+A track CSV (`fish track --body-markers N`, a video's or a bag's frames) holds the measured
+joint angles only: the commanded ones are the steady cycle of ``--gait`` from fish_cpg's
+closed-form generator, laid onto the measured angles by the time offset that fits them best
+(the video's time origin is unknown). The analysis is :mod:`fish_tracker.midline`.
 """
 
 import json
@@ -137,47 +142,190 @@ def analyze(path, robot, measured=None, period=None, cycles=3, phases=8):
         'motions': motions, 'skipped': skipped})
 
 
+#: Commanded samples per period of the steady cycle the phase is fitted on (linear
+#: interpolation between them is off by about (2 pi / K)^2 / 8: 5e-6 of the amplitude).
+CYCLE_SAMPLES = 1000
+
+LAG_FROM_FIT = (
+    "lag_s: each joint's lag behind the command laid on by the fitted time offset (s; "
+    'positive: measured behind; within half a period). A video has no time origin, so a lag '
+    'common to every joint is not measurable: the offset absorbs it. lag_from_least_s: each '
+    'joint behind the joint that lags least, which is what a servo chain shows: read it for '
+    'how the lag grows towards the tail')
+
+
+def steady_joint_targets(gait, robot, t):
+    """The commanded joint angles (T, n) of ``gait``'s steady cycle at times ``t`` (s): the
+    closed-form generator of fish_cpg settled (b = B, m = M) with phi = 0 at t = 0, so
+    periodic in t with the gait's period; the chain fitted to ``robot``'s links."""
+    from fish_cpg.generator import GaitGenerator
+
+    gen = GaitGenerator(gait, robot.driven_link_lengths_m, robot.head_length_m, settled=True,
+                        joint_names=robot.joints)
+    b, m, phi = gen.oscillator.sample(np.mod(np.asarray(t, dtype=float), gait.period))
+    return np.atleast_2d(gen.joint_targets(b, m, phi))
+
+
+def resolve_gait(text, frequency=None):
+    """(Gait, label) of ``--gait`` (a preset, a YAML mapping, a YAML file) and
+    ``--frequency``; GaitCommandError (with the reason) for a bad one."""
+    from fish_cpg.motions import classify
+    from fish_msgs_py.gait import GaitCommand, read_gait_text
+
+    command = GaitCommand.parse(read_gait_text(text))
+    gait = command.resolve()
+    if frequency is not None:
+        gait = gait.replace(frequency=frequency)
+    return gait, command.motion or classify(gait)
+
+
+def analyze_track(path, robot, gait, label, cycles=3, phases=8):
+    """The midline report of a track CSV with measured joint angle columns against the
+    steady cycle of ``gait``, phase fitted (dict), raising MidlineError / TrackerError."""
+    from fish_tracker.midline import (
+        MidlineError,
+        analysis_window,
+        compare_motion,
+        fit_time_offset,
+    )
+    from fish_tracker.trajectory import read_joint_columns
+
+    names = list(robot.joints)
+    t, meas = read_joint_columns(path, names)
+    seen = np.isfinite(meas).any(axis=1)
+    if seen.sum() < 4:
+        raise MidlineError(
+            f'{path}: {int(seen.sum())} of its {t.size} tracked frames measured a joint angle: '
+            'at least 4 are needed (were the body markers in view, and tracked with the '
+            "robot's count?)")
+    period = gait.period
+    start, end = t[seen][0], t[seen][-1]
+    window = analysis_window(start, end, period, cycles)
+    if window is None:
+        raise MidlineError(f'{path}: the joints were measured over {end - start:.3f} s, less '
+                           f'than one period of the gait ({period:g} s): nothing to compare')
+    t0, t1 = window
+    inside = (t >= t0) & (t <= t1)
+    table = steady_joint_targets(gait, robot, period * np.arange(CYCLE_SAMPLES) / CYCLE_SAMPLES)
+    offset, fit_rms = fit_time_offset(t[inside], meas[inside], period, table)
+    # the command at the track's own stamps (exact: closed form), not on a finer grid: both
+    # sides are then sampled alike, so the harmonics above half the frame rate (a fast
+    # R = 10 stroke has them) fold into the fundamental of both alike, not of one only
+    cmd = steady_joint_targets(gait, robot, t + offset)
+    result = compare_motion(t, cmd, t, meas, robot.driven_link_lengths_m, period, window,
+                            phases=phases, joint_names=names)
+    lags = [j['lag_s'] for j in result['joints'] if np.isfinite(j['lag_s'])]
+    least = min(lags) if lags else np.nan
+    for j in result['joints']:
+        j['lag_from_least_s'] = j['lag_s'] - least
+    result.update(motion=label, gait=gait.as_dict(), time_offset_s=offset,
+                  time_offset_rms_error_rad=fit_rms)
+    return _clean({
+        'source': str(path), 'commanded': f'the steady {label} (fish_cpg), phase fitted',
+        'measured': 'its joint columns', 'robot': robot.name,
+        'time_offset_s': offset,
+        'time_offset': "the commanded angles at the track's time t are the steady gait's at "
+                       't + time_offset_s, where the steady gait starts its cycle (phi = 0) at '
+                       '0; fitted (0 .. period) to the least squared error over every joint '
+                       'and sample of the window',
+        'normalisation': "x from joint_1 towards the tail, y to the fish's right, both over "
+                         "the length behind the head (Fig. 18's unit line)",
+        'lag': LAG_FROM_FIT, 'motions': [result], 'skipped': []})
+
+
+#: Files `fish analyze --midline` takes for a video (it needs a track CSV of it).
+VIDEO_SUFFIXES = ('.mp4', '.avi', '.mov', '.mkv', '.webm', '.m4v', '.mpg', '.mpeg')
+
+
+def _is_bag(path):
+    return path.is_dir() or path.suffix in ('.mcap', '.db3')
+
+
+def _check_inputs(source, args):
+    """The reason ``args`` do not fit ``source`` (a bag or a track CSV), or None."""
+    gait, frequency = getattr(args, 'gait', None), getattr(args, 'frequency', None)
+    if _is_bag(source):
+        given = [o for o, v in (('--gait', gait), ('--frequency', frequency)) if v is not None]
+        if given:
+            return (f'{" and ".join(given)} {"is" if len(given) == 1 else "are"} not needed '
+                    f'for a bag: its commanded angles are its recorded {JOINT_TARGETS} and its '
+                    f'motions its {GAIT} (--period sets the period of a bag without it); '
+                    '--gait is for a track CSV')
+        return None
+    if source.suffix.lower() in VIDEO_SUFFIXES:
+        return (f'{source}: --midline takes a bag or a track CSV; track the video first: fish '
+                f'track {source} --body-markers N --output track.csv, then fish analyze '
+                'track.csv --midline --gait GAIT')
+    if gait is None:
+        return (f'{source}: a track CSV holds the measured joint angles only; the commanded '
+                'ones come from the gait the fish swam: give --gait PRESET|YAML|FILE (and '
+                "--frequency F when it swam at another frequency than the gait's)")
+    if getattr(args, 'period', None) is not None:
+        return ("--period: a track CSV's period is the gait's (1 / frequency); give "
+                '--frequency F to change it')
+    if getattr(args, 'measured', None) is not None:
+        return (f'--measured names a bag topic; the measured angles of {source.name} are its '
+                'joint columns')
+    return None
+
+
 def main(args):
+    from fish_msgs_py.errors import GaitCommandError
     from fish_msgs_py.robot import RobotError, load_robot
     from fish_tracker.errors import TrackerError
     from fish_tracker.midline import MidlineError
 
     source = Path(args.source)
     if not source.exists():
-        return _fail(f'{source}: no such bag')
-    if not (source.is_dir() or source.suffix in ('.mcap', '.db3')):
-        return _fail(f'{source}: --midline needs a bag with the joint targets and measured '
-                     'joint states (a track CSV holds neither; run fish track into a bag, or '
-                     'record the tracker)')
+        return _fail(f'{source}: no such bag or track CSV')
     if args.phases < 2 or args.cycles < 1:
         return _fail(f'--phases must be >= 2 and --cycles >= 1, received {args.phases}, '
                      f'{args.cycles}')
+    reason = _check_inputs(source, args)
+    if reason:
+        return _fail(reason)
     try:
         robot = load_robot(args.robot)
-        report = analyze(source, robot, measured=args.measured, period=args.period,
-                         cycles=args.cycles, phases=args.phases)
-    except (MidlineError, TrackerError, RobotError) as exc:
+        if _is_bag(source):
+            report = analyze(source, robot, measured=args.measured, period=args.period,
+                             cycles=args.cycles, phases=args.phases)
+        else:
+            try:
+                gait, label = resolve_gait(args.gait, getattr(args, 'frequency', None))
+            except GaitCommandError as exc:
+                return _fail(f'--gait {args.gait}: {exc}')
+            report = analyze_track(source, robot, gait, label, cycles=args.cycles,
+                                   phases=args.phases)
+    except (MidlineError, TrackerError, RobotError, GaitCommandError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     (out / 'midline.json').write_text(json.dumps(report, indent=2))
+    fitted = 'time_offset_s' in report
+    lag_key = 'lag_from_least_s' if fitted else 'lag_s'
     figure = None
     try:
         from fish_tracker.plots import plot_midlines
-        figure = plot_midlines(report, out / 'midline.png')
+        figure = plot_midlines(report, out / 'midline.png', lag_key=lag_key)
     except ImportError:
         print('fish: matplotlib is not installed: no figure', file=sys.stderr)
     if getattr(args, 'json', False):
         print(json.dumps(report['motions']))
         return 0
     print(f'{source.name}: {report["measured"]} against {report["commanded"]}')
+    if fitted:
+        m = report['motions'][0]
+        print(f'  phase fit: time offset {report["time_offset_s"]:.4f} s of the '
+              f'{m["period_s"]:g} s period (RMS error there '
+              f'{_fmt(m["time_offset_rms_error_rad"], 4)} rad); lags are from the joint that '
+              'lags least (the lag common to all is in the offset)')
     for m in report['motions']:
         w = m['window_s']
         print(f'  {m["motion"]}: {m["cycles"]} cycles {w[0]:.2f}-{w[1]:.2f} s, midline RMS '
               f'distance {_fmt(m["midline_rms_distance"], 4)} (unit line)')
         print('    joint      lag (ms)  amplitude ratio  RMS error (rad)')
         for j in m['joints']:
-            lag = None if j['lag_s'] is None else 1e3 * j['lag_s']
+            lag = None if j[lag_key] is None else 1e3 * j[lag_key]
             print(f'    {j["joint"]:9s} {_fmt(lag, 1):>8}  {_fmt(j["amplitude_ratio"], 3):>15}'
                   f'  {_fmt(j["rms_error_rad"], 4):>15}')
     for s in report['skipped']:

@@ -38,10 +38,13 @@ def track(args):
         return _fail(str(exc))
     if not results:
         return _fail(f'{args.source}: no frames to track')
-    write_track_csv(args.output, results)
+    body = tracker.config.body
+    write_track_csv(args.output, results, body.joint_names if body is not None else ())
     found = sum(r.found for r in results)
     print(f'{args.output}: {len(results)} frames, markers found in {found} '
           f'({100 * found / len(results):.1f} %)')
+    if body is not None:
+        _print_body(results, body)
     reasons = {}
     for r in results:
         if not r.found:
@@ -51,14 +54,46 @@ def track(args):
     return 0
 
 
+def _print_body(results, body):
+    """How many frames gave the body's joints, and each joint's share measured."""
+    import numpy as np
+
+    angles = np.array([r.joint_angles for r in results if r.joint_angles is not None])
+    print(f'  body markers ({body.count}): joints measured in {len(angles)} frames'
+          + (': ' + ', '.join(f'{name} {100 * np.isfinite(angles[:, j]).mean():.0f} %'
+                              for j, name in enumerate(body.joint_names))
+             if len(angles) else ''))
+    reasons = {}
+    for r in results:
+        if r.found and r.joint_angles is None:
+            reasons[r.body_state] = reasons.get(r.body_state, 0) + 1
+    for reason, n in sorted(reasons.items(), key=lambda kv: -kv[1])[:3]:
+        print(f'  no joints {n} x: {reason}')
+
+
 def _tracker(args):
-    """A tracker for the markers and the tank of ``--robot``."""
+    """A tracker for the markers and the tank of ``--robot``, with ``--body-markers`` (and
+    the body settings, named as the tracker node's parameters) when given."""
+    from fish_tracker.body import BODY_PARAMETERS, body_config
     from fish_tracker.tracker import Tracker, TrackerConfig
 
     robot = load_robot(getattr(args, 'robot', None))
+    values = {name: getattr(args, name) for name in BODY_PARAMETERS
+              if getattr(args, name, None) is not None}
+    for name, value in values.items():
+        low, high = BODY_PARAMETERS[name][2]
+        if not low <= value <= high:  # the node's parameter range
+            raise TrackerError(f'--{name.replace("_", "-")} must be {low:g} .. {high:g}, '
+                               f'received {value:g}')
+    count = getattr(args, 'body_markers', 0) or 0
+    if values and not count:
+        raise TrackerError(f'--{next(iter(values)).replace("_", "-")} sets the body markers: '
+                           "give --body-markers N too (the robot file's count, "
+                           f'{robot.body_markers.count} on {robot.name})')
+    body = body_config(robot, count, values)
     return Tracker(TrackerConfig(marker_distance_m=robot.markers.distance_m,
                                  marker_radius_m=robot.markers.radius_m,
-                                 tank_size=robot.tank.size))
+                                 tank_size=robot.tank.size, body=body))
 
 
 def _load(args):
@@ -102,6 +137,11 @@ def analyze(args):
         from fish_bringup import midline_cli
 
         return midline_cli.main(args)
+    given = [f'--{name}' for name in ('gait', 'frequency', 'measured')
+             if getattr(args, name, None) is not None]
+    if given:
+        return _fail(f'{", ".join(given)}: only with --midline (the measured joint angles '
+                     'against the commanded ones)')
     if not Path(args.source).exists():
         return _fail(f'{args.source}: no such bag or CSV')
     try:

@@ -117,6 +117,39 @@ class BodyConfig:
             raise TrackerError(str(exc)) from None
 
 
+#: ``body_markers``, the count of markers to find (the node's parameter, ``fish track``'s
+#: ``--body-markers``).
+BODY_MARKERS_HELP = ("body markers to find: 0 for none (default: the tracker as light as "
+                     "before), or the robot file's count (the prototype's 6: one per joint "
+                     'and the tail tip)')
+
+#: The settings of the body markers, as the tracker node's parameters and ``fish track``'s
+#: options (``--body-hue-min`` ...) name them: name -> (default, description, (low, high)).
+BODY_PARAMETERS = {
+    'body_hue_min': (BLUE.hue_min, 'body marker hue range start [deg]', (0, 360)),
+    'body_hue_max': (BLUE.hue_max, 'body marker hue range end [deg]', (0, 360)),
+    'body_sat_min': (BLUE.sat_min, 'body marker lowest saturation (0..1)', (0, 1)),
+    'body_val_min': (BLUE.val_min, 'body marker lowest value (0..1)', (0, 1)),
+    'body_spacing_tolerance': (BodyConfig.spacing_tolerance, 'accepted relative error of the '
+                               'distance between neighbouring body markers', (0.01, 0.49)),
+    'body_max_joint_angle': (BodyConfig.max_joint_angle, 'largest joint angle the body marker '
+                             'chain accepts [rad]', (0.05, 3.1)),
+}
+
+
+def body_config(robot, count, values=None):
+    """The :class:`BodyConfig` of ``count`` markers (0: None, no body markers) on ``robot``,
+    with the settings ``values`` ({name of :data:`BODY_PARAMETERS`: value}; a name not
+    given takes its default), or TrackerError naming what does not fit."""
+    values = {name: spec[0] for name, spec in BODY_PARAMETERS.items()} | dict(values or {})
+    return BodyConfig.from_robot(
+        robot, count,
+        colour=MarkerColour(values['body_hue_min'], values['body_hue_max'],
+                            values['body_sat_min'], values['body_val_min']),
+        spacing_tolerance=values['body_spacing_tolerance'],
+        max_joint_angle=values['body_max_joint_angle'])
+
+
 def hue_ranges_overlap(a, b):
     """Whether two colours' hue ranges (degrees, wrapping when min > max) share a hue."""
     def arcs(c):

@@ -13,6 +13,12 @@ signal's amplitude and phase; the amplitude ratio is measured over commanded, th
 phase difference over 2 pi f (positive: measured behind), taken within half a period. A
 servo's bandwidth shows as a lag and a ratio below 1. The RMS error is of the angles
 themselves, the commanded one interpolated linearly at the measured stamps.
+
+Without recorded commands (a video through `fish track`, whose time origin is unknown), the
+command is the gait's steady cycle and its phase is fitted (:func:`fit_time_offset`): the
+time offset that minimises the squared error over every joint. The lags are then behind that
+fitted phase: their common part went into the offset, and what is left says how the lag
+changes from joint to joint.
 """
 
 import numpy as np
@@ -157,6 +163,75 @@ def compare_motion(t_cmd, cmd, t_meas, meas, lengths, period, window, phases=8,
         'midline_rms_distance': float(np.sqrt(np.nanmean(dist ** 2)))
         if np.isfinite(dist).any() else np.nan,
     }
+
+
+def periodic_samples(table, period, s):
+    """A periodic signal sampled evenly over one period, at times ``s``, linearly.
+
+    Args:
+        table: (K, n): the signal at T k / K, k = 0 .. K - 1 (its value at T is row 0's).
+        period: T, s.
+        s: (R,) times, s (any: taken modulo T).
+
+    Returns:
+        (R, n).
+    """
+    table = np.asarray(table, dtype=float)
+    K = table.shape[0]
+    u = np.mod(np.asarray(s, dtype=float) / period, 1.0) * K
+    i = np.floor(u).astype(int) % K
+    w = (u - np.floor(u))[..., None]
+    return (1.0 - w) * table[i] + w * table[(i + 1) % K]
+
+
+def fit_time_offset(t, measured, period, command, grid=200):
+    """The time offset that lays a periodic command best onto measured joint angles.
+
+    When the commanded angles were not recorded with the measured ones (a video tracked by
+    `fish track`, whose time origin is unknown), they are a periodic command c(s) of known
+    shape but unknown phase: the measured angle at time t is compared with c(t + tau). tau is
+    the one minimising the squared error summed over every joint and sample, first on a grid
+    of ``grid`` offsets over one period, then refined by scipy's bounded scalar minimisation
+    within a grid step each side of the best.
+
+    Args:
+        t: (R,) measured times, s.
+        measured: (R, n) measured angles, rad (NaN: not seen, left out).
+        period: T, s.
+        command: (K, n) the command over one period, at T k / K (:func:`periodic_samples`).
+        grid: offsets tried over one period before refining.
+
+    Returns:
+        (tau in [0, T) s, RMS error at tau in rad).
+
+    Raises:
+        MidlineError: fewer than 4 measured angles.
+    """
+    from scipy.optimize import minimize_scalar
+
+    t = np.asarray(t, dtype=float)
+    measured = np.asarray(measured, dtype=float)
+    ok = np.isfinite(measured) & np.isfinite(t)[:, None]
+    if ok.sum() < 4:
+        raise MidlineError(f'{int(ok.sum())} measured joint angles: at least 4 are needed to '
+                           'fit the phase of the command')
+    rows, cols = np.nonzero(ok)
+    values = measured[rows, cols]
+
+    def cost(tau):
+        got = periodic_samples(command, period, t[rows] + tau)[np.arange(rows.size), cols]
+        return float(np.mean((values - got) ** 2))
+
+    taus = period * np.arange(grid) / grid
+    costs = [cost(tau) for tau in taus]
+    best = taus[int(np.argmin(costs))]
+    step = period / grid
+    res = minimize_scalar(cost, bounds=(best - step, best + step), method='bounded',
+                          options={'xatol': 1e-6 * period})
+    tau = float(res.x) if res.fun <= min(costs) else float(best)
+    rms = float(np.sqrt(cost(tau)))
+    tau = float(np.mod(tau, period))
+    return (0.0 if tau >= period else tau), rms
 
 
 def motion_segments(gait_times, gaits, t_start, t_end):

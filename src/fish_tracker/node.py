@@ -27,7 +27,7 @@ from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.params import int_range as _i
 from fish_msgs_py.robot import PROTOTYPE
 from fish_msgs_py.runner import run_node
-from fish_tracker.body import BLUE, BodyConfig
+from fish_tracker.body import BODY_MARKERS_HELP, BODY_PARAMETERS, body_config
 from fish_tracker.detect import GREEN, RED, BlobLimits, MarkerColour
 from fish_tracker.errors import TrackerError
 from fish_tracker.image import decode
@@ -63,15 +63,8 @@ PARAMETERS = {
     'rear_hue_max': (GREEN.hue_max, 'rear marker hue range end [deg]', _f(0, 360)),
     'rear_sat_min': (GREEN.sat_min, 'rear marker lowest saturation (0..1)', _f(0, 1)),
     'rear_val_min': (GREEN.val_min, 'rear marker lowest value (0..1)', _f(0, 1)),
-    'body_hue_min': (BLUE.hue_min, 'body marker hue range start [deg]', _f(0, 360)),
-    'body_hue_max': (BLUE.hue_max, 'body marker hue range end [deg]', _f(0, 360)),
-    'body_sat_min': (BLUE.sat_min, 'body marker lowest saturation (0..1)', _f(0, 1)),
-    'body_val_min': (BLUE.val_min, 'body marker lowest value (0..1)', _f(0, 1)),
-    'body_spacing_tolerance': (BodyConfig.spacing_tolerance, 'accepted relative error of '
-                               'the distance between neighbouring body markers',
-                               _f(0.01, 0.49)),
-    'body_max_joint_angle': (BodyConfig.max_joint_angle, 'largest joint angle the body '
-                             'marker chain accepts [rad]', _f(0.05, 3.1)),
+    **{name: (default, text, _f(*limits))
+       for name, (default, text, limits) in BODY_PARAMETERS.items()},
     'min_area': (_L.min_area, 'smallest marker blob [px]', _f(1, 1e6)),
     'max_area': (_L.max_area, 'largest marker blob [px]', _f(1, 1e7)),
     'min_fill': (_L.min_fill, 'lowest blob area over its bounding box (a disc: 0.785)',
@@ -245,11 +238,6 @@ class TrackerNode(FishNode):
             self.body_state or 'no frame yet', values)]
 
 
-BODY_MARKERS_HELP = ("body markers to find: 0 for none (default: the tracker as light as "
-                     "before), or the robot file's count (the prototype's 6: one per joint "
-                     'and the tail tip)')
-
-
 def config_from_parameters(p, robot=None):
     """A :class:`TrackerConfig` from the node's parameter values (a dict) and the robot."""
     robot = robot or PROTOTYPE
@@ -278,12 +266,7 @@ def config_from_parameters(p, robot=None):
         mono_threshold=p['mono_threshold'], filter_alpha=p['filter_alpha'],
         filter_beta=p['filter_beta'], image_points=image_points, tank_points=tank_points,
         tank_size=(p['tank_length_m'], p['tank_width_m']),
-        body=BodyConfig.from_robot(
-            robot, p.get('body_markers', 0),
-            colour=MarkerColour(p['body_hue_min'], p['body_hue_max'], p['body_sat_min'],
-                                p['body_val_min']),
-            spacing_tolerance=p['body_spacing_tolerance'],
-            max_joint_angle=p['body_max_joint_angle']))
+        body=body_config(robot, p.get('body_markers', 0), p))
 
 
 def _help():
@@ -293,7 +276,8 @@ def _help():
         'publishes /fish/head_pose (only when both markers are found),',
         '/fish/head_twist, /fish/tracker_state (latched) and /diagnostics; with body',
         'markers /fish/measured_joint_states and /fish/measured_body.', '',
-        f"  body_markers        default the robot's ({PROTOTYPE.body_markers.count})",
+        f'  body_markers        default 0 (none; the robot file has '
+        f'{PROTOTYPE.body_markers.count})',
         f'  {"":19} ' + BODY_MARKERS_HELP],
         PARAMETERS, width=19, derived=ROBOT_PARAMETERS)
 

@@ -68,14 +68,18 @@ def plot_track(track, analysis, output, title='', reference=None, tank=(3.0, 2.0
     return output
 
 
-def plot_midlines(report, output):
+def plot_midlines(report, output, lag_key='lag_s'):
     """Fig. 18: per motion, the measured joint points over the commanded midline at each phase
     of a cycle (normalised: the links behind the head span a unit line), and per joint the
     lag and amplitude ratio.
 
     Args:
-        report: :func:`fish_bringup.midline_cli.analyze`'s dict (``motions``).
+        report: :func:`fish_bringup.midline_cli.analyze`'s dict (``motions``), or
+            ``analyze_track``'s.
+        lag_key: the joints' lag to draw: ``lag_s``, or ``lag_from_least_s`` (a phase-fitted
+            command's: from the joint that lags least).
     """
+    lag_label = 'lag from the least, ms' if lag_key == 'lag_from_least_s' else 'lag, ms'
     motions = report['motions']
     fig, axes = plt.subplots(2, len(motions), figsize=(4.2 * len(motions) + 1, 7.5),
                              squeeze=False, gridspec_kw={'height_ratios': [1.6, 1]})
@@ -89,7 +93,8 @@ def plot_midlines(report, output):
             ax.plot(meas[:, 0], meas[:, 1], 'o', color=c, ms=4, mfc='none')
         ax.plot([], [], 'k-', lw=1.2, label='commanded (theory)')
         ax.plot([], [], 'ko', ms=4, mfc='none', label='measured')
-        ax.set_title(f'{m["motion"]} ({len(m["phases"])} phases)')
+        ax.set_title(f'{m["motion"]} ({len(m["phases"])} phases)' + (
+            f', time offset {m["time_offset_s"]:.3f} s' if 'time_offset_s' in m else ''))
         ax.set_xlabel('x / L (joint_1 to the tail)')
         ax.set_ylabel("y / L (fish's right +)")
         ax.set_aspect('equal', adjustable='datalim')
@@ -97,14 +102,14 @@ def plot_midlines(report, output):
         ax.legend(fontsize=8, loc='best')
         ax = axes[1, col]
         names = [j['joint'] for j in m['joints']]
-        lag = [np.nan if j['lag_s'] is None else 1e3 * j['lag_s'] for j in m['joints']]
+        lag = [np.nan if j[lag_key] is None else 1e3 * j[lag_key] for j in m['joints']]
         ratio = [np.nan if j['amplitude_ratio'] is None else j['amplitude_ratio']
                  for j in m['joints']]
         x = np.arange(len(names))
-        ax.bar(x - 0.2, lag, 0.4, color='tab:blue', label='lag, ms')
+        ax.bar(x - 0.2, lag, 0.4, color='tab:blue', label=lag_label)
         ax.set_xticks(x, names, fontsize=8)
         ax.set_xlim(-0.6, len(names) - 0.4)  # undriven joints (no lag) keep their place
-        ax.set_ylabel('lag, ms', color='tab:blue')
+        ax.set_ylabel(lag_label, color='tab:blue')
         twin = ax.twinx()
         twin.plot(x + 0.2, ratio, 's', color='tab:red')
         twin.axhline(1.0, color='tab:red', lw=0.8, ls=':')

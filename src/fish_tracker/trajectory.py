@@ -33,15 +33,32 @@ from fish_tracker.errors import TrackerError
 CSV_COLUMNS = ('t', 'found', 'x', 'y', 'yaw', 'vx', 'vy', 'yaw_rate', 'confidence')
 
 
-def write_track_csv(path, rows):
-    """Write track rows (dicts or :class:`~fish_tracker.tracker.TrackResult`) to CSV."""
+def write_track_csv(path, rows, joint_names=()):
+    """Write track rows (dicts or :class:`~fish_tracker.tracker.TrackResult`) to CSV.
+
+    Args:
+        joint_names: with body markers, the robot's joints (head to tail): one column each
+            after :data:`CSV_COLUMNS`, the measured angle in rad (the contract's sign), NaN
+            where not measured (a row's ``joint_angles`` None, or NaN in it). Empty: the
+            head's columns only.
+    """
+    joint_names = tuple(joint_names)
+    clash = sorted(set(joint_names) & set(CSV_COLUMNS))
+    if clash:
+        raise TrackerError(f'joint names {clash} clash with the track columns {CSV_COLUMNS}')
+
     def cells(r):
         get = r.get if isinstance(r, dict) else (lambda k: getattr(
             r, 'stamp' if k == 't' else k))
-        return [f'{float(get("t")):.6f}', int(bool(get('found')))] + [
+        out = [f'{float(get("t")):.6f}', int(bool(get('found')))] + [
             f'{float(get(k)):.6f}' for k in CSV_COLUMNS[2:]]
+        if joint_names:
+            angles = get('joint_angles')
+            angles = np.full(len(joint_names), np.nan) if angles is None else angles
+            out += [f'{float(a):.6f}' for a in angles]
+        return out
 
-    write_csv(path, CSV_COLUMNS, (cells(r) for r in rows), lineterminator='\r\n')
+    write_csv(path, CSV_COLUMNS + joint_names, (cells(r) for r in rows), lineterminator='\r\n')
 
 
 def read_track_csv(path):
@@ -49,23 +66,53 @@ def read_track_csv(path):
 
     A ``found`` column, when present, drops the rows where it is 0.
     """
+    return _read_csv(path, ('t', 'x', 'y', 'yaw'), 'a track CSV needs columns t, x, y, yaw')
+
+
+def read_joint_columns(path, joint_names):
+    """The measured joint angles of a ``fish track`` CSV with body markers: (t, angles), t
+    (R,) s and angles (R, n) rad in the order ``joint_names``, NaN where not measured; rows
+    where the head was lost (``found`` 0) are left out.
+
+    Raises:
+        TrackerError: the CSV lacks a joint's column (it was tracked without body markers, or
+            for another robot), with what to do.
+    """
+    data = _read_csv(path, ('t', *joint_names), None)
+    t = data['t']
+    order = np.argsort(t, kind='stable')
+    angles = np.column_stack([data[n] for n in joint_names]) if joint_names else np.empty(
+        (t.size, 0))
+    return t[order], angles[order]
+
+
+def _read_csv(path, columns, need):
+    """{column: float array} of ``columns`` over the rows whose ``found`` is not 0."""
     try:
         with open(path, newline='', encoding='utf-8') as f:
             reader = csv.DictReader(f)
-            missing = {'t', 'x', 'y', 'yaw'} - set(reader.fieldnames or ())
+            have = tuple(reader.fieldnames or ())
+            missing = [c for c in columns if c not in have]
+            if missing and need is not None:
+                raise TrackerError(f'{path}: {need}; missing {sorted(missing)} (it has '
+                                   f'{list(have)})')
             if missing:
+                joints = [c for c in columns if c != 't']
                 raise TrackerError(
-                    f'{path}: a track CSV needs columns t, x, y, yaw; missing '
-                    f'{sorted(missing)} (it has {reader.fieldnames})')
+                    f'{path} has no measured joint angle columns {missing} (its columns: '
+                    f'{", ".join(have)}): track with body markers: fish track --body-markers N '
+                    f"SOURCE --output {path} (N the robot file's count, 6 on the prototype), "
+                    f'and give --robot the robot of the run (joints {", ".join(joints)})')
             rows = list(reader)
     except OSError as exc:
         raise TrackerError(f'{path}: {exc.strerror}') from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise TrackerError(f'{path} is not a text CSV ({exc})') from None
     try:
         keep = [r for r in rows if r.get('found', '1') not in ('0', 'False', 'false')]
-        data = {k: np.array([float(r[k]) for r in keep]) for k in ('t', 'x', 'y', 'yaw')}
+        return {k: np.array([float(r[k]) for r in keep], dtype=float) for k in columns}
     except (TypeError, ValueError) as exc:
         raise TrackerError(f'{path}: a value is not a number ({exc})') from None
-    return data
 
 
 def clean_track(t, x, y, yaw):

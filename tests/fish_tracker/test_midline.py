@@ -11,8 +11,10 @@ from fish_tracker.midline import (
     analysis_window,
     chain_points,
     compare_motion,
+    fit_time_offset,
     fundamental,
     lag_and_ratio,
+    periodic_samples,
 )
 
 F = 1.3  # Hz
@@ -99,3 +101,43 @@ def test_too_little_data_is_refused():
     with pytest.raises(MidlineError, match='fewer than 4'):
         compare_motion(t, np.zeros((3, 1)), t, np.zeros((3, 1)), [0.1], 1.0, (0.0, 1.0))
     assert analysis_window(0.0, 0.5, 1.0, 3) is None
+
+
+def command_table(samples=1000, n=3):
+    """:func:`commanded` for ``n`` joints (each scaled and delayed along the body) over one
+    period, at T k / samples."""
+    s = T * np.arange(samples) / samples
+    return np.column_stack([(1 + 0.5 * j) * commanded(s - 0.05 * j) for j in range(n)])
+
+
+def test_periodic_samples_wrap_and_interpolate_the_table():
+    table = command_table()
+    s = np.array([0.0, 0.1234, T - 1e-9, 3 * T + 0.1234, -T + 0.1234])
+    got = periodic_samples(table, T, s)
+    want = np.column_stack([(1 + 0.5 * j) * commanded(s - 0.05 * j) for j in range(3)])
+    assert np.allclose(got, want, atol=1e-5)  # linear between 1000 samples a period
+
+
+@pytest.mark.parametrize('offset', [0.0, 0.01, 0.3 * T, 0.5 * T, T - 0.004])
+def test_the_fitted_time_offset_is_the_one_the_measured_angles_were_made_with(offset):
+    # 30 frames a second on a clock of its own (t = 512.3 s at the first), some not seen
+    t = 512.3 + np.arange(130) / 30
+    measured = np.column_stack([(1 + 0.5 * j) * commanded(t + offset - 0.05 * j)
+                                for j in range(3)])
+    measured[::4, 1] = np.nan
+    tau, rms = fit_time_offset(t, measured, T, command_table())
+    # the offset is the command's time at the measured t = 0
+    d = (tau - offset) % T
+    assert min(d, T - d) < 1e-5
+    assert 0 <= tau < T and rms < 1e-4
+
+
+def test_a_scaled_joint_leaves_the_fitted_offset_alone_and_too_few_angles_are_refused():
+    t = np.arange(100) / 25
+    measured = np.column_stack([(1 + 0.5 * j) * commanded(t + 0.2 - 0.05 * j)
+                                for j in range(3)])
+    measured[:, 1] *= 0.8  # a slow servo: smaller, same phase
+    tau, _ = fit_time_offset(t, measured, T, command_table())
+    assert tau == pytest.approx(0.2, abs=1e-3)
+    with pytest.raises(MidlineError, match='3 measured joint angles: at least 4'):
+        fit_time_offset(t[:3], measured[:3, :1], T, command_table())
