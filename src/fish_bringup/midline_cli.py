@@ -222,7 +222,7 @@ def analyze_track(path, robot, gait, label, cycles=3, phases=8):
                   time_offset_rms_error_rad=fit_rms)
     return _clean({
         'source': str(path), 'commanded': f'the steady {label} (fish_cpg), phase fitted',
-        'measured': 'its joint columns', 'robot': robot.name,
+        'measured': 'the joint columns', 'robot': robot.name,
         'time_offset_s': offset,
         'time_offset': "the commanded angles at the track's time t are the steady gait's at "
                        't + time_offset_s, where the steady gait starts its cycle (phi = 0) at '
