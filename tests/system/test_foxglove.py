@@ -253,8 +253,10 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
         decoded[0] = len(frames)
         return seen
 
-    reading.wait_for(lambda: sum(t in relayed() for t in during[-20:]) >= 19, 60.0,
-                     'the last of those targets at the client that reads')
+    # relayed in order: once a later target is at the client, every one of those that
+    # will come has come
+    reading.wait_for(lambda: max(relayed(), default=0.0) >= during[-1], 60.0,
+                     'a target as late as the last of those at the client that reads')
     got = relayed()
     missing = [t for t in during if t not in got]
     # the bridge drops rather than queues (its ROS subscription keeps 10, a client's buffer
