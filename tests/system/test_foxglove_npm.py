@@ -78,3 +78,10 @@ def test_the_npm_client_decodes_odom_as_ros_sees_it_and_its_c_turn_changes_the_g
     assert gaits[0] == 'cruising_straight'  # the latched gait, sent as it subscribed
     probe.spin_until(lambda: yaml.safe_load(gait[-1].data)['motion_class'] == 'c_turn', 30.0,
                      "the npm client's c_turn applied by the cpg")
+    # not asserted: that the cpg's c_turn gait comes back to this client. The bridge's ROS
+    # subscription gets it and logs it to the channel, but this client, which published
+    # the command on the same connection, missed it in 5 of 5 runs while the bridge
+    # waited for matching on the SDK's thread, and in 1 of 3 loaded runs since that wait
+    # moved to a thread of the bridge's own (the spec client's test, a watcher on another
+    # connection, always gets it). Open in issue 16.
+    assert gaits.count('cruising_straight') == 1, gaits

@@ -11,6 +11,7 @@ own parameter services: their validation, their refusals) and call the services 
 """
 
 import importlib
+import queue
 import sys
 import threading
 import time
@@ -127,6 +128,11 @@ class FoxgloveBridge(FishNode):
         self._client_pubs = {}  # topic -> rclpy publisher
         self._client_channels = {}  # (client id, client channel id) -> (topic, publisher)
         self._created = {}  # topic -> when the bridge's publisher of it was created
+        # client messages are published from a thread of the bridge's own, in order: the
+        # wait for a new publisher's matching must not hold the SDK's thread
+        self._outbox = queue.Queue()
+        threading.Thread(target=self._publish_client_messages, daemon=True,
+                         name='client-publish').start()
         self._offered_services = {}  # name -> type, offered to clients
         self._service_clients = {}
         self._param_clients = {}
@@ -354,19 +360,27 @@ class FoxgloveBridge(FishNode):
             entry = self._client_channels.get((client.id, client_channel_id))
         if entry is None or len(data) < 4:
             return
-        # a publisher created for this client matches its subscribers after discovery (up
-        # to seconds): a volatile message sent before that would be lost, so wait until it
-        # has matched every subscription the graph shows (or MATCH_WAIT_S has passed)
-        deadline = self._created.get(entry[0], 0.0) + MATCH_WAIT_S
-        while time.monotonic() < deadline and entry[1].get_subscription_count() < max(
-                1, self.count_subscribers(entry[0])):
-            time.sleep(0.05)
-        try:
-            entry[1].publish(bytes(data))
-        except Exception as exc:  # the node is shutting down under the SDK's thread
-            self.get_logger().warn(f'client message on {entry[0]} not published: {exc}')
-            return
-        self.client_messages += 1
+        self._outbox.put((entry, bytes(data)))
+
+    def _publish_client_messages(self):
+        while True:
+            item = self._outbox.get()
+            if item is None:
+                return
+            (topic, pub), data = item
+            # a publisher created for this client matches its subscribers after discovery
+            # (up to seconds): a volatile message sent before that would be lost, so wait
+            # until it has matched every subscription the graph shows (or MATCH_WAIT_S)
+            deadline = self._created.get(topic, 0.0) + MATCH_WAIT_S
+            try:
+                while time.monotonic() < deadline and pub.get_subscription_count() < max(
+                        1, self.count_subscribers(topic)):
+                    time.sleep(0.05)
+                pub.publish(data)
+            except Exception as exc:  # the node is shutting down
+                self.get_logger().warn(f'client message on {topic} not published: {exc}')
+                continue
+            self.client_messages += 1
 
     # --- parameters -----------------------------------------------------------------------
 
@@ -553,6 +567,7 @@ class FoxgloveBridge(FishNode):
     def destroy_node(self):
         self.front.stop()
         self.sdk.stop()
+        self._outbox.put(None)
         super().destroy_node()
 
 
