@@ -108,3 +108,39 @@ def test_the_check_above_sees_a_bag_opened_and_a_diagnostic_array_built():
     found = list(_imports(tree))
     assert ('rosbags.highlevel', 'AnyReader') in found
     assert ('diagnostic_msgs.msg', 'DiagnosticArray') in found
+
+
+#: Each package's one exception base: every exception class it defines derives from it.
+ERROR_BASES = {
+    'fish_bringup': 'fish_bringup.errors.BringupError',
+    'fish_cpg': 'fish_cpg.errors.CpgError',
+    'fish_dynamics_sim': 'fish_dynamics_sim.errors.SimError',
+    'fish_msgs_py': 'fish_msgs_py.errors.FishMsgsError',
+    'fish_pilot': 'fish_pilot.errors.PilotError',
+    'fish_servo_driver': 'fish_servo_driver.errors.ServoError',
+    'fish_tracker': 'fish_tracker.errors.TrackerError',
+}
+
+
+def test_every_exception_a_package_defines_derives_from_its_one_base():
+    import importlib
+    import inspect
+    import pkgutil
+
+    strays, read = [], 0
+    for package, base_path in ERROR_BASES.items():
+        module_name, base_name = base_path.rsplit('.', 1)
+        base = getattr(importlib.import_module(module_name), base_name)
+        root = importlib.import_module(package)
+        for info in pkgutil.walk_packages(root.__path__, package + '.'):
+            try:
+                module = importlib.import_module(info.name)
+            except ImportError:  # an optional extra (foxglove, dask) that is not installed
+                continue
+            read += 1
+            for name, cls in inspect.getmembers(module, inspect.isclass):
+                if (cls.__module__ == module.__name__ and issubclass(cls, BaseException)
+                        and not name.startswith('_') and not issubclass(cls, base)):
+                    strays.append(f'{module.__name__}.{name}')
+    assert read > 60  # the walk did reach the modules
+    assert not strays, f'exceptions outside their package base: {strays}'

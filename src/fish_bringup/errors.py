@@ -4,7 +4,13 @@ import sys
 
 
 class BringupError(Exception):
-    """Base of the errors of fish_bringup (bags, replay, the gait and pilot clients)."""
+    """Base of the errors of fish_bringup (bags, replay, the gait and pilot clients, the
+    Foxglove bridge)."""
+
+
+class BridgeError(BringupError, RuntimeError):
+    """The Foxglove bridge cannot serve, or a client sent what it cannot take; the base of
+    the bridge's errors."""
 
 
 def fail(message, code=2):

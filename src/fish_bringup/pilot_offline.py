@@ -16,6 +16,7 @@ from fish_dynamics_sim.errors import SimError
 from fish_dynamics_sim.simulator import DEFAULT_DT
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import PRESETS, GaitCommand
+from fish_msgs_py.progress import Progress
 from fish_msgs_py.robot import RobotError, load_robot
 from fish_msgs_py.tables import cell, write_csv
 from fish_pilot.config import SETTINGS, PilotConfig
@@ -84,7 +85,7 @@ def simulate_pilot(args):
         pilot.request(request, 0.0)  # refused here with the reason, before the long run
         pilot = Pilot(pilot.config, tank=robot.tank.size, body_length=sum(robot.lengths_m))
         started = time.perf_counter()
-        bar = offline.Progress(args.duration, 'pilot', enabled=not args.json)
+        bar = Progress(args.duration, 'pilot', enabled=not args.json)
         result = fly(pilot, [(0.0, request)], args.duration, model=model, pose=pose,
                      dt=args.dt or DEFAULT_DT, camera=camera, gait=gait,
                      backend=args.backend, progress=bar.update)

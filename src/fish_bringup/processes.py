@@ -144,7 +144,7 @@ def start_node(name, ros_args=(), env=None, stdout=None, stderr=None, params_fil
         namespace: remap the node's namespace (default: the node's own, /fish).
     """
     if name not in NODE_MODULES:
-        raise ValueError(f'unknown node {name!r}; known: {", ".join(NODE_MODULES)}')
+        raise ExecutableNotFoundError(f'unknown node {name!r}; known: {", ".join(NODE_MODULES)}')
     return start_module(NODE_MODULES[name], node_command_args(ros_args, params_file,
                                                               namespace),
                         env=env, stdout=stdout, stderr=stderr)

@@ -8,6 +8,8 @@ lets ``max_control`` of them pile up is a dead client (:class:`ClientTooSlow`).
 
 from collections import deque
 
+from fish_bringup.errors import BridgeError
+
 #: Default bytes buffered per client: four 640 x 480 rgb8 camera frames.
 DEFAULT_MAX_BYTES = 4 * 640 * 480 * 3 + 4096
 #: Default frames buffered per client.
@@ -16,7 +18,7 @@ DEFAULT_MAX_FRAMES = 256
 DEFAULT_MAX_CONTROL = 10000
 
 
-class ClientTooSlow(RuntimeError):
+class ClientTooSlow(BridgeError):
     """A client that does not read even the control frames (the connection is closed)."""
 
 

@@ -33,6 +33,7 @@ from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
+from fish_bringup.errors import BridgeError
 from fish_bringup.foxglove_bridge import parameters as pv
 from fish_bringup.foxglove_bridge.buffer import DEFAULT_MAX_BYTES, DEFAULT_MAX_FRAMES
 from fish_bringup.foxglove_bridge.compat import UPSTREAM, FrontServer
@@ -84,10 +85,6 @@ PARAMETERS = {
                     float_range(0.1, 60.0)),
     'diagnostics_period': (1.0, 'period of /diagnostics [s]', float_range(0.1, 60.0)),
 }
-
-
-class BridgeError(RuntimeError):
-    """The bridge cannot serve (the port is taken, the SDK failed): says what to do."""
 
 
 def _csv(text):

@@ -4,6 +4,8 @@ The type codes are rcl_interfaces/msg/ParameterType's; a ROS ParameterValue is h
 (type code, value), where value is the field of that type.
 """
 
+from fish_bringup.errors import BridgeError
+
 NOT_SET, BOOL, INTEGER, DOUBLE, STRING, BYTE_ARRAY = 0, 1, 2, 3, 4, 5
 BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY, STRING_ARRAY = 6, 7, 8, 9
 #: type code -> the field of rcl_interfaces/msg/ParameterValue holding it.
@@ -13,7 +15,7 @@ FIELDS = {BOOL: 'bool_value', INTEGER: 'integer_value', DOUBLE: 'double_value',
           DOUBLE_ARRAY: 'double_array_value', STRING_ARRAY: 'string_array_value'}
 
 
-class ParameterValueError(ValueError):
+class ParameterValueError(BridgeError, ValueError):
     """A value from a client that no ROS parameter type can hold."""
 
 

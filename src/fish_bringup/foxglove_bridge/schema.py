@@ -15,6 +15,8 @@ import re
 import sys
 from pathlib import Path
 
+from fish_bringup.errors import BridgeError
+
 SEPARATOR = '=' * 80
 
 #: The primitive field types of ROS 2 interface definitions.
@@ -25,7 +27,7 @@ PRIMITIVES = frozenset((
 _FIELD = re.compile(r'^\s*([A-Za-z][\w/]*)(?:<=\d+)?(?:\[[^\]]*\])?\s+([A-Za-z]\w*)(.*)$')
 
 
-class SchemaError(LookupError):
+class SchemaError(BridgeError, LookupError):
     """A message type whose definition cannot be found (says where it looked)."""
 
 
