@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import yaml
 
 from fish_msgs_py.gait import PRESETS
+from fish_msgs_py.robot import PROTOTYPE
 from fish_pilot.config import PilotConfig
 from fish_pilot.control import HeadingController, LineOfSight
 from fish_pilot.errors import PilotError
@@ -60,11 +61,17 @@ class Pilot:
 
     Args:
         config: :class:`PilotConfig`.
-        tank: the tank's (length, width), m; the margin comes from ``config``.
-        body_length: the fish's length, m (scales the look-ahead).
+        tank: the tank's (length, width), m; the margin comes from ``config`` (default:
+            the prototype robot file's tank).
+        body_length: the fish's length, m (scales the look-ahead; default: the
+            prototype's).
     """
 
-    def __init__(self, config=None, tank=(3.0, 2.0), body_length=0.545):
+    def __init__(self, config=None, tank=None, body_length=None):
+        if tank is None:
+            tank = (PROTOTYPE.tank.length_m, PROTOTYPE.tank.width_m)
+        if body_length is None:
+            body_length = PROTOTYPE.body_length_m
         self.body_length = float(body_length)
         self.tank_size = (float(tank[0]), float(tank[1]))
         self.filter = PoseFilter()
