@@ -7,7 +7,11 @@ Prints, asserts nothing:
     the worst forward-speed error of three sampled fish against fine single runs;
   * the numpy fallback on the same work, for comparison.
 
-Run: python benchmarks/bench_sim.py [--duration S] [--quick]
+With ``--steady N``: only the numba kernel's speed, the best of N repeats of one fish and of
+a batch of 20 (no accuracy runs), the figure to compare two versions of the kernel on a
+noisy machine (run it in turns from each tree, with ``NUMBA_NUM_THREADS=1``).
+
+Run: python benchmarks/bench_sim.py [--duration S] [--quick] [--steady N]
 """
 
 import argparse
@@ -67,12 +71,41 @@ def batch(n_fish, duration, dt, backend='auto', check=3):
     return steps / wall, worst
 
 
+def steady(repeats, duration, dt=DEFAULT_DT, n_batch=20):
+    """(one fish's sim-s per wall-s, a batch's fish-steps/s): the best of ``repeats``."""
+    gait = PRESETS['cruising_straight']
+    times, table = gait_targets(gait, duration + 0.5)
+    gaits = [gait.replace(B=float(b)) for b in np.linspace(0.0, 2.0, n_batch)]
+    tables = np.stack([gait_targets(g, duration + 0.5)[1] for g in gaits])
+    one, many = np.inf, np.inf
+    Simulator(FishModel(), dt=dt).run(times, table, 0.05)  # JIT warm-up
+    Simulator([FishModel()] * n_batch, dt=dt).run(times, tables, 0.05)
+    for _ in range(repeats):
+        sim = Simulator(FishModel(), dt=dt)
+        t0 = time.perf_counter()
+        sim.run(times, table, duration, record_dt=0.01)
+        one = min(one, time.perf_counter() - t0)
+        sim = Simulator([FishModel()] * n_batch, dt=dt)
+        t0 = time.perf_counter()
+        sim.run(times, tables, duration, record_dt=0.05)
+        many = min(many, time.perf_counter() - t0)
+    return duration / one, n_batch * round(duration / dt) / many
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=20.0, help='simulated s per run')
     parser.add_argument('--quick', action='store_true', help='shorter runs, fewer batches')
+    parser.add_argument('--steady', type=int, default=0, metavar='N',
+                        help='only the kernel speed, the best of N repeats (see the doc)')
     args = parser.parse_args()
     duration = 5.0 if args.quick else args.duration
+    if args.steady:
+        one, many = steady(args.steady, min(duration, 5.0))
+        print(f'kernel, best of {args.steady}: one fish {one:.1f} sim-s/wall-s, 20 fish '
+              f'{many:,.0f} fish-steps/s ({dynamics_numba.numba.config.NUMBA_NUM_THREADS} '
+              'numba threads)')
+        return
     print(f'python {platform.python_version()}, numpy {np.__version__}, numba '
           f'{dynamics_numba.numba.__version__ if dynamics_numba.AVAILABLE else "absent"}, '
           f'{os.cpu_count()} cores, {platform.machine()}')
