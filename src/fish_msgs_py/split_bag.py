@@ -37,6 +37,9 @@ EMPTY_START = 2**63 - 1
 TOPIC_KEYS = ('name', 'type', 'serialization_format', 'offered_qos_profiles',
               'type_description_hash')
 FILE_KEYS = ('path', 'starting_time', 'duration', 'message_count')
+#: rosbag2's order of the keys of an offered QoS profile (qos.cpp, convert<rclcpp::QoS>).
+QOS_KEYS = ('history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
+            'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions')
 
 
 def file_name(bag, index, storage):
@@ -44,24 +47,33 @@ def file_name(bag, index, storage):
     return f'{Path(bag).name}_{index}.{"mcap" if storage == "mcap" else "db3"}'
 
 
-def qos_string(profiles):
-    """``offered_qos_profiles`` as rosbag2 writes it into ``metadata.yaml``: one YAML string
-    (rosbags writes a list there, and a string of the same profiles into an MCAP channel),
-    keys in rosbag2's order."""
+def qos_list(profiles):
+    """``offered_qos_profiles`` as rosbag2 (version 9, Jazzy) writes it into
+    ``metadata.yaml``: a YAML sequence of mappings (``history: keep_last``, ``depth``, ...;
+    rosbag2_storage's ``convert<std::vector<rclcpp::QoS>>::encode``, whose ``decode`` refuses
+    anything but a sequence). A string of them (version 8 and older, and an MCAP channel's
+    metadata) is parsed into that list."""
     if isinstance(profiles, str):
-        return profiles
-    return yaml.safe_dump(list(profiles or []), sort_keys=False,
-                          default_flow_style=False).strip()
+        profiles = yaml.safe_load(profiles) if profiles.strip() else []
+    return [_ordered(p) for p in profiles or []]
+
+
+def _ordered(profile):
+    keys = [k for k in QOS_KEYS if k in profile] + [k for k in profile if k not in QOS_KEYS]
+    return {k: ({'sec': profile[k]['sec'], 'nsec': profile[k]['nsec']}
+                if isinstance(profile[k], dict) and set(profile[k]) == {'sec', 'nsec'}
+                else profile[k]) for k in keys}
 
 
 def _topic_metadata(topic):
     out = {k: topic[k] for k in TOPIC_KEYS if k in topic}
-    out['offered_qos_profiles'] = qos_string(topic.get('offered_qos_profiles'))
+    out['offered_qos_profiles'] = qos_list(topic.get('offered_qos_profiles'))
     return out
 
 
 def _topic_key(topic):
-    return tuple(topic.get(k, '') for k in TOPIC_KEYS)
+    return tuple(yaml.safe_dump(topic[k], sort_keys=True) if k == 'offered_qos_profiles'
+                 else topic.get(k, '') for k in TOPIC_KEYS)
 
 
 def merge_metadata(file_metadata, storage):
@@ -76,8 +88,8 @@ def merge_metadata(file_metadata, storage):
         The merged ``rosbag2_bagfile_information`` mapping, keys in rosbag2's order: the
         bag's start (earliest file start), duration (to the latest file end) and message
         count; per topic (name, type, format, QoS, hash) the summed count; every file in
-        ``relative_file_paths`` and ``files``. ``offered_qos_profiles`` is a YAML string,
-        as rosbag2 writes it (see :func:`qos_string`).
+        ``relative_file_paths`` and ``files``. ``offered_qos_profiles`` is a YAML
+        sequence, as rosbag2 writes it for version 9 (see :func:`qos_list`).
     """
     files, topics = [], {}
     for meta in file_metadata:

@@ -36,7 +36,12 @@ RELIABLE = Qos(history=QosHistory.KEEP_LAST, depth=10, reliability=QosReliabilit
 
 # A metadata.yaml as rosbag2 (Jazzy) writes it for a bag split in two MCAP files: the layout
 # of rosbag2_storage's yaml.hpp (BagMetadata, TopicMetadata, TopicInformation,
-# FileInformation) for version 9. It was transcribed, not produced here (no rosbag2 on PyPI).
+# FileInformation) and qos.cpp (rclcpp::QoS) on rosbag2's jazzy branch, for version 9. It was
+# transcribed, not produced here (no rosbag2 on PyPI). Version 9 writes offered_qos_profiles
+# as a YAML sequence with the policies' names; up to version 8 it was one YAML string with
+# the policies' numbers (as in rosbag2's own test bag
+# rosbag2_tests/resources/mcap/bag_with_topics_and_service_events, version 8), and Jazzy's
+# decoder of version 9 refuses a string there.
 ROSBAG2_JAZZY_SPLIT = """\
 rosbag2_bagfile_information:
   version: 9
@@ -51,11 +56,22 @@ rosbag2_bagfile_information:
         name: /chatter
         type: std_msgs/msg/String
         serialization_format: cdr
-        offered_qos_profiles: "- history: keep_last\\n  depth: 7\\n  reliability: reliable\\n\
-  durability: volatile\\n  deadline:\\n    sec: 9223372036\\n    nsec: 854775807\\n  lifespan:\\n\
-    sec: 9223372036\\n    nsec: 854775807\\n  liveliness: automatic\\n\
-  liveliness_lease_duration:\\n    sec: 9223372036\\n    nsec: 854775807\\n\
-  avoid_ros_namespace_conventions: false"
+        offered_qos_profiles:
+          - history: keep_last
+            depth: 7
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
         type_description_hash: STRING_HASH
       message_count: 20
   compression_format: ""
@@ -182,10 +198,16 @@ def test_the_metadata_has_every_field_rosbag2_writes_for_version_9(tmp_path):
     assert list(topic) == list(ref['topics_with_message_count'][0]['topic_metadata'])
     for key in ('version', 'storage_identifier', 'compression_format', 'compression_mode'):
         assert info[key] == ref[key], key
-    # the QoS is a YAML string as rosbag2's, holding what was offered
-    assert isinstance(topic['offered_qos_profiles'], str)
-    assert yaml.safe_load(topic['offered_qos_profiles'])[0]['reliability'] == 'reliable'
-    assert yaml.safe_load(topic['offered_qos_profiles'])[0]['durability'] == 'transient_local'
+    # the QoS is a YAML sequence as rosbag2's version 9, holding what was offered, its keys
+    # in rosbag2's order
+    offered, ref_qos = topic['offered_qos_profiles'], ref['topics_with_message_count'][0][
+        'topic_metadata']['offered_qos_profiles']
+    assert isinstance(offered, list) and len(offered) == 1
+    assert list(offered[0]) == list(ref_qos[0])
+    assert list(offered[0]['deadline']) == ['sec', 'nsec']
+    assert (offered[0]['history'], offered[0]['reliability'], offered[0]['durability'],
+            offered[0]['liveliness']) == ('keep_last', 'reliable', 'transient_local',
+                                          'automatic')
     # rosbags reads rosbag2's own file as it reads ours (the reference is a valid layout)
     ref_bag = tmp_path / 'ref'
     ref_bag.mkdir()
@@ -214,8 +236,7 @@ def test_one_file_gives_the_metadata_rosbags_writes_for_a_bag_of_one_file(tmp_pa
     for info in (plain, split):
         for entry in info['topics_with_message_count']:
             m = entry['topic_metadata']
-            m['offered_qos_profiles'] = split_bag.qos_string(m['offered_qos_profiles'])
-            m['offered_qos_profiles'] = yaml.safe_load(m['offered_qos_profiles'])
+            assert isinstance(m['offered_qos_profiles'], list)  # rosbags' v9 and ours
     assert split['relative_file_paths'] == ['split_0.mcap']
     assert split['files'][0]['path'] == 'split_0.mcap'
     for info in (plain, split):
