@@ -35,13 +35,19 @@ def npm_client():
     return CLIENT / 'client.js'
 
 
-def _run(script, port, seconds, *args):
-    return subprocess.Popen(['node', str(script), f'ws://127.0.0.1:{port}', str(seconds),
-                             *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _run(script, port, deadline, out, *args):
+    """The client, its JSON lines into the file ``out`` (stderr next to it).
+
+    A file, not a pipe: node writes to a pipe asynchronously, so lines that a pipe nobody
+    reads cannot take yet would wait in the client, and its exit would lose them (the first
+    64 KiB, a pipe's capacity, was all that came through)."""
+    with open(out, 'wb') as stdout, open(out.with_suffix('.err'), 'wb') as stderr:
+        return subprocess.Popen(['node', str(script), f'ws://127.0.0.1:{port}', str(deadline),
+                                 *args], stdout=stdout, stderr=stderr)
 
 
 def test_the_npm_client_decodes_odom_as_ros_sees_it_and_its_c_turn_changes_the_gait(
-        npm_client, launch, probe):
+        npm_client, launch, probe, tmp_path):
     port = free_port()
     launch('sim')
     launch('cpg')
@@ -50,13 +56,21 @@ def test_the_npm_client_decodes_odom_as_ros_sees_it_and_its_c_turn_changes_the_g
     gait = probe.subscribe(String, '/fish/gait', qos.LATCHED)
     probe.spin_until(lambda: odom and gait, 180.0, 'the sim and the cpg up')
     wait_for_server(port)
-    proc = _run(npm_client, port, 30, '--publish', 'c_turn', '/fish/odom', '/fish/gait')
-    probe.spin_until(lambda: proc.poll() is not None, 120.0, 'the npm client to finish')
-    out, err = proc.communicate()
-    assert proc.returncode == 0, err
-    events = [json.loads(line) for line in out.splitlines() if line.startswith('{')]
+    out = tmp_path / 'npm_client.jsonl'
+    # the client stops once it has 100 odometry messages and the cpg's c_turn gait, or at
+    # its deadline (a generous one: nothing here is timed)
+    proc = _run(npm_client, port, 120, out, '--publish', 'c_turn', '--count', '/fish/odom',
+                '100', '--until', '/fish/gait', 'motion_class: c_turn', '/fish/odom',
+                '/fish/gait')
+    probe.spin_until(lambda: proc.poll() is not None, 240.0, 'the npm client to finish')
+    assert proc.returncode == 0, out.with_suffix('.err').read_text()
+    events = [json.loads(line) for line in out.read_text().splitlines()
+              if line.startswith('{')]
     assert events[0] == {'event': 'open', 'subprotocol': 'foxglove.websocket.v1'}
     assert not [e for e in events if e['event'] in ('error', 'status')], events[:5]
+    assert events[-1] == {'event': 'done', 'reason': 'conditions'}, (
+        'the npm client did not get 100 odometry messages and the c_turn gait by its '
+        f'deadline: {[e for e in events if e["event"] != "message"]}')
     odoms = [e['message'] for e in events if e['event'] == 'message'
              and e['topic'] == '/fish/odom']
     ros = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in odom}
@@ -72,16 +86,15 @@ def test_the_npm_client_decodes_odom_as_ros_sees_it_and_its_c_turn_changes_the_g
             q.x, q.y)
         assert m['child_frame_id'] == theirs.child_frame_id
     assert matched >= 50
-    assert any(e['event'] == 'published' for e in events)
-    gaits = [yaml.safe_load(e['message']['data'])['motion_class'] for e in events
+    published = [i for i, e in enumerate(events) if e['event'] == 'published']
+    assert published
+    gaits = [(i, yaml.safe_load(e['message']['data'])['motion_class'])
+             for i, e in enumerate(events)
              if e['event'] == 'message' and e['topic'] == '/fish/gait']
-    assert gaits[0] == 'cruising_straight'  # the latched gait, sent as it subscribed
+    assert gaits[0][1] == 'cruising_straight'  # the latched gait, sent as it subscribed
     probe.spin_until(lambda: yaml.safe_load(gait[-1].data)['motion_class'] == 'c_turn', 30.0,
                      "the npm client's c_turn applied by the cpg")
-    # not asserted: that the cpg's c_turn gait comes back to this client. The bridge's ROS
-    # subscription gets it and logs it to the channel, but this client, which published
-    # the command on the same connection, missed it in 5 of 5 runs while the bridge
-    # waited for matching on the SDK's thread, and in 1 of 3 loaded runs since that wait
-    # moved to a thread of the bridge's own (the spec client's test, a watcher on another
-    # connection, always gets it). Open in issue 16.
-    assert gaits.count('cruising_straight') == 1, gaits
+    # the cpg's c_turn gait comes back to the client that published the command, after it
+    # published it, and the latched gait came once
+    assert 'c_turn' in [c for i, c in gaits if i > published[0]], gaits
+    assert [c for _, c in gaits].count('cruising_straight') == 1, gaits
