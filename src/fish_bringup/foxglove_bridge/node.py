@@ -313,6 +313,12 @@ class FoxgloveBridge(FishNode):
                 self._subscribe_ros(rec)
             last = rec.last
         if last is not None:
+            # client.id is the SDK's ClientId, not its SinkId: the SDK (0.30.3) does not
+            # expose a client's sink id to Python. The two coincide only because both are
+            # process-wide counters from 1 and each connected client takes one of each, and
+            # this process makes no other sink: an MCAP writer or a second server opened
+            # here would shift the sink ids, and the last message would go to another
+            # client or to none
             rec.channel.log(last, log_time=time.time_ns(), sink_id=client.id)
 
     def on_unsubscribe(self, client, channel):
