@@ -110,8 +110,12 @@ def test_a_client_published_c_turn_changes_the_gait_and_a_late_client_gets_the_g
                      "the probe matched to the bridge's gait_command publisher")
     probe.spin_for(1.0)
     pilot.publish(cid, cdr_string('c_turn'))
-    probe.spin_until(lambda: any(yaml.safe_load(m.data)['motion_class'] == 'c_turn'
-                                 for m in gait), 30.0, 'the c_turn gait')
+    # both, not the gait alone: one spin runs one callback, and the probe's gait callback
+    # (created first) can run before its gait_command one when both are ready (a loaded run
+    # stopped there and saw no command yet)
+    probe.spin_until(lambda: commands and any(
+        yaml.safe_load(m.data)['motion_class'] == 'c_turn' for m in gait), 30.0,
+        'the c_turn command and gait')
     assert [m.data for m in commands] == ['c_turn']
     watcher.wait_for(lambda: any(
         'motion_class: c_turn' in STORE.deserialize_cdr(p, 'std_msgs/msg/String').data
