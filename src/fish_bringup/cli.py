@@ -258,7 +258,11 @@ def _add_analyze(sub):
                     'radius of the head, from a bag (its /fish/head_pose, else its images '
                     'tracked, else /fish/odom) or a track CSV; writes analysis.json and '
                     "track.png (the path and speed/yaw rate over time, like the paper's Fig. "
-                    '21; with the odom path underneath when the bag has both).')
+                    '21; with the odom path underneath when the bag has both). For '
+                    'biologists: the tail-beat amplitude from the body markers (a track CSV '
+                    "of fish track --body-markers, a bag's /fish/measured_joint_states), the "
+                    'Strouhal number and the slip ratio (the gait: --gait for a CSV, a '
+                    "bag's /fish/gait); what the data lack is reported absent with the reason.")
     p.add_argument('source', metavar='BAG|CSV')
     p.add_argument('--period', type=float, default=None,
                    help="swimming period, s (default: the bag's gait, else 1 s)")
@@ -283,7 +287,9 @@ def _add_analyze(sub):
                         "gait's steady cycle from the generator; the time offset that fits "
                         'them best is reported, and the lags are from the joint that lags '
                         'least): ' + GAIT_HELP + ' Or a YAML file of them (as fish gait '
-                        '--file takes). A bag needs none: its joint targets are recorded')
+                        '--file takes). A bag needs none: its joint targets are recorded. '
+                        "Without --midline, a track CSV's gait sets the period and the wave "
+                        'number of the Strouhal number and the slip ratio')
     g.add_argument('--frequency', type=float, default=None, metavar='HZ',
                    help="a track CSV: the frequency the fish swam at, in place of the gait's")
     g.add_argument('--phases', type=int, default=8, help='phases per cycle (default 8)')

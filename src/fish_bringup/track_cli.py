@@ -12,6 +12,7 @@ from fish_tracker.errors import TrackerError
 
 HEAD_POSE = f'{contract.NAMESPACE}/{contract.TOPIC_HEAD_POSE}'
 ODOM = f'{contract.NAMESPACE}/{contract.TOPIC_ODOM}'
+MEASURED_JOINTS = f'{contract.NAMESPACE}/{contract.TOPIC_MEASURED_JOINT_STATES}'
 
 
 
@@ -96,13 +97,20 @@ def _tracker(args):
                                  tank_size=robot.tank.size, body=body))
 
 
-def _load(args):
-    """(track, reference or None, period, label) from a bag or a CSV."""
+def _load(args, robot):
+    """(track, reference or None, period, label, joints, gait mapping or None) from a bag or a
+    CSV; joints: the measured joint angles (R, n) row for row with the track, or the reason
+    there are none."""
     from fish_tracker import offline
-    from fish_tracker.trajectory import read_track_csv
+    from fish_tracker.trajectory import read_body_columns, read_track_csv
 
     if not _is_bag(args.source):
-        return read_track_csv(args.source), None, args.period or 1.0, Path(args.source).name
+        track = read_track_csv(args.source)
+        joints = read_body_columns(args.source, robot.joints)
+        if joints is None:
+            joints = (f'the track has no joint angle columns ({", ".join(robot.joints)}): '
+                      'track with body markers (fish track --body-markers N)')
+        return (track, None, args.period or 1.0, Path(args.source).name, joints, None)
     topics = offline.bag_topics(args.source)
     topic = args.topic
     if topic is None:
@@ -117,38 +125,128 @@ def _load(args):
     if topic not in topics:
         raise TrackerError(f'{args.source} has no {topic}; its topics: '
                            f'{", ".join(sorted(topics))}')
+    joints = (f'the tail tip needs the tracked body markers ({MEASURED_JOINTS} with '
+              f'{HEAD_POSE}); the bag has no {MEASURED_JOINTS}')
     if topic == contract.TOPIC_IMAGE:
         import numpy as np
         results = [r for r in offline.track_bag(args.source, _tracker(args)) if r.found]
         track = {k: np.array([getattr(r, 'stamp' if k == 't' else k) for r in results])
                  for k in ('t', 'x', 'y', 'yaw')}
+        joints = (f'the images are tracked here without body markers: fish track '
+                  f'--body-markers N {args.source} -o track.csv, then fish analyze track.csv '
+                  '--gait GAIT')
     else:
         track = offline.poses_from_bag(args.source, topic)
+        if topic != HEAD_POSE:
+            joints = (f'{topic} is not the tracked head: the tail tip needs the body markers '
+                      f'({MEASURED_JOINTS} with {HEAD_POSE})')
+        elif MEASURED_JOINTS in topics:
+            joints = _joints_at(args.source, track['t'], robot.joints)
     reference = offline.poses_from_bag(args.source, ODOM) if (
         ODOM in topics and topic != ODOM) else None
-    period = args.period or offline.gait_period_from_bag(args.source) or 1.0
-    return track, reference, period, f'{Path(args.source).name} {topic}'
+    from fish_bringup.midline_cli import read_gaits
+    gaits = read_gaits(args.source) if f'{contract.NAMESPACE}/{contract.TOPIC_GAIT}' in topics \
+        else []
+    gait = gaits[0][1] if gaits else None
+    period = args.period or (1.0 / float(gait['frequency']) if gait else None) or 1.0
+    return track, reference, period, f'{Path(args.source).name} {topic}', joints, gait
+
+
+def _joints_at(path, t, names):
+    """The bag's measured joint angles at the head poses' stamps t (R, n): the message of the
+    same image stamp (within 1 ms), else NaN."""
+    import numpy as np
+
+    from fish_bringup.midline_cli import read_joint_topic
+
+    t_j, angles = read_joint_topic(path, MEASURED_JOINTS, list(names))
+    out = np.full((len(t), len(names)), np.nan)
+    if t_j.size:
+        i = np.clip(np.searchsorted(t_j, t), 1, max(t_j.size - 1, 1))
+        i = np.where(np.abs(t_j[i - 1] - t) <= np.abs(t_j[i] - t), i - 1, i) if t_j.size > 1 \
+            else np.zeros(len(t), dtype=int)
+        near = np.abs(t_j[i] - t) <= 1e-3
+        out[near] = angles[i[near]]
+    return out
+
+
+def _biology(track, joints, period, speed, robot, gait, frequency_known):
+    """The biology metrics of the track (fish_tracker.trajectory.biology_metrics); ``gait``
+    a mapping of the gait's fields or None."""
+    import numpy as np
+
+    from fish_tracker.trajectory import biology_metrics, tail_and_cm
+
+    absent = {}
+    if not frequency_known:
+        why = ("no gait frequency: the period is the default 1 s (give --gait, or --period; a "
+               "bag's /fish/gait sets it)")
+        absent.update(strouhal_number=why, slip_ratio=why)
+    k = None if gait is None else gait.get('k')
+    if k is None and 'slip_ratio' not in absent:
+        absent['slip_ratio'] = ("needs the gait's wave number k: give --gait (a bag's "
+                                '/fish/gait gives it)')
+    tail = cm = t = None
+    if isinstance(joints, str):
+        absent['tail_beat_amplitude_m'] = joints
+    else:
+        t = np.asarray(track['t'], dtype=float)
+        tail, cm = tail_and_cm(robot, track['x'], track['y'], track['yaw'], joints)
+    return biology_metrics(period, speed, t=t, tail=tail, cm=cm,
+                           k=None if k is None else float(k),
+                           driven_length_m=float(sum(robot.driven_link_lengths_m)),
+                           absent=absent)
+
+
+def _gait_reason(args):
+    """Why ``--gait`` / ``--frequency`` / ``--period`` do not fit a plain analysis, or None."""
+    gait, frequency = getattr(args, 'gait', None), getattr(args, 'frequency', None)
+    if _is_bag(args.source) and (gait is not None or frequency is not None):
+        return ('--gait and --frequency are for a track CSV: a bag records its gait '
+                f'({contract.NAMESPACE}/{contract.TOPIC_GAIT}; --period sets the period of a '
+                'bag without it)')
+    if frequency is not None and gait is None:
+        return "--frequency changes --gait's frequency: give --gait too"
+    if gait is not None and args.period is not None:
+        return ("--period: with --gait the period is the gait's (1 / frequency); give "
+                '--frequency F to change it')
+    return None
 
 
 def analyze(args):
+    from fish_msgs_py.errors import GaitCommandError
     from fish_tracker.trajectory import analyze as analyze_track
 
     if getattr(args, 'midline', False):
         from fish_bringup import midline_cli
 
         return midline_cli.main(args)
-    given = [f'--{name}' for name in ('gait', 'frequency', 'measured')
-             if getattr(args, name, None) is not None]
-    if given:
-        return _fail(f'{", ".join(given)}: only with --midline (the measured joint angles '
-                     'against the commanded ones)')
+    if getattr(args, 'measured', None) is not None:
+        return _fail('--measured: only with --midline (the measured joint angles against the '
+                     'commanded ones)')
     if not Path(args.source).exists():
         return _fail(f'{args.source}: no such bag or CSV')
+    reason = _gait_reason(args)
+    if reason:
+        return _fail(reason)
+    gait = None
+    if getattr(args, 'gait', None) is not None:
+        from fish_bringup.midline_cli import resolve_gait
+        try:
+            gait = resolve_gait(args.gait, getattr(args, 'frequency', None))[0]
+        except GaitCommandError as exc:
+            return _fail(f'--gait {args.gait}: {exc}')
     try:
-        track, reference, period, label = _load(args)
+        robot = load_robot(args.robot)
+        track, reference, period, label, joints, bag_gait = _load(args, robot)
+        if gait is not None:
+            period, bag_gait = gait.period, gait.as_dict()
         result = analyze_track(track['t'], track['x'], track['y'], track['yaw'], period)
-        tank = load_robot(args.robot).tank.size
-    except (TrackerError, ValueError) as exc:
+        result['overall'].update(_biology(
+            track, joints, period, result['overall']['mean_speed_m_s'], robot, bag_gait,
+            frequency_known=bag_gait is not None or args.period is not None))
+        tank = robot.tank.size
+    except (TrackerError, RobotError, ValueError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -181,5 +279,16 @@ def analyze(args):
     print(f'  overall: speed {o["mean_speed_m_s"]:.3f} m/s, yaw rate '
           f'{o["mean_yaw_rate_deg_s"]:.1f} deg/s, turning radius '
           + (f'{radius:.3f} m' if radius else '- (straight)'))
+    _print_biology(o)
     print(f'  wrote {out / "analysis.json"}' + (f' and {figure}' if figure else ''))
     return 0
+
+
+def _print_biology(o):
+    """The biology metrics of ``overall``: each value, or absent with the reason."""
+    for key, label, fmt in (('tail_beat_amplitude_m', 'tail-beat amplitude', '{:.4f} m'),
+                            ('strouhal_number', 'Strouhal number', '{:.3f}'),
+                            ('slip_ratio', 'slip ratio', '{:.3f}')):
+        value = o.get(key)
+        print(f'  {label}: ' + (fmt.format(value) if value is not None
+                                else f'- ({o["absent"].get(key, "absent")})'))

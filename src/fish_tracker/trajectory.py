@@ -14,6 +14,13 @@ A gap in the track longer than one period (the fish out of the camera's view, th
 gone) splits it: cycles are counted within each tracked stretch only, never across a gap
 (bridging 173 s of nothing gave hundreds of "cycles" of a few mm/s), and the result reports
 the gaps and the coverage (tracked time over the run's span).
+
+For biologists (:func:`biology_metrics`, the sim's definitions in fish_msgs_py.metrics): the
+tail-beat amplitude from the tail tip and the centre of mass of the robot's chain laid from
+the head pose by the measured joint angles (:func:`tail_and_cm`; a ``fish track
+--body-markers`` CSV's joint columns or a bag's ``/fish/measured_joint_states``), the
+Strouhal number and the slip ratio from the gait's frequency and wave number. What the data
+do not hold is reported absent with the reason; the cost of transport is the sim's only.
 """
 
 import csv
@@ -21,10 +28,14 @@ import math
 
 import numpy as np
 
+from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.metrics import (
     STRAIGHT_HEADING_CHANGE_DEG,
     fit_circle,
+    slip_ratio,
+    strouhal,
     swimming_metrics,
+    tail_beat_amplitude,
     whole_cycles,
 )
 from fish_msgs_py.tables import write_csv
@@ -84,6 +95,21 @@ def read_joint_columns(path, joint_names):
     angles = np.column_stack([data[n] for n in joint_names]) if joint_names else np.empty(
         (t.size, 0))
     return t[order], angles[order]
+
+
+def read_body_columns(path, joint_names):
+    """The measured joint angles (R, n) of a track CSV, row for row as
+    :func:`read_track_csv` reads it (file order, the rows with ``found`` 0 left out), or None
+    when the CSV lacks a joint's column (tracked without body markers)."""
+    try:
+        with open(path, newline='', encoding='utf-8') as f:
+            have = next(csv.reader(f), [])
+    except (OSError, UnicodeDecodeError, csv.Error):
+        have = []
+    if not joint_names or any(n not in have for n in joint_names):
+        return None
+    data = _read_csv(path, tuple(joint_names), None)
+    return np.column_stack([data[n] for n in joint_names])
 
 
 def _read_csv(path, columns, need):
@@ -208,3 +234,111 @@ def smoothed_rates(t, x, y, yaw, window_s=0.2):
     dy = np.interp(t1, t, y) - np.interp(t0, t, y)
     dyaw = np.interp(t1, t, yaw) - np.interp(t0, t, yaw)
     return t, np.hypot(dx, dy) / span, np.degrees(dyaw) / span
+
+
+#: The biology metrics of ``fish simulate`` that a tracked run cannot give: the joint torques
+#: are not measured.
+SIM_ONLY = {
+    'mechanical_power_W': 'simulation only (fish simulate): the joint torques are not measured',
+    'cost_of_transport': 'simulation only (fish simulate): it needs the mechanical power of '
+                         'the joint torques, which are not measured',
+}
+
+
+def tail_and_cm(robot, x, y, yaw, angles):
+    """The tail tip and the centre of mass, (R, 2) each in m, of ``robot``'s chain laid from
+    the head pose (x, y, yaw: the head link's centre and heading, (R,) m and rad) by the
+    measured joint angles (R, n_joints) rad; NaN rows where a joint or the pose is not
+    measured. The CM weighs every link's centre by the robot file's masses, as the sim's."""
+    x, y, yaw = (np.asarray(a, dtype=float) for a in (x, y, yaw))
+    angles = np.asarray(angles, dtype=float).reshape(x.size, -1)
+    masses = np.asarray(robot.masses_kg, dtype=float)
+    tail, cm = np.full((x.size, 2), np.nan), np.full((x.size, 2), np.nan)
+    ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(yaw) & np.isfinite(angles).all(axis=1)
+    for i in np.flatnonzero(ok):
+        points = np.asarray(robot.chain_points(x[i], y[i], yaw[i], angles[i]))
+        centres = np.vstack([[x[i], y[i]], 0.5 * (points[:-1] + points[1:])])
+        tail[i] = points[-1]
+        cm[i] = masses @ centres / masses.sum()
+    return tail, cm
+
+
+def _tail_beat(t, tail, cm, period):
+    """(amplitude m or None, reason or None, samples): the mean tail-beat amplitude over the
+    whole cycles of every stretch of finite tail samples (split at gaps longer than a
+    period, as the track)."""
+    t = np.asarray(t, dtype=float)
+    tail, cm = np.asarray(tail, dtype=float), np.asarray(cm, dtype=float)
+    ok = np.isfinite(t) & np.isfinite(tail).all(axis=1) & np.isfinite(cm).all(axis=1)
+    order = np.argsort(t[ok], kind='stable')
+    t, tail, cm = t[ok][order], tail[ok][order], cm[ok][order]
+    if t.size < 3:
+        return None, (f'{t.size} frames measured every joint (the tail tip needs them all: the '
+                      'chain from the head to the tail)'), int(t.size)
+    total, weight, reasons = 0.0, 0, []
+    for idx in np.split(np.arange(t.size), np.flatnonzero(np.diff(t) > period) + 1):
+        cycles = whole_cycles(t[idx], period, start=t[idx][0]).size - 1
+        if cycles < 1:
+            continue
+        try:
+            amplitude = tail_beat_amplitude(t[idx], tail[idx], cm[idx], period,
+                                            start=t[idx][0])
+        except FishMsgsError as exc:
+            reasons.append(str(exc))
+            continue
+        total, weight = total + cycles * amplitude, weight + cycles
+    if not weight:
+        return None, ('the frames that measured every joint hold no whole cycle of '
+                      f'{period:g} s' + (f' ({reasons[0]})' if reasons else '')), int(t.size)
+    return total / weight, None, int(t.size)
+
+
+def biology_metrics(period, speed, t=None, tail=None, cm=None, k=None, driven_length_m=None,
+                    absent=None):
+    """The metrics for biologists of a tracked run (README, "Metrics"), the sim's formulas.
+
+    Args:
+        period: the gait's period, s (f = 1 / period). speed: U, ``mean_speed_m_s``.
+        t, tail, cm: (R,), (R, 2), (R, 2) the tail tip and CM over time (:func:`tail_and_cm`),
+            or None with the reason in ``absent['tail_beat_amplitude_m']``.
+        k: the gait's wave number, or None with the reason in ``absent['slip_ratio']``.
+        driven_length_m: L, the links behind the head (the body wave's length scale).
+        absent: {metric: reason} the caller already knows cannot be measured.
+
+    Returns:
+        dict with ``tail_beat_amplitude_m`` (A), ``strouhal_number`` (f A / U),
+        ``slip_ratio`` (U / V, V = 2 pi f L / k), ``tail_tip_samples``, each None when absent,
+        and ``absent``: {metric: why}, the sim-only ones included.
+    """
+    absent = dict(absent or {})
+    frequency = 1.0 / period
+    amplitude, samples = None, 0
+    if 'tail_beat_amplitude_m' in absent:
+        pass
+    elif tail is None:
+        absent['tail_beat_amplitude_m'] = 'no tail tip: the track has no body markers'
+    else:
+        amplitude, reason, samples = _tail_beat(t, tail, cm, period)
+        if reason:
+            absent['tail_beat_amplitude_m'] = reason
+    st = None
+    if 'strouhal_number' in absent:
+        pass
+    elif amplitude is None:
+        absent['strouhal_number'] = ('needs the tail-beat amplitude (absent: '
+                                     + absent['tail_beat_amplitude_m'] + ')')
+    else:
+        st = strouhal(frequency, amplitude, speed)
+        if st is None:
+            absent['strouhal_number'] = 'the fish did not move (U = 0)'
+    slip = None
+    if 'slip_ratio' not in absent:
+        if k is None:
+            absent['slip_ratio'] = "needs the gait's wave number k: give --gait"
+        else:
+            slip = slip_ratio(speed, frequency, k, driven_length_m)
+            if slip is None:
+                absent['slip_ratio'] = f'the gait has no travelling body wave (k = {k:g})'
+    absent.update(SIM_ONLY)
+    return {'tail_beat_amplitude_m': amplitude, 'strouhal_number': st, 'slip_ratio': slip,
+            'tail_tip_samples': samples, 'absent': absent}
