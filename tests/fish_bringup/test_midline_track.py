@@ -196,8 +196,10 @@ def test_bad_midline_inputs_are_refused_with_the_reason(tracked, tmp_path, capsy
     assert 'frequency' in err
     err = refused(str(out), '--gait', 's_turn', '--period', '0.8')
     assert "a track CSV's period is the gait's" in err
-    assert main(['analyze', str(out), '--gait', 's_turn', '-o', str(tmp_path / 'a')]) == 2
-    assert '--gait: only with --midline' in capsys.readouterr().err
+    # (--gait without --midline sets a CSV's period and wave number: test_analyze_biology)
+    assert main(['analyze', str(out), '--measured', '/fish/joint_states',
+                 '-o', str(tmp_path / 'a')]) == 2
+    assert '--measured: only with --midline' in capsys.readouterr().err
     err = refused(str(bag), '--gait', 's_turn')
     assert '--gait is not needed for a bag' in err and '/fish/joint_targets' in err
     err = refused(str(tmp_path / 'run.mp4'))
