@@ -103,6 +103,11 @@ def main(args):
         'evaluations': result.evaluations, 'infeasible': result.infeasible,
         'non_finite': result.failed, 'wall_time_s': result.wall_time_s,
         'message': result.message, 'interrupted': result.interrupted,
+        # the candidates that went non-finite or gave no metrics (scored as infeasible; the
+        # search went on): their gaits and why, the first 20
+        'failed_runs': {'count': len(result.failed_runs),
+                        'first': [{'gait': g.as_dict(), 'reason': why}
+                                  for g, why in result.failed_runs[:20]]},
         'history': [{'evaluation': e, 'value': v, 'feasible': f}
                     for e, _, v, f in result.history],
     }

@@ -167,6 +167,7 @@ class OptimizeResult:
     wall_time_s: float = 0.0
     message: str = ''
     interrupted: bool = False
+    failed_runs: list = field(default_factory=list)  # (gait, why): GaitEvaluator.failed_runs
     base_trajectory: object = None
     best_trajectory: object = None
 
@@ -184,6 +185,10 @@ class GaitEvaluator:
         self.limits = limits
         self.runner = runner or Runner()
         self.evaluations = self.infeasible = self.failed = 0
+        # (gait, why) of every candidate simulated or built in vain: it went non-finite, its
+        # metrics could not be measured, or the chain cannot follow it (a candidate outside
+        # the joint limits is not simulated and not listed: it is only counted)
+        self.failed_runs = []
 
     def targets(self, gait):
         return gait_targets(gait, self.duration + 1.0 / DEFAULT_TARGET_RATE_HZ,
@@ -198,6 +203,7 @@ class GaitEvaluator:
                 times, table = self.targets(gait)
             except (TargetError, ValueError) as exc:  # a gait the chain cannot follow
                 out[i] = (None, INFEASIBLE, str(exc))
+                self.failed_runs.append((gait, str(exc)))
                 continue
             v = self.limits.violation(times, table) if self.limits is not None else 0.0
             if v > 0:
@@ -229,6 +235,8 @@ class GaitEvaluator:
             for i, (failed, metrics, why) in zip(index, rows, strict=True):
                 self.failed += failed
                 out[i] = (metrics, 0.0, why)
+                if metrics is None and not keep:
+                    self.failed_runs.append((gaits[i], why))
         self.infeasible += sum(1 for o in out if o[1] > 0)
         if keep:
             return out, traj, index
@@ -339,7 +347,7 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
         best_value=objective.value(best['metrics']), best_metrics=best['metrics'],
         history=history, evaluations=ev.evaluations, infeasible=ev.infeasible,
         failed=ev.failed, wall_time_s=time.perf_counter() - started, message=message,
-        interrupted=interrupted,
+        interrupted=interrupted, failed_runs=list(ev.failed_runs),
         base_trajectory=(traj, trajectories.get(0)), best_trajectory=(traj,
                                                                        trajectories.get(1)))
 

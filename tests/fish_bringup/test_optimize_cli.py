@@ -116,3 +116,38 @@ def test_the_objective_scores_by_hand():
     target = O.parse_objective('turning_radius_m=0.3')
     assert target.score({'turning_radius_m': 0.33}) == pytest.approx(0.1)
     assert target.score({'turning_radius_m': None}) is None  # a straight swim: no radius
+
+
+def test_candidates_that_go_non_finite_are_listed_with_their_gait_and_reason(tmp_path,
+                                                                           monkeypatch):
+    from fish_dynamics_sim import cluster
+    from fish_msgs_py.robot import load_robot
+
+    threshold = 0.95  # rad: a candidate whose joint targets bend further "diverges"
+    real = cluster.Simulator  # every batch of the search is simulated there
+
+    class Diverging(real):
+        def run(self, times, tables, duration, **kwargs):
+            traj = super().run(times, tables, duration, **kwargs)
+            peaks = np.abs(np.asarray(tables)).max(axis=(1, 2))[kwargs['table_index']]
+            traj.failed = traj.failed | (peaks > threshold)
+            return traj
+
+    monkeypatch.setattr(cluster, 'Simulator', Diverging)
+    out = tmp_path / 'd'
+    assert main(['optimize', *CRUISE, '--evaluations', '40', '--duration', '4',
+                 '-o', str(out)]) == 0
+    report = json.loads((out / 'optimize.json').read_text())
+    runs = report['failed_runs']
+    assert runs['count'] == report['non_finite'] > 0
+    assert 0 < len(runs['first']) <= 20
+    lengths = load_robot(None).driven_link_lengths_m
+
+    def peak(gait):
+        return np.abs(gait_targets(gait, 4.0 + 1 / 100, 100.0, link_lengths=lengths)[1]).max()
+
+    for run in runs['first']:
+        assert run['reason'] == 'went non-finite'
+        assert peak(Gait.from_dict(run['gait'])) > threshold
+    assert peak(best_gait(out)) <= threshold
+
