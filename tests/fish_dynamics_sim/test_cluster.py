@@ -177,3 +177,41 @@ def test_a_worker_that_dies_ends_the_run_with_what_to_check():
         with Runner('processes', 1) as runner:
             with pytest.raises(SchedulerError, match='worker died'):
                 runner.map(_die, [0])
+
+
+def _outputs(out, report):
+    """The report without its wall time, and the other file's bytes."""
+    data = json.loads((out / report).read_text())
+    data.pop('wall_time_s')
+    other = 'model.yaml' if report == 'fit.json' else 'best_gait.yaml'
+    return data, (out / other).read_bytes()
+
+
+def test_fish_fit_with_two_workers_writes_the_serial_run_s_files(tmp_path):
+    from fish_bringup.cli import main
+
+    table = tmp_path / 'runs.csv'
+    table.write_text('gait,frequency,mean_speed_m_s,mean_yaw_rate_deg_s,duration_s\n'
+                     'c_turn,1.0,0.03,-20,4\ncruising_straight,1.2,0.08,,4\n')
+    fit = ['fit', str(table), '--free', 'C_D', '--free', 'C_f', '--evaluations', '6']
+    assert main(fit + ['-o', str(tmp_path / 'serial')]) == 0
+    assert main(fit + ['--workers', '2', '-o', str(tmp_path / 'dask')]) == 0
+    serial, spread = _outputs(tmp_path / 'serial', 'fit.json'), _outputs(
+        tmp_path / 'dask', 'fit.json')
+    assert serial[0]['evaluations'] > 3
+    assert json.dumps(spread[0], sort_keys=True) == json.dumps(serial[0], sort_keys=True)
+    assert spread[1] == serial[1]
+
+
+def test_fish_optimize_with_two_workers_writes_the_serial_run_s_files(tmp_path):
+    from fish_bringup.cli import main
+
+    search = ['optimize', '--gait', 'cruising_straight', '--vary', 'M=1:6', '--vary', 'k=1:6',
+              '--objective', 'speed', '--duration', '3', '--evaluations', '12', '--seed', '3']
+    assert main(search + ['-o', str(tmp_path / 'serial')]) == 0
+    assert main(search + ['--workers', '2', '-o', str(tmp_path / 'dask')]) == 0
+    serial, spread = _outputs(tmp_path / 'serial', 'optimize.json'), _outputs(
+        tmp_path / 'dask', 'optimize.json')
+    assert serial[0]['evaluations'] > 6  # more than one population
+    assert json.dumps(spread[0], sort_keys=True) == json.dumps(serial[0], sort_keys=True)
+    assert spread[1] == serial[1]
