@@ -200,3 +200,24 @@ def test_bad_measurements_are_refused_before_any_work(tmp_path, capsys):
                             (str(empty_bag), 'has no /fish/joint_targets')):
         assert main(['fit', source, '--free', 'C_D', '-o', str(tmp_path / 'o')]) == 2
         assert message in capsys.readouterr().err, source
+
+
+def test_a_fit_mixes_a_metrics_table_with_a_track_csv(tmp_path, capsys):
+    table = measured_table(tmp_path / 'runs.csv')
+    _, traj, head = recorded_swim(tmp_path)  # a c_turn swum with C_D = 0.5
+    track = tmp_path / 'track.csv'
+    with open(track, 'w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(['t', 'found', 'x', 'y', 'yaw'])
+        for t, (x, y, yaw) in zip(traj.t, head, strict=True):
+            w.writerow([t, 1, x, y, yaw])
+    out = tmp_path / 'fit'
+    assert main(['fit', str(table), f'{track}=c_turn', '--free', 'C_D', '-o', str(out)]) == 0
+    report = json.loads((out / 'fit.json').read_text())
+    labels = [m['label'] for m in report['measurements']]
+    assert len(labels) == 5 and str(track) in labels
+    from_track = report['measurements'][labels.index(str(track))]
+    assert set(from_track['measured']) == set(F.METRICS)  # speed, yaw rate and radius
+    (c_d,) = report['parameters']
+    assert c_d['fitted'] == pytest.approx(TRUE_C_D, rel=0.05)
+    assert report['rms_relative_error_after'] < 0.05 < report['rms_relative_error_before']
