@@ -482,7 +482,7 @@ def _add_optimize(sub):
                    help='candidates simulated at most (default %(default)s)')
     p.add_argument('--seed', type=int, default=1, help='seed of CMA-ES (default 1)')
     _add_run_arguments(p, 'optimize_output')
-    _add_scheduler_arguments(p, 'each CMA-ES population')
+    _add_scheduler_arguments(p, 'the candidates of each CMA-ES population')
     p.set_defaults(func=_run_optimize)
 
 

@@ -151,3 +151,9 @@ def test_candidates_that_go_non_finite_are_listed_with_their_gait_and_reason(tmp
         assert peak(Gait.from_dict(run['gait'])) > threshold
     assert peak(best_gait(out)) <= threshold
 
+
+def test_the_help_says_where_the_candidates_are_simulated(capsys):
+    with pytest.raises(SystemExit):
+        main(['optimize', '--help'])
+    text = ' '.join(capsys.readouterr().out.split())
+    assert 'where the candidates of each CMA-ES population are simulated' in text
