@@ -22,3 +22,15 @@ def test_readme_documents_every_pilot_setting():
 
     missing = [f'`{name}`' for name in SETTINGS if f'| `{name}` |' not in README]
     assert not missing, f'README does not document the pilot settings {missing}'
+
+
+def test_design_changes_record_the_issue_13_additions():
+    from fish_tracker.trajectory import SIM_ONLY, biology_metrics
+
+    changes = (Path(__file__).resolve().parents[1] / 'docs' / 'design-changes.md').read_text()
+    keys = set(biology_metrics(1.0, 0.1)) | set(SIM_ONLY)
+    named = ['## `fish optimize`', '## `fish gait --file FILE`', '## `--scheduler`',
+             *(f'`{k}`' for k in sorted(keys))]
+    missing = [n for n in named if n not in changes]
+    assert not missing, f'docs/design-changes.md does not record {missing}'
+
