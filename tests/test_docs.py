@@ -34,3 +34,17 @@ def test_design_changes_record_the_issue_13_additions():
     missing = [n for n in named if n not in changes]
     assert not missing, f'docs/design-changes.md does not record {missing}'
 
+
+def test_readme_chains_calibration_and_gait_design_in_order():
+    start = README.index('## Calibrate your fish, then design gaits')
+    lead = README[start:README.index('\n## ', start + 1)]
+    steps = ['fish up --backend hardware', 'fish analyze', 'fish fit',
+             'fish optimize --model fit/model.yaml', 'fish gait --file fast/best_gait.yaml']
+    at = [' '.join(lead.split()).find(s) for s in steps]
+    assert -1 not in at and at == sorted(at), dict(zip(steps, at, strict=True))
+    headings = {line[3:].strip() for line in README.splitlines() if line.startswith('## ')}
+    named = ['Calibrate your fish: `fish fit`', 'Design gaits on the model: `fish optimize`',
+             'The camera tracker', 'Scale out on Dask: `--scheduler`, `--workers`']
+    assert all(h in headings for h in named), [h for h in named if h not in headings]
+    for short in ('The whole fish', 'Scale out on Dask', 'Using it'):
+        assert f'"{short}' in lead and any(h.startswith(short) for h in headings), short
