@@ -48,3 +48,19 @@ def test_readme_chains_calibration_and_gait_design_in_order():
     assert all(h in headings for h in named), [h for h in named if h not in headings]
     for short in ('The whole fish', 'Scale out on Dask', 'Using it'):
         assert f'"{short}' in lead and any(h.startswith(short) for h in headings), short
+
+
+def test_every_image_the_readme_shows_is_in_the_repository():
+    import re
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    images = re.findall(r'!\[[^\]]*\]\(([^)\s]+)\)', README)
+    assert images  # the README does show figures
+    missing = [p for p in images if not (root / p).is_file()]
+    assert not missing, f'README shows images that are not there: {missing}'
+    tracked = subprocess.run(['git', 'ls-files', '--', *images], cwd=root,
+                             capture_output=True, text=True)
+    if tracked.returncode == 0:  # a git checkout (not an unpacked source tree)
+        untracked = set(images) - set(tracked.stdout.split())
+        assert not untracked, f'README images git does not track (.gitignore?): {untracked}'
