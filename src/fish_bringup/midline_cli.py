@@ -51,23 +51,6 @@ def read_joint_topic(path, topic, names):
     return t[order], np.asarray(rows, dtype=float).reshape(-1, len(names))[order]
 
 
-def read_gaits(path):
-    """[(log time s, mapping)] of the bag's /fish/gait messages."""
-    import yaml
-
-    from fish_tracker.offline import bag_messages
-
-    out = []
-    for _, logged, msg in bag_messages(path, [GAIT]):
-        try:
-            data = yaml.safe_load(msg.data)
-        except yaml.YAMLError:
-            continue
-        if isinstance(data, dict) and float(data.get('frequency', 0) or 0) > 0:
-            out.append((logged, data))
-    return out
-
-
 def _clean(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
@@ -107,7 +90,9 @@ def analyze(path, robot, measured=None, period=None, cycles=3, phases=8):
         raise MidlineError(f"{path}: {JOINT_TARGETS} never names {missing} of {robot.name}'s "
                            f'joints {names} (give --robot the robot of the run)')
     start, end = max(t_c[0], t_m[0]), min(t_c[-1], t_m[-1])
-    gaits = read_gaits(path) if period is None else []
+    from fish_tracker.offline import bag_gaits
+
+    gaits = bag_gaits(path) if period is None else []
     if gaits:
         segments = []
         for i, (t, g) in enumerate(gaits):

@@ -144,9 +144,7 @@ def _load(args, robot):
             joints = _joints_at(args.source, track['t'], robot.joints)
     reference = offline.poses_from_bag(args.source, ODOM) if (
         ODOM in topics and topic != ODOM) else None
-    from fish_bringup.midline_cli import read_gaits
-    gaits = read_gaits(args.source) if f'{contract.NAMESPACE}/{contract.TOPIC_GAIT}' in topics \
-        else []
+    gaits = offline.bag_gaits(args.source)
     gait = gaits[0][1] if gaits else None
     period = args.period or (1.0 / float(gait['frequency']) if gait else None) or 1.0
     return track, reference, period, f'{Path(args.source).name} {topic}', joints, gait

@@ -96,18 +96,27 @@ def poses_from_bag(path, topic):
         raise TrackerError(str(exc)) from None
 
 
-def gait_period_from_bag(path):
-    """1 / frequency of the first latched gait in a bag, or None."""
+def bag_gaits(path):
+    """[(log time s, mapping)] of a bag's /fish/gait messages with a frequency > 0, in order
+    (none when the bag has no such topic; a message that is not such a mapping is passed
+    over)."""
     import yaml
 
     topic = f'{contract.NAMESPACE}/{contract.TOPIC_GAIT}'
     if topic not in bag_topics(path):
-        return None
-    for _, _, msg in bag_messages(path, [topic]):
+        return []
+    out = []
+    for _, logged, msg in bag_messages(path, [topic]):
         try:
-            frequency = float(yaml.safe_load(msg.data)['frequency'])
-        except (TypeError, KeyError, ValueError, yaml.YAMLError):
+            data = yaml.safe_load(msg.data)
+            if isinstance(data, dict) and float(data.get('frequency', 0) or 0) > 0:
+                out.append((logged, data))
+        except (TypeError, ValueError, yaml.YAMLError):
             continue
-        if frequency > 0:
-            return 1.0 / frequency
-    return None
+    return out
+
+
+def gait_period_from_bag(path):
+    """1 / frequency of the first latched gait in a bag, or None."""
+    gaits = bag_gaits(path)
+    return 1.0 / float(gaits[0][1]['frequency']) if gaits else None
