@@ -7,7 +7,8 @@ integrated by :class:`~fish_dynamics_sim.simulator.Simulator`, in a tank whose w
 deadband (``servo_*``, off by default). It ramps each joint target in over one sender
 interval after its stamp (``target_interpolation: linear``, the default) or holds the last
 (``hold``, as a bare servo board would); zero before the first. The timing rules (catching up
-late ticks, never integrating past the newest target, stamps) are
+late ticks and stalls up to a second, dropping longer ones, never integrating past the newest
+target, ramping targets that cannot be on their stamps without a step, stamps) are
 :mod:`fish_dynamics_sim.realtime`'s.
 """
 
@@ -274,7 +275,7 @@ class SimNode(FishNode):
         # period it caught up on
         now = time.monotonic()
         due = self.pacer.due(now, self.sim.time,
-                             newest=self.ramp.newest if self.interpolate else None,
+                             ramp=self.ramp if self.interpolate else None,
                              arrived=self._last_target_wall)
         steps = int((due - self.sim.time) / self.sim.dt + 1e-9)
         if steps < 1:
@@ -368,6 +369,7 @@ class SimNode(FishNode):
             'sim_time_s': f'{self.sim_time:.3f}',
             'real_time_factor_achieved': f'{self.sim_time / wall:.3f}' if wall > 0 else '0',
             'sim_time_dropped_s': f'{self.pacer.dropped:.3f}',
+            'worst_lag_s': f'{self.pacer.worst_lag:.3f}',
             'targets_received': self._targets_received,
             'targets_refused': self.refusals.count,
             'last_refusal': self.refusals.last,

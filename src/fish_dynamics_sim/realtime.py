@@ -6,10 +6,13 @@ checks them with made-up clocks and arrival orders:
 
 - :class:`TargetRamp` places each joint target on the sim's clock by its stamp and ramps it
   in over one sender interval (smoothed), so the ramps do not depend on when a message
-  happened to arrive;
-- :class:`Pacer` says how far the sim integrates on a tick: up to the clock, a late tick
-  catching up at most a few ticks' worth, never past the newest target while targets flow,
-  and the time of a stall (the process stopped, say) dropped rather than caught up;
+  happened to arrive; targets that cannot be on their stamps (after a hold, a dropped stall,
+  a burst placed at arrival, a reordered message) ramp from the held value and catch up at
+  most :data:`CATCH_UP_SPEED` times their own pace, so the joint targets never step;
+- :class:`Pacer` says how far the sim integrates on a tick: up to the clock, a late tick or a
+  hiccup of up to :data:`CATCH_UP_LAG_S` catching up a few ticks' worth a tick, never past
+  the newest target while targets flow, and the time of a longer stall (the process stopped,
+  say) dropped rather than caught up, the ramp told so;
 - :meth:`Pacer.stamp_ns` stamps a state with the ROS time it belongs to (the epoch plus its
   sim time, so stamps rise with the sim), and :meth:`Pacer.sent_time` maps a target's stamp
   back onto the sim's clock with the same epoch;
@@ -24,22 +27,42 @@ import numpy as np
 
 #: A late tick integrates at most this many ticks' worth of time to catch up with the clock.
 MAX_CATCH_UP_TICKS = 5
+#: Behind the clock by up to this (wall s) the sim catches up, a few ticks' worth a tick (a
+#: busy machine's hiccup: 0.36 s seen on a shared two-core CI machine); further behind, it
+#: has been stopped (SIGSTOP, a debugger, a suspended laptop) and drops the time.
+CATCH_UP_LAG_S = 1.0
 #: Targets younger than this (wall s) count as flowing: the sim does not run past the newest.
 TARGETS_FLOWING_S = 0.2
 #: A target stamped further than this (sim s) from the sim's time is from another host's
 #: clock or stale: it is placed at its arrival instead.
 STAMP_WINDOW_S = 0.5
-#: Targets the ramp keeps (the sim interpolates between the ones around its time).
+#: Targets the ramp keeps (the sim interpolates between the ones around its time), unless
+#: more lie ahead of the sim's time.
 KEEP_TARGETS = 32
+#: Behind its own times, the ramp runs the targets at most this many times as fast as they
+#: were sent, until it is back on their times.
+CATCH_UP_SPEED = 2.0
+#: A gap between two targets' own times counts as at most this much (s) for that: a ramp
+#: across a long silence lasts at most this over CATCH_UP_SPEED.
+MAX_RAMP_GAP_S = 0.5
 
 
 class TargetRamp:
     """Joint targets as a polyline in sim time: each through (sent + interval, value).
 
     ``interval`` follows the sender's rate (smoothed, each gap counted as at most twice
-    the interval, so a sender's stall stretches the next ramps by at most a fifth); a
-    target that would land at or before the newest point (a late or reordered message) goes
-    just after it, so the polyline's times always increase.
+    the interval, so a sender's stall stretches the next ramps by at most a fifth).
+
+    A target is placed at its own time (sent + interval) whenever it can be. It cannot when
+    the polyline has run behind the targets' times: the sim held the last target past the
+    newest point (the sender stalled, or this process did while targets queued), it dropped
+    the time of a stall (:meth:`drop`), or a message came late or out of order. Then the
+    polyline catches up at most :data:`CATCH_UP_SPEED` times as fast as the targets were
+    sent: a target goes no sooner after the newest point than the time between the two
+    targets' own places (at most :data:`MAX_RAMP_GAP_S`) over that speed. So the joint
+    targets never step: a 300 ms stall of the cpg is crossed in 150 ms, and the targets
+    after it follow at twice their pace until they are back on their own times. Times always
+    increase, and the polyline is never changed at or before the sim's time.
     """
 
     def __init__(self, n_joints, t=0.0, interval=1.0 / 50.0, keep=KEEP_TARGETS):
@@ -49,7 +72,8 @@ class TargetRamp:
 
     def reset(self, t, values):
         """Start again from ``values`` held from sim time ``t`` (an e-stop, a reset)."""
-        self.points = deque([(float(t), np.array(values, dtype=float))], maxlen=self._keep)
+        # (sim time, values, the time the point's target was sent for: sent + interval)
+        self.points = deque([(float(t), np.array(values, dtype=float), None)])
         self.last_sent = None
 
     @property
@@ -62,33 +86,113 @@ class TargetRamp:
         """Values of the newest target."""
         return self.points[-1][1]
 
+    @property
+    def behind(self):
+        """How far (sim s) the newest point lies after its target's own time: 0 when the
+        targets are on their own times."""
+        own = self.points[-1][2]
+        return 0.0 if own is None else max(self.newest - own, 0.0)
+
     def add(self, sent, values, now=None):
         """Add a target sent at sim time ``sent``; returns the sim time it is reached at.
 
         Args:
-            now: the sim's time, when it may have run past the newest point (holding it:
-                the sender stalled, or this process did while targets queued). The polyline
-                is never changed at or before ``now``: the target ramps in from the held
-                value, from ``now``, over one interval, rather than stepping the joint
-                targets (which jolts the body: 2 m/s at the head).
+            now: the sim's time, when it may have run past the newest point (holding it).
+                The polyline is never changed at or before ``now``: the target ramps in
+                from the held value, from ``now``, rather than stepping the joint targets
+                (a step jolts the body: 2 m/s at the head).
         """
         if self.last_sent is not None and 0 < sent - self.last_sent < 1.0:
             # a gap of a stall is not the rate: it counts as at most twice the interval
             gap = min(sent - self.last_sent, 2 * self.interval)
             self.interval = 0.8 * self.interval + 0.2 * gap
         self.last_sent = sent
-        earliest = self.newest + 1e-6
-        if now is not None and now > self.newest:
-            self.points.append((float(now), self.latest))
-            earliest = now + self.interval
-        at = max(sent + self.interval, earliest)
-        self.points.append((at, np.array(values, dtype=float)))
-        return at
+        own = sent + self.interval
+        self._place(own, np.array(values, dtype=float), now)
+        return self.newest
+
+    def _place(self, own, values, now):
+        start, _, start_own = self.points[-1]
+        stale = False
+        while start_own is not None and own <= start_own + 1e-6:
+            # no later than the newest target (placed at its arrival in a burst, or out of
+            # order): the message that came last wins. It takes the place of the points the
+            # sim has yet to reach (after ``now``) that are no older than it; after the
+            # others it ramps in over one interval at the catch-up speed
+            if len(self.points) > 1 and now is not None and start > now:
+                self._split(now)
+                self.points.pop()
+                start, _, start_own = self.points[-1]
+            else:
+                stale = True
+                break
+        if now is not None and now > start:  # held past the newest point: ramp from now
+            self.points.append((float(now), self.latest, start_own))
+            start = float(now)
+        if start_own is None:  # the first target (after a reset): in over one interval
+            earliest = start + self.interval
+        elif stale:  # its own time is taken: it keeps the newest's (so later ones still
+            # count from their own) and comes half an interval on
+            own = start_own + 1e-6
+            earliest = start + self.interval / CATCH_UP_SPEED
+        else:  # no faster than CATCH_UP_SPEED times the targets' own pace
+            earliest = start + min(own - start_own, MAX_RAMP_GAP_S) / CATCH_UP_SPEED
+        self.points.append((max(own, earliest, start + 1e-6), values, own))
+        # keep ``keep`` points, but never one the sim has yet to pass: a burst of targets
+        # after a stall must not push out the point the sim is between
+        while (self._keep is not None and len(self.points) > self._keep
+               and (now is None or self.points[1][0] <= now)):
+            self.points.popleft()
+
+    def _split(self, now):
+        """Put a point at ``now`` on the last segment when it spans ``now``, so that what
+        follows can change without changing the polyline at or before ``now``."""
+        if now is None or len(self.points) < 2:
+            return
+        (t0, v0, own0), (t1, v1, own1) = self.points[-2], self.points[-1]
+        if t0 < now < t1:
+            w = (now - t0) / (t1 - t0)
+            own = None if own0 is None or own1 is None else own0 + w * (own1 - own0)
+            self.points.insert(len(self.points) - 1, (float(now), v0 + w * (v1 - v0), own))
+
+    def drop(self, now, lost):
+        """The sim dropped ``lost`` s of its clock at sim time ``now`` (a stall it does not
+        catch up). The targets placed after ``now`` were placed on the clock before; on the
+        clock now they belong ``lost`` earlier, so those the sim is already past are gone but
+        the one for ``now`` (interpolated between them), and the joint targets ramp there
+        from the value held at ``now``, catching up with their own times as :meth:`add`
+        does."""
+        if lost <= 0:
+            return
+        times, table = self.series()
+        held = np.array([np.interp(now, times, col) for col in table.T])
+        later = [(own - lost, v) for t, v, own in self.points if t > now and own is not None]
+        while len(self.points) > 1 and self.points[-1][0] > now:
+            self.points.pop()
+        t_last, _, own_last = self.points[-1]
+        # the held value's own time: the last point's, as far behind ``now`` as it was
+        held_own = None if own_last is None else own_last - lost + (now - t_last)
+        if t_last < now:
+            self.points.append((float(now), held, held_own))
+        else:
+            self.points[-1] = (t_last, held, held_own)
+        if self.last_sent is not None:
+            self.last_sent -= lost
+        past = [(own, v) for own, v in later if own <= now + 1e-6]
+        ahead = [(own, v) for own, v in later if own > now + 1e-6]
+        if past:  # the target for now: between the last the sim is past and the next
+            own, v = past[-1]
+            if ahead:
+                own1, v1 = ahead[0]
+                own, v = now, v + (now - own) / (own1 - own) * (v1 - v)
+            self._place(own, v, None)
+        for own, v in ahead:
+            self._place(own, v, None)
 
     def series(self):
         """(times, table) for :meth:`Simulator.run`."""
-        return (np.array([t for t, _ in self.points]),
-                np.stack([v for _, v in self.points]))
+        return (np.array([t for t, _, _ in self.points]),
+                np.stack([v for _, v, _ in self.points]))
 
 
 class Pacer:
@@ -115,9 +219,13 @@ class Pacer:
         #: a late tick catches up at most this much sim time
         self.catch_up = catch_up_ticks * self.tick
         #: behind the clock by more than this, the sim has stalled (and drops the time): it
-        #: is more than waiting for targets (up to ``flowing_s`` and an interval) and one
-        #: catch-up can explain, so holding for targets never shifts the stamps
-        self.max_lag = self.catch_up + flowing_s * self.rtf + 2 * self.tick
+        #: is more than a busy machine's hiccup (CATCH_UP_LAG_S), waiting for targets (up to
+        #: ``flowing_s`` and an interval) and one catch-up can explain, so holding for targets
+        #: never shifts the stamps
+        self.max_lag = max(CATCH_UP_LAG_S * self.rtf,
+                           self.catch_up + flowing_s * self.rtf + 2 * self.tick)
+        #: the worst lag behind the clock seen, sim s (a hiccup's, or a stall's)
+        self.worst_lag = 0.0
         self.dropped = 0.0
         self.drops = 0
 
@@ -125,14 +233,17 @@ class Pacer:
         """The sim time the clock says it is."""
         return (wall_now - self.origin) * self.rtf
 
-    def due(self, wall_now, sim_time, newest=None, arrived=None):
+    def due(self, wall_now, sim_time, ramp=None, arrived=None):
         """The sim time to integrate to on a tick at ``wall_now``.
 
         Args:
-            newest: sim time of the newest target (None: targets are held, not ramped).
+            ramp: the :class:`TargetRamp` the sim follows (None: targets are held, not
+                ramped): the sim does not run past its newest point while targets flow, and
+                a drop of the clock is passed on to it (:meth:`TargetRamp.drop`).
             arrived: wall time the newest target arrived (None: none yet).
         """
         behind = self.clock(wall_now) - sim_time
+        self.worst_lag = max(self.worst_lag, behind)
         if behind > self.max_lag:  # a stall: drop the lost time beyond one catch-up
             lost = behind - self.catch_up
             self.origin += lost / self.rtf
@@ -141,11 +252,13 @@ class Pacer:
             self.dropped += lost
             self.drops += 1
             behind = self.catch_up
+            if ramp is not None:
+                ramp.drop(sim_time, lost)
         behind = min(behind, self.catch_up)
-        if newest is not None and arrived is not None and wall_now - arrived < self.flowing_s:
+        if ramp is not None and arrived is not None and wall_now - arrived < self.flowing_s:
             # while targets flow, never run past the newest one: after a stall the targets
             # that came meanwhile wait in the queue, and holding the last would bend the run
-            behind = min(behind, newest - sim_time)
+            behind = min(behind, ramp.newest - sim_time)
         return sim_time + max(behind, 0.0)
 
     def stamp_ns(self, sim_time):
