@@ -14,6 +14,9 @@ import pytest
 
 if 'FISH_TEST_DOMAIN_ID' in os.environ:
     os.environ['ROS_DOMAIN_ID'] = os.environ['FISH_TEST_DOMAIN_ID']
+elif 'PYTEST_XDIST_WORKER' in os.environ:  # pytest -n: one domain per worker, never shared
+    base = random.Random(os.environ.get('PYTEST_XDIST_TESTRUNUID', '')).randint(11, 79)
+    os.environ['ROS_DOMAIN_ID'] = str(base + int(os.environ['PYTEST_XDIST_WORKER'][2:]) % 20)
 else:
     os.environ['ROS_DOMAIN_ID'] = str(random.Random(os.getpid()).randint(11, 99))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

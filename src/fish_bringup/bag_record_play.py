@@ -277,7 +277,9 @@ class Player:
         """Play the bag once; returns the number of messages published."""
         from fish_msgs_py.convert import time_msg
 
-        start_bag = None
+        from rosgraph_msgs.msg import Clock
+
+        start_bag = stamp_ns = None
         start_wall = time.monotonic()
         next_clock = start_wall
         count = 0
@@ -290,9 +292,11 @@ class Player:
             while True:
                 now = time.monotonic()
                 if self.clock_pub is not None and now >= next_clock:
-                    bag_now = start_bag * 1e-9 + (now - start_wall) * self.rate
-                    from rosgraph_msgs.msg import Clock
-
+                    # the bag's time now, never past the message still to come: a player
+                    # the machine runs late holds its clock there rather than run ahead of
+                    # its messages
+                    bag_now = min(start_bag * 1e-9 + (now - start_wall) * self.rate,
+                                  stamp_ns * 1e-9)
                     self.clock_pub.publish(Clock(clock=time_msg(bag_now)))
                     next_clock += self.clock_period
                 wake = min(due, next_clock) if self.clock_pub is not None else due
@@ -301,6 +305,9 @@ class Player:
                 time.sleep(max(0.0, min(wake - now, 0.05)))
             self.publishers[conn.topic].publish(bytes(raw))
             count += 1
+        if self.clock_pub is not None and stamp_ns is not None:
+            # the end of the bag: its last message's time
+            self.clock_pub.publish(Clock(clock=time_msg(stamp_ns * 1e-9)))
         self.published += count
         return count
 

@@ -317,7 +317,10 @@ class ServoDriverNode(FishNode):
                          f'({c.on_shutdown}) cannot reach the board')
             return
         start = time.monotonic()
-        deadline = start + min(c.shutdown_time() + 0.25, self.shutdown_timeout)
+        # the ramp ends the loop when it is done (c.shutdown_time() when the process keeps
+        # up); a process a busy machine runs late takes more frames of the same size, so
+        # the bound is the whole shutdown_timeout, not the ramp's own time
+        deadline = start + self.shutdown_timeout
         try:
             self.link.clear_queries()
             self.link.wait_written(0.1)  # a ramp frame in flight goes first

@@ -295,14 +295,28 @@ def test_a_client_that_never_reads_loses_counted_frames_and_another_gets_them_al
                     c['sent'] >= 2 for c in front.snapshot()):
                 assert time.monotonic() < deadline
                 await asyncio.sleep(0.05)
-            await asyncio.sleep(0.5)  # both subscriptions reach the SDK
+            # warm-up frames until one reaches the reader: its subscription is in effect at
+            # the SDK (the stuck client's was sent before it connected)
+            warm, deadline = 0xFFFFFFFF, time.monotonic() + 30
+            while True:
+                channel.log(struct.pack('<I', warm) + b'w')
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), 0.5)
+                except asyncio.TimeoutError:
+                    assert time.monotonic() < deadline, 'no warm-up frame reached the reader'
+                    continue
+                if isinstance(frame, bytes) and frame[0] == 1 and struct.unpack_from(
+                        '<I', frame, 13)[0] == warm:
+                    break
             got = []
             for i in range(n):  # in lockstep with the reader: only the stuck client lags
                 channel.log(struct.pack('<I', i) + b'z' * 60000)
                 while len(got) <= i:
                     frame = await asyncio.wait_for(ws.recv(), 30)
                     if isinstance(frame, bytes) and frame[0] == 1:
-                        got.append(struct.unpack_from('<I', frame, 13)[0])
+                        index = struct.unpack_from('<I', frame, 13)[0]
+                        if index != warm:  # a late warm-up frame
+                            got.append(index)
             return got
 
     got = asyncio.run(reader())

@@ -11,6 +11,9 @@ from fish_bringup.processes import start_node, stop_node  # noqa: E402
 
 pytestmark = pytest.mark.system
 
+#: The shortest deadline of any wait for a condition (s): waits return as soon as it holds.
+MIN_DEADLINE_S = 60.0
+
 
 class Probe:
     """A test-side node on a private context, with helpers that spin until something holds."""
@@ -29,7 +32,11 @@ class Probe:
         self.node.create_subscription(msg_type, topic, received.append, qos)
         return received
 
-    def spin_until(self, predicate, timeout=10.0, what='condition'):
+    def spin_until(self, predicate, timeout=60.0, what='condition'):
+        # a deadline is for a hang, never a speed: on a shared, loaded two-core machine a
+        # node can take many seconds to start (numba) or to answer, so none is shorter than
+        # MIN_DEADLINE_S whatever a test asks
+        timeout = max(timeout, MIN_DEADLINE_S)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if predicate():
@@ -106,6 +113,8 @@ class FishUp:
         self.log = open(self.log_path, 'wb')
         env = os.environ.copy()
         env['FISH_TEST_RUN'] = marker
+        if '--ready-timeout' not in args:  # its 30 s default is short for a loaded machine
+            args = [*args, '--ready-timeout', str(5 * MIN_DEADLINE_S)]
         self.proc = subprocess.Popen([sys.executable, '-u', '-m', 'fish_bringup.cli', 'up',
                                       *args], env=env, stdout=self.log,
                                      stderr=subprocess.STDOUT, start_new_session=True)
@@ -114,6 +123,7 @@ class FishUp:
         return self.log_path.read_text(errors='replace')
 
     def wait_for(self, text, timeout):
+        timeout = max(timeout, 3 * MIN_DEADLINE_S)  # fish up's start-up has its own, below
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if text in self.text():

@@ -91,7 +91,8 @@ class SpecClient:
             for s in msg['services']:
                 self.services[s['name']] = s
 
-    def wait_for(self, predicate, timeout=30.0, what='condition'):
+    def wait_for(self, predicate, timeout=60.0, what='condition'):
+        timeout = max(timeout, 60.0)  # for a hang, never a speed (see conftest.MIN_DEADLINE_S)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if predicate():

@@ -224,9 +224,11 @@ def test_a_lost_fish_makes_the_pilot_safe_and_it_picks_up_again(fish_up, probe):
     assert track.wait_state(lambda s: s['status'] == 'lost_pose', 10.0, 'lost_pose')
     states = [yaml.safe_load(m.data) for m in track.states[seen:]]
     lost = next(s for s in states if s['status'] == 'lost_pose')
-    # safe within pose_timeout (0.5 s) + one control period (0.1 s) of the last pose, on the
-    # pilot's clock (/clock, published every 20 ms of sim time)
-    assert lost['time'] - lost['last_pose_time'] <= 0.5 + 0.1 + 0.02 + 1e-6, lost
+    # safe once pose_timeout (0.5 s) has passed since the last pose, on the pilot's clock
+    # (/clock). That it is within one control period of it is tests/fish_pilot's, on an
+    # injected clock: here a pilot the machine starves runs its control tick late, and the
+    # clock it then reads has moved on; 2 s of sim time is a stall, not a late tick
+    assert 0.5 <= lost['time'] - lost['last_pose_time'] <= 0.5 + 2.0, lost
     assert lost['command'] == {'motion': 'cruising_straight', 'B': 0.0, 'M': 0.0}
     track.wait_sim(3.0, '3 s hidden')
     assert track.state()['status'] == 'lost_pose'

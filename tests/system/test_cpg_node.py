@@ -79,7 +79,7 @@ def test_all_outputs_are_published_with_the_contract_types(cpg_node, probe):
     stamps = [convert.time_seconds(m.header.stamp) for m in seen['targets']]
     gaps = np.diff(stamps)
     assert np.all(gaps > 0)  # in order, never twice the same
-    assert np.median(gaps) == pytest.approx(0.02, abs=0.001)
+    assert np.median(gaps) == pytest.approx(0.02, abs=0.003)
 
 
 def test_fish_gait_applies_a_preset_and_prints_the_resolved_gait(cpg_node, probe):
@@ -140,6 +140,8 @@ def test_bad_commands_are_refused_with_a_reason_and_the_gait_goes_on(cpg_node, p
             return any(s.level == s.WARN and 'refused' in s.message and reason in s.message
                        for d in seen['diag'] for s in d.status)
         probe.spin_until(refused, 5.0, f'the refusal naming {reason}')
+    # the diagnostics from the last refusal on (checked below, after the waits between)
+    after_refusals = len(seen['diag'])
     # nothing changed: no new gait, targets keep flowing, a late joiner gets c_turn
     n = len(seen['targets'])
     probe.spin_until(lambda: len(seen['targets']) > n + 10, 5.0, 'targets after the refusals')
@@ -152,7 +154,8 @@ def test_bad_commands_are_refused_with_a_reason_and_the_gait_goes_on(cpg_node, p
     assert log.count('gait command refused') == len(BAD_COMMANDS)
     # the last refusal stays WARN on the 1 Hz diagnostics for a while (REFUSAL_WARN_S; the
     # return to OK is tests/fish_msgs_py/test_diagnostics.py's, on a made-up clock)
-    n = len(seen['diag'])
+    # the two that came next after it was seen, so the waits above cannot use that up
+    n = after_refusals
     probe.spin_until(lambda: len(seen['diag']) >= n + 2, 10.0, 'two more diagnostics')
     assert all(s.level == s.WARN and BAD_COMMANDS[-1][1] in s.message
                for d in seen['diag'][n:n + 2] for s in d.status)

@@ -22,10 +22,10 @@ def test_the_eel_s_eight_joint_targets_reach_eight_channels_of_the_board(probe, 
         probe.spin_until(lambda: {r.channel for r in emu.board.commands('target')} == set(
             range(8)), 30, 'targets on channels 0-7')
         # every channel beats (the wave runs down all eight joints)
-        probe.spin_for(1.0)
-        for ch in range(8):
-            pulses = [r.value for r in emu.board.commands('target') if r.channel == ch]
-            assert np.ptp(pulses) > 0, ch
+        def beating():
+            return [ch for ch in range(8) if np.ptp(
+                [r.value for r in emu.board.commands('target') if r.channel == ch]) > 0]
+        probe.spin_until(lambda: beating() == list(range(8)), 60, 'all eight channels beating')
         assert not [r for r in emu.board.commands('target') if r.channel >= 8]
 
 

@@ -128,7 +128,9 @@ def test_joint_targets_arrive_as_the_calibrated_pulses(probe, emulator, launch):
     probe.spin_until(lambda: d.states, 5, 'joint_states')
     probe.spin_until(lambda: d.status()[1].get('joint_states_source', '').startswith(
         'measured'), 5, 'diagnostics saying the states are read back')
-    np.testing.assert_allclose(d.states[-1].position, sets[-1], atol=0.02)
+    # a read-back a moment after the last set may predate it: wait for the one after
+    probe.spin_until(lambda: np.allclose(d.states[-1].position, sets[-1], atol=0.02), 60,
+                     'the last set read back')
     if emulator.protocol == 'ssc32':  # every move carries the rate limit as its speed S
         moves = [r for r in emulator.board.commands('pulse')]
         speeds = {r.channel: r.speed for r in moves}
@@ -344,7 +346,10 @@ def test_fish_estop_from_the_command_line_reaches_the_board(probe, emulator, lau
     on = subprocess.Popen(fish + ['on'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     probe.spin_until(lambda: on.poll() is not None, 20.0, 'fish estop on to finish')
     assert on.returncode == 0, on.stdout.read().decode()
-    assert pulses_received(emulator.board, 0)[-1][1] == NEUTRAL[0]
+    # the command returns once its e-stop is out; the board gets neutral when the driver has
+    # taken it (not a time: a busy machine runs the driver late)
+    probe.spin_until(lambda: pulses_received(emulator.board, 0)[-1][1] == NEUTRAL[0], 60.0,
+                     'neutral at the board')
     probe.spin_until(lambda: d.status()[0] is not None and 'e-stop' in d.status()[0].message,
                      3, 'the e-stop in diagnostics')
     subprocess.run(fish + ['off'], capture_output=True, timeout=30, check=True)

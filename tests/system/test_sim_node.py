@@ -35,11 +35,13 @@ def test_a_c_turn_command_turns_the_simulated_fish_steadily_to_the_documented_si
                      'both nodes up')
     pub.publish(String(data='c_turn'))
     probe.spin_until(lambda: 'motion_class: c_turn' in gaits[-1].data, 5.0, 'the c_turn gait')
-    probe.spin_for(1.0)  # the turn builds up (b and m converge in about 1.6 s)
-    n0 = len(odom)
-    probe.spin_for(4.0)
-    samples = odom[n0:]
-    assert len(samples) > 150  # 50 Hz
+    # 1 s for the turn to build up (b and m converge in about 1.6 s), then 4 s: by the
+    # states' own stamps, which a busy machine cannot shorten
+    t_gait = convert.time_seconds(odom[-1].header.stamp)
+    probe.spin_until(lambda: convert.time_seconds(odom[-1].header.stamp) >= t_gait + 5.0, 60.0,
+                     '5 s of odom')
+    samples = [m for m in odom if convert.time_seconds(m.header.stamp) >= t_gait + 1.0]
+    assert len(samples) > 150  # 50 Hz over 4 s of stamps
     t = np.array([convert.time_seconds(m.header.stamp) for m in samples])
     yaw = np.unwrap([yaw_of(m) for m in samples])
     per_second = [yaw[(t >= t[0] + k) & (t < t[0] + k + 1)] for k in range(3)]
@@ -99,20 +101,22 @@ def test_faster_than_real_time_the_sim_drives_the_clock_and_the_cpg_follows_it(l
     clock = probe.subscribe(Clock, '/clock', 10)
     targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
     probe.spin_until(lambda: len(clock) > 5 and len(targets) > 5, 20.0, '/clock and targets')
-    n0 = len(targets)
     # two seconds of simulated time (the rate the sim achieves is benchmarks/bench_sim.py's)
     c0 = convert.time_seconds(clock[-1].clock)
-    probe.spin_until(lambda: convert.time_seconds(clock[-1].clock) > c0 + 2.0, 30,
-                     'two simulated seconds')
-    stamps = np.array([convert.time_seconds(m.header.stamp) for m in targets[n0:]])
+
+    def newest():
+        return convert.time_seconds(targets[-1].header.stamp)
+    probe.spin_until(lambda: newest() > c0 + 2.0, 60, "the cpg's stamps two simulated s on")
+    stamps = np.array([convert.time_seconds(m.header.stamp) for m in targets])
     # the cpg's clock is the sim's: its stamps are sim time (the sim starts at 0, wall
-    # time is 1.7e9 s), and it ticks at 50 Hz of that time
-    assert stamps.size > 20 and stamps[0] >= c0 - 1.0 and stamps[-1] < c0 + 10.0
-    assert stamps[-1] - stamps[0] > 1.5  # it went on with the sim's time
+    # time is 1.7e9 s), and it went on with that time past the sim's clock as first read
+    assert stamps.max() < 1e6 and c0 < 1e6
+    later = stamps[stamps >= c0]
+    assert later.size > 20
     # its 50 Hz timer runs on that time: in order, and never more ticks than 50 a second of
     # it (a loaded machine may run a tick late or skip one, so no lower bound here)
-    assert np.all(np.diff(stamps) > 0)
-    assert stamps.size <= (stamps[-1] - stamps[0]) / 0.02 + 2
+    assert np.all(np.diff(later) > 0)
+    assert later.size <= (later[-1] - later[0]) / 0.02 + 2
 
 
 def test_a_bad_parameter_stops_a_node_at_start_up_with_the_reason():
@@ -170,7 +174,10 @@ def test_the_sim_s_walls_stop_a_cruising_fish_and_diagnostics_count_the_contact(
         return {}
     probe.spin_until(lambda: int(values().get('wall_contacts', 0)) >= 1, 30.0,
                      'a wall contact counted on /diagnostics')
-    probe.spin_for(3.0)  # pushing against the wall
+    # pushing against the wall
+    probe.spin_until(lambda: float(values().get('wall_clearance_m', 'inf')) < 0.1, 60.0,
+                     'the head against the wall')
+    probe.spin_for(2.0)  # and on pushing
     assert values()['walls'] == '3 x 2 m'
     assert float(values()['wall_clearance_m']) < 0.1
     # fish_head is the head's centre: whichever way the head lies against the wall (nose

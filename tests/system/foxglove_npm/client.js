@@ -1,7 +1,8 @@
 // A Foxglove client on @foxglove/ws-protocol (what Lichtblick and older Foxglove apps use):
 // connects to the bridge, decodes the messages of the topics named on the command line with
 // @foxglove/rosmsg2-serialization from the schema text the bridge sent, prints one JSON line
-// per message, and publishes a gait command when told to. Usage:
+// per message, and publishes a gait command when told to (again every 2 s until the --until
+// conditions hold). Usage:
 //   node client.js URL DEADLINE_S [--publish TEXT] [--count TOPIC N] [--until TOPIC TEXT] TOPIC...
 // It exits (code 0, after a "done" line) as soon as every condition holds: N messages of
 // each --count TOPIC, and a message of each --until TOPIC whose JSON contains TEXT; with no
@@ -64,10 +65,16 @@ client.on('serverInfo', (info) => {
     const writer = new MessageWriter(parse(schema, { ros2: true }));
     const id = client.advertise({ topic: '/fish/gait_command', encoding: 'cdr',
                                   schemaName: 'std_msgs/msg/String' });
-    setTimeout(() => {
+    // the bridge's ROS publisher may not have matched the cpg yet (discovery takes its
+    // time on a busy machine): with an --until to wait for, the command (idempotent) goes
+    // again every 2 s until that is seen; without one, once
+    const send = () => {
+      if (finished) return;
       client.sendMessage(id, writer.writeMessage({ data: publish }));
       out({ event: 'published', data: publish });
-    }, 1500);
+      if (untils.some((u) => !u.seen)) setTimeout(send, 2000);
+    };
+    setTimeout(send, 1500);
   }
 });
 client.on('advertise', (channels) => {
