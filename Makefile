@@ -19,9 +19,15 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/fish demo --output demo_output
 
+# The simulator's numba kernels compiled into the cache first (both at once: a fresh clone
+# takes 1.5 min, a warm cache seconds), then the in-process tests on every core
+# (pytest-xdist, a file to a worker), then the tests over DDS one at a time: those start
+# many processes each, and two at once would time each other.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros
-	$(BIN)/python -m pytest -q --durations=30
+	$(BIN)/python -m fish_dynamics_sim.dynamics_numba
+	$(BIN)/python -m pytest -q -n auto --dist loadfile --durations=15 --ignore=tests/system
+	$(BIN)/python -m pytest -q --durations=15 tests/system
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros

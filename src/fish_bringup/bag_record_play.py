@@ -275,9 +275,9 @@ class Player:
 
     def play_once(self, stop=lambda: False):
         """Play the bag once; returns the number of messages published."""
-        from fish_msgs_py.convert import time_msg
-
         from rosgraph_msgs.msg import Clock
+
+        from fish_msgs_py.convert import time_msg
 
         start_bag = stamp_ns = None
         start_wall = time.monotonic()

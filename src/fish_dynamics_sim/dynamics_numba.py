@@ -950,7 +950,7 @@ def _loaded(kernel, fixed, state):
         if sig not in disp.overloads and not os.environ.get(_PRIMING_ENV):
             cres = disp._cache.load_overload(sig, disp.targetctx)
             if cres is None:
-                _fill_cache(kernel)
+                _fill_cache(kernel, lambda: disp._cache.load_overload(sig, disp.targetctx))
                 cres = disp._cache.load_overload(sig, disp.targetctx)
             if cres is not None:
                 disp._cache_hits[sig] += 1
@@ -966,12 +966,78 @@ def _loaded(kernel, fixed, state):
     return disp
 
 
-def _fill_cache(kernel):
-    """Compile ``kernel`` in a child process, which writes it into numba's cache."""
+def _fill_cache(kernel, cached=None):
+    """Compile ``kernel`` in a child process, which writes it into numba's cache.
+
+    One process at a time per kernel (a lock file): processes that start together (pytest's
+    workers, a Dask cluster's) would each compile the same kernel for a minute or more; the
+    ones that waited find it in the cache (``cached()`` is not None) and compile nothing.
+    """
+    import fcntl
+    import tempfile
+    import zlib
+
+    tag = zlib.crc32(os.path.abspath(__file__).encode())
+    lock_path = os.path.join(tempfile.gettempdir(), f'fish-sim-numba-{kernel}-{tag:08x}.lock')
+    with open(lock_path, 'a') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            if cached is not None and cached() is not None:
+                return
+            _compile_in_child(kernel).wait()
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _compile_in_child(kernel):
+    """A child process that compiles ``kernel`` into numba's cache (a Popen)."""
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env = dict(os.environ, **{_PRIMING_ENV: '1'})
     env['PYTHONPATH'] = os.pathsep.join([root, *filter(None, [env.get('PYTHONPATH')])])
     code = ('from fish_dynamics_sim.simulator import Simulator; from fish_dynamics_sim.model '
             f'import FishModel; Simulator([FishModel()] * 2, kernel={kernel!r}).warm_up()')
-    subprocess.run([sys.executable, '-c', code], env=env, check=False,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen([sys.executable, '-c', code], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def fill_cache(kernels=KERNELS):
+    """Have numba's cache hold the ``kernels``, each compiled in its own process, all at
+    once (a fresh install or an edited source: a minute or more each, on a core of its own;
+    seconds when the cache holds them already). Returns {kernel: the child's exit code}."""
+    children = {k: _compile_in_child(k) for k in kernels}
+    return {k: child.wait() for k, child in children.items()}
+
+
+def main(argv=None):
+    """``python -m fish_dynamics_sim.dynamics_numba``: fill numba's cache (``make test`` runs
+    it before the tests, so that parallel test processes do not each compile)."""
+    import argparse
+    import time
+
+    parser = argparse.ArgumentParser(
+        prog='python -m fish_dynamics_sim.dynamics_numba',
+        description="Compile the simulator's numba kernels into numba's on-disk cache, "
+                    'each in its own process at once.')
+    parser.add_argument('kernels', nargs='*', metavar='KERNEL',
+                        help=f'which kernels: {", ".join(KERNELS)} (default: all)')
+    args = parser.parse_args(argv)
+    unknown = [k for k in args.kernels if k not in KERNELS]
+    if unknown:
+        parser.error(f'unknown kernel {", ".join(unknown)}; the kernels are '
+                     f'{", ".join(KERNELS)}')
+    args.kernels = args.kernels or list(KERNELS)
+    if numba is None:
+        print('numba is not installed: nothing to compile (the numpy backend stands in)')
+        return 0
+    start = time.monotonic()
+    codes = fill_cache(args.kernels)
+    print(f'numba kernels {", ".join(codes)} in the cache ({time.monotonic() - start:.0f} s)')
+    failed = [k for k, c in codes.items() if c]
+    if failed:
+        print(f'could not compile {", ".join(failed)}: they compile on first use instead',
+              file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

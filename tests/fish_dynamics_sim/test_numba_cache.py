@@ -1,0 +1,54 @@
+"""Filling numba's cache: one compile per kernel however many processes ask at once."""
+
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+D = pytest.importorskip('fish_dynamics_sim.dynamics_numba')
+if D.numba is None:
+    pytest.skip('numba is not installed', allow_module_level=True)
+
+
+class FakeChild:
+    def __init__(self, log, kernel, seconds=0.3):
+        self.log, self.kernel, self.seconds = log, kernel, seconds
+
+    def wait(self):
+        self.log.append(('start', self.kernel))
+        time.sleep(self.seconds)  # a compile
+        self.log.append(('end', self.kernel))
+        return 0
+
+
+def test_processes_that_ask_together_compile_a_kernel_once(monkeypatch):
+    log, filled = [], set()
+    monkeypatch.setattr(D, '_compile_in_child', lambda k: FakeChild(log, k))
+
+    def ask():
+        D._fill_cache('serial', lambda: 'code' if 'serial' in filled else None)
+        filled.add('serial')  # the child wrote the cache
+    threads = [threading.Thread(target=ask) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    # the lock held the others until the first had compiled; then they found it cached
+    assert log == [('start', 'serial'), ('end', 'serial')]
+
+
+def test_a_kernel_already_cached_is_not_compiled(monkeypatch):
+    monkeypatch.setattr(D, '_compile_in_child', lambda k: pytest.fail('compiled'))
+    D._fill_cache('parallel', lambda: 'code')
+
+
+def test_the_command_fills_the_cache_and_refuses_an_unknown_kernel():
+    out = subprocess.run([sys.executable, '-m', 'fish_dynamics_sim.dynamics_numba', 'serial'],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0 and 'numba kernels serial in the cache' in out.stdout
+    out = subprocess.run([sys.executable, '-m', 'fish_dynamics_sim.dynamics_numba', 'fast'],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and 'unknown kernel fast; the kernels are serial, parallel' in (
+        out.stderr)
