@@ -31,8 +31,11 @@ MAX_CATCH_UP_TICKS = 5
 #: busy machine's hiccup: 0.36 s seen on a shared two-core CI machine); further behind, it
 #: has been stopped (SIGSTOP, a debugger, a suspended laptop) and drops the time.
 CATCH_UP_LAG_S = 1.0
-#: Targets younger than this (wall s) count as flowing: the sim does not run past the newest.
-TARGETS_FLOWING_S = 0.2
+#: Targets younger than this (wall s) count as flowing: the sim does not run past the newest,
+#: so a stall of the sender up to this long is followed as its stamps say (as a replay of
+#: the recorded targets follows it: 0.2 s here once made live and replayed runs part by
+#: centimetres after the 0.2-0.3 s stalls of a loaded machine's cpg).
+TARGETS_FLOWING_S = 0.5
 #: A target stamped further than this (sim s) from the sim's time is from another host's
 #: clock or stale: it is placed at its arrival instead.
 STAMP_WINDOW_S = 0.5

@@ -134,14 +134,15 @@ def lateness(out):
 
 
 def test_a_sender_stall_holds_the_sim_without_shifting_stamps_or_clamping_targets():
-    # the Fast DDS join freeze held the cpg's publish() for 333 ms; longer than
-    # TARGETS_FLOWING_S, so the sim holds for the newest target, then runs on with it
-    out = run_loop(3.0, sender_pauses=[(1.0, 0.333)])
+    # a sender stopped longer than TARGETS_FLOWING_S: the sim holds for the newest target,
+    # then runs on with it
+    stall = TARGETS_FLOWING_S + 0.2
+    out = run_loop(3.0, sender_pauses=[(1.0, stall)])
     pacer = out['pacer']
     assert pacer.drops == 0  # waiting for targets is not a stall: no time is dropped
     np.testing.assert_allclose(stamp_offsets(out), ROS_OFFSET, atol=1e-6)
     after = [(sent_ros, at, sent) for sent_ros, _, at, sent in out['targets']
-             if sent_ros - ROS_OFFSET > 1.33]
+             if sent_ros - ROS_OFFSET > 1.0 + stall]
     assert after and all(sent is not None for _, _, sent in after)
     late = np.array([at - sent - TICK for _, at, sent in after])
     # the sim ran on with the last target held, so the first after the stall comes late;
@@ -154,7 +155,7 @@ def test_a_sender_stall_holds_the_sim_without_shifting_stamps_or_clamping_target
     # comes back to 20 ms over the next second)
     back = np.argmax(late < 0.005)
     assert late[back] < 0.005 and np.all(np.abs(late[back:]) < 0.005)
-    assert after[back][0] - after[0][0] <= 0.333 + TICK  # back within the stall's length
+    assert after[back][0] - after[0][0] <= stall + TICK  # back within the stall's length
     pub = out['published']
     hold = np.diff(pub[:, 1]).max()
     # the hold lasted no longer than the targets counted as flowing (plus their interval
@@ -162,18 +163,28 @@ def test_a_sender_stall_holds_the_sim_without_shifting_stamps_or_clamping_target
     assert hold <= TARGETS_FLOWING_S + 2 * TICK + 2 * DT, hold
     assert out['sim_time'] == pytest.approx(3.0, abs=TICK + 2 * DT)
     # and the joint targets the sim follows never move faster than twice the sender's own
-    # fastest: the 333 ms of the sender's motion the stall skipped is crossed in about 167,
+    # fastest: the sender's motion the stall skipped is crossed in half its time,
     # not at once (the held 0.0 met -0.87 within a step once: a jolt of 2 m/s at the head)
     assert pace(out) <= CATCH_UP_SPEED * 1.01, pace(out)
 
 
-@pytest.mark.parametrize('stall', [0.15, 0.213, 0.333, 1.5, 5.0])
+@pytest.mark.parametrize('stall', [0.15, 0.213, 0.333, 0.7, 1.5, 5.0])
 def test_after_any_sender_stall_the_targets_move_at_most_twice_their_pace(stall):
     out = run_loop(3.0 + stall, sender_pauses=[(1.0, stall)])
     assert pace(out) <= CATCH_UP_SPEED * 1.01, pace(out)
     assert np.all(np.abs(lateness(out)[-25:]) < 1e-6)  # on their stamps again
-    if stall < TARGETS_FLOWING_S:  # the sim waited for it: no catching up to do
+    if stall < TARGETS_FLOWING_S:
+        # the sim waited for it: it followed the targets as their stamps say, exactly as
+        # a replay of them does (fish_bringup.replay: the same ramp, fed in order)
         assert pace(out) <= 1.01, pace(out)
+        replay = TargetRamp(2, keep=None)
+        for sent_ros, _, _, _ in out['targets']:
+            replay.add(sent_ros - ROS_OFFSET, sender_value(sent_ros))
+        times, table = replay.series()
+        grid = DT * np.arange(1, out['followed'].shape[0] + 1)
+        replayed = np.column_stack([np.interp(grid, times, col) for col in table.T])
+        after = grid > 0.5  # past the first target, which meets a sim already running
+        np.testing.assert_allclose(out['followed'][after], replayed[after], atol=1e-9)
 
 
 def test_a_sim_hiccup_is_caught_up_with_every_target_on_its_stamp():
