@@ -63,9 +63,10 @@ class TargetRamp:
     polyline catches up at most :data:`CATCH_UP_SPEED` times as fast as the targets were
     sent: a target goes no sooner after the newest point than the time between the two
     targets' own places (at most :data:`MAX_RAMP_GAP_S`) over that speed. So the joint
-    targets never step: a 300 ms stall of the cpg is crossed in 150 ms, and the targets
-    after it follow at twice their pace until they are back on their own times. Times always
-    increase, and the polyline is never changed at or before the sim's time.
+    targets never step: after the sim held through a 0.7 s stall of the cpg, the jump the
+    cpg made is crossed in 0.25 s, and the targets after it follow at twice their pace until
+    they are back on their own times. Times always increase, and the polyline is never
+    changed at or before the sim's time.
     """
 
     def __init__(self, n_joints, t=0.0, interval=1.0 / 50.0, keep=KEEP_TARGETS):
@@ -88,13 +89,6 @@ class TargetRamp:
     def latest(self):
         """Values of the newest target."""
         return self.points[-1][1]
-
-    @property
-    def behind(self):
-        """How far (sim s) the newest point lies after its target's own time: 0 when the
-        targets are on their own times."""
-        own = self.points[-1][2]
-        return 0.0 if own is None else max(self.newest - own, 0.0)
 
     def add(self, sent, values, now=None):
         """Add a target sent at sim time ``sent``; returns the sim time it is reached at.
@@ -169,12 +163,14 @@ class TargetRamp:
             return
         times, table = self.series()
         held = np.array([np.interp(now, times, col) for col in table.T])
+        # the held value's own time, on the clock now (None: the value since a reset)
+        known = [(t, own) for t, _, own in self.points if own is not None]
+        held_own = (np.interp(now, *zip(*known, strict=True)) - lost
+                    if known and now >= known[0][0] else None)
         later = [(own - lost, v) for t, v, own in self.points if t > now and own is not None]
         while len(self.points) > 1 and self.points[-1][0] > now:
             self.points.pop()
-        t_last, _, own_last = self.points[-1]
-        # the held value's own time: the last point's, as far behind ``now`` as it was
-        held_own = None if own_last is None else own_last - lost + (now - t_last)
+        t_last = self.points[-1][0]
         if t_last < now:
             self.points.append((float(now), held, held_own))
         else:
