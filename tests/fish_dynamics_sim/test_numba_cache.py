@@ -7,7 +7,8 @@ import time
 
 import pytest
 
-D = pytest.importorskip('fish_dynamics_sim.dynamics_numba')
+from fish_dynamics_sim import dynamics_numba as D
+
 if D.numba is None:
     pytest.skip('numba is not installed', allow_module_level=True)
 
