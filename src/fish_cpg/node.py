@@ -21,7 +21,7 @@ from std_msgs.msg import String
 from fish_cpg.errors import CpgError
 from fish_cpg.generator import DEFAULT_SHAPE_TRANSITION_S, GaitGenerator
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN, Refusals, diagnostic_array
+from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN, Refusals
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, PRESETS, Gait, GaitCommand
 from fish_msgs_py.params import FishNode, declare_robot, robot_help_lines
@@ -55,8 +55,13 @@ def gait_parameter_descriptor(spec, robot=None):
         desc.integer_range = [IntegerRange(
             from_value=int(spec.minimum), to_value=int(maximum), step=1)]
     else:
+        # an open end as the smallest value accepted: `ros2 param describe` shows it, and
+        # rclpy refuses the open end itself (0 for frequency) as out of range
+        low = float(spec.minimum)
+        if spec.minimum_exclusive:
+            low = math.nextafter(low, math.inf)
         desc.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+            from_value=low, to_value=float(spec.maximum), step=0.0)]
     return desc
 
 
@@ -167,7 +172,7 @@ class CpgNode(FishNode):
             self._refuse(str(exc))
             return
         params = [Parameter(name, value=value) for name, value in gait.as_dict().items()]
-        result = self.set_parameters_atomically(params)
+        result = self.set_parameters_atomically(params, note_refusal=False)  # refused below
         if not result.successful:
             self._refuse(result.reason)
 
@@ -208,7 +213,7 @@ class CpgNode(FishNode):
                   'commands_applied': self._commands_applied,
                   'commands_refused': self.refusals.count,
                   'last_refusal': self.refusals.last}
-        self.pub_diag.publish(diagnostic_array(
+        self.pub_diag.publish(self.diagnostic_array(
             f'{self.get_fully_qualified_name()}: gait', 'cpg',
             WARN if refusal else OK,
             (f'gait command refused (shown for {REFUSAL_WARN_S:g} s): {refusal}' if refusal

@@ -40,7 +40,7 @@ from fish_dynamics_sim.model import (
 from fish_dynamics_sim.realtime import Pacer, TargetRamp, chunks
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE, SimulationError, Simulator
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import ERROR, OK, REFUSAL_WARN_S, WARN, Refusals, diagnostic_array
+from fish_msgs_py.diagnostics import ERROR, OK, REFUSAL_WARN_S, WARN, Refusals
 from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _range
@@ -390,7 +390,7 @@ class SimNode(FishNode):
             'servos': self.servos.describe(),
             'servo_speed_limited_steps': self._speed_limited_steps,
         }
-        self.pub_diag.publish(diagnostic_array(
+        self.pub_diag.publish(self.diagnostic_array(
             f'{self.get_fully_qualified_name()}: dynamics', 'sim', level, message, values,
             self._stamp()))
 

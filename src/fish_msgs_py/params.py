@@ -9,6 +9,8 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from fish_msgs_py import diagnostics
+
 #: A whole number given for a floating-point parameter (or a list of them for a list of
 #: floats) is taken as that float: `ros2 param set /fish/cpg frequency 2`, `-p K_p:=5`.
 _WHOLE_TO_FLOAT = {Parameter.Type.INTEGER: Parameter.Type.DOUBLE,
@@ -28,11 +30,63 @@ def as_declared_type(param, declared):
 class FishNode(Node):
     """A node of the suite: rclpy's Node, taking whole numbers for floating-point
     parameters, at start-up (``-p frequency:=2``) and at run time (``ros2 param set``),
-    before any check of the node's own (rclpy would refuse them as the wrong type)."""
+    before any check of the node's own (rclpy would refuse them as the wrong type).
+
+    A parameter refused at run time, by its descriptor (range, read-only, type) in rclpy or
+    by a check of the node's own, is counted in :attr:`parameter_refusals` and keeps the
+    node's /diagnostics at WARN with the reason for
+    :data:`~fish_msgs_py.diagnostics.REFUSAL_WARN_S` (through :meth:`diagnostic_array`),
+    like a refused input. rclpy refuses a range before any callback of the node runs, so
+    the refusal is seen where every path to a parameter meets: ``set_parameters`` and
+    ``set_parameters_atomically`` (``ros2 param set`` and the parameter services call the
+    latter). It is not a pre-set callback: rclpy concatenates what every pre-set callback
+    returns, so a second one would give each parameter twice.
+    """
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
+        self.parameter_refusals = diagnostics.Refusals()
         self.add_pre_set_parameters_callback(self._whole_numbers_as_floats)
+
+    def set_parameters(self, parameter_list):
+        results = super().set_parameters(parameter_list)
+        for param, result in zip(parameter_list, results, strict=False):
+            self._note_parameter_result([param], result)
+        return results
+
+    def set_parameters_atomically(self, parameter_list, *, note_refusal=True):
+        """rclpy's, and a refusal counted for /diagnostics unless ``note_refusal`` is False
+        (a node that reports the refusal of its own request in its own way)."""
+        result = super().set_parameters_atomically(parameter_list)
+        if note_refusal:
+            self._note_parameter_result(parameter_list, result)
+        return result
+
+    def _note_parameter_result(self, parameter_list, result):
+        if result.successful:
+            return
+        names = ', '.join(p.name for p in parameter_list)
+        given = (', '.join(f'{p.name} = {p.value!r}' for p in parameter_list)
+                 if len(parameter_list) <= 3 else
+                 f'{len(parameter_list)} parameters at once ({names})')
+        reason = result.reason or 'refused'
+        self.parameter_refusals.note(f'{given}: {reason}')
+        self.get_logger().warn(f'parameter refused, value unchanged: {given}: {reason}')
+
+    def diagnostic_array(self, name, hardware_id, level, message, values, stamp, more=()):
+        """:func:`fish_msgs_py.diagnostics.diagnostic_array` of this node's status, raised to
+        WARN with the reason while a parameter refusal is recent, and with the refusals'
+        count and the last one among the values."""
+        refusal = self.parameter_refusals.recent()
+        if refusal:
+            text = (f'parameter refused (shown for {diagnostics.REFUSAL_WARN_S:g} s): '
+                    f'{refusal}')
+            message = text if level == diagnostics.OK else f'{message}; {text}'
+            level = max(level, diagnostics.WARN)
+        values = {**values, 'parameters_refused': self.parameter_refusals.count,
+                  'last_parameter_refusal': self.parameter_refusals.last}
+        return diagnostics.diagnostic_array(name, hardware_id, level, message, values, stamp,
+                                            more)
 
     def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
         override = self._parameter_overrides.get(name)

@@ -17,7 +17,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN, diagnostic_array
+from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN
 from fish_msgs_py.params import (
     FishNode,
     declare_read_only,
@@ -255,8 +255,8 @@ class PilotNode(FishNode):
                       last_request=request['text'], last_request_result=request['result'],
                       last_request_reason=request['reason'],
                       last_command=pilot.last_command)
-        msg = diagnostic_array(f'{self.get_fully_qualified_name()}: pilot', 'pilot', level,
-                               message, values, self.get_clock().now().to_msg())
+        msg = self.diagnostic_array(f'{self.get_fully_qualified_name()}: pilot', 'pilot',
+                                    level, message, values, self.get_clock().now().to_msg())
         self.pub_diag.publish(msg)
 
 

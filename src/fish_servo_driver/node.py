@@ -14,7 +14,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import ERROR, OK, REFUSAL_WARN_S, WARN, diagnostic_array
+from fish_msgs_py.diagnostics import ERROR, OK, REFUSAL_WARN_S, WARN
 from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _frange
@@ -303,9 +303,9 @@ class ServoDriverNode(FishNode):
             'board_error_reports': self.board_error_count,
             **link,
         }
-        msg = diagnostic_array(f'{self.get_fully_qualified_name()}: servo board',
-                               f'{self.protocol.name}:{link["port"]}', level, message, values,
-                               self.get_clock().now().to_msg())
+        msg = self.diagnostic_array(f'{self.get_fully_qualified_name()}: servo board',
+                                    f'{self.protocol.name}:{link["port"]}', level, message,
+                                    values, self.get_clock().now().to_msg())
         self.pub_diag.publish(msg)
 
     def shut_down_servos(self):

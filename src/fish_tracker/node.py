@@ -21,7 +21,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import OK, WARN, diagnostic_array, diagnostic_status
+from fish_msgs_py.diagnostics import OK, WARN, diagnostic_status
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.params import int_range as _i
@@ -217,7 +217,7 @@ class TrackerNode(FishNode):
             'processing_ms_median': f'{np.median(ms):.2f}' if ms.size else 'n/a',
             'processing_ms_p99': f'{np.percentile(ms, 99):.2f}' if ms.size else 'n/a',
         }
-        self.pub_diag.publish(diagnostic_array(
+        self.pub_diag.publish(self.diagnostic_array(
             f'{self.get_fully_qualified_name()}: head markers', 'camera', level, message,
             values, self.get_clock().now().to_msg(), more=self._body_status()))
 

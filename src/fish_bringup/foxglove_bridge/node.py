@@ -45,7 +45,7 @@ from fish_bringup.foxglove_bridge.schema import (
     service_definitions,
 )
 from fish_msgs_py import contract, diagnostics, qos
-from fish_msgs_py.diagnostics import REFUSAL_WARN_S, Refusals, diagnostic_array
+from fish_msgs_py.diagnostics import REFUSAL_WARN_S, Refusals
 from fish_msgs_py.params import (
     FishNode,
     declare_read_only,
@@ -563,7 +563,7 @@ class FoxgloveBridge(FishNode):
                 f'refused (shown for {REFUSAL_WARN_S:g} s): {refusal}')
         else:
             level, message = diagnostics.OK, f'serving {len(clients)} clients'
-        self.pub_diag.publish(diagnostic_array(
+        self.pub_diag.publish(self.diagnostic_array(
             f'{self.get_fully_qualified_name()}: bridge', 'foxglove', level, message, values,
             self.get_clock().now().to_msg()))
 
