@@ -43,26 +43,50 @@ def exec_depends(package_xml):
     return [e.text.strip() for e in root if e.tag in ('exec_depend', 'depend')]
 
 
+def pip_requirements(pip_only):
+    """``[(distribution, module)]`` of ``pip_only``: a mapping module -> the distribution
+    on PyPI that provides it (``{'foxglove': 'foxglove-sdk'}``: ``pip install foxglove``
+    is another project), or a list of names where both are the same (``['cma']``)."""
+    if isinstance(pip_only, dict):
+        return [(dist, module) for module, dist in pip_only.items()]
+    return [(name, name) for name in pip_only]
+
+
+def importable(module, find_spec=importlib.util.find_spec):
+    """Whether ``module`` imports as the real thing: a module or regular package (one with a
+    file), or a namespace package with a portion that is not a ROS package's directory.
+
+    ``setup.py`` puts ``ros/`` on ``sys.path`` to import this file, so ``ros/fish_pilot/``
+    (the ROS package's directory, holding ``package.xml`` and no ``__init__.py``) makes
+    ``fish_pilot`` importable as an empty namespace package when the real one is not built
+    (a ``COLCON_IGNORE`` in it) or not installed. A namespace package of its own (rosbags
+    is one) has portions that hold no ``package.xml``.
+    """
+    try:
+        spec = find_spec(module)
+    except (ImportError, ValueError):
+        return False
+    if spec is None:
+        return False
+    if spec.origin not in (None, 'namespace'):
+        return True
+    portions = list(spec.submodule_search_locations or ())
+    return any(not (Path(p) / 'package.xml').is_file() for p in portions)
+
+
 def missing_dependencies(package_xml, pip_only=(), find_spec=importlib.util.find_spec):
     """``(dependency, module)`` of every dependency this interpreter cannot import.
 
     Args:
         package_xml: the package's manifest.
-        pip_only: Python modules the package needs that have no rosdep key.
-        find_spec: how a module is looked up (a test passes its own).
+        pip_only: Python modules the package needs that have no rosdep key (see
+            :func:`pip_requirements`); each is named ``'<distribution> (pip)'``.
+        find_spec: how a module is looked up (``importlib.util.find_spec``).
     """
     wanted = [(key, ROSDEP_MODULES.get(key, key)) for key in exec_depends(package_xml)
               if key not in NOT_PYTHON]
-    wanted += [(f'{name} (pip)', name) for name in pip_only]
-    missing = []
-    for key, module in wanted:
-        try:
-            found = find_spec(module) is not None
-        except (ImportError, ValueError):
-            found = False
-        if not found:
-            missing.append((key, module))
-    return missing
+    wanted += [(f'{dist} (pip)', module) for dist, module in pip_requirements(pip_only)]
+    return [(key, module) for key, module in wanted if not importable(module, find_spec)]
 
 
 def missing_message(name, missing, python=sys.executable):
@@ -71,7 +95,7 @@ def missing_message(name, missing, python=sys.executable):
         return None
     listed = ', '.join(f'{key} (Python module {module})' if key != module else key
                        for key, module in missing)
-    pip = [module for key, module in missing if key.endswith('(pip)')]
+    pip = [key[:-len(' (pip)')] for key, module in missing if key.endswith(' (pip)')]
     return (f'WARNING: {name}: {python} cannot import its dependencies {listed}; its '
             'executables will fail until they are installed: rosdep install --from-paths '
             'src -y --ignore-src (rosdep keys), build the fish_* packages in this workspace'

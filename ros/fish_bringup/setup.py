@@ -16,6 +16,7 @@ setup_package(
     data={'config': ['*.yaml', '*.json'], 'config/paths': ['*.yaml']},
     # `fish` on PATH once install/setup.bash is sourced (ros2 run fish_bringup fish works too)
     bin_scripts=['bin/fish'],
-    # the Foxglove bridge's SDK has no rosdep key
-    pip_only=['foxglove'],
+    # the Foxglove bridge's SDK has no rosdep key; its module foxglove comes from the
+    # distribution foxglove-sdk (`pip install foxglove` is an unrelated project)
+    pip_only={'foxglove': 'foxglove-sdk'},
 )

@@ -112,6 +112,50 @@ def test_a_missing_sibling_package_is_named_too():
     assert missing == [('fish_msgs_py', 'fish_msgs_py')]
 
 
+def test_a_sibling_seen_only_as_a_directory_on_sys_path_is_missing(tmp_path, monkeypatch):
+    # as setup.py sees ros/fish_pilot/ when fish_pilot has a COLCON_IGNORE: a directory
+    # without __init__.py on sys.path (a namespace package), not the package
+    ros_like, built = tmp_path / 'ros', tmp_path / 'install'
+    (ros_like / 'fish_ghost_sibling' / 'resource').mkdir(parents=True)
+    (ros_like / 'fish_ghost_sibling' / 'COLCON_IGNORE').touch()
+    (ros_like / 'fish_ghost_sibling' / 'package.xml').touch()
+    (built / 'fish_ghost_built').mkdir(parents=True)
+    (built / 'fish_ghost_built' / '__init__.py').touch()
+    (ros_like / 'fish_ghost_built').mkdir()  # its ros/ directory too, before the real one
+    (ros_like / 'fish_ghost_built' / 'package.xml').touch()
+    (tmp_path / 'lib' / 'fish_ghost_namespace' / 'part').mkdir(parents=True)  # as rosbags
+    manifest = tmp_path / 'package.xml'
+    manifest.write_text(
+        (ROS / 'fish_bringup' / 'package.xml').read_text().replace(
+            '<exec_depend>fish_pilot</exec_depend>',
+            '<exec_depend>fish_pilot</exec_depend>\n  <exec_depend>fish_ghost_sibling'
+            '</exec_depend>\n  <exec_depend>fish_ghost_built</exec_depend>\n'
+            '  <exec_depend>fish_ghost_namespace</exec_depend>'))
+    monkeypatch.syspath_prepend(str(tmp_path / 'lib'))
+    monkeypatch.syspath_prepend(str(built))
+    monkeypatch.syspath_prepend(str(ros_like))
+    importlib.invalidate_caches()
+    assert importlib.util.find_spec('fish_ghost_sibling') is not None  # what fooled it
+    missing = robofish_ament.missing_dependencies(manifest)  # the real find_spec
+    assert ('fish_ghost_sibling', 'fish_ghost_sibling') in missing
+    assert all(module not in ('fish_ghost_built', 'fish_ghost_namespace')
+               for _, module in missing), missing
+
+
+def test_the_foxglove_sdk_is_named_by_its_distribution_on_pypi():
+    def without_foxglove(module):
+        return None if module == 'foxglove' else importlib.util.find_spec(module)
+
+    missing = robofish_ament.missing_dependencies(
+        ROS / 'fish_bringup' / 'package.xml', {'foxglove': 'foxglove-sdk'},
+        find_spec=without_foxglove)
+    assert missing == [('foxglove-sdk (pip)', 'foxglove')]
+    text = robofish_ament.missing_message('fish_bringup', missing, '/venv/bin/python')
+    assert 'pip install foxglove-sdk (no rosdep key)' in text
+    setup_py = (ROS / 'fish_bringup' / 'setup.py').read_text()
+    assert "pip_only={'foxglove': 'foxglove-sdk'}" in setup_py
+
+
 # --- the colcon build ------------------------------------------------------------------
 
 

@@ -10,15 +10,13 @@ the node would publish (no discovery, no DDS traffic asserted).
 import math
 
 import pytest
+import rclpy
+from rclpy.parameter import Parameter
 
-rclpy = pytest.importorskip('rclpy')
-
-from rclpy.parameter import Parameter  # noqa: E402
-
-from fish_cpg.node import CpgNode  # noqa: E402
-from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN, Refusals  # noqa: E402
-from fish_msgs_py.gait import FIELDS  # noqa: E402
-from fish_msgs_py.errors import GaitCommandError  # noqa: E402
+from fish_cpg.node import CpgNode
+from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN, Refusals
+from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.gait import FIELDS
 
 
 class Clock:
