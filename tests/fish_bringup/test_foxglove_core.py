@@ -391,3 +391,16 @@ def test_fish_up_refuses_a_foxglove_port_out_of_range(capsys):
 
     assert fish_main(['up', '--foxglove', '70000']) == 2
     assert '--foxglove takes a TCP port 0..65535, received 70000' in capsys.readouterr().err
+
+
+def test_fish_foxglove_without_the_sdk_says_which_distribution_to_install(monkeypatch, capsys):
+    import sys
+
+    from fish_bringup import foxglove_bridge
+
+    monkeypatch.delitem(sys.modules, 'fish_bringup.foxglove_bridge.node', raising=False)
+    monkeypatch.setitem(sys.modules, 'foxglove', None)  # as if foxglove-sdk were not installed
+    assert foxglove_bridge.main(['fish-foxglove', '--help']) == 1
+    err = capsys.readouterr().err
+    assert 'needs the Python module foxglove' in err
+    assert 'pip install foxglove-sdk websockets' in err
