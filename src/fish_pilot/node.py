@@ -29,7 +29,7 @@ from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.runner import run_node
 from fish_pilot.config import SETTINGS, PilotConfig
 from fish_pilot.errors import PilotError
-from fish_pilot.pilot import COMMAND_HELP, Pilot
+from fish_pilot.pilot import COMMAND_HELP, Pilot, Status
 
 NODE_NAME = 'pilot'
 POSE_SOURCES = ('head_pose', 'odom')
@@ -239,7 +239,7 @@ class PilotNode(FishNode):
         pilot = self.pilot
         state = pilot.state(self._now())
         request = state['request']
-        if pilot.status in ('lost_pose', 'failed'):
+        if pilot.status in (Status.LOST_POSE, Status.FAILED):
             level, message = WARN, f'{pilot.status}: {pilot.reason}'
         elif request['result'] == 'refused' and (
                 self._now() - pilot.request_info.stamp < REFUSAL_WARN_S):

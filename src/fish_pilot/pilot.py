@@ -16,6 +16,7 @@ ahead) lies within ``margin`` of a wall. A heading error above ``turn_enter`` sw
 turn-in-place gait until the error is under ``turn_exit``.
 """
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -29,7 +30,44 @@ from fish_pilot.errors import PilotError
 from fish_pilot.estimator import PoseFilter
 from fish_pilot.geometry import Tank, polyline_length, track, wrap
 
-MODES = ('idle', 'heading', 'goto', 'path', 'stop')
+
+class _Word(str, enum.Enum):
+    """A word of pilot/state: compares, formats and dumps as its text."""
+
+    def __str__(self):
+        return self.value
+
+    def __format__(self, spec):
+        return format(self.value, spec)
+
+
+class Mode(_Word):
+    """What the pilot does (``mode`` of pilot/state; see the module doc)."""
+
+    IDLE = 'idle'
+    HEADING = 'heading'
+    GOTO = 'goto'
+    PATH = 'path'
+    STOP = 'stop'
+
+
+class Status(_Word):
+    """How the mode goes (``status`` of pilot/state)."""
+
+    IDLE = 'idle'  # mode idle: the pilot sends nothing
+    STOPPED = 'stopped'  # mode stop: the stationary gait
+    SWIMMING = 'swimming'
+    ACQUIRING = 'acquiring'  # waiting for the first pose, or for poses again after a loss
+    LOST_POSE = 'lost_pose'
+    FENCE = 'fence'  # keep-in-tank steers to the tank centre
+    REACHED = 'reached'  # at the goal, stopped (arrival stop)
+    HOLDING = 'holding'  # at the goal, coming back when it drifts off (arrival hold)
+    FAILED = 'failed'  # goal_timeout passed
+
+
+MODES = tuple(m.value for m in Mode)
+#: The statuses at a goal.
+ARRIVED = (Status.REACHED, Status.HOLDING)
 #: The stationary gait of ``stop``: the cruising shape with no amplitude and no offset.
 STOP_COMMAND = {'motion': 'cruising_straight', 'B': 0.0, 'M': 0.0}
 #: Most waypoints in one path.
@@ -75,8 +113,8 @@ class Pilot:
         self.body_length = float(body_length)
         self.tank_size = (float(tank[0]), float(tank[1]))
         self.filter = PoseFilter()
-        self.mode = 'idle'
-        self.status = 'idle'
+        self.mode = Mode.IDLE
+        self.status = Status.IDLE
         self.reason = ''
         self.goal = None  # (x, y)
         self.goal_heading = None  # rad
@@ -151,17 +189,17 @@ class Pilot:
                 raise PilotError(f'path takes pairs X Y, received {len(values)} numbers')
             points = list(zip(values[::2], values[1::2], strict=True))
             return lambda: self.follow(points, now, loop, text)
-        if word in ('stop', 'idle'):
+        if word in (Mode.STOP, Mode.IDLE):
             if args:
                 raise PilotError(f'{word} takes no arguments, received {args}')
-            return lambda: self.set_mode(word, now, text)
+            return lambda: self.set_mode(Mode(word), now, text)
         raise PilotError(f'unknown pilot command {words[0]!r}; send one of: {COMMAND_HELP}')
 
     def set_heading(self, heading, now, text=None):
         if not math.isfinite(heading):
             raise self._refuse(text or 'heading', now, PilotError(
                 f'the heading must be finite, received {heading}'))
-        self._start('heading', now, text or f'heading {math.degrees(heading):g}')
+        self._start(Mode.HEADING, now, text or f'heading {math.degrees(heading):g}')
         self.goal_heading = wrap(heading)
 
     def goto(self, point, now, arrival=None, text=None):
@@ -169,7 +207,7 @@ class Pilot:
         why = self.tank.why_not(point, 'the goal')
         if why:
             raise self._refuse(text or f'goto {point[0]:g} {point[1]:g}', now, PilotError(why))
-        self._start('goto', now, text or f'goto {point[0]:g} {point[1]:g}')
+        self._start(Mode.GOTO, now, text or f'goto {point[0]:g} {point[1]:g}')
         self.goal = point
         self.arrival = arrival or self.config.arrival
 
@@ -183,7 +221,7 @@ class Pilot:
                                  'hold to stay at one)')
         except PilotError as exc:
             raise self._refuse(label, now, exc) from None
-        self._start('path', now, label)
+        self._start(Mode.PATH, now, label)
         self.waypoints = points
         self.loop = bool(loop)
         self.arrival = self.config.arrival
@@ -193,10 +231,10 @@ class Pilot:
         self.laps = 0
 
     def set_mode(self, mode, now, text=None):
-        if mode not in ('stop', 'idle'):
+        if mode not in (Mode.STOP, Mode.IDLE):
             raise self._refuse(text or mode, now, PilotError(
                 f'set_mode takes stop or idle; {mode!r} needs a goal'))
-        self._start(mode, now, text or mode)
+        self._start(Mode(mode), now, text or str(mode))
 
     def set_gait_frequency(self, frequency):
         """The frequency of the gait the cpg runs (its latched ``gait``), for the filter."""
@@ -205,7 +243,8 @@ class Pilot:
 
     def _start(self, mode, now, text):
         self.mode = mode
-        self.status = {'idle': 'idle', 'stop': 'stopped'}.get(mode, 'swimming')
+        self.status = {Mode.IDLE: Status.IDLE, Mode.STOP: Status.STOPPED}.get(
+            mode, Status.SWIMMING)
         self.reason = ''
         self.goal = self.goal_heading = None
         self.waypoints, self._segments = [], []
@@ -256,21 +295,21 @@ class Pilot:
             self.filter.reset()  # the next poses start a fresh average
         self.lost = lost
         self.estimate = None if lost else self.filter.estimate(self.period, now)
-        if self.mode == 'idle':
+        if self.mode == Mode.IDLE:
             return None
-        if self.mode == 'stop':
+        if self.mode == Mode.STOP:
             return self._send(STOP_COMMAND, now)
-        if (self.config.goal_timeout and self.mode in ('goto', 'path') and self.finished is None
-                and now - self.started > self.config.goal_timeout):
-            self._finish('failed', f'gave up after goal_timeout '
+        if (self.config.goal_timeout and self.mode in (Mode.GOTO, Mode.PATH)
+                and self.finished is None and now - self.started > self.config.goal_timeout):
+            self._finish(Status.FAILED, f'gave up after goal_timeout '
                          f'{self.config.goal_timeout:g} s', now)
-        if self.status == 'failed':
+        if self.status == Status.FAILED:
             return self._send(STOP_COMMAND, now, urgent=True)
         if newest is None and now - self.started <= self.config.pose_timeout:
-            self.status, self.reason = 'acquiring', 'waiting for the first pose'
+            self.status, self.reason = Status.ACQUIRING, 'waiting for the first pose'
             return None
         if lost:
-            self.status = 'lost_pose'
+            self.status = Status.LOST_POSE
             self.reason = (f'no pose for more than pose_timeout {self.config.pose_timeout:g} s'
                            f' (tracker lost the fish?): {self.config.lost_action}')
             self.heading_ctl.reset()
@@ -280,12 +319,12 @@ class Pilot:
             return None
         est = self.estimate
         if est is None or not est.full:
-            if self.status in ('lost_pose', 'acquiring'):
-                self.status = 'acquiring'
+            if self.status in (Status.LOST_POSE, Status.ACQUIRING):
+                self.status = Status.ACQUIRING
                 self.reason = 'averaging one tail-beat period of poses before steering'
             return None
-        if self.status in ('lost_pose', 'acquiring'):
-            self.status, self.reason = 'swimming', ''
+        if self.status in (Status.LOST_POSE, Status.ACQUIRING):
+            self.status, self.reason = Status.SWIMMING, ''
         desired, frequency = self._guide(est, dt, now)
         if desired is None:  # arrived and stopping
             return self._send(STOP_COMMAND, now)
@@ -297,21 +336,21 @@ class Pilot:
     def _guide(self, est, dt, now):
         """(desired heading or None to stop, frequency) of the mode."""
         cfg = self.config
-        if self.mode == 'heading':
+        if self.mode == Mode.HEADING:
             return self.goal_heading, cfg.cruise_frequency
-        if self.mode == 'goto':
+        if self.mode == Mode.GOTO:
             return self._toward(est, self.goal, now)
         return self._along_path(est, dt, now)
 
     def _toward(self, est, goal, now):
         cfg = self.config
         d = math.dist(est.position, goal)
-        if self.status in ('reached', 'holding'):
+        if self.status in ARRIVED:
             if self.arrival == 'stop' or d <= 2 * cfg.goal_tolerance:
                 return None, cfg.slow_frequency
-            self.status = 'swimming'  # drifted off: come back
+            self.status = Status.SWIMMING  # drifted off: come back
         elif d <= cfg.goal_tolerance:
-            self._finish('reached' if self.arrival == 'stop' else 'holding',
+            self._finish(Status.REACHED if self.arrival == 'stop' else Status.HOLDING,
                          f'within {cfg.goal_tolerance:g} m of the goal', now)
             return None, cfg.slow_frequency
         frequency = cfg.slow_frequency + (cfg.cruise_frequency - cfg.slow_frequency) * min(
@@ -372,7 +411,7 @@ class Pilot:
         # the fish goes, so only the position now is checked
         horizon = 0.0 if self.turning else cfg.fence_horizon
         # no further than the point it is sent to: a goal, or the end of the segment
-        target = self.goal if self.mode == 'goto' else self._segment_end()
+        target = self.goal if self.mode == Mode.GOTO else self._segment_end()
         if target is not None and est.speed > 1e-6:
             horizon = min(horizon, math.dist(est.position, target) / est.speed)
         ahead = (est.x + est.vx * horizon, est.y + est.vy * horizon)
@@ -398,16 +437,16 @@ class Pilot:
                                + ('turning to the tank centre' if cfg.fence_action == 'turn'
                                   else 'stopped'))
             self.fenced = True
-            self.status = 'fence'
+            self.status = Status.FENCE
             return self.tank.inward(est.position)
         if self.fenced:
             self.fenced = False
             self.turning = 0
-            self.status, self.reason = 'swimming', ''
+            self.status, self.reason = Status.SWIMMING, ''
         return desired
 
     def _segment_end(self):
-        if self.mode != 'path' or not self.waypoints:
+        if self.mode != Mode.PATH or not self.waypoints:
             return None
         if self._segments and self.segment < len(self._segments):
             return self._segments[self.segment][1]
@@ -450,12 +489,12 @@ class Pilot:
     def progress(self):
         """(fraction done 0..1 or None, distance to go in m or None)."""
         est = self.estimate
-        if self.mode == 'goto' and self.goal is not None:
+        if self.mode == Mode.GOTO and self.goal is not None:
             if est is None:
                 return None, None
             d = math.dist(est.position, self.goal)
-            return (1.0 if self.status in ('reached', 'holding') else None), d
-        if self.mode == 'path' and self.waypoints:
+            return (1.0 if self.status in ARRIVED else None), d
+        if self.mode == Mode.PATH and self.waypoints:
             n = len(self.waypoints)
             if not self._segments or est is None:
                 return 0.0, None
@@ -475,8 +514,8 @@ class Pilot:
         est = self.estimate
         out = {
             'time': round(now, 4),
-            'mode': self.mode,
-            'status': self.status,
+            'mode': self.mode.value,
+            'status': self.status.value,
             'reason': self.reason,
             'goal': None if self.goal is None else [round(v, 4) for v in self.goal],
             'heading_goal_deg': (None if self.goal_heading is None

@@ -409,3 +409,18 @@ def test_goal_timeout_gives_up_a_goal_but_not_a_heading():
     feed_straight(p, 8.0, 14.0, start=(1.8, 1.0), heading=math.pi)  # swims away from it
     p.step(14.0)
     assert p.status == 'failed' and 'goal_timeout' in p.reason
+
+
+@pytest.mark.parametrize('request_text, mode, status', [
+    ('idle', 'idle', 'idle'), ('stop', 'stop', 'stopped'), ('heading 90', 'heading', 'swimming'),
+    ('goto 1.0 0.5', 'goto', 'swimming'), ('path 0.5 0.5 1.0 0.5', 'path', 'swimming')])
+def test_the_state_names_each_mode_and_status_as_plain_yaml_text(request_text, mode, status):
+    import yaml
+
+    pilot = Pilot()
+    pilot.request(request_text, 1.0)
+    text = yaml.safe_dump(pilot.state(1.0), sort_keys=False)  # as the node publishes it
+    state = yaml.safe_load(text)
+    assert (state['mode'], state['status']) == (mode, status)
+    assert type(state['mode']) is str and type(state['status']) is str
+    assert f'{pilot.mode}: {pilot.status}' == f'{mode}: {status}'  # the diagnostics' text
