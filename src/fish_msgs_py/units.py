@@ -1,4 +1,4 @@
-"""Message fields as numbers, without a message package: stamps and planar orientation.
+"""Message fields as numbers, without a message package: stamps, planar orientation, angles.
 
 Anything with ``sec`` and ``nanosec`` is a stamp (an rclpy message or one rosbags read);
 anything with ``x``, ``y``, ``z``, ``w`` is a quaternion. The pure cores and the offline
@@ -29,6 +29,12 @@ def yaw_of(q):
     if q.x == 0.0 and q.y == 0.0:
         return 2.0 * math.atan2(q.z, q.w)
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def wrap_angle(angle):
+    """``angle`` (rad; a number or a numpy array) wrapped to [-pi, pi): the suite's one
+    angle wrap (headings, joint angles from the camera, turns)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def yaw_quaternion(yaw):

@@ -8,12 +8,11 @@ point is to the **left** of the path direction.
 import math
 from dataclasses import dataclass
 
+from fish_msgs_py.units import wrap_angle
 from fish_pilot.errors import PilotError
 
-
-def wrap(angle):
-    """``angle`` wrapped to [-pi, pi] (the nearest remainder of 2 pi)."""
-    return math.remainder(angle, 2.0 * math.pi)
+#: ``angle`` wrapped to [-pi, pi): :func:`fish_msgs_py.units.wrap_angle`, the suite's one wrap.
+wrap = wrap_angle
 
 
 #: Rounding allowance at the margin's edge, m (so x = length - margin is inside).

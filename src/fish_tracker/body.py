@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fish_msgs_py.robot import PROTOTYPE, RobotError
+from fish_msgs_py.units import wrap_angle
 from fish_tracker.detect import GREEN, RED, MarkerColour
 from fish_tracker.errors import TrackerError
 
@@ -159,10 +160,6 @@ def hue_ranges_overlap(a, b):
     return any(lo1 <= hi2 and lo2 <= hi1 for lo1, hi1 in arcs(a) for lo2, hi2 in arcs(b))
 
 
-def _wrap(angle):
-    return (angle + math.pi) % (2 * math.pi) - math.pi
-
-
 def anchor(x, y, yaw, first_offset_m):
     """Where the head pose puts ``joint_1``: ``first_offset_m`` behind the head's centre."""
     return np.array([x - first_offset_m * math.cos(yaw), y - first_offset_m * math.sin(yaw)])
@@ -220,7 +217,7 @@ def order_markers(candidates, x, y, yaw, config):
         for k in np.flatnonzero(order[:max(last_i, 0)] >= 0):
             ok &= np.hypot(*(pts[free] - pts[order[k]]).T) > (1 - tol) * min(s)
         if last_dir is not None:
-            turned = _wrap(bearing - last_dir)
+            turned = wrap_angle(bearing - last_dir)
             ok &= np.abs(turned) <= (max_turn + turn if last_wide else max_turn)
             # the body does not fold back on itself: the links turn at most by
             # max_body_turn from the head's line, in sum (a curled tail walked backwards
@@ -234,7 +231,7 @@ def order_markers(candidates, x, y, yaw, config):
         if len(hits) == 1:
             order[i] = free[hits[0]]
             used[order[i]] = True
-            total_turn += float(_wrap(bearing[hits[0]] - last_dir))
+            total_turn += float(wrap_angle(bearing[hits[0]] - last_dir))
             # over a gap the chord's direction stands in for the link's, with a wider gate
             last_dir, last_wide = float(bearing[hits[0]]), gap == 2
             if gap == 2 and stepped is None:
@@ -262,7 +259,7 @@ def joint_angles(points, yaw, n_joints):
     theta = np.concatenate([[yaw + math.pi], np.arctan2(d[:, 1], d[:, 0])])
     alpha = np.full(n_joints, np.nan)
     k = min(n_joints, len(theta) - 1)
-    alpha[:k] = (np.diff(theta)[:k] + np.pi) % (2 * np.pi) - np.pi
+    alpha[:k] = wrap_angle(np.diff(theta)[:k])
     return alpha
 
 

@@ -3,9 +3,10 @@
 import math
 from types import SimpleNamespace as NS
 
+import numpy as np
 import pytest
 
-from fish_msgs_py.units import header_seconds, time_seconds, yaw_of, yaw_quaternion
+from fish_msgs_py.units import header_seconds, time_seconds, wrap_angle, yaw_of, yaw_quaternion
 
 
 def test_a_stamp_is_seconds_plus_nanoseconds():
@@ -27,3 +28,13 @@ def test_the_yaw_of_a_tilted_quaternion_is_its_euler_yaw():
            z=math.cos(roll / 2) * math.sin(math.pi / 4),
            w=math.cos(roll / 2) * math.cos(math.pi / 4))
     assert yaw_of(q) == pytest.approx(math.pi / 2, abs=1e-12)
+
+
+@pytest.mark.parametrize('angle, wrapped', [
+    (0.0, 0.0), (math.pi / 2, math.pi / 2), (3 * math.pi / 2, -math.pi / 2),
+    (-3 * math.pi / 2, math.pi / 2), (7.0, 7.0 - 2 * math.pi), (-7.0, -7.0 + 2 * math.pi),
+    (math.pi, -math.pi)])
+def test_an_angle_wraps_to_the_half_open_circle(angle, wrapped):
+    assert wrap_angle(angle) == pytest.approx(wrapped, abs=1e-12)
+    array = wrap_angle(np.array([angle, angle + 4 * math.pi]))
+    assert array == pytest.approx([wrapped, wrapped], abs=1e-9)

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from fish_msgs_py.units import wrap_angle
 from fish_tracker.errors import TrackerError
 from fish_tracker.tracker import Tracker, TrackerConfig
 
@@ -43,7 +44,7 @@ def markers(x, y, yaw):
 
 
 def angle_error(a, b):
-    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+    return abs(wrap_angle(a - b))
 
 
 def random_poses(n, seed=0, margin=0.06):

@@ -16,6 +16,7 @@ from nav_msgs.msg import Odometry
 from std_msgs.msg import String
 
 from fish_msgs_py import qos
+from fish_msgs_py.units import wrap_angle
 
 #: Sim seconds per wall second asked of the sim; on a loaded machine it runs slower, which
 #: changes nothing here (everything is in sim time).
@@ -141,7 +142,7 @@ def test_a_90_degree_heading_step_is_held_within_10_degrees(fish_up, probe):
     track.wait_sim(42.0, '42 s of the heading step')
     a = track.array(since=t0)
     pc = per_cycle(a, 1.0 / FREQUENCY)
-    error = np.degrees((pc[:, 3] - math.radians(goal) + math.pi) % (2 * math.pi) - math.pi)
+    error = np.degrees(wrap_angle(pc[:, 3] - math.radians(goal)))
     # within 10 deg by 20 s after the step, and all of the next 20 s
     window = (pc[:, 0] >= t0 + 20.0) & (pc[:, 0] <= t0 + 40.0)
     assert pc[window, 0][-1] - pc[window, 0][0] >= 19.5  # the whole window is there

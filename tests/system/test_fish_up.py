@@ -12,14 +12,13 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from fish_msgs_py import qos
+from fish_msgs_py import qos, units
 
 NO_CAMERA = ['--set', 'sim.camera_rate=0.0']
 
 
 def yaw_of(msg):
-    q = msg.pose.pose.orientation
-    return 2.0 * math.atan2(q.z, q.w)
+    return units.yaw_of(msg.pose.pose.orientation)
 
 
 def stamp_of(msg):
@@ -52,8 +51,7 @@ def test_ready_commanded_from_another_process_and_all_gone_after_sigint(fish_up,
     a = odom[next(i for i, t in enumerate(at) if t >= t0 + 2.0)]
     b = odom[next(i for i, t in enumerate(at) if t >= t0 + 4.0)]
     assert stamp_of(b) - stamp_of(a) == pytest.approx(2.0, abs=0.05)
-    turn = yaw_of(b) - yaw_of(a)
-    turn = (turn + math.pi) % (2 * math.pi) - math.pi
+    turn = units.wrap_angle(yaw_of(b) - yaw_of(a))
     assert turn < -math.radians(20)  # clockwise: the c_turn has B > 0
     run.proc.send_signal(signal.SIGINT)
     run.proc.wait(30)

@@ -11,6 +11,7 @@ import numpy as np
 from sensor_msgs.msg import JointState
 
 from fish_msgs_py import qos
+from fish_msgs_py.units import wrap_angle
 
 CAMERA = ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=1280', '-p', 'camera_height:=720',
           '-p', 'camera_noise:=3.0', '-p', 'camera_blur_px:=0.8',
@@ -44,8 +45,7 @@ def test_measured_joint_states_follow_the_sim_within_2_degrees_rms_per_joint(lau
     errors = []
     for m, t in pairs:
         sim = dict(zip(t.name, t.position, strict=True))
-        errors.append([(a - sim[n] + math.pi) % (2 * math.pi) - math.pi
-                       for a, n in zip(m.position, names, strict=True)])
+        errors.append([wrap_angle(a - sim[n]) for a, n in zip(m.position, names, strict=True)])
     errors = np.degrees(np.array(errors))
     assert np.isfinite(errors).mean() > 0.9  # a clean camera: nearly every joint measured
     rms = np.sqrt(np.nanmean(errors ** 2, axis=0))

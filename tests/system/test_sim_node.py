@@ -14,14 +14,13 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from fish_msgs_py import contract, convert, qos  # noqa: E402
+from fish_msgs_py import contract, convert, qos, units  # noqa: E402
 
 pytestmark = pytest.mark.system
 
 
 def yaw_of(msg):
-    q = msg.pose.pose.orientation
-    return 2.0 * math.atan2(q.z, q.w)
+    return units.yaw_of(msg.pose.pose.orientation)
 
 
 def test_a_c_turn_command_turns_the_simulated_fish_steadily_to_the_documented_side(
