@@ -1,5 +1,6 @@
 """The cpg node in its own process, driven over real DDS."""
 
+import math
 import os
 import random
 import subprocess
@@ -165,7 +166,7 @@ def test_parameters_carry_descriptors_and_go_through_the_same_validation(cpg_nod
     from rcl_interfaces.srv import DescribeParameters, SetParameters
     from rclpy.parameter import Parameter
 
-    attach(probe)
+    _, topics = attach(probe)
     describe = probe.node.create_client(DescribeParameters, f'{NS}/cpg/describe_parameters')
     setter = probe.node.create_client(SetParameters, f'{NS}/cpg/set_parameters')
     assert describe.wait_for_service(timeout_sec=10) and setter.wait_for_service(timeout_sec=10)
@@ -182,10 +183,13 @@ def test_parameters_carry_descriptors_and_go_through_the_same_validation(cpg_nod
     assert 'Hz' in by_name['frequency'].description
     assert by_name['driven_joints'].integer_range[0].from_value == 0
     assert by_name['link_lengths'].read_only
-    # R = 0 is inside the descriptor's range but fails the gait's rule R > 0
+    # the gait's rule R > 0: its range starts at the smallest value accepted, so rclpy
+    # refuses R = 0 itself (`ros2 param describe` shows that minimum)
+    assert by_name['R'].floating_point_range[0].from_value == math.nextafter(0.0, 1.0)
     reply = call(setter, SetParameters.Request(
         parameters=[Parameter('R', value=0.0).to_parameter_msg()]))
-    assert not reply.results[0].successful and "'R'" in reply.results[0].reason
+    assert not reply.results[0].successful
+    assert 'Parameter R out of range' in reply.results[0].reason
     reply = call(setter, SetParameters.Request(
         parameters=[Parameter('frequency', value=20.0).to_parameter_msg()]))
     assert not reply.results[0].successful
@@ -210,6 +214,11 @@ def test_parameters_carry_descriptors_and_go_through_the_same_validation(cpg_nod
     r, driven = reply.descriptors
     assert '> 0' in r.additional_constraints
     assert driven.integer_range[0].to_value == 5  # the prototype's joints
+    # the refusals keep the cpg's /diagnostics at WARN, with the last one's reason
+    probe.spin_until(lambda: any(
+        s.level == b'\x01' and 'parameter refused' in s.message and 'frequency = 20' in s.message
+        for m in topics['diag'] for s in m.status if s.name.startswith(f'{NS}/cpg')),
+        60, 'the cpg at WARN for the refused parameter')
 
 
 def test_the_motion_parameter_sets_the_start_up_preset_and_explicit_fields_win(launch,
