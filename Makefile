@@ -1,12 +1,13 @@
 # Two entry points for a new user (see README):
 #   make demo   set up .venv and run the main job
 #   make test   set up .venv and run the whole test suite
+# and `make docs` serves the documentation site (MkDocs) on http://127.0.0.1:8000
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint bench long stress soak pilot-tank clean
+.PHONY: setup demo test docs lint bench long stress soak pilot-tank clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,12 +23,17 @@ demo: $(STAMP)
 # The simulator's numba kernels compiled into the cache first (both at once: a fresh clone
 # takes 1.5 min, a warm cache seconds), then the in-process tests on every core
 # (pytest-xdist, a file to a worker), then the tests over DDS one at a time: those start
-# many processes each, and two at once would time each other.
+# many processes each, and two at once would time each other. The documentation site is
+# built first with --strict, so that a broken link or a missing page fails.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros
+	$(BIN)/mkdocs build --strict --quiet
 	$(BIN)/python -m fish_dynamics_sim.dynamics_numba
 	$(BIN)/python -m pytest -q -n auto --dist loadfile --durations=15 --ignore=tests/system
 	$(BIN)/python -m pytest -q --durations=15 tests/system
+
+docs: $(STAMP)
+	$(BIN)/mkdocs serve
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros
@@ -58,4 +64,4 @@ pilot-tank: $(STAMP)
 	$(BIN)/python benchmarks/pilot_tank.py --minutes $(MINUTES)
 
 clean:
-	rm -rf $(VENV) demo_output .pytest_cache
+	rm -rf $(VENV) demo_output .pytest_cache site

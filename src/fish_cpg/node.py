@@ -24,7 +24,14 @@ from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN, Refusals, diagnostic_array
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, FIELDS, PRESETS, Gait, GaitCommand
-from fish_msgs_py.params import FishNode, declare_robot, robot_help_lines
+from fish_msgs_py.params import (
+    FishNode,
+    declare_read_only,
+    declare_robot,
+    float_range,
+    int_range,
+    robot_help_lines,
+)
 from fish_msgs_py.runner import run_node
 
 #: Parameters that mirror the robot description: name -> (robot -> value, text, extras).
@@ -38,6 +45,28 @@ ROBOT_PARAMETERS = {
 }
 
 NODE_NAME = 'cpg'
+
+#: The start-up preset, declared first: its values are the gait parameters' defaults.
+MOTION_PARAMETER = {
+    'motion': ('cruising_straight', 'start-up preset whose values are the defaults of the gait '
+               'parameters: ' + ', '.join(PRESETS) + '; switch at run time with gait commands',
+               None),
+}
+
+#: The node's other parameters, declared after the gait fields: name -> (default, text,
+#: descriptor extras); read-only but those in :data:`WRITABLE`.
+PARAMETERS = {
+    'control_rate': (50.0, 'rate of joint_targets, cpg_state and body_curve [Hz]; the '
+                           'oscillator is integrated exactly, so this sets only the output rate',
+                     float_range(1.0, 1000.0)),
+    'curve_samples': (41, 'points of body_curve along the driven part', int_range(2, 1000)),
+    'shape_transition_s': (DEFAULT_SHAPE_TRANSITION_S,
+                           'seconds over which a change of k, c0-c2 or driven_joints is blended '
+                           '(those enter the curve directly and would step the joint targets); '
+                           '0: at once, as the bare equations', float_range(0.0, 10.0)),
+    'diagnostics_period': (1.0, 'period of /diagnostics [s]', float_range(0.1, 60.0)),
+}
+WRITABLE = ('curve_samples',)
 
 
 def gait_parameter_descriptor(spec, robot=None):
@@ -67,10 +96,7 @@ class CpgNode(FishNode):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
         # the preset named by `motion` gives the defaults; gait parameters given explicitly
         # (a parameter file, -p) still win over it
-        self.declare_parameter('motion', 'cruising_straight', ParameterDescriptor(
-            description='start-up preset whose values are the defaults of the gait '
-                        'parameters: ' + ', '.join(PRESETS) + '; switch at run time with '
-                        'gait commands', read_only=True))
+        declare_read_only(self, MOTION_PARAMETER)
         motion = self.get_parameter('motion').value
         if motion not in PRESETS:
             raise GaitCommandError(f"parameter 'motion' must be a preset ({', '.join(PRESETS)})"
@@ -79,23 +105,7 @@ class CpgNode(FishNode):
         for name, spec in FIELDS.items():
             self.declare_parameter(name, getattr(PRESETS[motion], name),
                                    gait_parameter_descriptor(spec, self.robot))
-        self.declare_parameter('control_rate', 50.0, ParameterDescriptor(
-            description='rate of joint_targets, cpg_state and body_curve [Hz]; the '
-                        'oscillator is integrated exactly, so this sets only the output rate',
-            read_only=True, floating_point_range=[
-                FloatingPointRange(from_value=1.0, to_value=1000.0, step=0.0)]))
-        self.declare_parameter('curve_samples', 41, ParameterDescriptor(
-            description='points of body_curve along the driven part',
-            integer_range=[IntegerRange(from_value=2, to_value=1000, step=1)]))
-        self.declare_parameter('shape_transition_s', DEFAULT_SHAPE_TRANSITION_S,
-                               ParameterDescriptor(
-            description='seconds over which a change of k, c0-c2 or driven_joints is blended '
-                        '(those enter the curve directly and would step the joint targets); '
-                        '0: at once, as the bare equations', read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0, step=0.0)]))
-        self.declare_parameter('diagnostics_period', 1.0, ParameterDescriptor(
-            description='period of /diagnostics [s]', read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=60.0, step=0.0)]))
+        declare_read_only(self, PARAMETERS, writable=WRITABLE)
 
         gait = self._gait_from({})
         self.generator = GaitGenerator(

@@ -1,0 +1,175 @@
+"""MkDocs hook: the nodes' parameter tables, generated from the code's own declarations.
+
+A page asks for a node's table with a line ``<!-- parameters: NODE -->`` (NODE one of
+:data:`NODES`). The table is built by calling the very functions and tables each node declares
+its parameters with (``declare_robot``, ``declare_read_only``, the ``PARAMETERS`` tables, the
+gait fields' and the pilot settings' descriptors) on a recorder that stands in for the node:
+no rclpy context, no DDS. So the pages list what the nodes declare, with the declared
+defaults (the prototype robot's where they come from the robot file), ranges, read-only
+flags and descriptions, and cannot drift from them.
+"""
+
+import math
+import re
+from types import SimpleNamespace
+
+MARKER = re.compile(r'^<!-- parameters: (\w+) -->$', re.MULTILINE)
+
+
+class Recorder:
+    """Stands in for a node: records each ``declare_parameter`` call, in order."""
+
+    def __init__(self):
+        self.declared = {}
+
+    def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
+        """Record a declaration (the arguments of rclpy's ``Node.declare_parameter``)."""
+        self.declared[name] = (value, descriptor)
+
+    def get_parameter(self, name):
+        """The declared default, as rclpy's ``Node.get_parameter`` gives a value."""
+        return SimpleNamespace(value=self.declared[name][0])
+
+
+def _cpg(node):
+    from fish_cpg import node as m
+    from fish_msgs_py.gait import FIELDS, PRESETS
+    from fish_msgs_py.params import declare_read_only, declare_robot
+
+    declare_read_only(node, m.MOTION_PARAMETER)
+    robot, _ = declare_robot(node, m.ROBOT_PARAMETERS)
+    motion = m.MOTION_PARAMETER['motion'][0]
+    for name, spec in FIELDS.items():
+        node.declare_parameter(name, getattr(PRESETS[motion], name),
+                               m.gait_parameter_descriptor(spec, robot))
+    declare_read_only(node, m.PARAMETERS, writable=m.WRITABLE)
+
+
+def _sim(node):
+    from fish_dynamics_sim import node as m
+    from fish_msgs_py.params import declare_read_only, declare_robot
+
+    robot, _ = declare_robot(node, m.ROBOT_PARAMETERS)
+    tank = robot.tank
+    defaults = {'initial_x': tank.centre[0], 'initial_y': tank.centre[1],
+                'tank_length': tank.length_m, 'tank_width': tank.width_m}
+    declare_read_only(node, {name: (defaults.get(name, default), text, extras)
+                             for name, (default, text, extras) in m.PARAMETERS.items()},
+                      writable=m.CURRENT)
+
+
+def _camera(node):
+    from fish_dynamics_sim import camera_node as m
+    from fish_msgs_py.params import declare_read_only, declare_robot
+
+    declare_robot(node)
+    declare_read_only(node, m.PARAMETERS, writable=('camera_occlude',))
+
+
+def _servo_driver(node):
+    from fish_msgs_py.params import declare_read_only, declare_robot
+    from fish_servo_driver import node as m
+
+    robot, _ = declare_robot(node)
+    declare_read_only(node, m.parameter_table(robot.n_joints))
+
+
+def _tracker(node):
+    from fish_msgs_py.params import declare_read_only, declare_robot
+    from fish_tracker import node as m
+    from fish_tracker.body import BODY_MARKERS_HELP
+
+    declare_robot(node, m.ROBOT_PARAMETERS)
+    declare_read_only(node, m.PARAMETERS)
+    declare_read_only(node, {'body_markers': (0, BODY_MARKERS_HELP, None)})
+
+
+def _pilot(node):
+    from fish_msgs_py.params import declare_read_only, declare_robot
+    from fish_pilot import node as m
+    from fish_pilot.config import SETTINGS
+
+    declare_robot(node, m.ROBOT_PARAMETERS)
+    declare_read_only(node, m.PARAMETERS)
+    for name, setting in SETTINGS.items():
+        node.declare_parameter(name, setting.default, m._descriptor(setting))
+
+
+def _foxglove(node):
+    from fish_bringup.foxglove_bridge import node as m
+    from fish_msgs_py.params import declare_read_only
+
+    declare_read_only(node, m.PARAMETERS)
+
+
+#: node -> the declarations it makes, in its order (see each node's ``__init__``).
+NODES = {'cpg': _cpg, 'sim': _sim, 'sim_camera': _camera, 'servo_driver': _servo_driver,
+         'tracker': _tracker, 'pilot': _pilot, 'foxglove': _foxglove}
+
+
+def declarations(node_name):
+    """{parameter: (default, ParameterDescriptor)} of a node, in its declaration order."""
+    recorder = Recorder()
+    NODES[node_name](recorder)
+    return recorder.declared
+
+
+def _number(value):
+    if isinstance(value, float):
+        if math.isinf(value):
+            return 'inf' if value > 0 else '-inf'
+        return f'{value:g}'
+    return str(value)
+
+
+def _default(value):
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_number(v) for v in value) + ']'
+    if isinstance(value, str):
+        return f"`'{value}'`" if value == '' else f'`{value}`'
+    if isinstance(value, bool):
+        return f'`{str(value).lower()}`'
+    return _number(value)
+
+
+def _limits(descriptor):
+    if descriptor is None:
+        return ''
+    parts = []
+    for r in list(descriptor.floating_point_range) + list(descriptor.integer_range):
+        parts.append(f'{_number(r.from_value)} .. {_number(r.to_value)}')
+    if descriptor.additional_constraints:
+        parts.append(descriptor.additional_constraints)
+    return '; '.join(parts)
+
+
+def _cell(text):
+    return text.replace('|', '\\|').replace('\n', ' ')
+
+
+def table(node_name):
+    """The Markdown table of a node's parameters."""
+    rows = ['| parameter | default | limits | read-only | description |',
+            '|---|---|---|---|---|']
+    for name, (default, descriptor) in declarations(node_name).items():
+        read_only = 'yes' if descriptor is not None and descriptor.read_only else 'no'
+        text = descriptor.description if descriptor is not None else ''
+        rows.append(f'| `{name}` | {_cell(_default(default))} | {_cell(_limits(descriptor))} '
+                    f'| {read_only} | {_cell(text)} |')
+    return '\n'.join(rows)
+
+
+def render(markdown):
+    """``markdown`` with every parameters marker replaced by its node's table."""
+    def replace(match):
+        name = match.group(1)
+        if name not in NODES:
+            raise ValueError(f'parameters marker names the node {name!r}; the nodes are '
+                             f'{", ".join(NODES)}: fix the marker')
+        return table(name)
+    return MARKER.sub(replace, markdown)
+
+
+def on_page_markdown(markdown, page, config, files):
+    """MkDocs event: fill in the parameter tables of a page."""
+    return render(markdown)
