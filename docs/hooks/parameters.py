@@ -1,7 +1,7 @@
 """MkDocs hook: the nodes' parameter tables, generated from the code's own declarations.
 
 A page asks for a node's table with a line ``<!-- parameters: NODE -->`` (NODE one of
-:data:`NODES`). The table is built by calling the very functions and tables each node declares
+:data:`NODES`), and for the contract's topics with ``<!-- topics -->``. The table is built by calling the very functions and tables each node declares
 its parameters with (``declare_robot``, ``declare_read_only``, the ``PARAMETERS`` tables, the
 gait fields' and the pilot settings' descriptors) on a recorder that stands in for the node:
 no rclpy context, no DDS. So the pages list what the nodes declare, with the declared
@@ -14,6 +14,7 @@ import re
 from types import SimpleNamespace
 
 MARKER = re.compile(r'^<!-- parameters: (\w+) -->$', re.MULTILINE)
+TOPICS_MARKER = '<!-- topics -->'
 
 
 class Recorder:
@@ -159,14 +160,38 @@ def table(node_name):
     return '\n'.join(rows)
 
 
+def qos_text(profile):
+    """A QoS profile in words: reliability, durability, depth."""
+    reliability = profile.reliability.name.lower().replace('_', ' ')
+    durability = ('transient local (latched)' if profile.durability.name == 'TRANSIENT_LOCAL'
+                  else profile.durability.name.lower().replace('_', ' '))
+    return f'{reliability}, {durability}, depth {profile.depth}'
+
+
+def topics_table():
+    """The Markdown table of the contract's topics (``fish_msgs_py.contract.TOPICS``) with
+    the QoS profile each is published and subscribed with (``fish_msgs_py.qos``)."""
+    from fish_msgs_py import contract, qos
+
+    rows = ['| topic | type | QoS kind | QoS profile |', '|---|---|---|---|']
+    for topic, (type_name, kind) in contract.TOPICS.items():
+        name = topic if topic.startswith('/') else f'{contract.NAMESPACE}/{topic}'
+        rows.append(f'| `{name}` | `{type_name}` | `{kind}` | '
+                    f'{qos_text(qos.for_topic(topic))} |')
+    return '\n'.join(rows)
+
+
 def render(markdown):
-    """``markdown`` with every parameters marker replaced by its node's table."""
+    """``markdown`` with every parameters marker replaced by its node's table (and the
+    topics marker by the contract's topics)."""
     def replace(match):
         name = match.group(1)
         if name not in NODES:
             raise ValueError(f'parameters marker names the node {name!r}; the nodes are '
                              f'{", ".join(NODES)}: fix the marker')
         return table(name)
+    if TOPICS_MARKER in markdown:
+        markdown = markdown.replace(TOPICS_MARKER, topics_table())
     return MARKER.sub(replace, markdown)
 
 

@@ -46,8 +46,13 @@ def fit_chain(b, m, phi, k, c0, c1, c2, lengths, tol=1e-14, backend='auto'):
     """Fit links of normalised ``lengths`` onto the curve at each sample (b, m, phi).
 
     Args:
-        b, m, phi: arrays of shape (S,) (or scalars): oscillator state at each sample.
-        k, c0, c1, c2: gait constants of eq. 7.
+        b: offset state at each sample, shape (S,) (or a scalar).
+        m: amplitude state at each sample, shape (S,) (or a scalar).
+        phi: phase state at each sample, shape (S,) (or a scalar).
+        k: wave number of eq. 7.
+        c0: envelope constant of eq. 7.
+        c1: envelope coefficient of x in eq. 7.
+        c2: envelope coefficient of x^2 in eq. 7.
         lengths: (n,) link lengths in the curve's normalised x units (e.g. summing to 1).
         tol: stop when every bracket is narrower than ``tol`` times the link length.
         backend: ``'numba'`` (compiled, one sample at a time), ``'numpy'`` (vectorised over

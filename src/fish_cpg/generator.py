@@ -208,7 +208,9 @@ class GaitGenerator:
 
         Args:
             samples: points along the driven part.
-            b, m, phi: oscillator state (default: the current one).
+            b: offset state (default: the current one).
+            m: amplitude state (default: the current one).
+            phi: phase state (default: the current one).
             fit: the chain fit of that state, if already computed.
         """
         if b is None:

@@ -200,7 +200,8 @@ def to_tank(position, velocity, head_pose, head_twist):
     """Body-frame points into ``tank``.
 
     Args:
-        position, velocity: (S, P, 2) in ``fish_head``.
+        position: (S, P, 2) in ``fish_head``.
+        velocity: (S, P, 2) in ``fish_head``.
         head_pose: (S, 3) x, y, yaw of ``fish_head`` in ``tank`` (m, rad).
         head_twist: (S, 3) the head centre's vx, vy in ``tank`` and its yaw rate (m/s, rad/s).
 

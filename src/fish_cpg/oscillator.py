@@ -29,7 +29,8 @@ def critically_damped(x0, v0, target, rate, t):
     """Closed-form solution of x'' = rate (0.25 rate (target - x) - x') (eqs. 2-3).
 
     Args:
-        x0, v0: value and rate at t = 0.
+        x0: value at t = 0.
+        v0: rate at t = 0.
         target: the constant command (B or M).
         rate: k_b or k_m, 1/s (> 0).
         t: time since t = 0, s (>= 0); arrays broadcast.
@@ -104,10 +105,12 @@ class Oscillator:
     """The CPG of eqs. 2-6 with exact stepping.
 
     Args:
-        B, M: offset and amplitude commands.
+        B: offset command.
+        M: amplitude command.
         omega: angular frequency command, rad/s.
         R: time-ratio command.
-        k_b, k_m: convergence rates, 1/s.
+        k_b: convergence rate of b to B, 1/s.
+        k_m: convergence rate of m to M, 1/s.
         state: initial state (default: all zero, i.e. a fish at rest).
     """
 

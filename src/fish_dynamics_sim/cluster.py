@@ -96,7 +96,8 @@ class Runner:
     it started is stopped at the end).
 
     Args:
-        scheduler, workers: as :func:`parse_scheduler` takes them.
+        scheduler: as :func:`parse_scheduler` takes it.
+        workers: as :func:`parse_scheduler` takes it.
         log: callable(str) for a line of news (connection, a fingerprint that differs).
     """
 

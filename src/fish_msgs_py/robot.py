@@ -164,8 +164,10 @@ class Robot:
         """Tank positions (n_joints + 1, 2) of the joints and the tail tip, head to tail.
 
         Args:
-            x, y, yaw: the head's pose in ``tank`` (the origin of ``fish_head``: the centre of
-                the head link), m and rad.
+            x: the head's x in ``tank`` (the origin of ``fish_head``: the centre of the head
+                link), m.
+            y: the head's y in ``tank``, m.
+            yaw: the head's heading in ``tank``, rad.
             joint_angles: n_joints angles, head to tail, rad (the contract's sign: a positive
                 angle turns the link behind counter-clockwise, the tail to the fish's right).
         """

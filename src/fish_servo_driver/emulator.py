@@ -67,8 +67,9 @@ class MaestroBoard(_Board):
     Args:
         channels: 6, 12, 18 or 24 like the real boards.
         device_number: answers Pololu-protocol packets addressed to this number only.
-        min_us, max_us: the channels' target limits as set in the Maestro Control Center
-            (targets beyond are clamped, as the board does).
+        min_us: the channels' lowest target as set in the Maestro Control Center (targets
+            beyond are clamped, as the board does).
+        max_us: the channels' highest target, likewise.
         clock: monotonic seconds.
     """
 

@@ -43,7 +43,8 @@ class SerialLink:
         reply_timeout: seconds to wait for a query's reply.
         link_timeout: seconds without a good reply (when queries run) before the link is
             declared lost.
-        reconnect_min, reconnect_max: back-off bounds of the open retries, s.
+        reconnect_min: shortest back-off of the open retries, s.
+        reconnect_max: longest back-off of the open retries, s.
         write_timeout: seconds a write may block before the link is declared lost.
         on_result: ``on_result(what, value, timestamp)`` from the link thread per decoded reply.
         clock: monotonic seconds.

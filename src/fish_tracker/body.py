@@ -173,7 +173,9 @@ def order_markers(candidates, x, y, yaw, config):
 
     Args:
         candidates: (M, 2) blob centres in tank, m (any order).
-        x, y, yaw: the head's pose (the centre of the head, its heading), m and rad.
+        x: the head's x (the centre of the head) in tank, m.
+        y: the head's y in tank, m.
+        yaw: the head's heading in tank, rad.
         config: a :class:`BodyConfig`.
 
     Returns:

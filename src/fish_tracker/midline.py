@@ -117,8 +117,10 @@ def compare_motion(t_cmd, cmd, t_meas, meas, lengths, period, window, phases=8,
     the commanded and measured midlines at ``phases`` phases of its last cycle.
 
     Args:
-        t_cmd, cmd: (T,), (T, n) commanded joint angles (the joint targets' stamps), rad.
-        t_meas, meas: (R,), (R, n) measured joint angles (NaN: not seen), rad.
+        t_cmd: (T,) the joint targets' stamps, s.
+        cmd: (T, n) commanded joint angles, rad.
+        t_meas: (R,) the measured angles' stamps, s.
+        meas: (R, n) measured joint angles (NaN: not seen), rad.
         lengths: (n,) the links behind the head, m.
         period: the gait's period T, s.
         window: (t0, t1), a whole number of periods.

@@ -295,12 +295,14 @@ def _tail_beat(t, tail, cm, period):
 
 def biology_metrics(period, speed, t=None, tail=None, cm=None, k=None, driven_length_m=None,
                     absent=None):
-    """The metrics for biologists of a tracked run (README, "Metrics"), the sim's formulas.
+    """The metrics for biologists of a tracked run (the docs' metrics table), the sim's formulas.
 
     Args:
         period: the gait's period, s (f = 1 / period). speed: U, ``mean_speed_m_s``.
-        t, tail, cm: (R,), (R, 2), (R, 2) the tail tip and CM over time (:func:`tail_and_cm`),
-            or None with the reason in ``absent['tail_beat_amplitude_m']``.
+        t: (R,) the times of ``tail`` and ``cm`` (:func:`tail_and_cm`), or None with the
+            reason in ``absent['tail_beat_amplitude_m']``.
+        tail: (R, 2) the tail tip over time, or None likewise.
+        cm: (R, 2) the CM over time, or None likewise.
         k: the gait's wave number, or None with the reason in ``absent['slip_ratio']``.
         driven_length_m: L, the links behind the head (the body wave's length scale).
         absent: {metric: reason} the caller already knows cannot be measured.
