@@ -559,8 +559,8 @@ def _add_scheduler_arguments(p, what):
                    help=f'where {what} are simulated: serial (default: in this process, numba '
                         'over all cores), processes (a local Dask cluster of --workers '
                         'processes), threads (one process, --workers threads), or the address '
-                        'of a running Dask scheduler; the results are the same (README, "Scale '
-                        'out on Dask")')
+                        'of a running Dask scheduler; the results are the same (docs: guides/'
+                        'calibrate.md, "Scale out on Dask")')
     p.add_argument('--workers', type=int, default=None, metavar='N',
                    help='workers of a local Dask cluster (alone: --scheduler processes; '
                         'default: the cores)')

@@ -11,7 +11,7 @@ h = Q^T (M X'' - f)) gives one symmetric positive definite (n+2) x (n+2) system
     H = Ax^T M Ax + Ay^T M Ay + N^T mu N + diag(J + lambda1, 0, 0),
     N = -S Ax + C Ay  (the links' normal accelerations a_n = N q'' + c_n),
 
-where the added mass f_A = -mu (a_n + theta' t.V) n (normal only, model.md) enters H through
+where the added mass f_A = -mu (a_n + theta' t.V) n (normal only, docs/model.md) enters H through
 N^T mu N. Because m^T Kt = 0, the inertia part is block diagonal: H_theta,theta has entries
 G_ij cos(theta_i - theta_j) and H_pp = m_total I; only added mass couples them.
 

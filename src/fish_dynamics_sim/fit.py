@@ -2,7 +2,7 @@
 
 A *case* is one measured swim: what drove the fish (a gait, or a recorded table of joint
 targets), where it started, and what was measured of it (any of the swimming metrics of
-design.md: ``mean_speed_m_s``, ``mean_yaw_rate_deg_s``, ``turning_radius_m``). A fit
+the suite: ``mean_speed_m_s``, ``mean_yaw_rate_deg_s``, ``turning_radius_m``). A fit
 chooses the free parameters (``C_f C_D C_M C_A K_p K_d`` and the servo limits, each within
 bounds) that make the simulated metrics of every case match the measured ones, in relative
 terms:

@@ -1,6 +1,6 @@
 """Parameters of the N-link hydrodynamic fish (section III) and their derived constants.
 
-Conventions (see ``../shared/docs/model.md`` section 5, which fixes the paper's typos):
+Conventions (see the docs' model page, docs/model.md, which fixes the paper's typos):
 
 * The model numbers its links **tail first**: link 0 is the tail fin, link n-1 the head, and
   every link angle theta_i points forwards (from the link's rear end to its front end).

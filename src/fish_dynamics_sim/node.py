@@ -90,7 +90,7 @@ PARAMETERS = {
     'initial_yaw': (DEFAULT_POSE[2], 'initial heading of fish_head in tank [rad] (+x)',
                     _range(-10, 10)),
     'walls': (True, "the tank's walls stop every link (a contact force with friction along "
-                    'the wall, see the README); false: open water, the model without walls',
+                    'the wall, see the docs); false: open water, the model without walls',
               None),
     'tank_length': (PROTOTYPE.tank.length_m, "the walls' extent along tank x, from the origin "
                                              "[m] (default: the robot's tank)", _range(0.1, 100)),

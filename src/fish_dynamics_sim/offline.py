@@ -309,7 +309,7 @@ def tail_tip(traj, f):
 def biology_metrics(traj, f, period, start, speed, gait=None):
     """Tail-beat amplitude (peak to peak of the tail tip), Strouhal number f A / U, cost of
     transport (positive mechanical power of the joint torques over m g U) and, given the
-    gait, the slip ratio U / V of the body wave (README, "Metrics")."""
+    gait, the slip ratio U / V of the body wave (docs/guides/simulate.md, the metrics)."""
     model = traj.models[f]
     frequency = 1.0 / period
     try:

@@ -68,7 +68,7 @@ QOS_TARGETS = 'targets'  # reliable, volatile, depth 5
 QOS_RELIABLE = 'reliable'  # reliable, volatile, depth 10
 QOS_DEFAULT = 'default'  # rclpy's default (reliable, volatile, depth 10)
 
-#: topic -> (ROS type, QoS kind); the table of design.md.
+#: topic -> (ROS type, QoS kind): the contract's topic table (docs/reference/contract.md).
 TOPICS = {
     TOPIC_GAIT_COMMAND: ('std_msgs/msg/String', QOS_COMMAND),
     TOPIC_GAIT: ('std_msgs/msg/String', QOS_LATCHED),

@@ -1,6 +1,6 @@
 """Swimming metrics of a trajectory: speed, yaw rate, turning radius, angular impulse.
 
-The definitions of design.md's metrics (``fish simulate --json``), so they live with the
+The definitions of the suite's metrics (``fish simulate --json``), so they live with the
 contract: `fish simulate` and `fish sweep` use them on simulated runs, `fish analyze` on
 tracked ones, and neither the sim nor the tracker depends on the other. Everything here
 works on plain arrays (times, CM or head positions, headings), whatever produced them.
@@ -60,7 +60,7 @@ def fit_circle(points):
 
 
 def swimming_metrics(t, cm, heading, period, start=None):
-    """The metrics of design.md over the whole cycles of the window (default: last half).
+    """The suite's metrics over the whole cycles of the window (default: last half).
 
     Args:
         t: (R,) times, s. cm: (R, 2) centre of mass (or tracked position), m.
@@ -162,7 +162,7 @@ def cost_of_transport(t, power, mass, speed, start):
 
 def slip_ratio(speed, frequency, k, driven_length):
     """U / V with V = 2 pi f L / k the body wave's speed (phase phi - k x with x the position
-    along the driven length L, normalised: model.md eq. 7); None for k = 0 (no travelling
+    along the driven length L, normalised: eq. 7); None for k = 0 (no travelling
     wave)."""
     if k <= 0:
         return None

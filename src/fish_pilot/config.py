@@ -1,9 +1,9 @@
 """The pilot's settings: one table of names, defaults, units, limits and meanings.
 
 The node declares every entry as a ROS parameter (descriptor and range from here), the
-offline simulator and ``fish sweep`` take them as ``name=value`` settings, and the README's
-table is checked against it. The defaults are tuned on the simulator of the prototype
-(``benchmarks/bench_pilot.py`` prints the figures they give).
+offline simulator and ``fish sweep`` take them as ``name=value`` settings, and the docs'
+pilot reference page generates its table from it. The defaults are tuned on the simulator of
+the prototype (``benchmarks/bench_pilot.py`` prints the figures they give).
 """
 
 import dataclasses
@@ -45,7 +45,7 @@ class Setting:
 
 
 _S = Setting
-#: name -> Setting, in the order of the README's table.
+#: name -> Setting, in the order of the docs' table.
 SETTINGS = {s.name: s for s in (
     _S('command_rate', 4.0, 'Hz', 0.1, 20.0,
        'most gait commands per second (the cpg blends B with k_b = 10 1/s: 92 % of a step '

@@ -7,7 +7,7 @@ speed (distance between the positions at the cycle's two boundaries over the per
 paper's way of removing the head's side-to-side wobble), the yaw rate (heading change over
 the period) and the turning radius (the circle through the two boundary positions whose
 heading turns by the cycle's heading change: chord / (2 sin(|turn| / 2)); None when the
-heading changed by less than 5 degrees in the cycle). Overall: design.md's metrics
+heading changed by less than 5 degrees in the cycle). Overall: the suite's metrics
 (fish_msgs_py.metrics) over every whole cycle of the track.
 
 A gap in the track longer than one period (the fish out of the camera's view, the camera
@@ -154,7 +154,7 @@ def analyze(t, x, y, yaw, period):
     """Per-cycle and overall swimming metrics of a track, split at its gaps.
 
     Returns:
-        dict: ``overall`` (design.md's metrics over every whole cycle), ``cycles`` (list of
+        dict: ``overall`` (the suite's metrics over every whole cycle), ``cycles`` (list of
         dicts: ``t0``, ``t1``, ``speed_m_s``, ``yaw_rate_deg_s``, ``turning_radius_m``),
         ``period_s``, ``samples``, ``tracked_s`` (time within the tracked stretches),
         ``span_s`` (first to last sample), ``coverage`` (tracked_s / span_s) and ``gaps``
@@ -208,7 +208,7 @@ def analyze(t, x, y, yaw, period):
 
 
 def _overall(cycles, samples, heads, period):
-    """design.md's metrics over the whole cycles of several stretches (none across a gap)."""
+    """The suite's metrics over the whole cycles of several stretches (none across a gap)."""
     path = sum(float(np.sum(np.linalg.norm(np.diff(s, axis=0), axis=1))) for s in samples)
     turn_deg = math.degrees(sum(float(h[-1] - h[0]) for h in heads))
     span = len(cycles) * period

@@ -45,7 +45,7 @@ class BoardProtocol(ABC):
         channels: number of channels addressable.
         move_speed: True if a move can carry its own speed (``set_targets(speeds_us_s=)``),
             so the board ramps between frames; False if the protocol ignores it.
-        board_ramp: how the board itself limits the servo speed, for the README and
+        board_ramp: how the board itself limits the servo speed, for the docs and
             diagnostics.
     """
 
