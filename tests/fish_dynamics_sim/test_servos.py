@@ -353,12 +353,13 @@ def test_the_sim_node_declares_the_servo_parameters_with_ranges_and_units():
     assert node.servos_from_parameters(dict.fromkeys(p, 0.0)) == Servos()
 
 
-def test_the_readme_documents_the_servo_parameters():
+def test_the_docs_document_the_servo_parameters():
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[2] / 'README.md').read_text()
+    guide = (Path(__file__).resolve().parents[2] / 'docs' / 'guides' / 'simulate.md').read_text()
+    servos = guide[guide.index("## The joints' servos"):]
     for name in ('servo_max_speed_rad_s', 'servo_max_torque_N_m', 'servo_deadband_rad'):
-        assert f'`{name}`' in readme, name
+        assert f'`{name}`' in servos, name
 
 
 def test_stiffer_gains_do_not_change_the_reference():
