@@ -17,7 +17,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN, diagnostic_array
+from fish_msgs_py.diagnostics import OK, REFUSAL_WARN_S, WARN
 from fish_msgs_py.params import (
     FishNode,
     declare_read_only,
@@ -29,7 +29,7 @@ from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.runner import run_node
 from fish_pilot.config import SETTINGS, PilotConfig
 from fish_pilot.errors import PilotError
-from fish_pilot.pilot import COMMAND_HELP, Pilot
+from fish_pilot.pilot import COMMAND_HELP, Pilot, Status
 
 NODE_NAME = 'pilot'
 POSE_SOURCES = ('head_pose', 'odom')
@@ -239,7 +239,7 @@ class PilotNode(FishNode):
         pilot = self.pilot
         state = pilot.state(self._now())
         request = state['request']
-        if pilot.status in ('lost_pose', 'failed'):
+        if pilot.status in (Status.LOST_POSE, Status.FAILED):
             level, message = WARN, f'{pilot.status}: {pilot.reason}'
         elif request['result'] == 'refused' and (
                 self._now() - pilot.request_info.stamp < REFUSAL_WARN_S):
@@ -255,8 +255,8 @@ class PilotNode(FishNode):
                       last_request=request['text'], last_request_result=request['result'],
                       last_request_reason=request['reason'],
                       last_command=pilot.last_command)
-        msg = diagnostic_array(f'{self.get_fully_qualified_name()}: pilot', 'pilot', level,
-                               message, values, self.get_clock().now().to_msg())
+        msg = self.diagnostic_array(f'{self.get_fully_qualified_name()}: pilot', 'pilot',
+                                    level, message, values, self.get_clock().now().to_msg())
         self.pub_diag.publish(msg)
 
 
