@@ -1,14 +1,16 @@
 """MkDocs hook: the nodes' parameter tables, generated from the code's own declarations.
 
 A page asks for a node's table with a line ``<!-- parameters: NODE -->`` (NODE one of
-:data:`NODES`), and for the contract's topics with ``<!-- topics -->``. The table is built by calling the very functions and tables each node declares
-its parameters with (``declare_robot``, ``declare_read_only``, the ``PARAMETERS`` tables, the
-gait fields' and the pilot settings' descriptors) on a recorder that stands in for the node:
-no rclpy context, no DDS. So the pages list what the nodes declare, with the declared
-defaults (the prototype robot's where they come from the robot file), ranges, read-only
-flags and descriptions, and cannot drift from them.
-"""
+:data:`NODES`), and for the contract's topics with ``<!-- topics -->``. A table is built by
+calling the very functions and tables each node declares its parameters with
+(``declare_robot``, ``declare_read_only``, the ``PARAMETERS`` tables, the gait fields' and
+the pilot settings' descriptors) on a recorder that stands in for the node: no rclpy
+context, no DDS. So the pages list what the nodes declare, with the declared defaults (the
+prototype robot's where they come from the robot file), ranges, read-only flags and
+descriptions, and cannot drift from them.
 
+Lint it with the rest: ``.venv/bin/ruff check docs/hooks``.
+"""
 import math
 import re
 from types import SimpleNamespace
@@ -138,7 +140,11 @@ def _limits(descriptor):
         return ''
     parts = []
     for r in list(descriptor.floating_point_range) + list(descriptor.integer_range):
-        parts.append(f'{_number(r.from_value)} .. {_number(r.to_value)}')
+        low = r.from_value
+        near = round(low, 9)  # an open minimum is declared as the next float above it
+        low = (f'> {_number(near)}' if near != low and math.nextafter(near, math.inf) == low
+               else _number(low))
+        parts.append(f'{low} .. {_number(r.to_value)}')
     if descriptor.additional_constraints:
         parts.append(descriptor.additional_constraints)
     return '; '.join(parts)
