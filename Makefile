@@ -26,7 +26,7 @@ demo: $(STAMP)
 # many processes each, and two at once would time each other. The documentation site is
 # built first with --strict, so that a broken link or a missing page fails.
 test: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks ros
+	$(BIN)/ruff check src tests benchmarks ros docs/hooks
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 	$(BIN)/python -m fish_dynamics_sim.dynamics_numba
 	$(BIN)/python -m pytest -q -n auto --dist loadfile --durations=15 --ignore=tests/system
@@ -36,7 +36,7 @@ docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks ros
+	$(BIN)/ruff check src tests benchmarks ros docs/hooks
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_cpg.py

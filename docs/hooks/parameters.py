@@ -9,7 +9,7 @@ context, no DDS. So the pages list what the nodes declare, with the declared def
 prototype robot's where they come from the robot file), ranges, read-only flags and
 descriptions, and cannot drift from them.
 
-Lint it with the rest: ``.venv/bin/ruff check docs/hooks``.
+``make lint`` and ``make test`` lint it with the rest.
 """
 import math
 import re
