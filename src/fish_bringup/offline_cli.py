@@ -92,17 +92,25 @@ def simulate(args):
     if args.json:
         print(json.dumps(result.metrics))
     else:
-        m = result.metrics
-        radius = m['turning_radius_m']
-        print(f"mean speed {m['mean_speed_m_s']:.4f} m/s, mean yaw rate "
-              f"{m['mean_yaw_rate_deg_s']:.2f} deg/s (CCW +), turning radius "
-              f"{'straight' if radius is None else f'{radius:.3f} m'}, over "
-              f"{m['cycles']} cycles; {m['duration_s']:g} s simulated in "
-              f"{m['wall_time_s']:.2f} s ({m['backend']})")
+        print(describe_metrics(result.metrics))
         print(f'written into {Path(args.output).resolve()}:')
         for path in paths.values():
             print(f'  {path}')
     return 0
+
+
+def describe_metrics(m):
+    """The text lines of `fish simulate`: the metrics (or why there are none), the window
+    they were taken over and why, and the run."""
+    run = f"{m['duration_s']:g} s simulated in {m['wall_time_s']:.2f} s ({m['backend']})"
+    window = m['metrics_window']
+    if m['mean_speed_m_s'] is None:
+        return f"{window['reason']}\n{run}"
+    radius = m['turning_radius_m']
+    return (f"mean speed {m['mean_speed_m_s']:.4f} m/s, mean yaw rate "
+            f"{m['mean_yaw_rate_deg_s']:.2f} deg/s (CCW +), turning radius "
+            f"{'straight' if radius is None else f'{radius:.3f} m'}, over {m['cycles']} "
+            f"cycles; {run}\n{window['reason']}")
 
 
 def _from_bag(args):

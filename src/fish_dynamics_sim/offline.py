@@ -37,6 +37,8 @@ from fish_msgs_py.gait import FIELDS, Gait
 from fish_msgs_py.metrics import (
     angular_impulse_per_cycle,
     cost_of_transport,
+    first_contact,
+    metrics_window,
     slip_ratio,
     strouhal,
     swimming_metrics,
@@ -276,23 +278,63 @@ def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targ
     return SimulationResult(traj, metrics, period)
 
 
+def wall_contact_time(traj, f):
+    """When fish ``f`` of ``traj`` first touched a wall, s (None: never, or open water).
+
+    A sample whose body surface is within :data:`~fish_msgs_py.metrics.WALL_TOUCH_M` of a
+    wall touches it; a contact the simulator counted between two samples is put at the
+    sample of the closest approach.
+    """
+    if not traj.models[f].walls.walls:
+        return None
+    clearance = traj.wall_clearance()[f].min(axis=1)
+    when = first_contact(traj.t, clearance)
+    if when is None and traj.wall_contacts[f] > 0:
+        when = float(traj.t[int(np.argmin(clearance))])
+    return when
+
+
+#: The metrics that a run without a contact-free whole cycle does not have (None in the
+#: JSON, with ``metrics_window.reason`` saying why).
+WINDOW_METRICS = ('mean_speed_m_s', 'mean_yaw_rate_deg_s', 'turning_radius_m',
+                  'mean_forward_speed_m_s', 'tail_beat_amplitude_m', 'strouhal_number',
+                  'mechanical_power_W', 'cost_of_transport', 'slip_ratio')
+
+
 def _metrics(traj, f, period, duration, gait=None):
+    """The metrics of fish ``f`` over the whole cycles of the last half of the run before
+    its first wall contact (``metrics_window``: which, and why); an empty window gives None
+    for every metric of :data:`WINDOW_METRICS`."""
     heading = traj.link_angles()[f, :, 0]
-    try:
-        out = swimming_metrics(traj.t, traj.cm[f], heading, period)
-    except ValueError as exc:
-        raise OfflineError(f'{exc} (duration {duration:g} s, period {period:g} s)') from None
+    window = metrics_window(traj.t, period, contact_s=wall_contact_time(traj, f))
+    if window.empty and window.first_wall_contact_s is None:
+        raise OfflineError(f'the analysed window holds no whole cycle of {period:g} s: run '
+                           f'longer (duration {duration:g} s, period {period:g} s)')
+    if window.empty:
+        out = dict.fromkeys(WINDOW_METRICS[:3])
+        out.update(cycles=0, window_s=None)
+    else:
+        out = swimming_metrics(traj.t, traj.cm[f], heading, period, window.start_s,
+                               window.end_s)
+    out['metrics_window'] = window.as_dict()
     out['duration_s'] = float(duration)
-    half = traj.t >= out['window_s'][0]
-    out['mean_forward_speed_m_s'] = float(traj.forward_speed()[f, half].mean())
+    sel = (traj.t >= (window.start_s or 0.0) - 1e-12) & (traj.t <= (window.end_s or 0.0)
+                                                          + 1e-12)
+    out['mean_forward_speed_m_s'] = (None if window.empty
+                                     else float(traj.forward_speed()[f, sel].mean()))
     starts, impulse = angular_impulse_per_cycle(traj.t, traj.angular_momentum()[f], period)
     out['angular_impulse_per_cycle_N_m_s'] = [float(v) for v in impulse]
     # over the whole run: how often a link went from free to touching a wall
     out['wall_contacts'] = int(traj.wall_contacts[f])
     # the share of the run's steps the busiest servo spent at its speed limit (0: none or off)
     out['servo_speed_limited_share'] = float(traj.speed_limited_share()[f].max())
-    out.update(biology_metrics(traj, f, period, out['window_s'][0], out['mean_speed_m_s'],
-                               gait))
+    if window.empty:
+        out.update(dict.fromkeys(WINDOW_METRICS[4:8]))
+        if gait is not None:
+            out['slip_ratio'] = None
+    else:
+        out.update(biology_metrics(traj, f, period, window.start_s, out['mean_speed_m_s'],
+                                   gait, end=window.end_s))
     return out
 
 
@@ -306,24 +348,28 @@ def tail_tip(traj, f):
                             Y[f, :, -1] - half * np.sin(theta)])
 
 
-def biology_metrics(traj, f, period, start, speed, gait=None):
+def biology_metrics(traj, f, period, start, speed, gait=None, end=None):
     """Tail-beat amplitude (peak to peak of the tail tip), Strouhal number f A / U, cost of
     transport (positive mechanical power of the joint torques over m g U) and, given the
-    gait, the slip ratio U / V of the body wave (README, "Metrics")."""
+    gait, the slip ratio U / V of the body wave (README, "Metrics"), over ``start`` to
+    ``end`` (default: the last sample)."""
     model = traj.models[f]
     frequency = 1.0 / period
+    end = float(traj.t[-1]) if end is None else end
     try:
-        amplitude = tail_beat_amplitude(traj.t, tail_tip(traj, f), traj.cm[f], period, start)
+        amplitude = tail_beat_amplitude(traj.t, tail_tip(traj, f), traj.cm[f], period, start,
+                                        end)
     except ValueError:
         amplitude = None
     power = np.maximum(traj.joint_torques()[f] * traj.joint_rates()[f], 0.0).sum(axis=1)
+    sel = (traj.t >= start) & (traj.t <= end + 1e-12)
     out = {
         'tail_beat_amplitude_m': amplitude,
         'strouhal_number': (None if amplitude is None
                             else strouhal(frequency, amplitude, speed)),
-        'mechanical_power_W': float(power[traj.t >= start].mean()),
+        'mechanical_power_W': float(power[sel].mean()),
         'cost_of_transport': cost_of_transport(traj.t, power, float(np.sum(
-            model.body.masses_kg)), speed, start),
+            model.body.masses_kg)), speed, start, end),
     }
     if gait is not None:
         out['slip_ratio'] = slip_ratio(speed, frequency, gait.k,

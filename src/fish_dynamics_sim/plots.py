@@ -41,9 +41,10 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
     ax.set_xlabel('tank x (m)')
     ax.set_ylabel('tank y (m)')
     radius = metrics.get('turning_radius_m')
+    speed = metrics['mean_speed_m_s']
     ax.set_title(f'(a) trajectory, outline every {outlines_every_s:g} s; '
-                 f'speed {metrics["mean_speed_m_s"]:.3f} m/s, '
-                 f'yaw {metrics["mean_yaw_rate_deg_s"]:.1f} deg/s'
+                 + ('no metrics (no contact-free cycle)' if speed is None else
+                    f'speed {speed:.3f} m/s, yaw {metrics["mean_yaw_rate_deg_s"]:.1f} deg/s')
                  + (f', R {radius:.2f} m' if radius else '')
                  + (f'; {metrics["wall_contacts"]} wall contacts' if walls.walls else
                     '; no walls'), fontsize=9)
@@ -56,7 +57,14 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
     ax2 = ax.twinx()
     ax2.plot(t, np.degrees(traj.yaw_rate()[0]), color='tab:red', lw=0.6, alpha=0.7)
     ax2.set_ylabel('yaw rate (deg/s, CCW +)', color='tab:red')
-    ax.set_title('(b) forward speed and yaw rate', fontsize=9)
+    window = metrics.get('metrics_window') or {}
+    if window.get('start_s') is not None:
+        ax.axvspan(window['start_s'], window['end_s'], color='0.9', zorder=0)
+    if window.get('first_wall_contact_s') is not None:
+        ax.axvline(window['first_wall_contact_s'], color='k', lw=0.8, ls=':')
+    ax.set_title('(b) forward speed and yaw rate; shaded: the metrics window'
+                 + ('' if window.get('first_wall_contact_s') is None
+                    else ', dotted: first wall contact'), fontsize=9)
 
     ax = axes[1, 0]
     ax.plot(t, traj.hydrodynamic_moment()[0] * 1e3, color='tab:purple', lw=0.6)

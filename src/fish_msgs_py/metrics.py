@@ -7,6 +7,7 @@ works on plain arrays (times, CM or head positions, headings), whatever produced
 """
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -18,16 +19,128 @@ from fish_msgs_py.errors import FishMsgsError
 STRAIGHT_HEADING_CHANGE_DEG = 5.0
 
 
-def whole_cycles(t, period, start=None):
-    """Boundaries t_k of the whole cycles within [start, t[-1]] (start default: half-way).
+#: A body whose surface comes within this of a wall touches it, m (the simulator's release
+#: distance: a link touching a wall stays touching until it is this far clear of it).
+WALL_TOUCH_M = 1e-3
+
+
+def whole_cycles(t, period, start=None, end=None):
+    """Boundaries t_k of the whole cycles within [start, end] (start default: half-way, end
+    default: the last sample).
 
     Cycles are counted from t = 0, so every boundary is at the same phase of the gait.
     """
     t = np.asarray(t, dtype=float)
     start = t[0] + 0.5 * (t[-1] - t[0]) if start is None else start
+    end = t[-1] if end is None else min(end, t[-1])
     k0 = math.ceil(start / period - 1e-9)
-    k1 = math.floor(t[-1] / period + 1e-9)
-    return period * np.arange(k0, k1 + 1)
+    k1 = math.floor(end / period + 1e-9)
+    return period * np.arange(k0, max(k1, k0 - 1) + 1)
+
+
+@dataclass(frozen=True)
+class MetricsWindow:
+    """The whole cycles the metrics are taken over, and why those.
+
+    Attributes:
+        bounds: (K,) cycle boundaries, s (fewer than 2: no whole cycle, no metrics).
+        first_wall_contact_s: when the fish first touched a wall, s (None: it never did).
+        reason: one sentence saying which window was used and why (or why there is none).
+    """
+
+    bounds: np.ndarray
+    first_wall_contact_s: float
+    reason: str
+
+    @property
+    def cycles(self):
+        return max(int(self.bounds.size) - 1, 0)
+
+    @property
+    def empty(self):
+        return self.cycles == 0
+
+    @property
+    def start_s(self):
+        return None if self.empty else float(self.bounds[0])
+
+    @property
+    def end_s(self):
+        return None if self.empty else float(self.bounds[-1])
+
+    def as_dict(self):
+        """``start_s``, ``end_s`` (None when empty), ``cycles``, ``first_wall_contact_s`` and
+        ``reason``: the ``metrics_window`` of metrics.json and ``fish simulate --json``."""
+        return {'start_s': self.start_s, 'end_s': self.end_s, 'cycles': self.cycles,
+                'first_wall_contact_s': self.first_wall_contact_s, 'reason': self.reason}
+
+
+def metrics_window(t, period, start=None, contact_s=None, default='the last half of the run'):
+    """The window of whole cycles free of wall contact that the metrics are taken over.
+
+    Without contact: the whole cycles of [start, t[-1]] (``start`` default: half-way, the
+    start-up transient skipped). With a first contact at ``contact_s``: the whole cycles of
+    that window that end by the contact (none if it came before the window's first whole
+    cycle ended: the window is empty, and the reason says so).
+
+    Args:
+        t: (R,) times, s. period: the swimming period, s.
+        start: the window's earliest start, s (default: half-way through ``t``).
+        contact_s: the time of the first wall contact, s (None: no contact).
+        default: what the window without contact is, for the reason.
+
+    Returns:
+        :class:`MetricsWindow`.
+    """
+    t = np.asarray(t, dtype=float)
+    start = t[0] + 0.5 * (t[-1] - t[0]) if start is None else start
+    if contact_s is None:
+        bounds = whole_cycles(t, period, start)
+        n = max(bounds.size - 1, 0)
+        reason = (f'no wall contact: metrics over {bounds[0]:.1f}-{bounds[-1]:.1f} s ({n} '
+                  f'cycles), the whole cycles of {default}' if n else
+                  f'no whole cycle of {period:g} s in {default} ({start:.1f}-{t[-1]:.1f} s): '
+                  'no metrics; run longer')
+        return MetricsWindow(bounds, None, reason)
+    contact_s = float(contact_s)
+    bounds = whole_cycles(t, period, start, end=contact_s)
+    n = max(bounds.size - 1, 0)
+    touched = f'the fish touched a wall at {contact_s:.2f} s'
+    if n:
+        reason = (f'{touched}: metrics over {bounds[0]:.1f}-{bounds[-1]:.1f} s ({n} cycles), '
+                  f'the whole cycles of {default} before it')
+    elif contact_s < start:
+        reason = (f'{touched}, before the metrics window of {default} starts at '
+                  f'{start:.1f} s: no metrics (start the fish farther from the walls, give it '
+                  'a bigger tank, or swim in open water: --set walls=0)')
+    else:
+        reason = (f'{touched}, before a whole cycle of {period:g} s of {default} (from '
+                  f'{start:.1f} s) was swum: no metrics (start the fish farther from the '
+                  'walls, give it a bigger tank, or swim in open water: --set walls=0)')
+    return MetricsWindow(bounds if n else bounds[:0], contact_s, reason)
+
+
+def first_contact(t, clearance, touch_m=WALL_TOUCH_M):
+    """The first time the body came within ``touch_m`` of a wall, s (None: never).
+
+    Args:
+        t: (R,) times, s. clearance: (R,) or (R, n) the gap of the body (or of each of its
+            parts) to the nearest wall, m (negative: into it).
+    """
+    clearance = np.asarray(clearance, dtype=float)
+    if clearance.ndim > 1:
+        clearance = clearance.min(axis=tuple(range(1, clearance.ndim)))
+    hit = np.flatnonzero(clearance < touch_m)
+    return float(np.asarray(t, dtype=float)[hit[0]]) if hit.size else None
+
+
+def tank_clearance(points, tank_size, skin=0.0):
+    """(R, ...) the gap of tank points (R, ..., 2) to the nearest wall of a tank (length,
+    width) with its corner at the origin, less ``skin`` (the body's half-width), m."""
+    points = np.asarray(points, dtype=float)
+    length, width = tank_size
+    x, y = points[..., 0], points[..., 1]
+    return np.minimum(np.minimum(x, length - x), np.minimum(y, width - y)) - skin
 
 
 def interpolate(t, values, at):
@@ -59,13 +172,15 @@ def fit_circle(points):
     return float(res.x[0]), float(res.x[1]), abs(float(res.x[2]))
 
 
-def swimming_metrics(t, cm, heading, period, start=None):
+def swimming_metrics(t, cm, heading, period, start=None, end=None):
     """The metrics of design.md over the whole cycles of the window (default: last half).
 
     Args:
         t: (R,) times, s. cm: (R, 2) centre of mass (or tracked position), m.
         heading: (R,) unwrapped heading of the head, rad (CCW positive).
         period: swimming period, s.
+        start, end: the window (default: half-way to the last sample; see
+            :func:`metrics_window` for one free of wall contact).
 
     Returns:
         dict with ``mean_speed_m_s`` (path length of the CM sampled once per cycle at the
@@ -73,7 +188,7 @@ def swimming_metrics(t, cm, heading, period, start=None):
         positive), ``turning_radius_m`` (circle through those samples; None when the heading
         changed less than :data:`STRAIGHT_HEADING_CHANGE_DEG`), ``cycles`` and the window.
     """
-    bounds = whole_cycles(t, period, start)
+    bounds = whole_cycles(t, period, start, end)
     if bounds.size < 2:
         raise FishMsgsError(
             f'the analysed window holds no whole cycle of {period:g} s: run longer')
@@ -110,7 +225,7 @@ def angular_impulse_per_cycle(t, angular_momentum, period):
 GRAVITY = 9.80665
 
 
-def tail_beat_amplitude(t, tail, cm, period, start=None):
+def tail_beat_amplitude(t, tail, cm, period, start=None, end=None):
     """Peak-to-peak lateral excursion of the tail tip, m, averaged over the whole cycles of
     the window (default: the last half).
 
@@ -123,7 +238,7 @@ def tail_beat_amplitude(t, tail, cm, period, start=None):
     """
     t = np.asarray(t, float)
     tail, cm = np.asarray(tail, float), np.asarray(cm, float)
-    bounds = whole_cycles(t, period, start)
+    bounds = whole_cycles(t, period, start, end)
     if bounds.size < 2:
         raise FishMsgsError(
             f'the analysed window holds no whole cycle of {period:g} s: run longer')
@@ -149,11 +264,12 @@ def strouhal(frequency, amplitude, speed):
     return None if speed <= 1e-9 else float(frequency * amplitude / speed)
 
 
-def cost_of_transport(t, power, mass, speed, start):
-    """Mean positive mechanical power over ``t >= start`` / (m g U): dimensionless (None for
-    a fish that does not move). ``power`` (R,) W: the joints' sum of max(u alpha', 0)."""
+def cost_of_transport(t, power, mass, speed, start, end=None):
+    """Mean positive mechanical power over ``start <= t <= end`` / (m g U): dimensionless
+    (None for a fish that does not move). ``power`` (R,) W: the joints' sum of
+    max(u alpha', 0)."""
     t, power = np.asarray(t, float), np.asarray(power, float)
-    sel = t >= start
+    sel = (t >= start) & (t <= (t[-1] if end is None else end) + 1e-12)
     if speed <= 1e-9 or sel.sum() < 2:
         return None
     mean_power = float(np.trapezoid(power[sel], t[sel]) / (t[sel][-1] - t[sel][0]))
