@@ -165,6 +165,13 @@ def sweep(args):
         f", {info['tasks']} tasks on Dask ({info['scheduler']})")
     print(f"{info['fish']} fish, {args.duration:g} s each, in {info['wall_time_s']:.1f} s "
           f"({info['fish_steps_per_s']:,.0f} fish-steps/s, {info['backend']}{where})")
+    touched = [r for r in rows if r['first_wall_contact_s'] is not None]
+    if touched:
+        empty = sum(r['mean_speed_m_s'] is None for r in touched)
+        print(f'{len(touched)} of {len(rows)} fish touched a wall: their metrics are over the '
+              'whole cycles before it' + (f', and {empty} of them none' if empty else '')
+              + ' (sweep.csv: window_start_s, window_end_s, first_wall_contact_s, '
+              'metrics_window)')
     print(f'written into {Path(args.output).resolve()}:')
     for path in paths.values():
         print(f'  {path}')

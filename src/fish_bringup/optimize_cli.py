@@ -80,27 +80,34 @@ def main(args):
         return _fail(str(exc))
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    best = result.best_gait.as_dict()
-    (out / 'best_gait.yaml').write_text(
-        f'# fish optimize: {objective.text} = {result.best_value} ({args.gait}: '
-        f'{result.base_value})\n'
-        '# fish gait --file best_gait.yaml; fish-cpg --ros-args --params-file best_gait.yaml;\n'
-        f'# fish simulate --gait best_gait.yaml --duration {args.duration:g}'
-        + ''.join(f' --set {k}={v:g}' for k, v in settings.items()) + '\n'
-        + yaml.safe_dump({'/**': {'ros__parameters': best}}, sort_keys=False))
+    found = result.best_value is not None  # a feasible candidate: the base or a better one
+    best = result.best_gait.as_dict() if found else None
+    paths = [out / 'optimize.json']
+    if found:
+        paths.insert(0, out / 'best_gait.yaml')
+        (out / 'best_gait.yaml').write_text(
+            f'# fish optimize: {objective.text} = {result.best_value} ({args.gait}: '
+            f'{result.base_value})\n'
+            '# fish gait --file best_gait.yaml; fish-cpg --ros-args --params-file '
+            'best_gait.yaml;\n'
+            f'# fish simulate --gait best_gait.yaml --duration {args.duration:g}'
+            + ''.join(f' --set {k}={v:g}' for k, v in settings.items()) + '\n'
+            + yaml.safe_dump({'/**': {'ros__parameters': best}}, sort_keys=False))
     report = {
         'objective': objective.text, 'metric': objective.metric,
         'sense': {1: 'maximise', -1: 'minimise', 0: f'target {objective.target}'}[
             objective.sense],
         'best_value': result.best_value, 'base_value': result.base_value,
         'base_gait': result.base_gait.as_dict(), 'best_gait': best,
-        'best_metrics': result.best_metrics,
+        'best_metrics': result.best_metrics if found else None,
         'bounds': {b.name: [b.lo, b.hi] for b in bounds},
         'model': settings, 'duration_s': args.duration,
         'limits': {'min_rad': limits.min_rad.tolist(), 'max_rad': limits.max_rad.tolist(),
                    'max_speed_rad_s': limits.max_speed_rad_s.tolist(),
                    'from': args.calibration or 'the servo driver defaults'},
+        # every candidate of the search; the infeasible ones (not scored as a swim), by reason
         'evaluations': result.evaluations, 'infeasible': result.infeasible,
+        'infeasible_reasons': result.reasons,
         'non_finite': result.failed, 'wall_time_s': result.wall_time_s,
         'message': result.message, 'interrupted': result.interrupted,
         # the candidates that went non-finite or gave no metrics (scored as infeasible; the
@@ -108,24 +115,37 @@ def main(args):
         'failed_runs': {'count': len(result.failed_runs),
                         'first': [{'gait': g.as_dict(), 'reason': why}
                                   for g, why in result.failed_runs[:20]]},
-        'history': [{'evaluation': e, 'value': v, 'feasible': f}
-                    for e, _, v, f in result.history],
+        'history': [{'evaluation': e, 'value': v, 'feasible': f, **({'reason': w} if w else {})}
+                    for e, _, v, f, w in result.history],
     }
     (out / 'optimize.json').write_text(json.dumps(report, indent=2, default=float) + '\n')
-    paths = [out / 'best_gait.yaml', out / 'optimize.json']
     try:
         paths.append(plot_optimize(result, out / 'optimize.png', robot))
     except ImportError:
         print('fish: matplotlib is not installed: no optimize.png', file=sys.stderr)
     base_v, best_v = result.base_value, result.best_value
     print(f'{objective.text}: {args.gait} {_num(base_v)} -> best {_num(best_v)} in '
-          f'{result.evaluations} evaluations ({result.infeasible} outside the limits, '
+          f'{result.evaluations} evaluations ({describe_infeasible(result)}, '
           f'{result.wall_time_s:.1f} s)' + (' [interrupted]' if result.interrupted else ''))
-    print('  best gait: ' + ', '.join(f'{k} {best[k]:.4g}' for k in FIELDS
-                                      if k in {b.name for b in bounds}))
+    if found:
+        print('  best gait: ' + ', '.join(f'{k} {best[k]:.4g}' for k in FIELDS
+                                          if k in {b.name for b in bounds}))
     for p in paths:
         print(p)
+    if not found:
+        return _fail(f'no candidate gave {objective.metric}: all {result.evaluations} '
+                     f'evaluated are infeasible ({describe_infeasible(result)}); no '
+                     'best_gait.yaml written. Widen or move --vary, choose another '
+                     '--objective, or swim longer (--duration)', code=1)
     return 0
+
+
+def describe_infeasible(result):
+    """``N infeasible: a reason, b reason`` (or ``none infeasible``)."""
+    if not result.infeasible:
+        return 'none infeasible'
+    return f'{result.infeasible} infeasible: ' + ', '.join(
+        f'{n} {why}' for why, n in result.reasons.items())
 
 
 def _num(value):
@@ -139,7 +159,7 @@ def plot_optimize(result, output, robot):
     plt = _pyplot()
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.4))
     h = result.history
-    feasible = [(e, v) for e, _, v, f in h if f and v is not None]
+    feasible = [(e, v) for e, _, v, f, _ in h if f and v is not None]
     if feasible:
         e, v = zip(*feasible, strict=True)
         a.plot(e, v, '.', color='0.6', ms=4, label='feasible candidates')
@@ -155,9 +175,13 @@ def plot_optimize(result, output, robot):
         a.plot(e, run, color='tab:red', lw=1.5, label='best so far')
     if result.objective.target is not None:
         a.axhline(result.objective.target, color='k', lw=0.8, ls='--', label='target')
+    if not feasible:
+        a.text(0.5, 0.5, f'no feasible candidate\n({describe_infeasible(result)})',
+               ha='center', va='center', transform=a.transAxes, fontsize=8, wrap=True)
     a.set_xlabel('evaluation')
     a.set_ylabel(result.objective.metric)
-    a.legend(fontsize=8)
+    if a.get_legend_handles_labels()[0]:
+        a.legend(fontsize=8)
     for (tr, f), label, colour in ((result.base_trajectory, 'base gait', '0.5'),
                                    (result.best_trajectory, 'best gait', 'tab:red')):
         if tr is None or f is None:
@@ -168,7 +192,8 @@ def plot_optimize(result, output, robot):
     b.set_aspect('equal', adjustable='datalim')
     b.set_xlabel('x (m, open water)')
     b.set_ylabel('y (m)')
-    b.legend(fontsize=8)
+    if b.get_legend_handles_labels()[0]:
+        b.legend(fontsize=8)
     base_v, best_v = result.base_value, result.best_value
     fig.suptitle(f'fish optimize {result.objective.text}: {_num(base_v)} -> {_num(best_v)}'
                  f' in {result.evaluations} evaluations', fontsize=10)

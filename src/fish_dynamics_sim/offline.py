@@ -506,6 +506,11 @@ def sweep_metrics(traj, periods, gaits, duration):
         metrics = _metrics(traj, f, period, duration, gait)
         metrics.pop('angular_impulse_per_cycle_N_m_s')
         metrics.pop('window_s')
+        window = metrics.pop('metrics_window')
+        # the window of every row, flat for the CSV: where, the first contact, and why
+        metrics.update(window_start_s=window['start_s'], window_end_s=window['end_s'],
+                       first_wall_contact_s=window['first_wall_contact_s'],
+                       metrics_window=window['reason'])
         out.append(metrics)
     return out
 

@@ -6,11 +6,16 @@ step, target rate, recording and chunks, from the same start), so `fish simulate
 best gait reproduces the reported value. A candidate is feasible when its joint targets stay
 within the robot's joint angle limits and its joint target rates within the servos' speed
 limits (the servo driver's calibration); an infeasible one is not simulated and scores a
-penalty that grows with the violation, so the search is led back inside.
+penalty that grows with the violation, so the search is led back inside. A candidate that is
+simulated but touches a wall (with ``--set walls=1``), goes non-finite or lacks the
+objective's metric (a straight swim has no turning radius) is not scored as a swim either:
+it is infeasible too, and every infeasible candidate is counted with its reason
+(:attr:`OptimizeResult.reasons`).
 """
 
 import math
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +34,7 @@ from fish_dynamics_sim.simulator import DEFAULT_DT, Simulator
 from fish_dynamics_sim.targets import TargetError, gait_targets
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import FIELDS
+from fish_msgs_py.metrics import STRAIGHT_HEADING_CHANGE_DEG
 
 #: The gait fields `--vary` may search.
 SEARCHABLE = ('M', 'B', 'R', 'k', 'frequency', 'c0', 'c1', 'c2', 'driven_joints')
@@ -160,9 +166,11 @@ class OptimizeResult:
     best_gait: object
     best_value: float
     best_metrics: dict
-    history: list = field(default_factory=list)  # (evaluation, score, value, feasible)
+    # (evaluation, score, value, feasible, why not feasible or '')
+    history: list = field(default_factory=list)
     evaluations: int = 0
     infeasible: int = 0
+    reasons: dict = field(default_factory=dict)  # why not feasible -> candidates
     failed: int = 0
     wall_time_s: float = 0.0
     message: str = ''
@@ -207,7 +215,7 @@ class GaitEvaluator:
                 continue
             v = self.limits.violation(times, table) if self.limits is not None else 0.0
             if v > 0:
-                out[i] = (None, v, 'outside the joint limits')
+                out[i] = (None, v, OUTSIDE_LIMITS)
                 continue
             tables.append(table)
             index.append(i)
@@ -252,10 +260,39 @@ def candidate_metrics(traj, gaits, duration):
             out.append((True, None, 'went non-finite'))
             continue
         try:
-            out.append((False, _metrics(traj, f, gait.period, duration, gait), ''))
+            metrics = _metrics(traj, f, gait.period, duration, gait)
         except OfflineError as exc:
             out.append((False, None, str(exc)))
+            continue
+        contact = metrics['metrics_window']['first_wall_contact_s']
+        if contact is not None:  # not a free swim: its metrics are not the gait's
+            out.append((False, None, f'{TOUCHED_A_WALL} at {contact:.2f} s'))
+            continue
+        out.append((False, metrics, ''))
     return out
+
+
+#: The reason of a candidate whose swim touched a wall (followed by `` at T s``).
+TOUCHED_A_WALL = 'touched a wall'
+#: The reason of a candidate outside the robot's joint limits.
+OUTSIDE_LIMITS = 'outside the joint limits'
+
+
+def missing_reason(objective, metrics):
+    """Why a swim's ``metrics`` lack the ``objective``'s metric."""
+    if objective.metric != 'turning_radius_m':
+        return f'no {objective.metric}'
+    if metrics['cycles'] < 2:
+        return (f'no turning_radius_m: {metrics["cycles"]} whole cycle in the window, a circle '
+                'needs 3 samples (swim longer)')
+    return (f'no turning_radius_m: a straight swim (its heading turned less than '
+            f'{STRAIGHT_HEADING_CHANGE_DEG:g} deg)')
+
+
+def reason_kind(why):
+    """The kind of a reason, to count them: ``touched a wall at 3.20 s`` -> ``touched a
+    wall``; the others as they are."""
+    return TOUCHED_A_WALL if why.startswith(TOUCHED_A_WALL) else why
 
 
 def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=None,
@@ -285,21 +322,28 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
             changes[b.name] = int(round(x)) if b.integer else float(x)
         return base_gait.replace(**changes)
 
+    reasons = Counter()  # why each infeasible candidate of the search is one
+
     def scores(gaits):
         rows = ev.run(gaits)
         out = []
-        for metrics, violation, _ in rows:
+        for metrics, violation, why in rows:
             s = objective.score(metrics)
             if violation > 0:
                 s = INFEASIBLE + violation
-            elif s is None:
+            elif metrics is None:
                 s = INFEASIBLE
-            out.append((s, metrics))
+            elif s is None:
+                s, why = INFEASIBLE, missing_reason(objective, metrics)
+            out.append((s, metrics, why if s >= INFEASIBLE else ''))
         return out
 
-    (base_score, base_metrics), = scores([base_gait])
+    (base_score, base_metrics, base_why), = scores([base_gait])
     best = {'score': base_score, 'gait': base_gait, 'metrics': base_metrics}
-    history = [(1, base_score, objective.value(base_metrics), base_score < INFEASIBLE)]
+    history = [(1, base_score, objective.value(base_metrics), base_score < INFEASIBLE,
+                base_why)]
+    if base_why:
+        reasons[reason_kind(base_why)] += 1
     # start from the base gait where it lies in the box, else the box's centre
     u0 = []
     for b in bounds:
@@ -325,9 +369,13 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
             scored = iter(scores(valid))
             values = []
             for g in gaits:
-                s, metrics = (INFEASIBLE * 2, None) if g is None else next(scored)
+                s, metrics, why = ((INFEASIBLE * 2, None, 'not a valid gait') if g is None
+                                   else next(scored))
                 values.append(s)
-                history.append((ev.evaluations, s, objective.value(metrics), s < INFEASIBLE))
+                if why:
+                    reasons[reason_kind(why)] += 1
+                history.append((ev.evaluations, s, objective.value(metrics), s < INFEASIBLE,
+                                why))
                 if s < best['score']:
                     best.update(score=s, gait=g, metrics=metrics)
             es.tell(list(us), values)
@@ -338,6 +386,8 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
                    + (why or f'the budget of {max_evaluations} evaluations'))
     except KeyboardInterrupt:
         interrupted, message = True, 'interrupted: the best gait so far'
+    # what the search saw (the runs below, for the figure, are not counted)
+    failed, failed_runs = ev.failed, list(ev.failed_runs)
     # the base and the best once more, for their paths (and the best's value, reproduced)
     (rows, traj, index) = ev.run([base_gait, best['gait']], keep=True)
     trajectories = {i: f for f, i in enumerate(index)}
@@ -345,9 +395,10 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
         objective=objective, bounds=bounds, base_gait=base_gait,
         base_value=objective.value(base_metrics), best_gait=best['gait'],
         best_value=objective.value(best['metrics']), best_metrics=best['metrics'],
-        history=history, evaluations=ev.evaluations, infeasible=ev.infeasible,
-        failed=ev.failed, wall_time_s=time.perf_counter() - started, message=message,
-        interrupted=interrupted, failed_runs=list(ev.failed_runs),
+        history=history, evaluations=len(history), infeasible=sum(reasons.values()),
+        reasons=dict(reasons.most_common()), failed=failed,
+        wall_time_s=time.perf_counter() - started, message=message,
+        interrupted=interrupted, failed_runs=failed_runs,
         base_trajectory=(traj, trajectories.get(0)), best_trajectory=(traj,
                                                                        trajectories.get(1)))
 

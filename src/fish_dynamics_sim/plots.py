@@ -96,18 +96,21 @@ def plot_sweep(rows, varies, output, label='', grid=False):
     for ax, name in zip(axes[0], names, strict=True):
         sel = [r for r in rows if grid or r['swept'] == name]
         x = np.array([r[name] for r in sel])
-        radius = np.array([np.nan if r['turning_radius_m'] is None else r['turning_radius_m']
-                           for r in sel])
-        yaw = np.array([abs(r['mean_yaw_rate_deg_s']) for r in sel])
-        speed = np.array([r['mean_speed_m_s'] for r in sel])
+        radius = _values(sel, 'turning_radius_m')
+        yaw = np.abs(_values(sel, 'mean_yaw_rate_deg_s'))
+        speed = _values(sel, 'mean_speed_m_s')
         ax.plot(x, radius, 'o-', color='tab:blue', label='turning radius (m)')
         ax.set_xlabel(name)
         ax.set_ylabel('turning radius (m)', color='tab:blue')
         ax2 = ax.twinx()
         ax2.plot(x, yaw, 's--', color='tab:red', label='|yaw rate| (deg/s)')
         ax2.set_ylabel('|mean yaw rate| (deg/s)', color='tab:red')
-        ax.set_title(f'effect of {name}; speed {speed.min():.3f}-{speed.max():.3f} m/s',
-                     fontsize=9)
+        measured = speed[np.isfinite(speed)]
+        ax.set_title(f'effect of {name}; ' + (
+            f'speed {measured.min():.3f}-{measured.max():.3f} m/s' if measured.size
+            else 'no metrics (no contact-free cycle)')
+            + (f'; {int(np.sum(~np.isfinite(speed)))} without' if 0 < measured.size < speed.size
+               else ''), fontsize=9)
     fig.suptitle(f'sweep {label}', fontsize=10)
     fig.tight_layout()
     fig.savefig(output, dpi=100)
@@ -115,12 +118,17 @@ def plot_sweep(rows, varies, output, label='', grid=False):
     return output
 
 
+def _values(rows, key):
+    """(len(rows),) the ``key`` of every row, NaN where it is None (no metrics window)."""
+    return np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+
+
 def _plot_grid(rows, varies, output, label):
     (nx, xs), (ny, ys) = varies
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for ax, key, title in ((axes[0], 'mean_speed_m_s', 'mean speed (m/s)'),
                            (axes[1], 'mean_yaw_rate_deg_s', 'mean yaw rate (deg/s, CCW +)')):
-        grid = np.array([r[key] for r in rows]).reshape(len(xs), len(ys))
+        grid = _values(rows, key).reshape(len(xs), len(ys))
         image = ax.imshow(grid.T, origin='lower', aspect='auto', cmap='viridis',
                           extent=(*_cell_edges(xs), *_cell_edges(ys)))
         fig.colorbar(image, ax=ax, label=title)
