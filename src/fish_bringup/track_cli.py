@@ -196,6 +196,26 @@ def _biology(track, joints, period, speed, robot, gait, frequency_known):
                            absent=absent)
 
 
+def _before(track, joints, contact):
+    """The track (and the joint angles, unless a reason) up to the first wall contact."""
+    import numpy as np
+
+    if contact is None:
+        return track, joints
+    keep = np.asarray(track['t'], dtype=float) <= contact + 1e-9
+    return ({k: np.asarray(v)[keep] for k, v in track.items()},
+            joints if isinstance(joints, str) else np.asarray(joints)[keep])
+
+
+def _no_biology(reason):
+    """The biology metrics of a run without a contact-free cycle: each None, for ``reason``."""
+    from fish_tracker.trajectory import SIM_ONLY
+
+    names = ('tail_beat_amplitude_m', 'strouhal_number', 'slip_ratio')
+    return {**dict.fromkeys(names), 'tail_tip_samples': 0,
+            'absent': {**{n: reason for n in names}, **SIM_ONLY}}
+
+
 def _gait_reason(args):
     """Why ``--gait`` / ``--frequency`` / ``--period`` do not fit a plain analysis, or None."""
     gait, frequency = getattr(args, 'gait', None), getattr(args, 'frequency', None)
@@ -214,6 +234,7 @@ def _gait_reason(args):
 def analyze(args):
     from fish_msgs_py.errors import GaitCommandError
     from fish_tracker.trajectory import analyze as analyze_track
+    from fish_tracker.trajectory import wall_contact
 
     if getattr(args, 'midline', False):
         from fish_bringup import midline_cli
@@ -239,10 +260,19 @@ def analyze(args):
         track, reference, period, label, joints, bag_gait = _load(args, robot)
         if gait is not None:
             period, bag_gait = gait.period, gait.as_dict()
-        result = analyze_track(track['t'], track['x'], track['y'], track['yaw'], period)
-        result['overall'].update(_biology(
-            track, joints, period, result['overall']['mean_speed_m_s'], robot, bag_gait,
-            frequency_known=bag_gait is not None or args.period is not None))
+        contact = wall_contact(robot, track['t'], track['x'], track['y'], track['yaw'],
+                               None if isinstance(joints, str) else joints)
+        result = analyze_track(track['t'], track['x'], track['y'], track['yaw'], period,
+                               contact_s=contact)
+        window = result['metrics_window']
+        if window['cycles'] == 0:
+            result['overall'].update(_no_biology(window['reason']))
+        else:
+            free, free_joints = _before(track, joints, contact)
+            result['overall'].update(_biology(
+                free, free_joints, period, result['overall']['mean_speed_m_s'], robot,
+                bag_gait, frequency_known=bag_gait is not None or args.period is not None))
+        result['overall']['metrics_window'] = window
         tank = robot.tank.size
     except (TrackerError, RobotError, ValueError) as exc:
         return _fail(str(exc))
@@ -268,15 +298,20 @@ def analyze(args):
               f'{len(result["gaps"])} gaps longer than a period (no cycle crosses them): '
               + ', '.join(f'{a:.1f}-{b:.1f} s' for a, b in result['gaps'][:5])
               + (' ...' if len(result['gaps']) > 5 else ''))
-    print('  cycle      t (s)    speed (m/s)  yaw rate (deg/s)  radius (m)')
+    print(f'  {result["metrics_window"]["reason"]}')
+    if result['cycles']:
+        print('  cycle      t (s)    speed (m/s)  yaw rate (deg/s)  radius (m)')
     for i, c in enumerate(result['cycles']):
         radius = f'{c["turning_radius_m"]:.3f}' if c['turning_radius_m'] else '-'
         print(f'  {i + 1:5d}  {c["t0"]:6.1f}-{c["t1"]:<6.1f} {c["speed_m_s"]:9.3f}  '
               f'{c["yaw_rate_deg_s"]:14.1f}  {radius:>10}')
     radius = o['turning_radius_m']
-    print(f'  overall: speed {o["mean_speed_m_s"]:.3f} m/s, yaw rate '
-          f'{o["mean_yaw_rate_deg_s"]:.1f} deg/s, turning radius '
-          + (f'{radius:.3f} m' if radius else '- (straight)'))
+    if o['mean_speed_m_s'] is None:
+        print('  overall: no metrics')
+    else:
+        print(f'  overall: speed {o["mean_speed_m_s"]:.3f} m/s, yaw rate '
+              f'{o["mean_yaw_rate_deg_s"]:.1f} deg/s, turning radius '
+              + (f'{radius:.3f} m' if radius else '- (straight)'))
     _print_biology(o)
     print(f'  wrote {out / "analysis.json"}' + (f' and {figure}' if figure else ''))
     return 0

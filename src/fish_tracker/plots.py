@@ -42,9 +42,13 @@ def plot_track(track, analysis, output, title='', reference=None, tank=(3.0, 2.0
     ax.set_ylabel('tank y (m)')
     o = analysis['overall']
     radius = o.get('turning_radius_m')
-    ax.set_title(f'{title} path, heading every {period:g} s cycle\nspeed '
-                 f'{o["mean_speed_m_s"]:.3f} m/s, yaw rate {o["mean_yaw_rate_deg_s"]:.1f} '
-                 'deg/s' + (f', radius {radius:.2f} m' if radius else ''), fontsize=9)
+    contact = (analysis.get('metrics_window') or {}).get('first_wall_contact_s')
+    ax.set_title(f'{title} path, heading every {period:g} s cycle\n' + (
+        'no metrics (no whole cycle before the wall contact)' if o['mean_speed_m_s'] is None
+        else f'speed {o["mean_speed_m_s"]:.3f} m/s, yaw rate '
+             f'{o["mean_yaw_rate_deg_s"]:.1f} deg/s' + (f', radius {radius:.2f} m' if radius
+                                                         else ''))
+        + ('' if contact is None else f'; wall contact at {contact:.1f} s'), fontsize=9)
     ax.legend(fontsize=8, loc='upper right')
 
     ax = axes[1]

@@ -15,6 +15,12 @@ gone) splits it: cycles are counted within each tracked stretch only, never acro
 (bridging 173 s of nothing gave hundreds of "cycles" of a few mm/s), and the result reports
 the gaps and the coverage (tracked time over the run's span).
 
+A tracked fish that touched a wall of its tank (:func:`wall_contact`: the robot file's body
+laid from the head pose, by the measured joint angles where the track has them, else
+straight, within 1 mm of a wall of the robot's tank) is measured over the whole cycles
+before its first contact only (``metrics_window`` says which and why; none: the metrics are
+None and the reason says so).
+
 For biologists (:func:`biology_metrics`, the sim's definitions in fish_msgs_py.metrics): the
 tail-beat amplitude from the tail tip and the centre of mass of the robot's chain laid from
 the head pose by the measured joint angles (:func:`tail_and_cm`; a ``fish track
@@ -31,11 +37,14 @@ import numpy as np
 from fish_msgs_py.errors import FishMsgsError
 from fish_msgs_py.metrics import (
     STRAIGHT_HEADING_CHANGE_DEG,
+    MetricsWindow,
+    first_contact,
     fit_circle,
     slip_ratio,
     strouhal,
     swimming_metrics,
     tail_beat_amplitude,
+    tank_clearance,
     whole_cycles,
 )
 from fish_msgs_py.tables import write_csv
@@ -150,21 +159,114 @@ def clean_track(t, x, y, yaw):
     return t, x, y, np.unwrap(yaw)
 
 
-def analyze(t, x, y, yaw, period):
+def body_outline(robot, x, y, yaw, angles=None):
+    """(R, n_links + 1, 2) the body's midline points in ``tank``: the head's front end, then
+    every joint and the tail tip (``robot.chain_points``), laid from the head pose (x, y, yaw
+    (R,) m, rad) by the joint angles (R, n_joints) rad; straight where an angle is not
+    measured (None: straight throughout)."""
+    x, y, yaw = (np.asarray(a, dtype=float) for a in (x, y, yaw))
+    angles = (np.zeros((x.size, robot.n_joints)) if angles is None
+              else np.nan_to_num(np.asarray(angles, dtype=float).reshape(x.size, -1)))
+    half = 0.5 * robot.head_length_m
+    out = np.empty((x.size, robot.n_links + 1, 2))
+    out[:, 0, 0], out[:, 0, 1] = x + half * np.cos(yaw), y + half * np.sin(yaw)
+    theta = yaw + math.pi  # the head link, pointing backwards
+    px, py = x + half * np.cos(theta), y + half * np.sin(theta)
+    out[:, 1, 0], out[:, 1, 1] = px, py
+    for j, length in enumerate(robot.driven_link_lengths_m):
+        theta = theta + angles[:, j]
+        px, py = px + length * np.cos(theta), py + length * np.sin(theta)
+        out[:, j + 2, 0], out[:, j + 2, 1] = px, py
+    return out
+
+
+def wall_contact(robot, t, x, y, yaw, angles=None):
+    """When the tracked fish first touched a wall of ``robot``'s tank, s (None: never).
+
+    The body (:func:`body_outline`) with each midline point's skin, the half-width of its
+    link (``width_m``), touches when it comes within
+    :data:`~fish_msgs_py.metrics.WALL_TOUCH_M` of a wall; samples with a NaN pose are
+    passed over.
+    """
+    t, x, y, yaw = (np.asarray(a, dtype=float) for a in (t, x, y, yaw))
+    ok = np.isfinite(t) & np.isfinite(x) & np.isfinite(y) & np.isfinite(yaw)
+    if not ok.any():
+        return None
+    points = body_outline(robot, x[ok], y[ok], yaw[ok],
+                          None if angles is None else np.asarray(angles, float)[ok])
+    widths = np.asarray(robot.width_m, dtype=float)
+    skin = np.concatenate([[widths[0]], widths])  # the front end, then each link's rear end
+    gap = tank_clearance(points, robot.tank.size, skin)
+    order = np.argsort(t[ok], kind='stable')
+    return first_contact(t[ok][order], gap[order])
+
+
+def analyze(t, x, y, yaw, period, contact_s=None):
     """Per-cycle and overall swimming metrics of a track, split at its gaps.
+
+    Args:
+        contact_s: when the fish first touched a wall (:func:`wall_contact`), s: only the
+            whole cycles that end by then are measured (None: no contact, every cycle).
 
     Returns:
         dict: ``overall`` (design.md's metrics over every whole cycle), ``cycles`` (list of
         dicts: ``t0``, ``t1``, ``speed_m_s``, ``yaw_rate_deg_s``, ``turning_radius_m``),
         ``period_s``, ``samples``, ``tracked_s`` (time within the tracked stretches),
         ``span_s`` (first to last sample), ``coverage`` (tracked_s / span_s) and ``gaps``
-        (list of ``[t0, t1]`` longer than a period, which no cycle crosses).
+        (list of ``[t0, t1]`` longer than a period, which no cycle crosses), and
+        ``metrics_window`` (start_s, end_s, cycles, first_wall_contact_s, reason). With a
+        contact before the first whole cycle ended, ``overall``'s metrics are None and the
+        reason says why.
     """
     if not (period > 0 and math.isfinite(period)):
         raise TrackerError(f'the swimming period must be > 0 s, received {period}')
     t, x, y, yaw = clean_track(t, x, y, yaw)
     if t.size < 2:
         raise TrackerError(f'a track needs at least 2 tracked samples, received {t.size}')
+    every = _measure(t, x, y, yaw, period, contact_s)
+    span = float(t[-1] - t[0])
+    breaks = np.flatnonzero(np.diff(t) > period) + 1
+    gaps = [[float(t[i - 1]), float(t[i])] for i in breaks]
+    tracked = float(sum(t[idx][-1] - t[idx][0] for idx in np.split(np.arange(t.size), breaks)))
+    return {**every, 'period_s': float(period), 'samples': int(t.size), 'tracked_s': tracked,
+            'span_s': span, 'coverage': tracked / span if span > 0 else 1.0, 'gaps': gaps}
+
+
+def _measure(t, x, y, yaw, period, contact_s):
+    """``overall``, ``cycles`` and ``metrics_window`` of a clean track: every whole cycle,
+    or those that end by the first wall contact at ``contact_s``."""
+    default = 'the track'
+    if contact_s is not None:
+        keep = t <= contact_s + 1e-9
+        cut = [a[keep] for a in (t, x, y, yaw)]
+        try:
+            got = _cycles(*cut, period) if keep.sum() >= 2 else None
+        except TrackerError:
+            got = None
+        touched = f'the fish touched a wall at {contact_s:.2f} s'
+        if got is None:
+            reason = (f'{touched}, before a whole cycle of {period:g} s of {default} was '
+                      'swum: no metrics (the rest of the run is not a free swim)')
+            overall = {'mean_speed_m_s': None, 'mean_yaw_rate_deg_s': None,
+                       'turning_radius_m': None, 'cycles': 0, 'window_s': None}
+            window = MetricsWindow(np.zeros(0), float(contact_s), reason)
+            return {'overall': overall, 'cycles': [], 'metrics_window': window.as_dict()}
+        overall, cycles = got
+        reason = (f'{touched}: metrics over {cycles[0]["t0"]:.1f}-{cycles[-1]["t1"]:.1f} s '
+                  f'({len(cycles)} cycles), the whole cycles of {default} before it')
+    else:
+        overall, cycles = _cycles(t, x, y, yaw, period)
+        reason = (f'no wall contact: metrics over {cycles[0]["t0"]:.1f}-'
+                  f'{cycles[-1]["t1"]:.1f} s ({len(cycles)} cycles), every whole cycle of '
+                  f'{default}')
+    window = {'start_s': cycles[0]['t0'], 'end_s': cycles[-1]['t1'], 'cycles': len(cycles),
+              'first_wall_contact_s': None if contact_s is None else float(contact_s),
+              'reason': reason}
+    return {'overall': overall, 'cycles': cycles, 'metrics_window': window}
+
+
+def _cycles(t, x, y, yaw, period):
+    """(overall, cycles) of a clean track; TrackerError without a whole cycle."""
     breaks = np.flatnonzero(np.diff(t) > period) + 1
     stretches = np.split(np.arange(t.size), breaks)
     gaps = [[float(t[i - 1]), float(t[i])] for i in breaks]
@@ -200,11 +302,7 @@ def analyze(t, x, y, yaw, period):
                                    period, start=t[idx][0])
     else:
         overall = _overall(cycles, samples, heads, period)
-    tracked = float(sum(t[idx][-1] - t[idx][0] for idx in stretches))
-    span = float(t[-1] - t[0])
-    return {'overall': overall, 'cycles': cycles, 'period_s': float(period),
-            'samples': int(t.size), 'tracked_s': tracked, 'span_s': span,
-            'coverage': tracked / span if span > 0 else 1.0, 'gaps': gaps}
+    return overall, cycles
 
 
 def _overall(cycles, samples, heads, period):
