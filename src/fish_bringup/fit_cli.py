@@ -37,11 +37,11 @@ def load_measurements(sources, robot=None):
     for source in sources:
         path, sep, gait_text = source.partition('=')
         if sep and not Path(source).exists():
-            cases.append(_track_case(path, gait_text))
+            cases.append(_track_case(path, gait_text, robot))
         elif not Path(source).exists():
             raise F.FitError(f'{source}: no such file or bag')
         elif _is_bag(source):
-            cases.append(_bag_case(source))
+            cases.append(_bag_case(source, robot))
         else:
             with open(source, newline='') as f:
                 header = next(csv.reader(f), [])
@@ -56,7 +56,7 @@ def load_measurements(sources, robot=None):
     return cases
 
 
-def _track_case(path, gait_text):
+def _track_case(path, gait_text, robot=None):
     from fish_tracker.errors import TrackerError
     from fish_tracker.trajectory import read_track_csv
 
@@ -67,10 +67,10 @@ def _track_case(path, gait_text):
     except TrackerError as exc:
         raise F.FitError(str(exc)) from None
     gait = F._gait(gait_text, path)
-    return _recorded_case(path, track, gait.period, gait=gait)
+    return _recorded_case(path, track, gait.period, gait=gait, robot=robot)
 
 
-def _bag_case(path):
+def _bag_case(path, robot=None):
     from fish_bringup.replay import ReplayError, read_targets, recorded_path
     from fish_tracker.errors import TrackerError
     from fish_tracker.offline import gait_period_from_bag
@@ -98,10 +98,17 @@ def _bag_case(path):
     shifted = {k: v[keep] for k, v in shifted.items()}
     return _recorded_case(f'{path} ({topic})', shifted, period,
                           targets=(sim_times, sim_table), t0=t0,
-                          end=float(sim_times[-1]))
+                          end=float(sim_times[-1]), robot=robot)
 
 
-def _recorded_case(label, track, period, gait=None, targets=None, t0=None, end=None):
+def _recorded_case(label, track, period, gait=None, targets=None, t0=None, end=None,
+                   robot=None):
+    """The case of a recorded swim: measured over the whole cycles of its last half before
+    its first wall contact (the robot's body and tank, default the prototype's), and
+    simulated over the same window."""
+    from fish_msgs_py.robot import load_robot
+    from fish_tracker.trajectory import wall_contact
+
     t = np.asarray(track['t'], float)
     if t.size < 10:
         raise F.FitError(f'{label}: only {t.size} tracked samples')
@@ -111,12 +118,20 @@ def _recorded_case(label, track, period, gait=None, targets=None, t0=None, end=N
     if duration < 4 * period:
         raise F.FitError(f'{label}: {duration:.1f} s tracked is under four periods '
                          f'({period:g} s each): record a longer run')
-    measured = F.run_metrics(tr, track['x'], track['y'], track['yaw'], period, duration)
+    contact = wall_contact(robot or load_robot(None), tr, track['x'], track['y'],
+                           track['yaw'])
+    try:
+        measured = F.run_metrics(tr, track['x'], track['y'], track['yaw'], period, duration,
+                                 contact_s=contact)
+    except F.FitError as exc:
+        raise F.FitError(f'{label}: {exc}: this swim cannot be fitted on') from None
+    window = measured.pop('metrics_window')
     measured = {k: v for k, v in measured.items() if v is not None}
     first = int(np.argmin(np.abs(tr)))
     pose = (float(track['x'][first]), float(track['y'][first]), float(track['yaw'][first]))
     return F.Case(str(label), measured, gait=gait, targets=targets, duration=duration,
-                  period=period, pose=pose)
+                  period=period, pose=pose,
+                  end_s=None if contact is None else window['end_s'])
 
 
 def main(args):
@@ -196,7 +211,18 @@ def describe(report):
         lines.append(f"  {p['name']:4s} {p['start']:.6g} -> {p['fitted']:.6g} ({spread})"
                      + (f" [{', '.join(flags)}]" if flags else ''))
     if report['infeasible']:
-        lines.append(f"  went non-finite at the fit: {', '.join(report['infeasible'])}")
+        lines.append(f"  not scored at the fit (non-finite, a wall touched or no whole cycle): "
+                     f"{', '.join(report['infeasible'])}")
+    runs = report['infeasible_runs']
+    if runs['count']:
+        kinds = {}
+        for run in runs['first']:
+            kind = ('touched a wall' if run['reason'].startswith('touched a wall')
+                    else run['reason'])
+            kinds[kind] = kinds.get(kind, 0) + 1
+        lines.append(f"  {runs['count']} simulated swims not scored during the search "
+                     f"(infeasible; the first {len(runs['first'])}: "
+                     + ', '.join(f'{n} {k}' for k, n in kinds.items()) + ')')
     return '\n'.join(lines)
 
 

@@ -37,12 +37,12 @@ import yaml
 from fish_dynamics_sim.cluster import Runner, SimulationFailed, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.errors import FitError
-from fish_dynamics_sim.offline import build_model
+from fish_dynamics_sim.offline import build_model, wall_contact_time
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import GaitCommand
-from fish_msgs_py.metrics import swimming_metrics
+from fish_msgs_py.metrics import metrics_window, swimming_metrics
 
 #: The metrics a case can hold, with the floor of their relative error (a measured speed of
 #: 0 m/s is compared on the scale of 1 cm/s, and so on).
@@ -88,7 +88,7 @@ class Case:
         measured: metric -> measured value (a subset of :data:`METRICS`).
         gait: the :class:`~fish_msgs_py.gait.Gait` it swam (or None with ``targets``).
         targets: (times s from 0, (K, n) joint angles) that drove it, instead of a gait.
-        duration: s simulated; the metrics are taken over its last half.
+        duration: s simulated; the metrics are taken over its last half (up to ``end_s``).
         period: the swimming period, s (whole cycles of it are measured).
         pose: the start pose of ``fish_head`` (x, y, yaw).
         weight: the case's weight in the sum of squares.
@@ -102,6 +102,9 @@ class Case:
     period: float = 1.0
     pose: tuple = DEFAULT_POSE
     weight: float = 1.0
+    #: where the measured window ended, s from the start (None: at ``duration``): a measured
+    #: swim that touched a wall is measured, and simulated, over the cycles before it
+    end_s: float = None
 
 
 @dataclass
@@ -180,8 +183,8 @@ class FitResult:
             # every (parameters, case) that went non-finite during the search (a penalty of
             # INFEASIBLE per measured value; the search went on)
             'infeasible_runs': {'count': len(self.infeasible_runs),
-                                'first': [{'parameters': p, 'case': c}
-                                          for p, c in self.infeasible_runs[:20]]},
+                                'first': [{'parameters': p, 'case': c, 'reason': why}
+                                          for p, c, why in self.infeasible_runs[:20]]},
             'measurements': measurements,
         }
 
@@ -263,19 +266,32 @@ def read_metrics_table(path, text=None):
     return cases
 
 
-def run_metrics(t, x, y, yaw, period, duration):
-    """The metrics of a head track over the last half of ``duration`` (as the fit compares
-    them: measured and simulated the same way)."""
+def run_metrics(t, x, y, yaw, period, duration, contact_s=None, end=None):
+    """The metrics of a head track over the whole cycles of the last half of ``duration``
+    (as the fit compares them: measured and simulated the same way), those that end by
+    ``end`` (s, from t[0]) and by the first wall contact at ``contact_s`` (s).
+
+    Returns:
+        {metric: value} of :data:`METRICS`, and ``metrics_window`` (see
+        fish_msgs_py.metrics.metrics_window). A window without a whole cycle raises
+        :class:`FitError` with the reason.
+    """
     t = np.asarray(t, float)
-    keep = t <= t[0] + duration + 1e-9
+    limit = t[0] + (duration if end is None else min(end, duration))
+    keep = t <= limit + 1e-9
     t, x, y = t[keep], np.asarray(x, float)[keep], np.asarray(y, float)[keep]
     heading = np.unwrap(np.asarray(yaw, float)[keep])
-    try:
-        m = swimming_metrics(t, np.column_stack([x, y]), heading, period,
-                             start=t[0] + duration / 2)
-    except ValueError as exc:
-        raise FitError(f'{exc} (duration {duration:g} s, period {period:g} s)') from None
-    return {k: m[k] for k in METRICS}
+    start = t[0] + duration / 2
+    window = metrics_window(t, period, start=start, contact_s=contact_s,
+                            default=f'the last half of {duration:g} s')
+    if window.empty:
+        if window.first_wall_contact_s is not None:
+            raise FitError(window.reason)
+        raise FitError(f'the analysed window holds no whole cycle of {period:g} s: run longer '
+                       f'(duration {duration:g} s, period {period:g} s)')
+    m = swimming_metrics(t, np.column_stack([x, y]), heading, period, window.start_s,
+                         window.end_s)
+    return {**{k: m[k] for k in METRICS}, 'metrics_window': window.as_dict()}
 
 
 # --- parameters ----------------------------------------------------------------------------
@@ -395,7 +411,9 @@ class Evaluator:
         self.poses = [c.pose for c in self.cases]
         self.evaluations = 0
         self.fish_simulated = 0
-        self.infeasible = []  # ({name: value}, case label) of every run that went non-finite
+        # ({name: value}, case label, why) of every run not scored as a swim: it went
+        # non-finite, touched a wall or had no whole cycle to measure
+        self.infeasible = []
 
     def models(self, values):
         out = []
@@ -410,7 +428,7 @@ class Evaluator:
         models = [m for m in per_set for _ in self.cases]
         poses = np.array([p for _ in per_set for p in self.poses], float)
         index = np.tile(np.arange(len(self.cases)), len(per_set))
-        windows = [(c.period, c.duration) for _ in per_set for c in self.cases]
+        windows = [(c.period, c.duration, c.end_s) for _ in per_set for c in self.cases]
         if self._tables is None:
             self._tables = self.runner.share(self.tables)
         jobs = [dict(models=models[a:b], poses=poses[a:b], times=self.times,
@@ -422,9 +440,11 @@ class Evaluator:
                 for a, b in self.runner.split(len(models))]
         parts = self.runner.map(simulate_batch, jobs)
         if any(isinstance(p, SimulationFailed) for p in parts):  # as the whole batch would
-            flat = [None] * len(models)
+            flat = ['went non-finite'] * len(models)
         else:
             flat = [m for part in parts for m in part]
+        reasons = [m if isinstance(m, str) else None for m in flat]
+        flat = [None if isinstance(m, str) else m for m in flat]
         self.evaluations += len(per_set)
         self.fish_simulated += len(models)
         results = [flat[k * len(self.cases):(k + 1) * len(self.cases)]
@@ -433,24 +453,30 @@ class Evaluator:
             for c, case in enumerate(self.cases):
                 if results[k][c] is None:
                     self.infeasible.append(
-                        (dict(zip(self.names, map(float, values[k]), strict=True)), case.label))
+                        (dict(zip(self.names, map(float, values[k]), strict=True)), case.label,
+                         reasons[k * len(self.cases) + c]))
         return results
 
 
 def case_metrics(traj, windows):
-    """The metrics of every fish of ``traj`` (a task's part of an evaluation), None for a
-    fish that went non-finite; ``windows``: (period, duration) of each fish's case."""
+    """The metrics of every fish of ``traj`` (a task's part of an evaluation), or why there
+    are none (a str: it went non-finite, touched a wall, or its window held no whole cycle:
+    the swim is not scored); ``windows``: (period, duration, end) of each fish's case."""
     out = []
-    for f, (period, duration) in enumerate(windows):
+    for f, (period, duration, end) in enumerate(windows):
         head = traj.head_pose()[f]
         if traj.failed[f] or not np.all(np.isfinite(head)):
-            out.append(None)
+            out.append('went non-finite')
+            continue
+        contact = wall_contact_time(traj, f)
+        if contact is not None:  # not a free swim: not one to compare with a measured one
+            out.append(f'touched a wall at {contact:.2f} s')
             continue
         try:
             out.append(run_metrics(traj.t, head[:, 0], head[:, 1], head[:, 2], period,
-                                   duration))
-        except FitError:
-            out.append(None)
+                                   duration, end=end))
+        except FitError as exc:
+            out.append(str(exc))
     return out
 
 
