@@ -8,7 +8,9 @@ import pytest
 from fish_msgs_py import metrics
 from fish_msgs_py.metrics import (
     angular_impulse_per_cycle,
+    first_contact,
     fit_circle,
+    metrics_window,
     swimming_metrics,
     whole_cycles,
 )
@@ -99,3 +101,40 @@ def test_strouhal_cost_of_transport_and_slip_ratio_by_hand():
     # V = 2 pi f L / k: a wave of k = pi over 0.4 m at 1 Hz runs at 0.8 m/s
     assert metrics.slip_ratio(0.2, 1.0, math.pi, 0.4) == pytest.approx(0.25)
     assert metrics.slip_ratio(0.2, 1.0, 0.0, 0.4) is None
+
+
+def test_the_metrics_window_without_contact_is_the_last_half():
+    t = np.linspace(0.0, 16.0, 1601)
+    w = metrics_window(t, 1.0)
+    assert w.as_dict() == {'start_s': 8.0, 'end_s': 16.0, 'cycles': 8,
+                           'first_wall_contact_s': None,
+                           'reason': 'no wall contact: metrics over 8.0-16.0 s (8 cycles), the '
+                                     'whole cycles of the last half of the run'}
+
+
+def test_the_metrics_window_ends_at_the_last_whole_cycle_before_a_contact():
+    t = np.linspace(0.0, 16.0, 1601)
+    w = metrics_window(t, 1.0, contact_s=11.2)
+    np.testing.assert_allclose(w.bounds, [8.0, 9.0, 10.0, 11.0])
+    assert w.reason.startswith('the fish touched a wall at 11.20 s: metrics over 8.0-11.0 s '
+                               '(3 cycles)')
+    np.testing.assert_allclose(metrics_window(t, 0.5, contact_s=9.0).bounds,
+                               [8.0, 8.5, 9.0])  # a cycle ending at the contact counts
+
+
+@pytest.mark.parametrize('contact, words', [
+    (5.0, 'before the metrics window of the last half of the run starts at 8.0 s'),
+    (8.7, 'before a whole cycle of 1 s of the last half of the run (from 8.0 s) was swum'),
+])
+def test_a_contact_before_a_whole_cycle_leaves_the_window_empty_and_says_why(contact, words):
+    w = metrics_window(np.linspace(0.0, 16.0, 1601), 1.0, contact_s=contact)
+    assert w.empty and w.cycles == 0 and w.start_s is None and w.end_s is None
+    assert w.first_wall_contact_s == contact and words in w.reason and 'no metrics' in w.reason
+
+
+def test_the_first_contact_is_the_first_sample_within_a_millimetre_of_a_wall():
+    t = np.arange(6) * 0.5
+    clearance = np.array([[0.3, 0.2], [0.1, 0.05], [0.02, 0.0015], [0.01, 0.0005],
+                          [0.2, -0.01], [0.3, 0.3]])
+    assert first_contact(t, clearance) == 1.5
+    assert first_contact(t, clearance + 1.0) is None
