@@ -346,7 +346,9 @@ def _add_simulate(sub):
                     "centre of the robot's tank (the prototype's: 3 x 2 m), whose walls stop "
                     'it (--set walls=false: open water). Writes trajectory.csv, metrics.json '
                     'and trajectory.png into --output.',
-        epilog='metrics (over the whole cycles of the last half): mean_speed_m_s, '
+        epilog='metrics (over the whole cycles of the last half, those before the first wall '
+               'contact; metrics_window says which and why, and an empty one leaves the '
+               'metrics null with the reason, exit 0): mean_speed_m_s, '
                'mean_yaw_rate_deg_s (CCW +), turning_radius_m (null when straight), '
                'mean_forward_speed_m_s, angular_impulse_per_cycle_N_m_s, duration_s, '
                "wall_time_s; over the whole run: wall_contacts (a link going from free to "
