@@ -76,7 +76,7 @@ def optimize_figures(evaluations, runner=None):
                         settings={'walls': 0.0}, limits=limits, duration=12.0,
                         max_evaluations=evaluations, runner=runner)
     print(f'optimize speed of cruising_straight over M, k, c1, c2: {result.evaluations} '
-          f'evaluations of 12 s ({result.infeasible} outside the limits) in '
+          f'evaluations of 12 s ({result.infeasible} infeasible: {result.reasons}) in '
           f'{result.wall_time_s:.1f} s; {result.base_value:.4f} -> {result.best_value:.4f} m/s')
     print('  best: ' + ', '.join(f'{b.name} {getattr(result.best_gait, b.name):.4g}'
                                  for b in bounds))
