@@ -174,12 +174,16 @@ def main(args):
     report = result.as_dict(cases)
     report['fixed'] = {**fixed, 'walls': fixed.get('walls', 0.0)}
     (out / 'fit.json').write_text(json.dumps(report, indent=2, default=float) + '\n')
-    (out / 'model.yaml').write_text(
-        '# fitted by fish fit; fish-sim --ros-args --params-file model.yaml, or\n'
-        '# fish simulate --model model.yaml\n' + F.model_yaml(result, fixed))
-    paths = [out / 'fit.json', out / 'model.yaml']
+    nothing = len(report['infeasible']) == len(cases)  # no measured swim matched at the end
+    paths = [out / 'fit.json']
+    if not nothing:
+        (out / 'model.yaml').write_text(
+            '# fitted by fish fit; fish-sim --ros-args --params-file model.yaml, or\n'
+            '# fish simulate --model model.yaml\n' + F.model_yaml(result, fixed))
+        paths.append(out / 'model.yaml')
     body = F.body_values(result, fixed)
-    if body:  # per-link values: the sim node takes them from a robot file, not parameters
+    # per-link values: the sim node takes them from a robot file, not parameters
+    if body and not nothing:
         (out / 'robot.yaml').write_text(
             f'# fitted by fish fit ({", ".join(body)}): --robot robot.yaml of fish up, the '
             'nodes and fish simulate\n' + F.robot_yaml(robot, body))
@@ -191,6 +195,12 @@ def main(args):
     print(describe(report))
     for p in paths:
         print(p)
+    if nothing:
+        reasons = '; '.join(f'{label}: {why}' for label, why in
+                            report['infeasible_reasons'].items())
+        return _fail(f'no measured swim could be compared at the fitted values ({reasons}): '
+                     'no model.yaml written. Swim in open water (the default, drop --set '
+                     'walls=1), or give swims that stay clear of the walls', code=1)
     return 0
 
 
@@ -210,9 +220,8 @@ def describe(report):
                                  ('at a bound', p['at_bound'])) if on]
         lines.append(f"  {p['name']:4s} {p['start']:.6g} -> {p['fitted']:.6g} ({spread})"
                      + (f" [{', '.join(flags)}]" if flags else ''))
-    if report['infeasible']:
-        lines.append(f"  not scored at the fit (non-finite, a wall touched or no whole cycle): "
-                     f"{', '.join(report['infeasible'])}")
+    for label, why in report['infeasible_reasons'].items():
+        lines.append(f'  not scored at the fitted values: {label}: {why}')
     runs = report['infeasible_runs']
     if runs['count']:
         kinds = {}

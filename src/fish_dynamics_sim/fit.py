@@ -140,6 +140,8 @@ class FitResult:
     infeasible: list = field(default_factory=list)
     message: str = ''
     infeasible_runs: list = field(default_factory=list)
+    #: case label -> why it is not scored at the fitted values (the labels of ``infeasible``)
+    infeasible_reasons: dict = field(default_factory=dict)
 
     def as_dict(self, cases):
         params = []
@@ -179,7 +181,8 @@ class FitResult:
             'rms_relative_error_after': self.rms_after,
             'evaluations': self.evaluations, 'fish_simulated': self.fish_simulated,
             'wall_time_s': self.wall_time_s, 'interrupted': self.interrupted,
-            'infeasible': self.infeasible, 'message': self.message,
+            'infeasible': self.infeasible, 'infeasible_reasons': self.infeasible_reasons,
+            'message': self.message,
             # every (parameters, case) that went non-finite during the search (a penalty of
             # INFEASIBLE per measured value; the search went on)
             'infeasible_runs': {'count': len(self.infeasible_runs),
@@ -573,6 +576,7 @@ def fit(cases, free, settings=None, robot=None, method='lsq', max_evaluations=20
     sigma, corr, after = _uncertainty(evaluate, z_best, lo, hi, diff_step, tracker)
     r_after = residuals(cases, after)
     infeasible = [c.label for c, res in zip(cases, after, strict=True) if res is None]
+    last_reason = {label: why for _, label, why in ev.infeasible}  # the latest run's
     return FitResult(
         parameters=free, start=np.exp(z0), fitted=np.exp(z_best), sigma_log=sigma,
         correlation=corr, before=[res or {} for res in before],
@@ -580,7 +584,8 @@ def fit(cases, free, settings=None, robot=None, method='lsq', max_evaluations=20
         rms_after=rms(r_after, cases), evaluations=ev.evaluations,
         fish_simulated=ev.fish_simulated, wall_time_s=time.perf_counter() - started,
         method=method, interrupted=interrupted, infeasible=infeasible, message=message,
-        infeasible_runs=list(ev.infeasible))
+        infeasible_runs=list(ev.infeasible),
+        infeasible_reasons={label: last_reason.get(label) for label in infeasible})
 
 
 def _jacobian(evaluate, z, r, lo, hi, h):

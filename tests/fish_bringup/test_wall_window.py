@@ -192,6 +192,23 @@ def test_fit_does_not_score_a_simulated_swim_that_touched_a_wall():
     assert free['mean_speed_m_s'] == pytest.approx(0.135, rel=0.05) and not open_water.infeasible
 
 
+def test_fit_fails_when_no_measured_swim_can_be_compared_at_the_end(tmp_path, capsys):
+    table = tmp_path / 'runs.csv'
+    table.write_text('gait,frequency,mean_speed_m_s,duration_s\ncruising_straight,1.0,0.13,16\n')
+    out = tmp_path / 'f'
+    assert main(['fit', str(table), '--free', 'C_D', '--set', 'walls=1', '--evaluations', '4',
+                 '-o', str(out)]) == 1
+    err = capsys.readouterr().err
+    assert 'no measured swim could be compared' in err and 'touched a wall at 11.' in err
+    assert not (out / 'model.yaml').exists()
+    report = json.loads((out / 'fit.json').read_text())
+    assert report['infeasible'] == [f'{table}:2']
+    assert report['infeasible_reasons'][f'{table}:2'].startswith('touched a wall at 11.')
+    runs = report['infeasible_runs']
+    assert runs['count'] == report['evaluations'] > 0  # every set of the search, counted
+    assert all(r['reason'].startswith('touched a wall') for r in runs['first'])
+
+
 def write_track(rows, path, every=4):
     """A track CSV (fish track's columns) of a simulated head."""
     with open(path, 'w', newline='') as f:
