@@ -287,7 +287,8 @@ def wall_contact_time(traj, f):
     """
     if not traj.models[f].walls.walls:
         return None
-    clearance = traj.wall_clearance()[f].min(axis=1)
+    # this fish's only (Trajectory.wall_clearance computes every fish of the batch)
+    clearance = traj.models[f].wall_clearance(traj.theta[f], traj.cm[f]).min(axis=1)
     when = first_contact(traj.t, clearance)
     if when is None and traj.wall_contacts[f] > 0:
         when = float(traj.t[int(np.argmin(clearance))])
