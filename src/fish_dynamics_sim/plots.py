@@ -41,9 +41,10 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
     ax.set_xlabel('tank x (m)')
     ax.set_ylabel('tank y (m)')
     radius = metrics.get('turning_radius_m')
+    speed = metrics['mean_speed_m_s']
     ax.set_title(f'(a) trajectory, outline every {outlines_every_s:g} s; '
-                 f'speed {metrics["mean_speed_m_s"]:.3f} m/s, '
-                 f'yaw {metrics["mean_yaw_rate_deg_s"]:.1f} deg/s'
+                 + ('no metrics (no contact-free cycle)' if speed is None else
+                    f'speed {speed:.3f} m/s, yaw {metrics["mean_yaw_rate_deg_s"]:.1f} deg/s')
                  + (f', R {radius:.2f} m' if radius else '')
                  + (f'; {metrics["wall_contacts"]} wall contacts' if walls.walls else
                     '; no walls'), fontsize=9)
@@ -56,7 +57,14 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
     ax2 = ax.twinx()
     ax2.plot(t, np.degrees(traj.yaw_rate()[0]), color='tab:red', lw=0.6, alpha=0.7)
     ax2.set_ylabel('yaw rate (deg/s, CCW +)', color='tab:red')
-    ax.set_title('(b) forward speed and yaw rate', fontsize=9)
+    window = metrics.get('metrics_window') or {}
+    if window.get('start_s') is not None:
+        ax.axvspan(window['start_s'], window['end_s'], color='0.9', zorder=0)
+    if window.get('first_wall_contact_s') is not None:
+        ax.axvline(window['first_wall_contact_s'], color='k', lw=0.8, ls=':')
+    ax.set_title('(b) forward speed and yaw rate; shaded: the metrics window'
+                 + ('' if window.get('first_wall_contact_s') is None
+                    else ', dotted: first wall contact'), fontsize=9)
 
     ax = axes[1, 0]
     ax.plot(t, traj.hydrodynamic_moment()[0] * 1e3, color='tab:purple', lw=0.6)
@@ -88,18 +96,21 @@ def plot_sweep(rows, varies, output, label='', grid=False):
     for ax, name in zip(axes[0], names, strict=True):
         sel = [r for r in rows if grid or r['swept'] == name]
         x = np.array([r[name] for r in sel])
-        radius = np.array([np.nan if r['turning_radius_m'] is None else r['turning_radius_m']
-                           for r in sel])
-        yaw = np.array([abs(r['mean_yaw_rate_deg_s']) for r in sel])
-        speed = np.array([r['mean_speed_m_s'] for r in sel])
+        radius = _values(sel, 'turning_radius_m')
+        yaw = np.abs(_values(sel, 'mean_yaw_rate_deg_s'))
+        speed = _values(sel, 'mean_speed_m_s')
         ax.plot(x, radius, 'o-', color='tab:blue', label='turning radius (m)')
         ax.set_xlabel(name)
         ax.set_ylabel('turning radius (m)', color='tab:blue')
         ax2 = ax.twinx()
         ax2.plot(x, yaw, 's--', color='tab:red', label='|yaw rate| (deg/s)')
         ax2.set_ylabel('|mean yaw rate| (deg/s)', color='tab:red')
-        ax.set_title(f'effect of {name}; speed {speed.min():.3f}-{speed.max():.3f} m/s',
-                     fontsize=9)
+        measured = speed[np.isfinite(speed)]
+        ax.set_title(f'effect of {name}; ' + (
+            f'speed {measured.min():.3f}-{measured.max():.3f} m/s' if measured.size
+            else 'no metrics (no contact-free cycle)')
+            + (f'; {int(np.sum(~np.isfinite(speed)))} without' if 0 < measured.size < speed.size
+               else ''), fontsize=9)
     fig.suptitle(f'sweep {label}', fontsize=10)
     fig.tight_layout()
     fig.savefig(output, dpi=100)
@@ -107,12 +118,17 @@ def plot_sweep(rows, varies, output, label='', grid=False):
     return output
 
 
+def _values(rows, key):
+    """(len(rows),) the ``key`` of every row, NaN where it is None (no metrics window)."""
+    return np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+
+
 def _plot_grid(rows, varies, output, label):
     (nx, xs), (ny, ys) = varies
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for ax, key, title in ((axes[0], 'mean_speed_m_s', 'mean speed (m/s)'),
                            (axes[1], 'mean_yaw_rate_deg_s', 'mean yaw rate (deg/s, CCW +)')):
-        grid = np.array([r[key] for r in rows]).reshape(len(xs), len(ys))
+        grid = _values(rows, key).reshape(len(xs), len(ys))
         image = ax.imshow(grid.T, origin='lower', aspect='auto', cmap='viridis',
                           extent=(*_cell_edges(xs), *_cell_edges(ys)))
         fig.colorbar(image, ax=ax, label=title)
