@@ -104,8 +104,12 @@ def run(output='demo_output', duration=27.0, log=print):
     result = offline.simulate(schedule, 20.0)
     m = result.metrics
     log(f'      20 s simulated in {m["wall_time_s"]:.2f} s ({m["backend"]}): S-turn mean yaw '
-        f'rate {m["mean_yaw_rate_deg_s"]:.1f} deg/s, turning radius '
-        f'{m["turning_radius_m"]:.3f} m, speed {m["mean_speed_m_s"]:.3f} m/s')
+        f'rate {_number(m["mean_yaw_rate_deg_s"], ".1f")} deg/s, turning radius '
+        f'{_number(m["turning_radius_m"], ".3f")} m, speed '
+        f'{_number(m["mean_speed_m_s"], ".3f")} m/s')
+    window = m.get('metrics_window') or {}
+    if window.get('first_wall_contact_s') is not None or window.get('cycles') == 0:
+        log(f'      {window.get("reason", "")}')
     for path in offline.write_outputs(result, out / 'switch_to_s_turn').values():
         log(f'      {path}')
     varies = [('B', np.linspace(6, 10, 9)), ('R', np.linspace(6, 10, 9))]
@@ -314,6 +318,11 @@ def _segment_table(data, events):
                      f'{radius if radius is None else round(radius, 3)!s:>10}  '
                      f'{np.median(gap) * 1e3 if gap.size else float("nan"):8.2f} median')
     return lines
+
+
+def _number(value, spec):
+    """``value`` formatted by ``spec``; a metric with no value (null) as 'n/a'."""
+    return 'n/a' if value is None else format(value, spec)
 
 
 def _plot_run(data, events, out):
