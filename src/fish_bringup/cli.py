@@ -1,7 +1,9 @@
 """The `fish` command line: one umbrella for the suite's tools.
 
 Each subcommand imports what it needs when it runs, so `fish --help` and the offline tools
-work without ROS.
+work without ROS. `fish --help` and a subcommand's parse build only what they show: the
+subcommand named on the command line gets its full parser, the others a line of help (see
+:func:`build_parser`), so that building the parser imports no subcommand's modules.
 """
 
 import argparse
@@ -16,10 +18,33 @@ GAIT_HELP = (
     "'{motion: c_turn, frequency: 1.5}' or '{B: 3, R: 0.7}'. Keys: motion, "
     + ', '.join(FIELDS) + '.')
 
+#: The subcommands in the order `fish --help` lists them, with the line it shows for each
+#: (the full parser of each says the same: tests/fish_bringup/test_cli_lazy.py).
+COMMANDS = {
+    'gait': 'apply a gait atomically to the running cpg node',
+    'pilot': 'give the running pilot a goal (goto, heading, path, stop, idle)',
+    'estop': 'latch or release the e-stop',
+    'up': 'start the whole fish (the orchestrator)',
+    'bag': 'record, play and inspect rosbag2 bags (rosbags)',
+    'track': 'track the head markers in a recorded bag or a video',
+    'analyze': 'speed, yaw rate and turning radius of a run (Fig. 21)',
+    'plot': 'figures of the model',
+    'simulate': 'offline simulation of one fish (no ROS graph)',
+    'sweep': 'parameter sweep, one fish per point in one batch (Fig. 22)',
+    'fit': "fit the model's coefficients to measured swims (model identification)",
+    'optimize': 'search gait fields for an objective on the (fitted) model',
+    'kinematics': "a gait's body kinematics for a CFD solver (midline, outline)",
+    'demo': 'the main job: the whole fish, end to end, on the simulator',
+}
+#: Every subcommand: build_parser's default.
+ALL = tuple(COMMANDS)
 
-def build_parser():
-    """The `fish` parser: each subcommand is added by its ``_add_*`` function, which sets
-    the ``func`` that runs it (``main`` calls ``args.func(args)``)."""
+
+def build_parser(commands=ALL):
+    """The `fish` parser: each subcommand in ``commands`` is added by its ``_add_*``
+    function, which sets the ``func`` that runs it (``main`` calls ``args.func(args)``); the
+    others get only their line of help (enough for `fish --help` and for argparse to name
+    the choices), without importing anything of theirs."""
     parser = argparse.ArgumentParser(
         prog='fish',
         description='Robotic fish suite: the general kinematic model (CPG + travelling wave) '
@@ -29,17 +54,26 @@ def build_parser():
                'fish-pilot. '
                'Each takes --ros-args.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
-    for add in (_add_gait, _add_pilot, _add_estop, _add_up, _add_bag, _add_track, _add_analyze,
-                _add_plot, _add_simulate, _add_sweep, _add_fit, _add_optimize, _add_kinematics,
-                _add_demo):  # in the order `fish --help` lists them
-        add(sub)
+    for name, text in COMMANDS.items():
+        if name in commands:
+            globals()[f'_add_{name}'](sub)
+        else:
+            sub.add_parser(name, help=text)
     return parser
+
+
+def command_of(argv):
+    """The subcommand ``argv`` names (its first word not an option), or None."""
+    for word in argv:
+        if not word.startswith('-'):
+            return word if word in COMMANDS else None
+    return None
 
 
 def _add_gait(sub):
     """`fish gait`."""
     p = sub.add_parser(
-        'gait', help='apply a gait atomically to the running cpg node',
+        'gait', help=COMMANDS['gait'],
         description='Apply a gait to the running cpg node in one atomic parameter change. '
                     'A preset fills every field it does not override; a mapping without '
                     'a preset changes only the fields it names. Prints the resolved gait '
@@ -79,7 +113,7 @@ def _run_pilot(args):
 def _add_estop(sub):
     """`fish estop`."""
     p = sub.add_parser(
-        'estop', help='latch or release the e-stop',
+        'estop', help=COMMANDS['estop'],
         description='Publish the latched e-stop on /fish/estop. "on": the servo driver sends '
                     'neutral at once and ignores joint targets, the sim holds the joints at '
                     'zero; "off": they wait for new joint targets (nothing moves before).',
@@ -99,7 +133,7 @@ def _run_estop(args):
 def _add_up(sub):
     """`fish up`."""
     p = sub.add_parser(
-        'up', help='start the whole fish (the orchestrator)',
+        'up', help=COMMANDS['up'],
         description='Start the nodes of a system description as supervised processes: the '
                     'cpg, the tracker and the backend (sim: fish-sim with its virtual camera; '
                     'hardware: fish-servo-driver). Says "ready" once every node is in the '
@@ -159,7 +193,7 @@ def _run_up(args):
 
 def _add_bag(sub):
     """`fish bag` and its actions."""
-    p = sub.add_parser('bag', help='record, play and inspect rosbag2 bags (rosbags)',
+    p = sub.add_parser('bag', help=COMMANDS['bag'],
                        description='rosbag2 bags (version 9, MCAP or sqlite3) through '
                                    'rosbags; stock ros2 bag and Foxglove read them.')
     bag_sub = p.add_subparsers(dest='what', metavar='ACTION', required=True)
@@ -220,7 +254,7 @@ def _run_bag_info(args):
 def _add_track(sub):
     """`fish track`."""
     p = sub.add_parser(
-        'track', help='track the head markers in a recorded bag or a video',
+        'track', help=COMMANDS['track'],
         description='Run the tracker offline over every frame of a rosbag2 bag (its '
                     '/camera/image_raw; rosbags, no ROS graph needed) or of a video file '
                     '(needs opencv-python-headless) and write the head track as CSV '
@@ -253,7 +287,7 @@ def _run_track(args):
 def _add_analyze(sub):
     """`fish analyze`."""
     p = sub.add_parser(
-        'analyze', help='speed, yaw rate and turning radius of a run (Fig. 21)',
+        'analyze', help=COMMANDS['analyze'],
         description='Per swimming cycle and overall: linear speed, yaw rate and turning '
                     'radius of the head, from a bag (its /fish/head_pose, else its images '
                     'tracked, else /fish/odom) or a track CSV; writes analysis.json and '
@@ -307,7 +341,7 @@ def _run_analyze(args):
 
 def _add_plot(sub):
     """`fish plot` and its actions."""
-    p = sub.add_parser('plot', help='figures of the model',
+    p = sub.add_parser('plot', help=COMMANDS['plot'],
                        description='Figures of the kinematic model.')
     plot_sub = p.add_subparsers(dest='what', metavar='WHAT', required=True)
     pc = plot_sub.add_parser(
@@ -340,7 +374,7 @@ def _run_plot_curve(args):
 def _add_simulate(sub):
     """`fish simulate`."""
     p = sub.add_parser(
-        'simulate', help='offline simulation of one fish (no ROS graph)',
+        'simulate', help=COMMANDS['simulate'],
         description='Simulate the N-link hydrodynamic fish of the paper (section III) '
                     'driven by a gait through the real gait generator, from rest at the '
                     "centre of the robot's tank (the prototype's: 3 x 2 m), whose walls stop "
@@ -352,8 +386,8 @@ def _add_simulate(sub):
                "wall_time_s; over the whole run: wall_contacts (a link going from free to "
                "touching the tank's walls counts one), servo_speed_limited_share (the share "
                'of the steps the busiest servo spent at its speed limit). Model parameters '
-               'for --set: '
-               + ', '.join(f'{k} ({v})' for k, v in _model_parameters().items()))
+               'for --set: ' + _MODEL_PARAMETERS_PLACE,
+        formatter_class=_ModelParametersFormatter)
     p.add_argument('--gait', metavar='PRESET|YAML', help=GAIT_HELP)
     p.add_argument('--joint-targets', metavar='CSV',
                    help='replay joint targets from a CSV (t,joint_1..joint_5, s and rad) '
@@ -384,7 +418,7 @@ def _run_simulate(args):
 def _add_sweep(sub):
     """`fish sweep`."""
     p = sub.add_parser(
-        'sweep', help='parameter sweep, one fish per point in one batch (Fig. 22)',
+        'sweep', help=COMMANDS['sweep'],
         description='Sweep gait fields or model parameters; every point is one fish of '
                     'one batched run over all cores. Writes sweep.csv and sweep.png. '
                     'Several --vary are swept one at a time around the base gait (as in '
@@ -413,7 +447,7 @@ def _run_sweep(args):
 def _add_fit(sub):
     """`fish fit`."""
     p = sub.add_parser(
-        'fit', help="fit the model's coefficients to measured swims (model identification)",
+        'fit', help=COMMANDS['fit'],
         description='Fit model parameters (--free) so that the simulated swims match the '
                     'measured ones: every evaluation is one batched run of all the measured '
                     'cases, compared by relative error of their metrics (speed, yaw rate, '
@@ -454,7 +488,7 @@ def _run_fit(args):
 def _add_optimize(sub):
     """`fish optimize`."""
     p = sub.add_parser(
-        'optimize', help='search gait fields for an objective on the (fitted) model',
+        'optimize', help=COMMANDS['optimize'],
         description='CMA-ES over gait fields (--vary) for an objective of the simulated swim, '
                     'one batched run per population, simulated as fish simulate does (open '
                     'water unless --set walls=1). Candidates whose joint targets leave the '
@@ -509,7 +543,7 @@ def _run_kinematics(args):
 def _add_demo(sub):
     """`fish demo`."""
     p = sub.add_parser(
-        'demo', help='the main job: the whole fish, end to end, on the simulator',
+        'demo', help=COMMANDS['demo'],
         description='Plot the body curves of the five presets; start `fish up` with the sim '
                     'backend (cpg, sim with its virtual camera, tracker) recording a bag; '
                     'swim a scripted sequence (cruising_straight, cruising_turn, c_turn, '
@@ -572,6 +606,21 @@ def _model_parameters():
     return MODEL_PARAMETERS
 
 
+#: Where `fish simulate --help` lists the model parameters: filled only when the help is
+#: shown (they live in fish_dynamics_sim.offline, which imports the simulator and numba).
+_MODEL_PARAMETERS_PLACE = '<model parameters>'
+
+
+class _ModelParametersFormatter(argparse.HelpFormatter):
+    """Fills the model parameters into a help text as it is shown."""
+
+    def _format_text(self, text):
+        if _MODEL_PARAMETERS_PLACE in text:
+            text = text.replace(_MODEL_PARAMETERS_PLACE, ', '.join(
+                f'{k} ({v})' for k, v in _model_parameters().items()))
+        return super()._format_text(text)
+
+
 def _add_pilot_arguments(p):
     g = p.add_argument_group(
         'closed loop (the pilot core in the loop, fed from the simulated head pose)')
@@ -605,7 +654,9 @@ def _resolve_gait(text):
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = command_of(argv)
+    args = build_parser((command,) if command else ()).parse_args(argv)
     return args.func(args)
 
 
