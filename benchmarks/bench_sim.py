@@ -11,12 +11,22 @@ With ``--steady N``: only the numba kernel's speed, the best of N repeats of one
 a batch of 20 (no accuracy runs), the figure to compare two versions of the kernel on a
 noisy machine (run it in turns from each tree, with ``NUMBA_NUM_THREADS=1``).
 
-Run: python benchmarks/bench_sim.py [--duration S] [--quick] [--steady N]
+With ``--compile N``: the compile time of each kernel (serial, parallel) on a first start,
+the best and the median of N: each in a fresh process with an empty numba cache
+(``NUMBA_CACHE_DIR`` a new temporary directory), the seconds of its warm-up (the compile and
+the writing of the cache); then the seconds a second fresh process takes to load it from
+that cache. A compile takes a core for a minute or so: run it on a quiet machine.
+
+Run: python benchmarks/bench_sim.py [--duration S] [--quick] [--steady N] [--compile N]
 """
 
 import argparse
 import os
 import platform
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -92,14 +102,54 @@ def steady(repeats, duration, dt=DEFAULT_DT, n_batch=20):
     return duration / one, n_batch * round(duration / dt) / many
 
 
+#: Run in a fresh process: the seconds of one kernel's warm-up (a compile, or a cache load).
+_WARM_UP = (
+    'import time, sys; from fish_dynamics_sim.simulator import Simulator; '
+    'from fish_dynamics_sim.model import FishModel; '
+    'sim = Simulator([FishModel()] * 2, kernel=sys.argv[1]); t0 = time.perf_counter(); '
+    'sim.warm_up(); print(time.perf_counter() - t0)')
+
+
+def _warm_up_seconds(kernel, cache_dir):
+    """The seconds a fresh process takes to warm ``kernel`` up with ``cache_dir``."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir,
+               **{dynamics_numba._PRIMING_ENV: '1'})  # compile here, not in a child
+    out = subprocess.run([sys.executable, '-c', _WARM_UP, kernel], env=env, check=True,
+                         capture_output=True, text=True).stdout
+    return float(out.split()[-1])
+
+
+def compile_times(repeats):
+    """{kernel: ([compile s], [load s])} over ``repeats`` fresh caches."""
+    out = {}
+    for kernel in dynamics_numba.KERNELS:
+        compiled, loaded = [], []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory(prefix='fish-numba-') as cache_dir:
+                compiled.append(_warm_up_seconds(kernel, cache_dir))
+                loaded.append(_warm_up_seconds(kernel, cache_dir))
+        out[kernel] = compiled, loaded
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=20.0, help='simulated s per run')
     parser.add_argument('--quick', action='store_true', help='shorter runs, fewer batches')
     parser.add_argument('--steady', type=int, default=0, metavar='N',
                         help='only the kernel speed, the best of N repeats (see the doc)')
+    parser.add_argument('--compile', type=int, default=0, metavar='N',
+                        help='only the compile time of each kernel, best and median of N')
     args = parser.parse_args()
     duration = 5.0 if args.quick else args.duration
+    if args.compile:
+        print(f'numba {dynamics_numba.numba.__version__}, {os.cpu_count()} cores: a first '
+              f'start (an empty NUMBA_CACHE_DIR), best / median of {args.compile}')
+        for kernel, (compiled, loaded) in compile_times(args.compile).items():
+            print(f'  {kernel:8s} compile {min(compiled):6.1f} / '
+                  f'{statistics.median(compiled):6.1f} s, load from the cache '
+                  f'{min(loaded):5.2f} / {statistics.median(loaded):5.2f} s')
+        return
     if args.steady:
         one, many = steady(args.steady, min(duration, 5.0))
         print(f'kernel, best of {args.steady}: one fish {one:.1f} sim-s/wall-s, 20 fish '

@@ -151,27 +151,55 @@ def start_node(name, ros_args=(), env=None, stdout=None, stderr=None, params_fil
 
 
 def stop_node(proc, timeout=5.0):
-    """Stop a node process: SIGINT (clean shutdown), then SIGTERM, then SIGKILL."""
+    """Stop a node process and its children: SIGINT (clean shutdown), then SIGTERM, then
+    SIGKILL (see :func:`stop_all`)."""
     return stop_all([proc], timeout)[0]
 
 
+def _signal(proc, sig):
+    """Send ``sig`` to ``proc``'s process group when it leads one (:func:`start_module`
+    starts each program in its own session: its children, such as the sim's compile of its
+    numba kernels, are in its group and outlive it otherwise), else to ``proc`` alone."""
+    try:
+        os.killpg(proc.pid, sig)
+        return
+    except ProcessLookupError:  # no group of that id: proc leads none (or all are gone)
+        pass
+    except PermissionError:  # a group of that id that is not ours
+        pass
+    if proc.poll() is None:
+        try:
+            proc.send_signal(sig)
+        except ProcessLookupError:
+            pass
+
+
+def group_alive(proc):
+    """True while ``proc`` runs, or any process of the group it leads (its children)."""
+    if proc.poll() is None:
+        return True
+    try:
+        os.killpg(proc.pid, 0)
+    except (ProcessLookupError, PermissionError):
+        return False
+    return True
+
+
 def stop_all(procs, timeout=3.0, term_timeout=1.5):
-    """Stop processes together: SIGINT to all, then SIGTERM, then SIGKILL to those left.
+    """Stop processes together, each with its process group (the children it started):
+    SIGINT to all, then SIGTERM, then SIGKILL to the groups with a process left.
 
     Returns the exit codes, in order.
     """
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, term_timeout),
                       (signal.SIGKILL, 2.0)):
-        alive = [p for p in procs if p.poll() is None]
+        alive = [p for p in procs if group_alive(p)]
         if not alive:
             break
         for p in alive:
-            try:
-                p.send_signal(sig)
-            except ProcessLookupError:
-                pass
+            _signal(p, sig)
         deadline = time.monotonic() + wait
-        while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+        while time.monotonic() < deadline and any(group_alive(p) for p in alive):
             time.sleep(0.02)
     return [p.poll() for p in procs]
 
