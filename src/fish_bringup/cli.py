@@ -174,7 +174,9 @@ def _add_up(sub):
                    help='override a parameter of one node, e.g. --set sim.camera_rate=0.0 '
                         '(repeatable)')
     p.add_argument('--ready-timeout', type=float, default=30.0,
-                   help='seconds to wait for every node (default %(default)s)')
+                   help='seconds to wait for every node (default %(default)s); while the '
+                        'sim compiles its numba kernels (a first start after an install), '
+                        'until that is done')
     p.add_argument('--robot', metavar='FILE|NAME', default=None,
                    help='robot description given to every node (a YAML file, or a shipped '
                         'one: prototype, eel; default: the prototype)')

@@ -11,7 +11,9 @@ orchestrator
 * with ``--record DIR`` first starts the bag recorder (a new file every ``--split-seconds``);
 * prefixes and forwards every process's log (``[cpg] ...``);
 * says ``ready`` once every node is visible in the ROS graph with its own topics (and,
-  recording, once the recorder subscribes every one of them);
+  recording, once the recorder subscribes every one of them); while the sim says it compiles
+  its numba kernels (a first start after an install), the wait for ready lasts until that
+  is done (up to :data:`COMPILE_WAIT_S`) and says so every :data:`PROGRESS_EVERY_S`;
 * respawns a node that dies, at most ``max_restarts`` times in ``restart_window`` seconds,
   then gives up loudly and stops everything; a respawned cpg gets the last gait it
   published back as parameters, so the fish swims on as commanded;
@@ -56,6 +58,15 @@ DEFAULT_SYSTEM = CONFIG_DIR / 'system.yaml'
 BACKENDS = ('sim', 'hardware')
 EXIT_GAVE_UP = 1
 EXIT_NOT_READY = 3
+#: The longest wait for ready while the sim compiles its numba kernels, s (a first start:
+#: about dynamics_numba.COMPILE_S on a quiet machine, several times that on a busy one).
+COMPILE_WAIT_S = 600.0
+#: How often the wait for ready says what it waits for while the sim compiles, s.
+PROGRESS_EVERY_S = 10.0
+# What the sim logs before and after it compiles (dynamics_numba.COMPILING_NOTICE and
+# COMPILED_NOTICE; a test holds them equal): read here without importing the simulator.
+_COMPILING = 'compiling the numba kernels'
+_COMPILED = 'numba kernels compiled'
 
 
 class SystemConfigError(BringupError, ValueError):
@@ -150,14 +161,29 @@ class Orchestrator:
         self.last_gait = None
         self._rcl = None
         self._tmp = None
+        #: name -> monotonic time its compile was announced, while it compiles.
+        self.compiling = {}
+        #: monotonic time the last compile ended (the wait for ready starts over then).
+        self.compiled_at = None
+        #: The clock of the wait for ready and of the compile notices (a test's own).
+        self.clock = time.monotonic
 
     # --- starting ----------------------------------------------------------------------
 
     def _spawn(self, name, module, args, prefix):
         proc = start_module(module, args, env=self.env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT)
-        forward_output(proc, prefix, self.log)
+        forward_output(proc, prefix, lambda line: self._watch(name, line))
         return proc
+
+    def _watch(self, name, line):
+        """Forward a process's log line, noting when it says it compiles (and is done)."""
+        if _COMPILING in line:
+            self.compiling[name] = self.clock()
+        elif _COMPILED in line and name in self.compiling:
+            del self.compiling[name]
+            self.compiled_at = self.clock()
+        self.log(line)
 
     def start(self):
         if self.emulator:
@@ -283,19 +309,49 @@ class Orchestrator:
         return {t for t in offered if not any(
             i.node_name == 'fish_bag_recorder' for i in node.get_subscriptions_info_by_topic(t))}
 
-    def wait_ready(self, timeout=30.0):
+    def ready_deadline(self, start, timeout):
+        """The monotonic time the wait for ready begun at ``start`` ends: ``timeout`` after
+        the start, or after the last compile ended; while a process compiles, not before
+        :data:`COMPILE_WAIT_S` after its compile began."""
+        deadline = max(start, self.compiled_at or start) + timeout
+        for began in list(self.compiling.values()):
+            deadline = max(deadline, began + COMPILE_WAIT_S)
+        return deadline
+
+    def wait_ready(self, timeout=30.0, stop=None):
         """Block until every node is in the graph (and, when recording, every topic they
-        offer is being recorded); returns the seconds it took."""
-        start = time.monotonic()
-        while time.monotonic() - start < timeout and not self.stopping.is_set():
+        offer is being recorded); returns the seconds it took, or None (not in time, gave
+        up, or ``stop`` or :attr:`stopping` set). While a node compiles (see
+        :meth:`ready_deadline`), says every :data:`PROGRESS_EVERY_S` what it waits for."""
+        clock = self.clock
+        start = clock()
+        said = start
+        while clock() < self.ready_deadline(start, timeout) and not self.stopping.is_set() and (
+                stop is None or not stop.is_set()):
             missing = self.expected_nodes() - self.visible_nodes()
             if not missing and not self.unrecorded_topics():
-                return time.monotonic() - start
+                return clock() - start
             self.supervise_once()
             if self.gave_up:
                 return None
+            now = clock()
+            if self.compiling and now - said >= PROGRESS_EVERY_S:
+                said = now
+                self.log(self.compile_progress(now, missing))
             time.sleep(0.05)
         return None
+
+    def compile_progress(self, now, missing=()):
+        """The line that says what the wait for ready waits for while a node compiles."""
+        from fish_dynamics_sim.dynamics_numba import COMPILE_S
+
+        expected = max(COMPILE_S.values())
+        parts = [f'{name} has compiled its numba kernels for {now - began:.0f} s (about '
+                 f'{expected} s on a quiet 2-core machine; a first start after an install '
+                 'only)' for name, began in sorted(self.compiling.items())]
+        wait = max(began + COMPILE_WAIT_S for began in self.compiling.values()) - now
+        return (f'[fish up] not ready yet ({", ".join(sorted(missing)) or "topics"} missing): '
+                + '; '.join(parts) + f'; waiting for it up to {wait:.0f} s more (Ctrl-C stops)')
 
     # --- supervision -------------------------------------------------------------------
 
@@ -581,7 +637,7 @@ def supervise(orch, plan, args, stop):
     try:
         _log_start(orch, plan, args)
         orch.start()
-        took = orch.wait_ready(args.ready_timeout)
+        took = orch.wait_ready(args.ready_timeout, stop)
         if took is None:
             if not stop.is_set():
                 _log_not_ready(orch, args.ready_timeout)
@@ -643,7 +699,12 @@ def _log_not_ready(orch, timeout):
     """What is missing when the run is not ready in time."""
     missing = orch.expected_nodes() - orch.visible_nodes()
     unrecorded = orch.unrecorded_topics()
+    compiling = sorted(orch.compiling)
     orch.log(f'[fish up] ERROR: not ready after {timeout:g} s; missing '
              f'{", ".join(sorted(missing)) or "no node"}'
              + (f', not yet recorded: {", ".join(sorted(unrecorded))}'
-                if unrecorded else '') + ' (see the logs above)')
+                if unrecorded else '')
+             + (f'; {", ".join(compiling)} still compiling its numba kernels after '
+                f'{COMPILE_WAIT_S:g} s (a busy machine? compile them first: python -m '
+                'fish_dynamics_sim.dynamics_numba)' if compiling else '')
+             + ' (see the logs above)')

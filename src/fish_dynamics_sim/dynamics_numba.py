@@ -904,10 +904,7 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
     rec_r = np.zeros((N, n_rec, n - 1))
     status = np.zeros(N, dtype=np.int64)
     fail_step = np.zeros(N, dtype=np.int64)
-    if kernel is None:
-        kernel = 'parallel' if (parallel and N > 1) else 'serial'
-    if kernel not in KERNELS:
-        raise ModelError(f"kernel must be one of {', '.join(KERNELS)}, not {kernel!r}")
+    kernel = kernel_for(N, parallel, kernel)
     fixed = (times, tables, table_index, P['m'], P['J1'], P['c_t'], P['c_n'], P['mu_n'],
              P['lambda2'], P['lambda3'], P['K_p'], P['K_d'], P['current'], P['m_total'],
              P['Kt'], P['G'], P['wall'], P['servo_speed'], P['servo_torque'],
@@ -918,6 +915,56 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
     loop(y, *fixed, int(n_steps), int(record_every), rec_y, rec_u, touching, reference,
          rec_r, limited, contacts, status, fail_step)
     return rec_y, rec_u, status, fail_step, contacts, rec_r, limited
+
+
+#: Seconds each kernel's compile takes on a first start (an empty cache), about, on the
+#: 2-core machine of the README (``python benchmarks/bench_sim.py --compile 3``): what the
+#: sim says when it compiles, and what ``fish up`` expects.
+COMPILE_S = {'serial': 20, 'parallel': 30}
+#: The start of the line the sim logs before it compiles, and after (``fish up`` waits for
+#: the second while it sees the first; see fish_bringup.orchestrator).
+COMPILING_NOTICE = 'compiling the numba kernels'
+COMPILED_NOTICE = 'numba kernels compiled'
+
+
+def compiling_notice(kernel):
+    """The line to show before ``kernel``'s compile (see :data:`COMPILING_NOTICE`)."""
+    return (f"{COMPILING_NOTICE} ({kernel} loop): numba's cache does not hold them yet (a "
+            f'first start after an install or an edit); about {COMPILE_S[kernel]} s on a '
+            'quiet 2-core machine, longer on a busy one. Later starts load them in a second')
+
+
+def kernel_for(n_fish, parallel=True, kernel=None):
+    """The kernel :func:`integrate` runs for a batch of ``n_fish`` (see its ``kernel``)."""
+    if kernel is None:
+        kernel = 'parallel' if (parallel and n_fish > 1) else 'serial'
+    if kernel not in KERNELS:
+        raise ModelError(f"kernel must be one of {', '.join(KERNELS)}, not {kernel!r}")
+    return kernel
+
+
+def in_cache(kernel):
+    """Whether numba's on-disk cache holds ``kernel`` compiled from this source, read from
+    the cache's index file alone (nothing compiled, loaded or started: a few milliseconds).
+
+    Returns True when the index lists a compile of this source for this machine, False when
+    the kernel's first use will compile it (a fresh install, an edited source, an emptied
+    ``NUMBA_CACHE_DIR``), None without numba or when numba's internals are not the ones
+    this reads.
+    """
+    if numba is None:
+        return None
+    disp = _integrate_batch_parallel if kernel_for(1, kernel=kernel) == 'parallel' else (
+        _integrate_batch_serial)
+    try:
+        cache = disp._cache
+        index = cache._cache_file._load_index()
+        _, magic, code = cache._index_key(None, disp.targetctx.codegen())
+    except (AttributeError, TypeError, ValueError, OSError, EOFError):
+        return None
+    except Exception:  # noqa: BLE001 - an unpickling error of another numba's index
+        return None
+    return any(key[1:] == (magic, code) for key in index)
 
 
 #: kernel -> the dispatcher this process runs (see :func:`_loaded`).

@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
+from fish_dynamics_sim import dynamics_numba
 from fish_dynamics_sim.camera_node import PARAMETERS as CAMERA_PARAMETERS
 from fish_dynamics_sim.camera_node import camera_from_parameters
 from fish_dynamics_sim.model import (
@@ -146,7 +147,7 @@ class SimNode(FishNode):
         self.servos = model.servos
         self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
         self.sim = Simulator(model, dt=p['dt'], backend=p['backend'], poses=self.pose)
-        self.sim.warm_up()
+        self._warm_up()
         self.add_post_set_parameters_callback(self._on_current)
         self.camera_process = None
         if p['camera_rate'] > 0:
@@ -247,6 +248,19 @@ class SimNode(FishNode):
         if not self.interpolate:
             return np.array([self.sim.time]), self.targets[None, :]
         return self.ramp.series()
+
+    def _warm_up(self):
+        """Compile (a first start) or load the simulator's numba kernel before any topic is
+        offered, saying so when it compiles (fish up waits for it while it sees that)."""
+        if not self.sim.needs_compile():
+            self.sim.warm_up()
+            return
+        kernel = self.sim.kernel_to_run
+        self.get_logger().info(dynamics_numba.compiling_notice(kernel))
+        start = time.monotonic()
+        self.sim.warm_up()
+        self.get_logger().info(f'{dynamics_numba.COMPILED_NOTICE} ({kernel} loop) in '
+                               f'{time.monotonic() - start:.0f} s, into the cache')
 
     def _on_current(self, params):
         """A new current (``ros2 param set /fish/sim current_y 0.02``) acts from the next

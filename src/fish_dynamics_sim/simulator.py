@@ -280,6 +280,21 @@ class Simulator:
     def n_fish(self):
         return len(self.models)
 
+    @property
+    def kernel_to_run(self):
+        """The numba kernel this batch runs (``'serial'`` or ``'parallel'``), or None on the
+        numpy backend."""
+        if self.backend != 'numba':
+            return None
+        return dynamics_numba.kernel_for(self.n_fish, self.parallel, self.kernel)
+
+    def needs_compile(self):
+        """True when :meth:`warm_up` (the first run) will compile its numba kernel: numba's
+        cache does not hold it (see dynamics_numba.in_cache; its expected seconds are
+        ``dynamics_numba.COMPILE_S[self.kernel_to_run]``)."""
+        kernel = self.kernel_to_run
+        return kernel is not None and dynamics_numba.in_cache(kernel) is False
+
     def warm_up(self):
         """Compile the numba kernels now (seconds on a fresh install, cached after) with a
         run of no steps, so that timing and real-time stepping start without it."""
