@@ -611,6 +611,10 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     vt = np.empty(8 * n)
     deep = np.empty(8 * n)  # the deepest penetration of each point found in the step
     g = GAMMA * dt
+    # _system's with_normal_map as values known at run time only: the constants True and
+    # False would have numba compile _system twice, once for each literal
+    map_on = n > 0
+    map_off = n < 0
     n_rec = 0
     contacts = 0
     slewed = False  # any servo with a speed limit
@@ -652,7 +656,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
         n_found = 0
         _torques(y, tg0, n, K_p, K_d, band, limit, u0)
         _system(y, u0, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
-                s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, True, pen, rate, vt, tq)
+                s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, map_on, pen, rate, vt, tq)
         for k in range(8 * n):
             deep[k] = -1.0
         if near0:
@@ -702,7 +706,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
                 y1[d] = y[d] + dt * k1[d]
             _torques(y1, tg1, n, K_p, K_d, band, limit, u1)
             _system(y1, u1, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
-                    s, c, dX, dY, fx, fy, bx, by, cn, Nm, H1, r1, False, pen, rate, vt, tq)
+                    s, c, dX, dY, fx, fy, bx, by, cn, Nm, H1, r1, map_off, pen, rate, vt, tq)
             added = 0
             grew = 0
             if servo_pd:
@@ -791,30 +795,41 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     return OK, n_steps, n_rec, contacts
 
 
-def _one_of_batch(f, y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2, lam3, K_p,
-                  K_d, V, m_total, Kt, G, wall, speed, limit, band, t0, dt, n_steps,
-                  record_every, rec_y, rec_u, touching, ref, rec_r, limited, contacts, status,
-                  fail_step):
-    code, at, _, count = _integrate_one(
-        y[f], times, tables[table_index[f]], m.shape[1], m[f], J1[f], c_t[f], c_n[f], mu[f],
-        lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f], speed[f],
-        limit[f], band[f], t0, dt, n_steps, record_every, rec_y[f], rec_u[f], touching[f],
-        ref[f], rec_r[f], limited[f])
-    status[f] = code
-    fail_step[f] = at
-    contacts[f] = count
-
-
 # Two loops with their own source, so numba's on-disk cache keeps the serial and the
-# parallel compilation apart (one function compiled twice would share a cache entry).
-def _integrate_batch_serial(y, *args):
+# parallel compilation apart (one function compiled twice would share a cache entry). Each
+# calls _integrate_one itself, with no wrapper between: every layer of jitted calls has its
+# callees' code linked in and optimised again, and a wrapper of 30 arguments cost seconds of
+# compile for nothing.
+def _integrate_batch_serial(y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2, lam3,
+                            K_p, K_d, V, m_total, Kt, G, wall, speed, limit, band, t0, dt,
+                            n_steps, record_every, rec_y, rec_u, touching, ref, rec_r,
+                            limited, contacts, status, fail_step):
+    n = m.shape[1]
     for f in range(y.shape[0]):
-        _one_of_batch(f, y, *args)
+        code, at, _, count = _integrate_one(
+            y[f], times, tables[table_index[f]], n, m[f], J1[f], c_t[f], c_n[f], mu[f],
+            lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f],
+            speed[f], limit[f], band[f], t0, dt, n_steps, record_every, rec_y[f], rec_u[f],
+            touching[f], ref[f], rec_r[f], limited[f])
+        status[f] = code
+        fail_step[f] = at
+        contacts[f] = count
 
 
-def _integrate_batch_parallel(y, *args):
+def _integrate_batch_parallel(y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2,
+                              lam3, K_p, K_d, V, m_total, Kt, G, wall, speed, limit, band, t0,
+                              dt, n_steps, record_every, rec_y, rec_u, touching, ref, rec_r,
+                              limited, contacts, status, fail_step):
+    n = m.shape[1]
     for f in prange(y.shape[0]):
-        _one_of_batch(f, y, *args)
+        code, at, _, count = _integrate_one(
+            y[f], times, tables[table_index[f]], n, m[f], J1[f], c_t[f], c_n[f], mu[f],
+            lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f],
+            speed[f], limit[f], band[f], t0, dt, n_steps, record_every, rec_y[f], rec_u[f],
+            touching[f], ref[f], rec_r[f], limited[f])
+        status[f] = code
+        fail_step[f] = at
+        contacts[f] = count
 
 
 if numba is not None:
@@ -844,7 +859,6 @@ if numba is not None:
     _kp_times = njit(**_opts)(_kp_times)
     _add_target_rate = njit(**_opts)(_add_target_rate)
     _integrate_one = njit(**_opts)(_integrate_one)
-    _one_of_batch = njit(**_opts)(_one_of_batch)
     _integrate_batch_serial = njit(**_opts)(_integrate_batch_serial)
     _integrate_batch_parallel = njit(parallel=True, **_opts)(_integrate_batch_parallel)
     AVAILABLE = True

@@ -1,5 +1,6 @@
 """Filling numba's cache: one compile per kernel however many processes ask at once."""
 
+import os
 import subprocess
 import sys
 import threading
@@ -53,3 +54,26 @@ def test_the_command_fills_the_cache_and_refuses_an_unknown_kernel():
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and 'unknown kernel fast; the kernels are serial, parallel' in (
         out.stderr)
+
+
+def test_an_empty_cache_reads_as_a_compile_to_come(tmp_path):
+    # a fresh process with an empty NUMBA_CACHE_DIR: a first start (nothing is compiled here)
+    code = ('from fish_dynamics_sim import dynamics_numba as D; '
+            'from fish_dynamics_sim.simulator import Simulator; '
+            "print(D.in_cache('serial'), D.in_cache('parallel'), Simulator().needs_compile(), "
+            "Simulator(backend='numpy').needs_compile())")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120, env={**os.environ,
+                                           'NUMBA_CACHE_DIR': str(tmp_path)})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ['False', 'False', 'True', 'False']
+
+
+def test_a_kernel_warmed_up_reads_as_in_the_cache():
+    from fish_dynamics_sim.simulator import Simulator
+
+    sim = Simulator()
+    sim.warm_up()  # loads the serial kernel from the cache, or compiles it into it first
+    assert sim.kernel_to_run == 'serial'
+    assert D.in_cache('serial') is True
+    assert sim.needs_compile() is False
