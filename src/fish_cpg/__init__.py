@@ -4,8 +4,26 @@ The core modules (:mod:`oscillator`, :mod:`body_wave`, :mod:`motions`, :mod:`cha
 :mod:`generator`) never import rclpy; :mod:`fish_cpg.node` is the ROS wrapper.
 """
 
-from fish_cpg.generator import GaitGenerator
-from fish_cpg.motions import MOTIONS, UNCLASSIFIED, classify
-from fish_cpg.oscillator import CpgState, Oscillator
+import importlib
+
+#: The names this package offers -> the module of each, imported on first use (PEP 562): a
+#: tool that needs only Table I (`fish gait`'s classify) does not import the generator with
+#: numpy and numba.
+_LAZY = {'GaitGenerator': 'fish_cpg.generator', 'MOTIONS': 'fish_cpg.motions',
+         'UNCLASSIFIED': 'fish_cpg.motions', 'classify': 'fish_cpg.motions',
+         'CpgState': 'fish_cpg.oscillator', 'Oscillator': 'fish_cpg.oscillator'}
 
 __all__ = ['MOTIONS', 'UNCLASSIFIED', 'CpgState', 'GaitGenerator', 'Oscillator', 'classify']
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -9,7 +9,6 @@ works on plain arrays (times, CM or head positions, headings), whatever produced
 import math
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from fish_msgs_py.errors import FishMsgsError
 
@@ -54,6 +53,8 @@ def fit_circle(points):
 
     def residual(p):
         return np.hypot(x - p[0], y - p[1]) - p[2]
+
+    from scipy.optimize import least_squares  # 0.2 s of import: only where a fit is made
 
     res = least_squares(residual, [cx, cy, r0], method='lm')
     return float(res.x[0]), float(res.x[1]), abs(float(res.x[2]))
