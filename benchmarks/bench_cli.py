@@ -49,8 +49,8 @@ def timed(cmd, env=None, expect=0):
 
 def row(label, times, goal=None):
     goal_text = f'   (goal <= {goal:g} s)' if goal else ''
-    print(f'  {label:58s} min {min(times):5.2f} s, median {statistics.median(times):5.2f} s'
-          + goal_text, flush=True)
+    print(f'  {label:58s} min {min(times):5.2f} s, median {statistics.median(times):5.2f} s,'
+          f' max {max(times):5.2f} s' + goal_text, flush=True)
 
 
 def main():

@@ -1,6 +1,7 @@
 """`fish gait`: apply a gait to the running cpg node atomically, over its parameter services."""
 
 import sys
+import time
 
 from fish_bringup.errors import BringupError
 from fish_msgs_py import contract
@@ -52,8 +53,7 @@ def apply_gait(text, node_path=f'{contract.NAMESPACE}/cpg', timeout=10.0, contex
         set_client = node.create_client(SetParametersAtomically,
                                         f'{node_path}/set_parameters_atomically')
         get_client = node.create_client(GetParameters, f'{node_path}/get_parameters')
-        if not (set_client.wait_for_service(timeout_sec=timeout)
-                and get_client.wait_for_service(timeout_sec=timeout)):
+        if not wait_for_services([set_client, get_client], timeout, context.ok):
             raise GaitClientError(
                 f'no cpg node answered at {node_path} within {timeout:g} s: start it with '
                 '`fish-cpg` (or `fish up`), and check that ROS_DOMAIN_ID and '
@@ -71,6 +71,26 @@ def apply_gait(text, node_path=f'{contract.NAMESPACE}/cpg', timeout=10.0, contex
         node.destroy_node()
         if own_context:
             rclpy.try_shutdown(context=context)
+
+
+#: How often :func:`wait_for_services` looks, s (rclpy's wait_for_service sleeps 0.25 s
+#: between looks, one service after the other: up to half a second lost per command).
+POLL_S = 0.005
+
+
+def wait_for_services(clients, timeout, ok=lambda: True, clock=time.monotonic,
+                      sleep=time.sleep):
+    """Wait until every client's service is ready (discovered with its reply path), looking
+    every :data:`POLL_S` s; True once they all are, False after ``timeout`` s or once ``ok()``
+    turns False (the context shut down)."""
+    deadline = clock() + timeout
+    while ok():
+        if all(client.service_is_ready() for client in clients):
+            return True
+        if clock() >= deadline:
+            return False
+        sleep(POLL_S)
+    return False
 
 
 def _call(node, client, request, timeout, context):
