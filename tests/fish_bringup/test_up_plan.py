@@ -122,6 +122,7 @@ class FakeOrchestrator:
         self.lines, self.ready_after, self.gives_up_after = [], ready_after, gives_up_after
         self.gave_up, self.rounds = None, 0
         self.managed = [SimpleNamespace(name='cpg', proc=SimpleNamespace(pid=42))]
+        self.compiling = {}  # no node is compiling
 
     def log(self, line):
         self.lines.append(line)
@@ -129,7 +130,7 @@ class FakeOrchestrator:
     def start(self):
         self.lines.append('started')
 
-    def wait_ready(self, timeout):
+    def wait_ready(self, timeout, stop=None):
         return self.ready_after
 
     def supervise_once(self):
