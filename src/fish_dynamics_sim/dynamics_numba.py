@@ -932,9 +932,10 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
 
 
 #: Seconds each kernel's compile takes on a first start (an empty cache), about, on the
-#: 2-core machine of the README (``python benchmarks/bench_sim.py --compile 3``): what the
-#: sim says when it compiles, and what ``fish up`` expects.
-COMPILE_S = {'serial': 20, 'parallel': 30}
+#: 2-core machine of the README (``python benchmarks/bench_sim.py --compile 2``: 12 and
+#: 18 s, 16 and 34 s before the batch loops lost their wrapper): what the sim says when it
+#: compiles, and what ``fish up`` says it expects.
+COMPILE_S = {'serial': 15, 'parallel': 20}
 #: The start of the line the sim logs before it compiles, and after (``fish up`` waits for
 #: the second while it sees the first; see fish_bringup.orchestrator).
 COMPILING_NOTICE = 'compiling the numba kernels'
