@@ -77,3 +77,21 @@ def test_a_kernel_warmed_up_reads_as_in_the_cache():
     assert sim.kernel_to_run == 'serial'
     assert D.in_cache('serial') is True
     assert sim.needs_compile() is False
+
+
+def test_a_warm_cache_is_loaded_without_a_child_process():
+    # the kernels into the cache (loaded, or compiled into it), then a fresh process that
+    # counts the compile children it starts: none, each kernel loaded from the cache
+    warm = ('from fish_dynamics_sim.model import FishModel; '
+            'from fish_dynamics_sim.simulator import Simulator; '
+            'Simulator().warm_up(); Simulator([FishModel()] * 2).warm_up()')
+    out = subprocess.run([sys.executable, '-c', warm], capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    counted = ('from fish_dynamics_sim import dynamics_numba as D; children = []; '
+               'D._compile_in_child = lambda k: children.append(k) or D.subprocess.Popen('
+               "['true']); " + warm + '; print(children, D.FROM_CACHE)')
+    out = subprocess.run([sys.executable, '-c', counted], capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[] {'serial': True, 'parallel': True}"
