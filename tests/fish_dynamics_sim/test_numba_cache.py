@@ -15,23 +15,24 @@ if D.numba is None:
 
 
 class FakeChild:
-    def __init__(self, log, kernel, seconds=0.3):
+    def __init__(self, log, kernel, seconds=0.3, filled=None):
         self.log, self.kernel, self.seconds = log, kernel, seconds
+        self.filled = set() if filled is None else filled
 
     def wait(self):
         self.log.append(('start', self.kernel))
         time.sleep(self.seconds)  # a compile
+        self.filled.add(self.kernel)  # the child wrote the cache before it ended
         self.log.append(('end', self.kernel))
         return 0
 
 
 def test_processes_that_ask_together_compile_a_kernel_once(monkeypatch):
     log, filled = [], set()
-    monkeypatch.setattr(D, '_compile_in_child', lambda k: FakeChild(log, k))
+    monkeypatch.setattr(D, '_compile_in_child', lambda k: FakeChild(log, k, filled=filled))
 
     def ask():
         D._fill_cache('serial', lambda: 'code' if 'serial' in filled else None)
-        filled.add('serial')  # the child wrote the cache
     threads = [threading.Thread(target=ask) for _ in range(3)]
     for t in threads:
         t.start()
