@@ -611,6 +611,10 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     vt = np.empty(8 * n)
     deep = np.empty(8 * n)  # the deepest penetration of each point found in the step
     g = GAMMA * dt
+    # _system's with_normal_map as values known at run time only: the constants True and
+    # False would have numba compile _system twice, once for each literal
+    map_on = n > 0
+    map_off = n < 0
     n_rec = 0
     contacts = 0
     slewed = False  # any servo with a speed limit
@@ -652,7 +656,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
         n_found = 0
         _torques(y, tg0, n, K_p, K_d, band, limit, u0)
         _system(y, u0, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
-                s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, True, pen, rate, vt, tq)
+                s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, map_on, pen, rate, vt, tq)
         for k in range(8 * n):
             deep[k] = -1.0
         if near0:
@@ -702,7 +706,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
                 y1[d] = y[d] + dt * k1[d]
             _torques(y1, tg1, n, K_p, K_d, band, limit, u1)
             _system(y1, u1, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
-                    s, c, dX, dY, fx, fy, bx, by, cn, Nm, H1, r1, False, pen, rate, vt, tq)
+                    s, c, dX, dY, fx, fy, bx, by, cn, Nm, H1, r1, map_off, pen, rate, vt, tq)
             added = 0
             grew = 0
             if servo_pd:
@@ -791,30 +795,41 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
     return OK, n_steps, n_rec, contacts
 
 
-def _one_of_batch(f, y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2, lam3, K_p,
-                  K_d, V, m_total, Kt, G, wall, speed, limit, band, t0, dt, n_steps,
-                  record_every, rec_y, rec_u, touching, ref, rec_r, limited, contacts, status,
-                  fail_step):
-    code, at, _, count = _integrate_one(
-        y[f], times, tables[table_index[f]], m.shape[1], m[f], J1[f], c_t[f], c_n[f], mu[f],
-        lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f], speed[f],
-        limit[f], band[f], t0, dt, n_steps, record_every, rec_y[f], rec_u[f], touching[f],
-        ref[f], rec_r[f], limited[f])
-    status[f] = code
-    fail_step[f] = at
-    contacts[f] = count
-
-
 # Two loops with their own source, so numba's on-disk cache keeps the serial and the
-# parallel compilation apart (one function compiled twice would share a cache entry).
-def _integrate_batch_serial(y, *args):
+# parallel compilation apart (one function compiled twice would share a cache entry). Each
+# calls _integrate_one itself, with no wrapper between: every layer of jitted calls has its
+# callees' code linked in and optimised again, and a wrapper of 30 arguments cost seconds of
+# compile for nothing.
+def _integrate_batch_serial(y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2, lam3,
+                            K_p, K_d, V, m_total, Kt, G, wall, speed, limit, band, t0, dt,
+                            n_steps, record_every, rec_y, rec_u, touching, ref, rec_r,
+                            limited, contacts, status, fail_step):
+    n = m.shape[1]
     for f in range(y.shape[0]):
-        _one_of_batch(f, y, *args)
+        code, at, _, count = _integrate_one(
+            y[f], times, tables[table_index[f]], n, m[f], J1[f], c_t[f], c_n[f], mu[f],
+            lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f],
+            speed[f], limit[f], band[f], t0, dt, n_steps, record_every, rec_y[f], rec_u[f],
+            touching[f], ref[f], rec_r[f], limited[f])
+        status[f] = code
+        fail_step[f] = at
+        contacts[f] = count
 
 
-def _integrate_batch_parallel(y, *args):
+def _integrate_batch_parallel(y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2,
+                              lam3, K_p, K_d, V, m_total, Kt, G, wall, speed, limit, band, t0,
+                              dt, n_steps, record_every, rec_y, rec_u, touching, ref, rec_r,
+                              limited, contacts, status, fail_step):
+    n = m.shape[1]
     for f in prange(y.shape[0]):
-        _one_of_batch(f, y, *args)
+        code, at, _, count = _integrate_one(
+            y[f], times, tables[table_index[f]], n, m[f], J1[f], c_t[f], c_n[f], mu[f],
+            lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f],
+            speed[f], limit[f], band[f], t0, dt, n_steps, record_every, rec_y[f], rec_u[f],
+            touching[f], ref[f], rec_r[f], limited[f])
+        status[f] = code
+        fail_step[f] = at
+        contacts[f] = count
 
 
 if numba is not None:
@@ -844,7 +859,6 @@ if numba is not None:
     _kp_times = njit(**_opts)(_kp_times)
     _add_target_rate = njit(**_opts)(_add_target_rate)
     _integrate_one = njit(**_opts)(_integrate_one)
-    _one_of_batch = njit(**_opts)(_one_of_batch)
     _integrate_batch_serial = njit(**_opts)(_integrate_batch_serial)
     _integrate_batch_parallel = njit(parallel=True, **_opts)(_integrate_batch_parallel)
     AVAILABLE = True
@@ -904,10 +918,7 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
     rec_r = np.zeros((N, n_rec, n - 1))
     status = np.zeros(N, dtype=np.int64)
     fail_step = np.zeros(N, dtype=np.int64)
-    if kernel is None:
-        kernel = 'parallel' if (parallel and N > 1) else 'serial'
-    if kernel not in KERNELS:
-        raise ModelError(f"kernel must be one of {', '.join(KERNELS)}, not {kernel!r}")
+    kernel = kernel_for(N, parallel, kernel)
     fixed = (times, tables, table_index, P['m'], P['J1'], P['c_t'], P['c_n'], P['mu_n'],
              P['lambda2'], P['lambda3'], P['K_p'], P['K_d'], P['current'], P['m_total'],
              P['Kt'], P['G'], P['wall'], P['servo_speed'], P['servo_torque'],
@@ -918,6 +929,57 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
     loop(y, *fixed, int(n_steps), int(record_every), rec_y, rec_u, touching, reference,
          rec_r, limited, contacts, status, fail_step)
     return rec_y, rec_u, status, fail_step, contacts, rec_r, limited
+
+
+#: Seconds each kernel's compile takes on a first start (an empty cache), about, on the
+#: 2-core machine of the README (``python benchmarks/bench_sim.py --compile 2``: 12 and
+#: 18 s, 16 and 34 s before the batch loops lost their wrapper): what the sim says when it
+#: compiles, and what ``fish up`` says it expects.
+COMPILE_S = {'serial': 15, 'parallel': 20}
+#: The start of the line the sim logs before it compiles, and after (``fish up`` waits for
+#: the second while it sees the first; see fish_bringup.orchestrator).
+COMPILING_NOTICE = 'compiling the numba kernels'
+COMPILED_NOTICE = 'numba kernels compiled'
+
+
+def compiling_notice(kernel):
+    """The line to show before ``kernel``'s compile (see :data:`COMPILING_NOTICE`)."""
+    return (f"{COMPILING_NOTICE} ({kernel} loop): numba's cache does not hold them yet (a "
+            f'first start after an install or an edit); about {COMPILE_S[kernel]} s on a '
+            'quiet 2-core machine, longer on a busy one. Later starts load them in a second')
+
+
+def kernel_for(n_fish, parallel=True, kernel=None):
+    """The kernel :func:`integrate` runs for a batch of ``n_fish`` (see its ``kernel``)."""
+    if kernel is None:
+        kernel = 'parallel' if (parallel and n_fish > 1) else 'serial'
+    if kernel not in KERNELS:
+        raise ModelError(f"kernel must be one of {', '.join(KERNELS)}, not {kernel!r}")
+    return kernel
+
+
+def in_cache(kernel):
+    """Whether numba's on-disk cache holds ``kernel`` compiled from this source, read from
+    the cache's index file alone (nothing compiled, loaded or started: a few milliseconds).
+
+    Returns True when the index lists a compile of this source for this machine, False when
+    the kernel's first use will compile it (a fresh install, an edited source, an emptied
+    ``NUMBA_CACHE_DIR``), None without numba or when numba's internals are not the ones
+    this reads.
+    """
+    if numba is None:
+        return None
+    disp = _integrate_batch_parallel if kernel_for(1, kernel=kernel) == 'parallel' else (
+        _integrate_batch_serial)
+    try:
+        cache = disp._cache
+        index = cache._cache_file._load_index()
+        _, magic, code = cache._index_key(None, disp.targetctx.codegen())
+    except (AttributeError, TypeError, ValueError, OSError, EOFError):
+        return None
+    except Exception:  # noqa: BLE001 - an unpickling error of another numba's index
+        return None
+    return any(key[1:] == (magic, code) for key in index)
 
 
 #: kernel -> the dispatcher this process runs (see :func:`_loaded`).
