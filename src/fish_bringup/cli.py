@@ -409,6 +409,9 @@ def _add_simulate(sub):
                    help="swimming period for the metrics, s (default: the gait's; 1 s for "
                         '--joint-targets)')
     p.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
+    p.add_argument('--plot', action=argparse.BooleanOptionalAction, default=None,
+                   help='draw trajectory.png (default: yes, but not with --json, where the '
+                        'plot would be most of the wall time)')
     _add_pilot_arguments(p)
     p.set_defaults(func=_run_simulate)
 

@@ -86,7 +86,8 @@ def simulate(args):
             schedule, args.duration, dt=args.dt or DEFAULT_DT, model=model,
             joint_targets=targets, period=args.period, backend=args.backend,
             progress=not args.json, pose=(*robot.tank.centre, 0.0))
-        paths = offline.write_outputs(result, args.output)
+        plot = (not args.json) if getattr(args, 'plot', None) is None else args.plot
+        paths = offline.write_outputs(result, args.output, plot=plot)
     except (GaitCommandError, CpgError, SimError, RobotError) as exc:
         return _fail(str(exc))
     if args.json:

@@ -397,8 +397,9 @@ def write_trajectory_csv(path, traj, f=0):
     return write_csv(path, list(columns), ([cell(float(v)) for v in row] for row in data))
 
 
-def write_outputs(result, output):
-    """Write trajectory.csv, metrics.json and trajectory.png into ``output``; return paths."""
+def write_outputs(result, output, plot=True):
+    """Write trajectory.csv, metrics.json and (with ``plot``, when matplotlib is installed)
+    trajectory.png into ``output``; return their paths by kind (csv, json, png)."""
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     paths = {
@@ -406,6 +407,8 @@ def write_outputs(result, output):
         'json': out / 'metrics.json',
     }
     paths['json'].write_text(json.dumps(result.metrics, indent=2) + '\n')
+    if not plot:
+        return paths
     try:
         from fish_dynamics_sim.plots import plot_trajectory
     except ImportError:

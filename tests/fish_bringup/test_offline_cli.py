@@ -140,3 +140,21 @@ def test_the_eel_robot_swims_offline_with_its_eight_joints_in_its_own_tank(tmp_p
     assert max(abs(float(r['joint_8_rad'])) for r in rows) > 0.05  # the tail beats
     out = fish('simulate', '--robot', str(tmp_path / 'missing.yaml'), '--gait', 'c_turn')
     assert out.returncode == 2 and 'robot file' in out.stderr and 'No such file' in out.stderr
+
+
+@pytest.mark.parametrize('flags, drawn', [([], True), (['--json'], False),
+                                          (['--json', '--plot'], True), (['--no-plot'], False)])
+def test_simulate_draws_its_plot_unless_json_asks_only_for_numbers(tmp_path, capsys, flags,
+                                                                  drawn):
+    import json as json_module
+
+    from fish_bringup.cli import main
+
+    out = tmp_path / 'run'
+    assert main(['simulate', '--gait', 'cruising_straight', '--duration', '2', '-o', str(out),
+                 *flags]) == 0
+    assert (out / 'trajectory.csv').is_file() and (out / 'metrics.json').is_file()
+    assert (out / 'trajectory.png').is_file() is drawn
+    printed = capsys.readouterr().out
+    if '--json' in flags:
+        assert json_module.loads(printed)['duration_s'] == 2.0
