@@ -87,3 +87,22 @@ def test_a_users_own_profile_survives_the_suite_s_marker():
            'FASTDDS_DEFAULT_PROFILES_FILE': str(CONTROL_PROFILE)}
     assert use_suite_profile(env) is None
     assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/mine.xml'
+
+
+def test_every_suite_profile_announces_its_participant_often():
+    # a joiner (fish gait) waits for a running node's next announcement: Fast DDS's 3 s
+    # default made `fish gait` take 3 s one run in two (benchmarks/bench_cli.py)
+    import xml.etree.ElementTree as ElementTree
+
+    from fish_msgs_py import dds
+
+    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    for path in (dds.PROFILE, dds.CONTROL_PROFILE, dds.CONTROL_LOCALHOST_PROFILE,
+                 dds.UDP_PROFILE):
+        root = ElementTree.parse(path).getroot()
+        period = root.find('p:participant/p:rtps/p:builtin/p:discovery_config/'
+                           'p:leaseAnnouncement', ns)
+        assert period is not None, path
+        seconds = int(period.findtext('p:sec', '0', ns)) + int(
+            period.findtext('p:nanosec', '0', ns)) * 1e-9
+        assert 0 < seconds <= 0.5, (path, seconds)

@@ -24,6 +24,15 @@
   <participant profile_name="robofish_control_participant" is_default_profile="true">
     <rtps>
       <builtin>
+        <discovery_config>
+          <!-- announce every 0.25 s (Fast DDS: 3 s): a program that joins (fish gait, fish
+               estop, fish pilot) finds a running node's services within 0.25 s; with 3 s it
+               waited up to 3 s for the node's next announcement, 1 run in 2 here -->
+          <leaseAnnouncement>
+            <sec>0</sec>
+            <nanosec>250000000</nanosec>
+          </leaseAnnouncement>
+        </discovery_config>
         <initialPeersList>
           <locator>
             <udpv4>
