@@ -20,7 +20,7 @@ from fish_dynamics_sim import fit as F
 from fish_dynamics_sim import offline
 from fish_dynamics_sim import optimize as O
 from fish_dynamics_sim.cluster import Runner
-from fish_dynamics_sim.offline import build_model
+from fish_dynamics_sim.model import build_model
 from fish_msgs_py.gait import PRESETS
 
 

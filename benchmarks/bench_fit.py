@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from fish_dynamics_sim import fit as F
-from fish_dynamics_sim.offline import build_model
+from fish_dynamics_sim.model import build_model
 from fish_msgs_py.gait import PRESETS
 
 TRUTH = {'C_D': 0.5, 'C_f': 0.05, 'C_M': 0.6, 'K_d': 0.25}

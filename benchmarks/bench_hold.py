@@ -10,7 +10,7 @@ import argparse
 
 import numpy as np
 
-from fish_dynamics_sim.offline import build_model
+from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.realtime import TargetRamp
 from fish_dynamics_sim.simulator import Simulator
 from fish_dynamics_sim.targets import gait_targets

@@ -117,7 +117,7 @@ def bench_node(n):
 
 
 def offline_figures():
-    from fish_dynamics_sim.offline import build_model
+    from fish_dynamics_sim.model import build_model
     from fish_msgs_py.gait import PRESETS
     from fish_pilot.offline import Camera, default_pilot, fly, per_cycle
 

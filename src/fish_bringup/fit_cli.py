@@ -19,13 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from fish_bringup.errors import fail as _fail
-from fish_bringup.offline_cli import interruptible, model_settings
+from fish_bringup.offline_args import interruptible, model_settings
 from fish_bringup.track_cli import _is_bag
 from fish_cpg.errors import CpgError
 from fish_dynamics_sim import fit as F
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
 from fish_dynamics_sim.errors import SimError
+from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.robot import RobotError, load_robot
@@ -138,7 +139,7 @@ def main(args):
     try:
         robot = load_robot(args.robot)
         settings = model_settings(args)
-        base = offline.build_model(settings, robot)
+        base = build_model(settings, robot)
         free = [F.parse_free(text, base, robot) for text in args.free]
         if len({p.name for p in free}) != len(free):
             raise F.FitError('a parameter is named twice in --free')

@@ -187,7 +187,8 @@ def _simulated(args, gait, motion, robot):
     """`--simulate`: a free swim of the offline simulator, the body in both frames."""
     from fish_cpg.kinematics import KinematicsError, check_request
     from fish_dynamics_sim.kinematics import run_kinematics
-    from fish_dynamics_sim.offline import OfflineError, build_model, simulate
+    from fish_dynamics_sim.model import build_model
+    from fish_dynamics_sim.offline import OfflineError, simulate
     from fish_dynamics_sim.simulator import DEFAULT_DT
 
     if not (np.isfinite(args.simulate) and args.simulate > 0):

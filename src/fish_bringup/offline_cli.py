@@ -1,44 +1,20 @@
 """`fish simulate` and `fish sweep`: argument handling around fish_dynamics_sim.offline."""
 
-import contextlib
 import json
-import signal
 from pathlib import Path
 
 from fish_bringup.errors import fail as _fail
+from fish_bringup.offline_args import model_settings
 from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.cluster import Runner, parse_scheduler
 from fish_dynamics_sim.errors import SimError
+from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT
 from fish_dynamics_sim.targets import TargetError, read_csv
 from fish_msgs_py.errors import FishMsgsError, GaitCommandError
 from fish_msgs_py.gait import GaitCommand, read_gait_text
 from fish_msgs_py.robot import RobotError, load_robot
-
-
-@contextlib.contextmanager
-def interruptible():
-    """Ctrl-C raises KeyboardInterrupt inside (a search ends with its best so far), whatever
-    handler was installed; the handler is put back after."""
-    previous = signal.getsignal(signal.SIGINT)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-def model_settings(args):
-    """The model parameters of ``--model FILE`` (a ROS parameter file, as fish fit writes),
-    then ``--set NAME=VALUE`` over them."""
-    settings = {}
-    if getattr(args, 'model', None):
-        from fish_dynamics_sim.fit import read_model_file
-
-        settings.update(read_model_file(args.model))
-    settings.update(offline.parse_assignment(s) for s in args.set)
-    return settings
 
 
 def _schedule(args):
@@ -70,7 +46,7 @@ def simulate(args):
     try:
         robot = load_robot(args.robot)
         settings = model_settings(args)
-        model = offline.build_model(settings, robot)
+        model = build_model(settings, robot)
         targets = None
         schedule = None
         if args.joint_targets:
@@ -121,7 +97,7 @@ def _from_bag(args):
                      '--joint-targets')
     try:
         settings = model_settings(args)
-        model = offline.build_model(settings, load_robot(args.robot))
+        model = build_model(settings, load_robot(args.robot))
         result, report, paths = replay(args.from_bag, args.output, dt=args.dt,
                                        backend=args.backend, period=args.period, model=model)
     except (ReplayError, FishMsgsError, SimError) as exc:
@@ -152,7 +128,7 @@ def sweep(args):
         base = GaitCommand.parse(read_gait_text(args.gait)).resolve()
         varies = [offline.parse_vary(v) for v in args.vary]
         settings = model_settings(args)
-        offline.build_model(settings, robot)  # validate before the long run
+        build_model(settings, robot)  # validate before the long run
         scheduler = parse_scheduler(args.scheduler, args.workers)
         with Runner(*scheduler) as runner:
             rows, info = offline.sweep(base, varies, args.duration, dt=args.dt or DEFAULT_DT,

@@ -9,12 +9,13 @@ import numpy as np
 import yaml
 
 from fish_bringup.errors import fail as _fail
-from fish_bringup.offline_cli import interruptible, model_settings
+from fish_bringup.offline_args import interruptible, model_settings
 from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
 from fish_dynamics_sim import optimize as O
 from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
 from fish_dynamics_sim.errors import SimError
+from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import FIELDS, GaitCommand, read_gait_text
@@ -45,7 +46,7 @@ def main(args):
         robot = load_robot(args.robot)
         settings = model_settings(args)
         settings.setdefault('walls', 0.0)  # open water: a wall would end a fast swim
-        model = offline.build_model(settings, robot)
+        model = build_model(settings, robot)
         base = GaitCommand.parse(read_gait_text(args.gait)).resolve()
         bounds = [O.parse_bound(v) for v in args.vary]
         objective = O.parse_objective(args.objective)

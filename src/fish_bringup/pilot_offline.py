@@ -9,10 +9,11 @@ import time
 from pathlib import Path
 
 from fish_bringup.errors import fail as _fail
-from fish_bringup.offline_cli import model_settings
+from fish_bringup.offline_args import model_settings
 from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
 from fish_dynamics_sim.errors import SimError
+from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import PRESETS, GaitCommand
@@ -58,7 +59,7 @@ def request_of(text):
 
 
 def _setup(args, robot, settings):
-    model = offline.build_model(model_settings(args), robot)
+    model = build_model(model_settings(args), robot)
     pilot = Pilot(PilotConfig().replace(**settings), tank=robot.tank.size,
                   body_length=sum(robot.lengths_m))
     gait = GaitCommand.parse(args.gait).resolve() if args.gait else AT_REST

@@ -36,7 +36,8 @@ import threading
 import numpy as np
 
 from fish_dynamics_sim.errors import SchedulerError
-from fish_dynamics_sim.simulator import SimulationError, Simulator
+from fish_dynamics_sim.model import build_model
+from fish_dynamics_sim.simulator import SimulationError, Simulator, backend_name, run_chunked
 
 #: The schedulers besides an address.
 LOCAL = ('serial', 'processes', 'threads')
@@ -237,8 +238,6 @@ def simulate(job):
     record_dt, chunk_s (None: one run, else run_chunked's chunks), raise_on_error, reduce,
     reduce_args, numba_threads (None: numba's default).
     """
-    from fish_dynamics_sim.offline import run_chunked
-
     _set_numba_threads(job.get('numba_threads'))
     try:
         sim = Simulator(job['models'], dt=job['dt'], backend=job['backend'],
@@ -295,9 +294,6 @@ def fingerprint(numba_threads=None):
     batch of several runs; walls and a servo limit on): equal in two processes when they
     integrate alike. (Loading a kernel from the cache takes seconds, so the serial loop, for
     batches of one, is loaded only where one is run.)"""
-    from fish_dynamics_sim.offline import build_model
-    from fish_dynamics_sim.simulator import backend_name
-
     _set_numba_threads(numba_threads)
     models = [build_model({'C_D': c, 'servo_max_speed_rad_s': 8.0}) for c in (0.3, 0.6)]
     times = np.linspace(0.0, 0.3, 31)

@@ -37,7 +37,14 @@ import yaml
 from fish_dynamics_sim.cluster import Runner, SimulationFailed, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.errors import FitError
-from fish_dynamics_sim.offline import build_model, wall_contact_time
+from fish_dynamics_sim.model import (
+    MODEL_PARAMETERS,
+    SERVO_PARAMETERS,
+    apply_body_settings,
+    body_setting,
+    build_model,
+)
+from fish_dynamics_sim.offline import wall_contact_time
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.errors import GaitCommandError
@@ -306,8 +313,6 @@ def parse_free(text, base_model, robot=None):
     of :data:`BODY_FITTABLE`, LINK a link of ``robot``, default the prototype: e.g.
     ``mass_kg.tail``).
     """
-    from fish_dynamics_sim.offline import body_setting
-
     name, sep, bounds = text.partition('=')
     name = name.strip()
     body = body_setting(name)
@@ -358,8 +363,6 @@ def _link_value(model, robot, text, field, link):
 
 
 def model_value(model, name):
-    from fish_dynamics_sim.offline import SERVO_PARAMETERS
-
     if name in ('K_p', 'K_d'):
         return float(np.mean(getattr(model, name)))
     if name in SERVO_PARAMETERS:
@@ -687,8 +690,6 @@ def model_yaml(result, settings=None):
     """The fitted model as a ROS parameter file for fish-sim (also ``fish simulate --model``):
     the fixed ``--set`` values and the fitted ones."""
     # typed as fish-sim declares them (walls is a bool there)
-    from fish_dynamics_sim.offline import body_setting
-
     params = {k: (bool(v) if k == 'walls' else float(v)) for k, v in (settings or {}).items()
               if not body_setting(k)}
     for p, v in zip(result.parameters, result.fitted, strict=True):
@@ -699,8 +700,6 @@ def model_yaml(result, settings=None):
 
 def body_values(result, settings=None):
     """{FIELD.LINK: value} of the fixed and fitted per-link body values (empty: none)."""
-    from fish_dynamics_sim.offline import body_setting
-
     out = {k: float(v) for k, v in (settings or {}).items() if body_setting(k)}
     out.update({p.name: float(v) for p, v in zip(result.parameters, result.fitted, strict=True)
                 if body_setting(p.name)})
@@ -710,8 +709,6 @@ def body_values(result, settings=None):
 def robot_yaml(robot, values):
     """A robot file: ``robot`` with the per-link ``values`` ({FIELD.LINK: value}) in place
     of its own (``--robot FILE`` of every node and tool takes it)."""
-    from fish_dynamics_sim.offline import apply_body_settings
-
     fitted = apply_body_settings(values, robot)
     data = {'name': f'{fitted.name}_fitted',
             'links': [{'name': link.name, 'length_m': link.length_m, 'mass_kg': link.mass_kg,
@@ -729,8 +726,6 @@ def robot_yaml(robot, values):
 
 def read_model_file(path):
     """{name: value} of the model parameters in a ROS parameter file (as model.yaml)."""
-    from fish_dynamics_sim.offline import MODEL_PARAMETERS
-
     try:
         with open(path) as f:
             data = yaml.safe_load(f)

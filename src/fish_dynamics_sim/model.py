@@ -18,11 +18,11 @@ Conventions (see the docs' model page, docs/model.md, which fixes the paper's ty
 """
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from fish_dynamics_sim.errors import ModelError
+from fish_dynamics_sim.errors import ModelError, OfflineError
 from fish_msgs_py.robot import PROTOTYPE
 
 # The prototype's body, from its robot file (fish_msgs_py/data/robots/prototype.yaml)
@@ -414,3 +414,100 @@ class FishModel:
 def model_fields():
     """Names of every body, fluid, control, walls and servos parameter."""
     return [f.name for cls in (Body, Fluid, JointControl, Walls, Servos) for f in fields(cls)]
+
+
+# --- a model from named settings (`--set`, `--vary`, fish fit) -----------------------------
+
+#: Scalar model parameters that `--set` and `--vary` accept, with their meaning.
+MODEL_PARAMETERS = {
+    'C_f': 'tangential drag coefficient', 'C_D': 'normal drag coefficient',
+    'C_M': 'added inertia coefficient', 'C_A': 'normal added-mass coefficient',
+    'rho': 'water density, kg/m^3', 'K_p': 'PD stiffness, N m/rad (all joints)',
+    'K_d': 'PD damping, N m s/rad (all joints)', 'current_x': 'current along tank x, m/s',
+    'current_y': 'current along tank y, m/s',
+    'walls': "1 or true: the tank's walls stop the fish (default); 0 or false: open water",
+    'tank_length': "the walls' extent along tank x, m (default: the robot's tank)",
+    'tank_width': "the walls' extent along tank y, m (default: the robot's tank)",
+    'servo_max_speed_rad_s': "every joint's servo speed limit, rad/s (0: off, the default; "
+                             'a hobby servo at 0.1 s per 60 degrees: 10.5)',
+    'servo_max_torque_N_m': "every joint's servo torque limit, N m (0: off, the default)",
+    'servo_deadband_rad': "every joint's servo deadband, rad (0: off, the default)",
+}
+#: Per-link body values that `--set FIELD.LINK=VALUE` (e.g. mass_kg.tail) and `fish fit
+#: --free` take in place of the robot file's: the link's mass and its ellipse semi-axes.
+#: (Lengths stay the robot file's: they shape the gait's joint targets too.)
+BODY_FIELDS = ('mass_kg', 'height_m', 'width_m')
+#: The servo parameters of `--set` and `--vary`: name -> field of model.Servos.
+SERVO_PARAMETERS = {'servo_max_speed_rad_s': 'max_speed_rad_s',
+                    'servo_max_torque_N_m': 'max_torque_N_m', 'servo_deadband_rad': 'deadband_rad'}
+
+
+def body_setting(name):
+    """(field, link) of a per-link body setting such as ``mass_kg.tail``, else None."""
+    field, dot, link = name.partition('.')
+    return (field, link) if dot and field in BODY_FIELDS else None
+
+
+def apply_body_settings(settings, robot=None):
+    """``robot`` (default: the prototype) with the per-link ``FIELD.LINK`` values of
+    ``settings`` in place of its own (the other settings are ignored)."""
+    robot = robot or PROTOTYPE
+    changes = {}
+    for name, value in settings.items():
+        key = body_setting(name)
+        if key is None:
+            continue
+        field, link = key
+        names = [item.name for item in robot.links]
+        if link not in names:
+            raise OfflineError(f'{name}: the robot {robot.name!r} has no link {link!r}; its '
+                               f'links: {", ".join(names)}')
+        value = float(value)
+        if not (math.isfinite(value) and value > 0):
+            raise OfflineError(f'{name} must be finite and > 0, received {value:g}')
+        changes.setdefault(link, {})[field] = value
+    if not changes:
+        return robot
+    links = tuple(replace(item, **changes.get(item.name, {})) for item in robot.links)
+    return replace(robot, links=links)
+
+
+def build_model(settings=None, robot=None):
+    """A :class:`FishModel` of ``robot`` (default: the prototype) with scalar parameters from
+    ``settings`` (name -> value), and per-link body values named ``FIELD.LINK``
+    (:data:`BODY_FIELDS`, e.g. ``mass_kg.tail``) in place of the robot's."""
+    settings = dict(settings or {})
+    unknown = sorted(k for k in set(settings) - set(MODEL_PARAMETERS) if not body_setting(k))
+    if unknown:
+        raise OfflineError(f'unknown model parameter(s) {unknown}; known: '
+                           f'{", ".join(MODEL_PARAMETERS)}, and per link '
+                           f'{", ".join(f + ".LINK" for f in BODY_FIELDS)} (e.g. mass_kg.tail)')
+    if any(body_setting(k) for k in settings):
+        robot = apply_body_settings(settings, robot)
+        settings = {k: v for k, v in settings.items() if not body_setting(k)}
+    current = (settings.pop('current_x', 0.0), settings.pop('current_y', 0.0))
+    fluid_keys = {'C_f', 'C_D', 'C_M', 'C_A', 'rho'}
+    tank = Walls() if robot is None else Walls.from_robot(robot)
+    try:
+        return FishModel(
+            Body.from_robot(robot) if robot is not None else Body(),
+            Fluid(current_m_s=current, **{k: v for k, v in settings.items() if k in fluid_keys}),
+            JointControl(**{k: v for k, v in settings.items() if k in ('K_p', 'K_d')}),
+            Walls(settings.get('walls', True),
+                  settings.get('tank_length', tank.tank_length_m),
+                  settings.get('tank_width', tank.tank_width_m)),
+            _servos(settings))
+    except ModelError as exc:
+        raise OfflineError(str(exc)) from None
+
+
+def _servos(settings):
+    """The Servos of the ``servo_*`` settings; an error names the setting as it was given."""
+    try:
+        return Servos(**{attr: settings[name] for name, attr in SERVO_PARAMETERS.items()
+                         if name in settings})
+    except ModelError as exc:
+        text = str(exc)
+        for name, attr in SERVO_PARAMETERS.items():
+            text = text.replace(attr, name)
+        raise ModelError(text) from None

@@ -8,7 +8,7 @@ import itertools
 import json
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,13 +17,10 @@ from fish_dynamics_sim.cluster import Runner, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.errors import OfflineError
 from fish_dynamics_sim.model import (
-    Body,
+    MODEL_PARAMETERS,
+    SERVO_PARAMETERS,
     FishModel,
-    Fluid,
-    JointControl,
-    ModelError,
-    Servos,
-    Walls,
+    build_model,
 )
 from fish_dynamics_sim.simulator import (
     DEFAULT_DT,
@@ -31,6 +28,7 @@ from fish_dynamics_sim.simulator import (
     SimulationError,
     Simulator,
     backend_name,
+    run_chunked,
 )
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.gait import FIELDS, Gait
@@ -47,104 +45,8 @@ from fish_msgs_py.metrics import (
 from fish_msgs_py.progress import Progress
 from fish_msgs_py.tables import cell, write_csv
 
-#: Scalar model parameters that `--set` and `--vary` accept, with their meaning.
-MODEL_PARAMETERS = {
-    'C_f': 'tangential drag coefficient', 'C_D': 'normal drag coefficient',
-    'C_M': 'added inertia coefficient', 'C_A': 'normal added-mass coefficient',
-    'rho': 'water density, kg/m^3', 'K_p': 'PD stiffness, N m/rad (all joints)',
-    'K_d': 'PD damping, N m s/rad (all joints)', 'current_x': 'current along tank x, m/s',
-    'current_y': 'current along tank y, m/s',
-    'walls': "1 or true: the tank's walls stop the fish (default); 0 or false: open water",
-    'tank_length': "the walls' extent along tank x, m (default: the robot's tank)",
-    'tank_width': "the walls' extent along tank y, m (default: the robot's tank)",
-    'servo_max_speed_rad_s': "every joint's servo speed limit, rad/s (0: off, the default; "
-                             'a hobby servo at 0.1 s per 60 degrees: 10.5)',
-    'servo_max_torque_N_m': "every joint's servo torque limit, N m (0: off, the default)",
-    'servo_deadband_rad': "every joint's servo deadband, rad (0: off, the default)",
-}
-#: The servo parameters of `--set` and `--vary`: name -> field of model.Servos.
-#: Per-link body values that `--set FIELD.LINK=VALUE` (e.g. mass_kg.tail) and `fish fit
-#: --free` take in place of the robot file's: the link's mass and its ellipse semi-axes.
-#: (Lengths stay the robot file's: they shape the gait's joint targets too.)
-BODY_FIELDS = ('mass_kg', 'height_m', 'width_m')
-SERVO_PARAMETERS = {'servo_max_speed_rad_s': 'max_speed_rad_s',
-                    'servo_max_torque_N_m': 'max_torque_N_m', 'servo_deadband_rad': 'deadband_rad'}
 #: Words `--set walls=...` takes besides numbers.
 _BOOLEANS = {'true': 1.0, 'on': 1.0, 'yes': 1.0, 'false': 0.0, 'off': 0.0, 'no': 0.0}
-
-
-
-def body_setting(name):
-    """(field, link) of a per-link body setting such as ``mass_kg.tail``, else None."""
-    field, dot, link = name.partition('.')
-    return (field, link) if dot and field in BODY_FIELDS else None
-
-
-def apply_body_settings(settings, robot=None):
-    """``robot`` (default: the prototype) with the per-link ``FIELD.LINK`` values of
-    ``settings`` in place of its own (the other settings are ignored)."""
-    from fish_msgs_py.robot import PROTOTYPE
-
-    robot = robot or PROTOTYPE
-    changes = {}
-    for name, value in settings.items():
-        key = body_setting(name)
-        if key is None:
-            continue
-        field, link = key
-        names = [item.name for item in robot.links]
-        if link not in names:
-            raise OfflineError(f'{name}: the robot {robot.name!r} has no link {link!r}; its '
-                               f'links: {", ".join(names)}')
-        value = float(value)
-        if not (math.isfinite(value) and value > 0):
-            raise OfflineError(f'{name} must be finite and > 0, received {value:g}')
-        changes.setdefault(link, {})[field] = value
-    if not changes:
-        return robot
-    links = tuple(replace(item, **changes.get(item.name, {})) for item in robot.links)
-    return replace(robot, links=links)
-
-
-def build_model(settings=None, robot=None):
-    """A :class:`FishModel` of ``robot`` (default: the prototype) with scalar parameters from
-    ``settings`` (name -> value), and per-link body values named ``FIELD.LINK``
-    (:data:`BODY_FIELDS`, e.g. ``mass_kg.tail``) in place of the robot's."""
-    settings = dict(settings or {})
-    unknown = sorted(k for k in set(settings) - set(MODEL_PARAMETERS) if not body_setting(k))
-    if unknown:
-        raise OfflineError(f'unknown model parameter(s) {unknown}; known: '
-                           f'{", ".join(MODEL_PARAMETERS)}, and per link '
-                           f'{", ".join(f + ".LINK" for f in BODY_FIELDS)} (e.g. mass_kg.tail)')
-    if any(body_setting(k) for k in settings):
-        robot = apply_body_settings(settings, robot)
-        settings = {k: v for k, v in settings.items() if not body_setting(k)}
-    current = (settings.pop('current_x', 0.0), settings.pop('current_y', 0.0))
-    fluid_keys = {'C_f', 'C_D', 'C_M', 'C_A', 'rho'}
-    tank = Walls() if robot is None else Walls.from_robot(robot)
-    try:
-        return FishModel(
-            Body.from_robot(robot) if robot is not None else Body(),
-            Fluid(current_m_s=current, **{k: v for k, v in settings.items() if k in fluid_keys}),
-            JointControl(**{k: v for k, v in settings.items() if k in ('K_p', 'K_d')}),
-            Walls(settings.get('walls', True),
-                  settings.get('tank_length', tank.tank_length_m),
-                  settings.get('tank_width', tank.tank_width_m)),
-            _servos(settings))
-    except ModelError as exc:
-        raise OfflineError(str(exc)) from None
-
-
-def _servos(settings):
-    """The Servos of the ``servo_*`` settings; an error names the setting as it was given."""
-    try:
-        return Servos(**{field: settings[name] for name, field in SERVO_PARAMETERS.items()
-                         if name in settings})
-    except ModelError as exc:
-        text = str(exc)
-        for name, field in SERVO_PARAMETERS.items():
-            text = text.replace(field, name)
-        raise ModelError(text) from None
 
 
 def parse_assignment(text):
@@ -184,48 +86,6 @@ def parse_vary(text, names=None):
         raise OfflineError(f'cannot vary {name!r}: choose a gait field ({", ".join(FIELDS)}) '
                            f'or a model parameter ({", ".join(MODEL_PARAMETERS)})')
     return name, np.linspace(start, stop, count)
-
-
-def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=1.0,
-                table_index=None, raise_on_error=True):
-    """Run ``sim`` for ``duration`` s in chunks (for progress) and join the trajectories
-    (with ``raise_on_error=False``, a fish that went non-finite in any chunk is ``failed``)."""
-    parts, done = [], 0.0
-    kw = dict(record_dt=record_dt, table_index=table_index, raise_on_error=raise_on_error)
-    while done < duration - 1e-12:
-        step = min(chunk_s, duration - done)
-        part = sim.run(times, tables, step, **kw)
-        parts.append(part if not parts else drop_first(part))
-        done += step
-        if progress:
-            progress.update(done)
-    if not parts:
-        return sim.run(times, tables, 0.0, **kw)
-    return join(parts)
-
-
-def join(parts):
-    """One trajectory of consecutive ``parts`` (each after the first without its first
-    sample, see :func:`drop_first`); the wall contacts, the steps and the steps at the
-    servos' speed limits add up."""
-    first = parts[0]
-    first.t = np.concatenate([p.t for p in parts])
-    first.y = np.concatenate([p.y for p in parts], axis=1)
-    first.u = np.concatenate([p.u for p in parts], axis=1)
-    first.references = np.concatenate([p.references for p in parts], axis=1)
-    first.wall_contacts = np.sum([p.wall_contacts for p in parts], axis=0)
-    first.speed_limited_steps = np.sum([p.speed_limited_steps for p in parts], axis=0)
-    first.steps = sum(p.steps for p in parts)
-    first.failed = np.logical_or.reduce([getattr(p, 'failed', np.zeros(p.y.shape[0], bool))
-                                         for p in parts])
-    return first
-
-
-def drop_first(part):
-    """``part`` without its first sample (the last of the part before it)."""
-    part.t, part.y, part.u = part.t[1:], part.y[:, 1:], part.u[:, 1:]
-    part.references = part.references[:, 1:]
-    return part
 
 
 @dataclass

@@ -22,16 +22,11 @@ import numpy as np
 
 from fish_dynamics_sim.cluster import Runner, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
-from fish_dynamics_sim.errors import OptimizeError
-from fish_dynamics_sim.offline import (
-    DEFAULT_TARGET_RATE_HZ,
-    OfflineError,
-    _metrics,
-    build_model,
-    run_chunked,
-)
-from fish_dynamics_sim.simulator import DEFAULT_DT, Simulator
-from fish_dynamics_sim.targets import TargetError, gait_targets
+from fish_dynamics_sim.errors import OfflineError, OptimizeError
+from fish_dynamics_sim.model import build_model
+from fish_dynamics_sim.offline import _metrics
+from fish_dynamics_sim.simulator import DEFAULT_DT, Simulator, run_chunked
+from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import FIELDS
 from fish_msgs_py.metrics import STRAIGHT_HEADING_CHANGE_DEG

@@ -468,3 +468,45 @@ class Simulator:
         self.touching[free & ~hit] = 0
         self.touching[hit] = 1
         return new
+
+
+def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=1.0,
+                table_index=None, raise_on_error=True):
+    """Run ``sim`` for ``duration`` s in chunks (for progress) and join the trajectories
+    (with ``raise_on_error=False``, a fish that went non-finite in any chunk is ``failed``)."""
+    parts, done = [], 0.0
+    kw = dict(record_dt=record_dt, table_index=table_index, raise_on_error=raise_on_error)
+    while done < duration - 1e-12:
+        step = min(chunk_s, duration - done)
+        part = sim.run(times, tables, step, **kw)
+        parts.append(part if not parts else drop_first(part))
+        done += step
+        if progress:
+            progress.update(done)
+    if not parts:
+        return sim.run(times, tables, 0.0, **kw)
+    return join(parts)
+
+
+def join(parts):
+    """One trajectory of consecutive ``parts`` (each after the first without its first
+    sample, see :func:`drop_first`); the wall contacts, the steps and the steps at the
+    servos' speed limits add up."""
+    first = parts[0]
+    first.t = np.concatenate([p.t for p in parts])
+    first.y = np.concatenate([p.y for p in parts], axis=1)
+    first.u = np.concatenate([p.u for p in parts], axis=1)
+    first.references = np.concatenate([p.references for p in parts], axis=1)
+    first.wall_contacts = np.sum([p.wall_contacts for p in parts], axis=0)
+    first.speed_limited_steps = np.sum([p.speed_limited_steps for p in parts], axis=0)
+    first.steps = sum(p.steps for p in parts)
+    first.failed = np.logical_or.reduce([getattr(p, 'failed', np.zeros(p.y.shape[0], bool))
+                                         for p in parts])
+    return first
+
+
+def drop_first(part):
+    """``part`` without its first sample (the last of the part before it)."""
+    part.t, part.y, part.u = part.t[1:], part.y[:, 1:], part.u[:, 1:]
+    part.references = part.references[:, 1:]
+    return part

@@ -14,8 +14,7 @@ import numpy as np
 
 from fish_cpg.generator import GaitGenerator
 from fish_dynamics_sim.model import FishModel
-from fish_dynamics_sim.offline import drop_first, join
-from fish_dynamics_sim.simulator import Simulator
+from fish_dynamics_sim.simulator import Simulator, drop_first, join
 from fish_msgs_py.gait import DEFAULT_GAIT, GaitCommand
 from fish_pilot.pilot import Pilot
 

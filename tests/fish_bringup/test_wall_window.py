@@ -18,7 +18,7 @@ import pytest
 from fish_bringup.cli import main
 from fish_bringup.fit_cli import load_measurements
 from fish_dynamics_sim import fit as F
-from fish_dynamics_sim.offline import build_model
+from fish_dynamics_sim.model import build_model
 from fish_msgs_py.gait import PRESETS
 from fish_msgs_py.robot import load_robot
 

@@ -11,7 +11,7 @@ from fish_dynamics_sim import cluster
 from fish_dynamics_sim import fit as F
 from fish_dynamics_sim import optimize as O
 from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
-from fish_dynamics_sim.offline import build_model
+from fish_dynamics_sim.model import build_model
 from fish_msgs_py.gait import PRESETS
 
 pytest.importorskip('distributed', reason='the Dask schedulers need dask[distributed]')

@@ -8,7 +8,7 @@ import pytest
 
 from fish_dynamics_sim import cluster
 from fish_dynamics_sim import fit as F
-from fish_dynamics_sim.offline import build_model
+from fish_dynamics_sim.model import build_model
 from fish_msgs_py.gait import PRESETS
 
 TRUTH = {'C_D': 0.5, 'C_f': 0.05}  # the defaults are 0.2 and 0.03

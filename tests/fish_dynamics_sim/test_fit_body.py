@@ -8,7 +8,8 @@ import pytest
 import yaml
 
 from fish_dynamics_sim import fit as F
-from fish_dynamics_sim.offline import OfflineError, build_model
+from fish_dynamics_sim.errors import OfflineError
+from fish_dynamics_sim.model import build_model
 from fish_msgs_py.gait import PRESETS
 from fish_msgs_py.robot import PROTOTYPE, load_robot, robot_from_mapping
 

@@ -7,7 +7,8 @@ import pytest
 
 from fish_cpg.kinematics import to_tank
 from fish_dynamics_sim.kinematics import run_kinematics
-from fish_dynamics_sim.offline import build_model, simulate
+from fish_dynamics_sim.model import build_model
+from fish_dynamics_sim.offline import simulate
 from fish_msgs_py.gait import PRESETS
 from fish_msgs_py.robot import load_robot
 

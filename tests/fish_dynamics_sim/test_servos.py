@@ -12,8 +12,16 @@ import pytest
 import reference_runs
 
 from fish_dynamics_sim import offline
-from fish_dynamics_sim.model import FishModel, Fluid, JointControl, ModelError, Servos, Walls
-from fish_dynamics_sim.simulator import Simulator
+from fish_dynamics_sim.model import (
+    FishModel,
+    Fluid,
+    JointControl,
+    ModelError,
+    Servos,
+    Walls,
+    build_model,
+)
+from fish_dynamics_sim.simulator import Simulator, drop_first, join
 from fish_dynamics_sim.targets import gait_targets
 from fish_msgs_py.gait import PRESETS
 
@@ -270,7 +278,7 @@ def test_the_servos_references_carry_over_from_one_run_to_the_next(backend):
     whole = Simulator(model, backend=backend).run(times, table, 1.0)
     sim = Simulator(model, backend=backend)
     parts = [sim.run(times, table, 0.5), sim.run(times, table, 0.5)]
-    joined = offline.join([parts[0], offline.drop_first(parts[1])])
+    joined = join([parts[0], drop_first(parts[1])])
     np.testing.assert_allclose(joined.y, whole.y, rtol=0, atol=1e-9)
     np.testing.assert_allclose(joined.references, whole.references, rtol=0, atol=1e-9)
     assert joined.steps == whole.steps == 1000
@@ -329,12 +337,12 @@ def test_servo_values_per_joint_must_number_the_joints():
 
 
 def test_the_offline_tools_take_the_servo_settings_and_name_them_in_errors():
-    model = offline.build_model({'servo_max_speed_rad_s': 10.5, 'servo_max_torque_N_m': 0.2,
+    model = build_model({'servo_max_speed_rad_s': 10.5, 'servo_max_torque_N_m': 0.2,
                                  'servo_deadband_rad': 0.01})
     assert model.servos == Servos(10.5, 0.2, 0.01)
-    assert offline.build_model({}).servos == Servos()
+    assert build_model({}).servos == Servos()
     with pytest.raises(offline.OfflineError, match=r'servo_deadband_rad must be finite and >= 0'):
-        offline.build_model({'servo_deadband_rad': -0.1})
+        build_model({'servo_deadband_rad': -0.1})
     name, values = offline.parse_vary('servo_max_speed_rad_s=0:10:3')
     assert name == 'servo_max_speed_rad_s' and list(values) == [0, 5, 10]
 
