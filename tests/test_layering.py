@@ -1,72 +1,90 @@
-"""The pure cores never import rclpy or message packages (design.md, Layout)."""
+"""The layering: import-linter's contracts ([tool.importlinter] in pyproject.toml: the pure
+cores import no ROS package, fish_dynamics_sim's layers, the tracker without the simulator),
+and what they cannot say (who opens a bag, each package's one exception base)."""
 
 import ast
+import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-CORES = [
-    'fish_msgs_py', 'fish_msgs_py.contract', 'fish_msgs_py.gait',
-    'fish_cpg', 'fish_cpg.oscillator', 'fish_cpg.body_wave', 'fish_cpg.motions',
-    'fish_cpg.chain', 'fish_cpg.generator', 'fish_cpg.kinematics',
-    'fish_dynamics_sim', 'fish_dynamics_sim.model', 'fish_dynamics_sim.dynamics_numpy',
-    'fish_dynamics_sim.dynamics_numba', 'fish_dynamics_sim.simulator',
-    'fish_dynamics_sim.targets', 'fish_msgs_py.metrics', 'fish_dynamics_sim.offline',
-    'fish_servo_driver', 'fish_servo_driver.protocols', 'fish_servo_driver.protocols.maestro',
-    'fish_servo_driver.protocols.ssc32', 'fish_servo_driver.calibration',
-    'fish_servo_driver.controller', 'fish_servo_driver.transport', 'fish_servo_driver.emulator',
-    'fish_tracker', 'fish_tracker.image', 'fish_tracker.homography', 'fish_tracker.detect',
-    'fish_tracker.body',
-    'fish_tracker.tracker', 'fish_tracker.trajectory', 'fish_tracker.offline',
-    'fish_tracker.midline', 'fish_bringup.kinematics_cli', 'fish_bringup.midline_cli',
-    'fish_dynamics_sim.kinematics',
-    'fish_dynamics_sim.camera', 'fish_msgs_py.dds', 'fish_msgs_py.bags', 'fish_msgs_py.robot',
-    'fish_msgs_py.split_bag', 'fish_msgs_py.units', 'fish_msgs_py.diagnostics',
-    'fish_msgs_py.progress', 'fish_msgs_py.tables', 'fish_cpg.errors', 'fish_dynamics_sim.errors',
-    'fish_bringup.cli',
-    'fish_bringup.foxglove_bridge', 'fish_bringup.foxglove_bridge.schema',
-    'fish_bringup.foxglove_bridge.policy', 'fish_bringup.foxglove_bridge.buffer',
-    'fish_bringup.foxglove_bridge.gate', 'fish_bringup.foxglove_bridge.compat',
-    'fish_bringup.foxglove_bridge.parameters',
-]
-BLOCKER = """
-import sys
-class Block:
-    def find_spec(self, name, path=None, target=None):
-        root = name.split('.')[0]
-        if root == 'rclpy' or root.endswith('_msgs') or root in ('builtin_interfaces',
-                                                               'rcl_interfaces', 'std_srvs'):
-            raise ImportError(f'{name} imported by a pure core')
-sys.meta_path.insert(0, Block())
-"""
+import pytest
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: import-linter's own dependency
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parents[1]
+LINT_IMPORTS = str(Path(sys.executable).with_name('lint-imports'))
 
 
-def test_every_core_module_imports_without_ros():
-    code = BLOCKER + ''.join(f'import {m}\n' for m in CORES) + 'print("ok")'
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == 'ok'
+def _lint_imports(src, cwd):
+    """lint-imports run with the project's contracts on the packages under ``src``."""
+    env = {**os.environ, 'PYTHONPATH': str(src)}
+    return subprocess.run([LINT_IMPORTS, '--no-cache', '--config', str(ROOT / 'pyproject.toml')],
+                          capture_output=True, text=True, timeout=300, cwd=cwd, env=env)
 
 
-def test_the_tracker_does_not_depend_on_the_sim():
-    code = ('import sys\nimport fish_tracker.tracker, fish_tracker.trajectory, '
-            'fish_tracker.offline, fish_tracker.node\n'
-            'print(sorted(m for m in sys.modules if m.startswith("fish_dynamics_sim")))')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == '[]'
+def _contracts():
+    return tomllib.loads((ROOT / 'pyproject.toml').read_text())['tool']['importlinter'][
+        'contracts']
 
 
-def test_the_blocker_does_block_a_node():
-    code = BLOCKER + 'import fish_cpg.node\n'
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=120)
-    assert out.returncode != 0 and 'imported by a pure core' in out.stderr
+def test_the_import_contracts_hold(tmp_path):
+    out = _lint_imports(ROOT / 'src', tmp_path)
+    assert out.returncode == 0, out.stdout + out.stderr
+    kept = [line for line in out.stdout.splitlines() if line.endswith('KEPT')
+            or ' KEPT (' in line]
+    assert len(kept) == len(_contracts()) >= 4, out.stdout
+    assert f'Contracts: {len(_contracts())} kept, 0 broken.' in out.stdout
 
 
-SRC = Path(__file__).resolve().parents[1] / 'src'
+@pytest.mark.parametrize(('module', 'line', 'broken'), [
+    # a pure core of fish_pilot (which the hand-written list of cores left out)
+    ('fish_pilot/geometry.py', 'import rclpy.node\n',
+     'fish_pilot.geometry is not allowed to import rclpy'),
+    # one that reaches ROS through another module: the chain is followed
+    ('fish_msgs_py/units.py', 'from fish_msgs_py import qos\n',
+     'fish_msgs_py.units is not allowed to import rclpy'),
+    # the circle the layers forbid (cluster <-> offline), even inside a function
+    ('fish_dynamics_sim/cluster.py', 'def _late():\n    from fish_dynamics_sim import offline\n',
+     'fish_dynamics_sim.cluster is not allowed to import fish_dynamics_sim.offline'),
+    ('fish_tracker/tracker.py', 'import fish_dynamics_sim.simulator\n',
+     'fish_tracker is not allowed to import fish_dynamics_sim'),
+    ('fish_bringup/offline_args.py', 'from fish_bringup import offline_cli\n',
+     'fish_bringup.offline_args is not allowed to import fish_bringup.offline_cli'),
+])
+def test_the_contracts_catch_an_import_that_breaks_the_layering(tmp_path, module, line, broken):
+    src = tmp_path / 'src'
+    shutil.copytree(ROOT / 'src', src, ignore=shutil.ignore_patterns('__pycache__'))
+    path = src / module
+    path.write_text(path.read_text(encoding='utf-8') + '\n' + line, encoding='utf-8')
+    out = _lint_imports(src, tmp_path)
+    assert out.returncode != 0
+    assert broken in out.stdout, out.stdout
+    assert 'Contracts: ' in out.stdout and ' 1 broken.' in out.stdout
+
+
+#: The roots of the ROS packages (rclpy and its message packages) besides ``*_msgs``.
+ROS_ROOTS = ('rclpy', 'builtin_interfaces', 'rcl_interfaces', 'std_srvs')
+
+
+def test_every_ros_package_imported_under_src_is_forbidden_to_the_cores():
+    roots = set()
+    for path in sorted((ROOT / 'src').rglob('*.py')):
+        for module, _ in _imports(ast.parse(path.read_text(encoding='utf-8'))):
+            root = module.split('.')[0]
+            if root.endswith('_msgs') or root in ROS_ROOTS:
+                roots.add(root)
+    (cores,) = [c for c in _contracts() if c['id'] == 'pure-cores']
+    assert 'rclpy' in roots and 'std_msgs' in roots  # the scan did see the nodes' imports
+    assert sorted(roots - set(cores['forbidden_modules'])) == []
+    assert set(ROS_ROOTS) <= set(cores['forbidden_modules'])
+
+
+SRC = ROOT / 'src'
 #: What opens a bag (to read or to write one) or builds the /diagnostics message: only
 #: fish_msgs_py does (bags.py, split_bag.py, diagnostics.py); the others call it.
 BAG_MODULES = ('rosbags.rosbag1', 'rosbags.rosbag2', 'rosbags.highlevel', 'mcap')
