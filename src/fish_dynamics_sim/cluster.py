@@ -32,6 +32,7 @@ import os
 import re
 import sys
 import threading
+from dataclasses import dataclass, fields, is_dataclass
 
 import numpy as np
 
@@ -205,7 +206,10 @@ class Runner:
             # one process: numba's workqueue threading layer aborts on parallel loops
             # launched from two threads at once
             function = functools.partial(_one_at_a_time, function)
-        futures = self.client.map(function, jobs, pure=False)
+        # Dask sends a future's value in place of the future (a shared table) only when
+        # it sits in a dict, list or tuple: a job goes as the dict of its fields
+        futures = self.client.map(functools.partial(_unpacked, function),
+                                  [_packed(job) for job in jobs], pure=False)
         where = {f.key: i for i, f in enumerate(futures)}
         out = [None] * len(futures)
         try:
@@ -230,32 +234,84 @@ class Runner:
 
 # --- what a task runs --------------------------------------------------------------------
 
-def simulate(job):
-    """One task: the fish of ``job`` simulated as the serial batch would (same kernel, same
-    chunks), then ``job['reduce'](traj, *job['reduce_args'])`` where the task ran.
+@dataclass(kw_only=True)
+class BatchJob:
+    """One task of a batch: its fish, their targets, how to run them and what to bring back.
 
-    ``job`` keys: models, poses, times, tables, table_index, duration, dt, backend, kernel,
-    record_dt, chunk_s (None: one run, else run_chunked's chunks), raise_on_error, reduce,
-    reduce_args, numba_threads (None: numba's default).
+    Attributes:
+        models: the FishModel of each fish of the task.
+        poses: the initial (x, y, yaw) of every fish, or one for all (as Simulator takes).
+        times: (T,) the joint targets' times, s.
+        tables: the joint-target tables (or a future of them, :meth:`Runner.share`).
+        table_index: which table each fish follows.
+        duration: simulated time, s.
+        dt: integration step, s.
+        backend: ``'auto'``, ``'numba'`` or ``'numpy'``.
+        kernel: the numba loop of the whole batch (:func:`kernel_of`), so a task runs the
+            loop the serial run would.
+        record_dt: the trajectory's sample interval, s.
+        reduce: callable(traj, *reduce_args), run where the task ran; its value is the
+            task's.
+        reduce_args: the rest of ``reduce``'s arguments.
+        chunk_s: None: one run; else :func:`~fish_dynamics_sim.simulator.run_chunked`'s
+            chunks, s.
+        raise_on_error: a fish that goes non-finite raises (else it is marked failed).
+        catch_simulation_error: a batch the simulator refuses gives a
+            :class:`SimulationFailed` instead of raising.
+        progress: a progress bar of the chunks (serial only), or None.
+        numba_threads: numba's threads in the task (None: numba's default).
     """
-    _set_numba_threads(job.get('numba_threads'))
+
+    models: list
+    poses: object
+    times: object
+    tables: object
+    table_index: object
+    duration: float
+    dt: float
+    backend: str
+    kernel: str | None
+    record_dt: float
+    reduce: object
+    reduce_args: tuple = ()
+    chunk_s: float | None = None
+    raise_on_error: bool = True
+    catch_simulation_error: bool = False
+    progress: object = None
+    numba_threads: int | None = None
+
+
+def simulate(job):
+    """One task: the fish of a :class:`BatchJob` simulated as the serial batch would (same
+    kernel, same chunks), then ``job.reduce(traj, *job.reduce_args)`` where the task ran."""
+    _set_numba_threads(job.numba_threads)
     try:
-        sim = Simulator(job['models'], dt=job['dt'], backend=job['backend'],
-                        poses=job['poses'], kernel=job['kernel'])
-        if job.get('chunk_s') is None:
-            traj = sim.run(job['times'], job['tables'], job['duration'],
-                           record_dt=job['record_dt'], table_index=job['table_index'],
-                           raise_on_error=job['raise_on_error'])
+        sim = Simulator(job.models, dt=job.dt, backend=job.backend, poses=job.poses,
+                        kernel=job.kernel)
+        if job.chunk_s is None:
+            traj = sim.run(job.times, job.tables, job.duration, record_dt=job.record_dt,
+                           table_index=job.table_index, raise_on_error=job.raise_on_error)
         else:
-            traj = run_chunked(sim, job['times'], job['tables'], job['duration'],
-                               job['record_dt'], job.get('progress'), chunk_s=job['chunk_s'],
-                               table_index=job['table_index'],
-                               raise_on_error=job['raise_on_error'])
+            traj = run_chunked(sim, job.times, job.tables, job.duration, job.record_dt,
+                               job.progress, chunk_s=job.chunk_s, table_index=job.table_index,
+                               raise_on_error=job.raise_on_error)
     except SimulationError as exc:
-        if job.get('catch_simulation_error'):
+        if job.catch_simulation_error:
             return SimulationFailed(str(exc))
         raise
-    return job['reduce'](traj, *job.get('reduce_args', ()))
+    return job.reduce(traj, *job.reduce_args)
+
+
+def _packed(job):
+    """(type, {field: value}) of a dataclass job (shallow), else (None, job)."""
+    if is_dataclass(job):
+        return type(job), {f.name: getattr(job, f.name) for f in fields(job)}
+    return None, job
+
+
+def _unpacked(function, packed):
+    cls, job = packed
+    return function(job if cls is None else cls(**job))
 
 
 _KERNEL_LOCK = threading.Lock()

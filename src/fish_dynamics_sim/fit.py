@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-from fish_dynamics_sim.cluster import Runner, SimulationFailed, kernel_of
+from fish_dynamics_sim.cluster import BatchJob, Runner, SimulationFailed, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.errors import FitError
 from fish_dynamics_sim.model import (
@@ -437,12 +437,12 @@ class Evaluator:
         windows = [(c.period, c.duration, c.end_s) for _ in per_set for c in self.cases]
         if self._tables is None:
             self._tables = self.runner.share(self.tables)
-        jobs = [dict(models=models[a:b], poses=poses[a:b], times=self.times,
-                     tables=self._tables, table_index=index[a:b], duration=self.duration,
-                     dt=self.dt, backend=self.backend, kernel=kernel_of(len(models)),
-                     record_dt=0.02, chunk_s=None, raise_on_error=False,
-                     catch_simulation_error=True, numba_threads=self.runner.numba_threads,
-                     reduce=case_metrics, reduce_args=(windows[a:b],))
+        jobs = [BatchJob(models=models[a:b], poses=poses[a:b], times=self.times,
+                         tables=self._tables, table_index=index[a:b], duration=self.duration,
+                         dt=self.dt, backend=self.backend, kernel=kernel_of(len(models)),
+                         record_dt=0.02, chunk_s=None, raise_on_error=False,
+                         catch_simulation_error=True, numba_threads=self.runner.numba_threads,
+                         reduce=case_metrics, reduce_args=(windows[a:b],))
                 for a, b in self.runner.split(len(models))]
         parts = self.runner.map(simulate_batch, jobs)
         if any(isinstance(p, SimulationFailed) for p in parts):  # as the whole batch would

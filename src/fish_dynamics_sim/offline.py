@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fish_dynamics_sim.cluster import Runner, kernel_of
+from fish_dynamics_sim.cluster import BatchJob, Runner, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.errors import OfflineError
 from fish_dynamics_sim.model import (
@@ -337,12 +337,12 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
                                                 else f' in {len(parts)} tasks'),
                    enabled=progress, unit=' s' if runner.serial else ' tasks')
     shared = runner.share(tables)
-    jobs = [dict(models=models[a:b], poses=pose, times=times, tables=shared,
-                 table_index=index[a:b], duration=duration, dt=dt, backend=backend,
-                 kernel=kernel_of(n_fish), record_dt=0.02, chunk_s=1.0, raise_on_error=True,
-                 progress=bar if runner.serial else None, numba_threads=runner.numba_threads,
-                 reduce=sweep_metrics, reduce_args=([g.period for g in gaits[a:b]],
-                                                     gaits[a:b], duration))
+    jobs = [BatchJob(models=models[a:b], poses=pose, times=times, tables=shared,
+                     table_index=index[a:b], duration=duration, dt=dt, backend=backend,
+                     kernel=kernel_of(n_fish), record_dt=0.02, chunk_s=1.0,
+                     raise_on_error=True, progress=bar if runner.serial else None,
+                     numba_threads=runner.numba_threads, reduce=sweep_metrics,
+                     reduce_args=([g.period for g in gaits[a:b]], gaits[a:b], duration))
             for a, b in parts]
     per_fish = [m for part in runner.map(simulate_batch, jobs, bar.update) for m in part]
     wall = time.perf_counter() - started

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fish_dynamics_sim.cluster import Runner, kernel_of
+from fish_dynamics_sim.cluster import BatchJob, Runner, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.errors import OfflineError, OptimizeError
 from fish_dynamics_sim.model import build_model
@@ -225,13 +225,14 @@ class GaitEvaluator:
             rows = candidate_metrics(traj, [gaits[i] for i in index], self.duration)
         elif index:
             tables = np.stack(tables)
-            jobs = [dict(models=[self.model] * (b - a), poses=self.pose, times=times,
-                         tables=tables[a:b], table_index=np.arange(b - a),
-                         duration=self.duration, dt=self.dt, backend=self.backend,
-                         kernel=kernel_of(len(index)), record_dt=0.01,
-                         chunk_s=max(1.0, self.duration / 20), raise_on_error=False,
-                         numba_threads=self.runner.numba_threads, reduce=candidate_metrics,
-                         reduce_args=([gaits[i] for i in index[a:b]], self.duration))
+            jobs = [BatchJob(models=[self.model] * (b - a), poses=self.pose, times=times,
+                             tables=tables[a:b], table_index=np.arange(b - a),
+                             duration=self.duration, dt=self.dt, backend=self.backend,
+                             kernel=kernel_of(len(index)), record_dt=0.01,
+                             chunk_s=max(1.0, self.duration / 20), raise_on_error=False,
+                             numba_threads=self.runner.numba_threads,
+                             reduce=candidate_metrics,
+                             reduce_args=([gaits[i] for i in index[a:b]], self.duration))
                     for a, b in self.runner.split(len(index))]
             rows = [r for part in self.runner.map(simulate_batch, jobs) for r in part]
         if index:
