@@ -6,7 +6,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from fish_bringup.errors import fail as _fail
 from fish_bringup.offline_args import interruptible, model_settings
@@ -19,6 +18,7 @@ from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import FIELDS, GaitCommand, read_gait_text
+from fish_msgs_py.parameter_file import write_parameter_file
 from fish_msgs_py.robot import RobotError, load_robot
 
 
@@ -86,14 +86,14 @@ def main(args):
     paths = [out / 'optimize.json']
     if found:
         paths.insert(0, out / 'best_gait.yaml')
-        (out / 'best_gait.yaml').write_text(
-            f'# fish optimize: {objective.text} = {result.best_value} ({args.gait}: '
+        write_parameter_file(
+            out / 'best_gait.yaml', best,
+            comment=f'fish optimize: {objective.text} = {result.best_value} ({args.gait}: '
             f'{result.base_value})\n'
-            '# fish gait --file best_gait.yaml; fish-cpg --ros-args --params-file '
+            'fish gait --file best_gait.yaml; fish-cpg --ros-args --params-file '
             'best_gait.yaml;\n'
-            f'# fish simulate --gait best_gait.yaml --duration {args.duration:g}'
-            + ''.join(f' --set {k}={v:g}' for k, v in settings.items()) + '\n'
-            + yaml.safe_dump({'/**': {'ros__parameters': best}}, sort_keys=False))
+            f'fish simulate --gait best_gait.yaml --duration {args.duration:g}'
+            + ''.join(f' --set {k}={v:g}' for k, v in settings.items()))
     report = {
         'objective': objective.text, 'metric': objective.metric,
         'sense': {1: 'maximise', -1: 'minimise', 0: f'target {objective.target}'}[

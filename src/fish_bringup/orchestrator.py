@@ -414,16 +414,18 @@ def private_environment(domain_id=None, network=False, base=None):
 
 def _params_value(params_file, name, default):
     """A parameter's value in a ROS parameter file (any node section), or ``default``."""
+    from fish_msgs_py.errors import ParameterFileError
+    from fish_msgs_py.parameter_file import read_parameter_file
+
     if params_file is None:
         return default
     try:
-        data = yaml.safe_load(Path(params_file).read_text()) or {}
-    except (OSError, yaml.YAMLError):
+        sections = read_parameter_file(params_file)
+    except ParameterFileError:  # the node itself says what is wrong with it at start-up
         return default
-    for section in data.values():
-        value = ((section or {}).get('ros__parameters') or {}).get(name)
-        if value is not None:
-            return value
+    for params in sections.values():
+        if params.get(name) is not None:
+            return params[name]
     return default
 
 

@@ -47,9 +47,10 @@ from fish_dynamics_sim.model import (
 from fish_dynamics_sim.offline import wall_contact_time
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
-from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.errors import GaitCommandError, ParameterFileError
 from fish_msgs_py.gait import GaitCommand
 from fish_msgs_py.metrics import metrics_window, swimming_metrics
+from fish_msgs_py.parameter_file import parameter_file_text, read_parameter_file
 
 #: The metrics a case can hold, with the floor of their relative error (a measured speed of
 #: 0 m/s is compared on the scale of 1 cm/s, and so on).
@@ -363,6 +364,8 @@ def _link_value(model, robot, text, field, link):
 
 
 def model_value(model, name):
+    """The value of the fittable parameter ``name`` in ``model`` (K_p, K_d and the servos'
+    limits: the mean over the joints, a limit that is off as 0)."""
     if name in ('K_p', 'K_d'):
         return float(np.mean(getattr(model, name)))
     if name in SERVO_PARAMETERS:
@@ -375,7 +378,9 @@ def model_value(model, name):
 
 class Evaluator:
     """The cases as one batch: ``metrics(values)`` simulates every case for each parameter
-    set in ``values`` (S, P) in one batched run and returns S lists of metric dicts."""
+    set in ``values`` (S, P) in one batched run and returns S lists, one entry a case: its
+    metrics (a dict), or None for a run not scored as a swim (its reason is kept in
+    :attr:`infeasible`)."""
 
     def __init__(self, cases, names, settings=None, robot=None, dt=DEFAULT_DT,
                  backend='auto', runner=None):
@@ -507,6 +512,7 @@ def residuals(cases, results):
 
 
 def rms(r, cases):
+    """The root mean square of the residuals ``r``, each case weighted as in the cost."""
     total = sum(c.weight * len(c.measured) for c in cases)
     return float(math.sqrt(float(np.sum(r * r)) / total))
 
@@ -695,7 +701,7 @@ def model_yaml(result, settings=None):
     for p, v in zip(result.parameters, result.fitted, strict=True):
         if not body_setting(p.name):  # per-link values go to the robot file (robot_yaml)
             params[p.name] = float(v)
-    return yaml.safe_dump({'/**': {'ros__parameters': params}}, sort_keys=False)
+    return parameter_file_text(params)
 
 
 def body_values(result, settings=None):
@@ -725,21 +731,19 @@ def robot_yaml(robot, values):
 
 
 def read_model_file(path):
-    """{name: value} of the model parameters in a ROS parameter file (as model.yaml)."""
+    """{name: value} of the model parameters (:data:`MODEL_PARAMETERS`) in a ROS parameter
+    file (as model.yaml), every node section's; other parameters are left out.
+
+    Raises:
+        FitError: the file cannot be read, is not a parameter file, a model parameter is not
+            a finite number, or it holds parameters but no model parameter.
+    """
     try:
-        with open(path) as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise FitError(f'{path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise FitError(f'{path}: not YAML: {exc}') from None
-    if not isinstance(data, dict):
-        raise FitError(f'{path}: a ROS parameter file maps a node name to ros__parameters')
+        sections = read_parameter_file(path)
+    except ParameterFileError as exc:
+        raise FitError(str(exc)) from None
     out, seen = {}, 0
-    for node, body in data.items():
-        params = body.get('ros__parameters') if isinstance(body, dict) else None
-        if not isinstance(params, dict):
-            raise FitError(f'{path}: {node!r} has no ros__parameters mapping')
+    for params in sections.values():
         seen += len(params)
         for k, v in params.items():
             if k in MODEL_PARAMETERS:

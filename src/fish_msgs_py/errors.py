@@ -15,3 +15,7 @@ class GaitCommandError(FishMsgsError):
     def __init__(self, message, field=None):
         super().__init__(message)
         self.field = field
+
+
+class ParameterFileError(FishMsgsError):
+    """A ROS parameter file that cannot be read: it names the file and what is wrong."""

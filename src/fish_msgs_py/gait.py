@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import yaml
 
-from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.errors import GaitCommandError, ParameterFileError
+from fish_msgs_py.parameter_file import is_parameter_file, parameter_sections, read_yaml_file
 
 #: Longest gait command text accepted, in characters.
 MAX_COMMAND_LENGTH = 16384
@@ -305,16 +306,12 @@ def read_gait_text(text):
             and os.path.isfile(text)):
         return text
     try:
-        with open(text, encoding='utf-8') as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise GaitCommandError(f'gait file {text}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise GaitCommandError(f'gait file {text} is not valid YAML: {exc}') from None
-    if isinstance(data, dict) and len(data) == 1:
-        (body,) = data.values()
-        if isinstance(body, dict) and isinstance(body.get('ros__parameters'), dict):
-            data = {k: v for k, v in body['ros__parameters'].items() if k in COMMAND_KEYS}
+        data = read_yaml_file(text)
+    except ParameterFileError as exc:
+        raise GaitCommandError(f'gait file {exc}') from None
+    if is_parameter_file(data) and len(data) == 1:
+        (params,) = parameter_sections(data, text).values()
+        data = {k: v for k, v in params.items() if k in COMMAND_KEYS}
     if not isinstance(data, dict) or not data:
         raise GaitCommandError(f'gait file {text}: a mapping of gait keys '
                                f'({", ".join(COMMAND_KEYS)}) or a ROS parameter file of the cpg')
