@@ -107,6 +107,10 @@ def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targ
         joint_targets: instead of a gait, (times, table) to replay (wire order, rad).
         period: swimming period for the metrics (default: the last gait's).
         pose: initial (x, y, yaw) of ``fish_head`` in ``tank``, body straight behind it.
+
+    Returns:
+        :class:`SimulationResult`: the trajectory and the metrics (those of
+        :data:`WINDOW_METRICS` None when no whole cycle before a wall contact was swum).
     """
     if not (math.isfinite(duration) and duration > 0):
         raise OfflineError(f'--duration must be > 0 s, received {duration}')
@@ -286,7 +290,11 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
             (default: serial, in this process); the rows are the same either way.
 
     Returns:
-        (rows, names): one dict per point with the varied values and the metrics.
+        (rows, info): ``rows`` one dict per point (``swept``: the parameter varied, or
+        ``grid``; every varied parameter's value; the metrics of :func:`sweep_metrics`),
+        ``info`` the run: ``fish``, ``wall_time_s``, ``fish_steps_per_s``, ``backend``,
+        ``scheduler``, ``tasks`` and ``identical`` (the Dask workers integrate as this
+        process does).
     """
     settings = dict(settings or {})
     points = []  # list of {name: value}
@@ -391,7 +399,9 @@ def _base_value(name, gait, model):
 
 
 def write_sweep(rows, varies, output, base_label='', grid=False):
-    """CSV of the rows and (for one-at-a-time sweeps) a plot per varied parameter."""
+    """sweep.csv of the rows and sweep.png (when matplotlib is installed): a panel per varied
+    parameter, or for a grid of two parameters maps of speed and yaw rate; returns the paths
+    ({'csv', 'png'})."""
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     keys = list(rows[0])

@@ -77,6 +77,8 @@ class Objective:
 
 
 def parse_objective(text):
+    """The :class:`Objective` of ``--objective``: a name of :data:`OBJECTIVES` (a metric and
+    its sense), or ``NAME=VALUE``, a metric of :data:`TARGETABLE` brought to VALUE."""
     name, sep, target = text.partition('=')
     name = name.strip()
     if sep:
@@ -110,7 +112,8 @@ class Bound:
 
 
 def parse_bound(text):
-    """``NAME=LO:HI`` of a gait field."""
+    """The :class:`Bound` of ``--vary NAME=LO:HI``: a gait field of :data:`SEARCHABLE`,
+    both ends valid values of it and LO < HI."""
     name, sep, rng = text.partition('=')
     name = name.strip()
     if name not in SEARCHABLE:
@@ -198,7 +201,13 @@ class GaitEvaluator:
                             DEFAULT_TARGET_RATE_HZ, link_lengths=self.model.body.lengths_m[1:])
 
     def run(self, gaits, keep=False):
-        """[(metrics or None, violation)] per gait (and the trajectory with ``keep``)."""
+        """(metrics or None, violation, why not feasible or '') of every gait, in order.
+
+        A gait outside the joint limits is not simulated (its violation > 0); one the chain
+        cannot follow has the violation :data:`INFEASIBLE`. With ``keep`` the gaits are run
+        in this process and ``(rows, trajectory, index)`` is returned: ``index`` lists the
+        gaits that were simulated, in the trajectory's fish order.
+        """
         out = [None] * len(gaits)
         tables, index, times = [], [], None
         for i, gait in enumerate(gaits):
@@ -294,7 +303,11 @@ def reason_kind(why):
 def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=None,
              duration=12.0, max_evaluations=400, seed=1, dt=DEFAULT_DT, backend='auto',
              progress=None, popsize=None, runner=None):
-    """CMA-ES over the ``bounds`` (a unit box, integers rounded) from the base gait.
+    """CMA-ES over the ``bounds`` (a unit box, integers rounded) from the base gait (one
+    field alone: a batched zoom, as CMA-ES needs two); Ctrl-C ends it with the best so far.
+
+    Returns an :class:`OptimizeResult`: the best gait and value (None when no candidate was
+    feasible), the base's, every evaluation's history and the reasons of the infeasible.
 
     ``runner``: a :class:`~fish_dynamics_sim.cluster.Runner` cutting each population into
     tasks over Dask (default: serial, in this process); the search is the same either way.

@@ -186,7 +186,11 @@ def swimming_metrics(t, cm, heading, period, start=None, end=None):
         dict with ``mean_speed_m_s`` (path length of the CM sampled once per cycle at the
         same phase, over time), ``mean_yaw_rate_deg_s`` (heading change over time, CCW
         positive), ``turning_radius_m`` (circle through those samples; None when the heading
-        changed less than :data:`STRAIGHT_HEADING_CHANGE_DEG`), ``cycles`` and the window.
+        changed less than :data:`STRAIGHT_HEADING_CHANGE_DEG`), ``cycles`` and
+        ``window_s`` ([first, last] cycle boundary, s).
+
+    Raises:
+        FishMsgsError: the window holds no whole cycle.
     """
     bounds = whole_cycles(t, period, start, end)
     if bounds.size < 2:
@@ -215,6 +219,9 @@ def angular_impulse_per_cycle(t, angular_momentum, period):
     The fluid is the only external agent, so its moment about the CM is the rate of the
     angular momentum about the CM and its impulse over a cycle is the change of that
     momentum (the paper's Fig. 15; CCW positive here, the paper counts clockwise).
+
+    Returns:
+        (starts, impulses): each whole cycle's start, s, and its impulse, N m s.
     """
     bounds = whole_cycles(t, period, start=t[0])
     L = np.interp(bounds, t, angular_momentum)
@@ -235,6 +242,9 @@ def tail_beat_amplitude(t, tail, cm, period, start=None, end=None):
 
     Args:
         t: (R,) s. tail, cm: (R, 2) m.
+
+    Raises:
+        FishMsgsError: the window holds no whole cycle, or no cycle has 3 samples.
     """
     t = np.asarray(t, float)
     tail, cm = np.asarray(tail, float), np.asarray(cm, float)
@@ -266,8 +276,8 @@ def strouhal(frequency, amplitude, speed):
 
 def cost_of_transport(t, power, mass, speed, start, end=None):
     """Mean positive mechanical power over ``start <= t <= end`` / (m g U): dimensionless
-    (None for a fish that does not move). ``power`` (R,) W: the joints' sum of
-    max(u alpha', 0)."""
+    (None for a fish that does not move, or fewer than 2 samples in the window). ``power``
+    (R,) W: the joints' sum of max(u alpha', 0); ``end`` default: the last sample."""
     t, power = np.asarray(t, float), np.asarray(power, float)
     sel = (t >= start) & (t <= (t[-1] if end is None else end) + 1e-12)
     if speed <= 1e-9 or sel.sum() < 2:
@@ -278,7 +288,7 @@ def cost_of_transport(t, power, mass, speed, start, end=None):
 
 def slip_ratio(speed, frequency, k, driven_length):
     """U / V with V = 2 pi f L / k the body wave's speed (phase phi - k x with x the position
-    along the driven length L, normalised: eq. 7); None for k = 0 (no travelling
+    along the driven length L, normalised: eq. 7); None for k <= 0 (no travelling
     wave)."""
     if k <= 0:
         return None
