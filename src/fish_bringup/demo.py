@@ -327,6 +327,7 @@ def _number(value, spec):
 
 def _plot_run(data, events, out):
     from fish_bringup.plotting import _pyplot
+    from fish_msgs_py.figures import save_figure
 
     plt = _pyplot()
     o, h = data['odom'], data['head']
@@ -351,10 +352,7 @@ def _plot_run(data, events, out):
     ax.set_title('the run: odom (ground truth) and the tracked head pose; x: gait switches',
                  fontsize=10)
     ax.legend(fontsize=8, loc='lower left')
-    fig.tight_layout()
-    paths = [out / 'run_path.png']
-    fig.savefig(paths[0], dpi=110)
-    plt.close(fig)
+    paths = [save_figure(fig, out / 'run_path.png')]
 
     (tt, qt), (ts, qs) = data['targets'], data['states']
     fig, axes = plt.subplots(3, 1, figsize=(11, 7), sharex=True)
@@ -369,10 +367,6 @@ def _plot_run(data, events, out):
         ax.set_ylabel(f'joint_{j + 1} (deg)')
     axes[0].legend(fontsize=8, loc='lower right')
     axes[-1].set_xlabel('t (s)')
-    fig.suptitle('joint targets (cpg) against joint states (sim); dashed: gait switches',
-                 fontsize=10)
-    fig.tight_layout()
-    paths.append(out / 'run_joints.png')
-    fig.savefig(paths[1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / 'run_joints.png', 'joint targets (cpg) against joint '
+                             'states (sim); dashed: gait switches'))
     return paths

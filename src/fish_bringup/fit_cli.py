@@ -29,6 +29,7 @@ from fish_dynamics_sim.errors import SimError
 from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.figures import save_figure
 from fish_msgs_py.robot import RobotError, load_robot
 
 
@@ -265,10 +266,7 @@ def plot_fit(report, output):
         ax.set_aspect('equal', adjustable='datalim')
         ax.legend(fontsize=8)
     names = ', '.join(f"{p['name']} {p['fitted']:.3g}" for p in report['parameters'])
-    fig.suptitle(f"fish fit ({report['method']}): {names}; RMS relative error "
-                 f"{100 * report['rms_relative_error_before']:.1f} % -> "
-                 f"{100 * report['rms_relative_error_after']:.1f} %", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    title = (f"fish fit ({report['method']}): {names}; RMS relative error "
+             f"{100 * report['rms_relative_error_before']:.1f} % -> "
+             f"{100 * report['rms_relative_error_after']:.1f} %")
+    return save_figure(fig, output, title)

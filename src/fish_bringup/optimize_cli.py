@@ -17,6 +17,7 @@ from fish_dynamics_sim.errors import SimError
 from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.figures import save_figure
 from fish_msgs_py.gait import FIELDS, GaitCommand, read_gait_text
 from fish_msgs_py.parameter_file import write_parameter_file
 from fish_msgs_py.robot import RobotError, load_robot
@@ -196,10 +197,7 @@ def plot_optimize(result, output, robot):
     if b.get_legend_handles_labels()[0]:
         b.legend(fontsize=8)
     base_v, best_v = result.base_value, result.best_value
-    fig.suptitle(f'fish optimize {result.objective.text}: {_num(base_v)} -> {_num(best_v)}'
-                 f' in {result.evaluations} evaluations', fontsize=10)
-    fig.tight_layout()
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    title = (f'fish optimize {result.objective.text}: {_num(base_v)} -> {_num(best_v)}'
+             f' in {result.evaluations} evaluations')
+    return save_figure(fig, output, title)
 

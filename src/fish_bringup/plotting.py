@@ -5,6 +5,7 @@ import numpy as np
 from fish_cpg.body_wave import lateral_displacement, max_amplitude, tail_displacement
 from fish_cpg.generator import GaitGenerator
 from fish_cpg.motions import classify
+from fish_msgs_py.figures import save_figure
 
 
 def _pyplot():
@@ -70,13 +71,9 @@ def plot_body_curve(gait, output, title=None, frames=20, cycles=3, robot=None):
     ax_tail.legend(loc='upper right', fontsize=8)
 
     label = title or classify(gait)
-    fig.suptitle(f'{label}: B={gait.B:g}, M={gait.M:g}, R={gait.R:g}, k={gait.k:.4g}, '
-                 f'f={gait.frequency:g} Hz, c=({gait.c0:g}, {gait.c1:g}, {gait.c2:g}), '
-                 f'class: {classify(gait)}', fontsize=10)
-    fig.tight_layout()
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    return save_figure(fig, output, f'{label}: B={gait.B:g}, M={gait.M:g}, R={gait.R:g}, '
+                       f'k={gait.k:.4g}, f={gait.frequency:g} Hz, c=({gait.c0:g}, {gait.c1:g}, '
+                       f'{gait.c2:g}), class: {classify(gait)}')
 
 
 def _fit(gen, b, m, phi):

@@ -16,6 +16,7 @@ import numpy as np
 
 from fish_bringup.errors import BringupError
 from fish_msgs_py import bags, contract
+from fish_msgs_py.figures import save_figure
 from fish_msgs_py.units import header_seconds
 
 TARGETS = f'{contract.NAMESPACE}/{contract.TOPIC_JOINT_TARGETS}'
@@ -134,10 +135,7 @@ def plot_replay(result, rec, topic, t0, output):
     ax.set_ylabel('tank y (m)')
     ax.set_title('replay through the sim', fontsize=10)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    return save_figure(fig, output)
 
 
 def describe(report):

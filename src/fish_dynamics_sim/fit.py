@@ -44,7 +44,7 @@ from fish_dynamics_sim.model import (
     body_setting,
     build_model,
 )
-from fish_dynamics_sim.offline import wall_contact_time
+from fish_dynamics_sim.offline import parse_range, wall_contact_time
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.errors import GaitCommandError, ParameterFileError
@@ -328,15 +328,7 @@ def parse_free(text, base_model, robot=None):
         start = _link_value(base_model, robot, text, *body)
         valid_lo, valid_hi = BODY_FITTABLE[body[0]]
     if sep:
-        lo_text, colon, hi_text = bounds.partition(':')
-        try:
-            if not colon:
-                raise ValueError
-            lo, hi = float(lo_text), float(hi_text)
-        except ValueError:
-            raise FitError(f'--free {text!r}: give NAME=LO:HI, e.g. C_D=0.05:2') from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise FitError(f'--free {text!r}: LO must be below HI (both finite)')
+        lo, hi = parse_range(text, bounds, '--free', 'C_D=0.05:2', FitError)
         if lo < valid_lo or hi > valid_hi:
             raise FitError(f'--free {text!r}: {name} must stay within '
                            f'{valid_lo:g}:{valid_hi:g}')

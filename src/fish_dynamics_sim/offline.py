@@ -61,6 +61,21 @@ def parse_assignment(text):
         raise OfflineError(f'expected NAME=VALUE, received {text!r}') from None
 
 
+def parse_range(text, spec, option, example, error=OfflineError):
+    """(LO, HI) of the ``LO:HI`` part ``spec`` of an option's ``NAME=LO:HI`` ``text``: both
+    finite, LO < HI; else ``error`` naming the option, the text and an ``example``."""
+    lo_text, colon, hi_text = spec.partition(':')
+    try:
+        if not colon:
+            raise ValueError
+        lo, hi = float(lo_text), float(hi_text)
+    except ValueError:
+        raise error(f'{option} {text!r}: give NAME=LO:HI, e.g. {example}') from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise error(f'{option} {text!r}: LO must be below HI (both finite)')
+    return lo, hi
+
+
 def parse_vary(text, names=None):
     """``NAME=START:STOP:COUNT`` -> (name, values) (COUNT evenly spaced values, ends in).
 

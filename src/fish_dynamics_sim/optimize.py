@@ -24,7 +24,7 @@ from fish_dynamics_sim.cluster import BatchJob, Runner, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.errors import OfflineError, OptimizeError
 from fish_dynamics_sim.model import build_model
-from fish_dynamics_sim.offline import _metrics
+from fish_dynamics_sim.offline import _metrics, parse_range
 from fish_dynamics_sim.simulator import DEFAULT_DT, Simulator, run_chunked
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.errors import GaitCommandError
@@ -114,20 +114,12 @@ class Bound:
 def parse_bound(text):
     """The :class:`Bound` of ``--vary NAME=LO:HI``: a gait field of :data:`SEARCHABLE`,
     both ends valid values of it and LO < HI."""
-    name, sep, rng = text.partition('=')
+    name, _, rng = text.partition('=')
     name = name.strip()
     if name not in SEARCHABLE:
         raise OptimizeError(f'--vary {text!r}: {name!r} cannot be searched; searchable gait '
                             f'fields: {", ".join(SEARCHABLE)}')
-    lo_text, colon, hi_text = rng.partition(':')
-    try:
-        if not (sep and colon):
-            raise ValueError
-        lo, hi = float(lo_text), float(hi_text)
-    except ValueError:
-        raise OptimizeError(f'--vary {text!r}: give NAME=LO:HI, e.g. M=1:6') from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise OptimizeError(f'--vary {text!r}: LO must be below HI (both finite)')
+    lo, hi = parse_range(text, rng, '--vary', 'M=1:6', OptimizeError)
     spec = FIELDS[name]
     try:
         spec.check(int(lo) if spec.kind is int else lo)

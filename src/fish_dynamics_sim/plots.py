@@ -8,6 +8,8 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from fish_msgs_py.figures import save_figure  # noqa: E402
+
 
 def plot_trajectory(result, output, outlines_every_s=1.0):
     """Trajectory in the tank with body outlines (Fig. 16/21 style), speed and yaw rate,
@@ -80,10 +82,7 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
     ax.set_xlabel('swimming cycle')
     ax.set_ylabel('angular impulse (mN m s, CCW +)')
     ax.set_title('(d) angular impulse per cycle (cf. Fig. 15)', fontsize=9)
-    fig.tight_layout()
-    fig.savefig(output, dpi=100)
-    plt.close(fig)
-    return output
+    return save_figure(fig, output, dpi=100)
 
 
 def plot_sweep(rows, varies, output, label='', grid=False):
@@ -111,11 +110,7 @@ def plot_sweep(rows, varies, output, label='', grid=False):
             else 'no metrics (no contact-free cycle)')
             + (f'; {int(np.sum(~np.isfinite(speed)))} without' if 0 < measured.size < speed.size
                else ''), fontsize=9)
-    fig.suptitle(f'sweep {label}', fontsize=10)
-    fig.tight_layout()
-    fig.savefig(output, dpi=100)
-    plt.close(fig)
-    return output
+    return save_figure(fig, output, f'sweep {label}', dpi=100)
 
 
 def _values(rows, key):
@@ -135,11 +130,7 @@ def _plot_grid(rows, varies, output, label):
         ax.set_xlabel(nx)
         ax.set_ylabel(ny)
         ax.set_title(title, fontsize=9)
-    fig.suptitle(f'sweep {label}: {nx} x {ny}', fontsize=10)
-    fig.tight_layout()
-    fig.savefig(output, dpi=100)
-    plt.close(fig)
-    return output
+    return save_figure(fig, output, f'sweep {label}: {nx} x {ny}', dpi=100)
 
 
 def _cell_edges(values):

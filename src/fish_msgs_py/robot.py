@@ -100,6 +100,12 @@ class Tank:
         return (0.5 * self.length_m, 0.5 * self.width_m)
 
 
+def _per_link(field, doc):
+    """A read-only property of :class:`Robot`: the ``field`` of each of its links, head
+    first."""
+    return property(lambda robot: tuple(getattr(link, field) for link in robot.links), doc=doc)
+
+
 @dataclass(frozen=True)
 class Robot:
     """A fish: links head first, joints head to tail, head markers, and its tank.
@@ -124,22 +130,11 @@ class Robot:
     def n_joints(self):
         return len(self.joints)
 
-    @property
-    def lengths_m(self):
-        """Full link lengths, head first (the sim's ``lengths_m``)."""
-        return tuple(link.length_m for link in self.links)
-
-    @property
-    def masses_kg(self):
-        return tuple(link.mass_kg for link in self.links)
-
-    @property
-    def height_m(self):
-        return tuple(link.height_m for link in self.links)
-
-    @property
-    def width_m(self):
-        return tuple(link.width_m for link in self.links)
+    lengths_m = _per_link('length_m', "Full link lengths, m, head first (the sim's "
+                          '``lengths_m``).')
+    masses_kg = _per_link('mass_kg', 'Link masses, kg, head first.')
+    height_m = _per_link('height_m', 'Link height semi-axes, m, head first.')
+    width_m = _per_link('width_m', 'Link width semi-axes, m, head first.')
 
     @property
     def head_length_m(self):
@@ -232,11 +227,17 @@ def _number(value, where, positive=True):
 def _mapping(value, where, allowed):
     if not isinstance(value, dict):
         raise RobotError(f'{where} must be a mapping, received {type(value).__name__}')
-    unknown = set(value) - set(allowed)
-    if unknown:
-        raise RobotError(f'{where} has unknown key(s) {sorted(unknown)}; known: '
-                         f'{", ".join(allowed)}')
+    check_keys(value, allowed, where, RobotError)
     return value
+
+
+def check_keys(mapping, allowed, where, error, what='key'):
+    """Raise ``error`` when ``mapping`` has keys outside ``allowed``, naming ``where``, the
+    unknown keys and the known ones (``what``: the word for a key, e.g. ``field``)."""
+    unknown = set(mapping) - set(allowed)
+    if unknown:
+        raise error(f'{where} has unknown {what}(s) {sorted(unknown)}; known: '
+                    f'{", ".join(allowed)}')
 
 
 def robot_from_mapping(data, source='robot description'):

@@ -15,6 +15,7 @@ import numpy as np
 from fish_cpg.generator import GaitGenerator
 from fish_dynamics_sim.model import FishModel
 from fish_dynamics_sim.simulator import Simulator, drop_first, join
+from fish_msgs_py.figures import save_figure
 from fish_msgs_py.gait import DEFAULT_GAIT, GaitCommand
 from fish_pilot.pilot import Pilot
 
@@ -286,7 +287,4 @@ def plot_flight(result, output, title=''):
     ax2.step(cmd_t, fs, where='post', color='tab:purple', lw=0.8)
     ax2.set_ylabel('frequency (Hz; 0: stopped)', color='tab:purple')
     ax.set_title('gait commands of the pilot', fontsize=9)
-    fig.tight_layout()
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    return save_figure(fig, output)

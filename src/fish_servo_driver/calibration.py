@@ -15,6 +15,7 @@ import numpy as np
 import yaml
 
 from fish_msgs_py import contract
+from fish_msgs_py.robot import check_keys
 from fish_servo_driver.errors import CalibrationError
 
 #: us per rad of a common 180-degree servo (500-2500 us over pi rad).
@@ -138,10 +139,7 @@ class Calibration:
         for i, (name, values) in enumerate(data['joints'].items()):
             if not isinstance(values, dict):
                 raise CalibrationError(f'{source}: {name} must map fields to values')
-            unknown = set(values) - set(ARRAY_FIELDS)
-            if unknown:
-                raise CalibrationError(f'{source}: {name} has unknown field(s) '
-                                       f'{sorted(unknown)}; known: {", ".join(ARRAY_FIELDS)}')
+            check_keys(values, ARRAY_FIELDS, f'{source}: {name}', CalibrationError, 'field')
             joints[str(name)] = _joint(name, {'channel': i, **values})
         return cls(joints)
 

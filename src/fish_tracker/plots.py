@@ -9,6 +9,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from fish_msgs_py.figures import save_figure  # noqa: E402
 from fish_tracker.trajectory import clean_track, smoothed_rates  # noqa: E402
 
 
@@ -66,10 +67,7 @@ def plot_track(track, analysis, output, title='', reference=None, tank=(3.0, 2.0
     ax2.set_ylabel('yaw rate (deg/s, CCW +)', color='tab:red')
     ax.legend(fontsize=8, loc='upper left')
     ax.set_title('speed and yaw rate', fontsize=9)
-    fig.tight_layout()
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    return save_figure(fig, output)
 
 
 def plot_midlines(report, output, lag_key='lag_s'):
@@ -119,9 +117,6 @@ def plot_midlines(report, output, lag_key='lag_s'):
         twin.axhline(1.0, color='tab:red', lw=0.8, ls=':')
         twin.set_ylabel('amplitude ratio', color='tab:red')
         twin.set_ylim(0, max(1.2, np.nanmax(ratio) * 1.1 if np.isfinite(ratio).any() else 1))
-    fig.suptitle(f'{Path(report["source"]).name}: {report["measured"]} against '
-                 f'{report["commanded"]}', fontsize=10)
-    fig.tight_layout()
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    title = (f'{Path(report["source"]).name}: {report["measured"]} against '
+             f'{report["commanded"]}')
+    return save_figure(fig, output, title)
