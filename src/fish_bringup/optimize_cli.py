@@ -6,18 +6,20 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from fish_bringup.errors import fail as _fail
-from fish_bringup.offline_cli import interruptible, model_settings
+from fish_bringup.offline_args import interruptible, model_settings
 from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
 from fish_dynamics_sim import optimize as O
 from fish_dynamics_sim.cluster import Runner, SchedulerError, parse_scheduler
 from fish_dynamics_sim.errors import SimError
+from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT, SimulationError
 from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.figures import save_figure
 from fish_msgs_py.gait import FIELDS, GaitCommand, read_gait_text
+from fish_msgs_py.parameter_file import write_parameter_file
 from fish_msgs_py.robot import RobotError, load_robot
 
 
@@ -45,7 +47,7 @@ def main(args):
         robot = load_robot(args.robot)
         settings = model_settings(args)
         settings.setdefault('walls', 0.0)  # open water: a wall would end a fast swim
-        model = offline.build_model(settings, robot)
+        model = build_model(settings, robot)
         base = GaitCommand.parse(read_gait_text(args.gait)).resolve()
         bounds = [O.parse_bound(v) for v in args.vary]
         objective = O.parse_objective(args.objective)
@@ -85,14 +87,14 @@ def main(args):
     paths = [out / 'optimize.json']
     if found:
         paths.insert(0, out / 'best_gait.yaml')
-        (out / 'best_gait.yaml').write_text(
-            f'# fish optimize: {objective.text} = {result.best_value} ({args.gait}: '
+        write_parameter_file(
+            out / 'best_gait.yaml', best,
+            comment=f'fish optimize: {objective.text} = {result.best_value} ({args.gait}: '
             f'{result.base_value})\n'
-            '# fish gait --file best_gait.yaml; fish-cpg --ros-args --params-file '
+            'fish gait --file best_gait.yaml; fish-cpg --ros-args --params-file '
             'best_gait.yaml;\n'
-            f'# fish simulate --gait best_gait.yaml --duration {args.duration:g}'
-            + ''.join(f' --set {k}={v:g}' for k, v in settings.items()) + '\n'
-            + yaml.safe_dump({'/**': {'ros__parameters': best}}, sort_keys=False))
+            f'fish simulate --gait best_gait.yaml --duration {args.duration:g}'
+            + ''.join(f' --set {k}={v:g}' for k, v in settings.items()))
     report = {
         'objective': objective.text, 'metric': objective.metric,
         'sense': {1: 'maximise', -1: 'minimise', 0: f'target {objective.target}'}[
@@ -195,10 +197,7 @@ def plot_optimize(result, output, robot):
     if b.get_legend_handles_labels()[0]:
         b.legend(fontsize=8)
     base_v, best_v = result.base_value, result.best_value
-    fig.suptitle(f'fish optimize {result.objective.text}: {_num(base_v)} -> {_num(best_v)}'
-                 f' in {result.evaluations} evaluations', fontsize=10)
-    fig.tight_layout()
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    title = (f'fish optimize {result.objective.text}: {_num(base_v)} -> {_num(best_v)}'
+             f' in {result.evaluations} evaluations')
+    return save_figure(fig, output, title)
 

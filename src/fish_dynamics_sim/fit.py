@@ -34,15 +34,23 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-from fish_dynamics_sim.cluster import Runner, SimulationFailed, kernel_of
+from fish_dynamics_sim.cluster import BatchJob, Runner, SimulationFailed, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
 from fish_dynamics_sim.errors import FitError
-from fish_dynamics_sim.offline import build_model, wall_contact_time
+from fish_dynamics_sim.model import (
+    MODEL_PARAMETERS,
+    SERVO_PARAMETERS,
+    apply_body_settings,
+    body_setting,
+    build_model,
+)
+from fish_dynamics_sim.offline import parse_range, wall_contact_time
 from fish_dynamics_sim.simulator import DEFAULT_DT, DEFAULT_POSE
 from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
-from fish_msgs_py.errors import GaitCommandError
+from fish_msgs_py.errors import GaitCommandError, ParameterFileError
 from fish_msgs_py.gait import GaitCommand
 from fish_msgs_py.metrics import metrics_window, swimming_metrics
+from fish_msgs_py.parameter_file import parameter_file_text, read_parameter_file
 
 #: The metrics a case can hold, with the floor of their relative error (a measured speed of
 #: 0 m/s is compared on the scale of 1 cm/s, and so on).
@@ -306,8 +314,6 @@ def parse_free(text, base_model, robot=None):
     of :data:`BODY_FITTABLE`, LINK a link of ``robot``, default the prototype: e.g.
     ``mass_kg.tail``).
     """
-    from fish_dynamics_sim.offline import body_setting
-
     name, sep, bounds = text.partition('=')
     name = name.strip()
     body = body_setting(name)
@@ -322,15 +328,7 @@ def parse_free(text, base_model, robot=None):
         start = _link_value(base_model, robot, text, *body)
         valid_lo, valid_hi = BODY_FITTABLE[body[0]]
     if sep:
-        lo_text, colon, hi_text = bounds.partition(':')
-        try:
-            if not colon:
-                raise ValueError
-            lo, hi = float(lo_text), float(hi_text)
-        except ValueError:
-            raise FitError(f'--free {text!r}: give NAME=LO:HI, e.g. C_D=0.05:2') from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise FitError(f'--free {text!r}: LO must be below HI (both finite)')
+        lo, hi = parse_range(text, bounds, '--free', 'C_D=0.05:2', FitError)
         if lo < valid_lo or hi > valid_hi:
             raise FitError(f'--free {text!r}: {name} must stay within '
                            f'{valid_lo:g}:{valid_hi:g}')
@@ -358,8 +356,8 @@ def _link_value(model, robot, text, field, link):
 
 
 def model_value(model, name):
-    from fish_dynamics_sim.offline import SERVO_PARAMETERS
-
+    """The value of the fittable parameter ``name`` in ``model`` (K_p, K_d and the servos'
+    limits: the mean over the joints, a limit that is off as 0)."""
     if name in ('K_p', 'K_d'):
         return float(np.mean(getattr(model, name)))
     if name in SERVO_PARAMETERS:
@@ -372,7 +370,9 @@ def model_value(model, name):
 
 class Evaluator:
     """The cases as one batch: ``metrics(values)`` simulates every case for each parameter
-    set in ``values`` (S, P) in one batched run and returns S lists of metric dicts."""
+    set in ``values`` (S, P) in one batched run and returns S lists, one entry a case: its
+    metrics (a dict), or None for a run not scored as a swim (its reason is kept in
+    :attr:`infeasible`)."""
 
     def __init__(self, cases, names, settings=None, robot=None, dt=DEFAULT_DT,
                  backend='auto', runner=None):
@@ -434,12 +434,12 @@ class Evaluator:
         windows = [(c.period, c.duration, c.end_s) for _ in per_set for c in self.cases]
         if self._tables is None:
             self._tables = self.runner.share(self.tables)
-        jobs = [dict(models=models[a:b], poses=poses[a:b], times=self.times,
-                     tables=self._tables, table_index=index[a:b], duration=self.duration,
-                     dt=self.dt, backend=self.backend, kernel=kernel_of(len(models)),
-                     record_dt=0.02, chunk_s=None, raise_on_error=False,
-                     catch_simulation_error=True, numba_threads=self.runner.numba_threads,
-                     reduce=case_metrics, reduce_args=(windows[a:b],))
+        jobs = [BatchJob(models=models[a:b], poses=poses[a:b], times=self.times,
+                         tables=self._tables, table_index=index[a:b], duration=self.duration,
+                         dt=self.dt, backend=self.backend, kernel=kernel_of(len(models)),
+                         record_dt=0.02, chunk_s=None, raise_on_error=False,
+                         catch_simulation_error=True, numba_threads=self.runner.numba_threads,
+                         reduce=case_metrics, reduce_args=(windows[a:b],))
                 for a, b in self.runner.split(len(models))]
         parts = self.runner.map(simulate_batch, jobs)
         if any(isinstance(p, SimulationFailed) for p in parts):  # as the whole batch would
@@ -504,6 +504,7 @@ def residuals(cases, results):
 
 
 def rms(r, cases):
+    """The root mean square of the residuals ``r``, each case weighted as in the cost."""
     total = sum(c.weight * len(c.measured) for c in cases)
     return float(math.sqrt(float(np.sum(r * r)) / total))
 
@@ -687,20 +688,16 @@ def model_yaml(result, settings=None):
     """The fitted model as a ROS parameter file for fish-sim (also ``fish simulate --model``):
     the fixed ``--set`` values and the fitted ones."""
     # typed as fish-sim declares them (walls is a bool there)
-    from fish_dynamics_sim.offline import body_setting
-
     params = {k: (bool(v) if k == 'walls' else float(v)) for k, v in (settings or {}).items()
               if not body_setting(k)}
     for p, v in zip(result.parameters, result.fitted, strict=True):
         if not body_setting(p.name):  # per-link values go to the robot file (robot_yaml)
             params[p.name] = float(v)
-    return yaml.safe_dump({'/**': {'ros__parameters': params}}, sort_keys=False)
+    return parameter_file_text(params)
 
 
 def body_values(result, settings=None):
     """{FIELD.LINK: value} of the fixed and fitted per-link body values (empty: none)."""
-    from fish_dynamics_sim.offline import body_setting
-
     out = {k: float(v) for k, v in (settings or {}).items() if body_setting(k)}
     out.update({p.name: float(v) for p, v in zip(result.parameters, result.fitted, strict=True)
                 if body_setting(p.name)})
@@ -710,8 +707,6 @@ def body_values(result, settings=None):
 def robot_yaml(robot, values):
     """A robot file: ``robot`` with the per-link ``values`` ({FIELD.LINK: value}) in place
     of its own (``--robot FILE`` of every node and tool takes it)."""
-    from fish_dynamics_sim.offline import apply_body_settings
-
     fitted = apply_body_settings(values, robot)
     data = {'name': f'{fitted.name}_fitted',
             'links': [{'name': link.name, 'length_m': link.length_m, 'mass_kg': link.mass_kg,
@@ -728,23 +723,19 @@ def robot_yaml(robot, values):
 
 
 def read_model_file(path):
-    """{name: value} of the model parameters in a ROS parameter file (as model.yaml)."""
-    from fish_dynamics_sim.offline import MODEL_PARAMETERS
+    """{name: value} of the model parameters (:data:`MODEL_PARAMETERS`) in a ROS parameter
+    file (as model.yaml), every node section's; other parameters are left out.
 
+    Raises:
+        FitError: the file cannot be read, is not a parameter file, a model parameter is not
+            a finite number, or it holds parameters but no model parameter.
+    """
     try:
-        with open(path) as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise FitError(f'{path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise FitError(f'{path}: not YAML: {exc}') from None
-    if not isinstance(data, dict):
-        raise FitError(f'{path}: a ROS parameter file maps a node name to ros__parameters')
+        sections = read_parameter_file(path)
+    except ParameterFileError as exc:
+        raise FitError(str(exc)) from None
     out, seen = {}, 0
-    for node, body in data.items():
-        params = body.get('ros__parameters') if isinstance(body, dict) else None
-        if not isinstance(params, dict):
-            raise FitError(f'{path}: {node!r} has no ros__parameters mapping')
+    for params in sections.values():
         seen += len(params)
         for k, v in params.items():
             if k in MODEL_PARAMETERS:

@@ -20,18 +20,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fish_dynamics_sim.cluster import Runner, kernel_of
+from fish_dynamics_sim.cluster import BatchJob, Runner, kernel_of
 from fish_dynamics_sim.cluster import simulate as simulate_batch
-from fish_dynamics_sim.errors import OptimizeError
-from fish_dynamics_sim.offline import (
-    DEFAULT_TARGET_RATE_HZ,
-    OfflineError,
-    _metrics,
-    build_model,
-    run_chunked,
-)
-from fish_dynamics_sim.simulator import DEFAULT_DT, Simulator
-from fish_dynamics_sim.targets import TargetError, gait_targets
+from fish_dynamics_sim.errors import OfflineError, OptimizeError
+from fish_dynamics_sim.model import build_model
+from fish_dynamics_sim.offline import _metrics, parse_range
+from fish_dynamics_sim.simulator import DEFAULT_DT, Simulator, run_chunked
+from fish_dynamics_sim.targets import DEFAULT_TARGET_RATE_HZ, TargetError, gait_targets
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import FIELDS
 from fish_msgs_py.metrics import STRAIGHT_HEADING_CHANGE_DEG
@@ -82,6 +77,8 @@ class Objective:
 
 
 def parse_objective(text):
+    """The :class:`Objective` of ``--objective``: a name of :data:`OBJECTIVES` (a metric and
+    its sense), or ``NAME=VALUE``, a metric of :data:`TARGETABLE` brought to VALUE."""
     name, sep, target = text.partition('=')
     name = name.strip()
     if sep:
@@ -115,21 +112,14 @@ class Bound:
 
 
 def parse_bound(text):
-    """``NAME=LO:HI`` of a gait field."""
-    name, sep, rng = text.partition('=')
+    """The :class:`Bound` of ``--vary NAME=LO:HI``: a gait field of :data:`SEARCHABLE`,
+    both ends valid values of it and LO < HI."""
+    name, _, rng = text.partition('=')
     name = name.strip()
     if name not in SEARCHABLE:
         raise OptimizeError(f'--vary {text!r}: {name!r} cannot be searched; searchable gait '
                             f'fields: {", ".join(SEARCHABLE)}')
-    lo_text, colon, hi_text = rng.partition(':')
-    try:
-        if not (sep and colon):
-            raise ValueError
-        lo, hi = float(lo_text), float(hi_text)
-    except ValueError:
-        raise OptimizeError(f'--vary {text!r}: give NAME=LO:HI, e.g. M=1:6') from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise OptimizeError(f'--vary {text!r}: LO must be below HI (both finite)')
+    lo, hi = parse_range(text, rng, '--vary', 'M=1:6', OptimizeError)
     spec = FIELDS[name]
     try:
         spec.check(int(lo) if spec.kind is int else lo)
@@ -203,7 +193,13 @@ class GaitEvaluator:
                             DEFAULT_TARGET_RATE_HZ, link_lengths=self.model.body.lengths_m[1:])
 
     def run(self, gaits, keep=False):
-        """[(metrics or None, violation)] per gait (and the trajectory with ``keep``)."""
+        """(metrics or None, violation, why not feasible or '') of every gait, in order.
+
+        A gait outside the joint limits is not simulated (its violation > 0); one the chain
+        cannot follow has the violation :data:`INFEASIBLE`. With ``keep`` the gaits are run
+        in this process and ``(rows, trajectory, index)`` is returned: ``index`` lists the
+        gaits that were simulated, in the trajectory's fish order.
+        """
         out = [None] * len(gaits)
         tables, index, times = [], [], None
         for i, gait in enumerate(gaits):
@@ -230,13 +226,14 @@ class GaitEvaluator:
             rows = candidate_metrics(traj, [gaits[i] for i in index], self.duration)
         elif index:
             tables = np.stack(tables)
-            jobs = [dict(models=[self.model] * (b - a), poses=self.pose, times=times,
-                         tables=tables[a:b], table_index=np.arange(b - a),
-                         duration=self.duration, dt=self.dt, backend=self.backend,
-                         kernel=kernel_of(len(index)), record_dt=0.01,
-                         chunk_s=max(1.0, self.duration / 20), raise_on_error=False,
-                         numba_threads=self.runner.numba_threads, reduce=candidate_metrics,
-                         reduce_args=([gaits[i] for i in index[a:b]], self.duration))
+            jobs = [BatchJob(models=[self.model] * (b - a), poses=self.pose, times=times,
+                             tables=tables[a:b], table_index=np.arange(b - a),
+                             duration=self.duration, dt=self.dt, backend=self.backend,
+                             kernel=kernel_of(len(index)), record_dt=0.01,
+                             chunk_s=max(1.0, self.duration / 20), raise_on_error=False,
+                             numba_threads=self.runner.numba_threads,
+                             reduce=candidate_metrics,
+                             reduce_args=([gaits[i] for i in index[a:b]], self.duration))
                     for a, b in self.runner.split(len(index))]
             rows = [r for part in self.runner.map(simulate_batch, jobs) for r in part]
         if index:
@@ -298,7 +295,11 @@ def reason_kind(why):
 def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=None,
              duration=12.0, max_evaluations=400, seed=1, dt=DEFAULT_DT, backend='auto',
              progress=None, popsize=None, runner=None):
-    """CMA-ES over the ``bounds`` (a unit box, integers rounded) from the base gait.
+    """CMA-ES over the ``bounds`` (a unit box, integers rounded) from the base gait (one
+    field alone: a batched zoom, as CMA-ES needs two); Ctrl-C ends it with the best so far.
+
+    Returns an :class:`OptimizeResult`: the best gait and value (None when no candidate was
+    feasible), the base's, every evaluation's history and the reasons of the infeasible.
 
     ``runner``: a :class:`~fish_dynamics_sim.cluster.Runner` cutting each population into
     tasks over Dask (default: serial, in this process); the search is the same either way.
