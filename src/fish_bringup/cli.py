@@ -608,7 +608,7 @@ def _add_scheduler_arguments(p, what):
 
 
 def _model_parameters():
-    from fish_dynamics_sim.offline import MODEL_PARAMETERS
+    from fish_dynamics_sim.model import MODEL_PARAMETERS
 
     return MODEL_PARAMETERS
 
