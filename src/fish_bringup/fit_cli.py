@@ -120,8 +120,13 @@ def _recorded_case(label, track, period, gait=None, targets=None, t0=None, end=N
     if duration < 4 * period:
         raise F.FitError(f'{label}: {duration:.1f} s tracked is under four periods '
                          f'({period:g} s each): record a longer run')
-    contact = wall_contact(robot or load_robot(None), tr, track['x'], track['y'],
-                           track['yaw'])
+    from fish_tracker.errors import TrackerError
+
+    try:
+        contact = wall_contact(robot or load_robot(None), tr, track['x'], track['y'],
+                               track['yaw'])
+    except TrackerError as exc:
+        raise F.FitError(f'{label}: {exc}') from None
     try:
         measured = F.run_metrics(tr, track['x'], track['y'], track['yaw'], period, duration,
                                  contact_s=contact)

@@ -40,6 +40,7 @@ from fish_bringup.errors import BringupError
 from fish_bringup.processes import (
     NODE_MODULES,
     ExecutableNotFoundError,
+    end_group,
     find_executable,
     forward_output,
     node_command_args,
@@ -346,10 +347,13 @@ class Orchestrator:
         from fish_dynamics_sim.dynamics_numba import COMPILE_S
 
         expected = max(COMPILE_S.values())
+        compiling = dict(self.compiling)  # one copy: the log threads change the dict
+        if not compiling:
+            return f'[fish up] not ready yet ({", ".join(sorted(missing)) or "topics"} missing)'
         parts = [f'{name} has compiled its numba kernels for {now - began:.0f} s (about '
                  f'{expected} s on a quiet 2-core machine; a first start after an install '
-                 'only)' for name, began in sorted(self.compiling.items())]
-        wait = max(began + COMPILE_WAIT_S for began in self.compiling.values()) - now
+                 'only)' for name, began in sorted(compiling.items())]
+        wait = max(began + COMPILE_WAIT_S for began in compiling.values()) - now
         return (f'[fish up] not ready yet ({", ".join(sorted(missing)) or "topics"} missing): '
                 + '; '.join(parts) + f'; waiting for it up to {wait:.0f} s more (Ctrl-C stops)')
 
@@ -363,6 +367,7 @@ class Orchestrator:
             code = m.proc.poll()
             if code is None or self.stopping.is_set():
                 continue
+            end_group(m.proc)  # its children too, before its group id is free
             now = time.monotonic()
             while m.restarts and now - m.restarts[0] > self.restart_window:
                 m.restarts.popleft()

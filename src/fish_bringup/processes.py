@@ -185,15 +185,27 @@ def group_alive(proc):
     return True
 
 
+def end_group(proc):
+    """SIGKILL what is left of the group of ``proc``, a leader found dead (its children, e.g.
+    a compile it started). Call it as soon as the leader is reaped: the group's id cannot be
+    taken by another process while a member lives, but once it is empty it can."""
+    if proc.poll() is not None:
+        _signal(proc, signal.SIGKILL)
+
+
 def stop_all(procs, timeout=3.0, term_timeout=1.5):
     """Stop processes together, each with its process group (the children it started):
     SIGINT to all, then SIGTERM, then SIGKILL to the groups with a process left.
 
+    A process reaped before the call is passed over (its group was ended when it was found
+    dead, :func:`end_group`): its id may since belong to another process's group.
+
     Returns the exit codes, in order.
     """
+    unreaped = [p for p in procs if p.returncode is None]
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, term_timeout),
                       (signal.SIGKILL, 2.0)):
-        alive = [p for p in procs if group_alive(p)]
+        alive = [p for p in unreaped if group_alive(p)]
         if not alive:
             break
         for p in alive:

@@ -472,7 +472,10 @@ def case_metrics(traj, windows):
             out.append('went non-finite')
             continue
         contact = wall_contact_time(traj, f)
-        if contact is not None:  # not a free swim: not one to compare with a measured one
+        if contact is not None and (end is None or contact < end):
+            # not a free swim over the window compared: not one to compare with a measured one
+            # (a contact after the end of a measured swim's window, which stopped at its own
+            # contact, is outside what is compared)
             out.append(f'touched a wall at {contact:.2f} s')
             continue
         try:

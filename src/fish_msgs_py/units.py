@@ -32,9 +32,17 @@ def yaw_of(q):
 
 
 def wrap_angle(angle):
-    """``angle`` (rad; a number or a numpy array) wrapped to [-pi, pi): the suite's one
-    angle wrap (headings, joint angles from the camera, turns)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    """``angle`` (rad; a number or a numpy array) wrapped to [-pi, pi], the nearest remainder
+    of 2 pi (IEEE ``remainder``: an odd multiple of pi keeps its sign, so a heading of pi,
+    180 degrees, stays +pi): the suite's one angle wrap (headings, joint angles from the
+    camera, turns)."""
+    if isinstance(angle, (int, float)):
+        return math.remainder(angle, 2.0 * math.pi)
+    import numpy as np
+
+    angle = np.asarray(angle, dtype=float)
+    # round half to even, as remainder does: the same value for every element
+    return angle - 2.0 * math.pi * np.round(angle / (2.0 * math.pi))
 
 
 def yaw_quaternion(yaw):

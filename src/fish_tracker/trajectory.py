@@ -180,6 +180,11 @@ def body_outline(robot, x, y, yaw, angles=None):
     return out
 
 
+#: How far outside its tank a tracked head may be (tracking noise), m; further: the track is
+#: in another frame (another rig, a centred origin), which is refused, not taken for a contact.
+OUTSIDE_TANK_M = 0.05
+
+
 def wall_contact(robot, t, x, y, yaw, angles=None):
     """When the tracked fish first touched a wall of ``robot``'s tank, s (None: never).
 
@@ -187,11 +192,25 @@ def wall_contact(robot, t, x, y, yaw, angles=None):
     link (``width_m``), touches when it comes within
     :data:`~fish_msgs_py.metrics.WALL_TOUCH_M` of a wall; samples with a NaN pose are
     passed over.
+
+    Raises:
+        TrackerError: a head more than :data:`OUTSIDE_TANK_M` outside the tank: the track
+            is in another frame than the robot file's tank (not a contact).
     """
     t, x, y, yaw = (np.asarray(a, dtype=float) for a in (t, x, y, yaw))
     ok = np.isfinite(t) & np.isfinite(x) & np.isfinite(y) & np.isfinite(yaw)
     if not ok.any():
         return None
+    length, width = robot.tank.size
+    outside = ok & ((x < -OUTSIDE_TANK_M) | (x > length + OUTSIDE_TANK_M)
+                    | (y < -OUTSIDE_TANK_M) | (y > width + OUTSIDE_TANK_M))
+    if outside.any():  # not a contact: the track is not in this tank's frame
+        k = int(np.flatnonzero(outside)[0])
+        raise TrackerError(
+            f'the track is not in the tank of the robot file ({length:g} x {width:g} m, '
+            f'origin at a corner): its head is at ({x[k]:.3f}, {y[k]:.3f}) m at t = '
+            f'{t[k]:.2f} s, outside it; give the robot file of your rig (--robot FILE), or '
+            'a track in its tank frame')
     points = body_outline(robot, x[ok], y[ok], yaw[ok],
                           None if angles is None else np.asarray(angles, float)[ok])
     widths = np.asarray(robot.width_m, dtype=float)

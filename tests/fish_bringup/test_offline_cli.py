@@ -28,7 +28,7 @@ def test_simulate_json_prints_the_design_keys_and_writes_its_files(tmp_path):
     assert DESIGN_KEYS <= set(metrics)
     assert metrics['turning_radius_m'] is None  # straight
     assert 0.05 < metrics['mean_speed_m_s'] < 0.5 and metrics['duration_s'] == 20
-    for name in ('trajectory.csv', 'metrics.json', 'trajectory.png'):
+    for name in ('trajectory.csv', 'metrics.json'):  # no trajectory.png unless --plot
         assert (tmp_path / 'run' / name).stat().st_size > 500
     header = (tmp_path / 'run' / 'trajectory.csv').read_text().splitlines()[0]
     assert header.startswith('t_s,cm_x_m,cm_y_m,head_x_m') and 'joint_5_torque_N_m' in header

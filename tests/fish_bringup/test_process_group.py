@@ -84,3 +84,25 @@ def test_stop_all_stops_the_grandchild_too(fake_node, ignore_sigint):
     codes = stop_all([proc], timeout=5.0, term_timeout=5.0)
     assert codes[0] is not None
     assert _gone(grandchild), f'the grandchild {grandchild} still runs'
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='reads /proc')
+def test_a_leader_found_dead_has_what_is_left_of_its_group_ended(fake_node):
+    from fish_bringup.processes import end_group
+
+    proc, grandchild = fake_node(True)
+    os.kill(proc.pid, signal.SIGKILL)  # the node dies; its child lives on in its group
+    proc.wait()
+    assert _running(grandchild)
+    end_group(proc)  # as the orchestrator does on finding it dead
+    assert _gone(grandchild), f'the grandchild {grandchild} still runs'
+
+
+def test_stop_all_passes_over_a_process_reaped_before_it(monkeypatch):
+    # its id may belong to another process's group by now: no signal may go to that group
+    proc = subprocess.Popen([sys.executable, '-c', 'pass'], start_new_session=True)
+    assert proc.wait(60) == 0
+    signalled = []
+    monkeypatch.setattr(os, 'killpg', lambda pid, sig: signalled.append((pid, sig)))
+    assert stop_all([proc]) == [0]
+    assert signalled == []

@@ -87,3 +87,15 @@ def test_wait_ready_ends_on_stop_while_the_sim_compiles():
     orch.visible_nodes = visible
     assert orch.wait_ready(timeout=30.0, stop=stop) is None
     assert clock.now < 30.0
+
+
+def test_the_progress_line_survives_the_compile_ending_as_it_is_written():
+    # the log thread deletes the entry when the sim says it compiled; the wait's own thread
+    # may be between its check and its line: the line then says only what is missing
+    lines = []
+    orch = quiet_orchestrator(lines, FakeClock())
+    orch._watch('sim', '[sim] ' + D.compiling_notice('serial'))
+    assert 'compiled its numba kernels' in orch.compile_progress(10.0, ['/fish/sim'])
+    orch._watch('sim', f'[sim] {D.COMPILED_NOTICE} (serial loop) in 27 s')
+    line = orch.compile_progress(11.0, ['/fish/sim'])
+    assert line == '[fish up] not ready yet (/fish/sim missing)'

@@ -192,6 +192,23 @@ def test_fit_does_not_score_a_simulated_swim_that_touched_a_wall():
     assert free['mean_speed_m_s'] == pytest.approx(0.135, rel=0.05) and not open_water.infeasible
 
 
+@pytest.mark.parametrize('end_s, scored', [(11.0, True), (12.0, False)])
+def test_fit_scores_a_swim_whose_wall_contact_comes_after_the_window_compared(end_s, scored):
+    # a measured swim cut at its own contact (end_s) against its simulated twin in the tank:
+    # the twin touches at about 11.4 s, after a window ending at 11 s but inside one to 12 s
+    gait = PRESETS['cruising_straight']
+    case = F.Case('tank', {'mean_speed_m_s': 0.13}, gait=gait, duration=16.0,
+                  period=gait.period, end_s=end_s)
+    c_d = F.model_value(build_model({}), 'C_D')
+    ev = F.Evaluator([case], ['C_D'], settings={'walls': 1.0})
+    (got,), = ev.metrics([[c_d]])
+    if scored:
+        assert got is not None and not ev.infeasible
+        assert got['mean_speed_m_s'] == pytest.approx(0.135, rel=0.05)
+    else:
+        assert got is None and ev.infeasible[0][2].startswith('touched a wall at 11.')
+
+
 def test_fit_fails_when_no_measured_swim_can_be_compared_at_the_end(tmp_path, capsys):
     table = tmp_path / 'runs.csv'
     table.write_text('gait,frequency,mean_speed_m_s,duration_s\ncruising_straight,1.0,0.13,16\n')
@@ -277,3 +294,15 @@ def test_analyze_of_a_free_track_is_unchanged_and_of_a_late_one_has_no_metrics(r
     assert overall['mean_speed_m_s'] is None and overall['turning_radius_m'] is None
     assert 'before a whole cycle' in overall['metrics_window']['reason']
     assert math.isclose(overall['metrics_window']['first_wall_contact_s'], 11.4, abs_tol=0.3)
+
+
+def test_a_track_outside_the_robots_tank_is_refused_not_taken_for_a_contact():
+    from fish_tracker.errors import TrackerError
+    from fish_tracker.trajectory import wall_contact
+
+    t = np.arange(0.0, 10.0, 0.1)
+    x, y, yaw = 0.05 * t - 0.8, np.zeros_like(t), np.zeros_like(t)  # a centred origin
+    with pytest.raises(TrackerError, match=r'not in the tank of the robot file.*--robot'):
+        wall_contact(ROBOT, t, x, y, yaw)
+    # the same swim in the tank's frame (origin at a corner) is free of the walls
+    assert wall_contact(ROBOT, t, x + 1.5, y + 1.0, yaw) is None

@@ -118,9 +118,13 @@ def test_a_whole_number_for_a_float_is_still_taken_once(cpg):
 def test_a_refused_gait_command_is_reported_once_as_a_gait_refusal(cpg):
     from std_msgs.msg import String
 
-    cpg._on_gait_command(String(data='{frequency: 0}'))
+    # a command the parser takes (driven_joints <= 64) but the cpg's parameters refuse
+    # (this robot has 5 joints): one refusal, of the command, not also one of a parameter
+    joints = len(cpg.robot.joints)
+    cpg._on_gait_command(String(data=f'{{driven_joints: {joints + 1}}}'))
     level, message, values = status(cpg)
     assert level == WARN and 'gait command refused' in message
+    assert 'driven_joints' in message
     assert values['commands_refused'] == '1' and values['parameters_refused'] == '0'
 
 

@@ -33,8 +33,9 @@ def test_the_yaw_of_a_tilted_quaternion_is_its_euler_yaw():
 @pytest.mark.parametrize('angle, wrapped', [
     (0.0, 0.0), (math.pi / 2, math.pi / 2), (3 * math.pi / 2, -math.pi / 2),
     (-3 * math.pi / 2, math.pi / 2), (7.0, 7.0 - 2 * math.pi), (-7.0, -7.0 + 2 * math.pi),
-    (math.pi, -math.pi)])
-def test_an_angle_wraps_to_the_half_open_circle(angle, wrapped):
+    (math.pi, math.pi), (-math.pi, -math.pi)])
+def test_an_angle_wraps_to_its_nearest_remainder_of_a_turn(angle, wrapped):
     assert wrap_angle(angle) == pytest.approx(wrapped, abs=1e-12)
-    array = wrap_angle(np.array([angle, angle + 4 * math.pi]))
+    assert wrap_angle(angle) == math.remainder(angle, 2 * math.pi)  # the pilot's old wrap
+    array = wrap_angle(np.array([angle, angle]))
     assert array == pytest.approx([wrapped, wrapped], abs=1e-9)
