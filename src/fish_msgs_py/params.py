@@ -6,6 +6,7 @@ Imports rclpy: nodes only.
 """
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -93,7 +94,18 @@ class FishNode(Node):
         if override is not None and value is not None and not ignore_override:
             declared = Parameter.Type.from_parameter_value(value)
             self._parameter_overrides[name] = as_declared_type(override, declared)
-        return super().declare_parameter(name, value, descriptor, ignore_override)
+        try:
+            return super().declare_parameter(name, value, descriptor, ignore_override)
+        except InvalidParameterValueException as exc:
+            # rclpy's range text shows an open end as its nearest float (Min: 5e-324): say
+            # the rule as the descriptor states it, then rclpy's reason
+            rule = descriptor.additional_constraints if descriptor is not None else ''
+            if not rule:
+                raise
+            given = self._parameter_overrides.get(name)
+            raise InvalidParameterValueException(
+                name, given.value if given is not None else value,
+                f"{name} {rule} (rclpy: {str(exc.args[0]).split('Reason: ', 1)[-1]})") from None
 
     def _whole_numbers_as_floats(self, parameters):
         out = []

@@ -137,3 +137,11 @@ def test_an_open_minimum_is_described_as_the_smallest_value_accepted(cpg, name):
     assert spec.check(low) == low  # the minimum shown is accepted ...
     with pytest.raises(GaitCommandError):
         spec.check(math.nextafter(low, -math.inf))  # ... and nothing below it is
+
+
+def test_an_open_end_given_at_start_up_is_refused_with_the_rule_as_the_field_states_it(
+        context):
+    from rclpy.exceptions import InvalidParameterValueException
+
+    with pytest.raises(InvalidParameterValueException, match=r'R must be > 0 and <= 1000'):
+        CpgNode(context=context, parameter_overrides=[Parameter('R', value=0.0)])
