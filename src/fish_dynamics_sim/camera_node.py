@@ -23,6 +23,7 @@ from sensor_msgs.msg import Image, JointState
 from fish_dynamics_sim.camera import OCCLUDE, CameraConfig, VirtualCamera
 from fish_dynamics_sim.simulator import SimulationError
 from fish_msgs_py import contract, convert, qos
+from fish_msgs_py.diagnostics import OK
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _range
 
@@ -97,6 +98,10 @@ def camera_from_parameters(p, robot):
         raise SimulationError(str(exc)) from None
 
 
+#: Period of the camera's /diagnostics, s (wall).
+DIAGNOSTICS_PERIOD_S = 1.0
+
+
 class CameraNode(FishNode):
     """Renders a frame from odom every 1 / camera_rate seconds of the odom stamps."""
 
@@ -137,9 +142,20 @@ class CameraNode(FishNode):
                 JointState, contract.TOPIC_JOINT_STATES, self._on_joints,
                 QoSProfile(depth=1, reliability=sensor.reliability,
                            durability=sensor.durability))
+        # its own /diagnostics: the frames drawn, and a refused camera_occlude (WARN, 10 s)
+        self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.get_logger().info(f'virtual camera up: {p["camera_width"]} x '
                                f'{p["camera_height"]} {p["camera_encoding"]} at '
                                f'{p["camera_rate"]:g} Hz of sim time')
+
+    def _publish_diagnostics(self):
+        cfg = self.camera.config
+        self.pub_diag.publish(self.diagnostic_array(
+            f'{self.get_fully_qualified_name()}: virtual camera', 'sim camera', OK,
+            f'drawing at {1.0 / self.period:g} Hz of sim time', {
+                'frames': self.frames, 'occlude': repr(cfg.occlude)},
+            self.get_clock().now().to_msg()))
 
     def _on_parameters(self, params):
         for param in params:

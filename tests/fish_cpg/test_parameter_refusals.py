@@ -145,3 +145,24 @@ def test_an_open_end_given_at_start_up_is_refused_with_the_rule_as_the_field_sta
 
     with pytest.raises(InvalidParameterValueException, match=r'R must be > 0 and <= 1000'):
         CpgNode(context=context, parameter_overrides=[Parameter('R', value=0.0)])
+
+
+def test_the_virtual_camera_reports_a_refused_occlusion_on_its_diagnostics(context):
+    from fish_dynamics_sim.camera_node import CameraNode
+
+    camera = CameraNode(context=context, parameter_overrides=[
+        Parameter('camera_rate', value=30.0), Parameter('camera_width', value=64),
+        Parameter('camera_height', value=48)])
+    try:
+        camera.parameter_refusals = Refusals(clock=Clock())
+        published = []
+        camera.pub_diag.publish = published.append
+        camera._publish_diagnostics()
+        assert published[-1].status[0].level == OK
+        result = camera.set_parameters_atomically([Parameter('camera_occlude', value='tail')])
+        assert not result.successful
+        camera._publish_diagnostics()
+        status = published[-1].status[0]
+        assert status.level == WARN and "camera_occlude = 'tail'" in status.message
+    finally:
+        camera.destroy_node()
