@@ -97,25 +97,31 @@ def cpu_seconds(pid):
 
 
 def split_costs(storage, files, window):
-    """Split a bag in-process ``files + window`` times (50 small messages a file); returns
+    """Split a bag in-process ``files + window`` times (12 topics with a QoS each, 10 small
+    messages each a file, as the fish's topics in 0.2 s); returns
     {closed files: ([split s], [listed s])} for the ``window`` splits from 1, 100, 1000."""
+    import numpy as np
     from rosbags.typesys import Stores, get_typestore
 
+    from fish_msgs_py import qos
+    from fish_msgs_py.qos import to_bag_qos
     from fish_msgs_py.split_bag import SplitWriter
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     cls = ts.types['sensor_msgs/msg/JointState']
     data = ts.serialize_cdr(cls(header=ts.types['std_msgs/msg/Header'](
         stamp=ts.types['builtin_interfaces/msg/Time'](sec=1, nanosec=0), frame_id=''),
-        name=['j0', 'j1', 'j2', 'j3', 'j4'], position=[0.1] * 5, velocity=[], effort=[]),
+        name=['j0', 'j1', 'j2', 'j3', 'j4'], position=np.full(5, 0.1), velocity=np.zeros(0),
+        effort=np.zeros(0)),
         cls.__msgtype__)
     marks = [m for m in (1, 100, 1000) if m <= files]
     out = {m: ([], []) for m in marks}
     with tempfile.TemporaryDirectory() as tmp:
         writer = SplitWriter(Path(tmp) / 'splits', storage=storage)
         writer.open()
-        handles = [writer.add_connection(f'/fish/topic_{i}', cls.__msgtype__, typestore=ts)
-                   for i in range(5)]
+        handles = [writer.add_connection(f'/fish/topic_{i}', cls.__msgtype__, typestore=ts,
+                                         offered_qos_profiles=[to_bag_qos(qos.SENSOR)])
+                   for i in range(12)]  # as many topics as fish up records
         flush = getattr(writer, 'flush', lambda: None)  # (the recorder before its writer
         stamp = 10**18                                  # thread listed within split)
         n = 0
