@@ -7,18 +7,27 @@ so ``ros2 bag info/play NAME`` take the whole recording. rosbags writes one stor
 bag, so :class:`SplitWriter` has a rosbags ``Writer`` write each file into a staging
 directory ``NAME/.writing/NAME_i/`` (rosbags names the file after its directory), and when
 the file closes moves it to ``NAME/NAME_i.mcap`` and rewrites ``NAME/metadata.yaml``
-atomically (a temporary file, then ``os.replace``) with every closed file merged in.
+atomically (a temporary file, then ``os.replace``) with the closed file merged in.
+
+A split costs the same at the first file and at the thousandth, and never holds up the
+thread that writes the messages: :meth:`SplitWriter.split` only hands the full file to a
+writer thread and opens the next one; that thread closes the file, moves it and lists it.
+Each closed file's entry of ``metadata.yaml`` is computed and dumped once
+(:class:`BagMetadata`); a rewrite dumps only the bag's totals and topics and joins the
+files' cached text.
 
 A process killed at any moment (SIGKILL) therefore leaves a bag that opens with every
-closed file listed; only the file being written is lost (it stays under ``.writing/``).
-rosbag2 itself writes ``metadata.yaml`` only at the end and needs ``ros2 bag reindex``
-after a crash. Nothing is fsync'ed: the guarantee is against a killed process, not a lost
-power supply.
+file listed whose close had completed (:attr:`SplitWriter.files_closed`); only the files
+still being written or closed are lost (they stay under ``.writing/``). rosbag2 itself
+writes ``metadata.yaml`` only at the end and needs ``ros2 bag reindex`` after a crash.
+Nothing is fsync'ed: the guarantee is against a killed process, not a lost power supply.
 """
 
 import logging
 import os
+import queue
 import shutil
+import threading
 from pathlib import Path
 
 import yaml
@@ -76,6 +85,109 @@ def _topic_key(topic):
                  else topic.get(k, '') for k in TOPIC_KEYS)
 
 
+def _dump(information):
+    return yaml.safe_dump({'rosbag2_bagfile_information': information}, sort_keys=False,
+                          default_flow_style=False)
+
+
+def _item_text(key, item):
+    """The YAML text of one item of the list ``key`` of ``metadata.yaml``, as
+    ``yaml.safe_dump`` writes it inside the whole document (same indentation and line
+    breaks), so that the document can be joined from the items' cached text."""
+    text = _dump({key: [item]})
+    head = f'rosbag2_bagfile_information:\n  {key}:\n'
+    if not text.startswith(head):
+        raise FishMsgsError(f'metadata.yaml: the {key} item {item!r} dumps as {text!r}, not '
+                            f'under {head!r}: PyYAML changed its layout; report it')
+    return text[len(head):]
+
+
+class BagMetadata:
+    """rosbag2's version 9 metadata of a bag made of storage files, one file at a time.
+
+    :meth:`add` merges one closed file's metadata: its entry of ``files`` and
+    ``relative_file_paths`` is computed and dumped once, and its topics' counts added to
+    the bag's. The work of :meth:`add` and of :meth:`text` therefore does not grow with the
+    files already merged (but for joining their cached text).
+
+    Args:
+        storage: ``'mcap'`` or ``'sqlite3'`` (the ``storage_identifier`` of an empty bag).
+    """
+
+    def __init__(self, storage):
+        self.storage = storage
+        self.first = None
+        self.files = []
+        self.topics = {}
+        self.start = EMPTY_START
+        self.end = None
+        self.message_count = 0
+        self._paths_text = []
+        self._files_text = []
+
+    def add(self, meta):
+        """Merge the ``rosbag2_bagfile_information`` of one closed storage file, as rosbags
+        writes it for a one-file bag (its ``files`` names the file)."""
+        if self.first is None:
+            self.first = meta
+        for f in meta['files']:
+            entry = {k: f[k] for k in FILE_KEYS}
+            self.files.append(entry)
+            self.message_count += entry['message_count']
+            if entry['message_count'] > 0:
+                start = entry['starting_time']['nanoseconds_since_epoch']
+                end = start + entry['duration']['nanoseconds']
+                self.start = min(self.start, start)
+                self.end = end if self.end is None else max(self.end, end)
+            self._paths_text.append(_item_text('relative_file_paths', entry['path']))
+            self._files_text.append(_item_text('files', entry))
+        for entry in meta['topics_with_message_count']:
+            topic = _topic_metadata(entry['topic_metadata'])
+            key = _topic_key(topic)
+            if key in self.topics:
+                self.topics[key]['message_count'] += entry['message_count']
+            else:
+                self.topics[key] = {'topic_metadata': topic,
+                                    'message_count': entry['message_count']}
+
+    def information(self, files=True):
+        """The merged ``rosbag2_bagfile_information`` mapping, keys in rosbag2's order: the
+        bag's start (earliest file start), duration (to the latest file end) and message
+        count; per topic (name, type, format, QoS, hash) the summed count; every file in
+        ``relative_file_paths`` and ``files`` (empty lists with ``files=False``).
+        ``offered_qos_profiles`` is a YAML sequence, as rosbag2 writes it for version 9
+        (see :func:`qos_list`)."""
+        first = self.first or {}
+        end = self.start if self.end is None else self.end
+        return {
+            'version': VERSION,
+            'storage_identifier': first.get('storage_identifier', self.storage),
+            'duration': {'nanoseconds': end - self.start},
+            'starting_time': {'nanoseconds_since_epoch': self.start},
+            'message_count': self.message_count,
+            'topics_with_message_count': [
+                {'topic_metadata': dict(t['topic_metadata']),
+                 'message_count': t['message_count']} for t in self.topics.values()],
+            'compression_format': first.get('compression_format', ''),
+            'compression_mode': first.get('compression_mode', ''),
+            'relative_file_paths': [f['path'] for f in self.files] if files else [],
+            'files': [dict(f) for f in self.files] if files else [],
+            'custom_data': first.get('custom_data'),
+            'ros_distro': first.get('ros_distro', 'rosbags'),
+        }
+
+    def text(self):
+        """``metadata.yaml``'s text: what ``yaml.safe_dump`` writes for
+        :meth:`information`, with the files' entries joined from their cached text."""
+        text = _dump(self.information(files=False))
+        if not self.files:
+            return text
+        for key, items in (('relative_file_paths', self._paths_text),
+                           ('files', self._files_text)):
+            text = text.replace(f'\n  {key}: []\n', f'\n  {key}:\n' + ''.join(items), 1)
+        return text
+
+
 def merge_metadata(file_metadata, storage):
     """rosbag2's version 9 metadata of a bag made of storage files, merged from each file's.
 
@@ -85,51 +197,27 @@ def merge_metadata(file_metadata, storage):
         storage: ``'mcap'`` or ``'sqlite3'`` (the ``storage_identifier`` of an empty bag).
 
     Returns:
-        The merged ``rosbag2_bagfile_information`` mapping, keys in rosbag2's order: the
-        bag's start (earliest file start), duration (to the latest file end) and message
-        count; per topic (name, type, format, QoS, hash) the summed count; every file in
-        ``relative_file_paths`` and ``files``. ``offered_qos_profiles`` is a YAML
-        sequence, as rosbag2 writes it for version 9 (see :func:`qos_list`).
+        :meth:`BagMetadata.information` of those files.
     """
-    files, topics = [], {}
+    merged = BagMetadata(storage)
     for meta in file_metadata:
-        files.extend({k: f[k] for k in FILE_KEYS} for f in meta['files'])
-        for entry in meta['topics_with_message_count']:
-            topic = _topic_metadata(entry['topic_metadata'])
-            key = _topic_key(topic)
-            if key in topics:
-                topics[key]['message_count'] += entry['message_count']
-            else:
-                topics[key] = {'topic_metadata': topic, 'message_count': entry['message_count']}
-    spans = [(f['starting_time']['nanoseconds_since_epoch'],
-              f['starting_time']['nanoseconds_since_epoch'] + f['duration']['nanoseconds'])
-             for f in files if f['message_count'] > 0]
-    start = min((s for s, _ in spans), default=EMPTY_START)
-    duration = max((e for _, e in spans), default=start) - start
-    first = file_metadata[0] if file_metadata else {}
-    return {
-        'version': VERSION,
-        'storage_identifier': first.get('storage_identifier', storage),
-        'duration': {'nanoseconds': duration},
-        'starting_time': {'nanoseconds_since_epoch': start},
-        'message_count': sum(f['message_count'] for f in files),
-        'topics_with_message_count': list(topics.values()),
-        'compression_format': first.get('compression_format', ''),
-        'compression_mode': first.get('compression_mode', ''),
-        'relative_file_paths': [f['path'] for f in files],
-        'files': files,
-        'custom_data': first.get('custom_data'),
-        'ros_distro': first.get('ros_distro', 'rosbags'),
-    }
+        merged.add(meta)
+    return merged.information()
 
 
 def write_metadata(bag, information):
-    """Write ``bag/metadata.yaml`` atomically: a reader sees the old file or the new one."""
+    """Write ``bag/metadata.yaml`` atomically: a reader sees the old file or the new one.
+
+    Args:
+        bag: the bag directory.
+        information: the ``rosbag2_bagfile_information`` mapping, or the file's whole text
+            (:meth:`BagMetadata.text`).
+    """
     path = Path(bag) / METADATA
     tmp = path.with_name(METADATA + '.tmp')
+    text = information if isinstance(information, str) else _dump(information)
     try:
-        tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': information},
-                                      sort_keys=False, default_flow_style=False), 'utf8')
+        tmp.write_text(text, 'utf8')
         os.replace(tmp, path)
     except OSError:
         tmp.unlink(missing_ok=True)
@@ -147,9 +235,12 @@ class SplitWriter:
     """Writes a rosbag2 bag in rosbag2's split layout, one rosbags ``Writer`` per file.
 
     Use like rosbags' ``Writer``: :meth:`open`, :meth:`add_connection` (a topic stays in
-    every later file too), :meth:`write`; :meth:`split` closes the file being written and
-    starts the next; :meth:`close` closes the last one. ``metadata.yaml`` is written at
-    :meth:`open` (no file yet) and after every file that closes.
+    every later file too), :meth:`write`; :meth:`split` hands the file being written to the
+    writer thread and starts the next; :meth:`close` closes the last one and waits for the
+    writer thread. ``metadata.yaml`` is written at :meth:`open` (no file yet) and, by the
+    writer thread, after every file that closes. An error of the writer thread (a full
+    disk) is raised by the next :meth:`write`, :meth:`split`, :meth:`flush` or
+    :meth:`close`. Use from one thread.
 
     Args:
         path: the bag directory; must not exist.
@@ -165,11 +256,14 @@ class SplitWriter:
                                   'overwritten; give a new directory')
         self.storage = storage
         self.topics = []
-        self.closed = []  # each closed file's rosbags metadata (rosbag2_bagfile_information)
+        self.metadata = BagMetadata(storage)  # the closed files', written by the thread
         self.index = 0
         self.writer = None
         self.connections = []
         self.file_messages = 0
+        self.error = None  # the writer thread's first exception
+        self._queue = queue.Queue()
+        self._thread = None
 
     @property
     def current_file(self):
@@ -178,11 +272,20 @@ class SplitWriter:
 
     @property
     def files_closed(self):
-        return len(self.closed)
+        """Storage files closed and listed in ``metadata.yaml`` (by the writer thread)."""
+        return len(self.metadata.files)
+
+    @property
+    def files_pending(self):
+        """Storage files handed to the writer thread and not listed yet."""
+        return self._queue.unfinished_tasks
 
     def open(self):
         self.path.mkdir(parents=True)
-        write_metadata(self.path, merge_metadata([], self.storage))
+        write_metadata(self.path, self.metadata.text())
+        self._thread = threading.Thread(target=self._work, name=f'bag writer {self.path.name}',
+                                        daemon=True)
+        self._thread.start()
         self._open_file()
 
     def _staging(self, index):
@@ -201,6 +304,10 @@ class SplitWriter:
                             for t in self.topics]
         self.file_messages = 0
 
+    def _raise(self):
+        if self.error is not None:
+            raise self.error
+
     def add_connection(self, topic, msgtype, **kwargs):
         """Add a topic (arguments as rosbags' ``Writer.add_connection``); returns its handle
         for :meth:`write`, valid in every file."""
@@ -211,55 +318,113 @@ class SplitWriter:
 
     def write(self, handle, timestamp, data):
         """Write one serialised message (``timestamp`` in ns) to the file being written."""
+        if self.error is not None:
+            raise self.error
         self.writer.write(self.connections[handle], timestamp, data)
         self.file_messages += 1
 
-    def _close_file(self):
+    def _hand_off(self):
+        """The file being written to the writer thread, to close and list. An sqlite3 file
+        is closed here first: Python's sqlite3 refuses a connection used from two threads
+        (MCAP, the default, closes on the writer thread)."""
         writer, self.writer = self.writer, None
-        writer.close()
+        if self.storage == 'sqlite3':
+            try:
+                writer.close()
+            except BaseException:
+                _abort(writer, self._staging(self.index))
+                raise
+        self._queue.put((writer, self.index))
+        self.index += 1
+
+    def _work(self):
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                writer, index = item
+                if self.error is None:
+                    try:
+                        self._list(writer, index)
+                    except BaseException as exc:  # noqa: BLE001 - raised on the caller's side
+                        self.error = exc
+                        _abort(writer, self._staging(index))
+                else:  # an earlier file failed: the recording stops, its later files go
+                    _abort(writer, self._staging(index))
+            finally:
+                self._queue.task_done()
+
+    def _list(self, writer, index):
+        """Close a full file, move it into the bag and list it (on the writer thread)."""
+        if self.storage != 'sqlite3':
+            writer.close()
         staging = Path(writer.path)
         meta = yaml.safe_load((staging / METADATA).read_text())['rosbag2_bagfile_information']
-        name = file_name(self.path, self.index, self.storage)
+        name = file_name(self.path, index, self.storage)
         os.replace(staging / meta['relative_file_paths'][0], self.path / name)
         meta['relative_file_paths'] = [name]
         for f in meta['files']:
             f['path'] = name
-        self.closed.append(meta)
-        write_metadata(self.path, merge_metadata(self.closed, self.storage))
+        self.metadata.add(meta)
+        write_metadata(self.path, self.metadata.text())
         shutil.rmtree(staging, ignore_errors=True)
-        self.index += 1
+
+    def flush(self):
+        """Wait until every file handed to the writer thread is listed (or failed)."""
+        if self._thread is not None:
+            self._queue.join()
+        self._raise()
+
+    def _stop(self):
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
 
     def split(self):
-        """Close the file being written (listing it) and open the next. A file without a
-        message is kept open instead (rosbag2 writes no empty file either). Returns whether
-        a file closed."""
+        """Hand the file being written to the writer thread (which closes and lists it) and
+        open the next; returns at once. A file without a message is kept open instead
+        (rosbag2 writes no empty file either). Returns whether a file was handed over."""
+        self._raise()
         if self.file_messages == 0:
             return False
-        self._close_file()
+        self._hand_off()
         self._open_file()
         return True
 
     def close(self):
         """Close the last file and list it (an empty last file is dropped when the bag has
-        others, and listed when it is the only one, as an empty rosbag2 bag)."""
+        others, and listed when it is the only one, as an empty rosbag2 bag); wait for the
+        writer thread to list every file."""
         if self.writer is None:
+            self._stop()
             return
-        if self.file_messages == 0 and self.closed:
+        if self.file_messages == 0 and self.index > 0:
             self.abort()
+            self._raise()
             return
-        self._close_file()
+        self._hand_off()
+        self.flush_and_stop()
         self._remove_staging()
 
+    def flush_and_stop(self):
+        """:meth:`flush`, then end the writer thread."""
+        try:
+            self.flush()
+        finally:
+            self._stop()
+
     def abort(self):
-        """Give up the file being written (a write failed): the closed files stay listed."""
+        """Give up the file being written (a write failed); the files handed over before
+        are still closed and listed (unless the writer thread failed), then the writer
+        thread ends."""
         writer, self.writer = self.writer, None
         if writer is not None:
-            try:
-                writer.abort()
-            except Exception as exc:  # noqa: BLE001 - a full disk: the file cannot close
-                log.debug('aborting %s: %s', writer.path, exc)
-        # also when its close failed half way: nothing of it is listed, and it takes space
-        shutil.rmtree(self._staging(self.index), ignore_errors=True)
+            _abort(writer, self._staging(self.index))
+        if self._thread is not None:
+            self._queue.join()
+            self._stop()
         self._remove_staging()
 
     def _remove_staging(self):
@@ -267,3 +432,12 @@ class SplitWriter:
             (self.path / STAGING).rmdir()
         except OSError:
             pass
+
+
+def _abort(writer, staging):
+    try:
+        writer.abort()
+    except Exception as exc:  # noqa: BLE001 - a full disk: the file cannot close
+        log.debug('aborting %s: %s', writer.path, exc)
+    # also when its close failed half way: nothing of it is listed, and it takes space
+    shutil.rmtree(staging, ignore_errors=True)

@@ -264,6 +264,7 @@ def test_metadata_is_rewritten_as_each_file_closes_and_never_lists_the_open_one(
             assert reader.message_count == closed_before
         assert writer.current_file.name not in (bag / 'metadata.yaml').read_text()
         writer.split()
+        writer.flush()  # the writer thread has listed it
         with Reader(bag) as reader:
             assert reader.message_count == total
     assert writer.split() is False  # nothing written into the open file: it stays open
@@ -371,11 +372,15 @@ writer = SplitWriter(sys.argv[1], storage=sys.argv[2])
 writer.open()
 h = writer.add_connection('/seq', 'std_msgs/msg/String', typestore=ts)
 n, in_file, file_start = 0, 0, time.monotonic()
+splits, said = [], 0  # messages written before each split; files said to be closed
 while n < 100000:  # 200 Hz, a file a second, until killed (at most ~8 min)
     if time.monotonic() - file_start >= 1.0:
         writer.split()
-        print('closed', writer.files_closed, n, flush=True)
+        splits.append(n)
         in_file, file_start = 0, time.monotonic()
+    while said < writer.files_closed:  # listed by the writer thread
+        said += 1
+        print('closed', said, splits[said - 1], flush=True)
     writer.write(h, 10**18 + n * 5_000_000, ts.serialize_cdr(S(data=str(n)), S.__msgtype__))
     n += 1
     in_file += 1
@@ -439,6 +444,7 @@ def test_a_failure_while_a_file_closes_keeps_the_files_closed_before_listed(tmp_
     for i in range(5):
         writer.write(h, 10**9 + i, message(str(i)))
     writer.split()
+    writer.flush()
     for i in range(5, 8):
         writer.write(h, 10**9 + i, message(str(i)))
 
@@ -446,8 +452,11 @@ def test_a_failure_while_a_file_closes_keeps_the_files_closed_before_listed(tmp_
         raise OSError(28, 'No space left on device')
 
     monkeypatch.setattr(Path, 'write_text', full)  # every metadata write: rosbags' and ours
+    assert writer.split()  # handed to the writer thread, whose close fails
     with pytest.raises(OSError, match='No space left'):
-        writer.split()
+        writer.flush()
+    with pytest.raises(OSError, match='No space left'):  # and the next message is refused
+        writer.write(h, 10**9 + 8, message('8'))
     monkeypatch.undo()
     writer.abort()
     assert not (bag / split_bag.STAGING).exists()
@@ -471,3 +480,131 @@ def test_a_metadata_rewrite_that_fails_leaves_the_previous_file_whole(tmp_path, 
         split_bag.write_metadata(tmp_path, info)
     assert (tmp_path / 'metadata.yaml').read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ['metadata.yaml']  # no .tmp left
+
+
+# --- a split at hour scale: constant work, off the writing thread --------------------------
+
+def _file_entries(node):
+    """How many ``files`` entries (a mapping with a path and a message count) ``node``
+    holds."""
+    if isinstance(node, dict):
+        own = int('path' in node and 'message_count' in node)
+        return own + sum(_file_entries(v) for v in node.values())
+    if isinstance(node, list):
+        return sum(_file_entries(v) for v in node)
+    return 0
+
+
+def test_a_split_merges_and_dumps_only_the_file_it_closes(tmp_path, monkeypatch):
+    """The work of a split does not grow with the files closed before it: per split, the
+    topics of one file are normalised and one file entry is dumped, at file 1 as at 40."""
+    work = {'topics': 0, 'entries': 0}
+    topic_metadata, safe_dump = split_bag._topic_metadata, split_bag.yaml.safe_dump
+
+    def counted_topic(topic):
+        work['topics'] += 1
+        return topic_metadata(topic)
+
+    def counted_dump(data, *args, **kwargs):
+        work['entries'] += _file_entries(data)
+        return safe_dump(data, *args, **kwargs)
+
+    monkeypatch.setattr(split_bag, '_topic_metadata', counted_topic)
+    monkeypatch.setattr(split_bag.yaml, 'safe_dump', counted_dump)
+    writer = SplitWriter(tmp_path / 'run')
+    writer.open()
+    handles = [writer.add_connection(t, STRING, typestore=TS, offered_qos_profiles=[RELIABLE])
+               for t in ('/a', '/b', '/c')]
+    per_split = []
+    for k in range(40):
+        for h in handles:
+            writer.write(h, 10**9 + k, message(str(k)))
+        before = dict(work)
+        assert writer.split()
+        writer.flush()
+        per_split.append((work['topics'] - before['topics'],
+                          work['entries'] - before['entries']))
+    writer.close()
+    assert per_split == [(3, 1)] * 40
+    with Reader(tmp_path / 'run') as reader:
+        assert len(reader.storage.files) == 40 and reader.message_count == 120
+
+
+def test_the_metadata_text_joined_from_cached_entries_is_what_yaml_dumps(tmp_path):
+    """metadata.yaml as written equals yaml.safe_dump of the whole mapping, byte for byte,
+    also for names that YAML quotes or folds."""
+    bag = tmp_path / ('a bag name with spaces that is long enough to fold ' * 2).strip()
+    write_split(bag, PLAN + [{'/a': 1, '/d: x': 2}])
+    text = (bag / 'metadata.yaml').read_text()
+    info = yaml.safe_load(text)['rosbag2_bagfile_information']
+    assert len(info['files']) == 4
+    assert text == yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False,
+                                  default_flow_style=False)
+
+
+def _blocked_metadata_writes(monkeypatch, order):
+    """Metadata writes of the writer thread that wait for the returned event."""
+    import threading
+
+    release, write = threading.Event(), split_bag.write_metadata
+
+    def blocked(bag, information):
+        release.wait(timeout=30)  # generous: only a split that waits for it gets here first
+        order.append('metadata written')
+        write(bag, information)
+
+    monkeypatch.setattr(split_bag, 'write_metadata', blocked)
+    return release
+
+
+def test_messages_are_written_while_the_metadata_write_waits(tmp_path, monkeypatch):
+    bag = tmp_path / 'run'
+    writer = SplitWriter(bag)
+    writer.open()
+    h = writer.add_connection('/a', STRING, typestore=TS)
+    order = []
+    release = _blocked_metadata_writes(monkeypatch, order)
+    for i in range(3):
+        writer.write(h, 10**9 + i, message(str(i)))
+    assert writer.split()
+    for i in range(3, 10):
+        writer.write(h, 10**9 + i, message(str(i)))
+    order.append('messages written')
+    assert writer.files_closed == 0 and writer.files_pending == 1
+    release.set()
+    writer.flush()
+    assert order == ['messages written', 'metadata written']
+    assert writer.files_closed == 1 and writer.files_pending == 0
+    writer.close()
+    with Reader(bag) as reader:
+        assert [f['message_count'] for f in reader.storage.files] == [3, 7]
+        assert [int(TS.deserialize_cdr(raw, c.msgtype).data)
+                for c, _, raw in reader.messages()] == list(range(10))
+
+
+def test_a_writer_killed_with_a_file_still_closing_keeps_the_listed_files_readable(
+        tmp_path, monkeypatch):
+    """Never closed (as a killed process): the files listed before read whole, the file
+    whose listing was under way is not in metadata.yaml, nor is the one being written."""
+    bag = tmp_path / 'run'
+    writer = SplitWriter(bag)
+    writer.open()
+    h = writer.add_connection('/a', STRING, typestore=TS)
+    for n in (4, 6):
+        for _ in range(n):
+            writer.write(h, 10**9 + writer.file_messages, message('x'))
+        writer.split()
+    writer.flush()
+    order = []
+    release = _blocked_metadata_writes(monkeypatch, order)
+    for i in range(5):
+        writer.write(h, 2 * 10**9 + i, message(str(i)))
+    writer.split()  # its listing waits for the release
+    writer.write(h, 3 * 10**9, message('open'))
+    with Reader(bag) as reader:  # what a kill now leaves
+        assert [f['path'] for f in reader.storage.files] == ['run_0.mcap', 'run_1.mcap']
+        assert reader.message_count == 10 == sum(1 for _ in reader.messages())
+    release.set()
+    writer.abort()  # the test's own tidying: the pending file is listed, the open one given up
+    with Reader(bag) as reader:
+        assert [f['message_count'] for f in reader.storage.files] == [4, 6, 5]
