@@ -7,7 +7,9 @@ every half second. The bag is rosbag2 version 9, MCAP (Jazzy's default) or sqlit
 is closed properly on SIGINT and SIGTERM. ``--split-seconds`` splits it as rosbag2 does
 (``NAME_0.mcap``, ``NAME_1.mcap``, ... in one bag, :mod:`fish_msgs_py.split_bag`), with
 ``metadata.yaml`` rewritten as each file closes: a hard kill then loses at most the file
-being written, and ``ros2 bag info/play`` take the whole bag.
+being written (and one still closing), and ``ros2 bag info/play`` take the whole bag. A
+file is closed and listed by the split writer's own thread, so a split never holds up the
+callbacks that write the messages, at the first file as at the thousandth.
 
 The player republishes the recorded bytes with the recorded timing (scaled by ``--rate``),
 with each topic's recorded QoS, optionally ``/clock`` and in a loop.
@@ -47,7 +49,8 @@ class Recorder:
 
     The bag is written by :class:`fish_msgs_py.split_bag.SplitWriter` in rosbag2's layout:
     one storage file ``NAME_0.mcap`` unsplit, and ``NAME_0.mcap``, ``NAME_1.mcap``, ...
-    with ``--split-seconds``, each listed in ``metadata.yaml`` as it closes.
+    with ``--split-seconds``, each listed in ``metadata.yaml`` as it closes (on the split
+    writer's thread: the split timer only hands the file over).
 
     Args:
         node: an rclpy node (its executor must spin for messages to arrive).
@@ -111,7 +114,7 @@ class Recorder:
             self._fail(exc)
             return
         if closed:
-            self.log(f'bag file {name} closed ({sum(self.counts.values())} messages so far)')
+            self.log(f'bag file {name} closing ({sum(self.counts.values())} messages so far)')
 
     def wanted(self, topic):
         if topic in self.exclude:
@@ -167,7 +170,7 @@ class Recorder:
         """A write failed: stop recording. The file being written cannot be closed and is
         given up; metadata.yaml (rewritten atomically) still lists every file closed."""
         self.failed = exc
-        self.failed_file = self.writer.current_file
+        self.failed_file = self.writer.error_file or self.writer.current_file
         self.writer.abort()
         self.log(f'recording stopped: writing {self.failed_file} failed: '
                  f'{exc.strerror or exc}')

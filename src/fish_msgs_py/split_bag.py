@@ -262,6 +262,7 @@ class SplitWriter:
         self.connections = []
         self.file_messages = 0
         self.error = None  # the writer thread's first exception
+        self.error_file = None  # the final path of the file it failed on
         self._queue = queue.Queue()
         self._thread = None
 
@@ -348,6 +349,7 @@ class SplitWriter:
                     try:
                         self._list(writer, index)
                     except BaseException as exc:  # noqa: BLE001 - raised on the caller's side
+                        self.error_file = self.path / file_name(self.path, index, self.storage)
                         self.error = exc
                         _abort(writer, self._staging(index))
                 else:  # an earlier file failed: the recording stops, its later files go

@@ -117,3 +117,36 @@ def test_the_recorder_never_overwrites_a_bag(tmp_path):
 
     with pytest.raises(BagError, match='exists already'):
         Recorder(StandInNode({}), tmp_path)
+
+
+def test_the_split_timer_returns_while_the_metadata_write_waits(tmp_path, monkeypatch):
+    """The callbacks go on writing while the writer thread's metadata write is held up: the
+    split timer hands the file over and returns."""
+    import threading
+
+    from fish_msgs_py import split_bag
+
+    node = StandInNode({'/fish/gait': (STRING, [latched()])})
+    bag = tmp_path / 'run'
+    recorder = Recorder(node, bag, split_seconds=1.0, log=lambda line: None)
+    release, order, write = threading.Event(), [], split_bag.write_metadata
+
+    def blocked(path, information):
+        release.wait(timeout=30)  # generous: only a timer that waits for it gets here first
+        order.append('listed')
+        write(path, information)
+
+    monkeypatch.setattr(split_bag, 'write_metadata', blocked)
+    for i in range(4):
+        node.deliver('/fish/gait', str(i))
+    split_timer(node)()
+    for i in range(4, 9):
+        node.deliver('/fish/gait', str(i))
+    order.append('delivered')
+    assert recorder.counts['/fish/gait'] == 9 and recorder.files_closed == 0
+    release.set()
+    recorder.close()
+    assert order == ['delivered', 'listed', 'listed']
+    assert recorder.failed is None and recorder.files_closed == 2
+    with Reader(bag) as reader:
+        assert [f['message_count'] for f in reader.storage.files] == [4, 5]
