@@ -225,10 +225,16 @@ def write_metadata(bag, information):
 
 
 class _Topic:
+    """A topic of every file: its ``add_connection`` arguments, with the message definition
+    and hash of its first connection (rosbags generates them from the typestore, which
+    costs a millisecond or more a topic, at every file)."""
+
     __slots__ = ('topic', 'msgtype', 'kwargs')
 
-    def __init__(self, topic, msgtype, kwargs):
-        self.topic, self.msgtype, self.kwargs = topic, msgtype, kwargs
+    def __init__(self, topic, msgtype, kwargs, connection):
+        self.topic, self.msgtype = topic, msgtype
+        self.kwargs = {k: v for k, v in kwargs.items() if k not in ('msgdef', 'rihs01')}
+        self.kwargs.update(msgdef=connection.msgdef.data, rihs01=connection.digest)
 
 
 class SplitWriter:
@@ -238,9 +244,10 @@ class SplitWriter:
     every later file too), :meth:`write`; :meth:`split` hands the file being written to the
     writer thread and starts the next; :meth:`close` closes the last one and waits for the
     writer thread. ``metadata.yaml`` is written at :meth:`open` (no file yet) and, by the
-    writer thread, after every file that closes. An error of the writer thread (a full
-    disk) is raised by the next :meth:`write`, :meth:`split`, :meth:`flush` or
-    :meth:`close`. Use from one thread.
+    writer thread, after every file that closes. The writer thread also opens the next file
+    ahead (MCAP; with its topics' connections), so that :meth:`split` only swaps it in. An
+    error of the writer thread (a full disk) is raised by the next :meth:`write`,
+    :meth:`split`, :meth:`flush` or :meth:`close`. Use from one thread.
 
     Args:
         path: the bag directory; must not exist.
@@ -265,6 +272,11 @@ class SplitWriter:
         self.error_file = None  # the final path of the file it failed on
         self._queue = queue.Queue()
         self._thread = None
+        self._ready = threading.Condition()  # guards the next file opened ahead:
+        self._spare = None  # (index, rosbags Writer, its connections) opened ahead
+        self._preparing = None  # the index being opened ahead by the writer thread
+        self._claimed = 0  # the highest index opened by the caller (never opened ahead)
+        self._pending = 0  # files handed over, not listed yet
 
     @property
     def current_file(self):
@@ -279,7 +291,8 @@ class SplitWriter:
     @property
     def files_pending(self):
         """Storage files handed to the writer thread and not listed yet."""
-        return self._queue.unfinished_tasks
+        with self._ready:
+            return self._pending
 
     def open(self):
         self.path.mkdir(parents=True)
@@ -288,22 +301,46 @@ class SplitWriter:
                                         daemon=True)
         self._thread.start()
         self._open_file()
+        self._prepare(self.index + 1)
 
     def _staging(self, index):
         return self.path / STAGING / Path(file_name(self.path, index, self.storage)).stem
 
-    def _open_file(self):
+    def _new_writer(self, index, topics):
+        """A rosbags ``Writer`` of file ``index``, open, with a connection per topic."""
         from rosbags.rosbag2 import StoragePlugin, Writer
 
-        staging = self._staging(self.index)
+        staging = self._staging(index)
         staging.parent.mkdir(exist_ok=True)
         plugin = StoragePlugin.MCAP if self.storage == 'mcap' else StoragePlugin.SQLITE3
         writer = Writer(staging, version=VERSION, storage_plugin=plugin)
         writer.open()
-        self.writer = writer
-        self.connections = [writer.add_connection(t.topic, t.msgtype, **t.kwargs)
-                            for t in self.topics]
+        return writer, [writer.add_connection(t.topic, t.msgtype, **t.kwargs) for t in topics]
+
+    def _open_file(self):
+        """Open file ``self.index``: the one opened ahead if there is one (its topics
+        completed), else a new one here."""
+        with self._ready:
+            while self._preparing == self.index:  # being opened ahead: nearly there
+                self._ready.wait()
+            spare, self._spare = self._spare, None
+            self._claimed = max(self._claimed, self.index)
+        if spare is not None and spare[0] != self.index:
+            _abort(spare[1], self._staging(spare[0]))
+            spare = None
+        if spare is None:
+            self.writer, self.connections = self._new_writer(self.index, self.topics)
+        else:
+            _, self.writer, self.connections = spare
+            self.connections += [self.writer.add_connection(t.topic, t.msgtype, **t.kwargs)
+                                 for t in self.topics[len(self.connections):]]
         self.file_messages = 0
+
+    def _prepare(self, index):
+        """Have the writer thread open file ``index`` ahead (MCAP only: Python's sqlite3
+        refuses a connection used from two threads)."""
+        if self.storage == 'mcap':
+            self._queue.put(('prepare', index, len(self.topics)))
 
     def _raise(self):
         if self.error is not None:
@@ -313,7 +350,7 @@ class SplitWriter:
         """Add a topic (arguments as rosbags' ``Writer.add_connection``); returns its handle
         for :meth:`write`, valid in every file."""
         connection = self.writer.add_connection(topic, msgtype, **kwargs)
-        self.topics.append(_Topic(topic, msgtype, kwargs))
+        self.topics.append(_Topic(topic, msgtype, kwargs, connection))
         self.connections.append(connection)
         return len(self.topics) - 1
 
@@ -335,7 +372,9 @@ class SplitWriter:
             except BaseException:
                 _abort(writer, self._staging(self.index))
                 raise
-        self._queue.put((writer, self.index))
+        with self._ready:
+            self._pending += 1
+        self._queue.put(('list', writer, self.index))
         self.index += 1
 
     def _work(self):
@@ -344,7 +383,10 @@ class SplitWriter:
             try:
                 if item is None:
                     return
-                writer, index = item
+                if item[0] == 'prepare':
+                    self._open_ahead(*item[1:])
+                    continue
+                _, writer, index = item
                 if self.error is None:
                     try:
                         self._list(writer, index)
@@ -354,8 +396,29 @@ class SplitWriter:
                         _abort(writer, self._staging(index))
                 else:  # an earlier file failed: the recording stops, its later files go
                     _abort(writer, self._staging(index))
+                with self._ready:
+                    self._pending -= 1
             finally:
                 self._queue.task_done()
+
+    def _open_ahead(self, index, topics):
+        """Open file ``index`` with the first ``topics`` topics, for :meth:`_open_file`
+        to take (on the writer thread; skipped when the caller opened it already)."""
+        with self._ready:
+            if self.error is not None or self._claimed >= index or self._spare is not None:
+                return
+            self._preparing = index
+        spare = None
+        try:
+            writer, connections = self._new_writer(index, self.topics[:topics])
+            spare = (index, writer, connections)
+        except Exception as exc:  # noqa: BLE001 - the caller opens it and meets the error
+            log.debug('opening %s ahead: %s', self._staging(index), exc)
+            shutil.rmtree(self._staging(index), ignore_errors=True)
+        finally:
+            with self._ready:
+                self._spare, self._preparing = spare, None
+                self._ready.notify_all()
 
     def _list(self, writer, index):
         """Close a full file, move it into the bag and list it (on the writer thread)."""
@@ -383,6 +446,9 @@ class SplitWriter:
             self._queue.put(None)
             self._thread.join()
             self._thread = None
+        spare, self._spare = self._spare, None
+        if spare is not None:  # opened ahead, never written
+            _abort(spare[1], self._staging(spare[0]))
 
     def split(self):
         """Hand the file being written to the writer thread (which closes and lists it) and
@@ -393,6 +459,7 @@ class SplitWriter:
             return False
         self._hand_off()
         self._open_file()
+        self._prepare(self.index + 1)
         return True
 
     def close(self):
