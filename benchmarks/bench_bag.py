@@ -123,7 +123,15 @@ def split_costs(storage, files, window):
                                          offered_qos_profiles=[to_bag_qos(qos.SENSOR)])
                    for i in range(12)]  # as many topics as fish up records
         flush = getattr(writer, 'flush', lambda: None)  # (the recorder before its writer
-        stamp = 10**18                                  # thread listed within split)
+        listing = []                                    # thread listed within split)
+        if hasattr(writer, '_list'):  # the writer thread's closing and listing of one file
+            def timed(*args, _list=writer._list):
+                t = time.perf_counter()
+                _list(*args)
+                listing.append(time.perf_counter() - t)
+
+            writer._list = timed
+        stamp = 10**18
         n = 0
         while n < files + window:
             for _ in range(10):
@@ -133,20 +141,20 @@ def split_costs(storage, files, window):
             t0 = time.perf_counter()
             writer.split()
             t1 = time.perf_counter()
-            flush()
-            t2 = time.perf_counter()
+            flush()  # the next file's messages would not wait for this
             n += 1
             for m in marks:
-                if m <= n < m + window:  # n files closed before this split? n - 1
+                if m <= n < m + window:  # m to m + window - 1 files closed before it
                     out[m][0].append(t1 - t0)
-                    out[m][1].append(t2 - t0)
+                    out[m][1].append(listing[-1] if listing else t1 - t0)
         writer.close()
     return out
 
 
 def print_split_costs(costs):
     print(f'{"closed files":>12} {"split min":>10} {"split med":>10} {"listed min":>11} '
-          f'{"listed med":>11}   (ms; split: the caller waits; listed: in metadata.yaml)')
+          f'{"listed med":>11}   (ms; split: what the caller waits; listed: the file closed, '
+          'moved and listed in metadata.yaml)')
     for m, (split, listed) in costs.items():
         print(f'{m:>12} {1e3 * min(split):>10.2f} {1e3 * statistics.median(split):>10.2f} '
               f'{1e3 * min(listed):>11.2f} {1e3 * statistics.median(listed):>11.2f}')
@@ -196,7 +204,8 @@ def main():
     print(f'bag recorder ({opts.storage}); {platform.machine()}, '
           f'{os.cpu_count()} cores, Python {platform.python_version()}', flush=True)
     if not opts.no_splits:
-        print(f'split cost in-process, {opts.files} files + {opts.window}:', flush=True)
+        print(f'split cost in-process, {opts.files} files + {opts.window} (load average '
+              f'{os.getloadavg()[0]:.1f}):', flush=True)
         print_split_costs(split_costs(opts.storage, opts.files, opts.window))
     if opts.no_live:
         return
