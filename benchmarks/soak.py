@@ -2,14 +2,19 @@
 change every 10 s through every preset, both cores loaded for the middle third; then the bag
 is checked and the figures printed.
 
-Printed: messages per topic per storage file against the nominal rates; gaps over 100 ms in
-the stamps of the 30-50 Hz topics; jumps of odom (more than the fish swims in a period of 20 ms
-at 1 m/s); gait commands sent against the changes seen on /fish/gait; every node's RSS at
-the start and the end (a leak shows as growth); the sim's achieved real-time factor (its
-odom stamps over the recorder's log time). The camera runs and is tracked, but its frames
-are not recorded (28 MB/s at 640 x 480). Not part of CI (`make soak MINUTES=10`).
+Printed: messages per topic per storage file against the nominal rates, with per file the
+largest gap in the receive stamps of /fish/joint_targets (within the file and across the
+boundary before it) and the p99 of its receive - header stamp; gaps over 100 ms in the
+stamps of the 30-50 Hz topics; jumps of odom (more than the fish swims in a period of 20 ms
+at 1 m/s); gait commands sent against the changes seen on /fish/gait; every node's RSS once a
+minute, and its growth from its value after the first minute (a node still importing and
+opening its shared memory at "ready" -- the sim's camera process -- is not growing: a leak
+shows as growth after that); the sim's achieved real-time factor (its odom stamps over the
+recorder's log time); the wall time of `fish bag info` and of rosbags opening the bag. The
+camera runs and is tracked, but its frames are not recorded (28 MB/s at 640 x 480). Not
+part of CI (`make soak MINUTES=10`).
 
-Run: python benchmarks/soak.py [--minutes 10] [--keep DIR]
+Run: python benchmarks/soak.py [--minutes 10] [--split-seconds 10] [--keep DIR]
 """
 
 import argparse
@@ -53,9 +58,21 @@ def children_by_name(log_text):
     return {name: int(pid) for name, pid in re.findall(r'(\w+) \(pid (\d+)\)', m.group(1))}
 
 
+def camera_pid(sim_pid):
+    """The pid of the sim's camera process (a child of the sim), or None."""
+    try:
+        with open(f'/proc/{sim_pid}/task/{sim_pid}/children') as f:
+            children = f.read().split()
+    except OSError:
+        return None
+    return int(children[-1]) if children else None
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--minutes', type=float, default=10.0)
+    parser.add_argument('--split-seconds', type=float, default=10.0,
+                        help="the bag's file length (10, fish up's default)")
     parser.add_argument('--keep', metavar='DIR', help='keep the bag in DIR (must not exist)')
     opts = parser.parse_args()
     seconds = opts.minutes * 60.0
@@ -68,7 +85,8 @@ def main():
           f'{seconds / 3:.0f} s to {2 * seconds / 3:.0f} s', flush=True)
     with open(log_path, 'wb') as log:
         up = subprocess.Popen([sys.executable, '-u', '-m', 'fish_bringup.cli', 'up', '--record',
-                               str(bag), '--record-exclude', '/camera/image_raw'],
+                               str(bag), '--split-seconds', str(opts.split_seconds),
+                               '--record-exclude', '/camera/image_raw'],
                               env=env, stdout=log, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 120
     while '[fish up] ready' not in log_path.read_text(errors='replace'):
@@ -78,13 +96,14 @@ def main():
         time.sleep(0.2)
     pids = children_by_name(log_path.read_text(errors='replace'))
     if 'sim' in pids:  # the sim's virtual camera runs in a child process of the sim
-        try:
-            with open(f'/proc/{pids["sim"]}/task/{pids["sim"]}/children') as f:
-                for child in f.read().split():
-                    pids['sim_camera'] = int(child)
-        except OSError:
-            pass
-    rss_start = {n: rss_kb(p) for n, p in pids.items()}
+        pids['sim_camera'] = camera_pid(pids['sim'])
+
+    def sample():
+        if 'sim' in pids and not pids.get('sim_camera'):  # not forked yet at "ready"
+            pids['sim_camera'] = camera_pid(pids['sim'])
+        return {n: rss_kb(p) if p else None for n, p in pids.items()}
+
+    rss = [(0.0, sample())]  # (s since ready, {node: kB})
     presets = [p for p in PRESETS if not p.endswith('_stationary')]
     sent, failed, load = [], 0, []
     t0 = time.monotonic()
@@ -110,21 +129,43 @@ def main():
                 sent.append(name)
             else:
                 failed += 1
+            if time.monotonic() - t0 >= 60.0 * len(rss):
+                rss.append((time.monotonic() - t0, sample()))
             time.sleep(max(0.0, t0 + k * 10.0 - time.monotonic()))
     finally:
         for p in load:
             p.terminate()
-        rss_end = {n: rss_kb(p) for n, p in pids.items()}
+        rss.append((time.monotonic() - t0, sample()))
         up.send_signal(2)
         up.wait(60)
     print(f'gait commands: {len(sent)} applied, {failed} refused or unanswered')
-    report(bag, sent, rss_start, rss_end)
+    report(bag, sent, rss)
+    time_opening(bag, env)
     if not opts.keep:
         shutil.rmtree(tmp, ignore_errors=True)
     return 0
 
 
-def report(bag, sent, rss_start, rss_end):
+def time_opening(bag, env):
+    """The wall time of `fish bag info` (a process) and of rosbags opening the bag."""
+    from rosbags.highlevel import AnyReader
+
+    from fish_msgs_py.bags import bag_parts
+
+    t = time.perf_counter()
+    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info', str(bag)],
+                         env=env, capture_output=True, text=True, timeout=300)
+    info_s = time.perf_counter() - t
+    t = time.perf_counter()
+    with AnyReader(bag_parts(bag)) as reader:
+        n = sum(c.msgcount for c in reader.connections)
+    open_s = time.perf_counter() - t
+    print(f'fish bag info: {info_s:.2f} s wall (exit {out.returncode}; '
+          f'{out.stdout.splitlines()[0] if out.stdout else out.stderr[-200:]}); rosbags '
+          f'AnyReader opens it in {open_s:.2f} s ({n} messages)')
+
+
+def report(bag, sent, rss):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -134,13 +175,16 @@ def report(bag, sent, rss_start, rss_end):
     parts = storage_files(bag)  # one storage file at a time: rates per file
     print(f'bag: {len(parts)} files')
     print(f'{"file":>5} ' + ' '.join(f'{t.split("/")[-1][:11]:>11}' for t in NOMINAL_HZ)
-          + '   (messages per s; nominal ' + ', '.join(f'{v}' for v in NOMINAL_HZ.values())
-          + ')')
+          + f' {"gap ms":>7} {"edge ms":>7} {"late p99":>8}   (messages per s; nominal '
+          + ', '.join(f'{v}' for v in NOMINAL_HZ.values()) + '; joint_targets: largest '
+          'receive gap in the file and from the file before, p99 of receive - header ms)')
     stamps = {t: [] for t in STAMPED}
+    last_rx = None
     odom_xy, odom_stamp, odom_log, gaits = [], [], [], []
     for i, part in enumerate(parts):
         with AnyReader([part], default_typestore=ts) as reader:
             counts, first, last = {}, None, None
+            rx, late = [], []
             for conn, log_ns, raw in reader.messages():
                 first = log_ns if first is None else first
                 last = log_ns
@@ -152,13 +196,22 @@ def report(bag, sent, rss_start, rss_end):
                         continue
                     s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
                     stamps[conn.topic].append(s)
+                    if conn.topic == '/fish/joint_targets':
+                        rx.append(log_ns)
+                        late.append(log_ns * 1e-9 - s)
                     if conn.topic == '/fish/odom':
                         p = msg.pose.pose.position
                         odom_xy.append((p.x, p.y))
                         odom_stamp.append(s)
                         odom_log.append(log_ns * 1e-9)
             span = max((last - first) * 1e-9, 1e-9) if first is not None else float('nan')
-            print(f'{i:>5} ' + ' '.join(f'{counts.get(t, 0) / span:>11.1f}' for t in NOMINAL_HZ))
+            rx = np.sort(np.array(rx, dtype=np.int64))
+            gap = np.diff(rx).max() * 1e-6 if rx.size > 1 else float('nan')
+            edge = (rx[0] - last_rx) * 1e-6 if rx.size and last_rx is not None else float('nan')
+            last_rx = rx[-1] if rx.size else last_rx
+            p99 = np.percentile(late, 99) * 1e3 if late else float('nan')
+            print(f'{i:>5} ' + ' '.join(f'{counts.get(t, 0) / span:>11.1f}' for t in NOMINAL_HZ)
+                  + f' {gap:>7.0f} {edge:>7.0f} {p99:>8.1f}')
     print('stamp gaps over 100 ms:')
     for topic, values in stamps.items():
         s = np.sort(np.array(values))
@@ -181,12 +234,19 @@ def report(bag, sent, rss_start, rss_end):
     changes = sum(1 for a, b in zip(gaits, gaits[1:], strict=False) if a != b) + bool(gaits)
     print(f'/fish/gait: {len(gaits)} messages, {changes} distinct in a row; commands applied: '
           f'{len(sent)}')
-    print('RSS (MB) at start and end:')
-    for name in rss_start:
-        a, b = rss_start[name], rss_end.get(name)
+    print('RSS (MB) per node: at ready, after 1 min, at the end, growth from after 1 min; '
+          'then once a minute')
+    names = list(rss[-1][1])
+    ready, end = rss[0][1], rss[-1][1]
+    minute = rss[1][1] if len(rss) > 2 else ready
+    for name in names:
+        a, b, r = minute.get(name), end.get(name), ready.get(name)
         growth = '' if not (a and b) else f'  {100 * (b - a) / a:+.1f} %'
-        print(f'  {name:<14} {a / 1024 if a else float("nan"):8.1f} '
-              f'{b / 1024 if b else float("nan"):8.1f}{growth}')
+        series = ' '.join(f'{v[1].get(name) / 1024:.0f}' if v[1].get(name) else '-'
+                          for v in rss)
+        print(f'  {name:<14} {r / 1024 if r else float("nan"):8.1f} '
+              f'{a / 1024 if a else float("nan"):8.1f} '
+              f'{b / 1024 if b else float("nan"):8.1f}{growth:>9}   [{series}]')
 
 
 if __name__ == '__main__':
