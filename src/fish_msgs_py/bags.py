@@ -39,8 +39,12 @@ def _listed(bag):
     then says why)."""
     import yaml
 
+    # libyaml's loader when PyYAML has it: the pure-Python one takes 0.7 s on the
+    # metadata.yaml of a 360-file bag
+    loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
     try:
-        info = yaml.safe_load((bag / METADATA).read_text())['rosbag2_bagfile_information']
+        info = yaml.load((bag / METADATA).read_text(), Loader=loader)[
+            'rosbag2_bagfile_information']
         return [bag / PurePath(str(p)).name for p in info['relative_file_paths'] or []]
     except (OSError, yaml.YAMLError, TypeError, KeyError):
         return None
@@ -133,6 +137,33 @@ def storage_files(path):
     return out
 
 
+def _parse_each_qos_once():
+    """Have rosbags parse each distinct QoS text of MCAP channels once per process.
+
+    rosbags' MCAP reader parses the ``offered_qos_profiles`` YAML of every channel of every
+    storage file with ruamel (pure Python, over a millisecond each): a 360-file bag of 12
+    topics spent 6 s of its 7 s open there, on the same few texts. The parsed ``Qos`` are
+    named tuples; each caller still gets a list of its own.
+    """
+    from functools import lru_cache
+
+    from rosbags.rosbag2 import storage_mcap
+
+    parse = getattr(storage_mcap, 'parse_qos', None)
+    if parse is None or getattr(parse, 'fish_parses_once', False):
+        return
+
+    @lru_cache(maxsize=256)
+    def parsed(text):
+        return tuple(parse(text))
+
+    def parse_qos(dcts):
+        return list(parsed(dcts)) if isinstance(dcts, str) else parse(dcts)
+
+    parse_qos.fish_parses_once = True
+    storage_mcap.parse_qos = parse_qos
+
+
 def open_reader(path):
     """An open rosbags ``AnyReader`` over a recording (close it when done).
 
@@ -142,6 +173,7 @@ def open_reader(path):
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.typesys import Stores, get_typestore
 
+    _parse_each_qos_once()
     parts = bag_parts(path)
     try:
         reader = AnyReader(parts, default_typestore=get_typestore(Stores.ROS2_JAZZY))

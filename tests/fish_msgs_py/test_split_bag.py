@@ -608,3 +608,28 @@ def test_a_writer_killed_with_a_file_still_closing_keeps_the_listed_files_readab
     writer.abort()  # the test's own tidying: the pending file is listed, the open one given up
     with Reader(bag) as reader:
         assert [f['message_count'] for f in reader.storage.files] == [4, 6, 5]
+
+
+def test_opening_a_split_bag_parses_each_qos_text_once(tmp_path, monkeypatch):
+    """rosbags parses the QoS YAML of every channel of every MCAP file; the suite's reader
+    has the same text parsed once (a 360-file bag spent 6 s of 7 there)."""
+    from ruamel.yaml import YAML
+
+    bag = tmp_path / 'run'
+    write_split(bag, [{'/a': 2, '/b': 1}] * 20)  # 40 channels, one QoS text
+    loads, load = [], YAML.load
+
+    def counted(self, stream):
+        if isinstance(stream, str) and 'history' in stream and 'rosbag2' not in stream:
+            loads.append(stream)
+        return load(self, stream)
+
+    monkeypatch.setattr(YAML, 'load', counted)
+    reader = open_reader(bag)
+    try:
+        assert sum(c.msgcount for c in reader.connections) == 60
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    finally:
+        reader.close()
+    assert len(loads) <= 1  # none when an earlier test of this process parsed it
+    assert qos['/a'][0].reliability.name == 'RELIABLE' and qos['/a'] == qos['/b']
