@@ -11,7 +11,8 @@ atomically (a temporary file, then ``os.replace``) with the closed file merged i
 
 A split costs the same at the first file and at the thousandth, and never holds up the
 thread that writes the messages: :meth:`SplitWriter.split` only hands the full file to a
-writer thread and opens the next one; that thread closes the file, moves it and lists it.
+writer thread and takes the next one, which that thread opened ahead in
+``NAME/.writing/.next/``; that thread closes the full file, moves it and lists it.
 Each closed file's entry of ``metadata.yaml`` is computed and dumped once
 (:class:`BagMetadata`); a rewrite dumps only the bag's totals and topics and joins the
 files' cached text.
@@ -38,6 +39,8 @@ log = logging.getLogger(__name__)
 
 #: The staging directory, inside the bag, of the storage file being written.
 STAGING = '.writing'
+#: Inside STAGING: the next file, opened ahead, until it is written (no reader looks there).
+AHEAD = '.next'
 METADATA = 'metadata.yaml'
 VERSION = 9
 #: rosbags' start of an empty bag (no message): the largest int64.
@@ -306,12 +309,17 @@ class SplitWriter:
     def _staging(self, index):
         return self.path / STAGING / Path(file_name(self.path, index, self.storage)).stem
 
-    def _new_writer(self, index, topics):
-        """A rosbags ``Writer`` of file ``index``, open, with a connection per topic."""
+    def _ahead(self, index):
+        return self.path / STAGING / AHEAD / Path(file_name(self.path, index,
+                                                            self.storage)).stem
+
+    def _new_writer(self, index, topics, ahead=False):
+        """A rosbags ``Writer`` of file ``index``, open, with a connection per topic (in
+        :data:`AHEAD` when ``ahead``)."""
         from rosbags.rosbag2 import StoragePlugin, Writer
 
-        staging = self._staging(index)
-        staging.parent.mkdir(exist_ok=True)
+        staging = self._ahead(index) if ahead else self._staging(index)
+        staging.parent.mkdir(parents=True, exist_ok=True)
         plugin = StoragePlugin.MCAP if self.storage == 'mcap' else StoragePlugin.SQLITE3
         writer = Writer(staging, version=VERSION, storage_plugin=plugin)
         writer.open()
@@ -326,8 +334,15 @@ class SplitWriter:
             spare, self._spare = self._spare, None
             self._claimed = max(self._claimed, self.index)
         if spare is not None and spare[0] != self.index:
-            _abort(spare[1], self._staging(spare[0]))
+            _abort(spare[1], self._ahead(spare[0]))
             spare = None
+        if spare is not None:
+            try:  # where the file being written is, for the readers to name after a kill
+                _move_writer(spare[1], self._staging(self.index))
+            except OSError as exc:
+                log.debug('taking %s: %s', self._ahead(self.index), exc)
+                _abort(spare[1], self._ahead(self.index))
+                spare = None
         if spare is None:
             self.writer, self.connections = self._new_writer(self.index, self.topics)
         else:
@@ -410,11 +425,11 @@ class SplitWriter:
             self._preparing = index
         spare = None
         try:
-            writer, connections = self._new_writer(index, self.topics[:topics])
+            writer, connections = self._new_writer(index, self.topics[:topics], ahead=True)
             spare = (index, writer, connections)
         except Exception as exc:  # noqa: BLE001 - the caller opens it and meets the error
-            log.debug('opening %s ahead: %s', self._staging(index), exc)
-            shutil.rmtree(self._staging(index), ignore_errors=True)
+            log.debug('opening %s ahead: %s', self._ahead(index), exc)
+            shutil.rmtree(self._ahead(index), ignore_errors=True)
         finally:
             with self._ready:
                 self._spare, self._preparing = spare, None
@@ -448,7 +463,7 @@ class SplitWriter:
             self._thread = None
         spare, self._spare = self._spare, None
         if spare is not None:  # opened ahead, never written
-            _abort(spare[1], self._staging(spare[0]))
+            _abort(spare[1], self._ahead(spare[0]))
 
     def split(self):
         """Hand the file being written to the writer thread (which closes and lists it) and
@@ -497,10 +512,22 @@ class SplitWriter:
         self._remove_staging()
 
     def _remove_staging(self):
-        try:
-            (self.path / STAGING).rmdir()
-        except OSError:
-            pass
+        for path in (self.path / STAGING / AHEAD, self.path / STAGING):
+            try:
+                path.rmdir()
+            except OSError:
+                pass
+
+
+def _move_writer(writer, staging):
+    """Move an open rosbags ``Writer``'s directory to ``staging`` (its open file goes along;
+    rosbags keeps the paths it writes to at close in ``path`` and ``metapath``)."""
+    old = Path(writer.path)
+    os.replace(old, staging)
+    writer.path, writer.metapath = staging, staging / METADATA
+    storage_path = getattr(writer.storage, 'path', None)
+    if storage_path is not None:
+        writer.storage.path = staging / Path(storage_path).relative_to(old)
 
 
 def _abort(writer, staging):

@@ -604,6 +604,11 @@ def test_a_writer_killed_with_a_file_still_closing_keeps_the_listed_files_readab
     with Reader(bag) as reader:  # what a kill now leaves
         assert [f['path'] for f in reader.storage.files] == ['run_0.mcap', 'run_1.mcap']
         assert reader.message_count == 10 == sum(1 for _ in reader.messages())
+    # the readers name the file being written (and the one closing, until it is moved); the
+    # next one, opened ahead, is out of their sight
+    staged = {p.name for p in (bag / split_bag.STAGING).glob('*/*.mcap')}
+    assert staged - {'run_2.mcap'} == {'run_3.mcap'}
+    assert storage_files(bag) == [bag / 'run_0.mcap', bag / 'run_1.mcap']
     release.set()
     writer.abort()  # the test's own tidying: the pending file is listed, the open one given up
     with Reader(bag) as reader:
