@@ -150,7 +150,7 @@ def time_opening(bag, env):
     """The wall time of `fish bag info` (a process) and of rosbags opening the bag."""
     from rosbags.highlevel import AnyReader
 
-    from fish_msgs_py.bags import bag_parts
+    from fish_msgs_py.bags import bag_parts, open_reader
 
     t = time.perf_counter()
     out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info', str(bag)],
@@ -160,9 +160,13 @@ def time_opening(bag, env):
     with AnyReader(bag_parts(bag)) as reader:
         n = sum(c.msgcount for c in reader.connections)
     open_s = time.perf_counter() - t
+    t = time.perf_counter()
+    open_reader(bag).close()  # each QoS text parsed once
+    suite_s = time.perf_counter() - t
     print(f'fish bag info: {info_s:.2f} s wall (exit {out.returncode}; '
           f'{out.stdout.splitlines()[0] if out.stdout else out.stderr[-200:]}); rosbags '
-          f'AnyReader opens it in {open_s:.2f} s ({n} messages)')
+          f"AnyReader opens it in {open_s:.2f} s ({n} messages), the suite's open_reader in "
+          f'{suite_s:.2f} s')
 
 
 def report(bag, sent, rss):
