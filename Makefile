@@ -27,6 +27,7 @@ demo: $(STAMP)
 # built first with --strict, so that a broken link or a missing page fails.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros docs/hooks
+	$(BIN)/ruff format --check src tests benchmarks ros docs/hooks
 	$(BIN)/lint-imports
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 	$(BIN)/python -m fish_dynamics_sim.dynamics_numba
@@ -38,6 +39,7 @@ docs: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros docs/hooks
+	$(BIN)/ruff format --check src tests benchmarks ros docs/hooks
 	$(BIN)/lint-imports
 
 bench: $(STAMP)

@@ -109,22 +109,36 @@ def split_costs(storage, files, window):
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     cls = ts.types['sensor_msgs/msg/JointState']
-    data = ts.serialize_cdr(cls(header=ts.types['std_msgs/msg/Header'](
-        stamp=ts.types['builtin_interfaces/msg/Time'](sec=1, nanosec=0), frame_id=''),
-        name=['j0', 'j1', 'j2', 'j3', 'j4'], position=np.full(5, 0.1), velocity=np.zeros(0),
-        effort=np.zeros(0)),
-        cls.__msgtype__)
+    data = ts.serialize_cdr(
+        cls(
+            header=ts.types['std_msgs/msg/Header'](
+                stamp=ts.types['builtin_interfaces/msg/Time'](sec=1, nanosec=0), frame_id=''
+            ),
+            name=['j0', 'j1', 'j2', 'j3', 'j4'],
+            position=np.full(5, 0.1),
+            velocity=np.zeros(0),
+            effort=np.zeros(0),
+        ),
+        cls.__msgtype__,
+    )
     marks = [m for m in (1, 100, 1000) if m <= files]
     out = {m: ([], []) for m in marks}
     with tempfile.TemporaryDirectory() as tmp:
         writer = SplitWriter(Path(tmp) / 'splits', storage=storage)
         writer.open()
-        handles = [writer.add_connection(f'/fish/topic_{i}', cls.__msgtype__, typestore=ts,
-                                         offered_qos_profiles=[to_bag_qos(qos.SENSOR)])
-                   for i in range(12)]  # as many topics as fish up records
+        handles = [
+            writer.add_connection(
+                f'/fish/topic_{i}',
+                cls.__msgtype__,
+                typestore=ts,
+                offered_qos_profiles=[to_bag_qos(qos.SENSOR)],
+            )
+            for i in range(12)
+        ]  # as many topics as fish up records
         flush = getattr(writer, 'flush', lambda: None)  # (the recorder before its writer
-        listing = []                                    # thread listed within split)
+        listing = []  # thread listed within split)
         if hasattr(writer, '_list'):  # the writer thread's closing and listing of one file
+
             def timed(*args, _list=writer._list):
                 t = time.perf_counter()
                 _list(*args)
@@ -152,12 +166,16 @@ def split_costs(storage, files, window):
 
 
 def print_split_costs(costs):
-    print(f'{"closed files":>12} {"split min":>10} {"split med":>10} {"listed min":>11} '
-          f'{"listed med":>11}   (ms; split: what the caller waits; listed: the file closed, '
-          'moved and listed in metadata.yaml)')
+    print(
+        f'{"closed files":>12} {"split min":>10} {"split med":>10} {"listed min":>11} '
+        f'{"listed med":>11}   (ms; split: what the caller waits; listed: the file closed, '
+        'moved and listed in metadata.yaml)'
+    )
     for m, (split, listed) in costs.items():
-        print(f'{m:>12} {1e3 * min(split):>10.2f} {1e3 * statistics.median(split):>10.2f} '
-              f'{1e3 * min(listed):>11.2f} {1e3 * statistics.median(listed):>11.2f}')
+        print(
+            f'{m:>12} {1e3 * min(split):>10.2f} {1e3 * statistics.median(split):>10.2f} '
+            f'{1e3 * min(listed):>11.2f} {1e3 * statistics.median(listed):>11.2f}'
+        )
 
 
 def stamp_figures(bag):
@@ -191,35 +209,63 @@ def main():
 
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seconds', type=float, default=10.0, help='publishing time (10)')
-    parser.add_argument('--split-seconds', type=float, default=1.0,
-                        help="the recorder's file length (1)")
+    parser.add_argument(
+        '--split-seconds', type=float, default=1.0, help="the recorder's file length (1)"
+    )
     parser.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap')
-    parser.add_argument('--files', type=int, default=1000,
-                        help='closed files reached in-process (1000)')
-    parser.add_argument('--window', type=int, default=10,
-                        help='splits measured from each of 1, 100, 1000 closed files (10)')
+    parser.add_argument(
+        '--files', type=int, default=1000, help='closed files reached in-process (1000)'
+    )
+    parser.add_argument(
+        '--window',
+        type=int,
+        default=10,
+        help='splits measured from each of 1, 100, 1000 closed files (10)',
+    )
     parser.add_argument('--no-splits', action='store_true', help='skip the in-process part')
     parser.add_argument('--no-live', action='store_true', help='skip the part over DDS')
     opts = parser.parse_args()
-    print(f'bag recorder ({opts.storage}); {platform.machine()}, '
-          f'{os.cpu_count()} cores, Python {platform.python_version()}', flush=True)
+    print(
+        f'bag recorder ({opts.storage}); {platform.machine()}, '
+        f'{os.cpu_count()} cores, Python {platform.python_version()}',
+        flush=True,
+    )
     if not opts.no_splits:
-        print(f'split cost in-process, {opts.files} files + {opts.window} (load average '
-              f'{os.getloadavg()[0]:.1f}):', flush=True)
+        print(
+            f'split cost in-process, {opts.files} files + {opts.window} (load average '
+            f'{os.getloadavg()[0]:.1f}):',
+            flush=True,
+        )
         print_split_costs(split_costs(opts.storage, opts.files, opts.window))
     if opts.no_live:
         return
     print(f'live: {opts.seconds:g} s over DDS, files of {opts.split_seconds:g} s', flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'bench'
-        rec = subprocess.Popen([sys.executable, '-u', '-m', 'fish_bringup.cli', 'bag',
-                                'record', str(bag), '--storage', opts.storage,
-                                '--split-seconds', str(opts.split_seconds)],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        rec = subprocess.Popen(
+            [
+                sys.executable,
+                '-u',
+                '-m',
+                'fish_bringup.cli',
+                'bag',
+                'record',
+                str(bag),
+                '--storage',
+                opts.storage,
+                '--split-seconds',
+                str(opts.split_seconds),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
         time.sleep(1.0)
         cpu0 = cpu_seconds(rec.pid)
-        pub = subprocess.Popen([sys.executable, '-c', PUBLISHER, str(opts.seconds)],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        pub = subprocess.Popen(
+            [sys.executable, '-c', PUBLISHER, str(opts.seconds)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
         out, _ = pub.communicate(timeout=opts.seconds + 120)
         published = json.loads(out.decode().strip().splitlines()[-1])
         cpu1 = cpu_seconds(rec.pid)
@@ -229,18 +275,24 @@ def main():
 
         info = bag_info(bag)
         figures = stamp_figures(bag)
-    print(f'{"topic":<22} {"published":>9} {"recorded":>9} {"dropped":>8} '
-          f'{"p99 ms":>7} {"max ms":>7} {"gap ms":>7}   (receive - header stamp; largest '
-          'gap of receive stamps)')
+    print(
+        f'{"topic":<22} {"published":>9} {"recorded":>9} {"dropped":>8} '
+        f'{"p99 ms":>7} {"max ms":>7} {"gap ms":>7}   (receive - header stamp; largest '
+        'gap of receive stamps)'
+    )
     for topic, n in published.items():
         got = info['topics'].get(topic, {}).get('count', 0)
         _, p99, worst, gap = figures.get(topic, (0, float('nan'), float('nan'), float('nan')))
-        print(f'{topic:<22} {n:>9} {got:>9} {n - got:>8} {1e3 * p99:>7.1f} '
-              f'{1e3 * worst:>7.1f} {1e3 * gap:>7.1f}')
+        print(
+            f'{topic:<22} {n:>9} {got:>9} {n - got:>8} {1e3 * p99:>7.1f} '
+            f'{1e3 * worst:>7.1f} {1e3 * gap:>7.1f}'
+        )
     mb = info['size_bytes'] / 1e6
-    print(f'bag {mb:.0f} MB in {opts.seconds:g} s ({info["files"]} files): '
-          f'{mb / opts.seconds:.1f} MB/s written; '
-          f'recorder CPU {100 * (cpu1 - cpu0) / (opts.seconds + 1.5):.0f} % of one core')
+    print(
+        f'bag {mb:.0f} MB in {opts.seconds:g} s ({info["files"]} files): '
+        f'{mb / opts.seconds:.1f} MB/s written; '
+        f'recorder CPU {100 * (cpu1 - cpu0) / (opts.seconds + 1.5):.0f} % of one core'
+    )
 
 
 if __name__ == '__main__':

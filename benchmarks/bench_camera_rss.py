@@ -42,8 +42,12 @@ def stand_in_camera(width, height, noise, markers):
     class StandIn(CameraNode):
         def __init__(self):  # no Node.__init__: no participant
             p = {k: v[0] for k, v in PARAMETERS.items()}
-            p.update(camera_width=width, camera_height=height, camera_noise=noise,
-                     camera_body_markers=markers)
+            p.update(
+                camera_width=width,
+                camera_height=height,
+                camera_noise=noise,
+                camera_body_markers=markers,
+            )
             self.camera = camera_from_parameters(p, PROTOTYPE)
             self.period = 1.0 / p['camera_rate']
             self._next = None
@@ -71,16 +75,21 @@ def main():
     opts = parser.parse_args()
     width, height = (int(v) for v in opts.size.lower().split('x'))
     node = stand_in_camera(width, height, opts.noise, opts.body_markers)
-    print(f'camera RSS over frames: {width} x {height}, noise {opts.noise:g}, body markers '
-          f'{opts.body_markers}; {platform.machine()}, {os.cpu_count()} cores', flush=True)
+    print(
+        f'camera RSS over frames: {width} x {height}, noise {opts.noise:g}, body markers '
+        f'{opts.body_markers}; {platform.machine()}, {os.cpu_count()} cores',
+        flush=True,
+    )
     print(f'{"frames":>7} {"odom":>7} {"RSS MB":>7} {"kept":>5} {"s":>6}')
     t0, k, last = time.perf_counter(), 0, -1
     while node.frames < opts.frames:
         k += 1
         t = 1_000 + k * 0.02  # 50 Hz of sim time
         stamp = convert.time_msg(t)
-        js = JointState(name=node.joint_names,
-                        position=[0.3 * math.sin(t + i) for i in range(len(node.joint_names))])
+        js = JointState(
+            name=node.joint_names,
+            position=[0.3 * math.sin(t + i) for i in range(len(node.joint_names))],
+        )
         js.header.stamp = stamp
         odom = Odometry()
         odom.header.stamp = stamp
@@ -93,8 +102,11 @@ def main():
             node._on_joints(js)
         if node.frames % opts.every == 0 and node.frames != last:
             last = node.frames
-            print(f'{node.frames:>7} {k:>7} {rss_mb():>7.1f} {len(node._angles):>5} '
-                  f'{time.perf_counter() - t0:>6.1f}', flush=True)
+            print(
+                f'{node.frames:>7} {k:>7} {rss_mb():>7.1f} {len(node._angles):>5} '
+                f'{time.perf_counter() - t0:>6.1f}',
+                flush=True,
+            )
 
 
 if __name__ == '__main__':

@@ -39,8 +39,9 @@ def tool(name):
 def timed(cmd, env=None, expect=0):
     """Wall seconds of one run of ``cmd`` (its output discarded)."""
     start = time.perf_counter()
-    done = subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                          text=True)
+    done = subprocess.run(
+        cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     took = time.perf_counter() - start
     if done.returncode != expect:
         raise SystemExit(f'{" ".join(cmd)} exited {done.returncode}: {done.stderr.strip()}')
@@ -49,40 +50,69 @@ def timed(cmd, env=None, expect=0):
 
 def row(label, times, goal=None):
     goal_text = f'   (goal <= {goal:g} s)' if goal else ''
-    print(f'  {label:58s} min {min(times):5.2f} s, median {statistics.median(times):5.2f} s,'
-          f' max {max(times):5.2f} s' + goal_text, flush=True)
+    print(
+        f'  {label:58s} min {min(times):5.2f} s, median {statistics.median(times):5.2f} s,'
+        f' max {max(times):5.2f} s' + goal_text,
+        flush=True,
+    )
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=5, help='runs of each (default 5)')
     parser.add_argument('--no-ros', action='store_true', help='leave out fish gait')
-    parser.add_argument('--domain-id', type=int, default=87,
-                        help='ROS_DOMAIN_ID of the cpg started for fish gait (default 87)')
+    parser.add_argument(
+        '--domain-id',
+        type=int,
+        default=87,
+        help='ROS_DOMAIN_ID of the cpg started for fish gait (default 87)',
+    )
     args = parser.parse_args()
     runs = args.runs
     fish = tool('fish')
-    print(f'{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; wall seconds of '
-          f'{runs} runs of each')
+    print(
+        f'{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; wall seconds of '
+        f'{runs} runs of each'
+    )
     row('fish --help', [timed([fish, '--help']) for _ in range(runs)], 0.4)
     row('fish gait --help', [timed([fish, 'gait', '--help']) for _ in range(runs)], 0.4)
     row('fish-cpg --help', [timed([tool('fish-cpg'), '--help']) for _ in range(runs)])
     if shutil.which('ros2'):
         row('ros2 --help (for comparison)', [timed(['ros2', '--help']) for _ in range(runs)])
     with tempfile.TemporaryDirectory(prefix='bench-cli-') as tmp:
-        simulate = [fish, 'simulate', '--gait', 'cruising_straight', '--duration', '5',
-                    '--json', '-o', tmp]
+        simulate = [
+            fish,
+            'simulate',
+            '--gait',
+            'cruising_straight',
+            '--duration',
+            '5',
+            '--json',
+            '-o',
+            tmp,
+        ]
         first = timed(simulate)
-        print(f"  (the first simulate run, which fills numba's cache when it is empty: "
-              f'{first:.2f} s)')
-        row('fish simulate --gait cruising_straight --duration 5 --json',
-            [timed(simulate) for _ in range(runs)], 1.5)
+        print(
+            f"  (the first simulate run, which fills numba's cache when it is empty: "
+            f'{first:.2f} s)'
+        )
+        row(
+            'fish simulate --gait cruising_straight --duration 5 --json',
+            [timed(simulate) for _ in range(runs)],
+            1.5,
+        )
     if args.no_ros:
         return
-    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    cpg = subprocess.Popen([tool('fish-cpg')], env=env, stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL, start_new_session=True)
+    env = dict(
+        os.environ, ROS_DOMAIN_ID=str(args.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'
+    )
+    cpg = subprocess.Popen(
+        [tool('fish-cpg')],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
         # the cpg answers once it is up (a generous wait: the first start imports and
         # compiles its chain fit)

@@ -27,8 +27,7 @@ def bench_fits(repeat):
     from fish_cpg import _chain_numba
 
     backends = ['numba', 'numpy'] if _chain_numba.AVAILABLE else ['numpy']
-    print('chain fit (eqs. 43-46), 5 links, samples spread over one cycle, best of '
-          f'{repeat} runs')
+    print(f'chain fit (eqs. 43-46), 5 links, samples spread over one cycle, best of {repeat} runs')
     for name in ('cruising_straight', 'c_turn_stationary', 's_turn'):
         gait = PRESETS[name]
         gen = GaitGenerator(gait, settled=True)
@@ -38,14 +37,19 @@ def bench_fits(repeat):
             joint_angles(*gen.cycle(2)[1:], *args, **kw)  # compile
             for n in (1000, 10000):
                 _, b, m, phi = gen.cycle(n)
-                t = best_of(lambda b=b, m=m, phi=phi, args=args, kw=kw:
-                            joint_angles(b, m, phi, *args, **kw), repeat)
+                t = best_of(
+                    lambda b=b, m=m, phi=phi, args=args, kw=kw: joint_angles(
+                        b, m, phi, *args, **kw
+                    ),
+                    repeat,
+                )
                 print(f'  {name:<18} {backend:<5} batched  S={n:>6}: {n / t:>10,.0f} fits/s')
             _, b, m, phi = gen.cycle(200)
 
             def one_by_one(b=b, m=m, phi=phi, args=args, kw=kw):
                 for i in range(b.size):
                     joint_angles(b[i], m[i], phi[i], *args, **kw)
+
             t = best_of(one_by_one, repeat)
             print(f'  {name:<18} {backend:<5} one at a time    : {200 / t:>10,.0f} fits/s')
 
@@ -58,6 +62,7 @@ def bench_tick(repeat, ticks=500):
         for _ in range(ticks):
             gen.advance(0.02)
             gen.outputs(41)
+
     t = best_of(core, repeat)
     print(f'  core only (fish_cpg.generator)          : {t / ticks * 1e6:8.1f} us/tick')
     try:
@@ -71,12 +76,16 @@ def bench_tick(repeat, ticks=500):
     rclpy.init(context=context)
     node = CpgNode(context=context)
     try:
+
         def tick():
             for _ in range(ticks):
                 node._tick()
+
         t = best_of(tick, repeat)
-        print(f'  node tick (core + 4 messages published) : {t / ticks * 1e6:8.1f} us/tick'
-              f'  = {t / ticks * 50 * 100:.1f} % of one core at 50 Hz')
+        print(
+            f'  node tick (core + 4 messages published) : {t / ticks * 1e6:8.1f} us/tick'
+            f'  = {t / ticks * 50 * 100:.1f} % of one core at 50 Hz'
+        )
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
@@ -86,8 +95,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--repeat', type=int, default=5, help='runs per figure (best kept)')
     args = parser.parse_args()
-    print(f'python {platform.python_version()}, numpy {np.__version__}, '
-          f'{platform.machine()}, {platform.processor() or "cpu"}')
+    print(
+        f'python {platform.python_version()}, numpy {np.__version__}, '
+        f'{platform.machine()}, {platform.processor() or "cpu"}'
+    )
     bench_fits(args.repeat)
     bench_tick(args.repeat)
 

@@ -26,8 +26,9 @@ from fish_msgs_py.gait import PRESETS
 
 def sweep(runner, n):
     varies = [offline.parse_vary(f'B=3:10:{n}')]
-    rows, _ = offline.sweep(PRESETS['small_radius_turn'], varies, 10.0, runner=runner,
-                            progress=False)
+    rows, _ = offline.sweep(
+        PRESETS['small_radius_turn'], varies, 10.0, runner=runner, progress=False
+    )
     return rows
 
 
@@ -43,11 +44,22 @@ def fit(runner, cases, evaluations):
 def optimize(runner, evaluations):
     limits = O.Limits(np.full(5, -1.2), np.full(5, 1.2), np.full(5, 20.0))
     bounds = [O.parse_bound(b) for b in ('M=1:6', 'k=1:6', 'c1=0:0.2', 'c2=0:0.3')]
-    result = O.optimize(PRESETS['cruising_straight'], bounds, O.parse_objective('speed'),
-                        settings={'walls': 0.0}, limits=limits, duration=12.0,
-                        max_evaluations=evaluations, runner=runner)
-    return {'best_gait': result.best_gait.as_dict(), 'best_value': result.best_value,
-            'history': result.history, 'evaluations': result.evaluations}
+    result = O.optimize(
+        PRESETS['cruising_straight'],
+        bounds,
+        O.parse_objective('speed'),
+        settings={'walls': 0.0},
+        limits=limits,
+        duration=12.0,
+        max_evaluations=evaluations,
+        runner=runner,
+    )
+    return {
+        'best_gait': result.best_gait.as_dict(),
+        'best_value': result.best_value,
+        'history': result.history,
+        'evaluations': result.evaluations,
+    }
 
 
 def timed(function, *args):
@@ -71,9 +83,14 @@ def main():
     jobs = {
         f'sweep of {args.sweep_fish} fish x 10 s': (sweep, args.sweep_fish),
         f'fit, {args.fit_evaluations} evaluations of 20 swims x 10 s': (
-            fit, cases, args.fit_evaluations),
+            fit,
+            cases,
+            args.fit_evaluations,
+        ),
         f'optimize, {args.optimize_evaluations} candidates x 12 s': (
-            optimize, args.optimize_evaluations),
+            optimize,
+            args.optimize_evaluations,
+        ),
     }
     results = {}
     for label, (function, *rest) in jobs.items():
@@ -81,14 +98,17 @@ def main():
     started = time.perf_counter()
     with Runner('processes', args.workers) as runner:
         up = time.perf_counter() - started
-        print(f'local cluster of {args.workers} processes up in {up:.1f} s '
-              f'(kernels alike: {runner.identical})')
+        print(
+            f'local cluster of {args.workers} processes up in {up:.1f} s '
+            f'(kernels alike: {runner.identical})'
+        )
         print(f'{"":46s} {"serial":>9s} {"dask":>9s}  identical')
         for label, (function, *rest) in jobs.items():
             out, wall = timed(function, runner, *rest)
             ref, ref_wall = results[label]
             same = json.dumps(out, sort_keys=True, default=float) == json.dumps(
-                ref, sort_keys=True, default=float)
+                ref, sort_keys=True, default=float
+            )
             print(f'{label:46s} {ref_wall:8.1f}s {wall:8.1f}s  {"yes" if same else "NO"}')
 
 

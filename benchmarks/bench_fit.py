@@ -34,8 +34,9 @@ def measured(noise=0.01, seed=7, duration=10.0):
     for name in GAITS:
         for f in FREQUENCIES:
             g = PRESETS[name].replace(frequency=f)
-            cases.append(F.Case(f'{name} {f:g} Hz', {}, gait=g, duration=duration,
-                                period=g.period))
+            cases.append(
+                F.Case(f'{name} {f:g} Hz', {}, gait=g, duration=duration, period=g.period)
+            )
     truth = F.Evaluator(cases, list(TRUTH)).metrics([list(TRUTH.values())])[0]
     rng = np.random.default_rng(seed)
     for case, got in zip(cases, truth, strict=True):
@@ -72,14 +73,24 @@ def optimize_figures(evaluations, runner=None):
 
     limits = O.Limits(np.full(5, -1.2), np.full(5, 1.2), np.full(5, 20.0))
     bounds = [O.parse_bound(b) for b in ('M=1:6', 'k=1:6', 'c1=0:0.2', 'c2=0:0.3')]
-    result = O.optimize(PRESETS['cruising_straight'], bounds, O.parse_objective('speed'),
-                        settings={'walls': 0.0}, limits=limits, duration=12.0,
-                        max_evaluations=evaluations, runner=runner)
-    print(f'optimize speed of cruising_straight over M, k, c1, c2: {result.evaluations} '
-          f'evaluations of 12 s ({result.infeasible} infeasible: {result.reasons}) in '
-          f'{result.wall_time_s:.1f} s; {result.base_value:.4f} -> {result.best_value:.4f} m/s')
-    print('  best: ' + ', '.join(f'{b.name} {getattr(result.best_gait, b.name):.4g}'
-                                 for b in bounds))
+    result = O.optimize(
+        PRESETS['cruising_straight'],
+        bounds,
+        O.parse_objective('speed'),
+        settings={'walls': 0.0},
+        limits=limits,
+        duration=12.0,
+        max_evaluations=evaluations,
+        runner=runner,
+    )
+    print(
+        f'optimize speed of cruising_straight over M, k, c1, c2: {result.evaluations} '
+        f'evaluations of 12 s ({result.infeasible} infeasible: {result.reasons}) in '
+        f'{result.wall_time_s:.1f} s; {result.base_value:.4f} -> {result.best_value:.4f} m/s'
+    )
+    print(
+        '  best: ' + ', '.join(f'{b.name} {getattr(result.best_gait, b.name):.4g}' for b in bounds)
+    )
 
 
 def fit_figures(args, runner=None):
@@ -92,29 +103,43 @@ def fit_figures(args, runner=None):
     free = [F.parse_free(name, base) for name in TRUTH]
 
     def progress(evaluations, best):
-        print(f'  {evaluations:4d} evaluations, best RMS relative error {100 * best:.2f} %',
-              file=sys.stderr, flush=True)
+        print(
+            f'  {evaluations:4d} evaluations, best RMS relative error {100 * best:.2f} %',
+            file=sys.stderr,
+            flush=True,
+        )
 
-    result = F.fit(cases, free, method=args.method, max_evaluations=args.evaluations,
-                   progress=progress, runner=runner)
+    result = F.fit(
+        cases,
+        free,
+        method=args.method,
+        max_evaluations=args.evaluations,
+        progress=progress,
+        runner=runner,
+    )
     report = result.as_dict(cases)
-    print(f'{args.method}: {result.evaluations} evaluations ({result.fish_simulated} fish of '
-          f'10 s) in {result.wall_time_s:.1f} s; RMS relative error '
-          f'{100 * result.rms_before:.1f} % -> {100 * result.rms_after:.2f} %')
+    print(
+        f'{args.method}: {result.evaluations} evaluations ({result.fish_simulated} fish of '
+        f'10 s) in {result.wall_time_s:.1f} s; RMS relative error '
+        f'{100 * result.rms_before:.1f} % -> {100 * result.rms_after:.2f} %'
+    )
     print('  name   start     fitted    truth     error    1-sigma')
     for p in report['parameters']:
         truth = TRUTH[p['name']]
         sigma = p['relative_uncertainty']
-        print(f"  {p['name']:5s} {p['start']:8.4g} {p['fitted']:9.4g} {truth:8.4g} "
-              f"{100 * math.log(p['fitted'] / truth):+7.2f} %  "
-              + (f'{100 * sigma:6.2f} %' if sigma is not None else '  unseen')
-              + ('  POORLY DETERMINED' if p['poorly_determined'] else ''))
+        print(
+            f'  {p["name"]:5s} {p["start"]:8.4g} {p["fitted"]:9.4g} {truth:8.4g} '
+            f'{100 * math.log(p["fitted"] / truth):+7.2f} %  '
+            + (f'{100 * sigma:6.2f} %' if sigma is not None else '  unseen')
+            + ('  POORLY DETERMINED' if p['poorly_determined'] else '')
+        )
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     (out / 'fit.json').write_text(json.dumps(report, indent=2, default=float) + '\n')
     (out / 'model.yaml').write_text(F.model_yaml(result))
     try:
         from fish_bringup.fit_cli import plot_fit
+
         print(plot_fit(report, out / 'fit.png'))
     except ImportError:
         pass

@@ -27,8 +27,14 @@ import sys
 import threading
 import time
 
-TOPICS = ['/camera/image_raw', '/fish/joint_targets', '/fish/joint_states', '/fish/odom',
-          '/fish/body_curve', '/diagnostics']
+TOPICS = [
+    '/camera/image_raw',
+    '/fish/joint_targets',
+    '/fish/joint_states',
+    '/fish/odom',
+    '/fish/body_curve',
+    '/diagnostics',
+]
 
 
 def free_port():
@@ -57,12 +63,15 @@ def _ros_reference(measuring):
             if measuring.is_set():
                 sec, nsec = struct.unpack_from('<iI', data, 4)
                 got[topic].append((time.time(), sec + nsec * 1e-9))
+
         return cb
 
-    node.create_subscription(Image, '/camera/image_raw', on('/camera/image_raw'), qos.SENSOR,
-                             raw=True)
-    node.create_subscription(JointState, '/fish/joint_targets', on('/fish/joint_targets'),
-                             qos.TARGETS, raw=True)
+    node.create_subscription(
+        Image, '/camera/image_raw', on('/camera/image_raw'), qos.SENSOR, raw=True
+    )
+    node.create_subscription(
+        JointState, '/fish/joint_targets', on('/fish/joint_targets'), qos.TARGETS, raw=True
+    )
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     threading.Thread(target=executor.spin, daemon=True).start()
@@ -72,8 +81,9 @@ def _ros_reference(measuring):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=20.0, help='measured seconds')
-    ap.add_argument('--stuck', action='store_true',
-                    help='measure again with a second client that never reads')
+    ap.add_argument(
+        '--stuck', action='store_true', help='measure again with a second client that never reads'
+    )
     args = ap.parse_args()
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(101, 200)))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -83,18 +93,26 @@ def main():
 
     port = free_port()
     logs = open(os.devnull, 'wb')
-    procs = [start_node('sim', ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=640',
-                                '-p', 'camera_height:=480'], stdout=logs,
-                        stderr=subprocess.STDOUT),
-             start_node('cpg', stdout=logs, stderr=subprocess.STDOUT),
-             start_node('foxglove', ['-p', f'port:={port}'], stdout=logs,
-                        stderr=subprocess.STDOUT)]
+    procs = [
+        start_node(
+            'sim',
+            ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=640', '-p', 'camera_height:=480'],
+            stdout=logs,
+            stderr=subprocess.STDOUT,
+        ),
+        start_node('cpg', stdout=logs, stderr=subprocess.STDOUT),
+        start_node('foxglove', ['-p', f'port:={port}'], stdout=logs, stderr=subprocess.STDOUT),
+    ]
     try:
         deadline = time.monotonic() + 120
         while True:
             try:
-                ws = connect(f'ws://127.0.0.1:{port}', subprotocols=['foxglove.websocket.v1'],
-                             max_size=None, open_timeout=30).__enter__()
+                ws = connect(
+                    f'ws://127.0.0.1:{port}',
+                    subprotocols=['foxglove.websocket.v1'],
+                    max_size=None,
+                    open_timeout=30,
+                ).__enter__()
                 break
             except OSError:
                 if time.monotonic() > deadline:
@@ -135,10 +153,18 @@ def main():
             time.sleep(0.2)
         for i, topic in enumerate(TOPICS, 1):
             subs[i] = topic
-        ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-            {'id': i, 'channelId': channels[t]} for i, t in subs.items()]}))
+        ws.send(
+            json.dumps(
+                {
+                    'op': 'subscribe',
+                    'subscriptions': [
+                        {'id': i, 'channelId': channels[t]} for i, t in subs.items()
+                    ],
+                }
+            )
+        )
         time.sleep(3.0)  # the ROS subscriptions match
-        for phase in ('one client', 'and a client that never reads')[:2 if args.stuck else 1]:
+        for phase in ('one client', 'and a client that never reads')[: 2 if args.stuck else 1]:
             if phase != 'one client':
                 stuck = _never_reading_client(port, channels)
                 time.sleep(3.0)
@@ -158,13 +184,21 @@ def _never_reading_client(port, channels):
     receive buffer 4 kB), as tests/system/test_foxglove.py's."""
     stuck = socket.create_connection(('127.0.0.1', port))
     stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-    stuck.sendall(b'GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
-                  b'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
-                  b'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1'
-                  b'\r\n\r\n')
-    data = json.dumps({'op': 'subscribe', 'subscriptions': [
-        {'id': 1, 'channelId': channels['/camera/image_raw']},
-        {'id': 2, 'channelId': channels['/fish/joint_targets']}]}).encode()
+    stuck.sendall(
+        b'GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
+        b'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
+        b'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1'
+        b'\r\n\r\n'
+    )
+    data = json.dumps(
+        {
+            'op': 'subscribe',
+            'subscriptions': [
+                {'id': 1, 'channelId': channels['/camera/image_raw']},
+                {'id': 2, 'channelId': channels['/fish/joint_targets']},
+            ],
+        }
+    ).encode()
     stuck.sendall(bytes([0x81, 0xFE]) + len(data).to_bytes(2, 'big') + b'\0\0\0\0' + data)
     return stuck
 
@@ -176,10 +210,11 @@ def _measure(duration, measuring, got, ros_got, last_diag, phase):
     time.sleep(duration)
     measuring.clear()
     took = time.time() - start
-    print(f'fish-foxglove, {phase}, {took:.1f} s, sim camera 30 Hz 640x480 rgb8, '
-          f'{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}')
-    print(f'{"topic":<22} {"msg/s":>7} {"MB/s":>6} {"latency median":>15} '
-          f'{"p99":>8} {"max":>8}')
+    print(
+        f'fish-foxglove, {phase}, {took:.1f} s, sim camera 30 Hz 640x480 rgb8, '
+        f'{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}'
+    )
+    print(f'{"topic":<22} {"msg/s":>7} {"MB/s":>6} {"latency median":>15} {"p99":>8} {"max":>8}')
     for topic in TOPICS[:-1]:
         rows = got[topic]
         if not rows:
@@ -188,25 +223,32 @@ def _measure(duration, measuring, got, ros_got, last_diag, phase):
         lat = sorted((a - s) * 1e3 for a, s, _ in rows)
         p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
         mb_s = sum(r[2] for r in rows) / took / 1e6
-        print(f'{topic:<22} {len(rows) / took:7.1f} {mb_s:6.2f}'
-              f' {statistics.median(lat):12.1f} ms {p99:6.1f} ms {lat[-1]:6.1f} ms')
+        print(
+            f'{topic:<22} {len(rows) / took:7.1f} {mb_s:6.2f}'
+            f' {statistics.median(lat):12.1f} ms {p99:6.1f} ms {lat[-1]:6.1f} ms'
+        )
     if last_diag.get('raw'):
         from rosbags.typesys import Stores, get_typestore
 
         diag = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(
-            last_diag['raw'], 'diagnostic_msgs/msg/DiagnosticArray')
+            last_diag['raw'], 'diagnostic_msgs/msg/DiagnosticArray'
+        )
         for status in diag.status:
             if 'foxglove' in status.name:
                 values = {v.key: v.value for v in status.values}
-                print(f"bridge /diagnostics: dropped_total {values.get('dropped_total')}, "
-                      f"clients {values.get('clients')}")
+                print(
+                    f'bridge /diagnostics: dropped_total {values.get("dropped_total")}, '
+                    f'clients {values.get("clients")}'
+                )
     print(f'{"direct ROS subscriber":<22} {"msg/s":>7} {"latency median":>15} {"p99":>8}')
     for topic, rows in ros_got.items():
         if rows:
             lat = sorted((a - s) * 1e3 for a, s in rows)
             p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))]
-            print(f'{topic:<22} {len(rows) / took:7.1f} {statistics.median(lat):12.1f} ms '
-                  f'{p99:6.1f} ms')
+            print(
+                f'{topic:<22} {len(rows) / took:7.1f} {statistics.median(lat):12.1f} ms '
+                f'{p99:6.1f} ms'
+            )
 
 
 if __name__ == '__main__':

@@ -48,8 +48,9 @@ def main():
     for name, (t, v) in (('linear', ramped(times, table)), ('hold', held(times, table))):
         sim = Simulator(build_model({'walls': 0.0}))
         traj = sim.run(t, v, args.duration, record_dt=0.01)
-        metrics = swimming_metrics(traj.t, traj.cm[0], traj.link_angles()[0, :, 0],
-                                   1.0 / gait.frequency)
+        metrics = swimming_metrics(
+            traj.t, traj.cm[0], traj.link_angles()[0, :, 0], 1.0 / gait.frequency
+        )
         print(f'  target_interpolation {name:6}: mean_speed_m_s {metrics["mean_speed_m_s"]:.3f}')
 
 

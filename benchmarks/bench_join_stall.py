@@ -39,13 +39,17 @@ VARS = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
 ROLES = ('ctrl', 'sim', 'rec', 'imgpub', 'imgsub', 'join')
 IMAGE_ROLES = ('rec', 'imgpub', 'imgsub')  # the recorder, the camera, the tracker
 
-XML_HEAD = '<?xml version="1.0" encoding="UTF-8"?>\n' \
+XML_HEAD = (
+    '<?xml version="1.0" encoding="UTF-8"?>\n'
     '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
+)
 
 
 def shm_udp_xml(segment, max_msg=None, udp_extra=''):
     mm = f'<maxMessageSize>{max_msg}</maxMessageSize>' if max_msg else ''
-    return XML_HEAD + f"""  <transport_descriptors>
+    return (
+        XML_HEAD
+        + f"""  <transport_descriptors>
     <transport_descriptor><transport_id>shm</transport_id><type>SHM</type>
       <segment_size>{segment}</segment_size>{mm}</transport_descriptor>
     <transport_descriptor><transport_id>udp</transport_id><type>UDPv4</type>{udp_extra}
@@ -57,23 +61,36 @@ def shm_udp_xml(segment, max_msg=None, udp_extra=''):
   </rtps></participant>
 </profiles>
 """
+    )
 
 
-LO_UDP = ('<interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>'
-          '<maxInitialPeersRange>32</maxInitialPeersRange>')
-LO_PEERS = ('<builtin><initialPeersList><locator><udpv4><address>127.0.0.1</address></udpv4>'
-            '</locator></initialPeersList></builtin>')
+LO_UDP = (
+    '<interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>'
+    '<maxInitialPeersRange>32</maxInitialPeersRange>'
+)
+LO_PEERS = (
+    '<builtin><initialPeersList><locator><udpv4><address>127.0.0.1</address></udpv4>'
+    '</locator></initialPeersList></builtin>'
+)
 
 
 def lo_xml(shm):
     """Localhost-only done in the profile itself (for ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET:
     under LOCALHOST, rmw_fastrtps 8.4 appends its own default SHM + UDPv4 transports to the
     profile's, so a participant has two SHM transports, or one when the profile has none)."""
-    shm_t = ('<transport_descriptor><transport_id>shm</transport_id><type>SHM</type>'
-             '<segment_size>33554432</segment_size><maxMessageSize>16777216</maxMessageSize>'
-             '</transport_descriptor>') if shm else ''
+    shm_t = (
+        (
+            '<transport_descriptor><transport_id>shm</transport_id><type>SHM</type>'
+            '<segment_size>33554432</segment_size><maxMessageSize>16777216</maxMessageSize>'
+            '</transport_descriptor>'
+        )
+        if shm
+        else ''
+    )
     shm_id = '<transport_id>shm</transport_id>' if shm else ''
-    return XML_HEAD + f"""  <transport_descriptors>{shm_t}
+    return (
+        XML_HEAD
+        + f"""  <transport_descriptors>{shm_t}
     <transport_descriptor><transport_id>udp</transport_id><type>UDPv4</type>{LO_UDP}
     </transport_descriptor>
   </transport_descriptors>
@@ -83,10 +100,13 @@ def lo_xml(shm):
   </rtps></participant>
 </profiles>
 """
+    )
 
 
 def udp_xml(udp_extra='', participant_extra=''):
-    return XML_HEAD + f"""  <transport_descriptors>
+    return (
+        XML_HEAD
+        + f"""  <transport_descriptors>
     <transport_descriptor><transport_id>udp</transport_id><type>UDPv4</type>{udp_extra}
     </transport_descriptor>
   </transport_descriptors>
@@ -96,6 +116,7 @@ def udp_xml(udp_extra='', participant_extra=''):
   </rtps></participant>
 </profiles>
 """
+    )
 
 
 BIGBUF = '<sendBufferSize>4194304</sendBufferSize><receiveBufferSize>4194304</receiveBufferSize>'
@@ -118,10 +139,16 @@ def variants():
     v['shm32m_nomax'] = (allr(shm_udp_xml(32 * MB)), {})
     # the suite profile with a short shared-memory healthy check (default 1000 ms: a port
     # opener sleeps healthy_check_timeout_ms / 3 between checks)
-    v['suite_hc60'] = (allr(SUITE.read_text().replace(
-        '<maxMessageSize>16777216</maxMessageSize>',
-        '<maxMessageSize>16777216</maxMessageSize>\n      '
-        '<healthy_check_timeout_ms>60</healthy_check_timeout_ms>')), {})
+    v['suite_hc60'] = (
+        allr(
+            SUITE.read_text().replace(
+                '<maxMessageSize>16777216</maxMessageSize>',
+                '<maxMessageSize>16777216</maxMessageSize>\n      '
+                '<healthy_check_timeout_ms>60</healthy_check_timeout_ms>',
+            )
+        ),
+        {},
+    )
     # per role: only the image carriers get the big segment
     per = {r: ('SUITE' if r in IMAGE_ROLES else None) for r in ROLES}
     v['perrole'] = (per, {})
@@ -147,8 +174,10 @@ def variants():
     mixed = {r: ('SUITE' if r in IMAGE_ROLES else ctl) for r in ROLES}
     v['perrole_mixed'] = (mixed, {})
     v['perrole_mixed_bigjoin'] = (dict(mixed, join='SUITE'), {})
-    v['perrole_lo_bigjoin'] = (dict({r: lo_xml(r in IMAGE_ROLES) for r in ROLES},
-                                    join=lo_xml(True)), sub)
+    v['perrole_lo_bigjoin'] = (
+        dict({r: lo_xml(r in IMAGE_ROLES) for r in ROLES}, join=lo_xml(True)),
+        sub,
+    )
     return v
 
 
@@ -176,9 +205,11 @@ def role_env(base, spec, role, tmp):
 
 # ----------------------------------------------------------------------------- children
 
+
 def child_ctrl(out, until):
     import rclpy
     from sensor_msgs.msg import JointState
+
     rclpy.init()
     node = rclpy.create_node('ctrl')
     pub = node.create_publisher(JointState, '/fish/joint_targets', 10)
@@ -198,9 +229,11 @@ def child_ctrl(out, until):
 
     node.create_timer(0.02, tick)
     from std_msgs.msg import String
+
     ncmd = [0]
-    node.create_subscription(String, '/fish/gait_command',
-                             lambda m: ncmd.__setitem__(0, ncmd[0] + 1), 10)
+    node.create_subscription(
+        String, '/fish/gait_command', lambda m: ncmd.__setitem__(0, ncmd[0] + 1), 10
+    )
     print('READY', flush=True)
     while time.monotonic() < until:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -215,6 +248,7 @@ def child_rec(out, until):
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import Image, JointState
+
     rclpy.init()
     node = rclpy.create_node('rec')
     lat, n = [], [0]
@@ -229,22 +263,32 @@ def child_rec(out, until):
     def on_any(m):
         n[0] += 1
 
-    subs = {'/fish/joint_targets': node.create_subscription(
-        JointState, '/fish/joint_targets', on_js,
-        QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)),
+    subs = {
+        '/fish/joint_targets': node.create_subscription(
+            JointState,
+            '/fish/joint_targets',
+            on_js,
+            QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE),
+        ),
         '/camera/image_raw': node.create_subscription(
-        Image, '/camera/image_raw', on_any, qos_profile_sensor_data)}
+            Image, '/camera/image_raw', on_any, qos_profile_sensor_data
+        ),
+    }
     last = 0.0
     while time.monotonic() < until:
         rclpy.spin_once(node, timeout_sec=0.02)
         if time.monotonic() - last > 0.5:  # a recorder follows new topics
             last = time.monotonic()
             for name, types in node.get_topic_names_and_types():
-                if name not in subs and not name.startswith('/rosout') \
-                        and name != '/parameter_events':
+                if (
+                    name not in subs
+                    and not name.startswith('/rosout')
+                    and name != '/parameter_events'
+                ):
                     try:
                         subs[name] = node.create_subscription(
-                            get_message(types[0]), name, on_any, 10)
+                            get_message(types[0]), name, on_any, 10
+                        )
                     except Exception:  # noqa: BLE001
                         subs[name] = None
     json.dump({'lat': lat, 'other': n[0], 'topics': len(subs)}, open(out, 'w'))
@@ -257,12 +301,16 @@ def child_sim(out, until):
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
+
     rclpy.init()
     node = rclpy.create_node('sim')
     n = [0]
-    node.create_subscription(JointState, '/fish/joint_targets',
-                             lambda m: n.__setitem__(0, n[0] + 1),
-                             QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(
+        JointState,
+        '/fish/joint_targets',
+        lambda m: n.__setitem__(0, n[0] + 1),
+        QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE),
+    )
     pub = node.create_publisher(Odometry, '/fish/odom', 10)
     pub2 = node.create_publisher(JointState, '/fish/joint_states', 10)
     od, js = Odometry(), JointState(name=[f'j{i}' for i in range(5)], position=[0.0] * 5)
@@ -279,6 +327,7 @@ def child_imgpub(out, until):
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import Image
+
     rclpy.init()
     node = rclpy.create_node('imgpub')
     pub = node.create_publisher(Image, '/camera/image_raw', qos_profile_sensor_data)
@@ -310,6 +359,7 @@ def child_imgsub(out, until):
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import Image
+
     rclpy.init()
     node = rclpy.create_node('imgsub')
     got = {'whole': 0, 'bad': 0}
@@ -371,6 +421,7 @@ n.destroy_node(); rclpy.shutdown()
 
 # ----------------------------------------------------------------------------- driver
 
+
 def stats(starts, durs, t_from, t_to):
     d = [x for s, x in zip(starts, durs, strict=False) if t_from <= s < t_to]
     g = [b - a for a, b in zip(starts, starts[1:], strict=False) if t_from <= a < t_to]
@@ -379,9 +430,13 @@ def stats(starts, durs, t_from, t_to):
 
 def run_variant(name, spec, extra, args, tmp):
     base = dict(os.environ)
-    base.update(ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-                RMW_IMPLEMENTATION='rmw_fastrtps_cpp', PYTHONUNBUFFERED='1',
-                BENCH_IMAGE=args.image)
+    base.update(
+        ROS_DOMAIN_ID=str(args.domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+        RMW_IMPLEMENTATION='rmw_fastrtps_cpp',
+        PYTHONUNBUFFERED='1',
+        BENCH_IMAGE=args.image,
+    )
     if args.preload:
         base['LD_PRELOAD'] = args.preload
     for k in ('FASTDDS_BUILTIN_TRANSPORTS', 'RMW_FASTRTPS_PUBLICATION_MODE'):
@@ -399,10 +454,13 @@ def run_variant(name, spec, extra, args, tmp):
         order.remove('imgsub')
         order.remove('imgpub')
     for r in order:
-        procs[r] = subprocess.Popen(me + ['--child', r, outs[r], repr(until)],
-                                    env=role_env(base, spec, r, tmp),
-                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    text=True)
+        procs[r] = subprocess.Popen(
+            me + ['--child', r, outs[r], repr(until)],
+            env=role_env(base, spec, r, tmp),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
     # wait until ctrl is up
     line = procs['ctrl'].stdout.readline()
     if 'READY' not in line:
@@ -419,8 +477,12 @@ def run_variant(name, spec, extra, args, tmp):
             time.sleep(0.01)
         code = JOINERS[args.join_kind]
         code = code % ((k, args.join_topic.replace('{k}', str(k))) if '%r' in code else (k,))
-        p = subprocess.Popen([sys.executable, '-c', code], env=jenv,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        p = subprocess.Popen(
+            [sys.executable, '-c', code],
+            env=jenv,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         joins.append((time.monotonic(), p))
     for _, p in joins:
         try:
@@ -445,8 +507,11 @@ def run_variant(name, spec, extra, args, tmp):
         pids.update({p.pid: 'join' for _, p in joins})
         for pid, r in pids.items():
             try:
-                n = open(os.path.join(args.preload_log_dir, f'log.{pid}')).read().count(
-                    'open_port_internal')
+                n = (
+                    open(os.path.join(args.preload_log_dir, f'log.{pid}'))
+                    .read()
+                    .count('open_port_internal')
+                )
             except OSError:
                 n = 0
             if n:
@@ -466,43 +531,70 @@ def run_variant(name, spec, extra, args, tmp):
     late = sum(x > 0.1 for x in lat)
     sent = (res.get('imgpub') or {}).get('sent', 0)
     got = res.get('imgsub') or {}
-    return dict(variant=name, q_dur=qd * 1e3, q_gap=qg * 1e3, j_dur=jd * 1e3, j_gap=jg * 1e3,
-                stalled=stalled, joins=nj, lat=max(lat) * 1e3, late=late,
-                frames=f"{got.get('whole', 0)}/{sent}" + (f" (+{got['bad']} bad)"
-                                                          if got.get('bad') else ''),
-                per_join=[round(g * 1e3) for g in worst_per_join],
-                stalls_at=[(round(a, 3), round((b - a) * 1e3))
-                           for a, b in zip(st, st[1:], strict=False)
-                           if b - a > args.threshold],
-                joins_at=[round(tj, 3) for tj, _ in joins],
-                hc_sleeps=sleeps)
+    return dict(
+        variant=name,
+        q_dur=qd * 1e3,
+        q_gap=qg * 1e3,
+        j_dur=jd * 1e3,
+        j_gap=jg * 1e3,
+        stalled=stalled,
+        joins=nj,
+        lat=max(lat) * 1e3,
+        late=late,
+        frames=f'{got.get("whole", 0)}/{sent}'
+        + (f' (+{got["bad"]} bad)' if got.get('bad') else ''),
+        per_join=[round(g * 1e3) for g in worst_per_join],
+        stalls_at=[
+            (round(a, 3), round((b - a) * 1e3))
+            for a, b in zip(st, st[1:], strict=False)
+            if b - a > args.threshold
+        ],
+        joins_at=[round(tj, 3) for tj, _ in joins],
+        hc_sleeps=sleeps,
+    )
 
 
 def main():
     if len(sys.argv) > 1 and sys.argv[1] == '--child':
         role, out, until = sys.argv[2], sys.argv[3], float(sys.argv[4])
-        {'ctrl': child_ctrl, 'rec': child_rec, 'imgpub': child_imgpub, 'sim': child_sim,
-         'imgsub': child_imgsub}[role](out, until)
+        {
+            'ctrl': child_ctrl,
+            'rec': child_rec,
+            'imgpub': child_imgpub,
+            'sim': child_sim,
+            'imgsub': child_imgsub,
+        }[role](out, until)
         return
     allv = variants()
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--variant', nargs='+', default=['suite', 'default'],
-                    help='|'.join(allv) + '|all')
+    ap.add_argument(
+        '--variant', nargs='+', default=['suite', 'default'], help='|'.join(allv) + '|all'
+    )
     ap.add_argument('--joins', type=int, default=20)
     ap.add_argument('--every', type=float, default=2.0, help='seconds between joins')
     ap.add_argument('--quiet', type=float, default=6.0, help='seconds before the joins')
     ap.add_argument('--settle', type=float, default=4.0, help='start-up seconds, not measured')
-    ap.add_argument('--threshold', type=float, default=0.06,
-                    help='a gap between publishes above this (s) counts as a stall')
+    ap.add_argument(
+        '--threshold',
+        type=float,
+        default=0.06,
+        help='a gap between publishes above this (s) counts as a stall',
+    )
     ap.add_argument('--domain', type=int, default=173)
     ap.add_argument('--no-images', action='store_true')
     ap.add_argument('--image', default='640x480', help='camera frame size, rgb8')
-    ap.add_argument('--preload', help='an LD_PRELOAD library for every process (a sleep logger '
-                    'writing <log dir>/log.<pid>)')
+    ap.add_argument(
+        '--preload',
+        help='an LD_PRELOAD library for every process (a sleep logger '
+        'writing <log dir>/log.<pid>)',
+    )
     ap.add_argument('--preload-log-dir', default='/tmp/shim')
     ap.add_argument('--join-kind', choices=list(JOINERS), default='pub')
-    ap.add_argument('--join-topic', default='/fish/gait_command',
-                    help="the joiners' topic; '/joiner_{k}' gives each its own")
+    ap.add_argument(
+        '--join-topic',
+        default='/fish/gait_command',
+        help="the joiners' topic; '/joiner_{k}' gives each its own",
+    )
     args = ap.parse_args()
     names = list(allv) if args.variant == ['all'] else args.variant
     rows = []
@@ -513,16 +605,22 @@ def main():
             r = run_variant(n, spec, extra, args, tmp)
             print('  ', json.dumps(r), file=sys.stderr, flush=True)
             rows.append(r)
-    hdr = (f"{'variant':16} {'quiet dur':>9} {'quiet gap':>9} {'join dur':>9} {'join gap':>9}"
-           f" {'stalled':>8} {'max lat':>8} {'>100ms':>6}  frames whole/sent")
-    print(f'\nms; {args.joins} joins every {args.every} s; stall = gap > '
-          f'{args.threshold * 1e3:.0f} ms')
+    hdr = (
+        f'{"variant":16} {"quiet dur":>9} {"quiet gap":>9} {"join dur":>9} {"join gap":>9}'
+        f' {"stalled":>8} {"max lat":>8} {">100ms":>6}  frames whole/sent'
+    )
+    print(
+        f'\nms; {args.joins} joins every {args.every} s; stall = gap > '
+        f'{args.threshold * 1e3:.0f} ms'
+    )
     print(hdr)
     for r in rows:
-        print(f"{r['variant']:16} {r['q_dur']:9.1f} {r['q_gap']:9.1f} {r['j_dur']:9.1f} "
-              f"{r['j_gap']:9.1f} {str(r['stalled']) + '/' + str(r['joins']):>8} "
-              f"{r['lat']:8.1f} {r['late']:6d}  {r['frames']}"
-              + (f"   healthy-check sleeps {r['hc_sleeps']}" if args.preload else ''))
+        print(
+            f'{r["variant"]:16} {r["q_dur"]:9.1f} {r["q_gap"]:9.1f} {r["j_dur"]:9.1f} '
+            f'{r["j_gap"]:9.1f} {str(r["stalled"]) + "/" + str(r["joins"]):>8} '
+            f'{r["lat"]:8.1f} {r["late"]:6d}  {r["frames"]}'
+            + (f'   healthy-check sleeps {r["hc_sleeps"]}' if args.preload else '')
+        )
 
 
 if __name__ == '__main__':

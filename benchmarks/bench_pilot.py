@@ -68,14 +68,16 @@ def bench_node(n):
     pub = node.create_publisher(PoseStamped, '/fish/head_pose', qos.SENSOR)
     cmd = node.create_publisher(String, '/fish/pilot/command', qos.COMMAND)
     got = []
-    node.create_subscription(String, '/fish/gait_command',
-                             lambda m: got.append((time.time(), m.data)), qos.COMMAND)
+    node.create_subscription(
+        String, '/fish/gait_command', lambda m: got.append((time.time(), m.data)), qos.COMMAND
+    )
     states = []
     node.create_subscription(String, '/fish/pilot/state', states.append, qos.LATCHED)
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and not (
-                states and pub.get_subscription_count() and cmd.get_subscription_count()):
+            states and pub.get_subscription_count() and cmd.get_subscription_count()
+        ):
             rclpy.spin_once(node, timeout_sec=0.05)
         # a fish at the tank centre whose heading swings slowly by 8 deg round the goal:
         # the controller's B changes at every pose
@@ -125,23 +127,44 @@ def offline_figures():
     cam = Camera(noise_m=0.002, noise_rad=0.05, delay_s=0.05)
     rows = []
     started = time.perf_counter()
-    r = fly(default_pilot(), [(0.0, 'goto 2.5 1.5')], 40.0, pose=(1.0, 1.0, math.pi),
-            camera=cam, gait=rest)
+    r = fly(
+        default_pilot(),
+        [(0.0, 'goto 2.5 1.5')],
+        40.0,
+        pose=(1.0, 1.0, math.pi),
+        camera=cam,
+        gait=rest,
+    )
     reached = r.status_times('reached')
-    rows.append(('goto 2.5 1.5 from (1.0, 1.0) facing away', 'reached at',
-                 f'{reached[0]:.1f} s' if reached else 'not reached'))
+    rows.append(
+        (
+            'goto 2.5 1.5 from (1.0, 1.0) facing away',
+            'reached at',
+            f'{reached[0]:.1f} s' if reached else 'not reached',
+        )
+    )
     goal = math.degrees(math.atan2(2, 3))
-    r = fly(default_pilot(cruise_frequency=0.5), [(0.0, f'heading {goal}')], 41.0,
-            pose=(0.45, 0.45, math.radians(goal - 90)), camera=cam, gait=rest)
+    r = fly(
+        default_pilot(cruise_frequency=0.5),
+        [(0.0, f'heading {goal}')],
+        41.0,
+        pose=(0.45, 0.45, math.radians(goal - 90)),
+        camera=cam,
+        gait=rest,
+    )
     hp = r.trajectory.head_pose()[0]
     pc = per_cycle(r.trajectory.t, hp[:, 2], 2.0)
     err = np.degrees(np.abs((pc - math.radians(goal) + math.pi) % (2 * math.pi) - math.pi))
     t = r.trajectory.t
     inside = np.nonzero(err < 10)[0]
-    rows.append(('heading step of 90 deg (0.5 Hz)', 'first within 10 deg',
-                 f'{t[inside[0]]:.1f} s' if inside.size else 'never'))
-    rows.append(('', 'worst error in 20..40 s',
-                 f'{err[(t >= 20) & (t <= 40)].max():.1f} deg'))
+    rows.append(
+        (
+            'heading step of 90 deg (0.5 Hz)',
+            'first within 10 deg',
+            f'{t[inside[0]]:.1f} s' if inside.size else 'never',
+        )
+    )
+    rows.append(('', 'worst error in 20..40 s', f'{err[(t >= 20) & (t <= 40)].max():.1f} deg'))
     corners = [(0.7, 0.6), (2.3, 0.6), (2.3, 1.4), (0.7, 1.4)]
     text = 'path ' + ' '.join(f'{x} {y}' for x, y in corners) + ' loop'
     r = fly(default_pilot(), [(0.0, text)], 75.0, camera=cam, gait=rest)
@@ -152,22 +175,35 @@ def offline_figures():
     X, Y = r.trajectory.link_positions()
     clear = float(min(X.min(), 3 - X.max(), Y.min(), 2 - Y.max()))
     rows.append(('rectangle lap 1.6 x 0.8 m', 'lap time', f'{lap:.1f} s'))
-    rows.append(('', 'closest approach to the corners', ', '.join(f'{m:.3f}' for m in miss)
-                 + ' m'))
+    rows.append(
+        ('', 'closest approach to the corners', ', '.join(f'{m:.3f}' for m in miss) + ' m')
+    )
     rows.append(('', 'closest link to a wall', f'{clear:.2f} m'))
     model = build_model({'current_y': 0.02})
     for sigma in (8.0, 0.0):
-        r = fly(default_pilot(los_sigma=sigma), [(0.0, 'path 0.5 1.0 2.5 1.0')], 22.0,
-                pose=(0.45, 1.0, 0.0), model=model, camera=cam, gait=rest)
+        r = fly(
+            default_pilot(los_sigma=sigma),
+            [(0.0, 'path 0.5 1.0 2.5 1.0')],
+            22.0,
+            pose=(0.45, 1.0, 0.0),
+            model=model,
+            camera=cam,
+            gait=rest,
+        )
         hp = r.trajectory.head_pose()[0]
         pcp = per_cycle(r.trajectory.t, hp[:, :2], 1.0)
         reached = r.status_times('reached')
         end = reached[0] if reached else r.trajectory.t[-1]
         keep = (pcp[:, 0] >= 1.0) & (r.trajectory.t <= end)
         rms = float(np.sqrt(np.mean((pcp[keep, 1] - 1.0) ** 2)))
-        rows.append((f'line in a 0.02 m/s cross current, sigma {sigma:g}'
-                     + (' (plain LOS)' if sigma == 0 else ' (integral LOS)'),
-                     'cross-track RMS after 0.5 m', f'{rms * 100:.1f} cm'))
+        rows.append(
+            (
+                f'line in a 0.02 m/s cross current, sigma {sigma:g}'
+                + (' (plain LOS)' if sigma == 0 else ' (integral LOS)'),
+                'cross-track RMS after 0.5 m',
+                f'{rms * 100:.1f} cm',
+            )
+        )
     return rows, time.perf_counter() - started
 
 
@@ -177,21 +213,29 @@ def main():
     ap.add_argument('--skip-dds', action='store_true')
     ap.add_argument('--skip-offline', action='store_true')
     args = ap.parse_args()
-    print(f'# bench_pilot on {platform.node()} ({os.cpu_count()} cores), '
-          f'python {platform.python_version()}')
+    print(
+        f'# bench_pilot on {platform.node()} ({os.cpu_count()} cores), '
+        f'python {platform.python_version()}'
+    )
     for mode, us in bench_core(args.poses).items():
-        print(f'core, {mode:8s}: add_pose + step + state per pose: median {np.median(us):.0f} us, '
-              f'p99 {np.percentile(us, 99):.0f} us')
+        print(
+            f'core, {mode:8s}: add_pose + step + state per pose: median {np.median(us):.0f} us, '
+            f'p99 {np.percentile(us, 99):.0f} us'
+        )
     if not args.skip_dds:
         delays, commands, poses = bench_node(args.poses)
-        print(f'node over DDS: {poses} poses at 30 Hz -> {commands} gait commands '
-              f'(command_rate 20 Hz); frame stamp -> gait command received: median '
-              f'{np.median(delays):.2f} ms, p99 {np.percentile(delays, 99):.2f} ms, max '
-              f'{delays.max():.2f} ms')
+        print(
+            f'node over DDS: {poses} poses at 30 Hz -> {commands} gait commands '
+            f'(command_rate 20 Hz); frame stamp -> gait command received: median '
+            f'{np.median(delays):.2f} ms, p99 {np.percentile(delays, 99):.2f} ms, max '
+            f'{delays.max():.2f} ms'
+        )
     if not args.skip_offline:
         rows, wall = offline_figures()
-        print(f'offline closed loop (camera: 2 mm, 0.05 rad noise, 50 ms delay, 30 Hz); '
-              f'{wall:.0f} s of wall time:')
+        print(
+            f'offline closed loop (camera: 2 mm, 0.05 rad noise, 50 ms delay, 30 Hz); '
+            f'{wall:.0f} s of wall time:'
+        )
         for a, b, c in rows:
             print(f'  {a:58s} {b:32s} {c}')
 

@@ -41,13 +41,17 @@ def write_bag(path, offsets, storage):
     ts = get_typestore(Stores.ROS2_JAZZY)
     js = ts.types['sensor_msgs/msg/JointState']
     with Writer(path, version=9, storage_plugin=StoragePlugin[storage]) as w:
-        conn = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState',
-                                typestore=ts)
+        conn = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState', typestore=ts)
         for i, t in enumerate(offsets):
-            msg = js(header=ts.types['std_msgs/msg/Header'](
-                stamp=ts.types['builtin_interfaces/msg/Time'](sec=i, nanosec=0), frame_id=''),
-                name=['joint_1'], position=np.array([float(i)]), velocity=np.array([]),
-                effort=np.array([]))
+            msg = js(
+                header=ts.types['std_msgs/msg/Header'](
+                    stamp=ts.types['builtin_interfaces/msg/Time'](sec=i, nanosec=0), frame_id=''
+                ),
+                name=['joint_1'],
+                position=np.array([float(i)]),
+                velocity=np.array([]),
+                effort=np.array([]),
+            )
             w.write(conn, int(1e18 + t * 1e9), ts.serialize_cdr(msg, js.__msgtype__))
 
 
@@ -55,17 +59,30 @@ def play_once(node, storage, n, seed):
     rng = np.random.default_rng(seed)
     offsets = np.cumsum(rng.uniform(0.005, 0.08, n))
     arrivals = []
-    sub = node.create_subscription(JointState, '/fish/joint_targets',
-                                   lambda m: arrivals.append((time.monotonic(),
-                                                              int(m.position[0]))),
-                                   qos.RELIABLE)
+    sub = node.create_subscription(
+        JointState,
+        '/fish/joint_targets',
+        lambda m: arrivals.append((time.monotonic(), int(m.position[0]))),
+        qos.RELIABLE,
+    )
     try:
         with tempfile.TemporaryDirectory() as tmp:
             bag = Path(tmp) / 'timed'
             write_bag(bag, offsets, storage)
-            play = subprocess.Popen([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'play',
-                                     str(bag), '--wait', '20'], stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL)
+            play = subprocess.Popen(
+                [
+                    sys.executable,
+                    '-m',
+                    'fish_bringup.cli',
+                    'bag',
+                    'play',
+                    str(bag),
+                    '--wait',
+                    '20',
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
             deadline = time.monotonic() + offsets[-1] + 40
             while len(arrivals) < n and time.monotonic() < deadline:
                 rclpy.spin_once(node, timeout_sec=0.001)
@@ -75,7 +92,7 @@ def play_once(node, storage, n, seed):
     got = dict((i, t) for t, i in arrivals)
     index = np.array(sorted(got))
     t = np.array([got[i] for i in index])
-    error = (t - offsets[index])
+    error = t - offsets[index]
     return error - np.median(error), len(arrivals)
 
 
@@ -84,9 +101,12 @@ def main():
     parser.add_argument('--messages', type=int, default=200)
     parser.add_argument('--repeat', type=int, default=3)
     opts = parser.parse_args()
-    print(f'fish bag play pacing, {opts.messages} messages 5-80 ms apart; '
-          f'{platform.machine()}, {os.cpu_count()} cores, Python '
-          f'{platform.python_version()}', flush=True)
+    print(
+        f'fish bag play pacing, {opts.messages} messages 5-80 ms apart; '
+        f'{platform.machine()}, {os.cpu_count()} cores, Python '
+        f'{platform.python_version()}',
+        flush=True,
+    )
     rclpy.init()
     node = Node('bench_play')
     try:
@@ -97,9 +117,12 @@ def main():
                 errors.append(e)
                 got += k
             ms = np.abs(np.concatenate(errors)) * 1e3
-            print(f'{storage}: {got} of {opts.messages * opts.repeat} arrived; |error| '
-                  f'median {np.median(ms):.2f} ms, p99 {np.percentile(ms, 99):.2f} ms, max '
-                  f'{ms.max():.2f} ms', flush=True)
+            print(
+                f'{storage}: {got} of {opts.messages * opts.repeat} arrived; |error| '
+                f'median {np.median(ms):.2f} ms, p99 {np.percentile(ms, 99):.2f} ms, max '
+                f'{ms.max():.2f} ms',
+                flush=True,
+            )
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -41,19 +41,35 @@ from fish_servo_driver.emulator import MaestroBoard, PtyEmulator, Ssc32Board  # 
 def arrivals(board, channel):
     if isinstance(board, MaestroBoard):
         return [(r.time, r.value / 4.0) for r in board.commands('target') if r.channel == channel]
-    return [(r.time, r.value or 0.0) for r in board.commands() if r.channel == channel
-            and r.command in ('pulse', 'off')]
+    return [
+        (r.time, r.value or 0.0)
+        for r in board.commands()
+        if r.channel == channel and r.command in ('pulse', 'off')
+    ]
 
 
 def run(protocol, rate_hz, seconds, send_rate, node, pub):
     board = Ssc32Board() if protocol == 'ssc32' else MaestroBoard()
     with tempfile.TemporaryDirectory() as tmp, PtyEmulator(board, link=f'{tmp}/board') as emu:
-        proc = start_node('servo_driver', [
-            '-p', f'port:={emu.path}', '-p', f'protocol:={protocol}',
-            '-p', f'send_rate:={send_rate}', '-p', 'max_speed_rad_s:=[30.0,30.0,30.0,'
-            '30.0,30.0]', '-p', 'max_rad:=[1.5,1.5,1.5,1.5,1.5]', '-p',
-            'min_rad:=[-1.5,-1.5,-1.5,-1.5,-1.5]'],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        proc = start_node(
+            'servo_driver',
+            [
+                '-p',
+                f'port:={emu.path}',
+                '-p',
+                f'protocol:={protocol}',
+                '-p',
+                f'send_rate:={send_rate}',
+                '-p',
+                'max_speed_rad_s:=[30.0,30.0,30.0,30.0,30.0]',
+                '-p',
+                'max_rad:=[1.5,1.5,1.5,1.5,1.5]',
+                '-p',
+                'min_rad:=[-1.5,-1.5,-1.5,-1.5,-1.5]',
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         try:
             deadline = time.monotonic() + 20
             while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -96,12 +112,15 @@ def events(protocol, node, pub, repeat):
     from std_msgs.msg import Bool
 
     estop_pub = node.create_publisher(Bool, '/fish/estop', qos.LATCHED)
-    figures = {'e-stop publish -> neutral at the board': [],
-               'last target -> first neutral frame (command_timeout 0.5 s)': [],
-               'unplug -> link lost on /diagnostics': [],
-               'board back -> first frame': [],
-               'SIGINT -> pulses off (ramp from 1 rad at 20 rad/s)': []}
+    figures = {
+        'e-stop publish -> neutral at the board': [],
+        'last target -> first neutral frame (command_timeout 0.5 s)': [],
+        'unplug -> link lost on /diagnostics': [],
+        'board back -> first frame': [],
+        'SIGINT -> pulses off (ramp from 1 rad at 20 rad/s)': [],
+    }
     from diagnostic_msgs.msg import DiagnosticArray
+
     diag = []
     node.create_subscription(DiagnosticArray, '/diagnostics', diag.append, qos.DEFAULT)
 
@@ -121,12 +140,20 @@ def events(protocol, node, pub, repeat):
 
     for _ in range(repeat):
         board = Ssc32Board() if protocol == 'ssc32' else MaestroBoard()
-        with tempfile.TemporaryDirectory() as tmp, PtyEmulator(
-                board, link=f'{tmp}/board') as emu:
-            proc = start_node('servo_driver', [
-                '-p', f'port:={emu.path}', '-p', f'protocol:={protocol}',
-                '-p', 'on_timeout:=neutral'], stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL)
+        with tempfile.TemporaryDirectory() as tmp, PtyEmulator(board, link=f'{tmp}/board') as emu:
+            proc = start_node(
+                'servo_driver',
+                [
+                    '-p',
+                    f'port:={emu.path}',
+                    '-p',
+                    f'protocol:={protocol}',
+                    '-p',
+                    'on_timeout:=neutral',
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
             try:
                 spin_until(lambda: pub.get_subscription_count() > 0, 20)
                 estop_pub.publish(Bool(data=False))
@@ -147,23 +174,22 @@ def events(protocol, node, pub, repeat):
                 t = time.monotonic()
                 estop_pub.publish(Bool(data=True))
                 if spin_until(lambda: ch0() and ch0()[-1][1] == 1500.0, 5):
-                    figures['e-stop publish -> neutral at the board'].append(
-                        ch0()[-1][0] - t)
+                    figures['e-stop publish -> neutral at the board'].append(ch0()[-1][0] - t)
                 estop_pub.publish(Bool(data=False))
                 last = drive(0.4, 0.5)
                 n = len(ch0())
                 if spin_until(lambda n=n: len(ch0()) > n + 1, 5):
                     first = [a for a, p in ch0() if a > last and p < ch0()[n - 1][1]]
                     if first:
-                        figures['last target -> first neutral frame (command_timeout 0.5 s)'
-                                ].append(first[0] - last)
+                        figures[
+                            'last target -> first neutral frame (command_timeout 0.5 s)'
+                        ].append(first[0] - last)
                 drive(0.1, 1.5)  # diagnostics at 1 Hz: connected
                 t = time.monotonic()
                 emu.unplug(reconnect_after=1.0)
                 diag.clear()
                 if spin_until(lambda: link_state() == 'lost', 5):
-                    figures['unplug -> link lost on /diagnostics'].append(
-                        time.monotonic() - t)
+                    figures['unplug -> link lost on /diagnostics'].append(time.monotonic() - t)
                 spin_until(lambda: emu.plugged, 5)
                 back = time.monotonic()
                 n = len(ch0())
@@ -180,14 +206,18 @@ def events(protocol, node, pub, repeat):
                 off = [a for a, p in ch0() if a > t and p == 0.0]
                 if off:
                     figures['SIGINT -> pulses off (ramp from 1 rad at 20 rad/s)'].append(
-                        off[0] - t)
+                        off[0] - t
+                    )
             finally:
                 stop_node(proc)
     for label, values in figures.items():
         ms = np.array(values) * 1e3
         if ms.size:
-            print(f'  {label}: median {np.median(ms):.1f} ms, max {ms.max():.1f} ms '
-                  f'({ms.size} of {repeat})', flush=True)
+            print(
+                f'  {label}: median {np.median(ms):.1f} ms, max {ms.max():.1f} ms '
+                f'({ms.size} of {repeat})',
+                flush=True,
+            )
         else:
             print(f'  {label}: not seen', flush=True)
 
@@ -196,30 +226,42 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seconds', type=float, default=10.0, help='per run (default 10)')
     parser.add_argument('--protocol', choices=['maestro', 'ssc32'], default='maestro')
-    parser.add_argument('--repeat', type=int, default=5,
-                        help='tries of each safety event (default 5)')
+    parser.add_argument(
+        '--repeat', type=int, default=5, help='tries of each safety event (default 5)'
+    )
     opts = parser.parse_args()
-    print(f'servo driver, {opts.protocol} emulator on a pty, 5 joints; {platform.machine()}, '
-          f'{os.cpu_count()} cores, Python {platform.python_version()}', flush=True)
+    print(
+        f'servo driver, {opts.protocol} emulator on a pty, 5 joints; {platform.machine()}, '
+        f'{os.cpu_count()} cores, Python {platform.python_version()}',
+        flush=True,
+    )
     rclpy.init()
     node = Node('bench_servo')
     pub = node.create_publisher(JointState, '/fish/joint_targets', qos.TARGETS)
     try:
-        for rate, send_rate, label in ((50.0, 100.0, 'cpg rate (50 Hz), send_rate 100 Hz'),
-                                       (500.0, 1000.0, 'flood (500 Hz), send_rate 1000 Hz'),
-                                       (2000.0, 1000.0, 'flood (2000 Hz), send_rate 1000 Hz')):
-            lat, n_sent, n_got, sustained = run(opts.protocol, rate, opts.seconds, send_rate,
-                                                node, pub)
+        for rate, send_rate, label in (
+            (50.0, 100.0, 'cpg rate (50 Hz), send_rate 100 Hz'),
+            (500.0, 1000.0, 'flood (500 Hz), send_rate 1000 Hz'),
+            (2000.0, 1000.0, 'flood (2000 Hz), send_rate 1000 Hz'),
+        ):
+            lat, n_sent, n_got, sustained = run(
+                opts.protocol, rate, opts.seconds, send_rate, node, pub
+            )
             ms = lat * 1e3
-            print(f'{label}: {n_sent} targets published, {len(lat)} reached the board '
-                  f'(the rest replaced by a newer target before the send period), {n_got} '
-                  'frames')
-            print(f'  publish -> bytes at the board: median {np.median(ms):.3f} ms, '
-                  f'p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms '
-                  f'(goal at 50 Hz: p99 <= 2 ms)')
+            print(
+                f'{label}: {n_sent} targets published, {len(lat)} reached the board '
+                f'(the rest replaced by a newer target before the send period), {n_got} '
+                'frames'
+            )
+            print(
+                f'  publish -> bytes at the board: median {np.median(ms):.3f} ms, '
+                f'p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms '
+                f'(goal at 50 Hz: p99 <= 2 ms)'
+            )
             print(f'  sustained frames at the board: {sustained:.1f} per s', flush=True)
-        print('safety events (defaults: 20 rad/s, send_rate 100 Hz, on_timeout neutral):',
-              flush=True)
+        print(
+            'safety events (defaults: 20 rad/s, send_rate 100 Hz, on_timeout neutral):', flush=True
+        )
         events(opts.protocol, node, pub, opts.repeat)
     finally:
         node.destroy_node()

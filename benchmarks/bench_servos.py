@@ -22,8 +22,9 @@ FREQUENCIES_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0)
 
 def steps_per_second(servos, backend, fish=1, duration=2.0, rounds=3):
     model = FishModel(walls=Walls(walls=False), servos=servos)
-    times, table = gait_targets(PRESETS['cruising_straight'].replace(frequency=3.0),
-                                duration + 0.5)
+    times, table = gait_targets(
+        PRESETS['cruising_straight'].replace(frequency=3.0), duration + 0.5
+    )
     best = 0.0
     for _ in range(rounds):
         sim = Simulator([model] * fish, backend=backend)
@@ -39,8 +40,9 @@ def speeds(servos, duration=12.0):
     model = FishModel(walls=Walls(walls=False), servos=servos)
     tables = []
     for f in FREQUENCIES_HZ:
-        times, table = gait_targets(PRESETS['cruising_straight'].replace(frequency=f),
-                                    duration + 0.5)
+        times, table = gait_targets(
+            PRESETS['cruising_straight'].replace(frequency=f), duration + 0.5
+        )
         tables.append(table)
     sim = Simulator([model] * len(FREQUENCIES_HZ))
     traj = sim.run(times, np.stack(tables), duration)
@@ -60,10 +62,14 @@ def main():
     for backend, fish in (('numba', 1), ('numba', 8), ('numpy', 1)):
         off = steps_per_second(Servos(), backend, fish, 2.0 if backend == 'numba' else 0.5)
         all_on = steps_per_second(on, backend, fish, 2.0 if backend == 'numba' else 0.5)
-        print(f'  {backend:5} x{fish}: servos off {off:9.0f} fish-steps/s, all three limits on '
-              f'{all_on:9.0f} ({all_on / off:.2f})')
-    print(f'\ncruising_straight in open water, 12 s, PD alone and with a '
-          f'{HOBBY_SPEED_RAD_S:.1f} rad/s servo:')
+        print(
+            f'  {backend:5} x{fish}: servos off {off:9.0f} fish-steps/s, all three limits on '
+            f'{all_on:9.0f} ({all_on / off:.2f})'
+        )
+    print(
+        f'\ncruising_straight in open water, 12 s, PD alone and with a '
+        f'{HOBBY_SPEED_RAD_S:.1f} rad/s servo:'
+    )
     free = speeds(Servos())
     limited = speeds(Servos(max_speed_rad_s=HOBBY_SPEED_RAD_S))
     print('| frequency, Hz | speed, PD alone, m/s | speed, servo, m/s | at the limit |')
@@ -75,8 +81,12 @@ def main():
 
         fig, ax = plt.subplots(figsize=(5, 3.5))
         ax.plot(FREQUENCIES_HZ, [a for a, _ in free], 'o-', label='PD joints (the paper)')
-        ax.plot(FREQUENCIES_HZ, [b for b, _ in limited], 's-',
-                label=f'servos at {HOBBY_SPEED_RAD_S:.1f} rad/s')
+        ax.plot(
+            FREQUENCIES_HZ,
+            [b for b, _ in limited],
+            's-',
+            label=f'servos at {HOBBY_SPEED_RAD_S:.1f} rad/s',
+        )
         ax.set_xlabel('frequency, Hz')
         ax.set_ylabel('mean speed, m/s')
         ax.set_title('cruising_straight')

@@ -107,15 +107,22 @@ _WARM_UP = (
     'import time, sys; from fish_dynamics_sim.simulator import Simulator; '
     'from fish_dynamics_sim.model import FishModel; '
     'sim = Simulator([FishModel()] * 2, kernel=sys.argv[1]); t0 = time.perf_counter(); '
-    'sim.warm_up(); print(time.perf_counter() - t0)')
+    'sim.warm_up(); print(time.perf_counter() - t0)'
+)
 
 
 def _warm_up_seconds(kernel, cache_dir):
     """The seconds a fresh process takes to warm ``kernel`` up with ``cache_dir``."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir,
-               **{dynamics_numba._PRIMING_ENV: '1'})  # compile here, not in a child
-    out = subprocess.run([sys.executable, '-c', _WARM_UP, kernel], env=env, check=True,
-                         capture_output=True, text=True).stdout
+    env = dict(
+        os.environ, NUMBA_CACHE_DIR=cache_dir, **{dynamics_numba._PRIMING_ENV: '1'}
+    )  # compile here, not in a child
+    out = subprocess.run(
+        [sys.executable, '-c', _WARM_UP, kernel],
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
     return float(out.split()[-1])
 
 
@@ -136,45 +143,71 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=20.0, help='simulated s per run')
     parser.add_argument('--quick', action='store_true', help='shorter runs, fewer batches')
-    parser.add_argument('--steady', type=int, default=0, metavar='N',
-                        help='only the kernel speed, the best of N repeats (see the doc)')
-    parser.add_argument('--compile', type=int, default=0, metavar='N',
-                        help='only the compile time of each kernel, best and median of N')
+    parser.add_argument(
+        '--steady',
+        type=int,
+        default=0,
+        metavar='N',
+        help='only the kernel speed, the best of N repeats (see the doc)',
+    )
+    parser.add_argument(
+        '--compile',
+        type=int,
+        default=0,
+        metavar='N',
+        help='only the compile time of each kernel, best and median of N',
+    )
     args = parser.parse_args()
     duration = 5.0 if args.quick else args.duration
     if args.compile:
-        print(f'numba {dynamics_numba.numba.__version__}, {os.cpu_count()} cores: a first '
-              f'start (an empty NUMBA_CACHE_DIR), best / median of {args.compile}')
+        print(
+            f'numba {dynamics_numba.numba.__version__}, {os.cpu_count()} cores: a first '
+            f'start (an empty NUMBA_CACHE_DIR), best / median of {args.compile}'
+        )
         for kernel, (compiled, loaded) in compile_times(args.compile).items():
-            print(f'  {kernel:8s} compile {min(compiled):6.1f} / '
-                  f'{statistics.median(compiled):6.1f} s, load from the cache '
-                  f'{min(loaded):5.2f} / {statistics.median(loaded):5.2f} s')
+            print(
+                f'  {kernel:8s} compile {min(compiled):6.1f} / '
+                f'{statistics.median(compiled):6.1f} s, load from the cache '
+                f'{min(loaded):5.2f} / {statistics.median(loaded):5.2f} s'
+            )
         return
     if args.steady:
         one, many = steady(args.steady, min(duration, 5.0))
-        print(f'kernel, best of {args.steady}: one fish {one:.1f} sim-s/wall-s, 20 fish '
-              f'{many:,.0f} fish-steps/s ({dynamics_numba.numba.config.NUMBA_NUM_THREADS} '
-              'numba threads)')
+        print(
+            f'kernel, best of {args.steady}: one fish {one:.1f} sim-s/wall-s, 20 fish '
+            f'{many:,.0f} fish-steps/s ({dynamics_numba.numba.config.NUMBA_NUM_THREADS} '
+            'numba threads)'
+        )
         return
-    print(f'python {platform.python_version()}, numpy {np.__version__}, numba '
-          f'{dynamics_numba.numba.__version__ if dynamics_numba.AVAILABLE else "absent"}, '
-          f'{os.cpu_count()} cores, {platform.machine()}')
-    print(f'one fish, cruising_straight, {duration:g} s simulated (goal: >= 200 sim-s per '
-          'wall-s within 1 % speed error)')
+    print(
+        f'python {platform.python_version()}, numpy {np.__version__}, numba '
+        f'{dynamics_numba.numba.__version__ if dynamics_numba.AVAILABLE else "absent"}, '
+        f'{os.cpu_count()} cores, {platform.machine()}'
+    )
+    print(
+        f'one fish, cruising_straight, {duration:g} s simulated (goal: >= 200 sim-s per '
+        'wall-s within 1 % speed error)'
+    )
     for dt in (DEFAULT_DT, 0.002):
         rate, err = one_fish(duration, dt)
-        print(f'  numba  dt {dt * 1e3:.0f} ms: {rate:8.0f} sim-s/wall-s, forward-speed error '
-              f'{100 * err:.3f} % vs dt/10')
+        print(
+            f'  numba  dt {dt * 1e3:.0f} ms: {rate:8.0f} sim-s/wall-s, forward-speed error '
+            f'{100 * err:.3f} % vs dt/10'
+        )
     rate, err = one_fish(min(duration, 2.0), DEFAULT_DT, backend='numpy', repeat=1)
     print(f'  numpy  dt {DEFAULT_DT * 1e3:.0f} ms: {rate:8.1f} sim-s/wall-s (fallback)')
     sizes = (1, 10, 100) if args.quick else (1, 10, 100, 1000)
-    print(f'batched, gaits B = 0..2, dt {DEFAULT_DT * 1e3:.0f} ms, all cores '
-          '(goal: >= 1,000,000 fish-steps/s)')
+    print(
+        f'batched, gaits B = 0..2, dt {DEFAULT_DT * 1e3:.0f} ms, all cores '
+        '(goal: >= 1,000,000 fish-steps/s)'
+    )
     for n in sizes:
         d = duration if n <= 100 else duration / 4
         rate, err = batch(n, d, DEFAULT_DT)
-        print(f'  numba  {n:5d} fish: {rate:12,.0f} fish-steps/s, worst forward-speed error '
-              f'{100 * err:.3f} % vs dt/10 ({d:g} s runs)')
+        print(
+            f'  numba  {n:5d} fish: {rate:12,.0f} fish-steps/s, worst forward-speed error '
+            f'{100 * err:.3f} % vs dt/10 ({d:g} s runs)'
+        )
     rate, _ = batch(100, 0.5, DEFAULT_DT, backend='numpy', check=0)
     print(f'  numpy    100 fish: {rate:12,.0f} fish-steps/s (fallback)')
 

@@ -30,13 +30,20 @@ SIZES = ((640, 480), (1280, 720))
 
 def frames(width, height, n, body=False):
     points = PROTOTYPE.body_markers.points if body else ()
-    cam = VirtualCamera(CameraConfig(width=width, height=height, noise_sigma=4.0,
-                                     blur_sigma_px=0.8, body_points=points), rng=0)
+    cam = VirtualCamera(
+        CameraConfig(
+            width=width, height=height, noise_sigma=4.0, blur_sigma_px=0.8, body_points=points
+        ),
+        rng=0,
+    )
     out, truth, angles = [], [], []
     for i in range(n):
         t = i / 30
-        x, y, yaw = 1.5 + 0.5 * math.cos(0.4 * t), 1.0 + 0.5 * math.sin(0.4 * t), (
-            0.4 * t + math.pi / 2 + 0.2 * math.sin(2 * math.pi * t))
+        x, y, yaw = (
+            1.5 + 0.5 * math.cos(0.4 * t),
+            1.0 + 0.5 * math.sin(0.4 * t),
+            (0.4 * t + math.pi / 2 + 0.2 * math.sin(2 * math.pi * t)),
+        )
         # a travelling wave down the body, up to 0.5 rad at the tail
         alphas = [0.1 * (k + 1) * math.sin(2 * math.pi * t - 0.8 * k) for k in range(5)]
         out.append(cam.render(x, y, yaw, alphas))
@@ -67,7 +74,8 @@ def run_opencv(images, cv2):
     for img in images:
         hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)  # H in 0..179
         red = cv2.inRange(hsv, (170, 115, 64), (180, 255, 255)) | cv2.inRange(
-            hsv, (0, 115, 64), (10, 255, 255))
+            hsv, (0, 115, 64), (10, 255, 255)
+        )
         green = cv2.inRange(hsv, (42, 102, 64), (82, 255, 255))
         found = []
         for mask in (red, green):
@@ -92,9 +100,11 @@ def main():
         import cv2
     except ImportError:
         cv2 = None
-    print(f'tracker, virtual-camera frames with noise 4 and blur 0.8 px; {platform.machine()}, '
-          f'{os.cpu_count()} cores, Python {platform.python_version()}, numpy '
-          f'{np.__version__}' + (f', OpenCV {cv2.__version__}' if cv2 else ', no OpenCV'))
+    print(
+        f'tracker, virtual-camera frames with noise 4 and blur 0.8 px; {platform.machine()}, '
+        f'{os.cpu_count()} cores, Python {platform.python_version()}, numpy '
+        f'{np.__version__}' + (f', OpenCV {cv2.__version__}' if cv2 else ', no OpenCV')
+    )
     for w, h in SIZES:
         images, truth, _ = frames(w, h, opts.frames)
         for label, full in (('steady (region of interest)', False), ('full-frame search', True)):
@@ -106,16 +116,22 @@ def main():
             for label, full in (('steady', False), ('full-frame search', True)):
                 fps, est, joints = run_ours(images, full, body=True)
                 err = np.degrees(np.abs((joints - angles + np.pi) % (2 * np.pi) - np.pi))
-                print(f'{w}x{h} ours with 6 body markers, {label}: {fps:7.1f} fps, joints '
-                      f'measured {np.isfinite(err).mean():.0%}, worst joint error '
-                      f'{np.nanmax(err):.2f} deg, RMS {np.sqrt(np.nanmean(err ** 2)):.2f} deg')
+                print(
+                    f'{w}x{h} ours with 6 body markers, {label}: {fps:7.1f} fps, joints '
+                    f'measured {np.isfinite(err).mean():.0%}, worst joint error '
+                    f'{np.nanmax(err):.2f} deg, RMS {np.sqrt(np.nanmean(err**2)):.2f} deg'
+                )
         if cv2 is not None:
             fps, est = run_opencv(images, cv2)
             err = np.nanmax(np.hypot(*(est - truth).T)) * 1e3
-            print(f'{w}x{h} OpenCV, full frame (binary centroids): {fps:7.1f} fps, worst '
-                  f'position error {err:.2f} mm')
-    print('goals: >= 60 fps steady and >= 30 fps full-frame at 1280x720, also with 6 body '
-          'markers steady')
+            print(
+                f'{w}x{h} OpenCV, full frame (binary centroids): {fps:7.1f} fps, worst '
+                f'position error {err:.2f} mm'
+            )
+    print(
+        'goals: >= 60 fps steady and >= 30 fps full-frame at 1280x720, also with 6 body '
+        'markers steady'
+    )
 
 
 if __name__ == '__main__':

@@ -21,16 +21,30 @@ from fish_dynamics_sim.model import (
 
 def swimmer_xml(dt=0.001):
     bodies, close = [], []
-    for i, (length, mass, a, b) in enumerate(zip(PROTOTYPE_LENGTHS_M, PROTOTYPE_MASSES_KG,
-                                                 PROTOTYPE_HEIGHT_SEMI_AXIS_M,
-                                                 PROTOTYPE_WIDTH_SEMI_AXIS_M, strict=True)):
+    for i, (length, mass, a, b) in enumerate(
+        zip(
+            PROTOTYPE_LENGTHS_M,
+            PROTOTYPE_MASSES_KG,
+            PROTOTYPE_HEIGHT_SEMI_AXIS_M,
+            PROTOTYPE_WIDTH_SEMI_AXIS_M,
+            strict=True,
+        )
+    ):
         pos = '0 0 0' if i == 0 else f'{-PROTOTYPE_LENGTHS_M[i - 1] / 2 - length / 2} 0 0'
-        joint = '' if i == 0 else (f'<joint name="j{i}" type="hinge" axis="0 0 1" '
-                                   f'pos="{length / 2} 0 0" damping="0.1"/>')
-        root = ('<freejoint/>' if i == 0 else '')
-        bodies.append(f'<body name="l{i}" pos="{pos}">{root}{joint}'
-                      f'<geom type="ellipsoid" size="{length / 2} {b} {a}" mass="{mass}" '
-                      f'fluidshape="ellipsoid"/>')
+        joint = (
+            ''
+            if i == 0
+            else (
+                f'<joint name="j{i}" type="hinge" axis="0 0 1" '
+                f'pos="{length / 2} 0 0" damping="0.1"/>'
+            )
+        )
+        root = '<freejoint/>' if i == 0 else ''
+        bodies.append(
+            f'<body name="l{i}" pos="{pos}">{root}{joint}'
+            f'<geom type="ellipsoid" size="{length / 2} {b} {a}" mass="{mass}" '
+            f'fluidshape="ellipsoid"/>'
+        )
         close.append('</body>')
     actuators = ''.join(f'<position joint="j{i}" kp="100"/>' for i in range(1, 6))
     return f"""<mujoco><option timestep="{dt}" density="1000" viscosity="0.001"
@@ -57,9 +71,11 @@ def main():
         data.ctrl[:] = 0.4 * np.sin(2 * np.pi * k * model.opt.timestep - phase)
         mujoco.mj_step(model, data)
     wall = time.perf_counter() - t0
-    print(f'mujoco {mujoco.__version__}, 6-link swimmer, dt 1 ms, implicitfast, ellipsoid '
-          f'fluid: {args.duration / wall:.0f} sim-s/wall-s (one fish, Python loop setting '
-          f'ctrl each step); moved {np.linalg.norm(data.qpos[:2]):.3f} m')
+    print(
+        f'mujoco {mujoco.__version__}, 6-link swimmer, dt 1 ms, implicitfast, ellipsoid '
+        f'fluid: {args.duration / wall:.0f} sim-s/wall-s (one fish, Python loop setting '
+        f'ctrl each step); moved {np.linalg.norm(data.qpos[:2]):.3f} m'
+    )
 
 
 if __name__ == '__main__':

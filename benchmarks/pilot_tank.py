@@ -39,22 +39,41 @@ def main():
     ap.add_argument('--minutes', type=float, default=5.0)
     ap.add_argument('--rtf', type=float, default=1.0, help='real-time factor of the sim')
     ap.add_argument('--seed', type=int, default=7)
-    ap.add_argument('--goal-timeout', type=float, default=30.0,
-                    help='sim s before the next goal when one is not reached')
+    ap.add_argument(
+        '--goal-timeout',
+        type=float,
+        default=30.0,
+        help='sim s before the next goal when one is not reached',
+    )
     args = ap.parse_args()
     margin = PilotConfig().margin
     rng = np.random.default_rng(args.seed)
     log = open('/tmp/pilot_tank_fish_up.log', 'wb')
-    up = subprocess.Popen([sys.executable, '-u', '-m', 'fish_bringup.cli', 'up',
-                           '--real-time-factor', str(args.rtf), '--set', 'cpg.M=0.0',
-                           '--ready-timeout', '120'], stdout=log, stderr=subprocess.STDOUT,
-                          start_new_session=True)
+    up = subprocess.Popen(
+        [
+            sys.executable,
+            '-u',
+            '-m',
+            'fish_bringup.cli',
+            'up',
+            '--real-time-factor',
+            str(args.rtf),
+            '--set',
+            'cpg.M=0.0',
+            '--ready-timeout',
+            '120',
+        ],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     rclpy.init()
     node = rclpy.create_node('pilot_tank')
     odom, states, diags = [], [], []
     node.create_subscription(Odometry, '/fish/odom', odom.append, qos.RELIABLE)
-    node.create_subscription(String, '/fish/pilot/state',
-                             lambda m: states.append(yaml.safe_load(m.data)), qos.LATCHED)
+    node.create_subscription(
+        String, '/fish/pilot/state', lambda m: states.append(yaml.safe_load(m.data)), qos.LATCHED
+    )
     node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, qos.DEFAULT)
     pub = node.create_publisher(String, '/fish/pilot/command', qos.COMMAND)
 
@@ -113,13 +132,21 @@ def main():
         up.send_signal(signal.SIGINT)
         up.wait(60)
     a = np.array(arrivals)
-    print(f'# pilot_tank: {args.minutes:g} min of sim time at rtf {args.rtf:g} in {wall:.0f} s '
-          f'of wall time, seed {args.seed}')
-    print(f'goals {len(goals)} ({refused} refused), reached {len(a)}; arrival median '
-          f'{np.median(a):.1f} s, max {a.max():.1f} s' if a.size else 'no goal reached')
-    print(f'wall contacts (sim): {contacts}; fence events {fence_events}, lost-pose events '
-          f'{lost_events}; head x {xs.min():.2f}..{xs.max():.2f}, y {ys.min():.2f}..'
-          f'{ys.max():.2f} m')
+    print(
+        f'# pilot_tank: {args.minutes:g} min of sim time at rtf {args.rtf:g} in {wall:.0f} s '
+        f'of wall time, seed {args.seed}'
+    )
+    print(
+        f'goals {len(goals)} ({refused} refused), reached {len(a)}; arrival median '
+        f'{np.median(a):.1f} s, max {a.max():.1f} s'
+        if a.size
+        else 'no goal reached'
+    )
+    print(
+        f'wall contacts (sim): {contacts}; fence events {fence_events}, lost-pose events '
+        f'{lost_events}; head x {xs.min():.2f}..{xs.max():.2f}, y {ys.min():.2f}..'
+        f'{ys.max():.2f} m'
+    )
 
 
 if __name__ == '__main__':

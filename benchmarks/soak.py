@@ -32,9 +32,15 @@ import numpy as np
 
 from fish_msgs_py.gait import PRESETS
 
-NOMINAL_HZ = {'/fish/joint_targets': 50, '/fish/joint_states': 50, '/fish/odom': 50,
-              '/fish/cpg_state': 50, '/fish/body_curve': 50, '/fish/head_pose': 30,
-              '/fish/head_twist': 30}
+NOMINAL_HZ = {
+    '/fish/joint_targets': 50,
+    '/fish/joint_states': 50,
+    '/fish/odom': 50,
+    '/fish/cpg_state': 50,
+    '/fish/body_curve': 50,
+    '/fish/head_pose': 30,
+    '/fish/head_twist': 30,
+}
 STAMPED = ('/fish/joint_targets', '/fish/joint_states', '/fish/odom', '/fish/head_pose')
 BUSY = 'import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end: pass\n'
 
@@ -71,8 +77,12 @@ def camera_pid(sim_pid):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--minutes', type=float, default=10.0)
-    parser.add_argument('--split-seconds', type=float, default=10.0,
-                        help="the bag's file length (10, fish up's default)")
+    parser.add_argument(
+        '--split-seconds',
+        type=float,
+        default=10.0,
+        help="the bag's file length (10, fish up's default)",
+    )
     parser.add_argument('--keep', metavar='DIR', help='keep the bag in DIR (must not exist)')
     opts = parser.parse_args()
     seconds = opts.minutes * 60.0
@@ -80,14 +90,31 @@ def main():
     bag = Path(opts.keep) if opts.keep else tmp / 'bag'
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(100, 230)))
     log_path = tmp / 'fish-up.log'
-    print(f'soak: {opts.minutes:g} min of fish up --record {bag} (camera on, frames not '
-          'recorded), a gait change every 10 s, both cores loaded from '
-          f'{seconds / 3:.0f} s to {2 * seconds / 3:.0f} s', flush=True)
+    print(
+        f'soak: {opts.minutes:g} min of fish up --record {bag} (camera on, frames not '
+        'recorded), a gait change every 10 s, both cores loaded from '
+        f'{seconds / 3:.0f} s to {2 * seconds / 3:.0f} s',
+        flush=True,
+    )
     with open(log_path, 'wb') as log:
-        up = subprocess.Popen([sys.executable, '-u', '-m', 'fish_bringup.cli', 'up', '--record',
-                               str(bag), '--split-seconds', str(opts.split_seconds),
-                               '--record-exclude', '/camera/image_raw'],
-                              env=env, stdout=log, stderr=subprocess.STDOUT)
+        up = subprocess.Popen(
+            [
+                sys.executable,
+                '-u',
+                '-m',
+                'fish_bringup.cli',
+                'up',
+                '--record',
+                str(bag),
+                '--split-seconds',
+                str(opts.split_seconds),
+                '--record-exclude',
+                '/camera/image_raw',
+            ],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
     deadline = time.monotonic() + 120
     while '[fish up] ready' not in log_path.read_text(errors='replace'):
         if up.poll() is not None or time.monotonic() > deadline:
@@ -112,8 +139,10 @@ def main():
         while time.monotonic() - t0 < seconds:
             elapsed = time.monotonic() - t0
             if not load and elapsed > seconds / 3 and elapsed < 2 * seconds / 3:
-                load = [subprocess.Popen([sys.executable, '-c', BUSY.format(
-                    seconds=seconds / 3)]) for _ in range(os.cpu_count() or 2)]
+                load = [
+                    subprocess.Popen([sys.executable, '-c', BUSY.format(seconds=seconds / 3)])
+                    for _ in range(os.cpu_count() or 2)
+                ]
                 print(f'  {elapsed:5.0f} s: cores loaded', flush=True)
             if load and elapsed >= 2 * seconds / 3:
                 for p in load:
@@ -122,9 +151,13 @@ def main():
                 print(f'  {elapsed:5.0f} s: load off', flush=True)
             name = presets[k % len(presets)]
             k += 1
-            out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'gait', name,
-                                  '--timeout', '20'], env=env, capture_output=True, text=True,
-                                 timeout=60)
+            out = subprocess.run(
+                [sys.executable, '-m', 'fish_bringup.cli', 'gait', name, '--timeout', '20'],
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=60,
+            )
             if out.returncode == 0:
                 sent.append(name)
             else:
@@ -153,8 +186,13 @@ def time_opening(bag, env):
     from fish_msgs_py.bags import bag_parts, open_reader
 
     t = time.perf_counter()
-    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info', str(bag)],
-                         env=env, capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info', str(bag)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     info_s = time.perf_counter() - t
     t = time.perf_counter()
     with AnyReader(bag_parts(bag)) as reader:
@@ -163,10 +201,12 @@ def time_opening(bag, env):
     t = time.perf_counter()
     open_reader(bag).close()  # each QoS text parsed once
     suite_s = time.perf_counter() - t
-    print(f'fish bag info: {info_s:.2f} s wall (exit {out.returncode}; '
-          f'{out.stdout.splitlines()[0] if out.stdout else out.stderr[-200:]}); rosbags '
-          f"AnyReader opens it in {open_s:.2f} s ({n} messages), the suite's open_reader in "
-          f'{suite_s:.2f} s')
+    print(
+        f'fish bag info: {info_s:.2f} s wall (exit {out.returncode}; '
+        f'{out.stdout.splitlines()[0] if out.stdout else out.stderr[-200:]}); rosbags '
+        f"AnyReader opens it in {open_s:.2f} s ({n} messages), the suite's open_reader in "
+        f'{suite_s:.2f} s'
+    )
 
 
 def report(bag, sent, rss):
@@ -178,10 +218,14 @@ def report(bag, sent, rss):
     ts = get_typestore(Stores.ROS2_JAZZY)
     parts = storage_files(bag)  # one storage file at a time: rates per file
     print(f'bag: {len(parts)} files')
-    print(f'{"file":>5} ' + ' '.join(f'{t.split("/")[-1][:11]:>11}' for t in NOMINAL_HZ)
-          + f' {"gap ms":>7} {"edge ms":>7} {"late p99":>8}   (messages per s; nominal '
-          + ', '.join(f'{v}' for v in NOMINAL_HZ.values()) + '; joint_targets: largest '
-          'receive gap in the file and from the file before, p99 of receive - header ms)')
+    print(
+        f'{"file":>5} '
+        + ' '.join(f'{t.split("/")[-1][:11]:>11}' for t in NOMINAL_HZ)
+        + f' {"gap ms":>7} {"edge ms":>7} {"late p99":>8}   (messages per s; nominal '
+        + ', '.join(f'{v}' for v in NOMINAL_HZ.values())
+        + '; joint_targets: largest '
+        'receive gap in the file and from the file before, p99 of receive - header ms)'
+    )
     stamps = {t: [] for t in STAMPED}
     last_rx = None
     odom_xy, odom_stamp, odom_log, gaits = [], [], [], []
@@ -214,43 +258,55 @@ def report(bag, sent, rss):
             edge = (rx[0] - last_rx) * 1e-6 if rx.size and last_rx is not None else float('nan')
             last_rx = rx[-1] if rx.size else last_rx
             p99 = np.percentile(late, 99) * 1e3 if late else float('nan')
-            print(f'{i:>5} ' + ' '.join(f'{counts.get(t, 0) / span:>11.1f}' for t in NOMINAL_HZ)
-                  + f' {gap:>7.0f} {edge:>7.0f} {p99:>8.1f}')
+            print(
+                f'{i:>5} '
+                + ' '.join(f'{counts.get(t, 0) / span:>11.1f}' for t in NOMINAL_HZ)
+                + f' {gap:>7.0f} {edge:>7.0f} {p99:>8.1f}'
+            )
     print('stamp gaps over 100 ms:')
     for topic, values in stamps.items():
         s = np.sort(np.array(values))
         gaps = np.diff(s)
         big = gaps[gaps > 0.1]
         dup = int(np.sum(gaps == 0))
-        print(f'  {topic}: {len(s)} messages, {big.size} gaps > 100 ms'
-              + (f' (worst {big.max() * 1e3:.0f} ms)' if big.size else '')
-              + (f', {dup} duplicate stamps' if dup else ''))
+        print(
+            f'  {topic}: {len(s)} messages, {big.size} gaps > 100 ms'
+            + (f' (worst {big.max() * 1e3:.0f} ms)' if big.size else '')
+            + (f', {dup} duplicate stamps' if dup else '')
+        )
     xy = np.array(odom_xy)
     if xy.shape[0] > 1:
         order = np.argsort(odom_stamp)
         step = np.linalg.norm(np.diff(xy[order], axis=0), axis=1)
         jumps = step[step > 0.02]
-        print(f'odom jumps over 2 cm between consecutive samples: {jumps.size}'
-              + (f' (worst {jumps.max() * 100:.1f} cm)' if jumps.size else '')
-              + f'; path {step.sum():.1f} m')
+        print(
+            f'odom jumps over 2 cm between consecutive samples: {jumps.size}'
+            + (f' (worst {jumps.max() * 100:.1f} cm)' if jumps.size else '')
+            + f'; path {step.sum():.1f} m'
+        )
         rtf = (max(odom_stamp) - min(odom_stamp)) / (max(odom_log) - min(odom_log))
         print(f'sim real-time factor achieved (odom stamps over log time): {rtf:.4f}')
     changes = sum(1 for a, b in zip(gaits, gaits[1:], strict=False) if a != b) + bool(gaits)
-    print(f'/fish/gait: {len(gaits)} messages, {changes} distinct in a row; commands applied: '
-          f'{len(sent)}')
-    print('RSS (MB) per node: at ready, after 1 min, at the end, growth from after 1 min; '
-          'then once a minute')
+    print(
+        f'/fish/gait: {len(gaits)} messages, {changes} distinct in a row; commands applied: '
+        f'{len(sent)}'
+    )
+    print(
+        'RSS (MB) per node: at ready, after 1 min, at the end, growth from after 1 min; '
+        'then once a minute'
+    )
     names = list(rss[-1][1])
     ready, end = rss[0][1], rss[-1][1]
     minute = rss[1][1] if len(rss) > 2 else ready
     for name in names:
         a, b, r = minute.get(name), end.get(name), ready.get(name)
         growth = '' if not (a and b) else f'  {100 * (b - a) / a:+.1f} %'
-        series = ' '.join(f'{v[1].get(name) / 1024:.0f}' if v[1].get(name) else '-'
-                          for v in rss)
-        print(f'  {name:<14} {r / 1024 if r else float("nan"):8.1f} '
-              f'{a / 1024 if a else float("nan"):8.1f} '
-              f'{b / 1024 if b else float("nan"):8.1f}{growth:>9}   [{series}]')
+        series = ' '.join(f'{v[1].get(name) / 1024:.0f}' if v[1].get(name) else '-' for v in rss)
+        print(
+            f'  {name:<14} {r / 1024 if r else float("nan"):8.1f} '
+            f'{a / 1024 if a else float("nan"):8.1f} '
+            f'{b / 1024 if b else float("nan"):8.1f}{growth:>9}   [{series}]'
+        )
 
 
 if __name__ == '__main__':

@@ -26,11 +26,16 @@ BUSY = 'import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() 
 
 def start_load(n, seconds):
     if shutil.which('stress-ng'):
-        return [subprocess.Popen(['stress-ng', '--cpu', str(n), '--timeout', f'{seconds}s',
-                                  '--quiet'], stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL)], 'stress-ng --cpu'
-    return [subprocess.Popen([sys.executable, '-c', BUSY.format(seconds=seconds)])
-            for _ in range(n)], 'python busy loops'
+        return [
+            subprocess.Popen(
+                ['stress-ng', '--cpu', str(n), '--timeout', f'{seconds}s', '--quiet'],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        ], 'stress-ng --cpu'
+    return [
+        subprocess.Popen([sys.executable, '-c', BUSY.format(seconds=seconds)]) for _ in range(n)
+    ], 'python busy loops'
 
 
 def stop_load(procs):
@@ -49,11 +54,26 @@ def run_once(label, extra, timeout):
         report = Path(tmp) / 'junit.xml'
         env = dict(os.environ, FISH_TEST_DOMAIN_ID=str(random.randint(100, 230)))
         started = time.monotonic()
-        cmd = [sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
-               'tests/system', f'--junitxml={report}', *extra]
+        cmd = [
+            sys.executable,
+            '-m',
+            'pytest',
+            '-q',
+            '-p',
+            'no:cacheprovider',
+            'tests/system',
+            f'--junitxml={report}',
+            *extra,
+        ]
         try:
-            subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL, timeout=timeout)
+            subprocess.run(
+                cmd,
+                cwd=ROOT,
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                timeout=timeout,
+            )
         except subprocess.TimeoutExpired:
             return {'(the whole run)': ('E', f'timed out after {timeout} s')}, timeout
         wall = time.monotonic() - started
@@ -71,8 +91,11 @@ def run_once(label, extra, timeout):
                 elif child.tag == 'skipped':
                     outcome = 's'
             out[name] = (outcome, message.splitlines()[0][:200] if message else '')
-        print(f'  {label}: {sum(o == "." for o, _ in out.values())} passed, '
-              f'{sum(o in "FE" for o, _ in out.values())} failed in {wall:.0f} s', flush=True)
+        print(
+            f'  {label}: {sum(o == "." for o, _ in out.values())} passed, '
+            f'{sum(o in "FE" for o, _ in out.values())} failed in {wall:.0f} s',
+            flush=True,
+        )
         for name, (outcome, message) in out.items():
             if outcome in 'FE':
                 print(f'    {name}: {message}', flush=True)
@@ -82,8 +105,12 @@ def run_once(label, extra, timeout):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--runs', type=int, default=5, help='runs of each kind (default 5)')
-    parser.add_argument('--load', type=int, default=os.cpu_count() or 2,
-                        help='busy processes while loaded (default: one per core)')
+    parser.add_argument(
+        '--load',
+        type=int,
+        default=os.cpu_count() or 2,
+        help='busy processes while loaded (default: one per core)',
+    )
     parser.add_argument('--only', choices=['loaded', 'unloaded'], default=None)
     parser.add_argument('-k', default=None, help='pytest -k expression (default: all)')
     parser.add_argument('--timeout', type=float, default=1800, help='s per run (1800)')
@@ -107,8 +134,10 @@ def main():
     print()
     print(f'{"test":<{width}}  ' + ' '.join(f'{c:>3}' for c in results))
     for test in tests:
-        print(f'{test:<{width}}  ' + ' '.join(f'{results[c].get(test, ("-", ""))[0]:>3}'
-                                             for c in results))
+        print(
+            f'{test:<{width}}  '
+            + ' '.join(f'{results[c].get(test, ("-", ""))[0]:>3}' for c in results)
+        )
     failures = [(c, t, m) for c, r in results.items() for t, (o, m) in r.items() if o in 'FE']
     for kind in kinds:
         cols = [c for c in results if c[0] == kind[0].upper()]

@@ -83,8 +83,11 @@ def missing_dependencies(package_xml, pip_only=(), find_spec=importlib.util.find
             :func:`pip_requirements`); each is named ``'<distribution> (pip)'``.
         find_spec: how a module is looked up (``importlib.util.find_spec``).
     """
-    wanted = [(key, ROSDEP_MODULES.get(key, key)) for key in exec_depends(package_xml)
-              if key not in NOT_PYTHON]
+    wanted = [
+        (key, ROSDEP_MODULES.get(key, key))
+        for key in exec_depends(package_xml)
+        if key not in NOT_PYTHON
+    ]
     wanted += [(f'{dist} (pip)', module) for dist, module in pip_requirements(pip_only)]
     return [(key, module) for key, module in wanted if not importable(module, find_spec)]
 
@@ -93,13 +96,16 @@ def missing_message(name, missing, python=sys.executable):
     """The warning for :func:`missing_dependencies`'s result (None when nothing is missing)."""
     if not missing:
         return None
-    listed = ', '.join(f'{key} (Python module {module})' if key != module else key
-                       for key, module in missing)
-    pip = [key[:-len(' (pip)')] for key, module in missing if key.endswith(' (pip)')]
-    return (f'WARNING: {name}: {python} cannot import its dependencies {listed}; its '
-            'executables will fail until they are installed: rosdep install --from-paths '
-            'src -y --ignore-src (rosdep keys), build the fish_* packages in this workspace'
-            + (f', python3 -m pip install {" ".join(pip)} (no rosdep key)' if pip else ''))
+    listed = ', '.join(
+        f'{key} (Python module {module})' if key != module else key for key, module in missing
+    )
+    pip = [key[: -len(' (pip)')] for key, module in missing if key.endswith(' (pip)')]
+    return (
+        f'WARNING: {name}: {python} cannot import its dependencies {listed}; its '
+        'executables will fail until they are installed: rosdep install --from-paths '
+        'src -y --ignore-src (rosdep keys), build the fish_* packages in this workspace'
+        + (f', python3 -m pip install {" ".join(pip)} (no rosdep key)' if pip else '')
+    )
 
 
 def _manifest(path):
@@ -140,8 +146,14 @@ def setup_package(setup_py, executables, data=None, bin_scripts=(), pip_only=())
         (f'share/{name}', ['package.xml']),
     ]
     for subdir, patterns in (data or {}).items():
-        files = sorted({str(p.relative_to(here)) for pattern in patterns
-                        for p in (here / name / subdir).glob(pattern) if p.is_file()})
+        files = sorted(
+            {
+                str(p.relative_to(here))
+                for pattern in patterns
+                for p in (here / name / subdir).glob(pattern)
+                if p.is_file()
+            }
+        )
         if not files:
             raise SystemExit(f'{name}: no files match {patterns} in {name}/{subdir}')
         data_files.append((f'share/{name}/{subdir}', files))
@@ -153,6 +165,7 @@ def setup_package(setup_py, executables, data=None, bin_scripts=(), pip_only=())
         data_files=data_files,
         install_requires=['setuptools'],
         zip_safe=False,
-        entry_points={'console_scripts': [f'{exe} = {target}'
-                                          for exe, target in executables.items()]},
+        entry_points={
+            'console_scripts': [f'{exe} = {target}' for exe, target in executables.items()]
+        },
     )

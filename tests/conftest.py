@@ -32,8 +32,12 @@ use_suite_profile(large_data=True)  # the probes publish and subscribe camera fr
 REPO = Path(__file__).resolve().parents[1]
 #: Variables of a sourced ROS or colcon workspace: unset for the build, so that only the
 #: workspace under test (and the pip-installed ROS wheels of this venv) are seen.
-_WORKSPACE_VARIABLES = ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH',
-                        'COLCON_CURRENT_PREFIX')
+_WORKSPACE_VARIABLES = (
+    'AMENT_PREFIX_PATH',
+    'COLCON_PREFIX_PATH',
+    'CMAKE_PREFIX_PATH',
+    'COLCON_CURRENT_PREFIX',
+)
 
 
 class ColconWorkspace:
@@ -50,24 +54,48 @@ class ColconWorkspace:
         self.install = self.root / 'install'
         colcon = Path(sys.executable).parent / 'colcon'
         if not colcon.exists():
-            raise RuntimeError(f'{colcon} is missing: colcon comes with the dev extra '
-                               "(pip install -e '.[ros,plot,dev]')")
+            raise RuntimeError(
+                f'{colcon} is missing: colcon comes with the dev extra '
+                "(pip install -e '.[ros,plot,dev]')"
+            )
         base = {k: v for k, v in os.environ.items() if k not in _WORKSPACE_VARIABLES}
         base['COLCON_HOME'] = str(self.root / 'colcon_home')  # no user defaults or mixins
         build = subprocess.run(
-            [str(colcon), '--log-base', 'log', 'build', '--base-paths', str(REPO / 'ros'),
-             '--build-base', 'build', '--install-base', 'install',
-             '--event-handlers', 'console_direct-'],
-            cwd=self.root, env=base, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            text=True, timeout=600)
+            [
+                str(colcon),
+                '--log-base',
+                'log',
+                'build',
+                '--base-paths',
+                str(REPO / 'ros'),
+                '--build-base',
+                'build',
+                '--install-base',
+                'install',
+                '--event-handlers',
+                'console_direct-',
+            ],
+            cwd=self.root,
+            env=base,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            timeout=600,
+        )
         self.returncode, self.output = build.returncode, build.stdout
         self.env = None
         if build.returncode == 0:
-            sourced = subprocess.run(['sh', '-c', '. install/setup.sh && env -0'],
-                                     cwd=self.root, env=base, capture_output=True,
-                                     timeout=60, check=True)
-            self.env = dict(item.split('=', 1) for item in
-                            sourced.stdout.decode().split('\0') if '=' in item)
+            sourced = subprocess.run(
+                ['sh', '-c', '. install/setup.sh && env -0'],
+                cwd=self.root,
+                env=base,
+                capture_output=True,
+                timeout=60,
+                check=True,
+            )
+            self.env = dict(
+                item.split('=', 1) for item in sourced.stdout.decode().split('\0') if '=' in item
+            )
 
     def executable(self, package, name):
         return self.install / package / 'lib' / package / name

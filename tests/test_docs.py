@@ -18,8 +18,9 @@ README = (ROOT / 'README.md').read_text()
 
 
 def _hook():
-    spec = importlib.util.spec_from_file_location('docs_parameters_hook',
-                                                  DOCS / 'hooks' / 'parameters.py')
+    spec = importlib.util.spec_from_file_location(
+        'docs_parameters_hook', DOCS / 'hooks' / 'parameters.py'
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -75,9 +76,13 @@ def _names_in_source(path):
     the keys of its module-level ``*PARAMETER*`` tables (read from the source, not imported)."""
     names = set()
     for node in ast.walk(ast.parse((ROOT / path).read_text())):
-        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
-                and node.func.attr == 'declare_parameter' and node.args
-                and isinstance(node.args[0], ast.Constant)):
+        if (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr == 'declare_parameter'
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+        ):
             names.add(node.args[0].value)
         if isinstance(node, ast.Assign) and isinstance(node.value, ast.Dict):
             targets = [t.id for t in node.targets if isinstance(t, ast.Name)]
@@ -126,28 +131,42 @@ def test_design_changes_record_the_issue_13_additions():
 
     changes = (DOCS / 'design-changes.md').read_text()
     keys = set(biology_metrics(1.0, 0.1)) | set(SIM_ONLY)
-    named = ['## `fish optimize`', '## `fish gait --file FILE`', '## `--scheduler`',
-             *(f'`{k}`' for k in sorted(keys))]
+    named = [
+        '## `fish optimize`',
+        '## `fish gait --file FILE`',
+        '## `--scheduler`',
+        *(f'`{k}`' for k in sorted(keys)),
+    ]
     missing = [n for n in named if n not in changes]
     assert not missing, f'docs/design-changes.md does not record {missing}'
 
 
 def test_the_calibration_guide_chains_calibration_and_gait_design_in_order():
     guide = (DOCS / 'guides' / 'calibrate.md').read_text()
-    lead = guide[:guide.index('\n## ')]
-    steps = ['fish up --backend hardware', 'fish analyze', 'fish fit',
-             'fish optimize --model fit/model.yaml', 'fish gait --file fast/best_gait.yaml']
+    lead = guide[: guide.index('\n## ')]
+    steps = [
+        'fish up --backend hardware',
+        'fish analyze',
+        'fish fit',
+        'fish optimize --model fit/model.yaml',
+        'fish gait --file fast/best_gait.yaml',
+    ]
     at = [' '.join(lead.split()).find(s) for s in steps]
     assert -1 not in at and at == sorted(at), dict(zip(steps, at, strict=True))
     headings = {line[3:].strip() for line in guide.splitlines() if line.startswith('## ')}
-    named = ['Calibrate your fish: `fish fit`', 'Design gaits on the model: `fish optimize`',
-             'Scale out on Dask: `--scheduler`, `--workers`']
+    named = [
+        'Calibrate your fish: `fish fit`',
+        'Design gaits on the model: `fish optimize`',
+        'Scale out on Dask: `--scheduler`, `--workers`',
+    ]
     assert all(h in headings for h in named), [h for h in named if h not in headings]
     # the lead's pointers to the other pages: the whole fish, the tracker, the metrics
-    for target, heading in (('bringup.md', '# The whole fish'),
-                            ('real-fish.md#the-camera-tracker', '## The camera tracker'),
-                            ('simulate.md#using-it-the-first-commands', '## Using it'),
-                            ('#scale-out-on-dask-scheduler-workers', '## Scale out on Dask')):
+    for target, heading in (
+        ('bringup.md', '# The whole fish'),
+        ('real-fish.md#the-camera-tracker', '## The camera tracker'),
+        ('simulate.md#using-it-the-first-commands', '## Using it'),
+        ('#scale-out-on-dask-scheduler-workers', '## Scale out on Dask'),
+    ):
         assert f']({target})' in lead, target
         page = target.split('#')[0] or 'calibrate.md'
         assert heading in (DOCS / 'guides' / page).read_text(), (page, heading)
@@ -165,8 +184,9 @@ def test_every_image_the_docs_show_is_in_the_repository():
     assert shown  # the docs do show figures
     missing = [p for p in shown if not (ROOT / p).is_file()]
     assert not missing, f'the docs show images that are not there: {missing}'
-    tracked = subprocess.run(['git', 'ls-files', '--', *shown], cwd=ROOT,
-                             capture_output=True, text=True)
+    tracked = subprocess.run(
+        ['git', 'ls-files', '--', *shown], cwd=ROOT, capture_output=True, text=True
+    )
     if tracked.returncode == 0:  # a git checkout (not an unpacked source tree)
         untracked = set(shown) - set(tracked.stdout.split())
         assert not untracked, f'images the docs show git does not track (.gitignore?): {untracked}'
@@ -179,16 +199,18 @@ def test_the_readme_is_at_most_250_lines():
 
 def test_no_file_refers_to_notes_outside_the_repository():
     files = [ROOT / 'README.md', *DOCS.rglob('*'), *(ROOT / 'src').rglob('*')]
-    listed = subprocess.run(['git', 'ls-files', 'README.md', 'docs', 'src'], cwd=ROOT,
-                            capture_output=True, text=True)
+    listed = subprocess.run(
+        ['git', 'ls-files', 'README.md', 'docs', 'src'], cwd=ROOT, capture_output=True, text=True
+    )
     if listed.returncode == 0:  # a git checkout: its tracked files only (not *.egg-info)
         files = [ROOT / p for p in listed.stdout.split()]
     found = []
     for path in files:
         if path.is_file() and path.suffix not in {'.png', '.pyc'}:
             text = path.read_text(errors='replace')
-            found += [f'{path.relative_to(ROOT)}: {s}' for s in ('../shared', 'shared/docs')
-                      if s in text]
+            found += [
+                f'{path.relative_to(ROOT)}: {s}' for s in ('../shared', 'shared/docs') if s in text
+            ]
     assert not found, f'references outside the repository: {found}'
 
 

@@ -23,39 +23,63 @@ LINT_IMPORTS = str(Path(sys.executable).with_name('lint-imports'))
 def _lint_imports(src, cwd):
     """lint-imports run with the project's contracts on the packages under ``src``."""
     env = {**os.environ, 'PYTHONPATH': str(src)}
-    return subprocess.run([LINT_IMPORTS, '--no-cache', '--config', str(ROOT / 'pyproject.toml')],
-                          capture_output=True, text=True, timeout=300, cwd=cwd, env=env)
+    return subprocess.run(
+        [LINT_IMPORTS, '--no-cache', '--config', str(ROOT / 'pyproject.toml')],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+        env=env,
+    )
 
 
 def _contracts():
     return tomllib.loads((ROOT / 'pyproject.toml').read_text())['tool']['importlinter'][
-        'contracts']
+        'contracts'
+    ]
 
 
 def test_the_import_contracts_hold(tmp_path):
     out = _lint_imports(ROOT / 'src', tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
-    kept = [line for line in out.stdout.splitlines() if line.endswith('KEPT')
-            or ' KEPT (' in line]
+    kept = [line for line in out.stdout.splitlines() if line.endswith('KEPT') or ' KEPT (' in line]
     assert len(kept) == len(_contracts()) >= 4, out.stdout
     assert f'Contracts: {len(_contracts())} kept, 0 broken.' in out.stdout
 
 
-@pytest.mark.parametrize(('module', 'line', 'broken'), [
-    # a pure core of fish_pilot (which the hand-written list of cores left out)
-    ('fish_pilot/geometry.py', 'import rclpy.node\n',
-     'fish_pilot.geometry is not allowed to import rclpy'),
-    # one that reaches ROS through another module: the chain is followed
-    ('fish_msgs_py/units.py', 'from fish_msgs_py import qos\n',
-     'fish_msgs_py.units is not allowed to import rclpy'),
-    # the circle the layers forbid (cluster <-> offline), even inside a function
-    ('fish_dynamics_sim/cluster.py', 'def _late():\n    from fish_dynamics_sim import offline\n',
-     'fish_dynamics_sim.cluster is not allowed to import fish_dynamics_sim.offline'),
-    ('fish_tracker/tracker.py', 'import fish_dynamics_sim.simulator\n',
-     'fish_tracker is not allowed to import fish_dynamics_sim'),
-    ('fish_bringup/offline_args.py', 'from fish_bringup import offline_cli\n',
-     'fish_bringup.offline_args is not allowed to import fish_bringup.offline_cli'),
-])
+@pytest.mark.parametrize(
+    ('module', 'line', 'broken'),
+    [
+        # a pure core of fish_pilot (which the hand-written list of cores left out)
+        (
+            'fish_pilot/geometry.py',
+            'import rclpy.node\n',
+            'fish_pilot.geometry is not allowed to import rclpy',
+        ),
+        # one that reaches ROS through another module: the chain is followed
+        (
+            'fish_msgs_py/units.py',
+            'from fish_msgs_py import qos\n',
+            'fish_msgs_py.units is not allowed to import rclpy',
+        ),
+        # the circle the layers forbid (cluster <-> offline), even inside a function
+        (
+            'fish_dynamics_sim/cluster.py',
+            'def _late():\n    from fish_dynamics_sim import offline\n',
+            'fish_dynamics_sim.cluster is not allowed to import fish_dynamics_sim.offline',
+        ),
+        (
+            'fish_tracker/tracker.py',
+            'import fish_dynamics_sim.simulator\n',
+            'fish_tracker is not allowed to import fish_dynamics_sim',
+        ),
+        (
+            'fish_bringup/offline_args.py',
+            'from fish_bringup import offline_cli\n',
+            'fish_bringup.offline_args is not allowed to import fish_bringup.offline_cli',
+        ),
+    ],
+)
 def test_the_contracts_catch_an_import_that_breaks_the_layering(tmp_path, module, line, broken):
     src = tmp_path / 'src'
     shutil.copytree(ROOT / 'src', src, ignore=shutil.ignore_patterns('__pycache__'))
@@ -108,21 +132,27 @@ def test_only_fish_msgs_py_opens_a_bag_or_builds_a_diagnostic_array():
         tree = ast.parse(path.read_text(encoding='utf-8'))
         where = path.relative_to(SRC)
         for module, name in _imports(tree):
-            if module.startswith(BAG_MODULES) or (module.startswith('rosbags')
-                                                  and name in BAG_NAMES):
+            if module.startswith(BAG_MODULES) or (
+                module.startswith('rosbags') and name in BAG_NAMES
+            ):
                 offenders.append(f'{where}: opens a bag ({module} {name or ""})')
             if name in ('DiagnosticArray', 'DiagnosticStatus', 'KeyValue'):
                 offenders.append(f'{where}: builds /diagnostics ({module}.{name})')
-        offenders += [f'{where}: builds /diagnostics (DiagnosticArray)'
-                      for node in ast.walk(tree)
-                      if isinstance(node, ast.Name) and node.id == 'DiagnosticArray']
+        offenders += [
+            f'{where}: builds /diagnostics (DiagnosticArray)'
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Name) and node.id == 'DiagnosticArray'
+        ]
     assert offenders == [], 'use fish_msgs_py.bags / .split_bag / .diagnostics:\n' + '\n'.join(
-        offenders)
+        offenders
+    )
 
 
 def test_the_check_above_sees_a_bag_opened_and_a_diagnostic_array_built():
-    tree = ast.parse('from rosbags.highlevel import AnyReader\n'
-                     'from diagnostic_msgs.msg import DiagnosticArray\n')
+    tree = ast.parse(
+        'from rosbags.highlevel import AnyReader\n'
+        'from diagnostic_msgs.msg import DiagnosticArray\n'
+    )
     found = list(_imports(tree))
     assert ('rosbags.highlevel', 'AnyReader') in found
     assert ('diagnostic_msgs.msg', 'DiagnosticArray') in found
@@ -157,8 +187,12 @@ def test_every_exception_a_package_defines_derives_from_its_one_base():
                 continue
             read += 1
             for name, cls in inspect.getmembers(module, inspect.isclass):
-                if (cls.__module__ == module.__name__ and issubclass(cls, BaseException)
-                        and not name.startswith('_') and not issubclass(cls, base)):
+                if (
+                    cls.__module__ == module.__name__
+                    and issubclass(cls, BaseException)
+                    and not name.startswith('_')
+                    and not issubclass(cls, base)
+                ):
                     strays.append(f'{module.__name__}.{name}')
     assert read > 60  # the walk did reach the modules
     assert not strays, f'exceptions outside their package base: {strays}'

@@ -11,6 +11,7 @@ descriptions, and cannot drift from them.
 
 ``make lint`` and ``make test`` lint it with the rest.
 """
+
 import math
 import re
 from types import SimpleNamespace
@@ -43,8 +44,9 @@ def _cpg(node):
     robot, _ = declare_robot(node, m.ROBOT_PARAMETERS)
     motion = m.MOTION_PARAMETER['motion'][0]
     for name, spec in FIELDS.items():
-        node.declare_parameter(name, getattr(PRESETS[motion], name),
-                               m.gait_parameter_descriptor(spec, robot))
+        node.declare_parameter(
+            name, getattr(PRESETS[motion], name), m.gait_parameter_descriptor(spec, robot)
+        )
     declare_read_only(node, m.PARAMETERS, writable=m.WRITABLE)
 
 
@@ -54,11 +56,20 @@ def _sim(node):
 
     robot, _ = declare_robot(node, m.ROBOT_PARAMETERS)
     tank = robot.tank
-    defaults = {'initial_x': tank.centre[0], 'initial_y': tank.centre[1],
-                'tank_length': tank.length_m, 'tank_width': tank.width_m}
-    declare_read_only(node, {name: (defaults.get(name, default), text, extras)
-                             for name, (default, text, extras) in m.PARAMETERS.items()},
-                      writable=m.CURRENT)
+    defaults = {
+        'initial_x': tank.centre[0],
+        'initial_y': tank.centre[1],
+        'tank_length': tank.length_m,
+        'tank_width': tank.width_m,
+    }
+    declare_read_only(
+        node,
+        {
+            name: (defaults.get(name, default), text, extras)
+            for name, (default, text, extras) in m.PARAMETERS.items()
+        },
+        writable=m.CURRENT,
+    )
 
 
 def _camera(node):
@@ -106,8 +117,15 @@ def _foxglove(node):
 
 
 #: node -> the declarations it makes, in its order (see each node's ``__init__``).
-NODES = {'cpg': _cpg, 'sim': _sim, 'sim_camera': _camera, 'servo_driver': _servo_driver,
-         'tracker': _tracker, 'pilot': _pilot, 'foxglove': _foxglove}
+NODES = {
+    'cpg': _cpg,
+    'sim': _sim,
+    'sim_camera': _camera,
+    'servo_driver': _servo_driver,
+    'tracker': _tracker,
+    'pilot': _pilot,
+    'foxglove': _foxglove,
+}
 
 
 def declarations(node_name):
@@ -142,8 +160,11 @@ def _limits(descriptor):
     for r in list(descriptor.floating_point_range) + list(descriptor.integer_range):
         low = r.from_value
         near = round(low, 9)  # an open minimum is declared as the next float above it
-        low = (f'> {_number(near)}' if near != low and math.nextafter(near, math.inf) == low
-               else _number(low))
+        low = (
+            f'> {_number(near)}'
+            if near != low and math.nextafter(near, math.inf) == low
+            else _number(low)
+        )
         parts.append(f'{low} .. {_number(r.to_value)}')
     if descriptor.additional_constraints:
         parts.append(descriptor.additional_constraints)
@@ -156,21 +177,25 @@ def _cell(text):
 
 def table(node_name):
     """The Markdown table of a node's parameters."""
-    rows = ['| parameter | default | limits | read-only | description |',
-            '|---|---|---|---|---|']
+    rows = ['| parameter | default | limits | read-only | description |', '|---|---|---|---|---|']
     for name, (default, descriptor) in declarations(node_name).items():
         read_only = 'yes' if descriptor is not None and descriptor.read_only else 'no'
         text = descriptor.description if descriptor is not None else ''
-        rows.append(f'| `{name}` | {_cell(_default(default))} | {_cell(_limits(descriptor))} '
-                    f'| {read_only} | {_cell(text)} |')
+        rows.append(
+            f'| `{name}` | {_cell(_default(default))} | {_cell(_limits(descriptor))} '
+            f'| {read_only} | {_cell(text)} |'
+        )
     return '\n'.join(rows)
 
 
 def qos_text(profile):
     """A QoS profile in words: reliability, durability, depth."""
     reliability = profile.reliability.name.lower().replace('_', ' ')
-    durability = ('transient local (latched)' if profile.durability.name == 'TRANSIENT_LOCAL'
-                  else profile.durability.name.lower().replace('_', ' '))
+    durability = (
+        'transient local (latched)'
+        if profile.durability.name == 'TRANSIENT_LOCAL'
+        else profile.durability.name.lower().replace('_', ' ')
+    )
     return f'{reliability}, {durability}, depth {profile.depth}'
 
 
@@ -182,20 +207,23 @@ def topics_table():
     rows = ['| topic | type | QoS kind | QoS profile |', '|---|---|---|---|']
     for topic, (type_name, kind) in contract.TOPICS.items():
         name = topic if topic.startswith('/') else f'{contract.NAMESPACE}/{topic}'
-        rows.append(f'| `{name}` | `{type_name}` | `{kind}` | '
-                    f'{qos_text(qos.for_topic(topic))} |')
+        rows.append(f'| `{name}` | `{type_name}` | `{kind}` | {qos_text(qos.for_topic(topic))} |')
     return '\n'.join(rows)
 
 
 def render(markdown):
     """``markdown`` with every parameters marker replaced by its node's table (and the
     topics marker by the contract's topics)."""
+
     def replace(match):
         name = match.group(1)
         if name not in NODES:
-            raise ValueError(f'parameters marker names the node {name!r}; the nodes are '
-                             f'{", ".join(NODES)}: fix the marker')
+            raise ValueError(
+                f'parameters marker names the node {name!r}; the nodes are '
+                f'{", ".join(NODES)}: fix the marker'
+            )
         return table(name)
+
     if TOPICS_MARKER in markdown:
         markdown = markdown.replace(TOPICS_MARKER, topics_table())
     return MARKER.sub(replace, markdown)

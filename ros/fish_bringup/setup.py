@@ -9,8 +9,10 @@ from robofish_ament import setup_package  # noqa: E402
 
 setup_package(
     __file__,
-    executables={'fish': 'fish_bringup.cli:main',
-                 'fish-foxglove': 'fish_bringup.foxglove_bridge:main'},
+    executables={
+        'fish': 'fish_bringup.cli:main',
+        'fish-foxglove': 'fish_bringup.foxglove_bridge:main',
+    },
     # share/fish_bringup/config: the system description, the nodes' parameter files and the
     # Foxglove layout
     data={'config': ['*.yaml', '*.json'], 'config/paths': ['*.yaml']},

@@ -44,6 +44,7 @@ def _typestore():
 
 # --- recording ----------------------------------------------------------------------------
 
+
 class Recorder:
     """Records topics of the graph that ``node`` sees into a bag (see the module doc).
 
@@ -61,17 +62,19 @@ class Recorder:
         log: a function taking one line.
     """
 
-    def __init__(self, node, path, topics=None, storage='mcap', split_seconds=0.0, log=print,
-                 exclude=()):
+    def __init__(
+        self, node, path, topics=None, storage='mcap', split_seconds=0.0, log=print, exclude=()
+    ):
         from fish_msgs_py.split_bag import SplitWriter
 
         if storage not in STORAGES:
-            raise BagError(f'storage must be one of {", ".join(STORAGES)}, received '
-                           f'{storage!r}')
+            raise BagError(f'storage must be one of {", ".join(STORAGES)}, received {storage!r}')
         self.path = Path(path)
         if self.path.exists():
-            raise BagError(f'{self.path} exists already: rosbag2 bags are never overwritten; '
-                           'give a new directory')
+            raise BagError(
+                f'{self.path} exists already: rosbag2 bags are never overwritten; '
+                'give a new directory'
+            )
         self.node = node
         self.topics = None if topics is None else {self._absolute(t) for t in topics}
         self.exclude = {self._absolute(t) for t in exclude}
@@ -89,8 +92,9 @@ class Recorder:
         self.writer.open()
         self.scan()
         self._scan_timer = node.create_timer(0.5, self.scan)
-        self._split_timer = (node.create_timer(self.split_seconds, self._split)
-                             if self.split_seconds > 0 else None)
+        self._split_timer = (
+            node.create_timer(self.split_seconds, self._split) if self.split_seconds > 0 else None
+        )
 
     @property
     def files_closed(self):
@@ -147,9 +151,11 @@ class Recorder:
             self.subscribed[topic] = (msgtype, qos)
             self.counts[topic] = 0
             self.connections[topic] = self.writer.add_connection(
-                topic, msgtype, typestore=self.typestore, offered_qos_profiles=qos)
-            self.node.create_subscription(cls, topic, self._callback(topic),
-                                          subscription_qos(offered), raw=True)
+                topic, msgtype, typestore=self.typestore, offered_qos_profiles=qos
+            )
+            self.node.create_subscription(
+                cls, topic, self._callback(topic), subscription_qos(offered), raw=True
+            )
             self.log(f'recording {topic} [{msgtype}]')
 
     def _callback(self, topic):
@@ -157,13 +163,15 @@ class Recorder:
             if self.failed:
                 return
             try:
-                self.writer.write(self.connections[topic],
-                                  self.node.get_clock().now().nanoseconds, data)
+                self.writer.write(
+                    self.connections[topic], self.node.get_clock().now().nanoseconds, data
+                )
             except OSError as exc:
                 self._fail(exc)
                 return
             self.counts[topic] += 1
             self.bytes += len(data)
+
         return on_message
 
     def _fail(self, exc):
@@ -172,8 +180,7 @@ class Recorder:
         self.failed = exc
         self.failed_file = self.writer.error_file or self.writer.current_file
         self.writer.abort()
-        self.log(f'recording stopped: writing {self.failed_file} failed: '
-                 f'{exc.strerror or exc}')
+        self.log(f'recording stopped: writing {self.failed_file} failed: {exc.strerror or exc}')
 
     def close(self):
         if self.failed:
@@ -185,6 +192,7 @@ class Recorder:
 
 
 # --- playing ------------------------------------------------------------------------------
+
 
 def open_reader(path):
     try:
@@ -210,12 +218,18 @@ def bag_info(path):
         files = storage_files(path)
         storages = sorted({p.suffix.lstrip('.') for p in files})
         size = sum(p.stat().st_size for p in files)
-        return {'path': str(path), 'parts': len(parts), 'files': len(files),
-                'storage': storages,
-                'start_s': start * 1e-9, 'end_s': end * 1e-9,
-                'duration_s': max(end - start, 0) * 1e-9,
-                'messages': sum(t['count'] for t in topics.values()),
-                'size_bytes': size, 'topics': topics}
+        return {
+            'path': str(path),
+            'parts': len(parts),
+            'files': len(files),
+            'storage': storages,
+            'start_s': start * 1e-9,
+            'end_s': end * 1e-9,
+            'duration_s': max(end - start, 0) * 1e-9,
+            'messages': sum(t['count'] for t in topics.values()),
+            'size_bytes': size,
+            'topics': topics,
+        }
     finally:
         reader.close()
 
@@ -231,28 +245,32 @@ class Player:
         clock: publish /clock (rosgraph_msgs/Clock) at ``clock_rate`` Hz with the bag time.
     """
 
-    def __init__(self, node, path, rate=1.0, topics=None, clock=False, clock_rate=100.0,
-                 log=print):
+    def __init__(
+        self, node, path, rate=1.0, topics=None, clock=False, clock_rate=100.0, log=print
+    ):
         from fish_msgs_py.qos import from_bag_qos, message_class
 
         if not rate > 0:
             raise BagError(f'--rate must be > 0, received {rate}')
         self.node, self.path, self.rate, self.log = node, path, float(rate), log
         self.reader = open_reader(path)
-        self.connections = [c for c in self.reader.connections
-                            if topics is None or c.topic in set(topics)]
+        self.connections = [
+            c for c in self.reader.connections if topics is None or c.topic in set(topics)
+        ]
         if not self.connections:
             have = sorted({c.topic for c in self.reader.connections})
-            raise BagError(f'{path}: none of the topics {topics} is in the bag; it has '
-                           f'{", ".join(have)}')
+            raise BagError(
+                f'{path}: none of the topics {topics} is in the bag; it has {", ".join(have)}'
+            )
         self.publishers = {}
         for c in self.connections:
             if c.topic in self.publishers:
                 continue
             ext = getattr(c, 'ext', None)
             qos = from_bag_qos(getattr(ext, 'offered_qos_profiles', None) or [])
-            self.publishers[c.topic] = node.create_publisher(message_class(c.msgtype),
-                                                             c.topic, qos)
+            self.publishers[c.topic] = node.create_publisher(
+                message_class(c.msgtype), c.topic, qos
+            )
         self.clock_pub = None
         if clock:
             from fish_msgs_py import contract, qos
@@ -298,8 +316,9 @@ class Player:
                     # the bag's time now, never past the message still to come: a player
                     # the machine runs late holds its clock there rather than run ahead of
                     # its messages
-                    bag_now = min(start_bag * 1e-9 + (now - start_wall) * self.rate,
-                                  stamp_ns * 1e-9)
+                    bag_now = min(
+                        start_bag * 1e-9 + (now - start_wall) * self.rate, stamp_ns * 1e-9
+                    )
                     self.clock_pub.publish(Clock(clock=time_msg(bag_now)))
                     next_clock += self.clock_period
                 wake = min(due, next_clock) if self.clock_pub is not None else due
@@ -319,6 +338,7 @@ class Player:
 
 
 # --- the command line ---------------------------------------------------------------------
+
 
 def record_main(args):
     from fish_msgs_py.runner import command_node
@@ -349,20 +369,30 @@ def _record(args, node, stop):
 
     recorder = None
     try:
-        recorder = Recorder(node, args.directory, topics=None if args.all else args.topics,
-                            storage=args.storage, split_seconds=args.split_seconds,
-                            exclude=args.exclude or ())
-        print(f'recording into {args.directory} ({args.storage}'
-              + (f', files of {args.split_seconds:g} s' if args.split_seconds > 0 else '')
-              + '); Ctrl-C stops and closes the bag', flush=True)
+        recorder = Recorder(
+            node,
+            args.directory,
+            topics=None if args.all else args.topics,
+            storage=args.storage,
+            split_seconds=args.split_seconds,
+            exclude=args.exclude or (),
+        )
+        print(
+            f'recording into {args.directory} ({args.storage}'
+            + (f', files of {args.split_seconds:g} s' if args.split_seconds > 0 else '')
+            + '); Ctrl-C stops and closes the bag',
+            flush=True,
+        )
         last = time.monotonic()
         while rclpy.ok() and not stop.is_set() and not recorder.failed:
             rclpy.spin_once(node, timeout_sec=0.05)
             if time.monotonic() - last >= 5.0:
                 last = time.monotonic()
-                print(f'  {sum(recorder.counts.values())} messages, '
-                      f'{recorder.bytes / 1e6:.1f} MB, {len(recorder.counts)} topics',
-                      flush=True)
+                print(
+                    f'  {sum(recorder.counts.values())} messages, '
+                    f'{recorder.bytes / 1e6:.1f} MB, {len(recorder.counts)} topics',
+                    flush=True,
+                )
         if stop.is_set() and not recorder.failed:
             _drain(node, recorder)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -371,23 +401,34 @@ def _record(args, node, stop):
         print(f'fish bag record: {exc}', file=sys.stderr)
         return 2
     except OSError as exc:  # the first part could not even be created
-        print(f'fish bag record: cannot write {args.directory}: {exc.strerror or exc}',
-              file=sys.stderr)
+        print(
+            f'fish bag record: cannot write {args.directory}: {exc.strerror or exc}',
+            file=sys.stderr,
+        )
         return EXIT_WRITE_FAILED
     finally:
         if recorder is not None:
             recorder.close()
             total = sum(recorder.counts.values())
-            print(f'bag closed: {args.directory}, {total} messages on {len(recorder.counts)} '
-                  f'topics, {recorder.bytes / 1e6:.1f} MB', flush=True)
+            print(
+                f'bag closed: {args.directory}, {total} messages on {len(recorder.counts)} '
+                f'topics, {recorder.bytes / 1e6:.1f} MB',
+                flush=True,
+            )
     if recorder is not None and recorder.failed:
         exc = recorder.failed
-        print(f'fish bag record: recording stopped: {exc.strerror or exc} '
-              f'({recorder.failed_file}); '
-              + (f'the bag holds the {recorder.files_closed} complete files before it'
-                 if recorder.split_seconds > 0 else 'the bag is incomplete (record with '
-                 '--split-seconds to keep the files before a failure)'),
-              file=sys.stderr, flush=True)
+        print(
+            f'fish bag record: recording stopped: {exc.strerror or exc} '
+            f'({recorder.failed_file}); '
+            + (
+                f'the bag holds the {recorder.files_closed} complete files before it'
+                if recorder.split_seconds > 0
+                else 'the bag is incomplete (record with '
+                '--split-seconds to keep the files before a failure)'
+            ),
+            file=sys.stderr,
+            flush=True,
+        )
         return EXIT_WRITE_FAILED
     return 0
 
@@ -405,8 +446,7 @@ def _play(args, node, stop):
 
     player = None
     try:
-        player = Player(node, args.directory, rate=args.rate, topics=args.topics,
-                        clock=args.clock)
+        player = Player(node, args.directory, rate=args.rate, topics=args.topics, clock=args.clock)
         missing = player.wait_for_subscribers(args.wait)
         if missing:
             print(f'no subscriber yet on {", ".join(missing)}: playing anyway', flush=True)
@@ -435,10 +475,13 @@ def info_main(args):
         return 2
     if args.json:
         import json
+
         print(json.dumps(info, indent=2))
         return 0
-    print(f'bag:      {info["path"]} ({info["files"]} file{"s" if info["files"] != 1 else ""},'
-          f' {", ".join(info["storage"]) or "?"}, {info["size_bytes"] / 1e6:.1f} MB)')
+    print(
+        f'bag:      {info["path"]} ({info["files"]} file{"s" if info["files"] != 1 else ""},'
+        f' {", ".join(info["storage"]) or "?"}, {info["size_bytes"] / 1e6:.1f} MB)'
+    )
     print(f'duration: {info["duration_s"]:.3f} s ({info["messages"]} messages)')
     width = max((len(t) for t in info['topics']), default=5)
     for topic, t in sorted(info['topics'].items()):

@@ -28,8 +28,9 @@ def publish_estop(engaged, timeout=10.0, hold=0.5, context=None):
     if own:
         context = rclpy.Context()
         rclpy.init(context=context)
-    node = rclpy.create_node('fish_estop', namespace=contract.NAMESPACE, context=context,
-                             start_parameter_services=False)
+    node = rclpy.create_node(
+        'fish_estop', namespace=contract.NAMESPACE, context=context, start_parameter_services=False
+    )
     try:
         pub = qos.publisher(node, contract.TOPIC_ESTOP)
         pub.publish(Bool(data=bool(engaged)))
@@ -51,9 +52,14 @@ def main(args):
     matched = publish_estop(engaged, timeout=args.timeout)
     topic = f'{contract.NAMESPACE}/{contract.TOPIC_ESTOP}'
     if not matched:
-        print(f'fish estop: nobody subscribes {topic} within {args.timeout:g} s (is the servo '
-              'driver or the sim running, on this ROS_DOMAIN_ID?)', file=sys.stderr)
+        print(
+            f'fish estop: nobody subscribes {topic} within {args.timeout:g} s (is the servo '
+            'driver or the sim running, on this ROS_DOMAIN_ID?)',
+            file=sys.stderr,
+        )
         return EXIT_NO_LISTENER
-    print(f'e-stop {"engaged" if engaged else "released"} on {topic} ({matched} '
-          f'subscriber{"s" if matched != 1 else ""})')
+    print(
+        f'e-stop {"engaged" if engaged else "released"} on {topic} ({matched} '
+        f'subscriber{"s" if matched != 1 else ""})'
+    )
     return 0

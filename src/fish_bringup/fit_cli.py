@@ -50,11 +50,15 @@ def load_measurements(sources, robot=None):
             if 'gait' in header:
                 cases.extend(F.read_metrics_table(source))
             elif {'t', 'x', 'y', 'yaw'} <= set(header):
-                raise F.FitError(f'{source} is a track CSV: say which gait it swam, '
-                                 f'{source}=cruising_turn (or a quoted YAML mapping)')
+                raise F.FitError(
+                    f'{source} is a track CSV: say which gait it swam, '
+                    f'{source}=cruising_turn (or a quoted YAML mapping)'
+                )
             else:
-                raise F.FitError(f'{source}: neither a metrics table (a gait column) nor a '
-                                 f'track CSV (t, x, y, yaw); its columns: {header}')
+                raise F.FitError(
+                    f'{source}: neither a metrics table (a gait column) nor a '
+                    f'track CSV (t, x, y, yaw); its columns: {header}'
+                )
     return cases
 
 
@@ -84,11 +88,15 @@ def _bag_case(path, robot=None):
     except (ReplayError, TrackerError) as exc:
         raise F.FitError(str(exc)) from None
     if rec is None:
-        raise F.FitError(f'{path}: no /fish/head_pose (or /fish/odom) to measure the swim '
-                         'from: record the run with the tracker on')
+        raise F.FitError(
+            f'{path}: no /fish/head_pose (or /fish/odom) to measure the swim '
+            'from: record the run with the tracker on'
+        )
     if period is None:
-        raise F.FitError(f'{path}: no /fish/gait in it to take the period from: record it '
-                         'with `fish up --record` (the gait topic is latched)')
+        raise F.FitError(
+            f'{path}: no /fish/gait in it to take the period from: record it '
+            'with `fish up --record` (the gait topic is latched)'
+        )
     # the live sim's ramp rule (as fish simulate --from-bag): each target ramped in over one
     # message interval after it was sent
     t0 = times[0]
@@ -98,13 +106,18 @@ def _bag_case(path, robot=None):
     shifted = {k: v for k, v in rec.items()}
     keep = shifted['t'] >= t0
     shifted = {k: v[keep] for k, v in shifted.items()}
-    return _recorded_case(f'{path} ({topic})', shifted, period,
-                          targets=(sim_times, sim_table), t0=t0,
-                          end=float(sim_times[-1]), robot=robot)
+    return _recorded_case(
+        f'{path} ({topic})',
+        shifted,
+        period,
+        targets=(sim_times, sim_table),
+        t0=t0,
+        end=float(sim_times[-1]),
+        robot=robot,
+    )
 
 
-def _recorded_case(label, track, period, gait=None, targets=None, t0=None, end=None,
-                   robot=None):
+def _recorded_case(label, track, period, gait=None, targets=None, t0=None, end=None, robot=None):
     """The case of a recorded swim: measured over the whole cycles of its last half before
     its first wall contact (the robot's body and tank, default the prototype's), and
     simulated over the same window."""
@@ -118,27 +131,36 @@ def _recorded_case(label, track, period, gait=None, targets=None, t0=None, end=N
     tr = t - t0
     duration = float(tr[-1]) if end is None else min(float(tr[-1]), end)
     if duration < 4 * period:
-        raise F.FitError(f'{label}: {duration:.1f} s tracked is under four periods '
-                         f'({period:g} s each): record a longer run')
+        raise F.FitError(
+            f'{label}: {duration:.1f} s tracked is under four periods '
+            f'({period:g} s each): record a longer run'
+        )
     from fish_tracker.errors import TrackerError
 
     try:
-        contact = wall_contact(robot or load_robot(None), tr, track['x'], track['y'],
-                               track['yaw'])
+        contact = wall_contact(robot or load_robot(None), tr, track['x'], track['y'], track['yaw'])
     except TrackerError as exc:
         raise F.FitError(f'{label}: {exc}') from None
     try:
-        measured = F.run_metrics(tr, track['x'], track['y'], track['yaw'], period, duration,
-                                 contact_s=contact)
+        measured = F.run_metrics(
+            tr, track['x'], track['y'], track['yaw'], period, duration, contact_s=contact
+        )
     except F.FitError as exc:
         raise F.FitError(f'{label}: {exc}: this swim cannot be fitted on') from None
     window = measured.pop('metrics_window')
     measured = {k: v for k, v in measured.items() if v is not None}
     first = int(np.argmin(np.abs(tr)))
     pose = (float(track['x'][first]), float(track['y'][first]), float(track['yaw'][first]))
-    return F.Case(str(label), measured, gait=gait, targets=targets, duration=duration,
-                  period=period, pose=pose,
-                  end_s=None if contact is None else window['end_s'])
+    return F.Case(
+        str(label),
+        measured,
+        gait=gait,
+        targets=targets,
+        duration=duration,
+        period=period,
+        pose=pose,
+        end_s=None if contact is None else window['end_s'],
+    )
 
 
 def main(args):
@@ -157,23 +179,38 @@ def main(args):
     except (SimError, RobotError, GaitCommandError, CpgError) as exc:
         return _fail(str(exc))
     n = sum(len(c.measured) for c in cases)
-    print(f'fitting {", ".join(p.name for p in free)} to {n} measured values of '
-          f'{len(cases)} swims ({args.method}, at most {args.evaluations} evaluations of '
-          f'{len(cases)} fish each); Ctrl-C keeps the best so far', file=sys.stderr)
+    print(
+        f'fitting {", ".join(p.name for p in free)} to {n} measured values of '
+        f'{len(cases)} swims ({args.method}, at most {args.evaluations} evaluations of '
+        f'{len(cases)} fish each); Ctrl-C keeps the best so far',
+        file=sys.stderr,
+    )
     state = {'last': 0}
 
     def progress(evaluations, best):
         if evaluations - state['last'] >= max(1, args.evaluations // 50) or evaluations == 1:
             state['last'] = evaluations
-            print(f'  fit: {evaluations} evaluations, best RMS relative error '
-                  f'{100 * best:.2f} %', file=sys.stderr, flush=True)
+            print(
+                f'  fit: {evaluations} evaluations, best RMS relative error {100 * best:.2f} %',
+                file=sys.stderr,
+                flush=True,
+            )
 
     try:
         with Runner(*scheduler) as runner, interruptible():
-            result = F.fit(cases, free, settings=fixed, robot=robot, method=args.method,
-                           max_evaluations=args.evaluations, dt=args.dt or DEFAULT_DT,
-                           backend=args.backend, progress=progress, seed=args.seed,
-                           runner=runner)
+            result = F.fit(
+                cases,
+                free,
+                settings=fixed,
+                robot=robot,
+                method=args.method,
+                max_evaluations=args.evaluations,
+                dt=args.dt or DEFAULT_DT,
+                backend=args.backend,
+                progress=progress,
+                seed=args.seed,
+                runner=runner,
+            )
     except (F.FitError, offline.OfflineError, SimulationError, SchedulerError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
@@ -186,14 +223,16 @@ def main(args):
     if not nothing:
         (out / 'model.yaml').write_text(
             '# fitted by fish fit; fish-sim --ros-args --params-file model.yaml, or\n'
-            '# fish simulate --model model.yaml\n' + F.model_yaml(result, fixed))
+            '# fish simulate --model model.yaml\n' + F.model_yaml(result, fixed)
+        )
         paths.append(out / 'model.yaml')
     body = F.body_values(result, fixed)
     # per-link values: the sim node takes them from a robot file, not parameters
     if body and not nothing:
         (out / 'robot.yaml').write_text(
             f'# fitted by fish fit ({", ".join(body)}): --robot robot.yaml of fish up, the '
-            'nodes and fish simulate\n' + F.robot_yaml(robot, body))
+            'nodes and fish simulate\n' + F.robot_yaml(robot, body)
+        )
         paths.append(out / 'robot.yaml')
     try:
         paths.append(plot_fit(report, out / 'fit.png'))
@@ -203,42 +242,59 @@ def main(args):
     for p in paths:
         print(p)
     if nothing:
-        reasons = '; '.join(f'{label}: {why}' for label, why in
-                            report['infeasible_reasons'].items())
-        return _fail(f'no measured swim could be compared at the fitted values ({reasons}): '
-                     'no model.yaml written. Swim in open water (the default, drop --set '
-                     'walls=1), or give swims that stay clear of the walls', code=1)
+        reasons = '; '.join(
+            f'{label}: {why}' for label, why in report['infeasible_reasons'].items()
+        )
+        return _fail(
+            f'no measured swim could be compared at the fitted values ({reasons}): '
+            'no model.yaml written. Swim in open water (the default, drop --set '
+            'walls=1), or give swims that stay clear of the walls',
+            code=1,
+        )
     return 0
 
 
 def describe(report):
     before, after = report['rms_relative_error_before'], report['rms_relative_error_after']
-    lines = [f"{report['method']}: RMS relative error {100 * before:.1f} % -> "
-             f"{100 * after:.1f} % in "
-             f"{report['evaluations']} evaluations ({report['fish_simulated']} fish, "
-             f"{report['wall_time_s']:.1f} s)" + (' [interrupted]' if report['interrupted']
-                                                 else '')]
+    lines = [
+        f'{report["method"]}: RMS relative error {100 * before:.1f} % -> '
+        f'{100 * after:.1f} % in '
+        f'{report["evaluations"]} evaluations ({report["fish_simulated"]} fish, '
+        f'{report["wall_time_s"]:.1f} s)' + (' [interrupted]' if report['interrupted'] else '')
+    ]
     for p in report['parameters']:
         if p['relative_uncertainty'] is None:
             spread = 'not seen by these measurements'
         else:
-            spread = f"+- {100 * p['relative_uncertainty']:.1f} %"
-        flags = [f for f, on in (('POORLY DETERMINED', p['poorly_determined']),
-                                 ('at a bound', p['at_bound'])) if on]
-        lines.append(f"  {p['name']:4s} {p['start']:.6g} -> {p['fitted']:.6g} ({spread})"
-                     + (f" [{', '.join(flags)}]" if flags else ''))
+            spread = f'+- {100 * p["relative_uncertainty"]:.1f} %'
+        flags = [
+            f
+            for f, on in (
+                ('POORLY DETERMINED', p['poorly_determined']),
+                ('at a bound', p['at_bound']),
+            )
+            if on
+        ]
+        lines.append(
+            f'  {p["name"]:4s} {p["start"]:.6g} -> {p["fitted"]:.6g} ({spread})'
+            + (f' [{", ".join(flags)}]' if flags else '')
+        )
     for label, why in report['infeasible_reasons'].items():
         lines.append(f'  not scored at the fitted values: {label}: {why}')
     runs = report['infeasible_runs']
     if runs['count']:
         kinds = {}
         for run in runs['first']:
-            kind = ('touched a wall' if run['reason'].startswith('touched a wall')
-                    else run['reason'])
+            kind = (
+                'touched a wall' if run['reason'].startswith('touched a wall') else run['reason']
+            )
             kinds[kind] = kinds.get(kind, 0) + 1
-        lines.append(f"  {runs['count']} simulated swims not scored during the search "
-                     f"(infeasible; the first {len(runs['first'])}: "
-                     + ', '.join(f'{n} {k}' for k, n in kinds.items()) + ')')
+        lines.append(
+            f'  {runs["count"]} simulated swims not scored during the search '
+            f'(infeasible; the first {len(runs["first"])}: '
+            + ', '.join(f'{n} {k}' for k, n in kinds.items())
+            + ')'
+        )
     return '\n'.join(lines)
 
 
@@ -270,8 +326,10 @@ def plot_fit(report, output):
         ax.set_ylabel(f'simulated {m}')
         ax.set_aspect('equal', adjustable='datalim')
         ax.legend(fontsize=8)
-    names = ', '.join(f"{p['name']} {p['fitted']:.3g}" for p in report['parameters'])
-    title = (f"fish fit ({report['method']}): {names}; RMS relative error "
-             f"{100 * report['rms_relative_error_before']:.1f} % -> "
-             f"{100 * report['rms_relative_error_after']:.1f} %")
+    names = ', '.join(f'{p["name"]} {p["fitted"]:.3g}' for p in report['parameters'])
+    title = (
+        f'fish fit ({report["method"]}): {names}; RMS relative error '
+        f'{100 * report["rms_relative_error_before"]:.1f} % -> '
+        f'{100 * report["rms_relative_error_after"]:.1f} %'
+    )
     return save_figure(fig, output, title)

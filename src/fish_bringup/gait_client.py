@@ -47,26 +47,31 @@ def apply_gait(text, node_path=f'{contract.NAMESPACE}/cpg', timeout=10.0, contex
     if own_context:
         context = rclpy.Context()
         rclpy.init(context=context)
-    node = rclpy.create_node('fish_gait_client', context=context,
-                             start_parameter_services=False)
+    node = rclpy.create_node('fish_gait_client', context=context, start_parameter_services=False)
     try:
-        set_client = node.create_client(SetParametersAtomically,
-                                        f'{node_path}/set_parameters_atomically')
+        set_client = node.create_client(
+            SetParametersAtomically, f'{node_path}/set_parameters_atomically'
+        )
         get_client = node.create_client(GetParameters, f'{node_path}/get_parameters')
         if not wait_for_services([set_client, get_client], timeout, context.ok):
             raise GaitClientError(
                 f'no cpg node answered at {node_path} within {timeout:g} s: start it with '
                 '`fish-cpg` (or `fish up`), and check that ROS_DOMAIN_ID and '
-                'ROS_AUTOMATIC_DISCOVERY_RANGE match')
-        request = SetParametersAtomically.Request(parameters=[
-            Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
+                'ROS_AUTOMATIC_DISCOVERY_RANGE match'
+            )
+        request = SetParametersAtomically.Request(
+            parameters=[
+                Parameter(name, value=value).to_parameter_msg() for name, value in values.items()
+            ]
+        )
         result = _call(node, set_client, request, timeout, context).result
         if not result.successful:
             raise GaitCommandError(result.reason or 'refused by the cpg node (no reason given)')
         names = list(FIELDS)
         response = _call(node, get_client, GetParameters.Request(names=names), timeout, context)
-        return Gait.from_dict({n: parameter_value_to_python(v)
-                               for n, v in zip(names, response.values, strict=True)})
+        return Gait.from_dict(
+            {n: parameter_value_to_python(v) for n, v in zip(names, response.values, strict=True)}
+        )
     finally:
         node.destroy_node()
         if own_context:
@@ -78,8 +83,7 @@ def apply_gait(text, node_path=f'{contract.NAMESPACE}/cpg', timeout=10.0, contex
 POLL_S = 0.005
 
 
-def wait_for_services(clients, timeout, ok=lambda: True, clock=time.monotonic,
-                      sleep=time.sleep):
+def wait_for_services(clients, timeout, ok=lambda: True, clock=time.monotonic, sleep=time.sleep):
     """Wait until every client's service is ready (discovered with its reply path), looking
     every :data:`POLL_S` s; True once they all are, False after ``timeout`` s or once ``ok()``
     turns False (the context shut down)."""
@@ -112,8 +116,7 @@ def main(args):
     from fish_msgs_py.gait import read_gait_text
 
     if (args.gait is None) == (args.file is None):
-        print('fish gait: give a gait (PRESET|YAML) or --file FILE, one of them',
-              file=sys.stderr)
+        print('fish gait: give a gait (PRESET|YAML) or --file FILE, one of them', file=sys.stderr)
         return EXIT_REFUSED
     try:
         text = read_gait_text(args.file or args.gait)

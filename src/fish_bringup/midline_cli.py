@@ -29,7 +29,6 @@ MEASURED = f'{NS}/{contract.TOPIC_MEASURED_JOINT_STATES}'
 GAIT = f'{NS}/{contract.TOPIC_GAIT}'
 
 
-
 def read_joint_topic(path, topic, names):
     """(t, angles) of a JointState topic, by header stamp (else log time), columns in the
     order ``names``; a joint a message lacks, or a NaN, is NaN."""
@@ -71,24 +70,30 @@ def analyze(path, robot, measured=None, period=None, cycles=3, phases=8):
         raise MidlineError(
             f'{path} has no {JOINT_TARGETS}: --midline compares the measured midline with the '
             'commanded one, and the commanded joint angles are the recorded joint targets '
-            f'(record them with the run); its topics: {", ".join(sorted(topics)) or "none"}')
+            f'(record them with the run); its topics: {", ".join(sorted(topics)) or "none"}'
+        )
     if measured is None:
         measured = MEASURED if MEASURED in topics else JOINT_STATES
     if measured not in topics:
         raise MidlineError(
             f"{path} has no {measured} (measured joint angles: {MEASURED} from the tracker's "
             f'body markers, or {JOINT_STATES} from the sim or the servo board; --measured '
-            f'TOPIC names another); its topics: {", ".join(sorted(topics))}')
+            f'TOPIC names another); its topics: {", ".join(sorted(topics))}'
+        )
     names = list(robot.joints)
     t_c, cmd = read_joint_topic(path, JOINT_TARGETS, names)
     t_m, meas = read_joint_topic(path, measured, names)
     if t_c.size < 4 or t_m.size < 4:
-        raise MidlineError(f'{path}: {t_c.size} joint targets and {t_m.size} measured joint '
-                           'states; at least 4 of each are needed')
+        raise MidlineError(
+            f'{path}: {t_c.size} joint targets and {t_m.size} measured joint '
+            'states; at least 4 of each are needed'
+        )
     missing = [n for j, n in enumerate(names) if not np.isfinite(cmd[:, j]).any()]
     if missing:
-        raise MidlineError(f"{path}: {JOINT_TARGETS} never names {missing} of {robot.name}'s "
-                           f'joints {names} (give --robot the robot of the run)')
+        raise MidlineError(
+            f"{path}: {JOINT_TARGETS} never names {missing} of {robot.name}'s "
+            f'joints {names} (give --robot the robot of the run)'
+        )
     start, end = max(t_c[0], t_m[0]), min(t_c[-1], t_m[-1])
     from fish_tracker.offline import bag_gaits
 
@@ -108,23 +113,41 @@ def analyze(path, robot, measured=None, period=None, cycles=3, phases=8):
         window = analysis_window(a, b, T, cycles)
         label = g.get('motion_class') or g.get('motion') or 'gait'
         if window is None:
-            skipped.append({'motion': label, 'span_s': [a, b],
-                            'reason': f'shorter than one period ({T:g} s)'})
+            skipped.append(
+                {'motion': label, 'span_s': [a, b], 'reason': f'shorter than one period ({T:g} s)'}
+            )
             continue
-        result = compare_motion(t_c, cmd, t_m, meas, robot.driven_link_lengths_m, T, window,
-                                phases=phases, joint_names=names)
+        result = compare_motion(
+            t_c,
+            cmd,
+            t_m,
+            meas,
+            robot.driven_link_lengths_m,
+            T,
+            window,
+            phases=phases,
+            joint_names=names,
+        )
         result.update(motion=label, gait={k: g[k] for k in sorted(g)})
         motions.append(result)
     if not motions:
-        raise MidlineError(f'{path}: no motion lasted a whole period to compare '
-                           f'({len(segments)} segments)')
-    return _clean({
-        'source': str(path), 'commanded': JOINT_TARGETS, 'measured': measured,
-        'robot': robot.name, 'normalisation': 'x from joint_1 towards the tail, y to the '
-        "fish's right, both over the length behind the head (Fig. 18's unit line)",
-        'lag': 'measured behind commanded at the gait frequency (fit of the fundamental over '
-               'the window), s; within half a period',
-        'motions': motions, 'skipped': skipped})
+        raise MidlineError(
+            f'{path}: no motion lasted a whole period to compare ({len(segments)} segments)'
+        )
+    return _clean(
+        {
+            'source': str(path),
+            'commanded': JOINT_TARGETS,
+            'measured': measured,
+            'robot': robot.name,
+            'normalisation': 'x from joint_1 towards the tail, y to the '
+            "fish's right, both over the length behind the head (Fig. 18's unit line)",
+            'lag': 'measured behind commanded at the gait frequency (fit of the fundamental over '
+            'the window), s; within half a period',
+            'motions': motions,
+            'skipped': skipped,
+        }
+    )
 
 
 #: Commanded samples per period of the steady cycle the phase is fitted on (linear
@@ -136,7 +159,8 @@ LAG_FROM_FIT = (
     'positive: measured behind; within half a period). A video has no time origin, so a lag '
     'common to every joint is not measurable: the offset absorbs it. lag_from_least_s: each '
     'joint behind the joint that lags least, which is what a servo chain shows: read it for '
-    'how the lag grows towards the tail')
+    'how the lag grows towards the tail'
+)
 
 
 def steady_joint_targets(gait, robot, t):
@@ -145,8 +169,13 @@ def steady_joint_targets(gait, robot, t):
     periodic in t with the gait's period; the chain fitted to ``robot``'s links."""
     from fish_cpg.generator import GaitGenerator
 
-    gen = GaitGenerator(gait, robot.driven_link_lengths_m, robot.head_length_m, settled=True,
-                        joint_names=robot.joints)
+    gen = GaitGenerator(
+        gait,
+        robot.driven_link_lengths_m,
+        robot.head_length_m,
+        settled=True,
+        joint_names=robot.joints,
+    )
     b, m, phi = gen.oscillator.sample(np.mod(np.asarray(t, dtype=float), gait.period))
     return np.atleast_2d(gen.joint_targets(b, m, phi))
 
@@ -182,13 +211,16 @@ def analyze_track(path, robot, gait, label, cycles=3, phases=8):
         raise MidlineError(
             f'{path}: {int(seen.sum())} of its {t.size} tracked frames measured a joint angle: '
             'at least 4 are needed (were the body markers in view, and tracked with the '
-            "robot's count?)")
+            "robot's count?)"
+        )
     period = gait.period
     start, end = t[seen][0], t[seen][-1]
     window = analysis_window(start, end, period, cycles)
     if window is None:
-        raise MidlineError(f'{path}: the joints were measured over {end - start:.3f} s, less '
-                           f'than one period of the gait ({period:g} s): nothing to compare')
+        raise MidlineError(
+            f'{path}: the joints were measured over {end - start:.3f} s, less '
+            f'than one period of the gait ({period:g} s): nothing to compare'
+        )
     t0, t1 = window
     inside = (t >= t0) & (t <= t1)
     table = steady_joint_targets(gait, robot, period * np.arange(CYCLE_SAMPLES) / CYCLE_SAMPLES)
@@ -197,25 +229,42 @@ def analyze_track(path, robot, gait, label, cycles=3, phases=8):
     # sides are then sampled alike, so the harmonics above half the frame rate (a fast
     # R = 10 stroke has them) fold into the fundamental of both alike, not of one only
     cmd = steady_joint_targets(gait, robot, t + offset)
-    result = compare_motion(t, cmd, t, meas, robot.driven_link_lengths_m, period, window,
-                            phases=phases, joint_names=names)
+    result = compare_motion(
+        t,
+        cmd,
+        t,
+        meas,
+        robot.driven_link_lengths_m,
+        period,
+        window,
+        phases=phases,
+        joint_names=names,
+    )
     lags = [j['lag_s'] for j in result['joints'] if np.isfinite(j['lag_s'])]
     least = min(lags) if lags else np.nan
     for j in result['joints']:
         j['lag_from_least_s'] = j['lag_s'] - least
-    result.update(motion=label, gait=gait.as_dict(), time_offset_s=offset,
-                  time_offset_rms_error_rad=fit_rms)
-    return _clean({
-        'source': str(path), 'commanded': f'the steady {label} (fish_cpg), phase fitted',
-        'measured': 'the joint columns', 'robot': robot.name,
-        'time_offset_s': offset,
-        'time_offset': "the commanded angles at the track's time t are the steady gait's at "
-                       't + time_offset_s, where the steady gait starts its cycle (phi = 0) at '
-                       '0; fitted (0 .. period) to the least squared error over every joint '
-                       'and sample of the window',
-        'normalisation': "x from joint_1 towards the tail, y to the fish's right, both over "
-                         "the length behind the head (Fig. 18's unit line)",
-        'lag': LAG_FROM_FIT, 'motions': [result], 'skipped': []})
+    result.update(
+        motion=label, gait=gait.as_dict(), time_offset_s=offset, time_offset_rms_error_rad=fit_rms
+    )
+    return _clean(
+        {
+            'source': str(path),
+            'commanded': f'the steady {label} (fish_cpg), phase fitted',
+            'measured': 'the joint columns',
+            'robot': robot.name,
+            'time_offset_s': offset,
+            'time_offset': "the commanded angles at the track's time t are the steady gait's at "
+            't + time_offset_s, where the steady gait starts its cycle (phi = 0) at '
+            '0; fitted (0 .. period) to the least squared error over every joint '
+            'and sample of the window',
+            'normalisation': "x from joint_1 towards the tail, y to the fish's right, both over "
+            "the length behind the head (Fig. 18's unit line)",
+            'lag': LAG_FROM_FIT,
+            'motions': [result],
+            'skipped': [],
+        }
+    )
 
 
 #: Files `fish analyze --midline` takes for a video (it needs a track CSV of it).
@@ -232,25 +281,35 @@ def _check_inputs(source, args):
     if _is_bag(source):
         given = [o for o, v in (('--gait', gait), ('--frequency', frequency)) if v is not None]
         if given:
-            return (f'{" and ".join(given)} {"is" if len(given) == 1 else "are"} not needed '
-                    f'for a bag: its commanded angles are its recorded {JOINT_TARGETS} and its '
-                    f'motions its {GAIT} (--period sets the period of a bag without it); '
-                    '--gait is for a track CSV')
+            return (
+                f'{" and ".join(given)} {"is" if len(given) == 1 else "are"} not needed '
+                f'for a bag: its commanded angles are its recorded {JOINT_TARGETS} and its '
+                f'motions its {GAIT} (--period sets the period of a bag without it); '
+                '--gait is for a track CSV'
+            )
         return None
     if source.suffix.lower() in VIDEO_SUFFIXES:
-        return (f'{source}: --midline takes a bag or a track CSV; track the video first: fish '
-                f'track {source} --body-markers N --output track.csv, then fish analyze '
-                'track.csv --midline --gait GAIT')
+        return (
+            f'{source}: --midline takes a bag or a track CSV; track the video first: fish '
+            f'track {source} --body-markers N --output track.csv, then fish analyze '
+            'track.csv --midline --gait GAIT'
+        )
     if gait is None:
-        return (f'{source}: a track CSV holds the measured joint angles only; the commanded '
-                'ones come from the gait the fish swam: give --gait PRESET|YAML|FILE (and '
-                "--frequency F when it swam at another frequency than the gait's)")
+        return (
+            f'{source}: a track CSV holds the measured joint angles only; the commanded '
+            'ones come from the gait the fish swam: give --gait PRESET|YAML|FILE (and '
+            "--frequency F when it swam at another frequency than the gait's)"
+        )
     if getattr(args, 'period', None) is not None:
-        return ("--period: a track CSV's period is the gait's (1 / frequency); give "
-                '--frequency F to change it')
+        return (
+            "--period: a track CSV's period is the gait's (1 / frequency); give "
+            '--frequency F to change it'
+        )
     if getattr(args, 'measured', None) is not None:
-        return (f'--measured names a bag topic; the measured angles of {source.name} are its '
-                'joint columns')
+        return (
+            f'--measured names a bag topic; the measured angles of {source.name} are its '
+            'joint columns'
+        )
     return None
 
 
@@ -264,23 +323,31 @@ def main(args):
     if not source.exists():
         return _fail(f'{source}: no such bag or track CSV')
     if args.phases < 2 or args.cycles < 1:
-        return _fail(f'--phases must be >= 2 and --cycles >= 1, received {args.phases}, '
-                     f'{args.cycles}')
+        return _fail(
+            f'--phases must be >= 2 and --cycles >= 1, received {args.phases}, {args.cycles}'
+        )
     reason = _check_inputs(source, args)
     if reason:
         return _fail(reason)
     try:
         robot = load_robot(args.robot)
         if _is_bag(source):
-            report = analyze(source, robot, measured=args.measured, period=args.period,
-                             cycles=args.cycles, phases=args.phases)
+            report = analyze(
+                source,
+                robot,
+                measured=args.measured,
+                period=args.period,
+                cycles=args.cycles,
+                phases=args.phases,
+            )
         else:
             try:
                 gait, label = resolve_gait(args.gait, getattr(args, 'frequency', None))
             except GaitCommandError as exc:
                 return _fail(f'--gait {args.gait}: {exc}')
-            report = analyze_track(source, robot, gait, label, cycles=args.cycles,
-                                   phases=args.phases)
+            report = analyze_track(
+                source, robot, gait, label, cycles=args.cycles, phases=args.phases
+            )
     except (MidlineError, TrackerError, RobotError, GaitCommandError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
@@ -291,6 +358,7 @@ def main(args):
     figure = None
     try:
         from fish_tracker.plots import plot_midlines
+
         figure = plot_midlines(report, out / 'midline.png', lag_key=lag_key)
     except ImportError:
         print('fish: matplotlib is not installed: no figure', file=sys.stderr)
@@ -300,22 +368,29 @@ def main(args):
     print(f'{source.name}: {report["measured"]} against {report["commanded"]}')
     if fitted:
         m = report['motions'][0]
-        print(f'  phase fit: time offset {report["time_offset_s"]:.4f} s of the '
-              f'{m["period_s"]:g} s period (RMS error there '
-              f'{_fmt(m["time_offset_rms_error_rad"], 4)} rad); lags are from the joint that '
-              'lags least (the lag common to all is in the offset)')
+        print(
+            f'  phase fit: time offset {report["time_offset_s"]:.4f} s of the '
+            f'{m["period_s"]:g} s period (RMS error there '
+            f'{_fmt(m["time_offset_rms_error_rad"], 4)} rad); lags are from the joint that '
+            'lags least (the lag common to all is in the offset)'
+        )
     for m in report['motions']:
         w = m['window_s']
-        print(f'  {m["motion"]}: {m["cycles"]} cycles {w[0]:.2f}-{w[1]:.2f} s, midline RMS '
-              f'distance {_fmt(m["midline_rms_distance"], 4)} (unit line)')
+        print(
+            f'  {m["motion"]}: {m["cycles"]} cycles {w[0]:.2f}-{w[1]:.2f} s, midline RMS '
+            f'distance {_fmt(m["midline_rms_distance"], 4)} (unit line)'
+        )
         print('    joint      lag (ms)  amplitude ratio  RMS error (rad)')
         for j in m['joints']:
             lag = None if j[lag_key] is None else 1e3 * j[lag_key]
-            print(f'    {j["joint"]:9s} {_fmt(lag, 1):>8}  {_fmt(j["amplitude_ratio"], 3):>15}'
-                  f'  {_fmt(j["rms_error_rad"], 4):>15}')
+            print(
+                f'    {j["joint"]:9s} {_fmt(lag, 1):>8}  {_fmt(j["amplitude_ratio"], 3):>15}'
+                f'  {_fmt(j["rms_error_rad"], 4):>15}'
+            )
     for s in report['skipped']:
-        print(f'  skipped {s["motion"]} {s["span_s"][0]:.1f}-{s["span_s"][1]:.1f} s: '
-              f'{s["reason"]}')
+        print(
+            f'  skipped {s["motion"]} {s["span_s"][0]:.1f}-{s["span_s"][1]:.1f} s: {s["reason"]}'
+        )
     print(f'  wrote {out / "midline.json"}' + (f' and {figure}' if figure else ''))
     return 0
 

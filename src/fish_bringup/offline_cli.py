@@ -52,16 +52,25 @@ def simulate(args):
         if args.joint_targets:
             targets = read_csv(args.joint_targets)
             if targets[1].shape[1] != model.n_joints:
-                raise TargetError(f'{args.joint_targets} has {targets[1].shape[1]} joints; '
-                                  f'the fish has {model.n_joints}')
+                raise TargetError(
+                    f'{args.joint_targets} has {targets[1].shape[1]} joints; '
+                    f'the fish has {model.n_joints}'
+                )
         elif args.gait:
             schedule = _schedule(args)
         else:
             raise offline.OfflineError('give --gait PRESET|YAML or --joint-targets CSV')
         result = offline.simulate(
-            schedule, args.duration, dt=args.dt or DEFAULT_DT, model=model,
-            joint_targets=targets, period=args.period, backend=args.backend,
-            progress=not args.json, pose=(*robot.tank.centre, 0.0))
+            schedule,
+            args.duration,
+            dt=args.dt or DEFAULT_DT,
+            model=model,
+            joint_targets=targets,
+            period=args.period,
+            backend=args.backend,
+            progress=not args.json,
+            pose=(*robot.tank.centre, 0.0),
+        )
         plot = (not args.json) if getattr(args, 'plot', None) is None else args.plot
         paths = offline.write_outputs(result, args.output, plot=plot)
     except (GaitCommandError, CpgError, SimError, RobotError) as exc:
@@ -79,28 +88,37 @@ def simulate(args):
 def describe_metrics(m):
     """The text lines of `fish simulate`: the metrics (or why there are none), the window
     they were taken over and why, and the run."""
-    run = f"{m['duration_s']:g} s simulated in {m['wall_time_s']:.2f} s ({m['backend']})"
+    run = f'{m["duration_s"]:g} s simulated in {m["wall_time_s"]:.2f} s ({m["backend"]})'
     window = m['metrics_window']
     if m['mean_speed_m_s'] is None:
-        return f"{window['reason']}\n{run}"
+        return f'{window["reason"]}\n{run}'
     radius = m['turning_radius_m']
-    return (f"mean speed {m['mean_speed_m_s']:.4f} m/s, mean yaw rate "
-            f"{m['mean_yaw_rate_deg_s']:.2f} deg/s (CCW +), turning radius "
-            f"{'straight' if radius is None else f'{radius:.3f} m'}, over {m['cycles']} "
-            f"cycles; {run}\n{window['reason']}")
+    return (
+        f'mean speed {m["mean_speed_m_s"]:.4f} m/s, mean yaw rate '
+        f'{m["mean_yaw_rate_deg_s"]:.2f} deg/s (CCW +), turning radius '
+        f'{"straight" if radius is None else f"{radius:.3f} m"}, over {m["cycles"]} '
+        f'cycles; {run}\n{window["reason"]}'
+    )
 
 
 def _from_bag(args):
     from fish_bringup.replay import ReplayError, describe, replay
 
     if args.gait or args.joint_targets:
-        return _fail('--from-bag replays the recorded joint targets: drop --gait and '
-                     '--joint-targets')
+        return _fail(
+            '--from-bag replays the recorded joint targets: drop --gait and --joint-targets'
+        )
     try:
         settings = model_settings(args)
         model = build_model(settings, load_robot(args.robot))
-        result, report, paths = replay(args.from_bag, args.output, dt=args.dt,
-                                       backend=args.backend, period=args.period, model=model)
+        result, report, paths = replay(
+            args.from_bag,
+            args.output,
+            dt=args.dt,
+            backend=args.backend,
+            period=args.period,
+            model=model,
+        )
     except (ReplayError, FishMsgsError, SimError) as exc:
         return _fail(str(exc))
     if args.json:
@@ -118,8 +136,10 @@ def sweep(args):
         from fish_bringup.pilot_offline import sweep_pilot
 
         if args.scheduler or args.workers:
-            return _fail('--scheduler and --workers spread gait and model sweeps; a --pilot '
-                         'sweep runs in this process: drop them')
+            return _fail(
+                '--scheduler and --workers spread gait and model sweeps; a --pilot '
+                'sweep runs in this process: drop them'
+            )
 
         return sweep_pilot(args)
     if not args.gait:
@@ -132,23 +152,39 @@ def sweep(args):
         build_model(settings, robot)  # validate before the long run
         scheduler = parse_scheduler(args.scheduler, args.workers)
         with Runner(*scheduler) as runner:
-            rows, info = offline.sweep(base, varies, args.duration, dt=args.dt or DEFAULT_DT,
-                                       settings=settings, grid=args.grid,
-                                       backend=args.backend, robot=robot, runner=runner)
+            rows, info = offline.sweep(
+                base,
+                varies,
+                args.duration,
+                dt=args.dt or DEFAULT_DT,
+                settings=settings,
+                grid=args.grid,
+                backend=args.backend,
+                robot=robot,
+                runner=runner,
+            )
         paths = offline.write_sweep(rows, varies, args.output, args.gait, args.grid)
     except (GaitCommandError, CpgError, SimError, RobotError) as exc:
         return _fail(str(exc))
-    where = '' if info['scheduler'] == 'serial' else (
-        f", {info['tasks']} tasks on Dask ({info['scheduler']})")
-    print(f"{info['fish']} fish, {args.duration:g} s each, in {info['wall_time_s']:.1f} s "
-          f"({info['fish_steps_per_s']:,.0f} fish-steps/s, {info['backend']}{where})")
+    where = (
+        ''
+        if info['scheduler'] == 'serial'
+        else (f', {info["tasks"]} tasks on Dask ({info["scheduler"]})')
+    )
+    print(
+        f'{info["fish"]} fish, {args.duration:g} s each, in {info["wall_time_s"]:.1f} s '
+        f'({info["fish_steps_per_s"]:,.0f} fish-steps/s, {info["backend"]}{where})'
+    )
     touched = [r for r in rows if r['first_wall_contact_s'] is not None]
     if touched:
         empty = sum(r['mean_speed_m_s'] is None for r in touched)
-        print(f'{len(touched)} of {len(rows)} fish touched a wall: their metrics are over the '
-              'whole cycles before it' + (f', and {empty} of them none' if empty else '')
-              + ' (sweep.csv: window_start_s, window_end_s, first_wall_contact_s, '
-              'metrics_window)')
+        print(
+            f'{len(touched)} of {len(rows)} fish touched a wall: their metrics are over the '
+            'whole cycles before it'
+            + (f', and {empty} of them none' if empty else '')
+            + ' (sweep.csv: window_start_s, window_end_s, first_wall_contact_s, '
+            'metrics_window)'
+        )
     print(f'written into {Path(args.output).resolve()}:')
     for path in paths.values():
         print(f'  {path}')

@@ -30,16 +30,21 @@ def limits_of(args, n_joints):
     from fish_servo_driver.errors import CalibrationError
 
     try:
-        cal = (Calibration.from_yaml(args.calibration) if args.calibration
-               else Calibration.default(n_joints))
+        cal = (
+            Calibration.from_yaml(args.calibration)
+            if args.calibration
+            else Calibration.default(n_joints)
+        )
     except CalibrationError as exc:
         raise O.OptimizeError(str(exc)) from None
     joints = cal.joints
     if len(joints) != n_joints:
-        raise O.OptimizeError(f'{args.calibration}: {len(joints)} joints; the fish has '
-                              f'{n_joints}')
-    return O.Limits(np.array([j.min_rad for j in joints]), np.array([j.max_rad for j in joints]),
-                    np.array([j.max_speed_rad_s for j in joints]))
+        raise O.OptimizeError(f'{args.calibration}: {len(joints)} joints; the fish has {n_joints}')
+    return O.Limits(
+        np.array([j.min_rad for j in joints]),
+        np.array([j.max_rad for j in joints]),
+        np.array([j.max_speed_rad_s for j in joints]),
+    )
 
 
 def main(args):
@@ -53,31 +58,45 @@ def main(args):
         objective = O.parse_objective(args.objective)
         limits = limits_of(args, model.n_joints)
         if args.evaluations < 1:
-            raise O.OptimizeError(f'--evaluations must be at least 1, received '
-                                  f'{args.evaluations}')
+            raise O.OptimizeError(f'--evaluations must be at least 1, received {args.evaluations}')
         scheduler = parse_scheduler(args.scheduler, args.workers)
     except (SimError, RobotError, GaitCommandError, CpgError) as exc:
         return _fail(str(exc))
-    print(f'optimizing {objective.text} of {args.gait} over '
-          f'{", ".join(f"{b.name} {b.lo:g}..{b.hi:g}" for b in bounds)} (CMA-ES, at most '
-          f'{args.evaluations} evaluations of {args.duration:g} s); Ctrl-C keeps the best so far',
-          file=sys.stderr)
+    print(
+        f'optimizing {objective.text} of {args.gait} over '
+        f'{", ".join(f"{b.name} {b.lo:g}..{b.hi:g}" for b in bounds)} (CMA-ES, at most '
+        f'{args.evaluations} evaluations of {args.duration:g} s); Ctrl-C keeps the best so far',
+        file=sys.stderr,
+    )
     state = {'last': 0}
 
     def progress(evaluations, best):
         if evaluations - state['last'] >= max(1, args.evaluations // 20):
             state['last'] = evaluations
             shown = 'none feasible yet' if best is None else f'{best:.6g}'
-            print(f'  optimize: {evaluations} evaluations, best {objective.metric} {shown}',
-                  file=sys.stderr, flush=True)
+            print(
+                f'  optimize: {evaluations} evaluations, best {objective.metric} {shown}',
+                file=sys.stderr,
+                flush=True,
+            )
 
     try:
         with Runner(*scheduler) as runner, interruptible():
-            result = O.optimize(base, bounds, objective, settings=settings, robot=robot,
-                                limits=limits, duration=args.duration,
-                                max_evaluations=args.evaluations, seed=args.seed,
-                                dt=args.dt or DEFAULT_DT, backend=args.backend, progress=progress,
-                                runner=runner)
+            result = O.optimize(
+                base,
+                bounds,
+                objective,
+                settings=settings,
+                robot=robot,
+                limits=limits,
+                duration=args.duration,
+                max_evaluations=args.evaluations,
+                seed=args.seed,
+                dt=args.dt or DEFAULT_DT,
+                backend=args.backend,
+                progress=progress,
+                runner=runner,
+            )
     except (O.OptimizeError, offline.OfflineError, SimulationError, SchedulerError) as exc:
         return _fail(str(exc))
     out = Path(args.output)
@@ -88,37 +107,51 @@ def main(args):
     if found:
         paths.insert(0, out / 'best_gait.yaml')
         write_parameter_file(
-            out / 'best_gait.yaml', best,
+            out / 'best_gait.yaml',
+            best,
             comment=f'fish optimize: {objective.text} = {result.best_value} ({args.gait}: '
             f'{result.base_value})\n'
             'fish gait --file best_gait.yaml; fish-cpg --ros-args --params-file '
             'best_gait.yaml;\n'
             f'fish simulate --gait best_gait.yaml --duration {args.duration:g}'
-            + ''.join(f' --set {k}={v:g}' for k, v in settings.items()))
+            + ''.join(f' --set {k}={v:g}' for k, v in settings.items()),
+        )
     report = {
-        'objective': objective.text, 'metric': objective.metric,
-        'sense': {1: 'maximise', -1: 'minimise', 0: f'target {objective.target}'}[
-            objective.sense],
-        'best_value': result.best_value, 'base_value': result.base_value,
-        'base_gait': result.base_gait.as_dict(), 'best_gait': best,
+        'objective': objective.text,
+        'metric': objective.metric,
+        'sense': {1: 'maximise', -1: 'minimise', 0: f'target {objective.target}'}[objective.sense],
+        'best_value': result.best_value,
+        'base_value': result.base_value,
+        'base_gait': result.base_gait.as_dict(),
+        'best_gait': best,
         'best_metrics': result.best_metrics if found else None,
         'bounds': {b.name: [b.lo, b.hi] for b in bounds},
-        'model': settings, 'duration_s': args.duration,
-        'limits': {'min_rad': limits.min_rad.tolist(), 'max_rad': limits.max_rad.tolist(),
-                   'max_speed_rad_s': limits.max_speed_rad_s.tolist(),
-                   'from': args.calibration or 'the servo driver defaults'},
+        'model': settings,
+        'duration_s': args.duration,
+        'limits': {
+            'min_rad': limits.min_rad.tolist(),
+            'max_rad': limits.max_rad.tolist(),
+            'max_speed_rad_s': limits.max_speed_rad_s.tolist(),
+            'from': args.calibration or 'the servo driver defaults',
+        },
         # every candidate of the search; the infeasible ones (not scored as a swim), by reason
-        'evaluations': result.evaluations, 'infeasible': result.infeasible,
+        'evaluations': result.evaluations,
+        'infeasible': result.infeasible,
         'infeasible_reasons': result.reasons,
-        'non_finite': result.failed, 'wall_time_s': result.wall_time_s,
-        'message': result.message, 'interrupted': result.interrupted,
+        'non_finite': result.failed,
+        'wall_time_s': result.wall_time_s,
+        'message': result.message,
+        'interrupted': result.interrupted,
         # the candidates that went non-finite or gave no metrics (scored as infeasible; the
         # search went on): their gaits and why, the first 20
-        'failed_runs': {'count': len(result.failed_runs),
-                        'first': [{'gait': g.as_dict(), 'reason': why}
-                                  for g, why in result.failed_runs[:20]]},
-        'history': [{'evaluation': e, 'value': v, 'feasible': f, **({'reason': w} if w else {})}
-                    for e, _, v, f, w in result.history],
+        'failed_runs': {
+            'count': len(result.failed_runs),
+            'first': [{'gait': g.as_dict(), 'reason': why} for g, why in result.failed_runs[:20]],
+        },
+        'history': [
+            {'evaluation': e, 'value': v, 'feasible': f, **({'reason': w} if w else {})}
+            for e, _, v, f, w in result.history
+        ],
     }
     (out / 'optimize.json').write_text(json.dumps(report, indent=2, default=float) + '\n')
     try:
@@ -126,19 +159,26 @@ def main(args):
     except ImportError:
         print('fish: matplotlib is not installed: no optimize.png', file=sys.stderr)
     base_v, best_v = result.base_value, result.best_value
-    print(f'{objective.text}: {args.gait} {_num(base_v)} -> best {_num(best_v)} in '
-          f'{result.evaluations} evaluations ({describe_infeasible(result)}, '
-          f'{result.wall_time_s:.1f} s)' + (' [interrupted]' if result.interrupted else ''))
+    print(
+        f'{objective.text}: {args.gait} {_num(base_v)} -> best {_num(best_v)} in '
+        f'{result.evaluations} evaluations ({describe_infeasible(result)}, '
+        f'{result.wall_time_s:.1f} s)' + (' [interrupted]' if result.interrupted else '')
+    )
     if found:
-        print('  best gait: ' + ', '.join(f'{k} {best[k]:.4g}' for k in FIELDS
-                                          if k in {b.name for b in bounds}))
+        print(
+            '  best gait: '
+            + ', '.join(f'{k} {best[k]:.4g}' for k in FIELDS if k in {b.name for b in bounds})
+        )
     for p in paths:
         print(p)
     if not found:
-        return _fail(f'no candidate gave {objective.metric}: all {result.evaluations} '
-                     f'evaluated are infeasible ({describe_infeasible(result)}); no '
-                     'best_gait.yaml written. Widen or move --vary, choose another '
-                     '--objective, or swim longer (--duration)', code=1)
+        return _fail(
+            f'no candidate gave {objective.metric}: all {result.evaluations} '
+            f'evaluated are infeasible ({describe_infeasible(result)}); no '
+            'best_gait.yaml written. Widen or move --vary, choose another '
+            '--objective, or swim longer (--duration)',
+            code=1,
+        )
     return 0
 
 
@@ -147,7 +187,8 @@ def describe_infeasible(result):
     if not result.infeasible:
         return 'none infeasible'
     return f'{result.infeasible} infeasible: ' + ', '.join(
-        f'{n} {why}' for why, n in result.reasons.items())
+        f'{n} {why}' for why, n in result.reasons.items()
+    )
 
 
 def _num(value):
@@ -168,8 +209,9 @@ def plot_optimize(result, output, robot):
         sense = result.objective.sense or -1
         run = []
         for value in v:
-            best = value if not run else (max(run[-1], value) if sense > 0
-                                          else min(run[-1], value))
+            best = (
+                value if not run else (max(run[-1], value) if sense > 0 else min(run[-1], value))
+            )
             if result.objective.target is not None:
                 t = result.objective.target
                 best = value if not run or abs(value - t) < abs(run[-1] - t) else run[-1]
@@ -178,14 +220,24 @@ def plot_optimize(result, output, robot):
     if result.objective.target is not None:
         a.axhline(result.objective.target, color='k', lw=0.8, ls='--', label='target')
     if not feasible:
-        a.text(0.5, 0.5, f'no feasible candidate\n({describe_infeasible(result)})',
-               ha='center', va='center', transform=a.transAxes, fontsize=8, wrap=True)
+        a.text(
+            0.5,
+            0.5,
+            f'no feasible candidate\n({describe_infeasible(result)})',
+            ha='center',
+            va='center',
+            transform=a.transAxes,
+            fontsize=8,
+            wrap=True,
+        )
     a.set_xlabel('evaluation')
     a.set_ylabel(result.objective.metric)
     if a.get_legend_handles_labels()[0]:
         a.legend(fontsize=8)
-    for (tr, f), label, colour in ((result.base_trajectory, 'base gait', '0.5'),
-                                   (result.best_trajectory, 'best gait', 'tab:red')):
+    for (tr, f), label, colour in (
+        (result.base_trajectory, 'base gait', '0.5'),
+        (result.best_trajectory, 'best gait', 'tab:red'),
+    ):
         if tr is None or f is None:
             continue
         head = tr.head_pose()[f]
@@ -197,7 +249,8 @@ def plot_optimize(result, output, robot):
     if b.get_legend_handles_labels()[0]:
         b.legend(fontsize=8)
     base_v, best_v = result.base_value, result.best_value
-    title = (f'fish optimize {result.objective.text}: {_num(base_v)} -> {_num(best_v)}'
-             f' in {result.evaluations} evaluations')
+    title = (
+        f'fish optimize {result.objective.text}: {_num(base_v)} -> {_num(best_v)}'
+        f' in {result.evaluations} evaluations'
+    )
     return save_figure(fig, output, title)
-

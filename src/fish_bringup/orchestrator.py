@@ -93,21 +93,26 @@ def load_system(path=DEFAULT_SYSTEM, backend='sim'):
     except yaml.YAMLError as exc:
         raise SystemConfigError(f'system description {path} is not valid YAML: {exc}') from None
     if not isinstance(data, dict) or not isinstance(data.get('nodes', {}), dict):
-        raise SystemConfigError(f'{path}: expected a mapping with "nodes" (and "backends", '
-                                '"namespace"); see fish_bringup/config/system.yaml')
+        raise SystemConfigError(
+            f'{path}: expected a mapping with "nodes" (and "backends", '
+            '"namespace"); see fish_bringup/config/system.yaml'
+        )
     if backend not in BACKENDS:
-        raise SystemConfigError(f'--backend must be one of {", ".join(BACKENDS)}, received '
-                                f'{backend!r}')
+        raise SystemConfigError(
+            f'--backend must be one of {", ".join(BACKENDS)}, received {backend!r}'
+        )
     backends = data.get('backends') or {}
     if backend not in backends:
-        raise SystemConfigError(f'{path} has no backend {backend!r} (it has '
-                                f'{", ".join(backends) or "none"})')
+        raise SystemConfigError(
+            f'{path} has no backend {backend!r} (it has {", ".join(backends) or "none"})'
+        )
     nodes = {**(data.get('nodes') or {}), **(backends[backend] or {})}
     specs = []
     for name, settings in nodes.items():
         if name not in NODE_MODULES:
-            raise SystemConfigError(f'{path}: unknown node {name!r}; known: '
-                                    f'{", ".join(NODE_MODULES)}')
+            raise SystemConfigError(
+                f'{path}: unknown node {name!r}; known: {", ".join(NODE_MODULES)}'
+            )
         settings = settings or {}
         params = settings.get('params')
         params_file = None
@@ -115,7 +120,8 @@ def load_system(path=DEFAULT_SYSTEM, backend='sim'):
             params_file = Path(params) if Path(params).is_absolute() else path.parent / params
             if not params_file.exists():
                 raise SystemConfigError(
-                    f'{path}: parameter file {params_file} of {name} is missing')
+                    f'{path}: parameter file {params_file} of {name} is missing'
+                )
         specs.append(NodeSpec(name, params_file, [str(a) for a in settings.get('args', [])]))
     return data.get('namespace', contract.NAMESPACE), specs
 
@@ -146,9 +152,20 @@ class Orchestrator:
         log: a function taking one line.
     """
 
-    def __init__(self, specs, namespace=contract.NAMESPACE, record=None, split_seconds=10.0,
-                 storage='mcap', emulator=None, env=None, log=None, max_restarts=5,
-                 restart_window=60.0, record_exclude=()):
+    def __init__(
+        self,
+        specs,
+        namespace=contract.NAMESPACE,
+        record=None,
+        split_seconds=10.0,
+        storage='mcap',
+        emulator=None,
+        env=None,
+        log=None,
+        max_restarts=5,
+        restart_window=60.0,
+        record_exclude=(),
+    ):
         self.specs, self.namespace = specs, namespace
         self.record, self.split_seconds, self.storage = record, split_seconds, storage
         self.record_exclude = list(record_exclude)
@@ -172,8 +189,9 @@ class Orchestrator:
     # --- starting ----------------------------------------------------------------------
 
     def _spawn(self, name, module, args, prefix):
-        proc = start_module(module, args, env=self.env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT)
+        proc = start_module(
+            module, args, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+        )
         forward_output(proc, prefix, lambda line: self._watch(name, line))
         return proc
 
@@ -190,9 +208,13 @@ class Orchestrator:
         if self.emulator:
             self._start_emulator()
         if self.record:
-            rec = Managed('bag', lambda extra: self._spawn(
-                'bag', 'fish_bringup.cli', self._bag_args(self.record), '[bag] '),
-                is_node=False)
+            rec = Managed(
+                'bag',
+                lambda extra: self._spawn(
+                    'bag', 'fish_bringup.cli', self._bag_args(self.record), '[bag] '
+                ),
+                is_node=False,
+            )
             rec.start()
             self.managed.append(rec)
         for spec in self.specs:
@@ -202,18 +224,22 @@ class Orchestrator:
 
     def _node_starter(self, spec):
         def start(extra):
-            args = node_command_args([*spec.ros_args, *extra], spec.params_file,
-                                     self.namespace)
+            args = node_command_args([*spec.ros_args, *extra], spec.params_file, self.namespace)
             return self._spawn(spec.name, NODE_MODULES[spec.name], args, f'[{spec.name}] ')
+
         return start
 
     def _start_emulator(self):
         self._tmp = tempfile.mkdtemp(prefix='fish-up-')
         link = Path(self._tmp) / 'servo-board'
         protocol = self.emulator
-        proc = start_module('fish_servo_driver.emulator', ['--protocol', protocol, '--link',
-                                                           str(link)],
-                            env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        proc = start_module(
+            'fish_servo_driver.emulator',
+            ['--protocol', protocol, '--link', str(link)],
+            env=self.env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
         first = proc.stdout.readline().decode(errors='replace').strip()
         if not link.exists():
             raise SystemConfigError(f'the board emulator did not start: {first}')
@@ -242,12 +268,13 @@ class Orchestrator:
 
             context = rclpy.Context()
             rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-            node = rclpy.create_node('fish_up', context=context,
-                                     start_parameter_services=False)
+            node = rclpy.create_node('fish_up', context=context, start_parameter_services=False)
             node.create_subscription(
-                String, f'{self.namespace}/{contract.TOPIC_GAIT}',
+                String,
+                f'{self.namespace}/{contract.TOPIC_GAIT}',
                 lambda msg: setattr(self, 'last_gait', msg.data),
-                qos.for_topic(contract.TOPIC_GAIT))
+                qos.for_topic(contract.TOPIC_GAIT),
+            )
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
             self._rcl = (context, node, executor)
@@ -307,8 +334,13 @@ class Orchestrator:
                 continue
             offered |= {t for t, _ in topics}
         offered -= {'/rosout', '/parameter_events', *self.record_exclude}
-        return {t for t in offered if not any(
-            i.node_name == 'fish_bag_recorder' for i in node.get_subscriptions_info_by_topic(t))}
+        return {
+            t
+            for t in offered
+            if not any(
+                i.node_name == 'fish_bag_recorder' for i in node.get_subscriptions_info_by_topic(t)
+            )
+        }
 
     def ready_deadline(self, start, timeout):
         """The monotonic time the wait for ready begun at ``start`` ends: ``timeout`` after
@@ -327,8 +359,11 @@ class Orchestrator:
         clock = self.clock
         start = clock()
         said = start
-        while clock() < self.ready_deadline(start, timeout) and not self.stopping.is_set() and (
-                stop is None or not stop.is_set()):
+        while (
+            clock() < self.ready_deadline(start, timeout)
+            and not self.stopping.is_set()
+            and (stop is None or not stop.is_set())
+        ):
             missing = self.expected_nodes() - self.visible_nodes()
             if not missing and not self.unrecorded_topics():
                 return clock() - start
@@ -350,12 +385,18 @@ class Orchestrator:
         compiling = dict(self.compiling)  # one copy: the log threads change the dict
         if not compiling:
             return f'[fish up] not ready yet ({", ".join(sorted(missing)) or "topics"} missing)'
-        parts = [f'{name} has compiled its numba kernels for {now - began:.0f} s (about '
-                 f'{expected} s on a quiet 2-core machine; a first start after an install '
-                 'only)' for name, began in sorted(compiling.items())]
+        parts = [
+            f'{name} has compiled its numba kernels for {now - began:.0f} s (about '
+            f'{expected} s on a quiet 2-core machine; a first start after an install '
+            'only)'
+            for name, began in sorted(compiling.items())
+        ]
         wait = max(began + COMPILE_WAIT_S for began in compiling.values()) - now
-        return (f'[fish up] not ready yet ({", ".join(sorted(missing)) or "topics"} missing): '
-                + '; '.join(parts) + f'; waiting for it up to {wait:.0f} s more (Ctrl-C stops)')
+        return (
+            f'[fish up] not ready yet ({", ".join(sorted(missing)) or "topics"} missing): '
+            + '; '.join(parts)
+            + f'; waiting for it up to {wait:.0f} s more (Ctrl-C stops)'
+        )
 
     # --- supervision -------------------------------------------------------------------
 
@@ -372,23 +413,32 @@ class Orchestrator:
             while m.restarts and now - m.restarts[0] > self.restart_window:
                 m.restarts.popleft()
             if m.name == 'bag' and code == EXIT_WRITE_FAILED:
-                self.gave_up = ('the recorder stopped: it could not write (disk full?); the '
-                                'bag holds the files closed before that')
-                self.log(f'[fish up] ERROR: {self.gave_up}; engaging the e-stop (the fish '
-                         'holds neutral) and stopping everything')
+                self.gave_up = (
+                    'the recorder stopped: it could not write (disk full?); the '
+                    'bag holds the files closed before that'
+                )
+                self.log(
+                    f'[fish up] ERROR: {self.gave_up}; engaging the e-stop (the fish '
+                    'holds neutral) and stopping everything'
+                )
                 self.engage_estop()
                 return False
             if len(m.restarts) >= self.max_restarts or not (m.is_node or m.name == 'bag'):
-                self.gave_up = (f'{m.name} exited with {code} and was restarted '
-                                f'{len(m.restarts)} times in the last {self.restart_window:g} '
-                                's: giving up' if m.is_node or m.name == 'bag' else
-                                f'{m.name} exited with {code}')
+                self.gave_up = (
+                    f'{m.name} exited with {code} and was restarted '
+                    f'{len(m.restarts)} times in the last {self.restart_window:g} '
+                    's: giving up'
+                    if m.is_node or m.name == 'bag'
+                    else f'{m.name} exited with {code}'
+                )
                 self.log(f'[fish up] ERROR: {self.gave_up}; stopping everything')
                 return False
             m.restarts.append(now)
             extra = self._gait_arguments() if m.name == 'cpg' else []
-            self.log(f'[fish up] {m.name} exited with {code}: restarting ({len(m.restarts)} '
-                     f'of at most {self.max_restarts} in {self.restart_window:g} s)')
+            self.log(
+                f'[fish up] {m.name} exited with {code}: restarting ({len(m.restarts)} '
+                f'of at most {self.max_restarts} in {self.restart_window:g} s)'
+            )
             if m.name == 'bag':
                 self.log('[fish up] the recorder restarts into a new part directory')
                 m._start = self._bag_restarter(len(m.restarts))
@@ -396,14 +446,20 @@ class Orchestrator:
         return True
 
     def _bag_args(self, path):
-        args = ['bag', 'record', str(path), '--storage', self.storage, '--split-seconds',
-                str(self.split_seconds)]
+        args = [
+            'bag',
+            'record',
+            str(path),
+            '--storage',
+            self.storage,
+            '--split-seconds',
+            str(self.split_seconds),
+        ]
         return args + (['--exclude', *self.record_exclude] if self.record_exclude else [])
 
     def _bag_restarter(self, n):
         path = f'{self.record}.restart{n}'
-        return lambda extra: self._spawn('bag', 'fish_bringup.cli', self._bag_args(path),
-                                         '[bag] ')
+        return lambda extra: self._spawn('bag', 'fish_bringup.cli', self._bag_args(path), '[bag] ')
 
     def _gait_arguments(self):
         if not self.last_gait:
@@ -415,13 +471,17 @@ class Orchestrator:
         args = []
         for name, value in gait.items():
             if name in FIELDS:
-                v = float(value) if not isinstance(value, int) or name != 'driven_joints' else (
-                    int(value))
+                v = (
+                    float(value)
+                    if not isinstance(value, int) or name != 'driven_joints'
+                    else (int(value))
+                )
                 args += ['-p', f'{name}:={v}']
         if args:
-            self.log('[fish up] the cpg gets back its last gait: '
-                     + ', '.join(a.split(':=')[0] + '=' + a.split(':=')[1]
-                                 for a in args[1::2]))
+            self.log(
+                '[fish up] the cpg gets back its last gait: '
+                + ', '.join(a.split(':=')[0] + '=' + a.split(':=')[1] for a in args[1::2])
+            )
         return args
 
     # --- stopping ----------------------------------------------------------------------
@@ -437,10 +497,16 @@ class Orchestrator:
         # the servo driver ramps the servos to neutral and stops the pulses on SIGINT,
         # within its shutdown_timeout (at most MAX_SHUTDOWN_S): give it that before SIGTERM
         grace = 3.0 if all(m.name != 'servo_driver' for m in nodes) else MAX_SHUTDOWN_S + 1.0
-        codes = dict(zip([m.name for m in nodes], stop_all([m.proc for m in nodes],
-                                                           timeout=grace), strict=True))
-        codes.update(zip([m.name for m in rest], stop_all([m.proc for m in rest], timeout=5.0),
-                         strict=True))
+        codes = dict(
+            zip(
+                [m.name for m in nodes],
+                stop_all([m.proc for m in nodes], timeout=grace),
+                strict=True,
+            )
+        )
+        codes.update(
+            zip([m.name for m in rest], stop_all([m.proc for m in rest], timeout=5.0), strict=True)
+        )
         if self._rcl is not None:
             import rclpy
 
@@ -451,6 +517,7 @@ class Orchestrator:
             self._rcl = None
         if self._tmp:
             import shutil
+
             shutil.rmtree(self._tmp, ignore_errors=True)
         return codes
 
@@ -531,8 +598,10 @@ def _select_nodes(specs, nodes):
     wanted = [n.strip() for n in nodes.split(',') if n.strip()]
     unknown = set(wanted) - {s.name for s in specs}
     if unknown:
-        raise SystemConfigError(f'--nodes names {sorted(unknown)}, not in this system '
-                           f'({", ".join(s.name for s in specs)})')
+        raise SystemConfigError(
+            f'--nodes names {sorted(unknown)}, not in this system '
+            f'({", ".join(s.name for s in specs)})'
+        )
     return [s for s in specs if s.name in wanted], [s.name for s in specs if s.name not in wanted]
 
 
@@ -543,8 +612,9 @@ def _apply_sets(specs, items):
         node, dot, param = target.partition('.')
         match = [s for s in specs if s.name == node]
         if not (sep and dot and match):
-            raise SystemConfigError(f'--set takes NODE.PARAM=VALUE for a node of this system, '
-                               f'received {item!r}')
+            raise SystemConfigError(
+                f'--set takes NODE.PARAM=VALUE for a node of this system, received {item!r}'
+            )
         match[0].ros_args += ['-p', f'{param}:={value}']
 
 
@@ -555,12 +625,15 @@ def _apply_real_time_factor(specs, rtf):
     if not (math.isfinite(rtf) and 0 < rtf <= 100):
         raise SystemConfigError(f'--real-time-factor must be > 0 and <= 100, received {rtf}')
     if not any(s.name == 'sim' for s in specs):
-        raise SystemConfigError('--real-time-factor is for the sim backend (the sim '
-                           'publishes /clock)')
+        raise SystemConfigError(
+            '--real-time-factor is for the sim backend (the sim publishes /clock)'
+        )
     for s in specs:
-        s.ros_args += (['-p', f'real_time_factor:={float(rtf)!r}',
-                        '-p', 'publish_clock:=true'] if s.name == 'sim'
-                       else ['-p', 'use_sim_time:=true'])
+        s.ros_args += (
+            ['-p', f'real_time_factor:={float(rtf)!r}', '-p', 'publish_clock:=true']
+            if s.name == 'sim'
+            else ['-p', 'use_sim_time:=true']
+        )
 
 
 def _apply_robot(specs, name):
@@ -568,6 +641,7 @@ def _apply_robot(specs, name):
     if not name:
         return
     from fish_msgs_py.robot import RobotError, load_robot
+
     try:
         robot = load_robot(name)
     except RobotError as exc:
@@ -583,8 +657,13 @@ def _apply_foxglove(specs, port, network):
         return
     if not 0 <= port <= 65535:
         raise SystemConfigError(f'--foxglove takes a TCP port 0..65535, received {port}')
-    specs.append(NodeSpec('foxglove', None, [
-        '-p', f'port:={port}', '-p', f'host:={"0.0.0.0" if network else "127.0.0.1"}']))
+    specs.append(
+        NodeSpec(
+            'foxglove',
+            None,
+            ['-p', f'port:={port}', '-p', f'host:={"0.0.0.0" if network else "127.0.0.1"}'],
+        )
+    )
 
 
 def _apply_port(specs, port, protocol):
@@ -610,7 +689,8 @@ def check_startable(plan, record=None):
     """Raise :class:`SystemConfigError` unless every executable of ``plan`` is found (before any
     is started) and the bag directory ``record`` is new."""
     for module in [NODE_MODULES[s.name] for s in plan.specs] + (
-            ['fish_servo_driver.emulator'] if plan.emulator else []):
+        ['fish_servo_driver.emulator'] if plan.emulator else []
+    ):
         try:
             find_executable(module, plan.env)
         except ExecutableNotFoundError as exc:
@@ -628,9 +708,16 @@ def up_main(args):
         print(f'fish up: {exc}', file=sys.stderr)
         return 2
     os.environ.update(plan.env)  # this process joins the same private graph
-    orch = Orchestrator(plan.specs, plan.namespace, record=args.record,
-                        split_seconds=args.split_seconds, storage=args.storage,
-                        emulator=plan.emulator, env=plan.env, record_exclude=args.record_exclude)
+    orch = Orchestrator(
+        plan.specs,
+        plan.namespace,
+        record=args.record,
+        split_seconds=args.split_seconds,
+        storage=args.storage,
+        emulator=plan.emulator,
+        env=plan.env,
+        record_exclude=args.record_exclude,
+    )
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -650,10 +737,11 @@ def supervise(orch, plan, args, stop):
                 _log_not_ready(orch, args.ready_timeout)
                 code = EXIT_NOT_READY if not orch.gave_up else EXIT_GAVE_UP
         else:
-            orch.log(f'[fish up] ready in {took:.1f} s: '
-                     + ', '.join(f'{m.name} (pid {m.proc.pid})' for m in orch.managed)
-                     + (f'; stopping after {args.duration:g} s' if args.duration else
-                        '; Ctrl-C stops'))
+            orch.log(
+                f'[fish up] ready in {took:.1f} s: '
+                + ', '.join(f'{m.name} (pid {m.proc.pid})' for m in orch.managed)
+                + (f'; stopping after {args.duration:g} s' if args.duration else '; Ctrl-C stops')
+            )
             code = _supervise_until(orch, stop, args.duration)
     except SystemConfigError as exc:
         orch.log(f'[fish up] ERROR: {exc}')
@@ -662,8 +750,11 @@ def supervise(orch, plan, args, stop):
         orch.log('[fish up] stopping')
         codes = orch.stop()
         left = orch.alive()
-        orch.log('[fish up] stopped: ' + ', '.join(f'{k} exit {v}' for k, v in codes.items()) + (
-            f'; STILL RUNNING: {left}' if left else ''))
+        orch.log(
+            '[fish up] stopped: '
+            + ', '.join(f'{k} exit {v}' for k, v in codes.items())
+            + (f'; STILL RUNNING: {left}' if left else '')
+        )
     return code
 
 
@@ -682,24 +773,29 @@ def _supervise_until(orch, stop, duration):
 
 def _log_start(orch, plan, args):
     """The run's first lines: what starts where, and a warning of small UDP buffers."""
-    orch.log(f'[fish up] starting {", ".join(s.name for s in plan.specs)} ({args.backend} '
-             f'backend) in {plan.namespace}, robot {args.robot or "prototype"}, '
-             f'ROS_DOMAIN_ID={plan.env["ROS_DOMAIN_ID"]}'
-             + ('' if args.network else ', this host only')
-             + (f', recording into {args.record}' if args.record else ''))
+    orch.log(
+        f'[fish up] starting {", ".join(s.name for s in plan.specs)} ({args.backend} '
+        f'backend) in {plan.namespace}, robot {args.robot or "prototype"}, '
+        f'ROS_DOMAIN_ID={plan.env["ROS_DOMAIN_ID"]}'
+        + ('' if args.network else ', this host only')
+        + (f', recording into {args.record}' if args.record else '')
+    )
     if plan.elsewhere:
-        orch.log(f'[fish up] --nodes: {", ".join(plan.elsewhere)} not started here (on another '
-                 'host, say); "ready" does not wait for them'
-                 + ('' if args.network else ' (and without --network this run cannot '
-                    'see other hosts)'))
+        orch.log(
+            f'[fish up] --nodes: {", ".join(plan.elsewhere)} not started here (on another '
+            'host, say); "ready" does not wait for them'
+            + ('' if args.network else ' (and without --network this run cannot see other hosts)')
+        )
     if args.network:
         limits = socket_buffer_limits()
         if limits is not None and min(limits) < UDP_BUFFER_BYTES:
-            orch.log(f'[fish up] WARNING: net.core.rmem_max / wmem_max are {limits[0]} / '
-                     f'{limits[1]} bytes, below the {UDP_BUFFER_BYTES} the camera frames '
-                     'ask for: frames that cross to another host over UDP will be lost '
-                     '(sudo sysctl -w net.core.rmem_max=4194304 '
-                     'net.core.wmem_max=4194304)')
+            orch.log(
+                f'[fish up] WARNING: net.core.rmem_max / wmem_max are {limits[0]} / '
+                f'{limits[1]} bytes, below the {UDP_BUFFER_BYTES} the camera frames '
+                'ask for: frames that cross to another host over UDP will be lost '
+                '(sudo sysctl -w net.core.rmem_max=4194304 '
+                'net.core.wmem_max=4194304)'
+            )
 
 
 def _log_not_ready(orch, timeout):
@@ -707,11 +803,16 @@ def _log_not_ready(orch, timeout):
     missing = orch.expected_nodes() - orch.visible_nodes()
     unrecorded = orch.unrecorded_topics()
     compiling = sorted(orch.compiling)
-    orch.log(f'[fish up] ERROR: not ready after {timeout:g} s; missing '
-             f'{", ".join(sorted(missing)) or "no node"}'
-             + (f', not yet recorded: {", ".join(sorted(unrecorded))}'
-                if unrecorded else '')
-             + (f'; {", ".join(compiling)} still compiling its numba kernels after '
-                f'{COMPILE_WAIT_S:g} s (a busy machine? compile them first: python -m '
-                'fish_dynamics_sim.dynamics_numba)' if compiling else '')
-             + ' (see the logs above)')
+    orch.log(
+        f'[fish up] ERROR: not ready after {timeout:g} s; missing '
+        f'{", ".join(sorted(missing)) or "no node"}'
+        + (f', not yet recorded: {", ".join(sorted(unrecorded))}' if unrecorded else '')
+        + (
+            f'; {", ".join(compiling)} still compiling its numba kernels after '
+            f'{COMPILE_WAIT_S:g} s (a busy machine? compile them first: python -m '
+            'fish_dynamics_sim.dynamics_numba)'
+            if compiling
+            else ''
+        )
+        + ' (see the logs above)'
+    )

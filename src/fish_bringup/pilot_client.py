@@ -42,13 +42,21 @@ class PilotClient:
         self.String = String
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node('fish_pilot_client', namespace=namespace,
-                                      context=self.context, start_parameter_services=False)
+        self.node = rclpy.create_node(
+            'fish_pilot_client',
+            namespace=namespace,
+            context=self.context,
+            start_parameter_services=False,
+        )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.states = []
-        self.node.create_subscription(String, contract.TOPIC_PILOT_STATE, self._on_state,
-                                      qos.for_topic(contract.TOPIC_PILOT_STATE))
+        self.node.create_subscription(
+            String,
+            contract.TOPIC_PILOT_STATE,
+            self._on_state,
+            qos.for_topic(contract.TOPIC_PILOT_STATE),
+        )
         self.pub = qos.publisher(self.node, contract.TOPIC_PILOT_COMMAND)
         self.namespace = namespace
         self.timeout = timeout
@@ -76,13 +84,15 @@ class PilotClient:
 
     def connect(self):
         """Wait for the pilot's latched state and for the command topic to be matched."""
-        ok = self.spin_until(lambda: self.state is not None
-                             and self.pub.get_subscription_count() > 0, self.timeout)
+        ok = self.spin_until(
+            lambda: self.state is not None and self.pub.get_subscription_count() > 0, self.timeout
+        )
         if not ok:
             raise PilotClientError(
                 f'no pilot answered on {self.namespace}/{contract.TOPIC_PILOT_STATE} within '
                 f'{self.timeout:g} s: start it with `fish up` (or `fish-pilot`), and check '
-                'that ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE match')
+                'that ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE match'
+            )
         return self.state
 
     def send(self, text):
@@ -95,8 +105,7 @@ class PilotClient:
             return s['request']['count'] > count and s['request']['text'] == text
 
         if not self.spin_until(answered, self.timeout):
-            raise PilotClientError(f'the pilot did not answer {text!r} within '
-                                   f'{self.timeout:g} s')
+            raise PilotClientError(f'the pilot did not answer {text!r} within {self.timeout:g} s')
         return self.state
 
     def close(self):
@@ -151,8 +160,13 @@ def _done(state, count, tolerance_deg):
         return True, EXIT_REFUSED
     if state['mode'] == 'heading':
         h, goal = state.get('heading_deg'), state.get('heading_goal_deg')
-        if h is not None and goal is not None and state['pose'] == 'ok' and abs(
-                (h - goal + 180.0) % 360.0 - 180.0) <= tolerance_deg and not state['turning']:
+        if (
+            h is not None
+            and goal is not None
+            and state['pose'] == 'ok'
+            and abs((h - goal + 180.0) % 360.0 - 180.0) <= tolerance_deg
+            and not state['turning']
+        ):
             return True, EXIT_OK
         return False, None
     if state['mode'] == 'path' and state.get('loop'):
@@ -194,8 +208,10 @@ def main(args):
         seen = len(client.states)
         last = None
         while time.monotonic() < deadline:
-            client.spin_until(lambda n=seen: len(client.states) > n,
-                              min(1.0, max(0.0, deadline - time.monotonic())))
+            client.spin_until(
+                lambda n=seen: len(client.states) > n,
+                min(1.0, max(0.0, deadline - time.monotonic())),
+            )
             seen = len(client.states)
             state = client.state
             line = _summary(state)
@@ -205,12 +221,18 @@ def main(args):
             finished, code = _done(state, mine, args.tolerance)
             if finished:
                 if code != EXIT_OK:
-                    why = (f'superseded by {state["request"]["text"]!r}'
-                           if state['request']['count'] != mine else state['reason'])
+                    why = (
+                        f'superseded by {state["request"]["text"]!r}'
+                        if state['request']['count'] != mine
+                        else state['reason']
+                    )
                     print(f'fish pilot: gave up: {why}', file=sys.stderr)
                 return code
-        print(f'fish pilot: still going after --wait-timeout {args.wait_timeout:g} s '
-              f'({_summary(client.state)})', file=sys.stderr)
+        print(
+            f'fish pilot: still going after --wait-timeout {args.wait_timeout:g} s '
+            f'({_summary(client.state)})',
+            file=sys.stderr,
+        )
         return EXIT_TIMEOUT
     except PilotClientError as exc:
         print(f'fish pilot: {exc}', file=sys.stderr)
@@ -224,44 +246,68 @@ def main(args):
 def add_parser(sub):
     """The ``fish pilot`` sub-command and its own sub-commands."""
     p = sub.add_parser(
-        'pilot', help='give the running pilot a goal (goto, heading, path, stop, idle)',
+        'pilot',
+        help='give the running pilot a goal (goto, heading, path, stop, idle)',
         description='Drive the closed-loop pilot (fish-pilot, started idle by fish up): each '
-                    "request waits for the pilot's state to accept it, or prints the reason "
-                    'it was refused. --wait then follows it to the goal.',
+        "request waits for the pilot's state to accept it, or prints the reason "
+        'it was refused. --wait then follows it to the goal.',
         epilog='exit status: 0 accepted (with --wait: reached), 1 refused or given up, 2 no '
-               'pilot answered, 3 --wait-timeout passed. Examples: fish pilot goto 2.5 1.5 '
-               '--wait; fish pilot heading 90; fish pilot path lap.yaml --loop; fish pilot '
-               'status --watch')
+        'pilot answered, 3 --wait-timeout passed. Examples: fish pilot goto 2.5 1.5 '
+        '--wait; fish pilot heading 90; fish pilot path lap.yaml --loop; fish pilot '
+        'status --watch',
+    )
     whats = p.add_subparsers(dest='what', metavar='REQUEST', required=True)
 
     def common(q, wait=True):
-        q.add_argument('--timeout', type=float, default=10.0,
-                       help='seconds to wait for the pilot to answer (default %(default)s)')
+        q.add_argument(
+            '--timeout',
+            type=float,
+            default=10.0,
+            help='seconds to wait for the pilot to answer (default %(default)s)',
+        )
         if wait:
-            q.add_argument('--wait', action='store_true',
-                           help='block until the goal is reached (exit 0) or given up (1)')
-            q.add_argument('--wait-timeout', type=float, default=0.0, metavar='S',
-                           help='with --wait: give up waiting after S s (exit 3; 0: never)')
-            q.add_argument('--tolerance', type=float, default=10.0, metavar='DEG',
-                           help='heading --wait: done within this many degrees (default '
-                                '%(default)s)')
+            q.add_argument(
+                '--wait',
+                action='store_true',
+                help='block until the goal is reached (exit 0) or given up (1)',
+            )
+            q.add_argument(
+                '--wait-timeout',
+                type=float,
+                default=0.0,
+                metavar='S',
+                help='with --wait: give up waiting after S s (exit 3; 0: never)',
+            )
+            q.add_argument(
+                '--tolerance',
+                type=float,
+                default=10.0,
+                metavar='DEG',
+                help='heading --wait: done within this many degrees (default %(default)s)',
+            )
 
     q = whats.add_parser('goto', help='swim to a point of the tank (m), then stop')
     q.add_argument('x', type=float)
     q.add_argument('y', type=float)
-    q.add_argument('--hold', action='store_true',
-                   help='hold the point (come back when drifted off) instead of stopping')
+    q.add_argument(
+        '--hold',
+        action='store_true',
+        help='hold the point (come back when drifted off) instead of stopping',
+    )
     common(q)
     q = whats.add_parser('heading', help='hold a heading (deg, counter-clockwise from +x)')
     q.add_argument('degrees', type=float)
     common(q)
     q = whats.add_parser('path', help='follow the waypoints of a YAML file')
-    q.add_argument('file', help='YAML: waypoints: [[x, y], ...] (m, tank frame), optional '
-                                'loop: true')
+    q.add_argument(
+        'file', help='YAML: waypoints: [[x, y], ...] (m, tank frame), optional loop: true'
+    )
     q.add_argument('--loop', action='store_true', help='go round and round (--wait: one lap)')
     common(q)
-    for name, text in (('stop', 'stop the fish (the stationary gait)'),
-                       ('idle', 'hand the gait back to the user (the pilot sends nothing)')):
+    for name, text in (
+        ('stop', 'stop the fish (the stationary gait)'),
+        ('idle', 'hand the gait back to the user (the pilot sends nothing)'),
+    ):
         common(whats.add_parser(name, help=text), wait=False)
     q = whats.add_parser('status', help="print the pilot's state")
     q.add_argument('--watch', action='store_true', help='print every change until Ctrl-C')

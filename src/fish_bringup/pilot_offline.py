@@ -29,7 +29,6 @@ from fish_pilot.pilot import Pilot, load_path
 AT_REST = PRESETS['cruising_straight'].replace(M=0.0)
 
 
-
 def pilot_settings(items):
     """{name: value} of ``--pilot-set NAME=VALUE`` items (numbers or choice words)."""
     out = {}
@@ -37,8 +36,10 @@ def pilot_settings(items):
         name, sep, text = item.partition('=')
         name = name.strip()
         if not sep or name not in SETTINGS:
-            raise PilotError(f'--pilot-set takes NAME=VALUE with NAME one of '
-                             f'{", ".join(SETTINGS)}; received {item!r}')
+            raise PilotError(
+                f'--pilot-set takes NAME=VALUE with NAME one of '
+                f'{", ".join(SETTINGS)}; received {item!r}'
+            )
         if SETTINGS[name].choices:
             out[name] = text.strip()
         else:
@@ -60,12 +61,17 @@ def request_of(text):
 
 def _setup(args, robot, settings):
     model = build_model(model_settings(args), robot)
-    pilot = Pilot(PilotConfig().replace(**settings), tank=robot.tank.size,
-                  body_length=sum(robot.lengths_m))
+    pilot = Pilot(
+        PilotConfig().replace(**settings), tank=robot.tank.size, body_length=sum(robot.lengths_m)
+    )
     gait = GaitCommand.parse(args.gait).resolve() if args.gait else AT_REST
     pose = tuple(args.pose) if args.pose else (*robot.tank.centre, 0.0)
-    camera = Camera(rate=args.camera_rate, noise_m=args.camera_noise,
-                    noise_rad=args.camera_noise / 0.04, delay_s=args.camera_delay)
+    camera = Camera(
+        rate=args.camera_rate,
+        noise_m=args.camera_noise,
+        noise_rad=args.camera_noise / 0.04,
+        delay_s=args.camera_delay,
+    )
     return model, pilot, gait, pose, camera
 
 
@@ -87,9 +93,18 @@ def simulate_pilot(args):
         pilot = Pilot(pilot.config, tank=robot.tank.size, body_length=sum(robot.lengths_m))
         started = time.perf_counter()
         bar = Progress(args.duration, 'pilot', enabled=not args.json)
-        result = fly(pilot, [(0.0, request)], args.duration, model=model, pose=pose,
-                     dt=args.dt or DEFAULT_DT, camera=camera, gait=gait,
-                     backend=args.backend, progress=bar.update)
+        result = fly(
+            pilot,
+            [(0.0, request)],
+            args.duration,
+            model=model,
+            pose=pose,
+            dt=args.dt or DEFAULT_DT,
+            camera=camera,
+            gait=gait,
+            backend=args.backend,
+            progress=bar.update,
+        )
         metrics = flight_metrics(result, time.perf_counter() - started)
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)
@@ -105,13 +120,17 @@ def simulate_pilot(args):
     if args.json:
         print(json.dumps(metrics))
         return 0
-    print(f"{request[:60]}: {metrics['status']}"
-          + (f", reached at {metrics['reached_at_s']:.1f} s" if metrics['reached_at_s']
-             else '')
-          + (f", cross-track rms {metrics['cross_track_rms_m'] * 100:.1f} cm"
-             if metrics['cross_track_rms_m'] is not None else '')
-          + f", closest link to a wall {metrics['min_link_clearance_m']:.2f} m; "
-          f"{metrics['duration_s']:.0f} s simulated in {metrics['wall_time_s']:.1f} s")
+    print(
+        f'{request[:60]}: {metrics["status"]}'
+        + (f', reached at {metrics["reached_at_s"]:.1f} s' if metrics['reached_at_s'] else '')
+        + (
+            f', cross-track rms {metrics["cross_track_rms_m"] * 100:.1f} cm'
+            if metrics['cross_track_rms_m'] is not None
+            else ''
+        )
+        + f', closest link to a wall {metrics["min_link_clearance_m"]:.2f} m; '
+        f'{metrics["duration_s"]:.0f} s simulated in {metrics["wall_time_s"]:.1f} s'
+    )
     for path in paths:
         print(path)
     return 0
@@ -121,8 +140,17 @@ def _one(job):
     args, robot_source, settings, request = job
     robot = load_robot(robot_source)
     model, pilot, gait, pose, camera = _setup(args, robot, settings)
-    result = fly(pilot, [(0.0, request)], args.duration, model=model, pose=pose,
-                 dt=args.dt or DEFAULT_DT, camera=camera, gait=gait, backend=args.backend)
+    result = fly(
+        pilot,
+        [(0.0, request)],
+        args.duration,
+        model=model,
+        pose=pose,
+        dt=args.dt or DEFAULT_DT,
+        camera=camera,
+        gait=gait,
+        backend=args.backend,
+    )
     return {**settings, **flight_metrics(result)}
 
 
@@ -139,14 +167,19 @@ def sweep_pilot(args):
         varies = [offline.parse_vary(v, numeric) for v in args.vary]
         names = [n for n, _ in varies]
         if args.grid:
-            points = [dict(zip(names, map(float, combo), strict=True))
-                      for combo in itertools.product(*(v for _, v in varies))]
+            points = [
+                dict(zip(names, map(float, combo), strict=True))
+                for combo in itertools.product(*(v for _, v in varies))
+            ]
         else:
             points = [{n: float(v)} for n, values in varies for v in values]
         request = request_of(args.pilot)
         for point in points:  # every point's settings and the request valid before the run
-            Pilot(PilotConfig().replace(**{**base, **point}), tank=robot.tank.size,
-                  body_length=sum(robot.lengths_m)).request(request, 0.0)
+            Pilot(
+                PilotConfig().replace(**{**base, **point}),
+                tank=robot.tank.size,
+                body_length=sum(robot.lengths_m),
+            ).request(request, 0.0)
         jobs = [(args, robot.source, {**base, **p}, request) for p in points]
         started = time.perf_counter()
         rows = []
@@ -160,10 +193,14 @@ def sweep_pilot(args):
         return _fail(str(exc))
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    columns = list(dict.fromkeys(k for row in rows for k in row if not isinstance(
-        row[k], (list, dict))))
-    write_csv(out / 'sweep.csv', columns,
-              ([cell(row.get(c), float_format=None) for c in columns] for row in rows))
+    columns = list(
+        dict.fromkeys(k for row in rows for k in row if not isinstance(row[k], (list, dict)))
+    )
+    write_csv(
+        out / 'sweep.csv',
+        columns,
+        ([cell(row.get(c), float_format=None) for c in columns] for row in rows),
+    )
     print(f'{len(rows)} closed-loop runs of {args.duration:g} s in {wall:.1f} s')
     print(out / 'sweep.csv')
     return 0

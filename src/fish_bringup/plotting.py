@@ -13,7 +13,8 @@ def _pyplot():
         import matplotlib
     except ImportError:
         raise SystemExit(
-            'plots need matplotlib: pip install "robofish[plot]" (or matplotlib)') from None
+            'plots need matplotlib: pip install "robofish[plot]" (or matplotlib)'
+        ) from None
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
@@ -35,19 +36,26 @@ def plot_body_curve(gait, output, title=None, frames=20, cycles=3, robot=None):
     if robot is None:
         gen = GaitGenerator(gait, settled=True)
     else:
-        gen = GaitGenerator(gait, robot.driven_link_lengths_m, robot.head_length_m,
-                            settled=True, joint_names=robot.joints)
+        gen = GaitGenerator(
+            gait,
+            robot.driven_link_lengths_m,
+            robot.head_length_m,
+            settled=True,
+            joint_names=robot.joints,
+        )
     t, b, m, phi = gen.cycle(frames)
     _, fit = _fit(gen, b, m, phi)
     x = np.linspace(0.0, 1.0, 200)
     k, c0, c1, c2 = gait.k, gait.c0, gait.c1, gait.c2
 
-    fig, (ax_curve, ax_tail) = plt.subplots(1, 2, figsize=(11, 4.2),
-                                            gridspec_kw={'width_ratios': [1.1, 1]})
+    fig, (ax_curve, ax_tail) = plt.subplots(
+        1, 2, figsize=(11, 4.2), gridspec_kw={'width_ratios': [1.1, 1]}
+    )
     colours = plt.cm.viridis(np.linspace(0, 1, frames))
     for j in range(frames):
-        ax_curve.plot(x, lateral_displacement(x, b[j], m[j], phi[j], k, c0, c1, c2),
-                      color=colours[j], lw=1.0)
+        ax_curve.plot(
+            x, lateral_displacement(x, b[j], m[j], phi[j], k, c0, c1, c2), color=colours[j], lw=1.0
+        )
         ax_curve.plot(fit.x[j], fit.y[j], 'o', color=colours[j], ms=2.5)
     ax_curve.axhline(0.0, color='0.6', lw=0.6)
     ax_curve.set_xlabel('x along the head-tail axis (driven length = 1)')
@@ -58,12 +66,14 @@ def plot_body_curve(gait, output, title=None, frames=20, cycles=3, robot=None):
 
     ts = np.linspace(0.0, cycles * gait.period, 600)
     bs, ms, ps = gen.oscillator.sample(ts)
-    ax_tail.plot(ts, tail_displacement(bs, ms, ps, k, c0, c1, c2), color='tab:blue',
-                 label='h_end (eq. 8)')
+    ax_tail.plot(
+        ts, tail_displacement(bs, ms, ps, k, c0, c1, c2), color='tab:blue', label='h_end (eq. 8)'
+    )
     H = max_amplitude(gait.B, gait.M, c0, c1, c2)
     for sign in (1, -1):
-        ax_tail.axhline(sign * H, color='tab:red', ls='--', lw=0.8,
-                        label='+-H (eq. 9)' if sign == 1 else None)
+        ax_tail.axhline(
+            sign * H, color='tab:red', ls='--', lw=0.8, label='+-H (eq. 9)' if sign == 1 else None
+        )
     ax_tail.axhline(0.0, color='0.6', lw=0.6)
     ax_tail.set_xlabel('t (s)')
     ax_tail.set_ylabel('h_end')
@@ -71,9 +81,13 @@ def plot_body_curve(gait, output, title=None, frames=20, cycles=3, robot=None):
     ax_tail.legend(loc='upper right', fontsize=8)
 
     label = title or classify(gait)
-    return save_figure(fig, output, f'{label}: B={gait.B:g}, M={gait.M:g}, R={gait.R:g}, '
-                       f'k={gait.k:.4g}, f={gait.frequency:g} Hz, c=({gait.c0:g}, {gait.c1:g}, '
-                       f'{gait.c2:g}), class: {classify(gait)}')
+    return save_figure(
+        fig,
+        output,
+        f'{label}: B={gait.B:g}, M={gait.M:g}, R={gait.R:g}, '
+        f'k={gait.k:.4g}, f={gait.frequency:g} Hz, c=({gait.c0:g}, {gait.c1:g}, '
+        f'{gait.c2:g}), class: {classify(gait)}',
+    )
 
 
 def _fit(gen, b, m, phi):

@@ -56,9 +56,13 @@ def _in_python(module, python):
         spec = importlib.util.find_spec(top)
     except (ImportError, ValueError):
         spec = None
-    found = spec is not None and (not rest or any(
-        (Path(location) / (rest.replace('.', os.sep) + '.py')).is_file()
-        for location in spec.submodule_search_locations or ()))
+    found = spec is not None and (
+        not rest
+        or any(
+            (Path(location) / (rest.replace('.', os.sep) + '.py')).is_file()
+            for location in spec.submodule_search_locations or ()
+        )
+    )
     return [python, '-u', '-m', module] if found else None
 
 
@@ -96,14 +100,18 @@ def find_executable(module, env=None, python=None):
             return cmd
     package, executable = EXECUTABLES[module]
     prefixes = env.get(AMENT_PREFIX_PATH, '')
-    workspace = (f'{AMENT_PREFIX_PATH}={prefixes}' if prefixes else
-                 f'{AMENT_PREFIX_PATH} is not set: no workspace is sourced')
+    workspace = (
+        f'{AMENT_PREFIX_PATH}={prefixes}'
+        if prefixes
+        else f'{AMENT_PREFIX_PATH} is not set: no workspace is sourced'
+    )
     raise ExecutableNotFoundError(
         f'cannot find {executable} (ROS package {package}, Python module {module}). Looked '
         f'in the ROS workspace: no lib/{package}/{executable} under any prefix that '
         f'registers {package} ({workspace}); and in the Python environment: {python} cannot '
         f'import {module}. Build {package} in your workspace and source its '
-        'install/setup.bash, or pip install robofish into this Python environment')
+        'install/setup.bash, or pip install robofish into this Python environment'
+    )
 
 
 def start_module(module, args=(), env=None, stdout=None, stderr=None):
@@ -117,8 +125,7 @@ def start_module(module, args=(), env=None, stdout=None, stderr=None):
     cmd = [*find_executable(module, env), *args]
     if cmd[0] != sys.executable:  # a workspace's console script: unbuffered like -u
         env['PYTHONUNBUFFERED'] = '1'
-    return subprocess.Popen(cmd, env=env, stdout=stdout, stderr=stderr,
-                            start_new_session=True)
+    return subprocess.Popen(cmd, env=env, stdout=stdout, stderr=stderr, start_new_session=True)
 
 
 def node_command_args(ros_args=(), params_file=None, namespace=None):
@@ -132,8 +139,9 @@ def node_command_args(ros_args=(), params_file=None, namespace=None):
     return ['--ros-args', *items] if items else []
 
 
-def start_node(name, ros_args=(), env=None, stdout=None, stderr=None, params_file=None,
-               namespace=None):
+def start_node(
+    name, ros_args=(), env=None, stdout=None, stderr=None, params_file=None, namespace=None
+):
     """Start a node of the suite as its own process (``python -m <module> --ros-args ...``).
 
     Args:
@@ -145,9 +153,13 @@ def start_node(name, ros_args=(), env=None, stdout=None, stderr=None, params_fil
     """
     if name not in NODE_MODULES:
         raise ExecutableNotFoundError(f'unknown node {name!r}; known: {", ".join(NODE_MODULES)}')
-    return start_module(NODE_MODULES[name], node_command_args(ros_args, params_file,
-                                                              namespace),
-                        env=env, stdout=stdout, stderr=stderr)
+    return start_module(
+        NODE_MODULES[name],
+        node_command_args(ros_args, params_file, namespace),
+        env=env,
+        stdout=stdout,
+        stderr=stderr,
+    )
 
 
 def stop_node(proc, timeout=5.0):
@@ -203,8 +215,11 @@ def stop_all(procs, timeout=3.0, term_timeout=1.5):
     Returns the exit codes, in order.
     """
     unreaped = [p for p in procs if p.returncode is None]
-    for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, term_timeout),
-                      (signal.SIGKILL, 2.0)):
+    for sig, wait in (
+        (signal.SIGINT, timeout),
+        (signal.SIGTERM, term_timeout),
+        (signal.SIGKILL, 2.0),
+    ):
         alive = [p for p in unreaped if group_alive(p)]
         if not alive:
             break

@@ -36,8 +36,10 @@ def _stamp(msg, logged):
 def read_targets(path, names=contract.JOINT_NAMES):
     """(times s, (K, n) angles) of the bag's joint targets, ordered by name."""
     if TARGETS not in bags.topics(path):
-        raise ReplayError(f'{path} has no {TARGETS}: record the run with `fish up --record` '
-                          f'or `fish bag record --topics {TARGETS} ...`')
+        raise ReplayError(
+            f'{path} has no {TARGETS}: record the run with `fish up --record` '
+            f'or `fish bag record --topics {TARGETS} ...`'
+        )
     times, rows = [], []
     for _, logged, msg in bags.messages(path, [TARGETS]):
         got = list(msg.name)
@@ -82,18 +84,31 @@ def replay(path, output, dt=None, backend='auto', period=None, model=None):
     sim_times, sim_table = ramp.series()
     duration = float(sim_times[-1])
     result = offline.simulate(
-        None, duration, dt=dt or DEFAULT_DT, model=model,
-        joint_targets=(sim_times, sim_table), period=period, backend=backend,
-        **({'pose': pose} if pose else {}))
-    report = {'bag': str(path), 'targets': int(times.size),
-              'target_interval_s': interval, 'duration_s': duration,
-              'initial_pose': pose, 'compared_with': topic, 'warning': ''}
+        None,
+        duration,
+        dt=dt or DEFAULT_DT,
+        model=model,
+        joint_targets=(sim_times, sim_table),
+        period=period,
+        backend=backend,
+        **({'pose': pose} if pose else {}),
+    )
+    report = {
+        'bag': str(path),
+        'targets': int(times.size),
+        'target_interval_s': interval,
+        'duration_s': duration,
+        'initial_pose': pose,
+        'compared_with': topic,
+        'warning': '',
+    }
     if np.abs(table[0]).max() > 1e-3:
         report['warning'] = (
             'the recording starts with the fish already swimming (its first joint target is '
             'not straight): the replay starts from rest, so the two paths part; record from '
             'rest (fish up --record --set cpg.M=0.0, then a gait command) to compare like with '
-            'like')
+            'like'
+        )
     if rec is not None:
         traj = result.trajectory
         head = traj.head_pose()[0]
@@ -103,8 +118,11 @@ def replay(path, output, dt=None, backend='auto', period=None, model=None):
         sy = np.interp(tr, traj.t, head[:, 1])
         gap = np.hypot(sx - rec['x'][sel], sy - rec['y'][sel])
         if gap.size:
-            report.update(gap_rms_m=float(np.sqrt(np.mean(gap ** 2))),
-                          gap_max_m=float(gap.max()), gap_final_m=float(gap[-1]))
+            report.update(
+                gap_rms_m=float(np.sqrt(np.mean(gap**2))),
+                gap_max_m=float(gap.max()),
+                gap_final_m=float(gap[-1]),
+            )
     out = Path(output)
     paths = offline.write_outputs(result, out)
     (out / 'replay.json').write_text(json.dumps(report, indent=2) + '\n')
@@ -125,8 +143,13 @@ def plot_replay(result, rec, topic, t0, output):
     ax.add_patch(plt.Rectangle((0, 0), 3.0, 2.0, fill=False, color='0.5'))
     if rec is not None:
         ax.plot(rec['x'], rec['y'], color='0.55', lw=3, alpha=0.6, label=f'recorded {topic}')
-    ax.plot(head[:, 0], head[:, 1], color='tab:red', lw=1, label='simulated from the '
-                                                                  'recorded joint targets')
+    ax.plot(
+        head[:, 0],
+        head[:, 1],
+        color='tab:red',
+        lw=1,
+        label='simulated from the recorded joint targets',
+    )
     ax.plot(head[0, 0], head[0, 1], 'ko', ms=4)
     ax.set_aspect('equal')
     ax.set_xlim(-0.1, 3.1)
@@ -139,16 +162,22 @@ def plot_replay(result, rec, topic, t0, output):
 
 
 def describe(report):
-    lines = [f"replayed {report['targets']} joint targets ({report['duration_s']:.1f} s, every "
-             f"{report['target_interval_s'] * 1e3:.1f} ms) from {report['bag']}"]
+    lines = [
+        f'replayed {report["targets"]} joint targets ({report["duration_s"]:.1f} s, every '
+        f'{report["target_interval_s"] * 1e3:.1f} ms) from {report["bag"]}'
+    ]
     if report.get('initial_pose'):
         x, y, yaw = report['initial_pose']
-        lines.append(f'  start pose ({x:.3f}, {y:.3f}) m, {math.degrees(yaw):.1f} deg, from '
-                     f"{report['compared_with']}")
+        lines.append(
+            f'  start pose ({x:.3f}, {y:.3f}) m, {math.degrees(yaw):.1f} deg, from '
+            f'{report["compared_with"]}'
+        )
     if report.get('warning'):
-        lines.append(f"  warning: {report['warning']}")
+        lines.append(f'  warning: {report["warning"]}')
     if 'gap_rms_m' in report:
-        lines.append(f"  simulated vs recorded head: rms {report['gap_rms_m'] * 1e3:.1f} mm, "
-                     f"max {report['gap_max_m'] * 1e3:.1f} mm, final "
-                     f"{report['gap_final_m'] * 1e3:.1f} mm")
+        lines.append(
+            f'  simulated vs recorded head: rms {report["gap_rms_m"] * 1e3:.1f} mm, '
+            f'max {report["gap_max_m"] * 1e3:.1f} mm, final '
+            f'{report["gap_final_m"] * 1e3:.1f} mm'
+        )
     return '\n'.join(lines)

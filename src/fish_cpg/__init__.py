@@ -9,9 +9,14 @@ import importlib
 #: The names this package offers -> the module of each, imported on first use (PEP 562): a
 #: tool that needs only Table I (`fish gait`'s classify) does not import the generator with
 #: numpy and numba.
-_LAZY = {'GaitGenerator': 'fish_cpg.generator', 'MOTIONS': 'fish_cpg.motions',
-         'UNCLASSIFIED': 'fish_cpg.motions', 'classify': 'fish_cpg.motions',
-         'CpgState': 'fish_cpg.oscillator', 'Oscillator': 'fish_cpg.oscillator'}
+_LAZY = {
+    'GaitGenerator': 'fish_cpg.generator',
+    'MOTIONS': 'fish_cpg.motions',
+    'UNCLASSIFIED': 'fish_cpg.motions',
+    'classify': 'fish_cpg.motions',
+    'CpgState': 'fish_cpg.oscillator',
+    'Oscillator': 'fish_cpg.oscillator',
+}
 
 __all__ = ['MOTIONS', 'UNCLASSIFIED', 'CpgState', 'GaitGenerator', 'Oscillator', 'classify']
 

@@ -21,8 +21,9 @@ def _h(x, b, m, phi, k, c0, c1, c2):
 
 
 def _dh(x, b, m, phi, k, c0, c1, c2):
-    return ((c1 + 2.0 * c2 * x) * (b + m * math.cos(phi - k * x))
-            + (c0 + c1 * x + c2 * x * x) * m * k * math.sin(phi - k * x))
+    return (c1 + 2.0 * c2 * x) * (b + m * math.cos(phi - k * x)) + (
+        c0 + c1 * x + c2 * x * x
+    ) * m * k * math.sin(phi - k * x)
 
 
 def _fit(b, m, phi, k, c0, c1, c2, lengths, tol, cells, max_iterations):

@@ -20,8 +20,9 @@ def lateral_displacement(x, b, m, phi, k, c0, c1, c2):
 
 def lateral_slope(x, b, m, phi, k, c0, c1, c2):
     """dh/dx of eq. 7 (used by the chain fit's Newton steps)."""
-    return ((c1 + 2.0 * c2 * x) * (b + m * np.cos(phi - k * x))
-            + envelope(x, c0, c1, c2) * m * k * np.sin(phi - k * x))
+    return (c1 + 2.0 * c2 * x) * (b + m * np.cos(phi - k * x)) + envelope(
+        x, c0, c1, c2
+    ) * m * k * np.sin(phi - k * x)
 
 
 def tail_displacement(b, m, phi, k, c0, c1, c2, L=1.0):

@@ -25,7 +25,6 @@ BRACKET_CELLS = 32
 MAX_ITERATIONS = 60
 
 
-
 @dataclass
 class ChainFit:
     """Result of a chain fit over S samples with n driven links.
@@ -64,14 +63,26 @@ def fit_chain(b, m, phi, k, c0, c1, c2, lengths, tol=1e-14, backend='auto'):
     lengths = np.asarray(lengths, dtype=float).ravel()
     if lengths.size == 0 or not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
         raise ChainFitError(f'link lengths must be finite and > 0, received {lengths}')
-    b, m, phi = np.broadcast_arrays(*(np.atleast_1d(np.asarray(a, dtype=float))
-                                      for a in (b, m, phi)))
+    b, m, phi = np.broadcast_arrays(
+        *(np.atleast_1d(np.asarray(a, dtype=float)) for a in (b, m, phi))
+    )
     b, m, phi = (np.ascontiguousarray(a.ravel()) for a in (b, m, phi))
     if backend == 'auto':
         backend = 'numba' if _chain_numba.AVAILABLE else 'numpy'
     if backend == 'numba':
-        xs, ys = _chain_numba.fit(b, m, phi, float(k), float(c0), float(c1), float(c2),
-                                  lengths, float(tol), BRACKET_CELLS, MAX_ITERATIONS)
+        xs, ys = _chain_numba.fit(
+            b,
+            m,
+            phi,
+            float(k),
+            float(c0),
+            float(c1),
+            float(c2),
+            lengths,
+            float(tol),
+            BRACKET_CELLS,
+            MAX_ITERATIONS,
+        )
     elif backend == 'numpy':
         xs, ys = _fit_numpy(b, m, phi, k, c0, c1, c2, lengths, tol)
     else:
@@ -95,8 +106,7 @@ def _fit_numpy(b, m, phi, k, c0, c1, c2, lengths, tol):
         xp, yp = xs[:, i], ys[:, i]
         # Bracket the first crossing: scan the circle's x range for the first g >= 0.
         cand = xp[:, None] + length * grid[None, :]
-        y_cand = lateral_displacement(cand, b[:, None], m[:, None], phi[:, None],
-                                      k, c0, c1, c2)
+        y_cand = lateral_displacement(cand, b[:, None], m[:, None], phi[:, None], k, c0, c1, c2)
         g_cand = (cand - xp[:, None]) ** 2 + (y_cand - yp[:, None]) ** 2 - length * length
         first = np.argmax(g_cand >= 0.0, axis=1)  # the last cell always has g >= 0
         hi = cand[rows, first]
@@ -139,9 +149,10 @@ def driven_lengths(link_lengths, driven_joints=0):
     n = link_lengths.size
     if driven_joints < 0 or driven_joints > n:
         raise ChainFitError(
-            f'driven_joints must be 0 (all) or 1..{n} for {n} links, received {driven_joints}')
+            f'driven_joints must be 0 (all) or 1..{n} for {n} links, received {driven_joints}'
+        )
     n_driven = n if driven_joints == 0 else int(driven_joints)
-    return link_lengths[n - n_driven:], n - n_driven
+    return link_lengths[n - n_driven :], n - n_driven
 
 
 def joint_angles(b, m, phi, k, c0, c1, c2, link_lengths, driven_joints=0, backend='auto'):

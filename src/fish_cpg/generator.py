@@ -46,27 +46,47 @@ class GaitGenerator:
         joint_names: the joints' names, head to tail (default ``joint_1`` ..).
     """
 
-    def __init__(self, gait=DEFAULT_GAIT, link_lengths=contract.DRIVEN_LINK_LENGTHS_M,
-                 head_length=contract.HEAD_LENGTH_M, settled=False,
-                 shape_transition_s=DEFAULT_SHAPE_TRANSITION_S, joint_names=None):
+    def __init__(
+        self,
+        gait=DEFAULT_GAIT,
+        link_lengths=contract.DRIVEN_LINK_LENGTHS_M,
+        head_length=contract.HEAD_LENGTH_M,
+        settled=False,
+        shape_transition_s=DEFAULT_SHAPE_TRANSITION_S,
+        joint_names=None,
+    ):
         self.link_lengths = np.asarray(link_lengths, dtype=float).ravel()
-        if self.link_lengths.size < 1 or np.any(~np.isfinite(self.link_lengths)) or np.any(
-                self.link_lengths <= 0):
+        if (
+            self.link_lengths.size < 1
+            or np.any(~np.isfinite(self.link_lengths))
+            or np.any(self.link_lengths <= 0)
+        ):
             raise RobotSetupError(
                 f'link_lengths must be one or more finite lengths > 0 m, received '
-                f'{list(self.link_lengths)}', 'link_lengths')
+                f'{list(self.link_lengths)}',
+                'link_lengths',
+            )
         if not (np.isfinite(head_length) and head_length >= 0):
             raise RobotSetupError(
-                f'head_length must be finite and >= 0 m, received {head_length}', 'head_length')
+                f'head_length must be finite and >= 0 m, received {head_length}', 'head_length'
+            )
         self.head_length = float(head_length)
-        self.joint_names = (list(joint_names) if joint_names is not None
-                            else contract.joint_names(self.link_lengths.size))
+        self.joint_names = (
+            list(joint_names)
+            if joint_names is not None
+            else contract.joint_names(self.link_lengths.size)
+        )
         if len(self.joint_names) != self.link_lengths.size:
-            raise RobotSetupError(f'{self.link_lengths.size} links need as many joint names, '
-                                 f'received {self.joint_names}', 'link_lengths')
+            raise RobotSetupError(
+                f'{self.link_lengths.size} links need as many joint names, '
+                f'received {self.joint_names}',
+                'link_lengths',
+            )
         if not (np.isfinite(shape_transition_s) and shape_transition_s >= 0):
-            raise RobotSetupError(f'shape_transition_s must be >= 0 s, received '
-                                 f'{shape_transition_s}', 'shape_transition_s')
+            raise RobotSetupError(
+                f'shape_transition_s must be >= 0 s, received {shape_transition_s}',
+                'shape_transition_s',
+            )
         self.shape_transition_s = float(shape_transition_s)
         self.oscillator = Oscillator()
         self.gait = None
@@ -85,22 +105,28 @@ class GaitGenerator:
         if gait.driven_joints > self.n_joints:
             raise GaitCommandError(
                 f"field 'driven_joints' must be 0 (all) or 1..{self.n_joints} for this robot "
-                f'with {self.n_joints} joints, received {gait.driven_joints}', 'driven_joints')
+                f'with {self.n_joints} joints, received {gait.driven_joints}',
+                'driven_joints',
+            )
 
     def set_gait(self, gait):
         """Apply a new gait: the commands change, the oscillator state does not."""
         if not isinstance(gait, Gait):
             raise TypeError(f'expected a Gait, received {type(gait).__name__}')
         self.check_gait(gait)
-        if self.gait is not None and self.shape_transition_s > 0 and any(
-                getattr(gait, f) != getattr(self.gait, f) for f in SHAPE_FIELDS):
+        if (
+            self.gait is not None
+            and self.shape_transition_s > 0
+            and any(getattr(gait, f) != getattr(self.gait, f) for f in SHAPE_FIELDS)
+        ):
             # blend from the shape being sent now (a blend still under way is cut short: two
             # shape changes within shape_transition_s step by what the first had left)
             self._previous_shape = self._shape(self.gait)
             self.transition_elapsed = 0.0
         self.gait = gait
-        self.oscillator.set_targets(B=gait.B, M=gait.M, omega=gait.omega, R=gait.R,
-                                    k_b=gait.k_b, k_m=gait.k_m)
+        self.oscillator.set_targets(
+            B=gait.B, M=gait.M, omega=gait.omega, R=gait.R, k_b=gait.k_b, k_m=gait.k_m
+        )
         drv, _ = driven_lengths(self.link_lengths, gait.driven_joints)
         self.driven_length = float(drv.sum())
 
@@ -117,7 +143,8 @@ class GaitGenerator:
         """Advance the oscillator by ``dt`` s (exact at any step)."""
         self.transition_elapsed += dt
         if self._previous_shape is not None and (
-                self.transition_elapsed >= self.shape_transition_s):
+            self.transition_elapsed >= self.shape_transition_s
+        ):
             self._previous_shape = None
         return self.oscillator.advance(dt)
 
@@ -169,8 +196,7 @@ class GaitGenerator:
     def tail_displacement_m(self):
         """h_end (eq. 8) of the current state, in metres to the fish's right."""
         s = self.oscillator.state
-        return float(tail_displacement(s.b, s.m, s.phi, *self._curve_args())) * \
-            self.driven_length
+        return float(tail_displacement(s.b, s.m, s.phi, *self._curve_args())) * self.driven_length
 
     def cycle(self, frames=20, settled=True):
         """Eq. 43: the state at t = T j / U, j = 1..U, over one period from now.
@@ -195,8 +221,7 @@ class GaitGenerator:
     def outputs(self, samples=41):
         """(joint targets, midline in ``fish_head``) of the current state from one fit."""
         s = self.oscillator.state
-        alpha, fit = self._blended(s.b, s.m, s.phi, self.transition_elapsed,
-                                   self._previous_shape)
+        alpha, fit = self._blended(s.b, s.m, s.phi, self.transition_elapsed, self._previous_shape)
         return alpha[0], self.midline_fish_head(samples, fit=fit)
 
     def midline_fish_head(self, samples=41, b=None, m=None, phi=None, fit=None):
@@ -219,8 +244,9 @@ class GaitGenerator:
         k, c0, c1, c2 = self._curve_args()
         _, n_undriven = driven_lengths(self.link_lengths, self.gait.driven_joints)
         if fit is None:
-            _, fit = joint_angles(b, m, phi, k, c0, c1, c2, self.link_lengths,
-                                  self.gait.driven_joints)
+            _, fit = joint_angles(
+                b, m, phi, k, c0, c1, c2, self.link_lengths, self.gait.driven_joints
+            )
         x_tail = float(fit.x[0, -1])
         x_joint = -0.5 * self.head_length - float(self.link_lengths[:n_undriven].sum())
         X = np.linspace(0.0, x_tail, max(int(samples), 2))

@@ -36,14 +36,14 @@ MAX_POINTS = 10_000
 MAX_VALUES = 50_000_000
 
 
-
 def check_request(points, steps):
     """Refuse a point count outside 2..MAX_POINTS or an export beyond MAX_VALUES."""
     if isinstance(points, bool) or int(points) != points or not 2 <= points <= MAX_POINTS:
         raise KinematicsError(
             f'points must be a whole number from 2 (the nose and the tail tip) to '
             f'{MAX_POINTS} (0.05 mm apart on the prototype: far finer than a flow grid); '
-            f'received {points}')
+            f'received {points}'
+        )
     if steps < 1:
         raise KinematicsError(f'at least one time step is needed, received {steps}')
     values = steps * points * 8
@@ -51,7 +51,8 @@ def check_request(points, steps):
         raise KinematicsError(
             f'{steps} time steps x {points} points x 8 values = {values:,} numbers is more '
             f'than the {MAX_VALUES:,} one export may hold (about 400 MB as .npz, 600 MB as '
-            'CSV): give fewer points or steps, or export in several pieces')
+            'CSV): give fewer points or steps, or export in several pieces'
+        )
 
 
 def oscillator_rates(osc, t):
@@ -69,14 +70,16 @@ def oscillator_rates(osc, t):
 
 def curve_rate(x, b, db, m, dm, phi, dphi, k, c0, c1, c2):
     """dh/dt of eq. 7 at fixed x (curve units per s); arrays broadcast."""
-    return envelope(x, c0, c1, c2) * (db + dm * np.cos(phi - k * x)
-                                      - m * dphi * np.sin(phi - k * x))
+    return envelope(x, c0, c1, c2) * (
+        db + dm * np.cos(phi - k * x) - m * dphi * np.sin(phi - k * x)
+    )
 
 
 def chain_rates(fx, fy, b, db, m, dm, phi, dphi, k, c0, c1, c2):
     """Rates (x', y') of the fitted joint points (S, n + 1) in the curve frame."""
-    b, db, m, dm, phi, dphi = (np.asarray(a, dtype=float).reshape(-1, 1)
-                               for a in (b, db, m, dm, phi, dphi))
+    b, db, m, dm, phi, dphi = (
+        np.asarray(a, dtype=float).reshape(-1, 1) for a in (b, db, m, dm, phi, dphi)
+    )
     ht = curve_rate(fx, b, db, m, dm, phi, dphi, k, c0, c1, c2)
     hx = lateral_slope(fx, b, m, phi, k, c0, c1, c2)
     vx = np.zeros_like(fx)
@@ -114,27 +117,37 @@ def joint_points(gait, robot, t, settled=True, phase=0.0):
     if settled:
         osc.settle()
     b, db, m, dm, phi, dphi = oscillator_rates(osc, t)
-    alpha, fit = joint_angles(b, m, phi, gait.k, gait.c0, gait.c1, gait.c2, lengths,
-                              gait.driven_joints)
+    alpha, fit = joint_angles(
+        b, m, phi, gait.k, gait.c0, gait.c1, gait.c2, lengths, gait.driven_joints
+    )
     drv, n_undriven = driven_lengths(lengths, gait.driven_joints)
     L = float(drv.sum())
-    vx, vy = chain_rates(fit.x, fit.y, b, db, m, dm, phi, dphi, gait.k, gait.c0, gait.c1,
-                         gait.c2)
+    vx, vy = chain_rates(fit.x, fit.y, b, db, m, dm, phi, dphi, gait.k, gait.c0, gait.c1, gait.c2)
     S = t.size
     # the nose, the head's back (joint_1) and the undriven joints lie along -x, still
-    fixed_x = 0.5 * head - np.concatenate([[0.0], head + np.cumsum(
-        np.concatenate([[0.0], lengths[:n_undriven]]))])
+    fixed_x = 0.5 * head - np.concatenate(
+        [[0.0], head + np.cumsum(np.concatenate([[0.0], lengths[:n_undriven]]))]
+    )
     x_joint = fixed_x[-1]
     pos = np.zeros((S, lengths.size + 2, 2))
     vel = np.zeros_like(pos)
-    pos[:, :fixed_x.size - 1, 0] = fixed_x[:-1]
+    pos[:, : fixed_x.size - 1, 0] = fixed_x[:-1]
     # the curve frame is fish_head turned by 180 degrees about z, from the first driven joint
-    pos[:, fixed_x.size - 1:, 0] = x_joint - fit.x * L
-    pos[:, fixed_x.size - 1:, 1] = -(fit.y - fit.y[:, :1]) * L
-    vel[:, fixed_x.size - 1:, 0] = -vx * L
-    vel[:, fixed_x.size - 1:, 1] = -(vy - vy[:, :1]) * L
-    return {'position': pos, 'velocity': vel, 'fit_x': fit.x, 'fit_y': fit.y,
-            'alpha': alpha, 'b': b, 'm': m, 'phi': phi, 'driven_length_m': L}
+    pos[:, fixed_x.size - 1 :, 0] = x_joint - fit.x * L
+    pos[:, fixed_x.size - 1 :, 1] = -(fit.y - fit.y[:, :1]) * L
+    vel[:, fixed_x.size - 1 :, 0] = -vx * L
+    vel[:, fixed_x.size - 1 :, 1] = -(vy - vy[:, :1]) * L
+    return {
+        'position': pos,
+        'velocity': vel,
+        'fit_x': fit.x,
+        'fit_y': fit.y,
+        'alpha': alpha,
+        'b': b,
+        'm': m,
+        'phi': phi,
+        'driven_length_m': L,
+    }
 
 
 def link_lengths_head_first(robot):
@@ -175,9 +188,9 @@ def outline(joint_pos, robot, tol=1e-12):
     vertex joins the first. V is the same at every step.
     """
     widths = np.asarray(robot.width_m, dtype=float)
-    d = np.diff(joint_pos, axis=1)                       # (S, n, 2), nose to tail
+    d = np.diff(joint_pos, axis=1)  # (S, n, 2), nose to tail
     d = d / np.linalg.norm(d, axis=-1, keepdims=True)
-    left = np.stack([d[..., 1], -d[..., 0]], axis=-1)    # the fish's left of -d (forward)
+    left = np.stack([d[..., 1], -d[..., 0]], axis=-1)  # the fish's left of -d (forward)
     sides = []
     for sign in (1.0, -1.0):
         normal = sign * left
@@ -221,8 +234,9 @@ def to_tank(position, velocity, head_pose, head_twist):
     return np.stack([px, py], axis=-1), np.stack([vx, vy], axis=-1)
 
 
-def gait_kinematics(gait, robot, points=101, steps_per_cycle=100, cycles=1.0, settled=True,
-                    phase=0.0):
+def gait_kinematics(
+    gait, robot, points=101, steps_per_cycle=100, cycles=1.0, settled=True, phase=0.0
+):
     """The body kinematics of ``gait`` on ``robot``, sampled at t_j = j T / steps_per_cycle.
 
     The rows run from t = 0 to t = cycles T inclusive, so for a steady gait (``settled``) the
@@ -235,15 +249,26 @@ def gait_kinematics(gait, robot, points=101, steps_per_cycle=100, cycles=1.0, se
     """
     if not (np.isfinite(cycles) and cycles > 0):
         raise KinematicsError(f'cycles must be > 0, received {cycles}')
-    if isinstance(steps_per_cycle, bool) or int(steps_per_cycle) != steps_per_cycle or \
-            steps_per_cycle < 2:
-        raise KinematicsError(f'steps per cycle must be a whole number >= 2, received '
-                              f'{steps_per_cycle}')
+    if (
+        isinstance(steps_per_cycle, bool)
+        or int(steps_per_cycle) != steps_per_cycle
+        or steps_per_cycle < 2
+    ):
+        raise KinematicsError(
+            f'steps per cycle must be a whole number >= 2, received {steps_per_cycle}'
+        )
     steps = int(np.floor(cycles * steps_per_cycle + 1e-9)) + 1
     check_request(points, steps)
     t = gait.period * np.arange(steps) / steps_per_cycle
     joints = joint_points(gait, robot, t, settled=settled, phase=phase)
     s, pos, vel = midline(joints['position'], joints['velocity'], robot, points)
-    return {'t': t, 's': s, 'position': pos, 'velocity': vel,
-            'joint_position': joints['position'], 'joint_velocity': joints['velocity'],
-            'joint_targets': joints['alpha'], 'outline': outline(joints['position'], robot)}
+    return {
+        't': t,
+        's': s,
+        'position': pos,
+        'velocity': vel,
+        'joint_position': joints['position'],
+        'joint_velocity': joints['velocity'],
+        'joint_targets': joints['alpha'],
+        'outline': outline(joints['position'], robot),
+    }

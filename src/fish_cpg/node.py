@@ -36,34 +36,48 @@ from fish_msgs_py.runner import run_node
 
 #: Parameters that mirror the robot description: name -> (robot -> value, text, extras).
 ROBOT_PARAMETERS = {
-    'link_lengths': (lambda r: r.driven_link_lengths_m,
-                     'full lengths of the links behind the head, head to tail [m]; one joint '
-                     "per link; x of the curve is normalised by the driven links' total length",
-                     None),
-    'head_length': (lambda r: r.head_length_m, 'full length of the rigid head [m]; places '
-                                               'the curve in fish_head', None),
+    'link_lengths': (
+        lambda r: r.driven_link_lengths_m,
+        'full lengths of the links behind the head, head to tail [m]; one joint '
+        "per link; x of the curve is normalised by the driven links' total length",
+        None,
+    ),
+    'head_length': (
+        lambda r: r.head_length_m,
+        'full length of the rigid head [m]; places the curve in fish_head',
+        None,
+    ),
 }
 
 NODE_NAME = 'cpg'
 
 #: The start-up preset, declared first: its values are the gait parameters' defaults.
 MOTION_PARAMETER = {
-    'motion': ('cruising_straight', 'start-up preset whose values are the defaults of the gait '
-               'parameters: ' + ', '.join(PRESETS) + '; switch at run time with gait commands',
-               None),
+    'motion': (
+        'cruising_straight',
+        'start-up preset whose values are the defaults of the gait '
+        'parameters: ' + ', '.join(PRESETS) + '; switch at run time with gait commands',
+        None,
+    ),
 }
 
 #: The node's other parameters, declared after the gait fields: name -> (default, text,
 #: descriptor extras); read-only but those in :data:`WRITABLE`.
 PARAMETERS = {
-    'control_rate': (50.0, 'rate of joint_targets, cpg_state and body_curve [Hz]; the '
-                           'oscillator is integrated exactly, so this sets only the output rate',
-                     float_range(1.0, 1000.0)),
+    'control_rate': (
+        50.0,
+        'rate of joint_targets, cpg_state and body_curve [Hz]; the '
+        'oscillator is integrated exactly, so this sets only the output rate',
+        float_range(1.0, 1000.0),
+    ),
     'curve_samples': (41, 'points of body_curve along the driven part', int_range(2, 1000)),
-    'shape_transition_s': (DEFAULT_SHAPE_TRANSITION_S,
-                           'seconds over which a change of k, c0-c2 or driven_joints is blended '
-                           '(those enter the curve directly and would step the joint targets); '
-                           '0: at once, as the bare equations', float_range(0.0, 10.0)),
+    'shape_transition_s': (
+        DEFAULT_SHAPE_TRANSITION_S,
+        'seconds over which a change of k, c0-c2 or driven_joints is blended '
+        '(those enter the curve directly and would step the joint targets); '
+        '0: at once, as the bare equations',
+        float_range(0.0, 10.0),
+    ),
     'diagnostics_period': (1.0, 'period of /diagnostics [s]', float_range(0.1, 60.0)),
 }
 WRITABLE = ('curve_samples',)
@@ -79,18 +93,21 @@ def gait_parameter_descriptor(spec, robot=None):
         maximum = robot.n_joints
         limits = f'>= 0 and <= {maximum} (the joints of the robot)'
     desc = ParameterDescriptor(
-        description=f'{spec.description}{unit}', additional_constraints=f'must be {limits}')
+        description=f'{spec.description}{unit}', additional_constraints=f'must be {limits}'
+    )
     if spec.kind is int:
-        desc.integer_range = [IntegerRange(
-            from_value=int(spec.minimum), to_value=int(maximum), step=1)]
+        desc.integer_range = [
+            IntegerRange(from_value=int(spec.minimum), to_value=int(maximum), step=1)
+        ]
     else:
         # an open end as the smallest value accepted: `ros2 param describe` shows it, and
         # rclpy refuses the open end itself (0 for frequency) as out of range
         low = float(spec.minimum)
         if spec.minimum_exclusive:
             low = math.nextafter(low, math.inf)
-        desc.floating_point_range = [FloatingPointRange(
-            from_value=low, to_value=float(spec.maximum), step=0.0)]
+        desc.floating_point_range = [
+            FloatingPointRange(from_value=low, to_value=float(spec.maximum), step=0.0)
+        ]
     return desc
 
 
@@ -104,20 +121,25 @@ class CpgNode(FishNode):
         declare_read_only(self, MOTION_PARAMETER)
         motion = self.get_parameter('motion').value
         if motion not in PRESETS:
-            raise GaitCommandError(f"parameter 'motion' must be a preset ({', '.join(PRESETS)})"
-                                   f', received {motion!r}', 'motion')
+            raise GaitCommandError(
+                f"parameter 'motion' must be a preset ({', '.join(PRESETS)}), received {motion!r}",
+                'motion',
+            )
         self.robot, _ = declare_robot(self, ROBOT_PARAMETERS)
         for name, spec in FIELDS.items():
-            self.declare_parameter(name, getattr(PRESETS[motion], name),
-                                   gait_parameter_descriptor(spec, self.robot))
+            self.declare_parameter(
+                name, getattr(PRESETS[motion], name), gait_parameter_descriptor(spec, self.robot)
+            )
         declare_read_only(self, PARAMETERS, writable=WRITABLE)
 
         gait = self._gait_from({})
         self.generator = GaitGenerator(
-            gait, self.get_parameter('link_lengths').value,
+            gait,
+            self.get_parameter('link_lengths').value,
             self.get_parameter('head_length').value,
             shape_transition_s=self.get_parameter('shape_transition_s').value,
-            joint_names=self.robot.joints)
+            joint_names=self.robot.joints,
+        )
         self.generator.outputs(2)  # compile the chain fit now, not in the first tick
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -130,16 +152,22 @@ class CpgNode(FishNode):
         self.pub_marker = qos.publisher(self, contract.TOPIC_BODY_CURVE_MARKER)
         self.pub_targets = qos.publisher(self, contract.TOPIC_JOINT_TARGETS)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
-        self.create_subscription(String, contract.TOPIC_GAIT_COMMAND, self._on_gait_command,
-                                 qos.for_topic(contract.TOPIC_GAIT_COMMAND))
+        self.create_subscription(
+            String,
+            contract.TOPIC_GAIT_COMMAND,
+            self._on_gait_command,
+            qos.for_topic(contract.TOPIC_GAIT_COMMAND),
+        )
         self._last_tick = None
         self.create_timer(1.0 / self.get_parameter('control_rate').value, self._tick)
-        self.create_timer(self.get_parameter('diagnostics_period').value,
-                          self._publish_diagnostics)
+        self.create_timer(
+            self.get_parameter('diagnostics_period').value, self._publish_diagnostics
+        )
         self._publish_gait()
         self.get_logger().info(
             f'cpg up: {self.generator.motion_class} gait, {self.generator.n_joints} joints, '
-            f'{self.get_parameter("control_rate").value:g} Hz')
+            f'{self.get_parameter("control_rate").value:g} Hz'
+        )
 
     # --- parameters -----------------------------------------------------------------------
 
@@ -165,11 +193,13 @@ class CpgNode(FishNode):
             self.generator.set_gait(self._gait_from({}))
             self._commands_applied += 1
             self._publish_gait()
-            changed = [f'{k}={v:g}' for k, v in self.generator.gait.as_dict().items()
-                       if v != old[k]]
+            changed = [
+                f'{k}={v:g}' for k, v in self.generator.gait.as_dict().items() if v != old[k]
+            ]
             self.get_logger().info(
                 f'gait applied: {self.generator.motion_class} '
-                f'({", ".join(changed) or "no change"})')
+                f'({", ".join(changed) or "no change"})'
+            )
 
     # --- gait commands --------------------------------------------------------------------
 
@@ -194,8 +224,9 @@ class CpgNode(FishNode):
     # --- outputs --------------------------------------------------------------------------
 
     def _publish_gait(self):
-        self.pub_gait.publish(convert.gait_to_string(self.generator.gait,
-                                                     self.generator.motion_class))
+        self.pub_gait.publish(
+            convert.gait_to_string(self.generator.gait, self.generator.motion_class)
+        )
 
     def _tick(self):
         now = self.get_clock().now()
@@ -211,24 +242,38 @@ class CpgNode(FishNode):
         s = gen.state
         targets, points = gen.outputs(self.get_parameter('curve_samples').value)
         self.pub_targets.publish(convert.joint_state(targets, gen.joint_names, stamp=stamp))
-        self.pub_state.publish(convert.labelled_array(
-            (s.b, s.m, s.phi, gen.tail_displacement_m()), convert.CPG_STATE_LABELS))
+        self.pub_state.publish(
+            convert.labelled_array(
+                (s.b, s.m, s.phi, gen.tail_displacement_m()), convert.CPG_STATE_LABELS
+            )
+        )
         self.pub_curve.publish(convert.polygon_stamped(points, stamp=stamp))
         self.pub_marker.publish(convert.line_strip_marker(points, stamp=stamp))
 
     def _publish_diagnostics(self):
         gen = self.generator
         refusal = self.refusals.recent()  # WARN for REFUSAL_WARN_S after a refusal
-        values = {**gen.gait.as_dict(), 'motion_class': gen.motion_class,
-                  'commands_applied': self._commands_applied,
-                  'commands_refused': self.refusals.count,
-                  'last_refusal': self.refusals.last}
-        self.pub_diag.publish(self.diagnostic_array(
-            f'{self.get_fully_qualified_name()}: gait', 'cpg',
-            WARN if refusal else OK,
-            (f'gait command refused (shown for {REFUSAL_WARN_S:g} s): {refusal}' if refusal
-             else f'running {gen.motion_class}'),
-            {k: _text(v) for k, v in values.items()}, self.get_clock().now().to_msg()))
+        values = {
+            **gen.gait.as_dict(),
+            'motion_class': gen.motion_class,
+            'commands_applied': self._commands_applied,
+            'commands_refused': self.refusals.count,
+            'last_refusal': self.refusals.last,
+        }
+        self.pub_diag.publish(
+            self.diagnostic_array(
+                f'{self.get_fully_qualified_name()}: gait',
+                'cpg',
+                WARN if refusal else OK,
+                (
+                    f'gait command refused (shown for {REFUSAL_WARN_S:g} s): {refusal}'
+                    if refusal
+                    else f'running {gen.motion_class}'
+                ),
+                {k: _text(v) for k, v in values.items()},
+                self.get_clock().now().to_msg(),
+            )
+        )
 
 
 def _text(value):
@@ -256,8 +301,9 @@ def _help():
     ]
     for name, spec in FIELDS.items():
         unit = '' if spec.unit == '1' else f' [{spec.unit}]'
-        lines.append(f'  {name:<14} default {getattr(DEFAULT_GAIT, name)!s:<10} '
-                     f'{spec.limits_text()}{unit}')
+        lines.append(
+            f'  {name:<14} default {getattr(DEFAULT_GAIT, name)!s:<10} {spec.limits_text()}{unit}'
+        )
         lines.append(f'  {"":<14} {spec.description}')
     lines += ['', 'the robot (read-only; the cpg sends one target per joint of it):']
     lines += robot_help_lines(ROBOT_PARAMETERS, width=14)

@@ -114,8 +114,7 @@ class Oscillator:
         state: initial state (default: all zero, i.e. a fish at rest).
     """
 
-    def __init__(self, B=0.0, M=0.0, omega=2.0 * np.pi, R=1.0, k_b=10.0, k_m=10.0,
-                 state=None):
+    def __init__(self, B=0.0, M=0.0, omega=2.0 * np.pi, R=1.0, k_b=10.0, k_m=10.0, state=None):
         self.state = state if state is not None else CpgState()
         self.set_targets(B=B, M=M, omega=omega, R=R, k_b=k_b, k_m=k_m)
 
@@ -124,7 +123,8 @@ class Oscillator:
         if not (omega > 0 and R > 0 and k_b > 0 and k_m > 0):
             raise OscillatorError(
                 f'omega, R, k_b and k_m must be > 0; received omega={omega}, R={R}, '
-                f'k_b={k_b}, k_m={k_m}')
+                f'k_b={k_b}, k_m={k_m}'
+            )
         self.B, self.M, self.omega, self.R = float(B), float(M), float(omega), float(R)
         self.k_b, self.k_m = float(k_b), float(k_m)
 
@@ -136,8 +136,9 @@ class Oscillator:
         b, db = critically_damped(s.b, s.db, self.B, self.k_b, dt)
         m, dm = critically_damped(s.m, s.dm, self.M, self.k_m, dt)
         phi, cycles = advance_phase(s.phi, dt, self.omega, self.R)
-        self.state = CpgState(float(b), float(db), float(m), float(dm), float(phi),
-                              s.cycles + int(cycles))
+        self.state = CpgState(
+            float(b), float(db), float(m), float(dm), float(phi), s.cycles + int(cycles)
+        )
         return self.state
 
     def sample(self, t):

@@ -62,30 +62,37 @@ class CameraConfig:
 
     def check(self):
         if self.encoding not in ENCODINGS:
-            raise CameraError(f'camera encoding must be one of {", ".join(ENCODINGS)}, '
-                             f'received {self.encoding!r}')
+            raise CameraError(
+                f'camera encoding must be one of {", ".join(ENCODINGS)}, '
+                f'received {self.encoding!r}'
+            )
         if self.occlude not in OCCLUDE:
-            raise CameraError(f"camera occlude must be '', 'front', 'rear' or 'both', received "
-                             f'{self.occlude!r}')
+            raise CameraError(
+                f"camera occlude must be '', 'front', 'rear' or 'both', received {self.occlude!r}"
+            )
         if not (16 <= self.width <= 8192 and 16 <= self.height <= 8192):
-            raise CameraError(f'camera size must be 16..8192 px a side, received '
-                             f'{self.width} x {self.height}')
+            raise CameraError(
+                f'camera size must be 16..8192 px a side, received {self.width} x {self.height}'
+            )
         if not 0 <= self.lighting_gradient < 1:
-            raise CameraError(f'lighting_gradient must be 0..1, received '
-                             f'{self.lighting_gradient}')
+            raise CameraError(f'lighting_gradient must be 0..1, received {self.lighting_gradient}')
         if self.noise_sigma < 0 or self.blur_sigma_px < 0:
             raise CameraError('noise_sigma and blur_sigma_px must be >= 0')
         known = tuple(self.joint_names) + ('tail_tip',)
         unknown = [p for p in self.body_points if p not in known]
         if unknown:
-            raise CameraError(f'camera body marker points {unknown} are not chain points; '
-                             f'known: {", ".join(known)}')
+            raise CameraError(
+                f'camera body marker points {unknown} are not chain points; '
+                f'known: {", ".join(known)}'
+            )
         if self.body_points and not 0 < self.body_marker_radius_m < 0.5:
-            raise CameraError(f'camera body marker radius must be 0..0.5 m, received '
-                             f'{self.body_marker_radius_m}')
+            raise CameraError(
+                f'camera body marker radius must be 0..0.5 m, received {self.body_marker_radius_m}'
+            )
         if len(self.body_rgb) != 3 or not all(0 <= v <= 255 for v in self.body_rgb):
-            raise CameraError(f'camera body marker colour is three values 0..255, received '
-                             f'{list(self.body_rgb)}')
+            raise CameraError(
+                f'camera body marker colour is three values 0..255, received {list(self.body_rgb)}'
+            )
         return self
 
 
@@ -105,10 +112,12 @@ class VirtualCamera:
         u = (np.arange(c.width) + 0.5) / c.width
         self.light = (1.0 - c.lighting_gradient * u).astype(np.float32)  # per column
         water = np.asarray(c.water_rgb, dtype=np.float32)
-        self.background = np.clip(self.light[None, :, None] * water, 0, 255).astype(
-            np.float32)[0]  # (W, 3): the background is the same down every column
+        self.background = np.clip(self.light[None, :, None] * water, 0, 255).astype(np.float32)[
+            0
+        ]  # (W, 3): the background is the same down every column
         self._bg_frame = np.broadcast_to(
-            np.rint(self.background)[None], (c.height, c.width, 3)).astype(np.uint8)
+            np.rint(self.background)[None], (c.height, c.width, 3)
+        ).astype(np.uint8)
 
     def to_pixels(self, x, y):
         """Tank metres -> continuous pixel coordinates (u right, v down)."""
@@ -125,12 +134,12 @@ class VirtualCamera:
         """{chain point name: tank (x, y)} of the joints and the tail tip (contract's sign)."""
         c = self.config
         theta = yaw + math.pi
-        p = np.array([x, y]) + 0.5 * c.head_length_m * np.array([math.cos(theta),
-                                                                  math.sin(theta)])
+        p = np.array([x, y]) + 0.5 * c.head_length_m * np.array([math.cos(theta), math.sin(theta)])
         out = {}
         names = tuple(c.joint_names) + ('tail_tip',)
-        for name, length, alpha in zip(names, tuple(c.link_lengths_m) + (0.0,),
-                                       tuple(joint_angles) + (0.0,), strict=True):
+        for name, length, alpha in zip(
+            names, tuple(c.link_lengths_m) + (0.0,), tuple(joint_angles) + (0.0,), strict=True
+        ):
             out[name] = p
             theta += alpha
             p = p + length * np.array([math.cos(theta), math.sin(theta)])
@@ -144,11 +153,12 @@ class VirtualCamera:
         front, rear = self.marker_positions(x, y, yaw)
         mono = c.encoding == 'mono8'
         shapes = [('ellipse', (x, y, yaw) + tuple(c.head_semi_axes_m), c.head_rgb)]
-        marker_rgb = {'front': (250, 250, 250) if mono else c.front_rgb,
-                      'rear': (250, 250, 250) if mono else c.rear_rgb}
+        marker_rgb = {
+            'front': (250, 250, 250) if mono else c.front_rgb,
+            'rear': (250, 250, 250) if mono else c.rear_rgb,
+        }
         # on a monochrome rig the front marker is the bigger one (the tracker's rule)
-        radius = {'front': c.marker_radius_m * (1.4 if mono else 1.0),
-                  'rear': c.marker_radius_m}
+        radius = {'front': c.marker_radius_m * (1.4 if mono else 1.0), 'rear': c.marker_radius_m}
         for name, pos in (('front', front), ('rear', rear)):
             if c.occlude not in (name, 'both'):
                 shapes.append(('disc', (pos[0], pos[1], radius[name]), marker_rgb[name]))
@@ -157,8 +167,10 @@ class VirtualCamera:
             points = self.chain_points(x, y, yaw, joint_angles)
             rgb = (160, 160, 160) if mono else c.body_rgb
             for name in c.body_points:  # one small patch each, not one over the whole body
-                self._draw(frame, [('disc', (points[name][0], points[name][1],
-                                             c.body_marker_radius_m), rgb)])
+                self._draw(
+                    frame,
+                    [('disc', (points[name][0], points[name][1], c.body_marker_radius_m), rgb)],
+                )
         for dx, dy, which in c.distractors:
             self._draw(frame, [('disc', (dx, dy, radius[which]), marker_rgb[which])])
         if c.noise_sigma > 0:
@@ -167,9 +179,11 @@ class VirtualCamera:
             noise += frame
             frame = np.clip(noise, 0, 255, out=noise).astype(np.uint8)
         if mono:
-            return np.clip(frame.astype(np.float32) @ np.array([0.299, 0.587, 0.114],
-                                                               dtype=np.float32),
-                           0, 255).astype(np.uint8)
+            return np.clip(
+                frame.astype(np.float32) @ np.array([0.299, 0.587, 0.114], dtype=np.float32),
+                0,
+                255,
+            ).astype(np.uint8)
         if c.encoding == 'bgr8':
             return np.ascontiguousarray(frame[:, :, ::-1])
         return frame
@@ -199,8 +213,9 @@ class VirtualCamera:
             colour = np.asarray(rgb, dtype=np.float32)[None, None, :] * light
             patch += cover[..., None] * (colour - patch)
         if c.blur_sigma_px > 0:
-            patch = ndimage.gaussian_filter(patch, sigma=(c.blur_sigma_px, c.blur_sigma_px, 0),
-                                            mode='nearest')
+            patch = ndimage.gaussian_filter(
+                patch, sigma=(c.blur_sigma_px, c.blur_sigma_px, 0), mode='nearest'
+            )
         frame[v0:v1, u0:u1] = np.clip(np.rint(patch), 0, 255).astype(np.uint8)
 
     def _bbox(self, kind, params):

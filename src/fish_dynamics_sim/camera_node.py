@@ -36,28 +36,43 @@ NODE_NAME = 'sim_camera'
 
 #: name -> (default, description, range); the sim passes its own values on.
 PARAMETERS = {
-    'camera_rate': (30.0, 'frames per simulated second on /camera/image_raw [Hz]',
-                    _range(0.1, 240)),
+    'camera_rate': (
+        30.0,
+        'frames per simulated second on /camera/image_raw [Hz]',
+        _range(0.1, 240),
+    ),
     'camera_width': (640, "image width [px] (the image spans the robot's tank)", None),
     'camera_height': (480, 'image height [px] (spans the tank)', None),
     'camera_encoding': ('rgb8', 'rgb8, bgr8 or mono8', None),
     'camera_noise': (0.0, 'sensor noise, sigma per channel (0..255)', _range(0, 100)),
     'camera_blur_px': (0.0, 'blur, Gaussian sigma [px]', _range(0, 20)),
-    'camera_lighting_gradient': (0.0, 'brightness falls by this fraction across the image',
-                                 _range(0, 0.95)),
-    'camera_occlude': ('', "hide a marker: '', 'front', 'rear' or 'both' (settable at run "
-                           'time on /fish/sim_camera, to test losing the fish)', None),
-    'camera_distractors': ([0.0], 'flat x0, y0, x1, y1, ... [m] of blobs of the front '
-                                  "marker's colour; [0.0]: none", None),
+    'camera_lighting_gradient': (
+        0.0,
+        'brightness falls by this fraction across the image',
+        _range(0, 0.95),
+    ),
+    'camera_occlude': (
+        '',
+        "hide a marker: '', 'front', 'rear' or 'both' (settable at run "
+        'time on /fish/sim_camera, to test losing the fish)',
+        None,
+    ),
+    'camera_distractors': (
+        [0.0],
+        "flat x0, y0, x1, y1, ... [m] of blobs of the front marker's colour; [0.0]: none",
+        None,
+    ),
     'camera_seed': (0, 'seed of the camera noise', None),
-    'camera_body_markers': ('none', "body markers to draw: 'none' (default: a camera as "
-                                    "light as before), 'robot' (the robot file's points), "
-                                    'or chain point names joined by commas (joint_1, ..., '
-                                    'tail_tip)', None),
-    'camera_body_marker_rgb': ([45.0, 60.0, 225.0], 'body marker colour, R, G, B (0..255)',
-                               None),
-    'camera_body_marker_radius_m': (0.0, "body marker radius [m]; 0: the robot's",
-                                    _range(0, 0.5)),
+    'camera_body_markers': (
+        'none',
+        "body markers to draw: 'none' (default: a camera as "
+        "light as before), 'robot' (the robot file's points), "
+        'or chain point names joined by commas (joint_1, ..., '
+        'tail_tip)',
+        None,
+    ),
+    'camera_body_marker_rgb': ([45.0, 60.0, 225.0], 'body marker colour, R, G, B (0..255)', None),
+    'camera_body_marker_radius_m': (0.0, "body marker radius [m]; 0: the robot's", _range(0, 0.5)),
 }
 
 
@@ -79,20 +94,25 @@ def camera_from_parameters(p, robot):
         raise SimulationError(f'camera_distractors is a flat x, y list; received {flat}')
     try:
         config = CameraConfig(
-            width=p['camera_width'], height=p['camera_height'],
-            tank_size=robot.tank.size, marker_distance_m=robot.markers.distance_m,
+            width=p['camera_width'],
+            height=p['camera_height'],
+            tank_size=robot.tank.size,
+            marker_distance_m=robot.markers.distance_m,
             marker_radius_m=robot.markers.radius_m,
             head_semi_axes_m=(0.5 * robot.head_length_m, 0.02),
-            encoding=p['camera_encoding'], noise_sigma=p['camera_noise'],
+            encoding=p['camera_encoding'],
+            noise_sigma=p['camera_noise'],
             blur_sigma_px=p['camera_blur_px'],
-            lighting_gradient=p['camera_lighting_gradient'], occlude=p['camera_occlude'],
+            lighting_gradient=p['camera_lighting_gradient'],
+            occlude=p['camera_occlude'],
             distractors=[(x, y, 'front') for x, y in zip(flat[::2], flat[1::2], strict=True)],
             body_points=body_points(p['camera_body_markers'], robot),
             body_rgb=tuple(int(v) for v in p['camera_body_marker_rgb']),
-            body_marker_radius_m=p['camera_body_marker_radius_m'] or (
-                robot.body_markers.radius_m),
-            head_length_m=robot.head_length_m, link_lengths_m=robot.driven_link_lengths_m,
-            joint_names=tuple(robot.joints))
+            body_marker_radius_m=p['camera_body_marker_radius_m'] or (robot.body_markers.radius_m),
+            head_length_m=robot.head_length_m,
+            link_lengths_m=robot.driven_link_lengths_m,
+            joint_names=tuple(robot.joints),
+        )
         return VirtualCamera(config, rng=p['camera_seed'])
     except ValueError as exc:
         raise SimulationError(str(exc)) from None
@@ -108,11 +128,15 @@ class CameraNode(FishNode):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
         robot, _ = declare_robot(self)
-        p = declare_read_only(self, {k: v for k, v in PARAMETERS.items()
-                                     if k != 'camera_occlude'})
-        self.declare_parameter('camera_occlude', '', ParameterDescriptor(
-            description=PARAMETERS['camera_occlude'][1],
-            additional_constraints="one of '', front, rear, both"))
+        p = declare_read_only(self, {k: v for k, v in PARAMETERS.items() if k != 'camera_occlude'})
+        self.declare_parameter(
+            'camera_occlude',
+            '',
+            ParameterDescriptor(
+                description=PARAMETERS['camera_occlude'][1],
+                additional_constraints="one of '', front, rear, both",
+            ),
+        )
         p['camera_occlude'] = self.get_parameter('camera_occlude').value
         self.camera = camera_from_parameters(p, robot)
         self.add_on_set_parameters_callback(self._on_parameters)
@@ -124,9 +148,12 @@ class CameraNode(FishNode):
         # 150 ms a frame on a busy machine) drops frames, as a real one would, rather than
         # drawing a backlog later and later
         reliable = qos.for_topic(contract.TOPIC_ODOM)
-        self.create_subscription(Odometry, contract.TOPIC_ODOM, self._on_odom,
-                                 QoSProfile(depth=1, reliability=reliable.reliability,
-                                            durability=reliable.durability))
+        self.create_subscription(
+            Odometry,
+            contract.TOPIC_ODOM,
+            self._on_odom,
+            QoSProfile(depth=1, reliability=reliable.reliability, durability=reliable.durability),
+        )
         self.joint_names = list(robot.joints)
         self._angles = {}  # stamp -> joint angles, the last few
         self._pending = None  # (stamp, odom) of a due frame waiting for its joint states
@@ -139,33 +166,43 @@ class CameraNode(FishNode):
             # Drawing in a thread of its own would let it keep every state.)
             sensor = qos.for_topic(contract.TOPIC_JOINT_STATES)
             self.create_subscription(
-                JointState, contract.TOPIC_JOINT_STATES, self._on_joints,
-                QoSProfile(depth=1, reliability=sensor.reliability,
-                           durability=sensor.durability))
+                JointState,
+                contract.TOPIC_JOINT_STATES,
+                self._on_joints,
+                QoSProfile(depth=1, reliability=sensor.reliability, durability=sensor.durability),
+            )
         # its own /diagnostics: the frames drawn, and a refused camera_occlude (WARN, 10 s)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
-        self.get_logger().info(f'virtual camera up: {p["camera_width"]} x '
-                               f'{p["camera_height"]} {p["camera_encoding"]} at '
-                               f'{p["camera_rate"]:g} Hz of sim time')
+        self.get_logger().info(
+            f'virtual camera up: {p["camera_width"]} x '
+            f'{p["camera_height"]} {p["camera_encoding"]} at '
+            f'{p["camera_rate"]:g} Hz of sim time'
+        )
 
     def _publish_diagnostics(self):
         cfg = self.camera.config
-        self.pub_diag.publish(self.diagnostic_array(
-            f'{self.get_fully_qualified_name()}: virtual camera', 'sim camera', OK,
-            f'drawing at {1.0 / self.period:g} Hz of sim time', {
-                'frames': self.frames, 'occlude': repr(cfg.occlude)},
-            self.get_clock().now().to_msg()))
+        self.pub_diag.publish(
+            self.diagnostic_array(
+                f'{self.get_fully_qualified_name()}: virtual camera',
+                'sim camera',
+                OK,
+                f'drawing at {1.0 / self.period:g} Hz of sim time',
+                {'frames': self.frames, 'occlude': repr(cfg.occlude)},
+                self.get_clock().now().to_msg(),
+            )
+        )
 
     def _on_parameters(self, params):
         for param in params:
             if param.name == 'camera_occlude':
                 if param.value not in OCCLUDE:
                     return SetParametersResult(
-                        successful=False, reason=f"camera_occlude must be one of '', front, "
-                                                 f'rear, both; received {param.value!r}')
-                self.camera.config = dataclasses.replace(self.camera.config,
-                                                         occlude=param.value)
+                        successful=False,
+                        reason=f"camera_occlude must be one of '', front, "
+                        f'rear, both; received {param.value!r}',
+                    )
+                self.camera.config = dataclasses.replace(self.camera.config, occlude=param.value)
                 self.get_logger().info(f'camera_occlude now {param.value!r}')
         return SetParametersResult(successful=True)
 
@@ -225,8 +262,7 @@ class CameraNode(FishNode):
             return [(1 - w) * x + w * y for x, y in zip(a, b, strict=True)]
         if exact:
             return None
-        near = min((x for x in (before, after) if x), default=None,
-                   key=lambda x: abs(x[0] - t))
+        near = min((x for x in (before, after) if x), default=None, key=lambda x: abs(x[0] - t))
         return self._angles[near[1]] if near and abs(near[0] - t) <= NEAREST_S else None
 
     def _publish(self, msg, joint_angles=None):
@@ -245,18 +281,24 @@ class CameraNode(FishNode):
 
 
 def _help():
-    return help_text([
-        'usage: python -m fish_dynamics_sim.camera_node [--ros-args -p NAME:=VALUE ...]', '',
-        "The sim's virtual overhead camera (fish-sim starts it when camera_rate > 0):",
-        'subscribes /fish/odom; publishes /camera/image_raw with the odom stamps.'],
-        PARAMETERS, derived={})
+    return help_text(
+        [
+            'usage: python -m fish_dynamics_sim.camera_node [--ros-args -p NAME:=VALUE ...]',
+            '',
+            "The sim's virtual overhead camera (fish-sim starts it when camera_rate > 0):",
+            'subscribes /fish/odom; publishes /camera/image_raw with the odom stamps.',
+        ],
+        PARAMETERS,
+        derived={},
+    )
 
 
 def main(args=None):
     from fish_msgs_py.runner import run_node
 
-    return run_node(CameraNode, 'fish-sim camera', _help(), (SimulationError,), args,
-                    large_data=True)
+    return run_node(
+        CameraNode, 'fish-sim camera', _help(), (SimulationError,), args, large_data=True
+    )
 
 
 if __name__ == '__main__':

@@ -50,7 +50,6 @@ CONNECT_TIMEOUT_S = 10.0
 TASKS_PER_WORKER = 2
 
 
-
 def parse_scheduler(scheduler=None, workers=None):
     """Check ``--scheduler`` and ``--workers`` before any work; return (scheduler, workers).
 
@@ -63,22 +62,30 @@ def parse_scheduler(scheduler=None, workers=None):
     text = str(scheduler).strip()
     if text in LOCAL:
         if text == 'serial' and workers not in (None, 1):
-            raise SchedulerError(f'--workers {workers} needs --scheduler processes or threads '
-                                 '(serial runs in this process)')
+            raise SchedulerError(
+                f'--workers {workers} needs --scheduler processes or threads '
+                '(serial runs in this process)'
+            )
         return text, workers
     if '://' not in text:
-        raise SchedulerError(f'--scheduler {text!r}: choose serial, processes, threads or the '
-                             'address of a Dask scheduler, tcp://HOST:PORT')
+        raise SchedulerError(
+            f'--scheduler {text!r}: choose serial, processes, threads or the '
+            'address of a Dask scheduler, tcp://HOST:PORT'
+        )
     m = _ADDRESS.match(text)
     if not m:
-        raise SchedulerError(f'--scheduler {text!r}: an address is tcp://HOST:PORT (or '
-                             'tls://), e.g. tcp://10.0.0.5:8786, as `dask scheduler` prints it')
+        raise SchedulerError(
+            f'--scheduler {text!r}: an address is tcp://HOST:PORT (or '
+            'tls://), e.g. tcp://10.0.0.5:8786, as `dask scheduler` prints it'
+        )
     port = int(m.group(3))
     if not 1 <= port <= 65535:
         raise SchedulerError(f'--scheduler {text!r}: port {port} is outside 1..65535')
     if workers is not None:
-        raise SchedulerError(f'--workers {workers} makes a local cluster; with --scheduler '
-                             f'{text} the workers are those started with `dask worker {text}`')
+        raise SchedulerError(
+            f'--workers {workers} makes a local cluster; with --scheduler '
+            f'{text} the workers are those started with `dask worker {text}`'
+        )
     return text, None
 
 
@@ -89,7 +96,8 @@ def _dask():
         raise SchedulerError(
             'the Dask schedulers need dask.distributed, which is not installed: '
             "pip install 'dask[distributed]' (or robofish[dask]), or run with --scheduler "
-            'serial') from None
+            'serial'
+        ) from None
     return distributed
 
 
@@ -139,13 +147,21 @@ class Runner:
                 # each worker's numba gets its share of the cores (no oversubscription)
                 self.numba_threads = max(1, cores // n)
                 self.cluster = distributed.LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=':0',
-                    silence_logs=40)
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=':0',
+                    silence_logs=40,
+                )
             elif self.scheduler == 'threads':
                 n = self.workers or cores
                 self.cluster = distributed.LocalCluster(
-                    n_workers=1, threads_per_worker=n, processes=False, dashboard_address=':0',
-                    silence_logs=40)
+                    n_workers=1,
+                    threads_per_worker=n,
+                    processes=False,
+                    dashboard_address=':0',
+                    silence_logs=40,
+                )
             if self.cluster is not None:
                 self.client = distributed.Client(self.cluster, timeout=CONNECT_TIMEOUT_S)
             else:
@@ -155,13 +171,15 @@ class Runner:
             raise SchedulerError(
                 f'could not start a local Dask cluster ({self.scheduler}, '
                 f'{self.workers or cores} workers): {exc}. A script that makes one needs '
-                "the `if __name__ == '__main__':` guard (its workers re-import it)") from None
+                "the `if __name__ == '__main__':` guard (its workers re-import it)"
+            ) from None
         except (OSError, TimeoutError) as exc:
             self.close()
             raise SchedulerError(
                 f'cannot reach the Dask scheduler at {self.scheduler}: {exc}. Start one '
                 f'(`dask scheduler`, then `dask worker {self.scheduler}` on each machine), '
-                'or use --workers N for a local cluster') from None
+                'or use --workers N for a local cluster'
+            ) from None
         try:
             self.client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError):
@@ -170,8 +188,9 @@ class Runner:
                 f'the Dask scheduler at {self.scheduler} has no workers after '
                 f'{CONNECT_TIMEOUT_S:g} s: start some with `dask worker {self.scheduler}`'
             ) from None
-        self.n_workers = sum(w['nthreads'] for w in
-                             self.client.scheduler_info()['workers'].values())
+        self.n_workers = sum(
+            w['nthreads'] for w in self.client.scheduler_info()['workers'].values()
+        )
         self._check_fingerprints()
 
     def _check_fingerprints(self):
@@ -180,9 +199,11 @@ class Runner:
         odd = sorted(w for w, f in theirs.items() if f != mine)
         self.identical = not odd
         if odd:
-            self.log(f'fish: the Dask worker(s) {", ".join(odd)} integrate a reference swim '
-                     'differently from this process (another CPU, numba or numpy?): results '
-                     'may differ from the serial run in the last digits')
+            self.log(
+                f'fish: the Dask worker(s) {", ".join(odd)} integrate a reference swim '
+                'differently from this process (another CPU, numba or numpy?): results '
+                'may differ from the serial run in the last digits'
+            )
 
     def split(self, n_fish):
         """Consecutive (start, stop) slices of a batch of ``n_fish``: one for serial, else
@@ -208,8 +229,9 @@ class Runner:
             function = functools.partial(_one_at_a_time, function)
         # Dask sends a future's value in place of the future (a shared table) only when
         # it sits in a dict, list or tuple: a job goes as the dict of its fields
-        futures = self.client.map(functools.partial(_unpacked, function),
-                                  [_packed(job) for job in jobs], pure=False)
+        futures = self.client.map(
+            functools.partial(_unpacked, function), [_packed(job) for job in jobs], pure=False
+        )
         where = {f.key: i for i, f in enumerate(futures)}
         out = [None] * len(futures)
         try:
@@ -221,11 +243,13 @@ class Runner:
             raise SchedulerError(
                 f'a Dask worker died running a batch of fish ({exc}); Dask retried it on '
                 'others and gave up: check the workers (memory, killed processes), then '
-                'run again') from None
+                'run again'
+            ) from None
         except (OSError, distributed.client.FutureCancelledError) as exc:
             raise SchedulerError(
                 f'lost the Dask scheduler at {self.scheduler} ({type(exc).__name__}: {exc}): '
-                'check it is still running, then run again') from None
+                'check it is still running, then run again'
+            ) from None
         except BaseException:
             self.client.cancel(futures)
             raise
@@ -233,6 +257,7 @@ class Runner:
 
 
 # --- what a task runs --------------------------------------------------------------------
+
 
 @dataclass(kw_only=True)
 class BatchJob:
@@ -286,15 +311,30 @@ def simulate(job):
     kernel, same chunks), then ``job.reduce(traj, *job.reduce_args)`` where the task ran."""
     _set_numba_threads(job.numba_threads)
     try:
-        sim = Simulator(job.models, dt=job.dt, backend=job.backend, poses=job.poses,
-                        kernel=job.kernel)
+        sim = Simulator(
+            job.models, dt=job.dt, backend=job.backend, poses=job.poses, kernel=job.kernel
+        )
         if job.chunk_s is None:
-            traj = sim.run(job.times, job.tables, job.duration, record_dt=job.record_dt,
-                           table_index=job.table_index, raise_on_error=job.raise_on_error)
+            traj = sim.run(
+                job.times,
+                job.tables,
+                job.duration,
+                record_dt=job.record_dt,
+                table_index=job.table_index,
+                raise_on_error=job.raise_on_error,
+            )
         else:
-            traj = run_chunked(sim, job.times, job.tables, job.duration, job.record_dt,
-                               job.progress, chunk_s=job.chunk_s, table_index=job.table_index,
-                               raise_on_error=job.raise_on_error)
+            traj = run_chunked(
+                sim,
+                job.times,
+                job.tables,
+                job.duration,
+                job.record_dt,
+                job.progress,
+                chunk_s=job.chunk_s,
+                table_index=job.table_index,
+                raise_on_error=job.raise_on_error,
+            )
     except SimulationError as exc:
         if job.catch_simulation_error:
             return SimulationFailed(str(exc))
@@ -354,7 +394,8 @@ def fingerprint(numba_threads=None):
     models = [build_model({'C_D': c, 'servo_max_speed_rad_s': 8.0}) for c in (0.3, 0.6)]
     times = np.linspace(0.0, 0.3, 31)
     table = 0.4 * np.sin(2 * math.pi * 1.5 * times)[:, None] * np.linspace(0.3, 1.0, 5)
-    traj = Simulator(models, kernel=kernel_of(2) if backend_name('auto') == 'numba'
-                     else None).run(times, table, 0.25, record_dt=0.05)
+    traj = Simulator(models, kernel=kernel_of(2) if backend_name('auto') == 'numba' else None).run(
+        times, table, 0.25, record_dt=0.05
+    )
     digest = hashlib.sha1(np.ascontiguousarray(traj.y).tobytes())
     return f'{backend_name("auto")}:{digest.hexdigest()[:16]}'

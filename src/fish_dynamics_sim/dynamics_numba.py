@@ -35,8 +35,40 @@ KERNELS = ('serial', 'parallel')
 RATE_LIMIT = 1.0e5
 
 
-def _system(y, u, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
-            s, c, dX, dY, fx, fy, bx, by, cn, Nm, H, r, with_normal_map, pen, rate, vtan, tq):
+def _system(
+    y,
+    u,
+    n,
+    m,
+    J1,
+    c_t,
+    c_n,
+    mu,
+    lam2,
+    lam3,
+    V,
+    m_total,
+    Kt,
+    G,
+    wall,
+    s,
+    c,
+    dX,
+    dY,
+    fx,
+    fy,
+    bx,
+    by,
+    cn,
+    Nm,
+    H,
+    r,
+    with_normal_map,
+    pen,
+    rate,
+    vtan,
+    tq,
+):
     """Fill H ((n+2) x (n+2), lower triangle) and r (n+2) of H q'' = r for one fish (see
     dynamics_numpy). ``Nm`` (the normal-velocity map) is filled when added mass needs it
     or ``with_normal_map`` is set. ``wall`` holds the walls (see :func:`_near_walls`); when
@@ -560,9 +592,39 @@ def _add_target_rate(K_p, tg0, tg1, dt, n, out, scale):
         out[j + 1] -= d
 
 
-def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d, V,
-                   m_total, Kt, G, wall, speed, limit, band, t0, dt, n_steps, record_every,
-                   rec_y, rec_u, touching, ref, rec_r, limited):
+def _integrate_one(
+    y,
+    times,
+    table,
+    n,
+    m,
+    J1,
+    c_t,
+    c_n,
+    mu,
+    lam2,
+    lam3,
+    K_p,
+    K_d,
+    V,
+    m_total,
+    Kt,
+    G,
+    wall,
+    speed,
+    limit,
+    band,
+    t0,
+    dt,
+    n_steps,
+    record_every,
+    rec_y,
+    rec_u,
+    touching,
+    ref,
+    rec_r,
+    limited,
+):
     """Integrate one fish; returns (status, steps done, records, wall contacts counted).
 
     ``touching`` (n, int8) holds which links touch a wall, kept between runs for the count;
@@ -655,8 +717,40 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
         near0 = _near_walls(y, n, wall)
         n_found = 0
         _torques(y, tg0, n, K_p, K_d, band, limit, u0)
-        _system(y, u0, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
-                s, c, dX, dY, fx, fy, bx, by, cn, Nm, H0, r0, map_on, pen, rate, vt, tq)
+        _system(
+            y,
+            u0,
+            n,
+            m,
+            J1,
+            c_t,
+            c_n,
+            mu,
+            lam2,
+            lam3,
+            V,
+            m_total,
+            Kt,
+            G,
+            wall,
+            s,
+            c,
+            dX,
+            dY,
+            fx,
+            fy,
+            bx,
+            by,
+            cn,
+            Nm,
+            H0,
+            r0,
+            map_on,
+            pen,
+            rate,
+            vt,
+            tq,
+        )
         for k in range(8 * n):
             deep[k] = -1.0
         if near0:
@@ -685,8 +779,7 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
                     _kinematics(y, n, Kt, s, c, dX, dY)
                 if attempt > 0 or not near0:
                     _wall_points(y, n, Kt, wall, s, c, dX, dY, pen, rate, vt)
-                _add_wall_jacobian(n, Kt, wall, s, c, pen, rate, vt, deep, W, Kw, g, jn, jt,
-                                   av)
+                _add_wall_jacobian(n, Kt, wall, s, c, pen, rate, vt, deep, W, Kw, g, jn, jt, av)
                 if not _lu(W, piv, size):
                     return NON_FINITE, step, n_rec, contacts
             elif not _ldlt(W, size):
@@ -694,9 +787,9 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
             # stage 1: F = [v; H0^-1 r0]; H0 F_v = r0; + g dF/dt (the targets' motion)
             for a in range(size):
                 rhs[a] = r0[a]
-            _kp_times(kp_w, y[n + 2:], n, rhs, g)
+            _kp_times(kp_w, y[n + 2 :], n, rhs, g)
             if n_found > 0:
-                _mat_times(Kw, y[n + 2:], size, rhs, g)
+                _mat_times(Kw, y[n + 2 :], size, rhs, g)
             _add_target_rate(kp_w, tg0, tg1, dt, n, rhs, g)
             _solve(W, piv, rhs, kv, size, n_found > 0)
             for a in range(size):
@@ -705,8 +798,40 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
             for d in range(dim):
                 y1[d] = y[d] + dt * k1[d]
             _torques(y1, tg1, n, K_p, K_d, band, limit, u1)
-            _system(y1, u1, n, m, J1, c_t, c_n, mu, lam2, lam3, V, m_total, Kt, G, wall,
-                    s, c, dX, dY, fx, fy, bx, by, cn, Nm, H1, r1, map_off, pen, rate, vt, tq)
+            _system(
+                y1,
+                u1,
+                n,
+                m,
+                J1,
+                c_t,
+                c_n,
+                mu,
+                lam2,
+                lam3,
+                V,
+                m_total,
+                Kt,
+                G,
+                wall,
+                s,
+                c,
+                dX,
+                dY,
+                fx,
+                fy,
+                bx,
+                by,
+                cn,
+                Nm,
+                H1,
+                r1,
+                map_off,
+                pen,
+                rate,
+                vt,
+                tq,
+            )
             added = 0
             grew = 0
             if servo_pd:
@@ -800,33 +925,153 @@ def _integrate_one(y, times, table, n, m, J1, c_t, c_n, mu, lam2, lam3, K_p, K_d
 # calls _integrate_one itself, with no wrapper between: every layer of jitted calls has its
 # callees' code linked in and optimised again, and a wrapper of 30 arguments cost seconds of
 # compile for nothing.
-def _integrate_batch_serial(y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2, lam3,
-                            K_p, K_d, V, m_total, Kt, G, wall, speed, limit, band, t0, dt,
-                            n_steps, record_every, rec_y, rec_u, touching, ref, rec_r,
-                            limited, contacts, status, fail_step):
+def _integrate_batch_serial(
+    y,
+    times,
+    tables,
+    table_index,
+    m,
+    J1,
+    c_t,
+    c_n,
+    mu,
+    lam2,
+    lam3,
+    K_p,
+    K_d,
+    V,
+    m_total,
+    Kt,
+    G,
+    wall,
+    speed,
+    limit,
+    band,
+    t0,
+    dt,
+    n_steps,
+    record_every,
+    rec_y,
+    rec_u,
+    touching,
+    ref,
+    rec_r,
+    limited,
+    contacts,
+    status,
+    fail_step,
+):
     n = m.shape[1]
     for f in range(y.shape[0]):
         code, at, _, count = _integrate_one(
-            y[f], times, tables[table_index[f]], n, m[f], J1[f], c_t[f], c_n[f], mu[f],
-            lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f],
-            speed[f], limit[f], band[f], t0, dt, n_steps, record_every, rec_y[f], rec_u[f],
-            touching[f], ref[f], rec_r[f], limited[f])
+            y[f],
+            times,
+            tables[table_index[f]],
+            n,
+            m[f],
+            J1[f],
+            c_t[f],
+            c_n[f],
+            mu[f],
+            lam2[f],
+            lam3[f],
+            K_p[f],
+            K_d[f],
+            V[f],
+            m_total[f],
+            Kt[f],
+            G[f],
+            wall[f],
+            speed[f],
+            limit[f],
+            band[f],
+            t0,
+            dt,
+            n_steps,
+            record_every,
+            rec_y[f],
+            rec_u[f],
+            touching[f],
+            ref[f],
+            rec_r[f],
+            limited[f],
+        )
         status[f] = code
         fail_step[f] = at
         contacts[f] = count
 
 
-def _integrate_batch_parallel(y, times, tables, table_index, m, J1, c_t, c_n, mu, lam2,
-                              lam3, K_p, K_d, V, m_total, Kt, G, wall, speed, limit, band, t0,
-                              dt, n_steps, record_every, rec_y, rec_u, touching, ref, rec_r,
-                              limited, contacts, status, fail_step):
+def _integrate_batch_parallel(
+    y,
+    times,
+    tables,
+    table_index,
+    m,
+    J1,
+    c_t,
+    c_n,
+    mu,
+    lam2,
+    lam3,
+    K_p,
+    K_d,
+    V,
+    m_total,
+    Kt,
+    G,
+    wall,
+    speed,
+    limit,
+    band,
+    t0,
+    dt,
+    n_steps,
+    record_every,
+    rec_y,
+    rec_u,
+    touching,
+    ref,
+    rec_r,
+    limited,
+    contacts,
+    status,
+    fail_step,
+):
     n = m.shape[1]
     for f in prange(y.shape[0]):
         code, at, _, count = _integrate_one(
-            y[f], times, tables[table_index[f]], n, m[f], J1[f], c_t[f], c_n[f], mu[f],
-            lam2[f], lam3[f], K_p[f], K_d[f], V[f], m_total[f], Kt[f], G[f], wall[f],
-            speed[f], limit[f], band[f], t0, dt, n_steps, record_every, rec_y[f], rec_u[f],
-            touching[f], ref[f], rec_r[f], limited[f])
+            y[f],
+            times,
+            tables[table_index[f]],
+            n,
+            m[f],
+            J1[f],
+            c_t[f],
+            c_n[f],
+            mu[f],
+            lam2[f],
+            lam3[f],
+            K_p[f],
+            K_d[f],
+            V[f],
+            m_total[f],
+            Kt[f],
+            G[f],
+            wall[f],
+            speed[f],
+            limit[f],
+            band[f],
+            t0,
+            dt,
+            n_steps,
+            record_every,
+            rec_y[f],
+            rec_u[f],
+            touching[f],
+            ref[f],
+            rec_r[f],
+            limited[f],
+        )
         status[f] = code
         fail_step[f] = at
         contacts[f] = count
@@ -877,18 +1122,52 @@ def accelerations(y, u, P):
         H = np.empty((size, size))
         r = np.empty(size)
         tmp = [np.empty(n) for _ in range(9)]
-        _system(np.ascontiguousarray(y[f]), np.ascontiguousarray(u[f]), n, P['m'][f],
-                P['J1'][f], P['c_t'][f], P['c_n'][f], P['mu_n'][f], P['lambda2'][f],
-                P['lambda3'][f], P['current'][f], P['m_total'][f], P['Kt'][f], P['G'][f],
-                P['wall'][f], *tmp, np.empty((n, size)), H, r, False, np.empty(8 * n),
-                np.empty(8 * n), np.empty(8 * n), np.empty(n))
+        _system(
+            np.ascontiguousarray(y[f]),
+            np.ascontiguousarray(u[f]),
+            n,
+            P['m'][f],
+            P['J1'][f],
+            P['c_t'][f],
+            P['c_n'][f],
+            P['mu_n'][f],
+            P['lambda2'][f],
+            P['lambda3'][f],
+            P['current'][f],
+            P['m_total'][f],
+            P['Kt'][f],
+            P['G'][f],
+            P['wall'][f],
+            *tmp,
+            np.empty((n, size)),
+            H,
+            r,
+            False,
+            np.empty(8 * n),
+            np.empty(8 * n),
+            np.empty(8 * n),
+            np.empty(n),
+        )
         _ldlt(H, size)
         _ldlt_solve(H, r, out[f], size)
     return out
 
 
-def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
-              parallel=True, touching=None, reference=None, kernel=None):
+def integrate(
+    y,
+    times,
+    tables,
+    table_index,
+    P,
+    t0,
+    dt,
+    n_steps,
+    record_every,
+    parallel=True,
+    touching=None,
+    reference=None,
+    kernel=None,
+):
     """Integrate a batch in place; returns (records of y, records of u, status, fail_step,
     wall contacts, records of the servos' references, steps at the speed limit (N, n-1)).
 
@@ -909,7 +1188,7 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
     if touching is None:
         touching = np.zeros((N, n), dtype=np.int8)
     if reference is None:
-        reference = np.ascontiguousarray(y[:, :n - 1] - y[:, 1:n])
+        reference = np.ascontiguousarray(y[:, : n - 1] - y[:, 1:n])
     limited = np.zeros((N, n - 1), dtype=np.int64)
     contacts = np.zeros(N, dtype=np.int64)
     n_rec = n_steps // record_every + 1
@@ -919,15 +1198,47 @@ def integrate(y, times, tables, table_index, P, t0, dt, n_steps, record_every,
     status = np.zeros(N, dtype=np.int64)
     fail_step = np.zeros(N, dtype=np.int64)
     kernel = kernel_for(N, parallel, kernel)
-    fixed = (times, tables, table_index, P['m'], P['J1'], P['c_t'], P['c_n'], P['mu_n'],
-             P['lambda2'], P['lambda3'], P['K_p'], P['K_d'], P['current'], P['m_total'],
-             P['Kt'], P['G'], P['wall'], P['servo_speed'], P['servo_torque'],
-             P['servo_band'], float(t0), float(dt))
-    state = (y, rec_y, rec_u, touching, reference, rec_r, limited, contacts, status,
-             fail_step)
+    fixed = (
+        times,
+        tables,
+        table_index,
+        P['m'],
+        P['J1'],
+        P['c_t'],
+        P['c_n'],
+        P['mu_n'],
+        P['lambda2'],
+        P['lambda3'],
+        P['K_p'],
+        P['K_d'],
+        P['current'],
+        P['m_total'],
+        P['Kt'],
+        P['G'],
+        P['wall'],
+        P['servo_speed'],
+        P['servo_torque'],
+        P['servo_band'],
+        float(t0),
+        float(dt),
+    )
+    state = (y, rec_y, rec_u, touching, reference, rec_r, limited, contacts, status, fail_step)
     loop = _loaded(kernel, fixed, state)
-    loop(y, *fixed, int(n_steps), int(record_every), rec_y, rec_u, touching, reference,
-         rec_r, limited, contacts, status, fail_step)
+    loop(
+        y,
+        *fixed,
+        int(n_steps),
+        int(record_every),
+        rec_y,
+        rec_u,
+        touching,
+        reference,
+        rec_r,
+        limited,
+        contacts,
+        status,
+        fail_step,
+    )
     return rec_y, rec_u, status, fail_step, contacts, rec_r, limited
 
 
@@ -944,9 +1255,11 @@ COMPILED_NOTICE = 'numba kernels compiled'
 
 def compiling_notice(kernel):
     """The line to show before ``kernel``'s compile (see :data:`COMPILING_NOTICE`)."""
-    return (f"{COMPILING_NOTICE} ({kernel} loop): numba's cache does not hold them yet (a "
-            f'first start after an install or an edit); about {COMPILE_S[kernel]} s on a '
-            'quiet 2-core machine, longer on a busy one. Later starts load them in a second')
+    return (
+        f"{COMPILING_NOTICE} ({kernel} loop): numba's cache does not hold them yet (a "
+        f'first start after an install or an edit); about {COMPILE_S[kernel]} s on a '
+        'quiet 2-core machine, longer on a busy one. Later starts load them in a second'
+    )
 
 
 def kernel_for(n_fish, parallel=True, kernel=None):
@@ -954,7 +1267,7 @@ def kernel_for(n_fish, parallel=True, kernel=None):
     if kernel is None:
         kernel = 'parallel' if (parallel and n_fish > 1) else 'serial'
     if kernel not in KERNELS:
-        raise ModelError(f"kernel must be one of {', '.join(KERNELS)}, not {kernel!r}")
+        raise ModelError(f'kernel must be one of {", ".join(KERNELS)}, not {kernel!r}')
     return kernel
 
 
@@ -969,8 +1282,11 @@ def in_cache(kernel):
     """
     if numba is None:
         return None
-    disp = _integrate_batch_parallel if kernel_for(1, kernel=kernel) == 'parallel' else (
-        _integrate_batch_serial)
+    disp = (
+        _integrate_batch_parallel
+        if kernel_for(1, kernel=kernel) == 'parallel'
+        else (_integrate_batch_serial)
+    )
     try:
         cache = disp._cache
         index = cache._cache_file._load_index()
@@ -1016,8 +1332,7 @@ def _loaded(kernel, fixed, state):
                 cres = disp._cache.load_overload(sig, disp.targetctx)
             if cres is not None:
                 disp._cache_hits[sig] += 1
-                disp.targetctx.insert_user_function(cres.entry_point, cres.fndesc,
-                                                    [cres.library])
+                disp.targetctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
                 disp.add_overload(cres)
     except (AttributeError, TypeError):  # another numba's internals: compile as usual
         pass
@@ -1056,10 +1371,13 @@ def _compile_in_child(kernel):
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env = dict(os.environ, **{_PRIMING_ENV: '1'})
     env['PYTHONPATH'] = os.pathsep.join([root, *filter(None, [env.get('PYTHONPATH')])])
-    code = ('from fish_dynamics_sim.simulator import Simulator; from fish_dynamics_sim.model '
-            f'import FishModel; Simulator([FishModel()] * 2, kernel={kernel!r}).warm_up()')
-    return subprocess.Popen([sys.executable, '-c', code], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    code = (
+        'from fish_dynamics_sim.simulator import Simulator; from fish_dynamics_sim.model '
+        f'import FishModel; Simulator([FishModel()] * 2, kernel={kernel!r}).warm_up()'
+    )
+    return subprocess.Popen(
+        [sys.executable, '-c', code], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
 
 
 def fill_cache(kernels=KERNELS):
@@ -1079,14 +1397,18 @@ def main(argv=None):
     parser = argparse.ArgumentParser(
         prog='python -m fish_dynamics_sim.dynamics_numba',
         description="Compile the simulator's numba kernels into numba's on-disk cache, "
-                    'each in its own process at once.')
-    parser.add_argument('kernels', nargs='*', metavar='KERNEL',
-                        help=f'which kernels: {", ".join(KERNELS)} (default: all)')
+        'each in its own process at once.',
+    )
+    parser.add_argument(
+        'kernels',
+        nargs='*',
+        metavar='KERNEL',
+        help=f'which kernels: {", ".join(KERNELS)} (default: all)',
+    )
     args = parser.parse_args(argv)
     unknown = [k for k in args.kernels if k not in KERNELS]
     if unknown:
-        parser.error(f'unknown kernel {", ".join(unknown)}; the kernels are '
-                     f'{", ".join(KERNELS)}')
+        parser.error(f'unknown kernel {", ".join(unknown)}; the kernels are {", ".join(KERNELS)}')
     args.kernels = args.kernels or list(KERNELS)
     if numba is None:
         print('numba is not installed: nothing to compile (the numpy backend stands in)')
@@ -1096,8 +1418,10 @@ def main(argv=None):
     print(f'numba kernels {", ".join(codes)} in the cache ({time.monotonic() - start:.0f} s)')
     failed = [k for k, c in codes.items() if c]
     if failed:
-        print(f'could not compile {", ".join(failed)}: they compile on first use instead',
-              file=sys.stderr)
+        print(
+            f'could not compile {", ".join(failed)}: they compile on first use instead',
+            file=sys.stderr,
+        )
     return 0
 
 

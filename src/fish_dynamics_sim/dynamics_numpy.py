@@ -51,10 +51,34 @@ import numpy as np
 from fish_dynamics_sim.errors import ModelError
 
 #: Per-fish parameter arrays the kernels use (all in model order).
-PARAM_KEYS = ('m', 'J1', 'c_t', 'c_n', 'mu_n', 'lambda2', 'lambda3', 'K_p', 'K_d',
-              'current', 'm_total', 'Kt', 'G', 'l', 'skin', 'tank', 'walls_on', 'wall_k',
-              'wall_c', 'wall_mu', 'wall_v_slip', 'wall_eps', 'wall_reach', 'servo_speed',
-              'servo_torque', 'servo_band')
+PARAM_KEYS = (
+    'm',
+    'J1',
+    'c_t',
+    'c_n',
+    'mu_n',
+    'lambda2',
+    'lambda3',
+    'K_p',
+    'K_d',
+    'current',
+    'm_total',
+    'Kt',
+    'G',
+    'l',
+    'skin',
+    'tank',
+    'walls_on',
+    'wall_k',
+    'wall_c',
+    'wall_mu',
+    'wall_v_slip',
+    'wall_eps',
+    'wall_reach',
+    'servo_speed',
+    'servo_torque',
+    'servo_band',
+)
 #: The walls, in the order of a contact point's last index: inward normals N (x, y) and the
 #: wall's offset o, so that a point P is N . P + o inside the wall (o = the tank's length or
 #: width for the far walls, scaled by WALL_FAR).
@@ -95,14 +119,23 @@ def wall_table(P):
     length = np.where(off, np.inf, P['tank'][:, 0])
     width = np.where(off, np.inf, P['tank'][:, 1])
     reach = np.where(off, -np.inf, P['wall_reach'])
-    scalars = [P['walls_on'], length, width, reach, P['wall_k'], P['wall_c'], P['wall_mu'],
-               P['wall_v_slip'], P['wall_eps']]
+    scalars = [
+        P['walls_on'],
+        length,
+        width,
+        reach,
+        P['wall_k'],
+        P['wall_c'],
+        P['wall_mu'],
+        P['wall_v_slip'],
+        P['wall_eps'],
+    ]
     return np.ascontiguousarray(np.column_stack(scalars + [P['l'], P['skin']]))
 
 
 def split(y, n):
     """Views theta, p, theta', p' of a batch of states (N, 2n + 4)."""
-    return y[:, :n], y[:, n:n + 2], y[:, n + 2:2 * n + 2], y[:, 2 * n + 2:]
+    return y[:, :n], y[:, n : n + 2], y[:, n + 2 : 2 * n + 2], y[:, 2 * n + 2 :]
 
 
 def joint_torques(theta, dtheta, targets, P):
@@ -214,7 +247,7 @@ def near_walls(y, P):
     """(N,) True for a fish with walls whose CM is within its reach of a wall (only then can
     a contact exist)."""
     n = P['m'].shape[1]
-    p = y[:, n:n + 2]
+    p = y[:, n : n + 2]
     reach = P['wall_reach'][:, None]
     out = np.any((p < reach) | (p > P['tank'] - reach), axis=1)
     return out & (P['walls_on'] > 0)
@@ -321,14 +354,15 @@ def wall_jacobian(y, P, deep):
     vs2 = (P['wall_v_slip'] ** 2)[:, None, None, None]
     mu = P['wall_mu'][:, None, None, None]
     vt = pts['vt']
-    slope = mu * fn * vs2 / (vt ** 2 + vs2) ** 1.5
+    slope = mu * fn * vs2 / (vt**2 + vs2) ** 1.5
     A = Jn - (mu * vt / np.sqrt(vt * vt + vs2))[..., None] * Jt
     share = fade(deep, P['wall_eps'][:, None, None, None])
     k = P['wall_k'][:, None, None, None] * share
     cw = P['wall_c'][:, None, None, None] * share
     K = np.einsum('niewa,niew,niewb->nab', A, k, Jn)
-    C = (np.einsum('niewa,niew,niewb->nab', A, cw, Jn)
-         + np.einsum('niewa,niew,niewb->nab', Jt, slope, Jt))
+    C = np.einsum('niewa,niew,niewb->nab', A, cw, Jn) + np.einsum(
+        'niewa,niew,niewb->nab', Jt, slope, Jt
+    )
     return K, C
 
 
@@ -367,9 +401,14 @@ def system(y, u, P):
     H[:, n + 1, n + 1] += P['m_total']
 
     r = -np.einsum('nki,nk->ni', N, mu * cn)
-    r[:, :n] += (s * np.einsum('nji,nj->ni', Kt, fx) - c * np.einsum('nji,nj->ni', Kt, fy)
-                 - np.einsum('nij,nj->ni', G * sind, d2)
-                 + _dt_u(u) - P['lambda2'] * dtheta - P['lambda3'] * np.abs(dtheta) * dtheta)
+    r[:, :n] += (
+        s * np.einsum('nji,nj->ni', Kt, fx)
+        - c * np.einsum('nji,nj->ni', Kt, fy)
+        - np.einsum('nij,nj->ni', G * sind, d2)
+        + _dt_u(u)
+        - P['lambda2'] * dtheta
+        - P['lambda3'] * np.abs(dtheta) * dtheta
+    )
     if wall_torque is not None:
         r[:, :n] += wall_torque
     r[:, n] += fx.sum(axis=1) - np.einsum('ni,ni->n', P['m'], bx)
@@ -388,7 +427,7 @@ def derivative(y, targets, P):
     n = P['m'].shape[1]
     theta, _, dtheta, _ = split(y, n)
     u = joint_torques(theta, dtheta, targets, P)
-    return np.concatenate([y[:, n + 2:], accelerations(y, u, P)], axis=1)
+    return np.concatenate([y[:, n + 2 :], accelerations(y, u, P)], axis=1)
 
 
 def pd_matrices(P):
@@ -449,8 +488,15 @@ def ros2_step(y, targets0, targets1, P, dt, pd=None, info=None):
         y_new, y1 = _ros2_attempt(y, targets0, targets1, P, dt, pd_step, deep, gain)
         grew = False
         if active is not None:
-            more = [a | b | c for a, b, c in zip(active, pd_activity(y1, targets1, P),
-                                                 pd_activity(y_new, targets1, P), strict=True)]
+            more = [
+                a | b | c
+                for a, b, c in zip(
+                    active,
+                    pd_activity(y1, targets1, P),
+                    pd_activity(y_new, targets1, P),
+                    strict=True,
+                )
+            ]
             grew = any(np.any(m != a) for m, a in zip(more, active, strict=True))
             active = more
         near1, near2 = near_walls(y1, P), near_walls(y_new, P)
@@ -461,8 +507,9 @@ def ros2_step(y, targets0, targets1, P, dt, pd=None, info=None):
             break
         found = np.full(shape, -1.0) if deep is None else deep
         if np.any(near1):
-            found = np.maximum(found, np.where(near1[:, None, None, None],
-                                               wall_points(y1, P)['pen'], -1.0))
+            found = np.maximum(
+                found, np.where(near1[:, None, None, None], wall_points(y1, P)['pen'], -1.0)
+            )
         if pen_end is not None:
             found = np.maximum(found, np.where(near2[:, None, None, None], pen_end, -1.0))
         old = np.zeros(shape) if deep is None else fade(deep, eps)
@@ -543,15 +590,15 @@ def _ros2_attempt(y, targets0, targets1, P, dt, pd, deep, gain=None):
         kv = solve(rhs)
         return np.concatenate([Fq + g * kv, kv], axis=1)
 
-    F1q = y[:, n + 2:]
+    F1q = y[:, n + 2 :]
     k1 = stage(F1q, r0, 1.0)
     y1 = y + dt * k1
     theta1, _, dtheta1, _ = split(y1, n)
     u1 = joint_torques(theta1, dtheta1, targets1, P)
     H1, r1 = system(y1, u1, P)
     a1 = np.linalg.solve(H1, r1[..., None])[..., 0]
-    F2q = y1[:, n + 2:] - 2.0 * k1[:, :n + 2]
-    F2v = a1 - 2.0 * k1[:, n + 2:]
+    F2q = y1[:, n + 2 :] - 2.0 * k1[:, : n + 2]
+    F2v = a1 - 2.0 * k1[:, n + 2 :]
     k2 = stage(F2q, np.einsum('nij,nj->ni', H0, F2v), -1.0)
     return y + dt * (1.5 * k1 + 0.5 * k2), y1
 

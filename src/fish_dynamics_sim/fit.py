@@ -58,10 +58,15 @@ METRICS = {'mean_speed_m_s': 0.01, 'mean_yaw_rate_deg_s': 1.0, 'turning_radius_m
 #: Parameters that can be fitted: (lowest, highest) they may take, and the default bounds
 #: around the start as factors (start / f, start * f).
 FITTABLE = {
-    'C_f': (1e-4, 10.0), 'C_D': (1e-3, 100.0), 'C_M': (1e-3, 100.0), 'C_A': (1e-3, 100.0),
-    'K_p': (1e-2, 1e6), 'K_d': (1e-5, 1e4),
+    'C_f': (1e-4, 10.0),
+    'C_D': (1e-3, 100.0),
+    'C_M': (1e-3, 100.0),
+    'C_A': (1e-3, 100.0),
+    'K_p': (1e-2, 1e6),
+    'K_d': (1e-5, 1e4),
     # the servo model (off by default: a fit of one starts it within the bounds below)
-    'servo_max_speed_rad_s': (1e-2, 1e4), 'servo_max_torque_N_m': (1e-4, 1e4),
+    'servo_max_speed_rad_s': (1e-2, 1e4),
+    'servo_max_torque_N_m': (1e-4, 1e4),
     'servo_deadband_rad': (1e-5, 0.5),
 }
 #: Per-link body values (``FIELD.LINK``, e.g. ``mass_kg.tail``) and their valid ranges.
@@ -69,10 +74,17 @@ BODY_FITTABLE = {'mass_kg': (1e-5, 100.0), 'height_m': (1e-4, 1.0), 'width_m': (
 DEFAULT_BOUND_FACTOR = 10.0
 #: Default bounds of a parameter whose start is 0 (C_A is 0 in the paper's model: no
 #: bounds around 0 in log space).
-ZERO_START_BOUNDS = {'C_f': (1e-3, 1.0), 'C_D': (1e-2, 10.0), 'C_M': (1e-2, 10.0),
-                     'C_A': (1e-2, 10.0), 'K_p': (1.0, 1e4), 'K_d': (1e-3, 10.0),
-                     'servo_max_speed_rad_s': (1.0, 100.0), 'servo_max_torque_N_m': (0.01, 10.0),
-                     'servo_deadband_rad': (1e-4, 0.1)}
+ZERO_START_BOUNDS = {
+    'C_f': (1e-3, 1.0),
+    'C_D': (1e-2, 10.0),
+    'C_M': (1e-2, 10.0),
+    'C_A': (1e-2, 10.0),
+    'K_p': (1.0, 1e4),
+    'K_d': (1e-3, 10.0),
+    'servo_max_speed_rad_s': (1.0, 100.0),
+    'servo_max_torque_N_m': (0.01, 10.0),
+    'servo_deadband_rad': (1e-4, 0.1),
+}
 #: The relative residual given to each metric of a case the simulator could not finish
 #: (it went non-finite).
 INFEASIBLE = 10.0
@@ -84,7 +96,6 @@ POORLY_DETERMINED_FACTOR = 2.0
 #: CMA-ES's first step, as a fraction of each parameter's log range (a local search from
 #: the start: far from it the relative errors saturate into plateaus that mislead it).
 CMA_SIGMA0 = 0.1
-
 
 
 @dataclass
@@ -159,48 +170,70 @@ class FitResult:
                 s = math.inf
             value = float(self.fitted[i])
             poorly = not math.isfinite(s) or s > math.log(POORLY_DETERMINED_FACTOR)
-            params.append({
-                'name': p.name, 'lower': p.lo, 'upper': p.hi, 'start': float(self.start[i]),
-                'fitted': value,
-                # linearised 1-sigma, and the range exp(+-sigma) it stands for in log space
-                'uncertainty': value * s if math.isfinite(s) else None,
-                'relative_uncertainty': s if math.isfinite(s) else None,
-                'range_1sigma': ([value * math.exp(-s), value * math.exp(s)]
-                                 if math.isfinite(s) else None),
-                'poorly_determined': poorly,
-                'at_bound': bool(math.isclose(value, p.lo, rel_tol=1e-3)
-                                 or math.isclose(value, p.hi, rel_tol=1e-3)),
-            })
+            params.append(
+                {
+                    'name': p.name,
+                    'lower': p.lo,
+                    'upper': p.hi,
+                    'start': float(self.start[i]),
+                    'fitted': value,
+                    # linearised 1-sigma, and the range exp(+-sigma) it stands for in log space
+                    'uncertainty': value * s if math.isfinite(s) else None,
+                    'relative_uncertainty': s if math.isfinite(s) else None,
+                    'range_1sigma': (
+                        [value * math.exp(-s), value * math.exp(s)] if math.isfinite(s) else None
+                    ),
+                    'poorly_determined': poorly,
+                    'at_bound': bool(
+                        math.isclose(value, p.lo, rel_tol=1e-3)
+                        or math.isclose(value, p.hi, rel_tol=1e-3)
+                    ),
+                }
+            )
         names = [p.name for p in self.parameters]
-        corr = [[None if not math.isfinite(v) else round(float(v), 4) for v in row]
-                for row in self.correlation]
+        corr = [
+            [None if not math.isfinite(v) else round(float(v), 4) for v in row]
+            for row in self.correlation
+        ]
         measurements = []
         for c, b, a in zip(cases, self.before, self.after, strict=True):
-            measurements.append({
-                'label': c.label, 'weight': c.weight,
-                'measured': c.measured,
-                'simulated_before': {k: b.get(k) for k in c.measured},
-                'simulated_after': {k: a.get(k) for k in c.measured},
-            })
+            measurements.append(
+                {
+                    'label': c.label,
+                    'weight': c.weight,
+                    'measured': c.measured,
+                    'simulated_before': {k: b.get(k) for k in c.measured},
+                    'simulated_after': {k: a.get(k) for k in c.measured},
+                }
+            )
         return {
-            'method': self.method, 'parameters': params,
+            'method': self.method,
+            'parameters': params,
             'correlation': {'names': names, 'matrix': corr},
             'rms_relative_error_before': self.rms_before,
             'rms_relative_error_after': self.rms_after,
-            'evaluations': self.evaluations, 'fish_simulated': self.fish_simulated,
-            'wall_time_s': self.wall_time_s, 'interrupted': self.interrupted,
-            'infeasible': self.infeasible, 'infeasible_reasons': self.infeasible_reasons,
+            'evaluations': self.evaluations,
+            'fish_simulated': self.fish_simulated,
+            'wall_time_s': self.wall_time_s,
+            'interrupted': self.interrupted,
+            'infeasible': self.infeasible,
+            'infeasible_reasons': self.infeasible_reasons,
             'message': self.message,
             # every (parameters, case) that went non-finite during the search (a penalty of
             # INFEASIBLE per measured value; the search went on)
-            'infeasible_runs': {'count': len(self.infeasible_runs),
-                                'first': [{'parameters': p, 'case': c, 'reason': why}
-                                          for p, c, why in self.infeasible_runs[:20]]},
+            'infeasible_runs': {
+                'count': len(self.infeasible_runs),
+                'first': [
+                    {'parameters': p, 'case': c, 'reason': why}
+                    for p, c, why in self.infeasible_runs[:20]
+                ],
+            },
             'measurements': measurements,
         }
 
 
 # --- measurements --------------------------------------------------------------------------
+
 
 def _gait(text, where):
     try:
@@ -215,8 +248,9 @@ def _number(text, where, name, positive=False):
     except (TypeError, ValueError):
         raise FitError(f'{where}: {name} must be a number, received {text!r}') from None
     if not math.isfinite(value) or (positive and value <= 0):
-        raise FitError(f'{where}: {name} must be {"> 0" if positive else "finite"}, '
-                       f'received {text!r}')
+        raise FitError(
+            f'{where}: {name} must be {"> 0" if positive else "finite"}, received {text!r}'
+        )
     return value
 
 
@@ -235,12 +269,16 @@ def read_metrics_table(path, text=None):
     reader = csv.DictReader(io.StringIO(text))
     header = reader.fieldnames or []
     if not header:
-        raise FitError(f'{name}: empty; the first line names the columns: gait, frequency, '
-                       f'and any of {", ".join(METRICS)}')
+        raise FitError(
+            f'{name}: empty; the first line names the columns: gait, frequency, '
+            f'and any of {", ".join(METRICS)}'
+        )
     unknown = [c for c in header if c not in METRICS and c not in TABLE_COLUMNS]
     if unknown:
-        raise FitError(f'{name}, line 1: unknown column(s) {unknown}; valid: '
-                       f'{", ".join(TABLE_COLUMNS + tuple(METRICS))}')
+        raise FitError(
+            f'{name}, line 1: unknown column(s) {unknown}; valid: '
+            f'{", ".join(TABLE_COLUMNS + tuple(METRICS))}'
+        )
     for needed in ('gait', 'frequency'):
         if needed not in header:
             raise FitError(f'{name}, line 1: no {needed!r} column')
@@ -251,27 +289,33 @@ def read_metrics_table(path, text=None):
         line = reader.line_num
         where = f'{name}, line {line}'
         if None in row or any(v is None for v in row.values()):
-            raise FitError(f'{where}: {len(header)} columns expected (quote a YAML gait '
-                           'that holds commas)')
+            raise FitError(
+                f'{where}: {len(header)} columns expected (quote a YAML gait that holds commas)'
+            )
         freq = _number(row['frequency'], where, 'frequency', positive=True)
         gait = _gait(row['gait'], where).replace(frequency=freq)
         measured = {}
         for m in METRICS:
             cell = (row.get(m) or '').strip()
             if cell:
-                measured[m] = _number(cell, f'{where}, column {m}', m,
-                                      positive=m == 'turning_radius_m')
+                measured[m] = _number(
+                    cell, f'{where}, column {m}', m, positive=m == 'turning_radius_m'
+                )
         if not measured:
             raise FitError(f'{where}: no metric measured')
         weight = _number(row.get('weight') or 1.0, where, 'weight', positive=True)
-        duration = _number(row.get('duration_s') or DEFAULT_DURATION_S, where, 'duration_s',
-                           positive=True)
+        duration = _number(
+            row.get('duration_s') or DEFAULT_DURATION_S, where, 'duration_s', positive=True
+        )
         if duration < 4.0 * gait.period:
-            raise FitError(f'{where}: duration_s {duration:g} s is under four periods '
-                           f'({gait.period:g} s each): the last half would hold no cycle')
+            raise FitError(
+                f'{where}: duration_s {duration:g} s is under four periods '
+                f'({gait.period:g} s each): the last half would hold no cycle'
+            )
         label = (row.get('label') or '').strip() or f'{path}:{line}'
-        cases.append(Case(label, measured, gait=gait, duration=duration, period=gait.period,
-                          weight=weight))
+        cases.append(
+            Case(label, measured, gait=gait, duration=duration, period=gait.period, weight=weight)
+        )
     if not cases:
         raise FitError(f'{name}: no measurements below the header')
     return cases
@@ -293,19 +337,22 @@ def run_metrics(t, x, y, yaw, period, duration, contact_s=None, end=None):
     t, x, y = t[keep], np.asarray(x, float)[keep], np.asarray(y, float)[keep]
     heading = np.unwrap(np.asarray(yaw, float)[keep])
     start = t[0] + duration / 2
-    window = metrics_window(t, period, start=start, contact_s=contact_s,
-                            default=f'the last half of {duration:g} s')
+    window = metrics_window(
+        t, period, start=start, contact_s=contact_s, default=f'the last half of {duration:g} s'
+    )
     if window.empty:
         if window.first_wall_contact_s is not None:
             raise FitError(window.reason)
-        raise FitError(f'the analysed window holds no whole cycle of {period:g} s: run longer '
-                       f'(duration {duration:g} s, period {period:g} s)')
-    m = swimming_metrics(t, np.column_stack([x, y]), heading, period, window.start_s,
-                         window.end_s)
+        raise FitError(
+            f'the analysed window holds no whole cycle of {period:g} s: run longer '
+            f'(duration {duration:g} s, period {period:g} s)'
+        )
+    m = swimming_metrics(t, np.column_stack([x, y]), heading, period, window.start_s, window.end_s)
     return {**{k: m[k] for k in METRICS}, 'metrics_window': window.as_dict()}
 
 
 # --- parameters ----------------------------------------------------------------------------
+
 
 def parse_free(text, base_model, robot=None):
     """``NAME`` or ``NAME=LO:HI`` -> :class:`Parameter` (start from ``base_model``).
@@ -318,9 +365,11 @@ def parse_free(text, base_model, robot=None):
     name = name.strip()
     body = body_setting(name)
     if body is None and name not in FITTABLE:
-        raise FitError(f'--free {text!r}: {name!r} cannot be fitted; fittable: '
-                       f'{", ".join(FITTABLE)}, and per link '
-                       f'{", ".join(f + ".LINK" for f in BODY_FITTABLE)} (e.g. mass_kg.tail)')
+        raise FitError(
+            f'--free {text!r}: {name!r} cannot be fitted; fittable: '
+            f'{", ".join(FITTABLE)}, and per link '
+            f'{", ".join(f + ".LINK" for f in BODY_FITTABLE)} (e.g. mass_kg.tail)'
+        )
     if body is None:
         start = model_value(base_model, name)
         valid_lo, valid_hi = FITTABLE[name]
@@ -330,8 +379,7 @@ def parse_free(text, base_model, robot=None):
     if sep:
         lo, hi = parse_range(text, bounds, '--free', 'C_D=0.05:2', FitError)
         if lo < valid_lo or hi > valid_hi:
-            raise FitError(f'--free {text!r}: {name} must stay within '
-                           f'{valid_lo:g}:{valid_hi:g}')
+            raise FitError(f'--free {text!r}: {name} must stay within {valid_lo:g}:{valid_hi:g}')
     elif start <= 0:
         lo, hi = ZERO_START_BOUNDS[name]
     else:
@@ -348,10 +396,14 @@ def _link_value(model, robot, text, field, link):
 
     names = [item.name for item in (robot or PROTOTYPE).links]
     if link not in names or len(names) != model.body.n_links:
-        raise FitError(f'--free {text!r}: the robot has no link {link!r}; its links: '
-                       f'{", ".join(names)}')
-    arrays = {'mass_kg': model.body.masses_kg, 'height_m': model.body.height_m,
-              'width_m': model.body.width_m}
+        raise FitError(
+            f'--free {text!r}: the robot has no link {link!r}; its links: {", ".join(names)}'
+        )
+    arrays = {
+        'mass_kg': model.body.masses_kg,
+        'height_m': model.body.height_m,
+        'width_m': model.body.width_m,
+    }
     return float(arrays[field][names.index(link)])
 
 
@@ -368,14 +420,16 @@ def model_value(model, name):
 
 # --- evaluation ----------------------------------------------------------------------------
 
+
 class Evaluator:
     """The cases as one batch: ``metrics(values)`` simulates every case for each parameter
     set in ``values`` (S, P) in one batched run and returns S lists, one entry a case: its
     metrics (a dict), or None for a run not scored as a swim (its reason is kept in
     :attr:`infeasible`)."""
 
-    def __init__(self, cases, names, settings=None, robot=None, dt=DEFAULT_DT,
-                 backend='auto', runner=None):
+    def __init__(
+        self, cases, names, settings=None, robot=None, dt=DEFAULT_DT, backend='auto', runner=None
+    ):
         if not cases:
             raise FitError('no measurements to fit')
         self.cases, self.names = list(cases), list(names)
@@ -398,18 +452,30 @@ class Evaluator:
             if c.targets is not None:
                 t, table = c.targets
                 if table.shape[1] != base.n_joints:
-                    raise FitError(f'{c.label}: {table.shape[1]} joints recorded; the fish '
-                                   f'has {base.n_joints}')
-                tables.append(np.column_stack([np.interp(self.times, t, table[:, j])
-                                               for j in range(table.shape[1])]))
+                    raise FitError(
+                        f'{c.label}: {table.shape[1]} joints recorded; the fish '
+                        f'has {base.n_joints}'
+                    )
+                tables.append(
+                    np.column_stack(
+                        [np.interp(self.times, t, table[:, j]) for j in range(table.shape[1])]
+                    )
+                )
             else:
                 try:
-                    gt, table = gait_targets(c.gait, self.times[-1], DEFAULT_TARGET_RATE_HZ,
-                                             link_lengths=base.body.lengths_m[1:])
+                    gt, table = gait_targets(
+                        c.gait,
+                        self.times[-1],
+                        DEFAULT_TARGET_RATE_HZ,
+                        link_lengths=base.body.lengths_m[1:],
+                    )
                 except (TargetError, ValueError) as exc:
                     raise FitError(f'{c.label}: {exc}') from None
-                tables.append(np.column_stack([np.interp(self.times, gt, table[:, j])
-                                               for j in range(table.shape[1])]))
+                tables.append(
+                    np.column_stack(
+                        [np.interp(self.times, gt, table[:, j]) for j in range(table.shape[1])]
+                    )
+                )
         self.tables = np.stack(tables)
         self.poses = [c.pose for c in self.cases]
         self.evaluations = 0
@@ -434,13 +500,27 @@ class Evaluator:
         windows = [(c.period, c.duration, c.end_s) for _ in per_set for c in self.cases]
         if self._tables is None:
             self._tables = self.runner.share(self.tables)
-        jobs = [BatchJob(models=models[a:b], poses=poses[a:b], times=self.times,
-                         tables=self._tables, table_index=index[a:b], duration=self.duration,
-                         dt=self.dt, backend=self.backend, kernel=kernel_of(len(models)),
-                         record_dt=0.02, chunk_s=None, raise_on_error=False,
-                         catch_simulation_error=True, numba_threads=self.runner.numba_threads,
-                         reduce=case_metrics, reduce_args=(windows[a:b],))
-                for a, b in self.runner.split(len(models))]
+        jobs = [
+            BatchJob(
+                models=models[a:b],
+                poses=poses[a:b],
+                times=self.times,
+                tables=self._tables,
+                table_index=index[a:b],
+                duration=self.duration,
+                dt=self.dt,
+                backend=self.backend,
+                kernel=kernel_of(len(models)),
+                record_dt=0.02,
+                chunk_s=None,
+                raise_on_error=False,
+                catch_simulation_error=True,
+                numba_threads=self.runner.numba_threads,
+                reduce=case_metrics,
+                reduce_args=(windows[a:b],),
+            )
+            for a, b in self.runner.split(len(models))
+        ]
         parts = self.runner.map(simulate_batch, jobs)
         if any(isinstance(p, SimulationFailed) for p in parts):  # as the whole batch would
             flat = ['went non-finite'] * len(models)
@@ -450,14 +530,19 @@ class Evaluator:
         flat = [None if isinstance(m, str) else m for m in flat]
         self.evaluations += len(per_set)
         self.fish_simulated += len(models)
-        results = [flat[k * len(self.cases):(k + 1) * len(self.cases)]
-                   for k in range(len(per_set))]
+        results = [
+            flat[k * len(self.cases) : (k + 1) * len(self.cases)] for k in range(len(per_set))
+        ]
         for k in range(len(per_set)):
             for c, case in enumerate(self.cases):
                 if results[k][c] is None:
                     self.infeasible.append(
-                        (dict(zip(self.names, map(float, values[k]), strict=True)), case.label,
-                         reasons[k * len(self.cases) + c]))
+                        (
+                            dict(zip(self.names, map(float, values[k]), strict=True)),
+                            case.label,
+                            reasons[k * len(self.cases) + c],
+                        )
+                    )
         return results
 
 
@@ -479,8 +564,9 @@ def case_metrics(traj, windows):
             out.append(f'touched a wall at {contact:.2f} s')
             continue
         try:
-            out.append(run_metrics(traj.t, head[:, 0], head[:, 1], head[:, 2], period,
-                                   duration, end=end))
+            out.append(
+                run_metrics(traj.t, head[:, 0], head[:, 1], head[:, 2], period, duration, end=end)
+            )
         except FitError as exc:
             out.append(str(exc))
     return out
@@ -527,8 +613,20 @@ class _Tracker:
         return r, cost
 
 
-def fit(cases, free, settings=None, robot=None, method='lsq', max_evaluations=200,
-        dt=DEFAULT_DT, backend='auto', progress=None, seed=1, diff_step=0.01, runner=None):
+def fit(
+    cases,
+    free,
+    settings=None,
+    robot=None,
+    method='lsq',
+    max_evaluations=200,
+    dt=DEFAULT_DT,
+    backend='auto',
+    progress=None,
+    seed=1,
+    diff_step=0.01,
+    runner=None,
+):
     """Fit the ``free`` :class:`Parameter` list to the ``cases``.
 
     Args:
@@ -565,7 +663,7 @@ def fit(cases, free, settings=None, robot=None, method='lsq', max_evaluations=20
             progress(ev.evaluations, math.sqrt(tracker.best_cost / total))
         return out
 
-    (r0, _), = evaluate(z0[None, :])
+    ((r0, _),) = evaluate(z0[None, :])
     before = tracker.best_results
     interrupted, message = False, ''
     try:
@@ -582,14 +680,25 @@ def fit(cases, free, settings=None, robot=None, method='lsq', max_evaluations=20
     infeasible = [c.label for c, res in zip(cases, after, strict=True) if res is None]
     last_reason = {label: why for _, label, why in ev.infeasible}  # the latest run's
     return FitResult(
-        parameters=free, start=np.exp(z0), fitted=np.exp(z_best), sigma_log=sigma,
-        correlation=corr, before=[res or {} for res in before],
-        after=[res or {} for res in after], rms_before=rms(r0, cases),
-        rms_after=rms(r_after, cases), evaluations=ev.evaluations,
-        fish_simulated=ev.fish_simulated, wall_time_s=time.perf_counter() - started,
-        method=method, interrupted=interrupted, infeasible=infeasible, message=message,
+        parameters=free,
+        start=np.exp(z0),
+        fitted=np.exp(z_best),
+        sigma_log=sigma,
+        correlation=corr,
+        before=[res or {} for res in before],
+        after=[res or {} for res in after],
+        rms_before=rms(r0, cases),
+        rms_after=rms(r_after, cases),
+        evaluations=ev.evaluations,
+        fish_simulated=ev.fish_simulated,
+        wall_time_s=time.perf_counter() - started,
+        method=method,
+        interrupted=interrupted,
+        infeasible=infeasible,
+        message=message,
         infeasible_runs=list(ev.infeasible),
-        infeasible_reasons={label: last_reason.get(label) for label in infeasible})
+        infeasible_reasons={label: last_reason.get(label) for label in infeasible},
+    )
 
 
 def _jacobian(evaluate, z, r, lo, hi, h):
@@ -609,7 +718,7 @@ def _least_squares(evaluate, z0, lo, hi, max_evaluations, h, ev):
     def fun(z):
         if ev.evaluations >= max_evaluations:
             raise _Budget
-        (r, _), = evaluate(z[None, :])
+        ((r, _),) = evaluate(z[None, :])
         cache[z.tobytes()] = r
         return r
 
@@ -623,8 +732,17 @@ def _least_squares(evaluate, z0, lo, hi, max_evaluations, h, ev):
 
     z_start = np.clip(z0, lo, hi)
     try:
-        out = least_squares(fun, z_start, jac=jac, bounds=(lo, hi), method='trf',
-                            x_scale=1.0, xtol=1e-4, ftol=1e-6, gtol=1e-8)
+        out = least_squares(
+            fun,
+            z_start,
+            jac=jac,
+            bounds=(lo, hi),
+            method='trf',
+            x_scale=1.0,
+            xtol=1e-4,
+            ftol=1e-6,
+            gtol=1e-8,
+        )
         return f'least squares: {out.message}'
     except _Budget:
         return f'least squares: stopped at the budget of {max_evaluations} evaluations'
@@ -636,9 +754,18 @@ def _cmaes(evaluate, z0, lo, hi, max_evaluations, seed, ev):
     # search the unit box (each parameter's log range mapped onto 0..1)
     span = hi - lo
     u0 = (np.clip(z0, lo, hi) - lo) / span
-    es = cma.CMAEvolutionStrategy(u0, CMA_SIGMA0, {
-        'bounds': [0.0, 1.0], 'seed': seed, 'verbose': -9, 'maxfevals': max_evaluations,
-        'tolfun': 1e-8, 'tolx': 1e-5})
+    es = cma.CMAEvolutionStrategy(
+        u0,
+        CMA_SIGMA0,
+        {
+            'bounds': [0.0, 1.0],
+            'seed': seed,
+            'verbose': -9,
+            'maxfevals': max_evaluations,
+            'tolfun': 1e-8,
+            'tolx': 1e-5,
+        },
+    )
     while not es.stop():
         us = np.array(es.ask())
         costs = [cost for _, cost in evaluate(lo + us * span)]
@@ -653,7 +780,7 @@ class _Budget(Exception):
 
 
 def _uncertainty(evaluate, z, lo, hi, h, tracker):
-    (r, _), = evaluate(z[None, :])
+    ((r, _),) = evaluate(z[None, :])
     after = tracker.best_results if np.array_equal(tracker.best_z, z) else None
     J = _jacobian(evaluate, z, r, lo, hi, h)
     m, p = J.shape
@@ -687,12 +814,16 @@ def _uncertainty(evaluate, z, lo, hi, h, tracker):
 
 # --- outputs -------------------------------------------------------------------------------
 
+
 def model_yaml(result, settings=None):
     """The fitted model as a ROS parameter file for fish-sim (also ``fish simulate --model``):
     the fixed ``--set`` values and the fitted ones."""
     # typed as fish-sim declares them (walls is a bool there)
-    params = {k: (bool(v) if k == 'walls' else float(v)) for k, v in (settings or {}).items()
-              if not body_setting(k)}
+    params = {
+        k: (bool(v) if k == 'walls' else float(v))
+        for k, v in (settings or {}).items()
+        if not body_setting(k)
+    }
     for p, v in zip(result.parameters, result.fitted, strict=True):
         if not body_setting(p.name):  # per-link values go to the robot file (robot_yaml)
             params[p.name] = float(v)
@@ -702,8 +833,13 @@ def model_yaml(result, settings=None):
 def body_values(result, settings=None):
     """{FIELD.LINK: value} of the fixed and fitted per-link body values (empty: none)."""
     out = {k: float(v) for k, v in (settings or {}).items() if body_setting(k)}
-    out.update({p.name: float(v) for p, v in zip(result.parameters, result.fitted, strict=True)
-                if body_setting(p.name)})
+    out.update(
+        {
+            p.name: float(v)
+            for p, v in zip(result.parameters, result.fitted, strict=True)
+            if body_setting(p.name)
+        }
+    )
     return out
 
 
@@ -711,17 +847,27 @@ def robot_yaml(robot, values):
     """A robot file: ``robot`` with the per-link ``values`` ({FIELD.LINK: value}) in place
     of its own (``--robot FILE`` of every node and tool takes it)."""
     fitted = apply_body_settings(values, robot)
-    data = {'name': f'{fitted.name}_fitted',
-            'links': [{'name': link.name, 'length_m': link.length_m, 'mass_kg': link.mass_kg,
-                       'height_m': link.height_m, 'width_m': link.width_m}
-                      for link in fitted.links],
-            'joints': list(fitted.joints),
-            'markers': {'distance_m': fitted.markers.distance_m,
-                        'radius_m': fitted.markers.radius_m},
-            'tank': {'length_m': fitted.tank.length_m, 'width_m': fitted.tank.width_m}}
+    data = {
+        'name': f'{fitted.name}_fitted',
+        'links': [
+            {
+                'name': link.name,
+                'length_m': link.length_m,
+                'mass_kg': link.mass_kg,
+                'height_m': link.height_m,
+                'width_m': link.width_m,
+            }
+            for link in fitted.links
+        ],
+        'joints': list(fitted.joints),
+        'markers': {'distance_m': fitted.markers.distance_m, 'radius_m': fitted.markers.radius_m},
+        'tank': {'length_m': fitted.tank.length_m, 'width_m': fitted.tank.width_m},
+    }
     if fitted.body_markers.points:
-        data['body_markers'] = {'radius_m': fitted.body_markers.radius_m,
-                                'points': list(fitted.body_markers.points)}
+        data['body_markers'] = {
+            'radius_m': fitted.body_markers.radius_m,
+            'points': list(fitted.body_markers.points),
+        }
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
 
 
@@ -748,6 +894,5 @@ def read_model_file(path):
                     raise FitError(f'{path}: {k} must be a finite number, received {v!r}')
                 out[k] = float(v)
     if seen and not out:  # (empty: a fit of link values only, which are in robot.yaml)
-        raise FitError(f'{path}: no model parameter in it (known: '
-                       f'{", ".join(MODEL_PARAMETERS)})')
+        raise FitError(f'{path}: no model parameter in it (known: {", ".join(MODEL_PARAMETERS)})')
     return out

@@ -27,10 +27,17 @@ def joint_points_tank(traj, f=0):
     rear = np.stack([X - half * c, Y - half * s], axis=-1)[:, ::-1]
     rear_v = np.stack([dX + half * s * dtheta, dY - half * c * dtheta], axis=-1)[:, ::-1]
     nose = np.stack([X[:, -1] + half[-1] * c[:, -1], Y[:, -1] + half[-1] * s[:, -1]], axis=-1)
-    nose_v = np.stack([dX[:, -1] - half[-1] * s[:, -1] * dtheta[:, -1],
-                       dY[:, -1] + half[-1] * c[:, -1] * dtheta[:, -1]], axis=-1)
-    return (np.concatenate([nose[:, None], rear], axis=1),
-            np.concatenate([nose_v[:, None], rear_v], axis=1))
+    nose_v = np.stack(
+        [
+            dX[:, -1] - half[-1] * s[:, -1] * dtheta[:, -1],
+            dY[:, -1] + half[-1] * c[:, -1] * dtheta[:, -1],
+        ],
+        axis=-1,
+    )
+    return (
+        np.concatenate([nose[:, None], rear], axis=1),
+        np.concatenate([nose_v[:, None], rear_v], axis=1),
+    )
 
 
 def to_body(position, velocity, head_pose, head_twist):
@@ -63,9 +70,21 @@ def run_kinematics(traj, robot, points, f=0):
     bp, bv = to_body(jp, jv, pose, twist)
     s, pos, vel = midline(bp, bv, robot, points)
     _, tpos, tvel = midline(jp, jv, robot, points)
-    return {'t': traj.t, 's': s, 'position': pos, 'velocity': vel, 'joint_position': bp,
-            'joint_velocity': bv, 'joint_targets': traj.joint_references()[f],
-            'joint_angles': traj.joint_angles()[f], 'outline': outline(bp, robot),
-            'tank_position': tpos, 'tank_velocity': tvel, 'tank_joint_position': jp,
-            'tank_joint_velocity': jv, 'tank_outline': outline(jp, robot),
-            'head_pose': pose, 'head_twist': twist}
+    return {
+        't': traj.t,
+        's': s,
+        'position': pos,
+        'velocity': vel,
+        'joint_position': bp,
+        'joint_velocity': bv,
+        'joint_targets': traj.joint_references()[f],
+        'joint_angles': traj.joint_angles()[f],
+        'outline': outline(bp, robot),
+        'tank_position': tpos,
+        'tank_velocity': tvel,
+        'tank_joint_position': jp,
+        'tank_joint_velocity': jv,
+        'tank_outline': outline(jp, robot),
+        'head_pose': pose,
+        'head_twist': twist,
+    }

@@ -47,7 +47,6 @@ WALL_SLIP_M_S = 0.01
 WALL_EPS_M = 1.0e-4
 
 
-
 def _tuple(values):
     return tuple(float(v) for v in np.atleast_1d(np.asarray(values, dtype=float)))
 
@@ -173,24 +172,36 @@ class Walls:
 
     def __post_init__(self):
         walls = self.walls
-        if isinstance(walls, (int, float, np.integer, np.floating)) and not isinstance(
-                walls, bool) and walls in (0, 1):
+        if (
+            isinstance(walls, (int, float, np.integer, np.floating))
+            and not isinstance(walls, bool)
+            and walls in (0, 1)
+        ):
             walls = bool(walls)
         if not isinstance(walls, (bool, np.bool_)):
             raise ModelError(f'walls must be true or false (1 or 0), received {walls!r}')
         object.__setattr__(self, 'walls', bool(walls))
-        for name, low in (('tank_length_m', 0.0), ('tank_width_m', 0.0),
-                          ('wall_stiffness_N_m', 0.0), ('wall_damping_N_s_m', None),
-                          ('wall_friction', None), ('wall_slip_m_s', 0.0),
-                          ('wall_eps_m', 0.0)):
+        for name, low in (
+            ('tank_length_m', 0.0),
+            ('tank_width_m', 0.0),
+            ('wall_stiffness_N_m', 0.0),
+            ('wall_damping_N_s_m', None),
+            ('wall_friction', None),
+            ('wall_slip_m_s', 0.0),
+            ('wall_eps_m', 0.0),
+        ):
             value = float(getattr(self, name))
             if not np.isfinite(value) or (value <= low if low is not None else value < 0):
-                raise ModelError(f'{name} must be finite and {">" if low is not None else ">="}'
-                                 f' 0, received {value}')
+                raise ModelError(
+                    f'{name} must be finite and {">" if low is not None else ">="}'
+                    f' 0, received {value}'
+                )
             object.__setattr__(self, name, value)
         if self.wall_friction > 1:
-            raise ModelError(f'wall_friction must be <= 1 (a friction that strong can jam a '
-                             f'link against a wall), received {self.wall_friction}')
+            raise ModelError(
+                f'wall_friction must be <= 1 (a friction that strong can jam a '
+                f'link against a wall), received {self.wall_friction}'
+            )
 
     @classmethod
     def from_robot(cls, robot, walls=True):
@@ -233,16 +244,21 @@ class Servos:
             try:
                 values = np.atleast_1d(np.asarray(raw, dtype=float))
             except (TypeError, ValueError):
-                raise ModelError(f'{f.name} must be a number or one number per joint, '
-                                 f'received {raw!r}') from None
+                raise ModelError(
+                    f'{f.name} must be a number or one number per joint, received {raw!r}'
+                ) from None
             finite_only = f.name == 'deadband_rad'
             bad = np.isnan(values) | (values < 0) | (finite_only & np.isinf(values))
             if values.ndim != 1 or values.size == 0 or np.any(bad):
                 limits = 'finite and >= 0' if finite_only else '>= 0 (0 or inf: off)'
-                raise ModelError(f'{f.name} must be {limits}, per joint or one for all; '
-                                 f'received {raw!r}')
-            object.__setattr__(self, f.name, float(values[0]) if np.ndim(raw) == 0
-                               else tuple(float(v) for v in values))
+                raise ModelError(
+                    f'{f.name} must be {limits}, per joint or one for all; received {raw!r}'
+                )
+            object.__setattr__(
+                self,
+                f.name,
+                float(values[0]) if np.ndim(raw) == 0 else tuple(float(v) for v in values),
+            )
 
     @property
     def on(self):
@@ -256,8 +272,10 @@ class Servos:
         for f in fields(self):
             values = np.asarray(getattr(self, f.name), dtype=float)
             if values.ndim == 1 and values.size not in (1, n_joints):
-                raise ModelError(f'{f.name} has {values.size} values for {n_joints} joints: '
-                                 'give one for all joints or one per joint, head to tail')
+                raise ModelError(
+                    f'{f.name} has {values.size} values for {n_joints} joints: '
+                    'give one for all joints or one per joint, head to tail'
+                )
             values = np.broadcast_to(values.reshape(-1), (n_joints,)).copy()
             if f.name != 'deadband_rad':
                 values[values == 0] = math.inf
@@ -330,9 +348,9 @@ class FishModel:
             'c_t': 0.5 * rho * pi * fl.C_f * (a + b) / 2.0 * 2.0 * half,
             'c_n': 0.5 * rho * fl.C_D * 2.0 * a * 2.0 * half,
             'mu_n': rho * pi * fl.C_A * a * a * 2.0 * half,
-            'lambda1': rho * pi * fl.C_M * (a * a - b * b) ** 2 * half ** 3 / 12.0,
-            'lambda2': rho * pi * fl.C_f * (a + b) * half ** 3 / 6.0,
-            'lambda3': rho * pi * fl.C_f * (a + b) * half ** 4 / 8.0,
+            'lambda1': rho * pi * fl.C_M * (a * a - b * b) ** 2 * half**3 / 12.0,
+            'lambda2': rho * pi * fl.C_f * (a + b) * half**3 / 6.0,
+            'lambda3': rho * pi * fl.C_f * (a + b) * half**4 / 8.0,
             'current': np.array(fl.current_m_s),
         }
         D = np.zeros((n - 1, n))
@@ -348,11 +366,16 @@ class FishModel:
         derived.update(K_p=K_p, K_d=K_d)
         w = self.walls
         derived.update(
-            skin=b, tank=np.array([w.tank_length_m, w.tank_width_m]),
+            skin=b,
+            tank=np.array([w.tank_length_m, w.tank_width_m]),
             wall_reach=float(np.max(np.abs(Kt).sum(axis=1) + half + b)),
-            walls_on=1.0 if w.walls else 0.0, wall_k=w.wall_stiffness_N_m,
-            wall_c=w.wall_damping_N_s_m, wall_mu=w.wall_friction, wall_v_slip=w.wall_slip_m_s,
-            wall_eps=w.wall_eps_m)
+            walls_on=1.0 if w.walls else 0.0,
+            wall_k=w.wall_stiffness_N_m,
+            wall_c=w.wall_damping_N_s_m,
+            wall_mu=w.wall_friction,
+            wall_v_slip=w.wall_slip_m_s,
+            wall_eps=w.wall_eps_m,
+        )
         speed, torque, band = self.servos.limits(n - 1)
         derived.update(servo_speed=speed, servo_torque=torque, servo_band=band)
         for key, value in derived.items():
@@ -420,16 +443,20 @@ def model_fields():
 
 #: Scalar model parameters that `--set` and `--vary` accept, with their meaning.
 MODEL_PARAMETERS = {
-    'C_f': 'tangential drag coefficient', 'C_D': 'normal drag coefficient',
-    'C_M': 'added inertia coefficient', 'C_A': 'normal added-mass coefficient',
-    'rho': 'water density, kg/m^3', 'K_p': 'PD stiffness, N m/rad (all joints)',
-    'K_d': 'PD damping, N m s/rad (all joints)', 'current_x': 'current along tank x, m/s',
+    'C_f': 'tangential drag coefficient',
+    'C_D': 'normal drag coefficient',
+    'C_M': 'added inertia coefficient',
+    'C_A': 'normal added-mass coefficient',
+    'rho': 'water density, kg/m^3',
+    'K_p': 'PD stiffness, N m/rad (all joints)',
+    'K_d': 'PD damping, N m s/rad (all joints)',
+    'current_x': 'current along tank x, m/s',
     'current_y': 'current along tank y, m/s',
     'walls': "1 or true: the tank's walls stop the fish (default); 0 or false: open water",
     'tank_length': "the walls' extent along tank x, m (default: the robot's tank)",
     'tank_width': "the walls' extent along tank y, m (default: the robot's tank)",
     'servo_max_speed_rad_s': "every joint's servo speed limit, rad/s (0: off, the default; "
-                             'a hobby servo at 0.1 s per 60 degrees: 10.5)',
+    'a hobby servo at 0.1 s per 60 degrees: 10.5)',
     'servo_max_torque_N_m': "every joint's servo torque limit, N m (0: off, the default)",
     'servo_deadband_rad': "every joint's servo deadband, rad (0: off, the default)",
 }
@@ -438,8 +465,11 @@ MODEL_PARAMETERS = {
 #: (Lengths stay the robot file's: they shape the gait's joint targets too.)
 BODY_FIELDS = ('mass_kg', 'height_m', 'width_m')
 #: The servo parameters of `--set` and `--vary`: name -> field of model.Servos.
-SERVO_PARAMETERS = {'servo_max_speed_rad_s': 'max_speed_rad_s',
-                    'servo_max_torque_N_m': 'max_torque_N_m', 'servo_deadband_rad': 'deadband_rad'}
+SERVO_PARAMETERS = {
+    'servo_max_speed_rad_s': 'max_speed_rad_s',
+    'servo_max_torque_N_m': 'max_torque_N_m',
+    'servo_deadband_rad': 'deadband_rad',
+}
 
 
 def body_setting(name):
@@ -460,8 +490,10 @@ def apply_body_settings(settings, robot=None):
         field, link = key
         names = [item.name for item in robot.links]
         if link not in names:
-            raise OfflineError(f'{name}: the robot {robot.name!r} has no link {link!r}; its '
-                               f'links: {", ".join(names)}')
+            raise OfflineError(
+                f'{name}: the robot {robot.name!r} has no link {link!r}; its '
+                f'links: {", ".join(names)}'
+            )
         value = float(value)
         if not (math.isfinite(value) and value > 0):
             raise OfflineError(f'{name} must be finite and > 0, received {value:g}')
@@ -479,9 +511,11 @@ def build_model(settings=None, robot=None):
     settings = dict(settings or {})
     unknown = sorted(k for k in set(settings) - set(MODEL_PARAMETERS) if not body_setting(k))
     if unknown:
-        raise OfflineError(f'unknown model parameter(s) {unknown}; known: '
-                           f'{", ".join(MODEL_PARAMETERS)}, and per link '
-                           f'{", ".join(f + ".LINK" for f in BODY_FIELDS)} (e.g. mass_kg.tail)')
+        raise OfflineError(
+            f'unknown model parameter(s) {unknown}; known: '
+            f'{", ".join(MODEL_PARAMETERS)}, and per link '
+            f'{", ".join(f + ".LINK" for f in BODY_FIELDS)} (e.g. mass_kg.tail)'
+        )
     if any(body_setting(k) for k in settings):
         robot = apply_body_settings(settings, robot)
         settings = {k: v for k, v in settings.items() if not body_setting(k)}
@@ -493,10 +527,13 @@ def build_model(settings=None, robot=None):
             Body.from_robot(robot) if robot is not None else Body(),
             Fluid(current_m_s=current, **{k: v for k, v in settings.items() if k in fluid_keys}),
             JointControl(**{k: v for k, v in settings.items() if k in ('K_p', 'K_d')}),
-            Walls(settings.get('walls', True),
-                  settings.get('tank_length', tank.tank_length_m),
-                  settings.get('tank_width', tank.tank_width_m)),
-            _servos(settings))
+            Walls(
+                settings.get('walls', True),
+                settings.get('tank_length', tank.tank_length_m),
+                settings.get('tank_width', tank.tank_width_m),
+            ),
+            _servos(settings),
+        )
     except ModelError as exc:
         raise OfflineError(str(exc)) from None
 
@@ -504,8 +541,9 @@ def build_model(settings=None, robot=None):
 def _servos(settings):
     """The Servos of the ``servo_*`` settings; an error names the setting as it was given."""
     try:
-        return Servos(**{attr: settings[name] for name, attr in SERVO_PARAMETERS.items()
-                         if name in settings})
+        return Servos(
+            **{attr: settings[name] for name, attr in SERVO_PARAMETERS.items() if name in settings}
+        )
     except ModelError as exc:
         text = str(exc)
         for name, attr in SERVO_PARAMETERS.items():

@@ -59,10 +59,16 @@ CAMERA_RESTARTS = 5
 ROBOT_PARAMETERS = {
     'lengths_m': (lambda r: r.lengths_m, 'full link lengths, head first [m]', None),
     'masses_kg': (lambda r: r.masses_kg, 'link masses, head first [kg]', None),
-    'height_m': (lambda r: r.height_m,
-                 'ellipse semi-axis a normal to the swimming plane, per link [m]', None),
-    'width_m': (lambda r: r.width_m,
-                'ellipse semi-axis b in the swimming plane, per link [m]', None),
+    'height_m': (
+        lambda r: r.height_m,
+        'ellipse semi-axis a normal to the swimming plane, per link [m]',
+        None,
+    ),
+    'width_m': (
+        lambda r: r.width_m,
+        'ellipse semi-axis b in the swimming plane, per link [m]',
+        None,
+    ),
 }
 
 #: name -> (default, description, range or None); all read-only: set them at start-up.
@@ -72,47 +78,93 @@ PARAMETERS = {
     'C_M': (1.0, 'added inertia coefficient of the fluid torque (eq. 35)', _range(0, 100)),
     'C_A': (0.0, 'normal added-mass coefficient (eq. 40)', _range(0, 100)),
     'rho': (1000.0, 'water density [kg/m^3]', _range(0, 1e5)),
-    'current_x': (0.0, 'constant current along tank x [m/s] (settable at run time)',
-                  _range(-10, 10)),
-    'current_y': (0.0, 'constant current along tank y [m/s] (settable at run time)',
-                  _range(-10, 10)),
+    'current_x': (
+        0.0,
+        'constant current along tank x [m/s] (settable at run time)',
+        _range(-10, 10),
+    ),
+    'current_y': (
+        0.0,
+        'constant current along tank y [m/s] (settable at run time)',
+        _range(-10, 10),
+    ),
     'K_p': (100.0, 'PD stiffness of every joint (eq. 47) [N m/rad]', _range(0, 1e6)),
     'K_d': (0.1, 'PD damping of every joint (eq. 47) [N m s/rad]', _range(0, 1e4)),
     'dt': (DEFAULT_DT, 'integration step [s]', _range(1e-5, 0.01)),
-    'real_time_factor': (1.0, 'simulated seconds per wall second; /clock is published '
-                              'when it is not 1', _range(0.01, 1000)),
+    'real_time_factor': (
+        1.0,
+        'simulated seconds per wall second; /clock is published when it is not 1',
+        _range(0.01, 1000),
+    ),
     'publish_clock': (False, 'publish /clock even at real time', None),
-    'publish_rate': (50.0, 'rate of joint_states and odom in simulated time [Hz]',
-                     _range(1, 1000)),
-    'initial_x': (DEFAULT_POSE[0], "initial x of fish_head in tank [m] (default: the robot's "
-                                   'tank centre)', _range(-100, 100)),
-    'initial_y': (DEFAULT_POSE[1], "initial y of fish_head in tank [m] (default: the robot's "
-                                   'tank centre)', _range(-100, 100)),
-    'initial_yaw': (DEFAULT_POSE[2], 'initial heading of fish_head in tank [rad] (+x)',
-                    _range(-10, 10)),
-    'walls': (True, "the tank's walls stop every link (a contact force with friction along "
-                    'the wall, see the docs); false: open water, the model without walls',
-              None),
-    'tank_length': (PROTOTYPE.tank.length_m, "the walls' extent along tank x, from the origin "
-                                             "[m] (default: the robot's tank)", _range(0.1, 100)),
-    'tank_width': (PROTOTYPE.tank.width_m, "the walls' extent along tank y, from the origin [m] "
-                                           "(default: the robot's tank)", _range(0.1, 100)),
+    'publish_rate': (
+        50.0,
+        'rate of joint_states and odom in simulated time [Hz]',
+        _range(1, 1000),
+    ),
+    'initial_x': (
+        DEFAULT_POSE[0],
+        "initial x of fish_head in tank [m] (default: the robot's tank centre)",
+        _range(-100, 100),
+    ),
+    'initial_y': (
+        DEFAULT_POSE[1],
+        "initial y of fish_head in tank [m] (default: the robot's tank centre)",
+        _range(-100, 100),
+    ),
+    'initial_yaw': (
+        DEFAULT_POSE[2],
+        'initial heading of fish_head in tank [rad] (+x)',
+        _range(-10, 10),
+    ),
+    'walls': (
+        True,
+        "the tank's walls stop every link (a contact force with friction along "
+        'the wall, see the docs); false: open water, the model without walls',
+        None,
+    ),
+    'tank_length': (
+        PROTOTYPE.tank.length_m,
+        "the walls' extent along tank x, from the origin [m] (default: the robot's tank)",
+        _range(0.1, 100),
+    ),
+    'tank_width': (
+        PROTOTYPE.tank.width_m,
+        "the walls' extent along tank y, from the origin [m] (default: the robot's tank)",
+        _range(0.1, 100),
+    ),
     'servo_max_speed_rad_s': (
-        0.0, "every joint servo's speed limit: its commanded position follows the target at "
-             'most this fast, so a fast beat loses amplitude [rad/s] (0: off; a hobby servo '
-             'at 0.1 s per 60 degrees: 10.5)', _range(0, 1e4)),
-    'servo_max_torque_N_m': (0.0, "every joint servo's torque limit: the PD torque is clipped "
-                                  'to it [N m] (0: off)', _range(0, 1e4)),
-    'servo_deadband_rad': (0.0, "every joint servo's deadband: a position error inside it "
-                                'gives no torque [rad] (0: off)', _range(0, 0.5)),
+        0.0,
+        "every joint servo's speed limit: its commanded position follows the target at "
+        'most this fast, so a fast beat loses amplitude [rad/s] (0: off; a hobby servo '
+        'at 0.1 s per 60 degrees: 10.5)',
+        _range(0, 1e4),
+    ),
+    'servo_max_torque_N_m': (
+        0.0,
+        "every joint servo's torque limit: the PD torque is clipped to it [N m] (0: off)",
+        _range(0, 1e4),
+    ),
+    'servo_deadband_rad': (
+        0.0,
+        "every joint servo's deadband: a position error inside it gives no torque [rad] (0: off)",
+        _range(0, 0.5),
+    ),
     'backend': ('auto', 'integrator backend: auto, numba or numpy', None),
     'target_interpolation': (
-        'linear', 'how targets move between messages: linear (ramp from the last target to '
-                  'the new one over one message interval: the continuous model, one '
-                  'interval late) or hold (steps, as a bare servo board; at 50 Hz the '
-                  'jerky tail adds about 30 % to the cruising speed)', None),
-    'camera_rate': (0.0, 'virtual overhead camera frames per simulated second on '
-                         '/camera/image_raw; 0: no camera [Hz]', _range(0, 240)),
+        'linear',
+        'how targets move between messages: linear (ramp from the last target to '
+        'the new one over one message interval: the continuous model, one '
+        'interval late) or hold (steps, as a bare servo board; at 50 Hz the '
+        'jerky tail adds about 30 % to the cruising speed)',
+        None,
+    ),
+    'camera_rate': (
+        0.0,
+        'virtual overhead camera frames per simulated second on '
+        '/camera/image_raw; 0: no camera [Hz]',
+        _range(0, 240),
+    ),
     # the rest of the camera: the camera process's own parameters, passed on to it
     **{name: spec for name, spec in CAMERA_PARAMETERS.items() if name != 'camera_rate'},
 }
@@ -131,18 +183,29 @@ class SimNode(FishNode):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
         self.robot, _ = declare_robot(self, ROBOT_PARAMETERS)
         tank = self.robot.tank
-        defaults = {'initial_x': tank.centre[0], 'initial_y': tank.centre[1],
-                    'tank_length': tank.length_m, 'tank_width': tank.width_m}
-        p = declare_read_only(self, {name: (defaults.get(name, default), text, extras)
-                                     for name, (default, text, extras) in PARAMETERS.items()},
-                              writable=CURRENT)
+        defaults = {
+            'initial_x': tank.centre[0],
+            'initial_y': tank.centre[1],
+            'tank_length': tank.length_m,
+            'tank_width': tank.width_m,
+        }
+        p = declare_read_only(
+            self,
+            {
+                name: (defaults.get(name, default), text, extras)
+                for name, (default, text, extras) in PARAMETERS.items()
+            },
+            writable=CURRENT,
+        )
         model = FishModel(
             Body.from_robot(self.robot),
-            Fluid(p['C_f'], p['C_D'], p['C_M'], p['C_A'], p['rho'],
-                  (p['current_x'], p['current_y'])),
+            Fluid(
+                p['C_f'], p['C_D'], p['C_M'], p['C_A'], p['rho'], (p['current_x'], p['current_y'])
+            ),
             JointControl(p['K_p'], p['K_d']),
             Walls(p['walls'], p['tank_length'], p['tank_width']),
-            servos_from_parameters(p))
+            servos_from_parameters(p),
+        )
         self.walls = model.walls
         self.servos = model.servos
         self.pose = (p['initial_x'], p['initial_y'], p['initial_yaw'])
@@ -152,14 +215,16 @@ class SimNode(FishNode):
         self.camera_process = None
         if p['camera_rate'] > 0:
             camera_from_parameters(p, self.robot)  # a bad camera parameter stops us here
-            self._camera_args = _camera_arguments(p, self.get_namespace(),
-                                                  self.get_parameter('robot').value)
+            self._camera_args = _camera_arguments(
+                p, self.get_namespace(), self.get_parameter('robot').value
+            )
         self.joint_names = list(self.robot.joints)
         self.targets = np.zeros(model.n_joints)
         if p['target_interpolation'] not in ('linear', 'hold'):
             raise SimulationError(
                 f"target_interpolation must be 'linear' or 'hold', received "
-                f"{p['target_interpolation']!r}")
+                f'{p["target_interpolation"]!r}'
+            )
         self.interpolate = p['target_interpolation'] == 'linear'
         self.ramp = TargetRamp(model.n_joints)
         self.rtf = p['real_time_factor']
@@ -172,8 +237,14 @@ class SimNode(FishNode):
         self.refusals = Refusals()
         self._last_target_wall = None
         self._wall_start = time.monotonic()
-        self.pacer = Pacer(self._wall_start, self.get_clock().now().nanoseconds, self.sim.time,
-                           self.rtf, self.sim_per_tick, sim_clock=self.use_clock)
+        self.pacer = Pacer(
+            self._wall_start,
+            self.get_clock().now().nanoseconds,
+            self.sim.time,
+            self.rtf,
+            self.sim_per_tick,
+            sim_clock=self.use_clock,
+        )
         self._error = ''
         self.estop = False
         self._ignored_in_estop = 0
@@ -183,12 +254,16 @@ class SimNode(FishNode):
         self.pub_states = qos.publisher(self, contract.TOPIC_JOINT_STATES)
         self.pub_odom = qos.publisher(self, contract.TOPIC_ODOM)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
-        self.pub_clock = (qos.publisher(self, contract.TOPIC_CLOCK)
-                          if self.use_clock else None)
-        self.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, self._on_targets,
-                                 qos.for_topic(contract.TOPIC_JOINT_TARGETS))
-        self.create_subscription(Bool, contract.TOPIC_ESTOP, self._on_estop,
-                                 qos.for_topic(contract.TOPIC_ESTOP))
+        self.pub_clock = qos.publisher(self, contract.TOPIC_CLOCK) if self.use_clock else None
+        self.create_subscription(
+            JointState,
+            contract.TOPIC_JOINT_TARGETS,
+            self._on_targets,
+            qos.for_topic(contract.TOPIC_JOINT_TARGETS),
+        )
+        self.create_subscription(
+            Bool, contract.TOPIC_ESTOP, self._on_estop, qos.for_topic(contract.TOPIC_ESTOP)
+        )
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_timer(wall_period, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -198,11 +273,18 @@ class SimNode(FishNode):
         self.get_logger().info(
             f'sim up: {model.n} links, dt {self.sim.dt * 1e3:g} ms ({self.sim.backend}), '
             f'real_time_factor {self.rtf:g}, fish_head at {self.pose}, '
-            + (f'walls of a {self.walls.tank_length_m:g} x {self.walls.tank_width_m:g} m tank'
-               if self.walls.walls else 'no walls')
+            + (
+                f'walls of a {self.walls.tank_length_m:g} x {self.walls.tank_width_m:g} m tank'
+                if self.walls.walls
+                else 'no walls'
+            )
             + f'; servos: {self.servos.describe()}'
-            + (f'; virtual camera at {p["camera_rate"]:g} Hz in process '
-               f'{self.camera_process.pid}' if self.camera_process else ''))
+            + (
+                f'; virtual camera at {p["camera_rate"]:g} Hz in process {self.camera_process.pid}'
+                if self.camera_process
+                else ''
+            )
+        )
 
     def destroy_node(self):
         proc, self.camera_process = self.camera_process, None
@@ -232,11 +314,13 @@ class SimNode(FishNode):
             positions, _, _ = convert.joint_state_arrays(msg, self.joint_names)
         except FishMsgsError as exc:
             self.refusals.note(exc)
-            self.get_logger().warn(f'joint targets refused, holding the last: {exc}',
-                                   throttle_duration_sec=2.0)
+            self.get_logger().warn(
+                f'joint targets refused, holding the last: {exc}', throttle_duration_sec=2.0
+            )
             return
-        sent = self.pacer.sent_time(convert.time_seconds(msg.header.stamp), self.sim.time,
-                                    time.monotonic())
+        sent = self.pacer.sent_time(
+            convert.time_seconds(msg.header.stamp), self.sim.time, time.monotonic()
+        )
         self.ramp.add(self.sim.time if sent is None else sent, positions, now=self.sim.time)
         self.targets = positions
         self._targets_received += 1
@@ -259,8 +343,10 @@ class SimNode(FishNode):
         self.get_logger().info(dynamics_numba.compiling_notice(kernel))
         start = time.monotonic()
         self.sim.warm_up()
-        self.get_logger().info(f'{dynamics_numba.COMPILED_NOTICE} ({kernel} loop) in '
-                               f'{time.monotonic() - start:.0f} s, into the cache')
+        self.get_logger().info(
+            f'{dynamics_numba.COMPILED_NOTICE} ({kernel} loop) in '
+            f'{time.monotonic() - start:.0f} s, into the cache'
+        )
 
     def _on_current(self, params):
         """A new current (``ros2 param set /fish/sim current_y 0.02``) acts from the next
@@ -288,9 +374,12 @@ class SimNode(FishNode):
         # follow the clock, not the timer's count: a late tick catches up, publishing every
         # period it caught up on
         now = time.monotonic()
-        due = self.pacer.due(now, self.sim.time,
-                             ramp=self.ramp if self.interpolate else None,
-                             arrived=self._last_target_wall)
+        due = self.pacer.due(
+            now,
+            self.sim.time,
+            ramp=self.ramp if self.interpolate else None,
+            arrived=self._last_target_wall,
+        )
         steps = int((due - self.sim.time) / self.sim.dt + 1e-9)
         if steps < 1:
             return
@@ -323,9 +412,13 @@ class SimNode(FishNode):
         if self.pub_clock is not None:
             self.pub_clock.publish(Clock(clock=stamp))
         i = -1
-        msg = convert.joint_state(traj.joint_angles()[0, i], self.joint_names,
-                                  velocities=traj.joint_rates()[0, i],
-                                  efforts=traj.joint_torques()[0, i], stamp=stamp)
+        msg = convert.joint_state(
+            traj.joint_angles()[0, i],
+            self.joint_names,
+            velocities=traj.joint_rates()[0, i],
+            efforts=traj.joint_torques()[0, i],
+            stamp=stamp,
+        )
         self.pub_states.publish(msg)
         x, y, yaw = traj.head_pose()[0, i]
         vx, vy = traj.head_velocity()[0, i]
@@ -349,12 +442,16 @@ class SimNode(FishNode):
             return getattr(self, '_camera_error', '')
         restarts = getattr(self, '_camera_restarts', 0)
         if restarts >= CAMERA_RESTARTS:
-            self._camera_error = (f'the virtual camera process exited with {proc.returncode} '
-                                  f'and was restarted {restarts} times: no camera frames')
+            self._camera_error = (
+                f'the virtual camera process exited with {proc.returncode} '
+                f'and was restarted {restarts} times: no camera frames'
+            )
             return self._camera_error
         self._camera_restarts = restarts + 1
-        self.get_logger().error(f'the virtual camera process exited with {proc.returncode}: '
-                                f'restarting it ({self._camera_restarts} of {CAMERA_RESTARTS})')
+        self.get_logger().error(
+            f'the virtual camera process exited with {proc.returncode}: '
+            f'restarting it ({self._camera_restarts} of {CAMERA_RESTARTS})'
+        )
         self.camera_process = _start_camera(self._camera_args)
         return ''
 
@@ -364,19 +461,31 @@ class SimNode(FishNode):
         stale = age is not None and age > STALE_TARGETS_S
         camera_error = self._watch_camera()
         refusal = self.refusals.recent()
-        level = ERROR if (self._error or camera_error) else (
-            WARN if (refusal or stale or self.estop)
-            else OK)
+        level = (
+            ERROR
+            if (self._error or camera_error)
+            else (WARN if (refusal or stale or self.estop) else OK)
+        )
         if self._error or camera_error:
             message = self._error or camera_error
         elif self.estop:
             message = 'e-stop engaged: joints held at 0'
         elif stale or refusal:  # both, when both: the refused targets are not targets
             message = '; '.join(
-                ([f'no joint targets for {age:.1f} s: holding the last (is the cpg or your '
-                  'controller running?)'] if stale else [])
-                + ([f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): {refusal}']
-                   if refusal else []))
+                (
+                    [
+                        f'no joint targets for {age:.1f} s: holding the last (is the cpg or your '
+                        'controller running?)'
+                    ]
+                    if stale
+                    else []
+                )
+                + (
+                    [f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): {refusal}']
+                    if refusal
+                    else []
+                )
+            )
         else:
             message = 'simulating'
         values = {
@@ -390,23 +499,42 @@ class SimNode(FishNode):
             'last_target_age_s': 'never' if age is None else f'{age:.3f}',
             'backend': self.sim.backend,
             'estop': self.estop,
-            'camera': ('off' if self.camera_process is None else
-                       f'process {self.camera_process.pid}, ' + (
-                           'running' if self.camera_process.poll() is None else
-                           f'exited with {self.camera_process.returncode}')),
+            'camera': (
+                'off'
+                if self.camera_process is None
+                else f'process {self.camera_process.pid}, '
+                + (
+                    'running'
+                    if self.camera_process.poll() is None
+                    else f'exited with {self.camera_process.returncode}'
+                )
+            ),
             'targets_ignored_in_estop': self._ignored_in_estop,
-            'walls': (f'{self.walls.tank_length_m:g} x {self.walls.tank_width_m:g} m'
-                      if self.walls.walls else 'off'),
+            'walls': (
+                f'{self.walls.tank_length_m:g} x {self.walls.tank_width_m:g} m'
+                if self.walls.walls
+                else 'off'
+            ),
             'wall_contacts': self._wall_contacts,
             'links_touching_wall': int(self.sim.links_touching[0]),
-            'wall_clearance_m': (f'{float(self.traj.wall_clearance()[0, -1].min()):.4f}'
-                                 if self.walls.walls else 'no walls'),
+            'wall_clearance_m': (
+                f'{float(self.traj.wall_clearance()[0, -1].min()):.4f}'
+                if self.walls.walls
+                else 'no walls'
+            ),
             'servos': self.servos.describe(),
             'servo_speed_limited_steps': self._speed_limited_steps,
         }
-        self.pub_diag.publish(self.diagnostic_array(
-            f'{self.get_fully_qualified_name()}: dynamics', 'sim', level, message, values,
-            self._stamp()))
+        self.pub_diag.publish(
+            self.diagnostic_array(
+                f'{self.get_fully_qualified_name()}: dynamics',
+                'sim',
+                level,
+                message,
+                values,
+                self._stamp(),
+            )
+        )
 
 
 def servos_from_parameters(p):
@@ -443,22 +571,30 @@ def _start_camera(args):
             os._exit(1)
 
     env = dict(os.environ, FISH_DDS_LARGE_DATA='1')
-    return subprocess.Popen([sys.executable, '-m', 'fish_dynamics_sim.camera_node', *args],
-                            env=env, preexec_fn=die_with_parent)
+    return subprocess.Popen(
+        [sys.executable, '-m', 'fish_dynamics_sim.camera_node', *args],
+        env=env,
+        preexec_fn=die_with_parent,
+    )
 
 
 def _help():
-    return help_text([
-        'usage: fish-sim [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
-        'The dynamics-sim node: subscribes /fish/joint_targets; publishes',
-        '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when',
-        'real_time_factor != 1, /diagnostics, and with camera_rate > 0 the virtual',
-        'overhead camera on /camera/image_raw; obeys /fish/estop (the joints held at 0,',
-        "targets ignored); service /fish/sim/reset. The tank's walls stop the fish",
-        '(walls:=false for open water); /diagnostics counts its wall contacts. The',
-        "joints' servos may have a speed limit, a torque limit and a deadband (servo_*,",
-        'off by default).'], PARAMETERS,
-        derived=ROBOT_PARAMETERS)
+    return help_text(
+        [
+            'usage: fish-sim [--ros-args -p NAME:=VALUE ... --params-file FILE]',
+            '',
+            'The dynamics-sim node: subscribes /fish/joint_targets; publishes',
+            '/fish/joint_states, /fish/odom (tank -> fish_head), /clock when',
+            'real_time_factor != 1, /diagnostics, and with camera_rate > 0 the virtual',
+            'overhead camera on /camera/image_raw; obeys /fish/estop (the joints held at 0,',
+            "targets ignored); service /fish/sim/reset. The tank's walls stop the fish",
+            '(walls:=false for open water); /diagnostics counts its wall contacts. The',
+            "joints' servos may have a speed limit, a torque limit and a deadband (servo_*,",
+            'off by default).',
+        ],
+        PARAMETERS,
+        derived=ROBOT_PARAMETERS,
+    )
 
 
 def main(args=None):

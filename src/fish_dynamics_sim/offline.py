@@ -92,14 +92,17 @@ def parse_vary(text, names=None):
             raise ValueError
     except ValueError:
         raise OfflineError(
-            f'--vary takes NAME=START:STOP:COUNT (e.g. B=6:10:9), received {text!r}') from None
+            f'--vary takes NAME=START:STOP:COUNT (e.g. B=6:10:9), received {text!r}'
+        ) from None
     name = name.strip()
     if names is not None:
         if name not in names:
             raise OfflineError(f'cannot vary {name!r}: choose one of {", ".join(names)}')
     elif name not in FIELDS and name not in MODEL_PARAMETERS:
-        raise OfflineError(f'cannot vary {name!r}: choose a gait field ({", ".join(FIELDS)}) '
-                           f'or a model parameter ({", ".join(MODEL_PARAMETERS)})')
+        raise OfflineError(
+            f'cannot vary {name!r}: choose a gait field ({", ".join(FIELDS)}) '
+            f'or a model parameter ({", ".join(MODEL_PARAMETERS)})'
+        )
     return name, np.linspace(start, stop, count)
 
 
@@ -112,9 +115,19 @@ class SimulationResult:
     period: float
 
 
-def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targets=None,
-             period=None, target_rate=DEFAULT_TARGET_RATE_HZ, record_dt=0.01, backend='auto',
-             progress=False, pose=DEFAULT_POSE):
+def simulate(
+    schedule=None,
+    duration=20.0,
+    dt=DEFAULT_DT,
+    model=None,
+    joint_targets=None,
+    period=None,
+    target_rate=DEFAULT_TARGET_RATE_HZ,
+    record_dt=0.01,
+    backend='auto',
+    progress=False,
+    pose=DEFAULT_POSE,
+):
     """Simulate one fish for ``duration`` s from rest (default: at the tank centre).
 
     Args:
@@ -138,8 +151,12 @@ def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targ
             schedule = [(0.0, schedule)]
         if not schedule:
             raise OfflineError('give a gait (or a schedule of gaits) or joint targets')
-        times, table = gait_targets(schedule, duration + 1.0 / target_rate, target_rate,
-                                    link_lengths=model.body.lengths_m[1:])
+        times, table = gait_targets(
+            schedule,
+            duration + 1.0 / target_rate,
+            target_rate,
+            link_lengths=model.body.lengths_m[1:],
+        )
         period = period or schedule[-1][1].period
     try:
         sim = Simulator(model, dt=dt, backend=backend, poses=pose)
@@ -148,11 +165,11 @@ def simulate(schedule=None, duration=20.0, dt=DEFAULT_DT, model=None, joint_targ
     sim.warm_up()
     started = time.perf_counter()
     bar = Progress(duration, 'simulate', enabled=progress)
-    traj = run_chunked(sim, times, table, duration, record_dt, bar,
-                       chunk_s=max(1.0, duration / 20))
+    traj = run_chunked(
+        sim, times, table, duration, record_dt, bar, chunk_s=max(1.0, duration / 20)
+    )
     wall = time.perf_counter() - started
-    metrics = _metrics(traj, 0, period, duration,
-                       gait=schedule[-1][1] if schedule else None)
+    metrics = _metrics(traj, 0, period, duration, gait=schedule[-1][1] if schedule else None)
     metrics.update(wall_time_s=wall, dt_s=dt, backend=sim.backend)
     return SimulationResult(traj, metrics, period)
 
@@ -176,9 +193,17 @@ def wall_contact_time(traj, f):
 
 #: The metrics that a run without a contact-free whole cycle does not have (None in the
 #: JSON, with ``metrics_window.reason`` saying why).
-WINDOW_METRICS = ('mean_speed_m_s', 'mean_yaw_rate_deg_s', 'turning_radius_m',
-                  'mean_forward_speed_m_s', 'tail_beat_amplitude_m', 'strouhal_number',
-                  'mechanical_power_W', 'cost_of_transport', 'slip_ratio')
+WINDOW_METRICS = (
+    'mean_speed_m_s',
+    'mean_yaw_rate_deg_s',
+    'turning_radius_m',
+    'mean_forward_speed_m_s',
+    'tail_beat_amplitude_m',
+    'strouhal_number',
+    'mechanical_power_W',
+    'cost_of_transport',
+    'slip_ratio',
+)
 
 
 def _metrics(traj, f, period, duration, gait=None):
@@ -188,20 +213,21 @@ def _metrics(traj, f, period, duration, gait=None):
     heading = traj.link_angles()[f, :, 0]
     window = metrics_window(traj.t, period, contact_s=wall_contact_time(traj, f))
     if window.empty and window.first_wall_contact_s is None:
-        raise OfflineError(f'the analysed window holds no whole cycle of {period:g} s: run '
-                           f'longer (duration {duration:g} s, period {period:g} s)')
+        raise OfflineError(
+            f'the analysed window holds no whole cycle of {period:g} s: run '
+            f'longer (duration {duration:g} s, period {period:g} s)'
+        )
     if window.empty:
         out = dict.fromkeys(WINDOW_METRICS[:3])
         out.update(cycles=0, window_s=None)
     else:
-        out = swimming_metrics(traj.t, traj.cm[f], heading, period, window.start_s,
-                               window.end_s)
+        out = swimming_metrics(traj.t, traj.cm[f], heading, period, window.start_s, window.end_s)
     out['metrics_window'] = window.as_dict()
     out['duration_s'] = float(duration)
-    sel = (traj.t >= (window.start_s or 0.0) - 1e-12) & (traj.t <= (window.end_s or 0.0)
-                                                          + 1e-12)
-    out['mean_forward_speed_m_s'] = (None if window.empty
-                                     else float(traj.forward_speed()[f, sel].mean()))
+    sel = (traj.t >= (window.start_s or 0.0) - 1e-12) & (traj.t <= (window.end_s or 0.0) + 1e-12)
+    out['mean_forward_speed_m_s'] = (
+        None if window.empty else float(traj.forward_speed()[f, sel].mean())
+    )
     starts, impulse = angular_impulse_per_cycle(traj.t, traj.angular_momentum()[f], period)
     out['angular_impulse_per_cycle_N_m_s'] = [float(v) for v in impulse]
     # over the whole run: how often a link went from free to touching a wall
@@ -213,8 +239,11 @@ def _metrics(traj, f, period, duration, gait=None):
         if gait is not None:
             out['slip_ratio'] = None
     else:
-        out.update(biology_metrics(traj, f, period, window.start_s, out['mean_speed_m_s'],
-                                   gait, end=window.end_s))
+        out.update(
+            biology_metrics(
+                traj, f, period, window.start_s, out['mean_speed_m_s'], gait, end=window.end_s
+            )
+        )
     return out
 
 
@@ -224,8 +253,9 @@ def tail_tip(traj, f):
     X, Y = traj.link_positions()
     theta = traj.link_angles()[f, :, -1]
     half = traj.models[f].body.lengths_m[-1] / 2.0
-    return np.column_stack([X[f, :, -1] - half * np.cos(theta),
-                            Y[f, :, -1] - half * np.sin(theta)])
+    return np.column_stack(
+        [X[f, :, -1] - half * np.cos(theta), Y[f, :, -1] - half * np.sin(theta)]
+    )
 
 
 def biology_metrics(traj, f, period, start, speed, gait=None, end=None):
@@ -237,23 +267,23 @@ def biology_metrics(traj, f, period, start, speed, gait=None, end=None):
     frequency = 1.0 / period
     end = float(traj.t[-1]) if end is None else end
     try:
-        amplitude = tail_beat_amplitude(traj.t, tail_tip(traj, f), traj.cm[f], period, start,
-                                        end)
+        amplitude = tail_beat_amplitude(traj.t, tail_tip(traj, f), traj.cm[f], period, start, end)
     except ValueError:
         amplitude = None
     power = np.maximum(traj.joint_torques()[f] * traj.joint_rates()[f], 0.0).sum(axis=1)
     sel = (traj.t >= start) & (traj.t <= end + 1e-12)
     out = {
         'tail_beat_amplitude_m': amplitude,
-        'strouhal_number': (None if amplitude is None
-                            else strouhal(frequency, amplitude, speed)),
+        'strouhal_number': (None if amplitude is None else strouhal(frequency, amplitude, speed)),
         'mechanical_power_W': float(power[sel].mean()),
-        'cost_of_transport': cost_of_transport(traj.t, power, float(np.sum(
-            model.body.masses_kg)), speed, start, end),
+        'cost_of_transport': cost_of_transport(
+            traj.t, power, float(np.sum(model.body.masses_kg)), speed, start, end
+        ),
     }
     if gait is not None:
-        out['slip_ratio'] = slip_ratio(speed, frequency, gait.k,
-                                       float(np.sum(model.body.lengths_m[1:])))
+        out['slip_ratio'] = slip_ratio(
+            speed, frequency, gait.k, float(np.sum(model.body.lengths_m[1:]))
+        )
     return out
 
 
@@ -261,13 +291,17 @@ def write_trajectory_csv(path, traj, f=0):
     """Trajectory CSV of fish ``f``: time, CM, head pose, speeds, moment, joints."""
     head = traj.head_pose()[f]
     columns = {
-        't_s': traj.t, 'cm_x_m': traj.cm[f, :, 0], 'cm_y_m': traj.cm[f, :, 1],
-        'head_x_m': head[:, 0], 'head_y_m': head[:, 1], 'heading_rad': head[:, 2],
-        'forward_speed_m_s': traj.forward_speed()[f], 'yaw_rate_rad_s': traj.yaw_rate()[f],
+        't_s': traj.t,
+        'cm_x_m': traj.cm[f, :, 0],
+        'cm_y_m': traj.cm[f, :, 1],
+        'head_x_m': head[:, 0],
+        'head_y_m': head[:, 1],
+        'heading_rad': head[:, 2],
+        'forward_speed_m_s': traj.forward_speed()[f],
+        'yaw_rate_rad_s': traj.yaw_rate()[f],
         'hydrodynamic_moment_N_m': traj.hydrodynamic_moment()[f],
     }
-    angles, rates, torques = traj.joint_angles()[f], traj.joint_rates()[f], \
-        traj.joint_torques()[f]
+    angles, rates, torques = traj.joint_angles()[f], traj.joint_rates()[f], traj.joint_torques()[f]
     for j in range(angles.shape[1]):
         columns[f'joint_{j + 1}_rad'] = angles[:, j]
         columns[f'joint_{j + 1}_rate_rad_s'] = rates[:, j]
@@ -296,9 +330,19 @@ def write_outputs(result, output, plot=True):
     return paths
 
 
-def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=False,
-          target_rate=DEFAULT_TARGET_RATE_HZ, backend='auto', progress=True, robot=None,
-          runner=None):
+def sweep(
+    base_gait,
+    varies,
+    duration=20.0,
+    dt=DEFAULT_DT,
+    settings=None,
+    grid=False,
+    target_rate=DEFAULT_TARGET_RATE_HZ,
+    backend='auto',
+    progress=True,
+    robot=None,
+    runner=None,
+):
     """Sweep gait fields or model parameters; each point is one fish of one batch.
 
     Args:
@@ -318,8 +362,10 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
     points = []  # list of {name: value}
     names = [n for n, _ in varies]
     if grid:
-        points = [dict(zip(names, combo, strict=True))
-                  for combo in itertools.product(*(v for _, v in varies))]
+        points = [
+            dict(zip(names, combo, strict=True))
+            for combo in itertools.product(*(v for _, v in varies))
+        ]
         swept = ['grid'] * len(points)
     else:
         points = [{name: float(v)} for name, values in varies for v in values]
@@ -345,8 +391,12 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
     times = None
     for g in unique:
         try:
-            times, table = gait_targets(g, duration + 1.0 / target_rate, target_rate,
-                                        link_lengths=models[0].body.lengths_m[1:])
+            times, table = gait_targets(
+                g,
+                duration + 1.0 / target_rate,
+                target_rate,
+                link_lengths=models[0].body.lengths_m[1:],
+            )
         except (TargetError, ValueError) as exc:
             raise OfflineError(str(exc)) from None
         tables.append(table)
@@ -358,18 +408,34 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
         Simulator(models[:2], dt=dt, backend=backend, poses=pose).warm_up()
     started = time.perf_counter()
     parts = runner.split(n_fish)
-    bar = Progress(duration if runner.serial else len(parts),
-                   f'sweep of {n_fish} fish' + ('' if runner.serial
-                                                else f' in {len(parts)} tasks'),
-                   enabled=progress, unit=' s' if runner.serial else ' tasks')
+    bar = Progress(
+        duration if runner.serial else len(parts),
+        f'sweep of {n_fish} fish' + ('' if runner.serial else f' in {len(parts)} tasks'),
+        enabled=progress,
+        unit=' s' if runner.serial else ' tasks',
+    )
     shared = runner.share(tables)
-    jobs = [BatchJob(models=models[a:b], poses=pose, times=times, tables=shared,
-                     table_index=index[a:b], duration=duration, dt=dt, backend=backend,
-                     kernel=kernel_of(n_fish), record_dt=0.02, chunk_s=1.0,
-                     raise_on_error=True, progress=bar if runner.serial else None,
-                     numba_threads=runner.numba_threads, reduce=sweep_metrics,
-                     reduce_args=([g.period for g in gaits[a:b]], gaits[a:b], duration))
-            for a, b in parts]
+    jobs = [
+        BatchJob(
+            models=models[a:b],
+            poses=pose,
+            times=times,
+            tables=shared,
+            table_index=index[a:b],
+            duration=duration,
+            dt=dt,
+            backend=backend,
+            kernel=kernel_of(n_fish),
+            record_dt=0.02,
+            chunk_s=1.0,
+            raise_on_error=True,
+            progress=bar if runner.serial else None,
+            numba_threads=runner.numba_threads,
+            reduce=sweep_metrics,
+            reduce_args=([g.period for g in gaits[a:b]], gaits[a:b], duration),
+        )
+        for a, b in parts
+    ]
     per_fish = [m for part in runner.map(simulate_batch, jobs, bar.update) for m in part]
     wall = time.perf_counter() - started
     base_model = build_model(settings, robot)
@@ -380,9 +446,15 @@ def sweep(base_gait, varies, duration=20.0, dt=DEFAULT_DT, settings=None, grid=F
         full = {n: point.get(n, _base_value(n, base_gait, base_model)) for n in names}
         rows.append({'swept': swept[f], **full, **metrics})
     n_steps = int(round(duration / dt)) * len(points)
-    info = {'fish': len(points), 'wall_time_s': wall, 'fish_steps_per_s': n_steps / wall,
-            'backend': backend_name(backend), 'scheduler': runner.scheduler,
-            'tasks': len(parts), 'identical': runner.identical}
+    info = {
+        'fish': len(points),
+        'wall_time_s': wall,
+        'fish_steps_per_s': n_steps / wall,
+        'backend': backend_name(backend),
+        'scheduler': runner.scheduler,
+        'tasks': len(parts),
+        'identical': runner.identical,
+    }
     return rows, info
 
 
@@ -395,9 +467,12 @@ def sweep_metrics(traj, periods, gaits, duration):
         metrics.pop('window_s')
         window = metrics.pop('metrics_window')
         # the window of every row, flat for the CSV: where, the first contact, and why
-        metrics.update(window_start_s=window['start_s'], window_end_s=window['end_s'],
-                       first_wall_contact_s=window['first_wall_contact_s'],
-                       metrics_window=window['reason'])
+        metrics.update(
+            window_start_s=window['start_s'],
+            window_end_s=window['end_s'],
+            first_wall_contact_s=window['first_wall_contact_s'],
+            metrics_window=window['reason'],
+        )
         out.append(metrics)
     return out
 
@@ -423,8 +498,9 @@ def write_sweep(rows, varies, output, base_label='', grid=False):
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     keys = list(rows[0])
-    csv_path = write_csv(out / 'sweep.csv', keys,
-                         ([cell(row.get(k)) for k in keys] for row in rows))
+    csv_path = write_csv(
+        out / 'sweep.csv', keys, ([cell(row.get(k)) for k in keys] for row in rows)
+    )
     paths = {'csv': csv_path}
     try:
         from fish_dynamics_sim.plots import plot_sweep

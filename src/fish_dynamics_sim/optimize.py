@@ -36,17 +36,24 @@ SEARCHABLE = ('M', 'B', 'R', 'k', 'frequency', 'c0', 'c1', 'c2', 'driven_joints'
 #: Objectives: name -> (metric, sense): +1 maximise, -1 minimise; the value is read with
 #: abs() for ``abs_yaw_rate``.
 OBJECTIVES = {
-    'speed': ('mean_speed_m_s', +1), 'abs_yaw_rate': ('mean_yaw_rate_deg_s', +1),
-    'turning_radius': ('turning_radius_m', -1), 'cost_of_transport': ('cost_of_transport', -1),
+    'speed': ('mean_speed_m_s', +1),
+    'abs_yaw_rate': ('mean_yaw_rate_deg_s', +1),
+    'turning_radius': ('turning_radius_m', -1),
+    'cost_of_transport': ('cost_of_transport', -1),
 }
 #: Metrics a target objective (NAME=VALUE) may name.
-TARGETABLE = ('mean_speed_m_s', 'mean_yaw_rate_deg_s', 'turning_radius_m',
-              'cost_of_transport', 'strouhal_number', 'tail_beat_amplitude_m')
+TARGETABLE = (
+    'mean_speed_m_s',
+    'mean_yaw_rate_deg_s',
+    'turning_radius_m',
+    'cost_of_transport',
+    'strouhal_number',
+    'tail_beat_amplitude_m',
+)
 #: The score of a candidate that went non-finite, or lacks the metric (a straight swim has no
 #: radius); an infeasible one scores INFEASIBLE + its violation (rad, rad/s).
 INFEASIBLE = 1e6
 CMA_SIGMA0 = 0.25  # of each range: a global search within the user's bounds
-
 
 
 @dataclass
@@ -83,19 +90,24 @@ def parse_objective(text):
     name = name.strip()
     if sep:
         if name not in TARGETABLE:
-            raise OptimizeError(f'--objective {text!r}: a target names one of '
-                                f'{", ".join(TARGETABLE)}')
+            raise OptimizeError(
+                f'--objective {text!r}: a target names one of {", ".join(TARGETABLE)}'
+            )
         try:
             value = float(target)
         except ValueError:
             raise OptimizeError(f'--objective {text!r}: the target must be a number') from None
         if not math.isfinite(value) or (name != 'mean_yaw_rate_deg_s' and value <= 0):
-            raise OptimizeError(f'--objective {text!r}: the target must be finite'
-                                + ('' if name == 'mean_yaw_rate_deg_s' else ' and > 0'))
+            raise OptimizeError(
+                f'--objective {text!r}: the target must be finite'
+                + ('' if name == 'mean_yaw_rate_deg_s' else ' and > 0')
+            )
         return Objective(text, name, 0, value)
     if name not in OBJECTIVES:
-        raise OptimizeError(f'unknown objective {text!r}; valid: {", ".join(OBJECTIVES)}, or a '
-                            f'target NAME=VALUE with NAME one of {", ".join(TARGETABLE)}')
+        raise OptimizeError(
+            f'unknown objective {text!r}; valid: {", ".join(OBJECTIVES)}, or a '
+            f'target NAME=VALUE with NAME one of {", ".join(TARGETABLE)}'
+        )
     metric, sense = OBJECTIVES[name]
     return Objective(name, metric, sense)
 
@@ -117,8 +129,10 @@ def parse_bound(text):
     name, _, rng = text.partition('=')
     name = name.strip()
     if name not in SEARCHABLE:
-        raise OptimizeError(f'--vary {text!r}: {name!r} cannot be searched; searchable gait '
-                            f'fields: {", ".join(SEARCHABLE)}')
+        raise OptimizeError(
+            f'--vary {text!r}: {name!r} cannot be searched; searchable gait '
+            f'fields: {", ".join(SEARCHABLE)}'
+        )
     lo, hi = parse_range(text, rng, '--vary', 'M=1:6', OptimizeError)
     spec = FIELDS[name]
     try:
@@ -141,7 +155,8 @@ class Limits:
         """How far the joint targets go past the limits: the sum over the joints of the
         worst excess in angle (rad) and in rate (rad/s); 0 within them."""
         over = np.maximum(table - self.max_rad, 0.0).max(axis=0) + np.maximum(
-            self.min_rad - table, 0.0).max(axis=0)
+            self.min_rad - table, 0.0
+        ).max(axis=0)
         rates = np.abs(np.diff(table, axis=0)) / np.diff(times)[:, None]
         fast = np.maximum(rates - self.max_speed_rad_s, 0.0).max(axis=0)
         return float(over.sum() + fast.sum())
@@ -173,8 +188,16 @@ class OptimizeResult:
 class GaitEvaluator:
     """Simulates candidate gaits as `fish simulate` does, one batched run per population."""
 
-    def __init__(self, settings=None, robot=None, duration=12.0, dt=DEFAULT_DT,
-                 backend='auto', limits=None, runner=None):
+    def __init__(
+        self,
+        settings=None,
+        robot=None,
+        duration=12.0,
+        dt=DEFAULT_DT,
+        backend='auto',
+        limits=None,
+        runner=None,
+    ):
         if not (math.isfinite(duration) and duration > 0):
             raise OptimizeError(f'--duration must be > 0 s, received {duration}')
         self.model = build_model(settings, robot)
@@ -189,8 +212,12 @@ class GaitEvaluator:
         self.failed_runs = []
 
     def targets(self, gait):
-        return gait_targets(gait, self.duration + 1.0 / DEFAULT_TARGET_RATE_HZ,
-                            DEFAULT_TARGET_RATE_HZ, link_lengths=self.model.body.lengths_m[1:])
+        return gait_targets(
+            gait,
+            self.duration + 1.0 / DEFAULT_TARGET_RATE_HZ,
+            DEFAULT_TARGET_RATE_HZ,
+            link_lengths=self.model.body.lengths_m[1:],
+        )
 
     def run(self, gaits, keep=False):
         """(metrics or None, violation, why not feasible or '') of every gait, in order.
@@ -218,23 +245,42 @@ class GaitEvaluator:
         self.evaluations += len(gaits)
         traj = None
         if index and keep:  # the trajectories are wanted here: one run in this process
-            sim = Simulator([self.model] * len(index), dt=self.dt, backend=self.backend,
-                            poses=self.pose)
-            traj = run_chunked(sim, times, np.stack(tables), self.duration, 0.01,
-                               chunk_s=max(1.0, self.duration / 20),
-                               table_index=np.arange(len(index)), raise_on_error=False)
+            sim = Simulator(
+                [self.model] * len(index), dt=self.dt, backend=self.backend, poses=self.pose
+            )
+            traj = run_chunked(
+                sim,
+                times,
+                np.stack(tables),
+                self.duration,
+                0.01,
+                chunk_s=max(1.0, self.duration / 20),
+                table_index=np.arange(len(index)),
+                raise_on_error=False,
+            )
             rows = candidate_metrics(traj, [gaits[i] for i in index], self.duration)
         elif index:
             tables = np.stack(tables)
-            jobs = [BatchJob(models=[self.model] * (b - a), poses=self.pose, times=times,
-                             tables=tables[a:b], table_index=np.arange(b - a),
-                             duration=self.duration, dt=self.dt, backend=self.backend,
-                             kernel=kernel_of(len(index)), record_dt=0.01,
-                             chunk_s=max(1.0, self.duration / 20), raise_on_error=False,
-                             numba_threads=self.runner.numba_threads,
-                             reduce=candidate_metrics,
-                             reduce_args=([gaits[i] for i in index[a:b]], self.duration))
-                    for a, b in self.runner.split(len(index))]
+            jobs = [
+                BatchJob(
+                    models=[self.model] * (b - a),
+                    poses=self.pose,
+                    times=times,
+                    tables=tables[a:b],
+                    table_index=np.arange(b - a),
+                    duration=self.duration,
+                    dt=self.dt,
+                    backend=self.backend,
+                    kernel=kernel_of(len(index)),
+                    record_dt=0.01,
+                    chunk_s=max(1.0, self.duration / 20),
+                    raise_on_error=False,
+                    numba_threads=self.runner.numba_threads,
+                    reduce=candidate_metrics,
+                    reduce_args=([gaits[i] for i in index[a:b]], self.duration),
+                )
+                for a, b in self.runner.split(len(index))
+            ]
             rows = [r for part in self.runner.map(simulate_batch, jobs) for r in part]
         if index:
             for i, (failed, metrics, why) in zip(index, rows, strict=True):
@@ -280,10 +326,14 @@ def missing_reason(objective, metrics):
     if objective.metric != 'turning_radius_m':
         return f'no {objective.metric}'
     if metrics['cycles'] < 2:
-        return (f'no turning_radius_m: {metrics["cycles"]} whole cycle in the window, a circle '
-                'needs 3 samples (swim longer)')
-    return (f'no turning_radius_m: a straight swim (its heading turned less than '
-            f'{STRAIGHT_HEADING_CHANGE_DEG:g} deg)')
+        return (
+            f'no turning_radius_m: {metrics["cycles"]} whole cycle in the window, a circle '
+            'needs 3 samples (swim longer)'
+        )
+    return (
+        f'no turning_radius_m: a straight swim (its heading turned less than '
+        f'{STRAIGHT_HEADING_CHANGE_DEG:g} deg)'
+    )
 
 
 def reason_kind(why):
@@ -292,9 +342,22 @@ def reason_kind(why):
     return TOUCHED_A_WALL if why.startswith(TOUCHED_A_WALL) else why
 
 
-def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=None,
-             duration=12.0, max_evaluations=400, seed=1, dt=DEFAULT_DT, backend='auto',
-             progress=None, popsize=None, runner=None):
+def optimize(
+    base_gait,
+    bounds,
+    objective,
+    settings=None,
+    robot=None,
+    limits=None,
+    duration=12.0,
+    max_evaluations=400,
+    seed=1,
+    dt=DEFAULT_DT,
+    backend='auto',
+    progress=None,
+    popsize=None,
+    runner=None,
+):
     """CMA-ES over the ``bounds`` (a unit box, integers rounded) from the base gait (one
     field alone: a batched zoom, as CMA-ES needs two); Ctrl-C ends it with the best so far.
 
@@ -339,10 +402,9 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
             out.append((s, metrics, why if s >= INFEASIBLE else ''))
         return out
 
-    (base_score, base_metrics, base_why), = scores([base_gait])
+    ((base_score, base_metrics, base_why),) = scores([base_gait])
     best = {'score': base_score, 'gait': base_gait, 'metrics': base_metrics}
-    history = [(1, base_score, objective.value(base_metrics), base_score < INFEASIBLE,
-                base_why)]
+    history = [(1, base_score, objective.value(base_metrics), base_score < INFEASIBLE, base_why)]
     if base_why:
         reasons[reason_kind(base_why)] += 1
     # start from the base gait where it lies in the box, else the box's centre
@@ -350,12 +412,21 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
     for b in bounds:
         v = getattr(base_gait, b.name)
         u0.append(min(max((v - b.lo) / (b.hi - b.lo), 0.0), 1.0) if b.lo <= v <= b.hi else 0.5)
-    opts = {'bounds': [0.0, 1.0], 'seed': seed, 'verbose': -9, 'maxfevals': max_evaluations,
-            'tolfun': 1e-9, 'tolx': 1e-6}
+    opts = {
+        'bounds': [0.0, 1.0],
+        'seed': seed,
+        'verbose': -9,
+        'maxfevals': max_evaluations,
+        'tolfun': 1e-9,
+        'tolx': 1e-6,
+    }
     if popsize:
         opts['popsize'] = popsize
-    es = cma.CMAEvolutionStrategy(u0, CMA_SIGMA0, opts) if len(bounds) > 1 else _Zoom(
-        popsize or 8, max_evaluations)
+    es = (
+        cma.CMAEvolutionStrategy(u0, CMA_SIGMA0, opts)
+        if len(bounds) > 1
+        else _Zoom(popsize or 8, max_evaluations)
+    )
     interrupted, message = False, ''
     try:
         while not es.stop() and ev.evaluations < max_evaluations:
@@ -370,21 +441,22 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
             scored = iter(scores(valid))
             values = []
             for g in gaits:
-                s, metrics, why = ((INFEASIBLE * 2, None, 'not a valid gait') if g is None
-                                   else next(scored))
+                s, metrics, why = (
+                    (INFEASIBLE * 2, None, 'not a valid gait') if g is None else next(scored)
+                )
                 values.append(s)
                 if why:
                     reasons[reason_kind(why)] += 1
-                history.append((ev.evaluations, s, objective.value(metrics), s < INFEASIBLE,
-                                why))
+                history.append((ev.evaluations, s, objective.value(metrics), s < INFEASIBLE, why))
                 if s < best['score']:
                     best.update(score=s, gait=g, metrics=metrics)
             es.tell(list(us), values)
             if progress:
                 progress(ev.evaluations, objective.value(best['metrics']))
         why = ', '.join(f'{k}={v}' for k, v in es.stop().items())
-        message = (('CMA-ES: ' if len(bounds) > 1 else 'batched zoom (one field): ')
-                   + (why or f'the budget of {max_evaluations} evaluations'))
+        message = ('CMA-ES: ' if len(bounds) > 1 else 'batched zoom (one field): ') + (
+            why or f'the budget of {max_evaluations} evaluations'
+        )
     except KeyboardInterrupt:
         interrupted, message = True, 'interrupted: the best gait so far'
     # what the search saw (the runs below, for the figure, are not counted)
@@ -393,15 +465,25 @@ def optimize(base_gait, bounds, objective, settings=None, robot=None, limits=Non
     (rows, traj, index) = ev.run([base_gait, best['gait']], keep=True)
     trajectories = {i: f for f, i in enumerate(index)}
     return OptimizeResult(
-        objective=objective, bounds=bounds, base_gait=base_gait,
-        base_value=objective.value(base_metrics), best_gait=best['gait'],
-        best_value=objective.value(best['metrics']), best_metrics=best['metrics'],
-        history=history, evaluations=len(history), infeasible=sum(reasons.values()),
-        reasons=dict(reasons.most_common()), failed=failed,
-        wall_time_s=time.perf_counter() - started, message=message,
-        interrupted=interrupted, failed_runs=failed_runs,
-        base_trajectory=(traj, trajectories.get(0)), best_trajectory=(traj,
-                                                                       trajectories.get(1)))
+        objective=objective,
+        bounds=bounds,
+        base_gait=base_gait,
+        base_value=objective.value(base_metrics),
+        best_gait=best['gait'],
+        best_value=objective.value(best['metrics']),
+        best_metrics=best['metrics'],
+        history=history,
+        evaluations=len(history),
+        infeasible=sum(reasons.values()),
+        reasons=dict(reasons.most_common()),
+        failed=failed,
+        wall_time_s=time.perf_counter() - started,
+        message=message,
+        interrupted=interrupted,
+        failed_runs=failed_runs,
+        base_trajectory=(traj, trajectories.get(0)),
+        best_trajectory=(traj, trajectories.get(1)),
+    )
 
 
 class _Zoom:
@@ -430,4 +512,3 @@ class _Zoom:
         i = int(np.argmin(values))
         step = (self.hi - self.lo) / (self.n - 1)
         self.lo, self.hi = max(0.0, self.points[i] - step), min(1.0, self.points[i] + step)
-

@@ -21,8 +21,16 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
     ax = axes[0, 0]
     walls = traj.models[0].walls
     tank = (walls.tank_length_m, walls.tank_width_m)
-    ax.add_patch(plt.Rectangle((0, 0), *tank, fill=False, color='0.3' if walls.walls else '0.6',
-                               lw=2 if walls.walls else 1, ls='-' if walls.walls else '--'))
+    ax.add_patch(
+        plt.Rectangle(
+            (0, 0),
+            *tank,
+            fill=False,
+            color='0.3' if walls.walls else '0.6',
+            lw=2 if walls.walls else 1,
+            ls='-' if walls.walls else '--',
+        )
+    )
     ax.plot(cm[:, 0], cm[:, 1], color='tab:blue', lw=1, label='centre of mass')
     head = traj.head_pose()[0]
     ax.plot(head[:, 0], head[:, 1], color='tab:orange', lw=0.6, alpha=0.7, label='head')
@@ -31,10 +39,12 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
         model = traj.models[0]
         th = traj.link_angles()[0, i]
         half = model.l[::-1]
-        xs = np.concatenate([[X[0, i, 0] + half[0] * math.cos(th[0])],
-                             X[0, i] - half * np.cos(th)])
-        ys = np.concatenate([[Y[0, i, 0] + half[0] * math.sin(th[0])],
-                             Y[0, i] - half * np.sin(th)])
+        xs = np.concatenate(
+            [[X[0, i, 0] + half[0] * math.cos(th[0])], X[0, i] - half * np.cos(th)]
+        )
+        ys = np.concatenate(
+            [[Y[0, i, 0] + half[0] * math.sin(th[0])], Y[0, i] - half * np.sin(th)]
+        )
         ax.plot(xs, ys, color='0.2', lw=1.2, alpha=0.35 + 0.65 * i / max(t.size - 1, 1))
     ax.set_aspect('equal')
     # the tank, and all of a path that left it (no walls)
@@ -44,12 +54,17 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
     ax.set_ylabel('tank y (m)')
     radius = metrics.get('turning_radius_m')
     speed = metrics['mean_speed_m_s']
-    ax.set_title(f'(a) trajectory, outline every {outlines_every_s:g} s; '
-                 + ('no metrics (no contact-free cycle)' if speed is None else
-                    f'speed {speed:.3f} m/s, yaw {metrics["mean_yaw_rate_deg_s"]:.1f} deg/s')
-                 + (f', R {radius:.2f} m' if radius else '')
-                 + (f'; {metrics["wall_contacts"]} wall contacts' if walls.walls else
-                    '; no walls'), fontsize=9)
+    ax.set_title(
+        f'(a) trajectory, outline every {outlines_every_s:g} s; '
+        + (
+            'no metrics (no contact-free cycle)'
+            if speed is None
+            else f'speed {speed:.3f} m/s, yaw {metrics["mean_yaw_rate_deg_s"]:.1f} deg/s'
+        )
+        + (f', R {radius:.2f} m' if radius else '')
+        + (f'; {metrics["wall_contacts"]} wall contacts' if walls.walls else '; no walls'),
+        fontsize=9,
+    )
     ax.legend(fontsize=8, loc='upper right')
 
     ax = axes[0, 1]
@@ -64,9 +79,11 @@ def plot_trajectory(result, output, outlines_every_s=1.0):
         ax.axvspan(window['start_s'], window['end_s'], color='0.9', zorder=0)
     if window.get('first_wall_contact_s') is not None:
         ax.axvline(window['first_wall_contact_s'], color='k', lw=0.8, ls=':')
-    ax.set_title('(b) forward speed and yaw rate; shaded: the metrics window'
-                 + ('' if window.get('first_wall_contact_s') is None
-                    else ', dotted: first wall contact'), fontsize=9)
+    ax.set_title(
+        '(b) forward speed and yaw rate; shaded: the metrics window'
+        + ('' if window.get('first_wall_contact_s') is None else ', dotted: first wall contact'),
+        fontsize=9,
+    )
 
     ax = axes[1, 0]
     ax.plot(t, traj.hydrodynamic_moment()[0] * 1e3, color='tab:purple', lw=0.6)
@@ -105,11 +122,20 @@ def plot_sweep(rows, varies, output, label='', grid=False):
         ax2.plot(x, yaw, 's--', color='tab:red', label='|yaw rate| (deg/s)')
         ax2.set_ylabel('|mean yaw rate| (deg/s)', color='tab:red')
         measured = speed[np.isfinite(speed)]
-        ax.set_title(f'effect of {name}; ' + (
-            f'speed {measured.min():.3f}-{measured.max():.3f} m/s' if measured.size
-            else 'no metrics (no contact-free cycle)')
-            + (f'; {int(np.sum(~np.isfinite(speed)))} without' if 0 < measured.size < speed.size
-               else ''), fontsize=9)
+        ax.set_title(
+            f'effect of {name}; '
+            + (
+                f'speed {measured.min():.3f}-{measured.max():.3f} m/s'
+                if measured.size
+                else 'no metrics (no contact-free cycle)'
+            )
+            + (
+                f'; {int(np.sum(~np.isfinite(speed)))} without'
+                if 0 < measured.size < speed.size
+                else ''
+            ),
+            fontsize=9,
+        )
     return save_figure(fig, output, f'sweep {label}', dpi=100)
 
 
@@ -121,11 +147,18 @@ def _values(rows, key):
 def _plot_grid(rows, varies, output, label):
     (nx, xs), (ny, ys) = varies
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
-    for ax, key, title in ((axes[0], 'mean_speed_m_s', 'mean speed (m/s)'),
-                           (axes[1], 'mean_yaw_rate_deg_s', 'mean yaw rate (deg/s, CCW +)')):
+    for ax, key, title in (
+        (axes[0], 'mean_speed_m_s', 'mean speed (m/s)'),
+        (axes[1], 'mean_yaw_rate_deg_s', 'mean yaw rate (deg/s, CCW +)'),
+    ):
         grid = _values(rows, key).reshape(len(xs), len(ys))
-        image = ax.imshow(grid.T, origin='lower', aspect='auto', cmap='viridis',
-                          extent=(*_cell_edges(xs), *_cell_edges(ys)))
+        image = ax.imshow(
+            grid.T,
+            origin='lower',
+            aspect='auto',
+            cmap='viridis',
+            extent=(*_cell_edges(xs), *_cell_edges(ys)),
+        )
         fig.colorbar(image, ax=ax, label=title)
         ax.set_xlabel(nx)
         ax.set_ylabel(ny)

@@ -137,8 +137,11 @@ class TargetRamp:
         self.points.append((max(own, earliest, start + 1e-6), values, own))
         # keep ``keep`` points, but never one the sim has yet to pass: a burst of targets
         # after a stall must not push out the point the sim is between
-        while (self._keep is not None and len(self.points) > self._keep
-               and (now is None or self.points[1][0] <= now)):
+        while (
+            self._keep is not None
+            and len(self.points) > self._keep
+            and (now is None or self.points[1][0] <= now)
+        ):
             self.points.popleft()
 
     def _split(self, now):
@@ -165,8 +168,11 @@ class TargetRamp:
         held = np.array([np.interp(now, times, col) for col in table.T])
         # the held value's own time, on the clock now (None: the value since a reset)
         known = [(t, own) for t, _, own in self.points if own is not None]
-        held_own = (np.interp(now, *zip(*known, strict=True)) - lost
-                    if known and now >= known[0][0] else None)
+        held_own = (
+            np.interp(now, *zip(*known, strict=True)) - lost
+            if known and now >= known[0][0]
+            else None
+        )
         later = [(own - lost, v) for t, v, own in self.points if t > now and own is not None]
         while len(self.points) > 1 and self.points[-1][0] > now:
             self.points.pop()
@@ -190,8 +196,7 @@ class TargetRamp:
 
     def series(self):
         """(times, table) for :meth:`Simulator.run`."""
-        return (np.array([t for t, _, _ in self.points]),
-                np.stack([v for _, v, _ in self.points]))
+        return (np.array([t for t, _, _ in self.points]), np.stack([v for _, v, _ in self.points]))
 
 
 class Pacer:
@@ -207,8 +212,17 @@ class Pacer:
             stall leaves the stamps alone (the clock just waited).
     """
 
-    def __init__(self, wall_now, ros_now_ns, sim_time, rtf, tick, sim_clock=False,
-                 catch_up_ticks=MAX_CATCH_UP_TICKS, flowing_s=TARGETS_FLOWING_S):
+    def __init__(
+        self,
+        wall_now,
+        ros_now_ns,
+        sim_time,
+        rtf,
+        tick,
+        sim_clock=False,
+        catch_up_ticks=MAX_CATCH_UP_TICKS,
+        flowing_s=TARGETS_FLOWING_S,
+    ):
         self.rtf = float(rtf)
         self.tick = float(tick)
         self.sim_clock = sim_clock
@@ -221,8 +235,9 @@ class Pacer:
         #: is more than a busy machine's hiccup (CATCH_UP_LAG_S), waiting for targets (up to
         #: ``flowing_s`` and an interval) and one catch-up can explain, so holding for targets
         #: never shifts the stamps
-        self.max_lag = max(CATCH_UP_LAG_S * self.rtf,
-                           self.catch_up + flowing_s * self.rtf + 2 * self.tick)
+        self.max_lag = max(
+            CATCH_UP_LAG_S * self.rtf, self.catch_up + flowing_s * self.rtf + 2 * self.tick
+        )
         #: the worst lag behind the clock seen, sim s (a hiccup's, or a stall's)
         self.worst_lag = 0.0
         self.dropped = 0.0

@@ -38,7 +38,6 @@ DEFAULT_DT = 0.001
 DEFAULT_POSE = (*PROTOTYPE.tank.centre, 0.0)
 
 
-
 def backend_name(backend='auto'):
     """Resolve ``'auto'`` to ``'numba'`` when numba is installed, else ``'numpy'``.
 
@@ -51,8 +50,10 @@ def backend_name(backend='auto'):
     if backend not in ('numba', 'numpy'):
         raise SimulationError(f"backend must be 'auto', 'numba' or 'numpy', not {backend!r}")
     if backend == 'numba' and not dynamics_numba.AVAILABLE:
-        raise SimulationError('backend numba asked for, but numba is not installed: '
-                              'pip install numba (or use the numpy backend)')
+        raise SimulationError(
+            'backend numba asked for, but numba is not installed: '
+            'pip install numba (or use the numpy backend)'
+        )
     return backend
 
 
@@ -107,8 +108,9 @@ class Trajectory:
         if self.references is None:
             self.references = np.full(self.u.shape, np.nan)
         if self.speed_limited_steps is None:
-            self.speed_limited_steps = np.zeros((len(self.models), self.u.shape[2]),
-                                                dtype=np.int64)
+            self.speed_limited_steps = np.zeros(
+                (len(self.models), self.u.shape[2]), dtype=np.int64
+            )
 
     @property
     def n(self):
@@ -224,13 +226,13 @@ class Trajectory:
             P = {k: np.repeat(v, y.shape[0], axis=0) for k, v in P.items()}
             q2 = dynamics_numpy.accelerations(y, u, P)
             n = mdl.n
-            th, w, p, dp = y[:, :n], y[:, n + 2:2 * n + 2], y[:, n:n + 2], y[:, 2 * n + 2:]
+            th, w, p, dp = y[:, :n], y[:, n + 2 : 2 * n + 2], y[:, n : n + 2], y[:, 2 * n + 2 :]
             s, c, dX, dY = dynamics_numpy.kinematics(th, w, dp, P)
             fx, fy = dynamics_numpy.drag_forces(s, c, dX, dY, P)
             # added mass: -mu (a_n + theta' t.V) n with a_n the links' normal acceleration
             d2 = w * w
-            ax = np.einsum('ij,rj->ri', mdl.Kt, c * d2 + s * q2[:, :n]) + q2[:, n:n + 1]
-            ay = np.einsum('ij,rj->ri', mdl.Kt, s * d2 - c * q2[:, :n]) + q2[:, n + 1:]
+            ax = np.einsum('ij,rj->ri', mdl.Kt, c * d2 + s * q2[:, :n]) + q2[:, n : n + 1]
+            ay = np.einsum('ij,rj->ri', mdl.Kt, s * d2 - c * q2[:, :n]) + q2[:, n + 1 :]
             a_n = -s * ax + c * ay + w * (c * mdl.current[0] + s * mdl.current[1])
             fx = fx + mdl.mu_n * a_n * s
             fy = fy - mdl.mu_n * a_n * c
@@ -255,8 +257,15 @@ class Simulator:
             batch run elsewhere takes the whole batch's (see dynamics_numba.integrate).
     """
 
-    def __init__(self, models=None, dt=DEFAULT_DT, backend='auto', poses=DEFAULT_POSE,
-                 parallel=True, kernel=None):
+    def __init__(
+        self,
+        models=None,
+        dt=DEFAULT_DT,
+        backend='auto',
+        poses=DEFAULT_POSE,
+        parallel=True,
+        kernel=None,
+    ):
         if models is None:
             models = FishModel()
         self.models = [models] if isinstance(models, FishModel) else list(models)
@@ -268,8 +277,9 @@ class Simulator:
         self.backend = backend_name(backend)
         self.parallel = parallel
         if kernel is not None and kernel not in dynamics_numba.KERNELS:
-            raise SimulationError(f"kernel must be one of {', '.join(dynamics_numba.KERNELS)},"
-                                  f' not {kernel!r}')
+            raise SimulationError(
+                f'kernel must be one of {", ".join(dynamics_numba.KERNELS)}, not {kernel!r}'
+            )
         self.kernel = kernel
         self.P = dynamics_numpy.pack(self.models)
         self._pd = dynamics_numpy.pd_matrices(self.P) if self.backend == 'numpy' else None
@@ -323,31 +333,36 @@ class Simulator:
             poses = np.broadcast_to(poses, (self.n_fish, 3))
         if poses.shape != (self.n_fish, 3) or not np.all(np.isfinite(poses)):
             raise SimulationError(f'poses must be finite (x, y, yaw) per fish, got {poses}')
-        y = np.ascontiguousarray(np.stack(
-            [initial_state(m, pose, joint_angles) for m, pose in zip(self.models, poses,
-                                                                     strict=True)]))
+        y = np.ascontiguousarray(
+            np.stack(
+                [
+                    initial_state(m, pose, joint_angles)
+                    for m, pose in zip(self.models, poses, strict=True)
+                ]
+            )
+        )
         for f, mdl in enumerate(self.models):
             if not mdl.walls.walls:
                 continue
             n = mdl.n
-            gap = mdl.wall_clearance(y[f, :n], y[f, n:n + 2])[::-1]  # head first
+            gap = mdl.wall_clearance(y[f, :n], y[f, n : n + 2])[::-1]  # head first
             if gap.min() < 0:
                 link = int(np.argmin(gap))
                 raise SimulationError(
                     f'fish {f} at (x, y, yaw) = {tuple(float(v) for v in poses[f])} reaches '
                     f'{-gap[link] * 1e3:.1f} mm into a wall of its {mdl.walls.tank_length_m:g}'
                     f' x {mdl.walls.tank_width_m:g} m tank (link {link}, head first): start '
-                    'it inside the tank, or turn the walls off')
+                    'it inside the tank, or turn the walls off'
+                )
         self.y = y
         n = self.models[0].n
         # the servos start where their joints are (model order)
-        self.servo_reference = np.ascontiguousarray(y[:, :n - 1] - y[:, 1:n])
+        self.servo_reference = np.ascontiguousarray(y[:, : n - 1] - y[:, 1:n])
         self.touching = np.zeros((self.n_fish, n), dtype=np.int8)
         self.wall_contacts = np.zeros(self.n_fish, dtype=np.int64)
         self.time = 0.0
 
-    def run(self, times, tables, duration, record_dt=0.01, table_index=None,
-            raise_on_error=True):
+    def run(self, times, tables, duration, record_dt=0.01, table_index=None, raise_on_error=True):
         """Integrate for ``duration`` s following joint-target series.
 
         Args:
@@ -370,12 +385,16 @@ class Simulator:
         if tables.shape[1] != times.size or tables.shape[2] != self.n_joints:
             raise SimulationError(
                 f'targets must be (T, {self.n_joints}) for T = {times.size} times; got '
-                f'{tables.shape[1:]}')
+                f'{tables.shape[1:]}'
+            )
         if not (np.all(np.isfinite(tables)) and np.all(np.isfinite(times))):
             raise SimulationError('joint targets hold a non-finite value')
         if table_index is None:
-            table_index = (np.zeros(self.n_fish, dtype=np.int64) if tables.shape[0] == 1
-                           else np.arange(self.n_fish))
+            table_index = (
+                np.zeros(self.n_fish, dtype=np.int64)
+                if tables.shape[0] == 1
+                else np.arange(self.n_fish)
+            )
         table_index = np.ascontiguousarray(table_index, dtype=np.int64)
         if table_index.shape != (self.n_fish,) or table_index.max() >= tables.shape[0]:
             raise SimulationError('table_index must name a table for every fish')
@@ -385,12 +404,24 @@ class Simulator:
         t0 = self.time
         if self.backend == 'numba':
             rec_y, rec_u, status, fail, contacts, rec_r, limited = dynamics_numba.integrate(
-                self.y, times, tables_model, table_index, self.P, t0, self.dt, n_steps,
-                every, parallel=self.parallel, touching=self.touching,
-                reference=self.servo_reference, kernel=self.kernel)
+                self.y,
+                times,
+                tables_model,
+                table_index,
+                self.P,
+                t0,
+                self.dt,
+                n_steps,
+                every,
+                parallel=self.parallel,
+                touching=self.touching,
+                reference=self.servo_reference,
+                kernel=self.kernel,
+            )
         else:
             rec_y, rec_u, status, fail, contacts, rec_r, limited = self._run_numpy(
-                times, tables_model, table_index, t0, n_steps, every)
+                times, tables_model, table_index, t0, n_steps, every
+            )
         self.wall_contacts += contacts
         bad = np.nonzero(status != dynamics_numba.OK)[0]
         if bad.size and raise_on_error:
@@ -398,13 +429,21 @@ class Simulator:
             raise SimulationError(
                 f'fish {f} went non-finite at t = {t0 + fail[f] * self.dt:.4f} s: the '
                 f'integration diverged. Lower K_p or K_d, or the step dt (now {self.dt} s), '
-                f'or check the joint targets.')
+                f'or check the joint targets.'
+            )
         self.time = t0 + n_steps * self.dt
         n_rec = n_steps // every + 1
         t = t0 + np.arange(n_rec) * every * self.dt
-        traj = Trajectory(t=t, y=rec_y[:, :n_rec], u=rec_u[:, :n_rec], models=self.models,
-                          wall_contacts=contacts, references=rec_r[:, :n_rec],
-                          speed_limited_steps=limited, steps=n_steps)
+        traj = Trajectory(
+            t=t,
+            y=rec_y[:, :n_rec],
+            u=rec_u[:, :n_rec],
+            models=self.models,
+            wall_contacts=contacts,
+            references=rec_r[:, :n_rec],
+            speed_limited_steps=limited,
+            steps=n_steps,
+        )
         traj.failed = status != dynamics_numba.OK  # only with raise_on_error=False
         return traj
 
@@ -433,8 +472,10 @@ class Simulator:
         y = self.y
 
         def torques(y, reference):
-            return dynamics_numpy.joint_torques(y[:, :n], y[:, n + 2:2 * n + 2], reference,
-                                                self.P)
+            return dynamics_numpy.joint_torques(
+                y[:, :n], y[:, n + 2 : 2 * n + 2], reference, self.P
+            )
+
         r0 = np.where(slewed, ref, targets_at(t0))
         rec_y[:, 0], rec_u[:, 0], rec_r[:, 0] = y, torques(y, r0), r0
         k = 1
@@ -448,12 +489,14 @@ class Simulator:
                 target1 = r1
             try:
                 with np.errstate(all='raise'):
-                    y_new = dynamics_numpy.ros2_step(y, target0, target1, self.P, self.dt,
-                                                     self._pd, info)
+                    y_new = dynamics_numpy.ros2_step(
+                        y, target0, target1, self.P, self.dt, self._pd, info
+                    )
             except (FloatingPointError, np.linalg.LinAlgError):
                 y_new = np.full_like(y, np.nan)
             broken = ~np.all(np.isfinite(y_new), axis=1) | np.any(
-                np.abs(y_new[:, n + 2:2 * n + 2]) > dynamics_numba.RATE_LIMIT, axis=1)
+                np.abs(y_new[:, n + 2 : 2 * n + 2]) > dynamics_numba.RATE_LIMIT, axis=1
+            )
             if np.any(broken):
                 status[broken] = dynamics_numba.NON_FINITE
                 fail[broken] = step
@@ -474,19 +517,36 @@ class Simulator:
         """Update ``touching`` from a step's contacts (``deep``: the deepest penetration it
         found per point) and the penetrations at its end; return the new contacts per fish
         (the numba kernel's rule, see the module doc)."""
-        hit = (np.zeros(self.touching.shape, dtype=bool) if deep is None
-               else (deep > 0).any(axis=(2, 3)))
+        hit = (
+            np.zeros(self.touching.shape, dtype=bool)
+            if deep is None
+            else (deep > 0).any(axis=(2, 3))
+        )
         new = (hit & (self.touching == 0)).sum(axis=1)
-        free = ~dynamics_numpy.near_walls(y, self.P)[:, None] if pen is None else (
-            (pen.max(axis=(2, 3)) < -CONTACT_RELEASE_M)
-            | ~dynamics_numpy.near_walls(y, self.P)[:, None])
+        free = (
+            ~dynamics_numpy.near_walls(y, self.P)[:, None]
+            if pen is None
+            else (
+                (pen.max(axis=(2, 3)) < -CONTACT_RELEASE_M)
+                | ~dynamics_numpy.near_walls(y, self.P)[:, None]
+            )
+        )
         self.touching[free & ~hit] = 0
         self.touching[hit] = 1
         return new
 
 
-def run_chunked(sim, times, tables, duration, record_dt, progress=None, chunk_s=1.0,
-                table_index=None, raise_on_error=True):
+def run_chunked(
+    sim,
+    times,
+    tables,
+    duration,
+    record_dt,
+    progress=None,
+    chunk_s=1.0,
+    table_index=None,
+    raise_on_error=True,
+):
     """Run ``sim`` for ``duration`` s in chunks (for progress) and join the trajectories
     (with ``raise_on_error=False``, a fish that went non-finite in any chunk is ``failed``)."""
     parts, done = [], 0.0
@@ -515,8 +575,9 @@ def join(parts):
     first.wall_contacts = np.sum([p.wall_contacts for p in parts], axis=0)
     first.speed_limited_steps = np.sum([p.speed_limited_steps for p in parts], axis=0)
     first.steps = sum(p.steps for p in parts)
-    first.failed = np.logical_or.reduce([getattr(p, 'failed', np.zeros(p.y.shape[0], bool))
-                                         for p in parts])
+    first.failed = np.logical_or.reduce(
+        [getattr(p, 'failed', np.zeros(p.y.shape[0], bool)) for p in parts]
+    )
     return first
 
 

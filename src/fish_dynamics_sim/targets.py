@@ -18,9 +18,13 @@ from fish_msgs_py.gait import Gait
 DEFAULT_TARGET_RATE_HZ = 100.0
 
 
-
-def gait_targets(schedule, duration, rate_hz=DEFAULT_TARGET_RATE_HZ,
-                 link_lengths=contract.DRIVEN_LINK_LENGTHS_M, settled=False):
+def gait_targets(
+    schedule,
+    duration,
+    rate_hz=DEFAULT_TARGET_RATE_HZ,
+    link_lengths=contract.DRIVEN_LINK_LENGTHS_M,
+    settled=False,
+):
     """Joint targets of a gait schedule, sampled at ``rate_hz`` from t = 0 to ``duration``.
 
     Args:
@@ -73,11 +77,14 @@ def read_csv(path):
     header = [h.strip() for h in rows[0]]
     if header[0] not in ('t', 'time', 'time_s') or len(header) < 2:
         raise TargetError(
-            f'{path}: the header must be t,joint_1,...,joint_n; found {",".join(header)}')
+            f'{path}: the header must be t,joint_1,...,joint_n; found {",".join(header)}'
+        )
     expected = contract.joint_names(len(header) - 1)
     if header[1:] != expected:
-        raise TargetError(f'{path}: joint columns must be {",".join(expected)} (head to tail); '
-                          f'found {",".join(header[1:])}')
+        raise TargetError(
+            f'{path}: joint columns must be {",".join(expected)} (head to tail); '
+            f'found {",".join(header[1:])}'
+        )
     data = []
     for line, row in enumerate(rows[1:], start=2):
         if not row or all(not cell.strip() for cell in row):
@@ -100,6 +107,9 @@ def read_csv(path):
 
 def write_csv(path, times, table):
     """Write a joint-target CSV readable by :func:`read_csv`."""
-    tables.write_csv(path, ['t', *contract.joint_names(table.shape[1])],
-                     ([f'{t:.6f}', *(f'{v:.9g}' for v in row)]
-                      for t, row in zip(times, table, strict=True)), lineterminator='\r\n')
+    tables.write_csv(
+        path,
+        ['t', *contract.joint_names(table.shape[1])],
+        ([f'{t:.6f}', *(f'{v:.9g}' for v in row)] for t, row in zip(times, table, strict=True)),
+        lineterminator='\r\n',
+    )

@@ -17,6 +17,12 @@ from fish_msgs_py.gait import (
 )
 
 __all__ = [
-    'DEFAULT_GAIT', 'FIELDS', 'PRESETS', 'FishMsgsError', 'Gait', 'GaitCommand',
-    'GaitCommandError', 'parse_gait_command',
+    'DEFAULT_GAIT',
+    'FIELDS',
+    'PRESETS',
+    'FishMsgsError',
+    'Gait',
+    'GaitCommand',
+    'GaitCommandError',
+    'parse_gait_command',
 ]

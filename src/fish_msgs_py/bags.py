@@ -44,7 +44,8 @@ def _listed(bag):
     loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
     try:
         info = yaml.load((bag / METADATA).read_text(), Loader=loader)[
-            'rosbag2_bagfile_information']
+            'rosbag2_bagfile_information'
+        ]
         return [bag / PurePath(str(p)).name for p in info['relative_file_paths'] or []]
     except (OSError, yaml.YAMLError, TypeError, KeyError):
         return None
@@ -63,21 +64,26 @@ def _check_files(bag):
         return None
     missing = [p for p in listed if not p.exists()]
     if missing:
-        _warn_once((str(bag.resolve()), 'missing', tuple(missing)),
-                   f'{bag}: {METADATA} lists {", ".join(p.name for p in missing)} but '
-                   f'{"it is" if len(missing) == 1 else "they are"} not there: reading the '
-                   f'{len(listed) - len(missing)} files that are')
-    unlisted = sorted(p for p in bag.iterdir() if p.suffix in STORAGE_SUFFIXES
-                      and p not in listed)
+        _warn_once(
+            (str(bag.resolve()), 'missing', tuple(missing)),
+            f'{bag}: {METADATA} lists {", ".join(p.name for p in missing)} but '
+            f'{"it is" if len(missing) == 1 else "they are"} not there: reading the '
+            f'{len(listed) - len(missing)} files that are',
+        )
+    unlisted = sorted(p for p in bag.iterdir() if p.suffix in STORAGE_SUFFIXES and p not in listed)
     if unlisted:
-        _warn_once((str(bag.resolve()), 'unlisted', tuple(unlisted)),
-                   f'{bag}: {", ".join(p.name for p in unlisted)} not listed in {METADATA} '
-                   '(closed as the recorder was killed?): not read')
+        _warn_once(
+            (str(bag.resolve()), 'unlisted', tuple(unlisted)),
+            f'{bag}: {", ".join(p.name for p in unlisted)} not listed in {METADATA} '
+            '(closed as the recorder was killed?): not read',
+        )
     writing = sorted(p for p in (bag / STAGING).glob('*/*') if p.suffix in STORAGE_SUFFIXES)
     if writing:
-        _warn_once((str(bag.resolve()), 'writing', tuple(writing)),
-                   f'{bag}: {", ".join(p.name for p in writing)} was being written when the '
-                   'recorder stopped and is not part of the bag')
+        _warn_once(
+            (str(bag.resolve()), 'writing', tuple(writing)),
+            f'{bag}: {", ".join(p.name for p in writing)} was being written when the '
+            'recorder stopped and is not part of the bag',
+        )
     return [p for p in listed if p.exists()], bool(missing)
 
 
@@ -105,15 +111,17 @@ def bag_parts(path):
             return [path]
         present = checked[0]
         if not present:
-            raise BagLayoutError(f'{path}: none of the storage files its {METADATA} lists is '
-                                 'there')
+            raise BagLayoutError(
+                f'{path}: none of the storage files its {METADATA} lists is there'
+            )
         return present
     parts = sorted(p for p in path.glob(f'{PART_PREFIX}*') if (p / METADATA).exists())
     if not parts:
         raise BagLayoutError(
             f'{path}: not a bag (no metadata.yaml) and holds no complete parts '
             f'({PART_PREFIX}NNNN/metadata.yaml); was the recorder killed before the first '
-            'part closed?')
+            'part closed?'
+        )
     return parts
 
 
@@ -231,7 +239,13 @@ def poses(path, topic):
     rows = []
     for _, logged, msg in messages(path, [topic]):
         pose = msg.pose.pose if hasattr(msg.pose, 'pose') else msg.pose
-        rows.append((header_seconds(msg) or logged, pose.position.x, pose.position.y,
-                     yaw_of(pose.orientation)))
+        rows.append(
+            (
+                header_seconds(msg) or logged,
+                pose.position.x,
+                pose.position.y,
+                yaw_of(pose.orientation),
+            )
+        )
     a = np.array(rows, dtype=float).reshape(-1, 4)
     return {'t': a[:, 0], 'x': a[:, 1], 'y': a[:, 2], 'yaw': a[:, 3]}

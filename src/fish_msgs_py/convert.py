@@ -50,6 +50,7 @@ def quaternion(yaw):
 
 # --- gait ---------------------------------------------------------------------------------
 
+
 def gait_to_string(gait, motion_class=None):
     """``std_msgs/String`` holding the resolved gait as YAML (plus its motion class)."""
     extra = {'motion_class': motion_class} if motion_class is not None else {}
@@ -79,8 +80,8 @@ def string_to_gait_command(msg):
 
 # --- joints -------------------------------------------------------------------------------
 
-def joint_state(positions, names=None, velocities=None, efforts=None, stamp=None,
-                frame_id=''):
+
+def joint_state(positions, names=None, velocities=None, efforts=None, stamp=None, frame_id=''):
     """``sensor_msgs/JointState``; ``names`` default to ``joint_1`` .. ``joint_n``."""
     positions = [float(p) for p in positions]
     names = list(names) if names is not None else contract.joint_names(len(positions))
@@ -120,8 +121,7 @@ def joint_state_arrays(msg, names=None):
             out.append(None)
             continue
         if values.size != len(got):
-            raise FishMsgsError(
-                f'JointState has {values.size} {attr} values for {len(got)} names')
+            raise FishMsgsError(f'JointState has {values.size} {attr} values for {len(got)} names')
         values = values[index]
         if not np.all(np.isfinite(values)):
             raise FishMsgsError(f'JointState {attr} holds a non-finite value: {values}')
@@ -130,6 +130,7 @@ def joint_state_arrays(msg, names=None):
 
 
 # --- body curve ---------------------------------------------------------------------------
+
 
 def polygon_stamped(points, frame_id=contract.FRAME_FISH_HEAD, stamp=None):
     """``geometry_msgs/PolygonStamped`` from an (N, 2) array of x, y in metres."""
@@ -146,8 +147,15 @@ def polygon_points(msg):
     return np.array([[p.x, p.y] for p in msg.polygon.points], dtype=float).reshape(-1, 2)
 
 
-def line_strip_marker(points, frame_id=contract.FRAME_FISH_HEAD, stamp=None, ns='body_curve',
-                      marker_id=0, width_m=0.005, rgba=(0.1, 0.5, 0.9, 1.0)):
+def line_strip_marker(
+    points,
+    frame_id=contract.FRAME_FISH_HEAD,
+    stamp=None,
+    ns='body_curve',
+    marker_id=0,
+    width_m=0.005,
+    rgba=(0.1, 0.5, 0.9, 1.0),
+):
     """``visualization_msgs/Marker`` LINE_STRIP through an (N, 2) array of points, m."""
     points = _as_xy(points)
     msg = Marker()
@@ -180,6 +188,7 @@ def _as_xy(points):
 
 # --- labelled arrays ----------------------------------------------------------------------
 
+
 def labelled_array(values, labels):
     """``std_msgs/Float64MultiArray`` whose one dimension's label lists the value names.
 
@@ -193,8 +202,9 @@ def labelled_array(values, labels):
     if any(',' in label for label in labels):
         raise FishMsgsError(f'labels must not contain commas: {labels}')
     msg = Float64MultiArray(data=values)
-    msg.layout.dim = [MultiArrayDimension(
-        label=','.join(labels), size=len(values), stride=len(values))]
+    msg.layout.dim = [
+        MultiArrayDimension(label=','.join(labels), size=len(values), stride=len(values))
+    ]
     return msg
 
 
@@ -202,10 +212,12 @@ def labelled_array_dict(msg):
     """Dict label -> value of a labelled ``Float64MultiArray``."""
     if len(msg.layout.dim) != 1:
         raise FishMsgsError(
-            f'a labelled array has one layout dimension, this one has {len(msg.layout.dim)}')
+            f'a labelled array has one layout dimension, this one has {len(msg.layout.dim)}'
+        )
     labels = msg.layout.dim[0].label.split(',')
     if len(labels) != len(msg.data) or msg.layout.dim[0].size != len(msg.data):
         raise FishMsgsError(
             f'labelled array has {len(labels)} labels, size {msg.layout.dim[0].size} and '
-            f'{len(msg.data)} values')
+            f'{len(msg.data)} values'
+        )
     return dict(zip(labels, (float(v) for v in msg.data), strict=True))

@@ -106,8 +106,7 @@ def clear_suite_choice(env):
     """Undo a choice the suite made in ``env`` (for another process): its profile variables
     and the discovery settings it replaced. A profile of the user's own is left as it is."""
     if env.get(AUTO):
-        ours = {str(p) for p in (PROFILE, CONTROL_PROFILE, CONTROL_LOCALHOST_PROFILE,
-                                 UDP_PROFILE)}
+        ours = {str(p) for p in (PROFILE, CONTROL_PROFILE, CONTROL_LOCALHOST_PROFILE, UDP_PROFILE)}
         for v in _VARIABLES:
             if env.get(v) in ours:
                 env.pop(v)
@@ -139,9 +138,12 @@ def describe(environ=None):
     path = env.get(_VARIABLES[0]) or env.get(_VARIABLES[1])
     if not path:
         return 'Fast DDS defaults'
-    role = {str(PROFILE): 'camera frames: shared memory', str(CONTROL_PROFILE): 'control: UDP',
-            str(CONTROL_LOCALHOST_PROFILE): 'control: UDP on 127.0.0.1',
-            str(UDP_PROFILE): 'UDP only, large buffers'}.get(path)
+    role = {
+        str(PROFILE): 'camera frames: shared memory',
+        str(CONTROL_PROFILE): 'control: UDP',
+        str(CONTROL_LOCALHOST_PROFILE): 'control: UDP on 127.0.0.1',
+        str(UDP_PROFILE): 'UDP only, large buffers',
+    }.get(path)
     return f'{Path(path).name} ({role})' if role else f'{path} (your own profile)'
 
 

@@ -49,8 +49,7 @@ def diagnostic_status(name, hardware_id, level, message, values):
     """One DiagnosticStatus; ``values`` a mapping, each value shown with str()."""
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
-    status = DiagnosticStatus(name=name, hardware_id=hardware_id, level=level,
-                              message=message)
+    status = DiagnosticStatus(name=name, hardware_id=hardware_id, level=level, message=message)
     status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
     return status
 
@@ -62,6 +61,7 @@ def diagnostic_array(name, hardware_id, level, message, values, stamp, more=()):
     from diagnostic_msgs.msg import DiagnosticArray
 
     msg = DiagnosticArray(
-        status=[diagnostic_status(name, hardware_id, level, message, values), *more])
+        status=[diagnostic_status(name, hardware_id, level, message, values), *more]
+    )
     msg.header.stamp = stamp
     return msg

@@ -57,57 +57,128 @@ class FieldSpec:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise GaitCommandError(
                 f'field {self.name!r} must be a number ({self.limits_text()}), '
-                f'received {value!r} of type {type(value).__name__}', self.name)
+                f'received {value!r} of type {type(value).__name__}',
+                self.name,
+            )
         if self.kind is int:
             if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
                 raise GaitCommandError(
                     f'field {self.name!r} must be a whole number ({self.limits_text()}), '
-                    f'received {value!r}', self.name)
+                    f'received {value!r}',
+                    self.name,
+                )
             value = int(value)
         else:
             value = float(value)
             if not math.isfinite(value):
                 raise GaitCommandError(
                     f'field {self.name!r} must be a finite number ({self.limits_text()}), '
-                    f'received {value!r}', self.name)
+                    f'received {value!r}',
+                    self.name,
+                )
         too_low = value <= self.minimum if self.minimum_exclusive else value < self.minimum
         if too_low or value > self.maximum:
             unit = '' if self.unit == '1' else f' ({self.unit})'
             raise GaitCommandError(
-                f'field {self.name!r} must be {self.limits_text()}{unit}, '
-                f'received {value!r}', self.name)
+                f'field {self.name!r} must be {self.limits_text()}{unit}, received {value!r}',
+                self.name,
+            )
         return value
 
 
 _F = FieldSpec
 #: The gait fields, their limits and meaning (the single source of truth).
 FIELDS = {
-    spec.name: spec for spec in (
-        _F('B', float, -100.0, 100.0, False, '1',
-           'offset command B (eq. 2); B > 0 bends the body to the right and turns the fish '
-           'clockwise'),
+    spec.name: spec
+    for spec in (
+        _F(
+            'B',
+            float,
+            -100.0,
+            100.0,
+            False,
+            '1',
+            'offset command B (eq. 2); B > 0 bends the body to the right and turns the fish '
+            'clockwise',
+        ),
         _F('M', float, 0.0, 100.0, False, '1', 'amplitude command M (eq. 3)'),
-        _F('R', float, 0.0, 1000.0, True, '1',
-           'time ratio R (eq. 4): time with sin(phi) > 0 over time with sin(phi) < 0; '
-           '1 for cruising, > 1 for C- and small radius turns, < 1 for S-turns'),
-        _F('k', float, 0.0, 100.0, False, 'rad',
-           'body wave number k (eq. 7), per driven body length (x is normalised so L = 1)'),
-        _F('frequency', float, 0.0, 10.0, True, 'Hz',
-           "oscillation frequency f; the paper's omega = 2 pi f (eq. 4)"),
-        _F('k_b', float, 0.0, 1000.0, True, '1/s',
-           'convergence rate k_b of the offset b to B (eq. 2); |b - B| < 1 % of a step '
-           'after 15.8 / k_b s'),
-        _F('k_m', float, 0.0, 1000.0, True, '1/s',
-           'convergence rate k_m of the amplitude m to M (eq. 3)'),
+        _F(
+            'R',
+            float,
+            0.0,
+            1000.0,
+            True,
+            '1',
+            'time ratio R (eq. 4): time with sin(phi) > 0 over time with sin(phi) < 0; '
+            '1 for cruising, > 1 for C- and small radius turns, < 1 for S-turns',
+        ),
+        _F(
+            'k',
+            float,
+            0.0,
+            100.0,
+            False,
+            'rad',
+            'body wave number k (eq. 7), per driven body length (x is normalised so L = 1)',
+        ),
+        _F(
+            'frequency',
+            float,
+            0.0,
+            10.0,
+            True,
+            'Hz',
+            "oscillation frequency f; the paper's omega = 2 pi f (eq. 4)",
+        ),
+        _F(
+            'k_b',
+            float,
+            0.0,
+            1000.0,
+            True,
+            '1/s',
+            'convergence rate k_b of the offset b to B (eq. 2); |b - B| < 1 % of a step '
+            'after 15.8 / k_b s',
+        ),
+        _F(
+            'k_m',
+            float,
+            0.0,
+            1000.0,
+            True,
+            '1/s',
+            'convergence rate k_m of the amplitude m to M (eq. 3)',
+        ),
         _F('c0', float, -100.0, 100.0, False, '1', 'envelope constant term c0 (eq. 7)'),
-        _F('c1', float, -100.0, 100.0, False, '1',
-           'envelope linear term c1 (eq. 7), per driven body length'),
-        _F('c2', float, -100.0, 100.0, False, '1',
-           'envelope quadratic term c2 (eq. 7), per driven body length squared'),
-        _F('driven_joints', int, 0.0, 64.0, False, '1',
-           'number of joints, counted from the tail, that follow the curve; the others are '
-           'held at 0; 0 drives them all (Table III drives the last two for C- and small '
-           'radius turns)'),
+        _F(
+            'c1',
+            float,
+            -100.0,
+            100.0,
+            False,
+            '1',
+            'envelope linear term c1 (eq. 7), per driven body length',
+        ),
+        _F(
+            'c2',
+            float,
+            -100.0,
+            100.0,
+            False,
+            '1',
+            'envelope quadratic term c2 (eq. 7), per driven body length squared',
+        ),
+        _F(
+            'driven_joints',
+            int,
+            0.0,
+            64.0,
+            False,
+            '1',
+            'number of joints, counted from the tail, that follow the curve; the others are '
+            'held at 0; 0 drives them all (Table III drives the last two for C- and small '
+            'radius turns)',
+        ),
     )
 }
 
@@ -168,7 +239,9 @@ class Gait:
         if unknown:
             raise GaitCommandError(
                 f'unknown gait field(s) {", ".join(map(repr, unknown))}; '
-                f'valid fields: {", ".join(FIELDS)}', unknown[0])
+                f'valid fields: {", ".join(FIELDS)}',
+                unknown[0],
+            )
         return cls(**mapping)
 
 
@@ -197,8 +270,8 @@ def preset(name):
     """The preset ``name``, or a :class:`GaitCommandError` listing the valid ones."""
     if not isinstance(name, str) or name not in PRESETS:
         raise GaitCommandError(
-            f'unknown motion preset {_short(name)}; valid presets: {", ".join(PRESETS)}',
-            'motion')
+            f'unknown motion preset {_short(name)}; valid presets: {", ".join(PRESETS)}', 'motion'
+        )
     return PRESETS[name]
 
 
@@ -223,13 +296,13 @@ class GaitCommand:
             GaitCommandError: whatever is wrong with the text, naming the field.
         """
         if not isinstance(text, str):
-            raise GaitCommandError(
-                f'a gait command is text, received {type(text).__name__}')
+            raise GaitCommandError(f'a gait command is text, received {type(text).__name__}')
         if len(text) > MAX_COMMAND_LENGTH:
             raise GaitCommandError(
                 f'gait command is {len(text)} characters long; the limit is '
                 f'{MAX_COMMAND_LENGTH}. Send a preset name or a short YAML mapping such as '
-                "'{motion: c_turn, frequency: 1.5}'")
+                "'{motion: c_turn, frequency: 1.5}'"
+            )
         if '\x00' in text:
             raise GaitCommandError('gait command contains a NUL character: it is not text')
         try:
@@ -241,11 +314,13 @@ class GaitCommand:
             raise GaitCommandError(
                 f'gait command is not valid YAML{at}: {problem}. Send a preset name '
                 f'({", ".join(PRESETS)}) or a mapping such as '
-                "'{B: 3, M: 3, R: 0.5, k: 3.14159, frequency: 1.0}'") from None
+                "'{B: 3, M: 3, R: 0.5, k: 3.14159, frequency: 1.0}'"
+            ) from None
         except Exception as exc:  # PyYAML can also fail with RecursionError or ValueError
             raise GaitCommandError(
                 f'gait command could not be read as YAML ({type(exc).__name__}): send a preset '
-                'name or a flat mapping of gait fields') from None
+                'name or a flat mapping of gait fields'
+            ) from None
         return cls.from_data(data)
 
     @classmethod
@@ -258,22 +333,27 @@ class GaitCommand:
         if data is None:
             raise GaitCommandError(
                 f'gait command is empty; send a preset name ({", ".join(PRESETS)}) or a '
-                'mapping of gait fields')
+                'mapping of gait fields'
+            )
         if not isinstance(data, dict):
             raise GaitCommandError(
                 f'a gait command is a preset name or a mapping of gait fields, received '
-                f'{type(data).__name__} {_short(data)}')
+                f'{type(data).__name__} {_short(data)}'
+            )
         unknown = [key for key in data if key not in COMMAND_KEYS]
         if unknown:
             key = unknown[0]
             raise GaitCommandError(
                 f'unknown key {_short(key)} in gait command; valid keys: '
-                f'{", ".join(COMMAND_KEYS)}', str(key))
+                f'{", ".join(COMMAND_KEYS)}',
+                str(key),
+            )
         motion = data.get('motion')
         if 'motion' in data:
             preset(motion)
-        fields = {name: FIELDS[name].check(value)
-                  for name, value in data.items() if name != 'motion'}
+        fields = {
+            name: FIELDS[name].check(value) for name, value in data.items() if name != 'motion'
+        }
         if motion is None and not fields:
             raise GaitCommandError('gait command names no field and no motion preset')
         return cls(motion=motion, fields=fields)
@@ -302,8 +382,7 @@ def read_gait_text(text):
     non-gait parameters (``control_rate`` ...) are left out."""
     import os
 
-    if not (isinstance(text, str) and text.endswith(('.yaml', '.yml'))
-            and os.path.isfile(text)):
+    if not (isinstance(text, str) and text.endswith(('.yaml', '.yml')) and os.path.isfile(text)):
         return text
     try:
         data = read_yaml_file(text)
@@ -313,8 +392,10 @@ def read_gait_text(text):
         (params,) = parameter_sections(data, text).values()
         data = {k: v for k, v in params.items() if k in COMMAND_KEYS}
     if not isinstance(data, dict) or not data:
-        raise GaitCommandError(f'gait file {text}: a mapping of gait keys '
-                               f'({", ".join(COMMAND_KEYS)}) or a ROS parameter file of the cpg')
+        raise GaitCommandError(
+            f'gait file {text}: a mapping of gait keys '
+            f'({", ".join(COMMAND_KEYS)}) or a ROS parameter file of the cpg'
+        )
     return yaml.safe_dump(data, default_flow_style=True, sort_keys=False)
 
 

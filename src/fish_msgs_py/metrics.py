@@ -70,8 +70,13 @@ class MetricsWindow:
     def as_dict(self):
         """``start_s``, ``end_s`` (None when empty), ``cycles``, ``first_wall_contact_s`` and
         ``reason``: the ``metrics_window`` of metrics.json and ``fish simulate --json``."""
-        return {'start_s': self.start_s, 'end_s': self.end_s, 'cycles': self.cycles,
-                'first_wall_contact_s': self.first_wall_contact_s, 'reason': self.reason}
+        return {
+            'start_s': self.start_s,
+            'end_s': self.end_s,
+            'cycles': self.cycles,
+            'first_wall_contact_s': self.first_wall_contact_s,
+            'reason': self.reason,
+        }
 
 
 def metrics_window(t, period, start=None, contact_s=None, default='the last half of the run'):
@@ -96,26 +101,35 @@ def metrics_window(t, period, start=None, contact_s=None, default='the last half
     if contact_s is None:
         bounds = whole_cycles(t, period, start)
         n = max(bounds.size - 1, 0)
-        reason = (f'no wall contact: metrics over {bounds[0]:.1f}-{bounds[-1]:.1f} s ({n} '
-                  f'cycles), the whole cycles of {default}' if n else
-                  f'no whole cycle of {period:g} s in {default} ({start:.1f}-{t[-1]:.1f} s): '
-                  'no metrics; run longer')
+        reason = (
+            f'no wall contact: metrics over {bounds[0]:.1f}-{bounds[-1]:.1f} s ({n} '
+            f'cycles), the whole cycles of {default}'
+            if n
+            else f'no whole cycle of {period:g} s in {default} ({start:.1f}-{t[-1]:.1f} s): '
+            'no metrics; run longer'
+        )
         return MetricsWindow(bounds, None, reason)
     contact_s = float(contact_s)
     bounds = whole_cycles(t, period, start, end=contact_s)
     n = max(bounds.size - 1, 0)
     touched = f'the fish touched a wall at {contact_s:.2f} s'
     if n:
-        reason = (f'{touched}: metrics over {bounds[0]:.1f}-{bounds[-1]:.1f} s ({n} cycles), '
-                  f'the whole cycles of {default} before it')
+        reason = (
+            f'{touched}: metrics over {bounds[0]:.1f}-{bounds[-1]:.1f} s ({n} cycles), '
+            f'the whole cycles of {default} before it'
+        )
     elif contact_s < start:
-        reason = (f'{touched}, before the metrics window of {default} starts at '
-                  f'{start:.1f} s: no metrics (start the fish farther from the walls, give it '
-                  'a bigger tank, or swim in open water: --set walls=0)')
+        reason = (
+            f'{touched}, before the metrics window of {default} starts at '
+            f'{start:.1f} s: no metrics (start the fish farther from the walls, give it '
+            'a bigger tank, or swim in open water: --set walls=0)'
+        )
     else:
-        reason = (f'{touched}, before a whole cycle of {period:g} s of {default} (from '
-                  f'{start:.1f} s) was swum: no metrics (start the fish farther from the '
-                  'walls, give it a bigger tank, or swim in open water: --set walls=0)')
+        reason = (
+            f'{touched}, before a whole cycle of {period:g} s of {default} (from '
+            f'{start:.1f} s) was swum: no metrics (start the fish farther from the '
+            'walls, give it a bigger tank, or swim in open water: --set walls=0)'
+        )
     return MetricsWindow(bounds if n else bounds[:0], contact_s, reason)
 
 
@@ -196,7 +210,8 @@ def swimming_metrics(t, cm, heading, period, start=None, end=None):
     bounds = whole_cycles(t, period, start, end)
     if bounds.size < 2:
         raise FishMsgsError(
-            f'the analysed window holds no whole cycle of {period:g} s: run longer')
+            f'the analysed window holds no whole cycle of {period:g} s: run longer'
+        )
     samples = interpolate(t, cm, bounds)
     head = np.interp(bounds, t, heading)
     span = bounds[-1] - bounds[0]
@@ -252,7 +267,8 @@ def tail_beat_amplitude(t, tail, cm, period, start=None, end=None):
     bounds = whole_cycles(t, period, start, end)
     if bounds.size < 2:
         raise FishMsgsError(
-            f'the analysed window holds no whole cycle of {period:g} s: run longer')
+            f'the analysed window holds no whole cycle of {period:g} s: run longer'
+        )
     rel = tail - cm
     amplitudes = []
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):

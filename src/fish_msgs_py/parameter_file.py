@@ -42,9 +42,14 @@ def read_yaml_file(path):
 def is_parameter_file(data):
     """Whether a YAML document has the shape of a ROS parameter file (every top-level value a
     mapping holding a ``ros__parameters`` mapping)."""
-    return (isinstance(data, dict) and bool(data)
-            and all(isinstance(body, dict) and isinstance(body.get('ros__parameters'), dict)
-                    for body in data.values()))
+    return (
+        isinstance(data, dict)
+        and bool(data)
+        and all(
+            isinstance(body, dict) and isinstance(body.get('ros__parameters'), dict)
+            for body in data.values()
+        )
+    )
 
 
 def parameter_sections(data, path):
@@ -55,14 +60,17 @@ def parameter_sections(data, path):
     """
     if not isinstance(data, dict) or not data:
         held = 'nothing' if data is None else f'a {type(data).__name__}'
-        raise ParameterFileError(f'{path}: a ROS parameter file maps a node name to '
-                                 f'ros__parameters ({_SHAPE}); this one holds {held}')
+        raise ParameterFileError(
+            f'{path}: a ROS parameter file maps a node name to '
+            f'ros__parameters ({_SHAPE}); this one holds {held}'
+        )
     out = {}
     for node, body in data.items():
         params = body.get('ros__parameters') if isinstance(body, dict) else None
         if not isinstance(params, dict):
-            raise ParameterFileError(f'{path}: {node!r} has no ros__parameters mapping '
-                                     f'(expected {_SHAPE})')
+            raise ParameterFileError(
+                f'{path}: {node!r} has no ros__parameters mapping (expected {_SHAPE})'
+            )
         out[str(node)] = dict(params)
     return out
 
@@ -80,8 +88,7 @@ def parameter_file_text(parameters, node=ALL_NODES, comment=''):
     """The text of a ROS parameter file of one section: ``parameters`` (in their order) for
     ``node``, after ``comment``'s lines as ``#`` comments."""
     header = ''.join(f'# {line}\n' for line in comment.splitlines())
-    return header + yaml.safe_dump({node: {'ros__parameters': dict(parameters)}},
-                                   sort_keys=False)
+    return header + yaml.safe_dump({node: {'ros__parameters': dict(parameters)}}, sort_keys=False)
 
 
 def write_parameter_file(path, parameters, node=ALL_NODES, comment=''):

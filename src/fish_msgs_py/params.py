@@ -14,8 +14,10 @@ from fish_msgs_py import diagnostics
 
 #: A whole number given for a floating-point parameter (or a list of them for a list of
 #: floats) is taken as that float: `ros2 param set /fish/cpg frequency 2`, `-p K_p:=5`.
-_WHOLE_TO_FLOAT = {Parameter.Type.INTEGER: Parameter.Type.DOUBLE,
-                   Parameter.Type.INTEGER_ARRAY: Parameter.Type.DOUBLE_ARRAY}
+_WHOLE_TO_FLOAT = {
+    Parameter.Type.INTEGER: Parameter.Type.DOUBLE,
+    Parameter.Type.INTEGER_ARRAY: Parameter.Type.DOUBLE_ARRAY,
+}
 
 
 def as_declared_type(param, declared):
@@ -67,9 +69,11 @@ class FishNode(Node):
         if result.successful:
             return
         names = ', '.join(p.name for p in parameter_list)
-        given = (', '.join(f'{p.name} = {p.value!r}' for p in parameter_list)
-                 if len(parameter_list) <= 3 else
-                 f'{len(parameter_list)} parameters at once ({names})')
+        given = (
+            ', '.join(f'{p.name} = {p.value!r}' for p in parameter_list)
+            if len(parameter_list) <= 3
+            else f'{len(parameter_list)} parameters at once ({names})'
+        )
         reason = result.reason or 'refused'
         self.parameter_refusals.note(f'{given}: {reason}')
         self.get_logger().warn(f'parameter refused, value unchanged: {given}: {reason}')
@@ -80,14 +84,15 @@ class FishNode(Node):
         count and the last one among the values."""
         refusal = self.parameter_refusals.recent()
         if refusal:
-            text = (f'parameter refused (shown for {diagnostics.REFUSAL_WARN_S:g} s): '
-                    f'{refusal}')
+            text = f'parameter refused (shown for {diagnostics.REFUSAL_WARN_S:g} s): {refusal}'
             message = text if level == diagnostics.OK else f'{message}; {text}'
             level = max(level, diagnostics.WARN)
-        values = {**values, 'parameters_refused': self.parameter_refusals.count,
-                  'last_parameter_refusal': self.parameter_refusals.last}
-        return diagnostics.diagnostic_array(name, hardware_id, level, message, values, stamp,
-                                            more)
+        values = {
+            **values,
+            'parameters_refused': self.parameter_refusals.count,
+            'last_parameter_refusal': self.parameter_refusals.last,
+        }
+        return diagnostics.diagnostic_array(name, hardware_id, level, message, values, stamp, more)
 
     def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
         override = self._parameter_overrides.get(name)
@@ -104,8 +109,10 @@ class FishNode(Node):
                 raise
             given = self._parameter_overrides.get(name)
             raise InvalidParameterValueException(
-                name, given.value if given is not None else value,
-                f"{name} {rule} (rclpy: {str(exc.args[0]).split('Reason: ', 1)[-1]})") from None
+                name,
+                given.value if given is not None else value,
+                f'{name} {rule} (rclpy: {str(exc.args[0]).split("Reason: ", 1)[-1]})',
+            ) from None
 
     def _whole_numbers_as_floats(self, parameters):
         out = []
@@ -118,8 +125,11 @@ class FishNode(Node):
 
 def float_range(low, high):
     """Descriptor extras for a floating-point range [low, high]."""
-    return {'floating_point_range': [FloatingPointRange(from_value=float(low),
-                                                        to_value=float(high), step=0.0)]}
+    return {
+        'floating_point_range': [
+            FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
+        ]
+    }
 
 
 def int_range(low, high):
@@ -131,14 +141,21 @@ def declare_read_only(node, table, writable=()):
     """Declare every parameter of ``table`` read-only (but those named in ``writable``);
     return {name: value}."""
     for name, (default, text, extras) in table.items():
-        node.declare_parameter(name, default, ParameterDescriptor(
-            description=text, read_only=name not in writable, **(extras or {})))
+        node.declare_parameter(
+            name,
+            default,
+            ParameterDescriptor(
+                description=text, read_only=name not in writable, **(extras or {})
+            ),
+        )
     return {name: node.get_parameter(name).value for name in table}
 
 
-ROBOT_HELP = ('robot description file (YAML: links, joints, markers, tank), or the name of '
-              "a shipped one ('prototype', 'eel'); '': the prototype. The parameters marked "
-              '"from the robot" default to it and must agree with it')
+ROBOT_HELP = (
+    'robot description file (YAML: links, joints, markers, tank), or the name of '
+    "a shipped one ('prototype', 'eel'); '': the prototype. The parameters marked "
+    '"from the robot" default to it and must agree with it'
+)
 
 
 def declare_robot(node, derived=None):
@@ -153,15 +170,21 @@ def declare_robot(node, derived=None):
     """
     from fish_msgs_py.robot import load_robot
 
-    node.declare_parameter('robot', '', ParameterDescriptor(description=ROBOT_HELP,
-                                                            read_only=True))
+    node.declare_parameter(
+        'robot', '', ParameterDescriptor(description=ROBOT_HELP, read_only=True)
+    )
     robot = load_robot(node.get_parameter('robot').value)
     values = {}
     for name, (value_of, text, extras) in (derived or {}).items():
         expected = value_of(robot)
         default = list(expected) if isinstance(expected, tuple) else expected
-        node.declare_parameter(name, default, ParameterDescriptor(
-            description=f'{text} (from the robot)', read_only=True, **(extras or {})))
+        node.declare_parameter(
+            name,
+            default,
+            ParameterDescriptor(
+                description=f'{text} (from the robot)', read_only=True, **(extras or {})
+            ),
+        )
         value = node.get_parameter(name).value
         robot.check_agrees(name, value, expected)
         values[name] = value
@@ -173,8 +196,12 @@ def robot_help_lines(derived, width=21):
     from fish_msgs_py.robot import PROTOTYPE
 
     table = {'robot': ("''", ROBOT_HELP, None)}
-    table.update({name: (value_of(PROTOTYPE), text + ' (from the robot)', None)
-                  for name, (value_of, text, _) in derived.items()})
+    table.update(
+        {
+            name: (value_of(PROTOTYPE), text + ' (from the robot)', None)
+            for name, (value_of, text, _) in derived.items()
+        }
+    )
     return _lines(table, width)
 
 

@@ -29,9 +29,16 @@ class Progress:
 
         stream = self._stream = stream or sys.stderr
         tty = hasattr(stream, 'isatty') and stream.isatty()
-        self.bar = tqdm(total=total or None, desc=label, unit=unit.strip() or 'it',
-                        file=stream, disable=not enabled, delay=DELAY_S,
-                        mininterval=0.1 if tty else LOG_INTERVAL_S, dynamic_ncols=True)
+        self.bar = tqdm(
+            total=total or None,
+            desc=label,
+            unit=unit.strip() or 'it',
+            file=stream,
+            disable=not enabled,
+            delay=DELAY_S,
+            mininterval=0.1 if tty else LOG_INTERVAL_S,
+            dynamic_ncols=True,
+        )
 
     def update(self, done, total=None):
         """``done`` of ``total`` (the bar's own total when None) are done now; the bar

@@ -16,9 +16,11 @@ from fish_msgs_py import contract
 def keep_last(depth, reliable=True, latched=False):
     """A keep-last profile: reliable or best effort, transient local or volatile."""
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 COMMAND = keep_last(10)
@@ -63,11 +65,13 @@ def publisher(node, topic, name=None):
         name: the name to publish on when it is not ``topic`` (an absolute one).
     """
     profile = for_topic(topic)  # a topic not in the contract: a KeyError naming the known
-    return node.create_publisher(message_class(contract.TOPICS[topic][0]),
-                                 topic if name is None else name, profile)
+    return node.create_publisher(
+        message_class(contract.TOPICS[topic][0]), topic if name is None else name, profile
+    )
 
 
 # --- QoS as rosbag2 records it -------------------------------------------------------------
+
 
 def to_bag_qos(profile):
     """An rclpy QoSProfile as rosbags' Qos (for metadata.yaml's offered_qos_profiles)."""
@@ -84,14 +88,17 @@ def to_bag_qos(profile):
         ns = d.nanoseconds
         return QosTime(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
-    return Qos(history=QosHistory[profile.history.name],
-               depth=int(profile.depth),
-               reliability=QosReliability[profile.reliability.name],
-               durability=QosDurability[profile.durability.name],
-               deadline=t(profile.deadline), lifespan=t(profile.lifespan),
-               liveliness=QosLiveliness[profile.liveliness.name],
-               liveliness_lease_duration=t(profile.liveliness_lease_duration),
-               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+    return Qos(
+        history=QosHistory[profile.history.name],
+        depth=int(profile.depth),
+        reliability=QosReliability[profile.reliability.name],
+        durability=QosDurability[profile.durability.name],
+        deadline=t(profile.deadline),
+        lifespan=t(profile.lifespan),
+        liveliness=QosLiveliness[profile.liveliness.name],
+        liveliness_lease_duration=t(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
 
 
 def matching(offers, depth, reliable_when_none):
@@ -107,8 +114,14 @@ def matching(offers, depth, reliable_when_none):
 def from_bag_qos(qos_list, depth=100):
     """The profile to republish with: reliable/latched if every recorded offer (rosbags
     Qos) was (reliable and volatile, rosbag2's default, when the bag recorded none)."""
-    return matching(((q.reliability.name == 'RELIABLE', q.durability.name == 'TRANSIENT_LOCAL')
-                     for q in qos_list), depth, reliable_when_none=True)
+    return matching(
+        (
+            (q.reliability.name == 'RELIABLE', q.durability.name == 'TRANSIENT_LOCAL')
+            for q in qos_list
+        ),
+        depth,
+        reliable_when_none=True,
+    )
 
 
 def subscription_qos(offered):
@@ -121,7 +134,12 @@ def subscription_qos(offered):
     (12 of 300 joint targets, once, with both cores loaded). Best-effort topics carry the
     camera's frames (2.7 MB each at 1280 x 720): 200 of them is already 540 MB.
     """
-    offers = [(p.reliability == ReliabilityPolicy.RELIABLE,
-               p.durability == DurabilityPolicy.TRANSIENT_LOCAL) for p in offered]
+    offers = [
+        (
+            p.reliability == ReliabilityPolicy.RELIABLE,
+            p.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        for p in offered
+    ]
     reliable = bool(offers) and all(r for r, _ in offers)
     return matching(offers, 1000 if reliable else 200, reliable_when_none=False)

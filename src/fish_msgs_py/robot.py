@@ -130,8 +130,9 @@ class Robot:
     def n_joints(self):
         return len(self.joints)
 
-    lengths_m = _per_link('length_m', "Full link lengths, m, head first (the sim's "
-                          '``lengths_m``).')
+    lengths_m = _per_link(
+        'length_m', "Full link lengths, m, head first (the sim's ``lengths_m``)."
+    )
     masses_kg = _per_link('mass_kg', 'Link masses, kg, head first.')
     height_m = _per_link('height_m', 'Link height semi-axes, m, head first.')
     width_m = _per_link('width_m', 'Link width semi-axes, m, head first.')
@@ -168,8 +169,9 @@ class Robot:
         """
         angles = [float(a) for a in joint_angles]
         if len(angles) != self.n_joints:
-            raise RobotError(f'{self.name} has {self.n_joints} joints, received '
-                             f'{len(angles)} joint angles')
+            raise RobotError(
+                f'{self.name} has {self.n_joints} joints, received {len(angles)} joint angles'
+            )
         theta = yaw + math.pi  # the head link, pointing backwards
         px = x + 0.5 * self.head_length_m * math.cos(theta)
         py = y + 0.5 * self.head_length_m * math.sin(theta)
@@ -181,9 +183,11 @@ class Robot:
         return out
 
     def describe(self):
-        return (f'{self.name} ({self.n_links} links, {self.n_joints} joints, '
-                f'{self.body_length_m:.3f} m; tank {self.tank.length_m:g} x '
-                f'{self.tank.width_m:g} m; from {self.source})')
+        return (
+            f'{self.name} ({self.n_links} links, {self.n_joints} joints, '
+            f'{self.body_length_m:.3f} m; tank {self.tank.length_m:g} x '
+            f'{self.tank.width_m:g} m; from {self.source})'
+        )
 
     def check_agrees(self, name, value, expected):
         """Refuse a parameter ``name`` = ``value`` that differs from the file's ``expected``."""
@@ -192,7 +196,8 @@ class Robot:
         raise RobotError(
             f'{name} = {_show(value)} contradicts the robot file {self.source} '
             f'({name} = {_show(expected)}): remove the parameter, or describe that robot in '
-            'a robot file of its own and give it as robot:=FILE (--robot FILE)')
+            'a robot file of its own and give it as robot:=FILE (--robot FILE)'
+        )
 
 
 def _same(a, b):
@@ -206,8 +211,7 @@ def _same(a, b):
 
 def _show(value):
     if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(f'{v:g}' if isinstance(v, float) else str(v)
-                               for v in value) + ']'
+        return '[' + ', '.join(f'{v:g}' if isinstance(v, float) else str(v) for v in value) + ']'
     return f'{value:g}' if isinstance(value, float) else str(value)
 
 
@@ -217,10 +221,15 @@ def default_joint_names(n):
 
 
 def _number(value, where, positive=True):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
-            value) or (positive and value <= 0):
-        raise RobotError(f'{where} must be a finite number{" > 0" if positive else ""}, '
-                         f'received {value!r}')
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or (positive and value <= 0)
+    ):
+        raise RobotError(
+            f'{where} must be a finite number{" > 0" if positive else ""}, received {value!r}'
+        )
     return float(value)
 
 
@@ -236,18 +245,20 @@ def check_keys(mapping, allowed, where, error, what='key'):
     unknown keys and the known ones (``what``: the word for a key, e.g. ``field``)."""
     unknown = set(mapping) - set(allowed)
     if unknown:
-        raise error(f'{where} has unknown {what}(s) {sorted(unknown)}; known: '
-                    f'{", ".join(allowed)}')
+        raise error(
+            f'{where} has unknown {what}(s) {sorted(unknown)}; known: {", ".join(allowed)}'
+        )
 
 
 def robot_from_mapping(data, source='robot description'):
     """A :class:`Robot` from a robot file's content; every fault names the key and value."""
-    data = _mapping(data, source, ('name', 'links', 'joints', 'markers', 'body_markers',
-                                   'tank'))
+    data = _mapping(data, source, ('name', 'links', 'joints', 'markers', 'body_markers', 'tank'))
     links_data = data.get('links')
     if not isinstance(links_data, list) or len(links_data) < 2:
-        raise RobotError(f'{source}: links must be a list of at least 2 links (the head and '
-                         f'one behind it), head first; received {links_data!r}')
+        raise RobotError(
+            f'{source}: links must be a list of at least 2 links (the head and '
+            f'one behind it), head first; received {links_data!r}'
+        )
     links = []
     for i, item in enumerate(links_data):
         where = f'{source}: links[{i}]'
@@ -261,10 +272,15 @@ def robot_from_mapping(data, source='robot description'):
     joints = data.get('joints')
     if joints is None:
         joints = default_joint_names(n_joints)
-    if not isinstance(joints, list | tuple) or len(joints) != n_joints or not all(
-            isinstance(j, str) and j for j in joints):
-        raise RobotError(f'{source}: joints must list {n_joints} names (one per link behind '
-                         f'the head, head to tail), received {joints!r}')
+    if (
+        not isinstance(joints, list | tuple)
+        or len(joints) != n_joints
+        or not all(isinstance(j, str) and j for j in joints)
+    ):
+        raise RobotError(
+            f'{source}: joints must list {n_joints} names (one per link behind '
+            f'the head, head to tail), received {joints!r}'
+        )
     if len(set(joints)) != len(joints):
         raise RobotError(f'{source}: joint names must differ, received {list(joints)}')
     names = [link.name for link in links]
@@ -275,12 +291,20 @@ def robot_from_mapping(data, source='robot description'):
     if markers.distance_m / 2 + markers.radius_m > links[0].length_m / 2 + 1e-12:
         raise RobotError(
             f'{source}: the markers ({markers.distance_m:g} m apart, radius '
-            f'{markers.radius_m:g} m) do not fit on the head ({links[0].length_m:g} m long)')
+            f'{markers.radius_m:g} m) do not fit on the head ({links[0].length_m:g} m long)'
+        )
     t = _mapping(data.get('tank', {}), f'{source}: tank', ('length_m', 'width_m'))
     tank = Tank(**{k: _number(v, f'{source}: tank.{k}') for k, v in t.items()})
     body = _body_markers(data.get('body_markers'), source, links, tuple(joints), markers)
-    return Robot(str(data.get('name', Path(str(source)).stem)), tuple(links), tuple(joints),
-                 markers, tank, str(source), body)
+    return Robot(
+        str(data.get('name', Path(str(source)).stem)),
+        tuple(links),
+        tuple(joints),
+        markers,
+        tank,
+        str(source),
+        body,
+    )
 
 
 def _body_markers(data, source, links, joints, markers):
@@ -292,23 +316,29 @@ def _body_markers(data, source, links, joints, markers):
     points = data.get('points', [])
     chain = list(joints) + [TAIL_TIP]
     if not isinstance(points, list) or not all(isinstance(p, str) for p in points):
-        raise RobotError(f'{where}.points must be a list of chain point names ({chain[0]} .. '
-                         f'{TAIL_TIP}), received {points!r}')
-    if points and (len(points) < 2 or points != chain[:len(points)]):
+        raise RobotError(
+            f'{where}.points must be a list of chain point names ({chain[0]} .. '
+            f'{TAIL_TIP}), received {points!r}'
+        )
+    if points and (len(points) < 2 or points != chain[: len(points)]):
         raise RobotError(
             f'{where}.points must be a run of at least 2 consecutive chain points from '
             f'{chain[0]}, head to tail ({", ".join(chain)}), received {points}: the tracker '
-            'chains them from the head one link length apart')
+            'chains them from the head one link length apart'
+        )
     if points:
         gap = links[0].length_m / 2 - markers.distance_m / 2 - markers.radius_m
         if radius > gap + 1e-12:
             raise RobotError(
                 f'{where}.radius_m = {radius:g} m: the marker at {chain[0]} would touch the '
-                f'rear head marker ({gap:g} m of the head are free behind it)')
-        shortest = min(link.length_m for link in links[1:len(points)])
+                f'rear head marker ({gap:g} m of the head are free behind it)'
+            )
+        shortest = min(link.length_m for link in links[1 : len(points)])
         if 2 * radius >= shortest:
-            raise RobotError(f'{where}.radius_m = {radius:g} m: neighbouring body markers '
-                             f'would touch (the shortest link is {shortest:g} m)')
+            raise RobotError(
+                f'{where}.radius_m = {radius:g} m: neighbouring body markers '
+                f'would touch (the shortest link is {shortest:g} m)'
+            )
     return BodyMarkers(radius, tuple(points))
 
 

@@ -49,8 +49,11 @@ def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None, large
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except InvalidParameterTypeException as exc:
-        print(f'{prog}: bad parameter: {exc}. Give a floating-point parameter a number '
-              "(1.5, or a whole 2), a list one [0.1, 0.2], a text one 'text'.", file=sys.stderr)
+        print(
+            f'{prog}: bad parameter: {exc}. Give a floating-point parameter a number '
+            "(1.5, or a whole 2), a list one [0.1, 0.2], a text one 'text'.",
+            file=sys.stderr,
+        )
         return 2
     except (InvalidParameterValueException, RobotError, *bad_parameter_errors) as exc:
         print(f'{prog}: bad parameter: {exc}', file=sys.stderr)

@@ -46,12 +46,26 @@ VERSION = 9
 #: rosbags' start of an empty bag (no message): the largest int64.
 EMPTY_START = 2**63 - 1
 #: rosbag2's order of the keys of a topic and of a file entry.
-TOPIC_KEYS = ('name', 'type', 'serialization_format', 'offered_qos_profiles',
-              'type_description_hash')
+TOPIC_KEYS = (
+    'name',
+    'type',
+    'serialization_format',
+    'offered_qos_profiles',
+    'type_description_hash',
+)
 FILE_KEYS = ('path', 'starting_time', 'duration', 'message_count')
 #: rosbag2's order of the keys of an offered QoS profile (qos.cpp, convert<rclcpp::QoS>).
-QOS_KEYS = ('history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
-            'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions')
+QOS_KEYS = (
+    'history',
+    'depth',
+    'reliability',
+    'durability',
+    'deadline',
+    'lifespan',
+    'liveliness',
+    'liveliness_lease_duration',
+    'avoid_ros_namespace_conventions',
+)
 
 
 def file_name(bag, index, storage):
@@ -72,9 +86,14 @@ def qos_list(profiles):
 
 def _ordered(profile):
     keys = [k for k in QOS_KEYS if k in profile] + [k for k in profile if k not in QOS_KEYS]
-    return {k: ({'sec': profile[k]['sec'], 'nsec': profile[k]['nsec']}
-                if isinstance(profile[k], dict) and set(profile[k]) == {'sec', 'nsec'}
-                else profile[k]) for k in keys}
+    return {
+        k: (
+            {'sec': profile[k]['sec'], 'nsec': profile[k]['nsec']}
+            if isinstance(profile[k], dict) and set(profile[k]) == {'sec', 'nsec'}
+            else profile[k]
+        )
+        for k in keys
+    }
 
 
 def _topic_metadata(topic):
@@ -84,13 +103,18 @@ def _topic_metadata(topic):
 
 
 def _topic_key(topic):
-    return tuple(yaml.safe_dump(topic[k], sort_keys=True) if k == 'offered_qos_profiles'
-                 else topic.get(k, '') for k in TOPIC_KEYS)
+    return tuple(
+        yaml.safe_dump(topic[k], sort_keys=True)
+        if k == 'offered_qos_profiles'
+        else topic.get(k, '')
+        for k in TOPIC_KEYS
+    )
 
 
 def _dump(information):
-    return yaml.safe_dump({'rosbag2_bagfile_information': information}, sort_keys=False,
-                          default_flow_style=False)
+    return yaml.safe_dump(
+        {'rosbag2_bagfile_information': information}, sort_keys=False, default_flow_style=False
+    )
 
 
 def _item_text(key, item):
@@ -100,9 +124,11 @@ def _item_text(key, item):
     text = _dump({key: [item]})
     head = f'rosbag2_bagfile_information:\n  {key}:\n'
     if not text.startswith(head):
-        raise FishMsgsError(f'metadata.yaml: the {key} item {item!r} dumps as {text!r}, not '
-                            f'under {head!r}: PyYAML changed its layout; report it')
-    return text[len(head):]
+        raise FishMsgsError(
+            f'metadata.yaml: the {key} item {item!r} dumps as {text!r}, not '
+            f'under {head!r}: PyYAML changed its layout; report it'
+        )
+    return text[len(head) :]
 
 
 class BagMetadata:
@@ -150,8 +176,10 @@ class BagMetadata:
             if key in self.topics:
                 self.topics[key]['message_count'] += entry['message_count']
             else:
-                self.topics[key] = {'topic_metadata': topic,
-                                    'message_count': entry['message_count']}
+                self.topics[key] = {
+                    'topic_metadata': topic,
+                    'message_count': entry['message_count'],
+                }
 
     def information(self, files=True):
         """The merged ``rosbag2_bagfile_information`` mapping, keys in rosbag2's order: the
@@ -169,8 +197,9 @@ class BagMetadata:
             'starting_time': {'nanoseconds_since_epoch': self.start},
             'message_count': self.message_count,
             'topics_with_message_count': [
-                {'topic_metadata': dict(t['topic_metadata']),
-                 'message_count': t['message_count']} for t in self.topics.values()],
+                {'topic_metadata': dict(t['topic_metadata']), 'message_count': t['message_count']}
+                for t in self.topics.values()
+            ],
             'compression_format': first.get('compression_format', ''),
             'compression_mode': first.get('compression_mode', ''),
             'relative_file_paths': [f['path'] for f in self.files] if files else [],
@@ -185,8 +214,7 @@ class BagMetadata:
         text = _dump(self.information(files=False))
         if not self.files:
             return text
-        for key, items in (('relative_file_paths', self._paths_text),
-                           ('files', self._files_text)):
+        for key, items in (('relative_file_paths', self._paths_text), ('files', self._files_text)):
             text = text.replace(f'\n  {key}: []\n', f'\n  {key}:\n' + ''.join(items), 1)
         return text
 
@@ -262,8 +290,10 @@ class SplitWriter:
             raise FishMsgsError(f'storage must be mcap or sqlite3, received {storage!r}')
         self.path = Path(path)
         if self.path.exists():
-            raise FileExistsError(f'{self.path} exists already: rosbag2 bags are never '
-                                  'overwritten; give a new directory')
+            raise FileExistsError(
+                f'{self.path} exists already: rosbag2 bags are never '
+                'overwritten; give a new directory'
+            )
         self.storage = storage
         self.topics = []
         self.metadata = BagMetadata(storage)  # the closed files', written by the thread
@@ -300,8 +330,9 @@ class SplitWriter:
     def open(self):
         self.path.mkdir(parents=True)
         write_metadata(self.path, self.metadata.text())
-        self._thread = threading.Thread(target=self._work, name=f'bag writer {self.path.name}',
-                                        daemon=True)
+        self._thread = threading.Thread(
+            target=self._work, name=f'bag writer {self.path.name}', daemon=True
+        )
         self._thread.start()
         self._open_file()
         self._prepare(self.index + 1)
@@ -310,8 +341,7 @@ class SplitWriter:
         return self.path / STAGING / Path(file_name(self.path, index, self.storage)).stem
 
     def _ahead(self, index):
-        return self.path / STAGING / AHEAD / Path(file_name(self.path, index,
-                                                            self.storage)).stem
+        return self.path / STAGING / AHEAD / Path(file_name(self.path, index, self.storage)).stem
 
     def _new_writer(self, index, topics, ahead=False):
         """A rosbags ``Writer`` of file ``index``, open, with a connection per topic (in
@@ -347,8 +377,10 @@ class SplitWriter:
             self.writer, self.connections = self._new_writer(self.index, self.topics)
         else:
             _, self.writer, self.connections = spare
-            self.connections += [self.writer.add_connection(t.topic, t.msgtype, **t.kwargs)
-                                 for t in self.topics[len(self.connections):]]
+            self.connections += [
+                self.writer.add_connection(t.topic, t.msgtype, **t.kwargs)
+                for t in self.topics[len(self.connections) :]
+            ]
         self.file_messages = 0
 
     def _prepare(self, index):

@@ -32,63 +32,156 @@ class Setting:
     def check(self, value):
         if self.choices:
             if value not in self.choices:
-                raise PilotError(f'{self.name} must be one of {", ".join(self.choices)}, '
-                                 f'received {value!r}')
+                raise PilotError(
+                    f'{self.name} must be one of {", ".join(self.choices)}, received {value!r}'
+                )
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise PilotError(f'{self.name} must be a number, received {value!r}')
         value = float(value)
         if not (math.isfinite(value) and self.low <= value <= self.high):
-            raise PilotError(f'{self.name} must be in {self.low:g}..{self.high:g} {self.unit}, '
-                             f'received {value!r}')
+            raise PilotError(
+                f'{self.name} must be in {self.low:g}..{self.high:g} {self.unit}, '
+                f'received {value!r}'
+            )
         return value
 
 
 _S = Setting
 #: name -> Setting, in the order of the docs' table.
-SETTINGS = {s.name: s for s in (
-    _S('command_rate', 4.0, 'Hz', 0.1, 20.0,
-       'most gait commands per second (the cpg blends B with k_b = 10 1/s: 92 % of a step '
-       'in 0.25 s)'),
-    _S('pose_timeout', 0.5, 's', 0.05, 10.0,
-       'a pose older than this means the tracker lost the fish'),
-    _S('lost_action', 'stop', '', 0, 0, 'when the pose is lost: stop (the stationary gait) '
-       'or hold (keep the last command)', LOST_ACTIONS),
-    _S('kp', 12.0, '1/rad', 0.0, 100.0, 'heading controller: B per rad of heading error'),
-    _S('ki', 0.4, '1/(rad s)', 0.0, 100.0,
-       'heading controller: B per rad s of integrated error (0: none)'),
-    _S('kd', 0.0, 's/rad', 0.0, 100.0, 'heading controller: B per rad/s of yaw rate (damping)'),
-    _S('b_max', 3.0, '1', 0.0, 100.0, 'largest |B| the controller commands while cruising'),
-    _S('cruise_frequency', 1.0, 'Hz', 0.05, 10.0, 'tail-beat frequency while swimming'),
-    _S('cruise_amplitude', 3.0, '1', 0.0, 100.0, 'amplitude command M while swimming'),
-    _S('slow_frequency', 0.6, 'Hz', 0.05, 10.0, 'frequency on the last slow_radius to a goal'),
-    _S('slow_radius', 0.3, 'm', 0.0, 100.0, 'distance to a goal within which the fish slows'),
-    _S('turn_enter', 60.0, 'deg', 0.0, 180.0,
-       'heading error above which the fish turns in place (180: never)'),
-    _S('turn_exit', 20.0, 'deg', 0.0, 180.0, 'heading error below which it swims on again'),
-    _S('turn_motion', 'c_turn', '', 0, 0, 'the turn-in-place gait', TURN_MOTIONS),
-    _S('turn_frequency', 2.0, 'Hz', 0.05, 10.0, 'frequency of the turn-in-place gait'),
-    _S('lookahead', 3.0, 'body lengths', 0.05, 100.0, 'line-of-sight look-ahead distance Delta'),
-    _S('los_sigma', 8.0, '1', 0.0, 100.0, 'integral LOS gain sigma (0: proportional LOS)'),
-    _S('los_integral_limit', 0.5, 'm', 0.0, 100.0,
-       'bound of sigma y_int (the crab angle stays under atan(limit / Delta))'),
-    _S('goal_tolerance', 0.1, 'm', 0.01, 10.0, 'a goal is reached within this distance'),
-    _S('arrival', 'stop', '', 0, 0, 'at a goal (or a path end): stop, or hold (come back '
-       'when it drifts past twice the tolerance)', ARRIVAL_ACTIONS),
-    _S('switch_distance', 0.05, 'm', 0.0, 10.0,
-       'a path waypoint counts as passed this far before it along the segment (if within '
-       'goal_tolerance of its line; else the fish swims to it first)'),
-    _S('goal_timeout', 0.0, 's', 0.0, 1e6, 'give a goal or path up after this long (0: never)'),
-    _S('margin', 0.5, 'm', 0.0, 100.0,
-       'distance from the walls that goals and the fish (its head) keep; at least the body '
-       'behind the head (0.49 m on the prototype), so that it can turn in place'),
-    _S('fence_horizon', 1.5, 's', 0.0, 60.0,
-       'how far ahead the position is predicted for keep-in-tank'),
-    _S('fence_action', 'turn', '', 0, 0, 'when the predicted position enters the margin: turn '
-       'towards the tank centre, or stop', FENCE_ACTIONS),
-    _S('max_speed', 0.6, 'm/s', 0.01, 100.0,
-       'fastest the fish can swim; a pose jumping further is dropped'),
-)}
+SETTINGS = {
+    s.name: s
+    for s in (
+        _S(
+            'command_rate',
+            4.0,
+            'Hz',
+            0.1,
+            20.0,
+            'most gait commands per second (the cpg blends B with k_b = 10 1/s: 92 % of a step '
+            'in 0.25 s)',
+        ),
+        _S(
+            'pose_timeout',
+            0.5,
+            's',
+            0.05,
+            10.0,
+            'a pose older than this means the tracker lost the fish',
+        ),
+        _S(
+            'lost_action',
+            'stop',
+            '',
+            0,
+            0,
+            'when the pose is lost: stop (the stationary gait) or hold (keep the last command)',
+            LOST_ACTIONS,
+        ),
+        _S('kp', 12.0, '1/rad', 0.0, 100.0, 'heading controller: B per rad of heading error'),
+        _S(
+            'ki',
+            0.4,
+            '1/(rad s)',
+            0.0,
+            100.0,
+            'heading controller: B per rad s of integrated error (0: none)',
+        ),
+        _S(
+            'kd', 0.0, 's/rad', 0.0, 100.0, 'heading controller: B per rad/s of yaw rate (damping)'
+        ),
+        _S('b_max', 3.0, '1', 0.0, 100.0, 'largest |B| the controller commands while cruising'),
+        _S('cruise_frequency', 1.0, 'Hz', 0.05, 10.0, 'tail-beat frequency while swimming'),
+        _S('cruise_amplitude', 3.0, '1', 0.0, 100.0, 'amplitude command M while swimming'),
+        _S('slow_frequency', 0.6, 'Hz', 0.05, 10.0, 'frequency on the last slow_radius to a goal'),
+        _S('slow_radius', 0.3, 'm', 0.0, 100.0, 'distance to a goal within which the fish slows'),
+        _S(
+            'turn_enter',
+            60.0,
+            'deg',
+            0.0,
+            180.0,
+            'heading error above which the fish turns in place (180: never)',
+        ),
+        _S('turn_exit', 20.0, 'deg', 0.0, 180.0, 'heading error below which it swims on again'),
+        _S('turn_motion', 'c_turn', '', 0, 0, 'the turn-in-place gait', TURN_MOTIONS),
+        _S('turn_frequency', 2.0, 'Hz', 0.05, 10.0, 'frequency of the turn-in-place gait'),
+        _S(
+            'lookahead',
+            3.0,
+            'body lengths',
+            0.05,
+            100.0,
+            'line-of-sight look-ahead distance Delta',
+        ),
+        _S('los_sigma', 8.0, '1', 0.0, 100.0, 'integral LOS gain sigma (0: proportional LOS)'),
+        _S(
+            'los_integral_limit',
+            0.5,
+            'm',
+            0.0,
+            100.0,
+            'bound of sigma y_int (the crab angle stays under atan(limit / Delta))',
+        ),
+        _S('goal_tolerance', 0.1, 'm', 0.01, 10.0, 'a goal is reached within this distance'),
+        _S(
+            'arrival',
+            'stop',
+            '',
+            0,
+            0,
+            'at a goal (or a path end): stop, or hold (come back '
+            'when it drifts past twice the tolerance)',
+            ARRIVAL_ACTIONS,
+        ),
+        _S(
+            'switch_distance',
+            0.05,
+            'm',
+            0.0,
+            10.0,
+            'a path waypoint counts as passed this far before it along the segment (if within '
+            'goal_tolerance of its line; else the fish swims to it first)',
+        ),
+        _S(
+            'goal_timeout', 0.0, 's', 0.0, 1e6, 'give a goal or path up after this long (0: never)'
+        ),
+        _S(
+            'margin',
+            0.5,
+            'm',
+            0.0,
+            100.0,
+            'distance from the walls that goals and the fish (its head) keep; at least the body '
+            'behind the head (0.49 m on the prototype), so that it can turn in place',
+        ),
+        _S(
+            'fence_horizon',
+            1.5,
+            's',
+            0.0,
+            60.0,
+            'how far ahead the position is predicted for keep-in-tank',
+        ),
+        _S(
+            'fence_action',
+            'turn',
+            '',
+            0,
+            0,
+            'when the predicted position enters the margin: turn towards the tank centre, or stop',
+            FENCE_ACTIONS,
+        ),
+        _S(
+            'max_speed',
+            0.6,
+            'm/s',
+            0.01,
+            100.0,
+            'fastest the fish can swim; a pose jumping further is dropped',
+        ),
+    )
+}
 
 
 class _Checked:
@@ -98,14 +191,17 @@ class _Checked:
         for f in fields(self):
             object.__setattr__(self, f.name, SETTINGS[f.name].check(getattr(self, f.name)))
         if self.turn_exit > self.turn_enter:
-            raise PilotError(f'turn_exit ({self.turn_exit:g} deg) must not exceed turn_enter '
-                             f'({self.turn_enter:g} deg)')
+            raise PilotError(
+                f'turn_exit ({self.turn_exit:g} deg) must not exceed turn_enter '
+                f'({self.turn_enter:g} deg)'
+            )
 
     def replace(self, **changes):
         unknown = sorted(set(changes) - set(SETTINGS))
         if unknown:
-            raise PilotError(f'unknown pilot setting(s) {", ".join(unknown)}; known: '
-                             f'{", ".join(SETTINGS)}')
+            raise PilotError(
+                f'unknown pilot setting(s) {", ".join(unknown)}; known: {", ".join(SETTINGS)}'
+            )
         return dataclasses.replace(self, **changes)
 
     def as_dict(self):
@@ -115,7 +211,9 @@ class _Checked:
 #: The pilot's settings as one frozen, validated value: a field per entry of
 #: :data:`SETTINGS`, its default from there.
 PilotConfig = make_dataclass(
-    'PilotConfig', [(name, type(s.default), field(default=s.default))
-                    for name, s in SETTINGS.items()],
-    bases=(_Checked,), frozen=True)
+    'PilotConfig',
+    [(name, type(s.default), field(default=s.default)) for name, s in SETTINGS.items()],
+    bases=(_Checked,),
+    frozen=True,
+)
 PilotConfig.__module__ = __name__

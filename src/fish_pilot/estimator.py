@@ -66,8 +66,9 @@ class PoseFilter:
         history: seconds of poses kept (at least the longest period used).
     """
 
-    def __init__(self, max_speed=0.6, jump_tolerance=0.05, max_yaw_jump=1.5,
-                 reacquire_after=5, history=4.0):
+    def __init__(
+        self, max_speed=0.6, jump_tolerance=0.05, max_yaw_jump=1.5, reacquire_after=5, history=4.0
+    ):
         self.max_speed = float(max_speed)
         self.jump_tolerance = float(jump_tolerance)
         self.max_yaw_jump = float(max_yaw_jump)
@@ -133,9 +134,17 @@ class PoseFilter:
         last = self.samples[-1]
         rates = [(last[i + 1] - starts[i]) / window for i in range(3)]
         lead = window / 2.0 + (now - t1)
-        return Estimate(t=now, x=mx + rates[0] * lead, y=my + rates[1] * lead,
-                        heading=myaw + rates[2] * lead, vx=rates[0], vy=rates[1],
-                        yaw_rate=rates[2], age=now - t1, full=window >= period * 0.999)
+        return Estimate(
+            t=now,
+            x=mx + rates[0] * lead,
+            y=my + rates[1] * lead,
+            heading=myaw + rates[2] * lead,
+            vx=rates[0],
+            vy=rates[1],
+            yaw_rate=rates[2],
+            age=now - t1,
+            full=window >= period * 0.999,
+        )
 
 
 def _window(samples, t0, t1):

@@ -49,8 +49,9 @@ def track(point, a, b):
         raise PilotError(f'a segment needs two distinct points, received {a} twice')
     ux, uy = dx / length, dy / length
     px, py = point[0] - a[0], point[1] - a[1]
-    return Track(along=px * ux + py * uy, cross=-px * uy + py * ux, length=length,
-                 angle=math.atan2(dy, dx))
+    return Track(
+        along=px * ux + py * uy, cross=-px * uy + py * ux, length=length, angle=math.atan2(dy, dx)
+    )
 
 
 def polyline_length(points):
@@ -84,7 +85,8 @@ class Tank:
             raise PilotError(
                 f'a margin of {self.margin:g} m leaves no room in a {self.length:g} x '
                 f'{self.width:g} m tank; use a margin under {min(self.length, self.width) / 2:g}'
-                ' m')
+                ' m'
+            )
 
     @property
     def centre(self):
@@ -98,7 +100,8 @@ class Tank:
     def allows(self, point):
         """Whether ``point`` is finite and at least ``margin`` from every wall."""
         return all(math.isfinite(v) for v in point) and (
-            self.clearance(point) >= self.margin - EDGE_M)
+            self.clearance(point) >= self.margin - EDGE_M
+        )
 
     def why_not(self, point, what='the point'):
         """Why ``point`` is refused (a sentence), or None when :meth:`allows` it."""
@@ -108,11 +111,16 @@ class Tank:
             return None
         x0, x1 = self.margin, self.length - self.margin
         y0, y1 = self.margin, self.width - self.margin
-        where = 'outside the tank' if self.clearance(point) < 0 else (
-            f'within the {self.margin:g} m margin of a wall')
-        return (f'{what} ({point[0]:.3f}, {point[1]:.3f}) m is {where}: goals must lie in '
-                f'x {x0:g}..{x1:g}, y {y0:g}..{y1:g} m of the {self.length:g} x '
-                f'{self.width:g} m tank')
+        where = (
+            'outside the tank'
+            if self.clearance(point) < 0
+            else (f'within the {self.margin:g} m margin of a wall')
+        )
+        return (
+            f'{what} ({point[0]:.3f}, {point[1]:.3f}) m is {where}: goals must lie in '
+            f'x {x0:g}..{x1:g}, y {y0:g}..{y1:g} m of the {self.length:g} x '
+            f'{self.width:g} m tank'
+        )
 
     def inward(self, point):
         """The direction (rad) from ``point`` to the tank's centre."""

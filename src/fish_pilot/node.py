@@ -42,12 +42,24 @@ ROBOT_PARAMETERS = {
 
 #: Read-only parameters: name -> (default, description, descriptor extras).
 PARAMETERS = {
-    'pose_source': ('head_pose', "where poses come from: 'head_pose' (the tracker, as on the "
-                                 "real fish) or 'odom' (the sim's ground truth)", None),
-    'control_rate': (10.0, 'rate of the control step when no pose arrives (timeouts) [Hz]; '
-                           'a pose is acted on as it arrives', _f(1, 200)),
-    'state_rate': (2.0, 'rate of pilot/state while nothing changes [Hz]; a change of mode, '
-                        'status or request is published at once', _f(0.1, 50)),
+    'pose_source': (
+        'head_pose',
+        "where poses come from: 'head_pose' (the tracker, as on the "
+        "real fish) or 'odom' (the sim's ground truth)",
+        None,
+    ),
+    'control_rate': (
+        10.0,
+        'rate of the control step when no pose arrives (timeouts) [Hz]; '
+        'a pose is acted on as it arrives',
+        _f(1, 200),
+    ),
+    'state_rate': (
+        2.0,
+        'rate of pilot/state while nothing changes [Hz]; a change of mode, '
+        'status or request is published at once',
+        _f(0.1, 50),
+    ),
     'diagnostics_period': (1.0, 'period of /diagnostics [s]', _f(0.1, 60)),
 }
 
@@ -55,12 +67,14 @@ PARAMETERS = {
 def _descriptor(setting):
     unit = f' [{setting.unit}]' if setting.unit and setting.unit != '1' else ''
     if setting.choices:
-        return ParameterDescriptor(description=f'{setting.description}',
-                                   additional_constraints='one of ' + ', '.join(
-                                       setting.choices))
-    return ParameterDescriptor(description=f'{setting.description}{unit}',
-                               floating_point_range=_f(setting.low, setting.high)[
-                                   'floating_point_range'])
+        return ParameterDescriptor(
+            description=f'{setting.description}',
+            additional_constraints='one of ' + ', '.join(setting.choices),
+        )
+    return ParameterDescriptor(
+        description=f'{setting.description}{unit}',
+        floating_point_range=_f(setting.low, setting.high)['floating_point_range'],
+    )
 
 
 class PilotNode(FishNode):
@@ -71,13 +85,17 @@ class PilotNode(FishNode):
         self.robot, tank = declare_robot(self, ROBOT_PARAMETERS)
         p = declare_read_only(self, PARAMETERS)
         if p['pose_source'] not in POSE_SOURCES:
-            raise PilotError(f"pose_source must be 'head_pose' or 'odom', received "
-                             f"{p['pose_source']!r}")
+            raise PilotError(
+                f"pose_source must be 'head_pose' or 'odom', received {p['pose_source']!r}"
+            )
         for name, setting in SETTINGS.items():
             self.declare_parameter(name, setting.default, _descriptor(setting))
         config = PilotConfig(**{n: self.get_parameter(n).value for n in SETTINGS})
-        self.pilot = Pilot(config, tank=(tank['tank_length_m'], tank['tank_width_m']),
-                           body_length=sum(self.robot.lengths_m))
+        self.pilot = Pilot(
+            config,
+            tank=(tank['tank_length_m'], tank['tank_width_m']),
+            body_length=sum(self.robot.lengths_m),
+        )
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -86,19 +104,37 @@ class PilotNode(FishNode):
         self.pub_path = qos.publisher(self, contract.TOPIC_PILOT_PATH)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         if p['pose_source'] == 'odom':
-            self.create_subscription(Odometry, contract.TOPIC_ODOM, self._on_odom,
-                                     qos.for_topic(contract.TOPIC_ODOM))
+            self.create_subscription(
+                Odometry, contract.TOPIC_ODOM, self._on_odom, qos.for_topic(contract.TOPIC_ODOM)
+            )
         else:
-            self.create_subscription(PoseStamped, contract.TOPIC_HEAD_POSE, self._on_pose,
-                                     qos.for_topic(contract.TOPIC_HEAD_POSE))
-        self.create_subscription(String, contract.TOPIC_GAIT, self._on_gait,
-                                 qos.for_topic(contract.TOPIC_GAIT))
-        self.create_subscription(PoseStamped, contract.TOPIC_PILOT_GOAL, self._on_goal,
-                                 qos.for_topic(contract.TOPIC_PILOT_GOAL))
-        self.create_subscription(Path, contract.TOPIC_PILOT_WAYPOINTS, self._on_waypoints,
-                                 qos.for_topic(contract.TOPIC_PILOT_WAYPOINTS))
-        self.create_subscription(String, contract.TOPIC_PILOT_COMMAND, self._on_command,
-                                 qos.for_topic(contract.TOPIC_PILOT_COMMAND))
+            self.create_subscription(
+                PoseStamped,
+                contract.TOPIC_HEAD_POSE,
+                self._on_pose,
+                qos.for_topic(contract.TOPIC_HEAD_POSE),
+            )
+        self.create_subscription(
+            String, contract.TOPIC_GAIT, self._on_gait, qos.for_topic(contract.TOPIC_GAIT)
+        )
+        self.create_subscription(
+            PoseStamped,
+            contract.TOPIC_PILOT_GOAL,
+            self._on_goal,
+            qos.for_topic(contract.TOPIC_PILOT_GOAL),
+        )
+        self.create_subscription(
+            Path,
+            contract.TOPIC_PILOT_WAYPOINTS,
+            self._on_waypoints,
+            qos.for_topic(contract.TOPIC_PILOT_WAYPOINTS),
+        )
+        self.create_subscription(
+            String,
+            contract.TOPIC_PILOT_COMMAND,
+            self._on_command,
+            qos.for_topic(contract.TOPIC_PILOT_COMMAND),
+        )
         self.poses = 0
         self.poses_refused = 0
         self.last_refused_pose = ''
@@ -111,7 +147,8 @@ class PilotNode(FishNode):
         self.get_logger().info(
             f'pilot up: {p["pose_source"]} -> {self.get_namespace()}/'
             f'{contract.TOPIC_GAIT_COMMAND}, tank {self.pilot.tank.length:g} x '
-            f'{self.pilot.tank.width:g} m, margin {self.pilot.tank.margin:g} m, idle')
+            f'{self.pilot.tank.width:g} m, margin {self.pilot.tank.margin:g} m, idle'
+        )
 
     def _now(self):
         return self.get_clock().now().nanoseconds * 1e-9
@@ -135,8 +172,9 @@ class PilotNode(FishNode):
         changes = {q.name: q.value for q in params if q.name in SETTINGS}
         if changes:
             self.pilot.configure(self._config_with(changes))
-            self.get_logger().info('pilot settings changed: ' + ', '.join(
-                f'{k}={v}' for k, v in changes.items()))
+            self.get_logger().info(
+                'pilot settings changed: ' + ', '.join(f'{k}={v}' for k, v in changes.items())
+            )
 
     # --- inputs ---------------------------------------------------------------------------
     def _on_pose(self, msg):
@@ -148,12 +186,17 @@ class PilotNode(FishNode):
     def _pose(self, header, pose):
         if header.frame_id not in ('', contract.FRAME_TANK):
             self.poses_refused += 1
-            self.last_refused_pose = (f"pose in frame {header.frame_id!r}, not "
-                                      f"'{contract.FRAME_TANK}'")
+            self.last_refused_pose = (
+                f"pose in frame {header.frame_id!r}, not '{contract.FRAME_TANK}'"
+            )
             return
         self.poses += 1
-        self.pilot.add_pose(convert.time_seconds(header.stamp), pose.position.x,
-                            pose.position.y, convert.yaw_of(pose.orientation))
+        self.pilot.add_pose(
+            convert.time_seconds(header.stamp),
+            pose.position.x,
+            pose.position.y,
+            convert.yaw_of(pose.orientation),
+        )
         self._step()
 
     def _on_gait(self, msg):
@@ -170,9 +213,13 @@ class PilotNode(FishNode):
         p = msg.pose.position
         text = f'goto {p.x:g} {p.y:g}'
         if msg.header.frame_id not in ('', contract.FRAME_TANK):
-            self._refused(text, PilotError(
-                f"the goal is in frame {msg.header.frame_id!r}; send it in "
-                f"'{contract.FRAME_TANK}'"))
+            self._refused(
+                text,
+                PilotError(
+                    f'the goal is in frame {msg.header.frame_id!r}; send it in '
+                    f"'{contract.FRAME_TANK}'"
+                ),
+            )
             return
         self._request(lambda now: self.pilot.goto((p.x, p.y), now, text=text), text)
 
@@ -180,9 +227,13 @@ class PilotNode(FishNode):
         frames = {ps.header.frame_id for ps in msg.poses} | {msg.header.frame_id}
         text = f'path of {len(msg.poses)} point(s)'
         if frames - {'', contract.FRAME_TANK}:
-            self._refused(text, PilotError(
-                f'the path is in frame(s) {sorted(frames - {""})}; send it in '
-                f"'{contract.FRAME_TANK}'"))
+            self._refused(
+                text,
+                PilotError(
+                    f'the path is in frame(s) {sorted(frames - {""})}; send it in '
+                    f"'{contract.FRAME_TANK}'"
+                ),
+            )
             return
         points = [(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]
         self._request(lambda now: self.pilot.follow(points, now, loop=False, text=text), text)
@@ -210,16 +261,28 @@ class PilotNode(FishNode):
         if text is not None:
             self.pub_gait.publish(String(data=text))
         state = self.pilot.state(now)
-        key = (state['mode'], state['status'], state['request']['count'], state['fence'],
-               state['turning'], state['waypoints_passed'], state['pose'])
-        if force_state or key != self.last_published or (
-                now - self.last_state_time >= self.state_period):
+        key = (
+            state['mode'],
+            state['status'],
+            state['request']['count'],
+            state['fence'],
+            state['turning'],
+            state['waypoints_passed'],
+            state['pose'],
+        )
+        if (
+            force_state
+            or key != self.last_published
+            or (now - self.last_state_time >= self.state_period)
+        ):
             self.pub_state.publish(String(data=yaml.safe_dump(state, sort_keys=False)))
             if key[:3] != (self.last_published or (None,) * 3)[:3] or force_state:
                 self._publish_path()
             if self.last_published and key[1] != self.last_published[1]:
-                self.get_logger().info(f'pilot {state["mode"]}: {state["status"]}'
-                                       + (f' ({state["reason"]})' if state['reason'] else ''))
+                self.get_logger().info(
+                    f'pilot {state["mode"]}: {state["status"]}'
+                    + (f' ({state["reason"]})' if state['reason'] else '')
+                )
             self.last_published = key
             self.last_state_time = now
 
@@ -242,21 +305,31 @@ class PilotNode(FishNode):
         if pilot.status in (Status.LOST_POSE, Status.FAILED):
             level, message = WARN, f'{pilot.status}: {pilot.reason}'
         elif request['result'] == 'refused' and (
-                self._now() - pilot.request_info.stamp < REFUSAL_WARN_S):
-            level, message = WARN, (f'refused {request["text"]!r}: '
-                                                     f'{request["reason"]}')
+            self._now() - pilot.request_info.stamp < REFUSAL_WARN_S
+        ):
+            level, message = WARN, (f'refused {request["text"]!r}: {request["reason"]}')
         elif pilot.fenced:
             level, message = WARN, pilot.reason
         else:
             level, message = OK, f'{pilot.mode}: {pilot.status}'
         values = {k: v for k, v in state.items() if k not in ('request', 'command')}
-        values.update(poses=self.poses, poses_refused=self.poses_refused,
-                      last_refused_pose=self.last_refused_pose,
-                      last_request=request['text'], last_request_result=request['result'],
-                      last_request_reason=request['reason'],
-                      last_command=pilot.last_command)
-        msg = self.diagnostic_array(f'{self.get_fully_qualified_name()}: pilot', 'pilot',
-                                    level, message, values, self.get_clock().now().to_msg())
+        values.update(
+            poses=self.poses,
+            poses_refused=self.poses_refused,
+            last_refused_pose=self.last_refused_pose,
+            last_request=request['text'],
+            last_request_result=request['result'],
+            last_request_reason=request['reason'],
+            last_command=pilot.last_command,
+        )
+        msg = self.diagnostic_array(
+            f'{self.get_fully_qualified_name()}: pilot',
+            'pilot',
+            level,
+            message,
+            values,
+            self.get_clock().now().to_msg(),
+        )
         self.pub_diag.publish(msg)
 
 
@@ -266,11 +339,16 @@ def main(args=None):
 
 
 def _help():
-    settings = {name: (s.default, f'{s.description}'
-                       + (f' [{s.unit}]' if s.unit and s.unit != '1' else '')
-                       + (f' ({s.low:g}..{s.high:g})' if not s.choices else
-                          f' ({" | ".join(s.choices)})'), None)
-                for name, s in SETTINGS.items()}
+    settings = {
+        name: (
+            s.default,
+            f'{s.description}'
+            + (f' [{s.unit}]' if s.unit and s.unit != '1' else '')
+            + (f' ({s.low:g}..{s.high:g})' if not s.choices else f' ({" | ".join(s.choices)})'),
+            None,
+        )
+        for name, s in SETTINGS.items()
+    }
     intro = [
         'usage: fish-pilot [--ros-args -p NAME:=VALUE ... --params-file FILE -r __ns:=/NS]',
         '',

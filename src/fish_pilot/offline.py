@@ -77,8 +77,20 @@ class FlightResult:
         return out
 
 
-def fly(pilot, requests, duration, model=None, pose=None, dt=0.001, camera=None,
-        gait=DEFAULT_GAIT, record_dt=0.01, backend='auto', progress=None, sim=None):
+def fly(
+    pilot,
+    requests,
+    duration,
+    model=None,
+    pose=None,
+    dt=0.001,
+    camera=None,
+    gait=DEFAULT_GAIT,
+    record_dt=0.01,
+    backend='auto',
+    progress=None,
+    sim=None,
+):
     """Run the pilot in the loop for ``duration`` s.
 
     Args:
@@ -126,9 +138,11 @@ def fly(pilot, requests, duration, model=None, pose=None, dt=0.001, camera=None,
         now = sim.time
         x, y, yaw = part.head_pose()[0, -1]
         if not any(a <= now - t0 < b_ for a, b_ in camera.occlusions):
-            noisy = (x + rng.normal(0, camera.noise_m) if camera.noise_m else x,
-                     y + rng.normal(0, camera.noise_m) if camera.noise_m else y,
-                     yaw + rng.normal(0, camera.noise_rad) if camera.noise_rad else yaw)
+            noisy = (
+                x + rng.normal(0, camera.noise_m) if camera.noise_m else x,
+                y + rng.normal(0, camera.noise_m) if camera.noise_m else y,
+                yaw + rng.normal(0, camera.noise_rad) if camera.noise_rad else yaw,
+            )
             queue.append((now + camera.delay_s, now, *noisy))
         got = (math.nan,) * 3
         while queue and queue[0][0] <= now + 1e-12:
@@ -163,8 +177,13 @@ def per_cycle(t, values, period):
     lo = np.clip(t - period / 2, t[0], t[-1])
     hi = np.clip(t + period / 2, t[0], t[-1])
     span = np.maximum(hi - lo, 1e-12)
-    out = np.stack([(np.interp(hi, t, integral[:, j]) - np.interp(lo, t, integral[:, j]))
-                    / span for j in range(flat.shape[1])], axis=1)
+    out = np.stack(
+        [
+            (np.interp(hi, t, integral[:, j]) - np.interp(lo, t, integral[:, j])) / span
+            for j in range(flat.shape[1])
+        ],
+        axis=1,
+    )
     return out.reshape(values.shape)
 
 
@@ -174,8 +193,9 @@ def default_pilot(robot=None, **settings):
     from fish_pilot.config import PilotConfig
 
     robot = robot or PROTOTYPE
-    return Pilot(PilotConfig().replace(**settings), tank=robot.tank.size,
-                 body_length=sum(robot.lengths_m))
+    return Pilot(
+        PilotConfig().replace(**settings), tank=robot.tank.size, body_length=sum(robot.lengths_m)
+    )
 
 
 def flight_metrics(result, wall_time_s=None):
@@ -184,8 +204,9 @@ def flight_metrics(result, wall_time_s=None):
     traj = result.trajectory
     X, Y = traj.link_positions()
     tank = pilot.tank
-    clearance = float(np.min(np.minimum.reduce([X[0], tank.length - X[0], Y[0],
-                                                tank.width - Y[0]])))
+    clearance = float(
+        np.min(np.minimum.reduce([X[0], tank.length - X[0], Y[0], tank.width - Y[0]]))
+    )
     cross = np.array([s['cross_track_m'] for _, s in states if s['cross_track_m'] is not None])
     reached = [t for t, s in states if s['status'] in ('reached', 'holding')]
     final = states[-1][1] if states else {}
@@ -198,7 +219,7 @@ def flight_metrics(result, wall_time_s=None):
         'waypoints_passed_at_s': [round(t, 3) for t in _relative(pilot.passed, result)],
         'laps': final.get('laps'),
         'distance_to_go_m': final.get('distance_to_go_m'),
-        'cross_track_rms_m': float(np.sqrt(np.mean(cross ** 2))) if cross.size else None,
+        'cross_track_rms_m': float(np.sqrt(np.mean(cross**2))) if cross.size else None,
         'cross_track_max_m': float(np.max(np.abs(cross))) if cross.size else None,
         'min_link_clearance_m': clearance,
         'wall_contacts': int(traj.wall_contacts[0]),
@@ -229,21 +250,37 @@ def plot_flight(result, output, title=''):
     tank = pilot.tank
     head = traj.head_pose()[0]
     t = traj.t
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8),
-                             gridspec_kw={'width_ratios': [1.45, 1, 1]})
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), gridspec_kw={'width_ratios': [1.45, 1, 1]})
     ax = axes[0]
     ax.add_patch(plt.Rectangle((0, 0), tank.length, tank.width, fill=False, color='0.3', lw=1.2))
-    ax.add_patch(plt.Rectangle((tank.margin, tank.margin), tank.length - 2 * tank.margin,
-                               tank.width - 2 * tank.margin, fill=False, color='0.6', lw=0.8,
-                               ls='--', label=f'margin {tank.margin:g} m'))
+    ax.add_patch(
+        plt.Rectangle(
+            (tank.margin, tank.margin),
+            tank.length - 2 * tank.margin,
+            tank.width - 2 * tank.margin,
+            fill=False,
+            color='0.6',
+            lw=0.8,
+            ls='--',
+            label=f'margin {tank.margin:g} m',
+        )
+    )
     points = pilot.waypoints or ([pilot.goal] if pilot.goal else [])
     if points:
         px = [p[0] for p in points] + ([points[0][0]] if pilot.loop else [])
         py = [p[1] for p in points] + ([points[0][1]] if pilot.loop else [])
         ax.plot(px, py, 'o-', color='tab:green', lw=1.2, ms=5, label='path / goal')
         for cx, cy in points:
-            ax.add_patch(plt.Circle((cx, cy), pilot.config.goal_tolerance, fill=False,
-                                    color='tab:green', lw=0.6, alpha=0.6))
+            ax.add_patch(
+                plt.Circle(
+                    (cx, cy),
+                    pilot.config.goal_tolerance,
+                    fill=False,
+                    color='tab:green',
+                    lw=0.6,
+                    alpha=0.6,
+                )
+            )
     ax.plot(head[:, 0], head[:, 1], color='tab:orange', lw=0.7, label='head')
     X, Y = traj.link_positions()
     every = max(1, int(round(4.0 / (t[1] - t[0])))) if t.size > 1 else 1
@@ -258,8 +295,9 @@ def plot_flight(result, output, title=''):
     ax.legend(fontsize=7, loc='upper right')
 
     ts = np.array([tt for tt, _ in result.states])
-    cross = np.array([np.nan if s['cross_track_m'] is None else s['cross_track_m']
-                      for _, s in result.states])
+    cross = np.array(
+        [np.nan if s['cross_track_m'] is None else s['cross_track_m'] for _, s in result.states]
+    )
     ax = axes[1]
     ax.plot(ts, cross * 100, color='tab:blue', lw=0.8)
     ax.axhline(0, color='0.6', lw=0.6)

@@ -81,8 +81,7 @@ FENCE_WINDOW_S = 1.0
 #: Digits of B and frequency sent.
 DIGITS = 3
 
-COMMAND_HELP = ('heading DEG | goto X Y [stop|hold] | path X1 Y1 X2 Y2 ... [loop] | stop | '
-                'idle')
+COMMAND_HELP = 'heading DEG | goto X Y [stop|hold] | path X1 Y1 X2 Y2 ... [loop] | stop | idle'
 
 
 @dataclass
@@ -153,8 +152,9 @@ class Pilot:
         self.tank = tank
         self.filter.max_speed = config.max_speed
         self.heading_ctl = HeadingController(config.kp, config.ki, config.kd, config.b_max)
-        self.los = LineOfSight(config.lookahead * self.body_length, config.los_sigma,
-                               config.los_integral_limit)
+        self.los = LineOfSight(
+            config.lookahead * self.body_length, config.los_sigma, config.los_integral_limit
+        )
 
     # --- requests -------------------------------------------------------------------------
     def request(self, text, now):
@@ -197,8 +197,11 @@ class Pilot:
 
     def set_heading(self, heading, now, text=None):
         if not math.isfinite(heading):
-            raise self._refuse(text or 'heading', now, PilotError(
-                f'the heading must be finite, received {heading}'))
+            raise self._refuse(
+                text or 'heading',
+                now,
+                PilotError(f'the heading must be finite, received {heading}'),
+            )
         self._start(Mode.HEADING, now, text or f'heading {math.degrees(heading):g}')
         self.goal_heading = wrap(heading)
 
@@ -217,8 +220,9 @@ class Pilot:
         try:
             points = check_waypoints(points, self.tank)
             if loop and len({tuple(p) for p in points}) < 2:
-                raise PilotError('a looped path needs two distinct waypoints (use goto X Y '
-                                 'hold to stay at one)')
+                raise PilotError(
+                    'a looped path needs two distinct waypoints (use goto X Y hold to stay at one)'
+                )
         except PilotError as exc:
             raise self._refuse(label, now, exc) from None
         self._start(Mode.PATH, now, label)
@@ -232,8 +236,11 @@ class Pilot:
 
     def set_mode(self, mode, now, text=None):
         if mode not in (Mode.STOP, Mode.IDLE):
-            raise self._refuse(text or mode, now, PilotError(
-                f'set_mode takes stop or idle; {mode!r} needs a goal'))
+            raise self._refuse(
+                text or mode,
+                now,
+                PilotError(f'set_mode takes stop or idle; {mode!r} needs a goal'),
+            )
         self._start(Mode(mode), now, text or str(mode))
 
     def set_gait_frequency(self, frequency):
@@ -244,7 +251,8 @@ class Pilot:
     def _start(self, mode, now, text):
         self.mode = mode
         self.status = {Mode.IDLE: Status.IDLE, Mode.STOP: Status.STOPPED}.get(
-            mode, Status.SWIMMING)
+            mode, Status.SWIMMING
+        )
         self.reason = ''
         self.goal = self.goal_heading = None
         self.waypoints, self._segments = [], []
@@ -260,8 +268,9 @@ class Pilot:
         self.request_info = Request(self.request_info.count + 1, text, 'accepted', '', now)
 
     def _refuse(self, text, now, exc):
-        self.request_info = Request(self.request_info.count + 1, str(text), 'refused',
-                                    str(exc), now)
+        self.request_info = Request(
+            self.request_info.count + 1, str(text), 'refused', str(exc), now
+        )
         return exc
 
     # --- poses ----------------------------------------------------------------------------
@@ -299,10 +308,15 @@ class Pilot:
             return None
         if self.mode == Mode.STOP:
             return self._send(STOP_COMMAND, now)
-        if (self.config.goal_timeout and self.mode in (Mode.GOTO, Mode.PATH)
-                and self.finished is None and now - self.started > self.config.goal_timeout):
-            self._finish(Status.FAILED, f'gave up after goal_timeout '
-                         f'{self.config.goal_timeout:g} s', now)
+        if (
+            self.config.goal_timeout
+            and self.mode in (Mode.GOTO, Mode.PATH)
+            and self.finished is None
+            and now - self.started > self.config.goal_timeout
+        ):
+            self._finish(
+                Status.FAILED, f'gave up after goal_timeout {self.config.goal_timeout:g} s', now
+            )
         if self.status == Status.FAILED:
             return self._send(STOP_COMMAND, now, urgent=True)
         if newest is None and now - self.started <= self.config.pose_timeout:
@@ -310,8 +324,10 @@ class Pilot:
             return None
         if lost:
             self.status = Status.LOST_POSE
-            self.reason = (f'no pose for more than pose_timeout {self.config.pose_timeout:g} s'
-                           f' (tracker lost the fish?): {self.config.lost_action}')
+            self.reason = (
+                f'no pose for more than pose_timeout {self.config.pose_timeout:g} s'
+                f' (tracker lost the fish?): {self.config.lost_action}'
+            )
             self.heading_ctl.reset()
             self.turning = 0  # the turn is judged afresh when poses come back
             if self.config.lost_action == 'stop':
@@ -350,11 +366,15 @@ class Pilot:
                 return None, cfg.slow_frequency
             self.status = Status.SWIMMING  # drifted off: come back
         elif d <= cfg.goal_tolerance:
-            self._finish(Status.REACHED if self.arrival == 'stop' else Status.HOLDING,
-                         f'within {cfg.goal_tolerance:g} m of the goal', now)
+            self._finish(
+                Status.REACHED if self.arrival == 'stop' else Status.HOLDING,
+                f'within {cfg.goal_tolerance:g} m of the goal',
+                now,
+            )
             return None, cfg.slow_frequency
         frequency = cfg.slow_frequency + (cfg.cruise_frequency - cfg.slow_frequency) * min(
-            1.0, d / cfg.slow_radius if cfg.slow_radius > 0 else 1.0)
+            1.0, d / cfg.slow_radius if cfg.slow_radius > 0 else 1.0
+        )
         return math.atan2(goal[1] - est.y, goal[0] - est.x), frequency
 
     def _along_path(self, est, dt, now):
@@ -363,8 +383,11 @@ class Pilot:
             points = [est.position, *self.waypoints]
             if self.loop:
                 points.append(self.waypoints[0])
-            self._segments = [(a, b) for a, b in zip(points[:-1], points[1:], strict=True)
-                              if math.dist(a, b) > 1e-9]
+            self._segments = [
+                (a, b)
+                for a, b in zip(points[:-1], points[1:], strict=True)
+                if math.dist(a, b) > 1e-9
+            ]
             self.segment = 0
             if not self._segments:  # already at the only waypoint
                 self.passed.append(now)
@@ -386,9 +409,15 @@ class Pilot:
                 if self.loop:
                     self.laps += 1
                     self.lap_start = len(self.passed)
-                    lap = [(p, q) for p, q in zip(
-                        [*self.waypoints], [*self.waypoints[1:], self.waypoints[0]],
-                        strict=True) if math.dist(p, q) > 1e-9]
+                    lap = [
+                        (p, q)
+                        for p, q in zip(
+                            [*self.waypoints],
+                            [*self.waypoints[1:], self.waypoints[0]],
+                            strict=True,
+                        )
+                        if math.dist(p, q) > 1e-9
+                    ]
                     self._segments = lap or self._segments
                     self.segment = 0
                 else:
@@ -405,8 +434,10 @@ class Pilot:
         # the velocity over whole periods spanning at least FENCE_WINDOW_S: a turn in place
         # swings the head fast within a cycle but moves it little over several
         period = self.period
-        est = self.filter.estimate(period * max(1, math.ceil(FENCE_WINDOW_S / period - 1e-9)),
-                                   est.t) or est
+        est = (
+            self.filter.estimate(period * max(1, math.ceil(FENCE_WINDOW_S / period - 1e-9)), est.t)
+            or est
+        )
         # a turn in place swings the head round an arc: its velocity says nothing of where
         # the fish goes, so only the position now is checked
         horizon = 0.0 if self.turning else cfg.fence_horizon
@@ -421,21 +452,25 @@ class Pilot:
             # length clear of the margin: a turn back towards the wall swings the tail, which
             # trails a body length behind the head, at the wall
             clear = margin + FENCE_RELEASE_BODY_LENGTHS * self.body_length
-            trip = self.turning or min(self.tank.clearance(ahead),
-                                       self.tank.clearance(est.position)) < clear
+            trip = (
+                self.turning
+                or min(self.tank.clearance(ahead), self.tank.clearance(est.position)) < clear
+            )
         else:
             inward = self.tank.inward(est.position)
             outward = est.vx * math.cos(inward) + est.vy * math.sin(inward) < 0
             trip = self.tank.clearance(ahead) < margin and (
-                outward or self.tank.clearance(est.position) < margin)
+                outward or self.tank.clearance(est.position) < margin
+            )
         if trip:
             if not self.fenced:
                 self.heading_ctl.reset()
                 self.turning = 0  # a new desired heading: the turn's side is chosen afresh
-                self.reason = (f'predicted position ({ahead[0]:.2f}, {ahead[1]:.2f}) m within '
-                               f'the {margin:g} m margin: '
-                               + ('turning to the tank centre' if cfg.fence_action == 'turn'
-                                  else 'stopped'))
+                self.reason = (
+                    f'predicted position ({ahead[0]:.2f}, {ahead[1]:.2f}) m within '
+                    f'the {margin:g} m margin: '
+                    + ('turning to the tank centre' if cfg.fence_action == 'turn' else 'stopped')
+                )
             self.fenced = True
             self.status = Status.FENCE
             return self.tank.inward(est.position)
@@ -465,8 +500,12 @@ class Pilot:
         if self.turning:
             return turn_command(cfg.turn_motion, self.turning, cfg.turn_frequency)
         B = self.heading_ctl.update(error, dt, est.yaw_rate)
-        return {'motion': 'cruising_straight', 'B': round(B, DIGITS),
-                'M': cfg.cruise_amplitude, 'frequency': round(frequency, DIGITS)}
+        return {
+            'motion': 'cruising_straight',
+            'B': round(B, DIGITS),
+            'M': cfg.cruise_amplitude,
+            'frequency': round(frequency, DIGITS),
+        }
 
     def _finish(self, status, reason, now):
         self.status, self.reason = status, reason
@@ -501,10 +540,13 @@ class Pilot:
             if self.segment >= len(self._segments):
                 return 1.0, math.dist(est.position, self.waypoints[-1])
             a, b = self._segments[self.segment]
-            rest = polyline_length([b for _, b in self._segments[self.segment:]])
+            rest = polyline_length([b for _, b in self._segments[self.segment :]])
             to_go = max(0.0, track(est.position, a, b).to_go) + rest
-            done = min(len(self.passed), n) / n if not self.loop else (
-                len(self.passed) - self.lap_start) / n
+            done = (
+                min(len(self.passed), n) / n
+                if not self.loop
+                else (len(self.passed) - self.lap_start) / n
+            )
             return min(1.0, done), to_go
         return None, None
 
@@ -518,8 +560,9 @@ class Pilot:
             'status': self.status.value,
             'reason': self.reason,
             'goal': None if self.goal is None else [round(v, 4) for v in self.goal],
-            'heading_goal_deg': (None if self.goal_heading is None
-                                 else round(math.degrees(self.goal_heading), 2)),
+            'heading_goal_deg': (
+                None if self.goal_heading is None else round(math.degrees(self.goal_heading), 2)
+            ),
             'waypoints': len(self.waypoints),
             'waypoints_passed': len(self.passed),
             'loop': self.loop,
@@ -540,9 +583,12 @@ class Pilot:
             'poses_dropped': self.filter.dropped,
             'commands_sent': self.commands_sent,
             'command': self.last_command,
-            'request': {'count': self.request_info.count, 'text': self.request_info.text,
-                        'result': self.request_info.result,
-                        'reason': self.request_info.reason},
+            'request': {
+                'count': self.request_info.count,
+                'text': self.request_info.text,
+                'result': self.request_info.result,
+                'reason': self.request_info.reason,
+            },
         }
         return out
 
@@ -578,8 +624,7 @@ def check_waypoints(points, tank):
     if not points:
         raise PilotError('a path needs at least one waypoint')
     if len(points) > MAX_WAYPOINTS:
-        raise PilotError(f'a path holds at most {MAX_WAYPOINTS} waypoints, received '
-                         f'{len(points)}')
+        raise PilotError(f'a path holds at most {MAX_WAYPOINTS} waypoints, received {len(points)}')
     for i, p in enumerate(points):
         why = tank.why_not(p, f'waypoint {i + 1}')
         if why:
@@ -603,22 +648,27 @@ def load_path(path):
     if isinstance(data, list):
         data = {'waypoints': data}
     if not isinstance(data, dict) or 'waypoints' not in data:
-        raise PilotError(f'{path}: expected a mapping with waypoints: [[x, y], ...] (m) and '
-                         'optionally loop: true')
+        raise PilotError(
+            f'{path}: expected a mapping with waypoints: [[x, y], ...] (m) and '
+            'optionally loop: true'
+        )
     unknown = sorted(set(data) - {'waypoints', 'loop'})
     if unknown:
-        raise PilotError(f'{path}: unknown key(s) {", ".join(unknown)}; a path file holds '
-                         'waypoints and loop')
+        raise PilotError(
+            f'{path}: unknown key(s) {", ".join(unknown)}; a path file holds waypoints and loop'
+        )
     points = data['waypoints']
     if not isinstance(points, list) or not all(
-            isinstance(p, (list, tuple)) and len(p) == 2 for p in points):
+        isinstance(p, (list, tuple)) and len(p) == 2 for p in points
+    ):
         raise PilotError(f'{path}: waypoints must be a list of [x, y] pairs (m)')
     loop = data.get('loop', False)
     if not isinstance(loop, bool):
         raise PilotError(f'{path}: loop must be true or false, received {loop!r}')
     for i, p in enumerate(points):
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                   for v in p):
+        if not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in p
+        ):
             raise PilotError(f'{path}: waypoint {i + 1} {p} is not a pair of finite numbers')
     return [tuple(map(float, p)) for p in points], loop
 

@@ -39,17 +39,28 @@ class JointCalibration:
     def check(self, name='joint'):
         def bad(field, rule, value):
             raise CalibrationError(
-                f'calibration of {name}: {field} must be {rule}, received {value!r}')
+                f'calibration of {name}: {field} must be {rule}, received {value!r}'
+            )
 
         if not (isinstance(self.channel, int) and 0 <= self.channel <= 255):
             bad('channel', 'an integer 0..255', self.channel)
         if self.direction not in (1, -1):
             bad('direction', '1 or -1', self.direction)
-        for f in ('neutral_us', 'us_per_rad', 'min_rad', 'max_rad', 'min_us', 'max_us',
-                  'max_speed_rad_s'):
+        for f in (
+            'neutral_us',
+            'us_per_rad',
+            'min_rad',
+            'max_rad',
+            'min_us',
+            'max_us',
+            'max_speed_rad_s',
+        ):
             value = getattr(self, f)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                    math.isfinite(value)):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not (math.isfinite(value))
+            ):
                 bad(f, 'a finite number', value)
         if self.us_per_rad <= 0:
             bad('us_per_rad', '> 0', self.us_per_rad)
@@ -58,13 +69,20 @@ class JointCalibration:
         if not self.min_rad < self.max_rad:
             bad('min_rad', f'below max_rad ({self.max_rad})', self.min_rad)
         if not self.min_rad <= 0.0 <= self.max_rad:
-            bad('min_rad..max_rad', 'a range that holds 0 rad (neutral: where the timeout, '
-                'the e-stop and the shutdown take the joint)', (self.min_rad, self.max_rad))
+            bad(
+                'min_rad..max_rad',
+                'a range that holds 0 rad (neutral: where the timeout, '
+                'the e-stop and the shutdown take the joint)',
+                (self.min_rad, self.max_rad),
+            )
         if not 0 < self.min_us < self.max_us:
             bad('min_us', f'> 0 and below max_us ({self.max_us})', self.min_us)
         if not self.min_us <= self.neutral_us <= self.max_us:
-            bad('neutral_us', f'within min_us..max_us ({self.min_us}..{self.max_us})',
-                self.neutral_us)
+            bad(
+                'neutral_us',
+                f'within min_us..max_us ({self.min_us}..{self.max_us})',
+                self.neutral_us,
+            )
         return self
 
 
@@ -103,16 +121,19 @@ class Calibration:
     @classmethod
     def default(cls, n=contract.N_JOINTS):
         """Joints ``joint_1`` .. on channels 0 .. n-1 with the dataclass defaults."""
-        return cls({name: JointCalibration(channel=i)
-                    for i, name in enumerate(contract.joint_names(n))})
+        return cls(
+            {name: JointCalibration(channel=i) for i, name in enumerate(contract.joint_names(n))}
+        )
 
     @classmethod
     def from_arrays(cls, names, **arrays):
         """From per-joint arrays named like the fields (missing fields take defaults)."""
         unknown = set(arrays) - set(ARRAY_FIELDS)
         if unknown:
-            raise CalibrationError(f'calibration: unknown field(s) {sorted(unknown)}; known: '
-                                   f'{", ".join(ARRAY_FIELDS)}')
+            raise CalibrationError(
+                f'calibration: unknown field(s) {sorted(unknown)}; known: '
+                f'{", ".join(ARRAY_FIELDS)}'
+            )
         joints = {}
         for i, name in enumerate(names):
             values = {}
@@ -122,7 +143,8 @@ class Calibration:
                 if len(array) != len(names):
                     raise CalibrationError(
                         f'calibration: {field} has {len(array)} values for {len(names)} joints '
-                        f'({", ".join(names)})')
+                        f'({", ".join(names)})'
+                    )
                 values[field] = array[i]
             values.setdefault('channel', i)
             joints[name] = _joint(name, values)
@@ -134,7 +156,8 @@ class Calibration:
         if not isinstance(data, dict) or not isinstance(data.get('joints'), dict):
             raise CalibrationError(
                 f'{source}: expected a mapping with a "joints" mapping (joint_1: {{channel: 0, '
-                f'neutral_us: 1500, ...}}), received {type(data).__name__}')
+                f'neutral_us: 1500, ...}}), received {type(data).__name__}'
+            )
         joints = {}
         for i, (name, values) in enumerate(data['joints'].items()):
             if not isinstance(values, dict):
@@ -196,7 +219,8 @@ class Calibration:
     def to_angles(self, pulses):
         """Pulses (us) -> angles (rad)."""
         return (np.asarray(pulses, dtype=float) - self.neutral_us) / (
-            self.direction * self.us_per_rad)
+            self.direction * self.us_per_rad
+        )
 
     def speeds_us_s(self):
         """The rate limit in us/s per joint (for boards with their own speed limit)."""
@@ -212,8 +236,9 @@ def _joint(name, values):
         for key in v:
             if key not in ('channel', 'direction'):
                 if isinstance(v[key], bool) or not isinstance(v[key], (int, float, np.number)):
-                    raise CalibrationError(f'calibration of {name}: {key} must be a number, '
-                                           f'received {v[key]!r}')
+                    raise CalibrationError(
+                        f'calibration of {name}: {key} must be a number, received {v[key]!r}'
+                    )
                 v[key] = float(v[key])
         return JointCalibration(**v)
     except TypeError as exc:
@@ -226,6 +251,7 @@ def _as_int(value, name, field):
     except (TypeError, ValueError):
         ok = False
     if not ok:
-        raise CalibrationError(f'calibration of {name}: {field} must be an integer, received '
-                               f'{value!r}')
+        raise CalibrationError(
+            f'calibration of {name}: {field} must be an integer, received {value!r}'
+        )
     return int(value)

@@ -80,15 +80,25 @@ class ServoController:
             servos may still hold a pose (a driver restarted mid-swim). 0: no wait.
     """
 
-    def __init__(self, calibration, protocol, command_timeout=0.5, on_timeout='hold',
-                 send_rate=100.0, on_shutdown='neutral', board_ramp=True,
-                 position_wait_s=0.0):
+    def __init__(
+        self,
+        calibration,
+        protocol,
+        command_timeout=0.5,
+        on_timeout='hold',
+        send_rate=100.0,
+        on_shutdown='neutral',
+        board_ramp=True,
+        position_wait_s=0.0,
+    ):
         if on_timeout not in ON_TIMEOUT:
-            raise ServoError(f'on_timeout must be one of {", ".join(ON_TIMEOUT)}, received '
-                             f'{on_timeout!r}')
+            raise ServoError(
+                f'on_timeout must be one of {", ".join(ON_TIMEOUT)}, received {on_timeout!r}'
+            )
         if on_shutdown not in ON_SHUTDOWN:
-            raise ServoError(f'on_shutdown must be one of {", ".join(ON_SHUTDOWN)}, received '
-                             f'{on_shutdown!r}')
+            raise ServoError(
+                f'on_shutdown must be one of {", ".join(ON_SHUTDOWN)}, received {on_shutdown!r}'
+            )
         if not (math.isfinite(command_timeout) and command_timeout > 0):
             raise ServoError(f'command_timeout must be > 0 s, received {command_timeout}')
         if not (math.isfinite(send_rate) and send_rate > 0):
@@ -97,7 +107,8 @@ class ServoController:
         if np.any(calibration.min_us < low) or np.any(calibration.max_us > high):
             raise ServoError(
                 f'calibration pulse limits {list(calibration.min_us)}..{list(calibration.max_us)}'
-                f' us exceed what {protocol.name} can send ({low}..{high} us)')
+                f' us exceed what {protocol.name} can send ({low}..{high} us)'
+            )
         for ch in calibration.channels:
             protocol.check_channel(ch)
         _check_ramp(calibration, float(send_rate))
@@ -149,8 +160,9 @@ class ServoController:
         """A new set of joint targets (rad, calibration order). Returns False if refused."""
         angles = np.asarray(angles, dtype=float)
         if angles.shape != self.desired.shape or not np.all(np.isfinite(angles)):
-            self.refusals.note(f'expected {self.desired.size} finite angles, received '
-                               f'{angles.tolist()}')
+            self.refusals.note(
+                f'expected {self.desired.size} finite angles, received {angles.tolist()}'
+            )
             return False
         if self.state in ('estop', 'stopping', 'stopped'):
             self.targets_ignored += 1
@@ -159,8 +171,10 @@ class ServoController:
         if np.any(clamped):
             self.clamp_events += clamped
             j = [self.cal.names[i] for i in np.flatnonzero(clamped)]
-            self.last_clamp = (f'{", ".join(j)}: {angles[clamped].round(4).tolist()} rad '
-                               f'clamped to {limited[clamped].round(4).tolist()}')
+            self.last_clamp = (
+                f'{", ".join(j)}: {angles[clamped].round(4).tolist()} rad '
+                f'clamped to {limited[clamped].round(4).tolist()}'
+            )
         self.desired = limited
         self.targets_received += 1
         self._last_target_time = timestamp
@@ -193,8 +207,11 @@ class ServoController:
         or the driver stops.
         """
         if self.state in ('estop', 'stopping', 'stopped'):
-            raise ServoError('e-stop engaged: release it first' if self.state == 'estop'
-                             else 'the driver is stopping')
+            raise ServoError(
+                'e-stop engaged: release it first'
+                if self.state == 'estop'
+                else 'the driver is stopping'
+            )
         self.state = 'waiting'
         self._goal = 'neutral'
         self._new_target = False
@@ -267,7 +284,8 @@ class ServoController:
     def poll(self, timestamp):
         """The frame to send now, or None. Call it on every target and at the send rate."""
         if self.state == 'running' and timestamp - self._last_target_time >= (
-                self.command_timeout):
+            self.command_timeout
+        ):
             self.state = 'timed_out'
             self.timeouts += 1
             self._new_target = False
@@ -284,7 +302,8 @@ class ServoController:
         if self._goal is None or self.state in ('estop', 'stopped'):
             return None
         if self._last_send_time is not None and (
-                timestamp - self._last_send_time < self.period * (1 - DUE_EARLY)):
+            timestamp - self._last_send_time < self.period * (1 - DUE_EARLY)
+        ):
             return None
         moving = self.commanded is None or bool(np.any(self.commanded != self.desired))
         if self.state == 'stopping' and not moving:
@@ -305,8 +324,7 @@ class ServoController:
         if until is None:
             return False
         at = self.measured_at
-        fresh = (self.measured is not None and at is not None
-                 and at >= self._wait_position_since)
+        fresh = self.measured is not None and at is not None and at >= self._wait_position_since
         if fresh or timestamp >= until:
             self._wait_position_until = None
             return False
@@ -329,8 +347,11 @@ class ServoController:
 
     def _step(self, timestamp):
         previous = self._start_angles()
-        dt = self.period if self._last_send_time is None else min(
-            timestamp - self._last_send_time, self.period)
+        dt = (
+            self.period
+            if self._last_send_time is None
+            else min(timestamp - self._last_send_time, self.period)
+        )
         angles, slowed = self.cal.rate_limit(previous, self.desired, dt)
         self.rate_limit_events += slowed
         self._new_target = False
@@ -344,10 +365,14 @@ class ServoController:
         pulses = self.cal.to_pulses(angles)
         if not np.all(np.isfinite(pulses)):  # cannot happen after the checks; never send it
             raise ServoError(f'refusing to send non-finite pulses {pulses.tolist()}')
-        speeds = (dict(zip(self.cal.channels, self.speeds_us_s.tolist(), strict=True))
-                  if board_ramp else None)
-        frame = self.protocol.set_targets(dict(zip(self.cal.channels, pulses.tolist(),
-                                                   strict=True)), speeds_us_s=speeds)
+        speeds = (
+            dict(zip(self.cal.channels, self.speeds_us_s.tolist(), strict=True))
+            if board_ramp
+            else None
+        )
+        frame = self.protocol.set_targets(
+            dict(zip(self.cal.channels, pulses.tolist(), strict=True)), speeds_us_s=speeds
+        )
         self.commanded = np.asarray(angles, dtype=float).copy()
         self.limp_sent = False
         self._last_send_time = timestamp
@@ -376,4 +401,5 @@ def _check_ramp(cal, send_rate):
             f'send_rate {send_rate:g} Hz is too low to ramp {cal.names[i]}: at '
             f'max_speed_rad_s {cal.max_speed_rad_s[i]:g} one frame would move it '
             f'{step[i]:.0f} us, more than a tenth of its pulse span ({span[i]:.0f} us); raise '
-            f'send_rate to at least {math.ceil(need)} Hz or lower max_speed_rad_s')
+            f'send_rate to at least {math.ceil(need)} Hz or lower max_speed_rad_s'
+        )

@@ -73,8 +73,14 @@ class MaestroBoard(_Board):
         clock: monotonic seconds.
     """
 
-    def __init__(self, channels=24, device_number=maestro.DEFAULT_DEVICE_NUMBER, min_us=500.0,
-                 max_us=2500.0, clock=time.monotonic):
+    def __init__(
+        self,
+        channels=24,
+        device_number=maestro.DEFAULT_DEVICE_NUMBER,
+        min_us=500.0,
+        max_us=2500.0,
+        clock=time.monotonic,
+    ):
         super().__init__(channels, clock)
         self.device_number = device_number
         self.min_q = int(min_us * 4)
@@ -165,8 +171,16 @@ class MaestroBoard(_Board):
         return self._execute(command, packet[2:])
 
     def _execute(self, command, data):
-        if command in (maestro.SET_TARGET, maestro.SET_SPEED, maestro.SET_ACCELERATION,
-                       maestro.GET_POSITION) and data[0] >= self.n_channels:
+        if (
+            command
+            in (
+                maestro.SET_TARGET,
+                maestro.SET_SPEED,
+                maestro.SET_ACCELERATION,
+                maestro.GET_POSITION,
+            )
+            and data[0] >= self.n_channels
+        ):
             self._protocol_error()
             return b''
         self._advance()
@@ -188,8 +202,9 @@ class MaestroBoard(_Board):
             return bytes([value & 0xFF, value >> 8])
         elif command == maestro.GET_MOVING_STATE:
             self._record('get_moving_state')
-            moving = any(t and abs(p - t) > 0.5 for p, t in zip(self.position, self.target,
-                                                                 strict=True))
+            moving = any(
+                t and abs(p - t) > 0.5 for p, t in zip(self.position, self.target, strict=True)
+            )
             return bytes([int(moving)])
         elif command == maestro.GET_ERRORS:
             self._record('get_errors')
@@ -204,7 +219,8 @@ class MaestroBoard(_Board):
 _SSC32_TOKEN = re.compile(
     r'\s*(?:#(?P<ch>\d+)\s*(?:P\s*(?P<pw>\d+)(?:\s*S\s*(?P<spd>\d+))?|(?P<lvl>[HL]))'
     r'|T\s*(?P<time>\d+)|QP\s*(?P<qp>\d+)|(?P<q>Q)(?![A-Z])|(?P<ver>VER)|STOP\s*(?P<stop>\d+))',
-    re.IGNORECASE)
+    re.IGNORECASE,
+)
 
 
 class Ssc32Board(_Board):
@@ -245,8 +261,10 @@ class Ssc32Board(_Board):
 
     def moving(self, now=None):
         now = self.clock() if now is None else now
-        return any(d > 0 and now < s + d and f and p for s, d, f, p in zip(
-            self._start, self._duration, self._from, self.pulse, strict=True))
+        return any(
+            d > 0 and now < s + d and f and p
+            for s, d, f, p in zip(self._start, self._duration, self._from, self.pulse, strict=True)
+        )
 
     def feed(self, data):
         out = bytearray()
@@ -326,8 +344,9 @@ class Ssc32Board(_Board):
             for ch, pw in moves.items():
                 self._from[ch], self._start[ch], self._duration[ch] = start[ch], now, duration
                 self.pulse[ch] = pw
-                self._record('pulse' if pw else 'off', ch, pw if pw else None,
-                             speeds.get(ch), move_time)
+                self._record(
+                    'pulse' if pw else 'off', ch, pw if pw else None, speeds.get(ch), move_time
+                )
         return bytes(reply)
 
 
@@ -381,8 +400,7 @@ class PtyEmulator:
 
     def start(self):
         self._plug()
-        self._thread = threading.Thread(target=self._serve, name='board emulator',
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._serve, name='board emulator', daemon=True)
         self._thread.start()
         return self
 
@@ -462,9 +480,12 @@ class PtyEmulator:
             if self.faults.drop_tx:
                 reply = bytes(b for b in reply if self.rng.random() >= self.faults.drop_tx)
             if self.faults.garble_tx:
-                reply = bytes(b ^ (1 << self.rng.randrange(8))
-                              if self.rng.random() < self.faults.garble_tx else b
-                              for b in reply)
+                reply = bytes(
+                    b ^ (1 << self.rng.randrange(8))
+                    if self.rng.random() < self.faults.garble_tx
+                    else b
+                    for b in reply
+                )
             if self.faults.reply_delay_s:
                 time.sleep(self.faults.reply_delay_s)
             try:
@@ -479,50 +500,74 @@ def main(args=None):
     parser = argparse.ArgumentParser(
         prog='fish-servo-emulator',
         description='A servo board on a pseudo-terminal, speaking the real protocol, for '
-                    'dry runs of fish-servo-driver and for tests. Prints the device path, '
-                    'then serves until Ctrl-C.',
+        'dry runs of fish-servo-driver and for tests. Prints the device path, '
+        'then serves until Ctrl-C.',
         epilog='Signals: SIGUSR1 unplugs the board for --reconnect-after seconds (the port '
-               'and the symlink vanish, then come back at the same path). Example: '
-               'fish-servo-emulator --protocol maestro --link /tmp/fish-servo & '
-               'fish-servo-driver --ros-args -p port:=/tmp/fish-servo')
-    parser.add_argument('--protocol', choices=sorted(PROTOCOLS), default='maestro',
-                        help='board to emulate (default: %(default)s)')
+        'and the symlink vanish, then come back at the same path). Example: '
+        'fish-servo-emulator --protocol maestro --link /tmp/fish-servo & '
+        'fish-servo-driver --ros-args -p port:=/tmp/fish-servo',
+    )
+    parser.add_argument(
+        '--protocol',
+        choices=sorted(PROTOCOLS),
+        default='maestro',
+        help='board to emulate (default: %(default)s)',
+    )
     parser.add_argument('--link', help='stable symlink to the pty (kept across unplugging)')
-    parser.add_argument('--device-number', type=int, default=maestro.DEFAULT_DEVICE_NUMBER,
-                        help='Maestro device number for the Pololu protocol (default 12)')
-    parser.add_argument('--drop', type=float, default=0.0,
-                        help='probability of losing each byte from the host')
-    parser.add_argument('--garble', type=float, default=0.0,
-                        help='probability of flipping a bit of each reply byte')
+    parser.add_argument(
+        '--device-number',
+        type=int,
+        default=maestro.DEFAULT_DEVICE_NUMBER,
+        help='Maestro device number for the Pololu protocol (default 12)',
+    )
+    parser.add_argument(
+        '--drop', type=float, default=0.0, help='probability of losing each byte from the host'
+    )
+    parser.add_argument(
+        '--garble',
+        type=float,
+        default=0.0,
+        help='probability of flipping a bit of each reply byte',
+    )
     parser.add_argument('--delay', type=float, default=0.0, help='seconds before each reply')
-    parser.add_argument('--reconnect-after', type=float, default=2.0,
-                        help='seconds unplugged on SIGUSR1 (default 2)')
+    parser.add_argument(
+        '--reconnect-after',
+        type=float,
+        default=2.0,
+        help='seconds unplugged on SIGUSR1 (default 2)',
+    )
     parser.add_argument('--seed', type=int, default=0, help='seed of the faults')
-    parser.add_argument('--verbose', '-v', action='store_true',
-                        help='print every command the board takes')
+    parser.add_argument(
+        '--verbose', '-v', action='store_true', help='print every command the board takes'
+    )
     opts = parser.parse_args(args)
     for name in ('drop', 'garble'):
         if not 0 <= getattr(opts, name) <= 1:
             parser.error(f'--{name} is a probability 0..1, received {getattr(opts, name)}')
     kwargs = {'device_number': opts.device_number} if opts.protocol != 'ssc32' else {}
     board = make_board(opts.protocol, **kwargs)
-    emu = PtyEmulator(board, link=opts.link,
-                      faults=Faults(drop_rx=opts.drop, garble_tx=opts.garble,
-                                    reply_delay_s=opts.delay), seed=opts.seed)
+    emu = PtyEmulator(
+        board,
+        link=opts.link,
+        faults=Faults(drop_rx=opts.drop, garble_tx=opts.garble, reply_delay_s=opts.delay),
+        seed=opts.seed,
+    )
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGUSR1, lambda *_: emu.unplug(opts.reconnect_after))
     emu.start()
-    print(f'{opts.protocol} board emulator at {emu.path}'
-          + (f' -> {emu.device}' if opts.link else ''), flush=True)
+    print(
+        f'{opts.protocol} board emulator at {emu.path}'
+        + (f' -> {emu.device}' if opts.link else ''),
+        flush=True,
+    )
     shown = 0
     try:
         while not stop.wait(0.1):
             if opts.verbose:
                 items = list(board.received)
                 for r in items[shown:]:
-                    print(f'{r.time:.4f} {r.command} ch={r.channel} value={r.value}',
-                          flush=True)
+                    print(f'{r.time:.4f} {r.command} ch={r.channel} value={r.value}', flush=True)
                 shown = len(items)
     except KeyboardInterrupt:
         pass

@@ -44,49 +44,101 @@ _N = contract.N_JOINTS
 PARAMETERS = {
     'port': ('/dev/ttyACM0', "serial device of the board (or the emulator's pty/symlink)", {}),
     'baud': (115200, 'baud rate', _irange(300, 4_000_000)),
-    'protocol': ('maestro', 'board protocol: ' + '; '.join(f'{k}: {v}' for k, v in
-                                                            PROTOCOLS.items()), {}),
+    'protocol': (
+        'maestro',
+        'board protocol: ' + '; '.join(f'{k}: {v}' for k, v in PROTOCOLS.items()),
+        {},
+    ),
     'device_number': (12, 'Maestro device number (maestro_pololu only)', _irange(0, 127)),
-    'calibration_file': ('', 'YAML calibration ({joints: {joint_1: {channel: 0, ...}}}); '
-                             'when set it replaces the per-joint array parameters', {}),
+    'calibration_file': (
+        '',
+        'YAML calibration ({joints: {joint_1: {channel: 0, ...}}}); '
+        'when set it replaces the per-joint array parameters',
+        {},
+    ),
     'channel': (list(range(_N)), 'board channel per joint, head to tail', {}),
     'neutral_us': ([_D.neutral_us] * _N, 'pulse at joint angle 0, per joint [us]', {}),
-    'direction': ([_D.direction] * _N, '+1 if a longer pulse turns the link behind the joint '
-                                       "to the fish's right (positive angle), else -1", {}),
+    'direction': (
+        [_D.direction] * _N,
+        '+1 if a longer pulse turns the link behind the joint '
+        "to the fish's right (positive angle), else -1",
+        {},
+    ),
     'us_per_rad': ([_D.us_per_rad] * _N, 'pulse change per radian, per joint [us/rad]', {}),
     'min_rad': ([_D.min_rad] * _N, 'lowest joint angle sent, per joint [rad]', {}),
     'max_rad': ([_D.max_rad] * _N, 'highest joint angle sent, per joint [rad]', {}),
     'min_us': ([_D.min_us] * _N, 'shortest pulse sent, per joint [us]', {}),
     'max_us': ([_D.max_us] * _N, 'longest pulse sent, per joint [us]', {}),
-    'max_speed_rad_s': ([_D.max_speed_rad_s] * _N, 'rate limit per joint: the commanded '
-                        'angle never moves faster, at any moment [rad/s]', {}),
-    'command_timeout': (0.5, 'seconds without joint_targets before on_timeout acts [s]',
-                        _frange(0.01, 60)),
-    'on_timeout': ('hold', 'on a command timeout: ' + ', '.join(ON_TIMEOUT) + ' (hold: keep '
-                           'the last pulses; neutral: go to neutral at the rate limit; limp: '
-                           'stop the pulses)', {}),
-    'on_shutdown': ('neutral', 'on SIGINT/SIGTERM, before the port closes: '
-                               + ', '.join(ON_SHUTDOWN) + ' (neutral: go to neutral at the '
-                               'rate limit, then stop the pulses; limp: stop the pulses; '
-                               'hold: keep the last pulses, powered)', {}),
-    'shutdown_timeout': (2.0, 'longest time on_shutdown may take; past it the pulses stop '
-                              '[s]', _frange(0.1, MAX_SHUTDOWN_S)),
-    'send_rate': (100.0, 'frames a second while a joint moves (each moves at most '
-                         'max_speed_rad_s / send_rate per frame) [Hz]', _frange(1, 1000)),
-    'read_rate': (50.0, 'position read-back and joint_states rate [Hz]; 0: no read-back',
-                  _frange(0, 1000)),
+    'max_speed_rad_s': (
+        [_D.max_speed_rad_s] * _N,
+        'rate limit per joint: the commanded angle never moves faster, at any moment [rad/s]',
+        {},
+    ),
+    'command_timeout': (
+        0.5,
+        'seconds without joint_targets before on_timeout acts [s]',
+        _frange(0.01, 60),
+    ),
+    'on_timeout': (
+        'hold',
+        'on a command timeout: ' + ', '.join(ON_TIMEOUT) + ' (hold: keep '
+        'the last pulses; neutral: go to neutral at the rate limit; limp: '
+        'stop the pulses)',
+        {},
+    ),
+    'on_shutdown': (
+        'neutral',
+        'on SIGINT/SIGTERM, before the port closes: '
+        + ', '.join(ON_SHUTDOWN)
+        + ' (neutral: go to neutral at the '
+        'rate limit, then stop the pulses; limp: stop the pulses; '
+        'hold: keep the last pulses, powered)',
+        {},
+    ),
+    'shutdown_timeout': (
+        2.0,
+        'longest time on_shutdown may take; past it the pulses stop [s]',
+        _frange(0.1, MAX_SHUTDOWN_S),
+    ),
+    'send_rate': (
+        100.0,
+        'frames a second while a joint moves (each moves at most '
+        'max_speed_rad_s / send_rate per frame) [Hz]',
+        _frange(1, 1000),
+    ),
+    'read_rate': (
+        50.0,
+        'position read-back and joint_states rate [Hz]; 0: no read-back',
+        _frange(0, 1000),
+    ),
     'reply_timeout': (0.05, 'seconds to wait for a reply of the board [s]', _frange(0.001, 5)),
-    'link_timeout': (0.3, 'seconds without a good reply before the link counts as lost [s]',
-                     _frange(0.01, 60)),
-    'board_speed_limit': (True, 'also give the board max_speed_rad_s as its own speed limit, '
-                                'so it ramps between frames too: Maestro Set Speed on every '
-                                'connect, SSC-32 S on every move', {}),
+    'link_timeout': (
+        0.3,
+        'seconds without a good reply before the link counts as lost [s]',
+        _frange(0.01, 60),
+    ),
+    'board_speed_limit': (
+        True,
+        'also give the board max_speed_rad_s as its own speed limit, '
+        'so it ramps between frames too: Maestro Set Speed on every '
+        'connect, SSC-32 S on every move',
+        {},
+    ),
 }
 
 
 #: The per-joint calibration arrays of the table.
-JOINT_ARRAYS = ('channel', 'neutral_us', 'direction', 'us_per_rad', 'min_rad', 'max_rad',
-                'min_us', 'max_us', 'max_speed_rad_s')
+JOINT_ARRAYS = (
+    'channel',
+    'neutral_us',
+    'direction',
+    'us_per_rad',
+    'min_rad',
+    'max_rad',
+    'min_us',
+    'max_us',
+    'max_speed_rad_s',
+)
 
 
 def parameter_table(n):
@@ -108,29 +160,47 @@ class ServoDriverNode(FishNode):
         self.protocol = make_protocol(p['protocol'], device_number=p['device_number'])
         if p['calibration_file']:
             self.cal = Calibration.from_yaml(p['calibration_file'])
-            self.robot.check_agrees(f'the joints of calibration_file {p["calibration_file"]}',
-                                    self.cal.names, list(self.robot.joints))
+            self.robot.check_agrees(
+                f'the joints of calibration_file {p["calibration_file"]}',
+                self.cal.names,
+                list(self.robot.joints),
+            )
         else:
             self.cal = Calibration.from_arrays(
-                list(self.robot.joints), **{f: list(p[f]) for f in JOINT_ARRAYS})
+                list(self.robot.joints), **{f: list(p[f]) for f in JOINT_ARRAYS}
+            )
         self.read_rate = p['read_rate']
-        position_query = (self.protocol.position_query(self.cal.channels)
-                          if self.read_rate > 0 else None)
+        position_query = (
+            self.protocol.position_query(self.cal.channels) if self.read_rate > 0 else None
+        )
         self.has_read_back = position_query is not None
-        self.controller = ServoController(self.cal, self.protocol, p['command_timeout'],
-                                          p['on_timeout'], p['send_rate'], p['on_shutdown'],
-                                          board_ramp=p['board_speed_limit'],
-                                          position_wait_s=(POSITION_WAIT_S
-                                                           if self.has_read_back else 0.0))
+        self.controller = ServoController(
+            self.cal,
+            self.protocol,
+            p['command_timeout'],
+            p['on_timeout'],
+            p['send_rate'],
+            p['on_shutdown'],
+            board_ramp=p['board_speed_limit'],
+            position_wait_s=(POSITION_WAIT_S if self.has_read_back else 0.0),
+        )
         # the servos may hold a pose (a driver restarted mid-swim): the first ramp starts
         # from the board's read-back, waiting for one up to POSITION_WAIT_S
         self.controller.expect_position(time.monotonic())
         self.shutdown_timeout = p['shutdown_timeout']
-        self.link = SerialLink(p['port'], p['baud'], reply_timeout=p['reply_timeout'],
-                               link_timeout=p['link_timeout'], on_result=self._on_result)
+        self.link = SerialLink(
+            p['port'],
+            p['baud'],
+            reply_timeout=p['reply_timeout'],
+            link_timeout=p['link_timeout'],
+            on_result=self._on_result,
+        )
         if p['board_speed_limit']:
-            self.link.set_connect_frames(self.protocol.set_speeds(
-                dict(zip(self.cal.channels, self.cal.speeds_us_s().tolist(), strict=True))))
+            self.link.set_connect_frames(
+                self.protocol.set_speeds(
+                    dict(zip(self.cal.channels, self.cal.speeds_us_s().tolist(), strict=True))
+                )
+            )
         if self.has_read_back:
             self.link.add_query(position_query, 1.0 / self.read_rate)
         errors = self.protocol.error_query()
@@ -142,10 +212,15 @@ class ServoDriverNode(FishNode):
 
         self.pub_states = qos.publisher(self, contract.TOPIC_JOINT_STATES)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
-        self.create_subscription(JointState, contract.TOPIC_JOINT_TARGETS, self._on_targets,
-                                 qos.for_topic(contract.TOPIC_JOINT_TARGETS))
-        self.create_subscription(Bool, contract.TOPIC_ESTOP, self._on_estop,
-                                 qos.for_topic(contract.TOPIC_ESTOP))
+        self.create_subscription(
+            JointState,
+            contract.TOPIC_JOINT_TARGETS,
+            self._on_targets,
+            qos.for_topic(contract.TOPIC_JOINT_TARGETS),
+        )
+        self.create_subscription(
+            Bool, contract.TOPIC_ESTOP, self._on_estop, qos.for_topic(contract.TOPIC_ESTOP)
+        )
         self.create_service(Trigger, '~/neutral', self._on_neutral)
         self.create_timer(self.controller.period, self._tick)
         self.create_timer(1.0 / (self.read_rate or 20.0), self._publish_states)
@@ -154,7 +229,8 @@ class ServoDriverNode(FishNode):
         self.get_logger().info(
             f'servo driver up: {self.protocol.name} on {p["port"]} at {p["baud"]} baud, '
             f'{len(self.cal)} joints on channels {self.cal.channels}; nothing moves before '
-            'the first joint_targets (or ~/neutral)')
+            'the first joint_targets (or ~/neutral)'
+        )
 
     # --- inputs ------------------------------------------------------------------------
 
@@ -164,8 +240,9 @@ class ServoDriverNode(FishNode):
             positions, _, _ = convert.joint_state_arrays(msg, self.cal.names)
         except FishMsgsError as exc:
             self.controller.refusals.note(exc)
-            self.get_logger().warn(f'joint targets refused, keeping the last: {exc}',
-                                   throttle_duration_sec=2.0)
+            self.get_logger().warn(
+                f'joint targets refused, keeping the last: {exc}', throttle_duration_sec=2.0
+            )
             return
         self.controller.on_targets(positions, now)
         self._poll(now, now)
@@ -175,8 +252,9 @@ class ServoDriverNode(FishNode):
         frame = self.controller.on_estop(bool(msg.data), now)
         self._send(frame, now)
         if msg.data:
-            self.get_logger().warn('e-stop engaged: neutral sent; targets are ignored until '
-                                   'it is released')
+            self.get_logger().warn(
+                'e-stop engaged: neutral sent; targets are ignored until it is released'
+            )
         else:
             self.get_logger().info('e-stop released: waiting for new joint targets')
 
@@ -221,7 +299,8 @@ class ServoDriverNode(FishNode):
         if self.controller.state == 'timed_out' and state_before == 'running':
             self.get_logger().warn(
                 f'no joint_targets for {self.controller.command_timeout:g} s: '
-                f'{self.controller.on_timeout}')
+                f'{self.controller.on_timeout}'
+            )
         if self.link.state != self.last_link_state:
             if self.link.state == 'connected' and self.last_link_state == 'lost':
                 # the board may have lost power, or the frames written into the failing
@@ -230,8 +309,7 @@ class ServoDriverNode(FishNode):
                 self.controller.on_reconnect(now)
                 if self.controller.state == 'estop':
                     self._send(self.controller.on_estop(True, now), now)
-                self.get_logger().error(f'servo link lost: {self.link.last_error}; '
-                                        'reconnecting')
+                self.get_logger().error(f'servo link lost: {self.link.last_error}; reconnecting')
                 self._publish_diagnostics()
             elif self.link.state == 'connected':
                 self.get_logger().info(f'servo link connected: {self.link.port_spec}')
@@ -245,9 +323,14 @@ class ServoDriverNode(FishNode):
         it)."""
         at = getattr(self, '_measured_at', None)
         measured = self.controller.measured
-        if (self.has_read_back and at is not None and self.link.connected
-                and time.monotonic() - at < STALE_READS / self.read_rate
-                and measured is not None and np.all(np.isfinite(measured))):
+        if (
+            self.has_read_back
+            and at is not None
+            and self.link.connected
+            and time.monotonic() - at < STALE_READS / self.read_rate
+            and measured is not None
+            and np.all(np.isfinite(measured))
+        ):
             return measured
         return None
 
@@ -263,25 +346,31 @@ class ServoDriverNode(FishNode):
         else:
             self.position_source = 'none (nothing commanded, no read-back)'
             return
-        self.pub_states.publish(convert.joint_state(positions, self.cal.names,
-                                                    stamp=self.get_clock().now()))
+        self.pub_states.publish(
+            convert.joint_state(positions, self.cal.names, stamp=self.get_clock().now())
+        )
 
     def _publish_diagnostics(self):
         c, link = self.controller, self.link.status()
         if self.link.state != 'connected':
-            level, message = ERROR, (
-                f'servo link {self.link.state}: {self.link.last_error or "opening the port"}')
+            level, message = (
+                ERROR,
+                (f'servo link {self.link.state}: {self.link.last_error or "opening the port"}'),
+            )
         elif c.state == 'estop':
             level, message = WARN, 'e-stop engaged: neutral held'
         elif c.state == 'timed_out':
-            level, message = WARN, (
-                f'no joint_targets for {c.command_timeout:g} s: {c.on_timeout}')
+            level, message = (
+                WARN,
+                (f'no joint_targets for {c.command_timeout:g} s: {c.on_timeout}'),
+            )
         elif self.board_errors:
             level, message = WARN, f'board reports {self.board_errors}'
         elif c.refusals.recent():
-            level, message = WARN, (
-                f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): '
-                f'{c.refusals.recent()}')
+            level, message = (
+                WARN,
+                (f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): {c.refusals.recent()}'),
+            )
         elif c.state == 'waiting':
             level, message = OK, 'connected; waiting for joint targets'
         else:
@@ -303,9 +392,14 @@ class ServoDriverNode(FishNode):
             'board_error_reports': self.board_error_count,
             **link,
         }
-        msg = self.diagnostic_array(f'{self.get_fully_qualified_name()}: servo board',
-                                    f'{self.protocol.name}:{link["port"]}', level, message,
-                                    values, self.get_clock().now().to_msg())
+        msg = self.diagnostic_array(
+            f'{self.get_fully_qualified_name()}: servo board',
+            f'{self.protocol.name}:{link["port"]}',
+            level,
+            message,
+            values,
+            self.get_clock().now().to_msg(),
+        )
         self.pub_diag.publish(msg)
 
     def shut_down_servos(self):
@@ -313,8 +407,11 @@ class ServoDriverNode(FishNode):
         c = self.controller
         say = _quiet(self.get_logger())
         if not self.link.connected:
-            say('error', f'stopping with the servo link {self.link.state}: on_shutdown '
-                         f'({c.on_shutdown}) cannot reach the board')
+            say(
+                'error',
+                f'stopping with the servo link {self.link.state}: on_shutdown '
+                f'({c.on_shutdown}) cannot reach the board',
+            )
             return
         start = time.monotonic()
         # the ramp ends the loop when it is done (c.shutdown_time() when the process keeps
@@ -338,14 +435,21 @@ class ServoDriverNode(FishNode):
             if not c.done:
                 self.link.send(self.protocol.limp(self.cal.channels))
                 self.link.wait_written(0.5)
-                say('error', f'on_shutdown {c.on_shutdown} did not finish within '
-                             f'{self.shutdown_timeout:g} s (or was cut short): pulses stopped')
+                say(
+                    'error',
+                    f'on_shutdown {c.on_shutdown} did not finish within '
+                    f'{self.shutdown_timeout:g} s (or was cut short): pulses stopped',
+                )
             else:
-                say('info', {'neutral': 'stopped: servos ramped to neutral, then pulses off',
-                             'limp': 'stopped: pulses off',
-                             'hold': 'stopped: servos hold their last pulse (on_shutdown '
-                                     'hold)'}[c.on_shutdown]
-                    + f' ({time.monotonic() - start:.2f} s)')
+                say(
+                    'info',
+                    {
+                        'neutral': 'stopped: servos ramped to neutral, then pulses off',
+                        'limp': 'stopped: pulses off',
+                        'hold': 'stopped: servos hold their last pulse (on_shutdown hold)',
+                    }[c.on_shutdown]
+                    + f' ({time.monotonic() - start:.2f} s)',
+                )
         except KeyboardInterrupt:
             self.link.send(self.protocol.limp(self.cal.channels))
             self.link.wait_written(0.5)
@@ -360,25 +464,34 @@ class ServoDriverNode(FishNode):
 
 def _quiet(logger):
     """log(level, text) that survives a shut-down context (then it prints to stderr)."""
+
     def say(level, text):
         try:
             getattr(logger, level)(text)
         except Exception:  # noqa: BLE001 - logging must not stop the shutdown
             print(f'[servo_driver] {text}', file=sys.stderr, flush=True)
+
     return say
 
 
 def _help():
-    return help_text([
-        'usage: fish-servo-driver [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
-        'The servo-driver node: subscribes /fish/joint_targets and /fish/estop; sends',
-        'the calibrated pulses to the servo board over serial; publishes',
-        '/fish/joint_states (read back where the board can, else commanded) and',
-        '/diagnostics; service /fish/servo_driver/neutral. Nothing moves before the',
-        'first target; every move ramps at max_speed_rad_s (the e-stop alone goes to',
-        'neutral at once); on Ctrl-C or SIGTERM it does on_shutdown, then closes the',
-        'port. Dry run: fish-servo-emulator --link /tmp/fish-servo, then',
-        '-p port:=/tmp/fish-servo.'], PARAMETERS, width=18, derived={})
+    return help_text(
+        [
+            'usage: fish-servo-driver [--ros-args -p NAME:=VALUE ... --params-file FILE]',
+            '',
+            'The servo-driver node: subscribes /fish/joint_targets and /fish/estop; sends',
+            'the calibrated pulses to the servo board over serial; publishes',
+            '/fish/joint_states (read back where the board can, else commanded) and',
+            '/diagnostics; service /fish/servo_driver/neutral. Nothing moves before the',
+            'first target; every move ramps at max_speed_rad_s (the e-stop alone goes to',
+            'neutral at once); on Ctrl-C or SIGTERM it does on_shutdown, then closes the',
+            'port. Dry run: fish-servo-emulator --link /tmp/fish-servo, then',
+            '-p port:=/tmp/fish-servo.',
+        ],
+        PARAMETERS,
+        width=18,
+        derived={},
+    )
 
 
 def main(args=None):

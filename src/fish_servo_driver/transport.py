@@ -50,9 +50,18 @@ class SerialLink:
         clock: monotonic seconds.
     """
 
-    def __init__(self, port, baud=115200, reply_timeout=0.05, link_timeout=0.3,
-                 reconnect_min=0.05, reconnect_max=0.5, write_timeout=0.2, on_result=None,
-                 clock=time.monotonic):
+    def __init__(
+        self,
+        port,
+        baud=115200,
+        reply_timeout=0.05,
+        link_timeout=0.3,
+        reconnect_min=0.05,
+        reconnect_max=0.5,
+        write_timeout=0.2,
+        on_result=None,
+        clock=time.monotonic,
+    ):
         self.port_spec = port
         self.baud = int(baud)
         self.reply_timeout = float(reply_timeout)
@@ -154,6 +163,7 @@ class SerialLink:
 
     def status(self):
         """A snapshot for diagnostics (plain values)."""
+
         def stats(values):
             if not values:
                 return 'n/a'
@@ -187,13 +197,19 @@ class SerialLink:
             self.state = state
             self.state_since = self.clock()
             (log.warning if state == 'lost' else log.info)(
-                'servo link %s%s', state, f': {error}' if error else '')
+                'servo link %s%s', state, f': {error}' if error else ''
+            )
 
     def _open(self):
         if not isinstance(self.port_spec, str):
             return self.port_spec
-        return serial.Serial(self.port_spec, self.baud, timeout=self.reply_timeout,
-                             write_timeout=self.write_timeout, exclusive=True)
+        return serial.Serial(
+            self.port_spec,
+            self.baud,
+            timeout=self.reply_timeout,
+            write_timeout=self.write_timeout,
+            exclusive=True,
+        )
 
     def _close(self):
         port, self._port = self._port, None
@@ -214,8 +230,10 @@ class SerialLink:
                 except LINK_ERRORS as exc:
                     self._close()
                     self.open_failures += 1
-                    self._set_state('lost' if self.connects else 'connecting',
-                                    f'cannot open {self.port_spec}: {_reason(exc)}')
+                    self._set_state(
+                        'lost' if self.connects else 'connecting',
+                        f'cannot open {self.port_spec}: {_reason(exc)}',
+                    )
                     with self._wake:
                         self._wake.wait(backoff)
                     backoff = min(backoff * 2, self.reconnect_max)
@@ -259,8 +277,10 @@ class SerialLink:
                     if self._frame is not None:
                         return
         if self._queries and self.clock() - self._last_good_reply > self.link_timeout:
-            raise TransportError(f'no good reply for {self.link_timeout:g} s (is the board '
-                                 'powered, on this port, at this baud rate?)')
+            raise TransportError(
+                f'no good reply for {self.link_timeout:g} s (is the board '
+                'powered, on this port, at this baud rate?)'
+            )
 
     def _write(self, data):
         try:
@@ -291,7 +311,8 @@ class SerialLink:
             self.protocol_errors += 1
             self.last_protocol_error = (
                 f'{query.what}: {len(reply)} of {query.reply_length} reply bytes within '
-                f'{self.reply_timeout:g} s')
+                f'{self.reply_timeout:g} s'
+            )
             return
         try:
             value = query.decode(reply)

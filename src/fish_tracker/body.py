@@ -75,21 +75,30 @@ class BodyConfig:
                     f'the body marker colour (hue {self.colour.hue_min:g}..'
                     f"{self.colour.hue_max:g} deg) overlaps the {name} head marker's (hue "
                     f'{colour.hue_min:g}..{colour.hue_max:g} deg): a pixel would count for '
-                    'both; give the body markers a colour of their own')
+                    'both; give the body markers a colour of their own'
+                )
         n_joints = len(self.joint_names)
         if not 2 <= self.count <= n_joints + 1:
-            raise TrackerError(f'body markers: {self.count} do not fit a robot of {n_joints} '
-                               f'joints (2 .. {n_joints + 1}: one per joint and the tail tip)')
+            raise TrackerError(
+                f'body markers: {self.count} do not fit a robot of {n_joints} '
+                f'joints (2 .. {n_joints + 1}: one per joint and the tail tip)'
+            )
         if len(self.spacings_m) < self.count - 1 or not all(
-                s > 0 and math.isfinite(s) for s in self.spacings_m):
-            raise TrackerError(f'body markers: {self.count} markers need {self.count - 1} link '
-                               f'lengths > 0, received {self.spacings_m}')
+            s > 0 and math.isfinite(s) for s in self.spacings_m
+        ):
+            raise TrackerError(
+                f'body markers: {self.count} markers need {self.count - 1} link '
+                f'lengths > 0, received {self.spacings_m}'
+            )
         if not 0 < self.spacing_tolerance < 0.5:
-            raise TrackerError(f'body spacing_tolerance is a fraction 0..0.5 of a link length, '
-                               f'received {self.spacing_tolerance}')
+            raise TrackerError(
+                f'body spacing_tolerance is a fraction 0..0.5 of a link length, '
+                f'received {self.spacing_tolerance}'
+            )
         if not 0 < self.max_joint_angle < math.pi:
-            raise TrackerError(f'body max_joint_angle must be 0..pi rad, received '
-                               f'{self.max_joint_angle}')
+            raise TrackerError(
+                f'body max_joint_angle must be 0..pi rad, received {self.max_joint_angle}'
+            )
         return self
 
     @classmethod
@@ -106,23 +115,29 @@ class BodyConfig:
                 f'body_markers = {count} does not fit the robot {robot.name}: its '
                 f'{robot.n_joints} joints carry {have} body markers in its file '
                 f'({points}; one per joint and the tail tip would be {robot.n_joints + 1}); '
-                f'give {have}, or 0 for none' + (
-                    ' (describe them under body_markers in the robot file)' if not have
-                    else ''))
+                f'give {have}, or 0 for none'
+                + (' (describe them under body_markers in the robot file)' if not have else '')
+            )
         try:
-            return cls(count=count, spacings_m=tuple(robot.driven_link_lengths_m),
-                       first_offset_m=0.5 * robot.head_length_m,
-                       radius_m=robot.body_markers.radius_m, joint_names=tuple(robot.joints),
-                       **kwargs)
+            return cls(
+                count=count,
+                spacings_m=tuple(robot.driven_link_lengths_m),
+                first_offset_m=0.5 * robot.head_length_m,
+                radius_m=robot.body_markers.radius_m,
+                joint_names=tuple(robot.joints),
+                **kwargs,
+            )
         except RobotError as exc:
             raise TrackerError(str(exc)) from None
 
 
 #: ``body_markers``, the count of markers to find (the node's parameter, ``fish track``'s
 #: ``--body-markers``).
-BODY_MARKERS_HELP = ("body markers to find: 0 for none (default: the tracker as light as "
-                     "before), or the robot file's count (the prototype's 6: one per joint "
-                     'and the tail tip)')
+BODY_MARKERS_HELP = (
+    'body markers to find: 0 for none (default: the tracker as light as '
+    "before), or the robot file's count (the prototype's 6: one per joint "
+    'and the tail tip)'
+)
 
 #: The settings of the body markers, as the tracker node's parameters and ``fish track``'s
 #: options (``--body-hue-min`` ...) name them: name -> (default, description, (low, high)).
@@ -131,10 +146,16 @@ BODY_PARAMETERS = {
     'body_hue_max': (BLUE.hue_max, 'body marker hue range end [deg]', (0, 360)),
     'body_sat_min': (BLUE.sat_min, 'body marker lowest saturation (0..1)', (0, 1)),
     'body_val_min': (BLUE.val_min, 'body marker lowest value (0..1)', (0, 1)),
-    'body_spacing_tolerance': (BodyConfig.spacing_tolerance, 'accepted relative error of the '
-                               'distance between neighbouring body markers', (0.01, 0.49)),
-    'body_max_joint_angle': (BodyConfig.max_joint_angle, 'largest joint angle the body marker '
-                             'chain accepts [rad]', (0.05, 3.1)),
+    'body_spacing_tolerance': (
+        BodyConfig.spacing_tolerance,
+        'accepted relative error of the distance between neighbouring body markers',
+        (0.01, 0.49),
+    ),
+    'body_max_joint_angle': (
+        BodyConfig.max_joint_angle,
+        'largest joint angle the body marker chain accepts [rad]',
+        (0.05, 3.1),
+    ),
 }
 
 
@@ -144,19 +165,27 @@ def body_config(robot, count, values=None):
     given takes its default), or TrackerError naming what does not fit."""
     values = {name: spec[0] for name, spec in BODY_PARAMETERS.items()} | dict(values or {})
     return BodyConfig.from_robot(
-        robot, count,
-        colour=MarkerColour(values['body_hue_min'], values['body_hue_max'],
-                            values['body_sat_min'], values['body_val_min']),
+        robot,
+        count,
+        colour=MarkerColour(
+            values['body_hue_min'],
+            values['body_hue_max'],
+            values['body_sat_min'],
+            values['body_val_min'],
+        ),
         spacing_tolerance=values['body_spacing_tolerance'],
-        max_joint_angle=values['body_max_joint_angle'])
+        max_joint_angle=values['body_max_joint_angle'],
+    )
 
 
 def hue_ranges_overlap(a, b):
     """Whether two colours' hue ranges (degrees, wrapping when min > max) share a hue."""
+
     def arcs(c):
         if c.hue_min <= c.hue_max:
             return [(c.hue_min, c.hue_max)]
         return [(c.hue_min, 360.0), (0.0, c.hue_max)]
+
     return any(lo1 <= hi2 and lo2 <= hi1 for lo1, hi1 in arcs(a) for lo2, hi2 in arcs(b))
 
 
@@ -190,8 +219,10 @@ def order_markers(candidates, x, y, yaw, config):
     # the first marker: on joint_1, within the tolerance of the first link length
     near = np.flatnonzero(np.hypot(*(pts - start).T) <= tol * s[0]) if len(pts) else []
     if len(near) > 1:
-        raise OrderError(f'{len(near)} body-marker blobs at joint_1 (within '
-                         f'{tol * s[0] * 1e3:.0f} mm of where the head puts it)')
+        raise OrderError(
+            f'{len(near)} body-marker blobs at joint_1 (within '
+            f'{tol * s[0] * 1e3:.0f} mm of where the head puts it)'
+        )
     # the last placed marker: index, position, direction of the link into it (None: unknown);
     # a missing first marker is stood in for by the head's estimate of joint_1
     last_i, last_p, last_dir, last_wide = 0, start, yaw + math.pi, False
@@ -216,7 +247,7 @@ def order_markers(candidates, x, y, yaw, config):
             hi, max_turn = (1 + tol) * (a + b), 2 * turn
         ok = (dist >= lo) & (dist <= hi)
         # not back near a marker placed before the last one (a body does not cross itself)
-        for k in np.flatnonzero(order[:max(last_i, 0)] >= 0):
+        for k in np.flatnonzero(order[: max(last_i, 0)] >= 0):
             ok &= np.hypot(*(pts[free] - pts[order[k]]).T) > (1 - tol) * min(s)
         if last_dir is not None:
             turned = wrap_angle(bearing - last_dir)
@@ -227,9 +258,11 @@ def order_markers(candidates, x, y, yaw, config):
             ok &= np.abs(total_turn + turned) <= config.max_body_turn
         hits = np.flatnonzero(ok)
         if len(hits) > 1:
-            raise OrderError(f'{len(hits)} body-marker blobs fit marker {i + 1} of '
-                             f'{config.count} ({lo * 1e3:.0f}..{hi * 1e3:.0f} mm from marker '
-                             f'{last_i + 1})')
+            raise OrderError(
+                f'{len(hits)} body-marker blobs fit marker {i + 1} of '
+                f'{config.count} ({lo * 1e3:.0f}..{hi * 1e3:.0f} mm from marker '
+                f'{last_i + 1})'
+            )
         if len(hits) == 1:
             order[i] = free[hits[0]]
             used[order[i]] = True
@@ -292,5 +325,9 @@ def measure(candidates, x, y, yaw, config):
     order = order_markers(pts, x, y, yaw, config)
     points = np.full((config.count, 2), np.nan)
     points[order >= 0] = pts[order[order >= 0]]
-    return BodyMeasurement(points, joint_angles(points, yaw, len(config.joint_names)),
-                           midline(points, x, y, yaw), int((order < 0).sum()))
+    return BodyMeasurement(
+        points,
+        joint_angles(points, yaw, len(config.joint_names)),
+        midline(points, x, y, yaw),
+        int((order < 0).sum()),
+    )

@@ -79,8 +79,14 @@ def hue_saturation_value(rgb):
     mn = np.minimum(np.minimum(r, g), b)
     c = mx - mn
     safe = np.where(c > 0, c, 1.0)
-    hue = np.where(mx == r, ((g - b) / safe) % 6.0,
-                   np.where(mx == g, (b - r) / safe + 2.0, (r - g) / safe + 4.0)) * 60.0
+    hue = (
+        np.where(
+            mx == r,
+            ((g - b) / safe) % 6.0,
+            np.where(mx == g, (b - r) / safe + 2.0, (r - g) / safe + 4.0),
+        )
+        * 60.0
+    )
     hue = np.where(c > 0, hue, 0.0)
     sat = np.where(mx > 0, c / np.where(mx > 0, mx, 1.0), 0.0)
     return hue, sat, mx / 255.0
@@ -99,8 +105,9 @@ def colour_masks(rgb, colours):
     masks = []
     for colour in colours:
         sat_lut = np.ceil(colour.sat_min * np.arange(256)).astype(np.uint8)
-        candidate = (mx >= math.ceil(colour.val_min * 255.0)) & (chroma >= sat_lut[mx]) & (
-            chroma > 0)
+        candidate = (
+            (mx >= math.ceil(colour.val_min * 255.0)) & (chroma >= sat_lut[mx]) & (chroma > 0)
+        )
         idx = np.nonzero(candidate)
         if idx[0].size:
             hue, _, _ = hue_saturation_value(rgb[idx])
@@ -259,5 +266,9 @@ def find_blobs(image, mask, limits, offset=(0, 0), pad=3, frame_shape=None, excl
 def _clipped(rows, cols, h, w, offset, frame_shape):
     top, left = offset
     fh, fw = frame_shape
-    return ((rows.start == 0 and top > 0) or (cols.start == 0 and left > 0)
-            or (rows.stop == h and top + h < fh) or (cols.stop == w and left + w < fw))
+    return (
+        (rows.start == 0 and top > 0)
+        or (cols.start == 0 and left > 0)
+        or (rows.stop == h and top + h < fh)
+        or (cols.stop == w and left + w < fw)
+    )

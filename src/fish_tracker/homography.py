@@ -52,8 +52,7 @@ class Homography:
         if src.shape != dst.shape:
             raise TrackerError(f'{len(src)} image points for {len(dst)} tank points')
         if len(src) < 4:
-            raise TrackerError(
-                f'a homography needs at least 4 point pairs, received {len(src)}')
+            raise TrackerError(f'a homography needs at least 4 point pairs, received {len(src)}')
         if not (np.all(np.isfinite(src)) and np.all(np.isfinite(dst))):
             raise TrackerError('calibration points must be finite')
         ts, td = _normaliser(src), _normaliser(dst)
@@ -65,8 +64,10 @@ class Homography:
             rows.append([0, 0, 0, -x, -y, -1, v * x, v * y, v])
         _, sv, vt = np.linalg.svd(np.asarray(rows))
         if sv[-2] < 1e-10 * sv[0]:
-            raise TrackerError('the calibration points do not fix a homography (three or '
-                               'more of them are collinear?)')
+            raise TrackerError(
+                'the calibration points do not fix a homography (three or '
+                'more of them are collinear?)'
+            )
         h = vt[-1].reshape(3, 3)
         return cls(np.linalg.inv(td) @ h @ ts)
 
@@ -78,8 +79,7 @@ class Homography:
         (length, width), (W, H) to (length, 0) and (0, H) to the origin: an overhead camera
         looking down with the tank's x to the right of the image and y up it.
         """
-        return cls.from_points(default_image_points(width, height),
-                               default_tank_points(tank_size))
+        return cls.from_points(default_image_points(width, height), default_tank_points(tank_size))
 
     def to_tank(self, uv):
         """(N, 2) or (2,) pixels -> tank metres."""
@@ -98,8 +98,7 @@ class Homography:
 
 
 def default_image_points(width, height):
-    return [(0.0, 0.0), (float(width), 0.0), (float(width), float(height)),
-            (0.0, float(height))]
+    return [(0.0, 0.0), (float(width), 0.0), (float(width), float(height)), (0.0, float(height))]
 
 
 def default_tank_points(tank_size=TANK_SIZE_M):

@@ -27,21 +27,27 @@ def decode(encoding, height, width, step, data):
     if encoding not in _CHANNELS:
         raise TrackerError(
             f'image encoding {encoding!r} is not supported: publish one of '
-            f'{", ".join(ENCODINGS)} (e.g. set your camera driver to rgb8)')
+            f'{", ".join(ENCODINGS)} (e.g. set your camera driver to rgb8)'
+        )
     channels = _CHANNELS[encoding]
     height, width, step = int(height), int(width), int(step)
     if height <= 0 or width <= 0:
         raise TrackerError(f'image of {width} x {height} pixels: nothing to track')
     if step < width * channels:
         raise TrackerError(
-            f'image step {step} is less than width x channels = {width * channels} bytes')
-    buf = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else (
-        data.reshape(-1).view(np.uint8))
+            f'image step {step} is less than width x channels = {width * channels} bytes'
+        )
+    buf = (
+        np.frombuffer(data, dtype=np.uint8)
+        if not isinstance(data, np.ndarray)
+        else (data.reshape(-1).view(np.uint8))
+    )
     if buf.size < height * step:
         raise TrackerError(
             f'image data holds {buf.size} bytes, {height} rows of {step} need {height * step}:'
-            ' the message is truncated')
-    rows = buf[:height * step].reshape(height, step)[:, :width * channels]
+            ' the message is truncated'
+        )
+    rows = buf[: height * step].reshape(height, step)[:, : width * channels]
     if channels == 1:
         return rows, 'mono'
     pixels = rows.reshape(height, width, 3)

@@ -111,8 +111,7 @@ def analysis_window(start, end, period, cycles):
     return end - n * period, end
 
 
-def compare_motion(t_cmd, cmd, t_meas, meas, lengths, period, window, phases=8,
-                   joint_names=None):
+def compare_motion(t_cmd, cmd, t_meas, meas, lengths, period, window, phases=8, joint_names=None):
     """One motion of a run: per joint lag, amplitude ratio and RMS error over ``window``, and
     the commanded and measured midlines at ``phases`` phases of its last cycle.
 
@@ -145,25 +144,41 @@ def compare_motion(t_cmd, cmd, t_meas, meas, lengths, period, window, phases=8,
         a_m = fundamental(t_meas[in_m], meas[in_m, j], f)[0]
         err = meas[in_m, j] - cmd_at_meas[:, j]
         err = err[np.isfinite(err)]
-        joints.append({
-            'joint': names[j], 'lag_s': lag, 'amplitude_ratio': ratio,
-            'commanded_amplitude_rad': a_c, 'measured_amplitude_rad': a_m,
-            'rms_error_rad': float(np.sqrt(np.mean(err ** 2))) if err.size else np.nan,
-            'measured_samples': int(err.size)})
+        joints.append(
+            {
+                'joint': names[j],
+                'lag_s': lag,
+                'amplitude_ratio': ratio,
+                'commanded_amplitude_rad': a_c,
+                'measured_amplitude_rad': a_m,
+                'rms_error_rad': float(np.sqrt(np.mean(err**2))) if err.size else np.nan,
+                'measured_samples': int(err.size),
+            }
+        )
     t_ph = t1 - period + period * np.arange(phases) / phases
     c_pts = chain_points(interpolate(t_cmd, cmd, t_ph), lengths)
     m_pts = chain_points(interpolate(t_meas, meas, t_ph), lengths)
     dist = np.linalg.norm(m_pts - c_pts, axis=-1)[:, 1:]  # p_0 is the same point
     return {
-        'window_s': [float(t0), float(t1)], 'period_s': float(period),
-        'cycles': int(round((t1 - t0) / period)), 'joints': joints,
-        'phases': [{'phase': j / phases, 't': float(t_ph[j]),
-                    'commanded': c_pts[j].tolist(), 'measured': m_pts[j].tolist(),
-                    'rms_distance': float(np.sqrt(np.nanmean(dist[j] ** 2)))
-                    if np.isfinite(dist[j]).any() else np.nan}
-                   for j in range(phases)],
-        'midline_rms_distance': float(np.sqrt(np.nanmean(dist ** 2)))
-        if np.isfinite(dist).any() else np.nan,
+        'window_s': [float(t0), float(t1)],
+        'period_s': float(period),
+        'cycles': int(round((t1 - t0) / period)),
+        'joints': joints,
+        'phases': [
+            {
+                'phase': j / phases,
+                't': float(t_ph[j]),
+                'commanded': c_pts[j].tolist(),
+                'measured': m_pts[j].tolist(),
+                'rms_distance': float(np.sqrt(np.nanmean(dist[j] ** 2)))
+                if np.isfinite(dist[j]).any()
+                else np.nan,
+            }
+            for j in range(phases)
+        ],
+        'midline_rms_distance': float(np.sqrt(np.nanmean(dist**2)))
+        if np.isfinite(dist).any()
+        else np.nan,
     }
 
 
@@ -215,8 +230,10 @@ def fit_time_offset(t, measured, period, command, grid=200):
     measured = np.asarray(measured, dtype=float)
     ok = np.isfinite(measured) & np.isfinite(t)[:, None]
     if ok.sum() < 4:
-        raise MidlineError(f'{int(ok.sum())} measured joint angles: at least 4 are needed to '
-                           'fit the phase of the command')
+        raise MidlineError(
+            f'{int(ok.sum())} measured joint angles: at least 4 are needed to '
+            'fit the phase of the command'
+        )
     rows, cols = np.nonzero(ok)
     values = measured[rows, cols]
 
@@ -228,8 +245,9 @@ def fit_time_offset(t, measured, period, command, grid=200):
     costs = [cost(tau) for tau in taus]
     best = taus[int(np.argmin(costs))]
     step = period / grid
-    res = minimize_scalar(cost, bounds=(best - step, best + step), method='bounded',
-                          options={'xatol': 1e-6 * period})
+    res = minimize_scalar(
+        cost, bounds=(best - step, best + step), method='bounded', options={'xatol': 1e-6 * period}
+    )
     tau = float(res.x) if res.fun <= min(costs) else float(best)
     rms = float(np.sqrt(cost(tau)))
     tau = float(np.mod(tau, period))

@@ -42,20 +42,35 @@ _L = BlobLimits()
 _C = TrackerConfig()
 #: Parameters that mirror the robot description: name -> (robot -> value, text, extras).
 ROBOT_PARAMETERS = {
-    'marker_distance_m': (lambda r: r.markers.distance_m, 'distance between the two markers '
-                                                          '[m]', _f(0.001, 10)),
-    'marker_radius_m': (lambda r: r.markers.radius_m, 'marker radius, for the coarse search '
-                                                      '[m]', _f(0.0005, 1)),
-    'tank_length_m': (lambda r: r.tank.length_m, 'tank x extent for the default calibration '
-                                                 '[m]', _f(0.01, 1000)),
-    'tank_width_m': (lambda r: r.tank.width_m, 'tank y extent for the default calibration [m]',
-                     _f(0.01, 1000)),
+    'marker_distance_m': (
+        lambda r: r.markers.distance_m,
+        'distance between the two markers [m]',
+        _f(0.001, 10),
+    ),
+    'marker_radius_m': (
+        lambda r: r.markers.radius_m,
+        'marker radius, for the coarse search [m]',
+        _f(0.0005, 1),
+    ),
+    'tank_length_m': (
+        lambda r: r.tank.length_m,
+        'tank x extent for the default calibration [m]',
+        _f(0.01, 1000),
+    ),
+    'tank_width_m': (
+        lambda r: r.tank.width_m,
+        'tank y extent for the default calibration [m]',
+        _f(0.01, 1000),
+    ),
 }
 
 #: name -> (default, description, descriptor extras); read-only: set them at start-up.
 PARAMETERS = {
-    'front_hue_min': (RED.hue_min, 'front marker hue range start [deg] (wraps past 360)',
-                      _f(0, 360)),
+    'front_hue_min': (
+        RED.hue_min,
+        'front marker hue range start [deg] (wraps past 360)',
+        _f(0, 360),
+    ),
     'front_hue_max': (RED.hue_max, 'front marker hue range end [deg]', _f(0, 360)),
     'front_sat_min': (RED.sat_min, 'front marker lowest saturation (0..1)', _f(0, 1)),
     'front_val_min': (RED.val_min, 'front marker lowest value (0..1)', _f(0, 1)),
@@ -63,32 +78,59 @@ PARAMETERS = {
     'rear_hue_max': (GREEN.hue_max, 'rear marker hue range end [deg]', _f(0, 360)),
     'rear_sat_min': (GREEN.sat_min, 'rear marker lowest saturation (0..1)', _f(0, 1)),
     'rear_val_min': (GREEN.val_min, 'rear marker lowest value (0..1)', _f(0, 1)),
-    **{name: (default, text, _f(*limits))
-       for name, (default, text, limits) in BODY_PARAMETERS.items()},
+    **{
+        name: (default, text, _f(*limits))
+        for name, (default, text, limits) in BODY_PARAMETERS.items()
+    },
     'min_area': (_L.min_area, 'smallest marker blob [px]', _f(1, 1e6)),
     'max_area': (_L.max_area, 'largest marker blob [px]', _f(1, 1e7)),
-    'min_fill': (_L.min_fill, 'lowest blob area over its bounding box (a disc: 0.785)',
-                 _f(0, 1)),
+    'min_fill': (_L.min_fill, 'lowest blob area over its bounding box (a disc: 0.785)', _f(0, 1)),
     'max_aspect': (_L.max_aspect, 'highest bounding-box aspect ratio of a blob', _f(1, 100)),
-    'distance_tolerance': (_C.distance_tolerance, 'accepted relative error of the marker '
-                                                  'distance', _f(0.01, 0.99)),
-    'position': (_C.position, 'head position: ' + ' or '.join(POSITIONS) + ' (midpoint: the '
-                              'centre between the markers)', {}),
-    'roi_margin_px': (_C.roi_margin_px, 'margin of the region of interest around the last '
-                                        'markers [px]', _f(2, 10000)),
-    'coarse_stride': (_C.coarse_stride, 'pixel step of the full-frame search; 0: from the '
-                                        'marker size', _i(0, 16)),
-    'mono_threshold': (_C.mono_threshold, 'mono8 frames: lowest brightness of a marker '
-                                          '(0..1)', _f(0, 1)),
+    'distance_tolerance': (
+        _C.distance_tolerance,
+        'accepted relative error of the marker distance',
+        _f(0.01, 0.99),
+    ),
+    'position': (
+        _C.position,
+        'head position: ' + ' or '.join(POSITIONS) + ' (midpoint: the centre between the markers)',
+        {},
+    ),
+    'roi_margin_px': (
+        _C.roi_margin_px,
+        'margin of the region of interest around the last markers [px]',
+        _f(2, 10000),
+    ),
+    'coarse_stride': (
+        _C.coarse_stride,
+        'pixel step of the full-frame search; 0: from the marker size',
+        _i(0, 16),
+    ),
+    'mono_threshold': (
+        _C.mono_threshold,
+        'mono8 frames: lowest brightness of a marker (0..1)',
+        _f(0, 1),
+    ),
     'filter_alpha': (_C.filter_alpha, 'alpha of the velocity filter', _f(0.01, 1)),
     'filter_beta': (_C.filter_beta, 'beta of the velocity filter', _f(0.0, 2)),
-    'image_timeout': (1.0, 'seconds without an image before tracker_state says "lost: no '
-                           'images" and /diagnostics warns with the age [s]', _f(0.05, 600)),
-    'image_points': ([0.0], 'calibration: flat u0, v0, u1, v1, ... [px] of >= 4 points; [0.0]: '
-                            'the image corners (top-left, top-right, bottom-right, '
-                            'bottom-left)', {}),
-    'tank_points': ([0.0], 'calibration: flat x0, y0, ... [m] of the same points in tank; '
-                           '[0.0]: the tank corners', {}),
+    'image_timeout': (
+        1.0,
+        'seconds without an image before tracker_state says "lost: no '
+        'images" and /diagnostics warns with the age [s]',
+        _f(0.05, 600),
+    ),
+    'image_points': (
+        [0.0],
+        'calibration: flat u0, v0, u1, v1, ... [px] of >= 4 points; [0.0]: '
+        'the image corners (top-left, top-right, bottom-right, '
+        'bottom-left)',
+        {},
+    ),
+    'tank_points': (
+        [0.0],
+        'calibration: flat x0, y0, ... [m] of the same points in tank; [0.0]: the tank corners',
+        {},
+    ),
 }
 
 
@@ -99,9 +141,9 @@ class TrackerNode(FishNode):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
         self.robot, p = declare_robot(self, ROBOT_PARAMETERS)
         p.update(declare_read_only(self, PARAMETERS))
-        self.declare_parameter('body_markers', 0,
-                               ParameterDescriptor(description=BODY_MARKERS_HELP,
-                                                   read_only=True))
+        self.declare_parameter(
+            'body_markers', 0, ParameterDescriptor(description=BODY_MARKERS_HELP, read_only=True)
+        )
         p['body_markers'] = self.get_parameter('body_markers').value
         self.tracker = Tracker(config_from_parameters(p, self.robot))
         self.pub_joints = self.pub_body = None
@@ -112,8 +154,9 @@ class TrackerNode(FishNode):
         self.pub_twist = qos.publisher(self, contract.TOPIC_HEAD_TWIST)
         self.pub_state = qos.publisher(self, contract.TOPIC_TRACKER_STATE)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
-        self.create_subscription(Image, contract.TOPIC_IMAGE, self._on_image,
-                                 qos.for_topic(contract.TOPIC_IMAGE))
+        self.create_subscription(
+            Image, contract.TOPIC_IMAGE, self._on_image, qos.for_topic(contract.TOPIC_IMAGE)
+        )
         self.create_timer(1.0, self._publish_diagnostics)
         self.image_timeout = p['image_timeout']
         self.create_timer(min(0.1, self.image_timeout / 2), self._watch_images)
@@ -126,8 +169,10 @@ class TrackerNode(FishNode):
         self.arrivals = deque(maxlen=100)
         self.processing = deque(maxlen=300)
         self._set_state('waiting for images')
-        self.get_logger().info(f'tracker up: {contract.TOPIC_IMAGE} -> '
-                               f'{self.get_namespace()}/{contract.TOPIC_HEAD_POSE}')
+        self.get_logger().info(
+            f'tracker up: {contract.TOPIC_IMAGE} -> '
+            f'{self.get_namespace()}/{contract.TOPIC_HEAD_POSE}'
+        )
 
     def _set_state(self, state):
         if state != self.state:
@@ -167,13 +212,18 @@ class TrackerNode(FishNode):
         twist.twist.angular.z = result.yaw_rate
         self.pub_twist.publish(twist)
         if self.pub_joints is not None and result.joint_angles is not None:
-            joints = convert.joint_state(result.joint_angles, self.tracker.config.body.joint_names,
-                                         stamp=msg.header.stamp)
+            joints = convert.joint_state(
+                result.joint_angles, self.tracker.config.body.joint_names, stamp=msg.header.stamp
+            )
             self.pub_joints.publish(joints)
             points = result.body_points[np.isfinite(result.body_points).all(axis=1)]
-            self.pub_body.publish(convert.polygon_stamped(
-                np.vstack([result.head_centre, points]),
-                frame_id=contract.FRAME_TANK, stamp=msg.header.stamp))
+            self.pub_body.publish(
+                convert.polygon_stamped(
+                    np.vstack([result.head_centre, points]),
+                    frame_id=contract.FRAME_TANK,
+                    stamp=msg.header.stamp,
+                )
+            )
 
     def _image_age(self):
         return time.monotonic() - self.arrivals[-1] if self.arrivals else None
@@ -181,8 +231,10 @@ class TrackerNode(FishNode):
     def _watch_images(self):
         age = self._image_age()
         if age is not None and age > self.image_timeout and self.state != NO_IMAGES:
-            self.get_logger().warn(f'no image on {contract.TOPIC_IMAGE} for {age:.1f} s '
-                                   '(camera stopped, link down?): tracking lost')
+            self.get_logger().warn(
+                f'no image on {contract.TOPIC_IMAGE} for {age:.1f} s '
+                '(camera stopped, link down?): tracking lost'
+            )
             self._set_state(NO_IMAGES)
             self._publish_diagnostics()
 
@@ -193,49 +245,77 @@ class TrackerNode(FishNode):
         # the rate over the last second of arrivals; a stale stream has none
         now = time.monotonic()
         recent = [a for a in self.arrivals if now - a <= 2.0]
-        rate = ((len(recent) - 1) / (recent[-1] - recent[0])
-                if len(recent) > 1 and recent[-1] > recent[0] and not stale else 0.0)
+        rate = (
+            (len(recent) - 1) / (recent[-1] - recent[0])
+            if len(recent) > 1 and recent[-1] > recent[0] and not stale
+            else 0.0
+        )
         ms = np.asarray(self.processing) * 1e3
         if stale:
-            level, message = WARN, (
-                f'no images for {age:.1f} s (camera stopped, or its link down?)')
+            level, message = (
+                WARN,
+                (f'no images for {age:.1f} s (camera stopped, or its link down?)'),
+            )
         elif self.state == 'tracking':
             level, message = OK, 'tracking'
         elif self.state == 'waiting for images':
-            level, message = WARN, (
-                f"no images on {contract.TOPIC_IMAGE} yet (is the camera or the sim's "
-                'virtual camera running?)')
+            level, message = (
+                WARN,
+                (
+                    f"no images on {contract.TOPIC_IMAGE} yet (is the camera or the sim's "
+                    'virtual camera running?)'
+                ),
+            )
         else:
             level, message = WARN, self.state
         values = {
             'frame_rate_hz': f'{rate:.1f}',
             'last_image_age_s': 'n/a' if age is None else f'{age:.2f}',
-            'frames': t.frames, 'found': t.found, 'lost_frames': t.lost,
-            'lost_streak': self.lost_streak, 'last_lost_reason': t.last_reason,
+            'frames': t.frames,
+            'found': t.found,
+            'lost_frames': t.lost,
+            'lost_streak': self.lost_streak,
+            'last_lost_reason': t.last_reason,
             'confidence': f'{self.last_confidence:.2f}',
-            'images_refused': self.bad_images, 'last_refused_image': self.last_bad_image,
+            'images_refused': self.bad_images,
+            'last_refused_image': self.last_bad_image,
             'processing_ms_median': f'{np.median(ms):.2f}' if ms.size else 'n/a',
             'processing_ms_p99': f'{np.percentile(ms, 99):.2f}' if ms.size else 'n/a',
         }
-        self.pub_diag.publish(self.diagnostic_array(
-            f'{self.get_fully_qualified_name()}: head markers', 'camera', level, message,
-            values, self.get_clock().now().to_msg(), more=self._body_status()))
-
+        self.pub_diag.publish(
+            self.diagnostic_array(
+                f'{self.get_fully_qualified_name()}: head markers',
+                'camera',
+                level,
+                message,
+                values,
+                self.get_clock().now().to_msg(),
+                more=self._body_status(),
+            )
+        )
 
     def _body_status(self):
         t, body = self.tracker, self.tracker.config.body
         if body is None:
             return []
         # the level and message are the last frame's; the counts are since the start
-        values = {'body_markers': body.count, 'frames_measured': t.body_measured,
-                  'frames_unordered': t.body_unordered,
-                  'markers_missing': t.body_markers_missing,
-                  'joints_unmeasured': t.body_joints_unmeasured,
-                  'last_body_reason': t.last_body_reason}
-        return [diagnostic_status(
-            f'{self.get_fully_qualified_name()}: body markers', 'camera',
-            OK if self.body_state == 'measured' else WARN,
-            self.body_state or 'no frame yet', values)]
+        values = {
+            'body_markers': body.count,
+            'frames_measured': t.body_measured,
+            'frames_unordered': t.body_unordered,
+            'markers_missing': t.body_markers_missing,
+            'joints_unmeasured': t.body_joints_unmeasured,
+            'last_body_reason': t.last_body_reason,
+        }
+        return [
+            diagnostic_status(
+                f'{self.get_fully_qualified_name()}: body markers',
+                'camera',
+                OK if self.body_state == 'measured' else WARN,
+                self.body_state or 'no frame yet',
+                values,
+            )
+        ]
 
 
 def config_from_parameters(p, robot=None):
@@ -246,46 +326,66 @@ def config_from_parameters(p, robot=None):
         image_points = tank_points = None
     else:
         if image_points == [0.0] or tank_points == [0.0]:
-            raise TrackerError('set image_points and tank_points together (the same >= 4 '
-                               'points in the image and in the tank), or neither')
+            raise TrackerError(
+                'set image_points and tank_points together (the same >= 4 '
+                'points in the image and in the tank), or neither'
+            )
         if len(image_points) % 2 or len(tank_points) != len(image_points):
             raise TrackerError(
                 f'image_points ({len(image_points)} values) and tank_points '
-                f'({len(tank_points)} values) must be equally long flat x, y lists')
+                f'({len(tank_points)} values) must be equally long flat x, y lists'
+            )
         image_points = tuple(zip(image_points[::2], image_points[1::2], strict=True))
         tank_points = tuple(zip(tank_points[::2], tank_points[1::2], strict=True))
     return TrackerConfig(
-        front=MarkerColour(p['front_hue_min'], p['front_hue_max'], p['front_sat_min'],
-                           p['front_val_min']),
-        rear=MarkerColour(p['rear_hue_min'], p['rear_hue_max'], p['rear_sat_min'],
-                          p['rear_val_min']),
+        front=MarkerColour(
+            p['front_hue_min'], p['front_hue_max'], p['front_sat_min'], p['front_val_min']
+        ),
+        rear=MarkerColour(
+            p['rear_hue_min'], p['rear_hue_max'], p['rear_sat_min'], p['rear_val_min']
+        ),
         limits=BlobLimits(p['min_area'], p['max_area'], p['min_fill'], p['max_aspect']),
-        marker_distance_m=p['marker_distance_m'], marker_radius_m=p['marker_radius_m'],
-        distance_tolerance=p['distance_tolerance'], position=p['position'],
-        roi_margin_px=p['roi_margin_px'], coarse_stride=p['coarse_stride'],
-        mono_threshold=p['mono_threshold'], filter_alpha=p['filter_alpha'],
-        filter_beta=p['filter_beta'], image_points=image_points, tank_points=tank_points,
+        marker_distance_m=p['marker_distance_m'],
+        marker_radius_m=p['marker_radius_m'],
+        distance_tolerance=p['distance_tolerance'],
+        position=p['position'],
+        roi_margin_px=p['roi_margin_px'],
+        coarse_stride=p['coarse_stride'],
+        mono_threshold=p['mono_threshold'],
+        filter_alpha=p['filter_alpha'],
+        filter_beta=p['filter_beta'],
+        image_points=image_points,
+        tank_points=tank_points,
         tank_size=(p['tank_length_m'], p['tank_width_m']),
-        body=body_config(robot, p.get('body_markers', 0), p))
+        body=body_config(robot, p.get('body_markers', 0), p),
+    )
 
 
 def _help():
-    return help_text([
-        'usage: fish-tracker [--ros-args -p NAME:=VALUE ... --params-file FILE]', '',
-        'The camera-tracker node: subscribes /camera/image_raw (rgb8, bgr8, mono8);',
-        'publishes /fish/head_pose (only when both markers are found),',
-        '/fish/head_twist, /fish/tracker_state (latched) and /diagnostics; with body',
-        'markers /fish/measured_joint_states and /fish/measured_body.', '',
-        f'  body_markers        default 0 (none; the robot file has '
-        f'{PROTOTYPE.body_markers.count})',
-        f'  {"":19} ' + BODY_MARKERS_HELP],
-        PARAMETERS, width=19, derived=ROBOT_PARAMETERS)
+    return help_text(
+        [
+            'usage: fish-tracker [--ros-args -p NAME:=VALUE ... --params-file FILE]',
+            '',
+            'The camera-tracker node: subscribes /camera/image_raw (rgb8, bgr8, mono8);',
+            'publishes /fish/head_pose (only when both markers are found),',
+            '/fish/head_twist, /fish/tracker_state (latched) and /diagnostics; with body',
+            'markers /fish/measured_joint_states and /fish/measured_body.',
+            '',
+            f'  body_markers        default 0 (none; the robot file has '
+            f'{PROTOTYPE.body_markers.count})',
+            f'  {"":19} ' + BODY_MARKERS_HELP,
+        ],
+        PARAMETERS,
+        width=19,
+        derived=ROBOT_PARAMETERS,
+    )
 
 
 def main(args=None):
     """Entry point of ``fish-tracker`` (takes ``--ros-args`` like any ROS node)."""
-    return run_node(TrackerNode, 'fish-tracker', _help(), (TrackerError,), args,
-                    large_data=True)  # camera frames over shared memory
+    return run_node(
+        TrackerNode, 'fish-tracker', _help(), (TrackerError,), args, large_data=True
+    )  # camera frames over shared memory
 
 
 if __name__ == '__main__':

@@ -4,7 +4,6 @@ Neither needs a ROS graph: bags are read with rosbags, which deserialises
 ``sensor_msgs/Image`` without rclpy.
 """
 
-
 import numpy as np
 
 from fish_msgs_py import bags, contract
@@ -57,8 +56,10 @@ def track_video(path, tracker=None, progress=None):
     try:
         import cv2
     except ImportError:
-        raise TrackerError('reading a video needs OpenCV: pip install opencv-python-headless '
-                           '(or record the camera to a bag and track the bag)') from None
+        raise TrackerError(
+            'reading a video needs OpenCV: pip install opencv-python-headless '
+            '(or record the camera to a bag and track the bag)'
+        ) from None
     tracker = tracker or Tracker()
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
@@ -71,8 +72,9 @@ def track_video(path, tracker=None, progress=None):
             ok, frame = cap.read()
             if not ok:
                 break
-            results.append(tracker.process(np.ascontiguousarray(frame[:, :, ::-1]), 'colour',
-                                           i / fps))
+            results.append(
+                tracker.process(np.ascontiguousarray(frame[:, :, ::-1]), 'colour', i / fps)
+            )
             i += 1
             if progress is not None:
                 progress(i, total)

@@ -26,16 +26,25 @@ def plot_track(track, analysis, output, title='', reference=None, tank=(3.0, 2.0
     ax = axes[0]
     ax.add_patch(plt.Rectangle((0, 0), *tank, fill=False, color='0.5', lw=1))
     if reference is not None:
-        ax.plot(reference['x'], reference['y'], color='0.6', lw=2.5, alpha=0.6,
-                label='reference (odom)')
+        ax.plot(
+            reference['x'],
+            reference['y'],
+            color='0.6',
+            lw=2.5,
+            alpha=0.6,
+            label='reference (odom)',
+        )
     ax.plot(x, y, color='tab:blue', lw=1, label='tracked head')
     period = analysis['period_s']
     for c in analysis['cycles']:
         k = np.searchsorted(t, c['t0'])
         if k < t.size:
-            ax.annotate('', xy=(x[k] + 0.06 * math.cos(yaw[k]), y[k] + 0.06 * math.sin(yaw[k])),
-                        xytext=(x[k], y[k]), arrowprops={'arrowstyle': '->', 'color': 'k',
-                                                         'lw': 0.8})
+            ax.annotate(
+                '',
+                xy=(x[k] + 0.06 * math.cos(yaw[k]), y[k] + 0.06 * math.sin(yaw[k])),
+                xytext=(x[k], y[k]),
+                arrowprops={'arrowstyle': '->', 'color': 'k', 'lw': 0.8},
+            )
     ax.set_aspect('equal')
     ax.set_xlim(-0.05, tank[0] + 0.05)
     ax.set_ylim(-0.05, tank[1] + 0.05)
@@ -44,26 +53,43 @@ def plot_track(track, analysis, output, title='', reference=None, tank=(3.0, 2.0
     o = analysis['overall']
     radius = o.get('turning_radius_m')
     contact = (analysis.get('metrics_window') or {}).get('first_wall_contact_s')
-    ax.set_title(f'{title} path, heading every {period:g} s cycle\n' + (
-        'no metrics (no whole cycle before the wall contact)' if o['mean_speed_m_s'] is None
-        else f'speed {o["mean_speed_m_s"]:.3f} m/s, yaw rate '
-             f'{o["mean_yaw_rate_deg_s"]:.1f} deg/s' + (f', radius {radius:.2f} m' if radius
-                                                         else ''))
-        + ('' if contact is None else f'; wall contact at {contact:.1f} s'), fontsize=9)
+    ax.set_title(
+        f'{title} path, heading every {period:g} s cycle\n'
+        + (
+            'no metrics (no whole cycle before the wall contact)'
+            if o['mean_speed_m_s'] is None
+            else f'speed {o["mean_speed_m_s"]:.3f} m/s, yaw rate '
+            f'{o["mean_yaw_rate_deg_s"]:.1f} deg/s'
+            + (f', radius {radius:.2f} m' if radius else '')
+        )
+        + ('' if contact is None else f'; wall contact at {contact:.1f} s'),
+        fontsize=9,
+    )
     ax.legend(fontsize=8, loc='upper right')
 
     ax = axes[1]
     ts, speed, rate = smoothed_rates(t, x, y, yaw)
     ax.plot(ts, speed, color='tab:blue', lw=0.7, alpha=0.6, label='speed (0.2 s window)')
     cyc_t = [0.5 * (c['t0'] + c['t1']) for c in analysis['cycles']]
-    ax.step(cyc_t, [c['speed_m_s'] for c in analysis['cycles']], where='mid', color='tab:blue',
-            lw=2, label='per cycle')
+    ax.step(
+        cyc_t,
+        [c['speed_m_s'] for c in analysis['cycles']],
+        where='mid',
+        color='tab:blue',
+        lw=2,
+        label='per cycle',
+    )
     ax.set_xlabel('t (s)')
     ax.set_ylabel('linear speed (m/s)', color='tab:blue')
     ax2 = ax.twinx()
     ax2.plot(ts, rate, color='tab:red', lw=0.7, alpha=0.5)
-    ax2.step(cyc_t, [c['yaw_rate_deg_s'] for c in analysis['cycles']], where='mid',
-             color='tab:red', lw=2)
+    ax2.step(
+        cyc_t,
+        [c['yaw_rate_deg_s'] for c in analysis['cycles']],
+        where='mid',
+        color='tab:red',
+        lw=2,
+    )
     ax2.set_ylabel('yaw rate (deg/s, CCW +)', color='tab:red')
     ax.legend(fontsize=8, loc='upper left')
     ax.set_title('speed and yaw rate', fontsize=9)
@@ -83,8 +109,13 @@ def plot_midlines(report, output, lag_key='lag_s'):
     """
     lag_label = 'lag from the least, ms' if lag_key == 'lag_from_least_s' else 'lag, ms'
     motions = report['motions']
-    fig, axes = plt.subplots(2, len(motions), figsize=(4.2 * len(motions) + 1, 7.5),
-                             squeeze=False, gridspec_kw={'height_ratios': [1.6, 1]})
+    fig, axes = plt.subplots(
+        2,
+        len(motions),
+        figsize=(4.2 * len(motions) + 1, 7.5),
+        squeeze=False,
+        gridspec_kw={'height_ratios': [1.6, 1]},
+    )
     for col, m in enumerate(motions):
         ax = axes[0, col]
         colours = plt.cm.viridis(np.linspace(0, 0.9, len(m['phases'])))
@@ -95,8 +126,10 @@ def plot_midlines(report, output, lag_key='lag_s'):
             ax.plot(meas[:, 0], meas[:, 1], 'o', color=c, ms=4, mfc='none')
         ax.plot([], [], 'k-', lw=1.2, label='commanded (theory)')
         ax.plot([], [], 'ko', ms=4, mfc='none', label='measured')
-        ax.set_title(f'{m["motion"]} ({len(m["phases"])} phases)' + (
-            f', time offset {m["time_offset_s"]:.3f} s' if 'time_offset_s' in m else ''))
+        ax.set_title(
+            f'{m["motion"]} ({len(m["phases"])} phases)'
+            + (f', time offset {m["time_offset_s"]:.3f} s' if 'time_offset_s' in m else '')
+        )
         ax.set_xlabel('x / L (joint_1 to the tail)')
         ax.set_ylabel("y / L (fish's right +)")
         ax.set_aspect('equal', adjustable='datalim')
@@ -105,8 +138,9 @@ def plot_midlines(report, output, lag_key='lag_s'):
         ax = axes[1, col]
         names = [j['joint'] for j in m['joints']]
         lag = [np.nan if j[lag_key] is None else 1e3 * j[lag_key] for j in m['joints']]
-        ratio = [np.nan if j['amplitude_ratio'] is None else j['amplitude_ratio']
-                 for j in m['joints']]
+        ratio = [
+            np.nan if j['amplitude_ratio'] is None else j['amplitude_ratio'] for j in m['joints']
+        ]
         x = np.arange(len(names))
         ax.bar(x - 0.2, lag, 0.4, color='tab:blue', label=lag_label)
         ax.set_xticks(x, names, fontsize=8)
@@ -117,6 +151,5 @@ def plot_midlines(report, output, lag_key='lag_s'):
         twin.axhline(1.0, color='tab:red', lw=0.8, ls=':')
         twin.set_ylabel('amplitude ratio', color='tab:red')
         twin.set_ylim(0, max(1.2, np.nanmax(ratio) * 1.1 if np.isfinite(ratio).any() else 1))
-    title = (f'{Path(report["source"]).name}: {report["measured"]} against '
-             f'{report["commanded"]}')
+    title = f'{Path(report["source"]).name}: {report["measured"]} against {report["commanded"]}'
     return save_figure(fig, output, title)

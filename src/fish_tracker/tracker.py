@@ -82,17 +82,20 @@ class TrackerConfig:
         self.front.check('front marker')
         self.rear.check('rear marker')
         if not (self.marker_distance_m > 0 and math.isfinite(self.marker_distance_m)):
-            raise TrackerError(f'marker_distance_m must be > 0, received '
-                               f'{self.marker_distance_m}')
+            raise TrackerError(f'marker_distance_m must be > 0, received {self.marker_distance_m}')
         if not 0 < self.distance_tolerance < 1:
-            raise TrackerError(f'distance_tolerance is a fraction 0..1 of the marker '
-                               f'distance, received {self.distance_tolerance}')
+            raise TrackerError(
+                f'distance_tolerance is a fraction 0..1 of the marker '
+                f'distance, received {self.distance_tolerance}'
+            )
         if self.position not in POSITIONS:
-            raise TrackerError(f'position must be one of {", ".join(POSITIONS)}, received '
-                               f'{self.position!r}')
+            raise TrackerError(
+                f'position must be one of {", ".join(POSITIONS)}, received {self.position!r}'
+            )
         if not 0 <= self.coarse_stride <= 16:
-            raise TrackerError(f'coarse_stride must be 0 (auto) .. 16, received '
-                               f'{self.coarse_stride}')
+            raise TrackerError(
+                f'coarse_stride must be 0 (auto) .. 16, received {self.coarse_stride}'
+            )
         if (self.image_points is None) != (self.tank_points is None):
             raise TrackerError('give both image_points and tank_points, or neither')
         if self.body is not None:
@@ -166,8 +169,9 @@ class Tracker:
         self._last = None  # (front_px, rear_px, mid_tank) of the last good frame
         self._last_stamp = None
         self._yaw_unwrapped = None
-        self._filters = [AlphaBeta(self.config.filter_alpha, self.config.filter_beta)
-                         for _ in range(3)]
+        self._filters = [
+            AlphaBeta(self.config.filter_alpha, self.config.filter_beta) for _ in range(3)
+        ]
         self.frames = 0
         self.found = 0
         self.lost = 0
@@ -288,15 +292,18 @@ class Tracker:
         limits = self.config.limits
         front_mask, rear_mask = self._masks(patch, kind)
         fronts = find_blobs(patch, front_mask, limits, offset, frame_shape=frame_shape)
-        rears = (find_blobs(patch, rear_mask, limits, offset, frame_shape=frame_shape)
-                 if kind == 'colour' else None)
+        rears = (
+            find_blobs(patch, rear_mask, limits, offset, frame_shape=frame_shape)
+            if kind == 'colour'
+            else None
+        )
         return fronts, rears
 
     def _pair(self, fronts, rears, H):
         c = self.config
         mono = rears is None
         if mono:
-            pairs = [(a, b) for i, a in enumerate(fronts) for b in fronts[i + 1:]]
+            pairs = [(a, b) for i, a in enumerate(fronts) for b in fronts[i + 1 :]]
             pairs = [(a, b) if a.area >= b.area else (b, a) for a, b in pairs]
             counts = (len(fronts), len(fronts))
         else:
@@ -326,24 +333,37 @@ class Tracker:
             if score < best_score:
                 best, best_score = (f, r, pf, pr, rel), score
         if best is None:
-            return TrackResult(False, 'lost', f'no pair of markers {c.marker_distance_m:g} m '
-                               f'(+/- {c.distance_tolerance:.0%}) apart among '
-                               f'{counts[0]} front and {counts[1]} rear candidates',
-                               candidates=counts)
+            return TrackResult(
+                False,
+                'lost',
+                f'no pair of markers {c.marker_distance_m:g} m '
+                f'(+/- {c.distance_tolerance:.0%}) apart among '
+                f'{counts[0]} front and {counts[1]} rear candidates',
+                candidates=counts,
+            )
         f, r, pf, pr, rel = best
         yaw = math.atan2(pf[1] - pr[1], pf[0] - pr[0])
         pos = 0.5 * (pf + pr) if c.position == 'midpoint' else pf
-        return TrackResult(True, 'tracking', x=float(pos[0]), y=float(pos[1]), yaw=yaw,
-                           confidence=float(max(0.0, 1.0 - rel / c.distance_tolerance)),
-                           front_px=(f.u, f.v), rear_px=(r.u, r.v), candidates=counts)
+        return TrackResult(
+            True,
+            'tracking',
+            x=float(pos[0]),
+            y=float(pos[1]),
+            yaw=yaw,
+            confidence=float(max(0.0, 1.0 - rel / c.distance_tolerance)),
+            front_px=(f.u, f.v),
+            rear_px=(r.u, r.v),
+            candidates=counts,
+        )
 
     # --- body markers ----------------------------------------------------------------
 
     def _measure_body(self, image, kind, H, result):
         c = self.config.body
         if kind == 'mono' or not result.found:
-            result.body_state = ('mono frame: no colour for the body markers' if kind == 'mono'
-                                 else 'no head pose')
+            result.body_state = (
+                'mono frame: no colour for the body markers' if kind == 'mono' else 'no head pose'
+            )
             self._last_body_px = None
             return
         pf, pr = H.to_tank(np.array(result.front_px)), H.to_tank(np.array(result.rear_px))
@@ -372,15 +392,20 @@ class Tracker:
             return
         body = min(bodies, key=lambda b: b.missing)
         result.joint_angles, result.body_points, result.midline = (
-            body.joint_angles, body.points, body.midline)
+            body.joint_angles,
+            body.points,
+            body.midline,
+        )
         result.body_missing = body.missing
         unmeasured = len(c.joint_names) - body.measured_joints
         self.body_measured += 1
         self.body_markers_missing += body.missing
         self.body_joints_unmeasured += unmeasured
         if body.missing:
-            result.body_state = (f'{body.missing} of {c.count} body markers missing: '
-                                 f'{unmeasured} joint(s) unmeasured')
+            result.body_state = (
+                f'{body.missing} of {c.count} body markers missing: '
+                f'{unmeasured} joint(s) unmeasured'
+            )
             self.last_body_reason = result.body_state
             self._last_body_px = None
         else:
@@ -396,17 +421,30 @@ class Tracker:
 
     def _body_reach_box(self, H, shape, x, y):
         c = self.config.body
-        reach = (c.first_offset_m + sum(c.spacings_m[:c.count - 1])) * (
-            1 + c.spacing_tolerance) + 2 * c.radius_m
-        corners = H.to_image(np.array([[x - reach, y - reach], [x + reach, y - reach],
-                                       [x + reach, y + reach], [x - reach, y + reach]]))
+        reach = (c.first_offset_m + sum(c.spacings_m[: c.count - 1])) * (
+            1 + c.spacing_tolerance
+        ) + 2 * c.radius_m
+        corners = H.to_image(
+            np.array(
+                [
+                    [x - reach, y - reach],
+                    [x + reach, y - reach],
+                    [x + reach, y + reach],
+                    [x - reach, y + reach],
+                ]
+            )
+        )
         return self._clip_box(corners.min(axis=0), corners.max(axis=0), shape)
 
     @staticmethod
     def _clip_box(lo, hi, shape):
         h, w = shape[:2]
-        return (int(max(lo[0], 0)), int(min(np.ceil(hi[0]), w)), int(max(lo[1], 0)),
-                int(min(np.ceil(hi[1]), h)))
+        return (
+            int(max(lo[0], 0)),
+            int(min(np.ceil(hi[0]), w)),
+            int(max(lo[1], 0)),
+            int(min(np.ceil(hi[1]), h)),
+        )
 
     def _body_candidates(self, image, H, box, result):
         u0, u1, v0, v1 = box
@@ -421,13 +459,20 @@ class Tracker:
         head = np.array([result.front_px, result.rear_px]) - (u0, v0)
         reach = c.marker_radius_m * H.pixels_per_metre(H.to_tank(np.array(result.rear_px)))
         hu0, hv0 = np.maximum(np.floor(head.min(axis=0) - reach - 4), 0).astype(int)
-        hu1, hv1 = np.minimum(np.ceil(head.max(axis=0) + reach + 4), (u1 - u0, v1 - v0)
-                              ).astype(int)
+        hu1, hv1 = np.minimum(np.ceil(head.max(axis=0) + reach + 4), (u1 - u0, v1 - v0)).astype(
+            int
+        )
         if hu1 > hu0 and hv1 > hv0:
             front, rear = colour_masks(patch[hv0:hv1, hu0:hu1], [c.front, c.rear])
             exclude[hv0:hv1, hu0:hu1] = front | rear
-        blobs = find_blobs(patch, mask, self._body_limits(H, image.shape), (v0, u0),
-                           frame_shape=image.shape[:2], exclude=exclude)
+        blobs = find_blobs(
+            patch,
+            mask,
+            self._body_limits(H, image.shape),
+            (v0, u0),
+            frame_shape=image.shape[:2],
+            exclude=exclude,
+        )
         if not blobs:
             return np.empty((0, 2))
         return H.to_tank(np.array([b.uv for b in blobs])).reshape(-1, 2)
@@ -439,8 +484,9 @@ class Tracker:
             r_px = self.config.body.radius_m * H.pixels_per_metre(H.to_tank([w / 2, h / 2]))
             area = math.pi * r_px * r_px
             base = self.config.limits
-            self._body_limits_cache = BlobLimits(max(1.0, 0.25 * area), 4.0 * area + 20.0,
-                                                 base.min_fill, base.max_aspect)
+            self._body_limits_cache = BlobLimits(
+                max(1.0, 0.25 * area), 4.0 * area + 20.0, base.min_fill, base.max_aspect
+            )
             self._body_limits_key = key
         return self._body_limits_cache
 
@@ -461,13 +507,16 @@ class Tracker:
             dt = 0.0
         else:
             self._yaw_unwrapped += (result.yaw - self._yaw_unwrapped + math.pi) % (
-                2 * math.pi) - math.pi
+                2 * math.pi
+            ) - math.pi
         (_, result.vx), (_, result.vy), (_, result.yaw_rate) = (
-            f.update(v, dt) for f, v in zip(self._filters, (result.x, result.y,
-                                                            self._yaw_unwrapped), strict=True))
+            f.update(v, dt)
+            for f, v in zip(self._filters, (result.x, result.y, self._yaw_unwrapped), strict=True)
+        )
         mid = np.array([result.x, result.y])
         if self.config.position == 'front':
             mid = mid - 0.5 * self.config.marker_distance_m * np.array(
-                [math.cos(result.yaw), math.sin(result.yaw)])
+                [math.cos(result.yaw), math.sin(result.yaw)]
+            )
         self._last = (result.front_px, result.rear_px, mid)
         self._last_stamp = timestamp

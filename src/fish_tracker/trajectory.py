@@ -68,10 +68,10 @@ def write_track_csv(path, rows, joint_names=()):
         raise TrackerError(f'joint names {clash} clash with the track columns {CSV_COLUMNS}')
 
     def cells(r):
-        get = r.get if isinstance(r, dict) else (lambda k: getattr(
-            r, 'stamp' if k == 't' else k))
+        get = r.get if isinstance(r, dict) else (lambda k: getattr(r, 'stamp' if k == 't' else k))
         out = [f'{float(get("t")):.6f}', int(bool(get('found')))] + [
-            f'{float(get(k)):.6f}' for k in CSV_COLUMNS[2:]]
+            f'{float(get(k)):.6f}' for k in CSV_COLUMNS[2:]
+        ]
         if joint_names:
             angles = get('joint_angles')
             angles = np.full(len(joint_names), np.nan) if angles is None else angles
@@ -101,8 +101,9 @@ def read_joint_columns(path, joint_names):
     data = _read_csv(path, ('t', *joint_names), None)
     t = data['t']
     order = np.argsort(t, kind='stable')
-    angles = np.column_stack([data[n] for n in joint_names]) if joint_names else np.empty(
-        (t.size, 0))
+    angles = (
+        np.column_stack([data[n] for n in joint_names]) if joint_names else np.empty((t.size, 0))
+    )
     return t[order], angles[order]
 
 
@@ -129,15 +130,17 @@ def _read_csv(path, columns, need):
             have = tuple(reader.fieldnames or ())
             missing = [c for c in columns if c not in have]
             if missing and need is not None:
-                raise TrackerError(f'{path}: {need}; missing {sorted(missing)} (it has '
-                                   f'{list(have)})')
+                raise TrackerError(
+                    f'{path}: {need}; missing {sorted(missing)} (it has {list(have)})'
+                )
             if missing:
                 joints = [c for c in columns if c != 't']
                 raise TrackerError(
                     f'{path} has no measured joint angle columns {missing} (its columns: '
                     f'{", ".join(have)}): track with body markers: fish track --body-markers N '
                     f"SOURCE --output {path} (N the robot file's count, 6 on the prototype), "
-                    f'and give --robot the robot of the run (joints {", ".join(joints)})')
+                    f'and give --robot the robot of the run (joints {", ".join(joints)})'
+                )
             rows = list(reader)
     except OSError as exc:
         raise TrackerError(f'{path}: {exc.strerror}') from None
@@ -165,8 +168,11 @@ def body_outline(robot, x, y, yaw, angles=None):
     (R,) m, rad) by the joint angles (R, n_joints) rad; straight where an angle is not
     measured (None: straight throughout)."""
     x, y, yaw = (np.asarray(a, dtype=float) for a in (x, y, yaw))
-    angles = (np.zeros((x.size, robot.n_joints)) if angles is None
-              else np.nan_to_num(np.asarray(angles, dtype=float).reshape(x.size, -1)))
+    angles = (
+        np.zeros((x.size, robot.n_joints))
+        if angles is None
+        else np.nan_to_num(np.asarray(angles, dtype=float).reshape(x.size, -1))
+    )
     half = 0.5 * robot.head_length_m
     out = np.empty((x.size, robot.n_links + 1, 2))
     out[:, 0, 0], out[:, 0, 1] = x + half * np.cos(yaw), y + half * np.sin(yaw)
@@ -202,17 +208,23 @@ def wall_contact(robot, t, x, y, yaw, angles=None):
     if not ok.any():
         return None
     length, width = robot.tank.size
-    outside = ok & ((x < -OUTSIDE_TANK_M) | (x > length + OUTSIDE_TANK_M)
-                    | (y < -OUTSIDE_TANK_M) | (y > width + OUTSIDE_TANK_M))
+    outside = ok & (
+        (x < -OUTSIDE_TANK_M)
+        | (x > length + OUTSIDE_TANK_M)
+        | (y < -OUTSIDE_TANK_M)
+        | (y > width + OUTSIDE_TANK_M)
+    )
     if outside.any():  # not a contact: the track is not in this tank's frame
         k = int(np.flatnonzero(outside)[0])
         raise TrackerError(
             f'the track is not in the tank of the robot file ({length:g} x {width:g} m, '
             f'origin at a corner): its head is at ({x[k]:.3f}, {y[k]:.3f}) m at t = '
             f'{t[k]:.2f} s, outside it; give the robot file of your rig (--robot FILE), or '
-            'a track in its tank frame')
-    points = body_outline(robot, x[ok], y[ok], yaw[ok],
-                          None if angles is None else np.asarray(angles, float)[ok])
+            'a track in its tank frame'
+        )
+    points = body_outline(
+        robot, x[ok], y[ok], yaw[ok], None if angles is None else np.asarray(angles, float)[ok]
+    )
     widths = np.asarray(robot.width_m, dtype=float)
     skin = np.concatenate([[widths[0]], widths])  # the front end, then each link's rear end
     gap = tank_clearance(points, robot.tank.size, skin)
@@ -247,8 +259,15 @@ def analyze(t, x, y, yaw, period, contact_s=None):
     breaks = np.flatnonzero(np.diff(t) > period) + 1
     gaps = [[float(t[i - 1]), float(t[i])] for i in breaks]
     tracked = float(sum(t[idx][-1] - t[idx][0] for idx in np.split(np.arange(t.size), breaks)))
-    return {**every, 'period_s': float(period), 'samples': int(t.size), 'tracked_s': tracked,
-            'span_s': span, 'coverage': tracked / span if span > 0 else 1.0, 'gaps': gaps}
+    return {
+        **every,
+        'period_s': float(period),
+        'samples': int(t.size),
+        'tracked_s': tracked,
+        'span_s': span,
+        'coverage': tracked / span if span > 0 else 1.0,
+        'gaps': gaps,
+    }
 
 
 def _measure(t, x, y, yaw, period, contact_s):
@@ -264,23 +283,38 @@ def _measure(t, x, y, yaw, period, contact_s):
             got = None
         touched = f'the fish touched a wall at {contact_s:.2f} s'
         if got is None:
-            reason = (f'{touched}, before a whole cycle of {period:g} s of {default} was '
-                      'swum: no metrics (the rest of the run is not a free swim)')
-            overall = {'mean_speed_m_s': None, 'mean_yaw_rate_deg_s': None,
-                       'turning_radius_m': None, 'cycles': 0, 'window_s': None}
+            reason = (
+                f'{touched}, before a whole cycle of {period:g} s of {default} was '
+                'swum: no metrics (the rest of the run is not a free swim)'
+            )
+            overall = {
+                'mean_speed_m_s': None,
+                'mean_yaw_rate_deg_s': None,
+                'turning_radius_m': None,
+                'cycles': 0,
+                'window_s': None,
+            }
             window = MetricsWindow(np.zeros(0), float(contact_s), reason)
             return {'overall': overall, 'cycles': [], 'metrics_window': window.as_dict()}
         overall, cycles = got
-        reason = (f'{touched}: metrics over {cycles[0]["t0"]:.1f}-{cycles[-1]["t1"]:.1f} s '
-                  f'({len(cycles)} cycles), the whole cycles of {default} before it')
+        reason = (
+            f'{touched}: metrics over {cycles[0]["t0"]:.1f}-{cycles[-1]["t1"]:.1f} s '
+            f'({len(cycles)} cycles), the whole cycles of {default} before it'
+        )
     else:
         overall, cycles = _cycles(t, x, y, yaw, period)
-        reason = (f'no wall contact: metrics over {cycles[0]["t0"]:.1f}-'
-                  f'{cycles[-1]["t1"]:.1f} s ({len(cycles)} cycles), every whole cycle of '
-                  f'{default}')
-    window = {'start_s': cycles[0]['t0'], 'end_s': cycles[-1]['t1'], 'cycles': len(cycles),
-              'first_wall_contact_s': None if contact_s is None else float(contact_s),
-              'reason': reason}
+        reason = (
+            f'no wall contact: metrics over {cycles[0]["t0"]:.1f}-'
+            f'{cycles[-1]["t1"]:.1f} s ({len(cycles)} cycles), every whole cycle of '
+            f'{default}'
+        )
+    window = {
+        'start_s': cycles[0]['t0'],
+        'end_s': cycles[-1]['t1'],
+        'cycles': len(cycles),
+        'first_wall_contact_s': None if contact_s is None else float(contact_s),
+        'reason': reason,
+    }
     return {'overall': overall, 'cycles': cycles, 'metrics_window': window}
 
 
@@ -305,20 +339,32 @@ def _cycles(t, x, y, yaw, period):
         for k in range(bounds.size - 1):
             speed = math.hypot(px[k + 1] - px[k], py[k + 1] - py[k]) / period
             turn = head[k + 1] - head[k]
-            radius = (speed * period / (2 * abs(math.sin(turn / 2)))
-                      if abs(math.degrees(turn)) >= STRAIGHT_HEADING_CHANGE_DEG else None)
-            cycles.append({'t0': float(bounds[k]), 't1': float(bounds[k + 1]),
-                           'speed_m_s': speed, 'yaw_rate_deg_s': math.degrees(turn) / period,
-                           'turning_radius_m': radius})
+            radius = (
+                speed * period / (2 * abs(math.sin(turn / 2)))
+                if abs(math.degrees(turn)) >= STRAIGHT_HEADING_CHANGE_DEG
+                else None
+            )
+            cycles.append(
+                {
+                    't0': float(bounds[k]),
+                    't1': float(bounds[k + 1]),
+                    'speed_m_s': speed,
+                    'yaw_rate_deg_s': math.degrees(turn) / period,
+                    'turning_radius_m': radius,
+                }
+            )
     if not cycles:
-        raise TrackerError(f'the track ({t[0]:.2f}-{t[-1]:.2f} s'
-                           + (f', {len(gaps)} gaps longer than a period' if gaps else '')
-                           + f') holds no whole cycle of {period:g} s: give a longer run or '
-                           '--period')
+        raise TrackerError(
+            f'the track ({t[0]:.2f}-{t[-1]:.2f} s'
+            + (f', {len(gaps)} gaps longer than a period' if gaps else '')
+            + f') holds no whole cycle of {period:g} s: give a longer run or '
+            '--period'
+        )
     if len(pieces) == 1:
         idx = pieces[0]
-        overall = swimming_metrics(t[idx], np.column_stack([x[idx], y[idx]]), yaw[idx],
-                                   period, start=t[idx][0])
+        overall = swimming_metrics(
+            t[idx], np.column_stack([x[idx], y[idx]]), yaw[idx], period, start=t[idx][0]
+        )
     else:
         overall = _overall(cycles, samples, heads, period)
     return overall, cycles
@@ -333,9 +379,13 @@ def _overall(cycles, samples, heads, period):
     radius = None
     if abs(turn_deg) >= STRAIGHT_HEADING_CHANGE_DEG and points.shape[0] >= 3:
         radius = fit_circle(points)[2]
-    return {'mean_speed_m_s': path / span, 'mean_yaw_rate_deg_s': turn_deg / span,
-            'turning_radius_m': radius, 'cycles': len(cycles),
-            'window_s': [cycles[0]['t0'], cycles[-1]['t1']]}
+    return {
+        'mean_speed_m_s': path / span,
+        'mean_yaw_rate_deg_s': turn_deg / span,
+        'turning_radius_m': radius,
+        'cycles': len(cycles),
+        'window_s': [cycles[0]['t0'], cycles[-1]['t1']],
+    }
 
 
 def smoothed_rates(t, x, y, yaw, window_s=0.2):
@@ -358,7 +408,7 @@ def smoothed_rates(t, x, y, yaw, window_s=0.2):
 SIM_ONLY = {
     'mechanical_power_W': 'simulation only (fish simulate): the joint torques are not measured',
     'cost_of_transport': 'simulation only (fish simulate): it needs the mechanical power of '
-                         'the joint torques, which are not measured',
+    'the joint torques, which are not measured',
 }
 
 
@@ -390,28 +440,40 @@ def _tail_beat(t, tail, cm, period):
     order = np.argsort(t[ok], kind='stable')
     t, tail, cm = t[ok][order], tail[ok][order], cm[ok][order]
     if t.size < 3:
-        return None, (f'{t.size} frames measured every joint (the tail tip needs them all: the '
-                      'chain from the head to the tail)'), int(t.size)
+        return (
+            None,
+            (
+                f'{t.size} frames measured every joint (the tail tip needs them all: the '
+                'chain from the head to the tail)'
+            ),
+            int(t.size),
+        )
     total, weight, reasons = 0.0, 0, []
     for idx in np.split(np.arange(t.size), np.flatnonzero(np.diff(t) > period) + 1):
         cycles = whole_cycles(t[idx], period, start=t[idx][0]).size - 1
         if cycles < 1:
             continue
         try:
-            amplitude = tail_beat_amplitude(t[idx], tail[idx], cm[idx], period,
-                                            start=t[idx][0])
+            amplitude = tail_beat_amplitude(t[idx], tail[idx], cm[idx], period, start=t[idx][0])
         except FishMsgsError as exc:
             reasons.append(str(exc))
             continue
         total, weight = total + cycles * amplitude, weight + cycles
     if not weight:
-        return None, ('the frames that measured every joint hold no whole cycle of '
-                      f'{period:g} s' + (f' ({reasons[0]})' if reasons else '')), int(t.size)
+        return (
+            None,
+            (
+                'the frames that measured every joint hold no whole cycle of '
+                f'{period:g} s' + (f' ({reasons[0]})' if reasons else '')
+            ),
+            int(t.size),
+        )
     return total / weight, None, int(t.size)
 
 
-def biology_metrics(period, speed, t=None, tail=None, cm=None, k=None, driven_length_m=None,
-                    absent=None):
+def biology_metrics(
+    period, speed, t=None, tail=None, cm=None, k=None, driven_length_m=None, absent=None
+):
     """The metrics for biologists of a tracked run (the docs' metrics table), the sim's formulas.
 
     Args:
@@ -444,8 +506,9 @@ def biology_metrics(period, speed, t=None, tail=None, cm=None, k=None, driven_le
     if 'strouhal_number' in absent:
         pass
     elif amplitude is None:
-        absent['strouhal_number'] = ('needs the tail-beat amplitude (absent: '
-                                     + absent['tail_beat_amplitude_m'] + ')')
+        absent['strouhal_number'] = (
+            'needs the tail-beat amplitude (absent: ' + absent['tail_beat_amplitude_m'] + ')'
+        )
     else:
         st = strouhal(frequency, amplitude, speed)
         if st is None:
@@ -459,5 +522,10 @@ def biology_metrics(period, speed, t=None, tail=None, cm=None, k=None, driven_le
             if slip is None:
                 absent['slip_ratio'] = f'the gait has no travelling body wave (k = {k:g})'
     absent.update(SIM_ONLY)
-    return {'tail_beat_amplitude_m': amplitude, 'strouhal_number': st, 'slip_ratio': slip,
-            'tail_tip_samples': samples, 'absent': absent}
+    return {
+        'tail_beat_amplitude_m': amplitude,
+        'strouhal_number': st,
+        'slip_ratio': slip,
+        'tail_tip_samples': samples,
+        'absent': absent,
+    }

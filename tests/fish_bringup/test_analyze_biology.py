@@ -39,8 +39,11 @@ def expected():
     lengths, masses = ROBOT.lengths_m, ROBOT.masses_kg
     amplitude = 2 * lengths[-1] * math.sin(SWEEP) * (1 - masses[-1] / (2 * sum(masses)))
     wave_speed = 2 * math.pi * F * sum(lengths[1:]) / K
-    return {'tail_beat_amplitude_m': amplitude, 'strouhal_number': F * amplitude / U,
-            'slip_ratio': U / wave_speed}
+    return {
+        'tail_beat_amplitude_m': amplitude,
+        'strouhal_number': F * amplitude / U,
+        'slip_ratio': U / wave_speed,
+    }
 
 
 def write_track(path, joints=True, nan_every=None):
@@ -69,8 +72,22 @@ def overall(capsys):
 def test_analyze_measures_the_tail_beat_strouhal_and_slip_of_a_track_csv(tmp_path, capsys):
     # a frame in every 160 misses a joint, half-way between the sweep's peaks
     track = write_track(tmp_path / 'track.csv', nan_every=160)
-    assert main(['analyze', str(track), '--gait', 'cruising_straight', '--frequency', str(F),
-                 '-o', str(tmp_path / 'a'), '--json']) == 0
+    assert (
+        main(
+            [
+                'analyze',
+                str(track),
+                '--gait',
+                'cruising_straight',
+                '--frequency',
+                str(F),
+                '-o',
+                str(tmp_path / 'a'),
+                '--json',
+            ]
+        )
+        == 0
+    )
     o = overall(capsys)
     assert o['mean_speed_m_s'] == pytest.approx(U, rel=1e-6)
     for key, value in expected().items():
@@ -78,8 +95,21 @@ def test_analyze_measures_the_tail_beat_strouhal_and_slip_of_a_track_csv(tmp_pat
     assert o['tail_tip_samples'] == int(DURATION * RATE) - int(DURATION * RATE) // 160
     assert set(o['absent']) == {'cost_of_transport', 'mechanical_power_W'}
     assert 'simulation only' in o['absent']['cost_of_transport']
-    assert main(['analyze', str(track), '--gait', 'cruising_straight', '--frequency', str(F),
-                 '-o', str(tmp_path / 'b')]) == 0
+    assert (
+        main(
+            [
+                'analyze',
+                str(track),
+                '--gait',
+                'cruising_straight',
+                '--frequency',
+                str(F),
+                '-o',
+                str(tmp_path / 'b'),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert f'tail-beat amplitude: {expected()["tail_beat_amplitude_m"]:.4f} m' in text
     assert 'Strouhal number: ' in text and 'slip ratio: ' in text
@@ -87,8 +117,22 @@ def test_analyze_measures_the_tail_beat_strouhal_and_slip_of_a_track_csv(tmp_pat
 
 def test_analyze_reports_what_the_track_lacks_as_absent_with_the_reason(tmp_path, capsys):
     track = write_track(tmp_path / 'head_only.csv', joints=False)
-    assert main(['analyze', str(track), '--gait', 'cruising_straight', '--frequency', str(F),
-                 '-o', str(tmp_path / 'a'), '--json']) == 0
+    assert (
+        main(
+            [
+                'analyze',
+                str(track),
+                '--gait',
+                'cruising_straight',
+                '--frequency',
+                str(F),
+                '-o',
+                str(tmp_path / 'a'),
+                '--json',
+            ]
+        )
+        == 0
+    )
     o = overall(capsys)
     assert o['tail_beat_amplitude_m'] is None and o['strouhal_number'] is None
     assert 'fish track --body-markers' in o['absent']['tail_beat_amplitude_m']
@@ -106,18 +150,20 @@ def test_analyze_reports_what_the_track_lacks_as_absent_with_the_reason(tmp_path
 
 def test_analyze_refuses_gait_options_that_do_not_fit(tmp_path, capsys):
     track = write_track(tmp_path / 'track.csv')
-    assert main(['analyze', str(track), '--gait', 'c_turn', '--period', '2',
-                 '-o', str(tmp_path / 'a')]) == 2
+    assert (
+        main(
+            ['analyze', str(track), '--gait', 'c_turn', '--period', '2', '-o', str(tmp_path / 'a')]
+        )
+        == 2
+    )
     assert '--frequency F' in capsys.readouterr().err
     assert main(['analyze', str(track), '--frequency', '2', '-o', str(tmp_path / 'a')]) == 2
     assert 'give --gait too' in capsys.readouterr().err
-    assert main(['analyze', str(track), '--gait', 'no_such_gait',
-                 '-o', str(tmp_path / 'a')]) == 2
+    assert main(['analyze', str(track), '--gait', 'no_such_gait', '-o', str(tmp_path / 'a')]) == 2
     assert 'no_such_gait' in capsys.readouterr().err
 
 
-def test_analyze_of_a_bag_takes_the_tail_from_the_measured_joints_and_the_gait(tmp_path,
-                                                                             capsys):
+def test_analyze_of_a_bag_takes_the_tail_from_the_measured_joints_and_the_gait(tmp_path, capsys):
     pytest.importorskip('rosbags', reason='the bag is written with rosbags (the [ros] extra)')
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_typestore
@@ -127,30 +173,45 @@ def test_analyze_of_a_bag_takes_the_tail_from_the_measured_joints_and_the_gait(t
     t, x, y, yaw, angles = synthetic(rate=100.0)  # peaks every 0.2 s fall on a frame
 
     def header(s):
-        stamp = T['builtin_interfaces/msg/Time'](sec=int(s), nanosec=int(round(
-            (s - int(s)) * 1e9)))
+        stamp = T['builtin_interfaces/msg/Time'](
+            sec=int(s), nanosec=int(round((s - int(s)) * 1e9))
+        )
         return T['std_msgs/msg/Header'](stamp=stamp, frame_id='tank')
 
     bag = tmp_path / 'run'
     with Writer(bag, version=9) as w:
         gait = w.add_connection('/fish/gait', 'std_msgs/msg/String', typestore=ts)
-        pose = w.add_connection('/fish/head_pose', 'geometry_msgs/msg/PoseStamped',
-                                typestore=ts)
-        joints = w.add_connection('/fish/measured_joint_states', 'sensor_msgs/msg/JointState',
-                                  typestore=ts)
-        w.write(gait, 0, ts.serialize_cdr(T['std_msgs/msg/String'](
-            data=f'{{frequency: {F}, k: {K!r}, M: 3.0}}'), 'std_msgs/msg/String'))
+        pose = w.add_connection('/fish/head_pose', 'geometry_msgs/msg/PoseStamped', typestore=ts)
+        joints = w.add_connection(
+            '/fish/measured_joint_states', 'sensor_msgs/msg/JointState', typestore=ts
+        )
+        w.write(
+            gait,
+            0,
+            ts.serialize_cdr(
+                T['std_msgs/msg/String'](data=f'{{frequency: {F}, k: {K!r}, M: 3.0}}'),
+                'std_msgs/msg/String',
+            ),
+        )
         for i in range(t.size):
             ns = int(round(t[i] * 1e9)) + 1
             msg = T['geometry_msgs/msg/PoseStamped'](
-                header=header(t[i]), pose=T['geometry_msgs/msg/Pose'](
+                header=header(t[i]),
+                pose=T['geometry_msgs/msg/Pose'](
                     position=T['geometry_msgs/msg/Point'](x=x[i], y=y[i], z=0.0),
                     orientation=T['geometry_msgs/msg/Quaternion'](
-                        x=0.0, y=0.0, z=math.sin(yaw[i] / 2), w=math.cos(yaw[i] / 2))))
+                        x=0.0, y=0.0, z=math.sin(yaw[i] / 2), w=math.cos(yaw[i] / 2)
+                    ),
+                ),
+            )
             w.write(pose, ns, ts.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'))
             js = T['sensor_msgs/msg/JointState'](
-                header=header(t[i]), name=list(ROBOT.joints), position=angles[i],
-                velocity=np.zeros(0), effort=np.zeros(0))
+                header=header(t[i]),
+                name=list(ROBOT.joints),
+                position=angles[i],
+                velocity=np.zeros(0),
+                effort=np.zeros(0),
+            )
             w.write(joints, ns + 1, ts.serialize_cdr(js, 'sensor_msgs/msg/JointState'))
     assert main(['analyze', str(bag), '-o', str(tmp_path / 'a'), '--json']) == 0
     o = overall(capsys)

@@ -46,8 +46,11 @@ class StandInNode:
 
 
 def latched():
-    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
 
 
 def split_timer(node):
@@ -56,8 +59,9 @@ def split_timer(node):
 
 
 def test_the_recorder_splits_on_its_timer_into_files_listed_in_one_metadata(tmp_path):
-    node = StandInNode({'/fish/gait': (STRING, [latched()]),
-                        '/rosout': (STRING, [QoSProfile(depth=10)])})
+    node = StandInNode(
+        {'/fish/gait': (STRING, [latched()]), '/rosout': (STRING, [QoSProfile(depth=10)])}
+    )
     bag = tmp_path / 'run'
     recorder = Recorder(node, bag, split_seconds=1.0, log=lambda line: None)
     assert set(node.subscriptions) == {'/fish/gait'}  # /rosout is left out by default
@@ -79,8 +83,11 @@ def test_the_recorder_splits_on_its_timer_into_files_listed_in_one_metadata(tmp_
     assert [f['message_count'] for f in meta['files']] == [3, 4, 1]
     with Reader(bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        got = [TS.deserialize_cdr(raw, c.msgtype).data for c, _, raw in reader.messages()
-               if c.topic == '/fish/gait']
+        got = [
+            TS.deserialize_cdr(raw, c.msgtype).data
+            for c, _, raw in reader.messages()
+            if c.topic == '/fish/gait'
+        ]
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
     assert counts == {'/fish/gait': 7, '/fish/pilot/state': 1}
     assert got == sent

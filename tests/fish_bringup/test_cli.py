@@ -9,8 +9,12 @@ from fish_bringup.cli import main
 
 
 def fish(*args):
-    return subprocess.run([sys.executable, '-m', 'fish_bringup.cli', *args],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, '-m', 'fish_bringup.cli', *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_help_lists_the_commands_and_the_gait_keys():

@@ -9,8 +9,17 @@ import pytest
 from fish_bringup import cli
 
 #: Modules that take from a tenth of a second to seconds to import.
-HEAVY = ('numpy', 'scipy', 'matplotlib', 'numba', 'rclpy', 'rosbags', 'fish_tracker.body',
-         'fish_dynamics_sim.simulator', 'fish_dynamics_sim.offline')
+HEAVY = (
+    'numpy',
+    'scipy',
+    'matplotlib',
+    'numba',
+    'rclpy',
+    'rosbags',
+    'fish_tracker.body',
+    'fish_dynamics_sim.simulator',
+    'fish_dynamics_sim.offline',
+)
 #: Subcommands whose options come from modules of numpy's (the tracker's body settings,
 #: the kinematics' defaults): their parser imports those.
 WITH_NUMPY = {'track': {'numpy', 'scipy', 'fish_tracker.body'}, 'kinematics': {'numpy'}}
@@ -18,11 +27,12 @@ WITH_NUMPY = {'track': {'numpy', 'scipy', 'fish_tracker.body'}, 'kinematics': {'
 
 def imported_by_parser(commands):
     """The modules of HEAVY that a fresh interpreter holds after building the parser."""
-    code = ('import sys; from fish_bringup import cli; '
-            f'cli.build_parser({commands!r}); '
-            f'print(" ".join(m for m in {HEAVY!r} if m in sys.modules))')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=120)
+    code = (
+        'import sys; from fish_bringup import cli; '
+        f'cli.build_parser({commands!r}); '
+        f'print(" ".join(m for m in {HEAVY!r} if m in sys.modules))'
+    )
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     return set(out.stdout.split())
 
@@ -37,8 +47,10 @@ def test_a_subcommands_parser_imports_only_what_its_options_need(command):
 
 
 def test_the_whole_parser_imports_neither_the_simulator_nor_ros_nor_matplotlib():
-    assert imported_by_parser(cli.ALL) & {'numba', 'rclpy', 'matplotlib',
-                                          'fish_dynamics_sim.offline'} == set()
+    assert (
+        imported_by_parser(cli.ALL) & {'numba', 'rclpy', 'matplotlib', 'fish_dynamics_sim.offline'}
+        == set()
+    )
 
 
 def _helps(parser):
@@ -58,12 +70,13 @@ def test_a_run_builds_the_parser_of_its_subcommand_alone():
 
 
 def test_simulate_parses_without_the_simulator_and_its_help_lists_the_model_parameters():
-    code = ('import sys; from fish_bringup import cli; '
-            "args = cli.build_parser(('simulate',)).parse_args(['simulate', '--json']); "
-            "print('offline' if 'fish_dynamics_sim.offline' in sys.modules else 'lazy'); "
-            "cli.main(['simulate', '--help'])")
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=120)
+    code = (
+        'import sys; from fish_bringup import cli; '
+        "args = cli.build_parser(('simulate',)).parse_args(['simulate', '--json']); "
+        "print('offline' if 'fish_dynamics_sim.offline' in sys.modules else 'lazy'); "
+        "cli.main(['simulate', '--help'])"
+    )
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     first, _, rest = out.stdout.partition('\n')
     assert first == 'lazy'

@@ -25,19 +25,41 @@ TRUE_C_D = 0.5  # the default is 0.2
 
 def measured_table(path):
     """A metrics CSV of four swims simulated with C_D = 0.5 (no noise)."""
-    gaits = [('c_turn', 1.0), ('cruising_turn', 1.2), ('small_radius_turn', 0.8),
-             ('cruising_straight', 1.0)]
-    cases = [F.Case(f'{g}@{f}', {}, gait=PRESETS[g].replace(frequency=f), duration=10.0,
-                    period=1 / f) for g, f in gaits]
+    gaits = [
+        ('c_turn', 1.0),
+        ('cruising_turn', 1.2),
+        ('small_radius_turn', 0.8),
+        ('cruising_straight', 1.0),
+    ]
+    cases = [
+        F.Case(f'{g}@{f}', {}, gait=PRESETS[g].replace(frequency=f), duration=10.0, period=1 / f)
+        for g, f in gaits
+    ]
     got = F.Evaluator(cases, ['C_D']).metrics([[TRUE_C_D]])[0]
     with open(path, 'w', newline='') as f:
         w = csv.writer(f)
-        w.writerow(['gait', 'frequency', 'mean_speed_m_s', 'mean_yaw_rate_deg_s',
-                    'turning_radius_m', 'duration_s'])
+        w.writerow(
+            [
+                'gait',
+                'frequency',
+                'mean_speed_m_s',
+                'mean_yaw_rate_deg_s',
+                'turning_radius_m',
+                'duration_s',
+            ]
+        )
         for (g, freq), m in zip(gaits, got, strict=True):
             straight = g == 'cruising_straight'
-            w.writerow([g, freq, m['mean_speed_m_s'], '' if straight else m['mean_yaw_rate_deg_s'],
-                        '' if straight else m['turning_radius_m'], 10.0])
+            w.writerow(
+                [
+                    g,
+                    freq,
+                    m['mean_speed_m_s'],
+                    '' if straight else m['mean_yaw_rate_deg_s'],
+                    '' if straight else m['turning_radius_m'],
+                    10.0,
+                ]
+            )
     return path
 
 
@@ -60,11 +82,41 @@ def test_fish_fit_recovers_c_d_from_a_table_and_writes_its_files(tmp_path, capsy
     model = F.read_model_file(out / 'model.yaml')
     assert model == {'K_p': 100.0, 'C_D': c_d['fitted']}
     a, b = tmp_path / 'a', tmp_path / 'b'
-    assert main(['simulate', '--gait', 'c_turn', '--duration', '6', '--model',
-                 str(out / 'model.yaml'), '--json', '-o', str(a)]) == 0
+    assert (
+        main(
+            [
+                'simulate',
+                '--gait',
+                'c_turn',
+                '--duration',
+                '6',
+                '--model',
+                str(out / 'model.yaml'),
+                '--json',
+                '-o',
+                str(a),
+            ]
+        )
+        == 0
+    )
     via_model = json.loads(capsys.readouterr().out)
-    assert main(['simulate', '--gait', 'c_turn', '--duration', '6', '--set',
-                 f'C_D={c_d["fitted"]!r}', '--json', '-o', str(b)]) == 0
+    assert (
+        main(
+            [
+                'simulate',
+                '--gait',
+                'c_turn',
+                '--duration',
+                '6',
+                '--set',
+                f'C_D={c_d["fitted"]!r}',
+                '--json',
+                '-o',
+                str(b),
+            ]
+        )
+        == 0
+    )
     via_set = json.loads(capsys.readouterr().out)
     assert via_model['mean_speed_m_s'] == via_set['mean_speed_m_s']
 
@@ -72,8 +124,23 @@ def test_fish_fit_recovers_c_d_from_a_table_and_writes_its_files(tmp_path, capsy
 def test_a_fitted_link_value_goes_to_a_robot_file_that_fish_simulate_takes(tmp_path, capsys):
     table = measured_table(tmp_path / 'runs.csv')
     out = tmp_path / 'fit'
-    assert main(['fit', str(table), '--free', 'width_m.tail', '--set', 'mass_kg.head=0.25',
-                 '--evaluations', '4', '-o', str(out)]) == 0
+    assert (
+        main(
+            [
+                'fit',
+                str(table),
+                '--free',
+                'width_m.tail',
+                '--set',
+                'mass_kg.head=0.25',
+                '--evaluations',
+                '4',
+                '-o',
+                str(out),
+            ]
+        )
+        == 0
+    )
     report = json.loads((out / 'fit.json').read_text())
     (width,) = report['parameters']
     assert width['name'] == 'width_m.tail'
@@ -86,19 +153,51 @@ def test_a_fitted_link_value_goes_to_a_robot_file_that_fish_simulate_takes(tmp_p
     robot = out / 'robot.yaml'
     assert str(robot) in capsys.readouterr().out
     a, b = tmp_path / 'a', tmp_path / 'b'
-    assert main(['simulate', '--gait', 'c_turn', '--duration', '4', '--robot', str(robot),
-                 '--json', '-o', str(a)]) == 0
+    assert (
+        main(
+            [
+                'simulate',
+                '--gait',
+                'c_turn',
+                '--duration',
+                '4',
+                '--robot',
+                str(robot),
+                '--json',
+                '-o',
+                str(a),
+            ]
+        )
+        == 0
+    )
     via_robot = json.loads(capsys.readouterr().out)
-    assert main(['simulate', '--gait', 'c_turn', '--duration', '4', '--set',
-                 f'width_m.tail={width["fitted"]!r}', '--set', 'mass_kg.head=0.25', '--json',
-                 '-o', str(b)]) == 0
+    assert (
+        main(
+            [
+                'simulate',
+                '--gait',
+                'c_turn',
+                '--duration',
+                '4',
+                '--set',
+                f'width_m.tail={width["fitted"]!r}',
+                '--set',
+                'mass_kg.head=0.25',
+                '--json',
+                '-o',
+                str(b),
+            ]
+        )
+        == 0
+    )
     via_set = json.loads(capsys.readouterr().out)
     assert via_robot['mean_speed_m_s'] == via_set['mean_speed_m_s']
 
 
 def stamp(t):
-    return TS.types['builtin_interfaces/msg/Time'](sec=int(t), nanosec=int(round(
-        (t - int(t)) * 1e9)))
+    return TS.types['builtin_interfaces/msg/Time'](
+        sec=int(t), nanosec=int(round((t - int(t)) * 1e9))
+    )
 
 
 def recorded_swim(tmp_path, start=100.0):
@@ -110,8 +209,9 @@ def recorded_swim(tmp_path, start=100.0):
     sim_times = np.concatenate([[0.0], times + interval])
     sim_table = np.vstack([np.zeros((1, table.shape[1])), table])
     pose = (1.2, 0.9, 0.3)
-    case = F.Case('truth', {}, targets=(sim_times, sim_table), duration=12.0,
-                  period=gait.period, pose=pose)
+    case = F.Case(
+        'truth', {}, targets=(sim_times, sim_table), duration=12.0, period=gait.period, pose=pose
+    )
     ev = F.Evaluator([case], ['C_D'])
     sim = Simulator(ev.models([[TRUE_C_D]]), poses=np.array([pose]))
     traj = sim.run(ev.times, ev.tables, 12.0, record_dt=1 / 30)
@@ -121,29 +221,46 @@ def recorded_swim(tmp_path, start=100.0):
     names = [f'joint_{i + 1}' for i in range(table.shape[1])]
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         c_gait = w.add_connection('/fish/gait', 'std_msgs/msg/String', typestore=TS)
-        c_targets = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState',
-                                     typestore=TS)
-        c_pose = w.add_connection('/fish/head_pose', 'geometry_msgs/msg/PoseStamped',
-                                  typestore=TS)
-        w.write(c_gait, int(start * 1e9), TS.serialize_cdr(
-            T['std_msgs/msg/String'](data='{motion: c_turn, frequency: 1.0}'),
-            'std_msgs/msg/String'))
+        c_targets = w.add_connection(
+            '/fish/joint_targets', 'sensor_msgs/msg/JointState', typestore=TS
+        )
+        c_pose = w.add_connection('/fish/head_pose', 'geometry_msgs/msg/PoseStamped', typestore=TS)
+        w.write(
+            c_gait,
+            int(start * 1e9),
+            TS.serialize_cdr(
+                T['std_msgs/msg/String'](data='{motion: c_turn, frequency: 1.0}'),
+                'std_msgs/msg/String',
+            ),
+        )
         for t, row in zip(times, table, strict=True):
             msg = T['sensor_msgs/msg/JointState'](
                 header=T['std_msgs/msg/Header'](stamp=stamp(start + t), frame_id=''),
-                name=names, position=row.astype(float), velocity=np.zeros(0),
-                effort=np.zeros(0))
-            w.write(c_targets, int((start + t) * 1e9) + 1,
-                    TS.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+                name=names,
+                position=row.astype(float),
+                velocity=np.zeros(0),
+                effort=np.zeros(0),
+            )
+            w.write(
+                c_targets,
+                int((start + t) * 1e9) + 1,
+                TS.serialize_cdr(msg, 'sensor_msgs/msg/JointState'),
+            )
         for t, (x, y, yaw) in zip(traj.t, head, strict=True):
             msg = T['geometry_msgs/msg/PoseStamped'](
                 header=T['std_msgs/msg/Header'](stamp=stamp(start + t), frame_id='tank'),
                 pose=T['geometry_msgs/msg/Pose'](
                     position=T['geometry_msgs/msg/Point'](x=float(x), y=float(y), z=0.0),
                     orientation=T['geometry_msgs/msg/Quaternion'](
-                        x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))))
-            w.write(c_pose, int((start + t) * 1e9) + 2,
-                    TS.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'))
+                        x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)
+                    ),
+                ),
+            )
+            w.write(
+                c_pose,
+                int((start + t) * 1e9) + 2,
+                TS.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'),
+            )
     return path, traj, head
 
 
@@ -174,13 +291,16 @@ def test_a_track_csv_with_its_gait_is_one_measurement(tmp_path):
         load_measurements([str(path)])
 
 
-@pytest.mark.parametrize('args, message', [
-    (['--free', 'C_Q'], "'C_Q' cannot be fitted"),
-    (['--free', 'C_D=2:1'], 'LO must be below HI'),
-    (['--free', 'C_D', '--free', 'C_D=0.1:1'], 'named twice'),
-    (['--free', 'C_D', '--evaluations', '0'], 'at least 1'),
-    (['--free', 'C_D', '--set', 'C_Z=1'], 'unknown model parameter'),
-])
+@pytest.mark.parametrize(
+    'args, message',
+    [
+        (['--free', 'C_Q'], "'C_Q' cannot be fitted"),
+        (['--free', 'C_D=2:1'], 'LO must be below HI'),
+        (['--free', 'C_D', '--free', 'C_D=0.1:1'], 'named twice'),
+        (['--free', 'C_D', '--evaluations', '0'], 'at least 1'),
+        (['--free', 'C_D', '--set', 'C_Z=1'], 'unknown model parameter'),
+    ],
+)
 def test_bad_options_are_refused_with_what_is_valid(tmp_path, capsys, args, message):
     table = tmp_path / 'runs.csv'
     table.write_text('gait,frequency,mean_speed_m_s\nc_turn,1,0.03\n')
@@ -195,9 +315,11 @@ def test_bad_measurements_are_refused_before_any_work(tmp_path, capsys):
     empty_bag = tmp_path / 'bag'
     with Writer(empty_bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         w.add_connection('/fish/odom', 'nav_msgs/msg/Odometry', typestore=TS)
-    for source, message in ((str(tmp_path / 'nope.csv'), 'no such file'),
-                            (str(other), 'neither a metrics table'),
-                            (str(empty_bag), 'has no /fish/joint_targets')):
+    for source, message in (
+        (str(tmp_path / 'nope.csv'), 'no such file'),
+        (str(other), 'neither a metrics table'),
+        (str(empty_bag), 'has no /fish/joint_targets'),
+    ):
         assert main(['fit', source, '--free', 'C_D', '-o', str(tmp_path / 'o')]) == 2
         assert message in capsys.readouterr().err, source
 

@@ -37,9 +37,16 @@ def _store():
 
 # --- schema -------------------------------------------------------------------------------
 
-@pytest.mark.parametrize('name', ['nav_msgs/msg/Odometry', 'sensor_msgs/msg/Image',
-                                  'visualization_msgs/msg/Marker',
-                                  'diagnostic_msgs/msg/DiagnosticArray'])
+
+@pytest.mark.parametrize(
+    'name',
+    [
+        'nav_msgs/msg/Odometry',
+        'sensor_msgs/msg/Image',
+        'visualization_msgs/msg/Marker',
+        'diagnostic_msgs/msg/DiagnosticArray',
+    ],
+)
 def test_the_schema_text_holds_every_dependency_once_named_without_msg(name):
     text = message_definition(name)
     ours = [line for line in text.splitlines() if line.startswith('MSG: ')]
@@ -57,7 +64,8 @@ def test_each_part_of_the_schema_text_has_the_fields_rosbags_knows():
     text = message_definition('nav_msgs/msg/Odometry')
     parts = text.split(SEPARATOR + '\n')
     names = ['nav_msgs/msg/Odometry'] + [
-        p.splitlines()[0][len('MSG: '):].replace('/', '/msg/') for p in parts[1:]]
+        p.splitlines()[0][len('MSG: ') :].replace('/', '/msg/') for p in parts[1:]
+    ]
     for name, part in zip(names, parts, strict=True):
         body = part if name == names[0] else part.split('\n', 1)[1]
         fields = get_types_from_msg(body, name)[name][1]
@@ -71,8 +79,11 @@ def test_the_schema_text_is_the_shipped_msg_file_with_its_comments():
 
 def test_a_type_without_a_definition_says_where_it_looked(tmp_path):
     read = DefinitionFiles([tmp_path], fallback=None)
-    with pytest.raises(SchemaError, match=r'no share/fish_ghost/msg/Ghost.msg under .*'
-                                          r'AMENT_PREFIX_PATH'):
+    with pytest.raises(
+        SchemaError,
+        match=r'no share/fish_ghost/msg/Ghost.msg under .*'
+        r'AMENT_PREFIX_PATH',
+    ):
         message_definition('fish_ghost/msg/Ghost', read)
 
 
@@ -92,25 +103,33 @@ def test_a_service_schema_is_split_into_request_and_response():
 
 # --- who may publish ----------------------------------------------------------------------
 
+
 def test_a_client_may_publish_the_fish_commands_only():
     policy = ClientPublishPolicy()
     assert policy.check('/fish/gait_command', 'cdr', 'std_msgs/msg/String') is None
     assert policy.check('/fish/estop', 'cdr', 'std_msgs/Bool') is None
     reason = policy.check('/fish/joint_targets', 'cdr', 'sensor_msgs/msg/JointState')
-    assert reason.startswith('client publish to /fish/joint_targets refused: a client may '
-                             'publish only /fish/estop, /fish/gait_command')
+    assert reason.startswith(
+        'client publish to /fish/joint_targets refused: a client may '
+        'publish only /fish/estop, /fish/gait_command'
+    )
     assert 'wrong' not in (policy.check('/fish/estop', 'cdr', 'std_msgs/msg/String') or 'x')
-    assert 'the topic is std_msgs/msg/Bool' in policy.check('/fish/estop', 'cdr',
-                                                            'std_msgs/msg/String')
+    assert 'the topic is std_msgs/msg/Bool' in policy.check(
+        '/fish/estop', 'cdr', 'std_msgs/msg/String'
+    )
     assert "encoding 'json'" in policy.check('/fish/gait_command', 'json', 'std_msgs/String')
 
 
 def test_the_pilot_topics_are_open_while_the_pilot_runs_and_extra_topics_by_parameter():
     running = [False]
-    policy = ClientPublishPolicy(extra_topics=['/cmd'], pilot_present=lambda: running[0],
-                                 graph_type=lambda t: 'std_msgs/msg/Float64')
+    policy = ClientPublishPolicy(
+        extra_topics=['/cmd'],
+        pilot_present=lambda: running[0],
+        graph_type=lambda t: 'std_msgs/msg/Float64',
+    )
     assert '(the pilot is not running)' in policy.check(
-        '/fish/pilot/goal', 'cdr', 'geometry_msgs/msg/PoseStamped')
+        '/fish/pilot/goal', 'cdr', 'geometry_msgs/msg/PoseStamped'
+    )
     running[0] = True
     assert policy.check('/fish/pilot/goal', 'cdr', 'geometry_msgs/msg/PoseStamped') is None
     assert policy.check('/fish/pilot/command', 'cdr', 'std_msgs/msg/String') is None
@@ -119,6 +138,7 @@ def test_the_pilot_topics_are_open_while_the_pilot_runs_and_extra_topics_by_para
 
 
 # --- the client buffer --------------------------------------------------------------------
+
 
 def test_a_full_buffer_drops_the_oldest_data_and_counts_it_per_subscription():
     buf = DropBuffer(max_bytes=1000, max_frames=100)
@@ -149,10 +169,17 @@ def test_a_client_that_lets_control_frames_pile_up_is_too_slow():
 
 # --- the gate ------------------------------------------------------------------------------
 
+
 def _advertise(*channels):
-    return json.dumps({'op': 'advertise', 'channels': [
-        {'id': cid, 'topic': topic, 'encoding': 'cdr', 'schemaName': schema}
-        for cid, topic, schema in channels]})
+    return json.dumps(
+        {
+            'op': 'advertise',
+            'channels': [
+                {'id': cid, 'topic': topic, 'encoding': 'cdr', 'schemaName': schema}
+                for cid, topic, schema in channels
+            ],
+        }
+    )
 
 
 def _data(cid, payload):
@@ -161,9 +188,12 @@ def _data(cid, payload):
 
 def test_the_gate_refuses_a_forbidden_channel_and_passes_the_allowed_one():
     gate = ClientGate(ClientPublishPolicy(), cdr_payload_check)
-    forward, replies = gate.from_client(_advertise(
-        (1, '/fish/gait_command', 'std_msgs/msg/String'),
-        (2, '/fish/joint_targets', 'sensor_msgs/msg/JointState')))
+    forward, replies = gate.from_client(
+        _advertise(
+            (1, '/fish/gait_command', 'std_msgs/msg/String'),
+            (2, '/fish/joint_targets', 'sensor_msgs/msg/JointState'),
+        )
+    )
     assert [c['id'] for c in json.loads(forward)['channels']] == [1]
     assert json.loads(replies[0])['level'] == 2
     assert 'refused' in json.loads(replies[0])['message']
@@ -192,10 +222,10 @@ def test_the_gate_passes_what_the_sdk_answers_itself():
 
 # --- subprotocols and parameters ----------------------------------------------------------
 
+
 def test_the_legacy_subprotocol_is_served_and_the_newest_preferred():
     assert choose_subprotocol(['foxglove.websocket.v1']) == 'foxglove.websocket.v1'
-    assert choose_subprotocol(['foxglove.websocket.v1', 'foxglove.sdk.v1']) == (
-        'foxglove.sdk.v1')
+    assert choose_subprotocol(['foxglove.websocket.v1', 'foxglove.sdk.v1']) == ('foxglove.sdk.v1')
     assert choose_subprotocol(['foxglove.sdk.v1', 'foxglove.sdk.v1.1']) == 'foxglove.sdk.v1.1'
     assert choose_subprotocol(['mqtt']) is None and choose_subprotocol([]) is None
 
@@ -210,7 +240,9 @@ def test_parameter_values_keep_their_ros_types():
         pv.from_plain({'a': 1}, name='/fish/cpg.x')
     assert pv.to_plain(pv.DOUBLE, 1) == (1.0, 'float64')
     assert pv.split_name('/fish/cpg.qos_overrides./x.depth') == (
-        '/fish/cpg', 'qos_overrides./x.depth')
+        '/fish/cpg',
+        'qos_overrides./x.depth',
+    )
     with pytest.raises(pv.ParameterValueError):
         pv.split_name('frequency')
 
@@ -229,13 +261,22 @@ def sdk_and_front():
     from fish_bringup.foxglove_bridge.compat import FrontServer
 
     ctx = foxglove.Context()
-    sdk = foxglove.start_server(port=0, context=ctx, capabilities=[Capability.ClientPublish],
-                                supported_encodings=['cdr'])
-    channel = foxglove.Channel('/fish/odom', message_encoding='cdr', context=ctx, schema=Schema(
-        name='std_msgs/msg/String', encoding='ros2msg', data=b'string data'))
-    front = FrontServer(sdk.port, port=0, max_bytes=64 * 1024, max_frames=16,
-                        gate_factory=lambda: ClientGate(ClientPublishPolicy(),
-                                                        cdr_payload_check))
+    sdk = foxglove.start_server(
+        port=0, context=ctx, capabilities=[Capability.ClientPublish], supported_encodings=['cdr']
+    )
+    channel = foxglove.Channel(
+        '/fish/odom',
+        message_encoding='cdr',
+        context=ctx,
+        schema=Schema(name='std_msgs/msg/String', encoding='ros2msg', data=b'string data'),
+    )
+    front = FrontServer(
+        sdk.port,
+        port=0,
+        max_bytes=64 * 1024,
+        max_frames=16,
+        gate_factory=lambda: ClientGate(ClientPublishPolicy(), cdr_payload_check),
+    )
     front.start()
     yield sdk, front, channel
     front.stop()
@@ -244,10 +285,13 @@ def sdk_and_front():
 
 def _raw_handshake(port, protocol):
     sock = socket.create_connection(('127.0.0.1', port), timeout=10)
-    sock.sendall(('GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
-                  'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
-                  f'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {protocol}\r\n\r\n'
-                  ).encode())
+    sock.sendall(
+        (
+            'GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
+            'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
+            f'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {protocol}\r\n\r\n'
+        ).encode()
+    )
     head = b''
     while b'\r\n\r\n' not in head:
         head += sock.recv(1)
@@ -257,8 +301,9 @@ def _raw_handshake(port, protocol):
 def _masked_text(text):
     data, mask = text.encode(), os.urandom(4)
     assert len(data) < 126
-    return bytes([0x81, 0x80 | len(data)]) + mask + bytes(
-        b ^ mask[i % 4] for i, b in enumerate(data))
+    return (
+        bytes([0x81, 0x80 | len(data)]) + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data))
+    )
 
 
 def test_the_front_server_serves_the_legacy_subprotocol_and_refuses_others(sdk_and_front):
@@ -271,28 +316,35 @@ def test_the_front_server_serves_the_legacy_subprotocol_and_refuses_others(sdk_a
     sock.close()
 
 
-def test_a_client_that_never_reads_loses_counted_frames_and_another_gets_them_all(
-        sdk_and_front):
+def test_a_client_that_never_reads_loses_counted_frames_and_another_gets_them_all(sdk_and_front):
     _, front, channel = sdk_and_front
     stuck, head = _raw_handshake(front.port, 'foxglove.websocket.v1')
     assert head.startswith('HTTP/1.1 101')
     stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-    stuck.sendall(_masked_text(json.dumps({'op': 'subscribe', 'subscriptions': [
-        {'id': 1, 'channelId': channel.id()}]})))
+    stuck.sendall(
+        _masked_text(
+            json.dumps(
+                {'op': 'subscribe', 'subscriptions': [{'id': 1, 'channelId': channel.id()}]}
+            )
+        )
+    )
     n = 200
 
     async def reader():
-        async with websockets.connect(f'ws://127.0.0.1:{front.port}', max_size=None,
-                                      subprotocols=['foxglove.sdk.v1']) as ws:
+        async with websockets.connect(
+            f'ws://127.0.0.1:{front.port}', max_size=None, subprotocols=['foxglove.sdk.v1']
+        ) as ws:
             while True:
                 msg = json.loads(await ws.recv())
                 if msg['op'] == 'advertise':
                     break
-            await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                {'id': 5, 'channelId': channel.id()}]}))
+            await ws.send(
+                json.dumps(
+                    {'op': 'subscribe', 'subscriptions': [{'id': 5, 'channelId': channel.id()}]}
+                )
+            )
             deadline = time.monotonic() + 30
-            while len(front.snapshot()) < 2 or not all(
-                    c['sent'] >= 2 for c in front.snapshot()):
+            while len(front.snapshot()) < 2 or not all(c['sent'] >= 2 for c in front.snapshot()):
                 assert time.monotonic() < deadline
                 await asyncio.sleep(0.05)
             # warm-up frames until one reaches the reader: its subscription is in effect at
@@ -305,8 +357,11 @@ def test_a_client_that_never_reads_loses_counted_frames_and_another_gets_them_al
                 except asyncio.TimeoutError:
                     assert time.monotonic() < deadline, 'no warm-up frame reached the reader'
                     continue
-                if isinstance(frame, bytes) and frame[0] == 1 and struct.unpack_from(
-                        '<I', frame, 13)[0] == warm:
+                if (
+                    isinstance(frame, bytes)
+                    and frame[0] == 1
+                    and struct.unpack_from('<I', frame, 13)[0] == warm
+                ):
                     break
             got = []
             for i in range(n):  # in lockstep with the reader: only the stuck client lags
@@ -330,6 +385,7 @@ def test_a_client_that_never_reads_loses_counted_frames_and_another_gets_them_al
 
 # --- the layout ---------------------------------------------------------------------------
 
+
 def _leaves(node):
     if isinstance(node, str):
         return [node]
@@ -343,32 +399,48 @@ def test_the_shipped_layout_shows_the_fish_and_publishes_only_what_a_client_may(
     kinds = {leaf.split('!')[0] for leaf in leaves}
     assert {'Image', 'Plot', 'DiagnosticSummary', 'Publish', 'Parameters', '3D'} <= kinds
     text = json.dumps(layout)
-    topics = {'/fish/' + t for t in contract.TOPICS} | {contract.TOPIC_IMAGE,
-                                                        contract.TOPIC_DIAGNOSTICS}
+    topics = {'/fish/' + t for t in contract.TOPICS} | {
+        contract.TOPIC_IMAGE,
+        contract.TOPIC_DIAGNOSTICS,
+    }
     import re
-    used = set(re.findall(r'"(/[a-z_/]+)[.\[]', text)) | set(re.findall(
-        r'"topicName": "([^"]+)"', text))
+
+    used = set(re.findall(r'"(/[a-z_/]+)[.\[]', text)) | set(
+        re.findall(r'"topicName": "([^"]+)"', text)
+    )
     assert used <= topics, used - topics
     policy = ClientPublishPolicy()
     buttons = [c for k, c in layout['configById'].items() if k.startswith('Publish!')]
     assert {json.loads(b['value'])['data'] for b in buttons} >= {
-        'cruising_straight', 'cruising_turn', 'c_turn', 'small_radius_turn', 's_turn', True,
-        False}
+        'cruising_straight',
+        'cruising_turn',
+        'c_turn',
+        'small_radius_turn',
+        's_turn',
+        True,
+        False,
+    }
     for b in buttons:
         assert policy.check(b['topicName'], 'cdr', b['datatype']) is None
 
 
 # --- fish up --foxglove -------------------------------------------------------------------
 
+
 class _Started(Exception):
     pass
 
 
-@pytest.mark.parametrize('args, wanted', [
-    (['--foxglove'], ['-p', 'port:=8765', '-p', 'host:=127.0.0.1']),
-    (['--foxglove', '9000', '--network'], ['-p', 'port:=9000', '-p', 'host:=0.0.0.0'])])
+@pytest.mark.parametrize(
+    'args, wanted',
+    [
+        (['--foxglove'], ['-p', 'port:=8765', '-p', 'host:=127.0.0.1']),
+        (['--foxglove', '9000', '--network'], ['-p', 'port:=9000', '-p', 'host:=0.0.0.0']),
+    ],
+)
 def test_fish_up_foxglove_starts_the_bridge_on_its_port_local_unless_network(
-        monkeypatch, args, wanted):
+    monkeypatch, args, wanted
+):
     from fish_bringup import orchestrator
     from fish_bringup.cli import main as fish_main
 

@@ -38,11 +38,11 @@ def test_the_wait_ends_at_the_first_look_that_finds_both_services_ready():
 
 def test_the_wait_gives_up_after_its_timeout_or_when_the_context_ends():
     t = FakeTime()
-    assert not wait_for_services([FakeClient(ready_at=10**9)], 1.0, clock=t.clock,
-                                 sleep=t.sleep)
+    assert not wait_for_services([FakeClient(ready_at=10**9)], 1.0, clock=t.clock, sleep=t.sleep)
     assert 1.0 <= t.now <= 1.0 + POLL_S
     looks = iter([True, True, False])
     t = FakeTime()
-    assert not wait_for_services([FakeClient(ready_at=10**9)], 10.0, ok=lambda: next(looks),
-                                 clock=t.clock, sleep=t.sleep)
+    assert not wait_for_services(
+        [FakeClient(ready_at=10**9)], 10.0, ok=lambda: next(looks), clock=t.clock, sleep=t.sleep
+    )
     assert len(t.sleeps) == 2

@@ -41,7 +41,8 @@ def interrupt_after(monkeypatch, cls, name, calls_before):
 
 
 def test_ctrl_c_during_fish_fit_keeps_the_best_so_far_and_writes_the_files(
-        tmp_path, capsys, monkeypatch):
+    tmp_path, capsys, monkeypatch
+):
     table = tmp_path / 'runs.csv'
     with open(table, 'w', newline='') as f:
         w = csv.writer(f)
@@ -59,7 +60,8 @@ def test_ctrl_c_during_fish_fit_keeps_the_best_so_far_and_writes_the_files(
         for row, res in zip(values, results, strict=True):
             costs[float(row[0])] = sum(
                 ((r['mean_speed_m_s'] - MEASURED[g]) / max(MEASURED[g], 0.01)) ** 2
-                for g, r in zip(MEASURED, res, strict=True))
+                for g, r in zip(MEASURED, res, strict=True)
+            )
     assert len(costs) >= 2  # the search had moved before it was stopped
     best = min(costs, key=costs.get)
     report = json.loads((out / 'fit.json').read_text())
@@ -74,18 +76,40 @@ def test_ctrl_c_during_fish_fit_keeps_the_best_so_far_and_writes_the_files(
 
 
 def test_ctrl_c_during_fish_optimize_keeps_the_best_so_far_and_writes_the_files(
-        tmp_path, capsys, monkeypatch):
+    tmp_path, capsys, monkeypatch
+):
     recorded, state = interrupt_after(monkeypatch, O.GaitEvaluator, 'run', 2)
     out = tmp_path / 'opt'
-    assert main(['optimize', '--gait', 'cruising_straight', '--vary', 'M=1:6', '--vary',
-                 'k=1:6', '--objective', 'speed', '--duration', '4', '--evaluations', '60',
-                 '-o', str(out)]) == 0
+    assert (
+        main(
+            [
+                'optimize',
+                '--gait',
+                'cruising_straight',
+                '--vary',
+                'M=1:6',
+                '--vary',
+                'k=1:6',
+                '--objective',
+                'speed',
+                '--duration',
+                '4',
+                '--evaluations',
+                '60',
+                '-o',
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert state['raised'] and len(recorded) == 2  # the base gait, one population
     (base,), base_rows = recorded[0]
     (population,), rows = recorded[1]
-    candidates = [(g, m['mean_speed_m_s']) for g, (m, violation, _) in zip(
-        [*base, *population], [*base_rows, *rows], strict=True)
-        if violation == 0 and m is not None]
+    candidates = [
+        (g, m['mean_speed_m_s'])
+        for g, (m, violation, _) in zip([*base, *population], [*base_rows, *rows], strict=True)
+        if violation == 0 and m is not None
+    ]
     assert len(candidates) >= 2
     best_gait, best_speed = max(candidates, key=lambda c: c[1])
     report = json.loads((out / 'optimize.json').read_text())

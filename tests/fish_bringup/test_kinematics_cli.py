@@ -12,8 +12,14 @@ from fish_bringup.cli import main
 
 def test_two_runs_write_identical_files_and_csv_equals_npz(tmp_path, capsys):
     a, b = tmp_path / 'a', tmp_path / 'b'
-    args = ['kinematics', '{motion: s_turn, frequency: 1.25}', '--points', '21',
-            '--steps-per-cycle', '16']
+    args = [
+        'kinematics',
+        '{motion: s_turn, frequency: 1.25}',
+        '--points',
+        '21',
+        '--steps-per-cycle',
+        '16',
+    ]
     assert main([*args, '-o', str(a)]) == 0
     assert main([*args, '-o', str(b)]) == 0
     for name in ('kinematics.json', 'midline.csv', 'outline.csv', 'kinematics.npz'):
@@ -35,16 +41,20 @@ def test_two_runs_write_identical_files_and_csv_equals_npz(tmp_path, capsys):
     assert [float(r['t']) for r in rows[::21]] == list(data['t'])
 
 
-@pytest.mark.parametrize('extra, reason', [
-    (['--points', '0'], 'from 2 .* to 10000'),
-    (['--points', '50000'], 'from 2 .* to 10000'),
-    (['--points', '10000', '--steps-per-cycle', '2000'], 'more than the 50,000,000'),
-    (['--steps-per-cycle', '1'], 'steps per cycle'),
-    (['--cycles', '0'], 'cycles must be > 0'),
-])
+@pytest.mark.parametrize(
+    'extra, reason',
+    [
+        (['--points', '0'], 'from 2 .* to 10000'),
+        (['--points', '50000'], 'from 2 .* to 10000'),
+        (['--points', '10000', '--steps-per-cycle', '2000'], 'more than the 50,000,000'),
+        (['--steps-per-cycle', '1'], 'steps per cycle'),
+        (['--cycles', '0'], 'cycles must be > 0'),
+    ],
+)
 def test_bad_requests_are_refused_with_the_reason(tmp_path, capsys, extra, reason):
     assert main(['kinematics', 'c_turn', *extra, '-o', str(tmp_path / 'k')]) == 2
     import re
+
     assert re.search(reason, capsys.readouterr().err)
     assert not (tmp_path / 'k').exists()
 
@@ -56,8 +66,23 @@ def test_a_bad_gait_is_refused(tmp_path, capsys):
 
 def test_a_simulated_free_swim_is_written_in_both_frames(tmp_path, capsys):
     out = tmp_path / 'swim'
-    assert main(['kinematics', 'cruising_straight', '--simulate', '3', '--points', '11',
-                 '--steps-per-cycle', '20', '-o', str(out)]) == 0
+    assert (
+        main(
+            [
+                'kinematics',
+                'cruising_straight',
+                '--simulate',
+                '3',
+                '--points',
+                '11',
+                '--steps-per-cycle',
+                '20',
+                '-o',
+                str(out),
+            ]
+        )
+        == 0
+    )
     head = json.loads((out / 'kinematics.json').read_text())
     assert head['periodic'] is False and 'tank' in head['frames']['tank']
     assert head['steps'] == 21 and head['simulation']['walls'] is False

@@ -34,10 +34,16 @@ def stamp(t):
 
 
 def joint_state(t, positions, names=NAMES):
-    return TS.serialize_cdr(T['sensor_msgs/msg/JointState'](
-        header=T['std_msgs/msg/Header'](stamp=stamp(t), frame_id=''), name=list(names),
-        position=np.asarray(positions, dtype=float), velocity=np.zeros(0),
-        effort=np.zeros(0)), 'sensor_msgs/msg/JointState')
+    return TS.serialize_cdr(
+        T['sensor_msgs/msg/JointState'](
+            header=T['std_msgs/msg/Header'](stamp=stamp(t), frame_id=''),
+            name=list(names),
+            position=np.asarray(positions, dtype=float),
+            velocity=np.zeros(0),
+            effort=np.zeros(0),
+        ),
+        'sensor_msgs/msg/JointState',
+    )
 
 
 def sim_run(servo_speed=0.0, gait='cruising_straight'):
@@ -54,20 +60,29 @@ def sim_run(servo_speed=0.0, gait='cruising_straight'):
     return times, table, (ramp_t, ramp_v), traj
 
 
-def write_bag(path, times, table, traj=None, gait='cruising_straight', states_topic=None,
-              states=None):
+def write_bag(
+    path, times, table, traj=None, gait='cruising_straight', states_topic=None, states=None
+):
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         c_gait = w.add_connection('/fish/gait', 'std_msgs/msg/String', typestore=TS)
-        w.write(c_gait, int(START * 1e9), TS.serialize_cdr(T['std_msgs/msg/String'](
-            data=f'{{motion: {gait}, frequency: {PRESETS[gait].frequency}, motion_class: '
-                 f'{gait}}}'), 'std_msgs/msg/String'))
-        c_t = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState',
-                               typestore=TS)
+        w.write(
+            c_gait,
+            int(START * 1e9),
+            TS.serialize_cdr(
+                T['std_msgs/msg/String'](
+                    data=f'{{motion: {gait}, frequency: {PRESETS[gait].frequency}, motion_class: '
+                    f'{gait}}}'
+                ),
+                'std_msgs/msg/String',
+            ),
+        )
+        c_t = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState', typestore=TS)
         for t, row in zip(times, table, strict=True):
             w.write(c_t, int((START + t) * 1e9) + 1, joint_state(START + t, row))
         if traj is not None:
-            c_s = w.add_connection('/fish/joint_states', 'sensor_msgs/msg/JointState',
-                                   typestore=TS)
+            c_s = w.add_connection(
+                '/fish/joint_states', 'sensor_msgs/msg/JointState', typestore=TS
+            )
             for t, row in zip(traj.t, traj.joint_angles()[0], strict=True):
                 w.write(c_s, int((START + t) * 1e9) + 2, joint_state(START + t, row))
         if states is not None:
@@ -124,8 +139,9 @@ def test_a_servo_speed_limit_lowers_the_amplitude_ratio_as_the_limit_predicts(tm
     keep_c = (times >= t0 - 1e-9) & (times < t1 - 1e-9)
     ratios = []
     for j, got in enumerate(motion['joints']):
-        predicted = (fundamental_amplitude(t[keep], out[keep, j], 1.0)
-                     / fundamental_amplitude(times[keep_c], table[keep_c, j], 1.0))
+        predicted = fundamental_amplitude(t[keep], out[keep, j], 1.0) / fundamental_amplitude(
+            times[keep_c], table[keep_c, j], 1.0
+        )
         ratios.append(got['amplitude_ratio'])
         print(f'{got["joint"]}: ratio {got["amplitude_ratio"]:.4f}, predicted {predicted:.4f}')
         assert got['amplitude_ratio'] == pytest.approx(predicted, abs=0.01), (j, predicted)
@@ -138,8 +154,14 @@ def test_measured_joint_states_are_preferred_and_joints_not_seen_are_skipped(tmp
     seen = traj.joint_angles()[0].copy()
     seen[::3, 2] = np.nan  # joint_3's marker hidden in every third frame
     seen[:, 4] = np.nan  # the tail never seen
-    bag = write_bag(tmp_path / 'run', times, table, traj,
-                    states_topic='/fish/measured_joint_states', states=(traj.t, seen))
+    bag = write_bag(
+        tmp_path / 'run',
+        times,
+        table,
+        traj,
+        states_topic='/fish/measured_joint_states',
+        states=(traj.t, seen),
+    )
     report = run_midline(bag, tmp_path / 'out')
     assert report['measured'] == '/fish/measured_joint_states'
     joints = report['motions'][0]['joints']
@@ -169,7 +191,7 @@ def test_a_bag_without_measured_angles_or_a_whole_cycle_is_refused(tmp_path, cap
     bag = write_bag(tmp_path / 'targets_only', times, table)
     assert main(['analyze', str(bag), '--midline', '-o', str(tmp_path / 'o')]) == 2
     assert 'has no /fish/joint_states' in capsys.readouterr().err
-    short = (times < 0.5)
+    short = times < 0.5
     _, _, _, traj = sim_run()
     bag = write_bag(tmp_path / 'short', times[short], table[short], traj)
     assert main(['analyze', str(bag), '--midline', '-o', str(tmp_path / 'o')]) == 2
@@ -189,15 +211,18 @@ def test_each_motion_of_a_run_is_compared_on_its_own(tmp_path):
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         c_gait = w.add_connection('/fish/gait', 'std_msgs/msg/String', typestore=TS)
         for start, name in ((0.0, 'cruising_straight'), (4.0, 'c_turn')):
-            w.write(c_gait, int((START + start) * 1e9), TS.serialize_cdr(
-                T['std_msgs/msg/String'](data=f'{{frequency: 1.0, motion_class: {name}}}'),
-                'std_msgs/msg/String'))
-        c_t = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState',
-                               typestore=TS)
+            w.write(
+                c_gait,
+                int((START + start) * 1e9),
+                TS.serialize_cdr(
+                    T['std_msgs/msg/String'](data=f'{{frequency: 1.0, motion_class: {name}}}'),
+                    'std_msgs/msg/String',
+                ),
+            )
+        c_t = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState', typestore=TS)
         for t, row in zip(times, table, strict=True):
             w.write(c_t, int((START + t) * 1e9) + 1, joint_state(START + t, row))
-        c_s = w.add_connection('/fish/joint_states', 'sensor_msgs/msg/JointState',
-                               typestore=TS)
+        c_s = w.add_connection('/fish/joint_states', 'sensor_msgs/msg/JointState', typestore=TS)
         for t, row in zip(traj.t, traj.joint_angles()[0], strict=True):
             w.write(c_s, int((START + t) * 1e9) + 2, joint_state(START + t, row))
     report = run_midline(path, tmp_path / 'out')

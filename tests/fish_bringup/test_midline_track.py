@@ -51,25 +51,34 @@ def truth():
     """(stamps s, joint angles (FRAMES, 5) rad) of the frames."""
     gait = PRESETS['s_turn'].replace(frequency=FREQUENCY_HZ)
     _, table = gait_targets(gait, (FRAMES + SHIFT) / RATE_HZ, rate_hz=RATE_HZ, settled=True)
-    return START_S + np.arange(FRAMES) / RATE_HZ, table[SHIFT:SHIFT + FRAMES]
+    return START_S + np.arange(FRAMES) / RATE_HZ, table[SHIFT : SHIFT + FRAMES]
 
 
 def write_image_bag(path, stamps, angles):
     """A bag of /camera/image_raw frames of a fish gliding slowly along x, body markers on:
     blurred by the camera, with sensor noise (sigma 3) from a pool of three noise frames (the
     camera's own noise costs 0.1 s a frame at this size)."""
-    cam = VirtualCamera(CameraConfig(width=W, height=H, body_points=PROTOTYPE.body_markers.points,
-                                     blur_sigma_px=0.8))
+    cam = VirtualCamera(
+        CameraConfig(
+            width=W, height=H, body_points=PROTOTYPE.body_markers.points, blur_sigma_px=0.8
+        )
+    )
     noise = np.rint(np.random.default_rng(5).normal(0.0, 3.0, (3, H, W, 3))).astype(np.int16)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conn = w.add_connection('/camera/image_raw', 'sensor_msgs/msg/Image', typestore=TS)
         for i, (t, alphas) in enumerate(zip(stamps, angles, strict=True)):
-            frame = np.clip(cam.render(1.6 + 0.02 * (t - START_S), 1.0, 0.3, alphas)
-                            + noise[i % 3], 0, 255).astype(np.uint8)
+            frame = np.clip(
+                cam.render(1.6 + 0.02 * (t - START_S), 1.0, 0.3, alphas) + noise[i % 3], 0, 255
+            ).astype(np.uint8)
             msg = T['sensor_msgs/msg/Image'](
-                header=T['std_msgs/msg/Header'](stamp=stamp(t), frame_id='camera'), height=H,
-                width=W, encoding='rgb8', is_bigendian=0, step=W * 3,
-                data=np.frombuffer(frame.tobytes(), np.uint8))
+                header=T['std_msgs/msg/Header'](stamp=stamp(t), frame_id='camera'),
+                height=H,
+                width=W,
+                encoding='rgb8',
+                is_bigendian=0,
+                step=W * 3,
+                data=np.frombuffer(frame.tobytes(), np.uint8),
+            )
             w.write(conn, int(t * 1e9), TS.serialize_cdr(msg, 'sensor_msgs/msg/Image'))
     return path
 
@@ -117,10 +126,10 @@ def circular_distance(a, b, period):
 
 
 def test_the_phase_fit_recovers_the_offset_and_the_tracked_body_matches_its_gait(
-        tracked, tmp_path, capsys):
+    tracked, tmp_path, capsys
+):
     _, out, _, _, _ = tracked
-    report = run_midline(out, tmp_path / 'm', '--gait', 's_turn', '--frequency',
-                         str(FREQUENCY_HZ))
+    report = run_midline(out, tmp_path / 'm', '--gait', 's_turn', '--frequency', str(FREQUENCY_HZ))
     # the video's t is the generator's t - START_S + OFFSET_S
     expected = (OFFSET_S - START_S) % PERIOD_S
     (motion,) = report['motions']
@@ -171,8 +180,10 @@ def test_without_body_markers_the_track_csv_is_the_head_s_only(tracked, tmp_path
     assert header == list(CSV_COLUMNS) and len(rows) == FRAMES
     assert 'body markers' not in capsys.readouterr().out
     # and --midline refuses it, saying how to track the joints
-    assert main(['analyze', str(out), '--midline', '--gait', 's_turn', '-o',
-                 str(tmp_path / 'm')]) == 2
+    assert (
+        main(['analyze', str(out), '--midline', '--gait', 's_turn', '-o', str(tmp_path / 'm')])
+        == 2
+    )
     err = capsys.readouterr().err
     assert 'no measured joint angle columns' in err
     assert 'track with body markers: fish track --body-markers N' in err
@@ -197,8 +208,10 @@ def test_bad_midline_inputs_are_refused_with_the_reason(tracked, tmp_path, capsy
     err = refused(str(out), '--gait', 's_turn', '--period', '0.8')
     assert "a track CSV's period is the gait's" in err
     # (--gait without --midline sets a CSV's period and wave number: test_analyze_biology)
-    assert main(['analyze', str(out), '--measured', '/fish/joint_states',
-                 '-o', str(tmp_path / 'a')]) == 2
+    assert (
+        main(['analyze', str(out), '--measured', '/fish/joint_states', '-o', str(tmp_path / 'a')])
+        == 2
+    )
     assert '--measured: only with --midline' in capsys.readouterr().err
     err = refused(str(bag), '--gait', 's_turn')
     assert '--gait is not needed for a bag' in err and '/fish/joint_targets' in err
@@ -227,10 +240,39 @@ def test_fish_track_refuses_body_settings_that_do_not_fit(tracked, tmp_path, cap
     assert 'body_markers = 3 does not fit the robot prototype' in capsys.readouterr().err
     assert main(['track', str(bag), '--output', out, '--body-hue-min', '200']) == 2
     assert 'give --body-markers N too' in capsys.readouterr().err
-    assert main(['track', str(bag), '--output', out, '--body-markers', '6',
-                 '--body-spacing-tolerance', '0.6']) == 2
+    assert (
+        main(
+            [
+                'track',
+                str(bag),
+                '--output',
+                out,
+                '--body-markers',
+                '6',
+                '--body-spacing-tolerance',
+                '0.6',
+            ]
+        )
+        == 2
+    )
     assert '--body-spacing-tolerance must be 0.01 .. 0.49, received 0.6' in (
-        capsys.readouterr().err)
-    assert main(['track', str(bag), '--output', out, '--body-markers', '6',
-                 '--body-hue-min', '350', '--body-hue-max', '10']) == 2
+        capsys.readouterr().err
+    )
+    assert (
+        main(
+            [
+                'track',
+                str(bag),
+                '--output',
+                out,
+                '--body-markers',
+                '6',
+                '--body-hue-min',
+                '350',
+                '--body-hue-max',
+                '10',
+            ]
+        )
+        == 2
+    )
     assert 'overlaps the front head marker' in capsys.readouterr().err

@@ -14,14 +14,45 @@ def test_model_yaml_holds_only_the_sim_node_s_parameters_with_their_types(tmp_pa
     table = tmp_path / 'runs.csv'
     table.write_text('gait,frequency,mean_speed_m_s,duration_s\nc_turn,1,0.03,4\n')
     out = tmp_path / 'fit'
-    assert main(['fit', str(table), '--free', 'C_D', '--free', 'K_p',
-                 '--free', 'servo_max_speed_rad_s=5:50', '--set', 'walls=1',
-                 '--set', 'K_d=0.2', '--set', 'current_x=0.01', '--set', 'tank_length=3',
-                 '--evaluations', '2', '-o', str(out)]) == 0
-    params = rclpy_parameter.parameter_dict_from_yaml_file(str(out / 'model.yaml'),
-                                                           use_wildcard=True)
-    assert set(params) == {'C_D', 'K_p', 'servo_max_speed_rad_s', 'walls', 'K_d',
-                           'current_x', 'tank_length'}
+    assert (
+        main(
+            [
+                'fit',
+                str(table),
+                '--free',
+                'C_D',
+                '--free',
+                'K_p',
+                '--free',
+                'servo_max_speed_rad_s=5:50',
+                '--set',
+                'walls=1',
+                '--set',
+                'K_d=0.2',
+                '--set',
+                'current_x=0.01',
+                '--set',
+                'tank_length=3',
+                '--evaluations',
+                '2',
+                '-o',
+                str(out),
+            ]
+        )
+        == 0
+    )
+    params = rclpy_parameter.parameter_dict_from_yaml_file(
+        str(out / 'model.yaml'), use_wildcard=True
+    )
+    assert set(params) == {
+        'C_D',
+        'K_p',
+        'servo_max_speed_rad_s',
+        'walls',
+        'K_d',
+        'current_x',
+        'tank_length',
+    }
     Type = rclpy_parameter.Parameter.Type
     for name, msg in params.items():
         assert name in PARAMETERS, name

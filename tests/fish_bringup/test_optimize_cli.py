@@ -12,8 +12,20 @@ from fish_dynamics_sim import optimize as O
 from fish_dynamics_sim.targets import gait_targets
 from fish_msgs_py.gait import FIELDS, PRESETS, Gait
 
-CRUISE = ['--gait', 'cruising_straight', '--vary', 'M=1:6', '--vary', 'k=1:6', '--vary',
-          'c1=0:0.2', '--vary', 'c2=0:0.3', '--objective', 'speed']
+CRUISE = [
+    '--gait',
+    'cruising_straight',
+    '--vary',
+    'M=1:6',
+    '--vary',
+    'k=1:6',
+    '--vary',
+    'c1=0:0.2',
+    '--vary',
+    'c2=0:0.3',
+    '--objective',
+    'speed',
+]
 
 
 @pytest.fixture(scope='module')
@@ -55,29 +67,88 @@ def test_fish_simulate_of_best_gait_yaml_reproduces_the_reported_value(faster, c
     _, out = faster
     report = json.loads((out / 'optimize.json').read_text())
     capsys.readouterr()
-    assert main(['simulate', '--gait', str(out / 'best_gait.yaml'), '--duration', '8',
-                 '--set', 'walls=0', '--json', '-o', str(out / 'sim')]) == 0
+    assert (
+        main(
+            [
+                'simulate',
+                '--gait',
+                str(out / 'best_gait.yaml'),
+                '--duration',
+                '8',
+                '--set',
+                'walls=0',
+                '--json',
+                '-o',
+                str(out / 'sim'),
+            ]
+        )
+        == 0
+    )
     metrics = json.loads(capsys.readouterr().out)
     assert metrics['mean_speed_m_s'] == pytest.approx(report['best_value'], rel=1e-9)
 
 
 def test_a_target_turning_radius_is_reached_within_5_percent(tmp_path):
     out = tmp_path / 't'
-    assert main(['optimize', '--gait', 'small_radius_turn', '--vary', 'B=3:9', '--objective',
-                 'turning_radius_m=0.12', '--evaluations', '30', '--duration', '8',
-                 '-o', str(out)]) == 0
+    assert (
+        main(
+            [
+                'optimize',
+                '--gait',
+                'small_radius_turn',
+                '--vary',
+                'B=3:9',
+                '--objective',
+                'turning_radius_m=0.12',
+                '--evaluations',
+                '30',
+                '--duration',
+                '8',
+                '-o',
+                str(out),
+            ]
+        )
+        == 0
+    )
     report = json.loads((out / 'optimize.json').read_text())
     assert report['best_value'] == pytest.approx(0.12, rel=0.05), report['best_value']
 
 
 def test_tight_calibration_limits_rule_candidates_out(tmp_path):
     cal = tmp_path / 'cal.yaml'
-    cal.write_text(yaml.safe_dump({'joints': {
-        f'joint_{i + 1}': {'channel': i, 'min_rad': -0.5, 'max_rad': 0.5,
-                           'max_speed_rad_s': 4.0} for i in range(5)}}))
+    cal.write_text(
+        yaml.safe_dump(
+            {
+                'joints': {
+                    f'joint_{i + 1}': {
+                        'channel': i,
+                        'min_rad': -0.5,
+                        'max_rad': 0.5,
+                        'max_speed_rad_s': 4.0,
+                    }
+                    for i in range(5)
+                }
+            }
+        )
+    )
     out = tmp_path / 'c'
-    assert main(['optimize', *CRUISE, '--calibration', str(cal), '--evaluations', '24',
-                 '--duration', '6', '-o', str(out)]) == 0
+    assert (
+        main(
+            [
+                'optimize',
+                *CRUISE,
+                '--calibration',
+                str(cal),
+                '--evaluations',
+                '24',
+                '--duration',
+                '6',
+                '-o',
+                str(out),
+            ]
+        )
+        == 0
+    )
     report = json.loads((out / 'optimize.json').read_text())
     assert report['infeasible'] > 0
     assert report['limits']['max_rad'] == [0.5] * 5
@@ -89,18 +160,21 @@ def test_tight_calibration_limits_rule_candidates_out(tmp_path):
     assert (np.abs(np.diff(table, axis=0)) / np.diff(times)[:, None]).max() <= 4.0 + 1e-9
 
 
-@pytest.mark.parametrize('args, message', [
-    (['--vary', 'M=1:6', '--objective', 'fastest'], "unknown objective 'fastest'"),
-    (['--vary', 'M=6:1'], 'LO must be below HI'),
-    (['--vary', 'k_b=1:6'], "'k_b' cannot be searched"),
-    (['--vary', 'k=-1:2'], "field 'k'"),
-    (['--vary', 'M=1'], 'NAME=LO:HI'),
-    (['--vary', 'M=1:2', '--vary', 'M=2:3'], 'named twice'),
-    (['--vary', 'M=1:2', '--objective', 'turning_radius_m=-1'], 'finite and > 0'),
-    (['--vary', 'M=1:2', '--objective', 'wobble=1'], 'a target names one of'),
-    (['--vary', 'M=1:2', '--calibration', '/nonexistent.yaml'], 'calibration file'),
-    (['--vary', 'M=1:2', '--evaluations', '0'], 'at least 1'),
-])
+@pytest.mark.parametrize(
+    'args, message',
+    [
+        (['--vary', 'M=1:6', '--objective', 'fastest'], "unknown objective 'fastest'"),
+        (['--vary', 'M=6:1'], 'LO must be below HI'),
+        (['--vary', 'k_b=1:6'], "'k_b' cannot be searched"),
+        (['--vary', 'k=-1:2'], "field 'k'"),
+        (['--vary', 'M=1'], 'NAME=LO:HI'),
+        (['--vary', 'M=1:2', '--vary', 'M=2:3'], 'named twice'),
+        (['--vary', 'M=1:2', '--objective', 'turning_radius_m=-1'], 'finite and > 0'),
+        (['--vary', 'M=1:2', '--objective', 'wobble=1'], 'a target names one of'),
+        (['--vary', 'M=1:2', '--calibration', '/nonexistent.yaml'], 'calibration file'),
+        (['--vary', 'M=1:2', '--evaluations', '0'], 'at least 1'),
+    ],
+)
 def test_bad_input_is_refused_before_any_work(tmp_path, capsys, args, message):
     out = tmp_path / 'o'
     assert main(['optimize', '--gait', 'cruising_straight', *args, '-o', str(out)]) == 2
@@ -118,8 +192,9 @@ def test_the_objective_scores_by_hand():
     assert target.score({'turning_radius_m': None}) is None  # a straight swim: no radius
 
 
-def test_candidates_that_go_non_finite_are_listed_with_their_gait_and_reason(tmp_path,
-                                                                           monkeypatch):
+def test_candidates_that_go_non_finite_are_listed_with_their_gait_and_reason(
+    tmp_path, monkeypatch
+):
     from fish_dynamics_sim import cluster
     from fish_msgs_py.robot import load_robot
 
@@ -135,8 +210,9 @@ def test_candidates_that_go_non_finite_are_listed_with_their_gait_and_reason(tmp
 
     monkeypatch.setattr(cluster, 'Simulator', Diverging)
     out = tmp_path / 'd'
-    assert main(['optimize', *CRUISE, '--evaluations', '40', '--duration', '4',
-                 '-o', str(out)]) == 0
+    assert (
+        main(['optimize', *CRUISE, '--evaluations', '40', '--duration', '4', '-o', str(out)]) == 0
+    )
     report = json.loads((out / 'optimize.json').read_text())
     runs = report['failed_runs']
     assert runs['count'] == report['non_finite'] > 0

@@ -62,9 +62,11 @@ def fake_node(tmp_path, monkeypatch):
     started = []
 
     def start(ignore_sigint):
-        proc = start_module('fake_node_with_child',
-                            [GRANDCHILD.format(ignore_sigint=ignore_sigint)],
-                            stdout=subprocess.PIPE)
+        proc = start_module(
+            'fake_node_with_child',
+            [GRANDCHILD.format(ignore_sigint=ignore_sigint)],
+            stdout=subprocess.PIPE,
+        )
         started.append(proc)
         grandchild = int(proc.stdout.readline())
         return proc, grandchild

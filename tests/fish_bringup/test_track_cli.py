@@ -25,8 +25,9 @@ def truth(t):
 
 
 def stamp(t):
-    return TS.types['builtin_interfaces/msg/Time'](sec=int(t), nanosec=int(round(
-        (t - int(t)) * 1e9)))
+    return TS.types['builtin_interfaces/msg/Time'](
+        sec=int(t), nanosec=int(round((t - int(t)) * 1e9))
+    )
 
 
 def header(t, frame):
@@ -40,30 +41,46 @@ def write_bag(path, duration=6.0, storage=StoragePlugin.MCAP, frequency=1.0):
         img = w.add_connection('/camera/image_raw', 'sensor_msgs/msg/Image', typestore=TS)
         odom = w.add_connection('/fish/odom', 'nav_msgs/msg/Odometry', typestore=TS)
         gait = w.add_connection('/fish/gait', 'std_msgs/msg/String', typestore=TS)
-        w.write(gait, 0, TS.serialize_cdr(T['std_msgs/msg/String'](
-            data=f'{{frequency: {frequency}, B: 0.0}}'), 'std_msgs/msg/String'))
+        w.write(
+            gait,
+            0,
+            TS.serialize_cdr(
+                T['std_msgs/msg/String'](data=f'{{frequency: {frequency}, B: 0.0}}'),
+                'std_msgs/msg/String',
+            ),
+        )
         for i in range(int(duration * RATE)):
             t = i / RATE
             x, y, yaw = truth(t)
             frame = cam.render(x, y, yaw)
             msg = T['sensor_msgs/msg/Image'](
-                header=header(t, 'camera'), height=480, width=640, encoding='rgb8',
-                is_bigendian=0, step=640 * 3, data=np.frombuffer(frame.tobytes(), np.uint8))
+                header=header(t, 'camera'),
+                height=480,
+                width=640,
+                encoding='rgb8',
+                is_bigendian=0,
+                step=640 * 3,
+                data=np.frombuffer(frame.tobytes(), np.uint8),
+            )
             w.write(img, int(t * 1e9) + 1, TS.serialize_cdr(msg, 'sensor_msgs/msg/Image'))
             pose = T['geometry_msgs/msg/Pose'](
                 position=T['geometry_msgs/msg/Point'](x=x, y=y, z=0.0),
-                orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0,
-                                                              z=math.sin(yaw / 2),
-                                                              w=math.cos(yaw / 2)))
+                orientation=T['geometry_msgs/msg/Quaternion'](
+                    x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)
+                ),
+            )
             o = T['nav_msgs/msg/Odometry'](
-                header=header(t, 'tank'), child_frame_id='fish_head',
-                pose=T['geometry_msgs/msg/PoseWithCovariance'](pose=pose,
-                                                               covariance=np.zeros(36)),
+                header=header(t, 'tank'),
+                child_frame_id='fish_head',
+                pose=T['geometry_msgs/msg/PoseWithCovariance'](pose=pose, covariance=np.zeros(36)),
                 twist=T['geometry_msgs/msg/TwistWithCovariance'](
                     twist=T['geometry_msgs/msg/Twist'](
                         linear=T['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0),
-                        angular=T['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0)),
-                    covariance=np.zeros(36)))
+                        angular=T['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0),
+                    ),
+                    covariance=np.zeros(36),
+                ),
+            )
             w.write(odom, int(t * 1e9) + 2, TS.serialize_cdr(o, 'nav_msgs/msg/Odometry'))
     return path
 
@@ -100,8 +117,12 @@ def test_fish_analyze_takes_the_gait_period_from_the_bag_and_a_csv_too(tmp_path,
     assert 'period 2 s, 3 cycles' in text and 'radius' in text
     csv_path = tmp_path / 'track.csv'
     assert main(['track', str(bag), '--output', str(csv_path)]) == 0
-    assert main(['analyze', str(csv_path), '--period', '2', '--output',
-                 str(tmp_path / 'b'), '--json']) == 0
+    assert (
+        main(
+            ['analyze', str(csv_path), '--period', '2', '--output', str(tmp_path / 'b'), '--json']
+        )
+        == 0
+    )
     overall = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert overall['turning_radius_m'] == pytest.approx(R, rel=0.01)
 
@@ -149,12 +170,13 @@ def write_pose_part(path, topics, t0=0.0):
             for i in range(n):
                 t = t0 + i
                 msg = T['geometry_msgs/msg/PoseStamped'](
-                    header=header(t, 'tank'), pose=T['geometry_msgs/msg/Pose'](
+                    header=header(t, 'tank'),
+                    pose=T['geometry_msgs/msg/Pose'](
                         position=T['geometry_msgs/msg/Point'](x=t, y=1.0, z=0.0),
-                        orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0,
-                                                                      w=1.0)))
-                w.write(conn, int(t * 1e9), TS.serialize_cdr(
-                    msg, 'geometry_msgs/msg/PoseStamped'))
+                        orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0),
+                    ),
+                )
+                w.write(conn, int(t * 1e9), TS.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'))
 
 
 def test_topic_counts_of_a_split_bag_are_summed_over_every_part(tmp_path):

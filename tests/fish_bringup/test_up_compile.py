@@ -67,8 +67,10 @@ def test_wait_ready_waits_out_a_compile_longer_than_its_timeout_and_says_so():
     assert took is not None and took >= 90.0
     progress = [line for line in lines if line.startswith('[fish up] not ready yet')]
     assert len(progress) >= (90.0 - 3.0) // PROGRESS_EVERY_S - 1
-    assert all('/fish/sim missing' in line and 'sim has compiled its numba kernels for' in line
-               for line in progress)
+    assert all(
+        '/fish/sim missing' in line and 'sim has compiled its numba kernels for' in line
+        for line in progress
+    )
 
 
 def test_wait_ready_ends_on_stop_while_the_sim_compiles():

@@ -52,18 +52,27 @@ def test_nodes_keeps_the_named_nodes_and_names_the_others():
     result = plan('--nodes', 'tracker, cpg')
     assert [s.name for s in result.specs] == ['cpg', 'tracker']
     assert result.elsewhere == ['pilot', 'sim']
-    with pytest.raises(SystemConfigError, match=r"--nodes names \['camera'\], not in this system "
-                                           r'\(cpg, tracker, pilot, sim\)'):
+    with pytest.raises(
+        SystemConfigError,
+        match=r"--nodes names \['camera'\], not in this system "
+        r'\(cpg, tracker, pilot, sim\)',
+    ):
         plan('--nodes', 'cpg,camera')
 
 
 def test_set_gives_one_node_a_parameter():
     result = plan('--set', 'sim.camera_rate=0.0', '--set', 'cpg.frequency=2')
-    assert args_of(result) == {'cpg': ['-p', 'frequency:=2'], 'tracker': [], 'pilot': [],
-                               'sim': ['-p', 'camera_rate:=0.0']}
+    assert args_of(result) == {
+        'cpg': ['-p', 'frequency:=2'],
+        'tracker': [],
+        'pilot': [],
+        'sim': ['-p', 'camera_rate:=0.0'],
+    }
     for bad in ('sim=1', 'camera.rate=1', 'sim.rate'):
-        with pytest.raises(SystemConfigError, match='--set takes NODE.PARAM=VALUE for a node of '
-                                               f"this system, received '{bad}'"):
+        with pytest.raises(
+            SystemConfigError,
+            match=f"--set takes NODE.PARAM=VALUE for a node of this system, received '{bad}'",
+        ):
             plan('--set', bad)
 
 
@@ -154,16 +163,27 @@ class FakeOrchestrator:
 
 
 def run_args(**options):
-    return SimpleNamespace(**{'ready_timeout': 30.0, 'duration': None, 'backend': 'sim',
-                              'robot': None, 'network': False, 'record': None, **options})
+    return SimpleNamespace(
+        **{
+            'ready_timeout': 30.0,
+            'duration': None,
+            'backend': 'sim',
+            'robot': None,
+            'network': False,
+            'record': None,
+            **options,
+        }
+    )
 
 
 def test_supervise_runs_until_the_orchestrator_gives_up_then_stops_everything():
     orch = FakeOrchestrator(gives_up_after=3)
     code = supervise(orch, plan(), run_args(), threading.Event())
     assert code == EXIT_GAVE_UP and orch.rounds == 3
-    assert orch.lines[0].startswith('[fish up] starting cpg, tracker, pilot, sim (sim backend) '
-                                    'in /fish, robot prototype, ROS_DOMAIN_ID=0, this host only')
+    assert orch.lines[0].startswith(
+        '[fish up] starting cpg, tracker, pilot, sim (sim backend) '
+        'in /fish, robot prototype, ROS_DOMAIN_ID=0, this host only'
+    )
     assert orch.lines[1] == 'started'
     assert orch.lines[2] == '[fish up] ready in 0.5 s: cpg (pid 42); Ctrl-C stops'
     assert orch.lines[-2:] == ['[fish up] stopping', '[fish up] stopped: cpg exit 0']
@@ -178,6 +198,8 @@ def test_supervise_stops_after_the_duration_with_status_0():
 def test_supervise_says_what_is_missing_when_not_ready():
     orch = FakeOrchestrator(ready_after=None)
     assert supervise(orch, plan(), run_args(ready_timeout=2.0), threading.Event()) == (
-        EXIT_NOT_READY)
+        EXIT_NOT_READY
+    )
     assert '[fish up] ERROR: not ready after 2 s; missing /fish/sim (see the logs above)' in (
-        orch.lines)
+        orch.lines
+    )

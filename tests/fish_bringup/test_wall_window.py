@@ -31,8 +31,11 @@ def simulate(out, *args):
     code = main(['simulate', *CRUISE, *args, '-o', str(out)])
     metrics = json.loads((out / 'metrics.json').read_text())
     with open(out / 'trajectory.csv') as f:
-        rows = {k: np.array([float(r[k]) for r in rows]) for rows in [list(csv.DictReader(f))]
-                for k in rows[0]}
+        rows = {
+            k: np.array([float(r[k]) for r in rows])
+            for rows in [list(csv.DictReader(f))]
+            for k in rows[0]
+        }
     return code, metrics, rows
 
 
@@ -40,8 +43,10 @@ def simulate(out, *args):
 def runs(tmp_path_factory):
     """The 16 s swim in the tank and in open water."""
     base = tmp_path_factory.mktemp('runs')
-    return {'tank': simulate(base / 'tank', '--duration', '16'),
-            'open': simulate(base / 'open', '--duration', '16', '--set', 'walls=0')}
+    return {
+        'tank': simulate(base / 'tank', '--duration', '16'),
+        'open': simulate(base / 'open', '--duration', '16', '--set', 'walls=0'),
+    }
 
 
 def speed_over(rows, t0, t1):
@@ -75,16 +80,21 @@ def test_the_straight_swim_in_the_tank_is_measured_straight_before_the_wall(runs
     assert m['window_s'] == [window['start_s'], window['end_s']]
     # the open water's speed measured by hand over the same seconds
     assert m['mean_speed_m_s'] == pytest.approx(
-        speed_over(open_rows, window['start_s'], window['end_s']), rel=0.02)
+        speed_over(open_rows, window['start_s'], window['end_s']), rel=0.02
+    )
 
 
 def test_an_open_water_run_keeps_the_last_half_and_its_numbers(runs):
     code, m, rows = runs['open']
     assert code == 0 and m['wall_contacts'] == 0
     assert m['metrics_window'] == {
-        'start_s': 8.0, 'end_s': 16.0, 'cycles': 8, 'first_wall_contact_s': None,
+        'start_s': 8.0,
+        'end_s': 16.0,
+        'cycles': 8,
+        'first_wall_contact_s': None,
         'reason': 'no wall contact: metrics over 8.0-16.0 s (8 cycles), the whole cycles of '
-                  'the last half of the run'}
+        'the last half of the run',
+    }
     assert m['window_s'] == [8.0, 16.0] and m['cycles'] == 8
     assert m['mean_speed_m_s'] == pytest.approx(speed_over(rows, 8.0, 16.0), rel=1e-6)
 
@@ -93,24 +103,34 @@ def test_the_text_line_says_which_window_and_why(tmp_path, capsys):
     assert main(['simulate', *CRUISE, '--duration', '16', '-o', str(tmp_path / 't')]) == 0
     text = capsys.readouterr().out
     assert 'turning radius straight, over 3 cycles' in text
-    assert 'the fish touched a wall at 11.' in text and ': metrics over 8.0-11.0 s (3 cycles)' \
-        in text
+    assert (
+        'the fish touched a wall at 11.' in text and ': metrics over 8.0-11.0 s (3 cycles)' in text
+    )
 
 
-def test_a_run_with_no_cycle_before_the_wall_keeps_its_keys_null_with_the_reason(tmp_path,
-                                                                                    capsys):
+def test_a_run_with_no_cycle_before_the_wall_keeps_its_keys_null_with_the_reason(tmp_path, capsys):
     # 30 s: the last half starts at 15 s, after the contact
-    assert main(['simulate', *CRUISE, '--duration', '30', '--json', '-o',
-                 str(tmp_path / 'j')]) == 0
+    assert (
+        main(['simulate', *CRUISE, '--duration', '30', '--json', '-o', str(tmp_path / 'j')]) == 0
+    )
     m = json.loads(capsys.readouterr().out)
-    for key in ('mean_speed_m_s', 'mean_yaw_rate_deg_s', 'turning_radius_m',
-                'mean_forward_speed_m_s', 'tail_beat_amplitude_m', 'cost_of_transport'):
+    for key in (
+        'mean_speed_m_s',
+        'mean_yaw_rate_deg_s',
+        'turning_radius_m',
+        'mean_forward_speed_m_s',
+        'tail_beat_amplitude_m',
+        'cost_of_transport',
+    ):
         assert key in m and m[key] is None, key
     assert m['duration_s'] == 30 and m['wall_time_s'] > 0 and m['cycles'] == 0
     window = m['metrics_window']
     assert window['start_s'] is None and window['end_s'] is None and window['cycles'] == 0
-    assert 'before the metrics window of the last half of the run starts at 15.0 s' in \
-        window['reason'] and 'no metrics' in window['reason']
+    assert (
+        'before the metrics window of the last half of the run starts at 15.0 s'
+        in window['reason']
+        and 'no metrics' in window['reason']
+    )
     assert main(['simulate', *CRUISE, '--duration', '30', '-o', str(tmp_path / 't')]) == 0
     text = capsys.readouterr().out
     assert 'no metrics' in text and 'mean speed' not in text
@@ -118,15 +138,31 @@ def test_a_run_with_no_cycle_before_the_wall_keeps_its_keys_null_with_the_reason
 
 
 def test_every_sweep_row_says_its_window_and_contact(tmp_path, capsys):
-    assert main(['sweep', *CRUISE, '--vary', 'frequency=0.5:1.5:3', '--duration', '16',
-                 '-o', str(tmp_path / 's')]) == 0
+    assert (
+        main(
+            [
+                'sweep',
+                *CRUISE,
+                '--vary',
+                'frequency=0.5:1.5:3',
+                '--duration',
+                '16',
+                '-o',
+                str(tmp_path / 's'),
+            ]
+        )
+        == 0
+    )
     assert '2 of 3 fish touched a wall' in capsys.readouterr().out
     with open(tmp_path / 's' / 'sweep.csv') as f:
         rows = list(csv.DictReader(f))
     assert [float(r['frequency']) for r in rows] == [0.5, 1.0, 1.5]
     slow, cruise, fast = rows
-    assert slow['first_wall_contact_s'] == '' and slow['metrics_window'].startswith(
-        'no wall contact') and float(slow['window_end_s']) == 16
+    assert (
+        slow['first_wall_contact_s'] == ''
+        and slow['metrics_window'].startswith('no wall contact')
+        and float(slow['window_end_s']) == 16
+    )
     assert 8 < float(cruise['first_wall_contact_s']) < 12
     assert float(cruise['window_end_s']) <= float(cruise['first_wall_contact_s'])
     assert cruise['turning_radius_m'] == '' and abs(float(cruise['mean_yaw_rate_deg_s'])) < 0.5
@@ -139,13 +175,23 @@ def test_every_sweep_row_says_its_window_and_contact(tmp_path, capsys):
 OPTIMIZE = ['optimize', *CRUISE, '--vary', 'M=1:6', '--vary', 'k=1:6']
 
 
-def test_optimize_without_a_candidate_giving_the_metric_fails_and_counts_them(tmp_path,
-                                                                             capsys):
+def test_optimize_without_a_candidate_giving_the_metric_fails_and_counts_them(tmp_path, capsys):
     out = tmp_path / 'x'
     with warnings.catch_warnings():
         warnings.simplefilter('error')  # no empty-legend warning from the figure
-        code = main([*OPTIMIZE, '--objective', 'turning_radius', '--evaluations', '8',
-                     '--duration', '2', '-o', str(out)])
+        code = main(
+            [
+                *OPTIMIZE,
+                '--objective',
+                'turning_radius',
+                '--evaluations',
+                '8',
+                '--duration',
+                '2',
+                '-o',
+                str(out),
+            ]
+        )
     err = capsys.readouterr().err
     assert code == 1
     assert 'no candidate gave turning_radius_m' in err and 'no best_gait.yaml' in err
@@ -163,8 +209,23 @@ def test_optimize_without_a_candidate_giving_the_metric_fails_and_counts_them(tm
 def test_optimize_does_not_score_a_swim_that_touched_a_wall(tmp_path, capsys):
     # walls on, in a tank 2 m long: the fish starts 1 m from the far wall
     out = tmp_path / 'w'
-    code = main([*OPTIMIZE, '--objective', 'speed', '--evaluations', '8', '--duration', '12',
-                 '--set', 'walls=1', '--set', 'tank_length=2.0', '-o', str(out)])
+    code = main(
+        [
+            *OPTIMIZE,
+            '--objective',
+            'speed',
+            '--evaluations',
+            '8',
+            '--duration',
+            '12',
+            '--set',
+            'walls=1',
+            '--set',
+            'tank_length=2.0',
+            '-o',
+            str(out),
+        ]
+    )
     report = json.loads((out / 'optimize.json').read_text())
     touched = [h for h in report['history'] if h.get('reason', '').startswith('touched a wall')]
     assert touched and not any(h['feasible'] for h in touched)
@@ -178,17 +239,16 @@ def test_optimize_does_not_score_a_swim_that_touched_a_wall(tmp_path, capsys):
 
 def test_fit_does_not_score_a_simulated_swim_that_touched_a_wall():
     gait = PRESETS['cruising_straight']
-    case = F.Case('tank', {'mean_speed_m_s': 0.13}, gait=gait, duration=16.0,
-                  period=gait.period)
+    case = F.Case('tank', {'mean_speed_m_s': 0.13}, gait=gait, duration=16.0, period=gait.period)
     c_d = F.model_value(build_model({}), 'C_D')  # the model's own
     ev = F.Evaluator([case], ['C_D'], settings={'walls': 1.0})
-    (got,), = ev.metrics([[c_d]])
+    ((got,),) = ev.metrics([[c_d]])
     assert got is None
     assert np.all(F.residuals([case], [got]) == F.INFEASIBLE)
-    (_, label, why), = ev.infeasible
+    ((_, label, why),) = ev.infeasible
     assert label == 'tank' and why.startswith('touched a wall at 11.')
     open_water = F.Evaluator([case], ['C_D'])  # the fit's default: open water
-    (free,), = open_water.metrics([[c_d]])
+    ((free,),) = open_water.metrics([[c_d]])
     assert free['mean_speed_m_s'] == pytest.approx(0.135, rel=0.05) and not open_water.infeasible
 
 
@@ -197,11 +257,12 @@ def test_fit_scores_a_swim_whose_wall_contact_comes_after_the_window_compared(en
     # a measured swim cut at its own contact (end_s) against its simulated twin in the tank:
     # the twin touches at about 11.4 s, after a window ending at 11 s but inside one to 12 s
     gait = PRESETS['cruising_straight']
-    case = F.Case('tank', {'mean_speed_m_s': 0.13}, gait=gait, duration=16.0,
-                  period=gait.period, end_s=end_s)
+    case = F.Case(
+        'tank', {'mean_speed_m_s': 0.13}, gait=gait, duration=16.0, period=gait.period, end_s=end_s
+    )
     c_d = F.model_value(build_model({}), 'C_D')
     ev = F.Evaluator([case], ['C_D'], settings={'walls': 1.0})
-    (got,), = ev.metrics([[c_d]])
+    ((got,),) = ev.metrics([[c_d]])
     if scored:
         assert got is not None and not ev.infeasible
         assert got['mean_speed_m_s'] == pytest.approx(0.135, rel=0.05)
@@ -213,8 +274,23 @@ def test_fit_fails_when_no_measured_swim_can_be_compared_at_the_end(tmp_path, ca
     table = tmp_path / 'runs.csv'
     table.write_text('gait,frequency,mean_speed_m_s,duration_s\ncruising_straight,1.0,0.13,16\n')
     out = tmp_path / 'f'
-    assert main(['fit', str(table), '--free', 'C_D', '--set', 'walls=1', '--evaluations', '4',
-                 '-o', str(out)]) == 1
+    assert (
+        main(
+            [
+                'fit',
+                str(table),
+                '--free',
+                'C_D',
+                '--set',
+                'walls=1',
+                '--evaluations',
+                '4',
+                '-o',
+                str(out),
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err
     assert 'no measured swim could be compared' in err and 'touched a wall at 11.' in err
     assert not (out / 'model.yaml').exists()
@@ -232,8 +308,19 @@ def write_track(rows, path, every=4):
         w = csv.writer(f)
         w.writerow(['t', 'found', 'x', 'y', 'yaw', 'vx', 'vy', 'yaw_rate', 'confidence'])
         for i in range(0, rows['t_s'].size, every):
-            w.writerow([rows['t_s'][i], 1, rows['head_x_m'][i], rows['head_y_m'][i],
-                        rows['heading_rad'][i], 0, 0, 0, 1])
+            w.writerow(
+                [
+                    rows['t_s'][i],
+                    1,
+                    rows['head_x_m'][i],
+                    rows['head_y_m'][i],
+                    rows['heading_rad'][i],
+                    0,
+                    0,
+                    0,
+                    1,
+                ]
+            )
     return path
 
 
@@ -241,7 +328,7 @@ def test_fit_measures_a_tracked_swim_before_it_touched_the_wall(runs, tmp_path):
     _, _, rows = runs['tank']
     _, _, open_rows = runs['open']
     track = write_track(rows, tmp_path / 'tank.csv')
-    (case,), = [load_measurements([f'{track}=cruising_straight'], ROBOT)]
+    ((case,),) = [load_measurements([f'{track}=cruising_straight'], ROBOT)]
     assert 8.0 < case.end_s < reached_wall_s(rows)
     # the head's speed over the cycles before the wall: the open water's, by hand
     at = np.arange(8.0, case.end_s + 1e-9, 1.0)
@@ -254,8 +341,9 @@ def test_fit_measures_a_tracked_swim_before_it_touched_the_wall(runs, tmp_path):
 def test_fit_refuses_a_tracked_swim_with_no_cycle_before_the_wall(runs, tmp_path):
     _, _, rows = runs['tank']
     keep = rows['t_s'] >= 6.0  # a track from 6 s to 16 s: its last half starts at 11 s
-    track = write_track({k: v[keep] - (6.0 if k == 't_s' else 0.0) for k, v in rows.items()},
-                        tmp_path / 'late.csv')
+    track = write_track(
+        {k: v[keep] - (6.0 if k == 't_s' else 0.0) for k, v in rows.items()}, tmp_path / 'late.csv'
+    )
     with pytest.raises(F.FitError, match='touched a wall at 5.*cannot be fitted on'):
         load_measurements([f'{track}=cruising_straight'], ROBOT)
 
@@ -274,22 +362,44 @@ def test_analyze_of_a_tracked_run_says_it_touched_the_wall(runs, tmp_path, capsy
     assert window['end_s'] == result['cycles'][-1]['t1'] and window['start_s'] == 0.0
 
 
-def test_analyze_of_a_free_track_is_unchanged_and_of_a_late_one_has_no_metrics(runs,
-                                                                              tmp_path,
-                                                                              capsys):
+def test_analyze_of_a_free_track_is_unchanged_and_of_a_late_one_has_no_metrics(
+    runs, tmp_path, capsys
+):
     _, _, rows = runs['tank']
     early = {k: v[rows['t_s'] <= 8.0] for k, v in rows.items()}
-    assert main(['analyze', str(write_track(early, tmp_path / 'e.csv')), '--json', '-o',
-                 str(tmp_path / 'e')]) == 0
+    assert (
+        main(
+            [
+                'analyze',
+                str(write_track(early, tmp_path / 'e.csv')),
+                '--json',
+                '-o',
+                str(tmp_path / 'e'),
+            ]
+        )
+        == 0
+    )
     overall = json.loads(capsys.readouterr().out)
     assert overall['metrics_window']['first_wall_contact_s'] is None
     assert overall['cycles'] == 8 and overall['window_s'] == [0.0, 8.0]
-    by_hand = np.hypot(np.diff(np.interp(np.arange(9.0), early['t_s'], early['head_x_m'])),
-                       np.diff(np.interp(np.arange(9.0), early['t_s'], early['head_y_m'])))
+    by_hand = np.hypot(
+        np.diff(np.interp(np.arange(9.0), early['t_s'], early['head_x_m'])),
+        np.diff(np.interp(np.arange(9.0), early['t_s'], early['head_y_m'])),
+    )
     assert overall['mean_speed_m_s'] == pytest.approx(float(by_hand.sum()) / 8.0, rel=1e-6)
     late = {k: v[rows['t_s'] >= 10.5] for k, v in rows.items()}
-    assert main(['analyze', str(write_track(late, tmp_path / 'l.csv')), '--json', '-o',
-                 str(tmp_path / 'l')]) == 0
+    assert (
+        main(
+            [
+                'analyze',
+                str(write_track(late, tmp_path / 'l.csv')),
+                '--json',
+                '-o',
+                str(tmp_path / 'l'),
+            ]
+        )
+        == 0
+    )
     overall = json.loads(capsys.readouterr().out)
     assert overall['mean_speed_m_s'] is None and overall['turning_radius_m'] is None
     assert 'before a whole cycle' in overall['metrics_window']['reason']

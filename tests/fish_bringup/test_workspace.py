@@ -18,21 +18,30 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 ROS = REPO / 'ros'
-PACKAGES = ['fish_msgs_py', 'fish_cpg', 'fish_dynamics_sim', 'fish_servo_driver',
-            'fish_tracker', 'fish_pilot', 'fish_bringup']
+PACKAGES = [
+    'fish_msgs_py',
+    'fish_cpg',
+    'fish_dynamics_sim',
+    'fish_servo_driver',
+    'fish_tracker',
+    'fish_pilot',
+    'fish_bringup',
+]
 PYPROJECT = (REPO / 'pyproject.toml').read_text()
 VERSION = re.search(r"^version = '([^']+)'", PYPROJECT, re.M).group(1)
 LICENSE = re.search(r"^license = '([^']+)'", PYPROJECT, re.M).group(1)
 #: executable -> its package: the console scripts of the pip install (pyproject.toml's)
-EXECUTABLES = {ep.name: ep.value.split('.')[0]
-               for ep in importlib.metadata.distribution('robofish').entry_points
-               if ep.group == 'console_scripts'}
+EXECUTABLES = {
+    ep.name: ep.value.split('.')[0]
+    for ep in importlib.metadata.distribution('robofish').entry_points
+    if ep.group == 'console_scripts'
+}
 #: Python modules the code imports that a package.xml does not name (and why)
 UNDECLARED = {
     'cv2': 'optional: only for video files and camera devices (README)',
     'cma': 'no rosdep key: pip-only, named in the README and checked by setup.py',
     'distributed': 'optional: --scheduler/--workers of sweep, fit and optimize (the dask '
-                   'extra); without it they run in-process, and --scheduler says what to install',
+    'extra); without it they run in-process, and --scheduler says what to install',
     'dask': 'optional, as distributed',
     'foxglove': 'foxglove-sdk has no rosdep key: pip-only, checked by setup.py (README)',
 }
@@ -43,7 +52,8 @@ import robofish_ament  # noqa: E402
 
 def test_every_ros_package_of_the_suite_has_a_directory_under_ros():
     assert sorted(p.name for p in ROS.iterdir() if (p / 'package.xml').exists()) == sorted(
-        PACKAGES)
+        PACKAGES
+    )
     src = sorted(p.name for p in (REPO / 'src').iterdir() if (p / '__init__.py').exists())
     assert src == sorted(PACKAGES), 'a new package in src/ needs its ros/<package>/ too'
 
@@ -83,8 +93,10 @@ def _imported_modules(package):
 
 @pytest.mark.parametrize('package', PACKAGES)
 def test_each_package_xml_declares_every_module_its_code_imports(package):
-    declared = {robofish_ament.ROSDEP_MODULES.get(key, key)
-                for key in robofish_ament.exec_depends(ROS / package / 'package.xml')}
+    declared = {
+        robofish_ament.ROSDEP_MODULES.get(key, key)
+        for key in robofish_ament.exec_depends(ROS / package / 'package.xml')
+    }
     undeclared = _imported_modules(package) - declared - set(UNDECLARED)
     assert not undeclared, f'{package}/package.xml lacks an exec_depend for {undeclared}'
 
@@ -94,7 +106,8 @@ def test_a_missing_dependency_is_named_with_its_rosdep_key_and_how_to_install_it
         return None if module in ('numpy', 'cma') else importlib.util.find_spec(module)
 
     missing = robofish_ament.missing_dependencies(
-        ROS / 'fish_dynamics_sim' / 'package.xml', ['cma'], find_spec=without_numpy_and_cma)
+        ROS / 'fish_dynamics_sim' / 'package.xml', ['cma'], find_spec=without_numpy_and_cma
+    )
     assert missing == [('python3-numpy', 'numpy'), ('cma (pip)', 'cma')]
     text = robofish_ament.missing_message('fish_dynamics_sim', missing, '/venv/bin/python')
     assert 'fish_dynamics_sim: /venv/bin/python cannot import' in text
@@ -107,8 +120,9 @@ def test_a_missing_sibling_package_is_named_too():
     def without_fish_msgs_py(module):
         return None if module == 'fish_msgs_py' else importlib.util.find_spec(module)
 
-    missing = robofish_ament.missing_dependencies(ROS / 'fish_cpg' / 'package.xml',
-                                                  find_spec=without_fish_msgs_py)
+    missing = robofish_ament.missing_dependencies(
+        ROS / 'fish_cpg' / 'package.xml', find_spec=without_fish_msgs_py
+    )
     assert missing == [('fish_msgs_py', 'fish_msgs_py')]
 
 
@@ -126,11 +140,15 @@ def test_a_sibling_seen_only_as_a_directory_on_sys_path_is_missing(tmp_path, mon
     (tmp_path / 'lib' / 'fish_ghost_namespace' / 'part').mkdir(parents=True)  # as rosbags
     manifest = tmp_path / 'package.xml'
     manifest.write_text(
-        (ROS / 'fish_bringup' / 'package.xml').read_text().replace(
+        (ROS / 'fish_bringup' / 'package.xml')
+        .read_text()
+        .replace(
             '<exec_depend>fish_pilot</exec_depend>',
             '<exec_depend>fish_pilot</exec_depend>\n  <exec_depend>fish_ghost_sibling'
             '</exec_depend>\n  <exec_depend>fish_ghost_built</exec_depend>\n'
-            '  <exec_depend>fish_ghost_namespace</exec_depend>'))
+            '  <exec_depend>fish_ghost_namespace</exec_depend>',
+        )
+    )
     monkeypatch.syspath_prepend(str(tmp_path / 'lib'))
     monkeypatch.syspath_prepend(str(built))
     monkeypatch.syspath_prepend(str(ros_like))
@@ -138,8 +156,9 @@ def test_a_sibling_seen_only_as_a_directory_on_sys_path_is_missing(tmp_path, mon
     assert importlib.util.find_spec('fish_ghost_sibling') is not None  # what fooled it
     missing = robofish_ament.missing_dependencies(manifest)  # the real find_spec
     assert ('fish_ghost_sibling', 'fish_ghost_sibling') in missing
-    assert all(module not in ('fish_ghost_built', 'fish_ghost_namespace')
-               for _, module in missing), missing
+    assert all(
+        module not in ('fish_ghost_built', 'fish_ghost_namespace') for _, module in missing
+    ), missing
 
 
 def test_the_foxglove_sdk_is_named_by_its_distribution_on_pypi():
@@ -147,8 +166,10 @@ def test_the_foxglove_sdk_is_named_by_its_distribution_on_pypi():
         return None if module == 'foxglove' else importlib.util.find_spec(module)
 
     missing = robofish_ament.missing_dependencies(
-        ROS / 'fish_bringup' / 'package.xml', {'foxglove': 'foxglove-sdk'},
-        find_spec=without_foxglove)
+        ROS / 'fish_bringup' / 'package.xml',
+        {'foxglove': 'foxglove-sdk'},
+        find_spec=without_foxglove,
+    )
     assert missing == [('foxglove-sdk (pip)', 'foxglove')]
     text = robofish_ament.missing_message('fish_bringup', missing, '/venv/bin/python')
     assert 'pip install foxglove-sdk (no rosdep key)' in text
@@ -177,20 +198,37 @@ def test_a_workspace_build_with_a_missing_dependency_says_which(tmp_path):
     os.symlink(ROS / 'fish_cpg' / 'resource', src / 'fish_cpg' / 'resource')
     os.symlink(REPO / 'src' / 'fish_cpg', src / 'fish_cpg' / 'fish_cpg')
     manifest = (ROS / 'fish_cpg' / 'package.xml').read_text()
-    (src / 'fish_cpg' / 'package.xml').write_text(manifest.replace(
-        '<exec_depend>rclpy</exec_depend>',
-        '<exec_depend>rclpy</exec_depend>\n  <exec_depend>fish_ghost</exec_depend>'))
-    env = {k: v for k, v in os.environ.items() if k not in ('AMENT_PREFIX_PATH',
-                                                             'COLCON_PREFIX_PATH')}
+    (src / 'fish_cpg' / 'package.xml').write_text(
+        manifest.replace(
+            '<exec_depend>rclpy</exec_depend>',
+            '<exec_depend>rclpy</exec_depend>\n  <exec_depend>fish_ghost</exec_depend>',
+        )
+    )
+    env = {
+        k: v for k, v in os.environ.items() if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH')
+    }
     env['COLCON_HOME'] = str(tmp_path / 'colcon_home')
-    out = subprocess.run([str(Path(sys.executable).parent / 'colcon'), '--log-base', 'log',
-                          'build', '--base-paths', 'src'], cwd=tmp_path, env=env,
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         timeout=300)
+    out = subprocess.run(
+        [
+            str(Path(sys.executable).parent / 'colcon'),
+            '--log-base',
+            'log',
+            'build',
+            '--base-paths',
+            'src',
+        ],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stdout  # colcon itself does not check exec_depends
     assert '--- stderr: fish_cpg' in out.stdout
     assert f'WARNING: fish_cpg: {sys.executable} cannot import its dependencies fish_ghost' in (
-        out.stdout), out.stdout
+        out.stdout
+    ), out.stdout
 
 
 @pytest.mark.parametrize('package', PACKAGES)
@@ -198,7 +236,8 @@ def test_the_install_holds_marker_manifest_and_executables(colcon_workspace, pac
     prefix = colcon_workspace.install / package
     assert (prefix / 'share/ament_index/resource_index/packages' / package).is_file()
     assert (prefix / 'share' / package / 'package.xml').read_bytes() == (
-        ROS / package / 'package.xml').read_bytes()
+        ROS / package / 'package.xml'
+    ).read_bytes()
     lib = prefix / 'lib' / package
     wanted = sorted(name for name, pkg in EXECUTABLES.items() if pkg == package)
     installed = sorted(p.name for p in lib.iterdir()) if lib.exists() else []
@@ -211,43 +250,55 @@ def test_the_config_and_data_files_are_installed_under_share(colcon_workspace):
     for package, subdir in (('fish_bringup', 'config'), ('fish_msgs_py', 'data')):
         source = REPO / 'src' / package / subdir
         share = colcon_workspace.install / package / 'share' / package / subdir
-        wanted = sorted(str(p.relative_to(source)) for p in source.rglob('*')
-                        if p.is_file() and p.suffix in ('.yaml', '.xml', '.json'))
+        wanted = sorted(
+            str(p.relative_to(source))
+            for p in source.rglob('*')
+            if p.is_file() and p.suffix in ('.yaml', '.xml', '.json')
+        )
         assert wanted, source
         assert sorted(str(p.relative_to(share)) for p in share.rglob('*') if p.is_file()) == (
-            wanted)
+            wanted
+        )
         for name in wanted:
             assert (share / name).read_bytes() == (source / name).read_bytes()
 
 
 def _run(ws, code):
-    out = subprocess.run([sys.executable, '-c', code], env=ws.env, capture_output=True,
-                         text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, '-c', code], env=ws.env, capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 0, out.stderr
     return out.stdout
 
 
 def test_ament_index_python_finds_every_package_in_the_sourced_workspace(colcon_workspace):
     ws = colcon_workspace
-    out = _run(ws, 'from ament_index_python.packages import get_package_prefix, '
-                   'get_package_share_directory\n'
-               f'for p in {PACKAGES!r}:\n'
-               '    print(p, get_package_prefix(p), get_package_share_directory(p))')
+    out = _run(
+        ws,
+        'from ament_index_python.packages import get_package_prefix, '
+        'get_package_share_directory\n'
+        f'for p in {PACKAGES!r}:\n'
+        '    print(p, get_package_prefix(p), get_package_share_directory(p))',
+    )
     for line, package in zip(out.splitlines(), PACKAGES, strict=True):
         prefix = ws.install / package
         assert line.split() == [package, str(prefix), str(prefix / 'share' / package)]
 
 
 def test_the_workspace_code_reads_its_files_from_share_and_starts_its_own_executables(
-        colcon_workspace):
+    colcon_workspace,
+):
     ws = colcon_workspace
-    out = _run(ws, 'import fish_cpg, fish_msgs_py.dds as dds, fish_msgs_py.robot as robot\n'
-                   'from fish_bringup import orchestrator, processes\n'
-                   'print(fish_cpg.__file__)\nprint(orchestrator.DEFAULT_SYSTEM)\n'
-                   'print(dds.PROFILE)\nprint(robot.PROTOTYPE_FILE)\n'
-                   'print(processes.find_executable("fish_cpg.node")[0])\n'
-                   'print(processes.find_executable("fish_servo_driver.emulator")[0])\n'
-                   'print(orchestrator.load_system()[1][0].params_file)')
+    out = _run(
+        ws,
+        'import fish_cpg, fish_msgs_py.dds as dds, fish_msgs_py.robot as robot\n'
+        'from fish_bringup import orchestrator, processes\n'
+        'print(fish_cpg.__file__)\nprint(orchestrator.DEFAULT_SYSTEM)\n'
+        'print(dds.PROFILE)\nprint(robot.PROTOTYPE_FILE)\n'
+        'print(processes.find_executable("fish_cpg.node")[0])\n'
+        'print(processes.find_executable("fish_servo_driver.emulator")[0])\n'
+        'print(orchestrator.load_system()[1][0].params_file)',
+    )
     lines = out.splitlines()
     install = ws.install
     assert Path(lines[0]).is_relative_to(install / 'fish_cpg')
@@ -265,8 +316,12 @@ def test_every_installed_executable_prints_its_help(colcon_workspace):
     ws = colcon_workspace
     commands = [[str(ws.executable(pkg, name)), '--help'] for name, pkg in EXECUTABLES.items()]
     commands.append(['fish', 'up', '--help'])  # bin/fish: `fish` on PATH once sourced
-    procs = [subprocess.Popen(cmd, env=ws.env, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for cmd in commands]
+    procs = [
+        subprocess.Popen(
+            cmd, env=ws.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for cmd in commands
+    ]
     for cmd, proc in zip(commands, procs, strict=True):
         out, err = proc.communicate(timeout=120)
         assert proc.returncode == 0, f'{cmd}: {err}'
@@ -275,6 +330,7 @@ def test_every_installed_executable_prints_its_help(colcon_workspace):
 
 def test_the_workspace_fish_is_the_one_on_path(colcon_workspace):
     ws = colcon_workspace
-    out = subprocess.run(['sh', '-c', 'command -v fish'], env=ws.env, capture_output=True,
-                         text=True, timeout=30)
+    out = subprocess.run(
+        ['sh', '-c', 'command -v fish'], env=ws.env, capture_output=True, text=True, timeout=30
+    )
     assert out.stdout.strip() == str(ws.install / 'fish_bringup' / 'bin' / 'fish')

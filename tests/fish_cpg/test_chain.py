@@ -39,14 +39,23 @@ BACKENDS = ['numpy'] + (['numba'] if _chain_numba.AVAILABLE else [])
 
 @pytest.mark.parametrize('backend', BACKENDS)
 @pytest.mark.parametrize('name', sorted(PRESETS))
-def test_every_joint_is_on_the_curve_and_every_link_has_its_length_over_a_cycle(name,
-                                                                                backend):
+def test_every_joint_is_on_the_curve_and_every_link_has_its_length_over_a_cycle(name, backend):
     gait = PRESETS[name]
     gen = GaitGenerator(gait, settled=True)
     _, b, m, phi = gen.cycle(frames=40)
-    alpha, fit = joint_angles(b, m, phi, gait.k, gait.c0, gait.c1, gait.c2,
-                              gen.link_lengths, gait.driven_joints, backend=backend)
-    lengths = gen.link_lengths[gen.link_lengths.size - (gait.driven_joints or 5):]
+    alpha, fit = joint_angles(
+        b,
+        m,
+        phi,
+        gait.k,
+        gait.c0,
+        gait.c1,
+        gait.c2,
+        gen.link_lengths,
+        gait.driven_joints,
+        backend=backend,
+    )
+    lengths = gen.link_lengths[gen.link_lengths.size - (gait.driven_joints or 5) :]
     lengths = lengths / lengths.sum()
     for j in range(b.size):
         on_curve = [curve(x, b[j], m[j], phi[j], gait) for x in fit.x[j]]
@@ -92,8 +101,9 @@ def test_vectorised_fit_equals_one_at_a_time():
     gen = GaitGenerator(gait, settled=True)
     _, b, m, phi = gen.cycle(25)
     batched = gen.joint_targets(b, m, phi)
-    single = np.array([gen.joint_targets(b[i:i + 1], m[i:i + 1], phi[i:i + 1])[0]
-                       for i in range(b.size)])
+    single = np.array(
+        [gen.joint_targets(b[i : i + 1], m[i : i + 1], phi[i : i + 1])[0] for i in range(b.size)]
+    )
     np.testing.assert_allclose(batched, single, atol=1e-13)
 
 
@@ -110,8 +120,7 @@ def test_the_compiled_and_the_vectorised_fit_agree(name):
     gait = PRESETS[name]
     gen = GaitGenerator(gait, settled=True)
     _, b, m, phi = gen.cycle(97)
-    args = (b, m, phi, gait.k, gait.c0, gait.c1, gait.c2, gen.link_lengths,
-            gait.driven_joints)
+    args = (b, m, phi, gait.k, gait.c0, gait.c1, gait.c2, gen.link_lengths, gait.driven_joints)
     a, fa = joint_angles(*args, backend='numpy')
     c, fc = joint_angles(*args, backend='numba')
     np.testing.assert_allclose(a, c, rtol=0, atol=1e-13)

@@ -78,7 +78,8 @@ def test_midline_starts_at_the_head_front_and_bends_to_the_right_for_positive_of
     theta = np.cumsum(alpha)
     links = gen.link_lengths
     tip = np.array([-0.0575, 0.0]) + np.sum(
-        links[:, None] * np.column_stack([-np.cos(theta), -np.sin(theta)]), axis=0)
+        links[:, None] * np.column_stack([-np.cos(theta), -np.sin(theta)]), axis=0
+    )
     assert points[-1] == pytest.approx(tip, abs=1e-9)
 
 
@@ -100,8 +101,7 @@ def test_driven_joints_beyond_the_robot_are_refused():
 def largest_step_across_shape_change(dt, transition):
     """Largest tick-to-tick joint-target change around a switch that changes k, c and the
     driven joints (cruising_straight -> c_turn), with the given blend time."""
-    gen = GaitGenerator(PRESETS['cruising_straight'], settled=True,
-                        shape_transition_s=transition)
+    gen = GaitGenerator(PRESETS['cruising_straight'], settled=True, shape_transition_s=transition)
     before = run(gen, 2.0, dt)
     gen.set_gait(PRESETS['c_turn'])
     after = run(gen, 1.0, dt)
@@ -128,8 +128,12 @@ def test_after_the_blend_the_targets_are_the_new_gaits_exactly():
 def test_offline_targets_blend_the_same_way_as_live_ticks():
     from fish_dynamics_sim.targets import gait_targets
 
-    times, table = gait_targets([(0.0, PRESETS['cruising_straight']),
-                                 (2.0, PRESETS['c_turn'])], 3.0, rate_hz=50.0, settled=True)
+    times, table = gait_targets(
+        [(0.0, PRESETS['cruising_straight']), (2.0, PRESETS['c_turn'])],
+        3.0,
+        rate_hz=50.0,
+        settled=True,
+    )
     gen = GaitGenerator(PRESETS['cruising_straight'], settled=True)
     live = [gen.joint_targets()]
     for i in range(1, times.size):

@@ -24,7 +24,7 @@ ROBOT = load_robot(None)  # lengths 0.115, 0.08 x 4, 0.11: all multiples of 5 mm
 
 def h(x, b, m, phi, g):
     """Eq. 7, written out again for the check."""
-    return (g.c0 + g.c1 * x + g.c2 * x ** 2) * (b + m * np.cos(phi - g.k * x))
+    return (g.c0 + g.c1 * x + g.c2 * x**2) * (b + m * np.cos(phi - g.k * x))
 
 
 def joints_on_grid_points():
@@ -35,41 +35,53 @@ def joints_on_grid_points():
     return n + 1, np.round(np.cumsum([0.0, *ROBOT.lengths_m]) / 0.005).astype(int)
 
 
-@pytest.mark.parametrize('name', ['cruising_straight', 'cruising_turn', 'c_turn',
-                                  'small_radius_turn', 's_turn', 'c_turn_stationary'])
+@pytest.mark.parametrize(
+    'name',
+    [
+        'cruising_straight',
+        'cruising_turn',
+        'c_turn',
+        'small_radius_turn',
+        's_turn',
+        'c_turn_stationary',
+    ],
+)
 def test_the_midline_passes_through_the_chain_fits_joints_which_lie_on_the_curve(name):
     gait = PRESETS[name]
     points, joint_index = joints_on_grid_points()
     data = gait_kinematics(gait, ROBOT, points=points, steps_per_cycle=40)
     # the same states from a fresh oscillator, the chain fit called directly
-    osc = Oscillator(B=gait.B, M=gait.M, omega=gait.omega, R=gait.R, k_b=gait.k_b,
-                     k_m=gait.k_m)
+    osc = Oscillator(B=gait.B, M=gait.M, omega=gait.omega, R=gait.R, k_b=gait.k_b, k_m=gait.k_m)
     osc.settle()
     b, m, phi = osc.sample(data['t'])
     n_all = len(ROBOT.driven_link_lengths_m)
     n_driven = gait.driven_joints or n_all
-    drv = np.array(ROBOT.driven_link_lengths_m[n_all - n_driven:])
+    drv = np.array(ROBOT.driven_link_lengths_m[n_all - n_driven :])
     L = drv.sum()
     fit = fit_chain(b, m, phi, gait.k, gait.c0, gait.c1, gait.c2, drv / L)
     mid = data['position'][:, joint_index]  # (S, nose + joints + tail, 2)
     head = ROBOT.head_length_m
     first = n_all - n_driven + 1  # index of the fit's p_0 (the first driven joint)
-    x_joint = head / 2 - head - sum(ROBOT.driven_link_lengths_m[:n_all - n_driven])
+    x_joint = head / 2 - head - sum(ROBOT.driven_link_lengths_m[: n_all - n_driven])
     # undriven part: straight along -x
-    expected_fixed = head / 2 - np.concatenate([[0.0], head + np.cumsum(
-        [0.0, *ROBOT.driven_link_lengths_m[:n_all - n_driven]])])
-    np.testing.assert_allclose(mid[:, :first + 1, 0], np.broadcast_to(
-        expected_fixed, mid[:, :first + 1, 0].shape), atol=1e-15)
-    np.testing.assert_allclose(mid[:, :first + 1, 1], 0.0, atol=1e-15)
+    expected_fixed = head / 2 - np.concatenate(
+        [[0.0], head + np.cumsum([0.0, *ROBOT.driven_link_lengths_m[: n_all - n_driven]])]
+    )
+    np.testing.assert_allclose(
+        mid[:, : first + 1, 0],
+        np.broadcast_to(expected_fixed, mid[:, : first + 1, 0].shape),
+        atol=1e-15,
+    )
+    np.testing.assert_allclose(mid[:, : first + 1, 1], 0.0, atol=1e-15)
     # driven part: fish_head is the curve frame turned by 180 degrees, scaled by L
     np.testing.assert_allclose(mid[:, first:, 0], x_joint - fit.x * L, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(mid[:, first:, 1], -(fit.y - fit.y[:, :1]) * L, rtol=0,
-                               atol=1e-12)
+    np.testing.assert_allclose(mid[:, first:, 1], -(fit.y - fit.y[:, :1]) * L, rtol=0, atol=1e-12)
     # and back in the curve frame every joint is on eq. 7
     X = (x_joint - mid[:, first:, 0]) / L
     y = h(0.0, b, m, phi, gait)[:, None] - mid[:, first:, 1] / L
-    np.testing.assert_allclose(y, h(X, b[:, None], m[:, None], phi[:, None], gait), rtol=0,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        y, h(X, b[:, None], m[:, None], phi[:, None], gait), rtol=0, atol=1e-12
+    )
     # every link keeps its length
     seg = np.linalg.norm(np.diff(mid, axis=1), axis=-1)
     np.testing.assert_allclose(seg, np.broadcast_to(ROBOT.lengths_m, seg.shape), atol=1e-12)
@@ -114,8 +126,9 @@ def test_midline_velocities_between_joints_match_differences_too():
     gait = PRESETS['cruising_turn']
     eps = 1e-6
     a = gait_kinematics(gait, ROBOT, points=23, steps_per_cycle=10, phase=0.3)
-    b = gait_kinematics(gait, ROBOT, points=23, steps_per_cycle=10, phase=0.3 + eps *
-                        gait.omega)  # R = 1: a phase shift is a time shift
+    b = gait_kinematics(
+        gait, ROBOT, points=23, steps_per_cycle=10, phase=0.3 + eps * gait.omega
+    )  # R = 1: a phase shift is a time shift
     fd = (b['position'] - a['position']) / eps
     np.testing.assert_allclose(a['velocity'], fd, rtol=0, atol=3e-5)
 
@@ -150,7 +163,7 @@ def test_the_outline_of_a_bent_body_holds_every_midline_point_inside():
         assert Path(poly).contains_points(mid[1:-1]).all()
 
 
-@pytest.mark.parametrize('points', [0, 1, -5, MAX_POINTS + 1, 10 ** 9, 2.5])
+@pytest.mark.parametrize('points', [0, 1, -5, MAX_POINTS + 1, 10**9, 2.5])
 def test_a_point_count_outside_the_limits_is_refused_with_them(points):
     with pytest.raises(KinematicsError, match=f'from 2 .* to {MAX_POINTS}'):
         check_request(points, 10)

@@ -40,11 +40,11 @@ def test_closed_form_matches_an_independent_ode_solve():
     for _ in range(10):
         x0, v0, target = rng.normal(size=3) * 3
         rate = rng.uniform(0.5, 30)
+
         def rhs(t, y, rate=rate, target=target):
             return [y[1], rate * (0.25 * rate * (target - y[0]) - y[1])]
 
-        sol = solve_ivp(rhs,
-                        (0, 2.0), [x0, v0], rtol=1e-12, atol=1e-12, dense_output=True)
+        sol = solve_ivp(rhs, (0, 2.0), [x0, v0], rtol=1e-12, atol=1e-12, dense_output=True)
         t = np.linspace(0, 2.0, 50)
         x, v = critically_damped(x0, v0, target, rate, t)
         np.testing.assert_allclose(x, sol.sol(t)[0], atol=1e-8)
@@ -84,7 +84,7 @@ def test_share_of_the_period_with_positive_sine_is_R_over_1_plus_R(R, frequency)
     up, down = times[1::2], times[2::2]  # - to + and + to - crossings
     periods = np.diff(up)
     assert np.all(np.abs(periods - 2 * math.pi / omega) < 1e-9)
-    positive_share = (down[:periods.size] - up[:periods.size]) / periods
+    positive_share = (down[: periods.size] - up[: periods.size]) / periods
     assert np.all(np.abs(positive_share - R / (1 + R)) < 1e-6)
 
 
@@ -103,7 +103,7 @@ def test_the_share_holds_across_a_change_of_R_in_the_middle_of_a_cycle():
     up, down = times[1::2], times[2::2]
     periods = np.diff(up)
     np.testing.assert_allclose(periods, 2 * math.pi / omega, atol=1e-9)
-    share = (down[:periods.size] - up[:periods.size]) / periods
+    share = (down[: periods.size] - up[: periods.size]) / periods
     np.testing.assert_allclose(share, R_new / (1 + R_new), atol=1e-6)
 
 

@@ -128,8 +128,9 @@ def test_a_refused_gait_command_is_reported_once_as_a_gait_refusal(cpg):
     assert values['commands_refused'] == '1' and values['parameters_refused'] == '0'
 
 
-@pytest.mark.parametrize('name', [n for n, s in FIELDS.items()
-                                  if s.kind is float and s.minimum_exclusive])
+@pytest.mark.parametrize(
+    'name', [n for n, s in FIELDS.items() if s.kind is float and s.minimum_exclusive]
+)
 def test_an_open_minimum_is_described_as_the_smallest_value_accepted(cpg, name):
     low = cpg.describe_parameter(name).floating_point_range[0].from_value
     spec = FIELDS[name]
@@ -139,8 +140,7 @@ def test_an_open_minimum_is_described_as_the_smallest_value_accepted(cpg, name):
         spec.check(math.nextafter(low, -math.inf))  # ... and nothing below it is
 
 
-def test_an_open_end_given_at_start_up_is_refused_with_the_rule_as_the_field_states_it(
-        context):
+def test_an_open_end_given_at_start_up_is_refused_with_the_rule_as_the_field_states_it(context):
     from rclpy.exceptions import InvalidParameterValueException
 
     with pytest.raises(InvalidParameterValueException, match=r'R must be > 0 and <= 1000'):
@@ -150,9 +150,14 @@ def test_an_open_end_given_at_start_up_is_refused_with_the_rule_as_the_field_sta
 def test_the_virtual_camera_reports_a_refused_occlusion_on_its_diagnostics(context):
     from fish_dynamics_sim.camera_node import CameraNode
 
-    camera = CameraNode(context=context, parameter_overrides=[
-        Parameter('camera_rate', value=30.0), Parameter('camera_width', value=64),
-        Parameter('camera_height', value=48)])
+    camera = CameraNode(
+        context=context,
+        parameter_overrides=[
+            Parameter('camera_rate', value=30.0),
+            Parameter('camera_width', value=64),
+            Parameter('camera_height', value=48),
+        ],
+    )
     try:
         camera.parameter_refusals = Refusals(clock=Clock())
         published = []

@@ -14,8 +14,7 @@ def link_kinematics(model, theta, dtheta, p, dp):
     v = np.zeros((n, 2))
     for j in range(n - 1):  # link j+1 is ahead: its rear end is link j's front end
         r[j + 1] = r[j] + half[j] * t[j] + half[j + 1] * t[j + 1]
-        v[j + 1] = (v[j] + half[j] * dtheta[j] * nrm[j]
-                    + half[j + 1] * dtheta[j + 1] * nrm[j + 1])
+        v[j + 1] = v[j] + half[j] * dtheta[j] * nrm[j] + half[j + 1] * dtheta[j + 1] * nrm[j + 1]
     r += p - m @ r / m.sum()
     v += dp - m @ v / m.sum()
     return r, v, t, nrm
@@ -39,8 +38,10 @@ def newton_euler(model, theta, dtheta, p, dp, u, external=None):
         # fluid: drag (known) and added mass -mu (n.a + theta' t.V) n (linear in a)
         rel = v[i] - V
         vt, vn = rel @ t[i], rel @ nrm[i]
-        f = (-model.c_t[i] * (vt + abs(vt) * vt) * t[i]
-             - model.c_n[i] * (vn + abs(vn) * vn) * nrm[i])
+        f = (
+            -model.c_t[i] * (vt + abs(vt) * vt) * t[i]
+            - model.c_n[i] * (vn + abs(vn) * vn) * nrm[i]
+        )
         mu = model.mu_n[i]
         f = f - mu * dtheta[i] * (t[i] @ V) * nrm[i]
         # Newton: m a + mu (n.a) n - F_(i-1) + F_i = f  (F_j acts on link j+1 at its rear end)
@@ -76,8 +77,9 @@ def newton_euler(model, theta, dtheta, p, dp, u, external=None):
             A[row, acc(j + 1)] = -1.0
             A[row, al(j)] = half[j] * nrm[j][k]
             A[row, al(j + 1)] = half[j + 1] * nrm[j + 1][k]
-            b[row] = (half[j] * dtheta[j] ** 2 * t[j][k]
-                      + half[j + 1] * dtheta[j + 1] ** 2 * t[j + 1][k])
+            b[row] = (
+                half[j] * dtheta[j] ** 2 * t[j][k] + half[j + 1] * dtheta[j + 1] ** 2 * t[j + 1][k]
+            )
             row += 1
     x = np.linalg.solve(A, b)
     ddtheta = x[[al(i) for i in range(n)]]

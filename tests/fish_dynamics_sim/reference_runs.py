@@ -58,8 +58,9 @@ def runs(backend, models=None, names=None):
     for name in (g for g in GAITS if g in names):
         model = models.get(name, FishModel())
         times, table = gait_targets(PRESETS[name], DURATION_S + 0.5)
-        traj = Simulator(model, backend=backend).run(times, table, DURATION_S,
-                                                     record_dt=RECORD_DT_S)
+        traj = Simulator(model, backend=backend).run(
+            times, table, DURATION_S, record_dt=RECORD_DT_S
+        )
         out[name] = (traj.y, traj.u)
     times, table = gait_targets(PRESETS['cruising_straight'], DURATION_S + 0.5)
     if 'wall' in names:
@@ -69,10 +70,12 @@ def runs(backend, models=None, names=None):
         out['wall'] = (traj.y, traj.u)
     if 'batch' in names:  # two different fish on two gaits (numba: the parallel kernel)
         batch = models.get('batch', [FishModel(), FishModel().with_changes(K_p=50.0)])
-        tables = np.stack([gait_targets(PRESETS[g], DURATION_S + 0.5)[1]
-                           for g in ('c_turn', 's_turn')])
-        traj = Simulator(batch, backend=backend).run(times, tables, DURATION_S,
-                                                     record_dt=RECORD_DT_S)
+        tables = np.stack(
+            [gait_targets(PRESETS[g], DURATION_S + 0.5)[1] for g in ('c_turn', 's_turn')]
+        )
+        traj = Simulator(batch, backend=backend).run(
+            times, tables, DURATION_S, record_dt=RECORD_DT_S
+        )
         out['batch'] = (traj.y, traj.u)
     return out
 
@@ -84,8 +87,10 @@ def backends():
 def numba_variant():
     """'numba-cached' when this process loaded the batch kernels from numba's cache,
     'numba-fresh' when it compiled them (call after a run)."""
-    stats = [k.stats for k in (dynamics_numba._integrate_batch_serial,
-                               dynamics_numba._integrate_batch_parallel)]
+    stats = [
+        k.stats
+        for k in (dynamics_numba._integrate_batch_serial, dynamics_numba._integrate_batch_parallel)
+    ]
     if any(sum(s.cache_misses.values()) for s in stats):
         return 'numba-fresh'
     return 'numba-cached'

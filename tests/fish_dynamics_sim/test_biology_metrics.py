@@ -47,11 +47,15 @@ def test_a_cruising_fish_has_a_strouhal_number_slip_ratio_and_cost_of_transport(
     assert m['slip_ratio'] == pytest.approx(U / wave)
     assert m['mechanical_power_W'] > 0 and m['cost_of_transport'] > 0
     assert m['cost_of_transport'] == pytest.approx(
-        m['mechanical_power_W'] / (sum(OPEN.body.masses_kg) * 9.80665 * U), rel=0.02)
+        m['mechanical_power_W'] / (sum(OPEN.body.masses_kg) * 9.80665 * U), rel=0.02
+    )
 
 
 def test_the_tail_beats_wider_when_the_body_wave_is_bigger():
-    small, big = (offline.simulate(PRESETS['cruising_straight'].replace(M=M), 8.0,
-                                   model=OPEN).metrics['tail_beat_amplitude_m']
-                  for M in (1.0, 4.0))
+    small, big = (
+        offline.simulate(PRESETS['cruising_straight'].replace(M=M), 8.0, model=OPEN).metrics[
+            'tail_beat_amplitude_m'
+        ]
+        for M in (1.0, 4.0)
+    )
     assert big > 1.5 * small

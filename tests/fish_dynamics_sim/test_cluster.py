@@ -38,8 +38,17 @@ def test_a_batch_is_cut_into_consecutive_tasks_that_cover_it(two_workers):
     assert two_workers.split(1) == [(0, 1)]
 
 
-SWEEP = ['sweep', '--gait', 'small_radius_turn', '--vary', 'B=6:10:3', '--vary',
-         'C_D=0.3:0.7:2', '--duration', '3']
+SWEEP = [
+    'sweep',
+    '--gait',
+    'small_radius_turn',
+    '--vary',
+    'B=6:10:3',
+    '--vary',
+    'C_D=0.3:0.7:2',
+    '--duration',
+    '3',
+]
 
 
 @pytest.fixture(scope='module')
@@ -59,14 +68,16 @@ def _sweep_on(tmp_path, scheduler, capsys):
     return (tmp_path / 'sweep.csv').read_bytes()
 
 
-def test_the_sweep_csv_with_two_local_processes_equals_the_serial_one(tmp_path, serial_sweep,
-                                                                     capsys):
+def test_the_sweep_csv_with_two_local_processes_equals_the_serial_one(
+    tmp_path, serial_sweep, capsys
+):
     got = _sweep_on(tmp_path, ['--scheduler', 'processes', '--workers', '2'], capsys)
     assert got == serial_sweep and serial_sweep.count(b'\n') == 6
 
 
-def test_the_sweep_csv_on_a_scheduler_s_address_equals_the_serial_one(tmp_path, serial_sweep,
-                                                                     two_workers, capsys):
+def test_the_sweep_csv_on_a_scheduler_s_address_equals_the_serial_one(
+    tmp_path, serial_sweep, two_workers, capsys
+):
     address = two_workers.cluster.scheduler_address
     assert address.startswith('tcp://')
     assert _sweep_on(tmp_path, ['--scheduler', address], capsys) == serial_sweep
@@ -84,8 +95,10 @@ def _cases():
         cases.append(F.Case(f'{name} {f:g} Hz', {}, gait=g, duration=5.0, period=g.period))
     truth = F.Evaluator(cases, ['C_D', 'C_f']).metrics([[0.5, 0.05]])[0]
     for case, got in zip(cases, truth, strict=True):
-        case.measured = {'mean_speed_m_s': got['mean_speed_m_s'] * 1.01,
-                         'mean_yaw_rate_deg_s': got['mean_yaw_rate_deg_s'] * 0.99}
+        case.measured = {
+            'mean_speed_m_s': got['mean_speed_m_s'] * 1.01,
+            'mean_yaw_rate_deg_s': got['mean_yaw_rate_deg_s'] * 0.99,
+        }
     return cases
 
 
@@ -110,22 +123,27 @@ def test_a_fit_on_two_workers_equals_the_serial_fit(two_workers):
 def test_an_optimisation_on_two_workers_finds_the_same_best_gait(two_workers):
     limits = O.Limits(np.full(5, -1.2), np.full(5, 1.2), np.full(5, 20.0))
     bounds = [O.parse_bound(b) for b in ('M=1:6', 'k=1:6')]
-    kw = dict(settings={'walls': 0.0}, limits=limits, duration=4.0, max_evaluations=12,
-              seed=3, popsize=6)
+    kw = dict(
+        settings={'walls': 0.0}, limits=limits, duration=4.0, max_evaluations=12, seed=3, popsize=6
+    )
     serial = O.optimize(PRESETS['cruising_straight'], bounds, O.parse_objective('speed'), **kw)
-    spread = O.optimize(PRESETS['cruising_straight'], bounds, O.parse_objective('speed'),
-                        runner=two_workers, **kw)
+    spread = O.optimize(
+        PRESETS['cruising_straight'], bounds, O.parse_objective('speed'), runner=two_workers, **kw
+    )
     assert spread.best_gait == serial.best_gait
     assert spread.best_value == serial.best_value
     assert spread.history == serial.history
 
 
-@pytest.mark.parametrize('text, message', [
-    ('tcp://fish-lab', 'tcp://HOST:PORT'),
-    ('tcp://host:99999', 'outside 1..65535'),
-    ('fast', 'choose serial, processes, threads'),
-    ('http://host:8786', 'tcp://HOST:PORT'),
-])
+@pytest.mark.parametrize(
+    'text, message',
+    [
+        ('tcp://fish-lab', 'tcp://HOST:PORT'),
+        ('tcp://host:99999', 'outside 1..65535'),
+        ('fast', 'choose serial, processes, threads'),
+        ('http://host:8786', 'tcp://HOST:PORT'),
+    ],
+)
 def test_a_bad_scheduler_is_refused_with_what_is_valid(text, message):
     with pytest.raises(SchedulerError, match=message):
         parse_scheduler(text)
@@ -144,16 +162,32 @@ def test_workers_with_an_address_or_below_one_are_refused():
 
 def test_an_unreachable_scheduler_is_refused_with_the_reason(monkeypatch):
     monkeypatch.setattr(cluster, 'CONNECT_TIMEOUT_S', 2.0)
-    with pytest.raises(SchedulerError, match=r'cannot reach the Dask scheduler at '
-                                             r'tcp://127\.0\.0\.1:9.*dask scheduler'):
+    with pytest.raises(
+        SchedulerError,
+        match=r'cannot reach the Dask scheduler at '
+        r'tcp://127\.0\.0\.1:9.*dask scheduler',
+    ):
         Runner('tcp://127.0.0.1:9')
 
 
 def test_the_cli_refuses_a_bad_address_before_any_work(tmp_path, capsys):
     from fish_bringup.cli import main
 
-    code = main(['optimize', '--gait', 'cruising_straight', '--vary', 'M=1:6', '--vary',
-                 'k=1:6', '--scheduler', 'tcp://nowhere', '-o', str(tmp_path)])
+    code = main(
+        [
+            'optimize',
+            '--gait',
+            'cruising_straight',
+            '--vary',
+            'M=1:6',
+            '--vary',
+            'k=1:6',
+            '--scheduler',
+            'tcp://nowhere',
+            '-o',
+            str(tmp_path),
+        ]
+    )
     assert code == 2
     assert 'tcp://HOST:PORT' in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
@@ -191,13 +225,17 @@ def test_fish_fit_with_two_workers_writes_the_serial_run_s_files(tmp_path):
     from fish_bringup.cli import main
 
     table = tmp_path / 'runs.csv'
-    table.write_text('gait,frequency,mean_speed_m_s,mean_yaw_rate_deg_s,duration_s\n'
-                     'c_turn,1.0,0.03,-20,4\ncruising_straight,1.2,0.08,,4\n')
+    table.write_text(
+        'gait,frequency,mean_speed_m_s,mean_yaw_rate_deg_s,duration_s\n'
+        'c_turn,1.0,0.03,-20,4\ncruising_straight,1.2,0.08,,4\n'
+    )
     fit = ['fit', str(table), '--free', 'C_D', '--free', 'C_f', '--evaluations', '6']
     assert main(fit + ['-o', str(tmp_path / 'serial')]) == 0
     assert main(fit + ['--workers', '2', '-o', str(tmp_path / 'dask')]) == 0
-    serial, spread = _outputs(tmp_path / 'serial', 'fit.json'), _outputs(
-        tmp_path / 'dask', 'fit.json')
+    serial, spread = (
+        _outputs(tmp_path / 'serial', 'fit.json'),
+        _outputs(tmp_path / 'dask', 'fit.json'),
+    )
     assert serial[0]['evaluations'] > 3
     assert json.dumps(spread[0], sort_keys=True) == json.dumps(serial[0], sort_keys=True)
     assert spread[1] == serial[1]
@@ -206,12 +244,29 @@ def test_fish_fit_with_two_workers_writes_the_serial_run_s_files(tmp_path):
 def test_fish_optimize_with_two_workers_writes_the_serial_run_s_files(tmp_path):
     from fish_bringup.cli import main
 
-    search = ['optimize', '--gait', 'cruising_straight', '--vary', 'M=1:6', '--vary', 'k=1:6',
-              '--objective', 'speed', '--duration', '3', '--evaluations', '12', '--seed', '3']
+    search = [
+        'optimize',
+        '--gait',
+        'cruising_straight',
+        '--vary',
+        'M=1:6',
+        '--vary',
+        'k=1:6',
+        '--objective',
+        'speed',
+        '--duration',
+        '3',
+        '--evaluations',
+        '12',
+        '--seed',
+        '3',
+    ]
     assert main(search + ['-o', str(tmp_path / 'serial')]) == 0
     assert main(search + ['--workers', '2', '-o', str(tmp_path / 'dask')]) == 0
-    serial, spread = _outputs(tmp_path / 'serial', 'optimize.json'), _outputs(
-        tmp_path / 'dask', 'optimize.json')
+    serial, spread = (
+        _outputs(tmp_path / 'serial', 'optimize.json'),
+        _outputs(tmp_path / 'dask', 'optimize.json'),
+    )
     assert serial[0]['evaluations'] > 6  # more than one population
     assert json.dumps(spread[0], sort_keys=True) == json.dumps(serial[0], sort_keys=True)
     assert spread[1] == serial[1]

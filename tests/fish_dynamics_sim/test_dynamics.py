@@ -17,8 +17,12 @@ def random_model(rng, fluid):
     # open water: these states are random points of the plane, most of them outside any tank
     # (the walls have their own tests in test_walls.py)
     n = int(rng.integers(3, 9))
-    body = Body(lengths_m=rng.uniform(0.03, 0.2, n), masses_kg=rng.uniform(0.005, 0.4, n),
-                height_m=rng.uniform(0.01, 0.06, n), width_m=rng.uniform(0.002, 0.05, n))
+    body = Body(
+        lengths_m=rng.uniform(0.03, 0.2, n),
+        masses_kg=rng.uniform(0.005, 0.4, n),
+        height_m=rng.uniform(0.01, 0.06, n),
+        width_m=rng.uniform(0.002, 0.05, n),
+    )
     return FishModel(body, fluid, walls=Walls(walls=False))
 
 
@@ -28,10 +32,16 @@ def accelerations(backend, model, y, u):
     return module.accelerations(y[None], u[None], P)[0]
 
 
-@pytest.mark.parametrize('fluid', [
-    Fluid(), Fluid(C_A=1.0), Fluid(current_m_s=(0.2, -0.1)),
-    Fluid(C_A=0.8, current_m_s=(-0.3, 0.15)),
-], ids=['drag', 'added-mass', 'current', 'added-mass+current'])
+@pytest.mark.parametrize(
+    'fluid',
+    [
+        Fluid(),
+        Fluid(C_A=1.0),
+        Fluid(current_m_s=(0.2, -0.1)),
+        Fluid(C_A=0.8, current_m_s=(-0.3, 0.15)),
+    ],
+    ids=['drag', 'added-mass', 'current', 'added-mass+current'],
+)
 def test_closed_form_accelerations_equal_a_brute_force_newton_euler_solve(backend, fluid):
     rng = np.random.default_rng(11)
     worst = 0.0
@@ -63,11 +73,12 @@ def test_the_system_matrix_is_symmetric_positive_definite():
 
 def momentum_and_energy(model, y):
     n = model.n
-    theta, p, dtheta, dp = y[:n], y[n:n + 2], y[n + 2:2 * n + 2], y[2 * n + 2:]
+    theta, p, dtheta, dp = y[:n], y[n : n + 2], y[n + 2 : 2 * n + 2], y[2 * n + 2 :]
     r, v, _, _ = link_kinematics(model, theta, dtheta, p, dp)
     L = np.sum(model.m * (r[:, 0] * v[:, 1] - r[:, 1] * v[:, 0]) + model.J * dtheta)
     KE = 0.5 * np.sum(model.m * (v * v).sum(axis=1)) + 0.5 * np.sum(
-        (model.J + model.lambda1) * dtheta ** 2)
+        (model.J + model.lambda1) * dtheta**2
+    )
     return L, KE, model.m @ r / model.m.sum()
 
 
@@ -77,24 +88,28 @@ def test_without_fluid_cm_and_angular_momentum_are_conserved_under_any_torques(b
     rng = np.random.default_rng(5)
     model = random_model(rng, NO_FLUID)
     n = model.n
-    amp, freq, phase = rng.normal(size=n - 1) * 0.02, rng.uniform(0.3, 2, n - 1), rng.normal(
-        size=n - 1)
+    amp, freq, phase = (
+        rng.normal(size=n - 1) * 0.02,
+        rng.uniform(0.3, 2, n - 1),
+        rng.normal(size=n - 1),
+    )
     y0 = np.concatenate([rng.normal(size=n) * 0.3, [1.0, 0.5], np.full(n, 0.7), [0.0, 0.0]])
 
     def rhs(t, y):
         u = amp * np.sin(2 * np.pi * freq * t + phase)
-        return np.concatenate([y[n + 2:], accelerations(backend, model, y, u)])
+        return np.concatenate([y[n + 2 :], accelerations(backend, model, y, u)])
 
     # 5 s on numba; 3 s on numpy (a minute for 10), whose accelerations equal numba's
     # (test_closed_form_accelerations_equal_a_brute_force_newton_euler_solve, both backends)
     end = 5.0 if backend == 'numba' else 3.0
-    sol = solve_ivp(rhs, (0, end), y0, method='DOP853', rtol=1e-12, atol=1e-12,
-                    t_eval=np.linspace(0, end, 51))
+    sol = solve_ivp(
+        rhs, (0, end), y0, method='DOP853', rtol=1e-12, atol=1e-12, t_eval=np.linspace(0, end, 51)
+    )
     assert sol.success
     L0, _, cm0 = momentum_and_energy(model, y0)
     for y in sol.y.T:
         L, _, cm = momentum_and_energy(model, y)
-        assert np.linalg.norm(y[n:n + 2] - [1.0, 0.5]) < 1e-9  # the state's CM
+        assert np.linalg.norm(y[n : n + 2] - [1.0, 0.5]) < 1e-9  # the state's CM
         assert np.linalg.norm(cm - cm0) < 1e-9  # and the links' mass-weighted centre
         assert abs(L - L0) < 1e-9 * abs(L0)
     assert np.ptp(sol.y[:n], axis=1).max() > 0.1  # the body did move
@@ -108,7 +123,7 @@ def test_the_simulator_keeps_the_cm_without_fluid_under_pd_torques(backend):
     times = np.linspace(0, 10, 1001)
     ramp = (1 - np.exp(-times / 0.5)) ** 2
     table = 0.4 * ramp[:, None] * np.sin(2 * np.pi * times[:, None] + np.arange(5)[None, :])
-    cm0 = sim.y[0, model.n:model.n + 2].copy()
+    cm0 = sim.y[0, model.n : model.n + 2].copy()
     duration = 10.0 if backend == 'numba' else 2.0
     traj = sim.run(times, table, duration, record_dt=0.1)
     # the CM's equation has no internal force in it: ROS2 keeps it exactly
@@ -131,15 +146,16 @@ def test_with_fluid_and_no_torque_kinetic_energy_never_rises(backend):
     # test is in test_walls.py)
     model = FishModel(control=JointControl(K_p=0.0, K_d=0.0), walls=Walls(walls=False))
     sim = Simulator(model, backend=backend, dt=0.0005)
-    sim.y[0, model.n + 2:] = np.concatenate([rng.normal(size=model.n) * 3, [0.4, -0.2]])
+    sim.y[0, model.n + 2 :] = np.concatenate([rng.normal(size=model.n) * 3, [0.4, -0.2]])
     traj = sim.run(np.array([0.0]), np.zeros((1, 5)), 2.0, record_dt=0.0005)
     ke = np.array([momentum_and_energy(model, y)[1] for y in traj.y[0]])
     assert ke[0] > 0.01 and ke[-1] < 0.5 * ke[0]
     assert np.all(np.diff(ke) <= 1e-12 * ke[0])
     # and instantaneously, at random states: the fluid's power is never positive
     for _ in range(200):
-        y = np.concatenate([rng.normal(size=6), rng.normal(size=2), rng.normal(size=6) * 5,
-                            rng.normal(size=2)])
+        y = np.concatenate(
+            [rng.normal(size=6), rng.normal(size=2), rng.normal(size=6) * 5, rng.normal(size=2)]
+        )
         a = accelerations(backend, model, y, np.zeros(5))
         eps = 1e-7
         e_plus = momentum_and_energy(model, y + eps * np.concatenate([y[8:], a]))[1]

@@ -15,17 +15,28 @@ TRUTH = {'C_D': 0.5, 'C_f': 0.05}  # the defaults are 0.2 and 0.03
 DURATION = 10.0
 
 
-def swims(truth, noise=0.01, seed=3, gaits=('cruising_straight', 'cruising_turn',
-                                             'small_radius_turn', 'c_turn'),
-          frequencies=(0.6, 1.0, 1.4)):
+def swims(
+    truth,
+    noise=0.01,
+    seed=3,
+    gaits=('cruising_straight', 'cruising_turn', 'small_radius_turn', 'c_turn'),
+    frequencies=(0.6, 1.0, 1.4),
+):
     """Cases "measured" on the simulator with ``truth`` and relative noise: straight swims
     give their speed only (a straight fish's yaw drift is no measurement); turns all three."""
     cases = []
     for name in gaits:
         for f in frequencies:
             g = PRESETS[name].replace(frequency=f)
-            cases.append(F.Case(f'{name}@{f}', {m: 1.0 for m in F.METRICS}, gait=g,
-                                duration=DURATION, period=g.period))
+            cases.append(
+                F.Case(
+                    f'{name}@{f}',
+                    {m: 1.0 for m in F.METRICS},
+                    gait=g,
+                    duration=DURATION,
+                    period=g.period,
+                )
+            )
     ev = F.Evaluator(cases, list(truth))
     rng = np.random.default_rng(seed)
     for case, got in zip(cases, ev.metrics([list(truth.values())])[0], strict=True):
@@ -121,8 +132,7 @@ def test_a_run_that_goes_non_finite_is_infeasible_and_the_fit_goes_on(monkeypatc
     # started next to where every run fails: CMA-ES's samples on that side are penalised,
     # the search goes on to the optimum, and every failed run is listed
     base = build_model({'C_D': 0.9})
-    result = F.fit(cases, [F.parse_free('C_D=0.1:3', base)], method='cmaes',
-                   max_evaluations=60)
+    result = F.fit(cases, [F.parse_free('C_D=0.1:3', base)], method='cmaes', max_evaluations=60)
     assert result.fitted[0] == pytest.approx(0.5, rel=0.05)
     assert result.infeasible == []  # the end is feasible
     runs = result.as_dict(cases)['infeasible_runs']
@@ -137,15 +147,18 @@ def test_a_zero_start_gets_bounds_of_its_own():
     assert p.lo < p.start < p.hi
 
 
-@pytest.mark.parametrize('text, message', [
-    ('C_X', "'C_X' cannot be fitted"),
-    ('C_D=1:0.5', 'LO must be below HI'),
-    ('C_D=0.5:0.5', 'LO must be below HI'),
-    ('C_D=0:1', 'must stay within'),
-    ('C_D=1', 'NAME=LO:HI'),
-    ('C_D=a:b', 'NAME=LO:HI'),
-    ('K_p=1:1e9', 'must stay within'),
-])
+@pytest.mark.parametrize(
+    'text, message',
+    [
+        ('C_X', "'C_X' cannot be fitted"),
+        ('C_D=1:0.5', 'LO must be below HI'),
+        ('C_D=0.5:0.5', 'LO must be below HI'),
+        ('C_D=0:1', 'must stay within'),
+        ('C_D=1', 'NAME=LO:HI'),
+        ('C_D=a:b', 'NAME=LO:HI'),
+        ('K_p=1:1e9', 'must stay within'),
+    ],
+)
 def test_bad_bounds_are_refused_with_what_is_valid(text, message):
     with pytest.raises(F.FitError, match=message):
         F.parse_free(text, build_model({}))
@@ -155,33 +168,41 @@ GOOD = 'gait,frequency,mean_speed_m_s,weight\ncruising_straight,1.0,0.13,2\n'
 
 
 def test_a_metrics_table_reads_gaits_frequencies_metrics_and_weights():
-    text = ('gait,frequency,mean_speed_m_s,mean_yaw_rate_deg_s,turning_radius_m,weight,label\n'
-            'cruising_straight,1.0,0.13,,,2,straight\n'
-            '"{motion: c_turn, B: 3}",1.5,0.05,-20,0.15,,\n')
+    text = (
+        'gait,frequency,mean_speed_m_s,mean_yaw_rate_deg_s,turning_radius_m,weight,label\n'
+        'cruising_straight,1.0,0.13,,,2,straight\n'
+        '"{motion: c_turn, B: 3}",1.5,0.05,-20,0.15,,\n'
+    )
     cases = F.read_metrics_table('runs.csv', text)
     assert [c.label for c in cases] == ['straight', 'runs.csv:3']
     assert cases[0].measured == {'mean_speed_m_s': 0.13} and cases[0].weight == 2.0
     assert cases[1].gait.B == 3.0 and cases[1].gait.frequency == 1.5
-    assert cases[1].measured == {'mean_speed_m_s': 0.05, 'mean_yaw_rate_deg_s': -20.0,
-                                 'turning_radius_m': 0.15}
+    assert cases[1].measured == {
+        'mean_speed_m_s': 0.05,
+        'mean_yaw_rate_deg_s': -20.0,
+        'turning_radius_m': 0.15,
+    }
     assert cases[1].weight == 1.0 and cases[1].period == pytest.approx(1 / 1.5)
 
 
-@pytest.mark.parametrize('text, message', [
-    ('', 'empty'),
-    ('gait,frequency,speed\nc_turn,1,0.1\n', r"line 1: unknown column\(s\) \['speed'\]"),
-    ('gait,mean_speed_m_s\nc_turn,0.1\n', "no 'frequency' column"),
-    ('gait,frequency,weight\nc_turn,1,1\n', 'no metric column'),
-    ('gait,frequency,mean_speed_m_s\nc_turn,1,nan\n', 'line 2, column mean_speed_m_s'),
-    ('gait,frequency,mean_speed_m_s\nc_turn,inf,0.1\n', 'line 2: frequency must be > 0'),
-    ('gait,frequency,mean_speed_m_s\nfast_swim,1,0.1\n', "line 2: bad gait 'fast_swim'"),
-    ('gait,frequency,mean_speed_m_s\n{B: 3, R: 2},1,0.1\n', 'line 2: 3 columns expected'),
-    ('gait,frequency,mean_speed_m_s\nc_turn,1,\n', 'line 2: no metric measured'),
-    ('gait,frequency,turning_radius_m\nc_turn,1,-0.2\n', 'turning_radius_m must be > 0'),
-    ('gait,frequency,mean_speed_m_s,weight\nc_turn,1,0.1,0\n', 'weight must be > 0'),
-    ('gait,frequency,mean_speed_m_s,duration_s\nc_turn,1,0.1,2\n', 'under four periods'),
-    ('gait,frequency,mean_speed_m_s\n', 'no measurements'),
-])
+@pytest.mark.parametrize(
+    'text, message',
+    [
+        ('', 'empty'),
+        ('gait,frequency,speed\nc_turn,1,0.1\n', r"line 1: unknown column\(s\) \['speed'\]"),
+        ('gait,mean_speed_m_s\nc_turn,0.1\n', "no 'frequency' column"),
+        ('gait,frequency,weight\nc_turn,1,1\n', 'no metric column'),
+        ('gait,frequency,mean_speed_m_s\nc_turn,1,nan\n', 'line 2, column mean_speed_m_s'),
+        ('gait,frequency,mean_speed_m_s\nc_turn,inf,0.1\n', 'line 2: frequency must be > 0'),
+        ('gait,frequency,mean_speed_m_s\nfast_swim,1,0.1\n', "line 2: bad gait 'fast_swim'"),
+        ('gait,frequency,mean_speed_m_s\n{B: 3, R: 2},1,0.1\n', 'line 2: 3 columns expected'),
+        ('gait,frequency,mean_speed_m_s\nc_turn,1,\n', 'line 2: no metric measured'),
+        ('gait,frequency,turning_radius_m\nc_turn,1,-0.2\n', 'turning_radius_m must be > 0'),
+        ('gait,frequency,mean_speed_m_s,weight\nc_turn,1,0.1,0\n', 'weight must be > 0'),
+        ('gait,frequency,mean_speed_m_s,duration_s\nc_turn,1,0.1,2\n', 'under four periods'),
+        ('gait,frequency,mean_speed_m_s\n', 'no measurements'),
+    ],
+)
 def test_a_bad_metrics_table_is_refused_with_the_line_and_column(text, message):
     with pytest.raises(F.FitError, match=message):
         F.read_metrics_table('runs.csv', text)
@@ -195,12 +216,15 @@ def test_the_model_file_round_trips_the_fitted_and_fixed_values(recovery, tmp_pa
     assert got == {'K_p': 80.0, 'C_D': float(result.fitted[0]), 'C_f': float(result.fitted[1])}
 
 
-@pytest.mark.parametrize('text, message', [
-    ('- 1\n', 'maps a node name'),
-    ('/**: {ros__parameters: {C_D: .nan}}\n', 'C_D must be a finite number'),
-    ('/**: {other: 1}\n', 'no ros__parameters'),
-    ('/**: {ros__parameters: {camera_rate: 30.0}}\n', 'no model parameter'),
-])
+@pytest.mark.parametrize(
+    'text, message',
+    [
+        ('- 1\n', 'maps a node name'),
+        ('/**: {ros__parameters: {C_D: .nan}}\n', 'C_D must be a finite number'),
+        ('/**: {other: 1}\n', 'no ros__parameters'),
+        ('/**: {ros__parameters: {camera_rate: 30.0}}\n', 'no model parameter'),
+    ],
+)
 def test_a_bad_model_file_is_refused(text, message, tmp_path):
     path = tmp_path / 'm.yaml'
     path.write_text(text)
@@ -223,8 +247,9 @@ def test_a_servo_speed_limit_comes_back_from_where_the_speed_stops_growing():
     # a hobby servo's speed limit: cruising faster than the servo can follow gains nothing;
     # the speeds at 1 to 4 Hz say where, and so what the limit is
     truth = {'servo_max_speed_rad_s': 6.0}
-    cases = swims(truth, noise=0.005, gaits=('cruising_straight',),
-                  frequencies=(1.0, 2.0, 3.0, 4.0))
+    cases = swims(
+        truth, noise=0.005, gaits=('cruising_straight',), frequencies=(1.0, 2.0, 3.0, 4.0)
+    )
     p = F.parse_free('servo_max_speed_rad_s', build_model({}))  # off: 0
     assert (p.lo, p.hi) == F.ZERO_START_BOUNDS['servo_max_speed_rad_s']
     result = F.fit(cases, [p], max_evaluations=40)

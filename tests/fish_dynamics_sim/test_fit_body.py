@@ -32,7 +32,8 @@ def test_a_link_value_replaces_the_robot_files_and_only_that_one():
     base = build_model({})
     assert model.body.masses_kg[:-1] == base.body.masses_kg[:-1]
     assert model.body.width_m[:2] + model.body.width_m[3:] == (
-        base.body.width_m[:2] + base.body.width_m[3:])
+        base.body.width_m[:2] + base.body.width_m[3:]
+    )
     assert model.body.height_m == base.body.height_m
     assert model.body.lengths_m == base.body.lengths_m
     # the same model as a robot file edited by hand
@@ -52,12 +53,15 @@ def test_link_values_on_another_robot_use_its_link_names():
         build_model({f'height_m.{missing}': 0.01}, short)
 
 
-@pytest.mark.parametrize('name, value, match', [
-    ('mass_kg.fin', 0.1, r"no link 'fin'; its links: head, link_1"),
-    ('mass_kg.tail', -0.1, r'mass_kg.tail must be finite and > 0'),
-    ('length_m.tail', 0.1, r'unknown model parameter.*mass_kg.LINK'),
-    ('colour.tail', 0.1, r'unknown model parameter'),
-])
+@pytest.mark.parametrize(
+    'name, value, match',
+    [
+        ('mass_kg.fin', 0.1, r"no link 'fin'; its links: head, link_1"),
+        ('mass_kg.tail', -0.1, r'mass_kg.tail must be finite and > 0'),
+        ('length_m.tail', 0.1, r'unknown model parameter.*mass_kg.LINK'),
+        ('colour.tail', 0.1, r'unknown model parameter'),
+    ],
+)
 def test_bad_link_values_are_refused_with_what_is_valid(name, value, match):
     with pytest.raises(OfflineError, match=match):
         build_model({name: value})
@@ -83,8 +87,9 @@ def test_a_tail_fin_width_is_recovered_and_written_to_a_robot_file(tmp_path):
     cases = []
     for f in (0.8, 1.2):
         g = PRESETS['cruising_straight'].replace(frequency=f)
-        cases.append(F.Case(f'cruising@{f}', {'mean_speed_m_s': 1.0}, gait=g, duration=8.0,
-                            period=g.period))
+        cases.append(
+            F.Case(f'cruising@{f}', {'mean_speed_m_s': 1.0}, gait=g, duration=8.0, period=g.period)
+        )
     ev = F.Evaluator(cases, ['width_m.tail'])
     for case, got in zip(cases, ev.metrics([[truth]])[0], strict=True):
         case.measured = {'mean_speed_m_s': got['mean_speed_m_s']}

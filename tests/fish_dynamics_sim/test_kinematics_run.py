@@ -17,8 +17,13 @@ ROBOT = load_robot(None)
 
 @pytest.fixture(scope='module')
 def swim():
-    result = simulate(PRESETS['c_turn'], duration=3.0, model=build_model({'walls': 0.0}),
-                      record_dt=0.002, dt=0.0005)
+    result = simulate(
+        PRESETS['c_turn'],
+        duration=3.0,
+        model=build_model({'walls': 0.0}),
+        record_dt=0.002,
+        dt=0.0005,
+    )
     traj = result.trajectory
     return traj, run_kinematics(traj, ROBOT, 111)
 
@@ -29,13 +34,16 @@ def test_joint_points_straddle_the_simulators_link_centres_and_keep_the_lengths(
     X, Y = mdl.link_positions(traj.theta[0], traj.cm[0])
     dX, dY = mdl.link_velocities(traj.theta[0], traj.dtheta[0], traj.cm_velocity[0])
     jp, jv = k['tank_joint_position'], k['tank_joint_velocity']
-    np.testing.assert_allclose(0.5 * (jp[:, 1:] + jp[:, :-1]),
-                               np.stack([X, Y], axis=-1)[:, ::-1], atol=1e-12)
-    np.testing.assert_allclose(0.5 * (jv[:, 1:] + jv[:, :-1]),
-                               np.stack([dX, dY], axis=-1)[:, ::-1], atol=1e-12)
+    np.testing.assert_allclose(
+        0.5 * (jp[:, 1:] + jp[:, :-1]), np.stack([X, Y], axis=-1)[:, ::-1], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        0.5 * (jv[:, 1:] + jv[:, :-1]), np.stack([dX, dY], axis=-1)[:, ::-1], atol=1e-12
+    )
     seg = np.diff(jp, axis=1)
-    np.testing.assert_allclose(np.linalg.norm(seg, axis=-1),
-                               np.broadcast_to(ROBOT.lengths_m, seg.shape[:2]), atol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.norm(seg, axis=-1), np.broadcast_to(ROBOT.lengths_m, seg.shape[:2]), atol=1e-12
+    )
     # a rigid link's ends move alike along it
     np.testing.assert_allclose(np.sum(np.diff(jv, axis=1) * seg, axis=-1), 0.0, atol=1e-12)
 
@@ -43,9 +51,11 @@ def test_joint_points_straddle_the_simulators_link_centres_and_keep_the_lengths(
 def test_the_body_frame_holds_the_head_still_and_maps_back_onto_the_tank(swim):
     _, k = swim
     head = ROBOT.head_length_m
-    np.testing.assert_allclose(k['joint_position'][:, :2],
-                               np.broadcast_to([[head / 2, 0.0], [-head / 2, 0.0]],
-                                               k['joint_position'][:, :2].shape), atol=1e-12)
+    np.testing.assert_allclose(
+        k['joint_position'][:, :2],
+        np.broadcast_to([[head / 2, 0.0], [-head / 2, 0.0]], k['joint_position'][:, :2].shape),
+        atol=1e-12,
+    )
     np.testing.assert_allclose(k['joint_velocity'][:, :2], 0.0, atol=1e-12)
     pos, vel = to_tank(k['position'], k['velocity'], k['head_pose'], k['head_twist'])
     np.testing.assert_allclose(pos, k['tank_position'], atol=1e-12)

@@ -28,8 +28,15 @@ def sender_value(t):
     return np.array([np.sin(2 * np.pi * t), 0.5 * np.cos(2 * np.pi * t)])
 
 
-def run_loop(duration, sender_pauses=(), sim_pauses=(), delay=0.003, sim_clock=False,
-             depth=None, tick_first=False):
+def run_loop(
+    duration,
+    sender_pauses=(),
+    sim_pauses=(),
+    delay=0.003,
+    sim_clock=False,
+    depth=None,
+    tick_first=False,
+):
     """Run the sim loop for ``duration`` wall s. Pauses are (start, length) in wall s: a
     paused sender sends nothing; a paused sim neither ticks nor takes messages (they queue,
     the newest ``depth`` of them when given, as a keep-last subscription keeps them).
@@ -61,13 +68,14 @@ def run_loop(duration, sender_pauses=(), sim_pauses=(), delay=0.003, sim_clock=F
                     del queue[:-depth]
         if paused(t, sim_pauses):
             continue
-        for phase in (('tick', 'take') if tick_first else ('take', 'tick')):
+        for phase in ('tick', 'take') if tick_first else ('take', 'tick'):
             if phase == 'take':
                 for item in [q for q in queue if q[0] <= t]:  # the executor takes them
                     queue.remove(item)
                     sent = pacer.sent_time(item[1], sim_time, wall)
-                    at = ramp.add(sim_time if sent is None else sent, sender_value(item[1]),
-                                  now=sim_time)
+                    at = ramp.add(
+                        sim_time if sent is None else sent, sender_value(item[1]), now=sim_time
+                    )
                     arrived_wall = wall
                     targets.append((item[1], wall, at, sent))
                 continue
@@ -82,12 +90,17 @@ def run_loop(duration, sender_pauses=(), sim_pauses=(), delay=0.003, sim_clock=F
             for n in chunks(steps, round(TICK / DT)):
                 # the targets the simulator integrates over this run, on its 1 ms steps
                 grid = sim_time + DT * np.arange(1, n + 1)
-                followed.append(np.column_stack([np.interp(grid, times, col)
-                                                 for col in table.T]))
+                followed.append(np.column_stack([np.interp(grid, times, col) for col in table.T]))
                 sim_time += n * DT
                 published.append((sim_time, pacer.stamp_ns(sim_time) * 1e-9))
-    return {'published': np.array(published), 'targets': targets, 'pacer': pacer, 'ramp': ramp,
-            'sim_time': sim_time, 'followed': np.vstack(followed)}
+    return {
+        'published': np.array(published),
+        'targets': targets,
+        'pacer': pacer,
+        'ramp': ramp,
+        'sim_time': sim_time,
+        'followed': np.vstack(followed),
+    }
 
 
 def stamp_offsets(out):
@@ -123,14 +136,13 @@ def pace(out, after=0.5):
     """The fastest the joint targets the sim followed changed (after ``after`` sim s, past
     the first target's ramp from rest), as a multiple of the sender's own fastest (its sine
     of amplitude 1 at 1 Hz: 2 pi per s)."""
-    followed = out['followed'][int(round(after / DT)):]
+    followed = out['followed'][int(round(after / DT)) :]
     return np.abs(np.diff(followed, axis=0)).max() / (2 * np.pi * DT)
 
 
 def lateness(out):
     """Per target, how much later than one interval after its stamp it was placed (s)."""
-    return np.array([at - sent - TICK for _, _, at, sent in out['targets']
-                     if sent is not None])
+    return np.array([at - sent - TICK for _, _, at, sent in out['targets'] if sent is not None])
 
 
 def test_a_sender_stall_holds_the_sim_without_shifting_stamps_or_clamping_targets():
@@ -141,8 +153,11 @@ def test_a_sender_stall_holds_the_sim_without_shifting_stamps_or_clamping_target
     pacer = out['pacer']
     assert pacer.drops == 0  # waiting for targets is not a stall: no time is dropped
     np.testing.assert_allclose(stamp_offsets(out), ROS_OFFSET, atol=1e-6)
-    after = [(sent_ros, at, sent) for sent_ros, _, at, sent in out['targets']
-             if sent_ros - ROS_OFFSET > 1.0 + stall]
+    after = [
+        (sent_ros, at, sent)
+        for sent_ros, _, at, sent in out['targets']
+        if sent_ros - ROS_OFFSET > 1.0 + stall
+    ]
     assert after and all(sent is not None for _, _, sent in after)
     late = np.array([at - sent - TICK for _, at, sent in after])
     # the sim ran on with the last target held, so the first after the stall comes late;
@@ -202,15 +217,21 @@ def test_a_sim_hiccup_is_caught_up_with_every_target_on_its_stamp():
 
 @pytest.mark.parametrize('tick_first', [False, True], ids=['messages-first', 'tick-first'])
 @pytest.mark.parametrize('depth', [None, 5, 1], ids=['all-queued', 'keep-5', 'keep-1'])
-@pytest.mark.parametrize('sim_pauses', [[(1.0, CATCH_UP_LAG_S + 0.2)], [(1.0, 10.0)],
-                                        [(1.0, 0.3), (1.4, 1.5)]],
-                         ids=['just-dropped', 'long', 'two'])
+@pytest.mark.parametrize(
+    'sim_pauses',
+    [[(1.0, CATCH_UP_LAG_S + 0.2)], [(1.0, 10.0)], [(1.0, 0.3), (1.4, 1.5)]],
+    ids=['just-dropped', 'long', 'two'],
+)
 def test_a_stall_the_sim_drops_never_steps_the_joint_targets(sim_pauses, depth, tick_first):
     # stopped past CATCH_UP_LAG_S, the sim drops the time: the targets that queued (all of
     # them, or a keep-last subscription's newest) and those after it ramp from the held value
     # to where they belong on the clock after the drop, whichever the executor ran first
-    out = run_loop(sum(n for _, n in sim_pauses) + 4.0, sim_pauses=sim_pauses, depth=depth,
-                   tick_first=tick_first)
+    out = run_loop(
+        sum(n for _, n in sim_pauses) + 4.0,
+        sim_pauses=sim_pauses,
+        depth=depth,
+        tick_first=tick_first,
+    )
     pacer = out['pacer']
     assert pacer.drops == 1
     assert pace(out) <= CATCH_UP_SPEED * 1.01, pace(out)
@@ -245,8 +266,9 @@ def test_a_process_stall_drops_the_time_once_and_stamps_stay_on_the_ros_clock():
     # stamps and the targets' placing shifted together
     last_ros, last_wall, _, sent = out['targets'][-1]
     assert sent is not None
-    assert sent == pytest.approx(pacer.clock(last_wall) - (last_wall + ROS_OFFSET - last_ros),
-                                 abs=1e-6)
+    assert sent == pytest.approx(
+        pacer.clock(last_wall) - (last_wall + ROS_OFFSET - last_ros), abs=1e-6
+    )
 
 
 def test_on_sim_clock_a_stall_leaves_the_stamps_as_sim_time():
@@ -255,12 +277,15 @@ def test_on_sim_clock_a_stall_leaves_the_stamps_as_sim_time():
     np.testing.assert_allclose(stamp_offsets(out), 0.0, atol=1e-6)
 
 
-@pytest.mark.parametrize('stamp, expected', [
-    (0.0, None),  # no stamp: placed at its arrival
-    (ROS_OFFSET + 10.0 - 3.0, None),  # three seconds stale
-    (ROS_OFFSET + 10.0 + 100.0, None),  # another host's clock
-    (ROS_OFFSET + 9.99, 9.99),
-])
+@pytest.mark.parametrize(
+    'stamp, expected',
+    [
+        (0.0, None),  # no stamp: placed at its arrival
+        (ROS_OFFSET + 10.0 - 3.0, None),  # three seconds stale
+        (ROS_OFFSET + 10.0 + 100.0, None),  # another host's clock
+        (ROS_OFFSET + 9.99, 9.99),
+    ],
+)
 def test_sent_time_places_by_stamp_only_near_the_sims_clock(stamp, expected):
     pacer = Pacer(10.0, int((ROS_OFFSET + 10.0) * 1e9), 10.0, 1.0, TICK)
     got = pacer.sent_time(stamp, 10.0, 10.0)
@@ -305,22 +330,40 @@ def test_random_stalls_of_both_never_step_the_joint_targets():
     rng = np.random.default_rng(7)
 
     def pauses():
-        return [(rng.uniform(0.6, 3.0), rng.uniform(0.01, 0.4) if rng.random() < 0.5
-                 else rng.uniform(0.4, 2.5)) for _ in range(rng.integers(0, 3))]
+        return [
+            (
+                rng.uniform(0.6, 3.0),
+                rng.uniform(0.01, 0.4) if rng.random() < 0.5 else rng.uniform(0.4, 2.5),
+            )
+            for _ in range(rng.integers(0, 3))
+        ]
 
     for k in range(36):
         sender, sim = pauses(), pauses()
-        out = run_loop(6.0 + sum(n for _, n in sender + sim), sender_pauses=sender,
-                       sim_pauses=sim, depth=(None, 5, 1)[k % 3], tick_first=bool(k % 2))
+        out = run_loop(
+            6.0 + sum(n for _, n in sender + sim),
+            sender_pauses=sender,
+            sim_pauses=sim,
+            depth=(None, 5, 1)[k % 3],
+            tick_first=bool(k % 2),
+        )
         where = (sender, sim, k)
         assert pace(out) <= 2.1, (pace(out), where)
         assert np.all(np.diff(out['ramp'].series()[0]) > 0), where
         np.testing.assert_allclose(lateness(out)[-10:], 0.0, atol=1e-6, err_msg=str(where))
 
 
-@pytest.mark.parametrize('steps, per, expected', [
-    (20, 20, [20]), (21, 20, [21]), (19, 20, [19]), (1, 20, [1]),
-    (30, 20, [15, 15]), (39, 20, [20, 19]), (100, 20, [20] * 5),
-])
+@pytest.mark.parametrize(
+    'steps, per, expected',
+    [
+        (20, 20, [20]),
+        (21, 20, [21]),
+        (19, 20, [19]),
+        (1, 20, [1]),
+        (30, 20, [15, 15]),
+        (39, 20, [20, 19]),
+        (100, 20, [20] * 5),
+    ],
+)
 def test_chunks(steps, per, expected):
     assert chunks(steps, per) == expected

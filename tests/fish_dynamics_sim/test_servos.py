@@ -73,8 +73,9 @@ def kinetic_energy(traj, f=0):
     model = traj.models[f]
     th, w, dp = traj.theta[f], traj.dtheta[f], traj.cm_velocity[f]
     dX, dY = model.link_velocities(th, w, dp)
-    return 0.5 * (model.m * (dX ** 2 + dY ** 2)).sum(axis=1) + 0.5 * (
-        (model.J + model.lambda1) * w ** 2).sum(axis=1)
+    return 0.5 * (model.m * (dX**2 + dY**2)).sum(axis=1) + 0.5 * (
+        (model.J + model.lambda1) * w**2
+    ).sum(axis=1)
 
 
 # --- the servo model off: today's simulator, bit for bit ---------------------------------
@@ -92,14 +93,12 @@ OFF = {
 
 def off_models(servos):
     models = {name: FishModel(servos=servos) for name in (*reference_runs.GAITS, 'wall')}
-    models['batch'] = [FishModel(servos=servos),
-                       FishModel(servos=servos).with_changes(K_p=50.0)]
+    models['batch'] = [FishModel(servos=servos), FishModel(servos=servos).with_changes(K_p=50.0)]
     return models
 
 
 @pytest.mark.parametrize('variant', list(OFF))
-def test_with_every_servo_off_the_trajectories_are_the_stored_ones_bit_for_bit(variant,
-                                                                               backend):
+def test_with_every_servo_off_the_trajectories_are_the_stored_ones_bit_for_bit(variant, backend):
     # the numpy backend is slow: its most telling runs (a turn, a wall contact, a batch)
     names = None if backend == 'numba' else ('c_turn', 'batch')
     if backend == 'numpy' and variant in ('zeros', 'inf'):
@@ -111,7 +110,8 @@ def test_with_every_servo_off_the_trajectories_are_the_stored_ones_bit_for_bit(v
         if SAME_MACHINE:
             assert np.array_equal(y, y0) and np.array_equal(u, u0), (
                 f'{name} ({label}) differs from the stored run by '
-                f'{np.abs(y - y0).max():.3g} in the state')
+                f'{np.abs(y - y0).max():.3g} in the state'
+            )
         else:  # another machine or library: no bitwise claim (see reference_runs.py)
             np.testing.assert_allclose(y, y0, rtol=0, atol=1e-9)
     assert np.any(np.abs(got['c_turn'][0][0, -1] - got['c_turn'][0][0, 0]) > 0.05)
@@ -127,6 +127,7 @@ def test_a_fish_with_servos_leaves_a_fish_without_them_in_the_same_batch_unchang
 
 
 # --- the speed limit ----------------------------------------------------------------------
+
 
 def test_a_rate_limited_servo_s_reference_never_moves_faster_than_its_limit(backend):
     duration = 1.5
@@ -175,8 +176,9 @@ def test_raising_the_frequency_past_the_servo_s_limit_makes_the_amplitude_fall_a
     # v < 0.537 A omega; the target's own amplitude while the servo keeps up (0.8 Hz)
     omega = 2 * np.pi * frequencies
     triangle = SPEED / (AMPLITUDE * omega) < 0.53
-    np.testing.assert_allclose(expected[triangle], np.pi * SPEED / (2 * omega[triangle]),
-                               rtol=1e-3)
+    np.testing.assert_allclose(
+        expected[triangle], np.pi * SPEED / (2 * omega[triangle]), rtol=1e-3
+    )
     np.testing.assert_allclose(expected[frequencies <= 0.5], AMPLITUDE, rtol=1e-4)
     tables, times = [], None
     for f in frequencies:
@@ -191,14 +193,16 @@ def test_raising_the_frequency_past_the_servo_s_limit_makes_the_amplitude_fall_a
         joint = amplitude(traj.joint_angles()[f], traj.t, since)
         # sampled every step, a sharp peak of the triangle may fall between two samples:
         # up to v dt lower
-        np.testing.assert_allclose(ref, expected[f], rtol=1e-3, atol=SPEED * DT,
-                                   err_msg=f'{freq} Hz')
+        np.testing.assert_allclose(
+            ref, expected[f], rtol=1e-3, atol=SPEED * DT, err_msg=f'{freq} Hz'
+        )
         # the joints follow their servos within 1.5 % (measured 1.1 % at 4 Hz)
         np.testing.assert_allclose(joint, expected[f], rtol=0.015, err_msg=f'{freq} Hz')
     assert np.all(np.diff(expected[frequencies >= 1.0]) < 0)  # it does fall
 
 
 # --- the torque limit and the deadband ---------------------------------------------------
+
 
 def test_a_torque_limited_joint_never_exceeds_its_torque(backend):
     limit = 0.05
@@ -220,8 +224,9 @@ def test_a_torque_limited_servo_gives_the_body_no_more_energy_than_its_torque_ca
     for torque in (limit, 0.0):
         model = FishModel(fluid=NO_FLUID, walls=OPEN_WATER, servos=Servos(max_torque_N_m=torque))
         traj = Simulator(model, backend=backend).run(np.array([0.0]), step, 0.3, record_dt=DT)
-        path = np.concatenate([[0.0], np.cumsum(
-            np.abs(np.diff(traj.joint_angles()[0], axis=0)).sum(axis=1))])
+        path = np.concatenate(
+            [[0.0], np.cumsum(np.abs(np.diff(traj.joint_angles()[0], axis=0)).sum(axis=1))]
+        )
         ke = kinetic_energy(traj)
         assert ke.max() > 1e-5
         energy_ratio[torque] = (ke[1:] / (limit * path[1:])).max()
@@ -241,8 +246,7 @@ def test_a_target_step_inside_the_deadband_moves_nothing(backend):
     end = {}
     for d in (band, 0.0):
         model = FishModel(walls=OPEN_WATER, servos=Servos(deadband_rad=d))
-        traj = Simulator(model, backend=backend).run(np.array([0.0]), np.full((1, 5), target),
-                                                     1.0)
+        traj = Simulator(model, backend=backend).run(np.array([0.0]), np.full((1, 5), target), 1.0)
         end[d] = traj.joint_angles()[0, -1]
     # (past its edge too: the fast step carries some joints through the band, measured
     # 0.05000023 from the target after 1 s, still settling onto the far edge)
@@ -298,8 +302,7 @@ def test_with_servos_the_default_step_is_within_3_percent_in_speed_of_a_ten_time
     # on (2.2 % with the torque limit of 0.2 N m alone), the end point 3.6 % of the path off
     # (the straight swim's heading drifts)
     servos = Servos(max_speed_rad_s=10.5, max_torque_N_m=0.2, deadband_rad=0.01)
-    for servo, bar, end_bar in ((Servos(max_speed_rad_s=10.5), 0.01, 0.01),
-                                (servos, 0.03, 0.05)):
+    for servo, bar, end_bar in ((Servos(max_speed_rad_s=10.5), 0.01, 0.01), (servos, 0.03, 0.05)):
         model = FishModel(walls=OPEN_WATER, servos=servo)
         coarse = Simulator(model, dt=DT).run(times, table, 6.0)
         fine = Simulator(model, dt=DT / 10).run(times, table, 6.0)
@@ -312,21 +315,31 @@ def test_with_servos_the_default_step_is_within_3_percent_in_speed_of_a_ten_time
 
 # --- parameters ---------------------------------------------------------------------------
 
-@pytest.mark.parametrize('changes, message', [
-    ({'max_speed_rad_s': -1.0}, r'max_speed_rad_s must be >= 0 \(0 or inf: off\).*-1\.0'),
-    ({'max_torque_N_m': math.nan}, r'max_torque_N_m must be >= 0 .*nan'),
-    ({'deadband_rad': math.inf}, r'deadband_rad must be finite and >= 0.*inf'),
-    ({'deadband_rad': 'wide'}, r"deadband_rad must be a number or one number per joint.*'wide'"),
-    ({'max_speed_rad_s': ()}, r'max_speed_rad_s must be >= 0'),
-])
+
+@pytest.mark.parametrize(
+    'changes, message',
+    [
+        ({'max_speed_rad_s': -1.0}, r'max_speed_rad_s must be >= 0 \(0 or inf: off\).*-1\.0'),
+        ({'max_torque_N_m': math.nan}, r'max_torque_N_m must be >= 0 .*nan'),
+        ({'deadband_rad': math.inf}, r'deadband_rad must be finite and >= 0.*inf'),
+        (
+            {'deadband_rad': 'wide'},
+            r"deadband_rad must be a number or one number per joint.*'wide'",
+        ),
+        ({'max_speed_rad_s': ()}, r'max_speed_rad_s must be >= 0'),
+    ],
+)
 def test_bad_servo_values_are_refused_with_the_field_and_the_value(changes, message):
     with pytest.raises(ModelError, match=message):
         Servos(**changes)
 
 
 def test_servo_values_per_joint_must_number_the_joints():
-    with pytest.raises(ModelError, match=r'max_speed_rad_s has 3 values for 5 joints: give one '
-                                         'for all joints or one per joint, head to tail'):
+    with pytest.raises(
+        ModelError,
+        match=r'max_speed_rad_s has 3 values for 5 joints: give one '
+        'for all joints or one per joint, head to tail',
+    ):
         FishModel(servos=Servos(max_speed_rad_s=(1.0, 2.0, 3.0)))
     model = FishModel(servos=Servos(max_speed_rad_s=(1.0, 2.0, 3.0, 4.0, 0.0)))
     # head to tail given, tail first in the model; 0 is off (inf)
@@ -337,8 +350,9 @@ def test_servo_values_per_joint_must_number_the_joints():
 
 
 def test_the_offline_tools_take_the_servo_settings_and_name_them_in_errors():
-    model = build_model({'servo_max_speed_rad_s': 10.5, 'servo_max_torque_N_m': 0.2,
-                                 'servo_deadband_rad': 0.01})
+    model = build_model(
+        {'servo_max_speed_rad_s': 10.5, 'servo_max_torque_N_m': 0.2, 'servo_deadband_rad': 0.01}
+    )
     assert model.servos == Servos(10.5, 0.2, 0.01)
     assert build_model({}).servos == Servos()
     with pytest.raises(offline.OfflineError, match=r'servo_deadband_rad must be finite and >= 0'):
@@ -349,9 +363,11 @@ def test_the_offline_tools_take_the_servo_settings_and_name_them_in_errors():
 
 def test_the_sim_node_declares_the_servo_parameters_with_ranges_and_units():
     node = pytest.importorskip('fish_dynamics_sim.node', reason='needs rclpy (the [ros] extra)')
-    for name, unit, high in (('servo_max_speed_rad_s', '[rad/s]', 1e4),
-                             ('servo_max_torque_N_m', '[N m]', 1e4),
-                             ('servo_deadband_rad', '[rad]', 0.5)):
+    for name, unit, high in (
+        ('servo_max_speed_rad_s', '[rad/s]', 1e4),
+        ('servo_max_torque_N_m', '[N m]', 1e4),
+        ('servo_deadband_rad', '[rad]', 0.5),
+    ):
         default, text, extras = node.PARAMETERS[name]
         assert default == 0.0 and unit in text and '(0: off' in text
         (limits,) = extras['floating_point_range']
@@ -365,7 +381,7 @@ def test_the_docs_document_the_servo_parameters():
     from pathlib import Path
 
     guide = (Path(__file__).resolve().parents[2] / 'docs' / 'guides' / 'simulate.md').read_text()
-    servos = guide[guide.index("## The joints' servos"):]
+    servos = guide[guide.index("## The joints' servos") :]
     for name in ('servo_max_speed_rad_s', 'servo_max_torque_N_m', 'servo_deadband_rad'):
         assert f'`{name}`' in servos, name
 
@@ -375,7 +391,8 @@ def test_stiffer_gains_do_not_change_the_reference():
     times, table = sine_targets(3.0, 1.2)
     refs = []
     for K_p in (100.0, 30.0):
-        model = FishModel(control=JointControl(K_p=K_p), walls=OPEN_WATER,
-                          servos=Servos(max_speed_rad_s=SPEED))
+        model = FishModel(
+            control=JointControl(K_p=K_p), walls=OPEN_WATER, servos=Servos(max_speed_rad_s=SPEED)
+        )
         refs.append(Simulator(model).run(times, table, 1.0).references)
     np.testing.assert_array_equal(refs[0], refs[1])

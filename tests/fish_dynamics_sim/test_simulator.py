@@ -16,7 +16,8 @@ from fish_msgs_py.metrics import angular_impulse_per_cycle
 needs_numba = pytest.mark.skipif(
     not dynamics_numba.AVAILABLE,
     reason='the 10x finer reference (20 s at 0.1 ms) takes minutes on the numpy backend; '
-           'the backends are shown equal step for step in test_backends_agree_step_for_step')
+    'the backends are shown equal step for step in test_backends_agree_step_for_step',
+)
 
 
 def run(gait, duration, dt=DEFAULT_DT, backend='auto', model=None, record_dt=0.01):
@@ -57,9 +58,18 @@ def test_the_same_inputs_give_the_identical_trajectory_and_every_output_is_finit
     a = run(PRESETS['s_turn'], 2.0, backend=backend)
     b = run(PRESETS['s_turn'], 2.0, backend=backend)
     assert np.array_equal(a.y, b.y) and np.array_equal(a.u, b.u)
-    outputs = [a.head_pose(), a.joint_angles(), a.joint_rates(), a.joint_torques(),
-               a.forward_speed(), a.yaw_rate(), a.hydrodynamic_moment(),
-               a.angular_momentum(), a.head_velocity(), *a.link_positions()]
+    outputs = [
+        a.head_pose(),
+        a.joint_angles(),
+        a.joint_rates(),
+        a.joint_torques(),
+        a.forward_speed(),
+        a.yaw_rate(),
+        a.hydrodynamic_moment(),
+        a.angular_momentum(),
+        a.head_velocity(),
+        *a.link_positions(),
+    ]
     for out in outputs:
         assert np.all(np.isfinite(out))
     # no buffer shared between runs or with the simulator's state

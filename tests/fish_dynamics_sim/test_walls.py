@@ -40,8 +40,12 @@ def gaps(traj, f=0):
     """Gaps (R, n, 2) of the midline end points and of the surface to each wall, m."""
     ex, ey, b = surface_points(traj, f)
     walls = traj.models[f].walls
-    midline = {'x=0': ex, 'x=L': walls.tank_length_m - ex, 'y=0': ey,
-               'y=W': walls.tank_width_m - ey}
+    midline = {
+        'x=0': ex,
+        'x=L': walls.tank_length_m - ex,
+        'y=0': ey,
+        'y=W': walls.tank_width_m - ey,
+    }
     return midline, {k: v - b for k, v in midline.items()}
 
 
@@ -52,7 +56,8 @@ def assert_never_crossed(traj, f=0, depth_m=3e-3):
     for wall in midline:
         assert midline[wall].min() > 0, f'a link end point crossed the wall {wall}'
         assert surface[wall].min() > -depth_m, (
-            f'the body sank {-surface[wall].min() * 1e3:.2f} mm into the wall {wall}')
+            f'the body sank {-surface[wall].min() * 1e3:.2f} mm into the wall {wall}'
+        )
 
 
 def coast(model, pose, velocity, duration, dt, backend='auto'):
@@ -60,7 +65,7 @@ def coast(model, pose, velocity, duration, dt, backend='auto'):
     with its joints held straight by the PD (targets zero)."""
     sim = Simulator(model, dt=dt, backend=backend, poses=pose)
     n = model.n
-    sim.y[0, 2 * n + 2:] = velocity
+    sim.y[0, 2 * n + 2 :] = velocity
     traj = sim.run(np.array([0.0]), np.zeros((1, model.n_joints)), duration, record_dt=dt)
     return sim, traj
 
@@ -84,10 +89,11 @@ def energy(traj, f=0):
     model = traj.models[f]
     th, w, dp = traj.theta[f], traj.dtheta[f], traj.cm_velocity[f]
     dX, dY = model.link_velocities(th, w, dp)
-    kinetic = 0.5 * (model.m * (dX ** 2 + dY ** 2)).sum(axis=1) + 0.5 * (
-        (model.J + model.lambda1) * w ** 2).sum(axis=1)
+    kinetic = 0.5 * (model.m * (dX**2 + dY**2)).sum(axis=1) + 0.5 * (
+        (model.J + model.lambda1) * w**2
+    ).sum(axis=1)
     phi = th[:, :-1] - th[:, 1:]
-    return kinetic + 0.5 * (model.K_p * phi ** 2).sum(axis=1)
+    return kinetic + 0.5 * (model.K_p * phi**2).sum(axis=1)
 
 
 def wall_energy(traj, f=0):
@@ -99,8 +105,9 @@ def wall_energy(traj, f=0):
     total = 0.0
     for gap in surface.values():
         d = np.maximum(-gap, 0.0)
-        total = total + np.where(d < eps, k * d ** 3 / (6 * eps),
-                                 k * (d * d / 2 - eps * d / 2 + eps * eps / 6)).sum(axis=(1, 2))
+        total = total + np.where(
+            d < eps, k * d**3 / (6 * eps), k * (d * d / 2 - eps * d / 2 + eps * eps / 6)
+        ).sum(axis=(1, 2))
     return total
 
 
@@ -118,8 +125,8 @@ def test_a_fish_cruising_at_a_wall_stops_at_it_and_never_crosses_it(backend, dt)
     # here it stays at the wall, its nose pushing and sliding along it (measured: never
     # more than 8 cm off it once there)
     assert traj.t[reached[0]] < 7.0
-    assert nose[reached[0]:].max() < 0.1
-    assert traj.head_pose()[0, reached[0]:, 0].min() > L - 0.25
+    assert nose[reached[0] :].max() < 0.1
+    assert traj.head_pose()[0, reached[0] :, 0].min() > L - 0.25
     assert traj.wall_contacts[0] >= 1 and sim.wall_contacts[0] == traj.wall_contacts[0]
 
 
@@ -140,8 +147,9 @@ def test_a_fish_coasting_into_a_wall_gains_no_energy_there(dt, yaw):
     model = FishModel(fluid=NO_FLUID)
     pose = nose_pose(model, 0.03)
     v = 0.3
-    sim, traj = coast(model, (pose[0], pose[1], yaw), (v * math.cos(yaw), v * math.sin(yaw)),
-                      1.5, dt)
+    sim, traj = coast(
+        model, (pose[0], pose[1], yaw), (v * math.cos(yaw), v * math.sin(yaw)), 1.5, dt
+    )
     e = energy(traj)
     e0 = 0.5 * model.m_total * v * v
     assert e[0] == pytest.approx(e0, rel=1e-12)
@@ -165,8 +173,9 @@ def test_at_half_a_metre_per_second_the_body_sinks_a_few_millimetres_at_most(dt,
     # the whole fish (0.85 kg) on its nose against k = 5e4 N/m: 0.5 sqrt(0.85 / k) = 2 mm
     model = FishModel()
     pose = nose_pose(model, 0.02)
-    _, traj = coast(model, (pose[0], pose[1], yaw), (0.5 * math.cos(yaw), 0.5 * math.sin(yaw)),
-                    1.0, dt)
+    _, traj = coast(
+        model, (pose[0], pose[1], yaw), (0.5 * math.cos(yaw), 0.5 * math.sin(yaw)), 1.0, dt
+    )
     assert_never_crossed(traj, depth_m=3e-3)
     _, surface = gaps(traj)
     assert surface['x=L'].min() < 0  # it did meet the wall
@@ -230,12 +239,14 @@ def test_the_backends_agree_on_a_contact_run():
     # rad/s over 1.5 s at 1 ms; the tolerances are a hundred times that.
     n = model.n
     for dt, duration, atol_q, atol_v in ((0.01, 6.0, 2e-6, 2e-4), (0.001, 1.5, 3e-12, 4e-10)):
-        runs = [cruise(model, nose_pose(model, 0.05), duration, dt, backend)
-                for backend in ('numpy', 'numba')]
+        runs = [
+            cruise(model, nose_pose(model, 0.05), duration, dt, backend)
+            for backend in ('numpy', 'numba')
+        ]
         (sim_a, a), (sim_b, b) = runs
         assert a.wall_contacts[0] >= 1 and gaps(a)[1]['x=L'].min() < 1e-4  # with contacts
-        np.testing.assert_allclose(a.y[..., :n + 2], b.y[..., :n + 2], rtol=0, atol=atol_q)
-        np.testing.assert_allclose(a.y[..., n + 2:], b.y[..., n + 2:], rtol=0, atol=atol_v)
+        np.testing.assert_allclose(a.y[..., : n + 2], b.y[..., : n + 2], rtol=0, atol=atol_q)
+        np.testing.assert_allclose(a.y[..., n + 2 :], b.y[..., n + 2 :], rtol=0, atol=atol_v)
         assert np.array_equal(a.wall_contacts, b.wall_contacts)
         assert np.array_equal(sim_a.touching, sim_b.touching)
 
@@ -266,9 +277,11 @@ def test_a_wall_contact_counts_once_per_touch_and_across_runs(backend):
     assert traj.wall_contacts[0] == 1 and sim.links_touching[0] == 0
     assert gaps(traj)[1]['x=L'][:, 0].min() < 0
     chunked = Simulator(model, dt=0.001, backend=backend, poses=pose)
-    chunked.y[0, 2 * model.n + 2:] = (0.3, 0.0)
-    counts = [int(chunked.run(np.array([0.0]), np.zeros((1, 5)), 0.1).wall_contacts[0])
-              for _ in range(10)]
+    chunked.y[0, 2 * model.n + 2 :] = (0.3, 0.0)
+    counts = [
+        int(chunked.run(np.array([0.0]), np.zeros((1, 5)), 0.1).wall_contacts[0])
+        for _ in range(10)
+    ]
     assert sum(counts) == 1 and chunked.wall_contacts[0] == 1
 
 
@@ -279,8 +292,12 @@ def independent_wall_forces(model, theta, dtheta, p, dp):
     w = model.walls
     k, c, mu = w.wall_stiffness_N_m, w.wall_damping_N_s_m, w.wall_friction
     vs, eps = w.wall_slip_m_s, w.wall_eps_m
-    walls = [((1.0, 0.0), 0.0), ((-1.0, 0.0), w.tank_length_m), ((0.0, 1.0), 0.0),
-             ((0.0, -1.0), w.tank_width_m)]  # inward normal N, offset o: gap = N . P + o
+    walls = [
+        ((1.0, 0.0), 0.0),
+        ((-1.0, 0.0), w.tank_length_m),
+        ((0.0, 1.0), 0.0),
+        ((0.0, -1.0), w.tank_width_m),
+    ]  # inward normal N, offset o: gap = N . P + o
 
     def perp(a):
         return np.array([-a[1], a[0]])
@@ -299,7 +316,7 @@ def independent_wall_forces(model, theta, dtheta, p, dp):
                 C = P - b * N  # the surface point
                 vC = v[i] + dtheta[i] * perp(C - r[i])
                 T = perp(N)
-                spring = k * (delta - eps / 2) if delta >= eps else k * delta ** 2 / (2 * eps)
+                spring = k * (delta - eps / 2) if delta >= eps else k * delta**2 / (2 * eps)
                 fn = max(0.0, spring + c * min(delta / eps, 1.0) * -(N @ vC))
                 vt = T @ vC
                 ft = -mu * fn * vt / math.sqrt(vt * vt + vs * vs)
@@ -316,10 +333,17 @@ def test_contact_forces_enter_the_equations_like_a_brute_force_newton_euler_solv
     contacts = 0
     for trial in range(30):
         n = int(rng.integers(3, 8))
-        body = Body(lengths_m=rng.uniform(0.04, 0.15, n), masses_kg=rng.uniform(0.01, 0.3, n),
-                    height_m=rng.uniform(0.01, 0.05, n), width_m=rng.uniform(0.003, 0.04, n))
-        walls = Walls(tank_length_m=rng.uniform(1.0, 4.0), tank_width_m=rng.uniform(1.0, 3.0),
-                      wall_friction=rng.uniform(0.0, 1.0))
+        body = Body(
+            lengths_m=rng.uniform(0.04, 0.15, n),
+            masses_kg=rng.uniform(0.01, 0.3, n),
+            height_m=rng.uniform(0.01, 0.05, n),
+            width_m=rng.uniform(0.003, 0.04, n),
+        )
+        walls = Walls(
+            tank_length_m=rng.uniform(1.0, 4.0),
+            tank_width_m=rng.uniform(1.0, 3.0),
+            wall_friction=rng.uniform(0.0, 1.0),
+        )
         model = FishModel(body, Fluid(C_A=rng.uniform(0, 1)), walls=walls)
         # a curved body pushed a little into one wall (or two, in a corner)
         joints = rng.normal(size=n - 1) * 0.5
@@ -327,7 +351,7 @@ def test_contact_forces_enter_the_equations_like_a_brute_force_newton_euler_solv
         L, W = walls.tank_length_m, walls.tank_width_m
         pose = [(0.1, W / 2), (L - 0.1, W / 2), (L / 2, 0.1), (L / 2, W - 0.1)][side]
         y = initial_state(model, (*pose, rng.uniform(-np.pi, np.pi)), joints)
-        theta, p = y[:n], y[n:n + 2]
+        theta, p = y[:n], y[n : n + 2]
         clearance = model.wall_clearance(theta, p).min()
         shift = clearance + rng.uniform(1e-5, 4e-3)  # into the nearest wall by up to 4 mm
         normal = [(-1, 0), (1, 0), (0, -1), (0, 1)][side]

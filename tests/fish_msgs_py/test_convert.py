@@ -33,14 +33,17 @@ def test_joint_state_round_trips_and_reorders_by_name():
     assert eff is None
 
 
-@pytest.mark.parametrize('build, words', [
-    (lambda: convert.joint_state([0.1], names=['a', 'b']), '2 joint names for 1'),
-    (lambda: convert.joint_state_arrays(convert.joint_state([0.1]), ['joint_2']), 'lacks'),
-    (lambda: convert.joint_state_arrays(convert.joint_state([float('nan')])), 'non-finite'),
-    (lambda: convert.polygon_stamped([[0, 0, 0]]), 'shape'),
-    (lambda: convert.labelled_array([1, 2], ['a']), '1 labels for 2'),
-    (lambda: convert.time_msg(-1.0), 'stamp'),
-])
+@pytest.mark.parametrize(
+    'build, words',
+    [
+        (lambda: convert.joint_state([0.1], names=['a', 'b']), '2 joint names for 1'),
+        (lambda: convert.joint_state_arrays(convert.joint_state([0.1]), ['joint_2']), 'lacks'),
+        (lambda: convert.joint_state_arrays(convert.joint_state([float('nan')])), 'non-finite'),
+        (lambda: convert.polygon_stamped([[0, 0, 0]]), 'shape'),
+        (lambda: convert.labelled_array([1, 2], ['a']), '1 labels for 2'),
+        (lambda: convert.time_msg(-1.0), 'stamp'),
+    ],
+)
 def test_malformed_inputs_raise_the_package_error(build, words):
     with pytest.raises(FishMsgsError, match=words):
         build()

@@ -37,7 +37,8 @@ def test_a_localhost_run_keeps_to_127_0_0_1_without_rmw_s_own_shared_memory():
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     root = ET.parse(CONTROL_LOCALHOST_PROFILE).getroot()
     assert [a.text for a in root.iterfind('.//p:interfaceWhiteList/p:address', NS)] == [
-        '127.0.0.1']
+        '127.0.0.1'
+    ]
     # a child process of this one chooses again, for its own role, from the original range
     child = dict(env)
     assert use_suite_profile(child, large_data=True) == str(PROFILE)
@@ -54,8 +55,9 @@ def test_the_large_data_switch_overrides_the_role():
 
 def test_a_users_profile_or_another_rmw_is_kept():
     env = {'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml'}
-    assert use_suite_profile(env) is None and env == {'FASTRTPS_DEFAULT_PROFILES_FILE':
-                                                       '/mine.xml'}
+    assert use_suite_profile(env) is None and env == {
+        'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml'
+    }
     env = {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}
     assert use_suite_profile(env) is None and 'FASTDDS_DEFAULT_PROFILES_FILE' not in env
 
@@ -68,8 +70,11 @@ def test_this_process_chose_large_data_for_the_probes():
 
 def test_the_profile_gives_shared_memory_room_for_a_1280_x_720_frame():
     root = ET.parse(PROFILE).getroot()
-    shm = [t for t in root.iterfind('.//p:transport_descriptor', NS)
-           if t.find('p:type', NS).text == 'SHM']
+    shm = [
+        t
+        for t in root.iterfind('.//p:transport_descriptor', NS)
+        if t.find('p:type', NS).text == 'SHM'
+    ]
     assert int(shm[0].find('p:maxMessageSize', NS).text) >= 1280 * 720 * 3
 
 
@@ -83,8 +88,11 @@ def test_localhost_only_is_lifted_too_and_restored_for_a_child():
 
 
 def test_a_users_own_profile_survives_the_suite_s_marker():
-    env = {'FISH_DDS_AUTO': '1234', 'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml',
-           'FASTDDS_DEFAULT_PROFILES_FILE': str(CONTROL_PROFILE)}
+    env = {
+        'FISH_DDS_AUTO': '1234',
+        'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml',
+        'FASTDDS_DEFAULT_PROFILES_FILE': str(CONTROL_PROFILE),
+    }
     assert use_suite_profile(env) is None
     assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/mine.xml'
 
@@ -97,12 +105,14 @@ def test_every_suite_profile_announces_its_participant_often():
     from fish_msgs_py import dds
 
     ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
-    for path in (dds.PROFILE, dds.CONTROL_PROFILE, dds.CONTROL_LOCALHOST_PROFILE,
-                 dds.UDP_PROFILE):
+    for path in (dds.PROFILE, dds.CONTROL_PROFILE, dds.CONTROL_LOCALHOST_PROFILE, dds.UDP_PROFILE):
         root = ElementTree.parse(path).getroot()
-        period = root.find('p:participant/p:rtps/p:builtin/p:discovery_config/'
-                           'p:leaseAnnouncement', ns)
+        period = root.find(
+            'p:participant/p:rtps/p:builtin/p:discovery_config/p:leaseAnnouncement', ns
+        )
         assert period is not None, path
-        seconds = int(period.findtext('p:sec', '0', ns)) + int(
-            period.findtext('p:nanosec', '0', ns)) * 1e-9
+        seconds = (
+            int(period.findtext('p:sec', '0', ns))
+            + int(period.findtext('p:nanosec', '0', ns)) * 1e-9
+        )
         assert 0 < seconds <= 0.5, (path, seconds)

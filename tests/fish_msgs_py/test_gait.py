@@ -25,16 +25,23 @@ def test_a_bare_preset_name_parses_to_that_preset():
     assert command.resolve(DEFAULT_GAIT) == PRESETS['c_turn']
 
 
-@pytest.mark.parametrize('text', [
-    '{motion: c_turn}', 'motion: c_turn\n', '{"motion": "c_turn"}', '  c_turn  ',
-])
+@pytest.mark.parametrize(
+    'text',
+    [
+        '{motion: c_turn}',
+        'motion: c_turn\n',
+        '{"motion": "c_turn"}',
+        '  c_turn  ',
+    ],
+)
 def test_yaml_json_and_bare_forms_agree(text):
     assert GaitCommand.parse(text).resolve() == PRESETS['c_turn']
 
 
 def test_a_preset_fills_what_the_mapping_does_not_give():
     gait = GaitCommand.parse('{motion: cruising_straight, frequency: 1.5}').resolve(
-        PRESETS['c_turn'])
+        PRESETS['c_turn']
+    )
     assert gait == PRESETS['cruising_straight'].replace(frequency=1.5)
 
 
@@ -50,28 +57,31 @@ def test_the_design_example_mapping_parses():
     assert isinstance(gait.B, float)
 
 
-@pytest.mark.parametrize('text, field, words', [
-    ('{B: .nan}', 'B', 'finite'),
-    ('{B: .inf}', 'B', 'finite'),
-    ('{R: -1}', 'R', '> 0'),
-    ('{R: 0}', 'R', '> 0'),
-    ('{M: -0.1}', 'M', '>= 0'),
-    ('{frequency: 0}', 'frequency', '> 0'),
-    ('{frequency: 10.5}', 'frequency', '<= 10'),
-    ('{k: -1}', 'k', '>= 0'),
-    ('{k_b: 0}', 'k_b', '> 0'),
-    ('{k_m: -2}', 'k_m', '> 0'),
-    ('{c1: .nan}', 'c1', 'finite'),
-    ('{B: "3"}', 'B', 'number'),
-    ('{B: true}', 'B', 'number'),
-    ('{B: [1, 2]}', 'B', 'number'),
-    ('{driven_joints: 1.5}', 'driven_joints', 'whole'),
-    ('{motion: flip}', 'motion', 'valid presets: cruising_straight'),
-    ('flip', 'motion', 'valid presets'),
-    ('{motion: null}', 'motion', 'unknown motion preset'),
-    ('{X: 1}', 'X', 'valid keys: motion, B, M'),
-    ('{B: 1, frequncy: 2}', 'frequncy', 'valid keys'),
-])
+@pytest.mark.parametrize(
+    'text, field, words',
+    [
+        ('{B: .nan}', 'B', 'finite'),
+        ('{B: .inf}', 'B', 'finite'),
+        ('{R: -1}', 'R', '> 0'),
+        ('{R: 0}', 'R', '> 0'),
+        ('{M: -0.1}', 'M', '>= 0'),
+        ('{frequency: 0}', 'frequency', '> 0'),
+        ('{frequency: 10.5}', 'frequency', '<= 10'),
+        ('{k: -1}', 'k', '>= 0'),
+        ('{k_b: 0}', 'k_b', '> 0'),
+        ('{k_m: -2}', 'k_m', '> 0'),
+        ('{c1: .nan}', 'c1', 'finite'),
+        ('{B: "3"}', 'B', 'number'),
+        ('{B: true}', 'B', 'number'),
+        ('{B: [1, 2]}', 'B', 'number'),
+        ('{driven_joints: 1.5}', 'driven_joints', 'whole'),
+        ('{motion: flip}', 'motion', 'valid presets: cruising_straight'),
+        ('flip', 'motion', 'valid presets'),
+        ('{motion: null}', 'motion', 'unknown motion preset'),
+        ('{X: 1}', 'X', 'valid keys: motion, B, M'),
+        ('{B: 1, frequncy: 2}', 'frequncy', 'valid keys'),
+    ],
+)
 def test_bad_commands_are_refused_with_a_reason_that_names_the_field(text, field, words):
     with pytest.raises(GaitCommandError, match=repr(field) if field != 'motion' else None) as e:
         GaitCommand.parse(text)
@@ -79,15 +89,18 @@ def test_bad_commands_are_refused_with_a_reason_that_names_the_field(text, field
     assert words in str(e.value)
 
 
-@pytest.mark.parametrize('text, words', [
-    ('not yaml: [', 'not valid YAML at line 1'),
-    ('', 'empty'),
-    ('[1, 2, 3]', 'received list'),
-    ('42', 'received int'),
-    ('{}', 'names no field'),
-    ('a: 1\x00', 'NUL'),
-    ('x' * 20000, 'limit is 16384'),
-])
+@pytest.mark.parametrize(
+    'text, words',
+    [
+        ('not yaml: [', 'not valid YAML at line 1'),
+        ('', 'empty'),
+        ('[1, 2, 3]', 'received list'),
+        ('42', 'received int'),
+        ('{}', 'names no field'),
+        ('a: 1\x00', 'NUL'),
+        ('x' * 20000, 'limit is 16384'),
+    ],
+)
 def test_unreadable_commands_are_refused_with_what_to_do(text, words):
     with pytest.raises(GaitCommandError, match='gait command') as e:
         GaitCommand.parse(text)
@@ -124,18 +137,30 @@ def test_a_gait_validates_on_construction():
 
 _keys = st.sampled_from(list(COMMAND_KEYS) + ['x', 'B ', 'motion2', '', '1'])
 _scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
-    st.text(max_size=20), st.sampled_from(list(PRESETS) + ['flip']))
-_values = st.recursive(_scalars, lambda inner: st.lists(inner, max_size=3) | st.dictionaries(
-    st.text(max_size=5), inner, max_size=3), max_leaves=6)
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True),
+    st.text(max_size=20),
+    st.sampled_from(list(PRESETS) + ['flip']),
+)
+_values = st.recursive(
+    _scalars,
+    lambda inner: (
+        st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner, max_size=3)
+    ),
+    max_leaves=6,
+)
 _structured = st.dictionaries(_keys, _values, max_size=6).map(
-    lambda d: yaml.safe_dump(d, default_flow_style=True) if d else '{}')
+    lambda d: yaml.safe_dump(d, default_flow_style=True) if d else '{}'
+)
 _texts = st.one_of(
     st.text(max_size=300),
     st.binary(max_size=300).map(lambda b: b.decode('latin-1')),
     _structured,
     st.lists(st.sampled_from(list('{}[]:,-?&*!|>\'"%@` \n\t#abcBMRk019.')), max_size=80).map(
-        ''.join),
+        ''.join
+    ),
 )
 
 
@@ -157,7 +182,8 @@ def test_a_gait_file_is_a_plain_mapping_or_a_ros_parameter_file(tmp_path):
     plain = tmp_path / 'g.yaml'
     plain.write_text('motion: c_turn\nfrequency: 1.5\n')
     assert GaitCommand.parse(read_gait_text(str(plain))).resolve() == PRESETS['c_turn'].replace(
-        frequency=1.5)
+        frequency=1.5
+    )
     ros = tmp_path / 'best_gait.yaml'
     ros.write_text('/**:\n  ros__parameters:\n    M: 4.5\n    k: 1.6\n    control_rate: 50.0\n')
     got = GaitCommand.parse(read_gait_text(str(ros))).resolve()

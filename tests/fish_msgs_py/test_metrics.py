@@ -64,7 +64,7 @@ def test_fit_circle_needs_three_points_and_finds_the_centre():
 
 def test_angular_impulse_is_the_change_of_momentum_per_cycle():
     t = np.linspace(0, 3, 301)
-    starts, impulse = angular_impulse_per_cycle(t, 0.5 * t ** 2, 1.0)
+    starts, impulse = angular_impulse_per_cycle(t, 0.5 * t**2, 1.0)
     np.testing.assert_allclose(starts, [0, 1, 2])
     np.testing.assert_allclose(impulse, [0.5, 1.5, 2.5])
 
@@ -106,26 +106,35 @@ def test_strouhal_cost_of_transport_and_slip_ratio_by_hand():
 def test_the_metrics_window_without_contact_is_the_last_half():
     t = np.linspace(0.0, 16.0, 1601)
     w = metrics_window(t, 1.0)
-    assert w.as_dict() == {'start_s': 8.0, 'end_s': 16.0, 'cycles': 8,
-                           'first_wall_contact_s': None,
-                           'reason': 'no wall contact: metrics over 8.0-16.0 s (8 cycles), the '
-                                     'whole cycles of the last half of the run'}
+    assert w.as_dict() == {
+        'start_s': 8.0,
+        'end_s': 16.0,
+        'cycles': 8,
+        'first_wall_contact_s': None,
+        'reason': 'no wall contact: metrics over 8.0-16.0 s (8 cycles), the '
+        'whole cycles of the last half of the run',
+    }
 
 
 def test_the_metrics_window_ends_at_the_last_whole_cycle_before_a_contact():
     t = np.linspace(0.0, 16.0, 1601)
     w = metrics_window(t, 1.0, contact_s=11.2)
     np.testing.assert_allclose(w.bounds, [8.0, 9.0, 10.0, 11.0])
-    assert w.reason.startswith('the fish touched a wall at 11.20 s: metrics over 8.0-11.0 s '
-                               '(3 cycles)')
-    np.testing.assert_allclose(metrics_window(t, 0.5, contact_s=9.0).bounds,
-                               [8.0, 8.5, 9.0])  # a cycle ending at the contact counts
+    assert w.reason.startswith(
+        'the fish touched a wall at 11.20 s: metrics over 8.0-11.0 s (3 cycles)'
+    )
+    np.testing.assert_allclose(
+        metrics_window(t, 0.5, contact_s=9.0).bounds, [8.0, 8.5, 9.0]
+    )  # a cycle ending at the contact counts
 
 
-@pytest.mark.parametrize('contact, words', [
-    (5.0, 'before the metrics window of the last half of the run starts at 8.0 s'),
-    (8.7, 'before a whole cycle of 1 s of the last half of the run (from 8.0 s) was swum'),
-])
+@pytest.mark.parametrize(
+    'contact, words',
+    [
+        (5.0, 'before the metrics window of the last half of the run starts at 8.0 s'),
+        (8.7, 'before a whole cycle of 1 s of the last half of the run (from 8.0 s) was swum'),
+    ],
+)
 def test_a_contact_before_a_whole_cycle_leaves_the_window_empty_and_says_why(contact, words):
     w = metrics_window(np.linspace(0.0, 16.0, 1601), 1.0, contact_s=contact)
     assert w.empty and w.cycles == 0 and w.start_s is None and w.end_s is None
@@ -134,7 +143,8 @@ def test_a_contact_before_a_whole_cycle_leaves_the_window_empty_and_says_why(con
 
 def test_the_first_contact_is_the_first_sample_within_a_millimetre_of_a_wall():
     t = np.arange(6) * 0.5
-    clearance = np.array([[0.3, 0.2], [0.1, 0.05], [0.02, 0.0015], [0.01, 0.0005],
-                          [0.2, -0.01], [0.3, 0.3]])
+    clearance = np.array(
+        [[0.3, 0.2], [0.1, 0.05], [0.02, 0.0015], [0.01, 0.0005], [0.2, -0.01], [0.3, 0.3]]
+    )
     assert first_contact(t, clearance) == 1.5
     assert first_contact(t, clearance + 1.0) is None

@@ -12,21 +12,31 @@ from fish_msgs_py.parameter_file import (
 
 
 def test_the_writer_writes_one_section_for_every_node_after_its_comment(tmp_path):
-    path = write_parameter_file(tmp_path / 'best_gait.yaml', {'M': 4.5, 'k': 1.6},
-                                comment='fish optimize: speed\nfish gait --file best_gait.yaml')
-    assert path.read_text() == ('# fish optimize: speed\n# fish gait --file best_gait.yaml\n'
-                                '/**:\n  ros__parameters:\n    M: 4.5\n    k: 1.6\n')
+    path = write_parameter_file(
+        tmp_path / 'best_gait.yaml',
+        {'M': 4.5, 'k': 1.6},
+        comment='fish optimize: speed\nfish gait --file best_gait.yaml',
+    )
+    assert path.read_text() == (
+        '# fish optimize: speed\n# fish gait --file best_gait.yaml\n'
+        '/**:\n  ros__parameters:\n    M: 4.5\n    k: 1.6\n'
+    )
     assert parameter_file_text({'walls': True}, node='/fish/sim') == (
-        '/fish/sim:\n  ros__parameters:\n    walls: true\n')
+        '/fish/sim:\n  ros__parameters:\n    walls: true\n'
+    )
 
 
 def test_the_reader_gives_every_section_in_file_order(tmp_path):
     path = tmp_path / 'params.yaml'
-    path.write_text('# a comment\n/fish/servo_driver:\n  ros__parameters:\n    protocol: ssc32\n'
-                    '/**:\n  ros__parameters: {C_D: 0.31, walls: false}\n')
+    path.write_text(
+        '# a comment\n/fish/servo_driver:\n  ros__parameters:\n    protocol: ssc32\n'
+        '/**:\n  ros__parameters: {C_D: 0.31, walls: false}\n'
+    )
     sections = read_parameter_file(path)
-    assert sections == {'/fish/servo_driver': {'protocol': 'ssc32'},
-                        '/**': {'C_D': 0.31, 'walls': False}}
+    assert sections == {
+        '/fish/servo_driver': {'protocol': 'ssc32'},
+        '/**': {'C_D': 0.31, 'walls': False},
+    }
     assert list(sections) == ['/fish/servo_driver', '/**']
 
 
@@ -35,16 +45,20 @@ def test_what_the_writer_wrote_the_reader_reads(tmp_path):
     assert read_parameter_file(path) == {'/**': {'C_D': 0.25, 'K_p': 80.0}}
 
 
-@pytest.mark.parametrize('text, message', [
-    ('{a: [\n', 'is not valid YAML'),
-    ('', 'maps a node name to ros__parameters .*; this one holds nothing'),
-    ('- 1\n', 'maps a node name to ros__parameters .*; this one holds a list'),
-    ('/**: {other: 1}\n', "'/\\*\\*' has no ros__parameters mapping"),
-    ('/**: {ros__parameters: [1, 2]}\n', "'/\\*\\*' has no ros__parameters mapping"),
-    ('/**: {ros__parameters: {M: 4}}\n/a: 3\n', "'/a' has no ros__parameters mapping"),
-])
-def test_a_bad_parameter_file_is_refused_naming_the_file_and_what_is_wrong(tmp_path, text,
-                                                                          message):
+@pytest.mark.parametrize(
+    'text, message',
+    [
+        ('{a: [\n', 'is not valid YAML'),
+        ('', 'maps a node name to ros__parameters .*; this one holds nothing'),
+        ('- 1\n', 'maps a node name to ros__parameters .*; this one holds a list'),
+        ('/**: {other: 1}\n', "'/\\*\\*' has no ros__parameters mapping"),
+        ('/**: {ros__parameters: [1, 2]}\n', "'/\\*\\*' has no ros__parameters mapping"),
+        ('/**: {ros__parameters: {M: 4}}\n/a: 3\n', "'/a' has no ros__parameters mapping"),
+    ],
+)
+def test_a_bad_parameter_file_is_refused_naming_the_file_and_what_is_wrong(
+    tmp_path, text, message
+):
     path = tmp_path / 'bad.yaml'
     path.write_text(text)
     with pytest.raises(ParameterFileError, match=message) as caught:
@@ -58,15 +72,18 @@ def test_a_missing_file_is_named_with_why(tmp_path):
         read_parameter_file(tmp_path / 'missing.yaml')
 
 
-@pytest.mark.parametrize('data, expected', [
-    ({'/**': {'ros__parameters': {'M': 4.5}}}, True),
-    ({'/a': {'ros__parameters': {}}, '/b': {'ros__parameters': {'x': 1}}}, True),
-    ({'motion': 'c_turn', 'frequency': 1.5}, False),  # a plain gait mapping
-    ({'/**': {'ros__parameters': None}}, False),
-    ({}, False),
-    (None, False),
-    ([1], False),
-])
+@pytest.mark.parametrize(
+    'data, expected',
+    [
+        ({'/**': {'ros__parameters': {'M': 4.5}}}, True),
+        ({'/a': {'ros__parameters': {}}, '/b': {'ros__parameters': {'x': 1}}}, True),
+        ({'motion': 'c_turn', 'frequency': 1.5}, False),  # a plain gait mapping
+        ({'/**': {'ros__parameters': None}}, False),
+        ({}, False),
+        (None, False),
+        ([1], False),
+    ],
+)
 def test_a_parameter_file_is_told_from_another_yaml_document(data, expected):
     assert is_parameter_file(data) is expected
 

@@ -52,24 +52,35 @@ def good():
     return yaml.safe_load((ROBOTS_DIR / 'prototype.yaml').read_text())
 
 
-@pytest.mark.parametrize('change, match', [
-    (lambda d: d.update(links=d['links'][:1]), 'at least 2 links'),
-    (lambda d: d['links'][2].update(mass_kg=-0.1), r'links\[2\].mass_kg must be a finite '
-                                                    r'number > 0, received -0.1'),
-    (lambda d: d['links'][1].update(length_m='long'), r'links\[1\].length_m must be a finite'),
-    (lambda d: d['links'][3].pop('width_m'), r'links\[3\] lacks width_m'),
-    (lambda d: d['links'][0].update(colour='red'), r"unknown key\(s\) \['colour'\]"),
-    (lambda d: d.update(joints=['a', 'b']), 'joints must list 5 names'),
-    (lambda d: d.update(joints=['j'] * 5), 'joint names must differ'),
-    (lambda d: d.update(markers={'distance_m': 0.2}), 'do not fit on the head'),
-    (lambda d: d.update(tank={'length_m': float('inf')}), 'tank.length_m must be a finite'),
-    (lambda d: d.update(fins=3), r"unknown key\(s\) \['fins'\]"),
-    (lambda d: d['body_markers'].update(points=['joint_2', 'joint_3']),
-     'a run of at least 2 consecutive chain points from joint_1'),
-    (lambda d: d['body_markers'].update(points=['joint_1', 'fin']), 'consecutive chain points'),
-    (lambda d: d['body_markers'].update(radius_m=0.006), 'would touch the rear head marker'),
-    (lambda d: d['body_markers'].update(colour='blue'), r"unknown key\(s\) \['colour'\]"),
-])
+@pytest.mark.parametrize(
+    'change, match',
+    [
+        (lambda d: d.update(links=d['links'][:1]), 'at least 2 links'),
+        (
+            lambda d: d['links'][2].update(mass_kg=-0.1),
+            r'links\[2\].mass_kg must be a finite '
+            r'number > 0, received -0.1',
+        ),
+        (lambda d: d['links'][1].update(length_m='long'), r'links\[1\].length_m must be a finite'),
+        (lambda d: d['links'][3].pop('width_m'), r'links\[3\] lacks width_m'),
+        (lambda d: d['links'][0].update(colour='red'), r"unknown key\(s\) \['colour'\]"),
+        (lambda d: d.update(joints=['a', 'b']), 'joints must list 5 names'),
+        (lambda d: d.update(joints=['j'] * 5), 'joint names must differ'),
+        (lambda d: d.update(markers={'distance_m': 0.2}), 'do not fit on the head'),
+        (lambda d: d.update(tank={'length_m': float('inf')}), 'tank.length_m must be a finite'),
+        (lambda d: d.update(fins=3), r"unknown key\(s\) \['fins'\]"),
+        (
+            lambda d: d['body_markers'].update(points=['joint_2', 'joint_3']),
+            'a run of at least 2 consecutive chain points from joint_1',
+        ),
+        (
+            lambda d: d['body_markers'].update(points=['joint_1', 'fin']),
+            'consecutive chain points',
+        ),
+        (lambda d: d['body_markers'].update(radius_m=0.006), 'would touch the rear head marker'),
+        (lambda d: d['body_markers'].update(colour='blue'), r"unknown key\(s\) \['colour'\]"),
+    ],
+)
 def test_a_bad_robot_file_is_refused_with_the_key_and_value(change, match):
     data = good()
     change(data)
@@ -88,8 +99,11 @@ def test_a_missing_or_broken_file_says_so(tmp_path):
 
 def test_a_parameter_that_contradicts_the_file_is_named():
     PROTOTYPE.check_agrees('lengths_m', list(PROTOTYPE.lengths_m), PROTOTYPE.lengths_m)
-    with pytest.raises(RobotError, match=r'lengths_m = \[0.1, 0.08\] contradicts the robot file'
-                                         r' .*prototype.yaml \(lengths_m = \[0.115, 0.08'):
+    with pytest.raises(
+        RobotError,
+        match=r'lengths_m = \[0.1, 0.08\] contradicts the robot file'
+        r' .*prototype.yaml \(lengths_m = \[0.115, 0.08',
+    ):
         PROTOTYPE.check_agrees('lengths_m', [0.1, 0.08], PROTOTYPE.lengths_m)
 
 

@@ -29,10 +29,17 @@ from fish_msgs_py.split_bag import SplitWriter
 TS = get_typestore(Stores.ROS2_JAZZY)
 STRING = 'std_msgs/msg/String'
 FOREVER = QosTime(sec=9223372036, nsec=854775807)
-RELIABLE = Qos(history=QosHistory.KEEP_LAST, depth=10, reliability=QosReliability.RELIABLE,
-               durability=QosDurability.TRANSIENT_LOCAL, deadline=FOREVER, lifespan=FOREVER,
-               liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=FOREVER,
-               avoid_ros_namespace_conventions=False)
+RELIABLE = Qos(
+    history=QosHistory.KEEP_LAST,
+    depth=10,
+    reliability=QosReliability.RELIABLE,
+    durability=QosDurability.TRANSIENT_LOCAL,
+    deadline=FOREVER,
+    lifespan=FOREVER,
+    liveliness=QosLiveliness.AUTOMATIC,
+    liveliness_lease_duration=FOREVER,
+    avoid_ros_namespace_conventions=False,
+)
 
 # A metadata.yaml as rosbag2 (Jazzy) writes it for a bag split in two MCAP files: the layout
 # of rosbag2_storage's yaml.hpp (BagMetadata, TopicMetadata, TopicInformation,
@@ -94,8 +101,9 @@ rosbag2_bagfile_information:
       message_count: 10
   custom_data: ~
   ros_distro: jazzy
-""".replace('STRING_HASH', 'RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db128802'
-            '1743503259e948f6b1a18')
+""".replace(
+    'STRING_HASH', 'RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18'
+)
 
 
 def message(text):
@@ -113,8 +121,9 @@ def write_split(path, plan, storage='mcap'):
             assert writer.split()
         for topic, count in counts.items():
             if topic not in handles:
-                handles[topic] = writer.add_connection(topic, STRING, typestore=TS,
-                                                       offered_qos_profiles=[RELIABLE])
+                handles[topic] = writer.add_connection(
+                    topic, STRING, typestore=TS, offered_qos_profiles=[RELIABLE]
+                )
             for _ in range(count):
                 stamp += 10_000_000
                 text = f'{topic} {len(written)}'
@@ -126,21 +135,23 @@ def write_split(path, plan, storage='mcap'):
 
 def read_all(paths):
     with AnyReader(paths, default_typestore=TS) as reader:
-        return [(c.topic, t, reader.deserialize(raw, c.msgtype).data)
-                for c, t, raw in reader.messages()]
+        return [
+            (c.topic, t, reader.deserialize(raw, c.msgtype).data)
+            for c, t, raw in reader.messages()
+        ]
 
 
 PLAN = [{'/a': 5, '/b': 2}, {'/a': 3}, {'/a': 4, '/c': 6}]
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_rosbags_reader_opens_a_split_bag_as_one_bag_with_the_counts_written(tmp_path,
-                                                                             storage):
+def test_rosbags_reader_opens_a_split_bag_as_one_bag_with_the_counts_written(tmp_path, storage):
     bag = tmp_path / 'run'
     written = write_split(bag, PLAN, storage)
     ext = 'mcap' if storage == 'mcap' else 'db3'
     assert sorted(p.name for p in bag.iterdir()) == sorted(
-        ['metadata.yaml', f'run_0.{ext}', f'run_1.{ext}', f'run_2.{ext}'])
+        ['metadata.yaml', f'run_0.{ext}', f'run_1.{ext}', f'run_2.{ext}']
+    )
     with Reader(bag) as reader:  # rosbags' rosbag2 reader, not the suite's
         assert reader.message_count == len(written) == 20
         counts = {c.topic: c.msgcount for c in reader.connections}
@@ -148,8 +159,10 @@ def test_rosbags_reader_opens_a_split_bag_as_one_bag_with_the_counts_written(tmp
         assert [f['message_count'] for f in reader.storage.files] == [7, 3, 10]
         assert reader.start_time == written[0][1]
         assert reader.end_time == written[-1][1] + 1  # rosbags' end is exclusive
-        got = [(c.topic, t, TS.deserialize_cdr(raw, c.msgtype).data)
-               for c, t, raw in reader.messages()]
+        got = [
+            (c.topic, t, TS.deserialize_cdr(raw, c.msgtype).data)
+            for c, t, raw in reader.messages()
+        ]
     assert got == written
     assert read_all([bag]) == written
 
@@ -161,7 +174,7 @@ def test_the_metadata_lists_each_file_with_its_start_duration_and_count(tmp_path
     assert meta['relative_file_paths'] == ['run_0.mcap', 'run_1.mcap', 'run_2.mcap']
     bounds = [0, 7, 10, 20]
     for i, f in enumerate(meta['files']):
-        stamps = [t for _, t, _ in written[bounds[i]:bounds[i + 1]]]
+        stamps = [t for _, t, _ in written[bounds[i] : bounds[i + 1]]]
         assert f['path'] == f'run_{i}.mcap'
         assert f['message_count'] == len(stamps)
         assert f['starting_time']['nanoseconds_since_epoch'] == stamps[0]
@@ -200,14 +213,19 @@ def test_the_metadata_has_every_field_rosbag2_writes_for_version_9(tmp_path):
         assert info[key] == ref[key], key
     # the QoS is a YAML sequence as rosbag2's version 9, holding what was offered, its keys
     # in rosbag2's order
-    offered, ref_qos = topic['offered_qos_profiles'], ref['topics_with_message_count'][0][
-        'topic_metadata']['offered_qos_profiles']
+    offered, ref_qos = (
+        topic['offered_qos_profiles'],
+        ref['topics_with_message_count'][0]['topic_metadata']['offered_qos_profiles'],
+    )
     assert isinstance(offered, list) and len(offered) == 1
     assert list(offered[0]) == list(ref_qos[0])
     assert list(offered[0]['deadline']) == ['sec', 'nsec']
-    assert (offered[0]['history'], offered[0]['reliability'], offered[0]['durability'],
-            offered[0]['liveliness']) == ('keep_last', 'reliable', 'transient_local',
-                                          'automatic')
+    assert (
+        offered[0]['history'],
+        offered[0]['reliability'],
+        offered[0]['durability'],
+        offered[0]['liveliness'],
+    ) == ('keep_last', 'reliable', 'transient_local', 'automatic')
     # rosbags reads rosbag2's own file as it reads ours (the reference is a valid layout)
     ref_bag = tmp_path / 'ref'
     ref_bag.mkdir()
@@ -293,8 +311,9 @@ def test_the_split_writer_never_overwrites_a_bag(tmp_path):
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_a_bag_listing_a_missing_file_opens_with_the_others_and_names_it(tmp_path, caplog,
-                                                                         storage):
+def test_a_bag_listing_a_missing_file_opens_with_the_others_and_names_it(
+    tmp_path, caplog, storage
+):
     bag = tmp_path / 'run'
     written = write_split(bag, PLAN, storage)
     ext = 'mcap' if storage == 'mcap' else 'db3'
@@ -306,8 +325,10 @@ def test_a_bag_listing_a_missing_file_opens_with_the_others_and_names_it(tmp_pat
         for c in reader.connections:
             counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
         assert counts == {'/a': 9, '/b': 2, '/c': 6}
-        got = [(c.topic, t, reader.deserialize(raw, c.msgtype).data)
-               for c, t, raw in reader.messages()]
+        got = [
+            (c.topic, t, reader.deserialize(raw, c.msgtype).data)
+            for c, t, raw in reader.messages()
+        ]
     finally:
         reader.close()
     assert got == written[:7] + written[10:]
@@ -322,15 +343,23 @@ def test_a_bag_listing_a_missing_file_opens_with_the_others_and_names_it(tmp_pat
 def test_fish_bag_info_reads_a_split_bag_and_warns_of_a_missing_file(tmp_path):
     bag = tmp_path / 'run'
     write_split(bag, PLAN)
-    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info', str(bag),
-                          '--json'], capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info', str(bag), '--json'],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr
     info = yaml.safe_load(out.stdout)
     assert info['files'] == 3 and info['messages'] == 20 and info['storage'] == ['mcap']
     assert {t: v['count'] for t, v in info['topics'].items()} == {'/a': 12, '/b': 2, '/c': 6}
     (bag / 'run_2.mcap').unlink()
-    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info', str(bag),
-                          '--json'], capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info', str(bag), '--json'],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr
     assert 'run_2.mcap' in out.stderr and 'not there' in out.stderr
     assert yaml.safe_load(out.stdout)['messages'] == 10
@@ -353,8 +382,10 @@ def test_the_old_layout_of_part_directories_still_reads(tmp_path):
     reader = open_reader(root)
     try:
         assert sum(c.msgcount for c in reader.connections) == 10
-        got = [(c.topic, t, reader.deserialize(raw, c.msgtype).data)
-               for c, t, raw in reader.messages()]
+        got = [
+            (c.topic, t, reader.deserialize(raw, c.msgtype).data)
+            for c, t, raw in reader.messages()
+        ]
     finally:
         reader.close()
     assert got == written
@@ -391,13 +422,22 @@ while n < 100000:  # 200 Hz, a file a second, until killed (at most ~8 min)
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_sigkill_with_one_second_files_loses_at_most_the_file_being_written(tmp_path, caplog,
-                                                                            storage):
+def test_sigkill_with_one_second_files_loses_at_most_the_file_being_written(
+    tmp_path, caplog, storage
+):
     bag = tmp_path / 'killed'
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(Path(split_bag.__file__).parents[1]), os.environ.get('PYTHONPATH', '')]))
-    child = subprocess.Popen([sys.executable, '-c', KILLED_WRITER, str(bag), storage],
-                             stdout=subprocess.PIPE, text=True, env=env)
+    env = dict(
+        os.environ,
+        PYTHONPATH=os.pathsep.join(
+            [str(Path(split_bag.__file__).parents[1]), os.environ.get('PYTHONPATH', '')]
+        ),
+    )
+    child = subprocess.Popen(
+        [sys.executable, '-c', KILLED_WRITER, str(bag), storage],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     closed = {}  # files closed -> messages written before the split
     last = None
     try:
@@ -427,7 +467,8 @@ def test_sigkill_with_one_second_files_loses_at_most_the_file_being_written(tmp_
     assert len(listed['files']) == max(closed)
     assert seq == list(range(closed[max(closed)]))
     assert [f['message_count'] for f in listed['files']] == [
-        closed[i] - closed.get(i - 1, 0) for i in sorted(closed)]
+        closed[i] - closed.get(i - 1, 0) for i in sorted(closed)
+    ]
     # what is lost is the file being written (not empty when no file closed after the
     # child said so), left in the staging directory and named by the readers
     if last is None:
@@ -435,8 +476,7 @@ def test_sigkill_with_one_second_files_loses_at_most_the_file_being_written(tmp_
     assert 'was being written' in caplog.text
 
 
-def test_a_failure_while_a_file_closes_keeps_the_files_closed_before_listed(tmp_path,
-                                                                           monkeypatch):
+def test_a_failure_while_a_file_closes_keeps_the_files_closed_before_listed(tmp_path, monkeypatch):
     bag = tmp_path / 'full'
     writer = SplitWriter(bag)
     writer.open()
@@ -462,8 +502,9 @@ def test_a_failure_while_a_file_closes_keeps_the_files_closed_before_listed(tmp_
     assert not (bag / split_bag.STAGING).exists()
     with Reader(bag) as reader:
         assert reader.message_count == 5
-        assert [int(TS.deserialize_cdr(raw, c.msgtype).data)
-                for c, _, raw in reader.messages()] == list(range(5))
+        assert [
+            int(TS.deserialize_cdr(raw, c.msgtype).data) for c, _, raw in reader.messages()
+        ] == list(range(5))
 
 
 def test_a_metadata_rewrite_that_fails_leaves_the_previous_file_whole(tmp_path, monkeypatch):
@@ -483,6 +524,7 @@ def test_a_metadata_rewrite_that_fails_leaves_the_previous_file_whole(tmp_path, 
 
 
 # --- a split at hour scale: constant work, off the writing thread --------------------------
+
 
 def _file_entries(node):
     """How many ``files`` entries (a mapping with a path and a message count) ``node``
@@ -513,8 +555,10 @@ def test_a_split_merges_and_dumps_only_the_file_it_closes(tmp_path, monkeypatch)
     monkeypatch.setattr(split_bag.yaml, 'safe_dump', counted_dump)
     writer = SplitWriter(tmp_path / 'run')
     writer.open()
-    handles = [writer.add_connection(t, STRING, typestore=TS, offered_qos_profiles=[RELIABLE])
-               for t in ('/a', '/b', '/c')]
+    handles = [
+        writer.add_connection(t, STRING, typestore=TS, offered_qos_profiles=[RELIABLE])
+        for t in ('/a', '/b', '/c')
+    ]
     per_split = []
     for k in range(40):
         for h in handles:
@@ -522,8 +566,7 @@ def test_a_split_merges_and_dumps_only_the_file_it_closes(tmp_path, monkeypatch)
         before = dict(work)
         assert writer.split()
         writer.flush()
-        per_split.append((work['topics'] - before['topics'],
-                          work['entries'] - before['entries']))
+        per_split.append((work['topics'] - before['topics'], work['entries'] - before['entries']))
     writer.close()
     assert per_split == [(3, 1)] * 40
     with Reader(tmp_path / 'run') as reader:
@@ -538,8 +581,9 @@ def test_the_metadata_text_joined_from_cached_entries_is_what_yaml_dumps(tmp_pat
     text = (bag / 'metadata.yaml').read_text()
     info = yaml.safe_load(text)['rosbag2_bagfile_information']
     assert len(info['files']) == 4
-    assert text == yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False,
-                                  default_flow_style=False)
+    assert text == yaml.safe_dump(
+        {'rosbag2_bagfile_information': info}, sort_keys=False, default_flow_style=False
+    )
 
 
 def _blocked_metadata_writes(monkeypatch, order):
@@ -578,12 +622,14 @@ def test_messages_are_written_while_the_metadata_write_waits(tmp_path, monkeypat
     writer.close()
     with Reader(bag) as reader:
         assert [f['message_count'] for f in reader.storage.files] == [3, 7]
-        assert [int(TS.deserialize_cdr(raw, c.msgtype).data)
-                for c, _, raw in reader.messages()] == list(range(10))
+        assert [
+            int(TS.deserialize_cdr(raw, c.msgtype).data) for c, _, raw in reader.messages()
+        ] == list(range(10))
 
 
 def test_a_writer_killed_with_a_file_still_closing_keeps_the_listed_files_readable(
-        tmp_path, monkeypatch):
+    tmp_path, monkeypatch
+):
     """Never closed (as a killed process): the files listed before read whole, the file
     whose listing was under way is not in metadata.yaml, nor is the one being written."""
     bag = tmp_path / 'run'

@@ -23,17 +23,28 @@ def test_the_yaw_of_a_rotation_about_z_comes_back_as_it_went_out(yaw):
 def test_the_yaw_of_a_tilted_quaternion_is_its_euler_yaw():
     # 90 deg about z, then a small roll: the yaw stays 90 deg
     roll = 0.1
-    q = NS(x=math.sin(roll / 2) * math.cos(math.pi / 4),
-           y=math.sin(roll / 2) * math.sin(math.pi / 4),
-           z=math.cos(roll / 2) * math.sin(math.pi / 4),
-           w=math.cos(roll / 2) * math.cos(math.pi / 4))
+    q = NS(
+        x=math.sin(roll / 2) * math.cos(math.pi / 4),
+        y=math.sin(roll / 2) * math.sin(math.pi / 4),
+        z=math.cos(roll / 2) * math.sin(math.pi / 4),
+        w=math.cos(roll / 2) * math.cos(math.pi / 4),
+    )
     assert yaw_of(q) == pytest.approx(math.pi / 2, abs=1e-12)
 
 
-@pytest.mark.parametrize('angle, wrapped', [
-    (0.0, 0.0), (math.pi / 2, math.pi / 2), (3 * math.pi / 2, -math.pi / 2),
-    (-3 * math.pi / 2, math.pi / 2), (7.0, 7.0 - 2 * math.pi), (-7.0, -7.0 + 2 * math.pi),
-    (math.pi, math.pi), (-math.pi, -math.pi)])
+@pytest.mark.parametrize(
+    'angle, wrapped',
+    [
+        (0.0, 0.0),
+        (math.pi / 2, math.pi / 2),
+        (3 * math.pi / 2, -math.pi / 2),
+        (-3 * math.pi / 2, math.pi / 2),
+        (7.0, 7.0 - 2 * math.pi),
+        (-7.0, -7.0 + 2 * math.pi),
+        (math.pi, math.pi),
+        (-math.pi, -math.pi),
+    ],
+)
 def test_an_angle_wraps_to_its_nearest_remainder_of_a_turn(angle, wrapped):
     assert wrap_angle(angle) == pytest.approx(wrapped, abs=1e-12)
     assert wrap_angle(angle) == math.remainder(angle, 2 * math.pi)  # the pilot's old wrap

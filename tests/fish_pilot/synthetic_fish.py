@@ -10,8 +10,17 @@ import math
 from fish_msgs_py.gait import DEFAULT_GAIT, GaitCommand
 
 
-def straight_head(t, v, heading, start=(1.0, 1.0), wobble_m=0.0, wobble_rad=0.0,
-                  frequency=1.0, phase=0.0, yaw_phase=0.0):
+def straight_head(
+    t,
+    v,
+    heading,
+    start=(1.0, 1.0),
+    wobble_m=0.0,
+    wobble_rad=0.0,
+    frequency=1.0,
+    phase=0.0,
+    yaw_phase=0.0,
+):
     """Head pose (x, y, yaw) at ``t`` of a fish swimming at ``v`` m/s along ``heading`` from
     ``start``, its head swinging ``wobble_m`` sideways and ``wobble_rad`` in yaw at
     ``frequency`` Hz. Returns also the wobble-free centre (x, y)."""
@@ -24,8 +33,17 @@ def straight_head(t, v, heading, start=(1.0, 1.0), wobble_m=0.0, wobble_rad=0.0,
     return (x, y, yaw), (cx, cy)
 
 
-def turning_head(t, v, yaw_rate, heading0, centre=(1.5, 1.0), wobble_m=0.0, wobble_rad=0.0,
-                 frequency=1.0, phase=0.0):
+def turning_head(
+    t,
+    v,
+    yaw_rate,
+    heading0,
+    centre=(1.5, 1.0),
+    wobble_m=0.0,
+    wobble_rad=0.0,
+    frequency=1.0,
+    phase=0.0,
+):
     """As :func:`straight_head` for a fish on a circle at constant ``yaw_rate`` (rad/s, > 0
     counter-clockwise) round ``centre``: heading h(t) = heading0 + yaw_rate t, position
     centre + (v / yaw_rate) (sin h, -cos h) (its derivative is v (cos h, sin h))."""
@@ -50,8 +68,19 @@ class KinematicFish:
     frequency (the phase integrated, so a change of frequency does not jump it).
     """
 
-    def __init__(self, x, y, heading, speed_per_hz=0.15, yaw_per_b=0.15, turn_speed=0.03,
-                 turn_yaw_per_b=0.4, wobble_m=0.01, wobble_rad=0.15, current=(0.0, 0.0)):
+    def __init__(
+        self,
+        x,
+        y,
+        heading,
+        speed_per_hz=0.15,
+        yaw_per_b=0.15,
+        turn_speed=0.03,
+        turn_yaw_per_b=0.4,
+        wobble_m=0.01,
+        wobble_rad=0.15,
+        current=(0.0, 0.0),
+    ):
         self.x, self.y, self.heading = x, y, heading
         self.speed_per_hz = speed_per_hz
         self.yaw_per_b = yaw_per_b

@@ -26,14 +26,24 @@ def straight_poses(duration, **kwargs):
 # start falls between frames, where the filter interpolates linearly: the error of a linear
 # interpolant of A sin(2 pi f t) is below A (2 pi f / RATE)^2 / 8, 0.3 % of A at 0.7 Hz).
 @pytest.mark.parametrize('frequency', [1.0, 1.5, 0.7])
-@pytest.mark.parametrize('wobble_m, wobble_rad, phase, yaw_phase', [
-    (0.01, 0.1, 0.0, 0.0), (0.03, 0.3, 1.1, 2.0), (0.02, 0.2, 2.5, -0.7)])
+@pytest.mark.parametrize(
+    'wobble_m, wobble_rad, phase, yaw_phase',
+    [(0.01, 0.1, 0.0, 0.0), (0.03, 0.3, 1.1, 2.0), (0.02, 0.2, 2.5, -0.7)],
+)
 @pytest.mark.parametrize('heading', [0.3, -2.0])
 def test_a_one_period_average_removes_the_wobble_of_a_straight_swimmer(
-        frequency, wobble_m, wobble_rad, phase, yaw_phase, heading):
+    frequency, wobble_m, wobble_rad, phase, yaw_phase, heading
+):
     v = 0.2
-    kw = dict(v=v, heading=heading, wobble_m=wobble_m, wobble_rad=wobble_rad,
-              frequency=frequency, phase=phase, yaw_phase=yaw_phase)
+    kw = dict(
+        v=v,
+        heading=heading,
+        wobble_m=wobble_m,
+        wobble_rad=wobble_rad,
+        frequency=frequency,
+        phase=phase,
+        yaw_phase=yaw_phase,
+    )
     f, ok = fed(straight_poses(3.0, **kw))
     assert all(ok)
     for age in (0.0, 0.1):
@@ -56,8 +66,7 @@ def test_a_one_period_average_removes_the_wobble_of_a_straight_swimmer(
 
 def test_a_window_of_the_wrong_length_leaves_the_wobble_in():
     # the contrast to the test above: averaging half a period does not cancel the swing
-    kw = dict(v=0.2, heading=0.0, wobble_m=0.02, wobble_rad=0.3, frequency=1.0,
-              yaw_phase=0.0)
+    kw = dict(v=0.2, heading=0.0, wobble_m=0.02, wobble_rad=0.3, frequency=1.0, yaw_phase=0.0)
     f, _ = fed(straight_poses(3.0, **kw))
     est = f.estimate(0.5)
     assert abs(est.heading) > 0.05
@@ -67,8 +76,9 @@ def test_a_window_of_the_wrong_length_leaves_the_wobble_in():
 @pytest.mark.parametrize('age', [0.0, 0.15])
 def test_a_turning_fish_is_predicted_half_a_period_plus_the_age_ahead(yaw_rate, age):
     v, frequency, period = 0.15, 1.0, 1.0
-    kw = dict(v=v, yaw_rate=yaw_rate, heading0=0.4, wobble_m=0.015, wobble_rad=0.2,
-              frequency=frequency)
+    kw = dict(
+        v=v, yaw_rate=yaw_rate, heading0=0.4, wobble_m=0.015, wobble_rad=0.2, frequency=frequency
+    )
     n = int(round(4.0 * RATE))
     poses = [(k / RATE, *turning_head(k / RATE, **kw)[0]) for k in range(n + 1)]
     f, ok = fed(poses)
@@ -83,7 +93,7 @@ def test_a_turning_fish_is_predicted_half_a_period_plus_the_age_ahead(yaw_rate, 
     # the position: the mean of an arc of angle r T lies rho (r T)^2 / 24 inside it, and
     # moving along a tangent for tau = T/2 + age misses the circle by about v r tau^2 / 2
     tau = period / 2 + age
-    bound = v * abs(yaw_rate) * (tau ** 2 / 2 + period ** 2 / 24) * 1.2
+    bound = v * abs(yaw_rate) * (tau**2 / 2 + period**2 / 24) * 1.2
     assert math.dist(est.position, centre) < bound
     # and that bound is tight enough to matter: the plain average (where the fish was T/2
     # ago) is more than twice as far
@@ -118,8 +128,11 @@ def test_yaw_is_unwrapped_across_plus_minus_pi():
 def test_a_fish_turning_round_and_round_has_an_unwrapped_heading():
     kw = dict(v=0.1, yaw_rate=1.2, heading0=0.0, wobble_rad=0.1)
     n = int(round(10.0 * RATE))
-    poses = [(k / RATE, x, y, wrap(yaw)) for k in range(n + 1)
-             for (x, y, yaw) in [turning_head(k / RATE, **kw)[0]]]
+    poses = [
+        (k / RATE, x, y, wrap(yaw))
+        for k in range(n + 1)
+        for (x, y, yaw) in [turning_head(k / RATE, **kw)[0]]
+    ]
     f, ok = fed(poses)
     assert all(ok)
     est = f.estimate(1.0)
@@ -137,8 +150,10 @@ def swim(f, t0, t1, start=(1.0, 1.0), v=0.2):
     return out
 
 
-@pytest.mark.parametrize('gap_frames, fraction, kept', [
-    (1, 0.9, True), (1, 1.1, False), (15, 0.9, True), (15, 1.1, False), (1, 5.0, False)])
+@pytest.mark.parametrize(
+    'gap_frames, fraction, kept',
+    [(1, 0.9, True), (1, 1.1, False), (15, 0.9, True), (15, 1.1, False), (1, 5.0, False)],
+)
 def test_a_pose_beyond_max_speed_dt_plus_the_tolerance_is_dropped(gap_frames, fraction, kept):
     f = PoseFilter(max_speed=0.6, jump_tolerance=0.05)
     swim(f, 0.0, 2.0, v=0.0)
@@ -160,8 +175,10 @@ def test_a_dropped_pose_does_not_move_the_estimate():
     assert after == before
 
 
-@pytest.mark.parametrize('yaw_step, kept', [(math.pi, False), (-math.pi + 0.01, False),
-                                            (1.6, False), (1.4, True), (-1.4, True)])
+@pytest.mark.parametrize(
+    'yaw_step, kept',
+    [(math.pi, False), (-math.pi + 0.01, False), (1.6, False), (1.4, True), (-1.4, True)],
+)
 def test_a_marker_swap_flipping_the_yaw_is_dropped(yaw_step, kept):
     f = PoseFilter(max_yaw_jump=1.5)
     swim(f, 0.0, 1.0)

@@ -57,8 +57,13 @@ def test_a_real_swimming_fish_is_never_taken_for_a_jump(goto_flight):
 def test_an_occluded_fish_goes_safe_and_the_goto_resumes_in_the_simulator():
     pilot = default_pilot()
     cfg = pilot.config
-    r = fly(pilot, [(0.0, 'goto 2.2 1.0')], 25.0, pose=(0.8, 1.0, 0.0),
-            camera=Camera(occlusions=[(5.0, 8.0)]))
+    r = fly(
+        pilot,
+        [(0.0, 'goto 2.2 1.0')],
+        25.0,
+        pose=(0.8, 1.0, 0.0),
+        camera=Camera(occlusions=[(5.0, 8.0)]),
+    )
     frame = float(np.median(np.diff(r.t)))
     seen = np.isfinite(r.seen[:, 0])
     last_seen = r.t[seen & (r.t < 6.0)][-1]
@@ -66,8 +71,11 @@ def test_an_occluded_fish_goes_safe_and_the_goto_resumes_in_the_simulator():
     lost = r.status_times('lost_pose')
     assert lost
     assert last_seen + cfg.pose_timeout < lost[0] <= last_seen + cfg.pose_timeout + frame + 1e-9
-    stops = [t for t, text in r.commands
-             if last_seen < t < back and GaitCommand.parse(text).resolve().M == 0.0]
+    stops = [
+        t
+        for t, text in r.commands
+        if last_seen < t < back and GaitCommand.parse(text).resolve().M == 0.0
+    ]
     assert stops and stops[0] <= last_seen + cfg.pose_timeout + 1 / cfg.command_rate + frame
     resumed = [t for t in r.status_times('swimming') if t > back]
     assert resumed and resumed[0] <= back + 1.0 / cfg.cruise_frequency + 2 * frame
@@ -84,8 +92,14 @@ def test_in_a_cross_current_integral_los_holds_the_line_and_plain_los_drifts_dow
     model = FishModel(fluid=Fluid(current_m_s=(0.0, 0.02)))
     offsets = {}
     for sigma in (8.0, 0.0):
-        r = fly(default_pilot(los_sigma=sigma), [(0.0, 'path 0.6 1.0 2.3 1.0')], 25.0,
-                model=model, pose=(0.6, 1.0, 0.0), camera=Camera(delay_s=0.05, noise_m=0.002))
+        r = fly(
+            default_pilot(los_sigma=sigma),
+            [(0.0, 'path 0.6 1.0 2.3 1.0')],
+            25.0,
+            model=model,
+            pose=(0.6, 1.0, 0.0),
+            camera=Camera(delay_s=0.05, noise_m=0.002),
+        )
         reached = r.status_times('reached')
         assert reached, sigma
         t = r.trajectory.t
@@ -98,7 +112,7 @@ def test_in_a_cross_current_integral_los_holds_the_line_and_plain_los_drifts_dow
             assert max(crab) > 0.1  # into the current: steering as if further left
         else:
             assert max(np.abs(crab)) == 0.0
-    rms = {s: float(np.sqrt(np.mean(e ** 2))) for s, e in offsets.items()}
+    rms = {s: float(np.sqrt(np.mean(e**2))) for s, e in offsets.items()}
     assert rms[8.0] < 0.05, rms
     assert np.mean(offsets[0.0]) > 0.08, rms  # downstream, as the closed form says
     assert rms[0.0] > 2.0 * rms[8.0], rms
@@ -107,11 +121,15 @@ def test_in_a_cross_current_integral_los_holds_the_line_and_plain_los_drifts_dow
 LAP = [(0.7, 0.6), (2.3, 0.6), (2.3, 1.4), (0.7, 1.4)]  # 1.6 x 0.8 m, the tank centred
 
 
-@pytest.mark.parametrize('camera', [
-    Camera(),
-    # what a busy machine gives the live loop: frames at half the rate, 150 ms late, noisy
-    Camera(rate=15.0, delay_s=0.15, noise_m=0.003, noise_rad=0.02, seed=1),
-], ids=['clean', 'late_noisy'])
+@pytest.mark.parametrize(
+    'camera',
+    [
+        Camera(),
+        # what a busy machine gives the live loop: frames at half the rate, 150 ms late, noisy
+        Camera(rate=15.0, delay_s=0.15, noise_m=0.003, noise_rad=0.02, seed=1),
+    ],
+    ids=['clean', 'late_noisy'],
+)
 def test_a_looped_rectangle_is_lapped_through_every_corner_inside_the_walls(camera):
     """The live lap (tests/system/test_closed_loop.py, `make long`) in the offline loop,
     where its time is the simulator's and so can be bounded: one lap within 120 s."""
@@ -124,7 +142,7 @@ def test_a_looped_rectangle_is_lapped_through_every_corner_inside_the_walls(came
     assert d[0][first] <= 0.15, f'first corner missed by {d[0].min():.3f} m'
     later = np.nonzero((d[0] <= 0.15) & (t > t[first] + 10.0))[0]
     assert later.size, 'the first corner was not reached a second time'
-    misses = [float(di[first:later[0] + 1].min()) for di in d]
+    misses = [float(di[first : later[0] + 1].min()) for di in d]
     assert max(misses) <= 0.15, f'closest approach to each corner: {misses}'
     assert t[later[0]] - t[first] < 120.0
     assert r.states[-1][1]['laps'] >= 1

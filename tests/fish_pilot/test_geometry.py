@@ -12,27 +12,30 @@ from fish_pilot.geometry import Tank, polyline_length, track, wrap
 SQRT2 = math.sqrt(2.0)
 
 
-@pytest.mark.parametrize('point, a, b, along, cross', [
-    # along +x from the origin: y is the cross-track (left = +y)
-    ((0.5, 0.2), (0.0, 0.0), (1.0, 0.0), 0.5, 0.2),
-    ((0.5, -0.2), (0.0, 0.0), (1.0, 0.0), 0.5, -0.2),
-    ((-0.3, 0.1), (0.0, 0.0), (1.0, 0.0), -0.3, 0.1),  # before a
-    ((1.7, -0.4), (0.0, 0.0), (1.0, 0.0), 1.7, -0.4),  # past b
-    ((0.0, 0.0), (0.0, 0.0), (1.0, 0.0), 0.0, 0.0),  # at a
-    ((1.0, 0.0), (0.0, 0.0), (1.0, 0.0), 1.0, 0.0),  # at b
-    # along -x: left of the path is -y
-    ((1.0, -0.5), (2.0, 0.0), (0.0, 0.0), 1.0, 0.5),
-    # along +y from (1, 1): left is -x
-    ((0.8, 1.5), (1.0, 1.0), (1.0, 3.0), 0.5, 0.2),
-    # diagonal (1, 1) -> (2, 2): (2, 1) is to the right at 1/sqrt2, its foot is at the
-    # middle of the segment, 1/sqrt2 along
-    ((2.0, 1.0), (1.0, 1.0), (2.0, 2.0), 1 / SQRT2, -1 / SQRT2),
-    ((1.0, 2.0), (1.0, 1.0), (2.0, 2.0), 1 / SQRT2, 1 / SQRT2),
-    ((3.0, 3.0), (1.0, 1.0), (2.0, 2.0), 2 * SQRT2, 0.0),  # on the line, past b
-    ((0.0, 0.0), (1.0, 1.0), (2.0, 2.0), -SQRT2, 0.0),  # on the line, before a
-    # the 3-4-5 triangle: a = (0, 0), b = (4, 3); (4, 3) + 5 * left normal (-3/5, 4/5)
-    ((1.0, 7.0), (0.0, 0.0), (4.0, 3.0), 5.0, 5.0),
-])
+@pytest.mark.parametrize(
+    'point, a, b, along, cross',
+    [
+        # along +x from the origin: y is the cross-track (left = +y)
+        ((0.5, 0.2), (0.0, 0.0), (1.0, 0.0), 0.5, 0.2),
+        ((0.5, -0.2), (0.0, 0.0), (1.0, 0.0), 0.5, -0.2),
+        ((-0.3, 0.1), (0.0, 0.0), (1.0, 0.0), -0.3, 0.1),  # before a
+        ((1.7, -0.4), (0.0, 0.0), (1.0, 0.0), 1.7, -0.4),  # past b
+        ((0.0, 0.0), (0.0, 0.0), (1.0, 0.0), 0.0, 0.0),  # at a
+        ((1.0, 0.0), (0.0, 0.0), (1.0, 0.0), 1.0, 0.0),  # at b
+        # along -x: left of the path is -y
+        ((1.0, -0.5), (2.0, 0.0), (0.0, 0.0), 1.0, 0.5),
+        # along +y from (1, 1): left is -x
+        ((0.8, 1.5), (1.0, 1.0), (1.0, 3.0), 0.5, 0.2),
+        # diagonal (1, 1) -> (2, 2): (2, 1) is to the right at 1/sqrt2, its foot is at the
+        # middle of the segment, 1/sqrt2 along
+        ((2.0, 1.0), (1.0, 1.0), (2.0, 2.0), 1 / SQRT2, -1 / SQRT2),
+        ((1.0, 2.0), (1.0, 1.0), (2.0, 2.0), 1 / SQRT2, 1 / SQRT2),
+        ((3.0, 3.0), (1.0, 1.0), (2.0, 2.0), 2 * SQRT2, 0.0),  # on the line, past b
+        ((0.0, 0.0), (1.0, 1.0), (2.0, 2.0), -SQRT2, 0.0),  # on the line, before a
+        # the 3-4-5 triangle: a = (0, 0), b = (4, 3); (4, 3) + 5 * left normal (-3/5, 4/5)
+        ((1.0, 7.0), (0.0, 0.0), (4.0, 3.0), 5.0, 5.0),
+    ],
+)
 def test_track_gives_the_hand_computed_along_and_cross_track(point, a, b, along, cross):
     tr = track(point, a, b)
     assert tr.along == pytest.approx(along, abs=1e-12)
@@ -93,11 +96,19 @@ def test_polyline_length_sums_the_segments():
     assert polyline_length([(1, 1)]) == 0.0
 
 
-@pytest.mark.parametrize('angle, expected', [
-    (0.0, 0.0), (math.pi / 2, math.pi / 2), (3 * math.pi / 2, -math.pi / 2),
-    (-3 * math.pi / 2, math.pi / 2), (2 * math.pi, 0.0), (7.0, 7.0 - 2 * math.pi),
-    (-7.0, -7.0 + 2 * math.pi), (101 * math.pi + 0.5, -math.pi + 0.5),
-])
+@pytest.mark.parametrize(
+    'angle, expected',
+    [
+        (0.0, 0.0),
+        (math.pi / 2, math.pi / 2),
+        (3 * math.pi / 2, -math.pi / 2),
+        (-3 * math.pi / 2, math.pi / 2),
+        (2 * math.pi, 0.0),
+        (7.0, 7.0 - 2 * math.pi),
+        (-7.0, -7.0 + 2 * math.pi),
+        (101 * math.pi + 0.5, -math.pi + 0.5),
+    ],
+)
 def test_wrap_gives_the_hand_wrapped_angle(angle, expected):
     assert wrap(angle) == pytest.approx(expected, abs=1e-9)
 
@@ -118,26 +129,38 @@ def test_wrap_stays_in_range_and_differs_by_whole_turns(angle):
 TANK = Tank(3.0, 2.0, margin=0.3)
 
 
-@pytest.mark.parametrize('point, clearance', [
-    ((1.5, 1.0), 1.0), ((0.1, 1.0), 0.1), ((2.8, 1.0), 0.2), ((1.5, 0.05), 0.05),
-    ((1.5, 1.9), 0.1), ((0.2, 0.1), 0.1), ((-0.5, 1.0), -0.5), ((1.0, 2.4), -0.4),
-    ((3.0, 2.0), 0.0),
-])
+@pytest.mark.parametrize(
+    'point, clearance',
+    [
+        ((1.5, 1.0), 1.0),
+        ((0.1, 1.0), 0.1),
+        ((2.8, 1.0), 0.2),
+        ((1.5, 0.05), 0.05),
+        ((1.5, 1.9), 0.1),
+        ((0.2, 0.1), 0.1),
+        ((-0.5, 1.0), -0.5),
+        ((1.0, 2.4), -0.4),
+        ((3.0, 2.0), 0.0),
+    ],
+)
 def test_clearance_is_the_distance_to_the_nearest_wall(point, clearance):
     assert TANK.clearance(point) == pytest.approx(clearance, abs=1e-12)
 
 
-@pytest.mark.parametrize('point, allowed, words', [
-    ((1.5, 1.0), True, None),
-    ((0.3, 0.3), True, None),  # exactly on the margin's edge
-    ((2.69, 1.69), True, None),
-    ((0.29, 1.0), False, 'within the 0.3 m margin'),
-    ((1.5, 1.75), False, 'within the 0.3 m margin'),
-    ((3.5, 1.0), False, 'outside the tank'),
-    ((1.0, -0.01), False, 'outside the tank'),
-    ((math.nan, 1.0), False, 'not finite'),
-    ((1.0, math.inf), False, 'not finite'),
-])
+@pytest.mark.parametrize(
+    'point, allowed, words',
+    [
+        ((1.5, 1.0), True, None),
+        ((0.3, 0.3), True, None),  # exactly on the margin's edge
+        ((2.69, 1.69), True, None),
+        ((0.29, 1.0), False, 'within the 0.3 m margin'),
+        ((1.5, 1.75), False, 'within the 0.3 m margin'),
+        ((3.5, 1.0), False, 'outside the tank'),
+        ((1.0, -0.01), False, 'outside the tank'),
+        ((math.nan, 1.0), False, 'not finite'),
+        ((1.0, math.inf), False, 'not finite'),
+    ],
+)
 def test_allows_and_why_not_agree_and_name_the_reason(point, allowed, words):
     assert TANK.allows(point) is allowed
     why = TANK.why_not(point, 'the goal')

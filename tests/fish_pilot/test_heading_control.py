@@ -93,8 +93,11 @@ def test_the_integral_does_not_wind_up_while_saturated(kp, ki, error):
     assert real < naive / 10
 
 
-@given(st.lists(st.floats(min_value=-4.0, max_value=4.0), min_size=1, max_size=300),
-       st.floats(min_value=0.01, max_value=5.0), st.floats(min_value=0.0, max_value=20.0))
+@given(
+    st.lists(st.floats(min_value=-4.0, max_value=4.0), min_size=1, max_size=300),
+    st.floats(min_value=0.01, max_value=5.0),
+    st.floats(min_value=0.0, max_value=20.0),
+)
 def test_the_integral_stays_within_b_max_over_ki(errors, ki, kp):
     c = HeadingController(kp=kp, ki=ki, kd=0.0, b_max=3.0)
     for e in errors:

@@ -15,8 +15,10 @@ MINUTES = 5.0
 
 
 def random_goals(rng, n, tank=(3.0, 2.0), margin=0.5):
-    return [(rng.uniform(margin, tank[0] - margin), rng.uniform(margin, tank[1] - margin))
-            for _ in range(n)]
+    return [
+        (rng.uniform(margin, tank[0] - margin), rng.uniform(margin, tank[1] - margin))
+        for _ in range(n)
+    ]
 
 
 def test_five_minutes_of_random_gotos_never_touch_a_wall():
@@ -46,9 +48,14 @@ def test_five_minutes_of_random_gotos_never_touch_a_wall():
             next_goal(p, now)
 
     requests += [(float(t), maybe_next) for t in range(1, int(MINUTES * 60))]
-    result = fly(pilot, requests, MINUTES * 60.0, pose=(1.5, 1.0, 0.0),
-                 camera=Camera(noise_m=0.002, noise_rad=0.05, delay_s=0.05, seed=3),
-                 gait=PRESETS['cruising_straight'].replace(M=0.0))
+    result = fly(
+        pilot,
+        requests,
+        MINUTES * 60.0,
+        pose=(1.5, 1.0, 0.0),
+        camera=Camera(noise_m=0.002, noise_rad=0.05, delay_s=0.05, seed=3),
+        gait=PRESETS['cruising_straight'].replace(M=0.0),
+    )
     metrics = flight_metrics(result)
     assert result.t[-1] >= MINUTES * 60.0 - 0.1
     assert metrics['wall_contacts'] == 0, metrics

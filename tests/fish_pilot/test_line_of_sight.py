@@ -17,18 +17,26 @@ def on(angle, cross, along=0.0, length=10.0):
     return Track(along=along, cross=cross, length=length, angle=angle)
 
 
-@given(st.floats(min_value=-math.pi, max_value=math.pi),
-       st.floats(min_value=-5.0, max_value=5.0), st.floats(min_value=0.05, max_value=5.0))
+@given(
+    st.floats(min_value=-math.pi, max_value=math.pi),
+    st.floats(min_value=-5.0, max_value=5.0),
+    st.floats(min_value=0.05, max_value=5.0),
+)
 def test_proportional_los_steers_alpha_minus_atan_e_over_delta(alpha, e, delta):
     los = LineOfSight(lookahead=delta, sigma=0.0, integral_limit=0.5)
-    assert los.heading(on(alpha, e), DT) == pytest.approx(alpha - math.atan(e / delta),
-                                                          abs=1e-12)
+    assert los.heading(on(alpha, e), DT) == pytest.approx(alpha - math.atan(e / delta), abs=1e-12)
     assert los.y_int == 0.0
 
 
-@pytest.mark.parametrize('e, delta, off', [(0.0, 1.0, 0.0), (1.0, 1.0, -math.pi / 4),
-                                           (-1.0, 1.0, math.pi / 4),
-                                           (math.sqrt(3), 1.0, -math.pi / 3)])
+@pytest.mark.parametrize(
+    'e, delta, off',
+    [
+        (0.0, 1.0, 0.0),
+        (1.0, 1.0, -math.pi / 4),
+        (-1.0, 1.0, math.pi / 4),
+        (math.sqrt(3), 1.0, -math.pi / 3),
+    ],
+)
 def test_proportional_los_at_hand_picked_points(e, delta, off):
     # left of the path (e > 0) it steers right of the path direction, by 45 deg at e = Delta
     los = LineOfSight(lookahead=delta, sigma=0.0, integral_limit=0.5)
@@ -62,8 +70,7 @@ def test_the_integral_is_bounded_by_integral_limit_over_sigma(sigma, limit):
     assert los.y_int == 0.0
 
 
-def follow_line(sigma, current, speed=0.2, lookahead=1.635, limit=0.5, alpha=0.0,
-                duration=300.0):
+def follow_line(sigma, current, speed=0.2, lookahead=1.635, limit=0.5, alpha=0.0, duration=300.0):
     """A point mass at ``speed`` whose heading is the LOS heading (tracked perfectly), pushed
     by ``current`` (m/s, tank frame), following the line through (0, 0) at angle ``alpha``.
     Euler with 10 substeps per 10 Hz guidance step. Returns [(t, cross-track error)]."""
@@ -89,10 +96,13 @@ def follow_line(sigma, current, speed=0.2, lookahead=1.635, limit=0.5, alpha=0.0
 # With integral LOS the rest point needs y_int' = 0, hence e = 0, and the integral holds the
 # crab angle: sigma y_int = Delta tan(asin(Vc / U)), which must be under integral_limit; if
 # the limit is smaller, the integral stops there and e = Delta tan(asin(Vc / U)) - limit.
-@pytest.mark.parametrize('alpha, current', [(0.0, (0.0, 0.02)), (0.0, (0.0, -0.03)),
-                                            (0.6, (0.01, 0.015)), (2.5, (-0.02, 0.0))])
+@pytest.mark.parametrize(
+    'alpha, current',
+    [(0.0, (0.0, 0.02)), (0.0, (0.0, -0.03)), (0.6, (0.01, 0.015)), (2.5, (-0.02, 0.0))],
+)
 def test_in_a_cross_current_plain_los_keeps_the_closed_form_offset_and_ilos_removes_it(
-        alpha, current):
+    alpha, current
+):
     speed, delta = 0.2, 1.635
     across = -current[0] * math.sin(alpha) + current[1] * math.cos(alpha)
     offset = delta * math.tan(math.asin(across / speed))

@@ -25,8 +25,9 @@ def feed_straight(pilot, t0, t1, start=(1.0, 1.0), v=0.1, heading=0.0):
     sent = []
     for k in range(int(round(t0 / STEP)), int(round(t1 / STEP)) + 1):
         t = k * STEP
-        pilot.add_pose(t, start[0] + v * t * math.cos(heading),
-                       start[1] + v * t * math.sin(heading), heading)
+        pilot.add_pose(
+            t, start[0] + v * t * math.cos(heading), start[1] + v * t * math.sin(heading), heading
+        )
         text = pilot.step(t)
         if text is not None:
             sent.append((t, text))
@@ -34,17 +35,20 @@ def feed_straight(pilot, t0, t1, start=(1.0, 1.0), v=0.1, heading=0.0):
 
 
 # --- requests ---------------------------------------------------------------------------
-@pytest.mark.parametrize('text, mode, check', [
-    ('goto 2 1', 'goto', lambda s: s['goal'] == [2.0, 1.0]),
-    ('goto 2 1 hold', 'goto', lambda s: s['goal'] == [2.0, 1.0]),
-    ('heading 90', 'heading', lambda s: s['heading_goal_deg'] == 90.0),
-    ('heading -270', 'heading', lambda s: s['heading_goal_deg'] == 90.0),
-    ('path 1 1 2 1 loop', 'path', lambda s: s['waypoints'] == 2 and s['loop']),
-    ('path 1 1 2 1', 'path', lambda s: s['waypoints'] == 2 and not s['loop']),
-    ('stop', 'stop', lambda s: s['status'] == 'stopped'),
-    ('idle', 'idle', lambda s: s['status'] == 'idle'),
-    ('GOTO 2 1', 'goto', lambda s: s['goal'] == [2.0, 1.0]),
-])
+@pytest.mark.parametrize(
+    'text, mode, check',
+    [
+        ('goto 2 1', 'goto', lambda s: s['goal'] == [2.0, 1.0]),
+        ('goto 2 1 hold', 'goto', lambda s: s['goal'] == [2.0, 1.0]),
+        ('heading 90', 'heading', lambda s: s['heading_goal_deg'] == 90.0),
+        ('heading -270', 'heading', lambda s: s['heading_goal_deg'] == 90.0),
+        ('path 1 1 2 1 loop', 'path', lambda s: s['waypoints'] == 2 and s['loop']),
+        ('path 1 1 2 1', 'path', lambda s: s['waypoints'] == 2 and not s['loop']),
+        ('stop', 'stop', lambda s: s['status'] == 'stopped'),
+        ('idle', 'idle', lambda s: s['status'] == 'idle'),
+        ('GOTO 2 1', 'goto', lambda s: s['goal'] == [2.0, 1.0]),
+    ],
+)
 def test_every_request_is_accepted_and_recorded_in_the_state(text, mode, check):
     p = Pilot()
     p.request('heading 0', 0.0)
@@ -411,9 +415,16 @@ def test_goal_timeout_gives_up_a_goal_but_not_a_heading():
     assert p.status == 'failed' and 'goal_timeout' in p.reason
 
 
-@pytest.mark.parametrize('request_text, mode, status', [
-    ('idle', 'idle', 'idle'), ('stop', 'stop', 'stopped'), ('heading 90', 'heading', 'swimming'),
-    ('goto 1.0 0.5', 'goto', 'swimming'), ('path 0.5 0.5 1.0 0.5', 'path', 'swimming')])
+@pytest.mark.parametrize(
+    'request_text, mode, status',
+    [
+        ('idle', 'idle', 'idle'),
+        ('stop', 'stop', 'stopped'),
+        ('heading 90', 'heading', 'swimming'),
+        ('goto 1.0 0.5', 'goto', 'swimming'),
+        ('path 0.5 0.5 1.0 0.5', 'path', 'swimming'),
+    ],
+)
 def test_the_state_names_each_mode_and_status_as_plain_yaml_text(request_text, mode, status):
     import yaml
 

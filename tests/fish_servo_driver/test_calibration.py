@@ -11,13 +11,27 @@ from fish_servo_driver.errors import CalibrationError
 
 
 def two_joints():
-    return Calibration({
-        'joint_1': JointCalibration(channel=3, neutral_us=1450.0, direction=1,
-                                    us_per_rad=600.0, min_rad=-0.5, max_rad=0.8),
-        'joint_2': JointCalibration(channel=7, neutral_us=1600.0, direction=-1,
-                                    us_per_rad=500.0, min_us=1000.0, max_us=1900.0,
-                                    max_speed_rad_s=2.0),
-    })
+    return Calibration(
+        {
+            'joint_1': JointCalibration(
+                channel=3,
+                neutral_us=1450.0,
+                direction=1,
+                us_per_rad=600.0,
+                min_rad=-0.5,
+                max_rad=0.8,
+            ),
+            'joint_2': JointCalibration(
+                channel=7,
+                neutral_us=1600.0,
+                direction=-1,
+                us_per_rad=500.0,
+                min_us=1000.0,
+                max_us=1900.0,
+                max_speed_rad_s=2.0,
+            ),
+        }
+    )
 
 
 def test_pulses_follow_neutral_plus_direction_times_scale():
@@ -51,9 +65,16 @@ def test_rate_limit_caps_the_step_per_send():
 
 def test_yaml_file_round_trips_and_fills_defaults(tmp_path):
     path = tmp_path / 'cal.yaml'
-    path.write_text(yaml.safe_dump({'joints': {
-        'joint_1': {'channel': 2, 'neutral_us': 1510, 'direction': -1},
-        'joint_2': {'channel': 5}}}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                'joints': {
+                    'joint_1': {'channel': 2, 'neutral_us': 1510, 'direction': -1},
+                    'joint_2': {'channel': 5},
+                }
+            }
+        )
+    )
     cal = Calibration.from_yaml(path)
     assert cal.names == ['joint_1', 'joint_2'] and cal.channels == [2, 5]
     assert cal.neutral_us.tolist() == [1510.0, 1500.0]
@@ -63,17 +84,20 @@ def test_yaml_file_round_trips_and_fills_defaults(tmp_path):
     assert again.to_mapping() == cal.to_mapping()
 
 
-@pytest.mark.parametrize('joints, match', [
-    ({'joint_1': {'channel': 0, 'direction': 2}}, 'joint_1: direction must be 1 or -1'),
-    ({'joint_1': {'channel': 0, 'us_per_rad': -3}}, 'us_per_rad must be > 0'),
-    ({'joint_1': {'channel': 0, 'min_rad': 1, 'max_rad': 0}}, 'min_rad must be below max_rad'),
-    ({'joint_1': {'channel': 0, 'neutral_us': 3000}}, 'neutral_us must be within'),
-    ({'joint_1': {'channel': 0}, 'joint_2': {'channel': 0}}, 'share a channel'),
-    ({'joint_1': {'channel': 0, 'neutral': 1500}}, "unknown field\\(s\\) \\['neutral'\\]"),
-    ({'joint_1': {'channel': 0, 'max_us': 'high'}}, 'max_us must be a number'),
-    ({'joint_1': {'channel': 1.5}}, 'channel must be an integer'),
-    ({'joint_1': {'channel': 0, 'max_speed_rad_s': float('nan')}}, 'must be a finite number'),
-])
+@pytest.mark.parametrize(
+    'joints, match',
+    [
+        ({'joint_1': {'channel': 0, 'direction': 2}}, 'joint_1: direction must be 1 or -1'),
+        ({'joint_1': {'channel': 0, 'us_per_rad': -3}}, 'us_per_rad must be > 0'),
+        ({'joint_1': {'channel': 0, 'min_rad': 1, 'max_rad': 0}}, 'min_rad must be below max_rad'),
+        ({'joint_1': {'channel': 0, 'neutral_us': 3000}}, 'neutral_us must be within'),
+        ({'joint_1': {'channel': 0}, 'joint_2': {'channel': 0}}, 'share a channel'),
+        ({'joint_1': {'channel': 0, 'neutral': 1500}}, "unknown field\\(s\\) \\['neutral'\\]"),
+        ({'joint_1': {'channel': 0, 'max_us': 'high'}}, 'max_us must be a number'),
+        ({'joint_1': {'channel': 1.5}}, 'channel must be an integer'),
+        ({'joint_1': {'channel': 0, 'max_speed_rad_s': float('nan')}}, 'must be a finite number'),
+    ],
+)
 def test_bad_calibrations_name_the_joint_and_field(joints, match):
     with pytest.raises(CalibrationError, match=match):
         Calibration.from_mapping({'joints': joints})

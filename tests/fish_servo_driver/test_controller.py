@@ -13,9 +13,19 @@ US_PER_RAD = 500.0
 
 
 def calibration(n=3, max_speed=10.0):
-    return Calibration({f'joint_{i + 1}': JointCalibration(
-        channel=i, neutral_us=1500.0 + 10 * i, us_per_rad=US_PER_RAD, min_rad=-1.0,
-        max_rad=1.0, max_speed_rad_s=max_speed) for i in range(n)})
+    return Calibration(
+        {
+            f'joint_{i + 1}': JointCalibration(
+                channel=i,
+                neutral_us=1500.0 + 10 * i,
+                us_per_rad=US_PER_RAD,
+                min_rad=-1.0,
+                max_rad=1.0,
+                max_speed_rad_s=max_speed,
+            )
+            for i in range(n)
+        }
+    )
 
 
 def controller(protocol='maestro', max_speed=10.0, **kwargs):
@@ -199,14 +209,17 @@ def test_the_first_move_starts_from_the_read_back_position():
     np.testing.assert_allclose(c.commanded, [0.2, 0.2, 0.2])  # no rate-limited detour
 
 
-@pytest.mark.parametrize('kwargs, match', [
-    ({'on_timeout': 'panic'}, 'on_timeout must be one of hold, neutral, limp'),
-    ({'on_shutdown': 'sleep'}, 'on_shutdown must be one of neutral, limp, hold'),
-    ({'command_timeout': 0.0}, 'command_timeout must be > 0'),
-    ({'send_rate': -1.0}, 'send_rate must be > 0'),
-    # 10 rad/s * 500 us/rad / 20 Hz = 250 us a frame, over a tenth of the 2000 us span
-    ({'send_rate': 20.0}, 'send_rate 20 Hz is too low to ramp joint_1: .* at least 25 Hz'),
-])
+@pytest.mark.parametrize(
+    'kwargs, match',
+    [
+        ({'on_timeout': 'panic'}, 'on_timeout must be one of hold, neutral, limp'),
+        ({'on_shutdown': 'sleep'}, 'on_shutdown must be one of neutral, limp, hold'),
+        ({'command_timeout': 0.0}, 'command_timeout must be > 0'),
+        ({'send_rate': -1.0}, 'send_rate must be > 0'),
+        # 10 rad/s * 500 us/rad / 20 Hz = 250 us a frame, over a tenth of the 2000 us span
+        ({'send_rate': 20.0}, 'send_rate 20 Hz is too low to ramp joint_1: .* at least 25 Hz'),
+    ],
+)
 def test_bad_settings_are_refused(kwargs, match):
     with pytest.raises(ServoError, match=match):
         controller(**kwargs)
@@ -221,6 +234,7 @@ def test_a_calibration_beyond_the_protocol_is_refused():
 @pytest.mark.parametrize('value', [0.0, -1.0, float('nan'), float('inf')])
 def test_a_bad_rate_limit_is_refused(value):
     from fish_servo_driver.errors import CalibrationError
+
     with pytest.raises(CalibrationError, match='max_speed_rad_s must be'):
         calibration(max_speed=value)
 
@@ -241,10 +255,22 @@ class Clock:
 
 
 def ramp_calibration():
-    return Calibration({f'joint_{i + 1}': JointCalibration(
-        channel=i, neutral_us=1500.0 + 10 * i, direction=(1, -1, 1)[i],
-        us_per_rad=US_PER_RAD, min_rad=-1.0, max_rad=1.0, min_us=1000.0, max_us=2000.0,
-        max_speed_rad_s=float(SPEED[i])) for i in range(3)})
+    return Calibration(
+        {
+            f'joint_{i + 1}': JointCalibration(
+                channel=i,
+                neutral_us=1500.0 + 10 * i,
+                direction=(1, -1, 1)[i],
+                us_per_rad=US_PER_RAD,
+                min_rad=-1.0,
+                max_rad=1.0,
+                min_us=1000.0,
+                max_us=2000.0,
+                max_speed_rad_s=float(SPEED[i]),
+            )
+            for i in range(3)
+        }
+    )
 
 
 def board_pulses(board, protocol):
@@ -262,8 +288,13 @@ def random_run(protocol, seed, on_timeout, duration=20.0):
     rng = np.random.default_rng(seed)
     clock = Clock()
     board = MaestroBoard(clock=clock) if protocol == 'maestro' else Ssc32Board(clock=clock)
-    c = ServoController(ramp_calibration(), make_protocol(protocol), command_timeout=0.3,
-                        on_timeout=on_timeout, send_rate=SEND_RATE)
+    c = ServoController(
+        ramp_calibration(),
+        make_protocol(protocol),
+        command_timeout=0.3,
+        on_timeout=on_timeout,
+        send_rate=SEND_RATE,
+    )
     frames = []
 
     def sent(frame, kind):
@@ -315,8 +346,9 @@ def test_no_frame_moves_a_joint_faster_than_the_rate_limit(protocol, seed):
             step = np.abs(pulses - last[2])
             assert np.all(step <= step_max + 1e-9), (t, step, step_max, last)
             # and no faster than the rate limit over the time since that frame either
-            assert np.all(step <= SPEED * US_PER_RAD * max(t - last[0], 1e-3)
-                          + RESOLUTION[protocol] + 1e-9), (t, step)
+            assert np.all(
+                step <= SPEED * US_PER_RAD * max(t - last[0], 1e-3) + RESOLUTION[protocol] + 1e-9
+            ), (t, step)
         last = (t, kind, pulses)
 
 
@@ -328,8 +360,9 @@ def test_a_target_after_a_pause_is_ramped_to_in_the_predicted_time(protocol):
     # the issue's case: -1.2 rad, a 0.22 s gap, then +1.2 rad (clamped to 1 rad here)
     clock = Clock()
     board = MaestroBoard(clock=clock) if protocol == 'maestro' else Ssc32Board(clock=clock)
-    c = ServoController(ramp_calibration(), make_protocol(protocol), command_timeout=0.5,
-                        send_rate=SEND_RATE)
+    c = ServoController(
+        ramp_calibration(), make_protocol(protocol), command_timeout=0.5, send_rate=SEND_RATE
+    )
     times, seen = [], []
     for i in range(200):
         t = clock.t = round(i * 0.01, 10)
@@ -360,8 +393,13 @@ def test_a_target_after_a_pause_is_ramped_to_in_the_predicted_time(protocol):
 @pytest.mark.parametrize('protocol', ['maestro', 'ssc32'])
 def test_the_timeout_ramps_to_neutral(protocol):
     # the issue's case: the last target at 1.0 rad, then nothing: 637 us was one jump
-    c = ServoController(ramp_calibration(), make_protocol(protocol), command_timeout=0.5,
-                        on_timeout='neutral', send_rate=SEND_RATE)
+    c = ServoController(
+        ramp_calibration(),
+        make_protocol(protocol),
+        command_timeout=0.5,
+        on_timeout='neutral',
+        send_rate=SEND_RATE,
+    )
     c.on_targets([1.0, 1.0, 1.0], 0.0)
     t = 0.0
     while t < 0.45:
@@ -399,7 +437,7 @@ def test_shutdown_ramps_to_neutral_then_stops_the_pulses(protocol):
     c = ServoController(ramp_calibration(), make_protocol(protocol), send_rate=SEND_RATE)
     c.on_targets([0.6, -0.6, 0.3], 0.0)
     for i in range(30):
-        if (frame := c.poll(i * 0.01)):
+        if frame := c.poll(i * 0.01):
             board.feed(frame)
     bound = c.shutdown_time()
     t0 = clock.t = 0.3
@@ -417,8 +455,10 @@ def test_shutdown_ramps_to_neutral_then_stops_the_pulses(protocol):
     assert not board_pulses(board, protocol).any()  # limp at the end
     pulses = np.array([p for _, p in seen])
     np.testing.assert_allclose(pulses[-1], [1500.0, 1510.0, 1520.0])
-    assert np.all(np.abs(np.diff(pulses, axis=0)) <= SPEED * US_PER_RAD / SEND_RATE
-                  + RESOLUTION[protocol] + 1e-9)
+    assert np.all(
+        np.abs(np.diff(pulses, axis=0))
+        <= SPEED * US_PER_RAD / SEND_RATE + RESOLUTION[protocol] + 1e-9
+    )
     # neutral held for the settle time before the pulses stop
     assert t - seen[-1][0] >= 0.1 - 1e-9
     assert c.on_targets([0.1, 0.1, 0.1], t) is True and c.poll(t + 0.1) is None
@@ -439,8 +479,13 @@ def test_shutdown_limp_or_hold(mode):
 
 
 def test_after_limp_the_ramp_resumes_from_where_the_servos_were():
-    c = ServoController(ramp_calibration(), make_protocol('maestro'), command_timeout=0.2,
-                        on_timeout='limp', send_rate=SEND_RATE)
+    c = ServoController(
+        ramp_calibration(),
+        make_protocol('maestro'),
+        command_timeout=0.2,
+        on_timeout='limp',
+        send_rate=SEND_RATE,
+    )
     c.on_targets([0.5, 0.5, 0.5], 0.0)
     for i in range(40):
         c.poll(i * 0.01)
@@ -452,8 +497,13 @@ def test_after_limp_the_ramp_resumes_from_where_the_servos_were():
 
 
 def test_a_read_back_beyond_the_limits_starts_the_ramp_at_the_nearest_sendable_angle():
-    cal = Calibration({'joint_1': JointCalibration(channel=0, us_per_rad=500.0,
-                                                   max_us=1800.0, max_speed_rad_s=10.0)})
+    cal = Calibration(
+        {
+            'joint_1': JointCalibration(
+                channel=0, us_per_rad=500.0, max_us=1800.0, max_speed_rad_s=10.0
+            )
+        }
+    )
     c = ServoController(cal, make_protocol('maestro'))
     c.on_positions({0: 2300.0}, 0.0)  # the board holds 1.6 rad; the driver may send 0.6
     c.on_targets([0.0], 0.0)
@@ -496,5 +546,6 @@ def test_after_a_reconnect_the_ramp_starts_again_from_the_board():
 
 def test_a_calibration_whose_limits_exclude_neutral_is_refused():
     from fish_servo_driver.errors import CalibrationError
+
     with pytest.raises(CalibrationError, match='a range that holds 0 rad'):
         Calibration({'joint_1': JointCalibration(channel=0, min_rad=0.1, max_rad=1.0)})

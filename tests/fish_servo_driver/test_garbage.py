@@ -10,13 +10,19 @@ from fish_servo_driver.errors import ProtocolError
 from fish_servo_driver.protocols import maestro
 from fish_servo_driver.protocols.ssc32 import Ssc32Protocol, decode_motion
 
-QUERIES = [maestro.MaestroProtocol().position_query([0, 1, 2, 3, 4]),
-           maestro.MaestroProtocol().error_query(),
-           maestro.MaestroProtocol().moving_query(),
-           Ssc32Protocol().position_query([0, 1, 2, 3, 4]),
-           Ssc32Protocol().motion_query()]
-DECODERS = [maestro.decode_position, maestro.decode_errors, maestro.decode_moving_state,
-            decode_motion] + [q.decode for q in QUERIES]
+QUERIES = [
+    maestro.MaestroProtocol().position_query([0, 1, 2, 3, 4]),
+    maestro.MaestroProtocol().error_query(),
+    maestro.MaestroProtocol().moving_query(),
+    Ssc32Protocol().position_query([0, 1, 2, 3, 4]),
+    Ssc32Protocol().motion_query(),
+]
+DECODERS = [
+    maestro.decode_position,
+    maestro.decode_errors,
+    maestro.decode_moving_state,
+    decode_motion,
+] + [q.decode for q in QUERIES]
 
 
 def _decode_all(data):
@@ -42,8 +48,9 @@ def test_truncated_or_garbled_good_replies_raise_only_their_own_error(data):
     board.feed(maestro.MaestroProtocol().set_target(0, 1600.0))
     reply = bytearray(board.feed(QUERIES[0].request))
     cut = data.draw(st.integers(0, len(reply)))
-    flips = data.draw(st.lists(st.tuples(st.integers(0, max(len(reply) - 1, 0)),
-                                         st.integers(0, 7)), max_size=3))
+    flips = data.draw(
+        st.lists(st.tuples(st.integers(0, max(len(reply) - 1, 0)), st.integers(0, 7)), max_size=3)
+    )
     for i, bit in flips:
         reply[i] ^= 1 << bit
     try:
@@ -57,12 +64,12 @@ def test_a_hundred_thousand_random_bytes_through_decoders_and_boards():
     data = bytes(rng.randrange(256) for _ in range(100_000))
     errors = 0
     for start in range(0, len(data), 11):
-        errors += _decode_all(data[start:start + rng.randrange(0, 12)])
+        errors += _decode_all(data[start : start + rng.randrange(0, 12)])
     assert errors > 0  # most slices are not valid replies
     maestro_board, ssc32_board = MaestroBoard(), Ssc32Board()
     for start in range(0, len(data), 997):
-        maestro_board.feed(data[start:start + 997])
-        ssc32_board.feed(data[start:start + 997])
+        maestro_board.feed(data[start : start + 997])
+        ssc32_board.feed(data[start : start + 997])
     assert maestro_board.rejected > 0 and ssc32_board.rejected > 0
     # after the garbage both boards still take a well-formed command
     # (a byte with its top bit set always starts a new command: the board resyncs)

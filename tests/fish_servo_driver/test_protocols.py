@@ -71,12 +71,15 @@ def test_maestro_replies_decode_low_byte_first(compact):
     assert m.decode_moving_state(b'\x01') is True
 
 
-@pytest.mark.parametrize('reply, match', [
-    (b'', 'is 2 bytes, received 0'),
-    (b'\x70', 'is 2 bytes, received 1'),
-    (b'\x70\x17\x00', 'is 2 bytes, received 3'),
-    (bytes([0xFF, 0xFF]), 'beyond any 14-bit target'),
-])
+@pytest.mark.parametrize(
+    'reply, match',
+    [
+        (b'', 'is 2 bytes, received 0'),
+        (b'\x70', 'is 2 bytes, received 1'),
+        (b'\x70\x17\x00', 'is 2 bytes, received 3'),
+        (bytes([0xFF, 0xFF]), 'beyond any 14-bit target'),
+    ],
+)
 def test_maestro_position_decoder_names_what_is_wrong(reply, match):
     with pytest.raises(ProtocolError, match=match):
         m.decode_position(reply)
@@ -118,11 +121,14 @@ def test_ssc32_queries_and_replies():
     assert mq.decode(b'+') is True and mq.decode(b'.') is False
 
 
-@pytest.mark.parametrize('reply, match', [
-    (bytes([150]), 'answer 2 bytes, received 1'),
-    (bytes([150, 251]), 'outside 500-2500'),
-    (bytes([150, 49]), 'outside 500-2500'),
-])
+@pytest.mark.parametrize(
+    'reply, match',
+    [
+        (bytes([150]), 'answer 2 bytes, received 1'),
+        (bytes([150, 251]), 'outside 500-2500'),
+        (bytes([150, 49]), 'outside 500-2500'),
+    ],
+)
 def test_ssc32_position_decoder_names_what_is_wrong(reply, match):
     with pytest.raises(ProtocolError, match=match):
         Ssc32Protocol().position_query([0, 1]).decode(reply)

@@ -58,8 +58,11 @@ def test_frames_reach_the_board_and_positions_come_back(maestro_pty):
     try:
         wait_for(lambda: link.connected, 2, 'the link')
         link.send(p.set_targets({0: 1600.0, 4: 1400.25}), tag=time.monotonic())
-        wait_for(lambda: any(w == 'positions' and v[0] == 1600.0 for w, v in results), 2,
-                 'the read-back of the new target')
+        wait_for(
+            lambda: any(w == 'positions' and v[0] == 1600.0 for w, v in results),
+            2,
+            'the read-back of the new target',
+        )
         assert results[-1][1][4] == 1400.25
         assert link.status()['latency_target_to_write'].startswith('median')
     finally:
@@ -74,8 +77,11 @@ def test_a_file_like_port_works_without_a_device():
     link.start()
     try:
         link.send(p.set_targets({1: 1700.0}))
-        wait_for(lambda: link.results.get('positions', ({},))[0].get(1) == 1700.0, 2,
-                 'a position through the file-like port')
+        wait_for(
+            lambda: link.results.get('positions', ({},))[0].get(1) == 1700.0,
+            2,
+            'a position through the file-like port',
+        )
     finally:
         link.stop()
 
@@ -95,8 +101,11 @@ def test_unplug_is_reported_at_once_and_the_link_comes_back_at_the_same_path(mae
         wait_for(lambda: link.connected, 3, 'the reconnect')
         before = len(maestro_pty.board.commands('target'))
         link.send(p.set_targets({2: 1555.0}))
-        wait_for(lambda: len(maestro_pty.board.commands('target')) > before, 1,
-                 'a frame after the reconnect')
+        wait_for(
+            lambda: len(maestro_pty.board.commands('target')) > before,
+            1,
+            'a frame after the reconnect',
+        )
         assert link.losses == 1 and link.connects == 2
     finally:
         link.stop()
@@ -129,8 +138,12 @@ def test_a_port_held_by_another_driver_is_busy(maestro_pty):
 
 
 def test_garbled_replies_are_counted_and_the_link_carries_on(tmp_path):
-    emu = PtyEmulator(Ssc32Board(), link=str(tmp_path / 'noisy'),
-                      faults=Faults(garble_tx=0.3, drop_tx=0.05), seed=1).start()
+    emu = PtyEmulator(
+        Ssc32Board(),
+        link=str(tmp_path / 'noisy'),
+        faults=Faults(garble_tx=0.3, drop_tx=0.05),
+        seed=1,
+    ).start()
     p = make_protocol('ssc32')
     link = SerialLink(emu.path, reply_timeout=0.02, link_timeout=1.0)
     link.add_query(p.position_query(CHANNELS), 0.005)

@@ -59,8 +59,10 @@ def random_fish(rng, max_angle=0.6):
     # keep the whole body (0.55 m behind the head's centre) inside the tank
     while True:
         x, y = rng.uniform(0.65, 2.35), rng.uniform(0.65, 1.35)
-        if np.all((np.array([x, y]) - 0.55 * back > 0.05) & (np.array([x, y]) - 0.55 * back
-                                                             < (2.95, 1.95))):
+        if np.all(
+            (np.array([x, y]) - 0.55 * back > 0.05)
+            & (np.array([x, y]) - 0.55 * back < (2.95, 1.95))
+        ):
             break
     return x, y, yaw, rng.uniform(-max_angle, max_angle, 5)
 
@@ -75,8 +77,9 @@ def test_joint_angles_within_1_degree_at_1280x720_with_noise_and_blur():
         frame = degrade(draw_frame(markers(x, y, yaw) + body_discs(pts)), rng)
         r = tracker.process(frame, 'colour', i / 30)
         assert r.found and r.body_state == 'measured', r.body_state
-        errors = [math.degrees(angle_error(a, b)) for a, b in zip(r.joint_angles, alphas,
-                                                                   strict=True)]
+        errors = [
+            math.degrees(angle_error(a, b)) for a, b in zip(r.joint_angles, alphas, strict=True)
+        ]
         worst = max(worst, *errors)
         # the midline in fish_head: x forward, y to the fish's left
         c, s = math.cos(yaw), math.sin(yaw)
@@ -134,8 +137,10 @@ def test_an_extra_blob_of_the_body_colour_off_the_body_is_ignored(extra):
     for i in range(2):  # the full reach, then the region of interest
         r = tracker.process(degrade(draw_frame(discs), rng), 'colour', i / 30)
         assert r.body_state == 'measured'
-        assert np.all(np.degrees([angle_error(a, b) for a, b in zip(
-            r.joint_angles, alphas, strict=True)]) <= 1.0)
+        assert np.all(
+            np.degrees([angle_error(a, b) for a, b in zip(r.joint_angles, alphas, strict=True)])
+            <= 1.0
+        )
     assert tracker.body_unordered == 0
 
 
@@ -155,8 +160,10 @@ def test_a_blob_that_could_be_a_marker_makes_the_frame_unordered_and_is_counted(
 def test_without_body_markers_nothing_changes():
     x, y, yaw = 1.2, 0.9, 0.7
     frame = draw_frame(markers(x, y, yaw) + body_discs(chain(x, y, yaw, np.full(5, 0.2))))
-    plain, with_body = Tracker().process(frame, 'colour', 0.0), body_tracker().process(
-        frame, 'colour', 0.0)
+    plain, with_body = (
+        Tracker().process(frame, 'colour', 0.0),
+        body_tracker().process(frame, 'colour', 0.0),
+    )
     assert plain.joint_angles is None and plain.body_state == '' and plain.midline is None
     assert (plain.x, plain.y, plain.yaw) == (with_body.x, with_body.y, with_body.yaw)
 
@@ -178,8 +185,7 @@ def _plausible(pts, alphas, shortest):
     if np.max(np.abs(np.cumsum(alphas))) > 0.95 * math.pi:
         return False
     d = np.hypot(*(pts[:, None] - pts[None]).transpose(2, 0, 1))
-    return all(d[i, j] > 0.85 * shortest for i in range(len(pts))
-               for j in range(i + 2, len(pts)))
+    return all(d[i, j] > 0.85 * shortest for i in range(len(pts)) for j in range(i + 2, len(pts)))
 
 
 def _check_never_wrong(config, links, rng, trials, distractors, max_angle):
@@ -193,10 +199,15 @@ def _check_never_wrong(config, links, rng, trials, distractors, max_angle):
         bodies += 1
         # blobs of the body colour elsewhere on a complete body (a distractor where a marker
         # is missing would stand in for it unseen, as it would for a person)
-        keep = (rng.random(len(pts)) > rng.uniform(0, 0.5)) if not distractors else (
-            np.ones(len(pts), dtype=bool))
-        extra = [pts[rng.integers(len(pts))] + rng.uniform(-0.2, 0.2, 2)
-                 for _ in range(rng.integers(0, distractors + 1))]
+        keep = (
+            (rng.random(len(pts)) > rng.uniform(0, 0.5))
+            if not distractors
+            else (np.ones(len(pts), dtype=bool))
+        )
+        extra = [
+            pts[rng.integers(len(pts))] + rng.uniform(-0.2, 0.2, 2)
+            for _ in range(rng.integers(0, distractors + 1))
+        ]
         cand = np.vstack([pts[keep]] + ([np.array(extra)] if extra else []))
         truth = np.flatnonzero(keep)  # candidate index c < keep.sum() is marker truth[c]
         perm = rng.permutation(len(cand))
@@ -219,8 +230,12 @@ def _check_never_wrong(config, links, rng, trials, distractors, max_angle):
 # their markers, and a blob there could then stand in for one: see README, body markers).
 @pytest.mark.parametrize('links', [LINKS_M, (0.07,) * 8 + (0.08,)])
 def test_random_bodies_missing_and_extra_blobs_never_give_a_wrong_order(links):
-    config = BodyConfig(count=len(links) + 1, spacings_m=links, first_offset_m=0.05,
-                        joint_names=tuple(f'joint_{i + 1}' for i in range(len(links))))
+    config = BodyConfig(
+        count=len(links) + 1,
+        spacings_m=links,
+        first_offset_m=0.05,
+        joint_names=tuple(f'joint_{i + 1}' for i in range(len(links))),
+    )
     rng = np.random.default_rng(5)
     placed, wrong, refused = _check_never_wrong(config, links, rng, 3000, 0, 1.2)
     # refused: a step over a missing marker that also fits a later one (a bent body)
@@ -231,8 +246,12 @@ def test_random_bodies_missing_and_extra_blobs_never_give_a_wrong_order(links):
 
 def test_two_missing_markers_in_a_row_on_equal_links_are_not_shifted():
     links = (0.07,) * 8 + (0.08,)
-    config = BodyConfig(count=9 + 1, spacings_m=links, first_offset_m=0.05,
-                        joint_names=tuple(f'joint_{i + 1}' for i in range(9)))
+    config = BodyConfig(
+        count=9 + 1,
+        spacings_m=links,
+        first_offset_m=0.05,
+        joint_names=tuple(f'joint_{i + 1}' for i in range(9)),
+    )
     # bent 50 degrees at joints 3 and 4: marker 5 lies where the two-link step from marker 2
     # looks for marker 4 (three links of 70 mm span 160 mm, within 82..168 mm), and alone
     alphas = np.zeros(9)
@@ -258,8 +277,10 @@ def test_a_body_colour_equal_to_a_head_marker_s_is_refused():
 
 @pytest.mark.parametrize('count', [1, 4, 7])
 def test_a_marker_count_that_does_not_fit_the_robot_is_refused(count):
-    with pytest.raises(TrackerError, match=f'body_markers = {count} does not fit the robot '
-                                           'prototype: its 5 joints carry 6'):
+    with pytest.raises(
+        TrackerError,
+        match=f'body_markers = {count} does not fit the robot prototype: its 5 joints carry 6',
+    ):
         BodyConfig.from_robot(PROTOTYPE, count)
     assert BodyConfig.from_robot(PROTOTYPE, 0) is None
     assert BodyConfig.from_robot(PROTOTYPE).count == 6
@@ -273,13 +294,23 @@ def test_a_count_beyond_the_joints_is_refused_by_the_core():
 def test_virtual_camera_frames_with_body_markers_give_the_joint_angles_within_1_degree():
     from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
 
-    cam = VirtualCamera(CameraConfig(width=W, height=H, body_points=PROTOTYPE.body_markers.points,
-                                     noise_sigma=4.0, blur_sigma_px=0.8), rng=2)
+    cam = VirtualCamera(
+        CameraConfig(
+            width=W,
+            height=H,
+            body_points=PROTOTYPE.body_markers.points,
+            noise_sigma=4.0,
+            blur_sigma_px=0.8,
+        ),
+        rng=2,
+    )
     rng = np.random.default_rng(9)
     tracker = body_tracker()
     for i in range(15):
         x, y, yaw, alphas = random_fish(rng)
         r = tracker.process(cam.render(x, y, yaw, alphas), 'colour', i / 30)
         assert r.body_state == 'measured', r.body_state
-        assert np.all(np.degrees([angle_error(a, b) for a, b in zip(
-            r.joint_angles, alphas, strict=True)]) <= 1.0)
+        assert np.all(
+            np.degrees([angle_error(a, b) for a, b in zip(r.joint_angles, alphas, strict=True)])
+            <= 1.0
+        )

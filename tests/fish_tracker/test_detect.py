@@ -29,8 +29,19 @@ def test_hue_saturation_value_agree_with_colorsys():
 
 
 def test_masks_follow_the_hsv_ranges_including_red_wrapping_through_zero():
-    pixels = np.array([[[230, 30, 60], [230, 60, 30], [30, 200, 60], [95, 115, 130],
-                        [120, 40, 40], [40, 15, 15]]], dtype=np.uint8)
+    pixels = np.array(
+        [
+            [
+                [230, 30, 60],
+                [230, 60, 30],
+                [30, 200, 60],
+                [95, 115, 130],
+                [120, 40, 40],
+                [40, 15, 15],
+            ]
+        ],
+        dtype=np.uint8,
+    )
     # hue of (230, 30, 60) is 351 deg, of (230, 60, 30) 9 deg: both red; the last is too dark
     assert colour_mask(pixels, RED).tolist() == [[True, True, False, False, True, False]]
     assert colour_mask(pixels, GREEN).tolist() == [[False, False, True, False, False, False]]

@@ -26,14 +26,21 @@ def test_encode_then_decode_is_the_identity():
     assert np.array_equal(decode('rgb8', h, w, step, data)[0], rgb)
 
 
-@pytest.mark.parametrize('args, match', [
-    (('yuv422', 2, 2, 4, bytes(8)), "encoding 'yuv422' is not supported: publish one of "
-                                    'rgb8, bgr8, mono8'),
-    (('rgb8', 2, 2, 6, bytes(11)), 'holds 11 bytes, 2 rows of 6 need 12: the message is '
-                                   'truncated'),
-    (('rgb8', 2, 2, 5, bytes(12)), 'step 5 is less than width x channels = 6'),
-    (('mono8', 0, 2, 2, b''), 'nothing to track'),
-])
+@pytest.mark.parametrize(
+    'args, match',
+    [
+        (
+            ('yuv422', 2, 2, 4, bytes(8)),
+            "encoding 'yuv422' is not supported: publish one of rgb8, bgr8, mono8",
+        ),
+        (
+            ('rgb8', 2, 2, 6, bytes(11)),
+            'holds 11 bytes, 2 rows of 6 need 12: the message is truncated',
+        ),
+        (('rgb8', 2, 2, 5, bytes(12)), 'step 5 is less than width x channels = 6'),
+        (('mono8', 0, 2, 2, b''), 'nothing to track'),
+    ],
+)
 def test_bad_images_are_refused_with_the_reason(args, match):
     with pytest.raises(TrackerError, match=match):
         decode(*args)

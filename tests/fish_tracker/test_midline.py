@@ -27,14 +27,14 @@ def commanded(t):
     return 0.4 * np.cos(w + 0.3) + 0.08 * np.cos(2 * w - 1.0) + 0.03 * np.sin(3 * w) + 0.05
 
 
-@pytest.mark.parametrize('lag, ratio', [(0.020, 1.0), (0.0, 0.7), (0.123, 0.45),
-                                        (-0.05, 1.2), (0.37 * T, 0.9)])
+@pytest.mark.parametrize(
+    'lag, ratio', [(0.020, 1.0), (0.0, 0.7), (0.123, 0.45), (-0.05, 1.2), (0.37 * T, 0.9)]
+)
 def test_a_delayed_scaled_copy_gives_back_its_lag_and_ratio(lag, ratio):
     # even samples over whole cycles, on two clocks (about 50 Hz and 97 Hz)
     t_c = 6 * T * np.arange(231) / 231
     t_m = 6 * T * np.arange(448) / 448 + 0.0013
-    got_lag, got_ratio = lag_and_ratio(t_c, commanded(t_c), t_m, ratio * commanded(t_m - lag),
-                                       F)
+    got_lag, got_ratio = lag_and_ratio(t_c, commanded(t_c), t_m, ratio * commanded(t_m - lag), F)
     assert got_lag == pytest.approx(lag, abs=1e-12)
     assert got_ratio == pytest.approx(ratio, rel=1e-12)
 
@@ -64,7 +64,7 @@ def test_a_slew_rate_limited_sine_falls_to_the_triangles_fundamental(v):
     out = rate_limited(target, t, v)
     keep = t >= 6 * T  # the start-up is over
     # closed form: a triangle of amplitude pi v / (2 w), whose fundamental is 8 / pi^2 of it
-    expected = (8 / math.pi ** 2) * (math.pi * v / (2 * w)) / A
+    expected = (8 / math.pi**2) * (math.pi * v / (2 * w)) / A
     _, ratio = lag_and_ratio(t[keep], target[keep], t[keep], out[keep], F)
     assert ratio == pytest.approx(expected, rel=2e-3)
 
@@ -72,8 +72,9 @@ def test_a_slew_rate_limited_sine_falls_to_the_triangles_fundamental(v):
 def test_chain_points_of_a_straight_and_a_bent_chain():
     lengths = np.array([0.08, 0.08, 0.11])
     straight = chain_points(np.zeros((1, 3)), lengths)[0]
-    assert straight == pytest.approx(np.column_stack([np.cumsum([0, .08, .08, .11]) / .27,
-                                                      np.zeros(4)]), abs=1e-15)
+    assert straight == pytest.approx(
+        np.column_stack([np.cumsum([0, 0.08, 0.08, 0.11]) / 0.27, np.zeros(4)]), abs=1e-15
+    )
     bent = chain_points(np.array([[0.0, math.pi / 2, 0.0]]), lengths)[0]
     u = lengths / lengths.sum()
     assert bent[-1] == pytest.approx([u[0], u[1] + u[2]], abs=1e-15)  # +y: the fish's right
@@ -122,8 +123,9 @@ def test_periodic_samples_wrap_and_interpolate_the_table():
 def test_the_fitted_time_offset_is_the_one_the_measured_angles_were_made_with(offset):
     # 30 frames a second on a clock of its own (t = 512.3 s at the first), some not seen
     t = 512.3 + np.arange(130) / 30
-    measured = np.column_stack([(1 + 0.5 * j) * commanded(t + offset - 0.05 * j)
-                                for j in range(3)])
+    measured = np.column_stack(
+        [(1 + 0.5 * j) * commanded(t + offset - 0.05 * j) for j in range(3)]
+    )
     measured[::4, 1] = np.nan
     tau, rms = fit_time_offset(t, measured, T, command_table())
     # the offset is the command's time at the measured t = 0
@@ -134,8 +136,7 @@ def test_the_fitted_time_offset_is_the_one_the_measured_angles_were_made_with(of
 
 def test_a_scaled_joint_leaves_the_fitted_offset_alone_and_too_few_angles_are_refused():
     t = np.arange(100) / 25
-    measured = np.column_stack([(1 + 0.5 * j) * commanded(t + 0.2 - 0.05 * j)
-                                for j in range(3)])
+    measured = np.column_stack([(1 + 0.5 * j) * commanded(t + 0.2 - 0.05 * j) for j in range(3)])
     measured[:, 1] *= 0.8  # a slow servo: smaller, same phase
     tau, _ = fit_time_offset(t, measured, T, command_table())
     assert tau == pytest.approx(0.2, abs=1e-3)

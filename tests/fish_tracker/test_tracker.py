@@ -39,8 +39,10 @@ def draw_frame(discs, width=W, height=H, supersample=8):
 
 def markers(x, y, yaw):
     c, s = math.cos(yaw), math.sin(yaw)
-    return [(x + D / 2 * c, y + D / 2 * s, R, RED_RGB), (x - D / 2 * c, y - D / 2 * s, R,
-                                                          GREEN_RGB)]
+    return [
+        (x + D / 2 * c, y + D / 2 * s, R, RED_RGB),
+        (x - D / 2 * c, y - D / 2 * s, R, GREEN_RGB),
+    ]
 
 
 def angle_error(a, b):
@@ -49,8 +51,14 @@ def angle_error(a, b):
 
 def random_poses(n, seed=0, margin=0.06):
     rng = np.random.default_rng(seed)
-    return [(rng.uniform(margin, 3 - margin), rng.uniform(margin, 2 - margin),
-             rng.uniform(-math.pi, math.pi)) for _ in range(n)]
+    return [
+        (
+            rng.uniform(margin, 3 - margin),
+            rng.uniform(margin, 2 - margin),
+            rng.uniform(-math.pi, math.pi),
+        )
+        for _ in range(n)
+    ]
 
 
 def test_frames_drawn_here_give_5_mm_and_1_degree_anywhere_in_the_tank():
@@ -80,8 +88,17 @@ def test_noise_blur_and_a_lighting_gradient_stay_within_10_mm_and_2_degrees(enco
     from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
     from fish_tracker.image import decode
 
-    cam = VirtualCamera(CameraConfig(width=W, height=H, noise_sigma=8.0, blur_sigma_px=1.5,
-                                     lighting_gradient=0.35, encoding=encoding), rng=3)
+    cam = VirtualCamera(
+        CameraConfig(
+            width=W,
+            height=H,
+            noise_sigma=8.0,
+            blur_sigma_px=1.5,
+            lighting_gradient=0.35,
+            encoding=encoding,
+        ),
+        rng=3,
+    )
     tracker = Tracker()
     for i, (x, y, yaw) in enumerate(random_poses(60, seed=2)):
         frame = cam.render(x, y, yaw)
@@ -133,8 +150,9 @@ def test_the_filter_estimates_velocity_and_yaw_rate():
     v, omega = (0.12, -0.05), 0.6  # m/s and rad/s
     for i in range(60):
         t = i / 30
-        r = tracker.process(draw_frame(markers(1.0 + v[0] * t, 1.0 + v[1] * t, omega * t)),
-                            'colour', t)
+        r = tracker.process(
+            draw_frame(markers(1.0 + v[0] * t, 1.0 + v[1] * t, omega * t)), 'colour', t
+        )
     assert r.vx == pytest.approx(v[0], abs=0.01) and r.vy == pytest.approx(v[1], abs=0.01)
     assert r.yaw_rate == pytest.approx(omega, abs=0.02)
 
@@ -153,18 +171,22 @@ def test_a_calibration_from_points_replaces_the_default():
     frame = draw_frame(markers(1.6, 1.0, 0.0))  # drawn for the whole tank: u = x / 3 * W
     r = tracker.process(frame, 'colour', 0.0)
     assert not r.found and 'no pair of markers 0.08 m' in r.reason  # they are 4 cm apart
-    tracker = Tracker(TrackerConfig(image_points=pts_img, tank_points=pts_tank,
-                                    marker_distance_m=D / 2))
+    tracker = Tracker(
+        TrackerConfig(image_points=pts_img, tank_points=pts_tank, marker_distance_m=D / 2)
+    )
     r = tracker.process(frame, 'colour', 0.0)
     assert r.found and r.x == pytest.approx(0.8, abs=0.003)
 
 
-@pytest.mark.parametrize('kwargs, match', [
-    ({'position': 'tail'}, 'position must be one of midpoint, front'),
-    ({'distance_tolerance': 1.5}, 'distance_tolerance is a fraction'),
-    ({'marker_distance_m': -1.0}, 'marker_distance_m must be > 0'),
-    ({'image_points': ((0, 0),) * 4}, 'give both image_points and tank_points'),
-])
+@pytest.mark.parametrize(
+    'kwargs, match',
+    [
+        ({'position': 'tail'}, 'position must be one of midpoint, front'),
+        ({'distance_tolerance': 1.5}, 'distance_tolerance is a fraction'),
+        ({'marker_distance_m': -1.0}, 'marker_distance_m must be > 0'),
+        ({'image_points': ((0, 0),) * 4}, 'give both image_points and tank_points'),
+    ],
+)
 def test_bad_settings_are_refused(kwargs, match):
     with pytest.raises(TrackerError, match=match):
         Tracker(TrackerConfig(**kwargs))

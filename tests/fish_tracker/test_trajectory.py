@@ -45,9 +45,20 @@ def test_a_straight_run_has_no_radius():
 
 def test_lost_rows_and_gaps_are_left_out(tmp_path):
     t, x, y, yaw = circle_track()
-    rows = [{'t': a, 'found': i % 7 != 0, 'x': b if i % 7 else math.nan, 'y': c, 'yaw': d,
-             'vx': 0, 'vy': 0, 'yaw_rate': 0, 'confidence': 1}
-            for i, (a, b, c, d) in enumerate(zip(t, x, y, yaw, strict=True))]
+    rows = [
+        {
+            't': a,
+            'found': i % 7 != 0,
+            'x': b if i % 7 else math.nan,
+            'y': c,
+            'yaw': d,
+            'vx': 0,
+            'vy': 0,
+            'yaw_rate': 0,
+            'confidence': 1,
+        }
+        for i, (a, b, c, d) in enumerate(zip(t, x, y, yaw, strict=True))
+    ]
     path = tmp_path / 'track.csv'
     write_track_csv(path, rows)
     data = read_track_csv(path)

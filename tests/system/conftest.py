@@ -115,9 +115,13 @@ class FishUp:
         env['FISH_TEST_RUN'] = marker
         if '--ready-timeout' not in args:  # its 30 s default is short for a loaded machine
             args = [*args, '--ready-timeout', str(5 * MIN_DEADLINE_S)]
-        self.proc = subprocess.Popen([sys.executable, '-u', '-m', 'fish_bringup.cli', 'up',
-                                      *args], env=env, stdout=self.log,
-                                     stderr=subprocess.STDOUT, start_new_session=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, '-u', '-m', 'fish_bringup.cli', 'up', *args],
+            env=env,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
 
     def text(self):
         return self.log_path.read_text(errors='replace')
@@ -150,8 +154,11 @@ class FishUp:
                     state = f.read().split(') ')[-1].split()[0]
             except OSError:
                 continue
-            if f'FISH_TEST_RUN={self.marker}'.encode() in environ and module in cmdline and (
-                    state != 'Z'):
+            if (
+                f'FISH_TEST_RUN={self.marker}'.encode() in environ
+                and module in cmdline
+                and (state != 'Z')
+            ):
                 found.append(int(entry))
         return found
 

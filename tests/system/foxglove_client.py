@@ -41,8 +41,9 @@ class SpecClient:
     """
 
     def __init__(self, port, subprotocol=LEGACY):
-        self._connection = connect(f'ws://127.0.0.1:{port}', subprotocols=[subprotocol],
-                                   max_size=None, open_timeout=30)
+        self._connection = connect(
+            f'ws://127.0.0.1:{port}', subprotocols=[subprotocol], max_size=None, open_timeout=30
+        )
         self.ws = self._connection.__enter__()
         self.subprotocol = self.ws.subprotocol
         self.server_info = None
@@ -69,7 +70,7 @@ class SpecClient:
                     self.messages.setdefault(topic, []).append((log_time, bytes(frame[13:])))
                 elif frame[0] == 3:  # Service Call Response: service, call, encoding len
                     service_id, call_id, n = struct.unpack_from('<III', frame, 1)
-                    self.service_responses.append((service_id, call_id, bytes(frame[13 + n:])))
+                    self.service_responses.append((service_id, call_id, bytes(frame[13 + n :])))
         except Exception:  # the connection closed
             pass
 
@@ -98,21 +99,33 @@ class SpecClient:
             if predicate():
                 return
             time.sleep(0.02)
-        raise AssertionError(f'client: timed out after {timeout} s waiting for {what}; '
-                             f'statuses {self.statuses[-5:]}')
+        raise AssertionError(
+            f'client: timed out after {timeout} s waiting for {what}; '
+            f'statuses {self.statuses[-5:]}'
+        )
 
     def subscribe(self, topic, timeout=30.0):
         self.wait_for(lambda: topic in self.channels, timeout, f'{topic} advertised')
         sub_id = next(self._ids)
         self._subs[sub_id] = topic
-        self.send({'op': 'subscribe', 'subscriptions': [
-            {'id': sub_id, 'channelId': self.channels[topic]['id']}]})
+        self.send(
+            {
+                'op': 'subscribe',
+                'subscriptions': [{'id': sub_id, 'channelId': self.channels[topic]['id']}],
+            }
+        )
         return sub_id
 
     def advertise(self, topic, schema_name, channel_id=None):
         cid = channel_id or next(self._ids)
-        self.send({'op': 'advertise', 'channels': [
-            {'id': cid, 'topic': topic, 'encoding': 'cdr', 'schemaName': schema_name}]})
+        self.send(
+            {
+                'op': 'advertise',
+                'channels': [
+                    {'id': cid, 'topic': topic, 'encoding': 'cdr', 'schemaName': schema_name}
+                ],
+            }
+        )
         return cid
 
     def publish(self, channel_id, payload):

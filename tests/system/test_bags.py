@@ -61,14 +61,19 @@ rclpy.try_shutdown()
 
 
 def publish(n_targets, n_images, seconds):
-    return subprocess.Popen([sys.executable, '-c', PUBLISHER, str(n_targets), str(n_images),
-                             str(seconds)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    return subprocess.Popen(
+        [sys.executable, '-c', PUBLISHER, str(n_targets), str(n_images), str(seconds)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
 
 
 def record(path, *extra):
-    return subprocess.Popen([sys.executable, '-u', '-m', 'fish_bringup.cli', 'bag', 'record',
-                             str(path), *extra], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT)
+    return subprocess.Popen(
+        [sys.executable, '-u', '-m', 'fish_bringup.cli', 'bag', 'record', str(path), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
 
 
 def settled(path, quiet_s=1.0, timeout=60.0):
@@ -91,8 +96,10 @@ def target_positions(path):
 
     with AnyReader(bag_parts(path)) as reader:
         conns = [c for c in reader.connections if c.topic == '/fish/joint_targets']
-        return [float(reader.deserialize(raw, c.msgtype).position[0])
-                for c, _, raw in reader.messages(connections=conns)]
+        return [
+            float(reader.deserialize(raw, c.msgtype).position[0])
+            for c, _, raw in reader.messages(connections=conns)
+        ]
 
 
 def rosbags_counts(path):
@@ -189,23 +196,42 @@ def test_a_played_bag_reaches_a_subscriber_with_the_recorded_timing(tmp_path, pr
     offsets = np.cumsum(rng.uniform(0.005, 0.08, 60))  # irregular, 5-80 ms apart
     JS = ts.types['sensor_msgs/msg/JointState']
     with Writer(bag, version=9, storage_plugin=StoragePlugin[storage]) as w:
-        conn = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState',
-                                typestore=ts)
+        conn = w.add_connection('/fish/joint_targets', 'sensor_msgs/msg/JointState', typestore=ts)
         for i, t in enumerate(offsets):
-            msg = JS(header=ts.types['std_msgs/msg/Header'](
-                stamp=ts.types['builtin_interfaces/msg/Time'](sec=i, nanosec=0), frame_id=''),
-                name=['joint_1'], position=np.array([float(i)]), velocity=np.array([]),
-                effort=np.array([]))
+            msg = JS(
+                header=ts.types['std_msgs/msg/Header'](
+                    stamp=ts.types['builtin_interfaces/msg/Time'](sec=i, nanosec=0), frame_id=''
+                ),
+                name=['joint_1'],
+                position=np.array([float(i)]),
+                velocity=np.array([]),
+                effort=np.array([]),
+            )
             w.write(conn, int(1e18 + t * 1e9), ts.serialize_cdr(msg, JS.__msgtype__))
     arrivals = []
-    probe.node.create_subscription(JointState, '/fish/joint_targets',
-                                   lambda m: arrivals.append((time.monotonic(), m)),
-                                   qos.RELIABLE)
+    probe.node.create_subscription(
+        JointState,
+        '/fish/joint_targets',
+        lambda m: arrivals.append((time.monotonic(), m)),
+        qos.RELIABLE,
+    )
     clocks = probe.subscribe(Clock, '/clock', 10)
     # --wait: discovery now and then takes seconds; play once the subscriber is matched
-    play = subprocess.Popen([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'play',
-                             str(bag), '--clock', '--wait', '20'], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT)
+    play = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'fish_bringup.cli',
+            'bag',
+            'play',
+            str(bag),
+            '--clock',
+            '--wait',
+            '20',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     probe.spin_until(lambda: len(arrivals) == 60, 30, 'every played message')
     play.wait(30)
     assert [int(m.position[0]) for _, m in arrivals] == list(range(60))
@@ -219,22 +245,32 @@ def test_a_played_bag_reaches_a_subscriber_with_the_recorded_timing(tmp_path, pr
 
     def clock_values():
         return np.array([c.clock.sec + c.clock.nanosec * 1e-9 for c in clocks])
+
     # /clock: the bag's time, rising, never ahead of the messages, and at the end the last
     # message's time
     end = 1e9 + offsets[-1]
-    probe.spin_until(lambda: clocks and abs(clock_values()[-1] - end) < 1e-6, 60.0,
-                     "the bag's end on /clock")
+    probe.spin_until(
+        lambda: clocks and abs(clock_values()[-1] - end) < 1e-6, 60.0, "the bag's end on /clock"
+    )
     values = clock_values()
     assert np.all(np.diff(values) >= 0) and values.max() <= end + 1e-6
 
 
 def test_fish_bag_info_lists_topics_and_refuses_what_is_not_a_bag(tmp_path):
-    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info',
-                          str(tmp_path)], capture_output=True, text=True, timeout=30)
+    out = subprocess.run(
+        [sys.executable, '-m', 'fish_bringup.cli', 'bag', 'info', str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert out.returncode == 2 and 'not a bag (no metadata.yaml)' in out.stderr
     Path(tmp_path / 'x').mkdir()
-    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'bag', 'record',
-                          str(tmp_path / 'x')], capture_output=True, text=True, timeout=30)
+    out = subprocess.run(
+        [sys.executable, '-m', 'fish_bringup.cli', 'bag', 'record', str(tmp_path / 'x')],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert out.returncode == 2 and 'exists already' in out.stderr
 
 
@@ -242,12 +278,16 @@ def test_fish_bag_info_lists_topics_and_refuses_what_is_not_a_bag(tmp_path):
 def small_disk(tmp_path):
     """A 40 MB tmpfs (root only: the test skips with the reason otherwise)."""
     import os
+
     mount = tmp_path / 'small'
     mount.mkdir()
     if os.geteuid() != 0:
         pytest.skip('a full disk is a small tmpfs, and mounting one needs root')
-    out = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=40m', 'tmpfs', str(mount)],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        ['mount', '-t', 'tmpfs', '-o', 'size=40m', 'tmpfs', str(mount)],
+        capture_output=True,
+        text=True,
+    )
     if out.returncode != 0:
         pytest.skip(f'cannot mount a tmpfs here: {out.stderr.strip()}')
     yield mount

@@ -12,8 +12,7 @@ from std_msgs.msg import String
 
 from fish_msgs_py import qos
 
-NODES = {'cpg': 'fish_cpg.node', 'sim': 'fish_dynamics_sim.node',
-         'tracker': 'fish_tracker.node'}
+NODES = {'cpg': 'fish_cpg.node', 'sim': 'fish_dynamics_sim.node', 'tracker': 'fish_tracker.node'}
 STAMPED = ('/fish/joint_targets', '/fish/joint_states', '/fish/odom')
 
 
@@ -24,13 +23,32 @@ def test_killed_nodes_are_respawned_and_the_bag_reads_back_whole(fish_up, probe,
     from fish_msgs_py.bags import bag_parts, storage_files
 
     bag = tmp_path / 'chaos'
-    run = fish_up('--record', bag, '--split-seconds', '4', '--record-exclude',
-                  '/camera/image_raw', '--set', 'sim.camera_rate=0.0')
+    run = fish_up(
+        '--record',
+        bag,
+        '--split-seconds',
+        '4',
+        '--record-exclude',
+        '/camera/image_raw',
+        '--set',
+        'sim.camera_rate=0.0',
+    )
     run.wait_for('[fish up] ready', 60)
     gaits = probe.subscribe(String, '/fish/gait', qos.LATCHED)
-    out = subprocess.run([sys.executable, '-m', 'fish_bringup.cli', 'gait',
-                          '{motion: s_turn, frequency: 1.5}', '--timeout', '30'],
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'fish_bringup.cli',
+            'gait',
+            '{motion: s_turn, frequency: 1.5}',
+            '--timeout',
+            '30',
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr
     probe.spin_until(lambda: gaits and 'frequency: 1.5' in gaits[-1].data, 20, 'the gait')
     rng = random.Random(7)
@@ -49,7 +67,8 @@ def test_killed_nodes_are_respawned_and_the_bag_reads_back_whole(fish_up, probe,
         dead = {pid for n, pid in kills if n == name}
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and not (
-                run.pids(NODES[name]) and not set(run.pids(NODES[name])) & dead):
+            run.pids(NODES[name]) and not set(run.pids(NODES[name])) & dead
+        ):
             time.sleep(0.05)
         assert run.pids(NODES[name]) and not set(run.pids(NODES[name])) & dead, name
     for name, _ in kills:
@@ -57,8 +76,11 @@ def test_killed_nodes_are_respawned_and_the_bag_reads_back_whole(fish_up, probe,
     # the cpg came back with the gait it had
     n = len(gaits)
     if any(name == 'cpg' for name, _ in kills):
-        probe.spin_until(lambda: len(gaits) > n or 'frequency: 1.5' in gaits[-1].data, 20,
-                         'the gait after the respawn')
+        probe.spin_until(
+            lambda: len(gaits) > n or 'frequency: 1.5' in gaits[-1].data,
+            20,
+            'the gait after the respawn',
+        )
     probe.spin_for(2.0)
     assert 'frequency: 1.5' in gaits[-1].data and 'motion_class: s_turn' in gaits[-1].data
     assert run.stop() == 0, run.text()[-3000:]

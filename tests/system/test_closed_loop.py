@@ -28,17 +28,33 @@ FREQUENCY = 0.4  # Hz, of the heading step
 def start(fish_up, pose, *extra):
     """`fish up` on sim time, the fish at rest at ``pose`` until the pilot commands."""
     x, y, yaw = pose
-    run = fish_up('--real-time-factor', RTF, '--ready-timeout', '120', '--set', 'cpg.M=0.0',
-                  '--set', f'sim.initial_x={x!r}', '--set', f'sim.initial_y={y!r}',
-                  '--set', f'sim.initial_yaw={yaw!r}', *extra)
+    run = fish_up(
+        '--real-time-factor',
+        RTF,
+        '--ready-timeout',
+        '120',
+        '--set',
+        'cpg.M=0.0',
+        '--set',
+        f'sim.initial_x={x!r}',
+        '--set',
+        f'sim.initial_y={y!r}',
+        '--set',
+        f'sim.initial_yaw={yaw!r}',
+        *extra,
+    )
     run.wait_for('[fish up] ready', 90)
     return run
 
 
 def pilot(probe, *args, timeout=60):
     """`fish pilot ARGS` in a process, the probe spinning meanwhile (so no odom is lost)."""
-    proc = subprocess.Popen([sys.executable, '-m', 'fish_bringup.cli', 'pilot', *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'fish_bringup.cli', 'pilot', *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     probe.spin_until(lambda: proc.poll() is not None, timeout, f'fish pilot {" ".join(args)}')
     out, err = proc.communicate()
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
@@ -97,8 +113,9 @@ class Track:
             t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
             if t >= since:
                 q = m.pose.pose.orientation
-                rows.append((t, m.pose.pose.position.x, m.pose.pose.position.y,
-                             2.0 * math.atan2(q.z, q.w)))
+                rows.append(
+                    (t, m.pose.pose.position.x, m.pose.pose.position.y, 2.0 * math.atan2(q.z, q.w))
+                )
         a = np.array(rows)
         a[:, 3] = np.unwrap(a[:, 3])
         return a
@@ -121,8 +138,9 @@ def set_parameter(probe, node, name, value):
 
     client = probe.node.create_client(SetParameters, f'{node}/set_parameters')
     assert client.wait_for_service(timeout_sec=30), f'no parameter service on {node}'
-    future = client.call_async(SetParameters.Request(
-        parameters=[Parameter(name, value=value).to_parameter_msg()]))
+    future = client.call_async(
+        SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    )
     probe.spin_until(future.done, 30, f'{node} to set {name}')
     result = future.result().results[0]
     assert result.successful, result.reason
@@ -132,8 +150,12 @@ def test_a_90_degree_heading_step_is_held_within_10_degrees(fish_up, probe):
     # the tank's diagonal (33.7 deg) leaves the most room to swim on; the fish starts 90 deg
     # off it in the corner, and swims slowly (0.4 Hz) so 40 s fit in the tank
     goal = math.degrees(math.atan2(2.0, 3.0))
-    run = start(fish_up, (0.55, 0.55, math.radians(goal - 90.0)),
-                '--set', f'pilot.cruise_frequency={FREQUENCY!r}')
+    run = start(
+        fish_up,
+        (0.55, 0.55, math.radians(goal - 90.0)),
+        '--set',
+        f'pilot.cruise_frequency={FREQUENCY!r}',
+    )
     track = Track(probe)
     t0 = track.now()
     out = pilot(probe, 'heading', f'{goal:.6f}')
@@ -153,8 +175,7 @@ def test_a_90_degree_heading_step_is_held_within_10_degrees(fish_up, probe):
 
 
 @pytest.mark.long
-def test_a_rectangle_lap_reaches_every_corner_without_touching_a_wall(fish_up, probe,
-                                                                      tmp_path):
+def test_a_rectangle_lap_reaches_every_corner_without_touching_a_wall(fish_up, probe, tmp_path):
     """`make long`, not CI: 150-250 s of wall time, and on a busy machine the camera, the
     tracker and the pilot fall behind the sim's clock, and the lap took 245 s of sim time in
     one CI run (50-70 s offline). tests/fish_pilot/test_fly.py laps the same rectangle offline,
@@ -197,8 +218,11 @@ def test_integral_los_holds_a_line_in_a_cross_current_set_at_run_time(fish_up, p
     pub = probe.node.create_publisher(String, '/fish/pilot/command', qos.COMMAND)
     probe.spin_until(lambda: pub.get_subscription_count() > 0, 30, 'the pilot')
     pub.publish(send)
-    ok = track.wait_state(lambda s: s['request']['text'] == send.data
-                          and s['status'] == 'reached', 80.0, 'the end of the line')
+    ok = track.wait_state(
+        lambda s: s['request']['text'] == send.data and s['status'] == 'reached',
+        80.0,
+        'the end of the line',
+    )
     assert ok, track.state()
     a = track.array(since=t0)
     pc = per_cycle(a, 1.0)
@@ -217,8 +241,9 @@ def test_a_lost_fish_makes_the_pilot_safe_and_it_picks_up_again(fish_up, probe):
     track = Track(probe)
     out = pilot(probe, 'goto', '2.4', '1.0')
     assert out.returncode == 0, out.stderr
-    assert track.wait_state(lambda s: s['status'] == 'swimming' and s['command'], 20.0,
-                            'the pilot swimming')
+    assert track.wait_state(
+        lambda s: s['status'] == 'swimming' and s['command'], 20.0, 'the pilot swimming'
+    )
     track.wait_sim(3.0, 'a few seconds of swimming')
     seen = len(track.states)
     set_parameter(probe, '/fish/sim_camera', 'camera_occlude', 'both')
@@ -234,8 +259,11 @@ def test_a_lost_fish_makes_the_pilot_safe_and_it_picks_up_again(fish_up, probe):
     track.wait_sim(3.0, '3 s hidden')
     assert track.state()['status'] == 'lost_pose'
     set_parameter(probe, '/fish/sim_camera', 'camera_occlude', '')
-    assert track.wait_state(lambda s: s['status'] in ('swimming', 'reached')
-                            and s['pose'] == 'ok', 20.0, 'the pilot back on the goal')
+    assert track.wait_state(
+        lambda s: s['status'] in ('swimming', 'reached') and s['pose'] == 'ok',
+        20.0,
+        'the pilot back on the goal',
+    )
     assert track.wait_state(lambda s: s['status'] == 'reached', 60.0, 'the goal')
 
 
@@ -250,8 +278,12 @@ def test_bad_requests_are_refused_with_the_reason_and_change_nothing(fish_up, pr
     assert out.returncode == 1 and 'margin' in out.stderr
     pub = probe.node.create_publisher(String, '/fish/pilot/command', qos.COMMAND)
     probe.spin_until(lambda: pub.get_subscription_count() > 0, 30, 'the pilot')
-    for text, reason in (('jump 3', 'unknown pilot command'), ('heading north', 'number'),
-                         ('path 1 1 nan 1', 'finite'), ('path', 'at least one waypoint')):
+    for text, reason in (
+        ('jump 3', 'unknown pilot command'),
+        ('heading north', 'number'),
+        ('path 1 1 nan 1', 'finite'),
+        ('path', 'at least one waypoint'),
+    ):
         count = track.state()['request']['count']
         pub.publish(String(data=text))
         assert track.wait_state(lambda s, c=count: s['request']['count'] > c, 10.0, text)
@@ -263,8 +295,11 @@ def test_bad_requests_are_refused_with_the_reason_and_change_nothing(fish_up, pr
 
     goal = probe.node.create_publisher(PoseStamped, '/fish/pilot/goal', qos.COMMAND)
     waypoints = probe.node.create_publisher(Path, '/fish/pilot/waypoints', qos.COMMAND)
-    probe.spin_until(lambda: goal.get_subscription_count() > 0
-                     and waypoints.get_subscription_count() > 0, 30, 'the pilot')
+    probe.spin_until(
+        lambda: goal.get_subscription_count() > 0 and waypoints.get_subscription_count() > 0,
+        30,
+        'the pilot',
+    )
     far = PoseStamped()
     far.header.frame_id = 'tank'
     far.pose.position.x, far.pose.position.y = 1.0, -0.5
@@ -273,8 +308,11 @@ def test_bad_requests_are_refused_with_the_reason_and_change_nothing(fish_up, pr
     elsewhere.pose.position.x, elsewhere.pose.position.y = 1.0, 1.0
     empty = Path()
     empty.header.frame_id = 'tank'
-    for pub, msg, reason in ((goal, far, 'outside the tank'), (goal, elsewhere, "frame 'camera'"),
-                             (waypoints, empty, 'at least one waypoint')):
+    for pub, msg, reason in (
+        (goal, far, 'outside the tank'),
+        (goal, elsewhere, "frame 'camera'"),
+        (waypoints, empty, 'at least one waypoint'),
+    ):
         count = track.state()['request']['count']
         pub.publish(msg)
         assert track.wait_state(lambda s, c=count: s['request']['count'] > c, 10.0, reason)
@@ -286,5 +324,6 @@ def test_bad_requests_are_refused_with_the_reason_and_change_nothing(fish_up, pr
     near.header.frame_id = 'tank'
     near.pose.position.x, near.pose.position.y = 1.0, 1.2
     goal.publish(near)
-    assert track.wait_state(lambda s: s['mode'] == 'goto' and s['goal'] == [1.0, 1.2], 10.0,
-                            'the goal taken')
+    assert track.wait_state(
+        lambda s: s['mode'] == 'goto' and s['goal'] == [1.0, 1.2], 10.0, 'the goal taken'
+    )

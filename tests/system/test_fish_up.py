@@ -28,8 +28,12 @@ def stamp_of(msg):
 def fish(*args, timeout=120):
     if args[0] == 'gait' and '--timeout' not in args:  # its 10 s is short for a busy machine
         args = (*args, '--timeout', '60')
-    return subprocess.run([sys.executable, '-m', 'fish_bringup.cli', *args],
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, '-m', 'fish_bringup.cli', *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def test_ready_commanded_from_another_process_and_all_gone_after_sigint(fish_up, probe):
@@ -91,8 +95,9 @@ def test_ctrl_c_of_fish_up_leaves_the_servo_board_limp(fish_up, tmp_path):
         assert run.stop() == 0, run.text()
         assert 'stopped: servos ramped to neutral, then pulses off' in run.text()
         targets = emu.board.commands('target')
-        frames = np.array([[r.value / 4.0 for r in targets if r.channel == ch]
-                           for ch in range(5)]).T
+        frames = np.array(
+            [[r.value / 4.0 for r in targets if r.channel == ch] for ch in range(5)]
+        ).T
     assert np.all(frames[-1] == 0.0)  # pulses off on every channel
     assert np.all(frames[-2] == 1500.0)  # after neutral (the default calibration)
     # 20 rad/s * 2000/pi us/rad / 100 Hz: one frame's largest step, us
@@ -128,8 +133,10 @@ def test_a_node_that_keeps_dying_makes_fish_up_give_up_loudly(fish_up, tmp_path)
     bad = tmp_path / 'system.yaml'
     broken = tmp_path / 'broken.yaml'
     broken.write_text('/**:\n  ros__parameters:\n    dt: -1.0\n')  # refused at start-up
-    bad.write_text(f'namespace: /fish\nnodes: {{}}\nbackends:\n  sim:\n    sim: '
-                   f'{{params: {broken}}}\n  hardware: {{}}\n')
+    bad.write_text(
+        f'namespace: /fish\nnodes: {{}}\nbackends:\n  sim:\n    sim: '
+        f'{{params: {broken}}}\n  hardware: {{}}\n'
+    )
     run = fish_up('--params', bad, '--ready-timeout', '60')
     run.proc.wait(60)
     assert run.proc.returncode == 1
@@ -154,16 +161,33 @@ def test_a_recorded_run_replays_through_the_sim_onto_its_own_path(fish_up, tmp_p
     # rest too, so the two runs start alike
     # open water, live and replayed: a run that lasts long (a loaded machine stretched one to
     # 28 s) reaches a wall, and a contact parts two runs that differ by a millimetre
-    run = fish_up('--record', bag, '--record-exclude', '/camera/image_raw',
-                  '--set', 'cpg.M=0.0', '--set', 'sim.walls=false')
+    run = fish_up(
+        '--record',
+        bag,
+        '--record-exclude',
+        '/camera/image_raw',
+        '--set',
+        'cpg.M=0.0',
+        '--set',
+        'sim.walls=false',
+    )
     run.wait_for('[fish up] ready', 30)
     time.sleep(2.0)  # at rest, recorded
     assert fish('gait', 'cruising_turn').returncode == 0
     time.sleep(6.0)
     assert run.stop() == 0
     assert 'bag closed' in run.text()
-    out = fish('simulate', '--from-bag', str(bag), '--output', str(tmp_path / 'replay'),
-               '--set', 'walls=false', '--json', timeout=120)
+    out = fish(
+        'simulate',
+        '--from-bag',
+        str(bag),
+        '--output',
+        str(tmp_path / 'replay'),
+        '--set',
+        'walls=false',
+        '--json',
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     report = json.loads(out.stdout)['replay']
     assert report['compared_with'] == '/fish/head_pose'

@@ -52,22 +52,28 @@ def _stamp(msg):
 
 
 def test_a_subscribed_odom_arrives_and_decodes_to_what_a_ros_subscriber_sees(
-        launch, probe, bridge):
+    launch, probe, bridge
+):
     launch('sim')
     client = bridge()
     assert client.subprotocol == LEGACY  # what @foxglove/ws-protocol and Lichtblick offer
-    assert {'clientPublish', 'parameters', 'services'} <= set(
-        client.server_info['capabilities'])
+    assert {'clientPublish', 'parameters', 'services'} <= set(client.server_info['capabilities'])
     odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
     probe.spin_until(lambda: odom, 180.0, 'the sim up')  # it compiles its kernels first
     client.subscribe('/fish/odom')
     channel = client.channels['/fish/odom']
     assert (channel['encoding'], channel['schemaName'], channel['schemaEncoding']) == (
-        'cdr', 'nav_msgs/msg/Odometry', 'ros2msg')
+        'cdr',
+        'nav_msgs/msg/Odometry',
+        'ros2msg',
+    )
     assert 'MSG: geometry_msgs/TwistWithCovariance' in channel['schema']
     assert 'MSG: geometry_msgs/msg/' not in channel['schema']
-    probe.spin_until(lambda: len(client.messages.get('/fish/odom', ())) >= 50 and len(odom)
-                     >= 50, 60.0, '50 odometry messages on both sides')
+    probe.spin_until(
+        lambda: len(client.messages.get('/fish/odom', ())) >= 50 and len(odom) >= 50,
+        60.0,
+        '50 odometry messages on both sides',
+    )
     ros = {_stamp(m): m for m in odom}
     matched = 0
     for _, payload in client.messages['/fish/odom']:
@@ -79,17 +85,22 @@ def test_a_subscribed_odom_arrives_and_decodes_to_what_a_ros_subscriber_sees(
         p, q = m.pose.pose.position, theirs.pose.pose.position
         assert (p.x, p.y, p.z) == (q.x, q.y, q.z)
         assert m.twist.twist.angular.z == theirs.twist.twist.angular.z
-        assert (m.header.frame_id, m.child_frame_id) == (theirs.header.frame_id,
-                                                         theirs.child_frame_id)
+        assert (m.header.frame_id, m.child_frame_id) == (
+            theirs.header.frame_id,
+            theirs.child_frame_id,
+        )
     assert matched >= 40
-    stamps = [STORE.deserialize_cdr(p, 'nav_msgs/msg/Odometry').header.stamp
-              for _, p in client.messages['/fish/odom']]
+    stamps = [
+        STORE.deserialize_cdr(p, 'nav_msgs/msg/Odometry').header.stamp
+        for _, p in client.messages['/fish/odom']
+    ]
     ns = [s.sec * 10**9 + s.nanosec for s in stamps]
     assert ns == sorted(ns)  # in order
 
 
 def test_a_client_published_c_turn_changes_the_gait_and_a_late_client_gets_the_gait(
-        launch, probe, bridge):
+    launch, probe, bridge
+):
     launch('cpg')
     gait = probe.subscribe(String, '/fish/gait', qos.LATCHED)
     probe.spin_until(lambda: gait, 120.0, 'the latched gait')
@@ -101,33 +112,46 @@ def test_a_client_published_c_turn_changes_the_gait_and_a_late_client_gets_the_g
     commands = probe.subscribe(String, '/fish/gait_command', qos.COMMAND)
     pilot = bridge()
     cid = pilot.advertise('/fish/gait_command', 'std_msgs/msg/String')
-    probe.spin_until(lambda: any(i.node_name == 'foxglove' for i in
-                                 probe.node.get_publishers_info_by_topic('/fish/gait_command')),
-                     30.0, 'the bridge publishing gait_command')
+    probe.spin_until(
+        lambda: any(
+            i.node_name == 'foxglove'
+            for i in probe.node.get_publishers_info_by_topic('/fish/gait_command')
+        ),
+        30.0,
+        'the bridge publishing gait_command',
+    )
     # the cpg and the probe must have matched the bridge's publisher (volatile QoS): wait
     # for the match, not a fixed time (1 s alone missed it with both cores busy)
     sub = [s for s in probe.node.subscriptions if s.topic_name == '/fish/gait_command'][0]
-    probe.spin_until(lambda: sub.get_publisher_count() >= 1, 60.0,
-                     "the probe matched to the bridge's gait_command publisher")
+    probe.spin_until(
+        lambda: sub.get_publisher_count() >= 1,
+        60.0,
+        "the probe matched to the bridge's gait_command publisher",
+    )
     # the cpg's match is not to be seen from here: the command (idempotent) goes again every
     # 2 s until the gait changes. Both, not the gait alone: one spin runs one callback, and
     # the probe's gait callback (created first) can run before its gait_command one when
     # both are ready (a loaded run stopped there and saw no command yet)
     deadline = time.monotonic() + 60.0
-    while not (commands and any(yaml.safe_load(m.data)['motion_class'] == 'c_turn'
-                                for m in gait)):
+    while not (commands and any(yaml.safe_load(m.data)['motion_class'] == 'c_turn' for m in gait)):
         assert time.monotonic() < deadline, 'no c_turn command and gait in 60 s'
         pilot.publish(cid, cdr_string('c_turn'))
         probe.spin_for(2.0)
     assert commands and all(m.data == 'c_turn' for m in commands)
-    watcher.wait_for(lambda: any(
-        'motion_class: c_turn' in STORE.deserialize_cdr(p, 'std_msgs/msg/String').data
-        for _, p in watcher.messages['/fish/gait']), 30.0, 'the c_turn gait at the client')
+    watcher.wait_for(
+        lambda: any(
+            'motion_class: c_turn' in STORE.deserialize_cdr(p, 'std_msgs/msg/String').data
+            for _, p in watcher.messages['/fish/gait']
+        ),
+        30.0,
+        'the c_turn gait at the client',
+    )
     assert pilot.statuses == []
 
 
 def test_a_parameter_set_from_the_client_is_applied_or_refused_with_the_nodes_reason(
-        launch, probe, bridge):
+    launch, probe, bridge
+):
     launch('cpg')
     client = bridge()
     client.wait_for(lambda: '/fish/gait' in client.channels, 120.0, 'the cpg in the graph')
@@ -149,29 +173,51 @@ def test_a_parameter_set_from_the_client_is_applied_or_refused_with_the_nodes_re
 
     client.wait_for(ask, 120.0, "the cpg's parameters")
     assert {'/fish/cpg.frequency', '/fish/cpg.B', '/fish/foxglove.port'} <= names()
-    client.send({'op': 'setParameters', 'id': 'ok',
-                 'parameters': [{'name': '/fish/cpg.frequency', 'value': 2}]})
+    client.send(
+        {
+            'op': 'setParameters',
+            'id': 'ok',
+            'parameters': [{'name': '/fish/cpg.frequency', 'value': 2}],
+        }
+    )
     client.wait_for(lambda: 'ok' in client.parameters, 30.0, 'the set answered')
-    assert client.parameters['ok'] == [{'name': '/fish/cpg.frequency', 'type': 'float64',
-                                        'value': 2.0}]
+    assert client.parameters['ok'] == [
+        {'name': '/fish/cpg.frequency', 'type': 'float64', 'value': 2.0}
+    ]
     gait = probe.subscribe(String, '/fish/gait', qos.LATCHED)
-    probe.spin_until(lambda: gait and yaml.safe_load(gait[-1].data)['frequency'] == 2.0, 30.0,
-                     'the cpg running at 2 Hz')
-    client.send({'op': 'setParameters', 'id': 'bad',
-                 'parameters': [{'name': '/fish/cpg.frequency', 'value': 50.0}]})
+    probe.spin_until(
+        lambda: gait and yaml.safe_load(gait[-1].data)['frequency'] == 2.0,
+        30.0,
+        'the cpg running at 2 Hz',
+    )
+    client.send(
+        {
+            'op': 'setParameters',
+            'id': 'bad',
+            'parameters': [{'name': '/fish/cpg.frequency', 'value': 50.0}],
+        }
+    )
     client.wait_for(lambda: 'bad' in client.parameters, 30.0, 'the refusal answered')
     assert client.parameters['bad'][0]['value'] == 2.0  # unchanged
-    assert any('/fish/cpg.frequency not set' in s['message'] and s['level'] == 2
-               for s in client.statuses)
-    client.send({'op': 'setParameters', 'id': 'ro',
-                 'parameters': [{'name': '/fish/cpg.control_rate', 'value': 10.0}]})
+    assert any(
+        '/fish/cpg.frequency not set' in s['message'] and s['level'] == 2 for s in client.statuses
+    )
+    client.send(
+        {
+            'op': 'setParameters',
+            'id': 'ro',
+            'parameters': [{'name': '/fish/cpg.control_rate', 'value': 10.0}],
+        }
+    )
     client.wait_for(lambda: 'ro' in client.parameters, 30.0, 'the read-only refusal')
-    assert any('control_rate' in s['message'] and 'read-only' in s['message']
-               for s in client.statuses), client.statuses
+    assert any(
+        'control_rate' in s['message'] and 'read-only' in s['message'] for s in client.statuses
+    ), client.statuses
 
 
 def test_bad_input_gets_status_errors_reaches_no_topic_and_others_are_still_served(
-        launch, probe, bridge):
+    launch, probe, bridge
+):
     launch('cpg')
     targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
     commands = probe.subscribe(String, '/fish/gait_command', qos.COMMAND)
@@ -195,13 +241,18 @@ def test_bad_input_gets_status_errors_reaches_no_topic_and_others_are_still_serv
     assert sum('does not decode as std_msgs/msg/String' in t for t in text) == 2
     probe.spin_for(1.0)
     assert commands == []
-    assert all(i.node_name != 'foxglove'
-               for i in probe.node.get_publishers_info_by_topic('/fish/joint_targets'))
+    assert all(
+        i.node_name != 'foxglove'
+        for i in probe.node.get_publishers_info_by_topic('/fish/joint_targets')
+    )
     assert targets  # the cpg's own, still coming
     good = bridge()
     good.subscribe('/fish/joint_targets')
-    good.wait_for(lambda: len(good.messages.get('/fish/joint_targets', ())) > 10, 30.0,
-                  'joint targets for a well-behaved client')
+    good.wait_for(
+        lambda: len(good.messages.get('/fish/joint_targets', ())) > 10,
+        30.0,
+        'joint targets for a well-behaved client',
+    )
 
 
 def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
@@ -214,39 +265,62 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
     import json
     import socket
 
-    launch('sim', ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=640',
-                   '-p', 'camera_height:=480'])
+    launch(
+        'sim', ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=640', '-p', 'camera_height:=480']
+    )
     launch('cpg')
     targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
     images = probe.subscribe(Image, '/camera/image_raw', qos.SENSOR)
     probe.spin_until(lambda: targets and images, 180.0, 'the cpg and the camera up')
     viewer = bridge()  # reads the camera: the bridge relays every frame to it
     viewer.subscribe('/camera/image_raw', 60.0)
-    viewer.wait_for(lambda: len(viewer.messages.get('/camera/image_raw', ())) > 10, 60.0,
-                    'camera frames at the client that reads')
+    viewer.wait_for(
+        lambda: len(viewer.messages.get('/camera/image_raw', ())) > 10,
+        60.0,
+        'camera frames at the client that reads',
+    )
     reading = bridge()  # reads the joint targets: small frames, none need be dropped
     reading.subscribe('/fish/joint_targets', 60.0)
     image_id = reading.channels['/camera/image_raw']['id']
     targets_id = reading.channels['/fish/joint_targets']['id']
     stuck = socket.create_connection(('127.0.0.1', bridge.port))
     stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-    stuck.sendall(b'GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
-                  b'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
-                  b'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1'
-                  b'\r\n\r\n')
-    data = json.dumps({'op': 'subscribe', 'subscriptions': [
-        {'id': 1, 'channelId': image_id}, {'id': 2, 'channelId': targets_id}]}).encode()
+    stuck.sendall(
+        b'GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: '
+        b'Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n'
+        b'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1'
+        b'\r\n\r\n'
+    )
+    data = json.dumps(
+        {
+            'op': 'subscribe',
+            'subscriptions': [
+                {'id': 1, 'channelId': image_id},
+                {'id': 2, 'channelId': targets_id},
+            ],
+        }
+    ).encode()
     stuck.sendall(bytes([0x81, 0xFE]) + len(data).to_bytes(2, 'big') + b'\0\0\0\0' + data)
     diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
 
     def dropped():
-        return max([int(v.value) for d in diag for s in d.status if 'foxglove' in s.name
-                    for v in s.values if v.key == 'dropped_total'] or [0])
+        return max(
+            [
+                int(v.value)
+                for d in diag
+                for s in d.status
+                if 'foxglove' in s.name
+                for v in s.values
+                if v.key == 'dropped_total'
+            ]
+            or [0]
+        )
+
     probe.spin_until(lambda: dropped() > 20, 60.0, 'camera frames dropped for the stuck client')
     # 300 joint targets (6 s at 50 Hz) published while the stuck client is connected
     start = len(targets)
     probe.spin_until(lambda: len(targets) >= start + 300, 120.0, '300 more joint targets')
-    during = [convert.time_seconds(m.header.stamp) for m in targets[start:start + 300]]
+    during = [convert.time_seconds(m.header.stamp) for m in targets[start : start + 300]]
     gaps = [b - a for a, b in zip(during, during[1:], strict=False)]
     assert statistics.median(gaps) == pytest.approx(0.02, abs=0.005)
 
@@ -254,7 +328,7 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
 
     def relayed():
         frames = reading.messages.get('/fish/joint_targets', [])
-        for _, p in frames[decoded[0]:]:
+        for _, p in frames[decoded[0] :]:
             s = STORE.deserialize_cdr(p, 'sensor_msgs/msg/JointState').header.stamp
             seen.add(s.sec + s.nanosec * 1e-9)
         decoded[0] = len(frames)
@@ -262,8 +336,11 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
 
     # relayed in order: once a later target is at the client, every one of those that
     # will come has come
-    reading.wait_for(lambda: max(relayed(), default=0.0) >= during[-1], 60.0,
-                     'a target as late as the last of those at the client that reads')
+    reading.wait_for(
+        lambda: max(relayed(), default=0.0) >= during[-1],
+        60.0,
+        'a target as late as the last of those at the client that reads',
+    )
     got = relayed()
     missing = [t for t in during if t not in got]
     # the bridge drops rather than queues (its ROS subscription keeps 10, a client's buffer
@@ -272,6 +349,9 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
     # floor any machine meets (how many a busy one drops is bench_foxglove.py --stuck's)
     assert len(missing) <= 150, f'{len(missing)} of 300 joint targets not relayed: {missing}'
     n = len(viewer.messages['/camera/image_raw'])
-    viewer.wait_for(lambda: len(viewer.messages['/camera/image_raw']) > n + 30, 60.0,
-                    'camera frames still reaching the client that reads')
+    viewer.wait_for(
+        lambda: len(viewer.messages['/camera/image_raw']) > n + 30,
+        60.0,
+        'camera frames still reaching the client that reads',
+    )
     stuck.close()

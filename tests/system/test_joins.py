@@ -50,14 +50,12 @@ def shared_memory_files(pid):
     """The Fast DDS shared-memory files (segments and ports) a process has mapped."""
     try:
         with open(f'/proc/{pid}/maps') as f:
-            return {line.split(maxsplit=5)[5].strip() for line in f
-                    if '/dev/shm/fastrtps' in line}
+            return {line.split(maxsplit=5)[5].strip() for line in f if '/dev/shm/fastrtps' in line}
     except OSError:  # it has gone (a respawn): nothing mapped
         return set()
 
 
-def test_joins_open_no_shared_memory_port_in_the_control_loop_and_jolt_nothing(
-        fish_up, tmp_path):
+def test_joins_open_no_shared_memory_port_in_the_control_loop_and_jolt_nothing(fish_up, tmp_path):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -66,9 +64,18 @@ def test_joins_open_no_shared_memory_port_in_the_control_loop_and_jolt_nothing(
     bag = tmp_path / 'joins'
     # open water: 20 s of cruising from the centre meets the wall, whose contact jolts the
     # head faster than the 1 m/s this test takes for a freeze's catch-up (seen: 1.09 m/s)
-    run = fish_up('--record', bag, '--record-exclude', '/camera/image_raw',
-                  '--set', 'sim.camera_width=320', '--set', 'sim.camera_height=240',
-                  '--set', 'sim.walls=false')
+    run = fish_up(
+        '--record',
+        bag,
+        '--record-exclude',
+        '/camera/image_raw',
+        '--set',
+        'sim.camera_width=320',
+        '--set',
+        'sim.camera_height=240',
+        '--set',
+        'sim.walls=false',
+    )
     run.wait_for('[fish up] ready', 60)
     control = {'cpg': run.pids('fish_cpg.node'), 'sim': run.pids('fish_dynamics_sim.node')}
     assert all(len(p) == 1 for p in control.values()), control
@@ -83,12 +90,26 @@ def test_joins_open_no_shared_memory_port_in_the_control_loop_and_jolt_nothing(
     joiners = []
     for k in range(8):
         if k % 2:
-            cmd = [sys.executable, '-m', 'fish_bringup.cli', 'gait',
-                   ('cruising_straight', 'cruising_turn')[(k // 2) % 2], '--timeout', '20']
+            cmd = [
+                sys.executable,
+                '-m',
+                'fish_bringup.cli',
+                'gait',
+                ('cruising_straight', 'cruising_turn')[(k // 2) % 2],
+                '--timeout',
+                '20',
+            ]
         else:
             cmd = [sys.executable, '-c', BARE]
-        joiners.append(subprocess.Popen(cmd, env=os.environ.copy(), stdout=subprocess.PIPE,
-                                        stderr=subprocess.DEVNULL, text=True))
+        joiners.append(
+            subprocess.Popen(
+                cmd,
+                env=os.environ.copy(),
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                text=True,
+            )
+        )
         for _ in range(4):
             time.sleep(0.5)
             look()
@@ -122,8 +143,10 @@ def test_joins_open_no_shared_memory_port_in_the_control_loop_and_jolt_nothing(
         assert s.size > 20 / period * 0.8, (topic, s.size)
         gaps = np.diff(s)
         assert np.all(gaps > 0), topic
-        print(f'{topic}: {s.size} stamps, worst gaps {np.round(np.sort(gaps)[-3:] * 1e3, 1)} ms, '
-              f'{np.mean(gaps > 3 * period):.2%} over {3 * period * 1e3:.0f} ms')
+        print(
+            f'{topic}: {s.size} stamps, worst gaps {np.round(np.sort(gaps)[-3:] * 1e3, 1)} ms, '
+            f'{np.mean(gaps > 3 * period):.2%} over {3 * period * 1e3:.0f} ms'
+        )
     t_odom = np.array(stamps['/fish/odom'])
     steps = np.hypot(*np.diff(np.array(odom_xy), axis=0).T)
     speed = (steps / np.diff(t_odom))[t_odom[1:] > joins_from - 1.0]

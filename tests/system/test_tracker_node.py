@@ -24,8 +24,9 @@ def test_head_pose_follows_odom_within_10_mm(launch, probe):
     launch('tracker')
     launch('cpg', ['-p', 'motion:=c_turn'])
     odom = {}
-    probe.node.create_subscription(Odometry, '/fish/odom',
-                                   lambda m: odom.__setitem__(key(m), m), qos.RELIABLE)
+    probe.node.create_subscription(
+        Odometry, '/fish/odom', lambda m: odom.__setitem__(key(m), m), qos.RELIABLE
+    )
     poses = probe.subscribe(PoseStamped, '/fish/head_pose', qos.SENSOR)
     states = probe.subscribe(String, '/fish/tracker_state', qos.LATCHED)
     # both streams matched (discovery can take seconds) before the window starts
@@ -38,8 +39,12 @@ def test_head_pose_follows_odom_within_10_mm(launch, probe):
     # 30 a second when the machine is free; a loaded one is slower, so wait for a count
     probe.spin_until(lambda: len(matched()) > 50, 60, 'fifty head poses matched to odom')
     matched = matched()
-    errors = [math.hypot(p.pose.position.x - o.pose.pose.position.x,
-                         p.pose.position.y - o.pose.pose.position.y) for p, o in matched]
+    errors = [
+        math.hypot(
+            p.pose.position.x - o.pose.pose.position.x, p.pose.position.y - o.pose.pose.position.y
+        )
+        for p, o in matched
+    ]
     assert max(errors) <= 0.010, max(errors)
     path = np.array([[o.pose.pose.position.x, o.pose.pose.position.y] for _, o in matched])
     assert np.linalg.norm(path[-1] - path[0]) > 0.02  # the fish did move
@@ -56,20 +61,32 @@ def test_bad_images_get_a_diagnostic_and_the_tracker_carries_on(launch, probe):
     probe.spin_until(lambda: pub.get_subscription_count() > 0 and states, 20, 'the tracker')
 
     def image(encoding, data, width=64, height=48, step=None):
-        msg = Image(encoding=encoding, width=width, height=height,
-                    step=step if step is not None else width * 3)
+        msg = Image(
+            encoding=encoding,
+            width=width,
+            height=height,
+            step=step if step is not None else width * 3,
+        )
         msg.data = data
         msg.header.stamp = convert.time_msg(1.0)
         return msg
 
     pub.publish(image('yuv422', bytes(64 * 48 * 2), step=128))
-    probe.spin_until(lambda: "encoding 'yuv422' is not supported" in states[-1].data, 10,
-                     'the encoding refusal')
+    probe.spin_until(
+        lambda: "encoding 'yuv422' is not supported" in states[-1].data, 10, 'the encoding refusal'
+    )
     pub.publish(image('rgb8', bytes(100)))
     probe.spin_until(lambda: 'truncated' in states[-1].data, 10, 'the truncation refusal')
-    probe.spin_until(lambda: any(kv.key == 'images_refused' and kv.value == '2'
-                                 for d in diag for s in d.status for kv in s.values),
-                     5, 'two refused images in diagnostics')
+    probe.spin_until(
+        lambda: any(
+            kv.key == 'images_refused' and kv.value == '2'
+            for d in diag
+            for s in d.status
+            for kv in s.values
+        ),
+        5,
+        'two refused images in diagnostics',
+    )
     from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
 
     frame = VirtualCamera(CameraConfig(width=640, height=480)).render(1.0, 1.0, 0.3)
@@ -83,8 +100,9 @@ def test_an_occluded_marker_is_reported_lost(launch, probe):
     launch('tracker')
     states = probe.subscribe(String, '/fish/tracker_state', qos.LATCHED)
     poses = probe.subscribe(PoseStamped, '/fish/head_pose', qos.SENSOR)
-    probe.spin_until(lambda: states and states[-1].data.startswith('lost: rear marker'), 30,
-                     'the lost state')
+    probe.spin_until(
+        lambda: states and states[-1].data.startswith('lost: rear marker'), 30, 'the lost state'
+    )
     probe.spin_for(0.5)
     assert not poses
 
@@ -120,9 +138,11 @@ def test_no_images_for_the_timeout_is_reported_lost_and_stale(launch, probe):
                     return s, values
         return None, {}
 
-    probe.spin_until(lambda: 'no images for' in (stale_report()[0].message
-                                                 if stale_report()[0] else ''), 10,
-                     'a stale warning in diagnostics')
+    probe.spin_until(
+        lambda: 'no images for' in (stale_report()[0].message if stale_report()[0] else ''),
+        10,
+        'a stale warning in diagnostics',
+    )
     status, values = stale_report()
     assert status.level == status.WARN
     assert values['frame_rate_hz'] == '0.0' and float(values['last_image_age_s']) > 0.5

@@ -58,9 +58,25 @@ def two_hosts():
 
 def fish_up_in(ns, args, log_path, env):
     log = open(log_path, 'wb')
-    proc = subprocess.Popen(['ip', 'netns', 'exec', ns, sys.executable, '-u', '-m',
-                             'fish_bringup.cli', 'up', '--network', *args], env=env,
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            'ip',
+            'netns',
+            'exec',
+            ns,
+            sys.executable,
+            '-u',
+            '-m',
+            'fish_bringup.cli',
+            'up',
+            '--network',
+            *args,
+        ],
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     proc.log_file = log
     return proc
 
@@ -73,12 +89,12 @@ def wait_for(path, text, proc, timeout):
         if proc.poll() is not None:
             break
         time.sleep(0.1)
-    raise AssertionError(f'{path.name} never said {text!r}:\n'
-                         f'{path.read_text(errors="replace")[-3000:]}')
+    raise AssertionError(
+        f'{path.name} never said {text!r}:\n{path.read_text(errors="replace")[-3000:]}'
+    )
 
 
-def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(two_hosts,
-                                                                              tmp_path):
+def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(two_hosts, tmp_path):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -92,32 +108,76 @@ def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(tw
     robot_log, camera_log = tmp_path / 'robot.log', tmp_path / 'camera.log'
     # an S-turn circles (radius about 0.6 m, clockwise) inside the camera's view for the
     # whole test; straight on, the fish would leave the tank before the link comes back
-    robot = fish_up_in(two_hosts['robot'], ['--nodes', 'cpg,sim', '--record', str(bag),
-                                            '--record-exclude', '/camera/image_raw',
-                                            '--split-seconds', '5', '--set', 'cpg.motion=s_turn',
-                                            '--set', 'sim.initial_y=1.4'], robot_log, env)
+    robot = fish_up_in(
+        two_hosts['robot'],
+        [
+            '--nodes',
+            'cpg,sim',
+            '--record',
+            str(bag),
+            '--record-exclude',
+            '/camera/image_raw',
+            '--split-seconds',
+            '5',
+            '--set',
+            'cpg.motion=s_turn',
+            '--set',
+            'sim.initial_y=1.4',
+        ],
+        robot_log,
+        env,
+    )
     camera = fish_up_in(two_hosts['camera'], ['--nodes', 'tracker'], camera_log, env)
     procs = (robot, camera)
     try:
         wait_for(robot_log, '[fish up] ready', robot, 90)
         wait_for(camera_log, '[fish up] ready', camera, 90)
         both_ready = time.monotonic()
-        assert re.search(r'--nodes: [a-z_, ]*tracker[a-z_, ]* not started here',
-                         robot_log.read_text())
+        assert re.search(
+            r'--nodes: [a-z_, ]*tracker[a-z_, ]* not started here', robot_log.read_text()
+        )
         # the recorder on the robot host picks the remote head_pose up once discovered
         wait_for(robot_log, f'recording {HEAD_POSE}', robot, 60)
         discovered = time.monotonic() - both_ready
         started = time.time()
         time.sleep(10.0)
         cut = time.time()
-        sh('ip', 'netns', 'exec', two_hosts['robot'], 'ip', 'link', 'set',
-           two_hosts['robot_link'], 'down')
+        sh(
+            'ip',
+            'netns',
+            'exec',
+            two_hosts['robot'],
+            'ip',
+            'link',
+            'set',
+            two_hosts['robot_link'],
+            'down',
+        )
         time.sleep(5.0)
-        sh('ip', 'netns', 'exec', two_hosts['robot'], 'ip', 'link', 'set',
-           two_hosts['robot_link'], 'up')
+        sh(
+            'ip',
+            'netns',
+            'exec',
+            two_hosts['robot'],
+            'ip',
+            'link',
+            'set',
+            two_hosts['robot_link'],
+            'up',
+        )
         restored = time.time()
-        sh('ip', 'netns', 'exec', two_hosts['robot'], 'ip', 'route', 'replace', '224.0.0.0/4',
-           'dev', two_hosts['robot_link'])
+        sh(
+            'ip',
+            'netns',
+            'exec',
+            two_hosts['robot'],
+            'ip',
+            'route',
+            'replace',
+            '224.0.0.0/4',
+            'dev',
+            two_hosts['robot_link'],
+        )
         time.sleep(15.0)
         assert robot.poll() is None and camera.poll() is None  # nothing crashed
     finally:
@@ -132,7 +192,9 @@ def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(tw
                 p.wait(5)
             p.log_file.close()
     assert robot.returncode == 0 and camera.returncode == 0, (
-        robot_log.read_text()[-2000:], camera_log.read_text()[-2000:])
+        robot_log.read_text()[-2000:],
+        camera_log.read_text()[-2000:],
+    )
     for log in (robot_log, camera_log):
         assert 'restarting' not in log.read_text()
     arrivals = []
@@ -153,5 +215,7 @@ def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(tw
     # the README's figure (within 10 s: Fast DDS's liveliness and discovery on a link that was
     # down) is the printed one; the test asks only that tracking came back in the 15 s given
     assert after.size >= 3, (after.size, back)  # and stayed: tracking, not one stray pose
-    print(f'head_pose over the link: {rate:.1f} Hz; recorded {discovered:.2f} s after both '
-          f'sides were ready; back {back:.2f} s after the link')
+    print(
+        f'head_pose over the link: {rate:.1f} Hz; recorded {discovered:.2f} s after both '
+        f'sides were ready; back {back:.2f} s after the link'
+    )

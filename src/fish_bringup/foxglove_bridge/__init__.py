@@ -11,9 +11,11 @@ server that serves them all). :mod:`.node` is the ROS node on top.
 import sys
 
 #: What to run when the bridge's own dependencies are missing (no rosdep key for the SDK).
-INSTALL_HINT = ("python3 -m pip install foxglove-sdk websockets (or pip install "
-                "'robofish[foxglove]'); the module foxglove comes from the distribution "
-                'foxglove-sdk, not from the unrelated project foxglove on PyPI')
+INSTALL_HINT = (
+    'python3 -m pip install foxglove-sdk websockets (or pip install '
+    "'robofish[foxglove]'); the module foxglove comes from the distribution "
+    'foxglove-sdk, not from the unrelated project foxglove on PyPI'
+)
 
 
 def main(args=None):
@@ -24,7 +26,10 @@ def main(args=None):
     except ModuleNotFoundError as exc:
         if exc.name not in ('foxglove', 'websockets'):
             raise
-        print(f'fish-foxglove: the Foxglove bridge needs the Python module {exc.name}, '
-              f'which {sys.executable} cannot import: {INSTALL_HINT}', file=sys.stderr)
+        print(
+            f'fish-foxglove: the Foxglove bridge needs the Python module {exc.name}, '
+            f'which {sys.executable} cannot import: {INSTALL_HINT}',
+            file=sys.stderr,
+        )
         return 1
     return node_main(args)

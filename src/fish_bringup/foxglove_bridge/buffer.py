@@ -30,11 +30,17 @@ class DropBuffer:
         sent: frames taken out (handed to the socket).
     """
 
-    def __init__(self, max_bytes=DEFAULT_MAX_BYTES, max_frames=DEFAULT_MAX_FRAMES,
-                 max_control=DEFAULT_MAX_CONTROL):
+    def __init__(
+        self,
+        max_bytes=DEFAULT_MAX_BYTES,
+        max_frames=DEFAULT_MAX_FRAMES,
+        max_control=DEFAULT_MAX_CONTROL,
+    ):
         if max_bytes < 1 or max_frames < 1:
-            raise ValueError(f'a client buffer holds at least 1 byte and 1 frame, received '
-                             f'max_bytes={max_bytes}, max_frames={max_frames}')
+            raise ValueError(
+                f'a client buffer holds at least 1 byte and 1 frame, received '
+                f'max_bytes={max_bytes}, max_frames={max_frames}'
+            )
         self.max_bytes, self.max_frames, self.max_control = max_bytes, max_frames, max_control
         self._frames = deque()  # (frame, size, key or None for control)
         self.bytes = 0
@@ -56,8 +62,9 @@ class DropBuffer:
         size = len(frame)
         if not data:
             if self.control >= self.max_control:
-                raise ClientTooSlow(f'{self.control} control frames wait for this client: '
-                                    'it does not read')
+                raise ClientTooSlow(
+                    f'{self.control} control frames wait for this client: it does not read'
+                )
             self._frames.append((frame, size, None, False))
             self.bytes += size
             self.control += 1
@@ -66,8 +73,9 @@ class DropBuffer:
             self._count_drop(key, size)
             return 1
         dropped = 0
-        while self._frames and (self.bytes + size > self.max_bytes
-                                or len(self._frames) + 1 > self.max_frames):
+        while self._frames and (
+            self.bytes + size > self.max_bytes or len(self._frames) + 1 > self.max_frames
+        ):
             if not self._drop_oldest_data():
                 break
             dropped += 1

@@ -61,8 +61,16 @@ class FrontServer:
         max_bytes, max_frames: each client's buffer (see :class:`~.buffer.DropBuffer`).
     """
 
-    def __init__(self, upstream_port, host='127.0.0.1', port=8765, gate_factory=None,
-                 max_bytes=DEFAULT_MAX_BYTES, max_frames=DEFAULT_MAX_FRAMES, log=LOG):
+    def __init__(
+        self,
+        upstream_port,
+        host='127.0.0.1',
+        port=8765,
+        gate_factory=None,
+        max_bytes=DEFAULT_MAX_BYTES,
+        max_frames=DEFAULT_MAX_FRAMES,
+        log=LOG,
+    ):
         self.upstream_port = upstream_port
         self.host, self.requested_port = host, port
         self.gate_factory = gate_factory
@@ -85,8 +93,9 @@ class FrontServer:
     def start(self, timeout=10.0):
         """Listen from a thread of its own; returns the bound port."""
         ready = threading.Event()
-        self._thread = threading.Thread(target=self._run, args=(ready,), daemon=True,
-                                        name='foxglove front server')
+        self._thread = threading.Thread(
+            target=self._run, args=(ready,), daemon=True, name='foxglove front server'
+        )
         self._thread.start()
         if not ready.wait(timeout):
             raise RuntimeError('the Foxglove front server did not start')
@@ -108,10 +117,16 @@ class FrontServer:
         from websockets.asyncio.server import serve
 
         self._stop = asyncio.Event()
-        async with serve(self._handle, self.host, self.requested_port,
-                         select_subprotocol=self._select, process_request=self._check_request,
-                         max_size=MAX_CLIENT_FRAME_BYTES, compression=None,
-                         server_header='fish-foxglove') as server:
+        async with serve(
+            self._handle,
+            self.host,
+            self.requested_port,
+            select_subprotocol=self._select,
+            process_request=self._check_request,
+            max_size=MAX_CLIENT_FRAME_BYTES,
+            compression=None,
+            server_header='fish-foxglove',
+        ) as server:
             self._server = server
             self.port = server.sockets[0].getsockname()[1]
             ready.set()
@@ -131,14 +146,18 @@ class FrontServer:
     def _check_request(self, connection, request):
         from http import HTTPStatus
 
-        offered = [p.strip() for value in request.headers.get_all('Sec-WebSocket-Protocol')
-                   for p in value.split(',')]
+        offered = [
+            p.strip()
+            for value in request.headers.get_all('Sec-WebSocket-Protocol')
+            for p in value.split(',')
+        ]
         if choose_subprotocol(offered) is None:
             self.rejected += 1
             return connection.respond(
                 HTTPStatus.BAD_REQUEST,
                 f'fish-foxglove serves the subprotocols {", ".join(UPSTREAM)}; the client '
-                f'offered {", ".join(offered) or "none"}\n')
+                f'offered {", ".join(offered) or "none"}\n',
+            )
         return None
 
     def _select(self, connection, subprotocols):
@@ -154,12 +173,23 @@ class FrontServer:
         served = down.subprotocol
         gate = self.gate_factory() if self.gate_factory else None
         buf = DropBuffer(self.max_bytes, self.max_frames)
-        stats = {'id': cid, 'peer': _peer(down), 'subprotocol': served, 'since': time.time(),
-                 'buffer': buf, 'gate': gate}
+        stats = {
+            'id': cid,
+            'peer': _peer(down),
+            'subprotocol': served,
+            'since': time.time(),
+            'buffer': buf,
+            'gate': gate,
+        }
         try:
-            up = await connect(f'ws://127.0.0.1:{self.upstream_port}',
-                               subprotocols=[UPSTREAM[served]], max_size=None,
-                               compression=None, ping_interval=None, open_timeout=10)
+            up = await connect(
+                f'ws://127.0.0.1:{self.upstream_port}',
+                subprotocols=[UPSTREAM[served]],
+                max_size=None,
+                compression=None,
+                ping_interval=None,
+                open_timeout=10,
+            )
         except Exception as exc:  # the SDK server is gone: nothing to serve
             self.log.error('client %s: the SDK server did not answer: %s', stats['peer'], exc)
             await down.close(1011, 'the bridge is not serving')
@@ -170,8 +200,11 @@ class FrontServer:
 
         async def server_to_client():
             async for frame in up:
-                is_data, key = gate.from_server(frame) if gate else (
-                    isinstance(frame, bytes) and frame[:1] == b'\x01', None)
+                is_data, key = (
+                    gate.from_server(frame)
+                    if gate
+                    else (isinstance(frame, bytes) and frame[:1] == b'\x01', None)
+                )
                 buf.push(frame, key=key, data=is_data)
                 wake.set()
 
@@ -191,8 +224,7 @@ class FrontServer:
                 if forward is not None:
                     await up.send(forward)
 
-        tasks = [asyncio.ensure_future(c()) for c in (server_to_client, writer,
-                                                      client_to_server)]
+        tasks = [asyncio.ensure_future(c()) for c in (server_to_client, writer, client_to_server)]
         try:
             done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
             for task in done:
@@ -208,8 +240,12 @@ class FrontServer:
             await down.close()
             self.clients.pop(cid, None)
             self.closed_dropped += buf.dropped
-            self.log.info('client %d left (%d frames sent, %d data frames dropped)', cid,
-                          buf.sent, buf.dropped)
+            self.log.info(
+                'client %d left (%d frames sent, %d data frames dropped)',
+                cid,
+                buf.sent,
+                buf.dropped,
+            )
 
     # --- figures --------------------------------------------------------------------------
 
@@ -223,15 +259,22 @@ class FrontServer:
             for key, n in list(buf.dropped_by_key.items()):
                 topic = gate.topic_of_subscription(key) if gate else str(key)
                 by_topic[topic] = by_topic.get(topic, 0) + n
-            out.append({'id': stats['id'], 'peer': stats['peer'],
-                        'subprotocol': stats['subprotocol'], 'sent': buf.sent,
-                        'dropped': buf.dropped, 'dropped_by_topic': by_topic,
-                        'buffered_bytes': buf.bytes, 'refused': gate.refused if gate else 0})
+            out.append(
+                {
+                    'id': stats['id'],
+                    'peer': stats['peer'],
+                    'subprotocol': stats['subprotocol'],
+                    'sent': buf.sent,
+                    'dropped': buf.dropped,
+                    'dropped_by_topic': by_topic,
+                    'buffered_bytes': buf.bytes,
+                    'refused': gate.refused if gate else 0,
+                }
+            )
         return out
 
     def dropped_total(self):
-        return self.closed_dropped + sum(s['buffer'].dropped for s in list(
-            self.clients.values()))
+        return self.closed_dropped + sum(s['buffer'].dropped for s in list(self.clients.values()))
 
 
 def _peer(ws):

@@ -82,8 +82,9 @@ class ClientGate:
             if not isinstance(ch, dict) or not isinstance(ch.get('id'), int):
                 keep.append(ch)  # malformed: the SDK answers it
                 continue
-            reason = self.policy.check(str(ch.get('topic')), ch.get('encoding'),
-                                       ch.get('schemaName'))
+            reason = self.policy.check(
+                str(ch.get('topic')), ch.get('encoding'), ch.get('schemaName')
+            )
             if reason:
                 self.refused += 1
                 self.client_channels.pop(ch['id'], None)
@@ -103,14 +104,22 @@ class ClientGate:
         (cid,) = struct.unpack_from('<I', frame, 1)
         if cid not in self.client_channels:
             self.refused += 1
-            return None, [status(f'message on client channel {cid}, which this client did not '
-                                 'advertise or was refused: dropped, nothing published')]
+            return None, [
+                status(
+                    f'message on client channel {cid}, which this client did not '
+                    'advertise or was refused: dropped, nothing published'
+                )
+            ]
         topic, schema_name = self.client_channels[cid]
         reason = self.check_payload(topic, schema_name, frame[5:])
         if reason:
             self.refused += 1
-            return None, [status(f'message on {topic} does not decode as {schema_name}: '
-                                 f'{reason}; dropped, nothing published')]
+            return None, [
+                status(
+                    f'message on {topic} does not decode as {schema_name}: '
+                    f'{reason}; dropped, nothing published'
+                )
+            ]
         self.forwarded_messages += 1
         return frame, []
 
@@ -156,8 +165,10 @@ def cdr_payload_check(topic, schema_name, payload):
     if name not in _STORE.fielddefs:
         return f'{schema_name!r} is not a type the bridge knows'
     if len(payload) < 4 or payload[0] != 0 or payload[1] not in (0, 1):
-        return ('no CDR encapsulation header (00 01 00 00 little endian, 00 00 00 00 big '
-                f'endian), got {bytes(payload[:4]).hex(" ") or "nothing"}')
+        return (
+            'no CDR encapsulation header (00 01 00 00 little endian, 00 00 00 00 big '
+            f'endian), got {bytes(payload[:4]).hex(" ") or "nothing"}'
+        )
     try:
         _STORE.deserialize_cdr(bytes(payload), name)
     except Exception as exc:  # rosbags raises several kinds on bad data

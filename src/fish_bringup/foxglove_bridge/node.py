@@ -63,26 +63,52 @@ MATCH_WAIT_S = 5.0
 ALWAYS_EXCLUDED = ('/parameter_events', '/rosout')
 
 PARAMETERS = {
-    'port': (DEFAULT_PORT, 'TCP port of the WebSocket server (0: any free one, logged)',
-             int_range(0, 65535)),
-    'host': ('127.0.0.1', "address to listen on: '127.0.0.1' this host only, '0.0.0.0' "
-                          'every interface (fish up --network)', None),
-    'discovery_period': (0.5, 'period of the look at the ROS graph for new topics, services '
-                              'and nodes [s]', float_range(0.05, 60.0)),
-    'client_buffer_bytes': (DEFAULT_MAX_BYTES, 'bytes of messages waiting for one client; '
-                            'past it its oldest data frames are dropped (and counted)',
-                            int_range(1024, 1 << 31)),
-    'client_buffer_frames': (DEFAULT_MAX_FRAMES, 'frames waiting for one client, at most',
-                             int_range(1, 1 << 20)),
-    'client_publish_topics': ('', 'comma-separated topics a client may publish besides '
-                              '/fish/gait_command, /fish/estop and (with the pilot) its goal '
-                              'topics', None),
-    'services': ('sim/reset,servo_driver/neutral',
-                 'comma-separated services offered to clients (relative: in the namespace), '
-                 'when they are in the graph', None),
+    'port': (
+        DEFAULT_PORT,
+        'TCP port of the WebSocket server (0: any free one, logged)',
+        int_range(0, 65535),
+    ),
+    'host': (
+        '127.0.0.1',
+        "address to listen on: '127.0.0.1' this host only, '0.0.0.0' "
+        'every interface (fish up --network)',
+        None,
+    ),
+    'discovery_period': (
+        0.5,
+        'period of the look at the ROS graph for new topics, services and nodes [s]',
+        float_range(0.05, 60.0),
+    ),
+    'client_buffer_bytes': (
+        DEFAULT_MAX_BYTES,
+        'bytes of messages waiting for one client; '
+        'past it its oldest data frames are dropped (and counted)',
+        int_range(1024, 1 << 31),
+    ),
+    'client_buffer_frames': (
+        DEFAULT_MAX_FRAMES,
+        'frames waiting for one client, at most',
+        int_range(1, 1 << 20),
+    ),
+    'client_publish_topics': (
+        '',
+        'comma-separated topics a client may publish besides '
+        '/fish/gait_command, /fish/estop and (with the pilot) its goal '
+        'topics',
+        None,
+    ),
+    'services': (
+        'sim/reset,servo_driver/neutral',
+        'comma-separated services offered to clients (relative: in the namespace), '
+        'when they are in the graph',
+        None,
+    ),
     'exclude_topics': ('', 'comma-separated topics not to advertise', None),
-    'ros_timeout': (3.0, 'how long a parameter or service call to a node may take [s]',
-                    float_range(0.1, 60.0)),
+    'ros_timeout': (
+        3.0,
+        'how long a parameter or service call to a node may take [s]',
+        float_range(0.1, 60.0),
+    ),
     'diagnostics_period': (1.0, 'period of /diagnostics [s]', float_range(0.1, 60.0)),
 }
 
@@ -128,8 +154,9 @@ class FoxgloveBridge(FishNode):
         # client messages are published from a thread of the bridge's own, in order: the
         # wait for a new publisher's matching must not hold the SDK's thread
         self._outbox = queue.Queue()
-        threading.Thread(target=self._publish_client_messages, daemon=True,
-                         name='client-publish').start()
+        threading.Thread(
+            target=self._publish_client_messages, daemon=True, name='client-publish'
+        ).start()
         self._offered_services = {}  # name -> type, offered to clients
         self._service_clients = {}
         self._param_clients = {}
@@ -140,43 +167,62 @@ class FoxgloveBridge(FishNode):
         self._last_dropped = 0
         self._excluded = set(ALWAYS_EXCLUDED) | set(_csv(self.p['exclude_topics']))
         self.policy = ClientPublishPolicy(
-            ns or '/', [self._absolute(t) for t in _csv(self.p['client_publish_topics'])],
+            ns or '/',
+            [self._absolute(t) for t in _csv(self.p['client_publish_topics'])],
             pilot_present=lambda: f'{ns}/pilot' in self._node_names,
-            graph_type=self._graph_type)
+            graph_type=self._graph_type,
+        )
 
         self.fx_context = foxglove.Context()
         try:
             self.sdk = foxglove.start_server(
-                name='fish-foxglove', host='127.0.0.1', port=0, context=self.fx_context,
+                name='fish-foxglove',
+                host='127.0.0.1',
+                port=0,
+                context=self.fx_context,
                 server_listener=self,
-                capabilities=[Capability.ClientPublish, Capability.Parameters,
-                              Capability.Services],
-                supported_encodings=['cdr'], message_backlog_size=256)
+                capabilities=[
+                    Capability.ClientPublish,
+                    Capability.Parameters,
+                    Capability.Services,
+                ],
+                supported_encodings=['cdr'],
+                message_backlog_size=256,
+            )
         except Exception as exc:
             raise BridgeError(f'the foxglove-sdk server did not start: {exc}') from None
         self.front = FrontServer(
-            self.sdk.port, self.p['host'], self.p['port'], gate_factory=self._new_gate,
-            max_bytes=self.p['client_buffer_bytes'], max_frames=self.p['client_buffer_frames'])
+            self.sdk.port,
+            self.p['host'],
+            self.p['port'],
+            gate_factory=self._new_gate,
+            max_bytes=self.p['client_buffer_bytes'],
+            max_frames=self.p['client_buffer_frames'],
+        )
         try:
             self.port = self.front.start()
         except OSError as exc:
             self.sdk.stop()
-            raise BridgeError(f"cannot listen on {self.p['host']}:{self.p['port']}: "
-                              f'{exc.strerror or exc} (another bridge running? give another '
-                              'port: -p port:=8766, or fish up --foxglove 8766)') from None
+            raise BridgeError(
+                f'cannot listen on {self.p["host"]}:{self.p["port"]}: '
+                f'{exc.strerror or exc} (another bridge running? give another '
+                'port: -p port:=8766, or fish up --foxglove 8766)'
+            ) from None
 
         for topic, type_name in self.policy.fixed.items():  # matched before a client comes
             self._publisher(topic, type_name)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
-        self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
-                                 QoSProfile(depth=100))
+        self.create_subscription(
+            ParameterEvent, '/parameter_events', self._on_parameter_event, QoSProfile(depth=100)
+        )
         self._discover()
         self.create_timer(self.p['discovery_period'], self._discover)
         self.create_timer(self.p['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(
             f'serving ws://{self.p["host"]}:{self.port} (subprotocols '
             f'{", ".join(UPSTREAM)}); open it in Foxglove or Lichtblick: Open connection, '
-            f'Foxglove WebSocket, ws://localhost:{self.port}')
+            f'Foxglove WebSocket, ws://localhost:{self.port}'
+        )
 
     def _absolute(self, topic):
         return topic if topic.startswith('/') else f'{self._ns}/{topic}'
@@ -193,8 +239,9 @@ class FoxgloveBridge(FishNode):
 
     def _discover(self):
         names = self.get_topic_names_and_types()
-        self._node_names = {(ns.rstrip('/') + '/' + n) for n, ns in
-                            self.get_node_names_and_namespaces()}
+        self._node_names = {
+            (ns.rstrip('/') + '/' + n) for n, ns in self.get_node_names_and_namespaces()
+        }
         present = set()
         for topic, types in names:
             if topic in self._excluded or len(types) != 1:
@@ -225,8 +272,12 @@ class FoxgloveBridge(FishNode):
         text = self._schemas[type_name]
         if text is None:
             return None
-        channel = foxglove.Channel(topic, message_encoding='cdr', schema=Schema(
-            name=type_name, encoding='ros2msg', data=text.encode()), context=self.fx_context)
+        channel = foxglove.Channel(
+            topic,
+            message_encoding='cdr',
+            schema=Schema(name=type_name, encoding='ros2msg', data=text.encode()),
+            context=self.fx_context,
+        )
         rec = _Topic(topic, type_name, channel)
         with self._lock:
             self._topics[topic] = rec
@@ -244,19 +295,20 @@ class FoxgloveBridge(FishNode):
 
     def _publisher_qos(self, topic):
         """(QoS matching what the publishers offer, whether they all latch)."""
-        infos = [i for i in self.get_publishers_info_by_topic(topic)
-                 if i.node_name != NODE_NAME or i.node_namespace.rstrip('/') != self._ns]
+        infos = [
+            i
+            for i in self.get_publishers_info_by_topic(topic)
+            if i.node_name != NODE_NAME or i.node_namespace.rstrip('/') != self._ns
+        ]
         if not infos:
             return None, False
         reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
-        latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                      for i in infos)
+        latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
         profile = QoSProfile(
             depth=10 if reliable else 5,
-            reliability=ReliabilityPolicy.RELIABLE if reliable else
-            ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else
-            DurabilityPolicy.VOLATILE)
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
         return profile, latched
 
     def _check_latched(self, rec):
@@ -295,8 +347,9 @@ class FoxgloveBridge(FishNode):
                 rec.last = data
             rec.channel.log(data, log_time=time.time_ns())
 
-        rec.subscription = self.create_subscription(import_type(rec.type_name), rec.name,
-                                                    forward, profile, raw=True)
+        rec.subscription = self.create_subscription(
+            import_type(rec.type_name), rec.name, forward, profile, raw=True
+        )
 
     # --- the SDK's callbacks (its threads) ------------------------------------------------
 
@@ -346,9 +399,10 @@ class FoxgloveBridge(FishNode):
         with self._lock:
             pub = self._client_pubs.get(topic)
             if pub is None:
-                short = topic[len(self._ns) + 1:] if topic.startswith(self._ns + '/') else topic
-                profile = (qos.for_topic(short) if short in contract.TOPICS else
-                           QoSProfile(depth=10))
+                short = topic[len(self._ns) + 1 :] if topic.startswith(self._ns + '/') else topic
+                profile = (
+                    qos.for_topic(short) if short in contract.TOPICS else QoSProfile(depth=10)
+                )
                 pub = self.create_publisher(import_type(type_name), topic, profile)
                 self._client_pubs[topic] = pub
                 self._created[topic] = time.monotonic()
@@ -377,7 +431,8 @@ class FoxgloveBridge(FishNode):
             deadline = self._created.get(topic, 0.0) + MATCH_WAIT_S
             try:
                 while time.monotonic() < deadline and pub.get_subscription_count() < max(
-                        1, self.count_subscribers(topic)):
+                    1, self.count_subscribers(topic)
+                ):
                     time.sleep(0.05)
                 pub.publish(data)
             except Exception as exc:  # the node is shutting down
@@ -407,8 +462,10 @@ class FoxgloveBridge(FishNode):
             if done.wait(self.p['ros_timeout']):
                 return future.result()
             future.cancel()
-        raise TimeoutError(f'{name} did not answer within {self.p["ros_timeout"]:g} s'
-                           + (f' ({tries} tries)' if tries > 1 else ''))
+        raise TimeoutError(
+            f'{name} did not answer within {self.p["ros_timeout"]:g} s'
+            + (f' ({tries} tries)' if tries > 1 else '')
+        )
 
     def _parameter_nodes(self):
         services = {name for name, _ in self.get_service_names_and_types()}
@@ -416,13 +473,23 @@ class FoxgloveBridge(FishNode):
 
     def _get(self, node, names=None):
         if names is None:
-            listed = self._call(self._param_clients, ListParameters,
-                                f'{node}/list_parameters', ListParameters.Request(), tries=3)
+            listed = self._call(
+                self._param_clients,
+                ListParameters,
+                f'{node}/list_parameters',
+                ListParameters.Request(),
+                tries=3,
+            )
             names = list(listed.result.names)
         if not names:
             return []
-        got = self._call(self._param_clients, GetParameters, f'{node}/get_parameters',
-                         GetParameters.Request(names=names), tries=3)
+        got = self._call(
+            self._param_clients,
+            GetParameters,
+            f'{node}/get_parameters',
+            GetParameters.Request(names=names),
+            tries=3,
+        )
         out = []
         for name, value in zip(names, got.values, strict=False):
             out.append(_to_foxglove(f'{node}.{name}', value))
@@ -451,8 +518,13 @@ class FoxgloveBridge(FishNode):
         for p in parameters:
             try:
                 node, name = pv.split_name(p.name)
-                hint = ('float64' if p.type == ParameterType.Float64 else 'float64_array'
-                        if p.type == ParameterType.Float64Array else None)
+                hint = (
+                    'float64'
+                    if p.type == ParameterType.Float64
+                    else 'float64_array'
+                    if p.type == ParameterType.Float64Array
+                    else None
+                )
                 code, value = pv.from_plain(p.get_value(), hint, p.name)
             except pv.ParameterValueError as exc:
                 self._status(f'parameter not set: {exc}')
@@ -463,9 +535,12 @@ class FoxgloveBridge(FishNode):
         out = []
         for node, params in by_node.items():
             try:
-                result = self._call(self._param_clients, SetParameters,
-                                    f'{node}/set_parameters',
-                                    SetParameters.Request(parameters=params))
+                result = self._call(
+                    self._param_clients,
+                    SetParameters,
+                    f'{node}/set_parameters',
+                    SetParameters.Request(parameters=params),
+                )
                 for param, res in zip(params, result.results, strict=False):
                     if not res.successful:
                         self._status(f'{node}.{param.name} not set: {res.reason}')
@@ -484,8 +559,10 @@ class FoxgloveBridge(FishNode):
 
     def _on_parameter_event(self, event):
         node = event.node.rstrip('/')
-        changed = [_to_foxglove(f'{node}.{p.name}', p.value)
-                   for p in (*event.new_parameters, *event.changed_parameters)]
+        changed = [
+            _to_foxglove(f'{node}.{p.name}', p.value)
+            for p in (*event.new_parameters, *event.changed_parameters)
+        ]
         with self._lock:
             wanted = [p for p in changed if p.name in self._param_subscribed]
         if wanted:
@@ -500,8 +577,9 @@ class FoxgloveBridge(FishNode):
 
     def _discover_services(self):
         wanted = {self._absolute(s) for s in _csv(self.p['services'])}
-        present = {n: t[0] for n, t in self.get_service_names_and_types()
-                   if n in wanted and len(t) == 1}
+        present = {
+            n: t[0] for n, t in self.get_service_names_and_types() if n in wanted and len(t) == 1
+        }
         for name in [n for n in self._offered_services if n not in present]:
             self.sdk.remove_services([name])
             del self._offered_services[name]
@@ -520,17 +598,25 @@ class FoxgloveBridge(FishNode):
         request_text, response_text = service_definitions(type_name)
 
         def schema(suffix, text):
-            return MessageSchema(encoding='cdr', schema=Schema(
-                name=f'{type_name}{suffix}', encoding='ros2msg', data=text.encode()))
+            return MessageSchema(
+                encoding='cdr',
+                schema=Schema(name=f'{type_name}{suffix}', encoding='ros2msg', data=text.encode()),
+            )
 
         def handler(request):
             message = deserialize_message(bytes(request.payload), srv.Request)
             response = self._call(self._service_clients, srv, name, message)
             return serialize_message(response)
 
-        return Service(name, schema=ServiceSchema(
-            type_name, request=schema('_Request', request_text),
-            response=schema('_Response', response_text)), handler=handler)
+        return Service(
+            name,
+            schema=ServiceSchema(
+                type_name,
+                request=schema('_Request', request_text),
+                response=schema('_Response', response_text),
+            ),
+            handler=handler,
+        )
 
     # --- diagnostics ----------------------------------------------------------------------
 
@@ -542,30 +628,47 @@ class FoxgloveBridge(FishNode):
         with self._lock:
             subscribed = sorted(t for t, r in self._topics.items() if r.clients)
             channels = len(self._topics)
-        values = {'url': f'ws://{self.p["host"]}:{self.port}', 'clients': len(clients),
-                  'channels': channels, 'subscribed_topics': ', '.join(subscribed),
-                  'client_buffer_bytes': self.p['client_buffer_bytes'],
-                  'client_buffer_frames': self.p['client_buffer_frames'],
-                  'dropped_total': dropped, 'dropped_last_period': new_drops,
-                  'client_messages_published': self.client_messages,
-                  'refused': self.refusals.count + sum(c['refused'] for c in clients),
-                  'last_refusal': self.refusals.last}
+        values = {
+            'url': f'ws://{self.p["host"]}:{self.port}',
+            'clients': len(clients),
+            'channels': channels,
+            'subscribed_topics': ', '.join(subscribed),
+            'client_buffer_bytes': self.p['client_buffer_bytes'],
+            'client_buffer_frames': self.p['client_buffer_frames'],
+            'dropped_total': dropped,
+            'dropped_last_period': new_drops,
+            'client_messages_published': self.client_messages,
+            'refused': self.refusals.count + sum(c['refused'] for c in clients),
+            'last_refusal': self.refusals.last,
+        }
         for c in clients:
             values[f'client {c["id"]}'] = (
                 f'{c["peer"]} {c["subprotocol"]}: sent {c["sent"]}, dropped {c["dropped"]} '
-                + ' '.join(f'({t}: {n})' for t, n in c['dropped_by_topic'].items()))
+                + ' '.join(f'({t}: {n})' for t, n in c['dropped_by_topic'].items())
+            )
         refusal = self.refusals.recent()
         if new_drops:
-            level, message = diagnostics.WARN, (
-                f'{new_drops} messages dropped for slow clients in the last period')
+            level, message = (
+                diagnostics.WARN,
+                (f'{new_drops} messages dropped for slow clients in the last period'),
+            )
         elif refusal:
-            level, message = diagnostics.WARN, (
-                f'refused (shown for {REFUSAL_WARN_S:g} s): {refusal}')
+            level, message = (
+                diagnostics.WARN,
+                (f'refused (shown for {REFUSAL_WARN_S:g} s): {refusal}'),
+            )
         else:
             level, message = diagnostics.OK, f'serving {len(clients)} clients'
-        self.pub_diag.publish(self.diagnostic_array(
-            f'{self.get_fully_qualified_name()}: bridge', 'foxglove', level, message, values,
-            self.get_clock().now().to_msg()))
+        self.pub_diag.publish(
+            self.diagnostic_array(
+                f'{self.get_fully_qualified_name()}: bridge',
+                'foxglove',
+                level,
+                message,
+                values,
+                self.get_clock().now().to_msg(),
+            )
+        )
 
     def destroy_node(self):
         self.front.stop()
@@ -579,15 +682,19 @@ def _to_foxglove(name, value):
     plain, hint = pv.to_plain(value.type, getattr(value, pv.FIELDS.get(value.type, 'type')))
     if plain is None:
         return Parameter(name)
-    kind = {'float64': ParameterType.Float64, 'float64_array': ParameterType.Float64Array,
-            'byte_array': ParameterType.ByteArray}.get(hint)
+    kind = {
+        'float64': ParameterType.Float64,
+        'float64_array': ParameterType.Float64Array,
+        'byte_array': ParameterType.ByteArray,
+    }.get(hint)
     return Parameter(name, value=plain, type=kind) if kind else Parameter(name, value=plain)
 
 
 def main(args=None):
     """Entry point of ``fish-foxglove`` (takes ``--ros-args`` like any ROS node)."""
-    return run_node(FoxgloveBridge, 'fish-foxglove', _help(), (BridgeError,), args,
-                    large_data=True)
+    return run_node(
+        FoxgloveBridge, 'fish-foxglove', _help(), (BridgeError,), args, large_data=True
+    )
 
 
 def _help():
@@ -596,7 +703,8 @@ def _help():
         '',
         'The Foxglove bridge: every topic of the ROS graph over the Foxglove WebSocket',
         'protocol (foxglove-sdk), for Foxglove and Lichtblick (subprotocols '
-        + ', '.join(UPSTREAM) + ').',
+        + ', '.join(UPSTREAM)
+        + ').',
         'Clients may publish /fish/gait_command, /fish/estop and the pilot goal topics,',
         "get and set the nodes' parameters and call /fish/sim/reset and",
         '/fish/servo_driver/neutral. `fish up --foxglove [PORT]` starts it with the fish.',

@@ -9,10 +9,17 @@ from fish_bringup.errors import BridgeError
 NOT_SET, BOOL, INTEGER, DOUBLE, STRING, BYTE_ARRAY = 0, 1, 2, 3, 4, 5
 BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY, STRING_ARRAY = 6, 7, 8, 9
 #: type code -> the field of rcl_interfaces/msg/ParameterValue holding it.
-FIELDS = {BOOL: 'bool_value', INTEGER: 'integer_value', DOUBLE: 'double_value',
-          STRING: 'string_value', BYTE_ARRAY: 'byte_array_value',
-          BOOL_ARRAY: 'bool_array_value', INTEGER_ARRAY: 'integer_array_value',
-          DOUBLE_ARRAY: 'double_array_value', STRING_ARRAY: 'string_array_value'}
+FIELDS = {
+    BOOL: 'bool_value',
+    INTEGER: 'integer_value',
+    DOUBLE: 'double_value',
+    STRING: 'string_value',
+    BYTE_ARRAY: 'byte_array_value',
+    BOOL_ARRAY: 'bool_array_value',
+    INTEGER_ARRAY: 'integer_array_value',
+    DOUBLE_ARRAY: 'double_array_value',
+    STRING_ARRAY: 'string_array_value',
+}
 
 
 class ParameterValueError(BridgeError, ValueError):
@@ -72,4 +79,5 @@ def from_plain(value, hint=None, name='parameter'):
             return STRING_ARRAY, list(value)
     raise ParameterValueError(
         f'{name}: a ROS parameter is a bool, integer, double, string, bytes or a list of one '
-        f'of these; received {value!r}')
+        f'of these; received {value!r}'
+    )

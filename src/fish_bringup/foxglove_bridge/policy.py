@@ -11,8 +11,7 @@ from fish_msgs_py import contract
 #: Topics of the namespace a client may always publish.
 ALWAYS = (contract.TOPIC_GAIT_COMMAND, contract.TOPIC_ESTOP)
 #: Topics of the namespace a client may publish while the pilot is in the graph.
-PILOT = (contract.TOPIC_PILOT_GOAL, contract.TOPIC_PILOT_WAYPOINTS,
-         contract.TOPIC_PILOT_COMMAND)
+PILOT = (contract.TOPIC_PILOT_GOAL, contract.TOPIC_PILOT_WAYPOINTS, contract.TOPIC_PILOT_COMMAND)
 #: The message encoding of every channel of the bridge.
 ENCODING = 'cdr'
 
@@ -37,8 +36,9 @@ class ClientPublishPolicy:
         graph_type: ``topic -> pkg/msg/Type`` the graph has for a topic, or None.
     """
 
-    def __init__(self, namespace=contract.NAMESPACE, extra_topics=(), pilot_present=None,
-                 graph_type=None):
+    def __init__(
+        self, namespace=contract.NAMESPACE, extra_topics=(), pilot_present=None, graph_type=None
+    ):
         ns = namespace.rstrip('/')
         self.fixed = {f'{ns}/{t}': contract.TOPICS[t][0] for t in ALWAYS}
         self.pilot = {f'{ns}/{t}': contract.TOPICS[t][0] for t in PILOT}
@@ -59,19 +59,26 @@ class ClientPublishPolicy:
         """None when the channel may be published, else the reason it may not."""
         allowed = self.allowed_topics()
         if topic not in allowed:
-            why = (' (the pilot is not running)' if topic in self.pilot else '')
-            return (f'client publish to {topic} refused{why}: a client may publish only '
-                    f'{", ".join(sorted(allowed))} (the fish-foxglove parameter '
-                    'client_publish_topics adds topics)')
+            why = ' (the pilot is not running)' if topic in self.pilot else ''
+            return (
+                f'client publish to {topic} refused{why}: a client may publish only '
+                f'{", ".join(sorted(allowed))} (the fish-foxglove parameter '
+                'client_publish_topics adds topics)'
+            )
         if encoding != ENCODING:
-            return (f'client publish to {topic} refused: encoding {encoding!r}, the bridge '
-                    f'takes {ENCODING!r} (ROS 2 CDR) only')
+            return (
+                f'client publish to {topic} refused: encoding {encoding!r}, the bridge '
+                f'takes {ENCODING!r} (ROS 2 CDR) only'
+            )
         wanted = allowed[topic]
         given = canonical_type(schema_name)
         if wanted is not None and given != wanted:
-            return (f'client publish to {topic} refused: schema {schema_name!r}, the topic is '
-                    f'{wanted}')
+            return (
+                f'client publish to {topic} refused: schema {schema_name!r}, the topic is {wanted}'
+            )
         if not given:
-            return (f'client publish to {topic} refused: schema name {schema_name!r} is not a '
-                    'ROS message type (pkg/msg/Type)')
+            return (
+                f'client publish to {topic} refused: schema name {schema_name!r} is not a '
+                'ROS message type (pkg/msg/Type)'
+            )
         return None

@@ -20,9 +20,27 @@ from fish_bringup.errors import BridgeError
 SEPARATOR = '=' * 80
 
 #: The primitive field types of ROS 2 interface definitions.
-PRIMITIVES = frozenset((
-    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16', 'int32',
-    'uint32', 'int64', 'uint64', 'string', 'wstring', 'time', 'duration'))
+PRIMITIVES = frozenset(
+    (
+        'bool',
+        'byte',
+        'char',
+        'float32',
+        'float64',
+        'int8',
+        'uint8',
+        'int16',
+        'uint16',
+        'int32',
+        'uint32',
+        'int64',
+        'uint64',
+        'string',
+        'wstring',
+        'time',
+        'duration',
+    )
+)
 
 _FIELD = re.compile(r'^\s*([A-Za-z][\w/]*)(?:<=\d+)?(?:\[[^\]]*\])?\s+([A-Za-z]\w*)(.*)$')
 
@@ -108,7 +126,8 @@ class DefinitionFiles:
                 raise SchemaError(
                     f'no definition of {pkg}/{kind}/{base}: no share/{pkg}/{kind}/{base}.{kind} '
                     f'under {", ".join(map(str, self.prefixes)) or "no prefix"} '
-                    '(set AMENT_PREFIX_PATH to the prefix of the ROS install that has it)')
+                    '(set AMENT_PREFIX_PATH to the prefix of the ROS install that has it)'
+                )
         self._cache[name] = text
         return text
 
@@ -119,7 +138,8 @@ def _rosbags_definition(name):
     except ImportError:  # pragma: no cover - rosbags is a dependency of the suite
         return None
     store = _rosbags_definition.store = getattr(_rosbags_definition, 'store', None) or (
-        get_typestore(Stores.ROS2_JAZZY))
+        get_typestore(Stores.ROS2_JAZZY)
+    )
     if name not in store.fielddefs:
         return None
     text, _ = store.generate_msgdef(name, ros_version=2)
@@ -167,8 +187,9 @@ def service_definitions(name, read=None):
 
     def half(part):
         stub = {f'{pkg}/msg/{base}__half': part}
-        return message_definition(f'{pkg}/msg/{base}__half',
-                                  lambda n: stub[n] if n in stub else read(n))
+        return message_definition(
+            f'{pkg}/msg/{base}__half', lambda n: stub[n] if n in stub else read(n)
+        )
 
     return half(halves[0].strip('\n')), half(halves[1].strip('\n'))
 

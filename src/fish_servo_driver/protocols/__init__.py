@@ -85,7 +85,8 @@ class BoardProtocol(ABC):
         if not (isinstance(channel, int) and 0 <= channel < self.channels):
             raise ServoError(
                 f'{self.name}: channel must be an integer 0..{self.channels - 1}, '
-                f'received {channel!r}')
+                f'received {channel!r}'
+            )
 
 
 def make_protocol(name, device_number=12):
@@ -100,8 +101,7 @@ def make_protocol(name, device_number=12):
     try:
         return factories[name]()
     except KeyError:
-        raise ServoError(
-            f'unknown protocol {name!r}; known: {", ".join(PROTOCOLS)}') from None
+        raise ServoError(f'unknown protocol {name!r}; known: {", ".join(PROTOCOLS)}') from None
 
 
 #: name -> what it is (the driver's ``protocol`` parameter, the emulator's ``--protocol``).

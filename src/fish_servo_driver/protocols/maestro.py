@@ -35,8 +35,15 @@ POLOLU_START = 0xAA
 DEFAULT_DEVICE_NUMBER = 12
 
 #: Data bytes after each command byte (the board's parser uses the same table).
-DATA_LENGTH = {SET_TARGET: 3, SET_SPEED: 3, SET_ACCELERATION: 3, GET_POSITION: 1,
-               GET_MOVING_STATE: 0, GET_ERRORS: 0, GO_HOME: 0}
+DATA_LENGTH = {
+    SET_TARGET: 3,
+    SET_SPEED: 3,
+    SET_ACCELERATION: 3,
+    GET_POSITION: 1,
+    GET_MOVING_STATE: 0,
+    GET_ERRORS: 0,
+    GO_HOME: 0,
+}
 #: Reply length of each query command.
 REPLY_LENGTH = {GET_POSITION: 2, GET_MOVING_STATE: 1, GET_ERRORS: 2}
 
@@ -74,7 +81,8 @@ def decode_u16(reply, what):
     if len(reply) != 2:
         raise ProtocolError(
             f'maestro: a {what} reply is 2 bytes, received {len(reply)} ({reply.hex(" ")}): '
-            'the board answered late or the line dropped bytes')
+            'the board answered late or the line dropped bytes'
+        )
     return reply[0] | (reply[1] << 8)
 
 
@@ -84,7 +92,8 @@ def decode_position(reply):
     if value > MAX_14_BIT:
         raise ProtocolError(
             f'maestro: position {value} quarter-us is beyond any 14-bit target: the reply '
-            f'is garbled ({bytes(reply).hex(" ")})')
+            f'is garbled ({bytes(reply).hex(" ")})'
+        )
     return value / 4.0
 
 
@@ -95,15 +104,18 @@ def decode_errors(reply):
     if unknown:
         raise ProtocolError(
             f'maestro: error bits 0x{unknown:04x} are not defined: the reply is garbled '
-            f'({bytes(reply).hex(" ")})')
+            f'({bytes(reply).hex(" ")})'
+        )
     return code, [text for bit, text in ERROR_BITS.items() if code & (1 << bit)]
 
 
 def decode_moving_state(reply):
     reply = bytes(reply)
     if len(reply) != 1 or reply[0] not in (0, 1):
-        raise ProtocolError(f'maestro: a moving-state reply is one byte 0 or 1, received '
-                            f'{reply.hex(" ") or "nothing"}')
+        raise ProtocolError(
+            f'maestro: a moving-state reply is one byte 0 or 1, received '
+            f'{reply.hex(" ") or "nothing"}'
+        )
     return bool(reply[0])
 
 
@@ -117,12 +129,15 @@ class MaestroProtocol(BoardProtocol):
     resolution_us = 0.25
     pulse_range_us = (0.25, MAX_14_BIT / 4.0)
     channels = 24
-    board_ramp = ('Set Speed per channel on every connect (board_speed_limit): the board '
-                  'ramps at the rate limit')
+    board_ramp = (
+        'Set Speed per channel on every connect (board_speed_limit): the board '
+        'ramps at the rate limit'
+    )
 
     def __init__(self, device_number=None):
-        if device_number is not None and not (isinstance(device_number, int)
-                                              and 0 <= device_number <= 127):
+        if device_number is not None and not (
+            isinstance(device_number, int) and 0 <= device_number <= 127
+        ):
             raise ServoError(f'maestro: device number must be 0..127, received {device_number!r}')
         self.device_number = device_number
         self.name = 'maestro' if device_number is None else 'maestro_pololu'
@@ -177,8 +192,9 @@ class MaestroProtocol(BoardProtocol):
             if len(reply) != 2 * len(channels):
                 raise ProtocolError(
                     f'maestro: {len(channels)} positions need {2 * len(channels)} reply '
-                    f'bytes, received {len(reply)}')
-            return {ch: decode_position(reply[2 * i:2 * i + 2]) for i, ch in enumerate(channels)}
+                    f'bytes, received {len(reply)}'
+                )
+            return {ch: decode_position(reply[2 * i : 2 * i + 2]) for i, ch in enumerate(channels)}
 
         return Query(request, 2 * len(channels), decode, 'positions')
 

@@ -36,7 +36,8 @@ def decode_pulse_byte(byte):
     if not (PULSE_MIN_US <= pulse <= PULSE_MAX_US) and byte != 0:
         raise ProtocolError(
             f'ssc32: QP byte {byte} means {pulse} us, outside {PULSE_MIN_US}-{PULSE_MAX_US} '
-            'us: the reply is garbled')
+            'us: the reply is garbled'
+        )
     return float(pulse)
 
 
@@ -58,8 +59,7 @@ class Ssc32Protocol(BoardProtocol):
     pulse_range_us = (float(PULSE_MIN_US), float(PULSE_MAX_US))
     channels = 32
     move_speed = True
-    board_ramp = ('S<us per second> on every move: the board ramps between frames at the '
-                  'rate limit')
+    board_ramp = 'S<us per second> on every move: the board ramps between frames at the rate limit'
 
     def set_targets(self, pulses_us, move_time_s=None, speeds_us_s=None):
         parts = []
@@ -69,13 +69,15 @@ class Ssc32Protocol(BoardProtocol):
             if not (PULSE_MIN_US <= pw <= PULSE_MAX_US):
                 raise ProtocolError(
                     f'ssc32: pulse on channel {ch} must be {PULSE_MIN_US}-{PULSE_MAX_US} us, '
-                    f'received {pulse}')
+                    f'received {pulse}'
+                )
             part = f'#{ch}P{pw}'
             if speeds_us_s is not None and ch in speeds_us_s:
                 speed = speeds_us_s[ch]
                 if not speed > 0:
-                    raise ProtocolError(f'ssc32: speed on channel {ch} must be > 0 us/s, '
-                                        f'received {speed}')
+                    raise ProtocolError(
+                        f'ssc32: speed on channel {ch} must be > 0 us/s, received {speed}'
+                    )
                 part += f'S{min(max(int(round(speed)), 1), MAX_SPEED_US_S)}'
             parts.append(part)
         if move_time_s is not None:
@@ -100,7 +102,8 @@ class Ssc32Protocol(BoardProtocol):
             if len(reply) != len(channels):
                 raise ProtocolError(
                     f'ssc32: {len(channels)} QP queries answer {len(channels)} bytes, '
-                    f'received {len(reply)}')
+                    f'received {len(reply)}'
+                )
             return {ch: decode_pulse_byte(b) for ch, b in zip(channels, reply, strict=True)}
 
         return Query(request, len(channels), decode, 'positions')
