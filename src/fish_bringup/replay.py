@@ -62,6 +62,47 @@ def recorded_path(path):
     return None, None
 
 
+#: How far from the first joint target a recorded pose may be and still be the start, s.
+START_TOLERANCE_S = 0.1
+
+
+def start_pose(t0, moved_at, rec, topic, odom=None):
+    """The pose the replay starts from: ``(pose (x, y, yaw) or None, its topic, a warning)``.
+
+    The recorded path's pose at the first joint target ``t0``; one recorded later still
+    holds while the fish has not moved yet (until ``moved_at``, the first target that is not
+    straight). A head pose that starts after the fish moved (the camera or the tracker came
+    up late) is not the start: the recorded odom's at ``t0`` is taken where there is one,
+    else the late pose, with a warning that the two paths start apart.
+    """
+    if rec is None or not len(rec['t']):
+        return None, None, ''
+
+    def at_t0(track):
+        k = int(np.argmin(np.abs(track['t'] - t0)))
+        return float(track['t'][k]), (
+            float(track['x'][k]),
+            float(track['y'][k]),
+            float(track['yaw'][k]),
+        )
+
+    when, pose = at_t0(rec)
+    if abs(when - t0) <= START_TOLERANCE_S or when <= moved_at:
+        return pose, topic, ''
+    if odom is not None and len(odom['t']):
+        odom_when, odom_pose = at_t0(odom)
+        if abs(odom_when - t0) <= START_TOLERANCE_S or odom_when <= moved_at:
+            return odom_pose, ODOM, ''
+    return (
+        pose,
+        topic,
+        (
+            f'{topic} starts {when - t0:.2f} s after the first joint target, after the fish '
+            'moved: the replay starts from its first pose, so the two paths start apart'
+        ),
+    )
+
+
 def replay(path, output, dt=None, backend='auto', period=None, model=None):
     """Run the replay; returns (SimulationResult, report dict, {name: path written})."""
     from fish_dynamics_sim import offline
@@ -72,10 +113,12 @@ def replay(path, output, dt=None, backend='auto', period=None, model=None):
     topic, rec = recorded_path(path)
     t0 = times[0]
     interval = float(np.median(np.diff(times)))
-    pose = None
-    if rec is not None:
-        k = int(np.argmin(np.abs(rec['t'] - t0)))
-        pose = (float(rec['x'][k]), float(rec['y'][k]), float(rec['yaw'][k]))
+    moving = np.flatnonzero(np.abs(table).max(axis=1) > 1e-3)
+    moved_at = float(times[moving[0]]) if moving.size else math.inf
+    odom = None
+    if topic == HEAD_POSE and ODOM in bags.topics(path):
+        odom = bags.poses(path, ODOM)
+    pose, pose_from, pose_note = start_pose(t0, moved_at, rec, topic, odom)
     # placed on the sim's clock as the live sim places them: each ramped in over one
     # (smoothed) interval after its stamp
     ramp = TargetRamp(table.shape[1], keep=None)
@@ -99,8 +142,9 @@ def replay(path, output, dt=None, backend='auto', period=None, model=None):
         'target_interval_s': interval,
         'duration_s': duration,
         'initial_pose': pose,
+        'initial_pose_from': pose_from,
         'compared_with': topic,
-        'warning': '',
+        'warning': pose_note,
     }
     if np.abs(table[0]).max() > 1e-3:
         report['warning'] = (
@@ -170,7 +214,7 @@ def describe(report):
         x, y, yaw = report['initial_pose']
         lines.append(
             f'  start pose ({x:.3f}, {y:.3f}) m, {math.degrees(yaw):.1f} deg, from '
-            f'{report["compared_with"]}'
+            f'{report.get("initial_pose_from") or report["compared_with"]}'
         )
     if report.get('warning'):
         lines.append(f'  warning: {report["warning"]}')
