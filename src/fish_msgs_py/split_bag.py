@@ -310,6 +310,7 @@ class SplitWriter:
         self._preparing = None  # the index being opened ahead by the writer thread
         self._claimed = 0  # the highest index opened by the caller (never opened ahead)
         self._pending = 0  # files handed over, not listed yet
+        self._listed = 0  # files listed in metadata.yaml (written by the writer thread only)
 
     @property
     def current_file(self):
@@ -318,8 +319,9 @@ class SplitWriter:
 
     @property
     def files_closed(self):
-        """Storage files closed and listed in ``metadata.yaml`` (by the writer thread)."""
-        return len(self.metadata.files)
+        """Storage files closed and listed in ``metadata.yaml`` (by the writer thread): counted
+        once the metadata naming them is written, not when they join the entries in memory."""
+        return self._listed
 
     @property
     def files_pending(self):
@@ -480,6 +482,7 @@ class SplitWriter:
             f['path'] = name
         self.metadata.add(meta)
         write_metadata(self.path, self.metadata.text())
+        self._listed += 1  # only the writer thread counts; readers see a whole int
         shutil.rmtree(staging, ignore_errors=True)
 
     def flush(self):

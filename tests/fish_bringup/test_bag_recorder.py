@@ -137,8 +137,10 @@ def test_the_split_timer_returns_while_the_metadata_write_waits(tmp_path, monkey
     bag = tmp_path / 'run'
     recorder = Recorder(node, bag, split_seconds=1.0, log=lambda line: None)
     release, order, write = threading.Event(), [], split_bag.write_metadata
+    reached = threading.Event()
 
     def blocked(path, information):
+        reached.set()  # the writer thread has the file's entry: only its write waits
         release.wait(timeout=30)  # generous: only a timer that waits for it gets here first
         order.append('listed')
         write(path, information)
@@ -150,6 +152,9 @@ def test_the_split_timer_returns_while_the_metadata_write_waits(tmp_path, monkey
     for i in range(4, 9):
         node.deliver('/fish/gait', str(i))
     order.append('delivered')
+    # the first write (the bag's empty metadata at open) passed before the patch; a file
+    # counts as closed once its listing is written, not once the thread has its entry
+    assert reached.wait(timeout=60)
     assert recorder.counts['/fish/gait'] == 9 and recorder.files_closed == 0
     release.set()
     recorder.close()
