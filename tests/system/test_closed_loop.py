@@ -147,9 +147,12 @@ def set_parameter(probe, node, name, value):
 
 
 def test_a_90_degree_heading_step_is_held_within_10_degrees(fish_up, probe):
-    # the tank's diagonal (33.7 deg) leaves the most room to swim on; the fish starts 90 deg
-    # off it in the corner, and swims slowly (0.4 Hz) so 40 s fit in the tank
-    goal = math.degrees(math.atan2(2.0, 3.0))
+    # the diagonal of what keep-in-tank leaves of the 3 x 2 m tank (its 0.5 m margin: 2 x 1 m,
+    # 26.6 deg) is the longest straight swim there: 2.2 m from the corner, where the tank's
+    # own diagonal (33.7 deg) met the margin after 1.7 m, and a loaded run's fence turned the
+    # fish back at 38 s; the fish starts 90 deg off it in the corner, and swims slowly
+    # (0.4 Hz) so 40 s fit
+    goal = math.degrees(math.atan2(2.0 - 2 * 0.5, 3.0 - 2 * 0.5))
     run = start(
         fish_up,
         (0.55, 0.55, math.radians(goal - 90.0)),
