@@ -94,8 +94,9 @@ def main():
     port = free_port()
     logs = open(os.devnull, 'wb')
     procs = [
+        start_node('sim', stdout=logs, stderr=subprocess.STDOUT),
         start_node(
-            'sim',
+            'sim_camera',
             ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=640', '-p', 'camera_height:=480'],
             stdout=logs,
             stderr=subprocess.STDOUT,

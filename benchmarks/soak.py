@@ -8,7 +8,7 @@ boundary before it) and the p99 of its receive - header stamp; gaps over 100 ms 
 stamps of the 30-50 Hz topics; jumps of odom (more than the fish swims in a period of 20 ms
 at 1 m/s); gait commands sent against the changes seen on /fish/gait; every node's RSS once a
 minute, and its growth from its value after the first minute (a node still importing and
-opening its shared memory at "ready" -- the sim's camera process -- is not growing: a leak
+opening its shared memory at "ready" -- the virtual camera -- is not growing: a leak
 shows as growth after that); the sim's achieved real-time factor (its odom stamps over the
 recorder's log time); the wall time of `fish bag info` and of rosbags opening the bag. The
 camera runs and is tracked, but its frames are not recorded (28 MB/s at 640 x 480). Not
@@ -64,16 +64,6 @@ def children_by_name(log_text):
     return {name: int(pid) for name, pid in re.findall(r'(\w+) \(pid (\d+)\)', m.group(1))}
 
 
-def camera_pid(sim_pid):
-    """The pid of the sim's camera process (a child of the sim), or None."""
-    try:
-        with open(f'/proc/{sim_pid}/task/{sim_pid}/children') as f:
-            children = f.read().split()
-    except OSError:
-        return None
-    return int(children[-1]) if children else None
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--minutes', type=float, default=10.0)
@@ -122,12 +112,8 @@ def main():
             return 1
         time.sleep(0.2)
     pids = children_by_name(log_path.read_text(errors='replace'))
-    if 'sim' in pids:  # the sim's virtual camera runs in a child process of the sim
-        pids['sim_camera'] = camera_pid(pids['sim'])
 
     def sample():
-        if 'sim' in pids and not pids.get('sim_camera'):  # not forked yet at "ready"
-            pids['sim_camera'] = camera_pid(pids['sim'])
         return {n: rss_kb(p) if p else None for n, p in pids.items()}
 
     rss = [(0.0, sample())]  # (s since ready, {node: kB})

@@ -51,25 +51,11 @@ def _cpg(node):
 
 
 def _sim(node):
-    from fish_dynamics_sim import node as m
+    from fish_dynamics_sim import sim_parameters as m
     from fish_msgs_py.params import declare_read_only, declare_robot
 
     robot, _ = declare_robot(node, m.ROBOT_PARAMETERS)
-    tank = robot.tank
-    defaults = {
-        'initial_x': tank.centre[0],
-        'initial_y': tank.centre[1],
-        'tank_length': tank.length_m,
-        'tank_width': tank.width_m,
-    }
-    declare_read_only(
-        node,
-        {
-            name: (defaults.get(name, default), text, extras)
-            for name, (default, text, extras) in m.PARAMETERS.items()
-        },
-        writable=m.CURRENT,
-    )
+    declare_read_only(node, m.table_for(robot), writable=m.CURRENT)
 
 
 def _camera(node):

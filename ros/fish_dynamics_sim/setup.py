@@ -11,6 +11,7 @@ setup_package(
     __file__,
     executables={
         'fish-sim': 'fish_dynamics_sim.node:main',
+        'fish-sim-camera': 'fish_dynamics_sim.camera_node:main',
     },
     pip_only=['cma'],  # CMA-ES of fish fit --method cmaes and fish optimize
 )

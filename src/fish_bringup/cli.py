@@ -157,7 +157,8 @@ def _add_up(sub):
         'up',
         help=COMMANDS['up'],
         description='Start the nodes of a system description as supervised processes: the '
-        'cpg, the tracker and the backend (sim: fish-sim with its virtual camera; '
+        'cpg, the tracker, the pilot and the backend (sim: fish-sim and its virtual camera, '
+        'fish-sim-camera; '
         'hardware: fish-servo-driver). Says "ready" once every node is in the '
         'graph, forwards their logs, respawns a node that dies (at most 5 times a '
         'minute), and stops everything on Ctrl-C, SIGTERM or after --duration.',
@@ -219,6 +220,12 @@ def _add_up(sub):
     )
     p.add_argument('--nodes', metavar='A,B', help='start only these nodes of the system')
     p.add_argument(
+        '--without',
+        metavar='A,B',
+        help='leave these nodes of the system out, e.g. --without sim_camera (no camera '
+        'frames; the pilot then needs pose_source odom) or --without pilot',
+    )
+    p.add_argument(
         '--port',
         metavar='PATH|emulator',
         help='hardware: the servo board\'s port, or "emulator" for a board '
@@ -235,7 +242,8 @@ def _add_up(sub):
         action='append',
         default=[],
         metavar='NODE.PARAM=VALUE',
-        help='override a parameter of one node, e.g. --set sim.camera_rate=0.0 (repeatable)',
+        help='override a parameter of one node, e.g. --set sim_camera.camera_rate=15.0 '
+        '(repeatable)',
     )
     p.add_argument(
         '--ready-timeout',

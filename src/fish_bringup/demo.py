@@ -1,7 +1,7 @@
 """`fish demo`: the main job, end to end, on the simulated fish.
 
 1. Body curves of the five free-swimming presets (the paper's Figs. 2-7).
-2. `fish up` with the sim backend: fish-cpg, fish-sim with its virtual overhead camera and
+2. `fish up` with the sim backend: fish-cpg, fish-sim, fish-sim-camera (its virtual camera) and
    fish-tracker in their own processes over real DDS, every topic recorded into a bag. A
    scripted gait sequence (Cruising-straight, Cruising-turn, C-turn, S-turn) is applied
    with gait commands; every switch is smooth (the oscillator for B, M, omega, R; a blend
@@ -144,15 +144,15 @@ def _live(bag, duration, log):
     namespace, specs = load_system()
     for spec in specs:
         if spec.name == 'sim':
-            # the virtual camera draws the body markers, the tracker measures them
             spec.ros_args += [
                 '-p',
                 f'initial_x:={START_POSE[0]}',
                 '-p',
                 f'initial_y:={START_POSE[1]}',
-                '-p',
-                'camera_body_markers:=robot',
             ]
+        if spec.name == 'sim_camera':
+            # the virtual camera draws the body markers, the tracker measures them
+            spec.ros_args += ['-p', 'camera_body_markers:=robot']
         if spec.name == 'tracker':
             spec.ros_args += ['-p', f'body_markers:={PROTOTYPE.body_markers.count}']
         if spec.name == 'cpg':

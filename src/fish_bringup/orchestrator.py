@@ -126,17 +126,42 @@ def load_system(path=DEFAULT_SYSTEM, backend='sim'):
     return data.get('namespace', contract.NAMESPACE), specs
 
 
-class Managed:
-    """A supervised process: how to (re)start it, its restarts."""
+@dataclass
+class RestartPolicy:
+    """How the orchestrator answers the exit of one managed process.
 
-    def __init__(self, name, start, is_node=True):
-        self.name, self._start, self.is_node = name, start, is_node
+    Attributes:
+        respawn: restart it, at most ``max_restarts`` times in ``restart_window`` s; False:
+            its exit stops everything (the board emulator: the driver's port went with it).
+        fatal: exit code -> why that exit stops everything at once, with no respawn (the
+            recorder that could not write).
+        estop_on_fatal: engage the e-stop before stopping on a fatal exit.
+        arguments: () -> the extra ``--ros-args`` of a respawn (the cpg: its last gait).
+        next_start: n -> the start function of the n-th respawn (the recorder: into a new
+            part directory), or None: the same as before.
+        on_respawn: the line said on a respawn, or ''.
+    """
+
+    respawn: bool = True
+    fatal: dict = field(default_factory=dict)
+    estop_on_fatal: bool = False
+    arguments: object = None
+    next_start: object = None
+    on_respawn: str = ''
+
+
+class Managed:
+    """A supervised process: how to (re)start it, what its exit means, its restarts."""
+
+    def __init__(self, name, start, is_node=True, policy=None):
+        self.name, self.starter, self.is_node = name, start, is_node
+        self.policy = policy or RestartPolicy()
         self.proc = None
         self.restarts = deque()
         self.starts = 0
 
     def start(self, extra=()):
-        self.proc = self._start(extra)
+        self.proc = self.starter(extra)
         self.starts += 1
         return self.proc
 
@@ -214,11 +239,21 @@ class Orchestrator:
                     'bag', 'fish_bringup.cli', self._bag_args(self.record), '[bag] '
                 ),
                 is_node=False,
+                policy=RestartPolicy(
+                    fatal={
+                        EXIT_WRITE_FAILED: 'the recorder stopped: it could not write (disk '
+                        'full?); the bag holds the files closed before that'
+                    },
+                    estop_on_fatal=True,
+                    next_start=self._bag_restarter,
+                    on_respawn='the recorder restarts into a new part directory',
+                ),
             )
             rec.start()
             self.managed.append(rec)
         for spec in self.specs:
-            m = Managed(spec.name, self._node_starter(spec))
+            policy = RestartPolicy(arguments=self._gait_arguments if spec.name == 'cpg' else None)
+            m = Managed(spec.name, self._node_starter(spec), policy=policy)
             m.start()
             self.managed.append(m)
 
@@ -245,7 +280,7 @@ class Orchestrator:
             raise SystemConfigError(f'the board emulator did not start: {first}')
         self.log(f'[emulator] {first}')
         forward_output(proc, '[emulator] ', self.log)
-        m = Managed('emulator', lambda extra: proc, is_node=False)
+        m = Managed('emulator', lambda extra: proc, is_node=False, policy=RestartPolicy(False))
         m.proc = proc
         self.managed.insert(0, m)
         for spec in self.specs:
@@ -324,9 +359,7 @@ class Orchestrator:
 
         _, node, _ = self._graph()
         offered = set()
-        # the sim's virtual camera is a process of the sim's own: its frames count too
-        helpers = {f'{self.namespace.rstrip("/")}/sim_camera'} & self.visible_nodes()
-        for full in self.expected_nodes() | helpers:
+        for full in self.expected_nodes():
             ns, _, name = full.rpartition('/')
             try:
                 topics = node.get_publisher_names_and_types_by_node(name, ns or '/')
@@ -412,37 +445,38 @@ class Orchestrator:
             now = time.monotonic()
             while m.restarts and now - m.restarts[0] > self.restart_window:
                 m.restarts.popleft()
-            if m.name == 'bag' and code == EXIT_WRITE_FAILED:
-                self.gave_up = (
-                    'the recorder stopped: it could not write (disk full?); the '
-                    'bag holds the files closed before that'
+            policy = m.policy
+            if code in policy.fatal:
+                self.gave_up = policy.fatal[code]
+                then = (
+                    'engaging the e-stop (the fish holds neutral) and '
+                    if policy.estop_on_fatal
+                    else ''
                 )
-                self.log(
-                    f'[fish up] ERROR: {self.gave_up}; engaging the e-stop (the fish '
-                    'holds neutral) and stopping everything'
-                )
-                self.engage_estop()
+                self.log(f'[fish up] ERROR: {self.gave_up}; {then}stopping everything')
+                if policy.estop_on_fatal:
+                    self.engage_estop()
                 return False
-            if len(m.restarts) >= self.max_restarts or not (m.is_node or m.name == 'bag'):
+            if not policy.respawn or len(m.restarts) >= self.max_restarts:
                 self.gave_up = (
                     f'{m.name} exited with {code} and was restarted '
                     f'{len(m.restarts)} times in the last {self.restart_window:g} '
                     's: giving up'
-                    if m.is_node or m.name == 'bag'
+                    if policy.respawn
                     else f'{m.name} exited with {code}'
                 )
                 self.log(f'[fish up] ERROR: {self.gave_up}; stopping everything')
                 return False
             m.restarts.append(now)
-            extra = self._gait_arguments() if m.name == 'cpg' else []
             self.log(
                 f'[fish up] {m.name} exited with {code}: restarting ({len(m.restarts)} '
                 f'of at most {self.max_restarts} in {self.restart_window:g} s)'
             )
-            if m.name == 'bag':
-                self.log('[fish up] the recorder restarts into a new part directory')
-                m._start = self._bag_restarter(len(m.restarts))
-            m.start(extra)
+            if policy.on_respawn:
+                self.log(f'[fish up] {policy.on_respawn}')
+            if policy.next_start is not None:
+                m.starter = policy.next_start(len(m.restarts))
+            m.start(policy.arguments() if policy.arguments else [])
         return True
 
     def _bag_args(self, path):
@@ -492,8 +526,8 @@ class Orchestrator:
         Returns {name: exit code}.
         """
         self.stopping.set()
-        nodes = [m for m in self.managed if m.name not in ('bag', 'emulator')]
-        rest = [m for m in self.managed if m.name in ('bag', 'emulator')]
+        nodes = [m for m in self.managed if m.is_node]
+        rest = [m for m in self.managed if not m.is_node]  # the recorder, the emulator
         # the servo driver ramps the servos to neutral and stops the pulses on SIGINT,
         # within its shutdown_timeout (at most MAX_SHUTDOWN_S): give it that before SIGTERM
         grace = 3.0 if all(m.name != 'servo_driver' for m in nodes) else MAX_SHUTDOWN_S + 1.0
@@ -582,6 +616,7 @@ def plan_up(args, base_env=None):
     be run. ``base_env``: the environment to start from (default: this process's)."""
     namespace, specs = load_system(args.params or DEFAULT_SYSTEM, args.backend)
     specs, elsewhere = _select_nodes(specs, args.nodes)
+    specs = _leave_out(specs, getattr(args, 'without', None))
     _apply_sets(specs, args.set)
     _apply_real_time_factor(specs, getattr(args, 'real_time_factor', None))
     _apply_robot(specs, getattr(args, 'robot', None))
@@ -603,6 +638,20 @@ def _select_nodes(specs, nodes):
             f'({", ".join(s.name for s in specs)})'
         )
     return [s for s in specs if s.name in wanted], [s.name for s in specs if s.name not in wanted]
+
+
+def _leave_out(specs, nodes):
+    """The specs but those --without names (not started anywhere, unlike --nodes)."""
+    if not nodes:
+        return specs
+    unwanted = {n.strip() for n in nodes.split(',') if n.strip()}
+    unknown = unwanted - {s.name for s in specs}
+    if unknown:
+        raise SystemConfigError(
+            f'--without names {sorted(unknown)}, not in this system '
+            f'({", ".join(s.name for s in specs)})'
+        )
+    return [s for s in specs if s.name not in unwanted]
 
 
 def _apply_sets(specs, items):

@@ -16,6 +16,7 @@ from fish_msgs_py.resources import AMENT_PREFIX_PATH, ament_prefixes, workspace_
 NODE_MODULES = {
     'cpg': 'fish_cpg.node',
     'sim': 'fish_dynamics_sim.node',
+    'sim_camera': 'fish_dynamics_sim.camera_node',
     'servo_driver': 'fish_servo_driver.node',
     'tracker': 'fish_tracker.node',
     'pilot': 'fish_pilot.node',
@@ -28,6 +29,7 @@ NODE_MODULES = {
 EXECUTABLES = {
     'fish_cpg.node': ('fish_cpg', 'fish-cpg'),
     'fish_dynamics_sim.node': ('fish_dynamics_sim', 'fish-sim'),
+    'fish_dynamics_sim.camera_node': ('fish_dynamics_sim', 'fish-sim-camera'),
     'fish_servo_driver.node': ('fish_servo_driver', 'fish-servo-driver'),
     'fish_servo_driver.emulator': ('fish_servo_driver', 'fish-servo-emulator'),
     'fish_tracker.node': ('fish_tracker', 'fish-tracker'),

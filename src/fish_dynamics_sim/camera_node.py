@@ -1,12 +1,12 @@
-"""The sim's virtual overhead camera as a process of its own: odom in, camera frames out.
+"""The sim's virtual overhead camera, ``fish-sim-camera``: odom in, camera frames out.
 
-``fish-sim`` starts it when ``camera_rate`` > 0 (with the sim's camera parameters and robot)
-and stops it with itself. It stands where a real camera driver stands: frames are large, so
-this participant loads the shared-memory Fast DDS profile, while the sim's 50 Hz loop has
-none and can never be held up by a shared-memory port opening when a participant joins (see
-:mod:`fish_msgs_py.dds`). Each frame shows the head pose of an odom message and carries its
-stamp, at ``camera_rate`` frames per second of the sim's time, so the tracker's poses match
-odom by stamp exactly, as when the sim drew the frames itself. With body markers
+A node of its own beside ``fish-sim`` (``fish up`` starts and supervises both; ``fish up
+--without sim_camera`` leaves it out). It stands where a real camera driver stands: frames
+are large, so this participant loads the shared-memory Fast DDS profile, while the sim's
+50 Hz loop has none and can never be held up by a shared-memory port opening when a
+participant joins (see :mod:`fish_msgs_py.dds`). Each frame shows the head pose of an odom
+message and carries its stamp, at ``camera_rate`` frames per second of the sim's time, so
+the tracker's poses match odom by stamp exactly. With body markers
 (``camera_body_markers``) it also takes ``joint_states`` and draws a frame with the joint
 angles of the same stamp (the sim stamps both alike); a frame whose joint states have not
 come by the next due frame is drawn without body markers.
@@ -34,7 +34,7 @@ ANGLES_KEPT = 50
 NEAREST_S = 0.05
 NODE_NAME = 'sim_camera'
 
-#: name -> (default, description, range); the sim passes its own values on.
+#: name -> (default, description, range); all read-only but camera_occlude.
 PARAMETERS = {
     'camera_rate': (
         30.0,
@@ -283,10 +283,11 @@ class CameraNode(FishNode):
 def _help():
     return help_text(
         [
-            'usage: python -m fish_dynamics_sim.camera_node [--ros-args -p NAME:=VALUE ...]',
+            'usage: fish-sim-camera [--ros-args -p NAME:=VALUE ... --params-file FILE]',
             '',
-            "The sim's virtual overhead camera (fish-sim starts it when camera_rate > 0):",
-            'subscribes /fish/odom; publishes /camera/image_raw with the odom stamps.',
+            "The sim's virtual overhead camera, beside fish-sim (fish up starts both):",
+            'subscribes /fish/odom (and /fish/joint_states for body markers); publishes',
+            '/camera/image_raw with the odom stamps.',
         ],
         PARAMETERS,
         derived={},
@@ -297,7 +298,7 @@ def main(args=None):
     from fish_msgs_py.runner import run_node
 
     return run_node(
-        CameraNode, 'fish-sim camera', _help(), (SimulationError,), args, large_data=True
+        CameraNode, 'fish-sim-camera', _help(), (SimulationError,), args, large_data=True
     )
 
 

@@ -170,6 +170,10 @@ class Walls:
     wall_slip_m_s: float = WALL_SLIP_M_S
     wall_eps_m: float = WALL_EPS_M
 
+    def describe(self):
+        """``'1.2 x 0.8 m'``, or ``'off'`` for open water."""
+        return f'{self.tank_length_m:g} x {self.tank_width_m:g} m' if self.walls else 'off'
+
     def __post_init__(self):
         walls = self.walls
         if (

@@ -25,6 +25,8 @@ from collections import deque
 
 import numpy as np
 
+from fish_dynamics_sim.errors import SimulationError
+
 #: A late tick integrates at most this many ticks' worth of time to catch up with the clock.
 MAX_CATCH_UP_TICKS = 5
 #: Behind the clock by up to this (wall s) the sim catches up, a few ticks' worth a tick (a
@@ -297,3 +299,90 @@ def chunks(steps, per_tick):
     n = max(1, round(steps / max(per_tick, 1)))
     base, extra = divmod(steps, n)
     return [base + (1 if i < extra else 0) for i in range(n)]
+
+
+class JointTargets:
+    """The sim's joint-target input, free of rclpy: what the node's subscriptions hand on,
+    what the integrator takes, and the status it reports.
+
+    Targets ramp in along a :class:`TargetRamp` (``interpolate``, the default) or the last
+    one is held. An e-stop sets every target to 0 at once and ignores targets until it is
+    released (as the servo driver sends neutral); refused targets are counted by the
+    caller's :class:`~fish_msgs_py.diagnostics.Refusals`.
+
+    Args:
+        n_joints: the number of joints.
+        interpolation: ``'linear'`` (ramp) or ``'hold'``.
+        stale_s: targets older than this (wall s) are reported as stale.
+    """
+
+    def __init__(self, n_joints, interpolation='linear', stale_s=1.0):
+        if interpolation not in ('linear', 'hold'):
+            raise SimulationError(
+                f"target_interpolation must be 'linear' or 'hold', received {interpolation!r}"
+            )
+        self.interpolate, self.stale_s = interpolation == 'linear', stale_s
+        self.values = np.zeros(n_joints)
+        self.ramp = TargetRamp(n_joints)
+        self.estop = False
+        self.received = 0
+        self.ignored_in_estop = 0
+        #: wall time (monotonic) of the last target taken, or None
+        self.last_wall = None
+
+    def set_estop(self, engaged, sim_time):
+        """Engage or release the e-stop; returns what changed, or None."""
+        engaged = bool(engaged)
+        changed = engaged != self.estop
+        self.estop = engaged
+        if changed and engaged:
+            self.reset(sim_time)
+            return 'e-stop engaged: joints held at 0; targets ignored'
+        return 'e-stop released: waiting for new joint targets' if changed else None
+
+    def taking(self):
+        """Whether a target message is taken now; False (and counted) while the e-stop
+        holds."""
+        if self.estop:
+            self.ignored_in_estop += 1
+        return not self.estop
+
+    def add(self, positions, sent, sim_time, wall_now):
+        """Take a target sent at sim time ``sent`` (None: place it at ``sim_time``)."""
+        self.ramp.add(sim_time if sent is None else sent, positions, now=sim_time)
+        self.values = np.asarray(positions, dtype=float)
+        self.received += 1
+        self.last_wall = wall_now
+
+    def reset(self, sim_time):
+        """Every target to 0 from ``sim_time`` on (an e-stop, a reset)."""
+        self.values = np.zeros_like(self.values)
+        self.ramp.reset(sim_time, self.values)
+
+    def table(self, sim_time):
+        """(times, table) for the simulator: the ramp's polyline (held at its end), or the
+        last target from ``sim_time`` (hold)."""
+        if not self.interpolate:
+            return np.array([sim_time]), self.values[None, :]
+        return self.ramp.series()
+
+    def age(self, wall_now):
+        """Wall seconds since the last target taken, or None (never)."""
+        return None if self.last_wall is None else wall_now - self.last_wall
+
+    def problems(self, wall_now, refusal=''):
+        """What is wrong with the input, as /diagnostics says it: the e-stop, or targets
+        that stopped coming, and ``refusal`` (what the caller says of a recent refusal; both,
+        when both: refused targets are not targets); an empty list when nothing is."""
+        if self.estop:
+            return ['e-stop engaged: joints held at 0']
+        age = self.age(wall_now)
+        said = []
+        if age is not None and age > self.stale_s:
+            said.append(
+                f'no joint targets for {age:.1f} s: holding the last (is the cpg or your '
+                'controller running?)'
+            )
+        if refusal:
+            said.append(refusal)
+        return said

@@ -21,6 +21,7 @@ servo without a speed limit) and counts the steps in which it was held back from
 """
 
 import os
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -305,9 +306,23 @@ class Simulator:
         kernel = self.kernel_to_run
         return kernel is not None and dynamics_numba.in_cache(kernel) is False
 
-    def warm_up(self):
+    def warm_up(self, say=None):
         """Compile the numba kernels now (seconds on a fresh install, cached after) with a
-        run of no steps, so that timing and real-time stepping start without it."""
+        run of no steps, so that timing and real-time stepping start without it.
+
+        Args:
+            say: called with a line before and after a compile (not when the kernel loads
+                from the cache): ``fish up`` waits while a node says it compiles.
+        """
+        if say is not None and self.needs_compile():
+            kernel, start = self.kernel_to_run, time.monotonic()
+            say(dynamics_numba.compiling_notice(kernel))
+            self.warm_up()
+            say(
+                f'{dynamics_numba.COMPILED_NOTICE} ({kernel} loop) in '
+                f'{time.monotonic() - start:.0f} s, into the cache'
+            )
+            return
         saved = self.y.copy(), self.time, self.servo_reference.copy()
         targets = np.zeros((1, self.n_joints))
         self.run(np.array([self.time]), targets, 0.0)

@@ -11,6 +11,7 @@ import numpy as np
 import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Point32, PolygonStamped, Quaternion
+from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension, String
 from visualization_msgs.msg import Marker
@@ -46,6 +47,30 @@ def quaternion(yaw):
     """A ``geometry_msgs/Quaternion`` of a rotation by ``yaw`` rad about z."""
     x, y, z, w = yaw_quaternion(yaw)
     return Quaternion(x=x, y=y, z=z, w=w)
+
+
+def odometry(pose, velocity, yaw_rate, stamp=None):
+    """A ``nav_msgs/Odometry`` of the head in the tank (frame ``tank``, child ``fish_head``).
+
+    Args:
+        pose: (x, y, yaw) of fish_head in the tank [m, m, rad].
+        velocity: (vx, vy) of fish_head in the tank frame [m/s].
+        yaw_rate: [rad/s], CCW positive.
+
+    The twist is in the child frame (REP 105): the head's forward and leftward speed.
+    """
+    x, y, yaw = (float(v) for v in pose)
+    vx, vy = (float(v) for v in velocity)
+    msg = Odometry()
+    msg.header.stamp = time_msg(stamp)
+    msg.header.frame_id = contract.FRAME_TANK
+    msg.child_frame_id = contract.FRAME_FISH_HEAD
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation = quaternion(yaw)
+    msg.twist.twist.linear.x = vx * math.cos(yaw) + vy * math.sin(yaw)
+    msg.twist.twist.linear.y = -vx * math.sin(yaw) + vy * math.cos(yaw)
+    msg.twist.twist.angular.z = float(yaw_rate)
+    return msg
 
 
 # --- gait ---------------------------------------------------------------------------------

@@ -6,7 +6,7 @@ Imports rclpy: nodes only.
 """
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -30,6 +30,10 @@ def as_declared_type(param, declared):
     return param
 
 
+#: The parameters rclpy's Node declares itself (and reads an override of).
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
 class FishNode(Node):
     """A node of the suite: rclpy's Node, taking whole numbers for floating-point
     parameters, at start-up (``-p frequency:=2``) and at run time (``ros2 param set``),
@@ -47,9 +51,35 @@ class FishNode(Node):
     """
 
     def __init__(self, *args, **kwargs):
+        # every override (-p, --params-file) is declared as it was given, untyped, so that
+        # declare_parameter reads it through rclpy's public API and declares it again
+        # with its declared type (a whole 2 for a float: 2.0)
+        kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
+        self._as_given = set()  # rclpy's own declarations (use_sim_time) come in __init__
         super().__init__(*args, **kwargs)
+        #: overrides declared as given and not yet declared by the node itself
+        self._as_given = set(self._declared_names()) - set(RCLPY_PARAMETERS)
         self.parameter_refusals = diagnostics.Refusals()
         self.add_pre_set_parameters_callback(self._whole_numbers_as_floats)
+
+    def _declared_names(self):
+        return self.list_parameters([], 0).names
+
+    def unknown_parameters(self):
+        """The overrides given (``-p``, a parameter file) that the node does not declare:
+        a typo, or a parameter of another node."""
+        return sorted(self._as_given)
+
+    def forget_unknown_parameters(self):
+        """Log and undeclare :meth:`unknown_parameters` (:func:`~fish_msgs_py.runner.run_node`
+        calls it once the node is built)."""
+        for name in self.unknown_parameters():
+            self.get_logger().warn(
+                f'unknown parameter {name!r} (given {self.get_parameter(name).value!r}) '
+                'ignored: not a parameter of this node (see its --help)'
+            )
+            self.undeclare_parameter(name)
+        self._as_given.clear()
 
     def set_parameters(self, parameter_list):
         results = super().set_parameters(parameter_list)
@@ -95,10 +125,16 @@ class FishNode(Node):
         return diagnostics.diagnostic_array(name, hardware_id, level, message, values, stamp, more)
 
     def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
-        override = self._parameter_overrides.get(name)
-        if override is not None and value is not None and not ignore_override:
-            declared = Parameter.Type.from_parameter_value(value)
-            self._parameter_overrides[name] = as_declared_type(override, declared)
+        if name in self._as_given and not ignore_override:
+            given = self.get_parameter(name)
+            self.undeclare_parameter(name)
+            self._as_given.discard(name)
+            if value is not None:  # the declared type is the default's, as in rclpy
+                declared = Parameter.Type.from_parameter_value(value)
+                given = as_declared_type(given, declared)
+                if given.type_ != declared:
+                    raise InvalidParameterTypeException(given, declared.name)
+            value, ignore_override = given.value, True
         try:
             return super().declare_parameter(name, value, descriptor, ignore_override)
         except InvalidParameterValueException as exc:
@@ -107,10 +143,9 @@ class FishNode(Node):
             rule = descriptor.additional_constraints if descriptor is not None else ''
             if not rule:
                 raise
-            given = self._parameter_overrides.get(name)
             raise InvalidParameterValueException(
                 name,
-                given.value if given is not None else value,
+                value,
                 f'{name} {rule} (rclpy: {str(exc.args[0]).split("Reason: ", 1)[-1]})',
             ) from None
 

@@ -45,6 +45,8 @@ def run_node(factory, prog, help_text, bad_parameter_errors=(), args=None, large
     node = None
     try:
         node = factory()
+        if hasattr(node, 'forget_unknown_parameters'):
+            node.forget_unknown_parameters()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

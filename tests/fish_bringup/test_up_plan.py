@@ -31,9 +31,9 @@ def test_the_default_plan_is_the_sim_system_on_this_host_in_domain_0():
     result = plan()
     assert isinstance(result, UpPlan)
     assert result.namespace == '/fish'
-    assert [s.name for s in result.specs] == ['cpg', 'tracker', 'pilot', 'sim']
+    assert [s.name for s in result.specs] == ['cpg', 'tracker', 'pilot', 'sim', 'sim_camera']
     assert all(s.params_file.exists() for s in result.specs)
-    assert args_of(result) == {'cpg': [], 'tracker': [], 'pilot': [], 'sim': []}
+    assert args_of(result) == {'cpg': [], 'tracker': [], 'pilot': [], 'sim': [], 'sim_camera': []}
     assert result.emulator is None and result.elsewhere == []
     assert result.env['ROS_DOMAIN_ID'] == '0'
     assert result.env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
@@ -51,22 +51,31 @@ def test_domain_id_and_network_set_the_environment_of_the_run():
 def test_nodes_keeps_the_named_nodes_and_names_the_others():
     result = plan('--nodes', 'tracker, cpg')
     assert [s.name for s in result.specs] == ['cpg', 'tracker']
-    assert result.elsewhere == ['pilot', 'sim']
+    assert result.elsewhere == ['pilot', 'sim', 'sim_camera']
     with pytest.raises(
         SystemConfigError,
         match=r"--nodes names \['camera'\], not in this system "
-        r'\(cpg, tracker, pilot, sim\)',
+        r'\(cpg, tracker, pilot, sim, sim_camera\)',
     ):
         plan('--nodes', 'cpg,camera')
 
 
+def test_without_leaves_nodes_out_and_names_none_elsewhere():
+    result = plan('--without', 'sim_camera, pilot')
+    assert [s.name for s in result.specs] == ['cpg', 'tracker', 'sim']
+    assert result.elsewhere == []
+    with pytest.raises(SystemConfigError, match=r"--without names \['camera'\], not in"):
+        plan('--without', 'camera')
+
+
 def test_set_gives_one_node_a_parameter():
-    result = plan('--set', 'sim.camera_rate=0.0', '--set', 'cpg.frequency=2')
+    result = plan('--set', 'sim_camera.camera_rate=15.0', '--set', 'cpg.frequency=2')
     assert args_of(result) == {
         'cpg': ['-p', 'frequency:=2'],
         'tracker': [],
         'pilot': [],
-        'sim': ['-p', 'camera_rate:=0.0'],
+        'sim': [],
+        'sim_camera': ['-p', 'camera_rate:=15.0'],
     }
     for bad in ('sim=1', 'camera.rate=1', 'sim.rate'):
         with pytest.raises(
@@ -79,7 +88,7 @@ def test_set_gives_one_node_a_parameter():
 def test_real_time_factor_puts_every_node_on_the_sims_clock():
     result = plan('--real-time-factor', '5')
     assert args_of(result)['sim'] == ['-p', 'real_time_factor:=5.0', '-p', 'publish_clock:=true']
-    for name in ('cpg', 'tracker', 'pilot'):
+    for name in ('cpg', 'tracker', 'pilot', 'sim_camera'):
         assert args_of(result)[name] == ['-p', 'use_sim_time:=true']
     with pytest.raises(SystemConfigError, match='must be > 0 and <= 100, received 0.0'):
         plan('--real-time-factor', '0')
@@ -181,7 +190,7 @@ def test_supervise_runs_until_the_orchestrator_gives_up_then_stops_everything():
     code = supervise(orch, plan(), run_args(), threading.Event())
     assert code == EXIT_GAVE_UP and orch.rounds == 3
     assert orch.lines[0].startswith(
-        '[fish up] starting cpg, tracker, pilot, sim (sim backend) '
+        '[fish up] starting cpg, tracker, pilot, sim, sim_camera (sim backend) '
         'in /fish, robot prototype, ROS_DOMAIN_ID=0, this host only'
     )
     assert orch.lines[1] == 'started'

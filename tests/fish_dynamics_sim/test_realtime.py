@@ -367,3 +367,40 @@ def test_random_stalls_of_both_never_step_the_joint_targets():
 )
 def test_chunks(steps, per, expected):
     assert chunks(steps, per) == expected
+
+
+def test_joint_targets_estop_zeroes_holds_and_counts_what_it_ignores():
+    from fish_dynamics_sim.realtime import JointTargets
+
+    t = JointTargets(3, 'hold', stale_s=1.0)
+    assert t.taking()
+    t.add([0.1, 0.2, 0.3], None, 5.0, wall_now=100.0)
+    times, table = t.table(5.0)
+    assert list(times) == [5.0] and table.tolist() == [[0.1, 0.2, 0.3]]
+    assert t.set_estop(True, 5.0).startswith('e-stop engaged')
+    assert t.set_estop(True, 5.0) is None  # no change, nothing said
+    assert t.table(6.0)[1].tolist() == [[0.0, 0.0, 0.0]]
+    assert not t.taking() and not t.taking()
+    assert (t.ignored_in_estop, t.received) == (2, 1)
+    assert t.problems(wall_now=200.0) == ['e-stop engaged: joints held at 0']
+    assert t.set_estop(False, 6.0).startswith('e-stop released')
+    assert t.taking()
+
+
+def test_joint_targets_say_stale_and_refused_together():
+    from fish_dynamics_sim.realtime import JointTargets
+
+    t = JointTargets(2)
+    assert t.problems(wall_now=10.0) == [] and t.age(10.0) is None  # never: not stale
+    t.add([0.0, 0.0], 0.0, 0.0, wall_now=10.0)
+    assert t.problems(wall_now=10.9) == []
+    said = t.problems(wall_now=12.5, refusal='joint targets refused: 2 names')
+    assert said[0].startswith('no joint targets for 2.5 s') and said[1].endswith('2 names')
+
+
+def test_joint_targets_refuse_an_unknown_interpolation():
+    from fish_dynamics_sim.errors import SimulationError
+    from fish_dynamics_sim.realtime import JointTargets
+
+    with pytest.raises(SimulationError, match="'linear' or 'hold', received 'cubic'"):
+        JointTargets(2, 'cubic')

@@ -372,9 +372,13 @@ def test_the_sim_node_declares_the_servo_parameters_with_ranges_and_units():
         assert default == 0.0 and unit in text and '(0: off' in text
         (limits,) = extras['floating_point_range']
         assert (limits.from_value, limits.to_value) == (0.0, high)
+    # the node builds its model from its parameters of these names (model.build_model)
+    from fish_dynamics_sim.model import MODEL_PARAMETERS, build_model
+
+    assert set(MODEL_PARAMETERS) <= set(node.PARAMETERS)
     p = {'servo_max_speed_rad_s': 10.5, 'servo_max_torque_N_m': 0.0, 'servo_deadband_rad': 0.01}
-    assert node.servos_from_parameters(p) == Servos(10.5, 0.0, 0.01)
-    assert node.servos_from_parameters(dict.fromkeys(p, 0.0)) == Servos()
+    assert build_model(p).servos == Servos(10.5, 0.0, 0.01)
+    assert build_model(dict.fromkeys(p, 0.0)).servos == Servos()
 
 
 def test_the_docs_document_the_servo_parameters():

@@ -1,5 +1,7 @@
 """Converters build and read real common_interfaces messages (no rclpy.init needed)."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -63,3 +65,17 @@ def test_labelled_array_names_each_value():
     msg = convert.labelled_array([1.0, 2.0, 3.0, 4.0], convert.CPG_STATE_LABELS)
     assert msg.layout.dim[0].label == 'b,m,phi,h_tail'
     assert convert.labelled_array_dict(msg) == {'b': 1.0, 'm': 2.0, 'phi': 3.0, 'h_tail': 4.0}
+
+
+def test_odometry_twist_is_in_the_head_frame():
+    # heading 90 deg (+y), moving along tank +y at 0.1 m/s and drifting along -x at 0.02:
+    # forward 0.1, leftward +0.02 (tank -x is the head's left when it faces +y)
+    msg = convert.odometry((1.0, 2.0, math.pi / 2), (-0.02, 0.1), -0.3, stamp=4.5)
+    assert (msg.header.frame_id, msg.child_frame_id) == ('tank', 'fish_head')
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (4, 500_000_000)
+    assert (msg.pose.pose.position.x, msg.pose.pose.position.y) == (1.0, 2.0)
+    q = msg.pose.pose.orientation
+    assert math.isclose(q.z, math.sqrt(0.5)) and math.isclose(q.w, math.sqrt(0.5))
+    assert math.isclose(msg.twist.twist.linear.x, 0.1)
+    assert math.isclose(msg.twist.twist.linear.y, 0.02)
+    assert msg.twist.twist.angular.z == -0.3

@@ -30,8 +30,8 @@ def test_killed_nodes_are_respawned_and_the_bag_reads_back_whole(fish_up, probe,
         '4',
         '--record-exclude',
         '/camera/image_raw',
-        '--set',
-        'sim.camera_rate=0.0',
+        '--without',
+        'sim_camera',
     )
     run.wait_for('[fish up] ready', 60)
     gaits = probe.subscribe(String, '/fish/gait', qos.LATCHED)

@@ -14,7 +14,7 @@ from std_msgs.msg import String
 
 from fish_msgs_py import qos, units
 
-NO_CAMERA = ['--set', 'sim.camera_rate=0.0']
+NO_CAMERA = ['--without', 'sim_camera']
 
 
 def yaw_of(msg):

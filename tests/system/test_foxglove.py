@@ -265,8 +265,10 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
     import json
     import socket
 
+    launch('sim')
     launch(
-        'sim', ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=640', '-p', 'camera_height:=480']
+        'sim_camera',
+        ['-p', 'camera_rate:=30.0', '-p', 'camera_width:=640', '-p', 'camera_height:=480'],
     )
     launch('cpg')
     targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)

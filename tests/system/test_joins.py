@@ -70,9 +70,9 @@ def test_joins_open_no_shared_memory_port_in_the_control_loop_and_jolt_nothing(f
         '--record-exclude',
         '/camera/image_raw',
         '--set',
-        'sim.camera_width=320',
+        'sim_camera.camera_width=320',
         '--set',
-        'sim.camera_height=240',
+        'sim_camera.camera_height=240',
         '--set',
         'sim.walls=false',
     )

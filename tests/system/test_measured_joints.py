@@ -15,8 +15,6 @@ from fish_msgs_py.units import wrap_angle
 
 CAMERA = [
     '-p',
-    'camera_rate:=30.0',
-    '-p',
     'camera_width:=1280',
     '-p',
     'camera_height:=720',
@@ -34,7 +32,8 @@ def key(msg):
 
 
 def test_measured_joint_states_follow_the_sim_within_2_degrees_rms_per_joint(launch, probe):
-    launch('sim', CAMERA)
+    launch('sim')
+    launch('sim_camera', CAMERA)
     launch('tracker', ['-p', 'body_markers:=6'])
     launch('cpg', ['-p', 'motion:=cruising_straight'])
     truth = {}

@@ -67,7 +67,7 @@ def test_a_node_whose_parameters_contradict_the_robot_file_refuses_to_start(node
 
 
 def test_fish_up_passes_one_robot_to_every_node(fish_up, probe):
-    run = fish_up('--robot', 'eel', '--set', 'sim.camera_rate=0.0')
+    run = fish_up('--robot', 'eel', '--without', 'sim_camera')
     run.wait_for('[fish up] ready', 60)
     assert 'robot eel' in run.text()
     states = probe.subscribe(JointState, '/fish/joint_states', qos.SENSOR)

@@ -20,7 +20,8 @@ def key(msg):
 
 
 def test_head_pose_follows_odom_within_10_mm(launch, probe):
-    launch('sim', CAMERA + ['-p', 'camera_noise:=3.0'])
+    launch('sim')
+    launch('sim_camera', CAMERA + ['-p', 'camera_noise:=3.0'])
     launch('tracker')
     launch('cpg', ['-p', 'motion:=c_turn'])
     odom = {}

@@ -11,5 +11,8 @@ nodes:
 backends:
   sim:
     sim: {params: sim.yaml}
+    # the virtual overhead camera, drawing the fish of the sim's odom (--without sim_camera:
+    # no camera frames)
+    sim_camera: {params: sim_camera.yaml}
   hardware:
     servo_driver: {params: servo_driver.yaml}
