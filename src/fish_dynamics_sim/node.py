@@ -103,8 +103,10 @@ class SimNode(FishNode):
 
     def _on_estop(self, msg):
         said = self.input.set_estop(msg.data, self.sim.time)
-        if said:
-            (self.get_logger().warn if msg.data else self.get_logger().info)(said)
+        if said and msg.data:
+            self.get_logger().warn(said)
+        elif said:  # one severity per call site: rclpy's logger refuses a change
+            self.get_logger().info(said)
 
     def _on_targets(self, msg):
         if not self.input.taking():

@@ -97,7 +97,8 @@ def test_bad_images_get_a_diagnostic_and_the_tracker_carries_on(launch, probe):
 
 
 def test_an_occluded_marker_is_reported_lost(launch, probe):
-    launch('sim', CAMERA + ['-p', 'camera_occlude:=rear'])
+    launch('sim')
+    launch('sim_camera', CAMERA + ['-p', 'camera_occlude:=rear'])
     launch('tracker')
     states = probe.subscribe(String, '/fish/tracker_state', qos.LATCHED)
     poses = probe.subscribe(PoseStamped, '/fish/head_pose', qos.SENSOR)
