@@ -12,6 +12,20 @@ DELAY_S = 1.0
 LOG_INTERVAL_S = 5.0
 
 
+class _Watched:
+    """A stream that notes whether anything was written to it (tqdm's bar or not)."""
+
+    def __init__(self, stream):
+        self.stream, self.wrote = stream, False
+
+    def write(self, text):
+        self.wrote = self.wrote or bool(text)
+        return self.stream.write(text)
+
+    def __getattr__(self, name):  # flush, isatty, fileno, encoding ... of the stream
+        return getattr(self.stream, name)
+
+
 class Progress:
     """A progress bar of ``total`` (seconds simulated, tasks, frames) called with the
     amount done so far.
@@ -27,13 +41,14 @@ class Progress:
     def __init__(self, total, label, stream=None, enabled=True, unit=' s'):
         from tqdm import tqdm
 
-        stream = self._stream = stream or sys.stderr
+        stream = stream or sys.stderr
         tty = hasattr(stream, 'isatty') and stream.isatty()
+        self._stream = _Watched(stream)
         self.bar = tqdm(
             total=total or None,
             desc=label,
             unit=unit.strip() or 'it',
-            file=stream,
+            file=self._stream,
             disable=not enabled,
             delay=DELAY_S,
             mininterval=0.1 if tty else LOG_INTERVAL_S,
@@ -49,8 +64,9 @@ class Progress:
             self.bar.total = total
         self.bar.update(done - self.bar.n)
         if self.bar.total and done >= self.bar.total:
-            printed = self.bar.last_print_t > self.bar.start_t  # tqdm ends its own line
-            if not printed and self.bar.format_dict['elapsed'] >= DELAY_S:
+            # a bar tqdm drew it ends itself; one that every update was held back from
+            # (the log interval) is drawn once, full, here
+            if not self._stream.wrote and self.bar.format_dict['elapsed'] >= DELAY_S:
                 self.bar.refresh()  # the full bar, where the interval held every update back
                 self._stream.write('\n')
             self.bar.close()
