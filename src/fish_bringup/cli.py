@@ -7,6 +7,7 @@ subcommand named on the command line gets its full parser, the others a line of 
 """
 
 import argparse
+import importlib
 import sys
 
 from fish_msgs_py import contract
@@ -65,6 +66,18 @@ def build_parser(commands=ALL):
     return parser
 
 
+def _runs(target):
+    """The ``func`` of a subcommand: ``'module:function'``, imported only when the command
+    runs (so ``fish --help`` and each command load only what they use)."""
+
+    def run(args):
+        module, _, function = target.partition(':')
+        return getattr(importlib.import_module(module), function)(args)
+
+    run.target = target
+    return run
+
+
 def command_of(argv):
     """The subcommand ``argv`` names (its first word not an option), or None."""
     for word in argv:
@@ -103,26 +116,14 @@ def _add_gait(sub):
         default=f'{contract.NAMESPACE}/cpg',
         help='fully qualified name of the cpg node (default: %(default)s)',
     )
-    p.set_defaults(func=_run_gait)
-
-
-def _run_gait(args):
-    from fish_bringup import gait_client
-
-    return gait_client.main(args)
+    p.set_defaults(func=_runs('fish_bringup.gait_client:main'))
 
 
 def _add_pilot(sub):
     """`fish pilot` (its parser is pilot_client's)."""
     from fish_bringup.pilot_client import add_parser as add_pilot_parser
 
-    add_pilot_parser(sub).set_defaults(func=_run_pilot)
-
-
-def _run_pilot(args):
-    from fish_bringup import pilot_client
-
-    return pilot_client.main(args)
+    add_pilot_parser(sub).set_defaults(func=_runs('fish_bringup.pilot_client:main'))
 
 
 def _add_estop(sub):
@@ -142,13 +143,7 @@ def _add_estop(sub):
         default=10.0,
         help='seconds to wait for a subscriber (default: %(default)s)',
     )
-    p.set_defaults(func=_run_estop)
-
-
-def _run_estop(args):
-    from fish_bringup import estop_client
-
-    return estop_client.main(args)
+    p.set_defaults(func=_runs('fish_bringup.estop_client:main'))
 
 
 def _add_up(sub):
@@ -269,13 +264,7 @@ def _add_up(sub):
         "sim's /clock (use_sim_time); the virtual camera and the tracker "
         'then work F times as hard (default: real time)',
     )
-    p.set_defaults(func=_run_up)
-
-
-def _run_up(args):
-    from fish_bringup.orchestrator import up_main
-
-    return up_main(args)
+    p.set_defaults(func=_runs('fish_bringup.orchestrator:up_main'))
 
 
 def _add_bag(sub):
@@ -315,7 +304,7 @@ def _add_bag(sub):
         metavar='S',
         help='close a storage file of the bag every S seconds (default: one file)',
     )
-    b.set_defaults(func=_run_bag_record)
+    b.set_defaults(func=_runs('fish_bringup.bag_record_play:record_main'))
     b = bag_sub.add_parser(
         'play',
         help='republish a bag with its recorded timing',
@@ -334,29 +323,11 @@ def _add_bag(sub):
         default=2.0,
         help='seconds to wait for subscribers before playing (default 2)',
     )
-    b.set_defaults(func=_run_bag_play)
+    b.set_defaults(func=_runs('fish_bringup.bag_record_play:play_main'))
     b = bag_sub.add_parser('info', help='topics, types, counts and duration of a bag')
     b.add_argument('directory', metavar='DIR')
     b.add_argument('--json', action='store_true', help='print as JSON')
-    b.set_defaults(func=_run_bag_info)
-
-
-def _run_bag_record(args):
-    from fish_bringup import bag_record_play as bag
-
-    return bag.record_main(args)
-
-
-def _run_bag_play(args):
-    from fish_bringup import bag_record_play as bag
-
-    return bag.play_main(args)
-
-
-def _run_bag_info(args):
-    from fish_bringup import bag_record_play as bag
-
-    return bag.info_main(args)
+    b.set_defaults(func=_runs('fish_bringup.bag_record_play:info_main'))
 
 
 def _add_track(sub):
@@ -394,13 +365,7 @@ def _add_track(sub):
             metavar='VALUE',
             help=f'{text}; {low:g} .. {high:g}, default {default:g}',
         )
-    p.set_defaults(func=_run_track)
-
-
-def _run_track(args):
-    from fish_bringup import track_cli
-
-    return track_cli.track(args)
+    p.set_defaults(func=_runs('fish_bringup.track_cli:track'))
 
 
 def _add_analyze(sub):
@@ -476,13 +441,7 @@ def _add_analyze(sub):
         help='the last N whole cycles of each motion are compared (default 3)',
     )
     _add_robot_argument(p)
-    p.set_defaults(func=_run_analyze)
-
-
-def _run_analyze(args):
-    from fish_bringup import track_cli
-
-    return track_cli.analyze(args)
+    p.set_defaults(func=_runs('fish_bringup.track_cli:analyze'))
 
 
 def _add_plot(sub):
@@ -579,13 +538,7 @@ def _add_simulate(sub):
         'plot would be most of the wall time)',
     )
     _add_pilot_arguments(p)
-    p.set_defaults(func=_run_simulate)
-
-
-def _run_simulate(args):
-    from fish_bringup import offline_cli
-
-    return offline_cli.simulate(args)
+    p.set_defaults(func=_runs('fish_bringup.offline_cli:simulate'))
 
 
 def _add_sweep(sub):
@@ -616,13 +569,7 @@ def _add_sweep(sub):
     _add_run_arguments(p, 'sweep_output')
     _add_scheduler_arguments(p, 'the sweep points')
     _add_pilot_arguments(p)
-    p.set_defaults(func=_run_sweep)
-
-
-def _run_sweep(args):
-    from fish_bringup import offline_cli
-
-    return offline_cli.sweep(args)
+    p.set_defaults(func=_runs('fish_bringup.offline_cli:sweep'))
 
 
 def _add_fit(sub):
@@ -678,13 +625,7 @@ def _add_fit(sub):
     _add_scheduler_arguments(
         p, "each evaluation's cases (the Jacobian's columns, a CMA-ES population)"
     )
-    p.set_defaults(func=_run_fit)
-
-
-def _run_fit(args):
-    from fish_bringup import fit_cli
-
-    return fit_cli.main(args)
+    p.set_defaults(func=_runs('fish_bringup.fit_cli:main'))
 
 
 def _add_optimize(sub):
@@ -742,26 +683,16 @@ def _add_optimize(sub):
     p.add_argument('--seed', type=int, default=1, help='seed of CMA-ES (default 1)')
     _add_run_arguments(p, 'optimize_output')
     _add_scheduler_arguments(p, 'the candidates of each CMA-ES population')
-    p.set_defaults(func=_run_optimize)
-
-
-def _run_optimize(args):
-    from fish_bringup import optimize_cli
-
-    return optimize_cli.main(args)
+    p.set_defaults(func=_runs('fish_bringup.optimize_cli:main'))
 
 
 def _add_kinematics(sub):
     """`fish kinematics` (its parser is kinematics_cli's)."""
     from fish_bringup.kinematics_cli import add_parser as add_kinematics_parser
 
-    add_kinematics_parser(sub, GAIT_HELP, _add_robot_argument).set_defaults(func=_run_kinematics)
-
-
-def _run_kinematics(args):
-    from fish_bringup import kinematics_cli
-
-    return kinematics_cli.main(args)
+    add_kinematics_parser(sub, GAIT_HELP, _add_robot_argument).set_defaults(
+        func=_runs('fish_bringup.kinematics_cli:main')
+    )
 
 
 def _add_demo(sub):

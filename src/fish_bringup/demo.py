@@ -227,8 +227,6 @@ def _script(duration, log):
 
     use_suite_profile()
     import rclpy
-    from geometry_msgs.msg import PoseStamped
-    from nav_msgs.msg import Odometry
     from rclpy.node import Node
     from std_msgs.msg import String
 
@@ -240,21 +238,9 @@ def _script(duration, log):
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
     odom, poses, gaits, events, failed = [], [], [], [], []
-    node.create_subscription(
-        Odometry, contract.TOPIC_ODOM, odom.append, qos.for_topic(contract.TOPIC_ODOM)
-    )
-    node.create_subscription(
-        PoseStamped,
-        contract.TOPIC_HEAD_POSE,
-        poses.append,
-        qos.for_topic(contract.TOPIC_HEAD_POSE),
-    )
-    node.create_subscription(
-        String,
-        contract.TOPIC_GAIT,
-        lambda m: gaits.append(m.data),
-        qos.for_topic(contract.TOPIC_GAIT),
-    )
+    qos.subscription(node, contract.TOPIC_ODOM, odom.append)
+    qos.subscription(node, contract.TOPIC_HEAD_POSE, poses.append)
+    qos.subscription(node, contract.TOPIC_GAIT, lambda m: gaits.append(m.data))
     pub = qos.publisher(node, contract.TOPIC_GAIT_COMMAND)
     try:
         start = time.monotonic()

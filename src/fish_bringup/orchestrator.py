@@ -297,18 +297,17 @@ class Orchestrator:
             import rclpy
             from rclpy.executors import SingleThreadedExecutor
             from rclpy.signals import SignalHandlerOptions
-            from std_msgs.msg import String
 
             from fish_msgs_py import qos
 
             context = rclpy.Context()
             rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
             node = rclpy.create_node('fish_up', context=context, start_parameter_services=False)
-            node.create_subscription(
-                String,
-                f'{self.namespace}/{contract.TOPIC_GAIT}',
+            qos.subscription(
+                node,
+                contract.TOPIC_GAIT,
                 lambda msg: setattr(self, 'last_gait', msg.data),
-                qos.for_topic(contract.TOPIC_GAIT),
+                f'{self.namespace}/{contract.TOPIC_GAIT}',
             )
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)

@@ -51,12 +51,7 @@ class PilotClient:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.states = []
-        self.node.create_subscription(
-            String,
-            contract.TOPIC_PILOT_STATE,
-            self._on_state,
-            qos.for_topic(contract.TOPIC_PILOT_STATE),
-        )
+        qos.subscription(self.node, contract.TOPIC_PILOT_STATE, self._on_state)
         self.pub = qos.publisher(self.node, contract.TOPIC_PILOT_COMMAND)
         self.namespace = namespace
         self.timeout = timeout

@@ -16,7 +16,6 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.parameter import Parameter
-from std_msgs.msg import String
 
 from fish_cpg.errors import CpgError
 from fish_cpg.generator import DEFAULT_SHAPE_TRANSITION_S, GaitGenerator
@@ -152,12 +151,7 @@ class CpgNode(FishNode):
         self.pub_marker = qos.publisher(self, contract.TOPIC_BODY_CURVE_MARKER)
         self.pub_targets = qos.publisher(self, contract.TOPIC_JOINT_TARGETS)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
-        self.create_subscription(
-            String,
-            contract.TOPIC_GAIT_COMMAND,
-            self._on_gait_command,
-            qos.for_topic(contract.TOPIC_GAIT_COMMAND),
-        )
+        qos.subscription(self, contract.TOPIC_GAIT_COMMAND, self._on_gait_command)
         self._last_tick = None
         self.create_timer(1.0 / self.get_parameter('control_rate').value, self._tick)
         self.create_timer(

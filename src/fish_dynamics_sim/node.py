@@ -17,8 +17,6 @@ import time
 
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from fish_dynamics_sim.errors import OfflineError
@@ -81,15 +79,8 @@ class SimNode(FishNode):
         self.pub_odom = qos.publisher(self, contract.TOPIC_ODOM)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         self.pub_clock = qos.publisher(self, contract.TOPIC_CLOCK) if self.use_clock else None
-        self.create_subscription(
-            JointState,
-            contract.TOPIC_JOINT_TARGETS,
-            self._on_targets,
-            qos.for_topic(contract.TOPIC_JOINT_TARGETS),
-        )
-        self.create_subscription(
-            Bool, contract.TOPIC_ESTOP, self._on_estop, qos.for_topic(contract.TOPIC_ESTOP)
-        )
+        qos.subscription(self, contract.TOPIC_JOINT_TARGETS, self._on_targets)
+        qos.subscription(self, contract.TOPIC_ESTOP, self._on_estop)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_timer(wall_period, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)

@@ -70,6 +70,18 @@ def publisher(node, topic, name=None):
     )
 
 
+def subscription(node, topic, callback, name=None):
+    """A subscription to a contract topic with the contract's type and QoS (the arguments
+    as :func:`publisher`'s)."""
+    profile = for_topic(topic)
+    return node.create_subscription(
+        message_class(contract.TOPICS[topic][0]),
+        topic if name is None else name,
+        callback,
+        profile,
+    )
+
+
 # --- QoS as rosbag2 records it -------------------------------------------------------------
 
 

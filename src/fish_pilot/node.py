@@ -12,7 +12,7 @@ import sys
 
 import yaml
 from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from std_msgs.msg import String
 
@@ -104,37 +104,13 @@ class PilotNode(FishNode):
         self.pub_path = qos.publisher(self, contract.TOPIC_PILOT_PATH)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         if p['pose_source'] == 'odom':
-            self.create_subscription(
-                Odometry, contract.TOPIC_ODOM, self._on_odom, qos.for_topic(contract.TOPIC_ODOM)
-            )
+            qos.subscription(self, contract.TOPIC_ODOM, self._on_odom)
         else:
-            self.create_subscription(
-                PoseStamped,
-                contract.TOPIC_HEAD_POSE,
-                self._on_pose,
-                qos.for_topic(contract.TOPIC_HEAD_POSE),
-            )
-        self.create_subscription(
-            String, contract.TOPIC_GAIT, self._on_gait, qos.for_topic(contract.TOPIC_GAIT)
-        )
-        self.create_subscription(
-            PoseStamped,
-            contract.TOPIC_PILOT_GOAL,
-            self._on_goal,
-            qos.for_topic(contract.TOPIC_PILOT_GOAL),
-        )
-        self.create_subscription(
-            Path,
-            contract.TOPIC_PILOT_WAYPOINTS,
-            self._on_waypoints,
-            qos.for_topic(contract.TOPIC_PILOT_WAYPOINTS),
-        )
-        self.create_subscription(
-            String,
-            contract.TOPIC_PILOT_COMMAND,
-            self._on_command,
-            qos.for_topic(contract.TOPIC_PILOT_COMMAND),
-        )
+            qos.subscription(self, contract.TOPIC_HEAD_POSE, self._on_pose)
+        qos.subscription(self, contract.TOPIC_GAIT, self._on_gait)
+        qos.subscription(self, contract.TOPIC_PILOT_GOAL, self._on_goal)
+        qos.subscription(self, contract.TOPIC_PILOT_WAYPOINTS, self._on_waypoints)
+        qos.subscription(self, contract.TOPIC_PILOT_COMMAND, self._on_command)
         self.poses = 0
         self.poses_refused = 0
         self.last_refused_pose = ''

@@ -9,8 +9,6 @@ import sys
 import time
 
 import numpy as np
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from fish_msgs_py import contract, convert, qos
@@ -212,15 +210,8 @@ class ServoDriverNode(FishNode):
 
         self.pub_states = qos.publisher(self, contract.TOPIC_JOINT_STATES)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
-        self.create_subscription(
-            JointState,
-            contract.TOPIC_JOINT_TARGETS,
-            self._on_targets,
-            qos.for_topic(contract.TOPIC_JOINT_TARGETS),
-        )
-        self.create_subscription(
-            Bool, contract.TOPIC_ESTOP, self._on_estop, qos.for_topic(contract.TOPIC_ESTOP)
-        )
+        qos.subscription(self, contract.TOPIC_JOINT_TARGETS, self._on_targets)
+        qos.subscription(self, contract.TOPIC_ESTOP, self._on_estop)
         self.create_service(Trigger, '~/neutral', self._on_neutral)
         self.create_timer(self.controller.period, self._tick)
         self.create_timer(1.0 / (self.read_rate or 20.0), self._publish_states)

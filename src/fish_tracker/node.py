@@ -17,7 +17,6 @@ from collections import deque
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, convert, qos
@@ -154,9 +153,7 @@ class TrackerNode(FishNode):
         self.pub_twist = qos.publisher(self, contract.TOPIC_HEAD_TWIST)
         self.pub_state = qos.publisher(self, contract.TOPIC_TRACKER_STATE)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
-        self.create_subscription(
-            Image, contract.TOPIC_IMAGE, self._on_image, qos.for_topic(contract.TOPIC_IMAGE)
-        )
+        qos.subscription(self, contract.TOPIC_IMAGE, self._on_image)
         self.create_timer(1.0, self._publish_diagnostics)
         self.image_timeout = p['image_timeout']
         self.create_timer(min(0.1, self.image_timeout / 2), self._watch_images)
