@@ -65,16 +65,14 @@ class Recorder:
     def __init__(
         self, node, path, topics=None, storage='mcap', split_seconds=0.0, log=print, exclude=()
     ):
+        from fish_msgs_py.errors import FishMsgsError
         from fish_msgs_py.split_bag import SplitWriter
 
-        if storage not in STORAGES:
-            raise BagError(f'storage must be one of {", ".join(STORAGES)}, received {storage!r}')
         self.path = Path(path)
-        if self.path.exists():
-            raise BagError(
-                f'{self.path} exists already: rosbag2 bags are never overwritten; '
-                'give a new directory'
-            )
+        try:  # checks the storage and that the bag is new
+            self.writer = SplitWriter(self.path, storage=storage)
+        except (FishMsgsError, FileExistsError) as exc:
+            raise BagError(str(exc)) from None
         self.node = node
         self.topics = None if topics is None else {self._absolute(t) for t in topics}
         self.exclude = {self._absolute(t) for t in exclude}
@@ -88,7 +86,6 @@ class Recorder:
         self.bytes = 0
         self.failed = None  # the OSError that stopped the recording (a full disk)
         self.failed_file = None
-        self.writer = SplitWriter(self.path, storage=storage)
         self.writer.open()
         self.scan()
         self._scan_timer = node.create_timer(0.5, self.scan)

@@ -169,13 +169,7 @@ def steady_joint_targets(gait, robot, t):
     periodic in t with the gait's period; the chain fitted to ``robot``'s links."""
     from fish_cpg.generator import GaitGenerator
 
-    gen = GaitGenerator(
-        gait,
-        robot.driven_link_lengths_m,
-        robot.head_length_m,
-        settled=True,
-        joint_names=robot.joints,
-    )
+    gen = GaitGenerator.for_robot(gait, robot, settled=True)
     b, m, phi = gen.oscillator.sample(np.mod(np.asarray(t, dtype=float), gait.period))
     return np.atleast_2d(gen.joint_targets(b, m, phi))
 

@@ -33,16 +33,7 @@ def plot_body_curve(gait, output, title=None, frames=20, cycles=3, robot=None):
         The output path.
     """
     plt = _pyplot()
-    if robot is None:
-        gen = GaitGenerator(gait, settled=True)
-    else:
-        gen = GaitGenerator(
-            gait,
-            robot.driven_link_lengths_m,
-            robot.head_length_m,
-            settled=True,
-            joint_names=robot.joints,
-        )
+    gen = GaitGenerator.for_robot(gait, robot, settled=True)
     t, b, m, phi = gen.cycle(frames)
     _, fit = _fit(gen, b, m, phi)
     x = np.linspace(0.0, 1.0, 200)

@@ -46,6 +46,20 @@ class GaitGenerator:
         joint_names: the joints' names, head to tail (default ``joint_1`` ..).
     """
 
+    @classmethod
+    def for_robot(cls, gait, robot=None, **kwargs):
+        """A generator of ``gait`` with its chain fitted to ``robot``'s links and named by
+        its joints (None: the contract's prototype)."""
+        if robot is None:
+            return cls(gait, **kwargs)
+        return cls(
+            gait,
+            robot.driven_link_lengths_m,
+            robot.head_length_m,
+            joint_names=robot.joints,
+            **kwargs,
+        )
+
     def __init__(
         self,
         gait=DEFAULT_GAIT,

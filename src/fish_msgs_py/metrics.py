@@ -214,18 +214,33 @@ def swimming_metrics(t, cm, heading, period, start=None, end=None):
         )
     samples = interpolate(t, cm, bounds)
     head = np.interp(bounds, t, heading)
-    span = bounds[-1] - bounds[0]
-    path = float(np.sum(np.linalg.norm(np.diff(samples, axis=0), axis=1)))
-    turn_deg = math.degrees(head[-1] - head[0])
+    return stretch_metrics(
+        [samples], [head], bounds[-1] - bounds[0], int(bounds.size - 1), bounds[0], bounds[-1]
+    )
+
+
+def stretch_metrics(samples, heads, span, cycles, start, end):
+    """The metrics of whole cycles sampled in one or more stretches (none across a gap).
+
+    Args:
+        samples: per stretch, the (k, 2) positions at its cycle bounds (or finer).
+        heads: per stretch, the headings at the same samples, rad (unwrapped).
+        span: the seconds of the whole cycles, over all stretches.
+        cycles: how many whole cycles.
+        start, end: the window they lie in, s.
+    """
+    path = sum(float(np.sum(np.linalg.norm(np.diff(s, axis=0), axis=1))) for s in samples)
+    turn_deg = math.degrees(sum(float(h[-1] - h[0]) for h in heads))
+    points = np.concatenate(samples)
     radius = None
-    if abs(turn_deg) >= STRAIGHT_HEADING_CHANGE_DEG and samples.shape[0] >= 3:
-        radius = fit_circle(samples)[2]
+    if abs(turn_deg) >= STRAIGHT_HEADING_CHANGE_DEG and points.shape[0] >= 3:
+        radius = fit_circle(points)[2]
     return {
         'mean_speed_m_s': path / span,
         'mean_yaw_rate_deg_s': turn_deg / span,
         'turning_radius_m': radius,
-        'cycles': int(bounds.size - 1),
-        'window_s': [float(bounds[0]), float(bounds[-1])],
+        'cycles': int(cycles),
+        'window_s': [float(start), float(end)],
     }
 
 

@@ -287,7 +287,7 @@ class SplitWriter:
 
     def __init__(self, path, storage='mcap'):
         if storage not in ('mcap', 'sqlite3'):
-            raise FishMsgsError(f'storage must be mcap or sqlite3, received {storage!r}')
+            raise FishMsgsError(f'storage must be one of mcap, sqlite3, received {storage!r}')
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(

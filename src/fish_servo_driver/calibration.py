@@ -22,6 +22,20 @@ from fish_servo_driver.errors import CalibrationError
 DEFAULT_US_PER_RAD = 2000.0 / math.pi
 
 
+#: The per-joint numbers of a calibration (all but ``channel`` and ``direction``).
+NUMBER_FIELDS = (
+    'neutral_us',
+    'us_per_rad',
+    'min_rad',
+    'max_rad',
+    'min_us',
+    'max_us',
+    'max_speed_rad_s',
+)
+#: Every per-joint field of a calibration, in its table's order.
+JOINT_FIELDS = ('channel', 'neutral_us', 'direction', *NUMBER_FIELDS[1:])
+
+
 @dataclass(frozen=True)
 class JointCalibration:
     """One joint's servo: channel, neutral, direction, scale, limits (us, rad, rad/s)."""
@@ -46,15 +60,7 @@ class JointCalibration:
             bad('channel', 'an integer 0..255', self.channel)
         if self.direction not in (1, -1):
             bad('direction', '1 or -1', self.direction)
-        for f in (
-            'neutral_us',
-            'us_per_rad',
-            'min_rad',
-            'max_rad',
-            'min_us',
-            'max_us',
-            'max_speed_rad_s',
-        ):
+        for f in NUMBER_FIELDS:
             value = getattr(self, f)
             if (
                 isinstance(value, bool)

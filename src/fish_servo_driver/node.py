@@ -18,7 +18,7 @@ from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help
 from fish_msgs_py.params import float_range as _frange
 from fish_msgs_py.params import int_range as _irange
 from fish_msgs_py.runner import run_node
-from fish_servo_driver.calibration import Calibration, JointCalibration
+from fish_servo_driver.calibration import JOINT_FIELDS, Calibration, JointCalibration
 from fish_servo_driver.controller import (
     MAX_SHUTDOWN_S,
     ON_SHUTDOWN,
@@ -126,17 +126,7 @@ PARAMETERS = {
 
 
 #: The per-joint calibration arrays of the table.
-JOINT_ARRAYS = (
-    'channel',
-    'neutral_us',
-    'direction',
-    'us_per_rad',
-    'min_rad',
-    'max_rad',
-    'min_us',
-    'max_us',
-    'max_speed_rad_s',
-)
+JOINT_ARRAYS = JOINT_FIELDS
 
 
 def parameter_table(n):
@@ -346,21 +336,18 @@ class ServoDriverNode(FishNode):
         if self.link.state != 'connected':
             level, message = (
                 ERROR,
-                (f'servo link {self.link.state}: {self.link.last_error or "opening the port"}'),
+                f'servo link {self.link.state}: {self.link.last_error or "opening the port"}',
             )
         elif c.state == 'estop':
             level, message = WARN, 'e-stop engaged: neutral held'
         elif c.state == 'timed_out':
-            level, message = (
-                WARN,
-                (f'no joint_targets for {c.command_timeout:g} s: {c.on_timeout}'),
-            )
+            level, message = WARN, f'no joint_targets for {c.command_timeout:g} s: {c.on_timeout}'
         elif self.board_errors:
             level, message = WARN, f'board reports {self.board_errors}'
         elif c.refusals.recent():
             level, message = (
                 WARN,
-                (f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): {c.refusals.recent()}'),
+                f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): {c.refusals.recent()}',
             )
         elif c.state == 'waiting':
             level, message = OK, 'connected; waiting for joint targets'

@@ -249,10 +249,7 @@ class TrackerNode(FishNode):
         )
         ms = np.asarray(self.processing) * 1e3
         if stale:
-            level, message = (
-                WARN,
-                (f'no images for {age:.1f} s (camera stopped, or its link down?)'),
-            )
+            level, message = WARN, f'no images for {age:.1f} s (camera stopped, or its link down?)'
         elif self.state == 'tracking':
             level, message = OK, 'tracking'
         elif self.state == 'waiting for images':

@@ -39,8 +39,8 @@ from fish_msgs_py.metrics import (
     STRAIGHT_HEADING_CHANGE_DEG,
     MetricsWindow,
     first_contact,
-    fit_circle,
     slip_ratio,
+    stretch_metrics,
     strouhal,
     swimming_metrics,
     tail_beat_amplitude,
@@ -372,20 +372,9 @@ def _cycles(t, x, y, yaw, period):
 
 def _overall(cycles, samples, heads, period):
     """The suite's metrics over the whole cycles of several stretches (none across a gap)."""
-    path = sum(float(np.sum(np.linalg.norm(np.diff(s, axis=0), axis=1))) for s in samples)
-    turn_deg = math.degrees(sum(float(h[-1] - h[0]) for h in heads))
-    span = len(cycles) * period
-    points = np.concatenate(samples)
-    radius = None
-    if abs(turn_deg) >= STRAIGHT_HEADING_CHANGE_DEG and points.shape[0] >= 3:
-        radius = fit_circle(points)[2]
-    return {
-        'mean_speed_m_s': path / span,
-        'mean_yaw_rate_deg_s': turn_deg / span,
-        'turning_radius_m': radius,
-        'cycles': len(cycles),
-        'window_s': [cycles[0]['t0'], cycles[-1]['t1']],
-    }
+    return stretch_metrics(
+        samples, heads, len(cycles) * period, len(cycles), cycles[0]['t0'], cycles[-1]['t1']
+    )
 
 
 def smoothed_rates(t, x, y, yaw, window_s=0.2):

@@ -306,7 +306,7 @@ def test_an_empty_split_bag_closes_as_an_empty_bag_that_reads(tmp_path):
 def test_the_split_writer_never_overwrites_a_bag(tmp_path):
     with pytest.raises(FileExistsError, match='exists already'):
         SplitWriter(tmp_path)
-    with pytest.raises(ValueError, match="storage must be mcap or sqlite3, received 'bag'"):
+    with pytest.raises(ValueError, match="storage must be one of mcap, sqlite3, received 'bag'"):
         SplitWriter(tmp_path / 'x', storage='bag')
 
 
