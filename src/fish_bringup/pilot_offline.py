@@ -87,24 +87,11 @@ def simulate_pilot(args):
         _check_camera(args)
         robot = load_robot(args.robot)
         settings = pilot_settings(args.pilot_set)
-        model, pilot, gait, pose, camera = _setup(args, robot, settings)
         request = request_of(args.pilot)
-        pilot.request(request, 0.0)  # refused here with the reason, before the long run
-        pilot = Pilot(pilot.config, tank=robot.tank.size, body_length=sum(robot.lengths_m))
+        _setup(args, robot, settings)[1].request(request, 0.0)  # refused here, with the reason
         started = time.perf_counter()
         bar = Progress(args.duration, 'pilot', enabled=not args.json)
-        result = fly(
-            pilot,
-            [(0.0, request)],
-            args.duration,
-            model=model,
-            pose=pose,
-            dt=args.dt or DEFAULT_DT,
-            camera=camera,
-            gait=gait,
-            backend=args.backend,
-            progress=bar.update,
-        )
+        result = _fly(args, robot, settings, request, progress=bar.update)
         metrics = flight_metrics(result, time.perf_counter() - started)
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)
@@ -136,11 +123,10 @@ def simulate_pilot(args):
     return 0
 
 
-def _one(job):
-    args, robot_source, settings, request = job
-    robot = load_robot(robot_source)
+def _fly(args, robot, settings, request, progress=None):
+    """One closed-loop run of ``request`` from t = 0 with the options ``args``."""
     model, pilot, gait, pose, camera = _setup(args, robot, settings)
-    result = fly(
+    return fly(
         pilot,
         [(0.0, request)],
         args.duration,
@@ -150,7 +136,13 @@ def _one(job):
         camera=camera,
         gait=gait,
         backend=args.backend,
+        progress=progress,
     )
+
+
+def _one(job):
+    args, robot_source, settings, request = job
+    result = _fly(args, load_robot(robot_source), settings, request)
     return {**settings, **flight_metrics(result)}
 
 

@@ -15,10 +15,8 @@ come by the next due frame is drawn without body markers.
 import dataclasses
 import sys
 
-from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.qos import QoSProfile
-from sensor_msgs.msg import Image, JointState
+from sensor_msgs.msg import Image
 
 from fish_dynamics_sim.camera import OCCLUDE, CameraConfig, VirtualCamera
 from fish_dynamics_sim.simulator import SimulationError
@@ -147,13 +145,7 @@ class CameraNode(FishNode):
         # the newest odom only: a camera slower than its rate (1280 x 720 with noise takes
         # 150 ms a frame on a busy machine) drops frames, as a real one would, rather than
         # drawing a backlog later and later
-        reliable = qos.for_topic(contract.TOPIC_ODOM)
-        self.create_subscription(
-            Odometry,
-            contract.TOPIC_ODOM,
-            self._on_odom,
-            QoSProfile(depth=1, reliability=reliable.reliability, durability=reliable.durability),
-        )
+        qos.subscription(self, contract.TOPIC_ODOM, self._on_odom, depth=1)
         self.joint_names = list(robot.joints)
         self._angles = {}  # stamp -> joint angles, the last few
         self._pending = None  # (stamp, odom) of a due frame waiting for its joint states
@@ -164,13 +156,7 @@ class CameraNode(FishNode):
             # in the callback a deep queue falls behind by up to its depth, and frames then
             # have no angles within NEAREST_S: no markers at all, with noise at 1280 x 720.
             # Drawing in a thread of its own would let it keep every state.)
-            sensor = qos.for_topic(contract.TOPIC_JOINT_STATES)
-            self.create_subscription(
-                JointState,
-                contract.TOPIC_JOINT_STATES,
-                self._on_joints,
-                QoSProfile(depth=1, reliability=sensor.reliability, durability=sensor.durability),
-            )
+            qos.subscription(self, contract.TOPIC_JOINT_STATES, self._on_joints, depth=1)
         # its own /diagnostics: the frames drawn, and a refused camera_occlude (WARN, 10 s)
         self.pub_diag = qos.publisher(self, contract.TOPIC_DIAGNOSTICS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)

@@ -70,10 +70,15 @@ def publisher(node, topic, name=None):
     )
 
 
-def subscription(node, topic, callback, name=None):
+def subscription(node, topic, callback, name=None, depth=None):
     """A subscription to a contract topic with the contract's type and QoS (the arguments
-    as :func:`publisher`'s)."""
+    as :func:`publisher`'s); ``depth``: keep only that many messages (the newest), with the
+    contract's reliability and durability."""
     profile = for_topic(topic)
+    if depth is not None:
+        profile = QoSProfile(
+            depth=depth, reliability=profile.reliability, durability=profile.durability
+        )
     return node.create_subscription(
         message_class(contract.TOPICS[topic][0]),
         topic if name is None else name,
