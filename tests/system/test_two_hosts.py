@@ -112,7 +112,7 @@ def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(tw
         two_hosts['robot'],
         [
             '--nodes',
-            'cpg,sim',
+            'cpg,sim,sim_camera',
             '--record',
             str(bag),
             '--record-exclude',
