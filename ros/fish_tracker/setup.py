@@ -11,5 +11,6 @@ setup_package(
     __file__,
     executables={
         'fish-tracker': 'fish_tracker.node:main',
+        'fish-camera': 'fish_tracker.camera_node:main',
     },
 )

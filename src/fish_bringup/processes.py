@@ -18,6 +18,7 @@ NODE_MODULES = {
     'sim': 'fish_dynamics_sim.node',
     'servo_driver': 'fish_servo_driver.node',
     'tracker': 'fish_tracker.node',
+    'camera': 'fish_tracker.camera_node',
     'pilot': 'fish_pilot.node',
     'foxglove': 'fish_bringup.foxglove_bridge.node',
 }
@@ -31,6 +32,7 @@ EXECUTABLES = {
     'fish_servo_driver.node': ('fish_servo_driver', 'fish-servo-driver'),
     'fish_servo_driver.emulator': ('fish_servo_driver', 'fish-servo-emulator'),
     'fish_tracker.node': ('fish_tracker', 'fish-tracker'),
+    'fish_tracker.camera_node': ('fish_tracker', 'fish-camera'),
     'fish_pilot.node': ('fish_pilot', 'fish-pilot'),
     'fish_bringup.foxglove_bridge.node': ('fish_bringup', 'fish-foxglove'),
 }
