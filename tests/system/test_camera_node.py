@@ -1,0 +1,81 @@
+"""fish-camera in its own process, publishing a video file OpenCV wrote (no camera exists on
+this machine: a device's failures are the capture core's tests, tests/fish_tracker/
+test_capture.py, with a fake capture)."""
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import CameraInfo, Image
+
+from fish_msgs_py import qos
+from fish_tracker.camera_info import CameraCalibration, write_calibration
+
+cv2 = pytest.importorskip('cv2')
+
+FPS = 30.0
+K = [[1000.0, 0.0, 640.0], [0.0, 1002.0, 359.0], [0.0, 0.0, 1.0]]
+D = [-0.25, 0.08, 0.0005, -0.0003, -0.01]
+
+
+def stamp(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def test_a_looped_video_file_is_published_one_period_apart_in_stamp_time(launch, probe, tmp_path):
+    clip = tmp_path / 'clip.avi'
+    writer = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*'MJPG'), FPS, (1280, 720))
+    for i in range(60):  # 2 s; grey level 4 i, so a frame says which it is
+        writer.write(np.full((720, 1280, 3), 4 * i, np.uint8))
+    writer.release()
+    info_file = write_calibration(
+        CameraCalibration(1280, 720, K, D, camera_name='test'), tmp_path / 'camera.yaml'
+    )
+    images = probe.subscribe(Image, '/camera/image_raw', qos.SENSOR)
+    infos = probe.subscribe(CameraInfo, '/camera/camera_info', qos.SENSOR)
+    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
+    launch(
+        'camera',
+        [
+            '-p', f'source:={clip}', '-p', 'loop:=true', '-p', 'encoding:=rgb8',
+            '-p', f'camera_info_file:={info_file}',
+        ],
+    )  # fmt: skip
+    probe.spin_until(lambda: len(images) > 5, 60, 'the first frames')
+    n0 = len(images)
+    # best effort at 2.7 MB a frame: a loaded machine drops some, so a count, not a rate
+    probe.spin_until(lambda: len(images) - n0 >= 100, 120, '100 more frames (past a loop)')
+    window = images[n0:]
+    stamps = np.array([stamp(m) for m in window])
+    steps = np.diff(stamps) * FPS
+    # a file's frames are stamped at their due times, 1 / fps apart (a frame dropped on the
+    # way is a whole number of periods), across the loop's seam too
+    assert np.all(steps > 0.5)
+    assert np.allclose(steps, np.round(steps), atol=1e-3)
+    assert np.median(steps) == pytest.approx(1.0, abs=1e-3)
+    first = window[0]
+    assert (first.width, first.height, first.encoding, first.step) == (1280, 720, 'rgb8', 3840)
+    assert first.header.frame_id == 'camera'
+    # the grey levels go 0, 4, 8, ... and start again at the loop (MJPG: +-2 levels)
+    levels = [int(np.frombuffer(m.data, np.uint8)[::997].mean().round()) for m in window]
+    assert any(b < a for a, b in zip(levels, levels[1:], strict=False))  # a loop seen
+    probe.spin_until(lambda: infos, 60, 'camera_info')
+    info = infos[-1]
+    assert (info.width, info.height, info.distortion_model) == (1280, 720, 'plumb_bob')
+    assert np.allclose(info.k, np.ravel(K)) and np.allclose(info.d, D)
+    assert np.allclose(info.p, np.column_stack([K, np.zeros(3)]).ravel())
+    image_stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in images}
+    assert (info.header.stamp.sec, info.header.stamp.nanosec) in image_stamps
+
+    def camera_status():
+        for array in diag:
+            for s in array.status:
+                if s.name.endswith('/fish/camera: camera'):
+                    return s
+        return None
+
+    probe.spin_until(camera_status, 60, "the camera's /diagnostics")
+    status = camera_status()
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == b'\x00', status.message
+    assert (values['granted_width'], values['granted_height']) == ('1280', '720')
+    assert float(values['granted_fps']) == FPS and values['kind'] == 'file'
