@@ -36,6 +36,7 @@ COMMANDS = {
     'fit': "fit the model's coefficients to measured swims (model identification)",
     'optimize': 'search gait fields for an objective on the (fitted) model',
     'kinematics': "a gait's body kinematics for a CFD solver (midline, outline)",
+    'calibrate': 'calibrate the real camera (lens) and the tank (homography)',
     'demo': 'the main job: the whole fish, end to end, on the simulator',
 }
 #: Every subcommand: build_parser's default.
@@ -754,6 +755,13 @@ def _run_kinematics(args):
     from fish_bringup import kinematics_cli
 
     return kinematics_cli.main(args)
+
+
+def _add_calibrate(sub):
+    """`fish calibrate camera` and `fish calibrate tank`."""
+    from fish_bringup.calibrate_cli import add_parser as add_calibrate_parser
+
+    add_calibrate_parser(sub, COMMANDS['calibrate'])
 
 
 def _add_demo(sub):
