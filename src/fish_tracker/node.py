@@ -28,6 +28,7 @@ from fish_msgs_py.params import int_range as _i
 from fish_msgs_py.robot import PROTOTYPE
 from fish_msgs_py.runner import run_node
 from fish_tracker.body import BODY_MARKERS_HELP, BODY_PARAMETERS, body_config
+from fish_tracker.calibration import load_tank
 from fish_tracker.detect import GREEN, RED, BlobLimits, MarkerColour
 from fish_tracker.errors import TrackerError
 from fish_tracker.image import decode
@@ -131,6 +132,12 @@ PARAMETERS = {
         'calibration: flat x0, y0, ... [m] of the same points in tank; [0.0]: the tank corners',
         {},
     ),
+    'calibration_file': (
+        '',
+        'calibration: the homography file of fish calibrate tank (instead of image_points '
+        "and tank_points); '': none",
+        {},
+    ),
 }
 
 
@@ -146,6 +153,18 @@ class TrackerNode(FishNode):
         )
         p['body_markers'] = self.get_parameter('body_markers').value
         self.tracker = Tracker(config_from_parameters(p, self.robot))
+        if p['calibration_file']:
+            tank = load_tank(p['calibration_file'])
+            self.get_logger().info(
+                f'calibration_file {p["calibration_file"]}: {len(tank.image_points)} points, '
+                f'made on {tank.image_size[0]} x {tank.image_size[1]} px frames'
+                + (
+                    f', undistorted with {tank.camera_file}: the centroids must be undistorted '
+                    'with the same camera calibration'
+                    if tank.undistorted
+                    else ''
+                )
+            )
         self.pub_joints = self.pub_body = None
         if self.tracker.config.body is not None:
             self.pub_joints = qos.publisher(self, contract.TOPIC_MEASURED_JOINT_STATES)
@@ -322,7 +341,16 @@ def config_from_parameters(p, robot=None):
     """A :class:`TrackerConfig` from the node's parameter values (a dict) and the robot."""
     robot = robot or PROTOTYPE
     image_points, tank_points = list(p['image_points']), list(p['tank_points'])
-    if image_points == [0.0] and tank_points == [0.0]:
+    calibration_file = p.get('calibration_file', '')
+    if calibration_file:
+        if image_points != [0.0] or tank_points != [0.0]:
+            raise TrackerError(
+                f'calibration_file ({calibration_file}) and image_points/tank_points are both '
+                'given: give one calibration, the file or the points'
+            )
+        tank = load_tank(calibration_file)
+        image_points, tank_points = tank.image_points, tank.tank_points
+    elif image_points == [0.0] and tank_points == [0.0]:
         image_points = tank_points = None
     else:
         if image_points == [0.0] or tank_points == [0.0]:

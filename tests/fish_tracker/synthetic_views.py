@@ -14,7 +14,9 @@ SUPER = 3
 
 
 def camera(width=1280, height=720, f=700.0, k1=-0.25, k2=0.06, p1=0.0, p2=0.0):
-    K = np.array([[f, 0, (width - 1) / 2 + 3.2], [0, f * 1.002, (height - 1) / 2 - 2.1], [0, 0, 1]])
+    K = np.array(
+        [[f, 0, (width - 1) / 2 + 3.2], [0, f * 1.002, (height - 1) / 2 - 2.1], [0, 0, 1]]
+    )
     return K, np.array([k1, k2, p1, p2, 0.0]), (width, height)
 
 
@@ -31,7 +33,7 @@ class Renderer:
         u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
         pts = np.column_stack([u.ravel(), v.ravel()]).reshape(-1, 1, 2)
         rays = cv2.undistortPoints(pts, Ks, D).reshape(-1, 2)
-        self.rays = np.column_stack([rays, np.ones(len(rays))])
+        self.rays = rays.astype(np.float32)
         self.super_size = (w, h)
 
     def view(self, target, px_per_m, origin_m, rvec, tvec, background=90, blur=0.6):
@@ -39,17 +41,20 @@ class Renderer:
         centre at board point ``origin_m``) at pose (rvec, tvec) of the board in the camera."""
         R, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))
         H = np.column_stack([R[:, 0], R[:, 1], np.asarray(tvec, dtype=np.float64)])
-        q = self.rays @ np.linalg.inv(H).T
-        xy = q[:, :2] / q[:, 2:3]
-        behind = q[:, 2] <= 0
-        mx = ((xy[:, 0] - origin_m[0]) * px_per_m).astype(np.float32)
-        my = ((xy[:, 1] - origin_m[1]) * px_per_m).astype(np.float32)
-        mx[behind] = -1e6
+        # the ray (x, y, 1) meets the board at board point inv(H) (x, y, 1), in target pixels
+        A = (
+            np.diag([px_per_m, px_per_m, 1.0])
+            @ np.array([[1, 0, -origin_m[0]], [0, 1, -origin_m[1]], [0, 0, 1]])
+            @ np.linalg.inv(H)
+        )
         w, h = self.super_size
+        maps = cv2.perspectiveTransform(self.rays.reshape(h, w, 2), A)
+        ahead = self.rays @ A[2, :2].astype(np.float32) + np.float32(A[2, 2]) > 0
+        maps[~ahead.reshape(h, w)] = -1e6
         big = cv2.remap(
             target,
-            mx.reshape(h, w),
-            my.reshape(h, w),
+            maps,
+            None,
             cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=background,
@@ -62,7 +67,9 @@ class Renderer:
     def project(self, points_m, rvec, tvec):
         """Where board points (N, 2) m appear, px (the lens included)."""
         p = np.column_stack([points_m, np.zeros(len(points_m))]).astype(np.float64)
-        out, _ = cv2.projectPoints(p, np.asarray(rvec, float), np.asarray(tvec, float), self.K, self.D)
+        out, _ = cv2.projectPoints(
+            p, np.asarray(rvec, float), np.asarray(tvec, float), self.K, self.D
+        )
         return out.reshape(-1, 2)
 
 
