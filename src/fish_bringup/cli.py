@@ -226,6 +226,12 @@ def _add_up(sub):
         'emulator on a pseudo-terminal',
     )
     p.add_argument(
+        '--camera',
+        metavar='SOURCE',
+        help='hardware: also start fish-camera on SOURCE (/dev/video0 or an index, a video '
+        'file, an rtsp:// or http:// URL); its settings: --set camera.width=1280 ...',
+    )
+    p.add_argument(
         '--protocol',
         choices=['maestro', 'maestro_pololu', 'ssc32'],
         default=None,

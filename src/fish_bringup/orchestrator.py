@@ -587,6 +587,7 @@ def plan_up(args, base_env=None):
     _apply_robot(specs, getattr(args, 'robot', None))
     _apply_foxglove(specs, getattr(args, 'foxglove', None), args.network)
     emulator = _apply_port(specs, args.port, args.protocol)
+    _apply_camera(specs, getattr(args, 'camera', None))
     env = private_environment(args.domain_id, args.network, base=base_env)
     return UpPlan(namespace, specs, env, emulator, elsewhere)
 
@@ -664,6 +665,22 @@ def _apply_foxglove(specs, port, network):
             ['-p', f'port:={port}', '-p', f'host:={"0.0.0.0" if network else "127.0.0.1"}'],
         )
     )
+
+
+def _apply_camera(specs, source):
+    """--camera SOURCE: fish-camera, a node like the others but not in system.yaml (the real
+    fish's camera: the sim draws its own frames)."""
+    if not source:
+        return
+    if any(s.name == 'sim' for s in specs):
+        raise SystemConfigError(
+            '--camera is for --backend hardware (with the sim, its virtual camera gives the '
+            'frames)'
+        )
+    if "'" in source:
+        raise SystemConfigError(f'--camera: a source with a quote is not taken: {source!r}')
+    # quoted, so that an index (0) stays the text the node declares
+    specs.append(NodeSpec('camera', CONFIG_DIR / 'camera.yaml', ['-p', f"source:='{source}'"]))
 
 
 def _apply_port(specs, port, protocol):

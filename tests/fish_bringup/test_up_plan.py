@@ -203,3 +203,18 @@ def test_supervise_says_what_is_missing_when_not_ready():
     assert '[fish up] ERROR: not ready after 2 s; missing /fish/sim (see the logs above)' in (
         orch.lines
     )
+
+
+def test_camera_starts_fish_camera_on_the_source_with_the_hardware_backend():
+    result = plan('--backend', 'hardware', '--camera', '/dev/video0')
+    assert [s.name for s in result.specs] == ['cpg', 'tracker', 'pilot', 'servo_driver', 'camera']
+    camera = result.specs[-1]
+    # quoted: an index such as 0 stays the text parameter the node declares
+    assert camera.ros_args == ['-p', "source:='/dev/video0'"]
+    assert camera.params_file.name == 'camera.yaml' and camera.params_file.exists()
+    assert args_of(plan('--backend', 'hardware', '--camera', '0'))['camera'] == [
+        '-p',
+        "source:='0'",
+    ]
+    with pytest.raises(SystemConfigError, match=r'--camera is for --backend hardware'):
+        plan('--camera', '/dev/video0')
