@@ -166,8 +166,10 @@ def frames(sources, every=0, topic=contract.TOPIC_IMAGE):
 
 def camera_main(args):
     """`fish calibrate camera`."""
+    from fish_msgs_py.bags import BagLayoutError
     from fish_tracker import calibration as cal
     from fish_tracker.camera_info import write_calibration
+    from fish_tracker.errors import TrackerError
 
     try:
         board = cal.Board.parse(args.board)
@@ -180,7 +182,7 @@ def camera_main(args):
             fit_k3=args.k3,
             camera_name=args.camera_name,
         )
-    except cal.CalibrationError as exc:
+    except (TrackerError, BagLayoutError) as exc:
         print(f'fish calibrate camera: {exc}', file=sys.stderr)
         return EXIT_REFUSED
     c = result.calibration
@@ -207,8 +209,10 @@ def tank_main(args):
     """`fish calibrate tank`."""
     import numpy as np
 
+    from fish_msgs_py.bags import BagLayoutError
     from fish_tracker import calibration as cal
-    from fish_tracker.camera_info import CalibrationFileError, load_calibration
+    from fish_tracker.camera_info import load_calibration
+    from fish_tracker.errors import TrackerError
 
     try:
         layout = cal.load_markers(args.markers)
@@ -224,7 +228,7 @@ def tank_main(args):
         camera = load_calibration(args.camera) if args.camera else None
         image = _nth_frame(args.source, args.frame, args.topic)
         result = cal.calibrate_tank(image, layout, camera, args.camera or '')
-    except (cal.CalibrationError, CalibrationFileError) as exc:
+    except (TrackerError, BagLayoutError) as exc:
         print(f'fish calibrate tank: {exc}', file=sys.stderr)
         return EXIT_REFUSED
     output = cal.write_tank(result, args.output or 'tank.yaml')

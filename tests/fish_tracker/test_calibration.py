@@ -241,3 +241,115 @@ def test_the_marker_sheet_prints_a_marker_at_its_true_size(tmp_path):
         cal.write_marker_sheet(layout(), tmp_path / 'sheet.pdf', dpi=72).read_bytes()[:5]
         == b'%PDF-'
     )
+
+
+# --- the command line -------------------------------------------------------------------
+
+
+def _write_bag(path, views):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/camera/image_raw', 'sensor_msgs/msg/Image', typestore=ts)
+        for i, (_, bgr) in enumerate(views):
+            rgb = np.ascontiguousarray(bgr[:, :, ::-1])
+            msg = T['sensor_msgs/msg/Image'](
+                header=T['std_msgs/msg/Header'](
+                    stamp=T['builtin_interfaces/msg/Time'](sec=i, nanosec=0), frame_id='camera'
+                ),
+                height=rgb.shape[0],
+                width=rgb.shape[1],
+                encoding='rgb8',
+                is_bigendian=0,
+                step=rgb.shape[1] * 3,
+                data=rgb.reshape(-1),
+            )
+            w.write(conn, i * 10**9, ts.serialize_cdr(msg, 'sensor_msgs/msg/Image'))
+    return path
+
+
+def test_fish_calibrate_camera_from_images_and_from_a_bag(tmp_path, checker_views, capsys):
+    from fish_bringup.cli import main
+    from fish_tracker.camera_info import load_calibration
+
+    board, views = checker_views
+    folder = tmp_path / 'views'
+    folder.mkdir()
+    for name, image in views:
+        cv2.imwrite(str(folder / f'{name}.png'), image)
+    out = tmp_path / 'camera.yaml'
+    argv = ['calibrate', 'camera', str(folder), '--board', 'checkerboard:9x6:0.03']
+    assert main([*argv, '-o', str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert 'found in 12 of 12 views' in printed and 'view0.png: ' in printed
+    assert 'RMS reprojection error 0.' in printed and 'coverage ' in printed
+    from_images = load_calibration(out)
+    assert from_images.D[0] == pytest.approx(D[0], rel=0.05)
+    assert (out.with_suffix('.png')).stat().st_size > 10_000  # the figure
+    # the same frames in a bag give the same pixels, so the same calibration
+    bag = _write_bag(tmp_path / 'bag', views)
+    out2 = tmp_path / 'from_bag.yaml'
+    argv[2] = str(bag)
+    assert main([*argv, '-o', str(out2), '--every', '1']) == 0
+    assert np.allclose(load_calibration(out2).K, from_images.K)
+    # never found: one line, exit 2
+    blank = tmp_path / 'blank'
+    blank.mkdir()
+    for i in range(2):
+        cv2.imwrite(str(blank / f'{i}.png'), np.full((720, 1280, 3), 90, np.uint8))
+    argv[2] = str(blank)
+    assert main([*argv, '-o', str(tmp_path / 'x.yaml')]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'found in none of the 2 views' in err
+
+
+def test_fish_calibrate_tank_writes_the_tracker_file_and_prints_residuals(
+    tmp_path, tank_view, checker_result, capsys
+):
+    import yaml
+
+    from fish_bringup.cli import main
+    from fish_tracker.camera_info import write_calibration
+
+    frame = tmp_path / 'frame.png'
+    cv2.imwrite(str(frame), tank_view)
+    markers = tmp_path / 'markers.yaml'
+    markers.write_text(
+        yaml.safe_dump(
+            {'marker_size_m': MARKER_M, 'markers': {k: list(v) for k, v in MARKERS.items()}}
+        )
+    )
+    camera = write_calibration(checker_result.calibration, tmp_path / 'camera.yaml')
+    out = tmp_path / 'tank.yaml'
+    argv = ['calibrate', 'tank', str(frame), '--markers', str(markers), '-o', str(out)]
+    assert main([*argv, '--camera', str(camera)]) == 0
+    printed = capsys.readouterr().out
+    assert 'marker 0 at x 0.250, y 0.250 m: residual 0.' in printed
+    assert f'undistorted with {camera}' in printed
+    tank = cal.load_tank(out)
+    assert tank.undistorted and len(tank.image_points) == len(MARKERS)
+    sheet = tmp_path / 'sheet.png'
+    assert (
+        main(
+            [
+                'calibrate',
+                'tank',
+                '--print-markers',
+                '--markers',
+                str(markers),
+                '-o',
+                str(sheet),
+                '--dpi',
+                '100',
+            ]
+        )
+        == 0
+    )
+    assert sorted(cal.find_markers(cv2.imread(str(sheet)))) == sorted(MARKERS)
+    small = write_calibration(CameraCalibration(640, 480, K, D), tmp_path / 'small.yaml')
+    assert main([*argv, '--camera', str(small)]) == 2
+    err = capsys.readouterr().err
+    assert 'is for 640 x 480 px, the camera gives 1280 x 720' in err and err.count('\n') == 1
