@@ -103,6 +103,14 @@ class CameraNode(FishNode):
 
     def __init__(self, capture_factory=Capture, **kwargs):
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
+        try:  # the camera extra (the module imports without it: --help, the docs)
+            import cv2
+        except ImportError:
+            raise CameraError(
+                'fish-camera needs OpenCV: pip install opencv-python-headless (or the '
+                "robofish 'camera' extra)"
+            ) from None
+        self._cv2 = cv2
         p = declare_read_only(self, PARAMETERS)
         self.encoding, self.frame_id = p['encoding'], p['frame_id']
         settings = settings_from_parameters(p)
@@ -167,7 +175,7 @@ class CameraNode(FishNode):
             msg.encoding, msg.step = 'mono8', msg.width
         else:
             if self.encoding == 'rgb8':
-                pixels = pixels[:, :, ::-1]
+                pixels = self._cv2.cvtColor(pixels, self._cv2.COLOR_BGR2RGB)
             msg.encoding, msg.step = self.encoding, 3 * msg.width
         msg.data = np.ascontiguousarray(pixels).tobytes()
         self.pub_image.publish(msg)
