@@ -22,7 +22,7 @@ from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.params import int_range as _i
 from fish_msgs_py.runner import run_node
 from fish_tracker.camera_info import load_calibration
-from fish_tracker.capture import CameraError, Capture, Settings, parse_source
+from fish_tracker.capture import CameraError, Capture, Settings
 from fish_tracker.errors import TrackerError
 
 NODE_NAME = 'camera'
@@ -102,6 +102,8 @@ class CameraNode(FishNode):
     """Publishes the frames of a :class:`Capture` from a thread of its own."""
 
     def __init__(self, capture_factory=Capture, **kwargs):
+        """``capture_factory(source text, settings, log=, clock=)``: the capture (a
+        :class:`~fish_tracker.capture.Capture`; the tests give a fake device's)."""
         super().__init__(NODE_NAME, namespace=contract.NAMESPACE, **kwargs)
         try:  # the camera extra (the module imports without it: --help, the docs)
             import cv2
@@ -118,9 +120,7 @@ class CameraNode(FishNode):
             load_calibration(p['camera_info_file']) if p['camera_info_file'] else None
         )
         log = self.get_logger()
-        self.capture = capture_factory(
-            parse_source(p['source']), settings, log=self._log, clock=self._now
-        )
+        self.capture = capture_factory(p['source'], settings, log=self._log, clock=self._now)
         granted = self.capture.open()
         log.info(f'{self.capture.source.text} opened; granted: {self.capture.granted_text()}')
         for text in self.capture.mismatches():
@@ -143,10 +143,15 @@ class CameraNode(FishNode):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _log(self, level, text):
+        # one call site per severity: rclpy refuses a call site whose severity changes
         logger = self.get_logger()
-        {'info': logger.info, 'warn': logger.warn, 'error': logger.error}[level](text)
         if level == 'error':
+            logger.error(text)
             self._publish_diagnostics()
+        elif level == 'warn':
+            logger.warn(text)
+        else:
+            logger.info(text)
 
     def _run(self):
         while True:

@@ -79,3 +79,90 @@ def test_a_looped_video_file_is_published_one_period_apart_in_stamp_time(launch,
     assert status.level == b'\x00', status.message
     assert (values['granted_width'], values['granted_height']) == ('1280', '720')
     assert float(values['granted_fps']) == FPS and values['kind'] == 'file'
+
+
+class FlakyDevice:
+    """A device as OpenCV shows it: 5 frames, then a read fails (unplugged); the next two
+    opens fail, the third gives it back, streaming at about 30 frames/s."""
+
+    def __init__(self):
+        self.opens = 0
+
+    def open(self, source):
+        self.opens += 1
+        if self.opens in (2, 3):
+            return None
+        return _FakeCap(5 if self.opens == 1 else 10**6)
+
+
+class _FakeCap:
+    def __init__(self, frames):
+        self.left = frames
+
+    def read(self):
+        import time
+
+        time.sleep(1 / 30)  # a device's read blocks until its frame
+        if self.left <= 0:
+            return False, None
+        self.left -= 1
+        return True, np.zeros((48, 64, 3), np.uint8)
+
+    def get(self, prop):
+        return {3: 64.0, 4: 48.0, 5: 30.0}.get(prop, 0.0)
+
+    def set(self, prop, value):
+        return True
+
+    def release(self):
+        pass
+
+
+def test_a_device_lost_is_error_on_diagnostics_and_its_frames_resume(probe):
+    from rclpy.parameter import Parameter
+
+    from fish_tracker.camera_node import CameraNode
+    from fish_tracker.capture import Capture, Source
+
+    device = FlakyDevice()
+
+    def factory(text, settings, **kw):
+        return Capture(Source('device', 0, text), settings, opener=device.open, **kw)
+
+    images = probe.subscribe(Image, '/camera/image_raw', qos.SENSOR)
+    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
+    node = CameraNode(
+        capture_factory=factory,
+        context=probe.context,
+        parameter_overrides=[
+            Parameter('source', value='0'),
+            Parameter('retry_min_s', value=0.2),
+            Parameter('retry_max_s', value=1.0),
+        ],
+    )
+    probe.executor.add_node(node)
+    try:
+
+        def statuses():
+            return [s for a in diag for s in a.status if s.name.endswith('/fish/camera: camera')]
+
+        probe.spin_until(
+            lambda: any(s.level == b'\x02' for s in statuses()), 60, 'ERROR on /diagnostics'
+        )
+        error = next(s for s in statuses() if s.level == b'\x02')
+        assert error.message.startswith('source 0: a read failed (unplugged? the link down?)')
+        n_lost = len(images)
+        probe.spin_until(lambda: len(images) > n_lost + 10, 60, 'frames after the device is back')
+        probe.spin_until(
+            lambda: statuses()[-1].level == b'\x00', 60, 'OK on /diagnostics once it is back'
+        )
+        values = {kv.key: kv.value for kv in statuses()[-1].values}
+        assert (values['read_failures'], values['open_failures'], values['reconnects']) == (
+            '1',
+            '2',
+            '1',
+        )
+        assert device.opens == 4
+    finally:
+        probe.executor.remove_node(node)
+        node.destroy_node()
