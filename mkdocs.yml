@@ -74,6 +74,7 @@ nav:
       - Virtual camera: reference/camera.md
       - Servo driver: reference/servo-driver.md
       - Tracker: reference/tracker.md
+      - Camera (fish-camera): reference/fish-camera.md
       - Pilot: reference/pilot.md
       - Foxglove bridge: reference/foxglove.md
   - The model:

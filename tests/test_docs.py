@@ -66,6 +66,7 @@ NODE_PAGES = {
     'src/fish_dynamics_sim/camera_node.py': 'reference/camera.md',
     'src/fish_servo_driver/node.py': 'reference/servo-driver.md',
     'src/fish_tracker/node.py': 'reference/tracker.md',
+    'src/fish_tracker/camera_node.py': 'reference/fish-camera.md',
     'src/fish_pilot/node.py': 'reference/pilot.md',
     'src/fish_bringup/foxglove_bridge/node.py': 'reference/foxglove.md',
 }

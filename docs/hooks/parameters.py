@@ -80,6 +80,13 @@ def _camera(node):
     declare_read_only(node, m.PARAMETERS, writable=('camera_occlude',))
 
 
+def _fish_camera(node):
+    from fish_msgs_py.params import declare_read_only
+    from fish_tracker import camera_node as m
+
+    declare_read_only(node, m.PARAMETERS)
+
+
 def _servo_driver(node):
     from fish_msgs_py.params import declare_read_only, declare_robot
     from fish_servo_driver import node as m
@@ -123,6 +130,7 @@ NODES = {
     'sim_camera': _camera,
     'servo_driver': _servo_driver,
     'tracker': _tracker,
+    'camera': _fish_camera,
     'pilot': _pilot,
     'foxglove': _foxglove,
 }

@@ -581,13 +581,13 @@ def plan_up(args, base_env=None):
     process started, no ROS graph); raises :class:`SystemConfigError` on an option that cannot
     be run. ``base_env``: the environment to start from (default: this process's)."""
     namespace, specs = load_system(args.params or DEFAULT_SYSTEM, args.backend)
+    _apply_camera(specs, getattr(args, 'camera', None))  # before --nodes and --set name it
     specs, elsewhere = _select_nodes(specs, args.nodes)
     _apply_sets(specs, args.set)
     _apply_real_time_factor(specs, getattr(args, 'real_time_factor', None))
     _apply_robot(specs, getattr(args, 'robot', None))
     _apply_foxglove(specs, getattr(args, 'foxglove', None), args.network)
     emulator = _apply_port(specs, args.port, args.protocol)
-    _apply_camera(specs, getattr(args, 'camera', None))
     env = private_environment(args.domain_id, args.network, base=base_env)
     return UpPlan(namespace, specs, env, emulator, elsewhere)
 

@@ -218,3 +218,8 @@ def test_camera_starts_fish_camera_on_the_source_with_the_hardware_backend():
     ]
     with pytest.raises(SystemConfigError, match=r'--camera is for --backend hardware'):
         plan('--camera', '/dev/video0')
+    # --set and --nodes name it like the others
+    result = plan('--backend', 'hardware', '--camera', '0', '--set', 'camera.width=1280')
+    assert args_of(result)['camera'] == ['-p', "source:='0'", '-p', 'width:=1280']
+    result = plan('--backend', 'hardware', '--camera', '0', '--nodes', 'camera,tracker')
+    assert [s.name for s in result.specs] == ['tracker', 'camera']
