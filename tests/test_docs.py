@@ -98,7 +98,8 @@ def test_every_node_page_lists_every_parameter_its_node_declares():
         text = _page(page)
         assert '<!-- parameters:' not in text, page  # every marker was filled in
         names = _names_in_source(source)
-        if 'foxglove' not in source:  # every node but the bridge declares its robot
+        # every node but the bridge and fish-camera (no robot in either) declares its robot
+        if 'foxglove' not in source and 'fish_tracker/camera_node' not in source:
             names.add('robot')
         gone = sorted(n for n in names if f'| `{n}` |' not in text)
         if gone:
