@@ -83,21 +83,25 @@ def test_a_looped_video_file_is_published_one_period_apart_in_stamp_time(launch,
 
 class FlakyDevice:
     """A device as OpenCV shows it: 5 frames, then a read fails (unplugged); the next two
-    opens fail, the third gives it back, streaming at about 30 frames/s."""
+    opens fail, the third gives it back (at ``back_size``), streaming at about 30 frames/s."""
 
-    def __init__(self):
+    def __init__(self, back_size=(64, 48)):
         self.opens = 0
+        self.back_size = back_size
 
     def open(self, source):
         self.opens += 1
         if self.opens in (2, 3):
             return None
-        return _FakeCap(5 if self.opens == 1 else 10**6)
+        if self.opens == 1:
+            return _FakeCap(5)
+        return _FakeCap(10**6, self.back_size)
 
 
 class _FakeCap:
-    def __init__(self, frames):
+    def __init__(self, frames, size=(64, 48)):
         self.left = frames
+        self.size = size
 
     def read(self):
         import time
@@ -106,10 +110,10 @@ class _FakeCap:
         if self.left <= 0:
             return False, None
         self.left -= 1
-        return True, np.zeros((48, 64, 3), np.uint8)
+        return True, np.zeros((self.size[1], self.size[0], 3), np.uint8)
 
     def get(self, prop):
-        return {3: 64.0, 4: 48.0, 5: 30.0}.get(prop, 0.0)
+        return {3: float(self.size[0]), 4: float(self.size[1]), 5: 30.0}.get(prop, 0.0)
 
     def set(self, prop, value):
         return True
@@ -118,19 +122,15 @@ class _FakeCap:
         pass
 
 
-def test_a_device_lost_is_error_on_diagnostics_and_its_frames_resume(probe):
+def _fake_camera_node(probe, device, *extra):
     from rclpy.parameter import Parameter
 
     from fish_tracker.camera_node import CameraNode
     from fish_tracker.capture import Capture, Source
 
-    device = FlakyDevice()
-
     def factory(text, settings, **kw):
         return Capture(Source('device', 0, text), settings, opener=device.open, **kw)
 
-    images = probe.subscribe(Image, '/camera/image_raw', qos.SENSOR)
-    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
     node = CameraNode(
         capture_factory=factory,
         context=probe.context,
@@ -138,13 +138,26 @@ def test_a_device_lost_is_error_on_diagnostics_and_its_frames_resume(probe):
             Parameter('source', value='0'),
             Parameter('retry_min_s', value=0.2),
             Parameter('retry_max_s', value=1.0),
+            *extra,
         ],
     )
     probe.executor.add_node(node)
+    return node
+
+
+def _statuses(diag):
+    return [s for a in diag for s in a.status if s.name.endswith('/fish/camera: camera')]
+
+
+def test_a_device_lost_is_error_on_diagnostics_and_its_frames_resume(probe):
+    device = FlakyDevice()
+    images = probe.subscribe(Image, '/camera/image_raw', qos.SENSOR)
+    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
+    node = _fake_camera_node(probe, device)
     try:
 
         def statuses():
-            return [s for a in diag for s in a.status if s.name.endswith('/fish/camera: camera')]
+            return _statuses(diag)
 
         probe.spin_until(
             lambda: any(s.level == b'\x02' for s in statuses()), 60, 'ERROR on /diagnostics'
@@ -163,6 +176,42 @@ def test_a_device_lost_is_error_on_diagnostics_and_its_frames_resume(probe):
             '1',
         )
         assert device.opens == 4
+    finally:
+        probe.executor.remove_node(node)
+        node.destroy_node()
+
+
+def test_a_device_back_at_another_size_than_its_calibration_is_error_and_keeps_streaming(
+    probe, tmp_path
+):
+    from rclpy.parameter import Parameter
+
+    info_file = write_calibration(
+        CameraCalibration(64, 48, [[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]], [0.0] * 5),
+        tmp_path / 'camera.yaml',
+    )
+    images = probe.subscribe(Image, '/camera/image_raw', qos.SENSOR)
+    infos = probe.subscribe(CameraInfo, '/camera/camera_info', qos.SENSOR)
+    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
+    node = _fake_camera_node(
+        probe, FlakyDevice(back_size=(32, 24)), Parameter('camera_info_file', value=str(info_file))
+    )
+    try:
+        expected = (
+            'frames of 32 x 24 px, the calibration is for 64 x 48: camera_info withheld '
+            '(calibrate at this size, or set width and height)'
+        )
+        probe.spin_until(
+            lambda: any(s.message == expected for s in _statuses(diag)), 60, 'the size ERROR'
+        )
+        assert next(s for s in _statuses(diag) if s.message == expected).level == b'\x02'
+        n_images = len(images)
+        probe.spin_until(lambda: len(images) > n_images + 10, 60, 'frames at the new size')
+        assert all(m.width == 32 for m in images[n_images:])
+        # camera_info came with the frames it describes only, none with the new size's
+        first = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in images if m.width == 64}
+        assert all(i.width == 64 for i in infos)
+        assert {(i.header.stamp.sec, i.header.stamp.nanosec) for i in infos} <= first
     finally:
         probe.executor.remove_node(node)
         node.destroy_node()
