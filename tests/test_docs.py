@@ -66,6 +66,7 @@ NODE_PAGES = {
     'src/fish_dynamics_sim/camera_node.py': 'reference/camera.md',
     'src/fish_servo_driver/node.py': 'reference/servo-driver.md',
     'src/fish_tracker/node.py': 'reference/tracker.md',
+    'src/fish_tracker/camera_node.py': 'reference/fish-camera.md',
     'src/fish_pilot/node.py': 'reference/pilot.md',
     'src/fish_bringup/foxglove_bridge/node.py': 'reference/foxglove.md',
 }
@@ -97,7 +98,8 @@ def test_every_node_page_lists_every_parameter_its_node_declares():
         text = _page(page)
         assert '<!-- parameters:' not in text, page  # every marker was filled in
         names = _names_in_source(source)
-        if 'foxglove' not in source:  # every node but the bridge declares its robot
+        # every node but the bridge and fish-camera (no robot in either) declares its robot
+        if 'foxglove' not in source and 'fish_tracker/camera_node' not in source:
             names.add('robot')
         gone = sorted(n for n in names if f'| `{n}` |' not in text)
         if gone:

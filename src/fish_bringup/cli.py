@@ -37,6 +37,7 @@ COMMANDS = {
     'fit': "fit the model's coefficients to measured swims (model identification)",
     'optimize': 'search gait fields for an objective on the (fitted) model',
     'kinematics': "a gait's body kinematics for a CFD solver (midline, outline)",
+    'calibrate': 'calibrate the real camera (lens) and the tank (homography)',
     'demo': 'the main job: the whole fish, end to end, on the simulator',
 }
 #: Every subcommand: build_parser's default.
@@ -225,6 +226,12 @@ def _add_up(sub):
         metavar='PATH|emulator',
         help='hardware: the servo board\'s port, or "emulator" for a board '
         'emulator on a pseudo-terminal',
+    )
+    p.add_argument(
+        '--camera',
+        metavar='SOURCE',
+        help='hardware: also start fish-camera on SOURCE (/dev/video0 or an index, a video '
+        'file, an rtsp:// or http:// URL); its settings: --set camera.width=1280 ...',
     )
     p.add_argument(
         '--protocol',
@@ -693,6 +700,13 @@ def _add_kinematics(sub):
     add_kinematics_parser(sub, GAIT_HELP, _add_robot_argument).set_defaults(
         func=_runs('fish_bringup.kinematics_cli:main')
     )
+
+
+def _add_calibrate(sub):
+    """`fish calibrate camera` and `fish calibrate tank`."""
+    from fish_bringup.calibrate_cli import add_parser as add_calibrate_parser
+
+    add_calibrate_parser(sub, COMMANDS['calibrate'])
 
 
 def _add_demo(sub):

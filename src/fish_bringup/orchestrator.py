@@ -614,6 +614,7 @@ def plan_up(args, base_env=None):
     process started, no ROS graph); raises :class:`SystemConfigError` on an option that cannot
     be run. ``base_env``: the environment to start from (default: this process's)."""
     namespace, specs = load_system(args.params or DEFAULT_SYSTEM, args.backend)
+    _apply_camera(specs, getattr(args, 'camera', None))  # before --nodes and --set name it
     specs, elsewhere = _select_nodes(specs, args.nodes)
     specs = _leave_out(specs, getattr(args, 'without', None))
     _apply_sets(specs, args.set)
@@ -712,6 +713,22 @@ def _apply_foxglove(specs, port, network):
             ['-p', f'port:={port}', '-p', f'host:={"0.0.0.0" if network else "127.0.0.1"}'],
         )
     )
+
+
+def _apply_camera(specs, source):
+    """--camera SOURCE: fish-camera, a node like the others but not in system.yaml (the real
+    fish's camera: the sim draws its own frames)."""
+    if not source:
+        return
+    if any(s.name == 'sim' for s in specs):
+        raise SystemConfigError(
+            '--camera is for --backend hardware (with the sim, its virtual camera gives the '
+            'frames)'
+        )
+    if "'" in source:
+        raise SystemConfigError(f'--camera: a source with a quote is not taken: {source!r}')
+    # quoted, so that an index (0) stays the text the node declares
+    specs.append(NodeSpec('camera', CONFIG_DIR / 'camera.yaml', ['-p', f"source:='{source}'"]))
 
 
 def _apply_port(specs, port, protocol):
