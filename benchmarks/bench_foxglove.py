@@ -6,7 +6,8 @@ foxglove.websocket.v1 as @foxglove/ws-protocol does), subscribes the camera and 
 streams, and prints per topic: messages per second at the client, MB/s, and the latency from
 the message's header stamp (the publisher's clock; for the cpg's joint targets the moment
 of publishing, for the camera the simulated moment the frame shows) to its arrival at the
-client; then the bridge's own drop count from its /diagnostics, read through the bridge.
+client; then the bridge's /diagnostics, read through the bridge, and the bridge process's
+resident memory (VmRSS) sampled every 0.2 s: at the phase's start, its largest, at its end.
 
     python benchmarks/bench_foxglove.py [--duration 20] [--stuck]
 
@@ -171,7 +172,7 @@ def main():
                 time.sleep(3.0)
             for rows in (*got.values(), *ros_got.values()):
                 rows.clear()
-            _measure(args.duration, measuring, got, ros_got, last_diag, phase)
+            _measure(args.duration, measuring, got, ros_got, last_diag, phase, procs[-1].pid)
         if args.stuck:
             stuck.close()
         ws.close()
@@ -204,11 +205,27 @@ def _never_reading_client(port, channels):
     return stuck
 
 
-def _measure(duration, measuring, got, ros_got, last_diag, phase):
-    """One measured phase: the client's and a direct ROS subscriber's figures."""
+def rss_mb(pid):
+    """The resident memory of process ``pid``, MB (None once it is gone)."""
+    try:
+        with open(f'/proc/{pid}/status') as f:
+            for line in f:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        return None
+    return None
+
+
+def _measure(duration, measuring, got, ros_got, last_diag, phase, bridge_pid):
+    """One measured phase: the client's and a direct ROS subscriber's figures, and the
+    bridge's resident memory."""
+    rss = [rss_mb(bridge_pid)]
     measuring.set()
     start = time.time()
-    time.sleep(duration)
+    while time.time() - start < duration:
+        time.sleep(0.2)
+        rss.append(rss_mb(bridge_pid))
     measuring.clear()
     took = time.time() - start
     print(
@@ -238,9 +255,19 @@ def _measure(duration, measuring, got, ros_got, last_diag, phase):
             if 'foxglove' in status.name:
                 values = {v.key: v.value for v in status.values}
                 print(
-                    f'bridge /diagnostics: dropped_total {values.get("dropped_total")}, '
-                    f'clients {values.get("clients")}'
+                    'bridge /diagnostics: '
+                    + ', '.join(
+                        f'{k} {v}'
+                        for k, v in values.items()
+                        if k.startswith(('dropped', 'client'))
+                    )
                 )
+    known = [r for r in rss if r is not None]
+    if known:
+        print(
+            f'bridge RSS: {known[0]:.1f} MB at the start, {max(known):.1f} MB at most, '
+            f'{known[-1]:.1f} MB at the end'
+        )
     print(f'{"direct ROS subscriber":<22} {"msg/s":>7} {"latency median":>15} {"p99":>8}')
     for topic, rows in ros_got.items():
         if rows:
