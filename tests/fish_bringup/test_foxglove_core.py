@@ -1,6 +1,7 @@
-"""The Foxglove bridge's pure parts: schema text, allow-list, client buffer, gate,
-subprotocols, parameter values, the front server against the real foxglove-sdk server, and
-the shipped layout (no ROS graph here; the bridge over DDS: tests/system/test_foxglove.py)."""
+"""The Foxglove bridge's pure parts: schema text, allow-list, gate, subprotocols, parameter
+values, the front server against the real foxglove-sdk server (a client that never reads
+among them), and the shipped layout (no ROS graph here; the bridge over DDS:
+tests/system/test_foxglove.py)."""
 
 import asyncio
 import json
@@ -12,7 +13,6 @@ import time
 import pytest
 
 from fish_bringup.foxglove_bridge import parameters as pv
-from fish_bringup.foxglove_bridge.buffer import ClientTooSlow, DropBuffer
 from fish_bringup.foxglove_bridge.compat import choose_subprotocol
 from fish_bringup.foxglove_bridge.gate import ClientGate, cdr_payload_check
 from fish_bringup.foxglove_bridge.policy import ClientPublishPolicy
@@ -137,36 +137,6 @@ def test_the_pilot_topics_are_open_while_the_pilot_runs_and_extra_topics_by_para
     assert 'the topic is std_msgs/msg/Float64' in policy.check('/cmd', 'cdr', 'std_msgs/String')
 
 
-# --- the client buffer --------------------------------------------------------------------
-
-
-def test_a_full_buffer_drops_the_oldest_data_and_counts_it_per_subscription():
-    buf = DropBuffer(max_bytes=1000, max_frames=100)
-    buf.push('{"op":"advertise"}')
-    for i in range(5):
-        buf.push(bytes([i]) * 300, key=7 if i % 2 else 8, data=True)
-    assert buf.dropped == 2 and buf.dropped_by_key == {8: 1, 7: 1}
-    assert buf.bytes <= 1000
-    assert buf.pop() == '{"op":"advertise"}'  # control frames are never dropped
-    assert [buf.pop()[0] for _ in range(len(buf))] == [2, 3, 4]  # the newest kept, in order
-
-
-def test_a_frame_larger_than_the_buffer_is_dropped_and_the_frame_count_is_bounded():
-    buf = DropBuffer(max_bytes=100, max_frames=3)
-    assert buf.push(b'x' * 101, key=1, data=True) == 1 and len(buf) == 0
-    for _ in range(10):
-        buf.push(b'y', key=2, data=True)
-    assert len(buf) == 3 and buf.dropped == 1 + 7
-
-
-def test_a_client_that_lets_control_frames_pile_up_is_too_slow():
-    buf = DropBuffer(max_control=3)
-    for _ in range(3):
-        buf.push('{}')
-    with pytest.raises(ClientTooSlow, match='it does not read'):
-        buf.push('{}')
-
-
 # --- the gate ------------------------------------------------------------------------------
 
 
@@ -253,6 +223,10 @@ foxglove = pytest.importorskip('foxglove', reason='the foxglove extra is not ins
 websockets = pytest.importorskip('websockets', reason='the foxglove extra is not installed')
 
 
+#: The SDK's per-client backlog in these tests, messages.
+BACKLOG = 8
+
+
 @pytest.fixture
 def sdk_and_front():
     from foxglove import Schema
@@ -262,7 +236,11 @@ def sdk_and_front():
 
     ctx = foxglove.Context()
     sdk = foxglove.start_server(
-        port=0, context=ctx, capabilities=[Capability.ClientPublish], supported_encodings=['cdr']
+        port=0,
+        context=ctx,
+        capabilities=[Capability.ClientPublish],
+        supported_encodings=['cdr'],
+        message_backlog_size=BACKLOG,
     )
     channel = foxglove.Channel(
         '/fish/odom',
@@ -273,8 +251,6 @@ def sdk_and_front():
     front = FrontServer(
         sdk.port,
         port=0,
-        max_bytes=64 * 1024,
-        max_frames=16,
         gate_factory=lambda: ClientGate(ClientPublishPolicy(), cdr_payload_check),
     )
     front.start()
@@ -316,11 +292,17 @@ def test_the_front_server_serves_the_legacy_subprotocol_and_refuses_others(sdk_a
     sock.close()
 
 
-def test_a_client_that_never_reads_loses_counted_frames_and_another_gets_them_all(sdk_and_front):
+def test_a_client_that_never_reads_costs_bounded_memory_and_another_gets_every_frame(
+    sdk_and_front,
+):
+    """A reader gets every frame, in order, in lockstep, beside a client that never reads:
+    200 frames of 60 kB, then 300 of 500 kB (150 MB); this process's memory grows by far
+    less than that (the SDK's backlog of 8 drops the stuck client's oldest, the relay holds
+    a few), and once the stuck client reads it gets the newest frame last, in order, and
+    fewer than were published."""
     _, front, channel = sdk_and_front
     stuck, head = _raw_handshake(front.port, 'foxglove.websocket.v1')
     assert head.startswith('HTTP/1.1 101')
-    stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     stuck.sendall(
         _masked_text(
             json.dumps(
@@ -328,7 +310,6 @@ def test_a_client_that_never_reads_loses_counted_frames_and_another_gets_them_al
             )
         )
     )
-    n = 200
 
     async def reader():
         async with websockets.connect(
@@ -363,24 +344,61 @@ def test_a_client_that_never_reads_loses_counted_frames_and_another_gets_them_al
                     and struct.unpack_from('<I', frame, 13)[0] == warm
                 ):
                     break
-            got = []
-            for i in range(n):  # in lockstep with the reader: only the stuck client lags
-                channel.log(struct.pack('<I', i) + b'z' * 60000)
-                while len(got) <= i:
-                    frame = await asyncio.wait_for(ws.recv(), 30)
-                    if isinstance(frame, bytes) and frame[0] == 1:
-                        index = struct.unpack_from('<I', frame, 13)[0]
-                        if index != warm:  # a late warm-up frame
-                            got.append(index)
-            return got
 
-    got = asyncio.run(reader())
+            async def lockstep(indices, size):  # only the stuck client lags
+                got = []
+                for i in indices:
+                    channel.log(struct.pack('<I', i) + b'z' * size)
+                    while not got or got[-1] != i:
+                        frame = await asyncio.wait_for(ws.recv(), 30)
+                        if isinstance(frame, bytes) and frame[0] == 1:
+                            index = struct.unpack_from('<I', frame, 13)[0]
+                            if index != warm:  # a late warm-up frame
+                                got.append(index)
+                return got
+
+            got = await lockstep(range(n), 60000)
+            before = _rss_bytes()
+            late = await lockstep(range(first, first + m), 500_000)
+            return got, late, _rss_bytes() - before
+
+    n, m, first = 200, 300, 1_000_000
+    got, late, grown = asyncio.run(reader())
     assert got == list(range(n))  # every one, in order, for the client that reads
-    stuck_stats = [c for c in front.snapshot() if c['subprotocol'] == 'foxglove.websocket.v1']
-    assert stuck_stats and stuck_stats[0]['dropped'] > 0
-    assert stuck_stats[0]['dropped_by_topic'] == {'/fish/odom': stuck_stats[0]['dropped']}
-    assert stuck_stats[0]['buffered_bytes'] <= 64 * 1024
+    assert late == list(range(first, first + m))
+    # queued whole, the 150 MB would be in this process; bounded: 8 in the SDK's backlog, 4
+    # read ahead by the relay and 1 being sent, 6.5 MB (the rest is in the kernel's
+    # localhost socket buffers, not this process's), and allocator slack
+    assert grown < 50e6, f'{grown / 1e6:.0f} MB more with a stuck client'
+
+    stuck.settimeout(60)
+    late = []
+    with stuck.makefile('rb') as f:
+        while not late or late[-1] != first + m - 1:
+            opcode, payload = _server_frame(f)
+            assert opcode != 0x8, f'closed before the newest frame: {late[-3:]}, {payload}'
+            if opcode == 0x2 and payload[0] == 1:
+                index = struct.unpack_from('<I', payload, 13)[0]
+                if first <= index < first + m:  # not a warm-up frame
+                    late.append(index)
+    assert late == sorted(set(late)) and len(late) < m  # the oldest dropped, in order
     stuck.close()
+
+
+def _rss_bytes():
+    with open('/proc/self/status') as f:
+        return next(int(line.split()[1]) * 1024 for line in f if line.startswith('VmRSS:'))
+
+
+def _server_frame(f):
+    """(opcode, payload) of the next unmasked WebSocket frame (RFC 6455 5.2) from ``f``."""
+    head = f.read(2)
+    n = head[1] & 0x7F
+    if n == 126:
+        n = struct.unpack('>H', f.read(2))[0]
+    elif n == 127:
+        n = struct.unpack('>Q', f.read(8))[0]
+    return head[0] & 0x0F, f.read(n)
 
 
 # --- the layout ---------------------------------------------------------------------------

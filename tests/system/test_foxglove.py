@@ -10,7 +10,6 @@ import yaml
 pytest.importorskip('foxglove', reason='the bridge needs the foxglove extra')
 pytest.importorskip('websockets', reason='the bridge needs the foxglove extra')
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from foxglove_client import (  # noqa: E402
     LEGACY,
     SpecClient,
@@ -29,10 +28,12 @@ STORE = get_typestore(Stores.ROS2_JAZZY)
 
 
 @pytest.fixture
-def bridge(launch):
-    """fish-foxglove on a free port; returns a function connecting a new client."""
+def bridge(launch, request):
+    """fish-foxglove on a free port (with the test's extra ``--ros-args`` items, if it
+    parametrizes this fixture); returns a function connecting a new client."""
     port = free_port()
-    launch('foxglove', ['-p', f'port:={port}', '-p', 'discovery_period:=0.2'])
+    extra = list(getattr(request, 'param', ()))
+    proc = launch('foxglove', ['-p', f'port:={port}', '-p', 'discovery_period:=0.2', *extra])
     wait_for_server(port)
     clients = []
 
@@ -41,10 +42,15 @@ def bridge(launch):
         clients.append(c)
         return c
 
-    client.port = port
+    client.port, client.pid = port, proc.pid
     yield client
     for c in clients:
         c.close()
+
+
+def _rss_bytes(pid):
+    with open(f'/proc/{pid}/status') as f:
+        return next(int(line.split()[1]) * 1024 for line in f if line.startswith('VmRSS:'))
 
 
 def _stamp(msg):
@@ -255,12 +261,14 @@ def test_bad_input_gets_status_errors_reaches_no_topic_and_others_are_still_serv
     )
 
 
+@pytest.mark.parametrize('bridge', [['-p', 'client_buffer_frames:=16']], indirect=True)
 def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
     """The cpg's 50 Hz, on its stamps, with a client that reads the camera (30 Hz 640 x 480),
     one that reads the joint targets, and then also one that subscribes both and never
-    reads: the bridge drops what that client does not take, and goes on relaying the joint
-    targets to the client that reads (at least 90 %), the cpg's stamps 20 ms apart. Counted,
-    not timed: the cpg's rate on the wall clock is a benchmark's figure (the note's), not a
+    reads: the bridge drops what that client does not take (its memory grows by far less
+    than the 150 camera frames published meanwhile), and goes on relaying the joint targets
+    to the client that reads (at least half), the cpg's stamps 20 ms apart. Counted, not
+    timed: the cpg's rate on the wall clock is a benchmark's figure (the note's), not a
     bound a shared machine can hold."""
     import json
     import socket
@@ -285,6 +293,7 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
     reading.subscribe('/fish/joint_targets', 60.0)
     image_id = reading.channels['/camera/image_raw']['id']
     targets_id = reading.channels['/fish/joint_targets']['id']
+    published = len(images)
     stuck = socket.create_connection(('127.0.0.1', bridge.port))
     stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     stuck.sendall(
@@ -303,22 +312,17 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
         }
     ).encode()
     stuck.sendall(bytes([0x81, 0xFE]) + len(data).to_bytes(2, 'big') + b'\0\0\0\0' + data)
-    diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DEFAULT)
-
-    def dropped():
-        return max(
-            [
-                int(v.value)
-                for d in diag
-                for s in d.status
-                if 'foxglove' in s.name
-                for v in s.values
-                if v.key == 'dropped_total'
-            ]
-            or [0]
-        )
-
-    probe.spin_until(lambda: dropped() > 20, 60.0, 'camera frames dropped for the stuck client')
+    # the stuck client's backlog (16 in the SDK, a few frames in the relay) fills within
+    # its first 20 frames; from then on, 150 camera frames (138 MB) published
+    probe.spin_until(
+        lambda: len(images) >= published + 20, 60.0, 'camera frames after the stuck client'
+    )
+    before, start = _rss_bytes(bridge.pid), len(images)
+    probe.spin_until(lambda: len(images) >= start + 150, 120.0, '150 more camera frames')
+    grown = _rss_bytes(bridge.pid) - before
+    # queued, they would be 138 MB in the bridge; bounded: 21 frames (19 MB) held for it,
+    # the rest in the kernel's localhost socket buffers, and allocator slack
+    assert grown < 60e6, f'the bridge grew by {grown / 1e6:.0f} MB with a stuck client'
     # 300 joint targets (6 s at 50 Hz) published while the stuck client is connected
     start = len(targets)
     probe.spin_until(lambda: len(targets) >= start + 300, 120.0, '300 more joint targets')
@@ -345,8 +349,8 @@ def test_a_client_that_never_reads_does_not_slow_the_cpg(launch, probe, bridge):
     )
     got = relayed()
     missing = [t for t in during if t not in got]
-    # the bridge drops rather than queues (its ROS subscription keeps 10, a client's buffer
-    # 256 frames): with both cores busy it lost 5 targets in one 200 ms stall of its own.
+    # the bridge drops rather than queues (its ROS subscription keeps 10, a client's backlog
+    # 16 messages here): with both cores busy it lost 5 targets in one 200 ms stall of its own.
     # Had the stuck client stalled the bridge, the reader would get next to none; half is a
     # floor any machine meets (how many a busy one drops is bench_foxglove.py --stuck's)
     assert len(missing) <= 150, f'{len(missing)} of 300 joint targets not relayed: {missing}'

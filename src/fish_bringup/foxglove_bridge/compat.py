@@ -1,20 +1,31 @@
-"""Which WebSocket subprotocols the bridge serves, and the front server that serves them.
+"""The front server: what the foxglove-sdk server (0.30.3) lacks for this bridge, no more.
 
-The foxglove-sdk server (0.30.3) accepts only ``foxglove.sdk.v1`` and ``foxglove.sdk.v1.1``
-and answers HTTP 400 to ``foxglove.websocket.v1``, the only one that Lichtblick before its
-foxglove.sdk.v1 support (PR lichtblick-suite/lichtblick#819, December 2025; 1.21.0 and older),
-Foxglove Studio 1.x and clients on ``@foxglove/ws-protocol`` (0.8.0: its FoxgloveClient
-offers exactly that one) offer. ``foxglove.sdk.v1`` is the same protocol under a new name
-(Foxglove's stance, quoted in that PR), so a client that offers only
-``foxglove.websocket.v1`` is served ``foxglove.sdk.v1`` with nothing changed: the front
-server accepts the name, and relays every frame between the client and the SDK server
-(which listens on a private localhost port). ``foxglove.sdk.v1.1`` (advertise with a
-schema table) is relayed as itself to a client that offers it.
+The SDK server lacks two things here:
 
-The front server is also where each client's outgoing frames wait: in a
-:class:`~.buffer.DropBuffer`, so a slow client loses data frames (counted) instead of
-holding memory or slowing the bridge, and where the :class:`~.gate.ClientGate` checks what a
-client sends.
+* **the legacy subprotocol.** It accepts only ``foxglove.sdk.v1`` and ``foxglove.sdk.v1.1``
+  and answers HTTP 400 to ``foxglove.websocket.v1``, the only one that Lichtblick before
+  its foxglove.sdk.v1 support (PR lichtblick-suite/lichtblick#819, December 2025; 1.21.0
+  and older), Foxglove Studio 1.x and clients on ``@foxglove/ws-protocol`` (0.8.0: its
+  FoxgloveClient offers exactly that one) offer. ``foxglove.sdk.v1`` is the same protocol
+  under a new name (Foxglove's stance, quoted in that PR), so a client offering only
+  ``foxglove.websocket.v1`` is served ``foxglove.sdk.v1`` with nothing changed;
+  ``foxglove.sdk.v1.1`` (advertise with a schema table) is relayed as itself.
+* **a status to one client, and refusing a client's channel.** Its ``publish_status``
+  goes to every client, and its listener cannot refuse a client ``advertise``: the
+  :class:`~.gate.ClientGate` of each connection answers that client alone.
+
+So every client connects here, on the one public port, and its connection is relayed
+frame by frame to the SDK server on a private localhost port (one connection there per
+client). Clients of the SDK's own names are relayed too, not sent to the SDK directly: that
+would take a second public port, and would pass the gate.
+
+Queueing and dropping are the SDK's (``message_backlog_size``, the node's
+``client_buffer_frames``): a frame from the SDK is sent on before the next one is read, and
+each send waits while websockets' write buffer is over its limit (32 KiB), so a client that
+reads slowly stops this relay reading, the localhost socket fills, and the SDK's per-client
+backlog drops its oldest data messages (or disconnects a client whose control messages fill
+it). The relay itself holds at most :data:`RELAY_QUEUE` frames read ahead per client and the
+one being sent.
 """
 
 import asyncio
@@ -22,13 +33,6 @@ import itertools
 import logging
 import threading
 import time
-
-from fish_bringup.foxglove_bridge.buffer import (
-    DEFAULT_MAX_BYTES,
-    DEFAULT_MAX_FRAMES,
-    ClientTooSlow,
-    DropBuffer,
-)
 
 LOG = logging.getLogger('fish_bringup.foxglove')
 
@@ -39,6 +43,9 @@ LEGACY_V1 = 'foxglove.websocket.v1'
 UPSTREAM = {SDK_V1_1: SDK_V1_1, SDK_V1: SDK_V1, LEGACY_V1: SDK_V1}
 #: The largest frame a client may send, bytes (its publishes are commands).
 MAX_CLIENT_FRAME_BYTES = 16 * 1024 * 1024
+#: Frames from the SDK server read ahead of the client, per connection (websockets'
+#: max_queue): past it the relay stops reading and the SDK's backlog takes over.
+RELAY_QUEUE = 4
 
 
 def choose_subprotocol(offered):
@@ -52,39 +59,26 @@ def choose_subprotocol(offered):
 
 
 class FrontServer:
-    """The public WebSocket server: subprotocol compatibility, per-client buffers, the gate.
+    """The public WebSocket server: subprotocols, the relay, the gate (see the module doc).
 
     Args:
         upstream_port: the port of the foxglove-sdk server on 127.0.0.1.
         host, port: where to listen (port 0: any free one; see :attr:`port`).
         gate_factory: builds the :class:`~.gate.ClientGate` of a new connection.
-        max_bytes, max_frames: each client's buffer (see :class:`~.buffer.DropBuffer`).
     """
 
-    def __init__(
-        self,
-        upstream_port,
-        host='127.0.0.1',
-        port=8765,
-        gate_factory=None,
-        max_bytes=DEFAULT_MAX_BYTES,
-        max_frames=DEFAULT_MAX_FRAMES,
-        log=LOG,
-    ):
+    def __init__(self, upstream_port, host='127.0.0.1', port=8765, gate_factory=None, log=LOG):
         self.upstream_port = upstream_port
         self.host, self.requested_port = host, port
         self.gate_factory = gate_factory
-        self.max_bytes, self.max_frames = max_bytes, max_frames
         self.log = log
         self.port = None
         self.clients = {}  # id -> stats of the connected clients
-        self.closed_dropped = 0  # data frames dropped for clients that have left
         self.connections = 0
         self.rejected = 0
         self._ids = itertools.count(1)
         self._loop = None
         self._thread = None
-        self._server = None
         self._stop = None
         self._error = None
 
@@ -121,13 +115,12 @@ class FrontServer:
             self._handle,
             self.host,
             self.requested_port,
-            select_subprotocol=self._select,
+            select_subprotocol=lambda _, offered: choose_subprotocol(offered),
             process_request=self._check_request,
             max_size=MAX_CLIENT_FRAME_BYTES,
             compression=None,
             server_header='fish-foxglove',
         ) as server:
-            self._server = server
             self.port = server.sockets[0].getsockname()[1]
             ready.set()
             await self._stop.wait()
@@ -160,9 +153,6 @@ class FrontServer:
             )
         return None
 
-    def _select(self, connection, subprotocols):
-        return choose_subprotocol(subprotocols)
-
     # --- one connection -------------------------------------------------------------------
 
     async def _handle(self, down):
@@ -170,22 +160,21 @@ class FrontServer:
 
         cid = next(self._ids)
         self.connections += 1
-        served = down.subprotocol
         gate = self.gate_factory() if self.gate_factory else None
-        buf = DropBuffer(self.max_bytes, self.max_frames)
         stats = {
             'id': cid,
             'peer': _peer(down),
-            'subprotocol': served,
+            'subprotocol': down.subprotocol,
             'since': time.time(),
-            'buffer': buf,
+            'sent': 0,
             'gate': gate,
         }
         try:
             up = await connect(
                 f'ws://127.0.0.1:{self.upstream_port}',
-                subprotocols=[UPSTREAM[served]],
+                subprotocols=[UPSTREAM[down.subprotocol]],
                 max_size=None,
+                max_queue=RELAY_QUEUE,
                 compression=None,
                 ping_interval=None,
                 open_timeout=10,
@@ -195,43 +184,24 @@ class FrontServer:
             await down.close(1011, 'the bridge is not serving')
             return
         self.clients[cid] = stats
-        self.log.info('client %d connected from %s (%s)', cid, stats['peer'], served)
-        wake = asyncio.Event()
+        self.log.info('client %d connected from %s (%s)', cid, stats['peer'], down.subprotocol)
 
-        async def server_to_client():
+        async def server_to_client():  # one frame at a time: the backpressure
             async for frame in up:
-                is_data, key = (
-                    gate.from_server(frame)
-                    if gate
-                    else (isinstance(frame, bytes) and frame[:1] == b'\x01', None)
-                )
-                buf.push(frame, key=key, data=is_data)
-                wake.set()
-
-        async def writer():
-            while True:
-                while not len(buf):
-                    wake.clear()
-                    await wake.wait()
-                await down.send(buf.pop())
+                await down.send(frame)
+                stats['sent'] += 1
 
         async def client_to_server():
             async for frame in down:
                 forward, replies = gate.from_client(frame) if gate else (frame, [])
                 for reply in replies:
-                    buf.push(reply)
-                    wake.set()
+                    await down.send(reply)
                 if forward is not None:
                     await up.send(forward)
 
-        tasks = [asyncio.ensure_future(c()) for c in (server_to_client, writer, client_to_server)]
+        tasks = [asyncio.ensure_future(c()) for c in (server_to_client, client_to_server)]
         try:
-            done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-            for task in done:
-                exc = task.exception()
-                if isinstance(exc, ClientTooSlow):
-                    self.log.warning('client %d: %s; closing it', cid, exc)
-                    await down.close(1008, 'client too slow')
+            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
             for task in tasks:
                 task.cancel()
@@ -239,42 +209,22 @@ class FrontServer:
             await up.close()
             await down.close()
             self.clients.pop(cid, None)
-            self.closed_dropped += buf.dropped
-            self.log.info(
-                'client %d left (%d frames sent, %d data frames dropped)',
-                cid,
-                buf.sent,
-                buf.dropped,
-            )
+            self.log.info('client %d left (%d frames sent)', cid, stats['sent'])
 
     # --- figures --------------------------------------------------------------------------
 
     def snapshot(self):
-        """[{id, peer, subprotocol, sent, dropped, dropped_by_topic, buffered_bytes,
-        refused}] of the connected clients."""
-        out = []
-        for stats in list(self.clients.values()):
-            buf, gate = stats['buffer'], stats['gate']
-            by_topic = {}
-            for key, n in list(buf.dropped_by_key.items()):
-                topic = gate.topic_of_subscription(key) if gate else str(key)
-                by_topic[topic] = by_topic.get(topic, 0) + n
-            out.append(
-                {
-                    'id': stats['id'],
-                    'peer': stats['peer'],
-                    'subprotocol': stats['subprotocol'],
-                    'sent': buf.sent,
-                    'dropped': buf.dropped,
-                    'dropped_by_topic': by_topic,
-                    'buffered_bytes': buf.bytes,
-                    'refused': gate.refused if gate else 0,
-                }
-            )
-        return out
-
-    def dropped_total(self):
-        return self.closed_dropped + sum(s['buffer'].dropped for s in list(self.clients.values()))
+        """[{id, peer, subprotocol, sent, refused}] of the connected clients."""
+        return [
+            {
+                'id': s['id'],
+                'peer': s['peer'],
+                'subprotocol': s['subprotocol'],
+                'sent': s['sent'],
+                'refused': s['gate'].refused if s['gate'] else 0,
+            }
+            for s in list(self.clients.values())
+        ]
 
 
 def _peer(ws):

@@ -1,18 +1,19 @@
-"""The checks on one client's frames before they reach the foxglove-sdk server (and ROS).
+"""The checks on one client's frames before they reach the foxglove-sdk server (and ROS):
+what the SDK (0.30.3) lacks is a way to refuse a client's channel and to tell that client
+alone why.
 
-The SDK answers a malformed frame or an unknown channel with a status error itself, but it
-takes every channel a client advertises and hands on every message. This gate, one per
-connection, sits in front of it:
+The SDK answers a malformed frame itself, but it takes every channel a client advertises
+(its listener's ``on_client_advertise`` cannot refuse one) and its ``publish_status`` goes
+to every client. This gate, one per connection of the front server, sits in front of it:
 
 * a client ``advertise`` of a channel the :class:`~.policy.ClientPublishPolicy` refuses is
   answered with a status error naming the reason and is not passed on (the rest of the
   message is);
 * a Client Message Data frame (opcode 1) on a channel the client did not advertise, or was
-  refused, is answered with a status error and dropped;
+  refused, is answered with a status error saying so and dropped (the SDK would say only
+  "Unknown channel ID");
 * a message whose payload does not decode for its channel's schema (``check_payload``) is
-  answered with a status error and dropped;
-* the server's ``advertise``/``unadvertise`` and the client's ``subscribe`` are followed so
-  that a dropped data frame can be counted under its topic.
+  answered with a status error and dropped.
 
 Everything else goes through unchanged. Status levels follow the spec: 0 info, 1 warning,
 2 error.
@@ -44,12 +45,8 @@ class ClientGate:
         self.policy = policy
         self.check_payload = check_payload
         self.client_channels = {}  # client channel id -> (topic, schema name)
-        self.server_channels = {}  # server channel id -> topic
-        self.subscriptions = {}  # subscription id -> server channel id
         self.refused = 0
         self.forwarded_messages = 0
-
-    # --- client -> server --------------------------------------------------------------
 
     def from_client(self, frame):
         """``(frame to pass on or None, [replies to the client])``."""
@@ -70,10 +67,6 @@ class ClientGate:
         if op == 'unadvertise' and isinstance(msg.get('channelIds'), list):
             for cid in msg['channelIds']:
                 self.client_channels.pop(cid, None)
-        if op == 'subscribe' and isinstance(msg.get('subscriptions'), list):
-            for sub in msg['subscriptions']:
-                if isinstance(sub, dict) and isinstance(sub.get('id'), int):
-                    self.subscriptions[sub['id']] = sub.get('channelId')
         return frame, []
 
     def _advertise(self, msg):
@@ -122,30 +115,6 @@ class ClientGate:
             ]
         self.forwarded_messages += 1
         return frame, []
-
-    # --- server -> client --------------------------------------------------------------
-
-    def from_server(self, frame):
-        """Follow the server's channels; returns ``(is data frame, subscription id)``."""
-        if isinstance(frame, str):
-            if '"advertise"' in frame[:40] or '"unadvertise"' in frame[:40]:
-                try:
-                    msg = json.loads(frame)
-                except ValueError:
-                    return False, None
-                if msg.get('op') == 'advertise':
-                    for ch in msg.get('channels') or ():
-                        self.server_channels[ch.get('id')] = ch.get('topic')
-                elif msg.get('op') == 'unadvertise':
-                    for cid in msg.get('channelIds') or ():
-                        self.server_channels.pop(cid, None)
-            return False, None
-        if len(frame) >= 5 and frame[0] == OP_MESSAGE_DATA:
-            return True, struct.unpack_from('<I', frame, 1)[0]
-        return False, None
-
-    def topic_of_subscription(self, sub_id):
-        return self.server_channels.get(self.subscriptions.get(sub_id), f'subscription {sub_id}')
 
 
 _STORE = None

@@ -7,7 +7,8 @@ a transient-local topic (``/fish/gait``, ``/fish/estop``, ...) is subscribed fro
 and its last message is sent to each client that subscribes. A client may publish only the
 topics of :mod:`.policy`; it may get and set every node's parameters (through the nodes'
 own parameter services: their validation, their refusals) and call the services named in
-``services``. How a slow client is handled: :mod:`.compat` and :mod:`.buffer`.
+``services``. How a slow client is handled: :mod:`.compat` (the SDK's per-client backlog,
+``client_buffer_frames``).
 """
 
 import importlib
@@ -35,7 +36,6 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from fish_bringup.errors import BridgeError
 from fish_bringup.foxglove_bridge import parameters as pv
-from fish_bringup.foxglove_bridge.buffer import DEFAULT_MAX_BYTES, DEFAULT_MAX_FRAMES
 from fish_bringup.foxglove_bridge.compat import UPSTREAM, FrontServer
 from fish_bringup.foxglove_bridge.gate import ClientGate, cdr_payload_check
 from fish_bringup.foxglove_bridge.policy import ClientPublishPolicy, canonical_type
@@ -59,6 +59,9 @@ NODE_NAME = 'foxglove'
 DEFAULT_PORT = 8765
 #: How long a client's message may wait for a new publisher of the bridge to match, s.
 MATCH_WAIT_S = 5.0
+#: Messages waiting for one client in the SDK's backlog (its message_backlog_size), by default:
+#: with 640 x 480 rgb8 camera frames alone, 59 MB for a client that stops reading.
+DEFAULT_BACKLOG = 64
 #: Topics never advertised (the graph's own bookkeeping).
 ALWAYS_EXCLUDED = ('/parameter_events', '/rosout')
 
@@ -79,15 +82,11 @@ PARAMETERS = {
         'period of the look at the ROS graph for new topics, services and nodes [s]',
         float_range(0.05, 60.0),
     ),
-    'client_buffer_bytes': (
-        DEFAULT_MAX_BYTES,
-        'bytes of messages waiting for one client; '
-        'past it its oldest data frames are dropped (and counted)',
-        int_range(1024, 1 << 31),
-    ),
     'client_buffer_frames': (
-        DEFAULT_MAX_FRAMES,
-        'frames waiting for one client, at most',
+        DEFAULT_BACKLOG,
+        "messages waiting for one client (the SDK's message_backlog_size); past it its "
+        'oldest data message is dropped, and a client whose control messages fill it is '
+        'disconnected',
         int_range(1, 1 << 20),
     ),
     'client_publish_topics': (
@@ -164,7 +163,6 @@ class FoxgloveBridge(FishNode):
         self._node_names = set()
         self.refusals = Refusals()
         self.client_messages = 0
-        self._last_dropped = 0
         self._excluded = set(ALWAYS_EXCLUDED) | set(_csv(self.p['exclude_topics']))
         self.policy = ClientPublishPolicy(
             ns or '/',
@@ -187,17 +185,12 @@ class FoxgloveBridge(FishNode):
                     Capability.Services,
                 ],
                 supported_encodings=['cdr'],
-                message_backlog_size=256,
+                message_backlog_size=self.p['client_buffer_frames'],
             )
         except Exception as exc:
             raise BridgeError(f'the foxglove-sdk server did not start: {exc}') from None
         self.front = FrontServer(
-            self.sdk.port,
-            self.p['host'],
-            self.p['port'],
-            gate_factory=self._new_gate,
-            max_bytes=self.p['client_buffer_bytes'],
-            max_frames=self.p['client_buffer_frames'],
+            self.sdk.port, self.p['host'], self.p['port'], gate_factory=self._new_gate
         )
         try:
             self.port = self.front.start()
@@ -622,9 +615,6 @@ class FoxgloveBridge(FishNode):
 
     def _publish_diagnostics(self):
         clients = self.front.snapshot()
-        dropped = self.front.dropped_total()
-        new_drops = dropped - self._last_dropped
-        self._last_dropped = dropped
         with self._lock:
             subscribed = sorted(t for t, r in self._topics.items() if r.clients)
             channels = len(self._topics)
@@ -633,26 +623,17 @@ class FoxgloveBridge(FishNode):
             'clients': len(clients),
             'channels': channels,
             'subscribed_topics': ', '.join(subscribed),
-            'client_buffer_bytes': self.p['client_buffer_bytes'],
             'client_buffer_frames': self.p['client_buffer_frames'],
-            'dropped_total': dropped,
-            'dropped_last_period': new_drops,
             'client_messages_published': self.client_messages,
             'refused': self.refusals.count + sum(c['refused'] for c in clients),
             'last_refusal': self.refusals.last,
         }
-        for c in clients:
+        for c in clients:  # what the SDK drops for a slow client it does not tell
             values[f'client {c["id"]}'] = (
-                f'{c["peer"]} {c["subprotocol"]}: sent {c["sent"]}, dropped {c["dropped"]} '
-                + ' '.join(f'({t}: {n})' for t, n in c['dropped_by_topic'].items())
+                f'{c["peer"]} {c["subprotocol"]}: sent {c["sent"]}, refused {c["refused"]}'
             )
         refusal = self.refusals.recent()
-        if new_drops:
-            level, message = (
-                diagnostics.WARN,
-                (f'{new_drops} messages dropped for slow clients in the last period'),
-            )
-        elif refusal:
+        if refusal:
             level, message = (
                 diagnostics.WARN,
                 (f'refused (shown for {REFUSAL_WARN_S:g} s): {refusal}'),
