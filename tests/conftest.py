@@ -40,6 +40,13 @@ _WORKSPACE_VARIABLES = (
 )
 
 
+def _build_environment(root):
+    """This process's environment without a sourced workspace, colcon's home in ``root``."""
+    base = {k: v for k, v in os.environ.items() if k not in _WORKSPACE_VARIABLES}
+    base['COLCON_HOME'] = str(Path(root) / 'colcon_home')  # no user defaults or mixins
+    return base
+
+
 class ColconWorkspace:
     """``ros/*`` built by colcon in a temporary workspace.
 
@@ -58,8 +65,7 @@ class ColconWorkspace:
                 f'{colcon} is missing: colcon comes with the dev extra '
                 "(pip install -e '.[ros,plot,dev]')"
             )
-        base = {k: v for k, v in os.environ.items() if k not in _WORKSPACE_VARIABLES}
-        base['COLCON_HOME'] = str(self.root / 'colcon_home')  # no user defaults or mixins
+        base = _build_environment(self.root)
         build = subprocess.run(
             [
                 str(colcon),
@@ -83,27 +89,77 @@ class ColconWorkspace:
             timeout=600,
         )
         self.returncode, self.output = build.returncode, build.stdout
-        self.env = None
-        if build.returncode == 0:
-            sourced = subprocess.run(
-                ['sh', '-c', '. install/setup.sh && env -0'],
-                cwd=self.root,
-                env=base,
-                capture_output=True,
-                timeout=60,
-                check=True,
-            )
-            self.env = dict(
-                item.split('=', 1) for item in sourced.stdout.decode().split('\0') if '=' in item
-            )
+        self.env = self._sourced(base) if build.returncode == 0 else None
+
+    def _sourced(self, base):
+        """This session's environment with ``install/setup.sh`` sourced."""
+        sourced = subprocess.run(
+            ['sh', '-c', '. install/setup.sh && env -0'],
+            cwd=self.root,
+            env=base,
+            capture_output=True,
+            timeout=60,
+            check=True,
+        )
+        return dict(
+            item.split('=', 1) for item in sourced.stdout.decode().split('\0') if '=' in item
+        )
+
+    @classmethod
+    def reuse(cls, root, output):
+        """The workspace a finished build left in ``root`` (``output``: colcon's), with this
+        session's environment sourced."""
+        ws = cls.__new__(cls)
+        ws.root = Path(root)
+        ws.install = ws.root / 'install'
+        ws.returncode, ws.output = 0, output
+        ws.env = ws._sourced(_build_environment(ws.root))
+        return ws
 
     def executable(self, package, name):
         return self.install / package / 'lib' / package / name
 
 
+def _workspace_key():
+    """A hash of everything the workspace build reads: ``ros/`` and ``src/`` (the files git
+    would see, not caches) and the interpreter."""
+    import hashlib
+
+    digest = hashlib.sha256(sys.executable.encode())
+    for top in ('ros', 'src'):
+        for path in sorted((REPO / top).rglob('*')):
+            if path.is_file() and '__pycache__' not in path.parts and '.egg-info' not in str(path):
+                digest.update(str(path.relative_to(REPO)).encode())
+                digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 @pytest.fixture(scope='session')
 def colcon_workspace(tmp_path_factory):
-    """The suite's ROS packages built with colcon once per session (see ColconWorkspace)."""
-    ws = ColconWorkspace(tmp_path_factory.mktemp('colcon_ws'))
+    """The suite's ROS packages built with colcon (see ColconWorkspace) once for these
+    sources: the in-process tests and the system tests of one ``make test`` share the build
+    (in ``.pytest_cache``, keyed by a hash of ``ros/``, ``src/`` and the interpreter; a
+    build is reused only when it finished)."""
+    import fcntl
+    import json
+    import shutil
+
+    cache = REPO / '.pytest_cache' / 'colcon'
+    cache.mkdir(parents=True, exist_ok=True)
+    root = cache / _workspace_key()
+    with open(cache / 'lock', 'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # another session may be building the same
+        done = root / 'built.json'
+        if done.exists():
+            ws = ColconWorkspace.reuse(root, json.loads(done.read_text())['output'])
+        else:
+            shutil.rmtree(root, ignore_errors=True)  # a build that did not finish
+            for old in cache.iterdir():  # builds of other sources
+                if old.is_dir():
+                    shutil.rmtree(old, ignore_errors=True)
+            root.mkdir()
+            ws = ColconWorkspace(root)
+            if ws.returncode == 0:
+                done.write_text(json.dumps({'output': ws.output}))
     assert ws.returncode == 0, f'colcon build failed:\n{ws.output[-6000:]}'
     return ws
