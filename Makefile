@@ -48,7 +48,7 @@ bench: $(STAMP)
 # Not part of CI: the minutes-long scenarios over DDS (the live rectangle lap); their short
 # offline counterparts run in `make test`.
 long: $(STAMP)
-	$(BIN)/python -m pytest -q -m long --durations=10
+	HYPOTHESIS_PROFILE=long $(BIN)/python -m pytest -q -m 'long or fuzz' --durations=10
 
 # Not part of CI: the system tests RUNS times unloaded and RUNS times with every core busy,
 # a table of test x run and every failure's message (see benchmarks/stress.py).

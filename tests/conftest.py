@@ -27,6 +27,22 @@ from fish_msgs_py.dds import use_suite_profile  # noqa: E402
 
 use_suite_profile(large_data=True)  # the probes publish and subscribe camera frames too
 
+# Hypothesis: `make test` (and CI) runs the `ci` profile; `make long` runs the tests marked
+# `fuzz` with the `long` one, twenty times the examples (HYPOTHESIS_PROFILE=long). The tests
+# give no max_examples of their own, so the profile decides.
+try:
+    from hypothesis import HealthCheck, settings
+
+    settings.register_profile(
+        'ci', max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+    )
+    settings.register_profile(
+        'long', max_examples=4000, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+    )
+    settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'ci'))
+except ImportError:  # hypothesis comes with the dev extra
+    pass
+
 
 # --- a colcon workspace of ros/* (tests/fish_bringup/test_workspace.py, tests/system) -------
 REPO = Path(__file__).resolve().parents[1]

@@ -5,7 +5,7 @@ import math
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from fish_msgs_py.errors import GaitCommandError
@@ -164,7 +164,7 @@ _texts = st.one_of(
 )
 
 
-@settings(max_examples=2500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@pytest.mark.fuzz
 @given(_texts)
 def test_random_text_gives_a_command_or_the_package_error_and_nothing_else(text):
     try:

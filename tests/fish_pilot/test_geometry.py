@@ -118,6 +118,7 @@ def test_wrap_of_a_half_turn_is_a_half_turn_either_way(angle):
     assert abs(wrap(angle)) == pytest.approx(math.pi, abs=1e-9)
 
 
+@pytest.mark.fuzz
 @given(st.floats(min_value=-1e4, max_value=1e4, allow_nan=False))
 def test_wrap_stays_in_range_and_differs_by_whole_turns(angle):
     w = wrap(angle)

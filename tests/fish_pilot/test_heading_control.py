@@ -93,6 +93,7 @@ def test_the_integral_does_not_wind_up_while_saturated(kp, ki, error):
     assert real < naive / 10
 
 
+@pytest.mark.fuzz
 @given(
     st.lists(st.floats(min_value=-4.0, max_value=4.0), min_size=1, max_size=300),
     st.floats(min_value=0.01, max_value=5.0),

@@ -17,6 +17,7 @@ def on(angle, cross, along=0.0, length=10.0):
     return Track(along=along, cross=cross, length=length, angle=angle)
 
 
+@pytest.mark.fuzz
 @given(
     st.floats(min_value=-math.pi, max_value=math.pi),
     st.floats(min_value=-5.0, max_value=5.0),

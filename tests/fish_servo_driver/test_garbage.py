@@ -2,7 +2,8 @@
 
 import random
 
-from hypothesis import given, settings
+import pytest
+from hypothesis import given
 from hypothesis import strategies as st
 
 from fish_servo_driver.emulator import MaestroBoard, Ssc32Board
@@ -35,13 +36,13 @@ def _decode_all(data):
     return outcomes
 
 
-@settings(max_examples=400, deadline=None)
+@pytest.mark.fuzz
 @given(st.binary(max_size=40))
 def test_decoders_raise_only_their_own_error_on_any_bytes(data):
     _decode_all(data)
 
 
-@settings(max_examples=200, deadline=None)
+@pytest.mark.fuzz
 @given(st.data())
 def test_truncated_or_garbled_good_replies_raise_only_their_own_error(data):
     board = MaestroBoard()
