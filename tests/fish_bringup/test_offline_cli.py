@@ -1,8 +1,12 @@
-"""`fish simulate` and `fish sweep` as a user runs them."""
+"""`fish simulate` and `fish sweep` as a user runs them: the CLI's own ``main`` called in this
+process with its output captured (a new Python per call cost about 1.5 s of imports), the
+exit status and the printed text as a process gives them."""
 
+import contextlib
+import io
 import json
+import os
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -20,13 +24,22 @@ DESIGN_KEYS = {
 
 
 def fish(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, '-m', 'fish_bringup.cli', *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    """``fish ARGS`` in this process: a CompletedProcess of its status, stdout and stderr."""
+    from fish_bringup.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main([str(a) for a in args])
+            except SystemExit as exc:  # argparse's refusals
+                code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        os.chdir(here)
+    return subprocess.CompletedProcess(['fish', *args], code or 0, out.getvalue(), err.getvalue())
 
 
 def test_simulate_json_prints_the_design_keys_and_writes_its_files(tmp_path):
