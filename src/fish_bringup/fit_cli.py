@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fish_bringup.errors import fail as _fail
-from fish_bringup.offline_args import interruptible, model_settings
+from fish_bringup.offline_args import evaluation_progress, interruptible, model_settings
 from fish_bringup.track_cli import _is_bag
 from fish_cpg.errors import CpgError
 from fish_dynamics_sim import fit as F
@@ -185,16 +185,12 @@ def main(args):
         f'{len(cases)} fish each); Ctrl-C keeps the best so far',
         file=sys.stderr,
     )
-    state = {'last': 0}
-
-    def progress(evaluations, best):
-        if evaluations - state['last'] >= max(1, args.evaluations // 50) or evaluations == 1:
-            state['last'] = evaluations
-            print(
-                f'  fit: {evaluations} evaluations, best RMS relative error {100 * best:.2f} %',
-                file=sys.stderr,
-                flush=True,
-            )
+    progress = evaluation_progress(
+        args.evaluations,
+        50,
+        lambda n, best: f'fit: {n} evaluations, best RMS relative error {100 * best:.2f} %',
+        first=True,
+    )
 
     try:
         with Runner(*scheduler) as runner, interruptible():

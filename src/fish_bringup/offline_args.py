@@ -6,6 +6,7 @@ Both `offline_cli` and `pilot_offline` import it, so neither imports the other.
 
 import contextlib
 import signal
+import sys
 
 from fish_dynamics_sim.offline import parse_assignment
 
@@ -32,3 +33,17 @@ def model_settings(args):
         settings.update(read_model_file(args.model))
     settings.update(parse_assignment(s) for s in args.set)
     return settings
+
+
+def evaluation_progress(total, lines, says, first=False):
+    """A search's ``progress(evaluations, best)`` callback: a line on stderr about ``lines``
+    times over ``total`` evaluations (and at the first, with ``first``), as ``says(evaluations,
+    best)`` words it."""
+    state = {'last': 0}
+
+    def progress(evaluations, best):
+        if evaluations - state['last'] >= max(1, total // lines) or (first and evaluations == 1):
+            state['last'] = evaluations
+            print(f'  {says(evaluations, best)}', file=sys.stderr, flush=True)
+
+    return progress

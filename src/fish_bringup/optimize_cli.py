@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from fish_bringup.errors import fail as _fail
-from fish_bringup.offline_args import interruptible, model_settings
+from fish_bringup.offline_args import evaluation_progress, interruptible, model_settings
 from fish_cpg.errors import CpgError
 from fish_dynamics_sim import offline
 from fish_dynamics_sim import optimize as O
@@ -68,17 +68,14 @@ def main(args):
         f'{args.evaluations} evaluations of {args.duration:g} s); Ctrl-C keeps the best so far',
         file=sys.stderr,
     )
-    state = {'last': 0}
-
-    def progress(evaluations, best):
-        if evaluations - state['last'] >= max(1, args.evaluations // 20):
-            state['last'] = evaluations
-            shown = 'none feasible yet' if best is None else f'{best:.6g}'
-            print(
-                f'  optimize: {evaluations} evaluations, best {objective.metric} {shown}',
-                file=sys.stderr,
-                flush=True,
-            )
+    progress = evaluation_progress(
+        args.evaluations,
+        20,
+        lambda n, best: (
+            f'optimize: {n} evaluations, best {objective.metric} '
+            + ('none feasible yet' if best is None else f'{best:.6g}')
+        ),
+    )
 
     try:
         with Runner(*scheduler) as runner, interruptible():
