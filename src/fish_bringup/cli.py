@@ -36,6 +36,8 @@ COMMANDS = {
     'fit': "fit the model's coefficients to measured swims (model identification)",
     'optimize': 'search gait fields for an objective on the (fitted) model',
     'kinematics': "a gait's body kinematics for a CFD solver (midline, outline)",
+    'velocity-map': "the gait of each (speed, yaw rate): a sweep on the model (cmd_vel's map)",
+    'teleop': 'drive the fish from the keyboard (cmd_vel), with the measured speed live',
     'demo': 'the main job: the whole fish, end to end, on the simulator',
 }
 #: Every subcommand: build_parser's default.
@@ -59,7 +61,7 @@ def build_parser(commands=ALL):
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for name, text in COMMANDS.items():
         if name in commands:
-            globals()[f'_add_{name}'](sub)
+            globals()[f'_add_{name.replace("-", "_")}'](sub)
         else:
             sub.add_parser(name, help=text)
     return parser
@@ -754,6 +756,92 @@ def _run_kinematics(args):
     from fish_bringup import kinematics_cli
 
     return kinematics_cli.main(args)
+
+
+def _add_velocity_map(sub):
+    """`fish velocity-map`."""
+    p = sub.add_parser(
+        'velocity-map',
+        help=COMMANDS['velocity-map'],
+        description="The pilot's velocity map: every gait of a grid of frequency and offset "
+        'B (the cruising gait otherwise) swims in open water in one batched run of the '
+        'simulator; its steady forward speed and yaw rate are measured. Writes the map '
+        '(YAML: give it to fish-pilot as -p velocity_map:=FILE) and a plot of the reachable '
+        'set beside it (.png).',
+        epilog='example: fish velocity-map --model fit/model.yaml -o velocity_map.yaml',
+    )
+    _add_robot_argument(p)
+    p.add_argument(
+        '--model',
+        metavar='FILE',
+        help="model parameters from a ROS parameter file (fish fit's model.yaml); "
+        "--set overrides them (default: the robot file's model)",
+    )
+    p.add_argument(
+        '--set', action='append', default=[], metavar='NAME=VALUE', help='a model parameter'
+    )
+    p.add_argument(
+        '--frequency',
+        default='0.4:2.0:9',
+        metavar='LO:HI:COUNT',
+        help='the grid of frequencies, Hz (default %(default)s)',
+    )
+    p.add_argument(
+        '--B',
+        dest='offsets',
+        default='-4:4:9',
+        metavar='LO:HI:COUNT',
+        help='the grid of offsets B (default %(default)s)',
+    )
+    p.add_argument('--duration', type=float, default=16.0, help='s per gait (default %(default)s)')
+    p.add_argument('--output', '-o', default='velocity_map.yaml', help='the map (YAML)')
+    p.add_argument('--no-plot', action='store_true', help='write no .png')
+    p.set_defaults(func=_run_velocity_map)
+
+
+def _run_velocity_map(args):
+    from fish_bringup.velocity_cli import velocity_map
+
+    return velocity_map(args, sys.argv)
+
+
+def _add_teleop(sub):
+    """`fish teleop`."""
+    from fish_bringup.teleop_keys import KEY_HELP
+
+    p = sub.add_parser(
+        'teleop',
+        help=COMMANDS['teleop'],
+        description='Drive the fish from the keyboard: publishes geometry_msgs/Twist on '
+        '/fish/cmd_vel at 10 Hz while a key is held (the pilot swims the velocity and '
+        'brings the fish to rest cmd_vel_timeout after the last), and shows the commanded '
+        'and the measured speed and yaw rate.',
+        epilog=KEY_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        '--speed', type=float, default=0.15, help='forward speed of a key, m/s (%(default)s)'
+    )
+    p.add_argument(
+        '--turn', type=float, default=0.2, help='yaw rate of a key, rad/s (%(default)s)'
+    )
+    p.add_argument(
+        '--rate', type=float, default=10.0, help='cmd_vel while a key holds, Hz (%(default)s)'
+    )
+    p.add_argument(
+        '--key-timeout',
+        type=float,
+        default=0.6,
+        help='a key counts as held this long after its last repeat, s (%(default)s)',
+    )
+    p.add_argument('--namespace', default=contract.NAMESPACE, help='(default %(default)s)')
+    p.set_defaults(func=_run_teleop)
+
+
+def _run_teleop(args):
+    from fish_bringup.teleop import main as teleop_main
+
+    return teleop_main(args)
 
 
 def _add_demo(sub):

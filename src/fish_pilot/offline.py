@@ -164,6 +164,24 @@ def fly(
     return FlightResult(traj, np.array(ts), np.array(seen), commands, states, pilot, t0)
 
 
+def cmd_vel_requests(steps, duration, rate=10.0):
+    """Requests for :func:`fly` that send velocity commands as a teleop does: ``rate`` a
+    second, the (speed m/s, yaw rate rad/s) of the last of ``steps`` [(time s, (v, w))]
+    begun, until ``duration``; a step of None sends nothing from then on (a released key).
+    """
+    steps = sorted(steps, key=lambda s: s[0])
+    out = []
+    n = int(math.floor(duration * rate + 1e-9))
+    for i in range(n + 1):
+        t = i / rate
+        current = [v for start, v in steps if start <= t + 1e-12]
+        if not current or current[-1] is None:
+            continue
+        v, w = current[-1]
+        out.append((t, lambda pilot, now, v=v, w=w: pilot.command_velocity(v, w, now)))
+    return out
+
+
 def per_cycle(t, values, period):
     """The centred moving average of ``values`` (T, ...) over one ``period`` at times ``t``
     (any spacing; what the swimming direction and position are measured on). Near the ends,

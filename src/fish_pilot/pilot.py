@@ -7,7 +7,12 @@ either switch the mode or raise :class:`PilotError` with the reason and change n
 
 Modes: ``idle`` (sends nothing: a user's own gait commands rule), ``heading`` (hold a
 heading), ``goto`` (reach a point, then stop or hold), ``path`` (follow a polyline, optionally
-looped), ``stop`` (the stationary gait: the body straight, amplitude 0).
+looped), ``stop`` (the stationary gait: the body straight, amplitude 0), ``velocity`` (swim a
+forward speed and yaw rate, like a mobile base on ``cmd_vel``: :meth:`Pilot.command_velocity`
+each command, the gait from the velocity map corrected by a PI on the measured velocity,
+:mod:`fish_pilot.velocity`; rest after ``cmd_vel_timeout`` without one). A goal or path
+request takes over from ``velocity`` and a velocity command from any other mode; the switch
+is said in ``switch`` of the state.
 
 Every active mode steers by a desired heading: the goal's bearing (goto), line-of-sight
 guidance along the current segment (path) or the heading asked for. Keep-in-tank overrides
@@ -29,6 +34,7 @@ from fish_pilot.control import HeadingController, LineOfSight
 from fish_pilot.errors import PilotError
 from fish_pilot.estimator import PoseFilter
 from fish_pilot.geometry import Tank, polyline_length, track, wrap
+from fish_pilot.velocity import VelocityController, VelocityMap
 
 
 class _Word(str, enum.Enum):
@@ -49,6 +55,7 @@ class Mode(_Word):
     GOTO = 'goto'
     PATH = 'path'
     STOP = 'stop'
+    VELOCITY = 'velocity'
 
 
 class Status(_Word):
@@ -63,6 +70,7 @@ class Status(_Word):
     REACHED = 'reached'  # at the goal, stopped (arrival stop)
     HOLDING = 'holding'  # at the goal, coming back when it drifts off (arrival hold)
     FAILED = 'failed'  # goal_timeout passed
+    TIMEOUT = 'timeout'  # mode velocity: no cmd_vel for cmd_vel_timeout, sent to rest
 
 
 MODES = tuple(m.value for m in Mode)
@@ -78,6 +86,11 @@ B_DEADBAND = 0.05
 FENCE_RELEASE_BODY_LENGTHS = 0.25
 #: Shortest window of the velocity that keep-in-tank predicts with, s.
 FENCE_WINDOW_S = 1.0
+#: Seconds a fish takes to settle on a new gait (the prototype's model: 1.5-2.6 s, by
+#: benchmarks/bench_velocity.py) and periods of the measurement's window: the velocity PI's
+#: samples are that far apart.
+VELOCITY_SETTLE_S = 2.0
+VELOCITY_WINDOW_PERIODS = 2.0
 #: Digits of B and frequency sent.
 DIGITS = 3
 
@@ -102,9 +115,11 @@ class Pilot:
             the prototype robot file's tank).
         body_length: the fish's length, m (scales the look-ahead; default: the
             prototype's).
+        velocity_map: the :class:`~fish_pilot.velocity.VelocityMap` of mode ``velocity``
+            (or the path of its file; default: the shipped map of the prototype).
     """
 
-    def __init__(self, config=None, tank=None, body_length=None):
+    def __init__(self, config=None, tank=None, body_length=None, velocity_map=None):
         if tank is None:
             tank = (PROTOTYPE.tank.length_m, PROTOTYPE.tank.width_m)
         if body_length is None:
@@ -139,6 +154,21 @@ class Pilot:
         self.finished = None
         self.lap_start = 0
         self.last_pose_time = None
+        if not isinstance(velocity_map, VelocityMap):
+            velocity_map = VelocityMap.load(velocity_map)
+        self.velocity_map = velocity_map
+        self.velocity = None  # (speed, yaw rate) last commanded
+        self.velocity_time = -math.inf
+        self.velocity_source = ''
+        self.velocity_target = None  # its nearest reachable point (a velocity.Nearest)
+        self.velocity_ignored = set()  # the Twist components said ignored (once each)
+        self.velocity_note = ''
+        self.velocity_refused = 0
+        self.velocity_refusal = ''
+        self.velocity_measured = None
+        self.velocity_commands = 0
+        self.twists = []  # (t, forward speed, yaw rate) measured, the last few seconds
+        self.switch = ''
         self.configure(config or PilotConfig())
 
     # --- settings -------------------------------------------------------------------------
@@ -154,6 +184,9 @@ class Pilot:
         self.heading_ctl = HeadingController(config.kp, config.ki, config.kd, config.b_max)
         self.los = LineOfSight(
             config.lookahead * self.body_length, config.los_sigma, config.los_integral_limit
+        )
+        self.velocity_ctl = VelocityController(
+            self.velocity_map, config.speed_kp, config.speed_ki, config.yaw_kp, config.yaw_ki
         )
 
     # --- requests -------------------------------------------------------------------------
@@ -243,12 +276,91 @@ class Pilot:
             )
         self._start(Mode(mode), now, text or str(mode))
 
+    def command_velocity(self, speed, yaw_rate, now, ignored=(), source='cmd_vel'):
+        """A velocity command (``cmd_vel``): forward ``speed`` m/s and ``yaw_rate`` rad/s
+        (counter-clockwise positive), at ``now``; switches to mode ``velocity``.
+
+        ``ignored`` names the Twist's non-zero components the fish cannot follow (see
+        :func:`~fish_pilot.velocity.check_twist`); each is said once. Returns the ones
+        said for the first time now.
+
+        Raises:
+            PilotError: ``speed`` or ``yaw_rate`` not finite (refused: the last good
+                command goes on, and its timeout).
+        """
+        speed, yaw_rate = float(speed), float(yaw_rate)
+        if not (math.isfinite(speed) and math.isfinite(yaw_rate)):
+            raise self.refuse_velocity(
+                f'{source} refused: speed {speed} m/s and yaw rate {yaw_rate} rad/s must be '
+                'finite',
+                now,
+            )
+        if self.mode != Mode.VELOCITY:
+            self._start(Mode.VELOCITY, now, source)
+        new = sorted(set(ignored) - self.velocity_ignored)
+        if new:
+            self.velocity_ignored.update(new)
+            self.velocity_note = (
+                f'{source}: ignored {", ".join(new)} (the fish swims forward, linear.x, and '
+                'turns about z, angular.z; said once)'
+            )
+        self.velocity = (speed, yaw_rate)
+        self.velocity_time = float(now)
+        self.velocity_source = source
+        self.velocity_commands += 1
+        self.velocity_target = self.velocity_map.nearest(speed, yaw_rate)
+        if self.status == Status.TIMEOUT:
+            self.status, self.reason = Status.SWIMMING, ''
+        return new
+
+    def refuse_velocity(self, reason, now):
+        """Count a refused velocity command; returns the :class:`PilotError` to raise."""
+        self.velocity_refused += 1
+        self.velocity_refusal = str(reason)
+        return PilotError(str(reason))
+
+    def add_twist(self, t, speed, yaw_rate):
+        """A measured forward ``speed`` (m/s) and ``yaw_rate`` (rad/s) at stamp ``t``
+        (``head_twist`` or the odometry's twist), for the velocity PI: averaged over one
+        tail-beat period, which removes the head's swing. Non-finite values are dropped."""
+        if not all(math.isfinite(v) for v in (t, speed, yaw_rate)):
+            return False
+        if self.twists and t <= self.twists[-1][0]:
+            return False
+        self.twists.append((float(t), float(speed), float(yaw_rate)))
+        horizon = 2.0 * max(self.period, 1.0)
+        while self.twists and self.twists[0][0] < t - horizon:
+            self.twists.pop(0)
+        return True
+
+    def _measured(self, est, now):
+        """(forward speed, yaw rate) measured over the last period: the twists when fresh
+        and a whole period of them is in, else the pose estimate's."""
+        period = self.period
+        if self.twists and now - self.twists[-1][0] <= self.config.pose_timeout:
+            t1 = self.twists[-1][0]
+            window = [(v, w) for t, v, w in self.twists if t > t1 - period]
+            if t1 - self.twists[0][0] >= 0.999 * period and window:
+                n = len(window)
+                return sum(v for v, _ in window) / n, sum(w for _, w in window) / n
+        # over two periods: what a period slightly off the oscillation's leaves of the
+        # head's swing is halved
+        est = self.filter.estimate(VELOCITY_WINDOW_PERIODS * period, now) or est
+        forward = est.vx * math.cos(est.heading) + est.vy * math.sin(est.heading)
+        return forward, est.yaw_rate
+
     def set_gait_frequency(self, frequency):
         """The frequency of the gait the cpg runs (its latched ``gait``), for the filter."""
         if frequency and math.isfinite(frequency) and frequency > 0:
             self.gait_frequency = float(frequency)
 
     def _start(self, mode, now, text):
+        if Mode.VELOCITY in (mode, self.mode) and mode != self.mode:
+            new = 'cmd_vel' if mode == Mode.VELOCITY else str(text).split()[0]
+            self.switch = f'{new} took over from {self.mode}'
+        if mode != Mode.VELOCITY:
+            self.velocity = self.velocity_target = None
+        self.velocity_ctl.reset()
         self.mode = mode
         self.status = {Mode.IDLE: Status.IDLE, Mode.STOP: Status.STOPPED}.get(
             mode, Status.SWIMMING
@@ -319,6 +431,17 @@ class Pilot:
             )
         if self.status == Status.FAILED:
             return self._send(STOP_COMMAND, now, urgent=True)
+        if self.mode == Mode.VELOCITY and now - self.velocity_time > self.config.cmd_vel_timeout:
+            if self.status != Status.TIMEOUT:
+                self.status = Status.TIMEOUT
+                self.reason = (
+                    f'no cmd_vel for more than cmd_vel_timeout {self.config.cmd_vel_timeout:g}'
+                    ' s: sent to rest'
+                )
+                self.velocity_ctl.reset()
+                self.fenced = False
+                self.turning = 0
+            return self._send(STOP_COMMAND, now, urgent=True)
         if newest is None and now - self.started <= self.config.pose_timeout:
             self.status, self.reason = Status.ACQUIRING, 'waiting for the first pose'
             return None
@@ -341,6 +464,8 @@ class Pilot:
             return None
         if self.status in (Status.LOST_POSE, Status.ACQUIRING):
             self.status, self.reason = Status.SWIMMING, ''
+        if self.mode == Mode.VELOCITY:
+            return self._swim_velocity(est, dt, now)
         desired, frequency = self._guide(est, dt, now)
         if desired is None:  # arrived and stopping
             return self._send(STOP_COMMAND, now)
@@ -348,6 +473,42 @@ class Pilot:
         if self.fenced and self.config.fence_action == 'stop':
             return self._send(STOP_COMMAND, now, urgent=True)
         return self._send(self._steer(est, desired, frequency, dt), now)
+
+    def _swim_velocity(self, est, dt, now):
+        """Mode velocity: the fence first, else the map's gait of the nearest reachable
+        velocity, corrected by the PI on the measured one."""
+        cfg = self.config
+        desired = self._fence(est, est.heading)
+        if self.fenced:
+            self.velocity_ctl.reset()
+            if not self.reason.startswith('the fence overrides'):
+                self.reason = f'the fence overrides {self.velocity_source}: {self.reason}'
+            if cfg.fence_action == 'stop':
+                return self._send(STOP_COMMAND, now, urgent=True)
+            return self._send(self._steer(est, desired, cfg.cruise_frequency, dt), now)
+        self.turning = 0
+        near = self.velocity_target
+        self.velocity_measured = self._measured(est, now)
+        command = self.velocity_ctl.update(
+            (near.speed, near.yaw_rate),
+            self.velocity_measured,
+            now,
+            max(VELOCITY_SETTLE_S, (1.0 + VELOCITY_WINDOW_PERIODS) * self.period),
+        )
+        if near.clamped:
+            v, w = self.velocity
+            self.reason = (
+                f'{self.velocity_source} ({v:.3f} m/s, {w:.3f} rad/s) is outside the reachable '
+                f'set: swimming the nearest reachable point ({near.speed:.3f} m/s, '
+                f'{near.yaw_rate:.3f} rad/s)' + (' (rest)' if near.rest else '')
+            )
+        else:
+            self.reason = ''
+        if command is None:
+            self.status = Status.STOPPED
+            return self._send(STOP_COMMAND, now)
+        self.status = Status.SWIMMING
+        return self._send(command, now)
 
     def _guide(self, est, dt, now):
         """(desired heading or None to stop, frequency) of the mode."""
@@ -583,6 +744,8 @@ class Pilot:
             'poses_dropped': self.filter.dropped,
             'commands_sent': self.commands_sent,
             'command': self.last_command,
+            'switch': self.switch,
+            'velocity': self._velocity_state(now),
             'request': {
                 'count': self.request_info.count,
                 'text': self.request_info.text,
@@ -591,6 +754,28 @@ class Pilot:
             },
         }
         return out
+
+    def _velocity_state(self, now):
+        def pair(p):
+            return None if p is None else [round(float(p[0]), 4), round(float(p[1]), 4)]
+
+        near = self.velocity_target
+        return {
+            'commanded': pair(self.velocity),
+            'source': self.velocity_source,
+            'age_s': (
+                None if self.velocity is None else round(max(0.0, now - self.velocity_time), 3)
+            ),
+            'target': None if near is None else pair((near.speed, near.yaw_rate)),
+            'clamped': bool(near and near.clamped),
+            'reference': pair(self.velocity_ctl.reference),
+            'measured': pair(self.velocity_measured),
+            'commands': self.velocity_commands,
+            'ignored': sorted(self.velocity_ignored),
+            'note': self.velocity_note,
+            'refused': self.velocity_refused,
+            'refusal': self.velocity_refusal,
+        }
 
     def path_points(self):
         """The polyline to show: the current segments (or the waypoints), as (x, y)."""
