@@ -58,6 +58,8 @@ TOPIC_PILOT_WAYPOINTS = 'pilot/waypoints'
 TOPIC_PILOT_COMMAND = 'pilot/command'
 TOPIC_PILOT_STATE = 'pilot/state'
 TOPIC_PILOT_PATH = 'pilot/path'
+TOPIC_CMD_VEL = 'cmd_vel'
+TOPIC_CMD_VEL_STAMPED = 'cmd_vel_stamped'
 TOPIC_MEASURED_JOINT_STATES = 'measured_joint_states'
 
 # QoS kinds (see fish_msgs_py.qos for the profiles).
@@ -67,6 +69,7 @@ QOS_SENSOR = 'sensor'  # best effort, volatile, depth 5 (qos_profile_sensor_data
 QOS_TARGETS = 'targets'  # reliable, volatile, depth 5
 QOS_RELIABLE = 'reliable'  # reliable, volatile, depth 10
 QOS_DEFAULT = 'default'  # rclpy's default (reliable, volatile, depth 10)
+QOS_LATEST = 'latest'  # best effort, volatile, depth 1: the newest wins (cmd_vel)
 
 #: topic -> (ROS type, QoS kind): the contract's topic table (docs/reference/contract.md).
 TOPICS = {
@@ -92,6 +95,8 @@ TOPICS = {
     TOPIC_PILOT_COMMAND: ('std_msgs/msg/String', QOS_COMMAND),
     TOPIC_PILOT_STATE: ('std_msgs/msg/String', QOS_LATCHED),
     TOPIC_PILOT_PATH: ('nav_msgs/msg/Path', QOS_LATCHED),
+    TOPIC_CMD_VEL: ('geometry_msgs/msg/Twist', QOS_LATEST),
+    TOPIC_CMD_VEL_STAMPED: ('geometry_msgs/msg/TwistStamped', QOS_LATEST),
 }
 
 FRAME_TANK = 'tank'

@@ -29,6 +29,9 @@ SENSOR = qos_profile_sensor_data
 TARGETS = keep_last(5)
 RELIABLE = keep_last(10)
 DEFAULT = QoSProfile(depth=10)
+#: cmd_vel: only the newest command matters, and a best-effort reader matches every writer
+#: (teleop_twist_keyboard's reliable one, a joystick's best-effort one)
+LATEST = keep_last(1, reliable=False)
 
 _BY_KIND = {
     contract.QOS_COMMAND: COMMAND,
@@ -37,6 +40,7 @@ _BY_KIND = {
     contract.QOS_TARGETS: TARGETS,
     contract.QOS_RELIABLE: RELIABLE,
     contract.QOS_DEFAULT: DEFAULT,
+    contract.QOS_LATEST: LATEST,
 }
 
 

@@ -11,7 +11,7 @@ import math
 import sys
 
 import yaml
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from std_msgs.msg import String
@@ -29,7 +29,8 @@ from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.runner import run_node
 from fish_pilot.config import SETTINGS, PilotConfig
 from fish_pilot.errors import PilotError
-from fish_pilot.pilot import COMMAND_HELP, Pilot, Status
+from fish_pilot.pilot import COMMAND_HELP, Mode, Pilot, Status
+from fish_pilot.velocity import VelocityMap, check_twist
 
 NODE_NAME = 'pilot'
 POSE_SOURCES = ('head_pose', 'odom')
@@ -61,6 +62,12 @@ PARAMETERS = {
         _f(0.1, 50),
     ),
     'diagnostics_period': (1.0, 'period of /diagnostics [s]', _f(0.1, 60)),
+    'velocity_map': (
+        '',
+        'the velocity map of cmd_vel (a file of fish velocity-map); empty: the map shipped '
+        "for the prototype's default model",
+        None,
+    ),
 }
 
 
@@ -91,10 +98,12 @@ class PilotNode(FishNode):
         for name, setting in SETTINGS.items():
             self.declare_parameter(name, setting.default, _descriptor(setting))
         config = PilotConfig(**{n: self.get_parameter(n).value for n in SETTINGS})
+        self.velocity_map = VelocityMap.load(p['velocity_map'] or None)
         self.pilot = Pilot(
             config,
             tank=(tank['tank_length_m'], tank['tank_width_m']),
             body_length=sum(self.robot.lengths_m),
+            velocity_map=self.velocity_map,
         )
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -114,6 +123,25 @@ class PilotNode(FishNode):
                 self._on_pose,
                 qos.for_topic(contract.TOPIC_HEAD_POSE),
             )
+            self.create_subscription(
+                TwistStamped,
+                contract.TOPIC_HEAD_TWIST,
+                self._on_head_twist,
+                qos.for_topic(contract.TOPIC_HEAD_TWIST),
+            )
+        # depth 1: in a storm only the newest command waits; each is taken in microseconds
+        self.create_subscription(
+            Twist,
+            contract.TOPIC_CMD_VEL,
+            self._on_cmd_vel,
+            qos.for_topic(contract.TOPIC_CMD_VEL),
+        )
+        self.create_subscription(
+            TwistStamped,
+            contract.TOPIC_CMD_VEL_STAMPED,
+            self._on_cmd_vel_stamped,
+            qos.for_topic(contract.TOPIC_CMD_VEL_STAMPED),
+        )
         self.create_subscription(
             String, contract.TOPIC_GAIT, self._on_gait, qos.for_topic(contract.TOPIC_GAIT)
         )
@@ -136,6 +164,8 @@ class PilotNode(FishNode):
             qos.for_topic(contract.TOPIC_PILOT_COMMAND),
         )
         self.poses = 0
+        self.cmd_vel_received = 0
+        self.last_yaw = None
         self.poses_refused = 0
         self.last_refused_pose = ''
         self.last_published = None
@@ -182,6 +212,56 @@ class PilotNode(FishNode):
 
     def _on_odom(self, msg):
         self._pose(msg.header, msg.pose.pose)
+        if self.last_yaw is not None:  # the twist is in fish_head (REP 105): into tank
+            c, s = math.cos(self.last_yaw), math.sin(self.last_yaw)
+            lin = msg.twist.twist.linear
+            self.pilot.add_twist(
+                convert.time_seconds(msg.header.stamp),
+                c * lin.x - s * lin.y,
+                s * lin.x + c * lin.y,
+                msg.twist.twist.angular.z,
+            )
+
+    def _on_head_twist(self, msg):
+        if msg.header.frame_id in ('', contract.FRAME_TANK):
+            lin = msg.twist.linear
+            self.pilot.add_twist(
+                convert.time_seconds(msg.header.stamp), lin.x, lin.y, msg.twist.angular.z
+            )
+
+    def _on_cmd_vel(self, msg):
+        self._cmd_vel(msg, contract.TOPIC_CMD_VEL)
+
+    def _on_cmd_vel_stamped(self, msg):
+        if msg.header.frame_id not in ('', contract.FRAME_FISH_HEAD):
+            exc = self.pilot.refuse_velocity(
+                f'{contract.TOPIC_CMD_VEL_STAMPED} refused: frame {msg.header.frame_id!r}; '
+                f"send it in '{contract.FRAME_FISH_HEAD}' (x forward, z up)",
+                self._now(),
+            )
+            self.get_logger().warn(str(exc), throttle_duration_sec=2.0)
+            return
+        self._cmd_vel(msg.twist, contract.TOPIC_CMD_VEL_STAMPED)
+
+    def _cmd_vel(self, twist, source):
+        """A velocity command: taken at once (no step: a storm costs microseconds each),
+        acted on by the next step; a refused one leaves the last good one in force."""
+        now = self._now()
+        self.cmd_vel_received += 1
+        lin, ang = twist.linear, twist.angular
+        before = self.pilot.mode
+        try:
+            speed, yaw_rate, ignored = check_twist((lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z))
+        except PilotError as exc:
+            self.pilot.refuse_velocity(str(exc), now)
+            self.get_logger().warn(f'{exc}; the last good one goes on', throttle_duration_sec=2.0)
+            return
+        new = self.pilot.command_velocity(speed, yaw_rate, now, ignored, source)
+        if new:
+            self.get_logger().warn(self.pilot.velocity_note)
+        if before != Mode.VELOCITY:
+            self.get_logger().info(f'pilot: {self.pilot.switch}')
+            self._step(force_state=True)
 
     def _pose(self, header, pose):
         if header.frame_id not in ('', contract.FRAME_TANK):
@@ -191,6 +271,7 @@ class PilotNode(FishNode):
             )
             return
         self.poses += 1
+        self.last_yaw = convert.yaw_of(pose.orientation)
         self.pilot.add_pose(
             convert.time_seconds(header.stamp),
             pose.position.x,
@@ -269,6 +350,9 @@ class PilotNode(FishNode):
             state['turning'],
             state['waypoints_passed'],
             state['pose'],
+            state['switch'],
+            state['velocity']['clamped'],
+            len(state['velocity']['ignored']),
         )
         if (
             force_state
@@ -308,12 +392,16 @@ class PilotNode(FishNode):
             self._now() - pilot.request_info.stamp < REFUSAL_WARN_S
         ):
             level, message = WARN, (f'refused {request["text"]!r}: {request["reason"]}')
+        elif self._now() - pilot.velocity_refusal_time < REFUSAL_WARN_S:
+            level, message = WARN, pilot.velocity_refusal
         elif pilot.fenced:
             level, message = WARN, pilot.reason
         else:
             level, message = OK, f'{pilot.mode}: {pilot.status}'
-        values = {k: v for k, v in state.items() if k not in ('request', 'command')}
+        values = {k: v for k, v in state.items() if k not in ('request', 'command', 'velocity')}
         values.update(
+            {f'velocity_{k}': v for k, v in state['velocity'].items()},
+            cmd_vel_received=self.cmd_vel_received,
             poses=self.poses,
             poses_refused=self.poses_refused,
             last_refused_pose=self.last_refused_pose,
@@ -358,6 +446,8 @@ def _help():
         '  /fish/pilot/goal       geometry_msgs/PoseStamped in tank: go there',
         '  /fish/pilot/waypoints  nav_msgs/Path in tank: follow it',
         f'  /fish/pilot/command    std_msgs/String: {COMMAND_HELP}',
+        '  /fish/cmd_vel          geometry_msgs/Twist: swim linear.x m/s, turn angular.z rad/s',
+        '  /fish/cmd_vel_stamped  geometry_msgs/TwistStamped in fish_head: the same',
         'It publishes /fish/pilot/state (latched YAML), /fish/pilot/path, /diagnostics.',
         '',
     ]

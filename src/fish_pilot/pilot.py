@@ -23,6 +23,7 @@ turn-in-place gait until the error is under ``turn_exit``.
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import yaml
@@ -165,9 +166,10 @@ class Pilot:
         self.velocity_note = ''
         self.velocity_refused = 0
         self.velocity_refusal = ''
+        self.velocity_refusal_time = -math.inf
         self.velocity_measured = None
         self.velocity_commands = 0
-        self.twists = []  # (t, forward speed, yaw rate) measured, the last few seconds
+        self.twists = deque()  # (t, vx, vy, yaw rate) measured in tank, the last few seconds
         self.switch = ''
         self.configure(config or PilotConfig())
 
@@ -317,35 +319,40 @@ class Pilot:
         """Count a refused velocity command; returns the :class:`PilotError` to raise."""
         self.velocity_refused += 1
         self.velocity_refusal = str(reason)
+        self.velocity_refusal_time = float(now)
         return PilotError(str(reason))
 
-    def add_twist(self, t, speed, yaw_rate):
-        """A measured forward ``speed`` (m/s) and ``yaw_rate`` (rad/s) at stamp ``t``
-        (``head_twist`` or the odometry's twist), for the velocity PI: averaged over one
-        tail-beat period, which removes the head's swing. Non-finite values are dropped."""
-        if not all(math.isfinite(v) for v in (t, speed, yaw_rate)):
+    def add_twist(self, t, vx, vy, yaw_rate):
+        """A measured velocity at stamp ``t``: ``vx``, ``vy`` (m/s, in ``tank``) and
+        ``yaw_rate`` (rad/s), from ``head_twist`` or the odometry, for the velocity PI. It is
+        averaged over whole tail-beat periods (which removes the head's swing) and projected
+        on the swimming direction; non-finite or out-of-order samples are dropped (False)."""
+        values = (float(t), float(vx), float(vy), float(yaw_rate))
+        if not all(math.isfinite(v) for v in values):
             return False
-        if self.twists and t <= self.twists[-1][0]:
+        if self.twists and values[0] <= self.twists[-1][0]:
             return False
-        self.twists.append((float(t), float(speed), float(yaw_rate)))
-        horizon = 2.0 * max(self.period, 1.0)
-        while self.twists and self.twists[0][0] < t - horizon:
-            self.twists.pop(0)
+        self.twists.append(values)
+        horizon = 2.0 * VELOCITY_WINDOW_PERIODS * max(self.period, 1.0)
+        while self.twists and self.twists[0][0] < values[0] - horizon:
+            self.twists.popleft()
         return True
 
     def _measured(self, est, now):
-        """(forward speed, yaw rate) measured over the last period: the twists when fresh
-        and a whole period of them is in, else the pose estimate's."""
-        period = self.period
-        if self.twists and now - self.twists[-1][0] <= self.config.pose_timeout:
-            t1 = self.twists[-1][0]
-            window = [(v, w) for t, v, w in self.twists if t > t1 - period]
-            if t1 - self.twists[0][0] >= 0.999 * period and window:
-                n = len(window)
-                return sum(v for v, _ in window) / n, sum(w for _, w in window) / n
+        """(forward speed, yaw rate) over the last :data:`VELOCITY_WINDOW_PERIODS` periods:
+        the twists' when fresh and the window is full of them, else the poses'."""
+        window_s = VELOCITY_WINDOW_PERIODS * self.period
         # over two periods: what a period slightly off the oscillation's leaves of the
         # head's swing is halved
-        est = self.filter.estimate(VELOCITY_WINDOW_PERIODS * period, now) or est
+        est = self.filter.estimate(window_s, now) or est
+        twists = self.twists
+        if twists and now - twists[-1][0] <= self.config.pose_timeout:
+            t1 = twists[-1][0]
+            if t1 - twists[0][0] >= 0.999 * window_s:
+                inside = [s for s in twists if s[0] > t1 - window_s]
+                n = len(inside)
+                vx, vy, w = (sum(s[i] for s in inside) / n for i in (1, 2, 3))
+                return vx * math.cos(est.heading) + vy * math.sin(est.heading), w
         forward = est.vx * math.cos(est.heading) + est.vy * math.sin(est.heading)
         return forward, est.yaw_rate
 

@@ -133,6 +133,11 @@ def test_the_pilot_topics_are_open_while_the_pilot_runs_and_extra_topics_by_para
     running[0] = True
     assert policy.check('/fish/pilot/goal', 'cdr', 'geometry_msgs/msg/PoseStamped') is None
     assert policy.check('/fish/pilot/command', 'cdr', 'std_msgs/msg/String') is None
+    # Foxglove's Teleop panel publishes a Twist on the topic it is given
+    assert policy.check('/fish/cmd_vel', 'cdr', 'geometry_msgs/msg/Twist') is None
+    assert 'the topic is geometry_msgs/msg/Twist' in policy.check(
+        '/fish/cmd_vel', 'cdr', 'geometry_msgs/msg/TwistStamped'
+    )
     assert policy.check('/cmd', 'cdr', 'std_msgs/msg/Float64') is None
     assert 'the topic is std_msgs/msg/Float64' in policy.check('/cmd', 'cdr', 'std_msgs/String')
 

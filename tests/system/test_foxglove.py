@@ -18,6 +18,7 @@ from foxglove_client import (  # noqa: E402
     free_port,
     wait_for_server,
 )
+from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from sensor_msgs.msg import Image, JointState  # noqa: E402
@@ -147,6 +148,43 @@ def test_a_client_published_c_turn_changes_the_gait_and_a_late_client_gets_the_g
         'the c_turn gait at the client',
     )
     assert pilot.statuses == []
+
+
+def test_a_client_twist_on_cmd_vel_as_the_teleop_panel_sends_it_reaches_the_pilot(
+    launch, probe, bridge
+):
+    launch('pilot', ['-p', 'pose_source:=odom'])
+    states = probe.subscribe(String, '/fish/pilot/state', qos.LATCHED)
+    twists = probe.subscribe(Twist, '/fish/cmd_vel', qos.LATEST)
+    probe.spin_until(lambda: states, 120.0, 'the pilot state')
+    panel = bridge()
+    panel.wait_for(lambda: '/fish/pilot/state' in panel.channels, 60.0, 'the pilot seen')
+    # the cmd_vel channel opens once the bridge's discovery has the pilot's node too: a
+    # refusal before that is retried (its status cleared), the deadline only stops a hang
+    deadline = time.monotonic() + 60.0
+    while True:
+        cid = panel.advertise('/fish/cmd_vel', 'geometry_msgs/msg/Twist')
+        time.sleep(1.0)
+        if not panel.statuses:
+            break
+        assert time.monotonic() < deadline, f'cmd_vel never opened: {panel.statuses}'
+        panel.statuses.clear()
+    msg = STORE.types['geometry_msgs/msg/Twist'](
+        linear=STORE.types['geometry_msgs/msg/Vector3'](x=0.12, y=0.0, z=0.0),
+        angular=STORE.types['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.05),
+    )
+    payload = bytes(STORE.serialize_cdr(msg, 'geometry_msgs/msg/Twist'))
+    deadline = time.monotonic() + 60.0
+    # best effort, like the panel's stream: sent every 0.1 s until the pilot takes it
+    while not any(yaml.safe_load(m.data)['mode'] == 'velocity' for m in states):
+        assert time.monotonic() < deadline, 'the pilot never switched to velocity in 60 s'
+        panel.publish(cid, payload)
+        probe.spin_for(0.1)
+    state = [yaml.safe_load(m.data) for m in states if 'velocity' in m.data][-1]
+    assert state['velocity']['commanded'] == [0.12, 0.05]
+    assert state['switch'] == 'cmd_vel took over from idle'
+    assert twists and (twists[-1].linear.x, twists[-1].angular.z) == (0.12, 0.05)
+    assert panel.statuses == []
 
 
 def test_a_parameter_set_from_the_client_is_applied_or_refused_with_the_nodes_reason(

@@ -1,8 +1,9 @@
 """What a Foxglove client may publish into the ROS graph (the allow-list).
 
 By default only the fish's commands: ``gait_command`` and ``estop`` of the namespace, and the
-pilot's goal topics (``pilot/goal``, ``pilot/waypoints``, ``pilot/command``) while a pilot is
-in the graph. The ``client_publish_topics`` parameter of the node adds topics (their type is
+pilot's topics (``pilot/goal``, ``pilot/waypoints``, ``pilot/command`` and ``cmd_vel``, a
+``geometry_msgs/Twist`` as Foxglove's Teleop panel publishes it) while a pilot is in the
+graph. The ``client_publish_topics`` parameter of the node adds topics (their type is
 the one the graph has for them). Every other topic is refused with the reason.
 """
 
@@ -11,7 +12,12 @@ from fish_msgs_py import contract
 #: Topics of the namespace a client may always publish.
 ALWAYS = (contract.TOPIC_GAIT_COMMAND, contract.TOPIC_ESTOP)
 #: Topics of the namespace a client may publish while the pilot is in the graph.
-PILOT = (contract.TOPIC_PILOT_GOAL, contract.TOPIC_PILOT_WAYPOINTS, contract.TOPIC_PILOT_COMMAND)
+PILOT = (
+    contract.TOPIC_PILOT_GOAL,
+    contract.TOPIC_PILOT_WAYPOINTS,
+    contract.TOPIC_PILOT_COMMAND,
+    contract.TOPIC_CMD_VEL,
+)
 #: The message encoding of every channel of the bridge.
 ENCODING = 'cdr'
 
