@@ -159,10 +159,11 @@ class TeleopKeys:
             self.zero_pending = False
             self.last_sent = Tick(0.0, 0.0)
             return self.last_sent
-        if self.last_key is None or self.next_publish is None or now < self.next_publish:
+        # on a fixed schedule from the first: 10 Hz whatever the tick rate (to a microsecond,
+        # which the sums of 0.1 s miss by rounding)
+        if self.last_key is None or self.next_publish is None or now < self.next_publish - 1e-6:
             return None
-        # on a fixed schedule from the first: 10 Hz whatever the tick rate
-        while self.next_publish <= now:
+        while self.next_publish <= now + 1e-6:
             self.next_publish += self.period
         self.last_sent = Tick(*self.command)
         return self.last_sent
