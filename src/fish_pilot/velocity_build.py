@@ -103,7 +103,7 @@ def plot_map(vmap, output, title=''):
     ax.fill(poly[:, 0], deg(poly[:, 1]), color='tab:green', alpha=0.12, label='reachable')
     ax.plot(poly[:, 0], deg(poly[:, 1]), color='tab:green', lw=1.2)
     ax.plot([0], [0], 'ko', ms=4, label='rest (the stationary gait)')
-    ax.set_xlabel('forward speed (m/s)')
+    ax.set_xlabel('speed (m/s, per cycle)')
     ax.set_ylabel('yaw rate (deg/s, counter-clockwise +)')
     ax.legend(fontsize=8, loc='upper left')
     ax.grid(alpha=0.3)
