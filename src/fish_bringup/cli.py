@@ -791,7 +791,7 @@ def _add_velocity_map(sub):
         dest='offsets',
         default='-4:4:9',
         metavar='LO:HI:COUNT',
-        help='the grid of offsets B (default %(default)s)',
+        help='the grid of offsets B (default %(default)s; a negative start as --B=-4:4:9)',
     )
     p.add_argument('--duration', type=float, default=16.0, help='s per gait (default %(default)s)')
     p.add_argument('--output', '-o', default='velocity_map.yaml', help='the map (YAML)')
@@ -802,7 +802,7 @@ def _add_velocity_map(sub):
 def _run_velocity_map(args):
     from fish_bringup.velocity_cli import velocity_map
 
-    return velocity_map(args, sys.argv)
+    return velocity_map(args, args.argv)
 
 
 def _add_teleop(sub):
@@ -1022,6 +1022,7 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     command = command_of(argv)
     args = build_parser((command,) if command else ()).parse_args(argv)
+    args.argv = argv  # the command as given (fish velocity-map writes it into its file)
     return args.func(args)
 
 

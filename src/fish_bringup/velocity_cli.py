@@ -46,7 +46,7 @@ def velocity_map(args, argv=()):
         robot = load_robot(args.robot)
         settings = model_settings(args)
         build_model(settings, robot)  # validate before the run
-        command = 'fish ' + shlex.join(list(argv)[1:]) if argv else 'fish velocity-map'
+        command = 'fish ' + shlex.join(argv) if argv else 'fish velocity-map'
         vmap, info = build_map(
             settings,
             robot,
