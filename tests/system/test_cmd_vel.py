@@ -10,6 +10,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from test_closed_loop import Track, start  # the closed loop's helpers
 
 from fish_msgs_py import qos
+from fish_pilot.velocity import VelocityMap
 
 
 def twist(v, w):
@@ -64,6 +65,13 @@ def test_a_cmd_vel_step_swims_forward_a_storm_keeps_the_newest_and_a_timeout_res
     assert state['velocity']['commanded'] == [0.12, 0.0]  # the last good one goes on
     assert 'finite' in state['velocity']['refusal']
     swum = track.array(begin)
+    # the steady speed over the last two periods of the gait in force (odom, sim time):
+    # within 10 % of the reachable range of the command, as offline
+    period = 1.0 / state['command']['frequency']
+    last = swum[swum[:, 0] >= swum[-1, 0] - 2 * period]
+    speed = np.hypot(*(last[-1, 1:3] - last[0, 1:3])) / (last[-1, 0] - last[0, 0])
+    reachable = np.ptp(VelocityMap.load().speed)
+    assert abs(speed - 0.12) <= 0.1 * reachable, (speed, reachable)
     assert swum[-1, 1] - swum[0, 1] > 0.3  # forward along +x (0.12 m/s for 6 s, less the start)
     assert abs(swum[-1, 2] - 1.0) < 0.3
     # no more commands: by the pilot's clock (sim time), cmd_vel_timeout later it rests
