@@ -146,7 +146,8 @@ class CameraConfig:
     link_lengths_m: tuple = PROTOTYPE.driven_link_lengths_m
     joint_names: tuple = PROTOTYPE.joints
     body_outline: bool = True  # the body under the body markers (when they are drawn)
-    fish_rgb: tuple = (128, 128, 128)
+    fish_rgb: tuple = (160, 160, 160)  # mono8: drawn as (110, 110, 110), below the marker
+    # threshold
     link_widths_m: tuple = PROTOTYPE.width_m  # half-widths, head first
     # the lens: plumb_bob coefficients, the camera's height above the water, vignetting
     k1: float = 0.0

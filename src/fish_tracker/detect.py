@@ -6,9 +6,10 @@ the connected components of the thresholded image whose area and shape pass
 :class:`BlobLimits`.
 
 The centroid is sub-pixel: around each component, every pixel is weighted by how much of
-the marker it holds, estimated by projecting its colour onto the line from the local
-background colour to the marker's colour (linear in the covered fraction for the edge pixels
-of a sharp or blurred marker). Pixel (row i, column j) has its centre at (j + 0.5, i + 0.5).
+the marker it holds, estimated by unmixing its colour into the marker's and the window's one
+or two background colours (linear in the covered fraction for the edge pixels of a sharp or
+blurred marker, also where the marker sits near the edge of a body on water). Pixel (row i,
+column j) has its centre at (j + 0.5, i + 0.5).
 """
 
 import math
@@ -162,9 +163,15 @@ def _erode(mask):
 def _coverage(patch, inside, others, foreign=None):
     """Per-pixel covered fraction of a marker in ``patch`` (float weights 0..1).
 
+    The window's pixels outside the marker hold one or two background colours
+    (:func:`_backgrounds`: a grey body beside water, say). Every pixel is unmixed into the
+    marker's colour and those backgrounds by least squares, so an edge pixel that mixes the
+    marker with either background, or the two backgrounds, gets the marker's share alone: a
+    water pixel beside a marker on a grey body is no part of the marker.
+
     ``foreign``: pixels of another marker's colour beside this one. Its colour then joins
-    the background and the marker's as a third end member, so an edge pixel that mixes the
-    two markers is weighted by the marker's share alone (not pulled down by the other's).
+    as another end member, so an edge pixel that mixes the two markers is weighted by the
+    marker's share alone (not pulled down by the other's).
     """
     x = patch.astype(np.float32)
     if x.ndim == 2:
@@ -173,23 +180,61 @@ def _coverage(patch, inside, others, foreign=None):
     outside = ~_dilate(busy)
     if outside.sum() < 3:
         return inside.astype(np.float32)
-    background = np.median(x[outside], axis=0)
-    core = _erode(inside)
-    marker = x[core].mean(axis=0) if core.sum() >= 1 else x[inside].mean(axis=0)
+    backgrounds = _backgrounds(x[outside])
+    background = backgrounds[0]
+    marker = _marker_colour(x, inside, background)
     span = marker - background
     norm = float(span @ span)
     if norm < 1.0:
         return inside.astype(np.float32)
-    d = x - background
+    members = [span] + [b - background for b in backgrounds[1:]]
     if foreign is not None and foreign.any() and x.shape[-1] == 3:
-        other = x[foreign].mean(axis=0) - background
-        so, oo = float(span @ other), float(other @ other)
-        det = norm * oo - so * so
-        if abs(det) > 1e-3 * norm * max(oo, 1.0):
-            # least squares d = a span + b other; a is the marker's share
-            w = ((d @ span) * oo - (d @ other) * so) / det
+        members.append(x[foreign].mean(axis=0) - background)
+    d = x - background
+    while len(members) > 1:
+        e = np.array(members, dtype=np.float64)
+        gram = e @ e.T
+        # well posed only when no end member is (nearly) a mix of the others
+        if np.linalg.det(gram) > 0.05 * np.prod(np.diag(gram)):
+            # least squares d = a span + sum_k c_k member_k; a is the marker's share
+            w = d @ (e.T @ np.linalg.inv(gram)[:, 0]).astype(np.float32)
             return _denoised(w, outside, others).astype(np.float32)
+        members.pop()
     return _denoised((d @ span) / norm, outside, others)
+
+
+def _marker_colour(x, inside, background):
+    """The marker's own colour: the mean of its pixels farthest from the background (its
+    eroded core on a large marker; on a marker of a few pixels, blurred, the core's mean
+    still holds background, and the weights of the edge pixels would come out too high)."""
+    pixels = x[inside]
+    core = _erode(inside)
+    n = max(int(core.sum()), 1)
+    if n >= 9:
+        return x[core].mean(axis=0)
+    far = np.argsort(((pixels - background) ** 2).sum(axis=1))[-min(n + 1, len(pixels)) :]
+    return pixels[far].mean(axis=0)
+
+
+def _backgrounds(pixels):
+    """The background colours of a window's outside pixels (N, C): the median, or, when
+    they fall into two clusters farther apart than their noise (a body's edge in the
+    window), the two clusters' medians, the larger first. Two means, a few rounds."""
+    first = np.median(pixels, axis=0)
+    if pixels.shape[1] < 3 or len(pixels) < 8:
+        return [first]
+    a, b = first, pixels[np.argmax(((pixels - first) ** 2).sum(axis=1))]
+    for _ in range(4):
+        near_b = ((pixels - b) ** 2).sum(axis=1) < ((pixels - a) ** 2).sum(axis=1)
+        n_b = int(near_b.sum())
+        if n_b < 3 or len(pixels) - n_b < 3:
+            return [first]
+        a, b = np.median(pixels[~near_b], axis=0), np.median(pixels[near_b], axis=0)
+    residual = np.where(near_b[:, None], pixels - b, pixels - a)
+    sigma = 1.4826 * _median(np.abs(residual).ravel())
+    if float(np.linalg.norm(a - b)) < max(5.0 * sigma, 12.0):
+        return [first]
+    return [a, b] if n_b <= len(pixels) - n_b else [b, a]
 
 
 def _median(values):
