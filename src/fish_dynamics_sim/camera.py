@@ -226,7 +226,7 @@ class CameraConfig:
         return self
 
 
-def _lens_for(c):
+def lens_for(c):
     """The true lens of a config: K of the pinhole ``camera_height_m`` above the tank's
     centre, scaled (with distortion) so that the distorted tank just fits the image."""
     length, breadth = c.tank_size
@@ -281,7 +281,7 @@ class VirtualCamera:
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         c = self.config
         try:
-            self.lens = _lens_for(c)
+            self.lens = lens_for(c)
         except LensError as exc:
             raise CameraError(str(exc)) from None
         self.scale = (c.width / c.tank_size[0], c.height / c.tank_size[1])  # px per m

@@ -9,7 +9,9 @@ stamp, at ``camera_rate`` frames per second of the sim's time, so the tracker's 
 odom by stamp exactly, as when the sim drew the frames itself. With body markers
 (``camera_body_markers``) it also takes ``joint_states`` and draws a frame with the joint
 angles of the same stamp (the sim stamps both alike); a frame whose joint states have not
-come by the next due frame is drawn without body markers.
+come by the next due frame is drawn without body markers. With every frame it publishes
+``/camera/camera_info`` (the same stamp and frame): the true lens, K, plumb_bob D, R the
+identity and P = [K | 0] (a pinhole's, D all zeros, without ``camera_k1`` .. ``camera_k3``).
 """
 
 import dataclasses
@@ -18,9 +20,9 @@ import sys
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.qos import QoSProfile
-from sensor_msgs.msg import Image, JointState
+from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from fish_dynamics_sim.camera import OCCLUDE, CameraConfig, VirtualCamera
+from fish_dynamics_sim.camera import OCCLUDE, CameraConfig, VirtualCamera, lens_for
 from fish_dynamics_sim.simulator import SimulationError
 from fish_msgs_py import contract, convert, qos
 from fish_msgs_py.diagnostics import OK
@@ -73,6 +75,33 @@ PARAMETERS = {
     ),
     'camera_body_marker_rgb': ([45.0, 60.0, 225.0], 'body marker colour, R, G, B (0..255)', None),
     'camera_body_marker_radius_m': (0.0, "body marker radius [m]; 0: the robot's", _range(0, 0.5)),
+    'camera_k1': (0.0, 'lens: plumb_bob radial k1 (e.g. -0.25, a wide webcam); 0: none', None),
+    'camera_k2': (0.0, 'lens: plumb_bob radial k2', None),
+    'camera_p1': (0.0, 'lens: plumb_bob tangential p1', None),
+    'camera_p2': (0.0, 'lens: plumb_bob tangential p2', None),
+    'camera_k3': (0.0, 'lens: plumb_bob radial k3', None),
+    'camera_height_m': (
+        1.5,
+        "the camera's height above the water plane [m] (with a lens: its rays' angles)",
+        _range(0.1, 100),
+    ),
+    'camera_vignetting': (
+        0.0,
+        'brightness lost at the image corners (fraction, quadratic from the centre)',
+        _range(0, 0.95),
+    ),
+    'camera_board': (
+        '',
+        'a checkerboard on the water: checkerboard:COLSxROWS:SQUARE_M[:X:Y[:YAW_DEG'
+        "[:TILT_DEG]]] (inner corners); '': none",
+        None,
+    ),
+    'camera_aruco': (
+        [0.0],
+        'ArUco markers (DICT_4X4_50, need OpenCV) on the water: flat id, x, y, side [m], ...; '
+        '[0.0]: none',
+        None,
+    ),
 }
 
 
@@ -86,12 +115,19 @@ def body_points(value, robot):
     return tuple(v.strip() for v in value.split(',') if v.strip())
 
 
-def camera_from_parameters(p, robot):
-    """The :class:`VirtualCamera` of the camera parameters ``p`` and a robot."""
+def camera_from_parameters(p, robot, build=True):
+    """The :class:`VirtualCamera` of the camera parameters ``p`` and a robot (``build``
+    False: only their check, without the lens table and the targets drawn; None)."""
     flat = list(p['camera_distractors'])
     flat = [] if flat == [0.0] else flat
     if len(flat) % 2:
         raise SimulationError(f'camera_distractors is a flat x, y list; received {flat}')
+    aruco = list(p.get('camera_aruco', [0.0]))
+    aruco = [] if aruco == [0.0] else aruco
+    if len(aruco) % 4:
+        raise SimulationError(
+            f'camera_aruco is a flat list of id, x, y, side [m] per marker; received {aruco}'
+        )
     try:
         config = CameraConfig(
             width=p['camera_width'],
@@ -112,10 +148,33 @@ def camera_from_parameters(p, robot):
             head_length_m=robot.head_length_m,
             link_lengths_m=robot.driven_link_lengths_m,
             joint_names=tuple(robot.joints),
+            link_widths_m=tuple(robot.width_m),
+            k1=p.get('camera_k1', 0.0),
+            k2=p.get('camera_k2', 0.0),
+            p1=p.get('camera_p1', 0.0),
+            p2=p.get('camera_p2', 0.0),
+            k3=p.get('camera_k3', 0.0),
+            camera_height_m=p.get('camera_height_m', 1.5),
+            vignetting=p.get('camera_vignetting', 0.0),
+            board=p.get('camera_board', ''),
+            aruco=tuple(tuple(aruco[i : i + 4]) for i in range(0, len(aruco), 4)),
         )
+        if not build:
+            lens_for(config.check())
+            return None
         return VirtualCamera(config, rng=p['camera_seed'])
     except ValueError as exc:
         raise SimulationError(str(exc)) from None
+
+
+def camera_info(lens):
+    """The ``sensor_msgs/CameraInfo`` of a :class:`fish_msgs_py.lens.Lens` (no header)."""
+    f = lens.camera_info_fields()
+    msg = CameraInfo()
+    msg.width, msg.height = f['width'], f['height']
+    msg.distortion_model = f['distortion_model']
+    msg.d, msg.k, msg.r, msg.p = f['d'], f['k'], f['r'], f['p']
+    return msg
 
 
 #: Period of the camera's /diagnostics, s (wall).
@@ -144,6 +203,8 @@ class CameraNode(FishNode):
         self._next = None
         self.frames = 0
         self.pub = qos.publisher(self, contract.TOPIC_IMAGE)
+        self.pub_info = qos.publisher(self, contract.TOPIC_CAMERA_INFO)
+        self.info = camera_info(self.camera.lens)
         # the newest odom only: a camera slower than its rate (1280 x 720 with noise takes
         # 150 ms a frame on a busy machine) drops frames, as a real one would, rather than
         # drawing a backlog later and later
@@ -277,6 +338,8 @@ class CameraNode(FishNode):
         image.step = image.width * (1 if pixels.ndim == 2 else 3)
         image.data = pixels.tobytes()
         self.pub.publish(image)
+        self.info.header = image.header
+        self.pub_info.publish(self.info)
         self.frames += 1
 
 

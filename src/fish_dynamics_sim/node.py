@@ -214,7 +214,7 @@ class SimNode(FishNode):
         self.add_post_set_parameters_callback(self._on_current)
         self.camera_process = None
         if p['camera_rate'] > 0:
-            camera_from_parameters(p, self.robot)  # a bad camera parameter stops us here
+            camera_from_parameters(p, self.robot, build=False)  # a bad one stops us here
             self._camera_args = _camera_arguments(
                 p, self.get_namespace(), self.get_parameter('robot').value
             )

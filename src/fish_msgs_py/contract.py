@@ -50,6 +50,7 @@ TOPIC_TRACKER_STATE = 'tracker_state'
 TOPIC_MEASURED_JOINT_STATES = 'measured_joint_states'
 TOPIC_MEASURED_BODY = 'measured_body'
 TOPIC_IMAGE = '/camera/image_raw'
+TOPIC_CAMERA_INFO = '/camera/camera_info'
 TOPIC_CLOCK = '/clock'
 TOPIC_DIAGNOSTICS = '/diagnostics'
 TOPIC_ESTOP = 'estop'
@@ -84,6 +85,7 @@ TOPICS = {
     TOPIC_MEASURED_JOINT_STATES: ('sensor_msgs/msg/JointState', QOS_SENSOR),
     TOPIC_MEASURED_BODY: ('geometry_msgs/msg/PolygonStamped', QOS_SENSOR),
     TOPIC_IMAGE: ('sensor_msgs/msg/Image', QOS_SENSOR),
+    TOPIC_CAMERA_INFO: ('sensor_msgs/msg/CameraInfo', QOS_SENSOR),
     TOPIC_CLOCK: ('rosgraph_msgs/msg/Clock', QOS_DEFAULT),
     TOPIC_DIAGNOSTICS: ('diagnostic_msgs/msg/DiagnosticArray', QOS_DEFAULT),
     TOPIC_ESTOP: ('std_msgs/msg/Bool', QOS_LATCHED),

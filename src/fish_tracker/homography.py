@@ -91,10 +91,54 @@ class Homography:
 
     def pixels_per_metre(self, xy):
         """Local scale at tank point ``xy``: the mean of the two axes' pixels per metre."""
-        xy = np.asarray(xy, dtype=float)
-        e = 1e-3
-        p = self.to_image(np.array([xy, xy + [e, 0], xy + [0, e]]))
-        return 0.5 * (np.linalg.norm(p[1] - p[0]) + np.linalg.norm(p[2] - p[0])) / e
+        return _pixels_per_metre(self, xy)
+
+
+class LensHomography:
+    """Raw image pixels <-> tank metres through a lens and a homography of its undistorted
+    pixels: only the points are undistorted (:meth:`fish_msgs_py.lens.Lens.undistort_pixels`),
+    never the frame. The same methods as :class:`Homography`.
+
+    Args:
+        homography: a :class:`Homography` from undistorted pixels (``K``'s) to tank metres.
+        lens: a :class:`fish_msgs_py.lens.Lens`.
+    """
+
+    def __init__(self, homography, lens):
+        self.homography, self.lens = homography, lens
+        self.matrix = homography.matrix
+
+    @classmethod
+    def from_points(cls, image_points, tank_points, lens):
+        """The homography through raw image points (undistorted here) and tank points."""
+        raw = np.asarray(image_points, dtype=float).reshape(-1, 2)
+        ideal = lens.undistort_pixels(raw)
+        bad = ~np.isfinite(ideal).all(axis=1)
+        if bad.any():
+            raise TrackerError(
+                f'calibration image points {raw[bad].tolist()} lie beyond what the lens model '
+                'can undistort (its radial term folds back there): check the camera_info'
+            )
+        return cls(Homography.from_points(ideal, tank_points), lens)
+
+    def to_tank(self, uv):
+        """(N, 2) or (2,) raw pixels -> tank metres (NaN where the lens cannot reach)."""
+        return self.homography.to_tank(self.lens.undistort_pixels(uv))
+
+    def to_image(self, xy):
+        """(N, 2) or (2,) tank metres -> raw pixels."""
+        return self.lens.distort_pixels(self.homography.to_image(xy))
+
+    def pixels_per_metre(self, xy):
+        """Local scale at tank point ``xy`` in the raw image (see :class:`Homography`)."""
+        return _pixels_per_metre(self, xy)
+
+
+def _pixels_per_metre(mapping, xy):
+    xy = np.asarray(xy, dtype=float)
+    e = 1e-3
+    p = mapping.to_image(np.array([xy, xy + [e, 0], xy + [0, e]]))
+    return 0.5 * (np.linalg.norm(p[1] - p[0]) + np.linalg.norm(p[2] - p[0])) / e
 
 
 def default_image_points(width, height):

@@ -8,6 +8,12 @@ body markers (``body_markers`` > 0, by default the robot file's), also
 links were not both seen) and ``measured_body`` (the head's centre and the body markers
 found, head to tail, in ``tank``), for every frame whose head was found and whose body
 markers could be ordered; ``/diagnostics`` counts the rest.
+
+**The lens.** With ``camera_info_file`` (a camera_calibration YAML) or, without it, the
+``/camera/camera_info`` messages, the marker centroids are undistorted before the
+homography (the frame never is). A camera_info that cannot be used (another resolution than
+the frames', a zero focal length, a model other than plumb_bob) is refused with the reason,
+ERROR on ``/diagnostics``, and the lens in use (or none) is kept.
 """
 
 import sys
@@ -17,11 +23,12 @@ from collections import deque
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 
 from fish_msgs_py import contract, convert, qos
-from fish_msgs_py.diagnostics import OK, WARN, diagnostic_status
+from fish_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_status
+from fish_msgs_py.lens import Lens, LensError
 from fish_msgs_py.params import FishNode, declare_read_only, declare_robot, help_text
 from fish_msgs_py.params import float_range as _f
 from fish_msgs_py.params import int_range as _i
@@ -131,6 +138,12 @@ PARAMETERS = {
         'calibration: flat x0, y0, ... [m] of the same points in tank; [0.0]: the tank corners',
         {},
     ),
+    'camera_info_file': (
+        '',
+        'the lens: a camera_calibration YAML (camera.yaml); the marker centroids are '
+        "undistorted with it. '': /camera/camera_info's, when it is published",
+        {},
+    ),
 }
 
 
@@ -146,6 +159,21 @@ class TrackerNode(FishNode):
         )
         p['body_markers'] = self.get_parameter('body_markers').value
         self.tracker = Tracker(config_from_parameters(p, self.robot))
+        self.lens_source = 'none'
+        self._info_key = None  # the last camera_info taken or refused
+        if p['camera_info_file']:
+            try:
+                self.tracker.set_lens(Lens.from_file(p['camera_info_file']))
+            except LensError as exc:
+                raise TrackerError(f'camera_info_file: {exc}') from None
+            self.lens_source = p['camera_info_file']
+        else:
+            self.create_subscription(
+                CameraInfo,
+                contract.TOPIC_CAMERA_INFO,
+                self._on_camera_info,
+                qos.for_topic(contract.TOPIC_CAMERA_INFO),
+            )
         self.pub_joints = self.pub_body = None
         if self.tracker.config.body is not None:
             self.pub_joints = qos.publisher(self, contract.TOPIC_MEASURED_JOINT_STATES)
@@ -172,6 +200,46 @@ class TrackerNode(FishNode):
         self.get_logger().info(
             f'tracker up: {contract.TOPIC_IMAGE} -> '
             f'{self.get_namespace()}/{contract.TOPIC_HEAD_POSE}'
+        )
+
+    def _on_camera_info(self, msg):
+        key = (msg.width, msg.height, msg.distortion_model, tuple(msg.d), tuple(msg.k))
+        if key == self._info_key:  # the same as the last, taken or refused
+            return
+        self._info_key = key
+        try:
+            lens = Lens.from_camera_info(*key[:3], msg.d, msg.k)
+            self.tracker.set_lens(lens)
+        except (LensError, TrackerError) as exc:
+            self.tracker.lens_error = f'camera_info refused: {exc}'
+            self.get_logger().error(
+                f'{self.tracker.lens_error} (the lens in use is kept: {self.lens_source})'
+            )
+            self._publish_diagnostics()
+            return
+        self.lens_source = f'{contract.TOPIC_CAMERA_INFO} {msg.width} x {msg.height}'
+        self.get_logger().info(
+            f'lens from {contract.TOPIC_CAMERA_INFO}: {msg.width} x {msg.height}, fx '
+            f'{lens.fx:.1f}, fy {lens.fy:.1f}, D {[round(v, 5) for v in lens.coefficients]}'
+        )
+
+    def _lens_status(self):
+        t = self.tracker
+        lens = t.lens
+        values = {
+            'lens_source': self.lens_source if lens is not None else 'none',
+            'image_size': 'n/a' if lens is None else f'{lens.width} x {lens.height}',
+            'fx_fy': 'n/a' if lens is None else f'{lens.fx:.2f} {lens.fy:.2f}',
+            'distortion': 'n/a' if lens is None else ' '.join(f'{v:g}' for v in lens.coefficients),
+        }
+        if t.lens_error:
+            level, message = ERROR, t.lens_error
+        elif lens is None:
+            level, message = OK, 'no lens model: the homography alone (a pinhole)'
+        else:
+            level, message = OK, 'marker centroids undistorted (plumb_bob)'
+        return diagnostic_status(
+            f'{self.get_fully_qualified_name()}: lens', 'camera', level, message, values
         )
 
     def _set_state(self, state):
@@ -290,7 +358,7 @@ class TrackerNode(FishNode):
                 message,
                 values,
                 self.get_clock().now().to_msg(),
-                more=self._body_status(),
+                more=[self._lens_status(), *self._body_status()],
             )
         )
 

@@ -26,6 +26,13 @@ Per frame (:meth:`Tracker.process`):
    whose markers cannot be ordered gives no joints (``body_state`` says why), never a
    guessed order.
 
+**The lens** (``lens``, a :class:`fish_msgs_py.lens.Lens`, or :meth:`Tracker.set_lens` at run
+time; None: a pinhole): the marker centroids, found in the raw frame, are undistorted before
+the homography (:class:`~fish_tracker.homography.LensHomography`); the frame itself never is,
+so a frame costs what it did. The calibration points (``image_points``, or the image corners)
+are raw pixels too, undistorted alike. A lens for another image size than the frames' is
+refused with both sizes (:attr:`Tracker.lens_error`), and the one in use kept.
+
 mono8 frames carry no colour: the markers are then the bright blobs (value >=
 ``mono_threshold``), and the larger blob is the front marker (make the front marker the
 bigger one on a monochrome rig).
@@ -50,7 +57,13 @@ from fish_tracker.detect import (
     find_blobs,
 )
 from fish_tracker.errors import TrackerError
-from fish_tracker.homography import TANK_SIZE_M, Homography
+from fish_tracker.homography import (
+    TANK_SIZE_M,
+    Homography,
+    LensHomography,
+    default_image_points,
+    default_tank_points,
+)
 
 POSITIONS = ('midpoint', 'front')
 _COARSE = BlobLimits(min_area=1.0, max_area=1e12, min_fill=0.0, max_aspect=1e12)
@@ -77,6 +90,7 @@ class TrackerConfig:
     tank_points: tuple | None = None  # None: the tank's corners
     tank_size: tuple = TANK_SIZE_M  # for the default calibration, m
     body: BodyConfig | None = None  # the body markers; None: none
+    lens: object = None  # a fish_msgs_py.lens.Lens: marker centroids undistorted; None: none
 
     def check(self):
         self.front.check('front marker')
@@ -183,19 +197,59 @@ class Tracker:
         self.body_joints_unmeasured = 0
         self.last_body_reason = ''
         self._last_body_px = None  # (count, 2) pixels of the last complete body
+        self.lens = self.config.lens
+        self.lens_error = ''  # why the last lens was refused ('' when none was)
+        self._frame_size = None  # (width, height) of the last frame
+
+    # --- the lens ----------------------------------------------------------------------
+
+    def set_lens(self, lens):
+        """Undistort the marker centroids with ``lens`` (a checked
+        :class:`fish_msgs_py.lens.Lens`; None: none) from the next frame on.
+
+        Raises:
+            TrackerError: a lens for another image size than the frames' (the one in use
+                is kept).
+        """
+        if lens is not None and self._frame_size is not None:
+            self._check_lens_size(lens, *self._frame_size)
+        self.lens, self.lens_error = lens, ''
+        self._size = None  # the homography again, through this lens
+
+    @staticmethod
+    def _check_lens_size(lens, width, height):
+        if (int(lens.width), int(lens.height)) != (width, height):
+            raise TrackerError(
+                f'the camera calibration is for {lens.width} x {lens.height} px, the frames '
+                f'are {width} x {height} px: calibrate the camera at the resolution it '
+                'streams (or set the camera to the calibrated one)'
+            )
 
     # --- calibration -------------------------------------------------------------------
 
     def homography(self, width, height):
-        """The pixel -> tank homography for frames of this size."""
+        """The pixel -> tank mapping for frames of this size: a :class:`Homography`, or,
+        with a lens, a :class:`LensHomography` (the calibration points, raw image pixels
+        like the markers', undistorted first)."""
         if self._size != (width, height):
             c = self.config
+            if self.lens is not None:
+                try:
+                    self._check_lens_size(self.lens, width, height)
+                except TrackerError as exc:  # a lens set before the first frame
+                    self.lens, self.lens_error = None, str(exc)
             if c.image_points is None:
-                self._homography = Homography.default(width, height, c.tank_size)
+                image_points = default_image_points(width, height)
+                tank_points = default_tank_points(c.tank_size)
             else:
-                self._homography = Homography.from_points(c.image_points, c.tank_points)
+                image_points, tank_points = c.image_points, c.tank_points
+            if self.lens is None:
+                self._homography = Homography.from_points(image_points, tank_points)
+            else:
+                self._homography = LensHomography.from_points(image_points, tank_points, self.lens)
             self._size = (width, height)
             self._last = None
+            self._last_body_px = None
         return self._homography
 
     def stride(self, width, height):
@@ -230,6 +284,7 @@ class Tracker:
         if timestamp is None:
             timestamp = (self._last_stamp or 0.0) + 1 / 30
         h, w = image.shape[:2]
+        self._frame_size = (w, h)
         H = self.homography(w, h)
         self.frames += 1
         result = None
