@@ -230,12 +230,13 @@ class Lens:
                 f'{source}: plumb_bob takes 4 or 5 coefficients (k1, k2, p1, p2[, k3]), '
                 f'received {len(d)}'
             )
+        d = (d + [0.0] * 5)[:5]
+        lens = cls(int(width), int(height), k[0], k[4], k[2], k[5], *d).check(source)
         if k[1] != 0 or k[3] != 0 or k[6:] != [0.0, 0.0, 1.0]:
             raise LensError(
                 f'{source}: K must be [fx, 0, cx, 0, fy, cy, 0, 0, 1] (no skew), received {k}'
             )
-        d = (d + [0.0] * 5)[:5]
-        return cls(int(width), int(height), k[0], k[4], k[2], k[5], *d).check(source)
+        return lens
 
     @classmethod
     def from_file(cls, path):

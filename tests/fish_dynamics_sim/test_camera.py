@@ -85,11 +85,16 @@ def test_body_markers_are_drawn_at_the_chain_points_of_the_joint_angles():
     frame = cam.render(x, y, yaw, alphas)
     for px, py in points:
         assert pixel(frame, cam, px, py).tolist() == list(cam.config.body_rgb)
-    # between two markers: water; without joint angles no body markers at all
+    # between two markers: the body (grey), 0.06 m off the midline (beyond its 0.04 m
+    # half-width): water; without joint angles no body and no body markers at all
     mid = 0.5 * (np.array(points[2]) + np.array(points[3]))
-    assert pixel(frame, cam, *mid).tolist() == list(cam.config.water_rgb)
+    assert pixel(frame, cam, *mid).tolist() == list(cam.config.fish_rgb)
+    side = yaw + 0.3 - 0.2 + 0.25  # link_3 runs along yaw + pi + 0.35
+    off = mid + 0.06 * np.array([-math.sin(side), math.cos(side)])
+    assert pixel(frame, cam, *off).tolist() == list(cam.config.water_rgb)
     plain = cam.render(x, y, yaw)
     assert pixel(plain, cam, *points[3]).tolist() == list(cam.config.water_rgb)
+    assert pixel(plain, cam, *mid).tolist() == list(cam.config.water_rgb)
 
 
 def test_unknown_body_marker_points_are_refused():
