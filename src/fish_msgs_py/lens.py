@@ -155,7 +155,8 @@ class Lens:
                 break
         fx, fy = self.distort(x, y)
         a, b, c, d = self.jacobian(x, y)
-        bad = ~(np.hypot(fx - xd, fy - yd) <= 1e-9) | ~(a * d - b * c > 0)
+        # the unfolded branch only: the Jacobian positive definite (both eigenvalues > 0)
+        bad = ~(np.hypot(fx - xd, fy - yd) <= 1e-9) | ~(a * d - b * c > 0) | ~(a + d > 0)
         if np.any(bad):
             x, y = np.where(bad, np.nan, x), np.where(bad, np.nan, y)
         return x, y

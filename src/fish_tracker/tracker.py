@@ -246,7 +246,18 @@ class Tracker:
             if self.lens is None:
                 self._homography = Homography.from_points(image_points, tank_points)
             else:
-                self._homography = LensHomography.from_points(image_points, tank_points, self.lens)
+                try:
+                    self._homography = LensHomography.from_points(
+                        image_points, tank_points, self.lens
+                    )
+                except TrackerError as exc:
+                    if c.image_points is not None:
+                        raise
+                    raise TrackerError(
+                        f'{exc}; they are the default calibration (the image corners onto '
+                        "the tank's): give image_points and tank_points of the tank seen "
+                        'in the image'
+                    ) from None
             self._size = (width, height)
             self._last = None
             self._last_body_px = None
