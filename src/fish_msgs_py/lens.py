@@ -41,6 +41,8 @@ import yaml
 
 from fish_msgs_py.errors import FishMsgsError
 
+#: Undistortions of at most this many points run in floats, point by point.
+SMALL = 16
 #: The distortion models understood: plumb_bob (4 or 5 coefficients).
 MODELS = ('plumb_bob',)
 
@@ -139,6 +141,14 @@ class Lens:
         xd, yd = np.asarray(xd, dtype=float), np.asarray(yd, dtype=float)
         if not self.distorted:
             return xd.copy(), yd.copy()
+        if xd.size <= SMALL:  # a few marker centroids: plain floats beat numpy's overhead
+            pairs = [
+                self._undistort_one(a, b, iterations, tolerance)
+                for a, b in zip(xd.ravel().tolist(), yd.ravel().tolist(), strict=True)
+            ]
+            x = np.array([p[0] for p in pairs], dtype=float).reshape(xd.shape)
+            y = np.array([p[1] for p in pairs], dtype=float).reshape(xd.shape)
+            return x, y
         x, y = xd.copy(), yd.copy()
         for _ in range(iterations):
             fx, fy = self.distort(x, y)
@@ -149,9 +159,8 @@ class Lens:
                 dx = (d * ex - b * ey) / det
                 dy = (a * ey - c * ex) / det
             x, y = x - dx, y - dy
-            if not np.nanmax(np.abs(np.concatenate([dx.ravel(), dy.ravel()])), initial=0) > (
-                tolerance
-            ):
+            # (NaN, from a point beyond the fold, fails the test: it stops the loop too)
+            if not (np.abs(dx) + np.abs(dy) > tolerance).any():
                 break
         fx, fy = self.distort(x, y)
         a, b, c, d = self.jacobian(x, y)
@@ -160,6 +169,36 @@ class Lens:
         if np.any(bad):
             x, y = np.where(bad, np.nan, x), np.where(bad, np.nan, y)
         return x, y
+
+    def _undistort_one(self, xd, yd, iterations=30, tolerance=1e-13):
+        """:meth:`undistort` of one point, in floats (the same Newton steps and checks)."""
+        x, y = xd, yd
+        for _ in range(iterations):
+            ex, ey, a, b, d = self._residual(x, y, xd, yd)
+            det = a * d - b * b
+            if not (math.isfinite(det) and det > 0 and a + d > 0):
+                return math.nan, math.nan  # the folded branch, or no point at all
+            dx, dy = (d * ex - b * ey) / det, (a * ey - b * ex) / det
+            x, y = x - dx, y - dy
+            if abs(dx) + abs(dy) <= tolerance:
+                break
+        ex, ey, a, b, d = self._residual(x, y, xd, yd)
+        if math.hypot(ex, ey) <= 1e-9 and a * d - b * b > 0 and a + d > 0:
+            return x, y
+        return math.nan, math.nan
+
+    def _residual(self, x, y, xd, yd):
+        """distort(x, y) - (xd, yd) and the Jacobian's a, b (= c), d, in floats."""
+        k1, k2, k3, p1, p2 = self.k1, self.k2, self.k3, self.p1, self.p2
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        ex = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+        ey = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+        a = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
+        b = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
+        d = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+        return ex, ey, a, b, d
 
     def fold_radius(self, limit=10.0):
         """The smallest normalised radius where the radial term stops growing (d r_d / d r
@@ -192,6 +231,14 @@ class Lens:
         ``uv``: (N, 2) or (2,); the result has its shape (NaN where the model cannot reach).
         """
         uv = np.asarray(uv, dtype=float)
+        if uv.size <= 2 * SMALL and self.distorted:  # a few centroids: in floats
+            out = []
+            for u, v in uv.reshape(-1, 2).tolist():
+                x, y = self._undistort_one(
+                    (u - 0.5 - self.cx) / self.fx, (v - 0.5 - self.cy) / self.fy
+                )
+                out.append((x * self.fx + self.cx + 0.5, y * self.fy + self.cy + 0.5))
+            return np.array(out, dtype=float).reshape(uv.shape)
         n = self.normalised(uv)
         x, y = self.undistort(n[:, 0], n[:, 1])
         return self.pixels(np.column_stack([x, y])).reshape(uv.shape)
@@ -199,6 +246,13 @@ class Lens:
     def distort_pixels(self, uv):
         """Undistorted pixels of ``K`` -> raw image pixels (the suite's convention)."""
         uv = np.asarray(uv, dtype=float)
+        if uv.size <= 2 * SMALL:  # a few points: in floats
+            out = []
+            for u, v in uv.reshape(-1, 2).tolist():
+                x, y = (u - 0.5 - self.cx) / self.fx, (v - 0.5 - self.cy) / self.fy
+                ex, ey, *_ = self._residual(x, y, 0.0, 0.0)
+                out.append((ex * self.fx + self.cx + 0.5, ey * self.fy + self.cy + 0.5))
+            return np.array(out, dtype=float).reshape(uv.shape)
         n = self.normalised(uv)
         x, y = self.distort(n[:, 0], n[:, 1])
         return self.pixels(np.column_stack([x, y])).reshape(uv.shape)

@@ -386,8 +386,13 @@ class Tracker:
                 reason = 'rear marker not found (occluded or out of its colour range?)'
             return TrackResult(False, 'lost', reason, candidates=counts)
         best, best_score = None, math.inf
+        # every candidate to the tank at once (one undistortion through a lens, not one a pair)
+        blobs = list({id(b): b for pair in pairs for b in pair}.values())
+        tank = dict(
+            zip((id(b) for b in blobs), H.to_tank(np.array([b.uv for b in blobs])), strict=True)
+        )
         for f, r in pairs:
-            pf, pr = H.to_tank(f.uv), H.to_tank(r.uv)
+            pf, pr = tank[id(f)], tank[id(r)]
             d = float(np.linalg.norm(pf - pr))
             rel = abs(d - c.marker_distance_m) / c.marker_distance_m
             if rel > c.distance_tolerance:

@@ -33,6 +33,11 @@ def test_the_distortion_is_plumb_bob_and_undistortion_inverts_it():
     raw = np.column_stack([910.0 * truth[:, 0] + 640.0, 768.0 * truth[:, 1] + 360.0])
     assert np.allclose(LENS.distort_pixels(ideal), raw, atol=1e-9)
     assert np.allclose(LENS.undistort_pixels(raw), ideal, atol=1e-8)
+    # a few points (the tracker's centroids) take a path of plain floats: the same answers
+    for k in (1, 2, 5):
+        assert np.allclose(LENS.distort_pixels(ideal[:k]), raw[:k], atol=1e-9)
+        assert np.allclose(LENS.undistort_pixels(raw[:k]), ideal[:k], atol=1e-8)
+    assert LENS.undistort_pixels(raw[0]).shape == (2,)
 
 
 def test_undistortion_agrees_with_opencv():
