@@ -7,7 +7,10 @@
    p95 and worst, mm.
 2. The tracker's frames per second on the same distorted frames with and without
    undistortion (steady, region of interest; also with the prototype's 6 body markers),
-   the two interleaved in rounds so that a loaded machine slows both alike.
+   the two interleaved in rounds so that a loaded machine slows both alike (without the
+   lens model the body's search boxes and orders go wrong near the edges, which costs time
+   of its own); and the undistortion's own cost: pinhole frames tracked through a lens that
+   moves nothing (k1 = 1e-12) against none, the same search in both.
 3. The body-marker centroid bias: a blue 5 mm marker with a straight edge to another
    background 4 to 8 mm from its centre (grey body beside blue water, and the other way
    round), at 1280 x 720, blur 0.8 px, noise 4: the mean shift along the edge's normal
@@ -22,6 +25,7 @@ Prints figures; asserts nothing. Run: python benchmarks/bench_lens.py [--frames 
 
 import argparse
 import contextlib
+import dataclasses
 import math
 import os
 import platform
@@ -170,7 +174,7 @@ def main():
             tank_points=TANK_CORNERS,
             body=BodyConfig() if body else None,
         )
-        with_lens = TrackerConfig(**{**base.__dict__, 'lens': lens})
+        with_lens = dataclasses.replace(base, lens=lens)
         a = b = 0.0
         for _ in range(5):  # interleaved rounds: the best of each
             a = max(a, fps(shots, with_lens, 1))
@@ -179,6 +183,28 @@ def main():
         print(
             f'2. tracker fps, 1280 x 720 steady, {what}: undistorting {a:.1f}, without '
             f'{b:.1f} ({100 * (a / b - 1):+.1f} %)'
+        )
+    # the undistortion's own cost: pinhole frames, and a lens that moves nothing (k1 = 1e-12)
+    # against none, so both trackers do the same search
+    pinhole = VirtualCamera(
+        CameraConfig(width=W, height=H, noise_sigma=2.0, blur_sigma_px=0.8, body_points=points),
+        rng=0,
+    )
+    null = dataclasses.replace(pinhole.lens, k1=1e-12)
+    for body in (False, True):
+        shots = [
+            pinhole.render(x, y, yaw, a if body else None)
+            for _, x, y, yaw, a in swim(opts.frames, W, H, body)
+        ]
+        base = TrackerConfig(body=BodyConfig() if body else None)
+        a = b = 0.0
+        for _ in range(5):
+            a = max(a, fps(shots, dataclasses.replace(base, lens=null), 1))
+            b = max(b, fps(shots, base, 1))
+        what = 'with 6 body markers' if body else 'head markers'
+        print(
+            f'2. the same on pinhole frames, a lens of k1 = 1e-12 against none, {what}: '
+            f'{a:.1f} against {b:.1f} fps ({100 * (a / b - 1):+.1f} %)'
         )
     print(
         '3. body-marker centroid bias, 5 mm marker, mm along the normal (+: towards the '

@@ -146,6 +146,7 @@ class TrackResult:
     body_state: str = ''  # '' (no body markers), 'measured', or why not
     body_missing: int = 0  # markers missing from the ordered chain
     body_candidates: int = 0  # blobs of the body colour searched
+    markers_tank: tuple | None = None  # the front and rear markers in tank, m
 
 
 class AlphaBeta:
@@ -425,6 +426,7 @@ class Tracker:
             front_px=(f.u, f.v),
             rear_px=(r.u, r.v),
             candidates=counts,
+            markers_tank=(pf, pr),
         )
 
     # --- body markers ----------------------------------------------------------------
@@ -437,7 +439,7 @@ class Tracker:
             )
             self._last_body_px = None
             return
-        pf, pr = H.to_tank(np.array(result.front_px)), H.to_tank(np.array(result.rear_px))
+        pf, pr = result.markers_tank
         x, y = 0.5 * (pf + pr)
         yaw = result.yaw
         result.head_centre = (float(x), float(y))
@@ -528,7 +530,7 @@ class Tracker:
         # one at joint_1 can be): their colours are masked around the head alone
         exclude = np.zeros_like(mask)
         head = np.array([result.front_px, result.rear_px]) - (u0, v0)
-        reach = c.marker_radius_m * H.pixels_per_metre(H.to_tank(np.array(result.rear_px)))
+        reach = c.marker_radius_m * H.pixels_per_metre(result.markers_tank[1])
         hu0, hv0 = np.maximum(np.floor(head.min(axis=0) - reach - 4), 0).astype(int)
         hu1, hv1 = np.minimum(np.ceil(head.max(axis=0) + reach + 4), (u1 - u0, v1 - v0)).astype(
             int
