@@ -7,7 +7,8 @@
    p95 and worst, mm.
 2. The tracker's frames per second on the same distorted frames with and without
    undistortion (steady, region of interest; also with the prototype's 6 body markers),
-   the two interleaved in rounds so that a loaded machine slows both alike (without the
+   1 / the median time a frame, the two fed each frame in turn so that a loaded machine
+   slows both alike (without the
    lens model the body's search boxes and orders go wrong near the edges, which costs time
    of its own); and the undistortion's own cost: pinhole frames tracked through a lens that
    moves nothing (k1 = 1e-12) against none, the same search in both.
@@ -75,16 +76,23 @@ def head_errors(frames, poses, corners, lens):
     return np.array(errors)
 
 
-def fps(frames, config, rounds):
-    """Frames per second of a steady tracker over ``frames``, the best of ``rounds``."""
-    best = 0.0
+def paired_fps(frames, config_a, config_b, rounds=3):
+    """Frames per second (1 / the median time a frame) of two steady trackers fed the same
+    frames in turn, frame by frame, the order swapped every frame: a loaded machine's bursts
+    slow both alike. The best median of ``rounds``."""
+    best_a = best_b = math.inf
     for _ in range(rounds):
-        tracker = Tracker(config)
-        start = time.perf_counter()
+        a, b = Tracker(config_a), Tracker(config_b)
+        times_a, times_b = [], []
         for i, frame in enumerate(frames):
-            tracker.process(frame, 'colour', i / 30)
-        best = max(best, len(frames) / (time.perf_counter() - start))
-    return best
+            pair = ((a, times_a), (b, times_b)) if i % 2 else ((b, times_b), (a, times_a))
+            for tracker, times in pair:
+                start = time.perf_counter()
+                tracker.process(frame, 'colour', i / 30)
+                times.append(time.perf_counter() - start)
+        best_a = min(best_a, float(np.median(times_a)))
+        best_b = min(best_b, float(np.median(times_b)))
+    return 1.0 / best_a, 1.0 / best_b
 
 
 def swim(n, width, height, body):
@@ -174,11 +182,7 @@ def main():
             tank_points=TANK_CORNERS,
             body=BodyConfig() if body else None,
         )
-        with_lens = dataclasses.replace(base, lens=lens)
-        a = b = 0.0
-        for _ in range(5):  # interleaved rounds: the best of each
-            a = max(a, fps(shots, with_lens, 1))
-            b = max(b, fps(shots, base, 1))
+        a, b = paired_fps(shots, dataclasses.replace(base, lens=lens), base)
         what = 'with 6 body markers' if body else 'head markers'
         print(
             f'2. tracker fps, 1280 x 720 steady, {what}: undistorting {a:.1f}, without '
@@ -197,10 +201,7 @@ def main():
             for _, x, y, yaw, a in swim(opts.frames, W, H, body)
         ]
         base = TrackerConfig(body=BodyConfig() if body else None)
-        a = b = 0.0
-        for _ in range(5):
-            a = max(a, fps(shots, dataclasses.replace(base, lens=null), 1))
-            b = max(b, fps(shots, base, 1))
+        a, b = paired_fps(shots, dataclasses.replace(base, lens=null), base)
         what = 'with 6 body markers' if body else 'head markers'
         print(
             f'2. the same on pinhole frames, a lens of k1 = 1e-12 against none, {what}: '

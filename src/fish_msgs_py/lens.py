@@ -170,9 +170,13 @@ class Lens:
             x, y = np.where(bad, np.nan, x), np.where(bad, np.nan, y)
         return x, y
 
-    def _undistort_one(self, xd, yd, iterations=30, tolerance=1e-13):
-        """:meth:`undistort` of one point, in floats (the same Newton steps and checks)."""
-        x, y = xd, yd
+    def _undistort_one(self, xd, yd, iterations=30, tolerance=1e-9):
+        """:meth:`undistort` of one point, in floats (the same Newton steps and checks). It
+        starts from the radial term undone at the distorted radius, and stops after a step
+        below ``tolerance``: Newton's error is then of the order of its square."""
+        r2 = xd * xd + yd * yd
+        radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))
+        x, y = (xd / radial, yd / radial) if radial > 0.2 else (xd, yd)
         for _ in range(iterations):
             ex, ey, a, b, d = self._residual(x, y, xd, yd)
             det = a * d - b * b
