@@ -524,6 +524,8 @@ class TankCalibration:
     image_size: tuple
     undistorted: bool
     camera_file: str
+    #: the points as found in the raw image (``image_points`` when not undistorted)
+    raw_image_points: tuple = ()
 
 
 def load_tank(path):
@@ -558,6 +560,7 @@ def load_tank(path):
         size,
         bool(data.get('undistorted', False)),
         str(data.get('camera_file', '')),
+        tuple(tuple(float(v) for v in q) for q in data.get('raw_image_points') or image_points),
     )
 
 
