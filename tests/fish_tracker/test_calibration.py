@@ -215,7 +215,10 @@ def test_the_tank_file_feeds_the_tracker_and_conflicts_with_points(tmp_path, tan
     params.update(marker_distance_m=0.04, marker_radius_m=0.005, tank_length_m=3.0)
     params.update(tank_width_m=2.0, calibration_file=str(path))
     config = config_from_parameters(params)
-    assert np.allclose(config.image_points, result.image_points)
+    # the points as found in the raw frame (the tracker undistorts them with its own lens),
+    # in the tracker's pixels: OpenCV's centre of a pixel is at its index, the tracker's at
+    # index + 0.5
+    assert np.allclose(config.image_points, np.asarray(result.raw_image_points) + 0.5)
     assert np.allclose(config.tank_points, [MARKERS[int(lb.split()[1])] for lb in result.labels])
     params['image_points'] = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0]
     with pytest.raises(TrackerError, match=r'calibration_file \(.*\) and image_points/tank_'):
