@@ -17,6 +17,9 @@ TURN_MOTIONS = ('c_turn', 'small_radius_turn')
 LOST_ACTIONS = ('stop', 'hold')
 ARRIVAL_ACTIONS = ('stop', 'hold')
 FENCE_ACTIONS = ('turn', 'stop')
+#: Who sets the gait while no safety rule does: the hand-built integral LOS pilot or a
+#: policy trained by ``fish learn``.
+CONTROLLERS = ('los', 'learned')
 
 
 @dataclass(frozen=True)
@@ -30,6 +33,10 @@ class Setting:
     choices: tuple = ()
 
     def check(self, value):
+        if isinstance(self.default, str) and not self.choices:  # free text: a file path
+            if not isinstance(value, str):
+                raise PilotError(f'{self.name} must be text, received {value!r}')
+            return value
         if self.choices:
             if value not in self.choices:
                 raise PilotError(
@@ -171,6 +178,26 @@ SETTINGS = {
             0,
             'when the predicted position enters the margin: turn towards the tank centre, or stop',
             FENCE_ACTIONS,
+        ),
+        _S(
+            'controller',
+            'los',
+            '',
+            0,
+            0,
+            'who steers while no safety rule does: los (the heading controller on integral '
+            'LOS guidance) or learned (the policy of policy_file; the fence, a lost pose, '
+            'arrival and goal_timeout still rule it)',
+            CONTROLLERS,
+        ),
+        _S(
+            'policy_file',
+            '',
+            '',
+            0,
+            0,
+            'the policy.npz that controller learned flies (written by fish learn); empty: '
+            'the goto policy shipped with the package',
         ),
         _S(
             'max_speed',

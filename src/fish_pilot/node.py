@@ -66,6 +66,8 @@ PARAMETERS = {
 
 def _descriptor(setting):
     unit = f' [{setting.unit}]' if setting.unit and setting.unit != '1' else ''
+    if isinstance(setting.default, str) and not setting.choices:
+        return ParameterDescriptor(description=setting.description)
     if setting.choices:
         return ParameterDescriptor(
             description=f'{setting.description}',
@@ -95,6 +97,7 @@ class PilotNode(FishNode):
             config,
             tank=(tank['tank_length_m'], tank['tank_width_m']),
             body_length=sum(self.robot.lengths_m),
+            robot_name=self.robot.name,
         )
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -165,7 +168,12 @@ class PilotNode(FishNode):
 
     def _config_with(self, changes):
         config = self.pilot.config.replace(**changes)
-        Pilot(config, tank=self.pilot.tank_size)  # the margin must fit the tank
+        Pilot(
+            config,
+            tank=self.pilot.tank_size,
+            body_length=self.pilot.body_length,
+            robot_name=self.pilot.robot_name,
+        )  # the margin must fit the tank
         return config
 
     def _apply_parameters(self, params):

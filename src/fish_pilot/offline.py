@@ -194,7 +194,10 @@ def default_pilot(robot=None, **settings):
 
     robot = robot or PROTOTYPE
     return Pilot(
-        PilotConfig().replace(**settings), tank=robot.tank.size, body_length=sum(robot.lengths_m)
+        PilotConfig().replace(**settings),
+        tank=robot.tank.size,
+        body_length=sum(robot.lengths_m),
+        robot_name=robot.name,
     )
 
 

@@ -22,13 +22,19 @@ from dataclasses import dataclass
 
 import yaml
 
-from fish_msgs_py.gait import PRESETS
+from fish_msgs_py.gait import PRESETS, GaitCommand
 from fish_msgs_py.robot import PROTOTYPE
 from fish_pilot.config import PilotConfig
 from fish_pilot.control import HeadingController, LineOfSight
 from fish_pilot.errors import PilotError
 from fish_pilot.estimator import PoseFilter
 from fish_pilot.geometry import Tank, polyline_length, track, wrap
+from fish_pilot.learned import (
+    action_to_command,
+    load_policy,
+    observation,
+    shipped_policy_path,
+)
 
 
 class _Word(str, enum.Enum):
@@ -80,6 +86,8 @@ FENCE_RELEASE_BODY_LENGTHS = 0.25
 FENCE_WINDOW_S = 1.0
 #: Digits of B and frequency sent.
 DIGITS = 3
+#: The gait the cpg runs before the pilot's first command, as the pilot assumes it.
+AT_REST = PRESETS['cruising_straight'].replace(M=0.0)
 
 COMMAND_HELP = 'heading DEG | goto X Y [stop|hold] | path X1 Y1 X2 Y2 ... [loop] | stop | idle'
 
@@ -102,9 +110,14 @@ class Pilot:
             the prototype robot file's tank).
         body_length: the fish's length, m (scales the look-ahead; default: the
             prototype's).
+        robot_name: the robot's name, checked against a learned policy's.
+        external_policy: with ``controller: learned``, take the actions from the caller
+            (:meth:`apply_action`, a training environment) instead of ``policy_file``.
     """
 
-    def __init__(self, config=None, tank=None, body_length=None):
+    def __init__(
+        self, config=None, tank=None, body_length=None, robot_name=None, external_policy=False
+    ):
         if tank is None:
             tank = (PROTOTYPE.tank.length_m, PROTOTYPE.tank.width_m)
         if body_length is None:
@@ -139,6 +152,14 @@ class Pilot:
         self.finished = None
         self.lap_start = 0
         self.last_pose_time = None
+        self.robot_name = robot_name
+        self.external_policy = bool(external_policy)
+        self.policy = None
+        self.policy_path = None
+        self.policy_ready = False  # the learned controller may set the gait now
+        self.policy_faults = 0
+        self.observation = None  # the learned controller's last input
+        self.gait = AT_REST  # the gait the cpg runs, as resolved from the commands sent
         self.configure(config or PilotConfig())
 
     # --- settings -------------------------------------------------------------------------
@@ -148,6 +169,17 @@ class Pilot:
             tank = Tank(*self.tank_size, margin=config.margin)
         except ValueError as exc:  # a margin too wide for the tank
             raise PilotError(str(exc)) from None
+        if config.controller == 'learned' and not self.external_policy:
+            path = config.policy_file or shipped_policy_path()
+            if not config.policy_file and not path.is_file():
+                raise PilotError(
+                    'controller learned with an empty policy_file, and no policy is shipped '
+                    'with this install: train one (fish learn goto -o DIR) and set '
+                    'policy_file to DIR/policy.npz'
+                )
+            if self.policy is None or path != self.policy_path:
+                self.policy = load_policy(path, self.robot_name, self.body_length)
+                self.policy_path = path
         self.config = config
         self.tank = tank
         self.filter.max_speed = config.max_speed
@@ -298,6 +330,7 @@ class Pilot:
         """Advance to ``now``; returns gait command text to publish, or None."""
         dt = 0.0 if self.last_step is None else min(1.0, max(0.0, now - self.last_step))
         self.last_step = now
+        self.policy_ready = False
         newest = self.filter.newest_time
         lost = newest is None or now - newest > self.config.pose_timeout
         if lost and not self.lost and newest is not None:
@@ -344,10 +377,50 @@ class Pilot:
         desired, frequency = self._guide(est, dt, now)
         if desired is None:  # arrived and stopping
             return self._send(STOP_COMMAND, now)
+        learned = self.config.controller == 'learned'
+        if learned:
+            cross = self.cross_track if self.mode == Mode.PATH else None
+            target = self.goal if self.mode == Mode.GOTO else self._segment_end()
+            self.observation = observation(est, desired, target, cross, self._gait(), self.tank)
         desired = self._fence(est, desired)
         if self.fenced and self.config.fence_action == 'stop':
             return self._send(STOP_COMMAND, now, urgent=True)
+        if learned and not self.fenced:
+            self.policy_ready = True
+            if self.external_policy:
+                return None
+            if now - self.last_command_time < 1.0 / self.config.command_rate - 1e-9:
+                return None
+            return self.apply_action(self.policy.act(self.observation), now)
         return self._send(self._steer(est, desired, frequency, dt), now)
+
+    def apply_action(self, action, now):
+        """The learned controller's ``action`` (-1..1 per entry of
+        :data:`fish_pilot.learned.ACTION_LIMITS`) as gait command text, or None: when a
+        safety rule steers now (the fence, a lost pose, arrival, no estimate yet), when it
+        equals the gait in force, or when it is not finite (the last gait is held, and the
+        reason says so)."""
+        if not self.policy_ready:
+            return None
+        command = action_to_command(action)
+        if command is None:
+            self.policy_faults += 1
+            self.reason = (
+                f'the policy gave a non-finite action {list(map(float, action))}: holding the '
+                f'last safe gait ({self.policy_faults} time(s) so far)'
+            )
+            self.last_command_time = now  # judged again at the next decision
+            return None
+        if self.reason.startswith('the policy gave'):
+            self.reason = ''
+        if self.last_command is not None and _close(command, self.last_command):
+            self.last_command_time = now
+            return None
+        return self._send(command, now, urgent=True)
+
+    def _gait(self):
+        g = self.gait
+        return {'B': g.B, 'M': g.M, 'frequency': g.frequency, 'R': g.R}
 
     def _guide(self, est, dt, now):
         """(desired heading or None to stop, frequency) of the mode."""
@@ -522,7 +595,9 @@ class Pilot:
         self.last_command = dict(command)
         self.last_command_time = now
         self.commands_sent += 1
-        return command_text(command)
+        text = command_text(command)
+        self.gait = GaitCommand.parse(text).resolve(self.gait)
+        return text
 
     # --- the state ------------------------------------------------------------------------
     def progress(self):
@@ -582,6 +657,8 @@ class Pilot:
             'speed_m_s': None if est is None else round(est.speed, 4),
             'poses_dropped': self.filter.dropped,
             'commands_sent': self.commands_sent,
+            'controller': self.config.controller,
+            'policy_faults': self.policy_faults,
             'command': self.last_command,
             'request': {
                 'count': self.request_info.count,
