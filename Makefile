@@ -7,12 +7,12 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test docs lint bench long stress soak pilot-tank clean
+.PHONY: setup demo test docs lint bench long stress soak pilot-tank learn clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[ros,plot,dev]'
+	$(BIN)/python -m pip install --quiet -e '.[ros,plot,dev,learn]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -66,6 +66,15 @@ soak: $(STAMP)
 # the pilot on head_pose), the wall contacts and arrivals printed (see benchmarks/pilot_tank.py).
 pilot-tank: $(STAMP)
 	$(BIN)/python benchmarks/pilot_tank.py --minutes $(MINUTES)
+
+# Not part of CI: train the learned pilot's goto policy for real (PPO, torch on one thread,
+# at the lowest priority: the machine is shared), then the side-by-side benchmark against
+# integral LOS (see docs/guides/learned-pilot.md). STEPS environment steps.
+STEPS ?= 360000
+learn: $(STAMP)
+	nice -n 19 $(BIN)/fish learn goto --steps $(STEPS) --envs 32 -o learn_output/goto
+	nice -n 19 $(BIN)/python benchmarks/bench_learned_pilot.py \
+		--policy learn_output/goto/policy.npz -o learn_output/bench
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache site

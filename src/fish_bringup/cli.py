@@ -36,6 +36,7 @@ COMMANDS = {
     'fit': "fit the model's coefficients to measured swims (model identification)",
     'optimize': 'search gait fields for an objective on the (fitted) model',
     'kinematics': "a gait's body kinematics for a CFD solver (midline, outline)",
+    'learn': 'train a learned pilot (PPO on the vectorised simulator; the learn extra)',
     'demo': 'the main job: the whole fish, end to end, on the simulator',
 }
 #: Every subcommand: build_parser's default.
@@ -754,6 +755,47 @@ def _run_kinematics(args):
     from fish_bringup import kinematics_cli
 
     return kinematics_cli.main(args)
+
+
+def _add_learn(sub):
+    """`fish learn`."""
+    p = sub.add_parser(
+        'learn',
+        help=COMMANDS['learn'],
+        description='Train a policy for the pilot (controller: learned) with PPO '
+        '(stable-baselines3, torch on one CPU thread) on the gymnasium environment of TASK, '
+        'N fish stepped in one batched simulator. Writes policy.npz (plain arrays: the '
+        "MLP's weights and the observation normalisation), card.json (task, seed, steps, "
+        'wall time, final success rate), curve.csv and learning_curve.png.',
+        epilog='tasks: goto (FishGoto-v0), heading (FishHeading-v0), path (FishPath-v0). '
+        'example: fish learn goto --steps 300000 -o runs/goto; then fish-pilot --ros-args '
+        '-p controller:=learned -p policy_file:=runs/goto/policy.npz',
+    )
+    p.add_argument('task', metavar='TASK', help='goto, heading or path')
+    p.add_argument(
+        '--steps', type=int, default=200000, help='environment steps (default %(default)s)'
+    )
+    p.add_argument('--seed', type=int, default=0, help='seed (default %(default)s)')
+    p.add_argument(
+        '--envs', type=int, default=16, metavar='N', help='fish per batch (default %(default)s)'
+    )
+    p.add_argument(
+        '--eval-episodes',
+        type=int,
+        default=50,
+        metavar='N',
+        help='seeded episodes of the final success rate (default %(default)s; 0: none)',
+    )
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    _add_robot_argument(p)
+    p.add_argument('-o', '--output', required=True, metavar='DIR', help='output directory')
+    p.set_defaults(func=_run_learn)
+
+
+def _run_learn(args):
+    from fish_bringup import learn_cli
+
+    return learn_cli.main(args)
 
 
 def _add_demo(sub):

@@ -393,7 +393,11 @@ class FishVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         if seed is not None or not self._seeded:
-            seeds = [None] * self.num_envs if seed is None else [seed + i for i in range(self.num_envs)]
+            seeds = (
+                [None] * self.num_envs
+                if seed is None
+                else [seed + i for i in range(self.num_envs)]
+            )
             for f, s in enumerate(seeds):
                 self.fleet.seed(f, s)
             self._seeded = True

@@ -232,7 +232,9 @@ def load_policy(path, robot_name=None, body_length=None):
             meta,
         )
     except (KeyError, ValueError, TypeError) as exc:
-        raise PilotError(f'policy_file {path}: not a policy.npz of fish learn (missing {exc})')
+        raise PilotError(
+            f'policy_file {path}: not a policy.npz of fish learn (missing {exc})'
+        ) from None
     shape = (policy.observation_size, policy.action_size)
     if shape != (OBSERVATION_SIZE, ACTION_SIZE) or policy.obs_mean.shape != (OBSERVATION_SIZE,):
         raise PilotError(
