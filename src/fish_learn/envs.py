@@ -140,6 +140,7 @@ class _Fish:
         self.pilot = self.gen = None
         self.queue = []
         self.steps = 0
+        self.frame = 0  # camera frames since the episode's start: its clock is frame * dt
         self.start_time = 0.0
         self.contacts = 0
         self.ret = 0.0
@@ -157,11 +158,20 @@ class Fleet:
             noise comes from its episode's seed).
         kernel: the numba loop (``'serial'``: one fish after another, the same numbers as N
             single fish; ``'parallel'`` spreads them over the cores).
+        episode_s: longest episode, s (default: the task's).
         settings: pilot settings changed from their defaults.
     """
 
     def __init__(
-        self, task, n, robot=None, camera=BUSY_CAMERA, kernel='serial', dt=DEFAULT_DT, **settings
+        self,
+        task,
+        n,
+        robot=None,
+        camera=BUSY_CAMERA,
+        kernel='serial',
+        dt=DEFAULT_DT,
+        episode_s=None,
+        **settings,
     ):
         self.task = TASKS[check_task(task)]
         self.robot = robot or PROTOTYPE
@@ -173,7 +183,8 @@ class Fleet:
         self.steps_per_frame = max(1, int(round(1.0 / camera.rate / self.sim.dt)))
         self.frame_dt = self.steps_per_frame * self.sim.dt
         self.n_samples = max(2, int(math.ceil(self.frame_dt * TARGET_RATE_HZ)) + 1)
-        self.max_steps = int(math.ceil(self.task.episode_s / (self.frame_dt * FRAMES_PER_ACTION)))
+        self.episode_s = float(episode_s or self.task.episode_s)
+        self.max_steps = int(math.ceil(self.episode_s / (self.frame_dt * FRAMES_PER_ACTION)))
         self.fish = [_Fish(np.random.default_rng()) for _ in range(n)]
         self.lengths = self.model.body.lengths_m
 
@@ -207,12 +218,16 @@ class Fleet:
         fish.ret = 0.0
         # at rest the fish does not move: its camera frames before now are of this pose, so
         # the pilot acquires it (two periods of poses and the delay) without integrating
+        # (each fish's clock starts with its episode, so an episode's numbers do not depend
+        # on when in the batch's run it began)
         cfg = self.config
         back = int(math.ceil((2.0 / cfg.cruise_frequency + self.camera.delay_s) / self.frame_dt))
-        start = sim.time - (back + 2) * self.frame_dt
+        back += 2
+        fish.frame = 0
+        start = -back * self.frame_dt
         pilot.request(fish.request, start)
-        for k in range(1, back + 3):
-            self._see(f, start + k * self.frame_dt, pose)
+        for k in range(back - 1, -1, -1):
+            self._see(f, -k * self.frame_dt, pose)
         fish.start_time = start
         if not pilot.policy_ready:
             raise PilotError(
@@ -241,10 +256,9 @@ class Fleet:
         """One decision of every fish: (observations (N, obs), rewards (N,), terminated (N,),
         truncated (N,), infos [dict]); the finished fish are not reset here."""
         sim, n = self.sim, self.n
-        now = sim.time
         before = []
         for f, fish in enumerate(self.fish):
-            text = fish.pilot.apply_action(actions[f], now)
+            text = fish.pilot.apply_action(actions[f], fish.frame * self.frame_dt)
             if text is not None:
                 fish.gen.set_gait(GaitCommand.parse(text).resolve(fish.gen.gait))
             before.append(self._to_go(f))
@@ -252,17 +266,17 @@ class Fleet:
         since = np.linspace(0.0, self.frame_dt, self.n_samples)
         tables = np.empty((n, self.n_samples, len(self.lengths) - 1))
         for _ in range(FRAMES_PER_ACTION):
-            now = sim.time
             for f, fish in enumerate(self.fish):
                 gen = fish.gen
                 b, m, phi = gen.oscillator.sample(since)
                 tables[f] = gen.joint_targets(b, m, phi, elapsed=gen.transition_elapsed + since)
-            part = sim.run(now + since, tables, self.frame_dt, record_dt=self.frame_dt)
+            sim.time = 0.0  # every frame from 0: the fish's own clocks are in their pilots
+            part = sim.run(since, tables, self.frame_dt, record_dt=self.frame_dt)
             head = part.head_pose()[:, -1]
-            now = sim.time
             for f, fish in enumerate(self.fish):
                 fish.gen.advance(self.frame_dt)
-                self._see(f, now, head[f])
+                fish.frame += 1
+                self._see(f, fish.frame * self.frame_dt, head[f])
                 fenced[f] += fish.pilot.fenced
         obs = np.empty((n, OBSERVATION_SIZE), dtype=np.float32)
         rewards = np.zeros(n)
@@ -301,7 +315,7 @@ class Fleet:
                 {
                     'is_success': bool(success and not contact),
                     'wall_contact': contact,
-                    'time_s': now - fish.start_time,
+                    'time_s': fish.frame * self.frame_dt,
                     'fenced_frames': int(fenced[f]),
                     'request': fish.request,
                 }
