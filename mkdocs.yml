@@ -64,6 +64,7 @@ nav:
       - '`fish up`, bags and two computers': guides/bringup.md
       - Foxglove: guides/foxglove.md
       - The pilot: guides/pilot.md
+      - A learned pilot: guides/learned-pilot.md
       - Calibrate and design gaits: guides/calibrate.md
       - CFD kinematics: guides/cfd.md
   - Reference:
@@ -90,4 +91,5 @@ nav:
       - fish_servo_driver: api/fish_servo_driver.md
       - fish_tracker: api/fish_tracker.md
       - fish_pilot: api/fish_pilot.md
+      - fish_learn: api/fish_learn.md
       - fish_bringup: api/fish_bringup.md

@@ -40,7 +40,7 @@ def pilot_settings(items):
                 f'--pilot-set takes NAME=VALUE with NAME one of '
                 f'{", ".join(SETTINGS)}; received {item!r}'
             )
-        if SETTINGS[name].choices:
+        if SETTINGS[name].choices or isinstance(SETTINGS[name].default, str):
             out[name] = text.strip()
         else:
             try:

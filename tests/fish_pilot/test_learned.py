@@ -22,7 +22,6 @@ from fish_pilot.learned import (
 from fish_pilot.offline import Camera, default_pilot, flight_metrics, fly
 from fish_pilot.pilot import AT_REST, STOP_COMMAND
 
-BODY = 0.495  # the prototype's length, m (its robot file: 0.115 + 0.08 + 0.08 + 0.07 + ...)
 
 
 def _constant_policy(command, meta=None, hidden=8):
