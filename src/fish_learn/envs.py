@@ -29,7 +29,6 @@ from gymnasium.vector.utils import batch_space
 from fish_cpg.generator import GaitGenerator
 from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT, Simulator, initial_state
-from fish_msgs_py.gait import GaitCommand
 from fish_msgs_py.robot import PROTOTYPE
 from fish_pilot.config import PilotConfig
 from fish_pilot.errors import PilotError
@@ -248,9 +247,8 @@ class Fleet:
         while fish.queue and fish.queue[0][0] <= now + 1e-12:
             _, stamp, px, py, pyaw = fish.queue.pop(0)
             fish.pilot.add_pose(stamp, px, py, pyaw)
-        text = fish.pilot.step(now)
-        if text is not None:
-            fish.gen.set_gait(GaitCommand.parse(text).resolve(fish.gen.gait))
+        if fish.pilot.step(now) is not None:  # the gait the cpg resolves the command to
+            fish.gen.set_gait(fish.pilot.gait)
 
     def step(self, actions):
         """One decision of every fish: (observations (N, obs), rewards (N,), terminated (N,),
@@ -258,9 +256,8 @@ class Fleet:
         sim, n = self.sim, self.n
         before = []
         for f, fish in enumerate(self.fish):
-            text = fish.pilot.apply_action(actions[f], fish.frame * self.frame_dt)
-            if text is not None:
-                fish.gen.set_gait(GaitCommand.parse(text).resolve(fish.gen.gait))
+            if fish.pilot.apply_action(actions[f], fish.frame * self.frame_dt) is not None:
+                fish.gen.set_gait(fish.pilot.gait)
             before.append(self._to_go(f))
         fenced = np.zeros(n, dtype=int)
         since = np.linspace(0.0, self.frame_dt, self.n_samples)

@@ -595,9 +595,8 @@ class Pilot:
         self.last_command = dict(command)
         self.last_command_time = now
         self.commands_sent += 1
-        text = command_text(command)
-        self.gait = GaitCommand.parse(text).resolve(self.gait)
-        return text
+        self.gait = GaitCommand.from_data(dict(command)).resolve(self.gait)
+        return command_text(command)
 
     # --- the state ------------------------------------------------------------------------
     def progress(self):
