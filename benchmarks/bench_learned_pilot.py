@@ -16,7 +16,6 @@ serial and the parallel numba kernel.
 
 import argparse
 import json
-import math
 import statistics
 import sys
 import time
@@ -31,6 +30,7 @@ from fish_msgs_py.figures import save_figure
 from fish_msgs_py.metrics import cost_of_transport
 from fish_msgs_py.robot import PROTOTYPE
 from fish_msgs_py.tables import write_csv
+from fish_pilot.geometry import polyline_length
 from fish_pilot.learned import shipped_policy_path
 from fish_pilot.offline import default_pilot, flight_metrics, fly
 from fish_pilot.pilot import AT_REST
@@ -81,7 +81,8 @@ def run(controller, policy, task, seed, model):
         'arrived': until is not None,
         'time_to_goal_s': until,
         'path_length_m': _path_length(result.trajectory, until),
-        'straight_m': math.dist(pose[:2], pilot.waypoints[-1] if pilot.waypoints else pilot.goal),
+        # the shortest way: straight to the goal, or along the path's polyline
+        'straight_m': polyline_length([pose[:2], *(pilot.waypoints or [pilot.goal])]),
         'wall_contacts': m['wall_contacts'],
         'cross_track_rms_m': m['cross_track_rms_m'] if task == 'path' else None,
         'cost_of_transport': _cot(result.trajectory, model, until),

@@ -173,3 +173,13 @@ def test_the_numpy_forward_pass_equals_torchs_on_the_same_weights(tmp_path):
     ours = np.stack([policy.act(o) for o in obs])
     assert np.allclose(ours, mean, atol=1e-5), np.abs(ours - mean).max()
     assert np.std(mean) > 1e-3  # the outputs differ between observations
+
+
+def test_fish_learn_refuses_an_unknown_task_in_one_line(tmp_path, capsys):
+    from fish_bringup.cli import main
+
+    code = main(['learn', 'dance', '--steps', '10', '-o', str(tmp_path / 'x')])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert err == "fish: unknown task 'dance'; known: goto, heading, path"
+    assert not (tmp_path / 'x').exists()

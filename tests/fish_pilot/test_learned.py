@@ -23,7 +23,6 @@ from fish_pilot.offline import Camera, default_pilot, flight_metrics, fly
 from fish_pilot.pilot import AT_REST, STOP_COMMAND
 
 
-
 def _constant_policy(command, meta=None, hidden=8):
     """A policy whose every output is the action of ``command`` (zero weights, that bias)."""
     action = command_to_action(command)
