@@ -263,7 +263,8 @@ def train(task, steps, output, seed=0, n_envs=16, robot=None, progress=True, eva
         'torch': torch.__version__,
     }
     (output / 'card.json').write_text(json.dumps(card, indent=2) + '\n')
-    write_csv(output / 'curve.csv', rows, list(rows[0]) if rows else ['steps'])
+    columns = ['steps', 'episodes', 'mean_return', 'success_rate', 'wall_time_s']
+    write_csv(output / 'curve.csv', columns, [[r[k] for k in columns] for r in rows])
     try:
         plot_curve(rows, output / 'learning_curve.png', f'fish learn {task}: {steps} steps')
     except ImportError:

@@ -127,6 +127,10 @@ def test_a_short_training_run_writes_a_policy_the_pilot_flies(trained):
     on_disk = json.loads((out / 'card.json').read_text())
     assert on_disk['task'] == 'goto' and on_disk['steps'] >= 2048 and on_disk['seed'] == 0
     assert 0.0 <= on_disk['final_success_rate'] <= 1.0 and on_disk['wall_time_s'] > 0
+    lines = (out / 'curve.csv').read_text().splitlines()
+    assert lines[0] == 'steps,episodes,mean_return,success_rate,wall_time_s'
+    steps = [int(line.split(',')[0]) for line in lines[1:]]
+    assert steps == sorted(steps) and steps[-1] <= on_disk['steps']
     pilot = default_pilot(controller='learned', policy_file=str(out / 'policy.npz'))
     result = fly(pilot, [(0.0, 'goto 2.2 1.3')], 12.0, pose=(0.8, 0.7, 0.0))
     import yaml
