@@ -12,15 +12,15 @@ except ImportError:  # the pilot flies policies without it
     _gym = None
 
 if _gym is not None:
-    for _id, _cls in (
-        ('FishGoto-v0', 'FishGoto'),
-        ('FishHeading-v0', 'FishHeading'),
-        ('FishPath-v0', 'FishPath'),
+    for _id, _cls, _vector in (
+        ('FishGoto-v0', 'FishGoto', 'goto_vector'),
+        ('FishHeading-v0', 'FishHeading', 'heading_vector'),
+        ('FishPath-v0', 'FishPath', 'path_vector'),
     ):
         if _id not in _gym.registry:
             _gym.register(
                 id=_id,
                 entry_point=f'fish_learn.envs:{_cls}',
-                vector_entry_point='fish_learn.envs:FishVectorEnv',
+                vector_entry_point=f'fish_learn.envs:{_vector}',
                 kwargs={},
             )

@@ -425,3 +425,18 @@ class FishVectorEnv(VectorEnv):
                 obs[f] = self.fleet.reset(f)
             out = self._add_info(out, info, f)
         return obs, rewards, term, trunc, out
+
+
+def goto_vector(num_envs=8, **kwargs):
+    """FishGoto-v0's vector entry point: a :class:`FishVectorEnv` of ``num_envs`` fish."""
+    return FishVectorEnv('goto', num_envs, **kwargs)
+
+
+def heading_vector(num_envs=8, **kwargs):
+    """FishHeading-v0's vector entry point."""
+    return FishVectorEnv('heading', num_envs, **kwargs)
+
+
+def path_vector(num_envs=8, **kwargs):
+    """FishPath-v0's vector entry point."""
+    return FishVectorEnv('path', num_envs, **kwargs)

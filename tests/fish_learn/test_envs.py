@@ -37,6 +37,8 @@ def test_the_environments_are_registered():
         env = gym.make(env_id)
         assert env.observation_space.shape == (OBSERVATION_SIZE,)
         assert env.action_space.shape == (len(ACTION_LIMITS),)
+        venv = gym.make_vec(env_id, num_envs=2, vectorization_mode='vector_entry_point')
+        assert venv.unwrapped.fleet.task.env_id == env_id and venv.num_envs == 2
 
 
 def test_an_unknown_task_is_refused_naming_the_known_ones():
