@@ -28,13 +28,19 @@ from dataclasses import dataclass
 
 import yaml
 
-from fish_msgs_py.gait import PRESETS
+from fish_msgs_py.gait import PRESETS, GaitCommand
 from fish_msgs_py.robot import PROTOTYPE
 from fish_pilot.config import PilotConfig
 from fish_pilot.control import HeadingController, LineOfSight
 from fish_pilot.errors import PilotError
 from fish_pilot.estimator import PoseFilter
 from fish_pilot.geometry import Tank, polyline_length, track, wrap
+from fish_pilot.learned import (
+    action_to_command,
+    load_policy,
+    observation,
+    shipped_policy_path,
+)
 from fish_pilot.velocity import VelocityController, VelocityMap
 
 
@@ -94,6 +100,8 @@ VELOCITY_SETTLE_S = 2.0
 VELOCITY_WINDOW_PERIODS = 2.0
 #: Digits of B and frequency sent.
 DIGITS = 3
+#: The gait the cpg runs before the pilot's first command, as the pilot assumes it.
+AT_REST = PRESETS['cruising_straight'].replace(M=0.0)
 
 COMMAND_HELP = 'heading DEG | goto X Y [stop|hold] | path X1 Y1 X2 Y2 ... [loop] | stop | idle'
 
@@ -118,9 +126,20 @@ class Pilot:
             prototype's).
         velocity_map: the :class:`~fish_pilot.velocity.VelocityMap` of mode ``velocity``
             (or the path of its file; default: the shipped map of the prototype).
+        robot_name: the robot's name, checked against a learned policy's.
+        external_policy: with ``controller: learned``, take the actions from the caller
+            (:meth:`apply_action`, a training environment) instead of ``policy_file``.
     """
 
-    def __init__(self, config=None, tank=None, body_length=None, velocity_map=None):
+    def __init__(
+        self,
+        config=None,
+        tank=None,
+        body_length=None,
+        velocity_map=None,
+        robot_name=None,
+        external_policy=False,
+    ):
         if tank is None:
             tank = (PROTOTYPE.tank.length_m, PROTOTYPE.tank.width_m)
         if body_length is None:
@@ -171,6 +190,14 @@ class Pilot:
         self.velocity_commands = 0
         self.twists = deque()  # (t, vx, vy, yaw rate) measured in tank, the last few seconds
         self.switch = ''
+        self.robot_name = robot_name
+        self.external_policy = bool(external_policy)
+        self.policy = None
+        self.policy_path = None
+        self.policy_ready = False  # the learned controller may set the gait now
+        self.policy_faults = 0
+        self.observation = None  # the learned controller's last input
+        self.gait = AT_REST  # the gait the cpg runs, as resolved from the commands sent
         self.configure(config or PilotConfig())
 
     # --- settings -------------------------------------------------------------------------
@@ -180,6 +207,17 @@ class Pilot:
             tank = Tank(*self.tank_size, margin=config.margin)
         except ValueError as exc:  # a margin too wide for the tank
             raise PilotError(str(exc)) from None
+        if config.controller == 'learned' and not self.external_policy:
+            path = config.policy_file or shipped_policy_path()
+            if not config.policy_file and not path.is_file():
+                raise PilotError(
+                    'controller learned with an empty policy_file, and no policy is shipped '
+                    'with this install: train one (fish learn goto -o DIR) and set '
+                    'policy_file to DIR/policy.npz'
+                )
+            if self.policy is None or path != self.policy_path:
+                self.policy = load_policy(path, self.robot_name, self.body_length)
+                self.policy_path = path
         self.config = config
         self.tank = tank
         self.filter.max_speed = config.max_speed
@@ -417,6 +455,7 @@ class Pilot:
         """Advance to ``now``; returns gait command text to publish, or None."""
         dt = 0.0 if self.last_step is None else min(1.0, max(0.0, now - self.last_step))
         self.last_step = now
+        self.policy_ready = False
         newest = self.filter.newest_time
         lost = newest is None or now - newest > self.config.pose_timeout
         if lost and not self.lost and newest is not None:
@@ -476,9 +515,21 @@ class Pilot:
         desired, frequency = self._guide(est, dt, now)
         if desired is None:  # arrived and stopping
             return self._send(STOP_COMMAND, now)
+        learned = self.config.controller == 'learned'
+        if learned:
+            cross = self.cross_track if self.mode == Mode.PATH else None
+            target = self.goal if self.mode == Mode.GOTO else self._segment_end()
+            self.observation = observation(est, desired, target, cross, self._gait(), self.tank)
         desired = self._fence(est, desired)
         if self.fenced and self.config.fence_action == 'stop':
             return self._send(STOP_COMMAND, now, urgent=True)
+        if learned and not self.fenced:
+            self.policy_ready = True
+            if self.external_policy:
+                return None
+            if now - self.last_command_time < 1.0 / self.config.command_rate - 1e-9:
+                return None
+            return self.apply_action(self.policy.act(self.observation), now)
         return self._send(self._steer(est, desired, frequency, dt), now)
 
     def _swim_velocity(self, est, dt, now):
@@ -516,6 +567,34 @@ class Pilot:
             return self._send(STOP_COMMAND, now)
         self.status = Status.SWIMMING
         return self._send(command, now)
+
+    def apply_action(self, action, now):
+        """The learned controller's ``action`` (-1..1 per entry of
+        :data:`fish_pilot.learned.ACTION_LIMITS`) as gait command text, or None: when a
+        safety rule steers now (the fence, a lost pose, arrival, no estimate yet), when it
+        equals the gait in force, or when it is not finite (the last gait is held, and the
+        reason says so)."""
+        if not self.policy_ready:
+            return None
+        command = action_to_command(action)
+        if command is None:
+            self.policy_faults += 1
+            self.reason = (
+                f'the policy gave a non-finite action {list(map(float, action))}: holding the '
+                f'last safe gait ({self.policy_faults} time(s) so far)'
+            )
+            self.last_command_time = now  # judged again at the next decision
+            return None
+        if self.reason.startswith('the policy gave'):
+            self.reason = ''
+        if self.last_command is not None and _close(command, self.last_command):
+            self.last_command_time = now
+            return None
+        return self._send(command, now, urgent=True)
+
+    def _gait(self):
+        g = self.gait
+        return {'B': g.B, 'M': g.M, 'frequency': g.frequency, 'R': g.R}
 
     def _guide(self, est, dt, now):
         """(desired heading or None to stop, frequency) of the mode."""
@@ -690,6 +769,7 @@ class Pilot:
         self.last_command = dict(command)
         self.last_command_time = now
         self.commands_sent += 1
+        self.gait = GaitCommand.from_data(dict(command)).resolve(self.gait)
         return command_text(command)
 
     # --- the state ------------------------------------------------------------------------
@@ -750,6 +830,8 @@ class Pilot:
             'speed_m_s': None if est is None else round(est.speed, 4),
             'poses_dropped': self.filter.dropped,
             'commands_sent': self.commands_sent,
+            'controller': self.config.controller,
+            'policy_faults': self.policy_faults,
             'command': self.last_command,
             'switch': self.switch,
             'velocity': self._velocity_state(now),
