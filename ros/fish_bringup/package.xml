@@ -13,6 +13,7 @@
   <exec_depend>fish_servo_driver</exec_depend>
   <exec_depend>fish_tracker</exec_depend>
   <exec_depend>fish_pilot</exec_depend>
+  <exec_depend>fish_learn</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>

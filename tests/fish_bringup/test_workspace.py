@@ -25,6 +25,7 @@ PACKAGES = [
     'fish_servo_driver',
     'fish_tracker',
     'fish_pilot',
+    'fish_learn',
     'fish_bringup',
 ]
 PYPROJECT = (REPO / 'pyproject.toml').read_text()
@@ -44,6 +45,9 @@ UNDECLARED = {
     'extra); without it they run in-process, and --scheduler says what to install',
     'dask': 'optional, as distributed',
     'foxglove': 'foxglove-sdk has no rosdep key: pip-only, checked by setup.py (README)',
+    'gymnasium': 'the learn extra, no rosdep key: pip-only, checked by setup.py',
+    'stable_baselines3': 'the learn extra, as gymnasium',
+    'torch': 'the learn extra (the CPU build, pinned), as gymnasium',
 }
 
 sys.path.insert(0, str(ROS))
