@@ -36,7 +36,8 @@ def test_camera_info_comes_with_every_frame_and_the_tracker_undistorts_with_it(l
     cam = VirtualCamera(CameraConfig(width=640, height=480, k1=-0.05, camera_height_m=1.5))
     us, vs = cam.to_pixels(np.array([0.0, 3.0, 3.0, 0.0]), np.array([2.0, 2.0, 0.0, 0.0]))
     corners = ', '.join(f'{float(u)!r}, {float(v)!r}' for u, v in zip(us, vs, strict=True))
-    launch('sim', CAMERA + LENS)
+    launch('sim')
+    launch('sim_camera', CAMERA + LENS)
     launch(
         'tracker',
         [
