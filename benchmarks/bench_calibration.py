@@ -48,7 +48,7 @@ def main():
         f'{took:.1f} s to find the boards and calibrate'
     )
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'tests' / 'fish_tracker'))
-    import test_calibration as tc
+    import test_camera_calibration as tc
 
     view = renderer.view(
         tc.tank_floor(), tc.TANK_PX_PER_M, (0.5e-3, 0.5e-3), *tc.TANK_POSE, background=60

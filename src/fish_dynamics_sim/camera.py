@@ -37,6 +37,7 @@ by TILT about its own x axis, with a white margin of one square) and ArUco marke
 cell; they need OpenCV).
 """
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -268,6 +269,39 @@ def aruco_bitmap(marker_id, dictionary=ARUCO_DICTIONARY):
     return cv2.aruco.generateImageMarker(d, int(marker_id), 6, borderBits=1) > 127
 
 
+@functools.lru_cache(maxsize=2)
+def ray_table(width, height, tank_size, camera_height_m, lens):
+    """The lens camera's ray table (see :meth:`VirtualCamera._ray_table`), computed once per
+    process for each (size, tank, height, lens): Newton's method over every pixel takes
+    seconds at 1280 x 720, the table is the same for every camera of that lens (a new board
+    or ArUco layout, a new noise seed). The arrays are read-only."""
+    length, breadth = tank_size
+    z = camera_height_m
+    jj, ii = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
+    xn, yn = lens.undistort((jj - lens.cx) / lens.fx, (ii - lens.cy) / lens.fy)
+    dark = ~np.isfinite(xn)
+    xn, yn = np.where(dark, 0.0, xn), np.where(dark, 0.0, yn)
+    a, b, cc, d = lens.jacobian(xn, yn)
+    det = a * d - b * cc
+    det = np.where(dark | (det == 0), 1.0, det)
+    # d(xn, yn)/d(u, v) = J^-1 diag(1/fx, 1/fy); tank x = L/2 + z xn, y = B/2 - z yn
+    dxdu, dxdv = z * d / det / lens.fx, -z * b / det / lens.fy
+    dydu, dydv = z * cc / det / lens.fx, -z * a / det / lens.fy
+    x = 0.5 * length + z * xn
+    y = 0.5 * breadth - z * yn
+    f32 = np.float32
+    table = (
+        x.astype(f32),
+        y.astype(f32),
+        np.stack([dxdu, dxdv, dydu, dydv]).astype(f32),
+        (xn, yn),
+        dark,
+    )
+    for array in (*table[:3], *table[3], table[4]):
+        array.setflags(write=False)
+    return table
+
+
 class VirtualCamera:
     """Renders frames of the tank (see the module doc).
 
@@ -305,30 +339,11 @@ class VirtualCamera:
 
     def _ray_table(self):
         """Per pixel centre: the tank point its ray meets on the water plane and that
-        point's derivatives by u and v (float32), and where no ray comes (the fold)."""
-        c, lens = self.config, self.lens
-        length, breadth = c.tank_size
-        z = c.camera_height_m
-        jj, ii = np.meshgrid(np.arange(c.width, dtype=float), np.arange(c.height, dtype=float))
-        xn, yn = lens.undistort((jj - lens.cx) / lens.fx, (ii - lens.cy) / lens.fy)
-        dark = ~np.isfinite(xn)
-        xn, yn = np.where(dark, 0.0, xn), np.where(dark, 0.0, yn)
-        a, b, cc, d = lens.jacobian(xn, yn)
-        det = a * d - b * cc
-        det = np.where(dark | (det == 0), 1.0, det)
-        # d(xn, yn)/d(u, v) = J^-1 diag(1/fx, 1/fy); tank x = L/2 + z xn, y = B/2 - z yn
-        dxdu, dxdv = z * d / det / lens.fx, -z * b / det / lens.fy
-        dydu, dydv = z * cc / det / lens.fx, -z * a / det / lens.fy
-        x = 0.5 * length + z * xn
-        y = 0.5 * breadth - z * yn
-        f32 = np.float32
-        return (
-            x.astype(f32),
-            y.astype(f32),
-            np.stack([dxdu, dxdv, dydu, dydv]).astype(f32),
-            (xn, yn),
-            dark,
-        )
+        point's derivatives by u and v (float32), and where no ray comes (the fold). Shared,
+        read-only, by every camera of the same size, tank, height and lens (see
+        :func:`ray_table`)."""
+        c = self.config
+        return ray_table(c.width, c.height, tuple(c.tank_size), c.camera_height_m, self.lens)
 
     def project(self, xyz):
         """(N, 3) tank points (z up from the water plane) -> (N, 2) image pixels."""

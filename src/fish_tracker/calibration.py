@@ -274,11 +274,19 @@ def calibrate_camera(
     return CameraResult(calibration, float(rms), errors, cover, skipped, views)
 
 
+#: cv2.undistortPoints's iterations: its default, 5, leaves a wide lens's edges pixels off
+#: (k1 = -0.25 on 1280 x 720: 0.7 px at the middle of the left edge, 1.6 px near a corner).
+UNDISTORT_CRITERIA = (3, 100, 1e-10)  # TERM_CRITERIA_COUNT | TERM_CRITERIA_EPS
+
+
 def undistort_points(points, calibration):
-    """(N, 2) pixels as the lens shows them -> where a pinhole of K would (px)."""
+    """(N, 2) pixels as the lens shows them -> where a pinhole of K would (px), iterated
+    until :func:`distort_points` gives the pixels back (:data:`UNDISTORT_CRITERIA`)."""
     cv2 = cv2_module()
     p = np.asarray(points, dtype=np.float64).reshape(-1, 1, 2)
-    out = cv2.undistortPoints(p, calibration.K, calibration.D, P=calibration.K)
+    out = cv2.undistortPoints(
+        p, calibration.K, calibration.D, None, None, calibration.K, UNDISTORT_CRITERIA
+    )
     return out.reshape(-1, 2)
 
 
@@ -419,12 +427,24 @@ def find_markers(image):
 
 
 def _diagonals_meet(c):
-    """The centre of a square seen in perspective: where its diagonals cross."""
+    """The centre of a square seen in perspective (through a pinhole): where its diagonals
+    cross."""
     p, r = c[0], c[2] - c[0]
     q, s = c[1], c[3] - c[1]
     denom = r[0] * s[1] - r[1] * s[0]
     t = ((q - p)[0] * s[1] - (q - p)[1] * s[0]) / denom
     return p + t * r
+
+
+def marker_centre(corners, calibration=None):
+    """A marker's centre in the raw image (px) from its four corners: where the diagonals
+    cross, in the pinhole image of ``calibration`` when given (undistorted, crossed, and
+    distorted back), since a lens bends the diagonals (k1 = -0.25: half a pixel off near
+    the edges of a 1280 x 720 image when crossed in the raw image)."""
+    if calibration is None:
+        return _diagonals_meet(corners)
+    centre = _diagonals_meet(undistort_points(corners, calibration))
+    return distort_points(centre.reshape(1, 2), calibration)[0]
 
 
 @dataclasses.dataclass
@@ -462,7 +482,7 @@ def calibrate_tank(image, layout, calibration=None, camera_file=''):
     for marker_id, xy in layout.markers.items():
         if marker_id in found:
             labels.append(f'marker {marker_id}')
-            raw.append(_diagonals_meet(found[marker_id]))
+            raw.append(marker_centre(found[marker_id], calibration))
             tank.append(xy)
     missing = [i for i in layout.markers if i not in found]
     for i, (uv, xy) in enumerate(layout.pairs):

@@ -189,6 +189,22 @@ def test_the_tank_markers_through_the_calibrated_lens_give_the_homography_within
     assert grid_error_mm(bare, None, renderer).max() > 30.0
 
 
+def test_undistorting_points_at_the_image_s_edges_gives_the_pinhole_pixels_back():
+    # tank points near the walls and corners through the true camera (cv2.projectPoints)
+    # with the lens and without it: undistorting the first gives the second, to 1e-6 px
+    # (cv2.undistortPoints's default 5 iterations: 0.11 px off here)
+    xs, ys = np.meshgrid(np.linspace(0.05, 2.95, 12), np.linspace(0.05, 1.95, 8))
+    tank = np.column_stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)])
+    rvec, tvec = TANK_POSE
+    raw, _ = cv2.projectPoints(tank, rvec, tvec, K, D)
+    pinhole, _ = cv2.projectPoints(tank, rvec, tvec, K, np.zeros(5))
+    raw, pinhole = raw.reshape(-1, 2), pinhole.reshape(-1, 2)
+    inside = (raw[:, 0] > 0) & (raw[:, 0] < SIZE[0]) & (raw[:, 1] > 0) & (raw[:, 1] < SIZE[1])
+    assert inside.all()
+    got = cal.undistort_points(raw, CameraCalibration(SIZE[0], SIZE[1], K, D))
+    assert np.abs(got - pinhole).max() < 1e-6, np.abs(got - pinhole).max()
+
+
 def test_hand_pairs_and_too_few_points(tank_view, renderer):
     truth = np.array([(0.5, 0.5), (2.5, 0.5), (2.5, 1.5), (0.5, 1.5), (1.5, 1.0)])
     pixels = renderer.project(truth, *TANK_POSE)

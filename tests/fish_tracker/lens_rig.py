@@ -1,0 +1,167 @@
+"""A wide webcam's rig, end to end, on the virtual camera: calibrate, then track.
+
+The virtual camera (:mod:`fish_dynamics_sim.camera`) with a lens of k1 = -0.25 on 1280 x 720,
+2.0 m above the 3 x 2 m tank, draws every image: checkerboard views (tilted, over the whole
+image), a frame of ArUco markers laid in the tank, and frames of the fish's head. They go
+through what a user runs: ``fish calibrate camera`` -> camera.yaml, ``fish calibrate tank
+--camera camera.yaml`` -> tank.yaml (the command line, in process), and the tracker
+configured as the node configures it from ``camera_info_file`` and ``calibration_file``
+(:func:`fish_tracker.node.config_from_parameters`, then :meth:`Tracker.set_lens` of
+:meth:`Lens.from_file`), with no ROS graph. The truth is what the camera was given: its lens
+and the poses. Used by tests/fish_tracker/test_lens_end_to_end.py and
+benchmarks/bench_lens_e2e.py.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from fish_dynamics_sim.camera import CameraConfig, VirtualCamera
+from fish_msgs_py.lens import Lens
+from fish_msgs_py.robot import PROTOTYPE
+
+W, H = 1280, 720
+K1 = -0.25
+HEIGHT_M = 2.0
+#: The board: 9 x 6 inner corners of 70 mm (10 x 7 squares, 0.7 x 0.49 m).
+BOARD = 'checkerboard:9x6:0.07'
+#: ArUco markers (DICT_4X4_50) of 150 mm laid in the tank: id -> centre (m), near the four
+#: corners, at the middle of each wall and one in the middle.
+MARKER_M = 0.15
+MARKERS = {
+    0: (0.2, 0.2),
+    1: (1.5, 0.2),
+    2: (2.8, 0.2),
+    3: (2.8, 1.0),
+    4: (2.8, 1.8),
+    5: (1.5, 1.8),
+    6: (0.2, 1.8),
+    7: (0.2, 1.0),
+    8: (1.5, 1.0),
+}
+#: A head pose off the image: the calibration frames show no fish.
+NO_FISH = (-5.0, -5.0, 0.0)
+#: Head positions at the tank's corners (0.1 m from both walls) and edges (0.08 m from one).
+CORNERS = [(0.1, 0.1), (2.9, 0.1), (2.9, 1.9), (0.1, 1.9)]
+EDGES = [(1.5, 0.08), (2.92, 1.0), (1.5, 1.92), (0.08, 1.0), (0.75, 0.08), (2.25, 1.92)]
+CENTRE = [(1.5, 1.0)]
+
+
+def camera(rng=0, **extra):
+    """The virtual camera of the rig: the lens, noise 2, blur 0.8 px, plus ``extra``."""
+    config = dict(
+        width=W, height=H, k1=K1, camera_height_m=HEIGHT_M, noise_sigma=2.0, blur_sigma_px=0.8
+    )
+    config.update(extra)
+    return VirtualCamera(CameraConfig(**config), rng=rng)
+
+
+def board_poses(n, seed=3):
+    """``n`` board placements (x, y, yaw deg, tilt deg): centres spread over the tank (the
+    image) on a 3 x 3 grid reaching into its corners and the middle of its edges, turned at
+    random, tilted 20 to 40 deg either way."""
+    rng = np.random.default_rng(seed)
+    spots = [(x, y) for y in (0.4, 1.0, 1.6) for x in (0.48, 1.5, 2.52)]
+    out = []
+    for i in range(n):
+        x, y = spots[i % len(spots)]
+        yaw = float(rng.uniform(-180, 180))
+        tilt = float(rng.choice([-1, 1]) * rng.uniform(20, 40))
+        out.append((x, y, yaw, tilt))
+    return out
+
+
+def board_views(n, seed=3):
+    """(name, BGR image) of ``n`` checkerboard views."""
+    views = []
+    for i, (x, y, yaw, tilt) in enumerate(board_poses(n, seed)):
+        spec = f'{BOARD}:{x:g}:{y:g}:{yaw:.1f}:{tilt:.1f}'
+        cam = camera(rng=100 + i, board=spec, encoding='bgr8')
+        views.append((f'view{i:02d}.png', cam.render(*NO_FISH)))
+    return views
+
+
+def marker_frame():
+    """The BGR frame of the tank's ArUco markers (no fish)."""
+    aruco = tuple((i, x, y, MARKER_M) for i, (x, y) in MARKERS.items())
+    return camera(rng=7, aruco=aruco, encoding='bgr8').render(*NO_FISH)
+
+
+def calibrate(views, frame, folder):
+    """``fish calibrate camera`` on the views and ``fish calibrate tank --camera`` on the
+    marker frame, in process, in ``folder``: (camera.yaml, tank.yaml, printed text)."""
+    import contextlib
+    import io
+
+    import cv2
+
+    from fish_bringup.cli import main
+
+    folder = Path(folder)
+    (folder / 'views').mkdir(parents=True, exist_ok=True)
+    for name, image in views:
+        cv2.imwrite(str(folder / 'views' / name), image)
+    cv2.imwrite(str(folder / 'frame.png'), frame)
+    markers = folder / 'markers.yaml'
+    markers.write_text(
+        yaml.safe_dump(
+            {'marker_size_m': MARKER_M, 'markers': {k: list(v) for k, v in MARKERS.items()}}
+        )
+    )
+    camera_yaml, tank_yaml = folder / 'camera.yaml', folder / 'tank.yaml'
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        status = main(
+            ['calibrate', 'camera', str(folder / 'views'), '--board', BOARD]
+            + ['-o', str(camera_yaml)]
+        )
+        if status == 0:
+            status = main(
+                ['calibrate', 'tank', str(folder / 'frame.png'), '--markers', str(markers)]
+                + ['--camera', str(camera_yaml), '-o', str(tank_yaml)]
+            )
+    if status != 0:
+        raise RuntimeError(f'fish calibrate refused (exit {status}):\n{out.getvalue()}')
+    return camera_yaml, tank_yaml, out.getvalue()
+
+
+def node_tracker(calibration_file, camera_info_file=''):
+    """A Tracker set up as fish-tracker sets it up from these two parameters (the others
+    their defaults, the robot the prototype, no body markers)."""
+    from fish_tracker.node import PARAMETERS, ROBOT_PARAMETERS, config_from_parameters
+    from fish_tracker.tracker import Tracker
+
+    params = {name: default for name, (default, _, _) in PARAMETERS.items()}
+    params.update({name: get(PROTOTYPE) for name, (get, _, _) in ROBOT_PARAMETERS.items()})
+    params.update(body_markers=0, calibration_file=str(calibration_file))
+    tracker = Tracker(config_from_parameters(params, PROTOTYPE))
+    if camera_info_file:
+        tracker.set_lens(Lens.from_file(camera_info_file))
+    return tracker
+
+
+def head_frames(positions, seed=11):
+    """(x, y, yaw, RGB frame) of the head at each position, its yaw at random."""
+    rng = np.random.default_rng(seed)
+    cam = camera(rng=seed)
+    out = []
+    for x, y in positions:
+        yaw = float(rng.uniform(-math.pi, math.pi))
+        out.append((x, y, yaw, cam.render(x, y, yaw)))
+    return out
+
+
+def head_errors(frames, make_tracker):
+    """Per frame (position error mm, yaw error deg), each frame by a new tracker (no region
+    of interest, no filter from the frame before); NaN where the head was not found."""
+    errors = []
+    for x, y, yaw, frame in frames:
+        r = make_tracker().process(frame, 'colour', 0.0)
+        if not r.found:
+            errors.append((math.nan, math.nan))
+            continue
+        dyaw = (r.yaw - yaw + math.pi) % (2 * math.pi) - math.pi
+        errors.append((math.hypot(r.x - x, r.y - y) * 1e3, abs(math.degrees(dyaw))))
+    return np.array(errors)
