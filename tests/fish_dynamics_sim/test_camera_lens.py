@@ -163,3 +163,17 @@ def test_bad_targets_are_refused():
         VirtualCamera(CameraConfig(board='chessboard:9x6:0.1'))
     with pytest.raises(CameraError, match='id 0..49 of DICT_4X4_50'):
         VirtualCamera(CameraConfig(aruco=((60, 1.0, 1.0, 0.1),)))
+
+
+def test_cameras_of_one_lens_share_one_read_only_ray_table():
+    # the table is seconds of Newton's method at 1280 x 720: a second camera of the same
+    # size, height and lens (another board, another seed) reuses it; another lens does not
+    def small(**kwargs):
+        return VirtualCamera(CameraConfig(width=160, height=90, camera_height_m=Z, **kwargs))
+
+    a, b = small(**D), small(**D, board='checkerboard:4x3:0.1', noise_sigma=1.0)
+    assert a._table is b._table
+    assert not any(t.flags.writeable for t in (*a._table[:3], *a._table[3], a._table[4]))
+    other = small(**{**D, 'k1': -0.2})
+    assert other._table is not a._table
+    assert not np.allclose(other._table[0], a._table[0])
