@@ -89,20 +89,43 @@ def marker_frame():
     return camera(rng=7, aruco=aruco, encoding='bgr8').render(*NO_FISH)
 
 
-def calibrate(views, frame, folder):
-    """``fish calibrate camera`` on the views and ``fish calibrate tank --camera`` on the
-    marker frame, in process, in ``folder``: (camera.yaml, tank.yaml, printed text)."""
+def _fish(argv):
+    """``fish ARGV`` in process: (exit status, what it printed)."""
     import contextlib
     import io
 
-    import cv2
-
     from fish_bringup.cli import main
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        status = main([str(a) for a in argv])
+    return status, out.getvalue()
+
+
+def calibrate_camera(views, folder):
+    """``fish calibrate camera`` on the views (written as PNG files into ``folder``):
+    (camera.yaml, printed text)."""
+    import cv2
 
     folder = Path(folder)
     (folder / 'views').mkdir(parents=True, exist_ok=True)
     for name, image in views:
         cv2.imwrite(str(folder / 'views' / name), image)
+    camera_yaml = folder / 'camera.yaml'
+    argv = ['calibrate', 'camera', folder / 'views', '--board', BOARD, '-o', camera_yaml]
+    status, printed = _fish(argv)
+    if status != 0:
+        raise RuntimeError(f'fish calibrate camera refused (exit {status}):\n{printed}')
+    return camera_yaml, printed
+
+
+def calibrate_tank(frame, camera_yaml, folder, name='tank.yaml'):
+    """``fish calibrate tank --camera camera_yaml`` on the marker frame (written into
+    ``folder`` with the markers file): (tank.yaml, printed text)."""
+    import cv2
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(folder / 'frame.png'), frame)
     markers = folder / 'markers.yaml'
     markers.write_text(
@@ -110,21 +133,29 @@ def calibrate(views, frame, folder):
             {'marker_size_m': MARKER_M, 'markers': {k: list(v) for k, v in MARKERS.items()}}
         )
     )
-    camera_yaml, tank_yaml = folder / 'camera.yaml', folder / 'tank.yaml'
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        status = main(
-            ['calibrate', 'camera', str(folder / 'views'), '--board', BOARD]
-            + ['-o', str(camera_yaml)]
-        )
-        if status == 0:
-            status = main(
-                ['calibrate', 'tank', str(folder / 'frame.png'), '--markers', str(markers)]
-                + ['--camera', str(camera_yaml), '-o', str(tank_yaml)]
-            )
+    tank_yaml = folder / name
+    argv = ['calibrate', 'tank', folder / 'frame.png', '--markers', markers, '-o', tank_yaml]
+    status, printed = _fish([*argv, '--camera', camera_yaml])
     if status != 0:
-        raise RuntimeError(f'fish calibrate refused (exit {status}):\n{out.getvalue()}')
-    return camera_yaml, tank_yaml, out.getvalue()
+        raise RuntimeError(f'fish calibrate tank refused (exit {status}):\n{printed}')
+    return tank_yaml, printed
+
+
+def calibrate(views, frame, folder):
+    """Both, as a user runs them: (camera.yaml, tank.yaml, printed text)."""
+    camera_yaml, printed = calibrate_camera(views, folder)
+    tank_yaml, more = calibrate_tank(frame, camera_yaml, folder)
+    return camera_yaml, tank_yaml, printed + more
+
+
+def true_camera_yaml(path):
+    """The camera's own lens as a camera.yaml (what a perfect calibration would write)."""
+    from fish_tracker.camera_info import CameraCalibration, write_calibration
+
+    lens = camera().lens
+    return write_calibration(
+        CameraCalibration(W, H, lens.camera_matrix, lens.coefficients), Path(path)
+    )
 
 
 def node_tracker(calibration_file, camera_info_file=''):

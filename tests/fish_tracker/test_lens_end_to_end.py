@@ -83,3 +83,14 @@ def test_the_tank_markers_centres_are_found_where_the_lens_puts_them(chain, true
     offsets = np.linalg.norm(result.raw_image_points - truth, axis=1)
     assert offsets.max() < 0.15, offsets
     assert result.residuals_mm.max() < 0.5, result.residuals_mm
+
+
+def test_with_the_true_lens_in_both_files_the_chain_adds_nothing(chain, tmp_path):
+    # camera.yaml of the camera's own lens, then fish calibrate tank with it: what is left
+    # is the chain's own error (pixel conventions, which points the tracker fits, one
+    # undistortion): a tenth of a millimetre; half a pixel anywhere would be a millimetre
+    camera_yaml = rig.true_camera_yaml(tmp_path / 'true.yaml')
+    tank_yaml, _ = rig.calibrate_tank(chain[3], camera_yaml, tmp_path)
+    frames = rig.head_frames(rig.CORNERS + rig.EDGES + rig.CENTRE)
+    errors = rig.head_errors(frames, lambda: rig.node_tracker(tank_yaml, camera_yaml))
+    assert np.max(errors[:, 0]) < 0.5, errors[:, 0]
