@@ -196,3 +196,23 @@ def head_errors(frames, make_tracker):
         dyaw = (r.yaw - yaw + math.pi) % (2 * math.pi) - math.pi
         errors.append((math.hypot(r.x - x, r.y - y) * 1e3, abs(math.degrees(dyaw))))
     return np.array(errors)
+
+
+def edge_poses(n, seed=1):
+    """``n`` head positions within 0.06 .. 0.2 m of a wall, every other one in a corner's
+    0.3 m (benchmarks/bench_lens.py's)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        x, y = rng.uniform(0.06, 2.94), rng.uniform(0.06, 1.94)
+        edge = min(x, 3 - x, y, 2 - y)
+        corner = min(x, 3 - x) < 0.3 and min(y, 2 - y) < 0.3
+        if edge <= 0.2 and (corner or len(out) % 2):
+            out.append((float(x), float(y)))
+    return out
+
+
+def centre_poses(n, seed=2):
+    """``n`` head positions within 0.4 m of the tank's centre."""
+    rng = np.random.default_rng(seed)
+    return [(1.5 + float(a), 1.0 + float(b)) for a, b in rng.uniform(-0.4, 0.4, (n, 2))]

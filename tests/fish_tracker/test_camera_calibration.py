@@ -180,7 +180,8 @@ def test_the_tank_markers_through_the_calibrated_lens_give_the_homography_within
     assert np.all(result.residuals_mm < 1.0), result.residuals_mm
     errors = grid_error_mm(result, calibration, renderer)
     # the tank's corners lie beyond the board views' 71 % coverage, where the fitted lens
-    # (k1 0.7 % off, k2 7 %) is extrapolated: 0.8 mm median, 3.0 mm at worst (bench_calibration)
+    # (k1 0.7 % off, k2 7 %) is extrapolated: 0.44 mm median, 3.45 mm at worst
+    # (bench_calibration)
     assert np.median(errors) < 1.5 and errors.max() < 5.0, (np.median(errors), errors.max())
     # without the lens model the same markers cannot lie on one homography: the barrel
     # distortion shows as millimetres at the markers and centimetres at the tank's corners
