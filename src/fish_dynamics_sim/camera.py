@@ -23,7 +23,8 @@ p2, k3`` set, the camera is a pinhole ``camera_height_m`` above the tank's centr
 straight down, its focal lengths the pinhole mapping above scaled by the largest factor at
 which the distorted tank still fits in the image. For every output pixel the undistorted ray
 is found once, at start (Newton's method over the whole pixel grid, with each pixel's
-Jacobian for the supersamples): a table, so a frame costs what it did. Pixels beyond the
+Jacobian for the supersamples): a table, so a frame costs what it did, and one shared by
+every camera of the same size, height and lens in a process (:func:`ray_table`). Pixels beyond the
 radius where the radial term folds back see nothing (black). ``vignetting`` darkens the image
 towards its corners (that fraction of the brightness lost at the corners, quadratic in the
 distance from the centre). :attr:`VirtualCamera.lens` is the true lens, what the camera_info

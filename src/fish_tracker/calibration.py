@@ -274,7 +274,7 @@ def calibrate_camera(
     return CameraResult(calibration, float(rms), errors, cover, skipped, views)
 
 
-#: cv2.undistortPoints's iterations: its default, 5, leaves a wide lens's edges pixels off
+#: cv2.undistortPoints's iterations: its default, 5, leaves points near a wide lens's edges off
 #: (k1 = -0.25 on 1280 x 720: 0.7 px at the middle of the left edge, 1.6 px near a corner).
 UNDISTORT_CRITERIA = (3, 100, 1e-10)  # TERM_CRITERIA_COUNT | TERM_CRITERIA_EPS
 
