@@ -180,13 +180,30 @@ def test_the_tank_markers_through_the_calibrated_lens_give_the_homography_within
     assert np.all(result.residuals_mm < 1.0), result.residuals_mm
     errors = grid_error_mm(result, calibration, renderer)
     # the tank's corners lie beyond the board views' 71 % coverage, where the fitted lens
-    # (k1 0.7 % off, k2 7 %) is extrapolated: 0.8 mm median, 3.0 mm at worst (bench_calibration)
+    # (k1 0.7 % off, k2 7 %) is extrapolated: 0.44 mm median, 3.45 mm at worst
+    # (bench_calibration)
     assert np.median(errors) < 1.5 and errors.max() < 5.0, (np.median(errors), errors.max())
     # without the lens model the same markers cannot lie on one homography: the barrel
     # distortion shows as millimetres at the markers and centimetres at the tank's corners
     bare = cal.calibrate_tank(tank_view, layout())
     assert bare.residuals_mm.max() > 5.0
     assert grid_error_mm(bare, None, renderer).max() > 30.0
+
+
+def test_undistorting_points_at_the_image_s_edges_gives_the_pinhole_pixels_back():
+    # tank points near the walls and corners through the true camera (cv2.projectPoints)
+    # with the lens and without it: undistorting the first gives the second, to 1e-6 px
+    # (cv2.undistortPoints's default 5 iterations: 0.11 px off here)
+    xs, ys = np.meshgrid(np.linspace(0.05, 2.95, 12), np.linspace(0.05, 1.95, 8))
+    tank = np.column_stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)])
+    rvec, tvec = TANK_POSE
+    raw, _ = cv2.projectPoints(tank, rvec, tvec, K, D)
+    pinhole, _ = cv2.projectPoints(tank, rvec, tvec, K, np.zeros(5))
+    raw, pinhole = raw.reshape(-1, 2), pinhole.reshape(-1, 2)
+    inside = (raw[:, 0] > 0) & (raw[:, 0] < SIZE[0]) & (raw[:, 1] > 0) & (raw[:, 1] < SIZE[1])
+    assert inside.all()
+    got = cal.undistort_points(raw, CameraCalibration(SIZE[0], SIZE[1], K, D))
+    assert np.abs(got - pinhole).max() < 1e-6, np.abs(got - pinhole).max()
 
 
 def test_hand_pairs_and_too_few_points(tank_view, renderer):
