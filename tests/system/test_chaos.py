@@ -56,16 +56,17 @@ def test_killed_nodes_are_respawned_and_the_bag_reads_back_whole(fish_up, probe,
     for _ in range(6):
         probe.spin_for(rng.uniform(2.0, 4.0))
         name = rng.choice(sorted(NODES))
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 120
         while not run.pids(NODES[name]) and time.monotonic() < deadline:
             time.sleep(0.05)  # still respawning from an earlier kill
         (pid,) = run.pids(NODES[name])
         os.kill(pid, signal.SIGKILL)
         kills.append((name, pid))
-    # every death is respawned: each node runs again, under a new pid
+    # every death is respawned: each node runs again, under a new pid (a generous wait: on
+    # a loaded machine a respawned node was seen still importing after 30 s)
     for name in NODES:
         dead = {pid for n, pid in kills if n == name}
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 120
         while time.monotonic() < deadline and not (
             run.pids(NODES[name]) and not set(run.pids(NODES[name])) & dead
         ):
