@@ -72,7 +72,18 @@ def test_the_learned_pilot_node_refuses_a_wrong_policy_and_flies_the_shipped_one
             probe.spin_until(
                 lambda: any('mode: idle' in s.data for s in states), 120, 'the pilot up'
             )
-            ask.publish(String(data='goto 2.2 1.3'))
+            # a command sent before the pilot's subscription is matched is lost: wait for
+            # the match, and send it again until the pilot's state shows it taken
+            probe.spin_until(lambda: ask.get_subscription_count() > 0, 120, 'the pilot')
+
+            def taken():
+                return any('mode: goto' in s.data for s in states)
+
+            for _ in range(24):
+                ask.publish(String(data='goto 2.2 1.3'))
+                probe.spin_for(5.0)
+                if taken() or commands:
+                    break
             probe.spin_until(lambda: commands, 120, 'a gait command of the learned pilot')
             sent = yaml.safe_load(commands[0].data)
             assert sent['motion'] == 'cruising_straight'
