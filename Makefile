@@ -22,12 +22,12 @@ demo: $(STAMP)
 
 # The simulator's numba kernels compiled into the cache first (both at once: a fresh clone
 # takes 1.5 min, a warm cache seconds), then the in-process tests on every core
-# (pytest-xdist, a file to a worker), then the tests over DDS two files at a time, each
-# worker in a ROS domain of its own (tests/conftest.py): they wait on the graph and the sim
-# more than they compute, and every one of them asserts on stamps, counts and order, never
-# on wall time, so a second one running beside it is load it passes under. The
-# documentation site is built first with --strict, so that a broken link or a missing page
-# fails.
+# (pytest-xdist, a file to a worker), then the tests over DDS one at a time: those start
+# many processes each, and two at once would time each other (tried: `-n 2` took the DDS
+# tests from 10 to 6 min, but three fresh-clone runs of it each failed once on a stall
+# that two DDS tests side by side make: a respawned node still importing after 30 s, a
+# camera reader more than 1 s behind). The documentation site is built first with
+# --strict, so that a broken link or a missing page fails.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros docs/hooks
 	$(BIN)/ruff format --check src tests benchmarks ros docs/hooks
@@ -35,7 +35,7 @@ test: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 	$(BIN)/python -m fish_dynamics_sim.dynamics_numba
 	$(BIN)/python -m pytest -q -n auto --dist loadfile --durations=15 --ignore=tests/system
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=15 tests/system
+	$(BIN)/python -m pytest -q --durations=15 tests/system
 
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve

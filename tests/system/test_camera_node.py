@@ -9,6 +9,7 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from fish_msgs_py import qos
 from fish_tracker.camera_info import CameraCalibration, write_calibration
+from fish_tracker.capture import RESYNC_S
 
 cv2 = pytest.importorskip('cv2')
 
@@ -50,7 +51,11 @@ def test_a_looped_video_file_is_published_one_period_apart_in_stamp_time(launch,
     # a file's frames are stamped at their due times, 1 / fps apart (a frame dropped on the
     # way is a whole number of periods), across the loop's seam too
     assert np.all(steps > 0.5)
-    assert np.allclose(steps, np.round(steps), atol=1e-3)
+    # but where the reader fell more than RESYNC_S behind (a stalled, loaded machine) and
+    # began its schedule again from then: that step is over RESYNC_S and anything
+    on_schedule = steps < RESYNC_S * FPS
+    assert np.allclose(steps[on_schedule], np.round(steps[on_schedule]), atol=1e-3)
+    assert on_schedule.sum() >= 0.9 * steps.size
     assert np.median(steps) == pytest.approx(1.0, abs=1e-3)
     first = window[0]
     assert (first.width, first.height, first.encoding, first.step) == (1280, 720, 'rgb8', 3840)
