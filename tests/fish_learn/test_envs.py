@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-gym = pytest.importorskip('gymnasium')
+gym = pytest.importorskip('gymnasium', reason='the learned pilot needs the learn extra')
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
@@ -108,8 +108,8 @@ def test_the_vectorised_env_matches_single_envs_step_for_step_through_autoresets
 
 
 def _train(tmp_path):
-    pytest.importorskip('stable_baselines3')
-    torch = pytest.importorskip('torch')
+    pytest.importorskip('stable_baselines3', reason='training needs the learn extra')
+    torch = pytest.importorskip('torch', reason='training needs the learn extra (torch)')
     torch.set_num_threads(1)
     from fish_learn.train import train
 
@@ -149,8 +149,8 @@ def test_a_short_training_run_writes_a_policy_the_pilot_flies(trained):
 
 
 def test_the_numpy_forward_pass_equals_torchs_on_the_same_weights(tmp_path):
-    pytest.importorskip('stable_baselines3')
-    torch = pytest.importorskip('torch')
+    pytest.importorskip('stable_baselines3', reason='training needs the learn extra')
+    torch = pytest.importorskip('torch', reason='training needs the learn extra (torch)')
     torch.set_num_threads(1)
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize

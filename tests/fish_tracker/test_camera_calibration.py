@@ -5,7 +5,7 @@ renderer's own K, D and the poses; nothing expected is computed by the code unde
 import numpy as np
 import pytest
 
-cv2 = pytest.importorskip('cv2')
+cv2 = pytest.importorskip('cv2', reason='calibration needs the camera extra (OpenCV)')
 
 from synthetic_views import (  # noqa: E402
     Renderer,

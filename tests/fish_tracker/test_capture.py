@@ -181,7 +181,7 @@ def test_what_a_device_did_not_grant_is_said():
 
 
 def _clip(path, frames=45, size=(1280, 720), fps=30.0):
-    cv2 = pytest.importorskip('cv2')
+    cv2 = pytest.importorskip('cv2', reason='video files need the camera extra (OpenCV)')
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'MJPG'), fps, size)
     assert writer.isOpened()
     for i in range(frames):
@@ -206,7 +206,7 @@ def test_a_video_file_written_by_opencv_is_read_whole_at_its_rate(tmp_path):
 
 
 def test_a_file_that_is_no_video_is_refused(tmp_path):
-    pytest.importorskip('cv2')
+    pytest.importorskip('cv2', reason='video files need the camera extra (OpenCV)')
     bad = tmp_path / 'notes.avi'
     bad.write_text('not a video\n' * 100)
     with pytest.raises(CameraError, match='notes.avi: the file does not open as a video'):

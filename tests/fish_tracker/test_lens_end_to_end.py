@@ -10,7 +10,7 @@ import re
 import numpy as np
 import pytest
 
-pytest.importorskip('cv2')
+pytest.importorskip('cv2', reason='the chain needs the camera extra (OpenCV)')
 
 import lens_rig as rig  # noqa: E402
 

@@ -11,7 +11,7 @@ from fish_msgs_py import qos
 from fish_tracker.camera_info import CameraCalibration, write_calibration
 from fish_tracker.capture import RESYNC_S
 
-cv2 = pytest.importorskip('cv2')
+cv2 = pytest.importorskip('cv2', reason='fish-camera needs the camera extra')
 
 FPS = 30.0
 K = [[1000.0, 0.0, 640.0], [0.0, 1002.0, 359.0], [0.0, 0.0, 1.0]]
