@@ -9,10 +9,22 @@ STAMP := $(VENV)/.installed
 
 .PHONY: setup demo test docs lint bench long stress soak pilot-tank learn clean
 
+EXTRAS := ros,plot,camera,dev,learn
+# The install goes through uv (a pip-compatible installer in Rust: the same packages, 11 s
+# against pip's 70 s on a fresh clone here), given pip's own constraints and find-links so
+# that both pick the same versions; where uv cannot be had or fails, pip does it.
+# (recursive `=`: read only when the set-up runs)
+PIPCFG = $(firstword $(shell $(PYTHON) -m pip config list 2>/dev/null | \
+	sed -n "s/^.*[.]$(1)='\(.*\)'$$/\1/p"))
+UV_FLAGS = $(if $(call PIPCFG,constraint),--constraint $(call PIPCFG,constraint)) \
+	$(if $(call PIPCFG,find-links),--find-links $(call PIPCFG,find-links))
+
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[ros,plot,camera,dev,learn]'
+	( $(BIN)/python -m pip install --quiet uv && \
+	  $(BIN)/uv pip install --python $(BIN)/python --quiet $(UV_FLAGS) -e '.[$(EXTRAS)]' ) || \
+	( $(BIN)/python -m pip install --quiet --upgrade pip && \
+	  $(BIN)/python -m pip install --quiet -e '.[$(EXTRAS)]' )
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -20,13 +32,13 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/fish demo --output demo_output
 
-# The simulator's numba kernels compiled into the cache first (both at once: a fresh clone
-# takes 1.5 min, a warm cache seconds), then the in-process tests on every core
-# (pytest-xdist, a file to a worker), then the tests over DDS one at a time: those start
-# many processes each, and two at once would time each other (tried: `-n 2` took the DDS
-# tests from 10 to 6 min, but three fresh-clone runs of it each failed once on a stall
-# that two DDS tests side by side make: a respawned node still importing after 30 s, a
-# camera reader more than 1 s behind). The documentation site is built first with
+# The simulator's numba kernels compiled into the cache first (both at once: 30 s on a fresh
+# clone, a warm cache seconds), then the in-process tests on every core (pytest-xdist, a
+# file to a worker), then the tests over DDS on two workers: the modules that start `fish
+# up` or the camera loop one after another on one worker, the others (a node or two each)
+# beside them on the other, each module whole (tests/system/conftest.py, HEAVY). Two of the
+# heavy ones at once starve each other on two cores (tried: `-n 2 --dist loadfile` failed
+# once in each of three fresh-clone runs). The documentation site is built first with
 # --strict, so that a broken link or a missing page fails.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros docs/hooks
@@ -35,7 +47,7 @@ test: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 	$(BIN)/python -m fish_dynamics_sim.dynamics_numba
 	$(BIN)/python -m pytest -q -n auto --dist loadfile --durations=15 --ignore=tests/system
-	$(BIN)/python -m pytest -q --durations=15 tests/system
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --durations=15 tests/system
 
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve

@@ -1,10 +1,11 @@
 """The system tests, run again and again, unloaded and with every core loaded: a flake table.
 
-Runs ``pytest tests/system`` ``--runs`` times without load and ``--runs`` times while
-``--load`` busy processes (default: one per core) spin, each run in a fresh private ROS
-domain, and prints a table of test x run (. passed, F failed, E error, s skipped) with the
-message of every failure. The load is stress-ng's ``--cpu N`` when stress-ng is installed,
-else as many Python busy loops: the same two cores at 100 %. Not part of CI (`make stress`).
+Runs ``pytest -n 2 --dist loadgroup tests/system`` (as ``make test`` does) ``--runs`` times
+without load and ``--runs`` times while ``--load`` busy processes (default: one per core)
+spin, each run in a fresh private ROS domain (a domain per worker), and prints a table of
+test x run (. passed, F failed, E error, s skipped) with the message of every failure. The
+load is stress-ng's ``--cpu N`` when stress-ng is installed, else as many Python busy
+loops: the same two cores at 100 %. Not part of CI (`make stress`).
 
 Run: python benchmarks/stress.py [--runs 5] [--load N] [--only loaded|unloaded] [-k EXPR]
 """
@@ -52,7 +53,7 @@ def run_once(label, extra, timeout):
     """One pytest run of tests/system; returns {test: (outcome, message)} and the wall s."""
     with tempfile.TemporaryDirectory() as tmp:
         report = Path(tmp) / 'junit.xml'
-        env = dict(os.environ, FISH_TEST_DOMAIN_ID=str(random.randint(100, 230)))
+        env = dict(os.environ, FISH_TEST_DOMAIN_ID=str(random.randint(11, 90)))
         started = time.monotonic()
         cmd = [
             sys.executable,
@@ -61,6 +62,10 @@ def run_once(label, extra, timeout):
             '-q',
             '-p',
             'no:cacheprovider',
+            '-n',
+            '2',
+            '--dist',
+            'loadgroup',
             'tests/system',
             f'--junitxml={report}',
             *extra,

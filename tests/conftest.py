@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
-if 'FISH_TEST_DOMAIN_ID' in os.environ:
-    os.environ['ROS_DOMAIN_ID'] = os.environ['FISH_TEST_DOMAIN_ID']
+_worker = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:])
+if 'FISH_TEST_DOMAIN_ID' in os.environ:  # a worker of pytest -n takes the next ones
+    os.environ['ROS_DOMAIN_ID'] = str(int(os.environ['FISH_TEST_DOMAIN_ID']) + _worker)
 elif 'PYTEST_XDIST_WORKER' in os.environ:  # pytest -n: one domain per worker, never shared
     base = random.Random(os.environ.get('PYTEST_XDIST_TESTRUNUID', '')).randint(11, 79)
     os.environ['ROS_DOMAIN_ID'] = str(base + int(os.environ['PYTEST_XDIST_WORKER'][2:]) % 20)

@@ -27,8 +27,11 @@ def brute_force_chain(b, m, phi, g, lengths, scan=4000):
             return math.hypot(x - xp, curve(x, b, m, phi, g) - yp) - length
 
         xs = np.linspace(xp, xp + length, scan + 1)
-        values = [f(x) for x in xs]
-        j = next(i for i in range(1, len(xs)) if values[i] >= 0)
+        # the scan in one numpy call (the same distance as f, on an array)
+        ys = (g.c0 + g.c1 * xs + g.c2 * xs * xs) * (b + m * np.cos(phi - g.k * xs))
+        values = np.hypot(xs - xp, ys - yp) - length
+        j = 1 + int(np.argmax(values[1:] >= 0))
+        assert values[j] >= 0, 'no sign change in the scan'
         x = xs[j] if values[j] == 0 else brentq(f, xs[j - 1], xs[j], xtol=1e-15, rtol=1e-15)
         points.append((x, curve(x, b, m, phi, g)))
     return np.array(points)

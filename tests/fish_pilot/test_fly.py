@@ -147,3 +147,32 @@ def test_a_looped_rectangle_is_lapped_through_every_corner_inside_the_walls(came
     assert t[later[0]] - t[first] < 120.0
     assert r.states[-1][1]['laps'] >= 1
     assert int(r.trajectory.wall_contacts[0]) == 0
+
+
+def test_a_90_degree_heading_step_is_held_within_10_degrees_on_a_late_noisy_camera():
+    """The live heading step's (tests/system/test_closed_loop.py, `make long`) offline
+    counterpart, on the camera a busy machine gives the live loop: from a corner, 90 deg off
+    the diagonal of what keep-in-tank's margin leaves (26.6 deg, 2.2 m), swimming at 0.4 Hz;
+    the per-cycle swimming direction within 10 deg of the goal from 20 s to 40 s."""
+    goal = math.atan2(2.0 - 2 * 0.5, 3.0 - 2 * 0.5)
+    frequency = 0.4
+    r = fly(
+        default_pilot(cruise_frequency=frequency),
+        [(0.0, f'heading {math.degrees(goal):.6f}')],
+        42.0,
+        pose=(0.55, 0.55, goal - math.pi / 2),
+        camera=Camera(rate=15.0, delay_s=0.15, noise_m=0.003, noise_rad=0.02, seed=3),
+    )
+    t = r.trajectory.t
+    head = r.trajectory.head_pose()[0]
+    # the swimming direction: the true head yaw averaged over a tail beat (free of the head's
+    # side-to-side swing), as the live test measures it, not the pilot's own estimate
+    direction = per_cycle(t, np.unwrap(head[:, 2]), 1.0 / frequency)
+    error = np.degrees((direction - goal + math.pi) % (2 * math.pi) - math.pi)
+    window = (t >= 20.0) & (t <= 40.0)
+    worst = np.abs(error[window]).max()
+    assert worst < 10.0, f'{worst:.1f} deg off in 20..40 s: {error[window][::100].round(1)}'
+    # at the start it was 90 deg off, so the step was really taken
+    assert abs(error[(t > 1.0) & (t < 2.0)]).min() > 45.0
+    assert r.states[-1][1]['mode'] == 'heading' and r.states[-1][1]['pose'] == 'ok'
+    assert r.states[-1][1]['status'] != 'fence'

@@ -2,6 +2,7 @@
 
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 
@@ -10,6 +11,32 @@ rclpy = pytest.importorskip('rclpy', reason='system tests need the [ros] extra')
 from fish_bringup.processes import start_node, stop_node  # noqa: E402
 
 pytestmark = pytest.mark.system
+
+#: The modules that start `fish up` or the camera loop (the sim, its virtual camera, the
+#: tracker, the pilot), the recorder and many nodes at once. `make test` runs tests/system
+#: on two workers (`-n 2 --dist loadgroup`): these go to one worker, one after another, so
+#: two of them never share the two cores; the other modules (a node or two each) run on the
+#: other worker beside them, each module whole.
+HEAVY = {
+    'test_chaos',
+    'test_closed_loop',
+    'test_cmd_vel',
+    'test_fish_up',
+    'test_foxglove',
+    'test_joins',
+    'test_measured_joints',
+    'test_two_hosts',
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    here = Path(__file__).parent
+    for item in items:
+        if item.path.parent != here:  # the hook sees every test of the session
+            continue
+        module = item.path.stem
+        item.add_marker(pytest.mark.xdist_group('heavy' if module in HEAVY else module))
+
 
 #: The shortest deadline of any wait for a condition (s): waits return as soon as it holds.
 MIN_DEADLINE_S = 60.0

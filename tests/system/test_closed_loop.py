@@ -146,7 +146,11 @@ def set_parameter(probe, node, name, value):
     assert result.successful, result.reason
 
 
+@pytest.mark.long
 def test_a_90_degree_heading_step_is_held_within_10_degrees(fish_up, probe):
+    """`make long`, not CI: 50-60 s of wall time for its 42 s of sim time. Its offline
+    counterpart on a late, noisy camera is in CI (tests/fish_pilot/test_fly.py); the live
+    loop is flown in CI by the line in a cross-current and the lost fish below."""
     # the diagonal of what keep-in-tank leaves of the 3 x 2 m tank (its 0.5 m margin: 2 x 1 m,
     # 26.6 deg) is the longest straight swim there: 2.2 m from the corner, where the tank's
     # own diagonal (33.7 deg) met the margin after 1.7 m, and a loaded run's fence turned the

@@ -52,8 +52,18 @@ def test_a_cmd_vel_step_swims_forward_a_storm_keeps_the_newest_and_a_timeout_res
     nan.header.frame_id = 'fish_head'
     nan.twist = twist(math.nan, 0.0)
     queue, sent = [bad, nan], 0
-    while track.now() < begin + 6.0 or track.state()['velocity']['refused'] < 2:
+    # and until the speed PI has settled, the gait in force unchanged for three of its periods
+    # (on a loaded machine the poses come late and the PI takes longer), or 40 s have passed
+    command, changed = track.state()['command'], track.now()
+
+    def settling():
+        steady = track.now() - changed >= 3.0 / command.get('frequency', 1.0)
+        return not steady and track.now() < begin + 40.0
+
+    while track.now() < begin + 6.0 or track.state()['velocity']['refused'] < 2 or settling():
         pub.publish(twist(0.12, 0.0))
+        if track.state()['command'] != command:
+            command, changed = track.state()['command'], track.now()
         refused = track.state()['velocity']['refused']
         if queue and sent == refused and track.now() > begin + 2.0:
             stamped.publish(queue.pop(0))  # once; the next when this one is counted
