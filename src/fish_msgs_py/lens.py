@@ -34,12 +34,12 @@ its ``P`` is ``K`` beside a zero column; they matter for stereo rectification on
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import yaml
 
 from fish_msgs_py.errors import FishMsgsError
+from fish_msgs_py.yaml_file import read_yaml_mapping
 
 #: Undistortions of at most this many points run in floats, point by point.
 SMALL = 16
@@ -299,41 +299,10 @@ class Lens:
 
     @classmethod
     def from_file(cls, path):
-        """The lens of a camera_calibration YAML file (see the module doc): checked."""
-        path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise LensError(f'{path}: cannot read the calibration file: {exc.strerror}') from None
-        except yaml.YAMLError as exc:
-            raise LensError(f'{path}: not YAML: {str(exc).splitlines()[0]}') from None
-        if not isinstance(data, dict):
-            raise LensError(f'{path}: a camera calibration file is a mapping (see camera.yaml)')
-        missing = [
-            key
-            for key in ('image_width', 'image_height', 'camera_matrix', 'distortion_coefficients')
-            if key not in data
-        ]
-        if missing:
-            raise LensError(f'{path}: missing {", ".join(missing)} (the camera_calibration YAML)')
-
-        def matrix(key, n):
-            value = data[key]
-            values = value.get('data') if isinstance(value, dict) else value
-            if not isinstance(values, list) or (n and len(values) != n):
-                raise LensError(f'{path}: {key} must hold a data list of {n} numbers')
-            try:
-                return [float(v) for v in values]
-            except (TypeError, ValueError):
-                raise LensError(f'{path}: {key} must hold numbers, received {values}') from None
-
+        """The lens of a camera_calibration YAML file (:func:`read_calibration_file`): checked."""
+        f = read_calibration_file(path)
         return cls.from_camera_info(
-            data['image_width'],
-            data['image_height'],
-            data.get('distortion_model', 'plumb_bob'),
-            matrix('distortion_coefficients', 0),
-            matrix('camera_matrix', 9),
-            source=str(path),
+            f['width'], f['height'], f['distortion_model'], f['d'], f['k'], source=str(path)
         )
 
     def camera_info_fields(self):
@@ -351,21 +320,125 @@ class Lens:
 
     def to_yaml(self, camera_name='camera'):
         """The camera_calibration YAML text of this lens (what :meth:`from_file` reads)."""
-        f = self.camera_info_fields()
-
-        def block(rows, cols, values):
-            return {'rows': rows, 'cols': cols, 'data': values}
-
         return yaml.safe_dump(
-            {
-                'image_width': f['width'],
-                'image_height': f['height'],
-                'camera_name': camera_name,
-                'camera_matrix': block(3, 3, f['k']),
-                'distortion_model': f['distortion_model'],
-                'distortion_coefficients': block(1, 5, f['d']),
-                'rectification_matrix': block(3, 3, f['r']),
-                'projection_matrix': block(3, 4, f['p']),
-            },
+            calibration_file_data(**self.camera_info_fields(), camera_name=camera_name),
             sort_keys=False,
         )
+
+
+# --- the camera_calibration file: its one reader and the mapping its writers write --------
+
+#: The keys a camera_calibration file must have.
+REQUIRED = ('image_width', 'image_height', 'camera_matrix', 'distortion_coefficients')
+#: The matrices' shapes (rows, cols); the coefficients' length depends on the model.
+SHAPES = {
+    'camera_matrix': (3, 3),
+    'distortion_coefficients': None,
+    'rectification_matrix': (3, 3),
+    'projection_matrix': (3, 4),
+}
+_REMEDY = "write it with fish calibrate camera (or ROS's camera_calibration)"
+
+
+def _file_matrix(key, value, problems):
+    """The values of one matrix entry ({rows, cols, data} or a bare list), or None with the
+    problem added to ``problems``."""
+    shape = SHAPES[key]
+    need = f'{shape[0]} x {shape[1]}' if shape else '1 x N'
+    values = value.get('data') if isinstance(value, dict) else value
+    if values is None:
+        problems.append(
+            f'{key} is missing its data (found {value!r}; expected {{rows, cols, data}})'
+        )
+        return None
+    if not isinstance(values, list):
+        problems.append(f'{key}.data must be a list of numbers, found {values!r}')
+        return None
+    try:
+        out = [float(v) for v in values]
+    except (TypeError, ValueError):
+        problems.append(f'{key}.data must hold numbers, found {values!r}')
+        return None
+    if not all(math.isfinite(v) for v in out):
+        problems.append(f'{key}.data must hold finite numbers, found {values!r}')
+        return None
+    if isinstance(value, dict) and shape is not None:
+        rows, cols = value.get('rows'), value.get('cols')
+        if (rows, cols) not in (shape, (None, None)):
+            problems.append(f'{key} is {rows} x {cols}, a {key} is {need}')
+            return None
+    if shape is not None and len(out) != shape[0] * shape[1]:
+        problems.append(f'{key} has {len(out)} values, {need} need {shape[0] * shape[1]}')
+        return None
+    return out
+
+
+def read_calibration_file(path):
+    """The fields of a camera_calibration YAML file (the module doc): the suite's one reader
+    of it (the tracker's lens, fish-camera's camera_info, fish calibrate tank).
+
+    The matrices may be ``{rows, cols, data}`` mappings (as ROS writes them) or bare lists;
+    ``rows`` and ``cols``, when given, must be the matrix's. Only the file's shape is checked
+    here: what a lens can be (a focal length > 0, the distortion model) is its reader's.
+
+    Returns:
+        dict: ``width``, ``height`` (int), ``camera_name``, ``distortion_model`` (str; default
+        'camera' and 'plumb_bob'), ``k`` (9 floats), ``d`` (the coefficients), ``r`` (9;
+        default the identity) and ``p`` (12; default ``K`` beside a zero column), the names
+        of :meth:`Lens.camera_info_fields`.
+
+    Raises:
+        LensError: the file cannot be read, is not YAML or not a mapping, or has fields
+            missing or wrong: one message naming the file and every field wrong, with what
+            was found, and what to do.
+    """
+    data = read_yaml_mapping(
+        path, LensError, 'camera calibration', 'a camera_calibration mapping (image_width ...)'
+    )
+    problems = []
+    missing = [key for key in REQUIRED if key not in data]
+    if missing:
+        problems.append(f'missing {", ".join(missing)}')
+    out = {}
+    for key, name in (('image_width', 'width'), ('image_height', 'height')):
+        value = data.get(key)
+        if key in data and not (
+            isinstance(value, int) and not isinstance(value, bool) and value > 0
+        ):
+            problems.append(f'{key} must be a whole number of pixels > 0, found {value!r}')
+        out[name] = value
+    for key, name in zip(SHAPES, 'kdrp', strict=True):
+        out[name] = _file_matrix(key, data[key], problems) if key in data else None
+    if problems:
+        raise LensError(f'camera calibration {path}: {"; ".join(problems)}: {_REMEDY}')
+    out['distortion_model'] = str(data.get('distortion_model', 'plumb_bob'))
+    out['camera_name'] = str(data.get('camera_name', 'camera'))
+    k = out['k']
+    if out['r'] is None:
+        out['r'] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    if out['p'] is None:
+        out['p'] = k[0:3] + [0.0] + k[3:6] + [0.0] + k[6:9] + [0.0]
+    return out
+
+
+def calibration_file_data(
+    width, height, k, d, r, p, distortion_model='plumb_bob', camera_name='camera'
+):
+    """The mapping of a camera_calibration YAML file, in ROS's key order: what
+    :meth:`Lens.to_yaml` and fish calibrate camera write (the arguments: the fields
+    :func:`read_calibration_file` returns)."""
+
+    def block(rows, values):
+        values = [float(v) for v in values]
+        return {'rows': rows, 'cols': len(values) // rows, 'data': values}
+
+    return {
+        'image_width': int(width),
+        'image_height': int(height),
+        'camera_name': str(camera_name),
+        'camera_matrix': block(3, k),
+        'distortion_model': str(distortion_model),
+        'distortion_coefficients': block(1, d),
+        'rectification_matrix': block(3, r),
+        'projection_matrix': block(3, p),
+    }

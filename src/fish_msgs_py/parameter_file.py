@@ -17,6 +17,7 @@ from pathlib import Path
 import yaml
 
 from fish_msgs_py.errors import ParameterFileError
+from fish_msgs_py.yaml_file import read_yaml
 
 #: Every node: the section name `fish fit` and `fish optimize` write.
 ALL_NODES = '/**'
@@ -29,14 +30,7 @@ def read_yaml_file(path):
     Raises:
         ParameterFileError: the file cannot be read or is not YAML (naming it and why).
     """
-    try:
-        text = Path(path).read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ParameterFileError(f'{path}: cannot read it ({exc.strerror or exc})') from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ParameterFileError(f'{path} is not valid YAML: {exc}') from None
+    return read_yaml(path, ParameterFileError)
 
 
 def is_parameter_file(data):

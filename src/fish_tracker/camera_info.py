@@ -19,15 +19,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from fish_msgs_py.lens import LensError, calibration_file_data, read_calibration_file
 from fish_tracker.errors import TrackerError
 
 #: The distortion models read (ROS's names).
 MODELS = ('plumb_bob', 'rational_polynomial')
-_SHAPES = {
-    'camera_matrix': (3, 3),
-    'rectification_matrix': (3, 3),
-    'projection_matrix': (3, 4),
-}
 
 
 class CalibrationFileError(TrackerError):
@@ -47,6 +43,8 @@ class CameraCalibration:
     P: np.ndarray = None
     distortion_model: str = 'plumb_bob'
     camera_name: str = 'camera'
+    #: what the errors call it (a file's path when read from one)
+    source: str = dataclasses.field(default='the calibration', repr=False, compare=False)
 
     def __post_init__(self):
         self.K = np.asarray(self.K, dtype=float).reshape(3, 3)
@@ -57,7 +55,7 @@ class CameraCalibration:
             if self.P is None
             else np.asarray(self.P, dtype=float).reshape(3, 4)
         )
-        self.check()
+        self.check(self.source)
 
     def check(self, source='the calibration'):
         """Refuse a calibration no camera can have (a zero focal length, a size of 0)."""
@@ -97,83 +95,41 @@ class CameraCalibration:
 
     def to_dict(self):
         """The file's mapping (ROS camera_calibration's keys, in its order)."""
-
-        def matrix(m):
-            m = np.atleast_2d(m)
-            return {'rows': m.shape[0], 'cols': m.shape[1], 'data': [float(v) for v in m.flat]}
-
-        return {
-            'image_width': int(self.width),
-            'image_height': int(self.height),
-            'camera_name': self.camera_name,
-            'camera_matrix': matrix(self.K),
-            'distortion_model': self.distortion_model,
-            'distortion_coefficients': matrix(self.D.reshape(1, -1)),
-            'rectification_matrix': matrix(self.R),
-            'projection_matrix': matrix(self.P),
-        }
-
-
-def _matrix(data, key, path, shape=None):
-    entry = data.get(key)
-    if not isinstance(entry, dict) or 'data' not in entry:
-        raise CalibrationFileError(f'{path}: {key} is missing (a mapping with rows, cols, data)')
-    try:
-        values = np.asarray(entry['data'], dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise CalibrationFileError(f'{path}: {key}.data is not a list of numbers') from None
-    rows, cols = entry.get('rows'), entry.get('cols')
-    if shape is not None and (rows, cols) not in (shape, (None, None)):
-        raise CalibrationFileError(
-            f'{path}: {key} is {rows} x {cols}, a {key} is {shape[0]} x {shape[1]}'
+        return calibration_file_data(
+            self.width,
+            self.height,
+            self.K.flat,
+            self.D,
+            self.R.flat,
+            self.P.flat,
+            self.distortion_model,
+            self.camera_name,
         )
-    expected = shape[0] * shape[1] if shape else None
-    if expected is not None and values.size != expected:
-        raise CalibrationFileError(
-            f'{path}: {key}.data has {values.size} values, {shape[0]} x {shape[1]} need {expected}'
-        )
-    return values.reshape(shape) if shape else values
 
 
 def load_calibration(path):
-    """The :class:`CameraCalibration` of a camera_calibration YAML file.
+    """The :class:`CameraCalibration` of a camera_calibration YAML file (read by
+    :func:`fish_msgs_py.lens.read_calibration_file`, the suite's one reader of it).
 
     Raises:
         CalibrationFileError: a missing or unreadable file, a key missing, a matrix of the
             wrong size, a zero focal length (each naming the file and the key).
     """
-    path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise CalibrationFileError(f'camera calibration {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise CalibrationFileError(f'camera calibration {path} is not YAML: {exc}') from None
-    if not isinstance(data, dict):
-        raise CalibrationFileError(f'{path}: not a camera_calibration file (a YAML mapping)')
-    for key in ('image_width', 'image_height'):
-        if not isinstance(data.get(key), int):
-            raise CalibrationFileError(f'{path}: {key} is missing or not a whole number')
-    K = _matrix(data, 'camera_matrix', path, _SHAPES['camera_matrix'])
-    D = _matrix(data, 'distortion_coefficients', path)
-    R = (
-        _matrix(data, 'rectification_matrix', path, _SHAPES['rectification_matrix'])
-        if 'rectification_matrix' in data
-        else np.eye(3)
+        f = read_calibration_file(path)
+    except LensError as exc:
+        raise CalibrationFileError(str(exc)) from None
+    return CameraCalibration(
+        f['width'],
+        f['height'],
+        f['k'],
+        f['d'],
+        f['r'],
+        f['p'],
+        f['distortion_model'],
+        f['camera_name'],
+        source=f'camera calibration {path}',
     )
-    P = (
-        _matrix(data, 'projection_matrix', path, _SHAPES['projection_matrix'])
-        if 'projection_matrix' in data
-        else None
-    )
-    calibration = CameraCalibration.__new__(CameraCalibration)
-    calibration.width, calibration.height = data['image_width'], data['image_height']
-    calibration.K, calibration.D, calibration.R = K, D, R
-    calibration.P = np.column_stack([K, np.zeros(3)]) if P is None else P
-    calibration.distortion_model = str(data.get('distortion_model', 'plumb_bob'))
-    calibration.camera_name = str(data.get('camera_name', 'camera'))
-    calibration.check(f'camera calibration {path}')
-    return calibration
 
 
 def write_calibration(calibration, path):

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fish_msgs_py.lens import Lens, LensError
+from fish_msgs_py.lens import Lens, LensError, calibration_file_data, read_calibration_file
 
 LENS = Lens(1280, 720, 910.0, 768.0, 639.5, 359.5, -0.25, 0.04, 0.002, -0.0015, 0.01)
 
@@ -107,3 +107,118 @@ def test_a_bad_calibration_file_is_named(tmp_path):
         Lens.from_file(path)
     with pytest.raises(LensError, match='cannot read'):
         Lens.from_file(tmp_path / 'nothing.yaml')
+
+
+#: A camera_calibration file typed in by hand: its K, D, R and P as ROS writes them.
+HAND_FILE = """\
+image_width: 640
+image_height: 480
+camera_name: bench
+camera_matrix: {rows: 3, cols: 3, data: [500, 0, 319.5, 0, 510, 239.5, 0, 0, 1]}
+distortion_model: plumb_bob
+distortion_coefficients: {rows: 1, cols: 5, data: [-0.2, 0.03, 0.001, -0.002, 0]}
+rectification_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}
+projection_matrix: {rows: 3, cols: 4, data: [500, 0, 319.5, 0, 0, 510, 239.5, 0, 0, 0, 1, 0]}
+"""
+
+
+def test_the_one_reader_gives_the_files_fields_and_fills_r_and_p_as_ros_does(tmp_path):
+    path = tmp_path / 'camera.yaml'
+    path.write_text(HAND_FILE)
+    f = read_calibration_file(path)
+    assert (f['width'], f['height'], f['camera_name']) == (640, 480, 'bench')
+    assert f['k'] == [500, 0, 319.5, 0, 510, 239.5, 0, 0, 1]
+    assert f['d'] == [-0.2, 0.03, 0.001, -0.002, 0]
+    # bare lists (no rows/cols), and no R nor P: the identity and K beside a zero column
+    path.write_text(
+        'image_width: 640\nimage_height: 480\n'
+        'camera_matrix: [500, 0, 319.5, 0, 510, 239.5, 0, 0, 1]\n'
+        'distortion_coefficients: [-0.2, 0.03, 0.001, -0.002]\n'
+    )
+    f = read_calibration_file(path)
+    assert (f['distortion_model'], f['camera_name']) == ('plumb_bob', 'camera')
+    assert f['r'] == [1, 0, 0, 0, 1, 0, 0, 0, 1]
+    assert f['p'] == [500, 0, 319.5, 0, 0, 510, 239.5, 0, 0, 0, 1, 0]
+    lens = Lens.from_file(path)
+    assert (lens.fx, lens.fy, lens.cx, lens.cy, lens.k1, lens.k3) == (
+        500,
+        510,
+        319.5,
+        239.5,
+        -0.2,
+        0,
+    )
+
+
+@pytest.mark.parametrize(
+    'text, wrong',
+    [
+        (
+            '- 1\n- 2\n',
+            'expected a camera_calibration mapping (image_width ...); the file holds a list',
+        ),
+        ('', 'the file holds nothing'),
+        (
+            HAND_FILE.replace('cols: 3, data: [500', 'cols: 4, data: [500'),
+            'camera_matrix is 3 x 4, a camera_matrix is 3 x 3',
+        ),
+        (
+            HAND_FILE.replace('image_height: 480', 'image_height: 480.5'),
+            'image_height must be a whole number of pixels > 0, found 480.5',
+        ),
+        (
+            HAND_FILE.replace('[-0.2, 0.03', '[x, 0.03'),
+            "distortion_coefficients.data must hold numbers, found ['x', 0.03",
+        ),
+        (
+            HAND_FILE.replace('0, 1, 0]}', '0, 1]}'),
+            'projection_matrix has 11 values, 3 x 4 need 12',
+        ),
+        (
+            HAND_FILE.replace(
+                'camera_matrix: {rows: 3, cols: 3, data: [500, 0, 319.5, 0, 510, 239.5, 0, 0, 1]}',
+                'camera_matrix: {rows: 3, cols: 3, data: .nan}',
+            ),
+            'camera_matrix.data must be a list of numbers, found nan',
+        ),
+        (
+            HAND_FILE.replace('data: [500, 0, 319.5', 'data: [.inf, 0, 319.5'),
+            'camera_matrix.data must hold finite numbers, found [inf, 0, 319.5',
+        ),
+    ],
+)
+def test_a_bad_calibration_file_gets_one_error_naming_file_field_finding_and_remedy(
+    tmp_path, text, wrong
+):
+    path = tmp_path / 'camera.yaml'
+    path.write_text(text)
+    with pytest.raises(LensError) as info:
+        read_calibration_file(path)
+    message = str(info.value)
+    assert message.startswith(f'camera calibration {path}: ') and '\n' not in message
+    assert wrong in message
+    with pytest.raises(LensError) as again:
+        Lens.from_file(path)
+    assert str(again.value) == message
+
+
+def test_every_problem_of_a_file_is_in_its_one_error(tmp_path):
+    path = tmp_path / 'camera.yaml'
+    path.write_text('image_width: 0\ncamera_matrix: {rows: 3, cols: 3}\n')
+    with pytest.raises(LensError) as info:
+        read_calibration_file(path)
+    assert str(info.value) == (
+        f'camera calibration {path}: missing image_height, distortion_coefficients; '
+        'image_width must be a whole number of pixels > 0, found 0; camera_matrix is missing '
+        "its data (found {'rows': 3, 'cols': 3}; expected {rows, cols, data}): write it with "
+        "fish calibrate camera (or ROS's camera_calibration)"
+    )
+
+
+def test_the_written_mapping_reads_back_field_for_field(tmp_path):
+    path = tmp_path / 'camera.yaml'
+    path.write_text(LENS.to_yaml(camera_name='overhead'))
+    f = read_calibration_file(path)
+    written = LENS.camera_info_fields()
+    assert {k: f[k] for k in written} == written and f['camera_name'] == 'overhead'
+    assert calibration_file_data(**f)['projection_matrix']['cols'] == 4

@@ -8,6 +8,7 @@ The clock is injected: stamps and waits are checked exactly, never against wall 
 import numpy as np
 import pytest
 
+from fish_msgs_py.lens import Lens, LensError
 from fish_tracker.camera_info import (
     CalibrationFileError,
     CameraCalibration,
@@ -265,3 +266,36 @@ def test_a_zero_focal_length_or_another_size_is_refused_with_the_reason(tmp_path
         load_calibration(path)
     with pytest.raises(CalibrationFileError, match='No such file'):
         load_calibration(tmp_path / 'none.yaml')
+
+
+def test_the_tracker_reads_a_calibration_file_through_the_lens_one_reader(tmp_path):
+    """fish-camera's calibration and the tracker's lens come from one reader: the same file
+    gives the same numbers, and the same bad file the same one-line error."""
+    path = tmp_path / 'camera.yaml'
+    path.write_text(
+        'image_width: 640\nimage_height: 480\n'
+        'camera_matrix: [500, 0, 319.5, 0, 510, 239.5, 0, 0, 1]\n'
+        'distortion_coefficients: [-0.2, 0.03, 0.001, -0.002, 0]\n'
+    )
+    c, lens = load_calibration(path), Lens.from_file(path)
+    assert c.K.tolist() == [[500, 0, 319.5], [0, 510, 239.5], [0, 0, 1]]
+    assert c.K.tolist() == lens.camera_matrix.tolist()
+    assert c.D.tolist() == list(lens.coefficients) == [-0.2, 0.03, 0.001, -0.002, 0]
+    assert c.P.tolist() == [[500, 0, 319.5, 0], [0, 510, 239.5, 0], [0, 0, 1, 0]]
+    path.write_text(
+        'image_width: 640\nimage_height: 480\n'
+        'camera_matrix: {rows: 3, cols: 2, data: [500, 0, 319.5, 0, 510, 239.5, 0, 0, 1]}\n'
+        'distortion_coefficients: [-0.2, 0.03, 0.001, -0.002, 0]\n'
+    )
+    with pytest.raises(CalibrationFileError) as info:
+        load_calibration(path)
+    with pytest.raises(LensError) as again:
+        Lens.from_file(path)
+    assert (
+        str(info.value)
+        == str(again.value)
+        == (
+            f'camera calibration {path}: camera_matrix is 3 x 2, a camera_matrix is 3 x 3: write '
+            "it with fish calibrate camera (or ROS's camera_calibration)"
+        )
+    )
