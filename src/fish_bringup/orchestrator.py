@@ -51,6 +51,7 @@ from fish_msgs_py import contract
 from fish_msgs_py.dds import UDP_BUFFER_BYTES, socket_buffer_limits
 from fish_msgs_py.gait import FIELDS
 from fish_msgs_py.resources import data_dir
+from fish_msgs_py.yaml_file import read_yaml
 from fish_servo_driver.controller import MAX_SHUTDOWN_S
 
 # share/fish_bringup/config in a colcon workspace, fish_bringup/config in a pip install
@@ -86,12 +87,7 @@ class NodeSpec:
 def load_system(path=DEFAULT_SYSTEM, backend='sim'):
     """(namespace, [NodeSpec]) of a system description for ``backend``."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise SystemConfigError(f'system description {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise SystemConfigError(f'system description {path} is not valid YAML: {exc}') from None
+    data = read_yaml(path, SystemConfigError, 'system description')
     if not isinstance(data, dict) or not isinstance(data.get('nodes', {}), dict):
         raise SystemConfigError(
             f'{path}: expected a mapping with "nodes" (and "backends", '

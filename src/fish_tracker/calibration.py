@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from fish_msgs_py.yaml_file import read_yaml, read_yaml_mapping
 from fish_tracker.camera_info import CameraCalibration
 from fish_tracker.errors import TrackerError
 
@@ -369,14 +370,9 @@ def load_markers(path):
       - [102.5, 640.0, 0.0, 0.0]
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise CalibrationError(f'markers file {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f'markers file {path} is not YAML: {exc}') from None
-    if not isinstance(data, dict):
-        raise CalibrationError(f'{path}: expected a mapping with markers and/or points')
+    data = read_yaml_mapping(
+        path, CalibrationError, 'markers file', 'a mapping with markers and/or points'
+    )
     dictionary = data.get('dictionary', DICTIONARY)
     if dictionary != DICTIONARY:
         raise CalibrationError(
@@ -555,12 +551,7 @@ def load_tank(path):
         CalibrationError: a missing file, not a tank calibration, a key missing.
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise CalibrationError(f'calibration_file {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f'calibration_file {path} is not YAML: {exc}') from None
+    data = read_yaml(path, CalibrationError, 'calibration_file')
     if not isinstance(data, dict) or data.get('kind') != TANK_KIND:
         raise CalibrationError(
             f'calibration_file {path} is not a tank calibration (kind: {TANK_KIND}): make '
