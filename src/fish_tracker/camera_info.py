@@ -1,16 +1,11 @@
 """A camera's calibration in the YAML of ROS's camera_calibration (no ROS, no OpenCV).
 
 The file ``fish calibrate camera`` writes and ``fish-camera``'s ``camera_info_file`` reads,
-as ROS's ``camera_calibration`` and ``camera_info_manager`` write and read it::
-
-    image_width: 1280
-    image_height: 720
-    camera_name: overhead
-    camera_matrix: {rows: 3, cols: 3, data: [fx, 0, cx, 0, fy, cy, 0, 0, 1]}
-    distortion_model: plumb_bob
-    distortion_coefficients: {rows: 1, cols: 5, data: [k1, k2, p1, p2, k3]}
-    rectification_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}
-    projection_matrix: {rows: 3, cols: 4, data: [fx', 0, cx', 0, 0, fy', cy', 0, 0, 0, 1, 0]}
+as ROS's ``camera_calibration`` and ``camera_info_manager`` write and read it: its keys are
+in :mod:`fish_msgs_py.lens`, whose :func:`~fish_msgs_py.lens.read_calibration_file` is the
+suite's one reader of it and :func:`~fish_msgs_py.lens.calibration_file_data` the mapping
+its writers write. :class:`CameraCalibration` keeps the matrices as OpenCV takes them (and
+the rational_polynomial model too, which the tracker's lens does not undistort).
 """
 
 import dataclasses
