@@ -69,28 +69,19 @@ def plot_track(track, analysis, output, title='', reference=None, tank=(3.0, 2.0
 
     ax = axes[1]
     ts, speed, rate = smoothed_rates(t, x, y, yaw)
-    ax.plot(ts, speed, color='tab:blue', lw=0.7, alpha=0.6, label='speed (0.2 s window)')
     cyc_t = [0.5 * (c['t0'] + c['t1']) for c in analysis['cycles']]
-    ax.step(
-        cyc_t,
-        [c['speed_m_s'] for c in analysis['cycles']],
-        where='mid',
-        color='tab:blue',
-        lw=2,
-        label='per cycle',
-    )
     ax.set_xlabel('t (s)')
-    ax.set_ylabel('linear speed (m/s)', color='tab:blue')
-    ax2 = ax.twinx()
-    ax2.plot(ts, rate, color='tab:red', lw=0.7, alpha=0.5)
-    ax2.step(
-        cyc_t,
-        [c['yaw_rate_deg_s'] for c in analysis['cycles']],
-        where='mid',
-        color='tab:red',
-        lw=2,
-    )
-    ax2.set_ylabel('yaw rate (deg/s, CCW +)', color='tab:red')
+    # the speed on the left axis, the yaw rate on a twin: each smoothed and per cycle
+    for axis, values, key, colour, alpha, labels, ylabel in (
+        (ax, speed, 'speed_m_s', 'tab:blue', 0.6, ('speed (0.2 s window)', 'per cycle'),
+         'linear speed (m/s)'),
+        (ax.twinx(), rate, 'yaw_rate_deg_s', 'tab:red', 0.5, (None, None),
+         'yaw rate (deg/s, CCW +)'),
+    ):  # fmt: skip
+        axis.plot(ts, values, color=colour, lw=0.7, alpha=alpha, label=labels[0])
+        per_cycle = [c[key] for c in analysis['cycles']]
+        axis.step(cyc_t, per_cycle, where='mid', color=colour, lw=2, label=labels[1])
+        axis.set_ylabel(ylabel, color=colour)
     ax.legend(fontsize=8, loc='upper left')
     ax.set_title('speed and yaw rate', fontsize=9)
     return save_figure(fig, output)
