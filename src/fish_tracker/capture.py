@@ -293,12 +293,12 @@ class Capture:
         """Stop :meth:`frames` (from another thread) and release the source."""
         self.stopping.set()
 
-    def close(self):
-        """Release the source."""
+    def close(self, state='stopped'):
+        """Release the source; the capture's state becomes ``state``."""
         if self.cap is not None:
             self.cap.release()
             self.cap = None
-        self.state = 'stopped'
+        self.state = state
 
     def next_frame(self):
         """The next frame, waiting for it (pacing, retries); None once stopped or ended."""
@@ -327,7 +327,7 @@ class Capture:
             if self.source.kind == 'file':
                 if self._pass_frame == 0:
                     self.last_error = f'source {self.source.text}: the file holds no frame'
-                    self._end()
+                    self.close('ended')
                     return None
                 if not self.settings.loop:
                     self._log(
@@ -335,14 +335,14 @@ class Capture:
                         f'{self.source.text}: end of the file after '
                         f'{self._pass_frame} frames (loop is off)',
                     )
-                    self._end()
+                    self.close('ended')
                     return None
                 self.loops += 1
                 if not self.cap.set(PROP['pos_frames'], 0.0):
                     self.cap.release()
                     self.cap = None
                     if not self._try_open():
-                        self._end()
+                        self.close('ended')
                         return None
                 self._pass_start = self._pass_start + self._pass_frame / self.fps
                 self._pass_frame = 0
@@ -358,12 +358,6 @@ class Capture:
             self.retry_in_s = self._backoff
             self._log('error', f'{self.last_error}; retrying in {self.retry_in_s:g} s')
         return None
-
-    def _end(self):
-        if self.cap is not None:
-            self.cap.release()
-            self.cap = None
-        self.state = 'ended'
 
     def _schedule_retry(self):
         self.state = 'lost'
