@@ -314,27 +314,17 @@ def simulate(job):
         sim = Simulator(
             job.models, dt=job.dt, backend=job.backend, poses=job.poses, kernel=job.kernel
         )
-        if job.chunk_s is None:
-            traj = sim.run(
-                job.times,
-                job.tables,
-                job.duration,
-                record_dt=job.record_dt,
-                table_index=job.table_index,
-                raise_on_error=job.raise_on_error,
-            )
-        else:
-            traj = run_chunked(
-                sim,
-                job.times,
-                job.tables,
-                job.duration,
-                job.record_dt,
-                job.progress,
-                chunk_s=job.chunk_s,
-                table_index=job.table_index,
-                raise_on_error=job.raise_on_error,
-            )
+        traj = run_chunked(  # chunk_s None: in one run
+            sim,
+            job.times,
+            job.tables,
+            job.duration,
+            job.record_dt,
+            job.progress,
+            chunk_s=job.chunk_s,
+            table_index=job.table_index,
+            raise_on_error=job.raise_on_error,
+        )
     except SimulationError as exc:
         if job.catch_simulation_error:
             return SimulationFailed(str(exc))

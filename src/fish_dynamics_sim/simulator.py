@@ -563,9 +563,12 @@ def run_chunked(
     raise_on_error=True,
 ):
     """Run ``sim`` for ``duration`` s in chunks (for progress) and join the trajectories
-    (with ``raise_on_error=False``, a fish that went non-finite in any chunk is ``failed``)."""
+    (with ``raise_on_error=False``, a fish that went non-finite in any chunk is ``failed``);
+    ``chunk_s=None``: in one run, ``progress`` not updated."""
     parts, done = [], 0.0
     kw = dict(record_dt=record_dt, table_index=table_index, raise_on_error=raise_on_error)
+    if chunk_s is None:
+        return sim.run(times, tables, duration, **kw)
     while done < duration - 1e-12:
         step = min(chunk_s, duration - done)
         part = sim.run(times, tables, step, **kw)
