@@ -254,19 +254,16 @@ class CpgNode(FishNode):
             'commands_refused': self.refusals.count,
             'last_refusal': self.refusals.last,
         }
-        self.pub_diag.publish(
-            self.diagnostic_array(
-                f'{self.get_fully_qualified_name()}: gait',
-                'cpg',
-                WARN if refusal else OK,
-                (
-                    f'gait command refused (shown for {REFUSAL_WARN_S:g} s): {refusal}'
-                    if refusal
-                    else f'running {gen.motion_class}'
-                ),
-                {k: _text(v) for k, v in values.items()},
-                self.get_clock().now().to_msg(),
-            )
+        self.publish_status(
+            'gait',
+            'cpg',
+            WARN if refusal else OK,
+            (
+                f'gait command refused (shown for {REFUSAL_WARN_S:g} s): {refusal}'
+                if refusal
+                else f'running {gen.motion_class}'
+            ),
+            {k: _text(v) for k, v in values.items()},
         )
 
 

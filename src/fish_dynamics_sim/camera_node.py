@@ -229,15 +229,12 @@ class CameraNode(FishNode):
 
     def _publish_diagnostics(self):
         cfg = self.camera.config
-        self.pub_diag.publish(
-            self.diagnostic_array(
-                f'{self.get_fully_qualified_name()}: virtual camera',
-                'sim camera',
-                OK,
-                f'drawing at {1.0 / self.period:g} Hz of sim time',
-                {'frames': self.frames, 'occlude': repr(cfg.occlude)},
-                self.get_clock().now().to_msg(),
-            )
+        self.publish_status(
+            'virtual camera',
+            'sim camera',
+            OK,
+            f'drawing at {1.0 / self.period:g} Hz of sim time',
+            {'frames': self.frames, 'occlude': repr(cfg.occlude)},
         )
 
     def _on_parameters(self, params):

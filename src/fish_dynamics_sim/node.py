@@ -206,7 +206,6 @@ class SimNode(FishNode):
             'servos': self.servos.describe(),
             'servo_speed_limited_steps': self._speed_limited_steps,
         }
-        name = f'{self.get_fully_qualified_name()}: dynamics'
         refusal = self.refusals.recent()
         said = self.input.problems(
             now, refusal and f'joint targets refused (shown for {REFUSAL_WARN_S:g} s): {refusal}'
@@ -218,9 +217,7 @@ class SimNode(FishNode):
             if said
             else (OK, 'simulating')
         )
-        self.pub_diag.publish(
-            self.diagnostic_array(name, 'sim', level, message, values, self._stamp())
-        )
+        self.publish_status('dynamics', 'sim', level, message, values, stamp=self._stamp())
 
 
 def _help():

@@ -124,6 +124,22 @@ class FishNode(Node):
         }
         return diagnostics.diagnostic_array(name, hardware_id, level, message, values, stamp, more)
 
+    def publish_status(self, label, hardware_id, level, message, values, more=(), stamp=None):
+        """Publish this node's status on its ``pub_diag`` (the /diagnostics publisher every
+        node makes): :meth:`diagnostic_array` named ``'<fully qualified name>: <label>'``,
+        stamped ``stamp`` (default: the node's clock now)."""
+        self.pub_diag.publish(
+            self.diagnostic_array(
+                f'{self.get_fully_qualified_name()}: {label}',
+                hardware_id,
+                level,
+                message,
+                values,
+                self.get_clock().now().to_msg() if stamp is None else stamp,
+                more,
+            )
+        )
+
     def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
         if name in self._as_given and not ignore_override:
             given = self.get_parameter(name)

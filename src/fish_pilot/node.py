@@ -379,15 +379,7 @@ class PilotNode(FishNode):
             last_request_reason=request['reason'],
             last_command=pilot.last_command,
         )
-        msg = self.diagnostic_array(
-            f'{self.get_fully_qualified_name()}: pilot',
-            'pilot',
-            level,
-            message,
-            values,
-            self.get_clock().now().to_msg(),
-        )
-        self.pub_diag.publish(msg)
+        self.publish_status('pilot', 'pilot', level, message, values)
 
 
 def main(args=None):

@@ -370,15 +370,9 @@ class ServoDriverNode(FishNode):
             'board_error_reports': self.board_error_count,
             **link,
         }
-        msg = self.diagnostic_array(
-            f'{self.get_fully_qualified_name()}: servo board',
-            f'{self.protocol.name}:{link["port"]}',
-            level,
-            message,
-            values,
-            self.get_clock().now().to_msg(),
+        self.publish_status(
+            'servo board', f'{self.protocol.name}:{link["port"]}', level, message, values
         )
-        self.pub_diag.publish(msg)
 
     def shut_down_servos(self):
         """``on_shutdown`` at the board, bounded by ``shutdown_timeout`` (no ROS needed)."""

@@ -225,16 +225,7 @@ class CameraNode(FishNode):
             'last_error': c.last_error,
             'camera_info': 'none' if self.calibration is None else 'published',
         }
-        self.pub_diag.publish(
-            self.diagnostic_array(
-                f'{self.get_fully_qualified_name()}: camera',
-                c.source.text,
-                level,
-                message,
-                values,
-                self.get_clock().now().to_msg(),
-            )
-        )
+        self.publish_status('camera', c.source.text, level, message, values)
 
     def destroy_node(self):
         self.capture.stop()

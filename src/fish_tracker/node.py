@@ -359,16 +359,13 @@ class TrackerNode(FishNode):
             'processing_ms_median': f'{np.median(ms):.2f}' if ms.size else 'n/a',
             'processing_ms_p99': f'{np.percentile(ms, 99):.2f}' if ms.size else 'n/a',
         }
-        self.pub_diag.publish(
-            self.diagnostic_array(
-                f'{self.get_fully_qualified_name()}: head markers',
-                'camera',
-                level,
-                message,
-                values,
-                self.get_clock().now().to_msg(),
-                more=[self._lens_status(), *self._body_status()],
-            )
+        self.publish_status(
+            'head markers',
+            'camera',
+            level,
+            message,
+            values,
+            more=[self._lens_status(), *self._body_status()],
         )
 
     def _body_status(self):

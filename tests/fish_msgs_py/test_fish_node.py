@@ -3,8 +3,11 @@ a whole number given for a floating-point parameter is taken as that float, a te
 for it is refused with rclpy's type error, and a parameter the node does not declare (a
 typo, or another node's) is said and dropped."""
 
+import types
+
 import pytest
 import rclpy
+from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterType
 from rclpy.exceptions import InvalidParameterTypeException
 
@@ -51,6 +54,31 @@ def test_an_unknown_parameter_is_said_and_dropped(caplog):
         assert len(warned) == 1 and "'frequncy'" in warned[0] and '2.0' in warned[0]
         assert not node.has_parameter('frequncy') and node.unknown_parameters() == []
         assert node.get_parameter('frequency').value == 1.5
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_status_is_published_under_the_node_s_name_stamped_now_or_as_given():
+    node, context = make([])
+    try:
+        sent = []
+        node.pub_diag = types.SimpleNamespace(publish=sent.append)
+        before = node.get_clock().now().nanoseconds
+        node.publish_status('gait', 'cpg', 1, 'slow', {'a': 1}, more=())
+        after = node.get_clock().now().nanoseconds
+        node.publish_status('gait', 'cpg', 0, 'fine', {}, stamp=Time(sec=7, nanosec=5))
+        first, second = sent
+        (status,) = first.status
+        assert (status.name, status.hardware_id, status.message) == (
+            '/fish/cpg: gait',
+            'cpg',
+            'slow',
+        )
+        assert status.level == 1 and {v.key: v.value for v in status.values}['a'] == '1'
+        stamp = first.header.stamp.sec * 1_000_000_000 + first.header.stamp.nanosec
+        assert before <= stamp <= after
+        assert (second.header.stamp.sec, second.header.stamp.nanosec) == (7, 5)
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)

@@ -640,16 +640,7 @@ class FoxgloveBridge(FishNode):
             )
         else:
             level, message = diagnostics.OK, f'serving {len(clients)} clients'
-        self.pub_diag.publish(
-            self.diagnostic_array(
-                f'{self.get_fully_qualified_name()}: bridge',
-                'foxglove',
-                level,
-                message,
-                values,
-                self.get_clock().now().to_msg(),
-            )
-        )
+        self.publish_status('bridge', 'foxglove', level, message, values)
 
     def destroy_node(self):
         self.front.stop()
