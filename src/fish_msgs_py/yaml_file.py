@@ -27,7 +27,7 @@ def read_yaml(path, error=FishMsgsError, what=''):
 
     Raises:
         error: the file cannot be read (``... cannot read it (No such file or directory)``)
-            or is not valid YAML (with YAML's own reason and line).
+            or is not valid YAML (in one line: where, and YAML's own reason).
     """
     try:
         text = Path(path).read_text(encoding='utf-8')
@@ -35,8 +35,11 @@ def read_yaml(path, error=FishMsgsError, what=''):
         raise error(f'{_name(path, what)}: cannot read it ({exc.strerror or exc})') from None
     try:
         return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise error(f'{_name(path, what)} is not valid YAML: {exc}') from None
+    except yaml.YAMLError as exc:  # one line: where, and YAML's reason
+        mark = getattr(exc, 'problem_mark', None)
+        where = '' if mark is None else f' at line {mark.line + 1}, column {mark.column + 1}'
+        reason = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+        raise error(f'{_name(path, what)} is not valid YAML{where}: {reason}') from None
 
 
 def read_yaml_mapping(path, error=FishMsgsError, what='', expected='a mapping'):
