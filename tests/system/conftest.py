@@ -1,5 +1,6 @@
 """Fixtures for multi-process tests over real DDS (private domain: see tests/conftest.py)."""
 
+import contextlib
 import subprocess
 import time
 from pathlib import Path
@@ -205,9 +206,10 @@ class FishUp:
         return self.proc.returncode
 
 
-@pytest.fixture
-def fish_up(tmp_path):
-    """Start `fish up ARGS...` (stopped with SIGINT at the end; leftovers are killed)."""
+@contextlib.contextmanager
+def _fish_up_runs(folder):
+    """A starter of `fish up ARGS...` runs; all are stopped with SIGINT at the end, and any
+    process left of them is killed."""
     import os
     import signal as sg
     import uuid
@@ -215,12 +217,28 @@ def fish_up(tmp_path):
     runs = []
 
     def start(*args):
-        run = FishUp([str(a) for a in args], tmp_path, uuid.uuid4().hex[:12])
+        run = FishUp([str(a) for a in args], folder, uuid.uuid4().hex[:12])
         runs.append(run)
         return run
 
-    yield start
-    for run in runs:
-        run.stop()
-        for pid in run.pids():
-            os.kill(pid, sg.SIGKILL)
+    try:
+        yield start
+    finally:
+        for run in runs:
+            run.stop()
+            for pid in run.pids():
+                os.kill(pid, sg.SIGKILL)
+
+
+@pytest.fixture
+def fish_up(tmp_path):
+    """Start `fish up ARGS...` (stopped with SIGINT at the end; leftovers are killed)."""
+    with _fish_up_runs(tmp_path) as start:
+        yield start
+
+
+@pytest.fixture(scope='module')
+def module_fish_up(tmp_path_factory):
+    """The same, for runs one module's tests share (each test leaves it as the next can use)."""
+    with _fish_up_runs(tmp_path_factory.mktemp('fish_up')) as start:
+        yield start

@@ -243,39 +243,15 @@ def test_integral_los_holds_a_line_in_a_cross_current_set_at_run_time(fish_up, p
     assert track.wall_contacts() == 0
 
 
-def test_a_lost_fish_makes_the_pilot_safe_and_it_picks_up_again(fish_up, probe):
-    start(fish_up, (0.8, 1.0, 0.0))
-    track = Track(probe)
-    out = pilot(probe, 'goto', '2.4', '1.0')
-    assert out.returncode == 0, out.stderr
-    assert track.wait_state(
-        lambda s: s['status'] == 'swimming' and s['command'], 20.0, 'the pilot swimming'
-    )
-    track.wait_sim(3.0, 'a few seconds of swimming')
-    seen = len(track.states)
-    set_parameter(probe, '/fish/sim_camera', 'camera_occlude', 'both')
-    assert track.wait_state(lambda s: s['status'] == 'lost_pose', 10.0, 'lost_pose')
-    states = [yaml.safe_load(m.data) for m in track.states[seen:]]
-    lost = next(s for s in states if s['status'] == 'lost_pose')
-    # safe once pose_timeout (0.5 s) has passed since the last pose, on the pilot's clock
-    # (/clock). That it is within one control period of it is tests/fish_pilot's, on an
-    # injected clock: here a pilot the machine starves runs its control tick late, and the
-    # clock it then reads has moved on; 2 s of sim time is a stall, not a late tick
-    assert 0.5 <= lost['time'] - lost['last_pose_time'] <= 0.5 + 2.0, lost
-    assert lost['command'] == {'motion': 'cruising_straight', 'B': 0.0, 'M': 0.0}
-    track.wait_sim(3.0, '3 s hidden')
-    assert track.state()['status'] == 'lost_pose'
-    set_parameter(probe, '/fish/sim_camera', 'camera_occlude', '')
-    assert track.wait_state(
-        lambda s: s['status'] in ('swimming', 'reached') and s['pose'] == 'ok',
-        20.0,
-        'the pilot back on the goal',
-    )
-    assert track.wait_state(lambda s: s['status'] == 'reached', 60.0, 'the goal')
+@pytest.fixture(scope='module')
+def shared_loop(module_fish_up):
+    """One `fish up` for the two tests below (each brings up the whole loop, 8-10 s of a
+    two-core machine): the fish starts at rest at (0.8, 1.0), facing +x; the first test
+    leaves it swimming to a goal near there, which the second takes over."""
+    return start(module_fish_up, (0.8, 1.0, 0.0))
 
 
-def test_bad_requests_are_refused_with_the_reason_and_change_nothing(fish_up, probe):
-    start(fish_up, (1.5, 1.0, 0.0))
+def test_bad_requests_are_refused_with_the_reason_and_change_nothing(shared_loop, probe):
     track = Track(probe)
     assert pilot(probe, 'heading', '45').returncode == 0
     before = track.state()
@@ -334,3 +310,34 @@ def test_bad_requests_are_refused_with_the_reason_and_change_nothing(fish_up, pr
     assert track.wait_state(
         lambda s: s['mode'] == 'goto' and s['goal'] == [1.0, 1.2], 10.0, 'the goal taken'
     )
+
+
+def test_a_lost_fish_makes_the_pilot_safe_and_it_picks_up_again(shared_loop, probe):
+    # wherever the test before left the fish (from the start pose: 1.6 m off the goal)
+    track = Track(probe)
+    out = pilot(probe, 'goto', '2.4', '1.0')
+    assert out.returncode == 0, out.stderr
+    assert track.wait_state(
+        lambda s: s['status'] == 'swimming' and s['command'], 20.0, 'the pilot swimming'
+    )
+    track.wait_sim(3.0, 'a few seconds of swimming')
+    seen = len(track.states)
+    set_parameter(probe, '/fish/sim_camera', 'camera_occlude', 'both')
+    assert track.wait_state(lambda s: s['status'] == 'lost_pose', 10.0, 'lost_pose')
+    states = [yaml.safe_load(m.data) for m in track.states[seen:]]
+    lost = next(s for s in states if s['status'] == 'lost_pose')
+    # safe once pose_timeout (0.5 s) has passed since the last pose, on the pilot's clock
+    # (/clock). That it is within one control period of it is tests/fish_pilot's, on an
+    # injected clock: here a pilot the machine starves runs its control tick late, and the
+    # clock it then reads has moved on; 2 s of sim time is a stall, not a late tick
+    assert 0.5 <= lost['time'] - lost['last_pose_time'] <= 0.5 + 2.0, lost
+    assert lost['command'] == {'motion': 'cruising_straight', 'B': 0.0, 'M': 0.0}
+    track.wait_sim(3.0, '3 s hidden')
+    assert track.state()['status'] == 'lost_pose'
+    set_parameter(probe, '/fish/sim_camera', 'camera_occlude', '')
+    assert track.wait_state(
+        lambda s: s['status'] in ('swimming', 'reached') and s['pose'] == 'ok',
+        20.0,
+        'the pilot back on the goal',
+    )
+    assert track.wait_state(lambda s: s['status'] == 'reached', 60.0, 'the goal')
