@@ -341,3 +341,28 @@ def test_a_lost_fish_makes_the_pilot_safe_and_it_picks_up_again(shared_loop, pro
         'the pilot back on the goal',
     )
     assert track.wait_state(lambda s: s['status'] == 'reached', 60.0, 'the goal')
+
+
+def test_the_learned_pilot_switched_on_at_run_time_reaches_a_goal(shared_loop, probe):
+    # the shipped goto policy (fish_pilot/data), the same safety; from wherever the test
+    # before left the fish (at its goal, 2.4 1.0) back across the tank
+    from fish_pilot.learned import shipped_policy_path
+
+    if not shipped_policy_path().is_file():
+        pytest.skip('no trained policy is shipped (make learn trains one)')
+    track = Track(probe)
+    contacts = track.wall_contacts()
+    set_parameter(probe, '/fish/pilot', 'controller', 'learned')
+    out = pilot(probe, 'goto', '1.2', '1.2')
+    assert out.returncode == 0, out.stderr
+    assert track.wait_state(
+        lambda s: (
+            s['controller'] == 'learned' and s['goal'] == [1.2, 1.2] and s['status'] == 'reached'
+        ),
+        90.0,
+        'the goal',
+    ), track.state()
+    a = track.array()
+    assert math.dist(a[-1, 1:3], (1.2, 1.2)) < 0.3  # the head, within the body's sway
+    assert track.wall_contacts() == contacts
+    assert track.state()['policy_faults'] == 0
