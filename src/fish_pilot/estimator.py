@@ -16,6 +16,7 @@ a row the fish is taken to really be there (the filter restarts from them).
 import math
 from collections import deque
 from dataclasses import dataclass
+from itertools import islice
 
 from fish_pilot.geometry import wrap
 
@@ -148,21 +149,33 @@ class PoseFilter:
 
 
 def _window(samples, t0, t1):
-    """Integrals of x, y, yaw over [t0, t1] (linear between samples) and their values at t0."""
-    sums = [0.0, 0.0, 0.0]
-    start = None
-    previous = None
-    for sample in samples:
-        if previous is not None and sample[0] > t0:
-            ta, tb = previous[0], sample[0]
-            lo = max(ta, t0)
-            u = (lo - ta) / (tb - ta)
-            va = [previous[i] + u * (sample[i] - previous[i]) for i in (1, 2, 3)]
-            if start is None:
-                start = va
-            for i in range(3):
-                sums[i] += 0.5 * (va[i] + sample[i + 1]) * (tb - lo)
+    """Integrals of x, y, yaw over [t0, t1] (linear between samples) and their values at t0.
+
+    Only the samples from the last one at or before t0 on are visited (the older ones add
+    nothing): a cost of the window's length, not of the history's. The sums are taken in the
+    same order and with the same operations as over every sample (a segment wholly inside
+    the window starts at its first sample exactly), so the figures do not change.
+    """
+    if not samples[-1][0] > t0:  # t0 is the newest sample itself (a zero window)
+        return [0.0, 0.0, 0.0], list(samples[-1][1:])
+    k = len(samples) - 1  # the first sample after t0: samples[k - 1] is at or before it
+    while k > 1 and samples[k - 1][0] > t0:
+        k -= 1
+    it = islice(samples, k - 1, None)
+    previous = next(it)
+    sample = next(it)
+    ta, tb = previous[0], sample[0]
+    lo = max(ta, t0)
+    u = (lo - ta) / (tb - ta)
+    start = [previous[i] + u * (sample[i] - previous[i]) for i in (1, 2, 3)]
+    sx = 0.5 * (start[0] + sample[1]) * (tb - lo)
+    sy = 0.5 * (start[1] + sample[2]) * (tb - lo)
+    syaw = 0.5 * (start[2] + sample[3]) * (tb - lo)
+    previous = sample
+    for sample in it:
+        ta, tb = previous[0], sample[0]
+        sx += 0.5 * (previous[1] + sample[1]) * (tb - ta)
+        sy += 0.5 * (previous[2] + sample[2]) * (tb - ta)
+        syaw += 0.5 * (previous[3] + sample[3]) * (tb - ta)
         previous = sample
-    if start is None:  # t0 is the newest sample itself (a zero window)
-        start = list(samples[-1][1:])
-    return sums, start
+    return [sx, sy, syaw], start

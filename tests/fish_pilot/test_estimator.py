@@ -265,3 +265,63 @@ def test_the_history_keeps_only_the_last_seconds():
     assert f.span() == pytest.approx(2.0, abs=1 / RATE)
     f.reset()
     assert f.newest_time is None and f.span() == 0.0
+
+
+def _window_over_every_sample(samples, t0, t1):
+    """The window's integrals as the filter took them before it skipped the old samples:
+    every sample visited, the segment into the window interpolated (the reference)."""
+    sums, start, previous = [0.0, 0.0, 0.0], None, None
+    for sample in samples:
+        if previous is not None and sample[0] > t0:
+            ta, tb = previous[0], sample[0]
+            lo = max(ta, t0)
+            u = (lo - ta) / (tb - ta)
+            va = [previous[i] + u * (sample[i] - previous[i]) for i in (1, 2, 3)]
+            if start is None:
+                start = va
+            for i in range(3):
+                sums[i] += 0.5 * (va[i] + sample[i + 1]) * (tb - lo)
+        previous = sample
+    if start is None:
+        start = list(samples[-1][1:])
+    return sums, start
+
+
+def test_the_window_equals_the_sum_over_every_sample_to_the_last_digit():
+    import random
+    from collections import deque
+
+    from fish_pilot.estimator import _window
+
+    rng = random.Random(4)
+    for _ in range(300):
+        n = rng.randint(2, 150)
+        t = sorted({rng.uniform(0.0, 5.0) for _ in range(n)})
+        if len(t) < 2:
+            continue
+        samples = deque((ti, rng.gauss(1, 1), rng.gauss(1, 1), rng.gauss(0, 3)) for ti in t)
+        span = t[-1] - t[0]
+        # inside, at a sample's own stamp, the whole span, and a zero window
+        for t0 in (t[-1] - rng.uniform(0, span), rng.choice(t), t[-1] - span, t[-1]):
+            assert _window(samples, t0, t[-1]) == _window_over_every_sample(samples, t0, t[-1])
+
+
+class _Untouchable(tuple):
+    """A pose the window must not read."""
+
+    def __getitem__(self, i):
+        raise AssertionError('a pose before the window was read')
+
+
+def test_the_window_reads_no_pose_older_than_the_one_at_its_start():
+    from collections import deque
+
+    from fish_pilot.estimator import _window
+
+    old = [_Untouchable((k / RATE, 0.0, 0.0, 0.0)) for k in range(100)]
+    recent = [(k / RATE, k * 0.01, 0.0, 0.0) for k in range(100, 131)]
+    sums, start = _window(deque(old + recent), 100.5 / RATE, 130 / RATE)
+    # x = 0.3 t (m, t in s) is linear: its integral over [t0, t1] is exact
+    t0, t1 = 100.5 / RATE, 130 / RATE
+    assert sums[0] == pytest.approx(0.15 * (t1**2 - t0**2), rel=1e-12)
+    assert start[0] == pytest.approx(0.3 * t0, rel=1e-12)
