@@ -8,9 +8,9 @@ import numpy as np
 
 from fish_cpg.body_wave import lateral_displacement, tail_displacement
 from fish_cpg.chain import driven_lengths, joint_angles
-from fish_cpg.errors import RobotSetupError
+from fish_cpg.errors import OscillatorError, RobotSetupError
 from fish_cpg.motions import classify
-from fish_cpg.oscillator import Oscillator
+from fish_cpg.oscillator import CpgState, Oscillator, advance_phase, critically_damped
 from fish_msgs_py import contract
 from fish_msgs_py.errors import GaitCommandError
 from fish_msgs_py.gait import DEFAULT_GAIT, Gait
@@ -268,3 +268,162 @@ class GaitGenerator:
         length = self.driven_length
         curve = np.column_stack([x_joint - X * length, -(h - h[0]) * length])
         return np.vstack([[[0.5 * self.head_length, 0.0]], curve])
+
+
+class GaitBatch:
+    """N gait generators of one robot in arrays: each with its own gait and oscillator state,
+    all advanced and sampled in one numpy call, their joint targets in one chain fit per
+    curve shape in use (the fish on one gait's shape share it).
+
+    Fish ``f`` gives the numbers of a :class:`GaitGenerator` of the same links that was
+    given the same gaits at the same times (the tests hold them equal to the last digit):
+    the same closed forms (:func:`~fish_cpg.oscillator.critically_damped`,
+    :func:`~fish_cpg.oscillator.advance_phase`), the same fit, the same blend of a shape
+    change. What a training environment of many fish calls each camera frame instead of N
+    generators (``fish_learn.envs``).
+
+    Args:
+        n: number of fish.
+        gait: every fish's initial :class:`~fish_msgs_py.gait.Gait`, at rest.
+        link_lengths: full lengths of the links behind the head, head to tail, m.
+        head_length: full length of the rigid head, m.
+        shape_transition_s: blend time of shape changes, s (see :class:`GaitGenerator`).
+    """
+
+    def __init__(
+        self,
+        n,
+        gait=DEFAULT_GAIT,
+        link_lengths=contract.DRIVEN_LINK_LENGTHS_M,
+        head_length=contract.HEAD_LENGTH_M,
+        shape_transition_s=DEFAULT_SHAPE_TRANSITION_S,
+    ):
+        n = int(n)
+        if n < 1:
+            raise RobotSetupError(f'a batch needs n >= 1 fish, received {n}', 'n')
+        # one generator checks the links, the head and the blend time, and every gait
+        self._check = GaitGenerator(
+            gait, link_lengths, head_length, shape_transition_s=shape_transition_s
+        )
+        self.link_lengths = self._check.link_lengths
+        self.shape_transition_s = self._check.shape_transition_s
+        self.n = n
+        z = np.zeros(n)
+        self.b, self.db, self.m, self.dm, self.phi = (z.copy() for _ in range(5))
+        self.cycles = np.zeros(n, dtype=np.int64)
+        self.B, self.M, self.omega, self.R, self.k_b, self.k_m = (z.copy() for _ in range(6))
+        self.transition_elapsed = z.copy()
+        self.gaits = [None] * n
+        self._previous = [None] * n  # the shape being blended out, per fish
+        for f in range(n):
+            self.reset(f, gait)
+
+    @property
+    def n_joints(self):
+        return self.link_lengths.size
+
+    def reset(self, f, gait):
+        """Fish ``f`` as a new generator of ``gait``: at rest, no blend under way."""
+        self.b[f] = self.db[f] = self.m[f] = self.dm[f] = self.phi[f] = 0.0
+        self.cycles[f] = 0
+        self.gaits[f] = None
+        self._previous[f] = None
+        self.transition_elapsed[f] = 0.0
+        self.set_gait(f, gait)
+
+    def set_gait(self, f, gait):
+        """Fish ``f``'s new gait (:meth:`GaitGenerator.set_gait`): the commands change, the
+        state does not; a change of shape is blended."""
+        if not isinstance(gait, Gait):
+            raise TypeError(f'expected a Gait, received {type(gait).__name__}')
+        self._check.check_gait(gait)
+        old = self.gaits[f]
+        if (
+            old is not None
+            and self.shape_transition_s > 0
+            and any(getattr(gait, k) != getattr(old, k) for k in SHAPE_FIELDS)
+        ):
+            self._previous[f] = GaitGenerator._shape(old)
+            self.transition_elapsed[f] = 0.0
+        self.gaits[f] = gait
+        # Oscillator.set_targets' check (on the checking generator's oscillator), its values
+        self._check.oscillator.set_targets(
+            B=gait.B, M=gait.M, omega=gait.omega, R=gait.R, k_b=gait.k_b, k_m=gait.k_m
+        )
+        self.B[f], self.M[f], self.omega[f], self.R[f] = gait.B, gait.M, gait.omega, gait.R
+        self.k_b[f], self.k_m[f] = gait.k_b, gait.k_m
+
+    def state(self, f):
+        """Fish ``f``'s :class:`~fish_cpg.oscillator.CpgState`."""
+        return CpgState(
+            float(self.b[f]),
+            float(self.db[f]),
+            float(self.m[f]),
+            float(self.dm[f]),
+            float(self.phi[f]),
+            int(self.cycles[f]),
+        )
+
+    def advance(self, dt):
+        """Advance every fish by ``dt`` s (exact at any step)."""
+        if dt < 0:
+            raise OscillatorError(f'dt must be >= 0 s, received {dt}')
+        self.transition_elapsed += dt
+        for f in np.nonzero(self.transition_elapsed >= self.shape_transition_s)[0]:
+            self._previous[f] = None
+        self.b, self.db = critically_damped(self.b, self.db, self.B, self.k_b, dt)
+        self.m, self.dm = critically_damped(self.m, self.dm, self.M, self.k_m, dt)
+        self.phi, cycles = advance_phase(self.phi, dt, self.omega, self.R)
+        self.cycles += cycles.astype(np.int64)
+
+    def sample(self, t):
+        """(b, m, phi), each (N, S), at the times ``t`` (S,) from now under each fish's
+        commands (:meth:`Oscillator.sample`, every fish at once)."""
+        t = np.asarray(t, dtype=float)
+        if np.any(t < 0):
+            raise OscillatorError('sample times must be >= 0 s (from the current state on)')
+        col = (slice(None), None)
+        b, _ = critically_damped(self.b[col], self.db[col], self.B[col], self.k_b[col], t)
+        m, _ = critically_damped(self.m[col], self.dm[col], self.M[col], self.k_m[col], t)
+        phi, _ = advance_phase(self.phi[col], t, self.omega[col], self.R[col])
+        return b, m, phi
+
+    def joint_targets(self, t):
+        """Joint angles (N, S, n_joints), rad, head to tail, at the times ``t`` (S,) from now
+        (:meth:`GaitGenerator.joint_targets` of each fish's sampled states, a shape change
+        under way blended as it goes on over ``t``)."""
+        t = np.asarray(t, dtype=float).ravel()
+        b, m, phi = self.sample(t)
+        out = self._angles(b, m, phi, [GaitGenerator._shape(g) for g in self.gaits])
+        blending = [f for f in range(self.n) if self._previous[f] is not None]
+        if blending:
+            rows = np.array(blending)
+            old = self._angles(b[rows], m[rows], phi[rows], [self._previous[f] for f in rows])
+            elapsed = self.transition_elapsed[rows][:, None] + t[None, :]
+            w = smoothstep(elapsed / self.shape_transition_s)[:, :, None]
+            out[rows] = (1.0 - w) * old + w * out[rows]
+        return out
+
+    def _angles(self, b, m, phi, shapes):
+        """Angles (F, S, n_joints) of F rows of samples, row f on ``shapes[f]``: one fit per
+        distinct shape."""
+        F, S = b.shape
+        out = np.empty((F, S, self.n_joints))
+        groups = {}
+        for f, shape in enumerate(shapes):
+            groups.setdefault(shape, []).append(f)
+        for (k, c0, c1, c2, driven), rows in groups.items():
+            rows = np.array(rows)
+            alpha, _ = joint_angles(
+                b[rows].ravel(),
+                m[rows].ravel(),
+                phi[rows].ravel(),
+                k,
+                c0,
+                c1,
+                c2,
+                self.link_lengths,
+                driven,
+            )
+            out[rows] = alpha.reshape(rows.size, S, -1)
+        return out

@@ -26,7 +26,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fish_cpg.generator import GaitGenerator
+from fish_cpg.generator import GaitBatch
 from fish_dynamics_sim.model import build_model
 from fish_dynamics_sim.simulator import DEFAULT_DT, Simulator, initial_state
 from fish_msgs_py.robot import PROTOTYPE
@@ -136,7 +136,8 @@ class _Fish:
     def __init__(self, rng):
         self.rng = rng
         self.camera_rng = None
-        self.pilot = self.gen = None
+        self.pilot = None
+        self.noise = None  # this step's camera noise, (frames, 3): x, y, yaw
         self.queue = []
         self.steps = 0
         self.frame = 0  # camera frames since the episode's start: its clock is frame * dt
@@ -186,6 +187,14 @@ class Fleet:
         self.max_steps = int(math.ceil(self.episode_s / (self.frame_dt * FRAMES_PER_ACTION)))
         self.fish = [_Fish(np.random.default_rng()) for _ in range(n)]
         self.lengths = self.model.body.lengths_m
+        # the cpg of every fish: one call of numpy per frame, one chain fit per shape
+        self.cpg = GaitBatch(n, AT_REST, self.lengths[1:], head_length=self.lengths[0])
+        self.since = np.linspace(0.0, self.frame_dt, self.n_samples)
+        # the camera's noise of a frame, drawn for a whole step at once: the sigmas of the
+        # entries drawn (x, y with noise_m, yaw with noise_rad, each only when not 0)
+        sigmas = [camera.noise_m] * 2 * bool(camera.noise_m)
+        sigmas += [camera.noise_rad] * bool(camera.noise_rad)
+        self._sigmas = np.tile(sigmas, (FRAMES_PER_ACTION, 1))
 
     def seed(self, f, seed):
         self.fish[f].rng = np.random.default_rng(seed)
@@ -197,6 +206,7 @@ class Fleet:
             body_length=sum(self.robot.lengths_m),
             robot_name=self.robot.name,
             external_policy=True,
+            text_commands=False,
         )
 
     def reset(self, f):
@@ -205,7 +215,7 @@ class Fleet:
         fish.pilot = pilot = self._pilot()
         pose, fish.request = sample_episode(self.task.name, fish.rng, pilot.tank)
         fish.camera_rng = np.random.default_rng(fish.rng.integers(2**63))
-        fish.gen = GaitGenerator(AT_REST, self.lengths[1:], head_length=self.lengths[0])
+        self.cpg.reset(f, AT_REST)
         sim = self.sim
         sim.y[f] = initial_state(self.model, pose)
         n = self.model.n
@@ -234,46 +244,54 @@ class Fleet:
             )
         return pilot.observation.copy()
 
-    def _see(self, f, now, pose):
-        """A camera frame of fish ``f`` at ``now`` showing ``pose``; the pilot steps."""
+    def _see(self, f, now, pose, noise=None):
+        """A camera frame of fish ``f`` at ``now`` showing ``pose``; the pilot steps.
+
+        ``noise``: the frame's camera noise drawn beforehand (the entries of
+        ``self._sigmas``' row, from the fish's camera generator in the same order as
+        drawn here one by one), or None to draw it now.
+        """
         fish, cam = self.fish[f], self.camera
-        rng = fish.camera_rng
         x, y, yaw = pose
+        if noise is None and self._sigmas.size:
+            noise = fish.camera_rng.normal(0.0, self._sigmas[0])
         if cam.noise_m:
-            x, y = x + rng.normal(0, cam.noise_m), y + rng.normal(0, cam.noise_m)
+            x, y = x + noise[0], y + noise[1]
         if cam.noise_rad:
-            yaw = yaw + rng.normal(0, cam.noise_rad)
-        fish.queue.append((now + cam.delay_s, now, x, y, yaw))
-        while fish.queue and fish.queue[0][0] <= now + 1e-12:
-            _, stamp, px, py, pyaw = fish.queue.pop(0)
-            fish.pilot.add_pose(stamp, px, py, pyaw)
-        if fish.pilot.step(now) is not None:  # the gait the cpg resolves the command to
-            fish.gen.set_gait(fish.pilot.gait)
+            yaw = yaw + noise[-1]
+        queue = fish.queue
+        queue.append((now + cam.delay_s, now, x, y, yaw))
+        pilot = fish.pilot
+        while queue and queue[0][0] <= now + 1e-12:
+            _, stamp, px, py, pyaw = queue.pop(0)
+            pilot.add_pose(stamp, px, py, pyaw)
+        if pilot.step(now) is not None:  # the gait the cpg resolves the command to
+            self.cpg.set_gait(f, pilot.gait)
 
     def step(self, actions):
         """One decision of every fish: (observations (N, obs), rewards (N,), terminated (N,),
         truncated (N,), infos [dict]); the finished fish are not reset here."""
-        sim, n = self.sim, self.n
+        sim, n, cpg = self.sim, self.n, self.cpg
         before = []
         for f, fish in enumerate(self.fish):
             if fish.pilot.apply_action(actions[f], fish.frame * self.frame_dt) is not None:
-                fish.gen.set_gait(fish.pilot.gait)
+                cpg.set_gait(f, fish.pilot.gait)
             before.append(self._to_go(f))
+            # the step's camera noise, as its frames would draw it one by one
+            if self._sigmas.size:
+                fish.noise = fish.camera_rng.normal(0.0, self._sigmas)
         fenced = np.zeros(n, dtype=int)
-        since = np.linspace(0.0, self.frame_dt, self.n_samples)
-        tables = np.empty((n, self.n_samples, len(self.lengths) - 1))
-        for _ in range(FRAMES_PER_ACTION):
-            for f, fish in enumerate(self.fish):
-                gen = fish.gen
-                b, m, phi = gen.oscillator.sample(since)
-                tables[f] = gen.joint_targets(b, m, phi, elapsed=gen.transition_elapsed + since)
+        since = self.since
+        for frame in range(FRAMES_PER_ACTION):
+            tables = cpg.joint_targets(since)
             sim.time = 0.0  # every frame from 0: the fish's own clocks are in their pilots
             part = sim.run(since, tables, self.frame_dt, record_dt=self.frame_dt)
-            head = part.head_pose()[:, -1]
+            head = part.head_pose()[:, -1].tolist()
+            cpg.advance(self.frame_dt)
             for f, fish in enumerate(self.fish):
-                fish.gen.advance(self.frame_dt)
                 fish.frame += 1
-                self._see(f, fish.frame * self.frame_dt, head[f])
+                noise = None if fish.noise is None else fish.noise[frame]
+                self._see(f, fish.frame * self.frame_dt, head[f], noise)
                 fenced[f] += fish.pilot.fenced
         obs = np.empty((n, OBSERVATION_SIZE), dtype=np.float32)
         rewards = np.zeros(n)

@@ -129,6 +129,9 @@ class Pilot:
         robot_name: the robot's name, checked against a learned policy's.
         external_policy: with ``controller: learned``, take the actions from the caller
             (:meth:`apply_action`, a training environment) instead of ``policy_file``.
+        text_commands: return a command sent as its YAML text (the node publishes it); with
+            False, as its mapping (a training environment, which publishes nothing, skips
+            the YAML dump).
     """
 
     def __init__(
@@ -139,6 +142,7 @@ class Pilot:
         velocity_map=None,
         robot_name=None,
         external_policy=False,
+        text_commands=True,
     ):
         if tank is None:
             tank = (PROTOTYPE.tank.length_m, PROTOTYPE.tank.width_m)
@@ -192,6 +196,7 @@ class Pilot:
         self.switch = ''
         self.robot_name = robot_name
         self.external_policy = bool(external_policy)
+        self.text_commands = bool(text_commands)
         self.policy = None
         self.policy_path = None
         self.policy_ready = False  # the learned controller may set the gait now
@@ -770,7 +775,7 @@ class Pilot:
         self.last_command_time = now
         self.commands_sent += 1
         self.gait = GaitCommand.from_data(dict(command)).resolve(self.gait)
-        return command_text(command)
+        return command_text(command) if self.text_commands else dict(command)
 
     # --- the state ------------------------------------------------------------------------
     def progress(self):

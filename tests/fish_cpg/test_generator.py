@@ -145,3 +145,52 @@ def test_offline_targets_blend_the_same_way_as_live_ticks():
         gen.advance(0.02)
         live.append(gen.joint_targets())
     np.testing.assert_allclose(np.array(live), table, atol=1e-9)
+
+
+def test_a_batch_gives_the_numbers_of_n_single_generators_to_the_last_digit():
+    from fish_cpg.generator import GaitBatch
+    from fish_pilot.pilot import AT_REST
+
+    rng = np.random.default_rng(2)
+    n, frame = 7, 0.033
+    since = np.linspace(0.0, frame, 5)
+    shapes = ['cruising_straight', 'c_turn', 's_turn', 'small_radius_turn']
+    batch = GaitBatch(n, AT_REST)
+    singles = [GaitGenerator(AT_REST) for _ in range(n)]
+    blended = 0
+    for step in range(120):
+        for f in range(n):
+            if rng.uniform() < 0.15:  # a new gait: B, M, frequency and R, or another shape
+                gait = PRESETS[shapes[rng.integers(len(shapes))]].replace(
+                    B=round(float(rng.uniform(-5, 5)), 3),
+                    M=round(float(rng.uniform(1, 5)), 3),
+                    frequency=round(float(rng.uniform(0.4, 2.0)), 3),
+                )
+                batch.set_gait(f, gait)
+                singles[f].set_gait(gait)
+            if step == 60 and f % 3 == 0:  # a new episode
+                batch.reset(f, AT_REST)
+                singles[f] = GaitGenerator(AT_REST)
+        targets = batch.joint_targets(since)
+        for f, gen in enumerate(singles):
+            b, m, phi = gen.oscillator.sample(since)
+            one = gen.joint_targets(b, m, phi, elapsed=gen.transition_elapsed + since)
+            assert np.array_equal(targets[f], one), (step, f)
+            blended += gen.in_transition
+        batch.advance(frame)
+        for f, gen in enumerate(singles):
+            gen.advance(frame)
+            assert batch.state(f) == gen.state, (step, f)
+    assert blended > 20  # shape changes were blended along the way
+
+
+def test_a_batch_refuses_what_a_generator_refuses():
+    from fish_cpg.generator import GaitBatch
+    from fish_msgs_py.errors import GaitCommandError
+
+    batch = GaitBatch(2)
+    with pytest.raises(GaitCommandError, match='driven_joints'):
+        batch.set_gait(1, PRESETS['cruising_straight'].replace(driven_joints=9))
+    with pytest.raises(TypeError, match='expected a Gait'):
+        batch.set_gait(0, {'B': 1})
+    assert batch.gaits[1] == PRESETS['cruising_straight'].replace()  # unchanged
