@@ -16,7 +16,9 @@ a row the fish is taken to really be there (the filter restarts from them).
 import math
 from collections import deque
 from dataclasses import dataclass
+from functools import reduce
 from itertools import islice
+from operator import add
 
 from fish_pilot.geometry import wrap
 
@@ -76,6 +78,9 @@ class PoseFilter:
         self.reacquire_after = int(reacquire_after)
         self.history = float(history)
         self.samples = deque()  # (t, x, y, unwrapped yaw)
+        # beside each pose, the trapezoid of x, y and yaw over the time from the pose before
+        # (0 for a first pose): what a window sums over its whole segments
+        self.areas = (deque(), deque(), deque())
         self.dropped = 0
         self.dropped_in_row = 0
         self.restarts = 0
@@ -83,6 +88,8 @@ class PoseFilter:
     def reset(self):
         """Forget every pose (after a gap, or the fish moved by hand)."""
         self.samples.clear()
+        for column in self.areas:
+            column.clear()
         self.dropped_in_row = 0
 
     @property
@@ -108,14 +115,27 @@ class PoseFilter:
                     return False
                 self.restarts += 1
                 self.reset()
-                self.samples.append((t, x, y, yaw))
+                self._append((t, x, y, yaw))
                 return True
             yaw = yaw0 + step
         self.dropped_in_row = 0
-        self.samples.append((t, x, y, yaw))
+        self._append((t, x, y, yaw))
         while self.samples and self.samples[0][0] < t - self.history:
             self.samples.popleft()
+            for column in self.areas:
+                column.popleft()
         return True
+
+    def _append(self, sample):
+        if self.samples:
+            previous = self.samples[-1]
+            dt = sample[0] - previous[0]
+            for i, column in enumerate(self.areas):
+                column.append(0.5 * (previous[i + 1] + sample[i + 1]) * dt)
+        else:
+            for column in self.areas:
+                column.append(0.0)
+        self.samples.append(sample)
 
     def span(self):
         """Seconds of poses held."""
@@ -130,7 +150,7 @@ class PoseFilter:
         now = t1 if now is None else now
         window = min(period, self.span())
         t0 = t1 - window
-        means, starts = _window(self.samples, t0, t1)
+        means, starts = _window(self.samples, t0, t1, self.areas)
         mx, my, myaw = (m / window for m in means)
         last = self.samples[-1]
         rates = [(last[i + 1] - starts[i]) / window for i in range(3)]
@@ -148,31 +168,33 @@ class PoseFilter:
         )
 
 
-def _window(samples, t0, t1):
+def _window(samples, t0, t1, areas=None):
     """Integrals of x, y, yaw over [t0, t1] (linear between samples) and their values at t0.
 
     Only the samples from the last one at or before t0 on are visited (the older ones add
-    nothing): a cost of the window's length, not of the history's. The sums are taken in the
-    same order and with the same operations as over every sample (a segment wholly inside
-    the window starts at its first sample exactly), so the figures do not change.
+    nothing): a cost of the window's length, not of the history's. With ``areas`` (the
+    filter's trapezoid per segment, beside each sample) the whole segments are summed from
+    them. The sums are taken in the same order and with the same operations as over every
+    sample (a segment wholly inside the window starts at its first sample exactly), so the
+    figures do not change.
     """
     if not samples[-1][0] > t0:  # t0 is the newest sample itself (a zero window)
         return [0.0, 0.0, 0.0], list(samples[-1][1:])
     k = len(samples) - 1  # the first sample after t0: samples[k - 1] is at or before it
     while k > 1 and samples[k - 1][0] > t0:
         k -= 1
-    it = islice(samples, k - 1, None)
-    previous = next(it)
-    sample = next(it)
+    previous, sample = samples[k - 1], samples[k]
     ta, tb = previous[0], sample[0]
     lo = max(ta, t0)
     u = (lo - ta) / (tb - ta)
     start = [previous[i] + u * (sample[i] - previous[i]) for i in (1, 2, 3)]
-    sx = 0.5 * (start[0] + sample[1]) * (tb - lo)
-    sy = 0.5 * (start[1] + sample[2]) * (tb - lo)
-    syaw = 0.5 * (start[2] + sample[3]) * (tb - lo)
+    sums = [0.5 * (start[i] + sample[i + 1]) * (tb - lo) for i in range(3)]
+    if areas is not None:  # the segments after the first, in order
+        whole = [islice(column, k + 1, None) for column in areas]
+        return [reduce(add, w, s) for w, s in zip(whole, sums, strict=True)], start
+    sx, sy, syaw = sums
     previous = sample
-    for sample in it:
+    for sample in islice(samples, k + 1, None):
         ta, tb = previous[0], sample[0]
         sx += 0.5 * (previous[1] + sample[1]) * (tb - ta)
         sy += 0.5 * (previous[2] + sample[2]) * (tb - ta)

@@ -306,6 +306,29 @@ def test_the_window_equals_the_sum_over_every_sample_to_the_last_digit():
             assert _window(samples, t0, t[-1]) == _window_over_every_sample(samples, t0, t[-1])
 
 
+def test_the_filters_areas_sum_the_window_as_every_sample_would_through_drops_and_restarts():
+    import random
+
+    from fish_pilot.estimator import _window
+
+    rng = random.Random(9)
+    f = PoseFilter(history=2.0)
+    t, x, checked = 0.0, 1.0, 0
+    for k in range(2000):
+        t += rng.choice([1 / RATE, 0.5 / RATE, 2 / RATE])
+        x += 0.005 if k % 300 < 290 else 0.5  # runs of jumps: dropped, then a restart
+        f.add(t, x, 1.0 + 0.01 * math.sin(t), rng.gauss(0.0, 0.3))
+        if len(f.samples) >= 2 and k % 7 == 0:
+            t1 = f.samples[-1][0]
+            for t0 in (t1 - rng.uniform(0.0, f.span()), f.samples[0][0], t1):
+                assert _window(f.samples, t0, t1, f.areas) == _window_over_every_sample(
+                    f.samples, t0, t1
+                )
+                checked += 1
+    assert f.restarts >= 3 and f.dropped > 10 and checked > 500
+    assert all(len(column) == len(f.samples) for column in f.areas)
+
+
 class _Untouchable(tuple):
     """A pose the window must not read."""
 
