@@ -14,6 +14,7 @@ a row the fish is taken to really be there (the filter restarts from them).
 """
 
 import math
+from bisect import bisect_right
 from collections import deque
 from dataclasses import dataclass
 from functools import reduce
@@ -81,6 +82,7 @@ class PoseFilter:
         # beside each pose, the trapezoid of x, y and yaw over the time from the pose before
         # (0 for a first pose): what a window sums over its whole segments
         self.areas = (deque(), deque(), deque())
+        self.times = deque()  # each pose's stamp (where a window starts is searched in)
         self.dropped = 0
         self.dropped_in_row = 0
         self.restarts = 0
@@ -88,7 +90,7 @@ class PoseFilter:
     def reset(self):
         """Forget every pose (after a gap, or the fish moved by hand)."""
         self.samples.clear()
-        for column in self.areas:
+        for column in (*self.areas, self.times):
             column.clear()
         self.dropped_in_row = 0
 
@@ -122,7 +124,7 @@ class PoseFilter:
         self._append((t, x, y, yaw))
         while self.samples and self.samples[0][0] < t - self.history:
             self.samples.popleft()
-            for column in self.areas:
+            for column in (*self.areas, self.times):
                 column.popleft()
         return True
 
@@ -136,6 +138,7 @@ class PoseFilter:
             for column in self.areas:
                 column.append(0.0)
         self.samples.append(sample)
+        self.times.append(sample[0])
 
     def span(self):
         """Seconds of poses held."""
@@ -150,7 +153,7 @@ class PoseFilter:
         now = t1 if now is None else now
         window = min(period, self.span())
         t0 = t1 - window
-        means, starts = _window(self.samples, t0, t1, self.areas)
+        means, starts = _window(self.samples, t0, t1, self.areas, self.times)
         mx, my, myaw = (m / window for m in means)
         last = self.samples[-1]
         rates = [(last[i + 1] - starts[i]) / window for i in range(3)]
@@ -168,21 +171,26 @@ class PoseFilter:
         )
 
 
-def _window(samples, t0, t1, areas=None):
+def _window(samples, t0, t1, areas=None, times=None):
     """Integrals of x, y, yaw over [t0, t1] (linear between samples) and their values at t0.
 
     Only the samples from the last one at or before t0 on are visited (the older ones add
     nothing): a cost of the window's length, not of the history's. With ``areas`` (the
     filter's trapezoid per segment, beside each sample) the whole segments are summed from
-    them. The sums are taken in the same order and with the same operations as over every
+    them, and with ``times`` (each sample's stamp) the window's start is found by bisection.
+    The sums are taken in the same order and with the same operations as over every
     sample (a segment wholly inside the window starts at its first sample exactly), so the
     figures do not change.
     """
     if not samples[-1][0] > t0:  # t0 is the newest sample itself (a zero window)
         return [0.0, 0.0, 0.0], list(samples[-1][1:])
-    k = len(samples) - 1  # the first sample after t0: samples[k - 1] is at or before it
-    while k > 1 and samples[k - 1][0] > t0:
-        k -= 1
+    # the first sample after t0, the second at least: samples[k - 1] is at or before t0
+    if times is not None:
+        k = max(1, bisect_right(times, t0))
+    else:
+        k = len(samples) - 1
+        while k > 1 and samples[k - 1][0] > t0:
+            k -= 1
     previous, sample = samples[k - 1], samples[k]
     ta, tb = previous[0], sample[0]
     lo = max(ta, t0)

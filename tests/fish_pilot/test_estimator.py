@@ -321,12 +321,13 @@ def test_the_filters_areas_sum_the_window_as_every_sample_would_through_drops_an
         if len(f.samples) >= 2 and k % 7 == 0:
             t1 = f.samples[-1][0]
             for t0 in (t1 - rng.uniform(0.0, f.span()), f.samples[0][0], t1):
-                assert _window(f.samples, t0, t1, f.areas) == _window_over_every_sample(
-                    f.samples, t0, t1
-                )
+                reference = _window_over_every_sample(f.samples, t0, t1)
+                assert _window(f.samples, t0, t1, f.areas) == reference
+                assert _window(f.samples, t0, t1, f.areas, f.times) == reference
                 checked += 1
     assert f.restarts >= 3 and f.dropped > 10 and checked > 500
-    assert all(len(column) == len(f.samples) for column in f.areas)
+    assert all(len(column) == len(f.samples) for column in (*f.areas, f.times))
+    assert list(f.times) == [s[0] for s in f.samples]
 
 
 class _Untouchable(tuple):
