@@ -314,6 +314,7 @@ class GaitBatch:
         self.B, self.M, self.omega, self.R, self.k_b, self.k_m = (z.copy() for _ in range(6))
         self.transition_elapsed = z.copy()
         self.gaits = [None] * n
+        self._shapes = [None] * n  # each fish's curve shape (k, c0, c1, c2, driven_joints)
         self._previous = [None] * n  # the shape being blended out, per fish
         for f in range(n):
             self.reset(f, gait)
@@ -346,6 +347,7 @@ class GaitBatch:
             self._previous[f] = GaitGenerator._shape(old)
             self.transition_elapsed[f] = 0.0
         self.gaits[f] = gait
+        self._shapes[f] = GaitGenerator._shape(gait)
         # Oscillator.set_targets' check (on the checking generator's oscillator), its values
         self._check.oscillator.set_targets(
             B=gait.B, M=gait.M, omega=gait.omega, R=gait.R, k_b=gait.k_b, k_m=gait.k_m
@@ -394,7 +396,7 @@ class GaitBatch:
         under way blended as it goes on over ``t``)."""
         t = np.asarray(t, dtype=float).ravel()
         b, m, phi = self.sample(t)
-        out = self._angles(b, m, phi, [GaitGenerator._shape(g) for g in self.gaits])
+        out = self._angles(b, m, phi, self._shapes)
         blending = [f for f in range(self.n) if self._previous[f] is not None]
         if blending:
             rows = np.array(blending)
