@@ -338,6 +338,11 @@ class GaitBatch:
         if not isinstance(gait, Gait):
             raise TypeError(f'expected a Gait, received {type(gait).__name__}')
         self._check.check_gait(gait)
+        # Oscillator.set_targets' check (on the checking generator's oscillator), before any
+        # change: a refused gait leaves the fish as it was
+        self._check.oscillator.set_targets(
+            B=gait.B, M=gait.M, omega=gait.omega, R=gait.R, k_b=gait.k_b, k_m=gait.k_m
+        )
         old = self.gaits[f]
         if (
             old is not None
@@ -348,10 +353,6 @@ class GaitBatch:
             self.transition_elapsed[f] = 0.0
         self.gaits[f] = gait
         self._shapes[f] = GaitGenerator._shape(gait)
-        # Oscillator.set_targets' check (on the checking generator's oscillator), its values
-        self._check.oscillator.set_targets(
-            B=gait.B, M=gait.M, omega=gait.omega, R=gait.R, k_b=gait.k_b, k_m=gait.k_m
-        )
         self.B[f], self.M[f], self.omega[f], self.R[f] = gait.B, gait.M, gait.omega, gait.R
         self.k_b[f], self.k_m[f] = gait.k_b, gait.k_m
 
