@@ -97,7 +97,7 @@ def main():
     print(
         f'FishVectorEnv goto, {n} fish, random actions, {steps} steps after one to warm up; '
         f'a step = {FRAMES_PER_ACTION} frames = 264 integration steps of 1 ms per fish; '
-        f'{os.cpu_count()} cores'
+        f'{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}'
     )
     for kernel in ('serial', 'parallel'):
         rate, per_cpu, _ = speed(n, steps, kernel, args.repeats)
