@@ -10,8 +10,9 @@ decision of the policy: its action (:data:`fish_pilot.learned.ACTION_LIMITS`) be
 gait command, then :data:`FRAMES_PER_ACTION` frames are simulated (0.264 s, the pilot's 4 Hz
 ``command_rate`` on a 30 Hz camera). While the fence steers, the action is not applied.
 
-:class:`FishVectorEnv` steps N fish in one call of the batched numba kernel per frame; it
-gives the same observations as N single environments seeded alike (the serial kernel
+:class:`FishVectorEnv` steps N fish in one call of the batched numba kernel per frame, their
+cpgs in one :class:`~fish_cpg.generator.GaitBatch` (one numpy call per frame); it gives the
+same observations as N single environments seeded alike (the serial kernel
 integrates each fish on its own, bit for bit as a batch of one).
 
 Rewards and terminations are on the docs' learned-pilot page (and in :data:`TASKS`).
