@@ -2,14 +2,14 @@
 
 Printed: environment steps per second (one step = one decision of each fish's policy:
 FRAMES_PER_ACTION camera frames of 33 ms, 264 integration steps of 1 ms per fish) with the
-serial and the parallel numba kernel; then where the time of serial steps goes (each call
-timed): the numba kernel, the pilots (their pose filter, safety and observation each
+serial and the parallel numba kernel; then where the CPU time of serial steps goes (each
+call timed): the numba kernel, the pilots (their pose filter, safety and observation each
 frame), the batched cpg (GaitBatch) and the rest (the simulator's Python around the
 kernel, the camera's noise and delay, rewards); and the kernel's own ceiling: the env
 steps per second if all but the kernel took no time.
 
-    nice -n 19 .venv/bin/python benchmarks/bench_vector_env.py [--fish 64] [--steps 10]
-        [--repeats 3]
+    nice -n 19 .venv/bin/python benchmarks/bench_vector_env.py [--fish 64] [--steps 5]
+        [--repeats 6]
 
 The speeds are the best of ``--repeats`` timed runs (the machine is shared), and per
 CPU-second of this process too (the figure that other processes' load moves least; for the
@@ -62,17 +62,18 @@ def speed(n, steps, kernel, repeats=1, spent=None):
 
 @contextmanager
 def timing_parts():
-    """The seconds spent in each of :data:`PARTS` while inside (each call timed)."""
+    """The CPU seconds of this process spent in each of :data:`PARTS` while inside (each
+    call timed: what other processes take of the cores is left out)."""
     spent = {label: 0.0 for label, _, _ in PARTS}
     saved = []
 
     def timed(function, label):
         def call(*args, **kwargs):
-            start = time.perf_counter()
+            start = time.process_time()
             try:
                 return function(*args, **kwargs)
             finally:
-                spent[label] += time.perf_counter() - start
+                spent[label] += time.process_time() - start
 
         return call
 
@@ -90,8 +91,8 @@ def timing_parts():
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--fish', type=int, default=64)
-    parser.add_argument('--steps', type=int, default=10, help='steps per timed run')
-    parser.add_argument('--repeats', type=int, default=3, help='timed runs per kernel')
+    parser.add_argument('--steps', type=int, default=5, help='steps per timed run')
+    parser.add_argument('--repeats', type=int, default=6, help='timed runs per kernel')
     args = parser.parse_args()
     n, steps = args.fish, args.steps
     print(
@@ -106,18 +107,18 @@ def main():
             f'{per_cpu:.0f} per CPU-second of the process)'
         )
     with timing_parts() as spent:
-        rate, _, env = speed(n, steps, 'serial', spent=spent)
+        _, per_cpu, env = speed(n, steps, 'serial', spent=spent)
     parts = dict(spent)
-    total = n * steps / rate
+    total = n * steps / per_cpu
     parts['rest'] = total - sum(parts.values())
-    print(f'where the time of {steps} serial steps goes (each call of the parts timed):')
+    print(f'where the CPU time of {steps} serial steps goes (each call of the parts timed):')
     for label, seconds in parts.items():
         print(f'  {label:16s} {seconds:6.3f} s  {100 * seconds / total:3.0f} %')
     kernel_s = parts['numba kernel']
     fish_steps = n * steps * FRAMES_PER_ACTION * env.fleet.steps_per_frame
     print(
         f'the serial kernel alone: {n * steps / kernel_s:.0f} env steps/s '
-        f'({fish_steps / kernel_s / 1e6:.2f} M fish-steps of 1 ms per second in it): the '
+        f'({fish_steps / kernel_s / 1e6:.2f} M fish-steps of 1 ms per CPU-second in it): the '
         'ceiling of one core'
     )
 
