@@ -185,3 +185,33 @@ def test_non_finite_policy_outputs_hold_the_last_gait_and_say_so(tmp_path):
     assert len(result.commands) == 1
     assert yaml.safe_load(result.commands[0][1])['M'] == 4.0
     assert result.states[-1][1]['policy_faults'] == pilot.policy_faults
+
+
+def test_a_training_pilot_returns_the_mapping_of_the_text_the_node_would_publish():
+    from fish_pilot.config import PilotConfig
+    from fish_pilot.pilot import Pilot
+
+    config = PilotConfig().replace(controller='learned')
+    pilots = [Pilot(config, external_policy=True, text_commands=t) for t in (True, False)]
+    rng = np.random.default_rng(1)
+    sent = []
+    for pilot in pilots:
+        pilot.request('goto 2.2 1.3', 0.0)
+    for k in range(1, 240):  # 8 s of a fish at rest at 30 Hz, an action every 8 frames
+        now = k / 30.0
+        action = rng.uniform(-1, 1, 4)
+        out = []
+        for pilot in pilots:
+            pilot.add_pose(now, 1.0, 1.0, 0.3)
+            stepped = pilot.step(now)
+            acted = pilot.apply_action(action, now) if k % 8 == 0 else None
+            out.append((stepped, acted))
+        (text_step, text_act), (map_step, map_act) = out
+        for text, mapping in ((text_step, map_step), (text_act, map_act)):
+            assert (text is None) == (mapping is None)
+            if text is not None:
+                assert isinstance(text, str) and isinstance(mapping, dict)
+                assert yaml.safe_load(text) == mapping
+                sent.append(mapping)
+        assert pilots[0].gait == pilots[1].gait
+    assert len(sent) >= 20  # the actions went out as commands
