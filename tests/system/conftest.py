@@ -16,14 +16,14 @@ pytestmark = pytest.mark.system
 #: The modules that start `fish up` or the camera loop (the sim, its virtual camera, the
 #: tracker, the pilot), the recorder and many nodes at once. `make test` runs tests/system
 #: on two workers (`-n 2 --dist loadgroup`): these go to one worker, one after another, so
-#: two of them never share the two cores; the other modules (a node or two each) run on the
-#: other worker beside them, each module whole.
+#: two of them never share the two cores; the other modules (a node or two each, or a
+#: bridge) run on the other worker beside them, each module whole. (xdist hands out the
+#: groups largest first: this one and test_servo_driver start at once.)
 HEAVY = {
     'test_chaos',
     'test_closed_loop',
     'test_cmd_vel',
     'test_fish_up',
-    'test_foxglove',
     'test_joins',
     'test_measured_joints',
     'test_two_hosts',
@@ -32,9 +32,8 @@ HEAVY = {
 
 def pytest_collection_modifyitems(config, items):
     here = Path(__file__).parent
-    for item in items:
-        if item.path.parent != here:  # the hook sees every test of the session
-            continue
+    ours = [item for item in items if item.path.parent == here]  # the hook sees them all
+    for item in ours:
         module = item.path.stem
         item.add_marker(pytest.mark.xdist_group('heavy' if module in HEAVY else module))
 
