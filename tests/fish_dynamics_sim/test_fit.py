@@ -103,7 +103,11 @@ def test_a_parameter_the_data_cannot_see_is_reported_poorly_determined():
     assert by['C_f']['fitted'] == pytest.approx(0.05, rel=0.1)
 
 
+@pytest.mark.long
 def test_cma_es_recovers_them_too():
+    """`make long`, not CI (20 s of both cores): the fit's CMA-ES path is in CI on one
+    parameter (the next test, past runs that fail) and through `fish optimize`
+    (tests/fish_bringup/test_optimize_cli.py); this recovers all four within 10 %."""
     cases = swims(TRUTH, gaits=('cruising_straight', 'c_turn'), frequencies=(0.8, 1.4))
     base = build_model({})
     free = [F.parse_free(name, base) for name in TRUTH]

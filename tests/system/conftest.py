@@ -26,7 +26,6 @@ HEAVY = {
     'test_fish_up',
     'test_joins',
     'test_measured_joints',
-    'test_two_hosts',
 }
 
 
