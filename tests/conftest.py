@@ -180,3 +180,40 @@ def colcon_workspace(tmp_path_factory):
                 done.write_text(json.dumps({'output': ws.output}))
     assert ws.returncode == 0, f'colcon build failed:\n{ws.output[-6000:]}'
     return ws
+
+
+#: The slowest in-process test files, slowest first (the sums of `pytest --durations=0` per
+#: file). `make test` hands files to its two workers in collection order
+#: (`--no-loadscope-reorder`): these go first, and the many short files fill in after them,
+#: so that no long file is left to run alone at the end while the other worker idles.
+SLOW_FIRST = (
+    'fish_dynamics_sim/test_servos.py',
+    'fish_tracker/test_camera_calibration.py',
+    'fish_dynamics_sim/test_cluster.py',
+    'fish_learn/test_envs.py',
+    'fish_dynamics_sim/test_fit.py',
+    'fish_tracker/test_tracker.py',
+    'fish_bringup/test_workspace.py',
+    'fish_dynamics_sim/test_walls.py',
+    'fish_bringup/test_fit_cli.py',
+    'fish_bringup/test_optimize_cli.py',
+    'fish_tracker/test_tracker_lens.py',
+    'fish_bringup/test_wall_window.py',
+    'fish_tracker/test_lens_end_to_end.py',
+    'fish_tracker/test_body.py',
+    'fish_dynamics_sim/test_numba_cache.py',
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    here = Path(__file__).parent
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+
+    def order(item):
+        try:
+            name = item.path.relative_to(here).as_posix()
+        except ValueError:
+            return len(rank)
+        return rank.get(name, len(rank))
+
+    items.sort(key=order)  # stable: the rest keep pytest's order
