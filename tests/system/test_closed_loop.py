@@ -245,9 +245,10 @@ def test_integral_los_holds_a_line_in_a_cross_current_set_at_run_time(fish_up, p
 
 @pytest.fixture(scope='module')
 def shared_loop(module_fish_up):
-    """One `fish up` for the two tests below (each brings up the whole loop, 8-10 s of a
-    two-core machine): the fish starts at rest at (0.8, 1.0), facing +x; the first test
-    leaves it swimming to a goal near there, which the second takes over."""
+    """One `fish up` for the three tests below (each would bring up the whole loop, 8-10 s
+    of a two-core machine): the fish starts at rest at (0.8, 1.0), facing +x; each test
+    takes it over where the one before left it (pytest runs them in this order; run alone,
+    each finds a fresh loop)."""
     return start(module_fish_up, (0.8, 1.0, 0.0))
 
 
