@@ -64,14 +64,19 @@ def test_killed_nodes_are_respawned_and_the_bag_reads_back_whole(fish_up, probe,
         kills.append((name, pid))
     # every death is respawned: each node runs again, under a new pid (a generous wait: on
     # a loaded machine a respawned node was seen still importing after 30 s)
+    # A node counts as back when two scans of /proc 0.1 s apart both find it under a pid
+    # that was not killed, and the assertion is on those scans: a scan that meets a process
+    # in the middle of its exec or its death sees it come or go (a loaded run's cpg was
+    # found by one scan and missing from the next, a moment later)
     for name in NODES:
         dead = {pid for n, pid in kills if n == name}
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not (
-            run.pids(NODES[name]) and not set(run.pids(NODES[name])) & dead
-        ):
-            time.sleep(0.05)
-        assert run.pids(NODES[name]) and not set(run.pids(NODES[name])) & dead, name
+        seen = []
+        while time.monotonic() < deadline and not (len(seen) >= 2 and all(seen[-2:])):
+            live = set(run.pids(NODES[name]))
+            seen.append(bool(live) and not live & dead)
+            time.sleep(0.1)
+        assert len(seen) >= 2 and all(seen[-2:]), (name, run.pids(NODES[name]), dead)
     for name, _ in kills:
         assert f'{name} exited with -9: restarting' in run.text()
     # the cpg came back with the gait it had
