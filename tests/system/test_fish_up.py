@@ -36,35 +36,6 @@ def fish(*args, timeout=120):
     )
 
 
-def test_ready_commanded_from_another_process_and_all_gone_after_sigint(fish_up, probe):
-    run = fish_up(*NO_CAMERA)
-    run.wait_for('[fish up] ready', 60)  # how soon: the note's figures, not a bound here
-    assert len(run.pids('fish_')) == 4  # cpg, tracker, pilot, sim
-    odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
-    gaits = probe.subscribe(String, '/fish/gait', qos.LATCHED)
-    probe.spin_until(lambda: odom and gaits, 10, 'odom and the gait')
-    assert 'motion_class: cruising_straight' in gaits[-1].data
-    out = fish('gait', 'c_turn')
-    assert out.returncode == 0, out.stderr
-    probe.spin_until(lambda: 'motion_class: c_turn' in gaits[-1].data, 30, 'the c_turn gait')
-    # the turn over 2 s of the sim's stamps, from 2 s after the gait came: on a busy machine
-    # the sim runs slower than the wall clock, and a wall-clock window saw less of the turn
-    t0 = stamp_of(odom[-1])
-    probe.spin_until(lambda: stamp_of(odom[-1]) >= t0 + 4.0, 120, '4 s of sim time')
-    at = [stamp_of(m) for m in odom]
-    a = odom[next(i for i, t in enumerate(at) if t >= t0 + 2.0)]
-    b = odom[next(i for i, t in enumerate(at) if t >= t0 + 4.0)]
-    assert stamp_of(b) - stamp_of(a) == pytest.approx(2.0, abs=0.05)
-    turn = units.wrap_angle(yaw_of(b) - yaw_of(a))
-    assert turn < -math.radians(20)  # clockwise: the c_turn has B > 0
-    run.proc.send_signal(signal.SIGINT)
-    run.proc.wait(30)
-    # fish up returns after its children are gone: none is left, none had to be killed
-    assert run.pids() == []
-    assert run.proc.returncode == 0
-    assert 'sim exit 0' in run.text() and 'cpg exit 0' in run.text()
-
-
 def test_the_hardware_backend_with_the_emulator_needs_no_other_change(fish_up, probe):
     run = fish_up('--backend', 'hardware', '--port', 'emulator')
     run.wait_for('[fish up] ready', 30)
@@ -104,12 +75,22 @@ def test_ctrl_c_of_fish_up_leaves_the_servo_board_limp(fish_up, tmp_path):
     assert np.all(np.abs(np.diff(frames[:-1], axis=0)) <= 20.0 * 2000.0 / np.pi / 100.0 + 0.25)
 
 
-def test_a_killed_node_is_respawned_and_the_fish_swims_on(fish_up, probe):
-    run = fish_up(*NO_CAMERA)
-    run.wait_for('[fish up] ready', 30)
+@pytest.fixture(scope='module')
+def swimming(module_fish_up):
+    """One `fish up` (no camera) for the two tests below, in their order: the respawn test
+    leaves it swimming with a respawned cpg, and the last test stops it with SIGINT."""
+    run = module_fish_up(*NO_CAMERA)
+    run.wait_for('[fish up] ready', 60)  # how soon: the note's figures, not a bound here
+    return run
+
+
+def test_a_killed_node_is_respawned_and_the_fish_swims_on(swimming, probe):
+    run = swimming
+    assert len(run.pids('fish_')) == 4  # cpg, tracker, pilot, sim
     targets = probe.subscribe(JointState, '/fish/joint_targets', qos.TARGETS)
     gaits = probe.subscribe(String, '/fish/gait', qos.LATCHED)
-    probe.spin_until(lambda: targets, 10, 'joint targets')
+    probe.spin_until(lambda: targets and gaits, 10, 'joint targets and the gait')
+    assert 'motion_class: cruising_straight' in gaits[-1].data  # the start-up gait
     assert fish('gait', '{motion: s_turn, frequency: 1.5}').returncode == 0
     probe.spin_until(lambda: gaits and 'frequency: 1.5' in gaits[-1].data, 10, 'the new gait')
     gaits_before = len(gaits)
@@ -127,6 +108,33 @@ def test_a_killed_node_is_respawned_and_the_fish_swims_on(fish_up, probe):
     probe.spin_until(lambda: len(gaits) > gaits_before, 10, "the respawned cpg's gait")
     assert 'frequency: 1.5' in gaits[-1].data and 'motion_class: s_turn' in gaits[-1].data
     assert 'cpg exited with -9: restarting' in run.text()
+
+
+def test_commanded_from_another_process_and_all_gone_after_sigint(swimming, probe):
+    run = swimming  # after the respawn test: its cpg is the respawned one
+    assert len(run.pids('fish_')) == 4  # cpg, tracker, pilot, sim
+    odom = probe.subscribe(Odometry, '/fish/odom', qos.RELIABLE)
+    gaits = probe.subscribe(String, '/fish/gait', qos.LATCHED)
+    probe.spin_until(lambda: odom and gaits, 10, 'odom and the gait')
+    out = fish('gait', 'c_turn')
+    assert out.returncode == 0, out.stderr
+    probe.spin_until(lambda: 'motion_class: c_turn' in gaits[-1].data, 30, 'the c_turn gait')
+    # the turn over 2 s of the sim's stamps, from 2 s after the gait came: on a busy machine
+    # the sim runs slower than the wall clock, and a wall-clock window saw less of the turn
+    t0 = stamp_of(odom[-1])
+    probe.spin_until(lambda: stamp_of(odom[-1]) >= t0 + 4.0, 120, '4 s of sim time')
+    at = [stamp_of(m) for m in odom]
+    a = odom[next(i for i, t in enumerate(at) if t >= t0 + 2.0)]
+    b = odom[next(i for i, t in enumerate(at) if t >= t0 + 4.0)]
+    assert stamp_of(b) - stamp_of(a) == pytest.approx(2.0, abs=0.05)
+    turn = units.wrap_angle(yaw_of(b) - yaw_of(a))
+    assert turn < -math.radians(20)  # clockwise: the c_turn has B > 0
+    run.proc.send_signal(signal.SIGINT)
+    run.proc.wait(30)
+    # fish up returns after its children are gone: none is left, none had to be killed
+    assert run.pids() == []
+    assert run.proc.returncode == 0
+    assert 'sim exit 0' in run.text() and 'cpg exit 0' in run.text()
 
 
 def test_a_node_that_keeps_dying_makes_fish_up_give_up_loudly(fish_up, tmp_path):

@@ -140,7 +140,7 @@ def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(tw
         wait_for(robot_log, f'recording {HEAD_POSE}', robot, 60)
         discovered = time.monotonic() - both_ready
         started = time.time()
-        time.sleep(10.0)
+        time.sleep(6.0)
         cut = time.time()
         sh(
             'ip',
@@ -205,8 +205,8 @@ def test_the_tracker_on_a_second_host_reaches_the_recorder_and_recovers_a_cut(tw
     before = t[(t > started + 1.0) & (t < cut)]
     # the camera rate (30 Hz): frames cross the link to the tracker, poses come back. Measured
     # 29.4-30.0 Hz on a free machine, 8 Hz on a loaded one and 1.7 Hz with both cores busy
-    # with other tests, so the test counts poses (at least 3 in the 9 s before the cut: a
-    # flow, not a stray pose, which even 1.7 Hz gives five times over) and prints the rate
+    # with other tests, so the test counts poses (at least 3 in the 5 s before the cut: a
+    # flow, not a stray pose, which even 1.7 Hz gives nearly three times over) and prints the rate
     rate = before.size / (cut - started - 1.0)
     assert before.size >= 3, (before.size, rate)
     after = t[t > restored]
