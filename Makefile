@@ -35,11 +35,12 @@ demo: $(STAMP)
 # The simulator's numba kernels compiled into the cache first (both at once: 30 s on a fresh
 # clone, a warm cache seconds), then the in-process tests on every core (pytest-xdist, a
 # file to a worker, the slowest files first: SLOW_FIRST in tests/conftest.py), then the
-# tests over DDS on two workers: the modules that start `fish up` or the camera loop one
-# after another on one worker, the others (a node or two each) beside them on the other,
-# each module whole (HEAVY in tests/system/conftest.py). Two of the heavy ones at once
+# tests over DDS on three workers: the modules that start `fish up` or the camera loop one
+# after another on one worker, the others (a node or two each) beside them on the other
+# two, each module whole (HEAVY in tests/system/conftest.py). Two of the heavy ones at once
 # starve each other on two cores (tried: `-n 2 --dist loadfile` failed once in each of
-# three fresh-clone runs). The documentation site is built first with --strict, so that a
+# three fresh-clone runs); the light ones leave enough of the cores idle (waiting for
+# nodes, for sim time) that a third worker fills them: 4:13 against 4:52 for two. The documentation site is built first with --strict, so that a
 # broken link or a missing page fails.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros docs/hooks
@@ -49,7 +50,7 @@ test: $(STAMP)
 	$(BIN)/python -m fish_dynamics_sim.dynamics_numba
 	$(BIN)/python -m pytest -q -n auto --dist loadfile --no-loadscope-reorder --durations=15 \
 		--ignore=tests/system
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --durations=15 tests/system
+	$(BIN)/python -m pytest -q -n 3 --dist loadgroup --durations=15 tests/system
 
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve

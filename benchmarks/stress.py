@@ -1,6 +1,6 @@
 """The system tests, run again and again, unloaded and with every core loaded: a flake table.
 
-Runs ``pytest -n 2 --dist loadgroup tests/system`` (as ``make test`` does) ``--runs`` times
+Runs ``pytest -n 3 --dist loadgroup tests/system`` (as ``make test`` does) ``--runs`` times
 without load and ``--runs`` times while ``--load`` busy processes (default: one per core)
 spin, each run in a fresh private ROS domain (a domain per worker), and prints a table of
 test x run (. passed, F failed, E error, s skipped) with the message of every failure. The
@@ -63,7 +63,7 @@ def run_once(label, extra, timeout):
             '-p',
             'no:cacheprovider',
             '-n',
-            '2',
+            '3',
             '--dist',
             'loadgroup',
             'tests/system',

@@ -15,10 +15,10 @@ pytestmark = pytest.mark.system
 
 #: The modules that start `fish up` or the camera loop (the sim, its virtual camera, the
 #: tracker, the pilot), the recorder and many nodes at once. `make test` runs tests/system
-#: on two workers (`-n 2 --dist loadgroup`): these go to one worker, one after another, so
-#: two of them never share the two cores; the other modules (a node or two each, or a
-#: bridge) run on the other worker beside them, each module whole. (xdist hands out the
-#: groups largest first: this one and test_servo_driver start at once.)
+#: on three workers (`-n 3 --dist loadgroup`): these go to one worker, one after another,
+#: so two of them never share the two cores; the other modules (a node or two each, or a
+#: bridge) run on the other two workers beside them, each module whole (xdist hands out
+#: the groups largest first).
 HEAVY = {
     'test_chaos',
     'test_closed_loop',
