@@ -12,7 +12,11 @@ STAMP := $(VENV)/.installed
 EXTRAS := ros,plot,camera,dev,learn
 # The install goes through uv (a pip-compatible installer in Rust: the same packages, 11 s
 # against pip's 70 s on a fresh clone here), given pip's own constraints and find-links so
-# that both pick the same versions; where uv cannot be had or fails, pip does it.
+# that both pick the same versions; where uv cannot be had or fails, pip does it. Byte-code
+# is compiled at install, as pip does: uv leaves it out by default, and where
+# PYTHONDONTWRITEBYTECODE is set (as on this machine) every process then compiled every
+# module it imported, each time (a node's imports took 1.3 s instead of 0.65); the
+# project's own modules too (an editable install: compileall).
 # (recursive `=`: read only when the set-up runs)
 PIPCFG = $(firstword $(shell $(PYTHON) -m pip config list 2>/dev/null | \
 	sed -n "s/^.*[.]$(1)='\(.*\)'$$/\1/p"))
@@ -22,9 +26,11 @@ UV_FLAGS = $(if $(call PIPCFG,constraint),--constraint $(call PIPCFG,constraint)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	( $(BIN)/python -m pip install --quiet uv && \
-	  $(BIN)/uv pip install --python $(BIN)/python --quiet $(UV_FLAGS) -e '.[$(EXTRAS)]' ) || \
+	  $(BIN)/uv pip install --python $(BIN)/python --quiet --compile-bytecode $(UV_FLAGS) \
+	    -e '.[$(EXTRAS)]' ) || \
 	( $(BIN)/python -m pip install --quiet --upgrade pip && \
 	  $(BIN)/python -m pip install --quiet -e '.[$(EXTRAS)]' )
+	$(BIN)/python -m compileall -q src > /dev/null
 	touch $(STAMP)
 
 setup: $(STAMP)
