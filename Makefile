@@ -46,8 +46,9 @@ demo: $(STAMP)
 # two, each module whole (HEAVY in tests/system/conftest.py). Two of the heavy ones at once
 # starve each other on two cores (tried: `-n 2 --dist loadfile` failed once in each of
 # three fresh-clone runs); the light ones leave enough of the cores idle (waiting for
-# nodes, for sim time) that a third worker fills them: 4:13 against 4:52 for two. The documentation site is built first with --strict, so that a
-# broken link or a missing page fails.
+# nodes, for sim time) that a third worker fills them: 4:13 against 4:52 for two. The
+# documentation site is built first with --strict, so that a broken link or a missing page
+# fails.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks ros docs/hooks
 	$(BIN)/ruff format --check src tests benchmarks ros docs/hooks
